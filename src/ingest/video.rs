@@ -1,0 +1,394 @@
+//! Video files through FFmpeg (ffmpeg-next against the system's libav*).
+
+use std::path::{Path, PathBuf};
+use std::sync::Once;
+
+use ffmpeg_next as ff;
+use ff::format::Pixel;
+use ff::media::Type as Media;
+
+use super::{
+    default_threads, DamageReport, Frame, FrameSource, IngestError, IngestOptions, Sampler,
+    SourceInfo, SourceKind,
+};
+
+static INIT: Once = Once::new();
+
+/// Initialises FFmpeg once per process and silences its own logging: damage is reported
+/// through [`DamageReport`] instead of lines on stderr. `VIP_FFMPEG_LOG=1` turns the log on.
+pub fn init_ffmpeg() {
+    INIT.call_once(|| {
+        let _ = ff::init();
+        let level = if std::env::var_os("VIP_FFMPEG_LOG").is_some() {
+            ff::util::log::Level::Warning
+        } else {
+            ff::util::log::Level::Quiet
+        };
+        ff::util::log::set_level(level);
+    });
+}
+
+/// Owns an `SwsContext`. The context is plain heap state with no thread affinity; it is only
+/// ever used by the one thread that owns the source, so moving it between threads is sound.
+struct Scaler {
+    ctx: ff::software::scaling::Context,
+    key: (Pixel, u32, u32),
+}
+unsafe impl Send for Scaler {}
+
+#[derive(Clone, Copy, PartialEq, Eq, Debug)]
+enum State {
+    Reading,
+    Draining,
+    Done,
+}
+
+/// A video file decoded frame by frame.
+pub struct VideoSource {
+    info: SourceInfo,
+    input: ff::format::context::Input,
+    decoder: ff::decoder::Video,
+    stream_index: usize,
+    time_base: f64,
+    start_pts: Option<i64>,
+    /// Expected ticks between frames for constant-rate video (gap detection), else `None`.
+    frame_ticks: Option<f64>,
+    /// Frame count the container lists (not an estimate), for truncation detection.
+    frames_listed: Option<u64>,
+    scaler: Option<Scaler>,
+    decoded: ff::frame::Video,
+    converted: ff::frame::Video,
+    sampler: Sampler,
+    damage: DamageReport,
+    frames_decoded: u64,
+    /// Index the next frame gets: decoded frames plus the slots of frames found missing.
+    next_index: u64,
+    last_pts: Option<i64>,
+    last_time_s: f64,
+    state: State,
+}
+
+fn rational(r: ff::Rational) -> Option<f64> {
+    (r.numerator() > 0 && r.denominator() > 0).then(|| r.numerator() as f64 / r.denominator() as f64)
+}
+
+impl VideoSource {
+    pub fn open(path: &Path, opts: &IngestOptions) -> Result<Self, IngestError> {
+        init_ffmpeg();
+        let p = || path.to_path_buf();
+        if !path.exists() {
+            return Err(IngestError::NotFound { path: p() });
+        }
+        let input = ff::format::input(&path).map_err(|e| IngestError::NotMedia {
+            path: p(),
+            reason: describe_open_error(&e),
+        })?;
+        let stream = input
+            .streams()
+            .filter(|s| s.parameters().medium() == Media::Video)
+            .filter(|s| !s.disposition().contains(ff::format::stream::Disposition::ATTACHED_PIC))
+            .max_by_key(|s| {
+                let par = s.parameters();
+                // SAFETY: plain field reads of the stream's codec parameters.
+                let (w, h) = unsafe { ((*par.as_ptr()).width as i64, (*par.as_ptr()).height as i64) };
+                (s.frames().max(0), w * h)
+            })
+            .ok_or_else(|| IngestError::NoVideoStream { path: p(), streams: list_streams(&input) })?;
+        let stream_index = stream.index();
+        let params = stream.parameters();
+        let codec_name = ff::codec::decoder::find(params.id())
+            .map(|c| c.name().to_string())
+            .unwrap_or_else(|| format!("{:?}", params.id()).to_lowercase());
+        let time_base = rational(stream.time_base()).unwrap_or(1.0 / 90_000.0);
+        let avg = rational(stream.avg_frame_rate());
+        let real = rational(stream.rate());
+        let fps = avg.or(real);
+        let start_pts = (stream.start_time() != ff::ffi::AV_NOPTS_VALUE).then(|| stream.start_time());
+        let duration_s = if stream.duration() > 0 {
+            Some(stream.duration() as f64 * time_base)
+        } else if input.duration() > 0 {
+            Some(input.duration() as f64 / ff::ffi::AV_TIME_BASE as f64)
+        } else {
+            None
+        };
+        let frames_listed = (stream.frames() > 0).then(|| stream.frames() as u64);
+        let frames_expected =
+            frames_listed.or_else(|| Some((duration_s? * fps?).round() as u64).filter(|&n| n > 0));
+        // Gaps can only be told from variable timing when the rate is constant.
+        let frame_ticks = match (avg, real) {
+            (Some(a), Some(r)) if (a - r).abs() / r < 0.01 => Some(1.0 / (a * time_base)),
+            _ => None,
+        };
+        let creation_time = input
+            .metadata()
+            .get("creation_time")
+            .map(str::to_string)
+            .or_else(|| stream.metadata().get("creation_time").map(str::to_string));
+
+        let mut ctx = ff::codec::context::Context::from_parameters(params).map_err(|e| {
+            IngestError::Decoder { path: p(), codec: codec_name.clone(), reason: e.to_string() }
+        })?;
+        ctx.set_threading(ff::threading::Config {
+            kind: ff::threading::Type::Frame,
+            count: default_threads(opts.threads),
+            ..Default::default()
+        });
+        let decoder = ctx.decoder().video().map_err(|e| IngestError::Decoder {
+            path: p(),
+            codec: codec_name.clone(),
+            reason: e.to_string(),
+        })?;
+        let (width, height) = (decoder.width(), decoder.height());
+        if width == 0 || height == 0 {
+            return Err(IngestError::Decoder {
+                path: p(),
+                codec: codec_name,
+                reason: "the stream does not say its picture size".into(),
+            });
+        }
+        let (out_width, out_height) = opts.size.unwrap_or((width, height));
+        let info = SourceInfo {
+            path: p(),
+            kind: SourceKind::Video,
+            width,
+            height,
+            out_width,
+            out_height,
+            fps,
+            duration_s,
+            frames_expected,
+            codec: codec_name,
+            creation_time,
+        };
+        Ok(VideoSource {
+            info,
+            input,
+            decoder,
+            stream_index,
+            time_base,
+            start_pts,
+            frame_ticks,
+            frames_listed,
+            scaler: None,
+            decoded: ff::frame::Video::empty(),
+            converted: ff::frame::Video::empty(),
+            sampler: Sampler::new(opts.sampling),
+            damage: DamageReport::default(),
+            frames_decoded: 0,
+            next_index: 0,
+            last_pts: None,
+            last_time_s: 0.0,
+            state: State::Reading,
+        })
+    }
+
+    fn path(&self) -> PathBuf {
+        self.info.path.clone()
+    }
+
+    fn ticks_to_s(&self, pts: i64) -> f64 {
+        (pts - self.start_pts.unwrap_or(0)) as f64 * self.time_base
+    }
+
+    /// Feeds the decoder one packet of our stream (or the end of stream).
+    fn feed(&mut self) {
+        let mut packet = ff::Packet::empty();
+        loop {
+            match packet.read(&mut self.input) {
+                Ok(()) => {
+                    if packet.stream() != self.stream_index {
+                        continue;
+                    }
+                    if let Err(e) = self.decoder.send_packet(&packet) {
+                        let t = packet.pts().or(packet.dts()).map(|p| self.ticks_to_s(p));
+                        self.damage.bad_packets += 1;
+                        self.damage.record(t, Some(packet.position() as i64), format!("decoder rejected a packet: {e}"));
+                    }
+                    return;
+                }
+                Err(ff::Error::Eof) => break,
+                Err(ff::Error::InvalidData) => {
+                    // The demuxer skips what it cannot parse and resyncs.
+                    self.damage.bad_packets += 1;
+                    self.damage.record(Some(self.last_time_s), None, "demuxer found invalid data".into());
+                    continue;
+                }
+                Err(e) => {
+                    self.damage.record(Some(self.last_time_s), None, format!("reading stopped: {e}"));
+                    self.damage.truncated.get_or_insert_with(|| format!("read error after {:.3} s: {e}", self.last_time_s));
+                    break;
+                }
+            }
+        }
+        let _ = self.decoder.send_eof();
+        self.state = State::Draining;
+    }
+
+    /// Checks the decoded frame for damage and timing; returns its (index, time).
+    fn account(&mut self) -> (u64, f64) {
+        let pts = self.decoded.timestamp().or(self.decoded.pts());
+        if self.start_pts.is_none() {
+            self.start_pts = pts;
+        }
+        let mut index = self.next_index;
+        let time_s = match pts {
+            Some(p) => self.ticks_to_s(p),
+            None => index as f64 / self.info.fps.unwrap_or(25.0),
+        };
+        if let (Some(p), Some(last), Some(ticks)) = (pts, self.last_pts, self.frame_ticks) {
+            let step = (p - last) as f64 / ticks;
+            if step > 1.5 {
+                let lost = step.round() as u64 - 1;
+                self.damage.missing_frames += lost;
+                self.damage.record(Some(self.last_time_s), None, format!("{lost} frames missing before {time_s:.3} s"));
+                // Keep indices tied to time: a lost frame still had its slot.
+                self.next_index += lost;
+                index = self.next_index;
+            }
+        }
+        if self.decoded.is_corrupt() || self.decoded.has_decode_errors() {
+            self.damage.corrupt_frames += 1;
+            self.damage.record(Some(time_s), None, "frame decoded with concealed errors".into());
+        }
+        self.last_pts = pts.or(self.last_pts);
+        self.last_time_s = time_s;
+        self.frames_decoded += 1;
+        self.next_index += 1;
+        (index, time_s)
+    }
+
+    fn convert(&mut self, index: u64, time_s: f64) -> Result<Frame, IngestError> {
+        let (ow, oh) = (self.info.out_width, self.info.out_height);
+        let key = (self.decoded.format(), self.decoded.width(), self.decoded.height());
+        if self.scaler.as_ref().map(|s| s.key) != Some(key) {
+            let ctx = ff::software::scaling::Context::get(
+                key.0,
+                key.1,
+                key.2,
+                Pixel::RGB24,
+                ow,
+                oh,
+                ff::software::scaling::Flags::BILINEAR,
+            )
+            .map_err(|e| IngestError::Decoder {
+                path: self.path(),
+                codec: self.info.codec.clone(),
+                reason: format!("cannot convert {:?} {}x{} to RGB: {e}", key.0, key.1, key.2),
+            })?;
+            self.scaler = Some(Scaler { ctx, key });
+            self.converted = ff::frame::Video::empty();
+        }
+        let scaler = self.scaler.as_mut().expect("scaler set above");
+        scaler.ctx.run(&self.decoded, &mut self.converted).map_err(|e| IngestError::Decoder {
+            path: self.info.path.clone(),
+            codec: self.info.codec.clone(),
+            reason: format!("colour conversion failed: {e}"),
+        })?;
+        let stride = self.converted.stride(0);
+        let row = ow as usize * 3;
+        let data = self.converted.data(0);
+        let mut rgb = Vec::with_capacity(row * oh as usize);
+        for y in 0..oh as usize {
+            rgb.extend_from_slice(&data[y * stride..y * stride + row]);
+        }
+        Ok(Frame { index, time_s, width: ow, height: oh, rgb })
+    }
+
+    fn finish(&mut self) -> Result<(), IngestError> {
+        self.state = State::Done;
+        if self.frames_decoded == 0 {
+            let detail = if self.damage.is_clean() {
+                String::new()
+            } else {
+                format!(" ({})", self.damage.summary())
+            };
+            return Err(IngestError::NoFrames { path: self.path(), detail });
+        }
+        if let Some(listed) = self.frames_listed {
+            if listed > self.next_index {
+                let lost = listed - self.next_index;
+                self.damage.missing_frames += lost;
+                self.damage.record(
+                    Some(self.last_time_s),
+                    None,
+                    format!("stream ended after {:.3} s: {lost} of {listed} frames never arrived", self.last_time_s),
+                );
+                self.damage.truncated.get_or_insert_with(|| {
+                    format!("the container lists {listed} frames, {} decoded", self.frames_decoded)
+                });
+            }
+        }
+        Ok(())
+    }
+}
+
+impl FrameSource for VideoSource {
+    fn info(&self) -> &SourceInfo {
+        &self.info
+    }
+
+    fn next_frame(&mut self) -> Result<Option<Frame>, IngestError> {
+        loop {
+            if self.state == State::Done {
+                return Ok(None);
+            }
+            match self.decoder.receive_frame(&mut self.decoded) {
+                Ok(()) => {
+                    let (index, time_s) = self.account();
+                    if self.sampler.take(index, time_s) {
+                        return self.convert(index, time_s).map(Some);
+                    }
+                }
+                Err(ff::Error::Eof) => {
+                    self.finish()?;
+                    return Ok(None);
+                }
+                Err(ff::Error::Other { errno }) if errno == ff::util::error::EAGAIN => {
+                    if self.state == State::Draining {
+                        // The decoder wants input after EOF: nothing more will come.
+                        self.finish()?;
+                        return Ok(None);
+                    }
+                    self.feed();
+                }
+                Err(e) => {
+                    self.damage.bad_packets += 1;
+                    self.damage.record(Some(self.last_time_s), None, format!("decoding error: {e}"));
+                    if self.state == State::Reading {
+                        self.feed();
+                    }
+                }
+            }
+        }
+    }
+
+    fn damage(&self) -> &DamageReport {
+        &self.damage
+    }
+
+    fn frames_decoded(&self) -> u64 {
+        self.frames_decoded
+    }
+}
+
+fn describe_open_error(e: &ff::Error) -> String {
+    match e {
+        ff::Error::InvalidData => "unrecognised or damaged container".into(),
+        other => other.to_string(),
+    }
+}
+
+fn list_streams(input: &ff::format::context::Input) -> String {
+    let names: Vec<String> = input
+        .streams()
+        .map(|s| {
+            let par = s.parameters();
+            format!("{:?} ({:?})", par.medium(), par.id()).to_lowercase()
+        })
+        .collect();
+    if names.is_empty() {
+        "none".into()
+    } else {
+        names.join(", ")
+    }
+}

@@ -1,0 +1,12 @@
+//! vip-review: reviews recorded ROV pipeline-inspection video for marine biologists.
+//!
+//! The modules follow the data flow: [`ingest`] (video or stills → frames) → novelty detection →
+//! tracking → classification and stop rule → report. [`synth`] renders inspection footage with
+//! exact ground truth, for samples, tests and training data. [`review`] wires the stages.
+
+pub mod encode;
+pub mod ingest;
+pub mod progress;
+pub mod review;
+pub mod synth;
+pub mod timefmt;

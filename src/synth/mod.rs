@@ -1,0 +1,353 @@
+//! `vip-review synth`: deterministic ROV pipeline-survey footage with exact ground truth.
+//!
+//! From a seed, a route (pipeline with bends), an ROV trajectory along it, a seabed look, a
+//! water type and a set of objects are drawn; every frame is then rendered independently
+//! (in parallel) and encoded to H.264. Boxes and masks come from the same render pass as the
+//! pixels, so they agree with them by construction.
+
+mod font;
+pub mod noise;
+pub mod objects;
+pub mod render;
+pub mod route;
+pub mod truth;
+pub mod water;
+
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use std::sync::mpsc;
+use std::time::Instant;
+
+use rayon::prelude::*;
+
+use crate::encode::{fps_rational, EncodeError, H264Writer};
+use crate::progress::Progress;
+use noise::Rng;
+use objects::{Instance, CLASSES};
+use crate::timefmt::format_timestamp;
+use render::{Camera, Scene};
+use route::{Route, Trajectory};
+use truth::{FrameBox, Position, Truth, TruthObject, TRUTH_FORMAT};
+use water::WaterType;
+
+/// What to render.
+#[derive(Clone, Debug)]
+pub struct SynthConfig {
+    pub seconds: f64,
+    pub seed: u64,
+    pub fps: f64,
+    pub width: u32,
+    pub height: u32,
+    pub water: WaterType,
+    /// Number of objects; ignored with `normal_only`.
+    pub objects: usize,
+    /// Indices into [`CLASSES`] objects are drawn from (empty = all).
+    pub classes: Vec<usize>,
+    pub normal_only: bool,
+    pub overlay: bool,
+    pub mask_every: u64,
+    pub nav_rate_hz: f64,
+    /// Unix time of frame 0.
+    pub start_unix_s: f64,
+    pub crf: u32,
+}
+
+impl Default for SynthConfig {
+    fn default() -> Self {
+        SynthConfig {
+            seconds: 20.0,
+            seed: 1,
+            fps: 25.0,
+            width: 640,
+            height: 480,
+            water: WaterType::by_name("II").expect("type II exists"),
+            objects: 12,
+            classes: Vec::new(),
+            normal_only: false,
+            overlay: false,
+            mask_every: 5,
+            nav_rate_hz: 5.0,
+            // 2026-06-01T08:00:00Z
+            start_unix_s: 1_780_300_800.0,
+            crf: 23,
+        }
+    }
+}
+
+/// Errors of `synth`, each naming the file or setting at fault.
+#[derive(Debug, thiserror::Error)]
+pub enum SynthError {
+    #[error("{0}")]
+    Invalid(String),
+    #[error("{path}: {source}")]
+    Io { path: PathBuf, source: std::io::Error },
+    #[error("{path}: cannot write mask: {reason}")]
+    Mask { path: PathBuf, reason: String },
+    #[error(transparent)]
+    Encode(#[from] EncodeError),
+}
+
+/// What `synth` produced.
+#[derive(Clone, Debug)]
+pub struct SynthSummary {
+    pub dir: PathBuf,
+    pub frames: u64,
+    pub objects: usize,
+    pub render_fps: f64,
+    pub seconds_taken: f64,
+}
+
+impl SynthConfig {
+    pub fn frame_count(&self) -> u64 {
+        (self.seconds * self.fps).round() as u64
+    }
+
+    fn validate(&self) -> Result<(), SynthError> {
+        let bad = |m: String| Err(SynthError::Invalid(m));
+        if !(self.seconds > 0.0 && self.seconds <= 48.0 * 3600.0) {
+            return bad(format!("--seconds {} must be in (0, 172800]", self.seconds));
+        }
+        if !(self.fps >= 1.0 && self.fps <= 120.0) {
+            return bad(format!("--fps {} must be between 1 and 120", self.fps));
+        }
+        if self.frame_count() == 0 {
+            return bad("the clip would have no frames".into());
+        }
+        if self.mask_every == 0 {
+            return bad("--mask-every must be at least 1".into());
+        }
+        if !(self.nav_rate_hz > 0.0) {
+            return bad("--nav-rate must be positive".into());
+        }
+        if self.width % 2 != 0 || self.height % 2 != 0 || self.width < 64 || self.height < 64 {
+            return bad(format!("--size {}x{} must be even and at least 64x64", self.width, self.height));
+        }
+        if self.objects > u16::MAX as usize - 1 {
+            return bad(format!("--objects {} is more than {}", self.objects, u16::MAX - 1));
+        }
+        Ok(())
+    }
+}
+
+/// Builds the scene of a config (used by `run` and by tests that render single frames).
+pub fn build_scene(cfg: &SynthConfig) -> Result<Scene, SynthError> {
+    cfg.validate()?;
+    let mut rng = Rng::new(cfg.seed);
+    let mut layout = Rng::new(cfg.seed ^ 0xa5a5_0f0f);
+    let trajectory = Trajectory::new(&mut rng);
+    let length = trajectory.s_at(cfg.seconds);
+    let route = Route::new(&mut rng, length);
+    let objects = if cfg.normal_only { Vec::new() } else { place_objects(cfg, &trajectory, length, &mut layout)? };
+    let camera = Camera::new(cfg.width, cfg.height);
+    Ok(Scene::new(&mut rng, route, trajectory, cfg.water, camera, cfg.fps, objects, cfg.overlay, cfg.start_unix_s))
+}
+
+fn place_objects(cfg: &SynthConfig, tr: &Trajectory, length: f64, rng: &mut Rng) -> Result<Vec<Instance>, SynthError> {
+    let k = cfg.objects;
+    if k == 0 {
+        return Ok(Vec::new());
+    }
+    let pool: Vec<usize> = if cfg.classes.is_empty() { (0..CLASSES.len()).collect() } else { cfg.classes.clone() };
+    let usable = length - 2.0;
+    let slot = usable / k as f64;
+    if slot < 0.5 {
+        let most = (usable / 0.5).floor().max(0.0) as usize;
+        return Err(SynthError::Invalid(format!(
+            "--objects {k} do not fit in {} s of survey ({length:.1} m of pipeline): at most {most}",
+            cfg.seconds
+        )));
+    }
+    // Each class once per round, in a shuffled order, so every class shows when k >= classes.
+    let mut order = Vec::with_capacity(k);
+    while order.len() < k {
+        let mut round = pool.clone();
+        for i in (1..round.len()).rev() {
+            round.swap(i, rng.below(i + 1));
+        }
+        order.extend(round);
+    }
+    let mut out = Vec::with_capacity(k);
+    for (i, &class) in order.iter().take(k).enumerate() {
+        let s0 = 1.5 + slot * (i as f64 + 0.2 + 0.6 * rng.f64());
+        let n0 = rng.sign() * rng.range(0.15, 1.2);
+        let t0 = tr.time_at(s0);
+        out.push(Instance::new(i as u32 + 1, class, s0, n0, t0, rng));
+    }
+    Ok(out)
+}
+
+/// Renders the clip into `dir`: `video.mp4`, `truth.json`, `masks/`, `nav.csv`.
+pub fn run(cfg: &SynthConfig, dir: &Path, progress: &Progress) -> Result<SynthSummary, SynthError> {
+    let scene = build_scene(cfg)?;
+    let io = |path: &Path| {
+        let path = path.to_owned();
+        move |source| SynthError::Io { path, source }
+    };
+    let masks_dir = dir.join("masks");
+    std::fs::create_dir_all(&masks_dir).map_err(io(&masks_dir))?;
+    let video_path = dir.join("video.mp4");
+    let frames = cfg.frame_count();
+    let mask_bits: u8 = if scene.objects.len() < 256 { 8 } else { 16 };
+    progress.set_length(frames);
+    let started = Instant::now();
+
+    // Encode on its own thread while the next batch renders.
+    let (tx, rx) = mpsc::sync_channel::<Vec<u8>>(48);
+    let mut writer = H264Writer::create(&video_path, cfg.width, cfg.height, fps_rational(cfg.fps), cfg.crf, "veryfast")?;
+    let encoder = std::thread::spawn(move || -> Result<u64, EncodeError> {
+        for rgb in rx {
+            writer.push(&rgb)?;
+        }
+        writer.finish()
+    });
+
+    let mut boxes: Vec<Vec<FrameBox>> = vec![Vec::new(); scene.objects.len() + 1];
+    let batch = (rayon::current_num_threads() * 16).max(16) as u64;
+    let mut failure: Option<SynthError> = None;
+    let mut start = 0;
+    while start < frames && failure.is_none() {
+        let end = (start + batch).min(frames);
+        let rendered: Vec<Result<render::Rendered, SynthError>> = (start..end)
+            .into_par_iter()
+            .map(|i| {
+                let r = scene.render(i, true);
+                if i % cfg.mask_every == 0 {
+                    write_mask(&masks_dir.join(format!("{i:06}.png")), &r.ids, cfg.width, cfg.height, mask_bits)?;
+                }
+                Ok(r)
+            })
+            .collect();
+        for r in rendered {
+            match r {
+                Ok(r) => {
+                    for b in &r.boxes {
+                        boxes[b.id as usize].push(FrameBox { frame: r.index, x0: b.x0, y0: b.y0, x1: b.x1, y1: b.y1, area: b.area });
+                    }
+                    if tx.send(r.rgb).is_err() {
+                        break; // the encoder failed; its error is collected below
+                    }
+                    progress.inc(1);
+                }
+                Err(e) => {
+                    failure.get_or_insert(e);
+                }
+            }
+        }
+        start = end;
+    }
+    drop(tx);
+    let encoded = encoder.join().map_err(|_| SynthError::Invalid("the encoder thread panicked".into()))?;
+    if let Some(e) = failure {
+        return Err(e);
+    }
+    let encoded = encoded?;
+    let elapsed = started.elapsed().as_secs_f64();
+
+    write_nav(cfg, &scene, &dir.join("nav.csv"))?;
+    let truth = make_truth(cfg, &scene, boxes, frames, mask_bits);
+    let truth_path = dir.join("truth.json");
+    let json = serde_json::to_string_pretty(&truth).map_err(|e| SynthError::Invalid(e.to_string()))?;
+    std::fs::write(&truth_path, json).map_err(io(&truth_path))?;
+    progress.finish();
+    Ok(SynthSummary {
+        dir: dir.to_owned(),
+        frames: encoded,
+        objects: scene.objects.len(),
+        render_fps: frames as f64 / elapsed,
+        seconds_taken: elapsed,
+    })
+}
+
+fn write_mask(path: &Path, ids: &[u16], w: u32, h: u32, bits: u8) -> Result<(), SynthError> {
+    let err = |e: image::ImageError| SynthError::Mask { path: path.to_owned(), reason: e.to_string() };
+    if bits == 8 {
+        let raw: Vec<u8> = ids.iter().map(|&v| v as u8).collect();
+        image::GrayImage::from_raw(w, h, raw).expect("buffer size").save(path).map_err(err)
+    } else {
+        image::ImageBuffer::<image::Luma<u16>, _>::from_raw(w, h, ids.to_vec()).expect("buffer size").save(path).map_err(err)
+    }
+}
+
+fn write_nav(cfg: &SynthConfig, scene: &Scene, path: &Path) -> Result<(), SynthError> {
+    let io = |source| SynthError::Io { path: path.to_owned(), source };
+    let mut out = std::io::BufWriter::new(std::fs::File::create(path).map_err(io)?);
+    writeln!(out, "time_s,timestamp,latitude,longitude,depth_m,altitude_m,heading_deg,kp_km").map_err(io)?;
+    let n = (cfg.seconds * cfg.nav_rate_hz).floor() as u64;
+    for k in 0..=n {
+        let t = k as f64 / cfg.nav_rate_hz;
+        let tel = scene.telemetry(t, &scene.trajectory.pose(t));
+        writeln!(
+            out,
+            "{:.3},{},{:.8},{:.8},{:.3},{:.3},{:.2},{:.5}",
+            t,
+            format_timestamp(cfg.start_unix_s + t, 3),
+            tel.latitude,
+            tel.longitude,
+            tel.depth_m,
+            tel.altitude_m,
+            tel.heading_deg,
+            tel.kp_km
+        )
+        .map_err(io)?;
+    }
+    out.flush().map_err(io)
+}
+
+fn make_truth(cfg: &SynthConfig, scene: &Scene, mut boxes: Vec<Vec<FrameBox>>, frames: u64, mask_bits: u8) -> Truth {
+    let objects = scene
+        .objects
+        .iter()
+        .map(|o| {
+            let b = std::mem::take(&mut boxes[o.id as usize]);
+            let p = o.at(o.t0);
+            let (x, y) = scene.route.to_xy(p.s, p.n);
+            let (lat, lon) = scene.route.lat_lon(x, y);
+            TruthObject {
+                id: o.id,
+                class: o.spec().name.to_string(),
+                biological: o.spec().biological,
+                moving: o.speed > 0.0,
+                size_m: o.size as f64,
+                first_frame: b.first().map(|b| b.frame),
+                last_frame: b.last().map(|b| b.frame),
+                visible_frames: b.len() as u64,
+                pass_time_s: o.t0,
+                position: Position {
+                    latitude: lat,
+                    longitude: lon,
+                    depth_m: scene.route.seabed_depth(p.s),
+                    x_m: x,
+                    y_m: y,
+                    kp_km: scene.route.kp0_km + p.s / 1000.0,
+                    offset_m: p.n,
+                },
+                boxes: b,
+            }
+        })
+        .collect();
+    let overlay_regions = if cfg.overlay {
+        render::overlay_regions(cfg.width, cfg.height)
+    } else {
+        Vec::new()
+    };
+    Truth {
+        format: TRUTH_FORMAT.into(),
+        generator: format!("vip-review {}", env!("CARGO_PKG_VERSION")),
+        seed: cfg.seed,
+        fps: cfg.fps,
+        width: cfg.width,
+        height: cfg.height,
+        frames,
+        water: cfg.water.name.into(),
+        overlay: cfg.overlay,
+        normal_only: cfg.normal_only,
+        mask_every: cfg.mask_every,
+        mask_bits,
+        start_time: format_timestamp(cfg.start_unix_s, 3),
+        overlay_regions,
+        pipe_radius_m: scene.look.pipe_radius as f64,
+        rov_speed_m_s: scene.trajectory.speed,
+        classes: CLASSES.iter().map(|c| c.name.to_string()).collect(),
+        objects,
+    }
+}

@@ -1,0 +1,651 @@
+//! Renders one frame of the scene: camera rays onto the seabed, pipeline and objects, then the
+//! water (attenuation, backscatter, light falloff), marine snow, blur, sensor noise and the
+//! telemetry overlay. A frame is a pure function of the scene and its index.
+
+
+use super::font::{draw_text, text_size};
+use super::noise::{cell2d, floor_i, hash2, hash3, sin_turns, unit, unit_b, value2d, value2d_pair, Rng};
+use super::objects::{Instance, Placed};
+use super::route::{Pose, Route, Trajectory};
+use super::water::{form, WaterType};
+use crate::timefmt::format_timestamp;
+
+/// Parameters of the look of one dive (seabed, pipe, lights), drawn from the seed.
+#[derive(Clone, Debug)]
+pub struct Look {
+    sand_a: [f32; 3],
+    sand_b: [f32; 3],
+    ripple_dir: (f32, f32),
+    ripple_len: f32,
+    ripple_amp: f32,
+    pebble_density: f32,
+    rock_density: f32,
+    rock_colour: [f32; 3],
+    pub pipe_radius: f32,
+    pipe_colour: [f32; 3],
+    growth_colour: [f32; 3],
+    growth_level: f32,
+    pub joint_spacing: f32,
+    joint_offset: f32,
+    burial: f32,
+    seed: u32,
+}
+
+impl Look {
+    pub fn new(rng: &mut Rng) -> Self {
+        let warm = rng.range(0.0, 1.0) as f32;
+        let sand = [0.60 + 0.08 * warm, 0.55 + 0.03 * warm, 0.42 - 0.04 * warm];
+        let v = |rng: &mut Rng, c: [f32; 3], k: f64| c.map(|x| (x * rng.range(1.0 - k, 1.0 + k) as f32).min(0.95));
+        let ang = rng.range(0.0, std::f64::consts::PI) as f32;
+        Look {
+            sand_a: v(rng, sand, 0.06),
+            sand_b: v(rng, [sand[0] * 0.8, sand[1] * 0.8, sand[2] * 0.78], 0.08),
+            ripple_dir: (ang.cos(), ang.sin()),
+            ripple_len: rng.range(0.08, 0.2) as f32,
+            ripple_amp: rng.range(0.03, 0.12) as f32,
+            pebble_density: rng.range(0.05, 0.3) as f32,
+            rock_density: rng.range(0.02, 0.12) as f32,
+            rock_colour: v(rng, [0.30, 0.28, 0.25], 0.15),
+            pipe_radius: rng.range(0.3, 0.5) as f32,
+            pipe_colour: v(rng, [0.40, 0.40, 0.38], 0.08),
+            growth_colour: v(rng, [0.30, 0.22, 0.14], 0.2),
+            growth_level: rng.range(0.35, 0.75) as f32,
+            joint_spacing: 12.2,
+            joint_offset: rng.range(0.0, 12.2) as f32,
+            burial: rng.range(0.0, 0.9) as f32,
+            seed: rng.u32(),
+        }
+    }
+}
+
+/// Camera intrinsics for one output size.
+#[derive(Clone, Copy, Debug)]
+pub struct Camera {
+    pub width: u32,
+    pub height: u32,
+    pub focal: f32,
+}
+
+impl Camera {
+    /// A camera with a 65° horizontal field of view.
+    pub fn new(width: u32, height: u32) -> Self {
+        Camera { width, height, focal: (width as f32 / 2.0) / (32.5f32).to_radians().tan() }
+    }
+}
+
+/// Everything a frame needs.
+#[derive(Clone, Debug)]
+pub struct Scene {
+    pub route: Route,
+    pub trajectory: Trajectory,
+    pub look: Look,
+    pub water: WaterType,
+    pub camera: Camera,
+    pub fps: f64,
+    /// Sorted by `t0`.
+    pub objects: Vec<Instance>,
+    pub overlay: bool,
+    pub start_unix_s: f64,
+    exposure: f32,
+    snow_density: f32,
+    noise_sigma: f32,
+    seed: u32,
+    gamma_lut: Vec<u8>,
+    /// Relative irradiance of the lamps' beam for each pixel direction.
+    beam: Vec<f32>,
+    /// exp(ln τ · 2d) per channel for d = k · TRANS_STEP.
+    trans: Vec<[f32; 3]>,
+}
+
+const TRANS_STEP: f32 = 0.002;
+/// Pixels between samples of the seabed's low-frequency noise.
+const LOW_STEP: usize = 4;
+const TRANS_MAX_M: f32 = 24.0;
+
+/// A rendered frame: RGB pixels, the id of the object that covers each pixel (0 = none), and
+/// the box of each visible object.
+pub struct Rendered {
+    pub index: u64,
+    pub rgb: Vec<u8>,
+    pub ids: Vec<u16>,
+    pub boxes: Vec<VisibleBox>,
+}
+
+/// Where an object is visible in one frame: pixel box (x0, y0 inclusive; x1, y1 exclusive)
+/// and the number of pixels it covers.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+pub struct VisibleBox {
+    pub id: u32,
+    pub x0: u32,
+    pub y0: u32,
+    pub x1: u32,
+    pub y1: u32,
+    pub area: u32,
+}
+
+const LUT_SIZE: usize = 4096;
+
+impl Scene {
+    #[allow(clippy::too_many_arguments)]
+    pub fn new(
+        rng: &mut Rng,
+        route: Route,
+        trajectory: Trajectory,
+        water: WaterType,
+        camera: Camera,
+        fps: f64,
+        mut objects: Vec<Instance>,
+        overlay: bool,
+        start_unix_s: f64,
+    ) -> Self {
+        objects.sort_by(|a, b| a.t0.total_cmp(&b.t0));
+        let look = Look::new(rng);
+        // Expose so that sand under the beam at the nominal altitude comes out mid-grey.
+        let probe = form(look.sand_a, 1.0, trajectory.pose(0.0).altitude as f32, &water.ln_tau(), &water.backscatter, 1.0);
+        let lum = 0.3 * probe[0] + 0.55 * probe[1] + 0.15 * probe[2];
+        let exposure = (0.30 / lum.max(1e-3)).clamp(0.8, 6.0);
+        let murk = 1.0 - water.tau[1];
+        let gamma_lut = (0..LUT_SIZE)
+            .map(|i| ((i as f32 / (LUT_SIZE - 1) as f32).powf(1.0 / 2.2) * 255.0 + 0.5) as u8)
+            .collect();
+        let (w, h) = (camera.width as usize, camera.height as usize);
+        let mut beam = Vec::with_capacity(w * h);
+        for y in 0..h {
+            for x in 0..w {
+                let u = (x as f32 + 0.5 - w as f32 / 2.0) / camera.focal;
+                let v = (y as f32 + 0.5 - h as f32 / 2.0) / camera.focal;
+                beam.push(0.3 + 0.7 * (-(u * u + 1.3 * v * v) / 0.32).exp());
+            }
+        }
+        let ln_tau = water.ln_tau();
+        let trans = (0..=(TRANS_MAX_M / TRANS_STEP) as usize)
+            .map(|k| ln_tau.map(|l| (l * 2.0 * k as f32 * TRANS_STEP).exp()))
+            .collect();
+        Scene {
+            beam,
+            trans,
+            route,
+            trajectory,
+            look,
+            water,
+            camera,
+            fps,
+            objects,
+            overlay,
+            start_unix_s,
+            exposure,
+            snow_density: (0.6 + 6.0 * murk) * rng.range(0.6, 1.4) as f32,
+            noise_sigma: rng.range(0.008, 0.02) as f32,
+            seed: rng.u32(),
+            gamma_lut,
+        }
+    }
+
+    pub fn time_of(&self, index: u64) -> f64 {
+        index as f64 / self.fps
+    }
+
+    pub fn pose_at(&self, index: u64) -> Pose {
+        self.trajectory.pose(self.time_of(index))
+    }
+
+    /// Ground offset (along, left) in the camera's heading frame of the ray through pixel
+    /// centre (x, y), and its range, for a flat seabed at the camera's altitude.
+    #[inline]
+    fn ray(&self, pose: &Pose, x: f32, y: f32) -> Option<(f32, f32, f32)> {
+        let f = self.camera.focal;
+        let u = (x - self.camera.width as f32 / 2.0) / f;
+        let v = (y - self.camera.height as f32 / 2.0) / f;
+        let (st, ct) = (pose.tilt as f32).sin_cos();
+        let denom = v * st + ct;
+        if denom <= 0.05 {
+            return None;
+        }
+        let t = pose.altitude as f32 / denom;
+        Some((t * (st - v * ct), -t * u, t * (u * u + v * v + 1.0).sqrt()))
+    }
+
+    /// The objects that may show in a frame, placed at the frame's time.
+    fn visible_objects(&self, t: f64, pose: &Pose) -> Vec<(&Instance, Placed)> {
+        let (w, h) = (self.camera.width as f32, self.camera.height as f32);
+        let corners = [(0.0, 0.0), (w, 0.0), (0.0, h), (w, h), (w / 2.0, h / 2.0)];
+        let (cy, sy) = (pose.yaw.cos(), pose.yaw.sin());
+        let (mut smin, mut smax, mut nmin, mut nmax) = (f64::MAX, f64::MIN, f64::MAX, f64::MIN);
+        for (x, y) in corners {
+            let (df, dl, _) = self.ray(pose, x, y).unwrap_or((6.0, 0.0, 6.0));
+            let ds = df as f64 * cy - dl as f64 * sy;
+            let dn = df as f64 * sy + dl as f64 * cy;
+            smin = smin.min(pose.s + ds);
+            smax = smax.max(pose.s + ds);
+            nmin = nmin.min(pose.n + dn);
+            nmax = nmax.max(pose.n + dn);
+        }
+        let lo = self.objects.partition_point(|o| o.t0 < t - 90.0);
+        let hi = self.objects.partition_point(|o| o.t0 <= t + 90.0);
+        let margin = 0.3;
+        self.objects[lo..hi]
+            .iter()
+            .map(|o| (o, o.at(t)))
+            .filter(|(_, p)| {
+                let r = p.radius as f64 + margin;
+                p.s + r >= smin && p.s - r <= smax && p.n + r >= nmin - 0.5 && p.n - r <= nmax + 0.5
+            })
+            .collect()
+    }
+
+    /// Reflectance of the seabed at (s, n) and how much the pipe shadows it.
+    #[inline]
+    fn seabed(&self, s: f64, n: f64, pipe_half: f32, side_lit: f32, low: [f32; 3]) -> [f32; 3] {
+        let lk = &self.look;
+        let seed = lk.seed;
+        let [large, warp, mid] = low;
+        let grain = cell2d(s * 200.0, n * 200.0, seed ^ 2);
+        let phase = (s as f32 * lk.ripple_dir.0 + n as f32 * lk.ripple_dir.1) / lk.ripple_len + 3.0 * warp;
+        let ripple = 1.0 + lk.ripple_amp * (0.5 + large) * sin_turns(phase);
+        let k = (0.88 + 0.24 * mid) * (0.92 + 0.16 * grain) * ripple;
+        let mut c = [
+            (lk.sand_a[0] + (lk.sand_b[0] - lk.sand_a[0]) * large) * k,
+            (lk.sand_a[1] + (lk.sand_b[1] - lk.sand_a[1]) * large) * k,
+            (lk.sand_a[2] + (lk.sand_b[2] - lk.sand_a[2]) * large) * k,
+        ];
+        // Pebbles and shells: at most one per 10 cm cell.
+        let (ci, cj) = (floor_i(s * 10.0) as f64, floor_i(n * 10.0) as f64);
+        let h = hash2(ci as i32, cj as i32, seed ^ 4);
+        if unit(h) < lk.pebble_density {
+            let r = 0.12 + 0.3 * unit_b(h);
+            let ox = r + (1.0 - 2.0 * r) * unit(h ^ 0x5bd1_e995);
+            let oy = r + (1.0 - 2.0 * r) * unit_b(h ^ 0x5bd1_e995);
+            let dx = (s * 10.0 - ci) as f32 - ox;
+            let dy = (n * 10.0 - cj) as f32 - oy;
+            let d2 = (dx * dx + dy * dy) / (r * r);
+            if d2 < 1.0 {
+                let tone = unit(h ^ 0x68e3_1da4);
+                let pc = if tone < 0.2 { [0.85, 0.82, 0.76] } else { [0.35 + 0.3 * tone, 0.32 + 0.26 * tone, 0.27 + 0.2 * tone] };
+                let shade = 0.65 + 0.35 * (1.0 - d2).sqrt();
+                c = [pc[0] * shade, pc[1] * shade, pc[2] * shade];
+            }
+        }
+        // Rocks: at most one per 1.6 m cell, partly sunk in the sand.
+        let (ri, rj) = (floor_i(s / 1.6) as f64, floor_i(n / 1.6) as f64);
+        let h = hash2(ri as i32, rj as i32, seed ^ 5);
+        if unit(h) < lk.rock_density {
+            let rad = 0.1 + 0.17 * unit_b(h);
+            let ox = rad * 1.3 + (1.0 - 2.6 * rad) * unit(h ^ 0x2f7a);
+            let oy = rad * 1.3 + (1.0 - 2.6 * rad) * unit_b(h ^ 0x2f7a);
+            let dx = (s / 1.6 - ri) as f32 - ox;
+            let dy = (n / 1.6 - rj) as f32 - oy;
+            let d = dx.hypot(dy);
+            if d < rad * 1.3 {
+                let th = dy.atan2(dx);
+                let edge = rad * (0.8 + 0.45 * super::noise::angular(th, 6, h));
+                if d < edge {
+                    let q = d / edge;
+                    let tex = 0.8 + 0.4 * value2d(s * 25.0, n * 25.0, seed ^ 6);
+                    let shade = (0.55 + 0.45 * (1.0 - q * q).sqrt()) * tex;
+                    c = lk.rock_colour.map(|x| x * shade);
+                }
+            }
+        }
+        // Shadow and occlusion beside the pipe.
+        let gap = n.abs() as f32 - pipe_half;
+        if gap < 1.0 {
+            let occl = 1.0 - 0.35 * (-gap / 0.07).exp();
+            let shadow = if n as f32 * side_lit < 0.0 { 1.0 - 0.45 * (-gap / 0.22).exp() } else { 1.0 };
+            c = c.map(|x| x * occl * shadow);
+        }
+        c
+    }
+
+    /// The seabed's low-frequency noises at (s, n): patchiness, ripple warp, mid-scale tone.
+    /// They vary over tens of centimetres, so the renderer samples them every few pixels.
+    #[inline]
+    fn seabed_low(&self, s: f64, n: f64) -> [f32; 3] {
+        let seed = self.look.seed;
+        let (large, warp) = value2d_pair(s / 2.5, n / 2.5, seed);
+        [large, warp, value2d(s * 2.2, n * 2.2, seed ^ 1)]
+    }
+
+    /// Reflectance of the pipe at (s, offset n) and the height of its surface above the seabed.
+    #[inline]
+    fn pipe(&self, s: f64, n: f32) -> ([f32; 3], f32) {
+        let lk = &self.look;
+        let r = lk.pipe_radius;
+        let q = (n / r).clamp(-1.0, 1.0);
+        let nz = (1.0 - q * q).sqrt();
+        let phi = q.asin() as f64;
+        let (tex, coarse) = value2d_pair(s * 0.8, phi * 1.5, lk.seed ^ 10);
+        let tex = 0.85 + 0.3 * tex;
+        let mut c = lk.pipe_colour.map(|x| x * tex);
+        let g = 0.65 * coarse + 0.35 * value2d(s * 4.0, phi * 6.0, lk.seed ^ 12);
+        if g > lk.growth_level {
+            let amt = ((g - lk.growth_level) * 6.0).min(1.0);
+            c = [
+                c[0] + (lk.growth_colour[0] - c[0]) * amt,
+                c[1] + (lk.growth_colour[1] - c[1]) * amt,
+                c[2] + (lk.growth_colour[2] - c[2]) * amt,
+            ];
+            if amt > 0.6 && cell2d(s * 40.0, phi * 40.0, lk.seed ^ 13) > 0.93 {
+                c = [0.82, 0.80, 0.74]; // hydroids, small anemones
+            }
+        }
+        let along = ((s as f32 - lk.joint_offset).rem_euclid(lk.joint_spacing)) - lk.joint_spacing / 2.0;
+        if along.abs() < 0.2 {
+            let edge = if along.abs() > 0.17 { 0.6 } else { 1.0 };
+            c = [0.16 * edge, 0.15 * edge, 0.13 * edge];
+        }
+        let shade = 0.3 + 0.7 * nz;
+        (c.map(|x| x * shade), r * (1.0 + nz))
+    }
+
+    /// Half-width of the pipe's visible top at s (less where it is partly buried).
+    #[inline]
+    fn pipe_half(&self, s: f64) -> f32 {
+        let lk = &self.look;
+        let r = lk.pipe_radius;
+        let sand = lk.burial * value2d(s / 15.0, 3.5, lk.seed ^ 14) * 1.9 * r;
+        if sand <= r {
+            r
+        } else {
+            (r * r - (sand - r) * (sand - r)).max(0.0).sqrt()
+        }
+    }
+
+    /// Renders frame `index`. With `with_objects` false the same frame is drawn without any
+    /// object (everything else identical), which tests use to check masks against pixels.
+    pub fn render(&self, index: u64, with_objects: bool) -> Rendered {
+        let (w, h) = (self.camera.width as usize, self.camera.height as usize);
+        let t = self.time_of(index);
+        let pose = self.trajectory.pose(t);
+        let kappa = self.route.curvature(pose.s);
+        let objects = if with_objects { self.visible_objects(t, &pose) } else { Vec::new() };
+        let (cyaw, syaw) = (pose.yaw.cos() as f32, pose.yaw.sin() as f32);
+        let back = self.water.backscatter;
+        let alt0 = self.trajectory.pose(0.0).altitude as f32;
+        let side_lit = if pose.n >= 0.0 { 1.0 } else { -1.0 };
+        let mut lin = vec![0.0f32; w * h * 3];
+        let mut ids = vec![0u16; w * h];
+        let f = self.camera.focal;
+        let (st, ct) = (pose.tilt as f32).sin_cos();
+        let alt = pose.altitude as f32;
+        let back_exposed = back.map(|b| b * self.exposure);
+        let last_trans = self.trans.len() - 1;
+        let mut low: Vec<[f32; 3]> = Vec::with_capacity(w / LOW_STEP + 2);
+        for y in 0..h {
+            let v = (y as f32 + 0.5 - h as f32 / 2.0) / f;
+            let denom = v * st + ct;
+            let row = &mut lin[y * w * 3..(y + 1) * w * 3];
+            if denom <= 0.05 {
+                for px in row.chunks_exact_mut(3) {
+                    px.copy_from_slice(&back_exposed);
+                }
+                continue;
+            }
+            let tt = alt / denom;
+            let df = tt * (st - v * ct);
+            // The pipe's burial changes over metres: once a row is enough.
+            let half = self.pipe_half(pose.s + (df * cyaw) as f64);
+            let ground = |x: f32| {
+                let u = (x + 0.5 - w as f32 / 2.0) / f;
+                let dl = -tt * u;
+                let ds = df * cyaw - dl * syaw;
+                let dn = df * syaw + dl * cyaw;
+                let s = pose.s + ds as f64;
+                (u, s, pose.n + dn as f64 - 0.5 * kappa * (ds as f64) * (ds as f64))
+            };
+            low.clear();
+            for k in 0..=w / LOW_STEP + 1 {
+                let (_, s, n) = ground((k * LOW_STEP) as f32);
+                low.push(self.seabed_low(s, n));
+            }
+            for x in 0..w {
+                let i = y * w + x;
+                let (u, s, n) = ground(x as f32);
+                let range = tt * (u * u + v * v + 1.0).sqrt();
+                let (mut albedo, height) = if (n.abs() as f32) < half {
+                    self.pipe(s, n as f32)
+                } else {
+                    let (k, fr) = (x / LOW_STEP, (x % LOW_STEP) as f32 / LOW_STEP as f32);
+                    let (a, b) = (low[k], low[k + 1]);
+                    let l = [a[0] + (b[0] - a[0]) * fr, a[1] + (b[1] - a[1]) * fr, a[2] + (b[2] - a[2]) * fr];
+                    (self.seabed(s, n, half, side_lit, l), 0.0)
+                };
+                for (o, p) in &objects {
+                    let (du, dv) = ((s - p.s) as f32, (n - p.n) as f32);
+                    if du * du + dv * dv > p.radius * p.radius {
+                        continue;
+                    }
+                    let a = (du * p.cos + dv * p.sin) / o.size;
+                    let b = (-du * p.sin + dv * p.cos) / o.size;
+                    if let Some((c, alpha)) = o.sample(a, b, p.phase) {
+                        for k in 0..3 {
+                            albedo[k] += (c[k] - albedo[k]) * alpha;
+                        }
+                        if alpha >= 0.5 {
+                            ids[i] = o.id as u16;
+                        }
+                    }
+                }
+                let d = range * ((alt - height) / alt).max(0.1);
+                let light = self.beam[i] * (alt0 / d.max(0.3)).min(1.6);
+                let tr = &self.trans[((d / TRANS_STEP) as usize).min(last_trans)];
+                let px = &mut row[x * 3..x * 3 + 3];
+                for c in 0..3 {
+                    px[c] = self.exposure * (albedo[c] * light * tr[c] + back[c] * (1.0 - tr[c]));
+                }
+            }
+        }
+        self.marine_snow(&mut lin, index, &pose, t);
+        blur3(&mut lin, w, h);
+        let mut rgb = vec![0u8; w * h * 3];
+        let sigma = self.noise_sigma;
+        let top = (LUT_SIZE - 1) as f32;
+        for (i, (o, l)) in rgb.chunks_exact_mut(3).zip(lin.chunks_exact(3)).enumerate() {
+            // One hash a pixel gives three roughly Gaussian values (sums of two 5-bit uniforms).
+            let hsh = hash3(i as i32, 0, index as i32, self.seed);
+            for c in 0..3 {
+                let bits = hsh >> (c * 10);
+                let g = ((bits & 31) as f32 + ((bits >> 5) & 31) as f32 - 31.0) * (2.45 / 31.0);
+                let v = (l[c] + g * sigma * (0.6 + l[c])).clamp(0.0, 1.0);
+                o[c] = self.gamma_lut[(v * top) as usize];
+            }
+        }
+        if self.overlay {
+            self.draw_overlay(&mut rgb, t, &pose);
+        }
+        let boxes = boxes_of(&ids, w as u32, h as u32);
+        Rendered { index, rgb, ids, boxes }
+    }
+
+    /// Particles in the water between the camera and the seabed, lit by the ROV's lamps.
+    fn marine_snow(&self, lin: &mut [f32], index: u64, pose: &Pose, t: f64) {
+        let (w, h) = (self.camera.width as i32, self.camera.height as i32);
+        let f = self.camera.focal;
+        let (st, ct) = (pose.tilt as f32).sin_cos();
+        let (cy, sy) = (pose.yaw.cos() as f32, pose.yaw.sin() as f32);
+        let alt = pose.altitude as f32;
+        let cell = 0.5f64;
+        let c0 = ((pose.s - 2.0) / cell).floor() as i64;
+        let c1 = ((pose.s + 5.0) / cell).ceil() as i64;
+        let per_cell = self.snow_density;
+        for c in c0..c1 {
+            let hc = hash2(c as i32, 99, self.seed ^ 0x51);
+            let count = (per_cell * (0.5 + unit(hc))) as u32;
+            for k in 0..count {
+                let hp = hash2(c as i32, k as i32, self.seed ^ 0x52);
+                let hq = hash2(k as i32, c as i32, self.seed ^ 0x53);
+                // Slow sinking and drift with the current.
+                let height = (unit(hp) * (alt - 0.25) - 0.03 * t as f32).rem_euclid(alt - 0.25) + 0.1;
+                let ps = c as f64 * cell + unit_b(hp) as f64 * cell + 0.04 * t;
+                let pn = -3.0 + 6.0 * unit(hq) as f64;
+                let ds = (ps - pose.s) as f32;
+                let dn = (pn - pose.n) as f32;
+                let pf = ds * cy + dn * sy;
+                let pl = -ds * sy + dn * cy;
+                let pu = height - alt;
+                let (xc, yc, zc) = (-pl, -(ct * pf + st * pu), -ct * pu + st * pf);
+                if zc < 0.15 {
+                    continue;
+                }
+                let px = w as f32 / 2.0 + f * xc / zc;
+                let py = h as f32 / 2.0 + f * yc / zc;
+                let size = (f * (0.002 + 0.004 * unit_b(hq)) / zc).clamp(0.6, 6.0);
+                let bright = (0.25 + 0.6 * unit(hq ^ 0x77)) * self.exposure * (1.2 / zc).min(1.5);
+                let r = (size * 2.0).ceil() as i32;
+                let (ix, iy) = (px as i32, py as i32);
+                if ix + r < 0 || iy + r < 0 || ix - r >= w || iy - r >= h {
+                    continue;
+                }
+                for yy in (iy - r).max(0)..(iy + r + 1).min(h) {
+                    for xx in (ix - r).max(0)..(ix + r + 1).min(w) {
+                        let d2 = ((xx as f32 - px).powi(2) + (yy as f32 - py).powi(2)) / (size * size);
+                        if d2 > 4.0 {
+                            continue;
+                        }
+                        let a = bright * (-d2).exp();
+                        let i = (yy as usize * w as usize + xx as usize) * 3;
+                        lin[i] += a * 0.85;
+                        lin[i + 1] += a * 0.95;
+                        lin[i + 2] += a * 0.9;
+                    }
+                }
+            }
+        }
+        let _ = index;
+    }
+
+    /// Burned-in telemetry as survey ROVs record it: date and time, depth, heading, KP.
+    fn draw_overlay(&self, rgb: &mut [u8], t: f64, pose: &Pose) {
+        let (w, h) = (self.camera.width, self.camera.height);
+        let tel = self.telemetry(t, pose);
+        let (line1, line2) = overlay_lines(&tel);
+        let scale = overlay_scale(w);
+        draw_text(rgb, w, h, 8, 8, scale, &line1, [240, 240, 230]);
+        draw_text(rgb, w, h, 8, h.saturating_sub(8 + 7 * scale), scale, &line2, [240, 240, 120]);
+    }
+
+    /// What the ROV's sensors say at time t.
+    pub fn telemetry(&self, t: f64, pose: &Pose) -> Telemetry {
+        let (x, y) = self.route.to_xy(pose.s, pose.n);
+        let (lat, lon) = self.route.lat_lon(x, y);
+        let heading = Route::compass(self.route.heading_at(pose.s) + pose.yaw);
+        let seabed = self.route.seabed_depth(pose.s);
+        Telemetry {
+            time_s: t,
+            timestamp: format_timestamp(self.start_unix_s + t, 2),
+            latitude: lat,
+            longitude: lon,
+            depth_m: seabed - pose.altitude,
+            altitude_m: pose.altitude,
+            heading_deg: heading,
+            kp_km: self.route.kp0_km + pose.s / 1000.0,
+        }
+    }
+}
+
+fn overlay_scale(width: u32) -> u32 {
+    if width >= 600 { 2 } else { 1 }
+}
+
+fn overlay_lines(tel: &Telemetry) -> (String, String) {
+    (
+        format!("{}  ROV-1 PIPELINE SURVEY", tel.timestamp),
+        format!("DEPTH {:7.2} M  ALT {:4.2} M  HDG {:05.1}°  KP {:8.3}", tel.depth_m, tel.altitude_m, tel.heading_deg, tel.kp_km),
+    )
+}
+
+/// Rectangles [x0, y0, x1, y1) that hold the overlay's two lines (with their outline).
+pub fn overlay_regions(width: u32, height: u32) -> Vec<[u32; 4]> {
+    let scale = overlay_scale(width);
+    let sample = Telemetry {
+        time_s: 0.0,
+        timestamp: "2026-06-01T08:00:00.00Z".into(),
+        latitude: 0.0,
+        longitude: 0.0,
+        depth_m: -1000.0,
+        altitude_m: 10.0,
+        heading_deg: 359.9,
+        kp_km: -1000.0,
+    };
+    let (l1, l2) = overlay_lines(&sample);
+    let (w1, th) = text_size(&l1, scale);
+    let (w2, _) = text_size(&l2, scale);
+    let y2 = height.saturating_sub(8 + 7 * scale);
+    vec![
+        [7, 7, (9 + w1).min(width), (9 + th).min(height)],
+        [7, y2 - 1, (9 + w2).min(width), (y2 + th + 1).min(height)],
+    ]
+}
+
+/// ROV navigation at one instant.
+#[derive(Clone, Debug, serde::Serialize)]
+pub struct Telemetry {
+    pub time_s: f64,
+    pub timestamp: String,
+    pub latitude: f64,
+    pub longitude: f64,
+    pub depth_m: f64,
+    pub altitude_m: f64,
+    pub heading_deg: f64,
+    pub kp_km: f64,
+}
+
+/// Boxes of all ids present in an id image.
+pub fn boxes_of(ids: &[u16], w: u32, h: u32) -> Vec<VisibleBox> {
+    let mut map: std::collections::BTreeMap<u16, VisibleBox> = Default::default();
+    for y in 0..h {
+        let row = &ids[(y * w) as usize..((y + 1) * w) as usize];
+        for (x, &id) in row.iter().enumerate() {
+            if id == 0 {
+                continue;
+            }
+            let x = x as u32;
+            let b = map.entry(id).or_insert(VisibleBox { id: id as u32, x0: x, y0: y, x1: x + 1, y1: y + 1, area: 0 });
+            b.x0 = b.x0.min(x);
+            b.x1 = b.x1.max(x + 1);
+            b.y0 = b.y0.min(y);
+            b.y1 = b.y1.max(y + 1);
+            b.area += 1;
+        }
+    }
+    map.into_values().collect()
+}
+
+/// 3×3 binomial blur of a packed linear RGB image (the optics' slight softness).
+fn blur3(img: &mut [f32], w: usize, h: usize) {
+    let mut tmp = vec![0.0f32; img.len()];
+    for y in 0..h {
+        for x in 0..w {
+            let (l, r) = (x.saturating_sub(1), (x + 1).min(w - 1));
+            for c in 0..3 {
+                let at = |xx: usize| img[(y * w + xx) * 3 + c];
+                tmp[(y * w + x) * 3 + c] = 0.25 * at(l) + 0.5 * at(x) + 0.25 * at(r);
+            }
+        }
+    }
+    for y in 0..h {
+        let (u, d) = (y.saturating_sub(1), (y + 1).min(h - 1));
+        for x in 0..w {
+            for c in 0..3 {
+                let at = |yy: usize| tmp[(yy * w + x) * 3 + c];
+                img[(y * w + x) * 3 + c] = 0.25 * at(u) + 0.5 * at(y) + 0.25 * at(d);
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn boxes_cover_each_id() {
+        let mut ids = vec![0u16; 10 * 8];
+        ids[2 * 10 + 3] = 4;
+        ids[5 * 10 + 7] = 4;
+        ids[1 * 10 + 1] = 2;
+        let b = boxes_of(&ids, 10, 8);
+        assert_eq!(b.len(), 2);
+        assert_eq!(b[0], VisibleBox { id: 2, x0: 1, y0: 1, x1: 2, y1: 2, area: 1 });
+        assert_eq!(b[1], VisibleBox { id: 4, x0: 3, y0: 2, x1: 8, y1: 6, area: 2 });
+    }
+}
