@@ -224,11 +224,21 @@ impl VideoSource {
         self.state = State::Draining;
     }
 
-    /// Checks the decoded frame for damage and timing; returns its (index, time).
-    fn account(&mut self) -> (u64, f64) {
+    /// Checks the decoded frame for damage and timing; returns its (index, time), or `None` for
+    /// a frame that cannot be placed in time (a timestamp that does not move forward, which
+    /// decoders emit around damage).
+    fn account(&mut self) -> Option<(u64, f64)> {
         let pts = self.decoded.timestamp().or(self.decoded.pts());
         if self.start_pts.is_none() {
             self.start_pts = pts;
+        }
+        if let (Some(p), Some(last)) = (pts, self.last_pts) {
+            if p <= last {
+                self.damage.corrupt_frames += 1;
+                let t = self.ticks_to_s(p);
+                self.damage.record(Some(t), None, format!("dropped a frame whose timestamp {t:.3} s does not follow {:.3} s", self.last_time_s));
+                return None;
+            }
         }
         let mut index = self.next_index;
         let time_s = match pts {
@@ -254,7 +264,7 @@ impl VideoSource {
         self.last_time_s = time_s;
         self.frames_decoded += 1;
         self.next_index += 1;
-        (index, time_s)
+        Some((index, time_s))
     }
 
     fn convert(&mut self, index: u64, time_s: f64) -> Result<Frame, IngestError> {
@@ -334,7 +344,7 @@ impl FrameSource for VideoSource {
             }
             match self.decoder.receive_frame(&mut self.decoded) {
                 Ok(()) => {
-                    let (index, time_s) = self.account();
+                    let Some((index, time_s)) = self.account() else { continue };
                     if self.sampler.take(index, time_s) {
                         return self.convert(index, time_s).map(Some);
                     }

@@ -148,7 +148,9 @@ fn place_objects(cfg: &SynthConfig, tr: &Trajectory, length: f64, rng: &mut Rng)
         return Ok(Vec::new());
     }
     let pool: Vec<usize> = if cfg.classes.is_empty() { (0..CLASSES.len()).collect() } else { cfg.classes.clone() };
-    let usable = length - 2.0;
+    // The camera sees from about half a metre behind to two metres ahead of itself, so objects
+    // from just after the start to a metre past the end pass through the view.
+    let usable = length + 0.7;
     let slot = usable / k as f64;
     if slot < 0.5 {
         let most = (usable / 0.5).floor().max(0.0) as usize;
@@ -168,7 +170,7 @@ fn place_objects(cfg: &SynthConfig, tr: &Trajectory, length: f64, rng: &mut Rng)
     }
     let mut out = Vec::with_capacity(k);
     for (i, &class) in order.iter().take(k).enumerate() {
-        let s0 = 1.5 + slot * (i as f64 + 0.2 + 0.6 * rng.f64());
+        let s0 = 0.3 + slot * (i as f64 + 0.2 + 0.6 * rng.f64());
         let n0 = rng.sign() * rng.range(0.15, 1.2);
         let t0 = tr.time_at(s0);
         out.push(Instance::new(i as u32 + 1, class, s0, n0, t0, rng));
@@ -207,6 +209,8 @@ pub fn run(cfg: &SynthConfig, dir: &Path, progress: &Progress) -> Result<SynthSu
     let mut start = 0;
     while start < frames && failure.is_none() {
         let end = (start + batch).min(frames);
+        // The camera never looks back more than a few metres.
+        scene.forget_ground_before(scene.pose_at(start).s - 4.0);
         let rendered: Vec<Result<render::Rendered, SynthError>> = (start..end)
             .into_par_iter()
             .map(|i| {

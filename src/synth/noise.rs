@@ -60,10 +60,17 @@ pub fn floor_i(x: f64) -> i64 {
     if (i as f64) > x { i - 1 } else { i }
 }
 
+/// floor() of an f32 without a libm call.
+#[inline]
+pub fn floor_f(x: f32) -> f32 {
+    let i = x as i32 as f32;
+    if i > x { i - 1.0 } else { i }
+}
+
 /// sin(2π·p) to within 6 % by two parabolas; for texture only.
 #[inline]
 pub fn sin_turns(p: f32) -> f32 {
-    let t = p - p.floor();
+    let t = p - floor_f(p);
     if t < 0.5 {
         16.0 * t * (0.5 - t)
     } else {
@@ -130,8 +137,9 @@ pub fn fbm2(x: f32, y: f32, seed: u32, octaves: u32) -> f32 {
 /// Periodic 1-D value noise over an angle: `period` features around the circle, in [0, 1).
 #[inline]
 pub fn angular(theta: f32, period: u32, seed: u32) -> f32 {
-    let x = (theta / std::f32::consts::TAU).rem_euclid(1.0) * period as f32;
-    let i = x.floor() as i32;
+    let turns = theta / std::f32::consts::TAU;
+    let x = (turns - floor_f(turns)) * period as f32;
+    let i = floor_f(x) as i32;
     let t = smooth(x - i as f32);
     let a = unit(hash2(i.rem_euclid(period as i32), 7, seed));
     let b = unit(hash2((i + 1).rem_euclid(period as i32), 7, seed));

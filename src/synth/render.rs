@@ -8,6 +8,8 @@ use super::noise::{cell2d, floor_i, hash2, hash3, sin_turns, unit, unit_b, value
 use super::objects::{Instance, Placed};
 use super::route::{Pose, Route, Trajectory};
 use super::water::{form, WaterType};
+use std::collections::HashMap;
+use std::sync::{Arc, Mutex};
 use crate::timefmt::format_timestamp;
 
 /// Parameters of the look of one dive (seabed, pipe, lights), drawn from the seed.
@@ -28,6 +30,8 @@ pub struct Look {
     pub joint_spacing: f32,
     joint_offset: f32,
     burial: f32,
+    /// The side of the pipe (sign of n) its shadow falls on, opposite the lamps.
+    shadow_side: f32,
     seed: u32,
 }
 
@@ -53,6 +57,7 @@ impl Look {
             joint_spacing: 12.2,
             joint_offset: rng.range(0.0, 12.2) as f32,
             burial: rng.range(0.0, 0.9) as f32,
+            shadow_side: -rng.sign() as f32,
             seed: rng.u32(),
         }
     }
@@ -74,7 +79,7 @@ impl Camera {
 }
 
 /// Everything a frame needs.
-#[derive(Clone, Debug)]
+#[derive(Debug)]
 pub struct Scene {
     pub route: Route,
     pub trajectory: Trajectory,
@@ -95,11 +100,34 @@ pub struct Scene {
     beam: Vec<f32>,
     /// exp(ln τ · 2d) per channel for d = k · TRANS_STEP.
     trans: Vec<[f32; 3]>,
+    ground: GroundCache,
+}
+
+/// The static ground (seabed and pipe: reflectance and height) as texture tiles in (s, n),
+/// computed once and shared by all frames that see them. Tiles are a pure function of their
+/// position, so which thread makes one, and when, does not change a pixel.
+struct GroundCache {
+    texel: f64,
+    tiles: Mutex<HashMap<(i32, i32), Arc<Tile>>>,
+}
+
+/// TILE × TILE texels plus one row and column of apron (the neighbours' first texels), so that
+/// bilinear lookups never cross tiles.
+struct Tile {
+    texels: Vec<[f32; 4]>,
+}
+
+const TILE: usize = 128;
+
+impl std::fmt::Debug for GroundCache {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let n = self.tiles.lock().map(|t| t.len()).unwrap_or(0);
+        write!(f, "GroundCache {{ texel: {}, tiles: {n} }}", self.texel)
+    }
 }
 
 const TRANS_STEP: f32 = 0.002;
-/// Pixels between samples of the seabed's low-frequency noise.
-const LOW_STEP: usize = 4;
+
 const TRANS_MAX_M: f32 = 24.0;
 
 /// A rendered frame: RGB pixels, the id of the object that covers each pixel (0 = none), and
@@ -161,7 +189,11 @@ impl Scene {
         let trans = (0..=(TRANS_MAX_M / TRANS_STEP) as usize)
             .map(|k| ln_tau.map(|l| (l * 2.0 * k as f32 * TRANS_STEP).exp()))
             .collect();
+        // Texels a little finer than a pixel's footprint on the seabed at the nominal altitude.
+        let texel = 0.8 * trajectory.pose(0.0).altitude / camera.focal as f64;
+        let ground = GroundCache { texel, tiles: Mutex::new(HashMap::new()) };
         Scene {
+            ground,
             beam,
             trans,
             route,
@@ -205,21 +237,27 @@ impl Scene {
         Some((t * (st - v * ct), -t * u, t * (u * u + v * v + 1.0).sqrt()))
     }
 
-    /// The objects that may show in a frame, placed at the frame's time.
-    fn visible_objects(&self, t: f64, pose: &Pose) -> Vec<(&Instance, Placed)> {
+    /// Bounds (s_min, s_max, n_min, n_max) of the seabed the camera sees, with the centreline's
+    /// curvature taken into account.
+    fn footprint(&self, pose: &Pose, kappa: f64) -> (f64, f64, f64, f64) {
         let (w, h) = (self.camera.width as f32, self.camera.height as f32);
-        let corners = [(0.0, 0.0), (w, 0.0), (0.0, h), (w, h), (w / 2.0, h / 2.0)];
         let (cy, sy) = (pose.yaw.cos(), pose.yaw.sin());
         let (mut smin, mut smax, mut nmin, mut nmax) = (f64::MAX, f64::MIN, f64::MAX, f64::MIN);
-        for (x, y) in corners {
+        for (x, y) in [(0.0, 0.0), (w / 2.0, 0.0), (w, 0.0), (0.0, h), (w / 2.0, h), (w, h), (0.0, h / 2.0), (w, h / 2.0)] {
             let (df, dl, _) = self.ray(pose, x, y).unwrap_or((6.0, 0.0, 6.0));
             let ds = df as f64 * cy - dl as f64 * sy;
-            let dn = df as f64 * sy + dl as f64 * cy;
+            let dn = df as f64 * sy + dl as f64 * cy - 0.5 * kappa * ds * ds;
             smin = smin.min(pose.s + ds);
             smax = smax.max(pose.s + ds);
             nmin = nmin.min(pose.n + dn);
             nmax = nmax.max(pose.n + dn);
         }
+        (smin, smax, nmin, nmax)
+    }
+
+    /// The objects that may show in a frame, placed at the frame's time.
+    fn visible_objects(&self, t: f64, bounds: (f64, f64, f64, f64)) -> Vec<(&Instance, Placed)> {
+        let (smin, smax, nmin, nmax) = bounds;
         let lo = self.objects.partition_point(|o| o.t0 < t - 90.0);
         let hi = self.objects.partition_point(|o| o.t0 <= t + 90.0);
         let margin = 0.3;
@@ -235,11 +273,11 @@ impl Scene {
 
     /// Reflectance of the seabed at (s, n) and how much the pipe shadows it.
     #[inline]
-    fn seabed(&self, s: f64, n: f64, pipe_half: f32, side_lit: f32, low: [f32; 3]) -> [f32; 3] {
+    fn seabed(&self, s: f64, n: f64, pipe_half: f32) -> [f32; 3] {
         let lk = &self.look;
         let seed = lk.seed;
-        let [large, warp, mid] = low;
-        let grain = cell2d(s * 200.0, n * 200.0, seed ^ 2);
+        let [large, warp, mid] = self.seabed_low(s, n);
+        let grain = 0.5 * value2d(s * 90.0, n * 90.0, seed ^ 2) + 0.5 * cell2d(s * 220.0, n * 220.0, seed ^ 7);
         let phase = (s as f32 * lk.ripple_dir.0 + n as f32 * lk.ripple_dir.1) / lk.ripple_len + 3.0 * warp;
         let ripple = 1.0 + lk.ripple_amp * (0.5 + large) * sin_turns(phase);
         let k = (0.88 + 0.24 * mid) * (0.92 + 0.16 * grain) * ripple;
@@ -290,7 +328,7 @@ impl Scene {
         let gap = n.abs() as f32 - pipe_half;
         if gap < 1.0 {
             let occl = 1.0 - 0.35 * (-gap / 0.07).exp();
-            let shadow = if n as f32 * side_lit < 0.0 { 1.0 - 0.45 * (-gap / 0.22).exp() } else { 1.0 };
+            let shadow = if n as f32 * lk.shadow_side < 0.0 { 1.0 - 0.45 * (-gap / 0.22).exp() } else { 1.0 };
             c = c.map(|x| x * occl * shadow);
         }
         c
@@ -312,7 +350,8 @@ impl Scene {
         let r = lk.pipe_radius;
         let q = (n / r).clamp(-1.0, 1.0);
         let nz = (1.0 - q * q).sqrt();
-        let phi = q.asin() as f64;
+        // Position around the circumference (texture coordinate; q ≈ asin q is close enough).
+        let phi = (q * (1.0 + 0.17 * q * q)) as f64;
         let (tex, coarse) = value2d_pair(s * 0.8, phi * 1.5, lk.seed ^ 10);
         let tex = 0.85 + 0.3 * tex;
         let mut c = lk.pipe_colour.map(|x| x * tex);
@@ -324,7 +363,7 @@ impl Scene {
                 c[1] + (lk.growth_colour[1] - c[1]) * amt,
                 c[2] + (lk.growth_colour[2] - c[2]) * amt,
             ];
-            if amt > 0.6 && cell2d(s * 40.0, phi * 40.0, lk.seed ^ 13) > 0.93 {
+            if amt > 0.6 && value2d(s * 45.0, phi * 45.0, lk.seed ^ 13) > 0.86 {
                 c = [0.82, 0.80, 0.74]; // hydroids, small anemones
             }
         }
@@ -350,6 +389,47 @@ impl Scene {
         }
     }
 
+    /// Reflectance and height of the static ground (pipe or seabed) at (s, n).
+    fn ground_at(&self, s: f64, n: f64) -> [f32; 4] {
+        let half = self.pipe_half(s);
+        if (n.abs() as f32) < half {
+            let (c, h) = self.pipe(s, n as f32);
+            [c[0], c[1], c[2], h]
+        } else {
+            let c = self.seabed(s, n, half);
+            [c[0], c[1], c[2], 0.0]
+        }
+    }
+
+    fn make_tile(&self, ti: i32, tj: i32) -> Tile {
+        let texel = self.ground.texel;
+        let mut texels = Vec::with_capacity((TILE + 1) * (TILE + 1));
+        for a in 0..=TILE {
+            let s = (ti as f64 * TILE as f64 + a as f64) * texel;
+            for b in 0..=TILE {
+                let n = (tj as f64 * TILE as f64 + b as f64) * texel;
+                texels.push(self.ground_at(s, n));
+            }
+        }
+        Tile { texels }
+    }
+
+    fn tile(&self, ti: i32, tj: i32) -> Arc<Tile> {
+        if let Some(t) = self.ground.tiles.lock().expect("tile cache").get(&(ti, tj)) {
+            return t.clone();
+        }
+        // Made outside the lock; a race makes the same tile twice, identically.
+        let tile = Arc::new(self.make_tile(ti, tj));
+        self.ground.tiles.lock().expect("tile cache").entry((ti, tj)).or_insert(tile).clone()
+    }
+
+    /// Drops cached ground behind `s` (metres along the route), keeping memory bounded over a
+    /// long dive. Frames behind it can still be rendered; their tiles are made again.
+    pub fn forget_ground_before(&self, s: f64) {
+        let limit = (s / (self.ground.texel * TILE as f64)).floor() as i32 - 1;
+        self.ground.tiles.lock().expect("tile cache").retain(|&(ti, _), _| ti >= limit);
+    }
+
     /// Renders frame `index`. With `with_objects` false the same frame is drawn without any
     /// object (everything else identical), which tests use to check masks against pixels.
     pub fn render(&self, index: u64, with_objects: bool) -> Rendered {
@@ -357,11 +437,24 @@ impl Scene {
         let t = self.time_of(index);
         let pose = self.trajectory.pose(t);
         let kappa = self.route.curvature(pose.s);
-        let objects = if with_objects { self.visible_objects(t, &pose) } else { Vec::new() };
+        let bounds = self.footprint(&pose, kappa);
+        let objects = if with_objects { self.visible_objects(t, bounds) } else { Vec::new() };
         let (cyaw, syaw) = (pose.yaw.cos() as f32, pose.yaw.sin() as f32);
         let back = self.water.backscatter;
         let alt0 = self.trajectory.pose(0.0).altitude as f32;
-        let side_lit = if pose.n >= 0.0 { 1.0 } else { -1.0 };
+        // The ground tiles this frame needs, as a small grid.
+        let texel = self.ground.texel;
+        let tile_m = texel * TILE as f64;
+        let (ti0, ti1) = ((bounds.0 / tile_m).floor() as i32, (bounds.1 / tile_m).floor() as i32);
+        let (tj0, tj1) = ((bounds.2 / tile_m).floor() as i32, (bounds.3 / tile_m).floor() as i32);
+        let cols = (tj1 - tj0 + 1) as usize;
+        let rows = (ti1 - ti0 + 1) as usize;
+        let grid: Vec<Arc<Tile>> =
+            (ti0..=ti1).flat_map(|ti| (tj0..=tj1).map(move |tj| (ti, tj))).map(|(ti, tj)| self.tile(ti, tj)).collect();
+        let (gs0, gn0) = (ti0 as f64 * tile_m, tj0 as f64 * tile_m);
+        let max_a = (rows * TILE) as f32 - 1.001;
+        let max_b = (cols * TILE) as f32 - 1.001;
+        let inv_texel = (1.0 / texel) as f32;
         let mut lin = vec![0.0f32; w * h * 3];
         let mut ids = vec![0u16; w * h];
         let f = self.camera.focal;
@@ -369,7 +462,9 @@ impl Scene {
         let alt = pose.altitude as f32;
         let back_exposed = back.map(|b| b * self.exposure);
         let last_trans = self.trans.len() - 1;
-        let mut low: Vec<[f32; 3]> = Vec::with_capacity(w / LOW_STEP + 2);
+        // Camera position relative to the grid origin, in metres (small: f32 is exact enough).
+        let (cs, cn) = ((pose.s - gs0) as f32, (pose.n - gn0) as f32);
+        let kap = kappa as f32;
         for y in 0..h {
             let v = (y as f32 + 0.5 - h as f32 / 2.0) / f;
             let denom = v * st + ct;
@@ -382,46 +477,45 @@ impl Scene {
             }
             let tt = alt / denom;
             let df = tt * (st - v * ct);
-            // The pipe's burial changes over metres: once a row is enough.
-            let half = self.pipe_half(pose.s + (df * cyaw) as f64);
-            let ground = |x: f32| {
-                let u = (x + 0.5 - w as f32 / 2.0) / f;
-                let dl = -tt * u;
-                let ds = df * cyaw - dl * syaw;
-                let dn = df * syaw + dl * cyaw;
-                let s = pose.s + ds as f64;
-                (u, s, pose.n + dn as f64 - 0.5 * kappa * (ds as f64) * (ds as f64))
-            };
-            low.clear();
-            for k in 0..=w / LOW_STEP + 1 {
-                let (_, s, n) = ground((k * LOW_STEP) as f32);
-                low.push(self.seabed_low(s, n));
-            }
             for x in 0..w {
                 let i = y * w + x;
-                let (u, s, n) = ground(x as f32);
+                let u = (x as f32 + 0.5 - w as f32 / 2.0) / f;
+                let dl = -tt * u;
                 let range = tt * (u * u + v * v + 1.0).sqrt();
-                let (mut albedo, height) = if (n.abs() as f32) < half {
-                    self.pipe(s, n as f32)
-                } else {
-                    let (k, fr) = (x / LOW_STEP, (x % LOW_STEP) as f32 / LOW_STEP as f32);
-                    let (a, b) = (low[k], low[k + 1]);
-                    let l = [a[0] + (b[0] - a[0]) * fr, a[1] + (b[1] - a[1]) * fr, a[2] + (b[2] - a[2]) * fr];
-                    (self.seabed(s, n, half, side_lit, l), 0.0)
-                };
-                for (o, p) in &objects {
-                    let (du, dv) = ((s - p.s) as f32, (n - p.n) as f32);
-                    if du * du + dv * dv > p.radius * p.radius {
-                        continue;
-                    }
-                    let a = (du * p.cos + dv * p.sin) / o.size;
-                    let b = (-du * p.sin + dv * p.cos) / o.size;
-                    if let Some((c, alpha)) = o.sample(a, b, p.phase) {
-                        for k in 0..3 {
-                            albedo[k] += (c[k] - albedo[k]) * alpha;
+                let ds = df * cyaw - dl * syaw;
+                let dn = df * syaw + dl * cyaw - 0.5 * kap * ds * ds;
+                // Bilinear lookup of the ground texture.
+                let ga = ((cs + ds) * inv_texel).clamp(0.0, max_a);
+                let gb = ((cn + dn) * inv_texel).clamp(0.0, max_b);
+                let (ia, ib) = (ga as usize, gb as usize);
+                let (fa, fb) = (ga - ia as f32, gb - ib as f32);
+                let tile = &grid[(ia / TILE) * cols + ib / TILE].texels;
+                let k = (ia % TILE) * (TILE + 1) + ib % TILE;
+                let (t00, t01, t10, t11) = (tile[k], tile[k + 1], tile[k + TILE + 1], tile[k + TILE + 2]);
+                let mut g = [0.0f32; 4];
+                for c in 0..4 {
+                    let top = t00[c] + (t01[c] - t00[c]) * fb;
+                    let bottom = t10[c] + (t11[c] - t10[c]) * fb;
+                    g[c] = top + (bottom - top) * fa;
+                }
+                let mut albedo = [g[0], g[1], g[2]];
+                let height = g[3];
+                if !objects.is_empty() {
+                    let (s, n) = (pose.s + ds as f64, pose.n + dn as f64);
+                    for (o, p) in &objects {
+                        let (du, dv) = ((s - p.s) as f32, (n - p.n) as f32);
+                        if du * du + dv * dv > p.radius * p.radius {
+                            continue;
                         }
-                        if alpha >= 0.5 {
-                            ids[i] = o.id as u16;
+                        let a = (du * p.cos + dv * p.sin) / o.size;
+                        let b = (-du * p.sin + dv * p.cos) / o.size;
+                        if let Some((c, alpha)) = o.sample(a, b, p.phase) {
+                            for k in 0..3 {
+                                albedo[k] += (c[k] - albedo[k]) * alpha;
+                            }
+                            if alpha >= 0.5 {
+                                ids[i] = o.id as u16;
+                            }
                         }
                     }
                 }

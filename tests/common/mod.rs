@@ -1,0 +1,74 @@
+//! Fixtures shared by the integration tests: real files made by the crate itself.
+#![allow(dead_code)]
+
+use std::path::{Path, PathBuf};
+
+use vip_review::progress::Progress;
+use vip_review::synth::{self, SynthConfig};
+
+/// A small synthesized dive (video, truth, masks, nav) in a fresh temporary folder.
+pub fn synth_clip(seconds: f64, seed: u64, objects: usize, size: (u32, u32), overlay: bool) -> (tempfile::TempDir, SynthConfig) {
+    let dir = tempfile::tempdir().expect("temp dir");
+    let cfg = SynthConfig {
+        seconds,
+        seed,
+        width: size.0,
+        height: size.1,
+        objects,
+        overlay,
+        ..SynthConfig::default()
+    };
+    synth::run(&cfg, dir.path(), &Progress::hidden()).expect("synth runs");
+    (dir, cfg)
+}
+
+/// Path of the built `vip-review` binary.
+pub fn bin() -> PathBuf {
+    PathBuf::from(env!("CARGO_BIN_EXE_vip-review"))
+}
+
+/// Copies `src` to `dst` keeping only the first `fraction` of its bytes.
+pub fn truncate_copy(src: &Path, dst: &Path, fraction: f64) {
+    let bytes = std::fs::read(src).unwrap();
+    let keep = (bytes.len() as f64 * fraction) as usize;
+    std::fs::write(dst, &bytes[..keep]).unwrap();
+}
+
+/// Copies `src` to `dst` with `len` bytes at `at` (a fraction of the file) overwritten by
+/// pseudo-random garbage.
+pub fn corrupt_copy(src: &Path, dst: &Path, at: f64, len: usize) {
+    let mut bytes = std::fs::read(src).unwrap();
+    let start = (bytes.len() as f64 * at) as usize;
+    let mut x: u32 = 0x1234_5678;
+    for b in bytes.iter_mut().skip(start).take(len) {
+        x ^= x << 13;
+        x ^= x >> 17;
+        x ^= x << 5;
+        *b = x as u8;
+    }
+    std::fs::write(dst, bytes).unwrap();
+}
+
+/// A real WAV file (one second of a 440 Hz tone): a media file without video.
+pub fn write_wav(path: &Path) {
+    let rate = 8000u32;
+    let samples: Vec<i16> = (0..rate).map(|i| ((i as f32 * 440.0 * std::f32::consts::TAU / rate as f32).sin() * 8000.0) as i16).collect();
+    let data_len = samples.len() as u32 * 2;
+    let mut out = Vec::new();
+    out.extend_from_slice(b"RIFF");
+    out.extend_from_slice(&(36 + data_len).to_le_bytes());
+    out.extend_from_slice(b"WAVEfmt ");
+    out.extend_from_slice(&16u32.to_le_bytes());
+    out.extend_from_slice(&1u16.to_le_bytes()); // PCM
+    out.extend_from_slice(&1u16.to_le_bytes()); // mono
+    out.extend_from_slice(&rate.to_le_bytes());
+    out.extend_from_slice(&(rate * 2).to_le_bytes());
+    out.extend_from_slice(&2u16.to_le_bytes());
+    out.extend_from_slice(&16u16.to_le_bytes());
+    out.extend_from_slice(b"data");
+    out.extend_from_slice(&data_len.to_le_bytes());
+    for s in samples {
+        out.extend_from_slice(&s.to_le_bytes());
+    }
+    std::fs::write(path, out).unwrap();
+}

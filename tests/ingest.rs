@@ -1,0 +1,220 @@
+//! Ingest on real files: synthesized H.264 clips, still images, and damaged or wrong inputs.
+
+mod common;
+
+use std::path::Path;
+
+use vip_review::ingest::{self, FrameSource, IngestError, IngestOptions, Sampling};
+
+fn opts(sampling: Sampling) -> IngestOptions {
+    IngestOptions { sampling, ..IngestOptions::default() }
+}
+
+fn drain(src: &mut dyn FrameSource) -> Vec<(u64, f64)> {
+    let mut out = Vec::new();
+    while let Some(f) = src.next_frame().expect("decodes") {
+        assert_eq!(f.rgb.len(), (f.width * f.height * 3) as usize);
+        out.push((f.index, f.time_s));
+    }
+    out
+}
+
+#[test]
+fn synthesized_clip_decodes_to_its_exact_frame_count_and_timestamps() {
+    let (dir, cfg) = common::synth_clip(3.0, 7, 2, (320, 240), false);
+    let mut src = ingest::open(&dir.path().join("video.mp4"), &opts(Sampling::All)).unwrap();
+    let info = src.info().clone();
+    assert_eq!((info.width, info.height), (320, 240));
+    assert_eq!(info.fps, Some(25.0));
+    assert_eq!(info.frames_expected, Some(cfg.frame_count()));
+    let frames = drain(src.as_mut());
+    assert_eq!(frames.len() as u64, cfg.frame_count(), "every frame, including the last");
+    for (k, (index, t)) in frames.iter().enumerate() {
+        assert_eq!(*index, k as u64);
+        assert!((t - k as f64 / 25.0).abs() < 1e-9, "frame {k} at {t}");
+    }
+    assert!(src.damage().is_clean(), "{:?}", src.damage());
+}
+
+#[test]
+fn decoded_pixels_match_the_rendered_frame() {
+    let (dir, cfg) = common::synth_clip(1.0, 3, 1, (320, 240), true);
+    let scene = vip_review::synth::build_scene(&cfg).unwrap();
+    let mut src = ingest::open(&dir.path().join("video.mp4"), &opts(Sampling::All)).unwrap();
+    let mut checked = 0;
+    while let Some(f) = src.next_frame().unwrap() {
+        if f.index % 10 != 0 {
+            continue;
+        }
+        let r = scene.render(f.index, true);
+        let mse: f64 = f.rgb.iter().zip(&r.rgb).map(|(&a, &b)| (a as f64 - b as f64).powi(2)).sum::<f64>() / f.rgb.len() as f64;
+        let psnr = 10.0 * (255.0f64 * 255.0 / mse).log10();
+        assert!(psnr > 30.0, "frame {}: PSNR {psnr:.1} dB against the render", f.index);
+        checked += 1;
+    }
+    assert_eq!(checked, 3);
+}
+
+#[test]
+fn sampling_by_rate_and_by_count_and_resizing() {
+    let (dir, _) = common::synth_clip(2.0, 8, 1, (320, 240), false);
+    let path = dir.path().join("video.mp4");
+    let mut by_rate = ingest::open(&path, &opts(Sampling::Fps(5.0))).unwrap();
+    let got = drain(by_rate.as_mut());
+    assert_eq!(got.iter().map(|f| f.0).collect::<Vec<_>>(), vec![0, 5, 10, 15, 20, 25, 30, 35, 40, 45]);
+    assert_eq!(by_rate.frames_decoded(), 50);
+
+    let mut every = ingest::open(&path, &opts(Sampling::Every(7))).unwrap();
+    assert_eq!(drain(every.as_mut()).len(), 8); // 0, 7, ..., 49
+
+    let small = IngestOptions { size: Some((160, 128)), ..opts(Sampling::Every(25)) };
+    let mut src = ingest::open(&path, &small).unwrap();
+    let f = src.next_frame().unwrap().unwrap();
+    assert_eq!((f.width, f.height, f.rgb.len()), (160, 128, 160 * 128 * 3));
+}
+
+#[test]
+fn missing_file_is_named_in_the_error() {
+    let err = ingest::open(Path::new("/no/such/dive.mp4"), &opts(Sampling::All)).err().unwrap();
+    assert!(matches!(err, IngestError::NotFound { .. }));
+    assert!(err.to_string().contains("/no/such/dive.mp4"), "{err}");
+}
+
+#[test]
+fn a_text_file_is_not_a_video() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("notes.mp4");
+    std::fs::write(&path, "these are field notes, not a video\n".repeat(50)).unwrap();
+    let err = ingest::open(&path, &opts(Sampling::All)).err().unwrap();
+    assert!(matches!(err, IngestError::NotMedia { .. }), "{err:?}");
+    assert!(err.to_string().contains("notes.mp4"));
+    let empty = dir.path().join("empty.mov");
+    std::fs::write(&empty, b"").unwrap();
+    assert!(matches!(ingest::open(&empty, &opts(Sampling::All)).err().unwrap(), IngestError::NotMedia { .. }));
+}
+
+#[test]
+fn audio_only_file_has_no_video_stream() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("hydrophone.wav");
+    common::write_wav(&path);
+    let err = ingest::open(&path, &opts(Sampling::All)).err().unwrap();
+    match &err {
+        IngestError::NoVideoStream { streams, .. } => assert!(streams.contains("audio"), "{streams}"),
+        other => panic!("expected NoVideoStream, got {other:?}"),
+    }
+    assert!(err.to_string().contains("hydrophone.wav"));
+}
+
+#[test]
+fn video_with_zero_frames_is_an_error_not_an_empty_success() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("empty.mp4");
+    let w = vip_review::encode::H264Writer::create(&path, 64, 64, vip_review::encode::fps_rational(25.0), 23, "veryfast").unwrap();
+    assert_eq!(w.finish().unwrap(), 0);
+    let result = ingest::open(&path, &opts(Sampling::All)).and_then(|mut s| {
+        while s.next_frame()?.is_some() {}
+        Ok(())
+    });
+    let err = result.err().expect("no frames must be an error");
+    assert!(matches!(err, IngestError::NoFrames { .. } | IngestError::NoVideoStream { .. }), "{err:?}");
+    assert!(err.to_string().contains("empty.mp4"), "{err}");
+}
+
+#[test]
+fn truncated_file_keeps_the_frames_before_the_cut_and_reports_the_loss() {
+    let (dir, cfg) = common::synth_clip(4.0, 9, 2, (320, 240), false);
+    let cut = dir.path().join("cut.mp4");
+    common::truncate_copy(&dir.path().join("video.mp4"), &cut, 0.6);
+    let mut src = ingest::open(&cut, &opts(Sampling::All)).unwrap();
+    let frames = drain(src.as_mut());
+    let total = cfg.frame_count();
+    assert!(frames.len() as u64 > total / 3 && (frames.len() as u64) < total, "{} of {total}", frames.len());
+    let d = src.damage();
+    assert!(d.truncated.is_some(), "{d:?}");
+    assert_eq!(frames.len() as u64 + d.missing_frames, total, "{d:?}");
+    assert!(d.summary().contains("frames missing"));
+}
+
+#[test]
+fn file_cut_inside_its_header_is_a_clear_error() {
+    let (dir, _) = common::synth_clip(1.0, 10, 1, (320, 240), false);
+    let cut = dir.path().join("stub.mp4");
+    common::truncate_copy(&dir.path().join("video.mp4"), &cut, 0.002);
+    let err = ingest::open(&cut, &opts(Sampling::All)).and_then(|mut s| {
+        while s.next_frame()?.is_some() {}
+        Ok(())
+    });
+    let err = err.err().expect("a file without its index cannot be read");
+    assert!(err.to_string().contains("stub.mp4"), "{err}");
+}
+
+#[test]
+fn corruption_in_the_middle_is_counted_and_decoding_goes_on() {
+    let (dir, cfg) = common::synth_clip(4.0, 11, 2, (320, 240), false);
+    let bad = dir.path().join("corrupt.mp4");
+    common::corrupt_copy(&dir.path().join("video.mp4"), &bad, 0.5, 6000);
+    let mut src = ingest::open(&bad, &opts(Sampling::All)).unwrap();
+    let frames = drain(src.as_mut());
+    let d = src.damage().clone();
+    assert!(!d.is_clean(), "garbage in the middle must show as damage");
+    assert!(d.events.iter().any(|e| e.time_s.is_some()), "{d:?}");
+    // Frames after the damage still come out, with the right times.
+    let last = frames.last().unwrap();
+    assert!(last.1 > 3.5, "decoding stopped at {}", last.1);
+    let times: Vec<String> = frames.iter().map(|f| format!("{}:{:.2}", f.0, f.1)).collect();
+    assert_eq!(frames.len() as u64 + d.missing_frames, cfg.frame_count(), "{} frames {}", frames.len(), times.join(" "));
+}
+
+fn write_png(path: &Path, w: u32, h: u32, shade: u8) {
+    image::RgbImage::from_pixel(w, h, image::Rgb([shade, shade / 2, 255 - shade])).save(path).unwrap();
+}
+
+#[test]
+fn folder_of_stills_is_read_in_natural_order_with_interval_times() {
+    let dir = tempfile::tempdir().unwrap();
+    for (i, name) in ["img10.png", "img2.png", "img1.png"].iter().enumerate() {
+        write_png(&dir.path().join(name), 40, 30, 60 * i as u8);
+    }
+    std::fs::write(dir.path().join("readme.txt"), "not an image").unwrap();
+    let o = IngestOptions { stills_interval_s: 2.0, ..opts(Sampling::All) };
+    let mut src = ingest::open(dir.path(), &o).unwrap();
+    assert_eq!(src.info().frames_expected, Some(3));
+    let mut shades = Vec::new();
+    let mut times = Vec::new();
+    while let Some(f) = src.next_frame().unwrap() {
+        shades.push(f.rgb[0]);
+        times.push(f.time_s);
+    }
+    assert_eq!(shades, vec![120, 60, 0], "img1, img2, img10");
+    assert_eq!(times, vec![0.0, 2.0, 4.0]);
+}
+
+#[test]
+fn a_broken_still_is_counted_and_the_rest_are_delivered() {
+    let dir = tempfile::tempdir().unwrap();
+    write_png(&dir.path().join("a1.png"), 32, 32, 10);
+    std::fs::write(dir.path().join("a2.png"), b"\x89PNG broken").unwrap();
+    write_png(&dir.path().join("a3.png"), 64, 48, 20);
+    let o = IngestOptions { size: Some((32, 32)), ..opts(Sampling::All) };
+    let mut src = ingest::open(dir.path(), &o).unwrap();
+    let got = drain(src.as_mut());
+    assert_eq!(got.iter().map(|f| f.0).collect::<Vec<_>>(), vec![0, 2]);
+    let d = src.damage();
+    assert_eq!(d.missing_frames, 1);
+    assert!(d.events[0].what.contains("a2.png"), "{d:?}");
+}
+
+#[test]
+fn list_file_and_empty_folder() {
+    let dir = tempfile::tempdir().unwrap();
+    write_png(&dir.path().join("x.png"), 16, 16, 1);
+    write_png(&dir.path().join("y.png"), 16, 16, 2);
+    let list = dir.path().join("transect.txt");
+    std::fs::write(&list, "# transect 4\ny.png\n\nx.png\n").unwrap();
+    let mut src = ingest::open(&list, &opts(Sampling::All)).unwrap();
+    assert_eq!(src.next_frame().unwrap().unwrap().rgb[0], 2, "list order is kept");
+    let empty = tempfile::tempdir().unwrap();
+    let err = ingest::open(empty.path(), &opts(Sampling::All)).err().unwrap();
+    assert!(matches!(err, IngestError::NoImages { .. }));
+}

@@ -1,0 +1,152 @@
+//! `synth` output checked against independent readers: ffprobe, the mask PNGs, the renderer
+//! itself with objects left out, and the navigation log.
+
+mod common;
+
+use std::process::Command;
+
+use vip_review::synth::render::boxes_of;
+use vip_review::synth::truth::{read_mask, Truth};
+use vip_review::synth::{build_scene, SynthConfig};
+
+#[test]
+fn ffprobe_sees_the_stated_frame_count_size_and_rate() {
+    let (dir, cfg) = common::synth_clip(2.0, 21, 2, (320, 240), true);
+    let out = Command::new("ffprobe")
+        .args(["-v", "error", "-count_frames", "-select_streams", "v:0"])
+        .args(["-show_entries", "stream=codec_name,pix_fmt,width,height,r_frame_rate,nb_read_frames", "-of", "default=nw=1"])
+        .arg(dir.path().join("video.mp4"))
+        .output()
+        .expect("ffprobe is installed by the setup script");
+    let text = String::from_utf8_lossy(&out.stdout);
+    for line in ["codec_name=h264", "pix_fmt=yuv420p", "width=320", "height=240", "r_frame_rate=25/1"] {
+        assert!(text.lines().any(|l| l == line), "missing {line} in:\n{text}");
+    }
+    assert!(text.lines().any(|l| l == format!("nb_read_frames={}", cfg.frame_count())), "{text}");
+}
+
+#[test]
+fn masks_and_boxes_match_the_rendered_pixels() {
+    let cfg = SynthConfig { seconds: 8.0, seed: 5, width: 320, height: 240, objects: 7, ..SynthConfig::default() };
+    let scene = build_scene(&cfg).unwrap();
+    let (w, h) = (cfg.width as usize, cfg.height as usize);
+    let mut objects_seen = std::collections::BTreeSet::new();
+    for index in (0..cfg.frame_count()).step_by(15) {
+        let with = scene.render(index, true);
+        let without = scene.render(index, false);
+        assert_eq!(with.boxes, boxes_of(&with.ids, cfg.width, cfg.height));
+        // Dilate the mask by the blur's reach (1 px) plus one for rounding.
+        let mut near = vec![false; w * h];
+        for y in 0..h {
+            for x in 0..w {
+                if with.ids[y * w + x] != 0 {
+                    for yy in y.saturating_sub(2)..(y + 3).min(h) {
+                        for xx in x.saturating_sub(2)..(x + 3).min(w) {
+                            near[yy * w + xx] = true;
+                        }
+                    }
+                }
+            }
+        }
+        for p in 0..w * h {
+            let differs = (0..3).any(|c| with.rgb[p * 3 + c] != without.rgb[p * 3 + c]);
+            assert!(!differs || near[p], "frame {index}: pixel ({}, {}) changed outside every mask", p % w, p / w);
+        }
+        for b in &with.boxes {
+            objects_seen.insert(b.id);
+            let (mut inside, mut changed) = (0, 0);
+            for p in 0..w * h {
+                if with.ids[p] as u32 == b.id {
+                    inside += 1;
+                    let diff: i32 = (0..3).map(|c| (with.rgb[p * 3 + c] as i32 - without.rgb[p * 3 + c] as i32).abs()).sum();
+                    if diff > 0 {
+                        changed += 1;
+                    }
+                }
+            }
+            assert_eq!(inside, b.area);
+            assert!(changed as f64 >= 0.7 * inside as f64, "frame {index} object {}: only {changed} of {inside} mask pixels differ", b.id);
+        }
+    }
+    assert!(objects_seen.len() >= 6, "{objects_seen:?}");
+}
+
+#[test]
+fn truth_boxes_agree_with_mask_files_and_every_class_appears() {
+    let (dir, cfg) = common::synth_clip(12.0, 2, 12, (320, 240), false);
+    let truth = Truth::load(&dir.path().join("truth.json")).unwrap();
+    assert_eq!(truth.frames, cfg.frame_count());
+    let mut classes: Vec<&str> = truth.objects.iter().map(|o| o.class.as_str()).collect();
+    classes.sort();
+    classes.dedup();
+    assert_eq!(classes.len(), 12, "each of the 12 classes once: {classes:?}");
+    let mut mask_files = 0;
+    for frame in truth.mask_frames() {
+        let (w, h, ids) = read_mask(&dir.path().join(Truth::mask_name(frame))).unwrap();
+        assert_eq!((w, h), (cfg.width, cfg.height));
+        let from_mask = boxes_of(&ids, w, h);
+        let from_truth: Vec<_> = truth
+            .objects
+            .iter()
+            .filter_map(|o| o.boxes.iter().find(|b| b.frame == frame).map(|b| (o.id, b)))
+            .collect();
+        assert_eq!(from_mask.len(), from_truth.len(), "frame {frame}");
+        for (m, (id, t)) in from_mask.iter().zip(&from_truth) {
+            assert_eq!((m.id, m.x0, m.y0, m.x1, m.y1, m.area), (*id, t.x0, t.y0, t.x1, t.y1, t.area));
+        }
+        mask_files += 1;
+    }
+    assert_eq!(mask_files, cfg.frame_count().div_ceil(5));
+    for o in &truth.objects {
+        assert!(o.visible_frames > 0, "object {} ({}) never visible", o.id, o.class);
+        assert_eq!(o.first_frame, o.boxes.first().map(|b| b.frame));
+    }
+}
+
+#[test]
+fn same_seed_same_footage_other_seed_other_footage() {
+    let cfg = SynthConfig { seconds: 4.0, seed: 9, width: 160, height: 128, objects: 3, ..SynthConfig::default() };
+    let a = build_scene(&cfg).unwrap().render(40, true);
+    let b = build_scene(&cfg).unwrap().render(40, true);
+    assert!(a.rgb == b.rgb && a.ids == b.ids);
+    let c = build_scene(&SynthConfig { seed: 10, ..cfg.clone() }).unwrap().render(40, true);
+    assert!(a.rgb != c.rgb);
+    // Rendering order does not matter (frames render in parallel).
+    let scene = build_scene(&cfg).unwrap();
+    let _ = scene.render(90, true);
+    assert!(scene.render(40, true).rgb == a.rgb);
+}
+
+#[test]
+fn nav_log_follows_the_rov_and_passes_over_each_object() {
+    let (dir, cfg) = common::synth_clip(10.0, 4, 6, (320, 240), true);
+    let truth = Truth::load(&dir.path().join("truth.json")).unwrap();
+    let nav = std::fs::read_to_string(dir.path().join("nav.csv")).unwrap();
+    let mut lines = nav.lines();
+    assert_eq!(lines.next().unwrap(), "time_s,timestamp,latitude,longitude,depth_m,altitude_m,heading_deg,kp_km");
+    let rows: Vec<Vec<f64>> = lines
+        .map(|l| l.split(',').enumerate().filter(|(i, _)| *i != 1).map(|(_, v)| v.parse().unwrap()).collect())
+        .collect();
+    assert_eq!(rows.len(), (cfg.seconds * cfg.nav_rate_hz) as usize + 1);
+    assert!(nav.lines().nth(1).unwrap().contains("2026-06-01T08:00:00.000Z"));
+    // Consecutive fixes are 0.2 s apart and a plausible survey speed apart.
+    let metres = |a: &[f64], b: &[f64]| {
+        let dlat = (b[1] - a[1]).to_radians() * 6_371_000.0;
+        let dlon = (b[2] - a[2]).to_radians() * 6_371_000.0 * a[1].to_radians().cos();
+        dlat.hypot(dlon)
+    };
+    for w in rows.windows(2) {
+        assert!((w[1][0] - w[0][0] - 0.2).abs() < 1e-6);
+        let v = metres(&w[0], &w[1]) / 0.2;
+        assert!(v < 1.5, "ROV jumped at {} s: {v} m/s", w[0][0]);
+        assert!(w[0][3] > 50.0, "depth {}", w[0][3]);
+    }
+    // At its pass time, each object lies within the camera's footprint of the ROV's position.
+    for o in &truth.objects {
+        let k = ((o.pass_time_s * cfg.nav_rate_hz).round() as usize).min(rows.len() - 1);
+        let obj = [0.0, o.position.latitude, o.position.longitude];
+        let d = metres(&rows[k], &obj);
+        assert!(d < 2.5, "object {} is {d:.2} m from the ROV at its pass time", o.id);
+        assert!((o.position.depth_m - (rows[k][3] + rows[k][4])).abs() < 0.3, "object on the seabed");
+    }
+}
