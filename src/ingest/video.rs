@@ -1,7 +1,10 @@
 //! Video files through FFmpeg (ffmpeg-next against the system's libav*).
 
 use std::path::{Path, PathBuf};
-use std::sync::Once;
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::mpsc::{sync_channel, Receiver};
+use std::sync::{Arc, Once};
+use std::thread::JoinHandle;
 
 use ffmpeg_next as ff;
 use ff::format::Pixel;
@@ -43,8 +46,30 @@ enum State {
     Done,
 }
 
-/// A video file decoded frame by frame.
+/// A video file decoded frame by frame. Demuxing and decoding run on a thread of their own
+/// (plus FFmpeg's frame threads); conversion to RGB runs on the caller's thread, so the two
+/// overlap. Frames the sampling skips are never converted.
 pub struct VideoSource {
+    info: SourceInfo,
+    rx: Receiver<Msg>,
+    scaler: Option<Scaler>,
+    converted: ff::frame::Video,
+    damage: DamageReport,
+    decoded: Arc<AtomicU64>,
+    done: bool,
+    thread: Option<JoinHandle<()>>,
+}
+
+enum Msg {
+    Frame(u64, f64, ff::frame::Video),
+    End(Result<(), IngestError>, DamageReport),
+}
+
+/// Decoded frames queued between the decoding thread and the converting caller.
+const QUEUE: usize = 8;
+
+/// The demuxing and decoding side.
+struct Decoder {
     info: SourceInfo,
     input: ff::format::context::Input,
     decoder: ff::decoder::Video,
@@ -55,12 +80,10 @@ pub struct VideoSource {
     frame_ticks: Option<f64>,
     /// Frame count the container lists (not an estimate), for truncation detection.
     frames_listed: Option<u64>,
-    scaler: Option<Scaler>,
     decoded: ff::frame::Video,
-    converted: ff::frame::Video,
     sampler: Sampler,
     damage: DamageReport,
-    frames_decoded: u64,
+    frames_decoded: Arc<AtomicU64>,
     /// Index the next frame gets: decoded frames plus the slots of frames found missing.
     next_index: u64,
     last_pts: Option<i64>,
@@ -73,7 +96,132 @@ fn rational(r: ff::Rational) -> Option<f64> {
 }
 
 impl VideoSource {
+    /// Opens the file and starts decoding it. Errors about the file as a whole (missing, not a
+    /// video, no video stream, no decoder) come from here.
     pub fn open(path: &Path, opts: &IngestOptions) -> Result<Self, IngestError> {
+        let mut dec = Decoder::open(path, opts)?;
+        let info = dec.info.clone();
+        let decoded = dec.frames_decoded.clone();
+        let (tx, rx) = sync_channel(QUEUE);
+        let thread = std::thread::Builder::new()
+            .name("vip-decode".into())
+            .spawn(move || loop {
+                match dec.next_decoded() {
+                    Ok(Some((i, t, f))) => {
+                        if tx.send(Msg::Frame(i, t, f)).is_err() {
+                            return; // the caller stopped reading
+                        }
+                    }
+                    Ok(None) => {
+                        let _ = tx.send(Msg::End(Ok(()), dec.damage.clone()));
+                        return;
+                    }
+                    Err(e) => {
+                        let _ = tx.send(Msg::End(Err(e), dec.damage.clone()));
+                        return;
+                    }
+                }
+            })
+            .map_err(|e| IngestError::Io { path: path.to_owned(), source: e })?;
+        Ok(VideoSource {
+            info,
+            rx,
+            scaler: None,
+            converted: ff::frame::Video::empty(),
+            damage: DamageReport::default(),
+            decoded,
+            done: false,
+            thread: Some(thread),
+        })
+    }
+
+    fn convert(&mut self, decoded: &ff::frame::Video, index: u64, time_s: f64) -> Result<Frame, IngestError> {
+        let (ow, oh) = (self.info.out_width, self.info.out_height);
+        let key = (decoded.format(), decoded.width(), decoded.height());
+        if self.scaler.as_ref().map(|s| s.key) != Some(key) {
+            let ctx = ff::software::scaling::Context::get(
+                key.0,
+                key.1,
+                key.2,
+                Pixel::RGB24,
+                ow,
+                oh,
+                ff::software::scaling::Flags::BILINEAR,
+            )
+            .map_err(|e| IngestError::Decoder {
+                path: self.info.path.clone(),
+                codec: self.info.codec.clone(),
+                reason: format!("cannot convert {:?} {}x{} to RGB: {e}", key.0, key.1, key.2),
+            })?;
+            self.scaler = Some(Scaler { ctx, key });
+            self.converted = ff::frame::Video::empty();
+        }
+        let scaler = self.scaler.as_mut().expect("scaler set above");
+        scaler.ctx.run(decoded, &mut self.converted).map_err(|e| IngestError::Decoder {
+            path: self.info.path.clone(),
+            codec: self.info.codec.clone(),
+            reason: format!("colour conversion failed: {e}"),
+        })?;
+        let stride = self.converted.stride(0);
+        let row = ow as usize * 3;
+        let data = self.converted.data(0);
+        let mut rgb = Vec::with_capacity(row * oh as usize);
+        for y in 0..oh as usize {
+            rgb.extend_from_slice(&data[y * stride..y * stride + row]);
+        }
+        Ok(Frame { index, time_s, width: ow, height: oh, rgb })
+    }
+}
+
+impl Drop for VideoSource {
+    fn drop(&mut self) {
+        // Closing the queue stops the decoding thread at its next frame.
+        let (_, rx) = sync_channel(1);
+        drop(std::mem::replace(&mut self.rx, rx));
+        if let Some(t) = self.thread.take() {
+            let _ = t.join();
+        }
+    }
+}
+
+impl FrameSource for VideoSource {
+    fn info(&self) -> &SourceInfo {
+        &self.info
+    }
+
+    fn next_frame(&mut self) -> Result<Option<Frame>, IngestError> {
+        if self.done {
+            return Ok(None);
+        }
+        match self.rx.recv() {
+            Ok(Msg::Frame(index, time_s, decoded)) => self.convert(&decoded, index, time_s).map(Some),
+            Ok(Msg::End(result, damage)) => {
+                self.done = true;
+                self.damage = damage;
+                result.map(|()| None)
+            }
+            Err(_) => {
+                self.done = true;
+                Err(IngestError::Decoder {
+                    path: self.info.path.clone(),
+                    codec: self.info.codec.clone(),
+                    reason: "the decoding thread stopped unexpectedly".into(),
+                })
+            }
+        }
+    }
+
+    fn damage(&self) -> &DamageReport {
+        &self.damage
+    }
+
+    fn frames_decoded(&self) -> u64 {
+        self.decoded.load(Ordering::Relaxed)
+    }
+}
+
+impl Decoder {
+    fn open(path: &Path, opts: &IngestOptions) -> Result<Self, IngestError> {
         init_ffmpeg();
         let p = || path.to_path_buf();
         if !path.exists() {
@@ -160,7 +308,7 @@ impl VideoSource {
             codec: codec_name,
             creation_time,
         };
-        Ok(VideoSource {
+        Ok(Decoder {
             info,
             input,
             decoder,
@@ -169,12 +317,10 @@ impl VideoSource {
             start_pts,
             frame_ticks,
             frames_listed,
-            scaler: None,
             decoded: ff::frame::Video::empty(),
-            converted: ff::frame::Video::empty(),
             sampler: Sampler::new(opts.sampling),
             damage: DamageReport::default(),
-            frames_decoded: 0,
+            frames_decoded: Arc::new(AtomicU64::new(0)),
             next_index: 0,
             last_pts: None,
             last_time_s: 0.0,
@@ -262,51 +408,14 @@ impl VideoSource {
         }
         self.last_pts = pts.or(self.last_pts);
         self.last_time_s = time_s;
-        self.frames_decoded += 1;
+        self.frames_decoded.fetch_add(1, Ordering::Relaxed);
         self.next_index += 1;
         Some((index, time_s))
     }
 
-    fn convert(&mut self, index: u64, time_s: f64) -> Result<Frame, IngestError> {
-        let (ow, oh) = (self.info.out_width, self.info.out_height);
-        let key = (self.decoded.format(), self.decoded.width(), self.decoded.height());
-        if self.scaler.as_ref().map(|s| s.key) != Some(key) {
-            let ctx = ff::software::scaling::Context::get(
-                key.0,
-                key.1,
-                key.2,
-                Pixel::RGB24,
-                ow,
-                oh,
-                ff::software::scaling::Flags::BILINEAR,
-            )
-            .map_err(|e| IngestError::Decoder {
-                path: self.path(),
-                codec: self.info.codec.clone(),
-                reason: format!("cannot convert {:?} {}x{} to RGB: {e}", key.0, key.1, key.2),
-            })?;
-            self.scaler = Some(Scaler { ctx, key });
-            self.converted = ff::frame::Video::empty();
-        }
-        let scaler = self.scaler.as_mut().expect("scaler set above");
-        scaler.ctx.run(&self.decoded, &mut self.converted).map_err(|e| IngestError::Decoder {
-            path: self.info.path.clone(),
-            codec: self.info.codec.clone(),
-            reason: format!("colour conversion failed: {e}"),
-        })?;
-        let stride = self.converted.stride(0);
-        let row = ow as usize * 3;
-        let data = self.converted.data(0);
-        let mut rgb = Vec::with_capacity(row * oh as usize);
-        for y in 0..oh as usize {
-            rgb.extend_from_slice(&data[y * stride..y * stride + row]);
-        }
-        Ok(Frame { index, time_s, width: ow, height: oh, rgb })
-    }
-
     fn finish(&mut self) -> Result<(), IngestError> {
         self.state = State::Done;
-        if self.frames_decoded == 0 {
+        if self.frames_decoded.load(Ordering::Relaxed) == 0 {
             let detail = if self.damage.is_clean() {
                 String::new()
             } else {
@@ -324,7 +433,7 @@ impl VideoSource {
                     format!("stream ended after {:.3} s: {lost} of {listed} frames never arrived", self.last_time_s),
                 );
                 self.damage.truncated.get_or_insert_with(|| {
-                    format!("the container lists {listed} frames, {} decoded", self.frames_decoded)
+                    format!("the container lists {listed} frames, {} decoded", self.frames_decoded.load(Ordering::Relaxed))
                 });
             }
         }
@@ -332,12 +441,9 @@ impl VideoSource {
     }
 }
 
-impl FrameSource for VideoSource {
-    fn info(&self) -> &SourceInfo {
-        &self.info
-    }
-
-    fn next_frame(&mut self) -> Result<Option<Frame>, IngestError> {
+impl Decoder {
+    /// The next sampled frame as decoded (not yet converted), with its index and time.
+    fn next_decoded(&mut self) -> Result<Option<(u64, f64, ff::frame::Video)>, IngestError> {
         loop {
             if self.state == State::Done {
                 return Ok(None);
@@ -346,7 +452,8 @@ impl FrameSource for VideoSource {
                 Ok(()) => {
                     let Some((index, time_s)) = self.account() else { continue };
                     if self.sampler.take(index, time_s) {
-                        return self.convert(index, time_s).map(Some);
+                        let frame = std::mem::replace(&mut self.decoded, ff::frame::Video::empty());
+                        return Ok(Some((index, time_s, frame)));
                     }
                 }
                 Err(ff::Error::Eof) => {
@@ -370,14 +477,6 @@ impl FrameSource for VideoSource {
                 }
             }
         }
-    }
-
-    fn damage(&self) -> &DamageReport {
-        &self.damage
-    }
-
-    fn frames_decoded(&self) -> u64 {
-        self.frames_decoded
     }
 }
 

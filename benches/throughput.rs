@@ -1,0 +1,82 @@
+//! Throughput benchmarks with their references measured in the same run:
+//!
+//! * `synth`: frames/s rendering and encoding a 640×480 dive (target ≥ 50 on 2 cores);
+//! * `ingest`: RGB frames/s the ingest stage delivers from that H.264 file, against
+//!   `ffmpeg -i clip.mp4 -f null -` decoding the same file (target ≥ 80 %).
+//!
+//! Run: `cargo bench --bench throughput` (add `-- --seconds 120` for a longer clip).
+
+use std::path::Path;
+use std::process::Command;
+use std::time::Instant;
+
+use vip_review::ingest::{self, IngestOptions, Sampling};
+use vip_review::progress::Progress;
+use vip_review::synth::{self, SynthConfig};
+
+fn best_of<F: FnMut() -> f64>(runs: usize, mut f: F) -> f64 {
+    (0..runs).map(|_| f()).fold(f64::INFINITY, f64::min)
+}
+
+fn ingest_seconds(path: &Path) -> (f64, u64) {
+    let started = Instant::now();
+    let mut src = ingest::open(path, &IngestOptions { sampling: Sampling::All, ..IngestOptions::default() }).expect("opens");
+    let mut n = 0u64;
+    let mut checksum = 0u64;
+    while let Some(f) = src.next_frame().expect("decodes") {
+        checksum = checksum.wrapping_add(f.rgb[f.rgb.len() / 2] as u64);
+        n += 1;
+    }
+    std::hint::black_box(checksum);
+    (started.elapsed().as_secs_f64(), n)
+}
+
+fn ffmpeg_seconds(path: &Path) -> f64 {
+    let started = Instant::now();
+    let status = Command::new("ffmpeg")
+        .args(["-v", "error", "-nostdin", "-i"])
+        .arg(path)
+        .args(["-f", "null", "-"])
+        .status()
+        .expect("ffmpeg is installed by the setup script");
+    assert!(status.success());
+    started.elapsed().as_secs_f64()
+}
+
+fn main() {
+    let args: Vec<String> = std::env::args().collect();
+    let seconds = args
+        .iter()
+        .position(|a| a == "--seconds")
+        .and_then(|i| args.get(i + 1))
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(60.0);
+    let dir = tempfile::tempdir().expect("temp dir");
+    let cfg = SynthConfig { seconds, seed: 3, objects: (seconds / 3.0) as usize, overlay: true, ..SynthConfig::default() };
+    let summary = synth::run(&cfg, dir.path(), &Progress::hidden()).expect("synth");
+    println!(
+        "synth   {}x{} {} frames: {:.1} frames/s rendered and encoded (target >= 50) {}",
+        cfg.width,
+        cfg.height,
+        summary.frames,
+        summary.render_fps,
+        if summary.render_fps >= 50.0 { "PASS" } else { "FAIL" }
+    );
+    let clip = dir.path().join("video.mp4");
+    let ff = best_of(3, || ffmpeg_seconds(&clip));
+    let mut frames = 0;
+    let ours = best_of(3, || {
+        let (t, n) = ingest_seconds(&clip);
+        frames = n;
+        t
+    });
+    assert_eq!(frames, summary.frames);
+    let ratio = ff / ours;
+    println!(
+        "ingest  {frames} RGB frames: {:.0} frames/s; ffmpeg -f null: {:.0} frames/s; ratio {:.2} (target >= 0.80) {}",
+        frames as f64 / ours,
+        frames as f64 / ff,
+        ratio,
+        if ratio >= 0.8 { "PASS" } else { "FAIL" }
+    );
+}

@@ -1,0 +1,75 @@
+//! The real `vip-review` binary on tiny fixtures: exit codes, messages, files written.
+
+mod common;
+
+use std::process::Command;
+
+fn run(args: &[&str]) -> (i32, String, String) {
+    let out = Command::new(common::bin()).args(args).output().expect("binary runs");
+    (out.status.code().unwrap_or(-1), String::from_utf8_lossy(&out.stdout).into(), String::from_utf8_lossy(&out.stderr).into())
+}
+
+#[test]
+fn help_explains_the_main_job_and_subcommands() {
+    let (code, out, _) = run(&["--help"]);
+    assert_eq!(code, 0);
+    assert!(out.contains("--out") && out.contains("--every") && out.contains("--fps") && out.contains("synth"), "{out}");
+    let (code, out, _) = run(&["synth", "--help"]);
+    assert_eq!(code, 0);
+    assert!(out.contains("--normal-only") && out.contains("--water"), "{out}");
+}
+
+#[test]
+fn synth_then_review_records_frames_at_the_default_rate() {
+    let dir = tempfile::tempdir().unwrap();
+    let clip = dir.path().join("clip");
+    let (code, out, err) = run(&["synth", "--out", clip.to_str().unwrap(), "--seconds", "2", "--size", "160x128", "--objects", "2", "--seed", "5", "-q"]);
+    assert_eq!(code, 0, "{out}{err}");
+    assert!(out.contains("50 frames"), "{out}");
+    let report = dir.path().join("report");
+    let (code, out, err) = run(&[clip.join("video.mp4").to_str().unwrap(), "--out", report.to_str().unwrap(), "-q"]);
+    assert_eq!(code, 0, "{out}{err}");
+    let summary: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(report.join("review.json")).unwrap()).unwrap();
+    let input = &summary["inputs"][0];
+    assert_eq!(input["frames_decoded"], 50);
+    assert_eq!(input["frames_analysed"], 10, "5 frames/s of 25 fps video by default");
+    assert_eq!(input["info"]["width"], 160);
+    assert!(input["error"].is_null());
+    assert!(err.is_empty(), "-q prints no progress: {err}");
+}
+
+#[test]
+fn unreadable_input_is_named_and_the_others_are_still_reviewed() {
+    let dir = tempfile::tempdir().unwrap();
+    let clip = dir.path().join("clip");
+    let (code, ..) = run(&["synth", "--out", clip.to_str().unwrap(), "--seconds", "1", "--size", "96x64", "--objects", "1", "-q"]);
+    assert_eq!(code, 0);
+    let report = dir.path().join("report");
+    let missing = dir.path().join("lost-dive.mp4");
+    let (code, _, err) = run(&[missing.to_str().unwrap(), clip.join("video.mp4").to_str().unwrap(), "--out", report.to_str().unwrap(), "--every", "1", "-q"]);
+    assert_eq!(code, 3, "some inputs unreadable");
+    assert!(err.contains("lost-dive.mp4") && err.contains("no such file"), "{err}");
+    let summary: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(report.join("review.json")).unwrap()).unwrap();
+    assert_eq!(summary["inputs"].as_array().unwrap().len(), 2);
+    assert_eq!(summary["inputs"][1]["frames_analysed"], 25);
+}
+
+#[test]
+fn bad_settings_get_clear_messages() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().to_str().unwrap();
+    let (code, _, err) = run(&["synth", "--out", out, "--water", "muddy"]);
+    assert_eq!(code, 1);
+    assert!(err.contains("muddy") && err.contains("3C"), "{err}");
+    let (code, _, err) = run(&["synth", "--out", out, "--classes", "crab,unicorn"]);
+    assert_eq!(code, 1);
+    assert!(err.contains("unicorn") && err.contains("starfish"), "{err}");
+    let (code, _, err) = run(&["synth", "--out", out, "--seconds", "2", "--objects", "40"]);
+    assert_eq!(code, 1);
+    assert!(err.contains("do not fit"), "{err}");
+    let (code, _, _) = run(&["footage.mp4"]);
+    assert_eq!(code, 2, "--out is required (usage error)");
+    let (code, _, err) = run(&["footage.mp4", "--out", out, "--every", "0"]);
+    assert_eq!(code, 1);
+    assert!(err.contains("--every"), "{err}");
+}
