@@ -4,6 +4,10 @@
 //! * `ingest`: RGB frames/s the ingest stage delivers from that H.264 file, against
 //!   `ffmpeg -i clip.mp4 -f null -` decoding the same file (target ≥ 80 %).
 //!
+//! * `memory`: peak resident memory of ingesting a clip and one three times as long, in this
+//!   process (Linux: the peak is reset between them through /proc/self/clear_refs); it must not
+//!   grow with the length of the footage.
+//!
 //! Run: `cargo bench --bench throughput` (add `-- --seconds 120` for a longer clip).
 
 use std::path::Path;
@@ -43,6 +47,16 @@ fn ffmpeg_seconds(path: &Path) -> f64 {
     started.elapsed().as_secs_f64()
 }
 
+/// Peak resident set (kB) since the last reset, and a reset.
+fn peak_rss_kb() -> Option<u64> {
+    let status = std::fs::read_to_string("/proc/self/status").ok()?;
+    status.lines().find_map(|l| l.strip_prefix("VmHWM:")).and_then(|v| v.trim().trim_end_matches(" kB").trim().parse().ok())
+}
+
+fn reset_peak_rss() -> bool {
+    std::fs::write("/proc/self/clear_refs", "5").is_ok()
+}
+
 fn main() {
     let args: Vec<String> = std::env::args().collect();
     let seconds = args
@@ -78,5 +92,29 @@ fn main() {
         frames as f64 / ff,
         ratio,
         if ratio >= 0.8 { "PASS" } else { "FAIL" }
+    );
+
+    let long_cfg = SynthConfig { seconds: seconds * 3.0, seed: 4, objects: 0, normal_only: true, ..SynthConfig::default() };
+    let long_dir = tempfile::tempdir().expect("temp dir");
+    synth::run(&long_cfg, long_dir.path(), &Progress::hidden()).expect("synth");
+    let mut peaks = Vec::new();
+    for path in [clip.clone(), long_dir.path().join("video.mp4")] {
+        if !reset_peak_rss() {
+            println!("memory  (peak RSS reset not supported here; skipped)");
+            return;
+        }
+        let (_, n) = ingest_seconds(&path);
+        peaks.push((n, peak_rss_kb().unwrap_or(0)));
+    }
+    let (short, long) = (peaks[0], peaks[1]);
+    let growth = long.1 as f64 / short.1.max(1) as f64;
+    println!(
+        "memory  peak RSS ingesting {} frames: {} MB; {} frames: {} MB; ratio {:.2} (target <= 1.10) {}",
+        short.0,
+        short.1 / 1024,
+        long.0,
+        long.1 / 1024,
+        growth,
+        if growth <= 1.10 { "PASS" } else { "FAIL" }
     );
 }

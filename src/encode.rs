@@ -31,6 +31,7 @@ pub struct H264Writer {
     enc_tb: ff::Rational,
     stream_tb: ff::Rational,
     next_pts: i64,
+    frames: u64,
     width: u32,
     height: u32,
 }
@@ -98,6 +99,7 @@ impl H264Writer {
             enc_tb,
             stream_tb,
             next_pts: 0,
+            frames: 0,
             width,
             height,
         })
@@ -107,8 +109,17 @@ impl H264Writer {
         EncodeError { path: self.path.clone(), what }
     }
 
-    /// Appends one frame (packed RGB, `width * height * 3` bytes).
+    /// Appends one frame (packed RGB, `width * height * 3` bytes) one frame after the last.
     pub fn push(&mut self, rgb: &[u8]) -> Result<(), EncodeError> {
+        let pts = self.next_pts;
+        self.push_at(rgb, pts)
+    }
+
+    /// Appends one frame at `pts` in units of 1/fps (increasing; gaps make variable-rate video).
+    pub fn push_at(&mut self, rgb: &[u8], pts: i64) -> Result<(), EncodeError> {
+        if pts < self.next_pts {
+            return Err(self.err(format!("timestamp {pts} does not follow {}", self.next_pts - 1)));
+        }
         let row = self.width as usize * 3;
         if rgb.len() != row * self.height as usize {
             return Err(self.err(format!("frame of {} bytes, expected {}", rgb.len(), row * self.height as usize)));
@@ -119,8 +130,9 @@ impl H264Writer {
             dst[y * stride..y * stride + row].copy_from_slice(src);
         }
         self.sws.0.run(&self.rgb, &mut self.yuv).map_err(|e| self.err(format!("colour conversion: {e}")))?;
-        self.yuv.set_pts(Some(self.next_pts));
-        self.next_pts += 1;
+        self.yuv.set_pts(Some(pts));
+        self.next_pts = pts + 1;
+        self.frames += 1;
         self.yuv.set_color_space(ff::color::Space::SMPTE170M);
         self.yuv.set_color_range(ff::color::Range::MPEG);
         self.encoder.send_frame(&self.yuv).map_err(|e| self.err(format!("encoder: {e}")))?;
@@ -144,7 +156,7 @@ impl H264Writer {
 
     /// Frames written so far.
     pub fn frames(&self) -> u64 {
-        self.next_pts as u64
+        self.frames
     }
 
     /// Flushes the encoder and writes the trailer (and, with faststart, moves the index first).
@@ -152,7 +164,7 @@ impl H264Writer {
         self.encoder.send_eof().map_err(|e| self.err(format!("encoder: {e}")))?;
         self.drain()?;
         self.octx.write_trailer().map_err(|e| self.err(format!("cannot finish the file: {e}")))?;
-        Ok(self.next_pts as u64)
+        Ok(self.frames)
     }
 }
 

@@ -56,6 +56,31 @@ fn decoded_pixels_match_the_rendered_frame() {
 }
 
 #[test]
+fn variable_frame_rate_video_keeps_its_own_timestamps() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("vfr.mp4");
+    // Millisecond time base; bursts at 25 fps and 50 fps with a pause between.
+    let ms: Vec<i64> = (0..10).map(|i| i * 40).chain((0..20).map(|i| 1000 + i * 20)).chain([1700, 2300, 2310]).collect();
+    let mut w = vip_review::encode::H264Writer::create(&path, 64, 48, vip_review::encode::fps_rational(1000.0), 20, "veryfast").unwrap();
+    for (k, &t) in ms.iter().enumerate() {
+        w.push_at(&vec![(k * 7 % 255) as u8; 64 * 48 * 3], t).unwrap();
+    }
+    assert_eq!(w.finish().unwrap(), ms.len() as u64);
+    let mut src = ingest::open(&path, &opts(Sampling::All)).unwrap();
+    let frames = drain(src.as_mut());
+    assert_eq!(frames.len(), ms.len());
+    for ((index, t), (k, want)) in frames.iter().zip(ms.iter().enumerate()) {
+        assert_eq!(*index, k as u64);
+        assert!((t - *want as f64 / 1000.0).abs() < 1e-6, "frame {k}: {t} s, want {want} ms");
+    }
+    assert!(src.damage().is_clean(), "irregular timing is not damage: {:?}", src.damage());
+    // Sampling at 5 frames/s goes by time, not by count.
+    let mut sampled = ingest::open(&path, &opts(Sampling::Fps(5.0))).unwrap();
+    let times: Vec<f64> = drain(sampled.as_mut()).into_iter().map(|f| f.1).collect();
+    assert_eq!(times, vec![0.0, 0.2, 1.0, 1.2, 1.7, 2.3]);
+}
+
+#[test]
 fn sampling_by_rate_and_by_count_and_resizing() {
     let (dir, _) = common::synth_clip(2.0, 8, 1, (320, 240), false);
     let path = dir.path().join("video.mp4");

@@ -74,7 +74,9 @@ struct Decoder {
     input: ff::format::context::Input,
     decoder: ff::decoder::Video,
     stream_index: usize,
-    time_base: f64,
+    /// The time base as numerator and denominator, for exact tick → second conversion.
+    tb_num: i64,
+    tb_den: i64,
     start_pts: Option<i64>,
     /// Expected ticks between frames for constant-rate video (gap detection), else `None`.
     frame_ticks: Option<f64>,
@@ -247,7 +249,8 @@ impl Decoder {
         let codec_name = ff::codec::decoder::find(params.id())
             .map(|c| c.name().to_string())
             .unwrap_or_else(|| format!("{:?}", params.id()).to_lowercase());
-        let time_base = rational(stream.time_base()).unwrap_or(1.0 / 90_000.0);
+        let stream_tb = if rational(stream.time_base()).is_some() { stream.time_base() } else { ff::Rational::new(1, 90_000) };
+        let time_base = rational(stream_tb).expect("positive time base");
         let avg = rational(stream.avg_frame_rate());
         let real = rational(stream.rate());
         let fps = avg.or(real);
@@ -313,7 +316,8 @@ impl Decoder {
             input,
             decoder,
             stream_index,
-            time_base,
+            tb_num: stream_tb.numerator().max(1) as i64,
+            tb_den: stream_tb.denominator().max(1) as i64,
             start_pts,
             frame_ticks,
             frames_listed,
@@ -333,7 +337,10 @@ impl Decoder {
     }
 
     fn ticks_to_s(&self, pts: i64) -> f64 {
-        (pts - self.start_pts.unwrap_or(0)) as f64 * self.time_base
+        // ticks × num / den in integers first: 2300 ticks of 1/1000 s are 2.3 s, not 2.3000000000000003.
+        let ticks = (pts - self.start_pts.unwrap_or(0)) as i128 * self.tb_num as i128;
+        let den = self.tb_den as i128;
+        (ticks / den) as f64 + (ticks % den) as f64 / den as f64
     }
 
     /// Feeds the decoder one packet of our stream (or the end of stream).
