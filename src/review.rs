@@ -74,25 +74,20 @@ enum Msg {
 pub fn review(cfg: &ReviewConfig) -> Result<ReviewSummary, ReviewError> {
     std::fs::create_dir_all(&cfg.out).map_err(|source| ReviewError::OutDir { path: cfg.out.clone(), source })?;
     let started = Instant::now();
-    let mut inputs = Vec::new();
     let summary_path = cfg.out.join("review.json");
-    for path in &cfg.inputs {
-        inputs.push(review_input(path, cfg));
-        // Written after every input, so that an interrupted batch keeps what was done.
-        let summary = ReviewSummary {
-            tool: format!("vip-review {}", env!("CARGO_PKG_VERSION")),
-            out: cfg.out.clone(),
-            inputs: inputs.clone(),
-            seconds: started.elapsed().as_secs_f64(),
-        };
-        write_json(&summary_path, &summary)?;
-    }
-    Ok(ReviewSummary {
+    let mut summary = ReviewSummary {
         tool: format!("vip-review {}", env!("CARGO_PKG_VERSION")),
         out: cfg.out.clone(),
-        inputs,
-        seconds: started.elapsed().as_secs_f64(),
-    })
+        inputs: Vec::new(),
+        seconds: 0.0,
+    };
+    for path in &cfg.inputs {
+        summary.inputs.push(review_input(path, cfg));
+        summary.seconds = started.elapsed().as_secs_f64();
+        // Written after every input, so that an interrupted batch keeps what was done.
+        write_json(&summary_path, &summary)?;
+    }
+    Ok(summary)
 }
 
 fn review_input(path: &Path, cfg: &ReviewConfig) -> InputSummary {
