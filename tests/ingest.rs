@@ -243,3 +243,25 @@ fn list_file_and_empty_folder() {
     let err = ingest::open(empty.path(), &opts(Sampling::All)).err().unwrap();
     assert!(matches!(err, IngestError::NoImages { .. }));
 }
+
+#[test]
+fn other_containers_and_codecs_decode_frame_exactly() {
+    let (dir, cfg) = common::synth_clip(2.0, 12, 1, (160, 128), false);
+    let src_path = dir.path().join("video.mp4");
+    for (name, codec) in [("clip.avi", "mpeg4"), ("clip.mkv", "ffv1"), ("clip.mov", "mjpeg")] {
+        let out = dir.path().join(name);
+        let status = std::process::Command::new("ffmpeg")
+            .args(["-v", "error", "-nostdin", "-y", "-i"])
+            .arg(&src_path)
+            .args(["-c:v", codec])
+            .arg(&out)
+            .status()
+            .expect("ffmpeg is installed by the setup script");
+        assert!(status.success());
+        let mut src = ingest::open(&out, &opts(Sampling::All)).unwrap();
+        let frames = drain(src.as_mut());
+        assert_eq!(frames.len() as u64, cfg.frame_count(), "{name}");
+        assert!((frames[30].1 - 30.0 / 25.0).abs() < 1e-3, "{name}: {:?}", frames[30]);
+        assert!(src.damage().is_clean(), "{name}: {:?}", src.damage());
+    }
+}
