@@ -7,6 +7,8 @@
 pub mod encode;
 pub mod ingest;
 pub mod progress;
+pub mod novelty;
 pub mod review;
+pub mod rng;
 pub mod synth;
 pub mod timefmt;

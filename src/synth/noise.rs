@@ -146,49 +146,7 @@ pub fn angular(theta: f32, period: u32, seed: u32) -> f32 {
     a + (b - a) * t
 }
 
-/// A small deterministic generator for scene layout (not for per-pixel work).
-#[derive(Clone, Debug)]
-pub struct Rng(u64);
-
-impl Rng {
-    pub fn new(seed: u64) -> Self {
-        Rng(seed ^ 0x853c_49e6_748f_ea9b)
-    }
-
-    pub fn next_u64(&mut self) -> u64 {
-        // splitmix64
-        self.0 = self.0.wrapping_add(0x9e37_79b9_7f4a_7c15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
-        z ^ (z >> 31)
-    }
-
-    /// Uniform in [0, 1).
-    pub fn f64(&mut self) -> f64 {
-        (self.next_u64() >> 11) as f64 * (1.0 / (1u64 << 53) as f64)
-    }
-
-    pub fn range(&mut self, lo: f64, hi: f64) -> f64 {
-        lo + (hi - lo) * self.f64()
-    }
-
-    pub fn below(&mut self, n: usize) -> usize {
-        (self.f64() * n as f64) as usize % n.max(1)
-    }
-
-    pub fn chance(&mut self, p: f64) -> bool {
-        self.f64() < p
-    }
-
-    pub fn sign(&mut self) -> f64 {
-        if self.chance(0.5) { 1.0 } else { -1.0 }
-    }
-
-    pub fn u32(&mut self) -> u32 {
-        self.next_u64() as u32
-    }
-}
+pub use crate::rng::Rng;
 
 #[cfg(test)]
 mod tests {
@@ -222,12 +180,4 @@ mod tests {
         assert!((a - b).abs() < 0.01, "angular noise must wrap around");
     }
 
-    #[test]
-    fn rng_is_deterministic() {
-        let (mut a, mut b) = (Rng::new(5), Rng::new(5));
-        for _ in 0..10 {
-            assert_eq!(a.next_u64(), b.next_u64());
-        }
-        assert_ne!(Rng::new(5).next_u64(), Rng::new(6).next_u64());
-    }
 }

@@ -1,0 +1,173 @@
+//! Reconstruction losses, computed in candle so that they train: MSE, SSIM (11×11 Gaussian
+//! window, σ = 1.5, as a depthwise convolution — groups = channels — which has a backward pass),
+//! and SSIM+MSE with both terms normalised.
+
+use candle_core::{DType, Device, Result, Tensor, D};
+use serde::{Deserialize, Serialize};
+
+/// Which loss to train with.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum LossKind {
+    Mse,
+    Ssim,
+    SsimMse,
+}
+
+impl LossKind {
+    pub fn parse(s: &str) -> std::result::Result<Self, String> {
+        match s.to_ascii_lowercase().as_str() {
+            "mse" => Ok(LossKind::Mse),
+            "ssim" => Ok(LossKind::Ssim),
+            "ssim+mse" | "ssim-mse" | "mse+ssim" => Ok(LossKind::SsimMse),
+            other => Err(format!("unknown loss '{other}' (mse, ssim, ssim+mse)")),
+        }
+    }
+
+    pub fn name(&self) -> &'static str {
+        match self {
+            LossKind::Mse => "mse",
+            LossKind::Ssim => "ssim",
+            LossKind::SsimMse => "ssim+mse",
+        }
+    }
+}
+
+const WINDOW: usize = 11;
+const SIGMA: f64 = 1.5;
+const C1: f64 = 0.01 * 0.01;
+const C2: f64 = 0.03 * 0.03;
+
+/// The depthwise Gaussian window, shape (channels, 1, 11, 11).
+pub fn gaussian_window(channels: usize, device: &Device) -> Result<Tensor> {
+    let half = (WINDOW / 2) as f64;
+    let g: Vec<f64> = (0..WINDOW).map(|i| (-((i as f64 - half).powi(2)) / (2.0 * SIGMA * SIGMA)).exp()).collect();
+    let sum: f64 = g.iter().sum();
+    let mut w = Vec::with_capacity(channels * WINDOW * WINDOW);
+    for _ in 0..channels {
+        for a in &g {
+            for b in &g {
+                w.push((a * b / (sum * sum)) as f32);
+            }
+        }
+    }
+    Tensor::from_vec(w, (channels, 1, WINDOW, WINDOW), device)
+}
+
+/// Per-sample SSIM (mean of the SSIM map over the valid region and channels), shape (batch,).
+pub fn ssim_per_sample(x: &Tensor, y: &Tensor, window: &Tensor) -> Result<Tensor> {
+    let c = x.dim(1)?;
+    let blur = |t: &Tensor| t.conv2d(window, 0, 1, 1, c);
+    let mx = blur(x)?;
+    let my = blur(y)?;
+    let mx2 = mx.sqr()?;
+    let my2 = my.sqr()?;
+    let mxy = (&mx * &my)?;
+    let sx = (blur(&x.sqr()?)? - &mx2)?;
+    let sy = (blur(&y.sqr()?)? - &my2)?;
+    let sxy = (blur(&(x * y)?)? - &mxy)?;
+    let num = ((mxy.affine(2.0, C1)?) * (sxy.affine(2.0, C2)?))?;
+    let den = (((mx2 + my2)?.affine(1.0, C1)?) * ((sx + sy)?.affine(1.0, C2)?))?;
+    (num / den)?.flatten_from(1)?.mean(D::Minus1)
+}
+
+/// Per-sample mean squared error, shape (batch,).
+pub fn mse_per_sample(x: &Tensor, y: &Tensor) -> Result<Tensor> {
+    (x - y)?.sqr()?.flatten_from(1)?.mean(D::Minus1)
+}
+
+/// A loss with its normalisation: for SSIM+MSE each term is divided by its value on the first
+/// batch it sees, so that both weigh the same whatever their natural scales (MSE ≈ 1e-3,
+/// 1 − SSIM ≈ 1e-1 on footage).
+#[derive(Clone, Debug)]
+pub struct Loss {
+    pub kind: LossKind,
+    window: Tensor,
+    scale: Option<(f64, f64)>,
+}
+
+impl Loss {
+    pub fn new(kind: LossKind, device: &Device) -> Result<Self> {
+        Ok(Loss { kind, window: gaussian_window(3, device)?, scale: None })
+    }
+
+    /// The normalisation scales (1 − SSIM, MSE) in use, once fixed.
+    pub fn scales(&self) -> Option<(f64, f64)> {
+        self.scale
+    }
+
+    pub fn with_scales(mut self, scales: (f64, f64)) -> Self {
+        self.scale = Some(scales);
+        self
+    }
+
+    /// Per-sample loss, shape (batch,), differentiable.
+    pub fn per_sample(&mut self, input: &Tensor, recon: &Tensor) -> Result<Tensor> {
+        match self.kind {
+            LossKind::Mse => mse_per_sample(input, recon),
+            LossKind::Ssim => ssim_per_sample(input, recon, &self.window)?.affine(-1.0, 1.0),
+            LossKind::SsimMse => {
+                let dssim = ssim_per_sample(input, recon, &self.window)?.affine(-1.0, 1.0)?;
+                let mse = mse_per_sample(input, recon)?;
+                let (s_ssim, s_mse) = match self.scale {
+                    Some(s) => s,
+                    None => {
+                        let s = (
+                            dssim.mean_all()?.to_dtype(DType::F64)?.to_scalar::<f64>()?.max(1e-6),
+                            mse.mean_all()?.to_dtype(DType::F64)?.to_scalar::<f64>()?.max(1e-8),
+                        );
+                        self.scale = Some(s);
+                        s
+                    }
+                };
+                dssim.affine(0.5 / s_ssim, 0.0)? + mse.affine(0.5 / s_mse, 0.0)?
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn ssim_of_an_image_with_itself_is_one_and_drops_with_noise() {
+        let dev = Device::Cpu;
+        let w = gaussian_window(3, &dev).unwrap();
+        let sum: f32 = w.get(0).unwrap().sum_all().unwrap().to_scalar().unwrap();
+        assert!((sum - 1.0).abs() < 1e-5);
+        let x = Tensor::rand(0f32, 1f32, (2, 3, 32, 32), &dev).unwrap();
+        let s = ssim_per_sample(&x, &x, &w).unwrap().to_vec1::<f32>().unwrap();
+        assert!(s.iter().all(|v| (v - 1.0).abs() < 1e-4), "{s:?}");
+        // Structure lost: a flat image against the same image with noise.
+        let flat = Tensor::full(0.5f32, (2, 3, 32, 32), &dev).unwrap();
+        let noise = Tensor::rand(-0.2f32, 0.2f32, (2, 3, 32, 32), &dev).unwrap();
+        let y = (&flat + noise).unwrap();
+        let s2 = ssim_per_sample(&flat, &y, &w).unwrap().to_vec1::<f32>().unwrap();
+        assert!(s2.iter().all(|v| *v < 0.1), "{s2:?}");
+    }
+
+    /// Reference value: SSIM of a constant 0.5 image against 0.6 (means differ, no variance):
+    /// (2·0.5·0.6 + C1) / (0.5² + 0.6² + C1) = 0.60010 / 0.61010.
+    #[test]
+    fn ssim_matches_the_closed_form_for_flat_images() {
+        let dev = Device::Cpu;
+        let w = gaussian_window(3, &dev).unwrap();
+        let x = Tensor::full(0.5f32, (1, 3, 16, 16), &dev).unwrap();
+        let y = Tensor::full(0.6f32, (1, 3, 16, 16), &dev).unwrap();
+        let s = ssim_per_sample(&x, &y, &w).unwrap().to_vec1::<f32>().unwrap()[0];
+        let want = (2.0 * 0.5 * 0.6 + C1) / (0.25 + 0.36 + C1);
+        assert!((s as f64 - want).abs() < 1e-4, "{s} vs {want}");
+    }
+
+    #[test]
+    fn combined_loss_weighs_both_terms_equally_on_the_first_batch() {
+        let dev = Device::Cpu;
+        let x = Tensor::rand(0f32, 1f32, (4, 3, 24, 24), &dev).unwrap();
+        let y = (&x * 0.9).unwrap();
+        let mut l = Loss::new(LossKind::SsimMse, &dev).unwrap();
+        let v: f32 = l.per_sample(&x, &y).unwrap().mean_all().unwrap().to_scalar().unwrap();
+        assert!((v - 1.0).abs() < 1e-3, "normalised terms sum to 1 on the first batch: {v}");
+        assert!(l.scales().is_some());
+    }
+}

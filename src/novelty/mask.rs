@@ -1,0 +1,370 @@
+//! From reconstruction error to objects: a per-pixel difference map, a threshold, a
+//! morphological clean-up, connected components and boxes in the source video's pixels.
+
+use serde::{Deserialize, Serialize};
+
+/// A grey image of f32 values (row-major).
+#[derive(Clone, Debug, PartialEq)]
+pub struct Map {
+    pub width: usize,
+    pub height: usize,
+    pub data: Vec<f32>,
+}
+
+impl Map {
+    pub fn new(width: usize, height: usize) -> Self {
+        Map { width, height, data: vec![0.0; width * height] }
+    }
+
+    #[inline]
+    pub fn at(&self, x: usize, y: usize) -> f32 {
+        self.data[y * self.width + x]
+    }
+}
+
+/// A binary image.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Mask {
+    pub width: usize,
+    pub height: usize,
+    pub data: Vec<bool>,
+}
+
+impl Mask {
+    pub fn new(width: usize, height: usize) -> Self {
+        Mask { width, height, data: vec![false; width * height] }
+    }
+
+    pub fn count(&self) -> usize {
+        self.data.iter().filter(|&&b| b).count()
+    }
+
+    /// Nearest-neighbour resize (to compare with masks at another size).
+    pub fn resize(&self, width: usize, height: usize) -> Mask {
+        let mut out = Mask::new(width, height);
+        for y in 0..height {
+            let sy = (y * self.height) / height;
+            for x in 0..width {
+                let sx = (x * self.width) / width;
+                out.data[y * width + x] = self.data[sy * self.width + sx];
+            }
+        }
+        out
+    }
+
+    fn erode(&self) -> Mask {
+        self.morph(true)
+    }
+
+    fn dilate(&self) -> Mask {
+        self.morph(false)
+    }
+
+    /// 3×3 erosion (`all`) or dilation (any).
+    fn morph(&self, all: bool) -> Mask {
+        let (w, h) = (self.width, self.height);
+        let mut out = Mask::new(w, h);
+        for y in 0..h {
+            for x in 0..w {
+                let mut v = all;
+                'n: for yy in y.saturating_sub(1)..(y + 2).min(h) {
+                    for xx in x.saturating_sub(1)..(x + 2).min(w) {
+                        let p = self.data[yy * w + xx];
+                        if all && !p {
+                            v = false;
+                            break 'n;
+                        }
+                        if !all && p {
+                            v = true;
+                            break 'n;
+                        }
+                    }
+                }
+                out.data[y * w + x] = v;
+            }
+        }
+        out
+    }
+}
+
+/// Per-pixel reconstruction error on the 0–255 scale: the mean absolute difference over the
+/// three channels of two planar RGB images in [0, 1] (as the model sees them).
+pub fn difference(input: &[f32], recon: &[f32], width: usize, height: usize) -> Map {
+    let n = width * height;
+    let mut m = Map::new(width, height);
+    for i in 0..n {
+        let d = (input[i] - recon[i]).abs() + (input[n + i] - recon[n + i]).abs() + (input[2 * n + i] - recon[2 * n + i]).abs();
+        m.data[i] = d * (255.0 / 3.0);
+    }
+    m
+}
+
+/// How a difference map becomes boxes.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct MaskParams {
+    /// Difference (0–255) above which a pixel is anomalous.
+    pub threshold: f32,
+    /// Remove specks with a 3×3 opening before grouping.
+    pub open: bool,
+    /// Dilations after the opening, to join fragments of one object.
+    pub dilate: usize,
+    /// Smallest component kept, in model pixels.
+    pub min_area: usize,
+}
+
+impl Default for MaskParams {
+    fn default() -> Self {
+        MaskParams { threshold: 40.0, open: true, dilate: 1, min_area: 6 }
+    }
+}
+
+/// A detection: box in source pixels (x0, y0 inclusive; x1, y1 exclusive) and its scores.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Detection {
+    pub x0: u32,
+    pub y0: u32,
+    pub x1: u32,
+    pub y1: u32,
+    /// Highest difference inside the component (0–255).
+    pub max_error: f32,
+    pub mean_error: f32,
+    /// Area in model pixels.
+    pub area: u32,
+}
+
+/// Thresholds `diff` (ignoring `exclude`), cleans up, and returns the mask and the boxes scaled
+/// to a `src_w`×`src_h` frame.
+pub fn detect(diff: &Map, exclude: Option<&Mask>, p: &MaskParams, src_w: u32, src_h: u32) -> (Mask, Vec<Detection>) {
+    let (w, h) = (diff.width, diff.height);
+    let mut m = Mask::new(w, h);
+    for i in 0..w * h {
+        m.data[i] = diff.data[i] > p.threshold && !exclude.is_some_and(|e| e.data[i]);
+    }
+    if p.open {
+        m = m.erode().dilate();
+    }
+    for _ in 0..p.dilate {
+        m = m.dilate();
+    }
+    let boxes = components(&m, diff, p.min_area, src_w, src_h);
+    // The mask keeps only the components that became detections.
+    let mut kept = Mask::new(w, h);
+    let (sx, sy) = (src_w as f32 / w as f32, src_h as f32 / h as f32);
+    for d in &boxes {
+        let (x0, x1) = ((d.x0 as f32 / sx) as usize, ((d.x1 as f32 / sx).ceil() as usize).min(w));
+        let (y0, y1) = ((d.y0 as f32 / sy) as usize, ((d.y1 as f32 / sy).ceil() as usize).min(h));
+        for y in y0..y1 {
+            for x in x0..x1 {
+                if m.data[y * w + x] {
+                    kept.data[y * w + x] = true;
+                }
+            }
+        }
+    }
+    (kept, boxes)
+}
+
+/// 8-connected components of `m` with at least `min_area` pixels, as boxes in source pixels.
+fn components(m: &Mask, diff: &Map, min_area: usize, src_w: u32, src_h: u32) -> Vec<Detection> {
+    let (w, h) = (m.width, m.height);
+    let mut label = vec![0u32; w * h];
+    let mut out = Vec::new();
+    let mut stack = Vec::new();
+    let mut next = 1u32;
+    for start in 0..w * h {
+        if !m.data[start] || label[start] != 0 {
+            continue;
+        }
+        label[start] = next;
+        stack.push(start);
+        let (mut x0, mut y0, mut x1, mut y1) = (usize::MAX, usize::MAX, 0, 0);
+        let (mut area, mut sum, mut max) = (0usize, 0.0f32, 0.0f32);
+        while let Some(i) = stack.pop() {
+            let (x, y) = (i % w, i / w);
+            x0 = x0.min(x);
+            y0 = y0.min(y);
+            x1 = x1.max(x + 1);
+            y1 = y1.max(y + 1);
+            area += 1;
+            sum += diff.data[i];
+            max = max.max(diff.data[i]);
+            for yy in y.saturating_sub(1)..(y + 2).min(h) {
+                for xx in x.saturating_sub(1)..(x + 2).min(w) {
+                    let j = yy * w + xx;
+                    if m.data[j] && label[j] == 0 {
+                        label[j] = next;
+                        stack.push(j);
+                    }
+                }
+            }
+        }
+        next += 1;
+        if area < min_area {
+            continue;
+        }
+        let (sx, sy) = (src_w as f64 / w as f64, src_h as f64 / h as f64);
+        out.push(Detection {
+            x0: (x0 as f64 * sx).floor() as u32,
+            y0: (y0 as f64 * sy).floor() as u32,
+            x1: ((x1 as f64 * sx).ceil() as u32).min(src_w),
+            y1: ((y1 as f64 * sy).ceil() as u32).min(src_h),
+            max_error: max,
+            mean_error: sum / area as f32,
+            area: area as u32,
+        });
+    }
+    out
+}
+
+/// Dice coefficient of two masks of one size (1 when both are empty).
+pub fn dice(a: &Mask, b: &Mask) -> f64 {
+    let (mut inter, mut na, mut nb) = (0usize, 0usize, 0usize);
+    for (&x, &y) in a.data.iter().zip(&b.data) {
+        na += x as usize;
+        nb += y as usize;
+        inter += (x && y) as usize;
+    }
+    if na + nb == 0 {
+        1.0
+    } else {
+        2.0 * inter as f64 / (na + nb) as f64
+    }
+}
+
+/// Finds burned-in overlays (telemetry text, logos): pixels that keep returning to the same
+/// value over frames of a moving camera (at least a quarter of the frames within ±4 grey levels
+/// of one value, where moving seabed spreads out), grown along rows into whole text lines so
+/// that changing digits inside a line are covered too. `frames` are grey images (0–255) of one
+/// size, spread over the footage; at least 8 are needed.
+pub fn static_regions(frames: &[Map]) -> Option<Mask> {
+    if frames.len() < 8 {
+        return None;
+    }
+    let (w, h) = (frames[0].width, frames[0].height);
+    let n = frames.len();
+    let mut stat = Mask::new(w, h);
+    let mut hist = [0u16; 66];
+    for i in 0..w * h {
+        hist.iter_mut().for_each(|c| *c = 0);
+        for f in frames {
+            hist[1 + (f.data[i].clamp(0.0, 255.0) as usize >> 2)] += 1;
+        }
+        let mode = hist.windows(3).map(|t| t[0] + t[1] + t[2]).max().unwrap_or(0) as usize;
+        stat.data[i] = mode * 4 >= n;
+    }
+    // Grow along rows to join the glyphs of a line (a gap of up to three or four characters of
+    // changing digits), then a little in every direction for outlines and compression ringing.
+    let gap = (w / 12).max(4);
+    let mut rows = stat.clone();
+    for y in 0..h {
+        let mut last: Option<usize> = None;
+        for x in 0..w {
+            if stat.data[y * w + x] {
+                if let Some(l) = last {
+                    if x - l <= gap {
+                        for xx in l..x {
+                            rows.data[y * w + xx] = true;
+                        }
+                    }
+                }
+                last = Some(x);
+            }
+        }
+    }
+    // Keep only wide, thin runs (text lines), not isolated static pixels.
+    let mut out = Mask::new(w, h);
+    for y in 0..h {
+        let mut x = 0;
+        while x < w {
+            if rows.data[y * w + x] {
+                let start = x;
+                while x < w && rows.data[y * w + x] {
+                    x += 1;
+                }
+                if x - start >= gap * 2 {
+                    for xx in start..x {
+                        out.data[y * w + xx] = true;
+                    }
+                }
+            } else {
+                x += 1;
+            }
+        }
+    }
+    let mut grown = out;
+    for _ in 0..2 {
+        grown = grown.dilate();
+    }
+    Some(grown)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_blob_becomes_one_box_in_source_pixels_and_specks_vanish() {
+        let mut d = Map::new(40, 30);
+        for y in 10..16 {
+            for x in 20..28 {
+                d.data[y * 40 + x] = 90.0;
+            }
+        }
+        d.data[2 * 40 + 2] = 200.0; // a single noisy pixel
+        let (mask, boxes) = detect(&d, None, &MaskParams { dilate: 0, ..MaskParams::default() }, 400, 300);
+        assert_eq!(boxes.len(), 1, "{boxes:?}");
+        let b = boxes[0];
+        assert_eq!((b.x0, b.y0, b.x1, b.y1), (200, 100, 280, 160));
+        assert_eq!(b.max_error, 90.0);
+        assert_eq!(mask.count(), 48);
+        assert!(!mask.data[2 * 40 + 2]);
+    }
+
+    #[test]
+    fn excluded_pixels_never_detect() {
+        let mut d = Map::new(20, 20);
+        d.data.iter_mut().for_each(|v| *v = 100.0);
+        let mut ex = Mask::new(20, 20);
+        ex.data.iter_mut().for_each(|v| *v = true);
+        let (_, boxes) = detect(&d, Some(&ex), &MaskParams::default(), 20, 20);
+        assert!(boxes.is_empty());
+    }
+
+    #[test]
+    fn dice_of_known_overlaps() {
+        let mut a = Mask::new(4, 1);
+        let mut b = Mask::new(4, 1);
+        a.data = vec![true, true, false, false];
+        b.data = vec![false, true, true, false];
+        assert!((dice(&a, &b) - 0.5).abs() < 1e-12);
+        assert_eq!(dice(&Mask::new(3, 3), &Mask::new(3, 3)), 1.0);
+    }
+
+    #[test]
+    fn static_text_lines_are_found_and_moving_texture_is_not() {
+        let (w, h) = (160, 40);
+        let mut frames = Vec::new();
+        for k in 0..12 {
+            let mut m = Map::new(w, h);
+            for y in 0..h {
+                for x in 0..w {
+                    // Moving texture.
+                    m.data[y * w + x] = (((x + 3 * k) * 37 + y * 91) % 97) as f32 * 2.0;
+                }
+            }
+            // A line of "glyphs" at rows 2–6, with a changing digit at columns 30–34.
+            for y in 2..7 {
+                for x in (4..60).step_by(3) {
+                    let v = if (30..35).contains(&x) { (k * 40 % 255) as f32 } else { 250.0 };
+                    m.data[y * w + x] = v;
+                }
+            }
+            frames.push(m);
+        }
+        let s = static_regions(&frames).unwrap();
+        assert!(s.data[4 * w + 31], "the changing digit inside the line is covered");
+        assert!(s.data[4 * w + 10]);
+        let below: usize = (15..h).map(|y| (0..w).filter(|&x| s.data[y * w + x]).count()).sum();
+        assert_eq!(below, 0, "moving texture is not static");
+    }
+}

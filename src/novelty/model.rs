@@ -1,0 +1,253 @@
+//! The thesis's autoencoders, built from a `VarBuilder`: the dense autoencoder (dAE: stride-2
+//! 3×3 conv encoder → flatten → dense latent → mirror decoder) and the fully convolutional one
+//! (cAE: the latent is the last conv map). Decoders use transposed convolutions (as Keras's
+//! Conv2DTranspose in the thesis) and end in a 3×3 conv to RGB with a sigmoid.
+//!
+//! Weight names: `enc.{i}.{weight,bias}`, `latent.{weight,bias}` and `expand.{weight,bias}`
+//! (dAE only), `dec.{i}.{weight,bias}`, `out.{weight,bias}`.
+
+use std::collections::HashMap;
+use std::path::Path;
+
+use candle_core::{DType, Device, Module, Tensor};
+use candle_nn::{Conv2d, Conv2dConfig, ConvTranspose2d, ConvTranspose2dConfig, Linear, VarBuilder};
+use serde::{Deserialize, Serialize};
+
+use super::NoveltyError;
+
+/// Dense or fully convolutional.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Family {
+    Dense,
+    Conv,
+}
+
+/// Everything needed to rebuild a model: stored in the weights file's metadata.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct AeConfig {
+    pub family: Family,
+    /// Encoder filters, one stride-2 layer each.
+    pub filters: Vec<usize>,
+    /// Size of the dense latent (dAE only).
+    pub latent: usize,
+    /// Input size (pixels); both must be divisible by 2^layers.
+    pub width: usize,
+    pub height: usize,
+}
+
+impl AeConfig {
+    /// The thesis's "dAE Model 2" (filters 16, 32, 32, 64, 64; latent 256) at 224×224.
+    pub fn dae_model2() -> Self {
+        AeConfig { family: Family::Dense, filters: vec![16, 32, 32, 64, 64], latent: 256, width: 224, height: 224 }
+    }
+
+    /// The thesis's "cAE Model 1" (filters 16, 8, 8, 8) at 224×224.
+    pub fn cae_model1() -> Self {
+        AeConfig { family: Family::Conv, filters: vec![16, 8, 8, 8], latent: 0, width: 224, height: 224 }
+    }
+
+    /// A named preset: `dae2`, `dae2-512`, `cae1`, each optionally with `@WxH` (e.g.
+    /// `dae2@320x256`).
+    pub fn preset(name: &str) -> Result<Self, String> {
+        let (base, size) = match name.split_once('@') {
+            Some((b, s)) => (b, Some(s)),
+            None => (name, None),
+        };
+        let mut cfg = match base {
+            "dae2" => Self::dae_model2(),
+            "dae2-512" => AeConfig { latent: 512, ..Self::dae_model2() },
+            "dae1" => AeConfig { family: Family::Dense, filters: vec![32, 64, 64], latent: 256, width: 224, height: 224 },
+            "cae1" => Self::cae_model1(),
+            "cae2" => AeConfig { family: Family::Conv, filters: vec![16, 8, 8, 8, 8], latent: 0, width: 224, height: 224 },
+            other => return Err(format!("unknown model '{other}' (dae1, dae2, dae2-512, cae1, cae2, optionally @WxH)")),
+        };
+        if let Some(s) = size {
+            let (w, h) = crate::ingest::parse_size(s)?;
+            cfg.width = w as usize;
+            cfg.height = h as usize;
+        }
+        cfg.validate()?;
+        Ok(cfg)
+    }
+
+    pub fn validate(&self) -> Result<(), String> {
+        if self.filters.is_empty() || self.filters.iter().any(|&f| f == 0) {
+            return Err("the encoder needs at least one layer with filters > 0".into());
+        }
+        let k = 1usize << self.filters.len();
+        if self.width % k != 0 || self.height % k != 0 {
+            return Err(format!("input {}x{} must be divisible by {k} for {} stride-2 layers", self.width, self.height, self.filters.len()));
+        }
+        if self.family == Family::Dense && self.latent == 0 {
+            return Err("a dense autoencoder needs a latent size".into());
+        }
+        Ok(())
+    }
+
+    /// Size of the last encoder map (channels, height, width).
+    pub fn bottleneck(&self) -> (usize, usize, usize) {
+        let k = 1usize << self.filters.len();
+        (*self.filters.last().expect("validated"), self.height / k, self.width / k)
+    }
+
+    pub fn describe(&self) -> String {
+        let f: Vec<String> = self.filters.iter().map(|f| f.to_string()).collect();
+        match self.family {
+            Family::Dense => format!("dAE [{}] latent {} at {}x{}", f.join(","), self.latent, self.width, self.height),
+            Family::Conv => format!("cAE [{}] at {}x{}", f.join(","), self.width, self.height),
+        }
+    }
+}
+
+/// An autoencoder. `forward` takes NCHW RGB in [0, 1] and returns the reconstruction.
+pub struct Autoencoder {
+    pub config: AeConfig,
+    enc: Vec<Conv2d>,
+    latent: Option<(Linear, Linear)>,
+    dec: Vec<ConvTranspose2d>,
+    out: Conv2d,
+}
+
+impl Autoencoder {
+    pub fn new(config: AeConfig, vb: VarBuilder) -> candle_core::Result<Self> {
+        config.validate().map_err(candle_core::Error::msg)?;
+        let down = Conv2dConfig { padding: 1, stride: 2, ..Default::default() };
+        let up = ConvTranspose2dConfig { padding: 1, output_padding: 1, stride: 2, ..Default::default() };
+        let mut enc = Vec::new();
+        let mut c_in = 3;
+        for (i, &f) in config.filters.iter().enumerate() {
+            enc.push(candle_nn::conv2d(c_in, f, 3, down, vb.pp(format!("enc.{i}")))?);
+            c_in = f;
+        }
+        let latent = match config.family {
+            Family::Dense => {
+                let (c, h, w) = config.bottleneck();
+                let flat = c * h * w;
+                Some((
+                    candle_nn::linear(flat, config.latent, vb.pp("latent"))?,
+                    candle_nn::linear(config.latent, flat, vb.pp("expand"))?,
+                ))
+            }
+            Family::Conv => None,
+        };
+        let mut dec = Vec::new();
+        let rev: Vec<usize> = config.filters.iter().rev().copied().collect();
+        for i in 0..rev.len() {
+            let c_out = if i + 1 < rev.len() { rev[i + 1] } else { rev[i] };
+            dec.push(candle_nn::conv_transpose2d(rev[i], c_out, 3, up, vb.pp(format!("dec.{i}")))?);
+        }
+        let out = candle_nn::conv2d(config.filters[0], 3, 3, Conv2dConfig { padding: 1, ..Default::default() }, vb.pp("out"))?;
+        Ok(Autoencoder { config, enc, latent, dec, out })
+    }
+
+    /// The encoder's output (the dense latent, or the last conv map flattened).
+    pub fn encode(&self, x: &Tensor) -> candle_core::Result<Tensor> {
+        let mut h = x.clone();
+        for c in &self.enc {
+            h = c.forward(&h)?.relu()?;
+        }
+        match &self.latent {
+            Some((l, _)) => l.forward(&h.flatten_from(1)?),
+            None => h.flatten_from(1),
+        }
+    }
+
+    pub fn forward(&self, x: &Tensor) -> candle_core::Result<Tensor> {
+        let mut h = x.clone();
+        for c in &self.enc {
+            h = c.forward(&h)?.relu()?;
+        }
+        if let Some((l, e)) = &self.latent {
+            let (c, hh, ww) = self.config.bottleneck();
+            let b = h.dim(0)?;
+            h = e.forward(&l.forward(&h.flatten_from(1)?)?)?.relu()?.reshape((b, c, hh, ww))?;
+        }
+        for d in &self.dec {
+            h = d.forward(&h)?.relu()?;
+        }
+        candle_nn::ops::sigmoid(&self.out.forward(&h)?)
+    }
+}
+
+/// Metadata key that holds the [`AeConfig`] as JSON.
+pub const CONFIG_KEY: &str = "vip_review.autoencoder";
+/// Metadata key that holds the detector settings (threshold etc.) as JSON, when known.
+pub const DETECTOR_KEY: &str = "vip_review.detector";
+
+/// Saves named tensors with the model's config (and optional detector settings) as metadata,
+/// so that the file loads without flags.
+pub fn save_model(path: &Path, tensors: &HashMap<String, Tensor>, config: &AeConfig, detector: Option<&str>) -> Result<(), NoveltyError> {
+    let mut meta = HashMap::new();
+    meta.insert(CONFIG_KEY.to_string(), serde_json::to_string(config).expect("config serialises"));
+    if let Some(d) = detector {
+        meta.insert(DETECTOR_KEY.to_string(), d.to_string());
+    }
+    let mut items: Vec<(&String, &Tensor)> = tensors.iter().collect();
+    items.sort_by(|a, b| a.0.cmp(b.0));
+    safetensors::serialize_to_file(items, Some(meta), path)
+        .map_err(|e| NoveltyError::Model { path: path.to_owned(), reason: e.to_string() })
+}
+
+/// A model file's contents: config, optional detector settings, and its tensors.
+pub struct ModelFile {
+    pub config: AeConfig,
+    pub detector: Option<String>,
+    pub tensors: HashMap<String, Tensor>,
+}
+
+/// Reads a model file written by [`save_model`] (tensors converted to f32 on `device`).
+pub fn load_model(path: &Path, device: &Device) -> Result<ModelFile, NoveltyError> {
+    let err = |reason: String| NoveltyError::Model { path: path.to_owned(), reason };
+    let bytes = std::fs::read(path).map_err(|e| err(e.to_string()))?;
+    let (_, meta) = safetensors::SafeTensors::read_metadata(&bytes).map_err(|e| err(format!("not a safetensors file: {e}")))?;
+    let meta = meta.metadata().clone().unwrap_or_default();
+    let config: AeConfig = serde_json::from_str(meta.get(CONFIG_KEY).ok_or_else(|| err(format!("no '{CONFIG_KEY}' metadata: not a vip-review model")))?)
+        .map_err(|e| err(format!("bad model config: {e}")))?;
+    config.validate().map_err(err)?;
+    let tensors = candle_core::safetensors::load_buffer(&bytes, device).map_err(|e| err(e.to_string()))?;
+    let tensors = tensors
+        .into_iter()
+        .map(|(k, v)| Ok((k, v.to_dtype(DType::F32)?)))
+        .collect::<candle_core::Result<HashMap<_, _>>>()
+        .map_err(|e| err(e.to_string()))?;
+    Ok(ModelFile { config, detector: meta.get(DETECTOR_KEY).cloned(), tensors })
+}
+
+impl ModelFile {
+    /// The autoencoder with these weights.
+    pub fn build(&self, device: &Device) -> Result<Autoencoder, NoveltyError> {
+        let vb = VarBuilder::from_tensors(self.tensors.clone(), DType::F32, device);
+        Autoencoder::new(self.config.clone(), vb).map_err(|e| NoveltyError::Candle(e.to_string()))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use candle_nn::VarMap;
+
+    #[test]
+    fn shapes_round_trip_for_both_families() {
+        let dev = Device::Cpu;
+        for cfg in [AeConfig { width: 64, height: 32, ..AeConfig::dae_model2() }, AeConfig { width: 32, height: 48, ..AeConfig::cae_model1() }] {
+            let vm = VarMap::new();
+            let ae = Autoencoder::new(cfg.clone(), VarBuilder::from_varmap(&vm, DType::F32, &dev)).unwrap();
+            let x = Tensor::rand(0f32, 1f32, (2, 3, cfg.height, cfg.width), &dev).unwrap();
+            let y = ae.forward(&x).unwrap();
+            assert_eq!(y.dims(), x.dims());
+            let z = ae.encode(&x).unwrap();
+            let (c, h, w) = cfg.bottleneck();
+            let want = if cfg.family == Family::Dense { cfg.latent } else { c * h * w };
+            assert_eq!(z.dims(), &[2, want]);
+        }
+    }
+
+    #[test]
+    fn presets_and_bad_sizes() {
+        assert_eq!(AeConfig::preset("dae2").unwrap(), AeConfig::dae_model2());
+        assert_eq!(AeConfig::preset("cae1@320x256").unwrap().width, 320);
+        assert!(AeConfig::preset("dae2@100x100").is_err(), "100 is not divisible by 32");
+        assert!(AeConfig::preset("vae").is_err());
+    }
+}

@@ -1,0 +1,245 @@
+//! Training an autoencoder on normal footage: Adam, mini-batches, a held-out split, early
+//! stopping, and an optional trimmed loss (drop the worst-reconstructed fraction of each batch)
+//! that makes fitting on unlabelled footage robust to the few frames with objects.
+
+use std::time::{Duration, Instant};
+
+use candle_core::{DType, Device, Tensor};
+use candle_nn::{AdamW, Optimizer, ParamsAdamW, VarBuilder, VarMap};
+use serde::Serialize;
+
+use super::loss::{Loss, LossKind};
+use super::model::{AeConfig, Autoencoder, ModelFile};
+use super::{NoveltyError, TrainImage};
+use crate::progress::Progress;
+use crate::rng::Rng;
+
+/// How to train.
+#[derive(Clone, Debug)]
+pub struct TrainConfig {
+    pub loss: LossKind,
+    pub lr: f64,
+    pub batch: usize,
+    pub max_epochs: usize,
+    /// Early stopping: stop after `patience` epochs without a validation improvement of at
+    /// least `min_delta`.
+    pub patience: usize,
+    pub min_delta: f64,
+    /// Fraction of images held out for validation.
+    pub val_fraction: f64,
+    /// Fraction of each batch (the worst reconstructed) left out of the gradient.
+    pub trim: f64,
+    /// Stop after this much wall time, whatever the epoch.
+    pub budget: Option<Duration>,
+    /// Stop after this many optimiser steps.
+    pub max_steps: Option<usize>,
+    pub seed: u64,
+}
+
+impl Default for TrainConfig {
+    /// The thesis's settings (Table 4.3): Adam, lr 1e-4, batch 4, up to 200 epochs, early
+    /// stopping min_delta 1e-4 patience 20; a 20 % validation split.
+    fn default() -> Self {
+        TrainConfig {
+            loss: LossKind::SsimMse,
+            lr: 1e-4,
+            batch: 4,
+            max_epochs: 200,
+            patience: 20,
+            min_delta: 1e-4,
+            val_fraction: 0.2,
+            trim: 0.0,
+            budget: None,
+            max_steps: None,
+            seed: 1,
+        }
+    }
+}
+
+/// What training did.
+#[derive(Clone, Debug, Serialize)]
+pub struct TrainReport {
+    pub model: String,
+    pub loss: String,
+    pub train_images: usize,
+    pub val_images: usize,
+    pub epochs: usize,
+    pub steps: usize,
+    pub best_epoch: usize,
+    pub best_val_loss: f64,
+    pub train_loss: Vec<f64>,
+    pub val_loss: Vec<f64>,
+    pub stopped_by: String,
+    pub seconds: f64,
+    /// The SSIM+MSE normalisation scales (1 − SSIM, MSE) fixed on the first batch.
+    pub loss_scales: Option<(f64, f64)>,
+}
+
+/// Stacks images into an NCHW f32 batch in [0, 1].
+pub fn batch_tensor(images: &[&TrainImage], device: &Device) -> candle_core::Result<Tensor> {
+    let (w, h) = (images[0].width, images[0].height);
+    let mut data = Vec::with_capacity(images.len() * 3 * w * h);
+    for img in images {
+        data.extend(img.planar.iter().map(|&v| v as f32 * (1.0 / 255.0)));
+    }
+    Tensor::from_vec(data, (images.len(), 3, h, w), device)
+}
+
+fn trimmed_mean(per_sample: &Tensor, trim: f64) -> candle_core::Result<Tensor> {
+    let n = per_sample.dim(0)?;
+    let drop = ((n as f64) * trim).floor() as usize;
+    if drop == 0 || drop >= n {
+        return per_sample.mean_all();
+    }
+    let values = per_sample.to_dtype(DType::F32)?.to_vec1::<f32>()?;
+    let mut idx: Vec<u32> = (0..n as u32).collect();
+    idx.sort_by(|&a, &b| values[a as usize].total_cmp(&values[b as usize]));
+    idx.truncate(n - drop);
+    let keep = Tensor::from_vec(idx, n - drop, per_sample.device())?;
+    per_sample.index_select(&keep, 0)?.mean_all()
+}
+
+/// Trains `config` on `images` (all of the model's input size), starting from `init` when
+/// given. Returns the best weights (lowest validation loss) and a report.
+pub fn train(
+    config: &AeConfig,
+    images: &[TrainImage],
+    init: Option<&ModelFile>,
+    tc: &TrainConfig,
+    device: &Device,
+    progress: &Progress,
+) -> Result<(std::collections::HashMap<String, Tensor>, TrainReport), NoveltyError> {
+    let c = |e: candle_core::Error| NoveltyError::Candle(e.to_string());
+    if images.len() < 2 {
+        return Err(NoveltyError::Data(format!("{} training images; at least 2 are needed", images.len())));
+    }
+    if let Some(bad) = images.iter().find(|i| i.width != config.width || i.height != config.height) {
+        return Err(NoveltyError::Data(format!("image {}x{}, model input {}x{}", bad.width, bad.height, config.width, config.height)));
+    }
+    if let Some(init) = init {
+        if &init.config != config {
+            return Err(NoveltyError::Data(format!("initial weights are a {}, not a {}", init.config.describe(), config.describe())));
+        }
+    }
+    let started = Instant::now();
+    let mut rng = Rng::new(tc.seed);
+    let mut order: Vec<usize> = (0..images.len()).collect();
+    for i in (1..order.len()).rev() {
+        order.swap(i, rng.below(i + 1));
+    }
+    let n_val = ((images.len() as f64 * tc.val_fraction).round() as usize).clamp(1, images.len() - 1);
+    let (val_idx, train_idx) = order.split_at(n_val);
+    let mut train_idx = train_idx.to_vec();
+
+    let mut varmap = VarMap::new();
+    let vb = VarBuilder::from_varmap(&varmap, DType::F32, device);
+    let model = Autoencoder::new(config.clone(), vb).map_err(c)?;
+    if let Some(init) = init {
+        for (name, var) in varmap.data().lock().expect("varmap").iter() {
+            if let Some(t) = init.tensors.get(name) {
+                var.set(t).map_err(c)?;
+            }
+        }
+    }
+    let _ = &mut varmap;
+    let params = ParamsAdamW { lr: tc.lr, beta1: 0.9, beta2: 0.999, eps: 1e-7, weight_decay: 0.0 };
+    let mut opt = AdamW::new(varmap.all_vars(), params).map_err(c)?;
+    let mut loss = Loss::new(tc.loss, device).map_err(c)?;
+
+    let batches_per_epoch = train_idx.len().div_ceil(tc.batch);
+    progress.set_length((batches_per_epoch * tc.max_epochs) as u64);
+    let mut report = TrainReport {
+        model: config.describe(),
+        loss: tc.loss.name().into(),
+        train_images: train_idx.len(),
+        val_images: val_idx.len(),
+        epochs: 0,
+        steps: 0,
+        best_epoch: 0,
+        best_val_loss: f64::INFINITY,
+        train_loss: Vec::new(),
+        val_loss: Vec::new(),
+        stopped_by: "max epochs".into(),
+        seconds: 0.0,
+        loss_scales: None,
+    };
+    let snapshot = |vm: &VarMap| -> std::collections::HashMap<String, Tensor> {
+        vm.data().lock().expect("varmap").iter().map(|(k, v)| (k.clone(), v.as_tensor().copy().expect("copy"))).collect()
+    };
+    let mut best = snapshot(&varmap);
+    let mut since_best = 0;
+    'epochs: for epoch in 0..tc.max_epochs {
+        for i in (1..train_idx.len()).rev() {
+            train_idx.swap(i, rng.below(i + 1));
+        }
+        let mut sum = 0.0;
+        let mut count = 0;
+        for chunk in train_idx.chunks(tc.batch) {
+            let imgs: Vec<&TrainImage> = chunk.iter().map(|&i| &images[i]).collect();
+            let x = batch_tensor(&imgs, device).map_err(c)?;
+            let y = model.forward(&x).map_err(c)?;
+            let l = trimmed_mean(&loss.per_sample(&x, &y).map_err(c)?, tc.trim).map_err(c)?;
+            opt.backward_step(&l).map_err(c)?;
+            sum += l.to_dtype(DType::F64).map_err(c)?.to_scalar::<f64>().map_err(c)?;
+            count += 1;
+            report.steps += 1;
+            progress.inc(1);
+            let over_budget = tc.budget.is_some_and(|b| started.elapsed() >= b);
+            let over_steps = tc.max_steps.is_some_and(|m| report.steps >= m);
+            if over_budget || over_steps {
+                report.stopped_by = if over_budget { "time budget".into() } else { "step limit".into() };
+                report.train_loss.push(sum / count as f64);
+                report.epochs = epoch + 1;
+                let v = validate(&model, &mut loss, images, val_idx, tc, device)?;
+                report.val_loss.push(v);
+                if v < report.best_val_loss {
+                    report.best_val_loss = v;
+                    report.best_epoch = epoch + 1;
+                    best = snapshot(&varmap);
+                }
+                break 'epochs;
+            }
+        }
+        report.train_loss.push(sum / count.max(1) as f64);
+        let v = validate(&model, &mut loss, images, val_idx, tc, device)?;
+        report.val_loss.push(v);
+        report.epochs = epoch + 1;
+        progress.set_message(format!("epoch {} val {v:.5}", epoch + 1));
+        if v < report.best_val_loss - tc.min_delta {
+            report.best_val_loss = v;
+            report.best_epoch = epoch + 1;
+            best = snapshot(&varmap);
+            since_best = 0;
+        } else {
+            if v < report.best_val_loss {
+                report.best_val_loss = v;
+                report.best_epoch = epoch + 1;
+                best = snapshot(&varmap);
+            }
+            since_best += 1;
+            if since_best >= tc.patience {
+                report.stopped_by = "early stopping".into();
+                break;
+            }
+        }
+    }
+    report.seconds = started.elapsed().as_secs_f64();
+    report.loss_scales = loss.scales();
+    Ok((best, report))
+}
+
+fn validate(model: &Autoencoder, loss: &mut Loss, images: &[TrainImage], idx: &[usize], tc: &TrainConfig, device: &Device) -> Result<f64, NoveltyError> {
+    let c = |e: candle_core::Error| NoveltyError::Candle(e.to_string());
+    let mut sum = 0.0;
+    let mut n = 0;
+    for chunk in idx.chunks(tc.batch.max(8)) {
+        let imgs: Vec<&TrainImage> = chunk.iter().map(|&i| &images[i]).collect();
+        let x = batch_tensor(&imgs, device).map_err(c)?;
+        let y = model.forward(&x).map_err(c)?;
+        let per = loss.per_sample(&x, &y).map_err(c)?;
+        let l = trimmed_mean(&per, tc.trim).map_err(c)?;
+        sum += l.to_dtype(DType::F64).map_err(c)?.to_scalar::<f64>().map_err(c)? * chunk.len() as f64;
+        n += chunk.len();
+    }
+    Ok(sum / n.max(1) as f64)
+}
