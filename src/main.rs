@@ -64,6 +64,82 @@ enum Command {
     /// truth.json (objects and per-frame boxes), masks/NNNNNN.png (object ids, 0 = background)
     /// and nav.csv (ROV navigation).
     Synth(SynthArgs),
+    /// Train a novelty detector (autoencoder) on curated normal footage — seabed and pipeline
+    /// without objects — for reuse with `--model` on later dives at that site.
+    TrainDetector(TrainArgs),
+    /// Evaluate a detector on synth output folders (video.mp4 + truth.json + masks/): mask
+    /// Dice, frame false-positive/negative rates, pixel AUROC, object recall. With --sweep,
+    /// choose the mask threshold that maximises mean Dice (use validation dives, not test dives).
+    EvalDetector(EvalArgs),
+}
+
+#[derive(Args, Debug)]
+struct EvalArgs {
+    /// The detector (from train-detector).
+    #[arg(long, value_name = "FILE")]
+    model: PathBuf,
+    /// Synth output folders with ground truth.
+    #[arg(long, required = true, num_args = 1.., value_name = "DIR")]
+    truth: Vec<PathBuf>,
+    /// Sweep the thesis's thresholds (0, 5, 10, 20, ..., 90) and keep the best by mean Dice.
+    #[arg(long)]
+    sweep: bool,
+    /// Use this threshold instead of the model's.
+    #[arg(long)]
+    threshold: Option<f32>,
+    /// Write the model with the chosen threshold here.
+    #[arg(long, value_name = "FILE")]
+    write_model: Option<PathBuf>,
+    /// Do not exclude burned-in overlays found in each video.
+    #[arg(long)]
+    no_overlay_exclusion: bool,
+    /// Also write the figures as JSON.
+    #[arg(long, value_name = "FILE")]
+    json: Option<PathBuf>,
+}
+
+#[derive(Args, Debug)]
+struct TrainArgs {
+    /// Normal footage: videos, image folders, image lists.
+    #[arg(long, required = true, num_args = 1.., value_name = "INPUT")]
+    normal: Vec<PathBuf>,
+    /// Where to write the model (safetensors; architecture and settings inside).
+    #[arg(long, value_name = "FILE")]
+    out: PathBuf,
+    /// Architecture: dae1, dae2, dae2-512, cae1, cae2, optionally @WxH (e.g. dae2@320x256).
+    #[arg(long, default_value = "dae2")]
+    model: String,
+    /// Loss: mse, ssim or ssim+mse.
+    #[arg(long, default_value = "ssim+mse")]
+    loss: String,
+    /// Frames per second of video taken for training.
+    #[arg(long, value_name = "F", default_value_t = 1.0)]
+    sample_fps: f64,
+    #[arg(long, default_value_t = 200)]
+    epochs: usize,
+    /// Early stopping patience (epochs) and minimum improvement.
+    #[arg(long, default_value_t = 20)]
+    patience: usize,
+    #[arg(long, default_value_t = 1e-4)]
+    min_delta: f64,
+    #[arg(long, default_value_t = 4)]
+    batch: usize,
+    #[arg(long, default_value_t = 1e-4)]
+    lr: f64,
+    /// Stop after this many minutes, keeping the best weights so far.
+    #[arg(long, value_name = "MIN")]
+    budget_minutes: Option<f64>,
+    /// Start from these weights (same architecture).
+    #[arg(long, value_name = "FILE")]
+    init: Option<PathBuf>,
+    /// Fraction of each batch (the worst reconstructed) left out of the gradient.
+    #[arg(long, default_value_t = 0.0)]
+    trim: f64,
+    /// Mask threshold (0–255 difference) stored with the model until eval-detector picks one.
+    #[arg(long, default_value_t = 40.0)]
+    threshold: f32,
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
 }
 
 #[derive(Args, Debug)]
@@ -129,6 +205,8 @@ fn main() -> ExitCode {
 fn run(cli: Cli) -> Result<ExitCode> {
     match cli.command {
         Some(Command::Synth(args)) => run_synth(args, cli.quiet),
+        Some(Command::TrainDetector(args)) => run_train(args, cli.quiet),
+        Some(Command::EvalDetector(args)) => run_eval(args, cli.quiet),
         None => run_review(cli.review, cli.quiet),
     }
 }
@@ -176,6 +254,102 @@ fn run_review(args: ReviewArgs, quiet: bool) -> Result<ExitCode> {
     }
     println!("report: {}", cfg.out.join("review.json").display());
     Ok(if summary.failed_inputs() > 0 { ExitCode::from(3) } else { ExitCode::SUCCESS })
+}
+
+fn run_train(args: TrainArgs, quiet: bool) -> Result<ExitCode> {
+    use vip_review::novelty::{collect_images, infer::{Detector, DetectorSettings}, loss::LossKind, mask::MaskParams, model::{load_model, AeConfig}, train};
+    let config = AeConfig::preset(&args.model).map_err(anyhow::Error::msg).context("--model")?;
+    let loss = LossKind::parse(&args.loss).map_err(anyhow::Error::msg).context("--loss")?;
+    if !(args.sample_fps > 0.0) {
+        bail!("--sample-fps must be positive");
+    }
+    let device = candle_core::Device::Cpu;
+    let init = match &args.init {
+        Some(p) => Some(load_model(p, &device)?),
+        None => None,
+    };
+    let collecting = Progress::new(None, "frames", "frames", quiet);
+    let images = collect_images(&args.normal, config.width, config.height, Sampling::Fps(args.sample_fps), &collecting)?;
+    collecting.finish();
+    eprintln!("training {} on {} frames from {} inputs", config.describe(), images.len(), args.normal.len());
+    let tc = train::TrainConfig {
+        loss,
+        lr: args.lr,
+        batch: args.batch.max(1),
+        max_epochs: args.epochs,
+        patience: args.patience,
+        min_delta: args.min_delta,
+        trim: args.trim,
+        budget: args.budget_minutes.map(|m| std::time::Duration::from_secs_f64(m * 60.0)),
+        seed: args.seed,
+        ..train::TrainConfig::default()
+    };
+    let progress = Progress::new(Some(1), "train", "steps", quiet);
+    let (tensors, report) = train::train(&config, &images, init.as_ref(), &tc, &device, &progress)?;
+    progress.finish();
+    let settings = DetectorSettings { mask: MaskParams { threshold: args.threshold, ..MaskParams::default() }, threshold_rule: "default".into() };
+    let det = Detector::from_tensors(config, tensors, settings)?;
+    det.save(&args.out)?;
+    let report_path = args.out.with_extension("train.json");
+    std::fs::write(&report_path, serde_json::to_string_pretty(&report)?).with_context(|| format!("{}", report_path.display()))?;
+    println!(
+        "{}: {} epochs ({}), {} steps in {:.0} s; best validation loss {:.5} at epoch {}; report {}",
+        args.out.display(),
+        report.epochs,
+        report.stopped_by,
+        report.steps,
+        report.seconds,
+        report.best_val_loss,
+        report.best_epoch,
+        report_path.display()
+    );
+    Ok(ExitCode::SUCCESS)
+}
+
+fn run_eval(args: EvalArgs, quiet: bool) -> Result<ExitCode> {
+    use vip_review::novelty::{eval::{EvalSet, SWEEP}, infer::Detector};
+    let mut det = Detector::load(&args.model)?;
+    if let Some(t) = args.threshold {
+        det.settings.mask.threshold = t;
+    }
+    let progress = Progress::new(None, "eval", "frames", quiet);
+    let set = EvalSet::build(&det, &args.truth, !args.no_overlay_exclusion, &progress)?;
+    progress.finish();
+    let reports = if args.sweep { set.sweep(&det.settings.mask, SWEEP) } else { vec![set.evaluate(&det.settings.mask)] };
+    println!("model {} ({}), {} frames from {} folders", args.model.display(), det.config().describe(), set.frame_count(), args.truth.len());
+    println!("{:>9} {:>15} {:>10} {:>7} {:>7} {:>7} {:>8}", "threshold", "dice(objects)", "dice(all)", "FPR", "FNR", "AUROC", "recall");
+    for r in &reports {
+        println!(
+            "{:>9.0} {:>8.3} ± {:.3} {:>10.3} {:>6.1}% {:>6.1}% {:>7.3} {:>5}/{}",
+            r.threshold,
+            r.dice_mean,
+            r.dice_sd,
+            r.dice_all_frames,
+            100.0 * r.false_positive_rate,
+            100.0 * r.false_negative_rate,
+            r.pixel_auroc,
+            r.objects_detected,
+            r.objects
+        );
+    }
+    let best = &reports[0];
+    println!(
+        "frames with objects {}, without {}, left out (only slivers visible) {}; missed objects: {}",
+        best.frames_with_objects,
+        best.frames_without_objects,
+        best.frames_left_out,
+        if best.missed.is_empty() { "none".to_string() } else { best.missed.join(", ") }
+    );
+    if let Some(path) = &args.json {
+        std::fs::write(path, serde_json::to_string_pretty(&reports)?).with_context(|| format!("{}", path.display()))?;
+    }
+    if let Some(out) = &args.write_model {
+        det.settings.mask.threshold = best.threshold;
+        det.settings.threshold_rule = if args.sweep { "dice-sweep".into() } else { det.settings.threshold_rule.clone() };
+        det.save(out)?;
+        println!("wrote {} with threshold {}", out.display(), best.threshold);
+    }
+    Ok(ExitCode::SUCCESS)
 }
 
 fn run_synth(args: SynthArgs, quiet: bool) -> Result<ExitCode> {

@@ -265,3 +265,21 @@ fn other_containers_and_codecs_decode_frame_exactly() {
         assert!(src.damage().is_clean(), "{name}: {:?}", src.damage());
     }
 }
+
+#[test]
+fn spread_frames_seek_to_evenly_spaced_times_with_the_same_pixels() {
+    let (dir, _) = common::synth_clip(4.0, 13, 2, (160, 128), false);
+    let path = dir.path().join("video.mp4");
+    let spread = ingest::spread_frames(&path, 5, &opts(Sampling::All)).unwrap();
+    let times: Vec<f64> = spread.iter().map(|f| f.time_s).collect();
+    assert_eq!(times, vec![0.4, 1.2, 2.0, 2.8, 3.6]);
+    let mut all = ingest::open(&path, &opts(Sampling::All)).unwrap();
+    let mut k = 0;
+    while let Some(f) = all.next_frame().unwrap() {
+        if k < spread.len() && f.index == spread[k].index {
+            assert!(f.rgb == spread[k].rgb, "frame {} decoded after a seek differs", f.index);
+            k += 1;
+        }
+    }
+    assert_eq!(k, 5);
+}

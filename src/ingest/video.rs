@@ -52,8 +52,7 @@ enum State {
 pub struct VideoSource {
     info: SourceInfo,
     rx: Receiver<Msg>,
-    scaler: Option<Scaler>,
-    converted: ff::frame::Video,
+    converter: Converter,
     damage: DamageReport,
     decoded: Arc<AtomicU64>,
     done: bool,
@@ -126,19 +125,40 @@ impl VideoSource {
             })
             .map_err(|e| IngestError::Io { path: path.to_owned(), source: e })?;
         Ok(VideoSource {
+            converter: Converter::new(&info),
             info,
             rx,
-            scaler: None,
-            converted: ff::frame::Video::empty(),
             damage: DamageReport::default(),
             decoded,
             done: false,
             thread: Some(thread),
         })
     }
+}
+
+/// Converts decoded pictures to packed RGB at the output size (swscale, rebuilt when the
+/// picture's format or size changes mid-stream).
+struct Converter {
+    scaler: Option<Scaler>,
+    converted: ff::frame::Video,
+    out: (u32, u32),
+    path: PathBuf,
+    codec: String,
+}
+
+impl Converter {
+    fn new(info: &SourceInfo) -> Self {
+        Converter {
+            scaler: None,
+            converted: ff::frame::Video::empty(),
+            out: (info.out_width, info.out_height),
+            path: info.path.clone(),
+            codec: info.codec.clone(),
+        }
+    }
 
     fn convert(&mut self, decoded: &ff::frame::Video, index: u64, time_s: f64) -> Result<Frame, IngestError> {
-        let (ow, oh) = (self.info.out_width, self.info.out_height);
+        let (ow, oh) = (self.out.0, self.out.1);
         let key = (decoded.format(), decoded.width(), decoded.height());
         if self.scaler.as_ref().map(|s| s.key) != Some(key) {
             let ctx = ff::software::scaling::Context::get(
@@ -151,8 +171,8 @@ impl VideoSource {
                 ff::software::scaling::Flags::BILINEAR,
             )
             .map_err(|e| IngestError::Decoder {
-                path: self.info.path.clone(),
-                codec: self.info.codec.clone(),
+                path: self.path.clone(),
+                codec: self.codec.clone(),
                 reason: format!("cannot convert {:?} {}x{} to RGB: {e}", key.0, key.1, key.2),
             })?;
             self.scaler = Some(Scaler { ctx, key });
@@ -160,8 +180,8 @@ impl VideoSource {
         }
         let scaler = self.scaler.as_mut().expect("scaler set above");
         scaler.ctx.run(decoded, &mut self.converted).map_err(|e| IngestError::Decoder {
-            path: self.info.path.clone(),
-            codec: self.info.codec.clone(),
+            path: self.path.clone(),
+            codec: self.codec.clone(),
             reason: format!("colour conversion failed: {e}"),
         })?;
         let stride = self.converted.stride(0);
@@ -196,7 +216,7 @@ impl FrameSource for VideoSource {
             return Ok(None);
         }
         match self.rx.recv() {
-            Ok(Msg::Frame(index, time_s, decoded)) => self.convert(&decoded, index, time_s).map(Some),
+            Ok(Msg::Frame(index, time_s, decoded)) => self.converter.convert(&decoded, index, time_s).map(Some),
             Ok(Msg::End(result, damage)) => {
                 self.done = true;
                 self.damage = damage;
@@ -485,6 +505,43 @@ impl Decoder {
             }
         }
     }
+}
+
+/// `count` frames spread evenly over a video (at 0.5/count, 1.5/count, … of its duration),
+/// found by seeking rather than by a pass over the file. Their indices are estimated from
+/// their times and the nominal frame rate. Fewer frames come back when seeking fails.
+pub fn spread_frames(path: &Path, count: usize, opts: &IngestOptions) -> Result<Vec<Frame>, IngestError> {
+    let mut dec = Decoder::open(path, opts)?;
+    let mut conv = Converter::new(&dec.info);
+    let duration = dec.info.duration_s.unwrap_or(0.0);
+    let fps = dec.info.fps.unwrap_or(25.0);
+    let mut out = Vec::new();
+    if duration <= 0.0 || count == 0 {
+        return Ok(out);
+    }
+    for k in 0..count {
+        let target = duration * (k as f64 + 0.5) / count as f64;
+        let ts = (target * ff::ffi::AV_TIME_BASE as f64) as i64;
+        if dec.input.seek(ts, ..ts).is_err() {
+            continue;
+        }
+        dec.decoder.flush();
+        dec.state = State::Reading;
+        dec.last_pts = None;
+        dec.sampler = Sampler::new(super::Sampling::All);
+        // Decode forward from the keyframe to the first frame at or after the target.
+        loop {
+            match dec.next_decoded()? {
+                Some((_, t, f)) if t + 0.5 / fps >= target => {
+                    out.push(conv.convert(&f, (t * fps).round() as u64, t)?);
+                    break;
+                }
+                Some(_) => continue,
+                None => break,
+            }
+        }
+    }
+    Ok(out)
 }
 
 fn describe_open_error(e: &ff::Error) -> String {

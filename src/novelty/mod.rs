@@ -1,6 +1,9 @@
 //! Novelty detection: an autoencoder learns what normal seabed and pipeline look like; what it
 //! cannot reconstruct is novel, and the difference image gives a mask and boxes.
 
+pub mod eval;
+pub mod fast;
+pub mod infer;
 pub mod loss;
 pub mod mask;
 pub mod model;
@@ -62,4 +65,26 @@ impl TrainImage {
         }
         TrainImage { width, height, planar }
     }
+}
+
+/// Frames of `inputs` at the model's input size, sampled by `sampling`: the training set of a
+/// detector. Damage in an input is tolerated (its good frames are used); an unreadable input is
+/// an error naming it.
+pub fn collect_images(
+    inputs: &[PathBuf],
+    width: usize,
+    height: usize,
+    sampling: crate::ingest::Sampling,
+    progress: &crate::progress::Progress,
+) -> Result<Vec<TrainImage>, crate::ingest::IngestError> {
+    let opts = crate::ingest::IngestOptions { sampling, size: Some((width as u32, height as u32)), ..Default::default() };
+    let mut out = Vec::new();
+    for path in inputs {
+        let mut src = crate::ingest::open(path, &opts)?;
+        while let Some(f) = src.next_frame()? {
+            out.push(TrainImage::from_frame(&f, width, height));
+            progress.inc(1);
+        }
+    }
+    Ok(out)
 }

@@ -1,0 +1,49 @@
+//! Detector forward speed: candle's model against the fast path (im2col/col2im + gemm), same
+//! weights, same inputs, in one run. Prints images/s and the ratio.
+//!
+//! Run: `cargo bench --bench detector` (`-- --model dae2@320x256` for another architecture).
+
+use std::collections::HashMap;
+use std::time::Instant;
+
+use candle_core::{DType, Device, Tensor};
+use candle_nn::{VarBuilder, VarMap};
+use vip_review::novelty::fast::FastAe;
+use vip_review::novelty::model::{AeConfig, Autoencoder};
+
+fn main() {
+    let args: Vec<String> = std::env::args().collect();
+    let preset = args.iter().position(|a| a == "--model").and_then(|i| args.get(i + 1)).cloned().unwrap_or_else(|| "dae2".into());
+    let cfg = AeConfig::preset(&preset).expect("model preset");
+    let dev = Device::Cpu;
+    let vm = VarMap::new();
+    let ae = Autoencoder::new(cfg.clone(), VarBuilder::from_varmap(&vm, DType::F32, &dev)).unwrap();
+    let tensors: HashMap<String, Tensor> = vm.data().lock().unwrap().iter().map(|(k, v)| (k.clone(), v.as_tensor().clone())).collect();
+    let fast = FastAe::new(&cfg, &tensors).unwrap();
+    let batch = 16;
+    let x = Tensor::rand(0f32, 1f32, (batch, 3, cfg.height, cfg.width), &dev).unwrap();
+    let xs = x.flatten_from(1).unwrap().to_vec2::<f32>().unwrap();
+    let refs: Vec<&[f32]> = xs.iter().map(|v| v.as_slice()).collect();
+    // Warm up both.
+    let _ = ae.forward(&x).unwrap();
+    let _ = fast.forward_batch(&refs);
+    let rounds = 4;
+    let t = Instant::now();
+    for _ in 0..rounds {
+        std::hint::black_box(ae.forward(&x).unwrap());
+    }
+    let candle = (rounds * batch) as f64 / t.elapsed().as_secs_f64();
+    let t = Instant::now();
+    for _ in 0..rounds * 2 {
+        std::hint::black_box(fast.forward_batch(&refs));
+    }
+    let ours = (rounds * 2 * batch) as f64 / t.elapsed().as_secs_f64();
+    println!(
+        "detector {}: candle {:.1} images/s, fast path {:.1} images/s (batch {batch}, {} threads): {:.2}x",
+        cfg.describe(),
+        candle,
+        ours,
+        rayon::current_num_threads(),
+        ours / candle
+    );
+}

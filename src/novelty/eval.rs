@@ -1,0 +1,267 @@
+//! Evaluating a detector against synthetic ground truth: mask Dice, frame-level false positive
+//! and false negative rates, pixel AUROC and object recall; and choosing the mask threshold by
+//! a Dice sweep (the thesis's thresholds 0, 5, 10, 20, …, 90 on 0–255 differences).
+
+use std::collections::HashMap;
+use std::path::{Path, PathBuf};
+
+use serde::Serialize;
+
+use super::infer::Detector;
+use super::mask::{detect, dice, static_regions, Map, Mask, MaskParams};
+use super::{NoveltyError, TrainImage};
+use crate::ingest::{self, IngestOptions, Sampling};
+use crate::progress::Progress;
+use crate::synth::truth::{read_mask, Truth};
+
+/// The thesis's threshold sweep.
+pub const SWEEP: &[f32] = &[0.0, 5.0, 10.0, 20.0, 30.0, 40.0, 50.0, 60.0, 70.0, 80.0, 90.0];
+
+/// An object must show this many pixels (at the truth's size) for its frame to count as a
+/// frame with an object; frames whose objects all show less are left out of the frame rates
+/// (an object half a fin inside the picture is not a miss nor a false alarm).
+pub const MIN_VISIBLE_PX: u32 = 64;
+
+/// One evaluated frame: the difference map (model size) and the truth.
+struct EvalFrame {
+    dir: usize,
+    frame: u64,
+    diff: Map,
+    truth: Vec<u16>,
+    /// Object ids with at least MIN_VISIBLE_PX pixels.
+    visible: Vec<u32>,
+    /// Any object pixel at all.
+    any: bool,
+}
+
+/// Everything needed to score thresholds: difference maps of every masked frame.
+pub struct EvalSet {
+    frames: Vec<EvalFrame>,
+    truth_size: (u32, u32),
+    excludes: Vec<Option<Mask>>,
+    /// (dir, object id) → class, for every object visible with MIN_VISIBLE_PX somewhere.
+    objects: HashMap<(usize, u32), String>,
+    pub dirs: Vec<PathBuf>,
+}
+
+/// The figures `eval-detector` prints.
+#[derive(Clone, Debug, Serialize)]
+pub struct EvalReport {
+    pub threshold: f32,
+    pub frames: usize,
+    pub frames_with_objects: usize,
+    pub frames_without_objects: usize,
+    pub frames_left_out: usize,
+    pub dice_mean: f64,
+    pub dice_sd: f64,
+    /// Mean Dice over all frames (an empty prediction on an empty frame scores 1): the sweep's
+    /// criterion.
+    pub dice_all_frames: f64,
+    pub false_positive_rate: f64,
+    pub false_negative_rate: f64,
+    pub pixel_auroc: f64,
+    pub objects: usize,
+    pub objects_detected: usize,
+    pub object_recall: f64,
+    /// Classes of the objects never detected.
+    pub missed: Vec<String>,
+}
+
+/// Grey (0–255) frames spread over a video at `w`×`h`, for [`static_regions`].
+pub fn overlay_mask(video: &Path, w: usize, h: usize) -> Result<Option<Mask>, ingest::IngestError> {
+    let probe = ingest::open(video, &IngestOptions::default())?;
+    let n = probe.info().frames_expected.unwrap_or(1000).max(1);
+    drop(probe);
+    let every = (n / 40).max(1);
+    let opts = IngestOptions { sampling: Sampling::Every(every), size: Some((w as u32, h as u32)), ..Default::default() };
+    let mut src = ingest::open(video, &opts)?;
+    let mut greys = Vec::new();
+    while let Some(f) = src.next_frame()? {
+        let mut m = Map::new(w, h);
+        for i in 0..w * h {
+            let p = &f.rgb[i * 3..i * 3 + 3];
+            m.data[i] = 0.299 * p[0] as f32 + 0.587 * p[1] as f32 + 0.114 * p[2] as f32;
+        }
+        greys.push(m);
+    }
+    Ok(static_regions(&greys))
+}
+
+impl EvalSet {
+    /// Runs the detector over every masked frame of the synth folders `dirs`.
+    pub fn build(det: &Detector, dirs: &[PathBuf], exclude_overlay: bool, progress: &Progress) -> Result<Self, NoveltyError> {
+        let cfg = det.config().clone();
+        let mut frames = Vec::new();
+        let mut excludes = Vec::new();
+        let mut objects = HashMap::new();
+        let mut truth_size = (0, 0);
+        let data = |e: String| NoveltyError::Data(e);
+        for (k, dir) in dirs.iter().enumerate() {
+            let truth = Truth::load(&dir.join("truth.json")).map_err(data)?;
+            truth_size = (truth.width, truth.height);
+            let video = dir.join("video.mp4");
+            let exclude = if exclude_overlay { overlay_mask(&video, cfg.width, cfg.height).map_err(|e| data(e.to_string()))? } else { None };
+            excludes.push(exclude);
+            let class_of: HashMap<u32, String> = truth.objects.iter().map(|o| (o.id, o.class.clone())).collect();
+            let area: HashMap<(u32, u64), u32> = truth.objects.iter().flat_map(|o| o.boxes.iter().map(move |b| ((o.id, b.frame), b.area))).collect();
+            let opts = IngestOptions { sampling: Sampling::Every(truth.mask_every), size: Some((cfg.width as u32, cfg.height as u32)), ..Default::default() };
+            let mut src = ingest::open(&video, &opts).map_err(|e| data(e.to_string()))?;
+            let mut batch = Vec::new();
+            loop {
+                let next = src.next_frame().map_err(|e| data(e.to_string()))?;
+                if let Some(f) = &next {
+                    batch.push(f.clone());
+                }
+                if batch.len() == 16 || (next.is_none() && !batch.is_empty()) {
+                    let imgs: Vec<TrainImage> = batch.iter().map(|f| TrainImage::from_frame(f, cfg.width, cfg.height)).collect();
+                    let refs: Vec<&TrainImage> = imgs.iter().collect();
+                    let maps = det.difference_maps(&refs)?;
+                    for (f, diff) in batch.drain(..).zip(maps) {
+                        let (tw, th, ids) = read_mask(&dir.join(Truth::mask_name(f.index))).map_err(data)?;
+                        if (tw, th) != truth_size {
+                            return Err(data(format!("{}: mask size {tw}x{th}, truth says {}x{}", dir.display(), truth_size.0, truth_size.1)));
+                        }
+                        let mut present: Vec<u32> = ids.iter().filter(|&&v| v != 0).map(|&v| v as u32).collect();
+                        present.sort_unstable();
+                        present.dedup();
+                        let visible: Vec<u32> = present.iter().copied().filter(|&id| area.get(&(id, f.index)).copied().unwrap_or(0) >= MIN_VISIBLE_PX).collect();
+                        for &id in &visible {
+                            objects.insert((k, id), class_of.get(&id).cloned().unwrap_or_default());
+                        }
+                        frames.push(EvalFrame { dir: k, frame: f.index, diff, truth: ids, visible, any: !present.is_empty() });
+                        progress.inc(1);
+                    }
+                }
+                if next.is_none() {
+                    break;
+                }
+            }
+        }
+        Ok(EvalSet { frames, truth_size, excludes, objects, dirs: dirs.to_vec() })
+    }
+
+    /// The figures at one set of mask parameters.
+    pub fn evaluate(&self, p: &MaskParams) -> EvalReport {
+        let (tw, th) = self.truth_size;
+        let mut dices = Vec::new();
+        let mut dice_all = Vec::new();
+        let (mut pos, mut neg, mut fp, mut fn_, mut left_out) = (0, 0, 0, 0, 0);
+        let mut detected: std::collections::HashSet<(usize, u32)> = Default::default();
+        for f in &self.frames {
+            let (mask, boxes) = detect(&f.diff, self.excludes[f.dir].as_ref(), p, tw, th);
+            let pred = mask.resize(tw as usize, th as usize);
+            let mut gt = Mask::new(tw as usize, th as usize);
+            for (g, &id) in gt.data.iter_mut().zip(&f.truth) {
+                *g = id != 0;
+            }
+            let d = dice(&pred, &gt);
+            dice_all.push(d);
+            if !f.visible.is_empty() {
+                dices.push(d);
+                pos += 1;
+                if boxes.is_empty() {
+                    fn_ += 1;
+                }
+            } else if !f.any {
+                neg += 1;
+                if !boxes.is_empty() {
+                    fp += 1;
+                }
+            } else {
+                left_out += 1;
+            }
+            // An object counts as detected in this frame when the predicted mask covers at
+            // least a fifth of its pixels or 20 of them.
+            for &id in &f.visible {
+                let (mut n, mut hit) = (0usize, 0usize);
+                for (i, &t) in f.truth.iter().enumerate() {
+                    if t as u32 == id {
+                        n += 1;
+                        hit += pred.data[i] as usize;
+                    }
+                }
+                if hit * 5 >= n || hit >= 20 {
+                    detected.insert((f.dir, id));
+                }
+            }
+        }
+        let mean = |v: &[f64]| if v.is_empty() { 0.0 } else { v.iter().sum::<f64>() / v.len() as f64 };
+        let dm = mean(&dices);
+        let sd = if dices.len() > 1 { (dices.iter().map(|d| (d - dm).powi(2)).sum::<f64>() / (dices.len() - 1) as f64).sqrt() } else { 0.0 };
+        let mut missed: Vec<String> = self.objects.iter().filter(|(k, _)| !detected.contains(k)).map(|(_, c)| c.clone()).collect();
+        missed.sort();
+        EvalReport {
+            threshold: p.threshold,
+            frames: self.frames.len(),
+            frames_with_objects: pos,
+            frames_without_objects: neg,
+            frames_left_out: left_out,
+            dice_mean: dm,
+            dice_sd: sd,
+            dice_all_frames: mean(&dice_all),
+            false_positive_rate: if neg > 0 { fp as f64 / neg as f64 } else { 0.0 },
+            false_negative_rate: if pos > 0 { fn_ as f64 / pos as f64 } else { 0.0 },
+            pixel_auroc: self.pixel_auroc(),
+            objects: self.objects.len(),
+            objects_detected: detected.len(),
+            object_recall: if self.objects.is_empty() { 1.0 } else { detected.len() as f64 / self.objects.len() as f64 },
+            missed,
+        }
+    }
+
+    /// Area under the ROC curve of the per-pixel difference (model size; truth resized by
+    /// nearest neighbour), by a 1024-bin histogram; overlay pixels left out.
+    pub fn pixel_auroc(&self) -> f64 {
+        let bins = 1024usize;
+        let mut pos = vec![0u64; bins];
+        let mut neg = vec![0u64; bins];
+        let (tw, th) = (self.truth_size.0 as usize, self.truth_size.1 as usize);
+        for f in &self.frames {
+            let (w, h) = (f.diff.width, f.diff.height);
+            for y in 0..h {
+                let ty = y * th / h;
+                for x in 0..w {
+                    if self.excludes[f.dir].as_ref().is_some_and(|e| e.data[y * w + x]) {
+                        continue;
+                    }
+                    let tx = x * tw / w;
+                    let b = ((f.diff.data[y * w + x] / 255.0 * (bins - 1) as f32) as usize).min(bins - 1);
+                    if f.truth[ty * tw + tx] != 0 {
+                        pos[b] += 1;
+                    } else {
+                        neg[b] += 1;
+                    }
+                }
+            }
+        }
+        let (np, nn) = (pos.iter().sum::<u64>() as f64, neg.iter().sum::<u64>() as f64);
+        if np == 0.0 || nn == 0.0 {
+            return f64::NAN;
+        }
+        // P(score_pos > score_neg) + ½ P(equal).
+        let mut below = 0.0;
+        let mut auc = 0.0;
+        for b in 0..bins {
+            auc += pos[b] as f64 * (below + 0.5 * neg[b] as f64);
+            below += neg[b] as f64;
+        }
+        auc / (np * nn)
+    }
+
+    /// Sweeps thresholds and returns the reports, best (highest mean Dice over all frames)
+    /// first.
+    pub fn sweep(&self, base: &MaskParams, thresholds: &[f32]) -> Vec<EvalReport> {
+        let mut out: Vec<EvalReport> = thresholds.iter().map(|&t| self.evaluate(&MaskParams { threshold: t, ..base.clone() })).collect();
+        out.sort_by(|a, b| b.dice_all_frames.total_cmp(&a.dice_all_frames));
+        out
+    }
+
+    pub fn frame_count(&self) -> usize {
+        self.frames.len()
+    }
+
+    /// Frames listed by (dir, frame index), for reports.
+    pub fn frame_ids(&self) -> Vec<(usize, u64)> {
+        self.frames.iter().map(|f| (f.dir, f.frame)).collect()
+    }
+}

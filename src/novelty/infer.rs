@@ -1,0 +1,128 @@
+//! Scoring frames with a trained autoencoder: reconstruction, difference map, mask and boxes.
+
+use std::path::Path;
+
+use candle_core::{Device, Tensor};
+use serde::{Deserialize, Serialize};
+
+use super::mask::{detect, difference, Detection, Map, Mask, MaskParams};
+use super::model::{load_model, save_model, AeConfig, Autoencoder, ModelFile};
+use super::train::batch_tensor;
+use super::{NoveltyError, TrainImage};
+use crate::ingest::Frame;
+
+/// How the threshold was chosen (kept with the model and in reports).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct DetectorSettings {
+    pub mask: MaskParams,
+    /// "dice-sweep" (ground-truth masks), "percentile" (the footage's own error distribution)
+    /// or "default".
+    pub threshold_rule: String,
+}
+
+impl Default for DetectorSettings {
+    fn default() -> Self {
+        DetectorSettings { mask: MaskParams::default(), threshold_rule: "default".into() }
+    }
+}
+
+/// One analysed frame: its anomaly score, whether it is anomalous, and its boxes.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ScoredFrame {
+    pub index: u64,
+    pub time_s: f64,
+    /// Highest 3×3-averaged reconstruction error outside excluded regions (0–255).
+    pub score: f32,
+    pub anomalous: bool,
+    pub boxes: Vec<Detection>,
+}
+
+/// A trained autoencoder with its mask settings.
+pub struct Detector {
+    pub model: Autoencoder,
+    pub file: ModelFile,
+    pub settings: DetectorSettings,
+    /// Pixels (at model size) never counted: burned-in overlays.
+    pub exclude: Option<Mask>,
+    pub device: Device,
+}
+
+impl Detector {
+    pub fn load(path: &Path) -> Result<Self, NoveltyError> {
+        let device = Device::Cpu;
+        let file = load_model(path, &device)?;
+        let settings = match &file.detector {
+            Some(json) => serde_json::from_str(json)
+                .map_err(|e| NoveltyError::Model { path: path.to_owned(), reason: format!("bad detector settings: {e}") })?,
+            None => DetectorSettings::default(),
+        };
+        let model = file.build(&device)?;
+        Ok(Detector { model, file, settings, exclude: None, device })
+    }
+
+    pub fn from_tensors(config: AeConfig, tensors: std::collections::HashMap<String, Tensor>, settings: DetectorSettings) -> Result<Self, NoveltyError> {
+        let device = Device::Cpu;
+        let file = ModelFile { config, detector: None, tensors };
+        let model = file.build(&device)?;
+        Ok(Detector { model, file, settings, exclude: None, device })
+    }
+
+    pub fn save(&self, path: &Path) -> Result<(), NoveltyError> {
+        let settings = serde_json::to_string(&self.settings).expect("settings serialise");
+        save_model(path, &self.file.tensors, &self.file.config, Some(&settings))
+    }
+
+    pub fn config(&self) -> &AeConfig {
+        &self.file.config
+    }
+
+    /// Difference maps (model size, 0–255) of a batch of images at the model's input size.
+    pub fn difference_maps(&self, images: &[&TrainImage]) -> Result<Vec<Map>, NoveltyError> {
+        let c = |e: candle_core::Error| NoveltyError::Candle(e.to_string());
+        let cfg = self.config();
+        let x = batch_tensor(images, &self.device).map_err(c)?;
+        let y = self.model.forward(&x).map_err(c)?;
+        let xs = x.flatten_from(1).map_err(c)?.to_vec2::<f32>().map_err(c)?;
+        let ys = y.flatten_from(1).map_err(c)?.to_vec2::<f32>().map_err(c)?;
+        Ok(xs.iter().zip(&ys).map(|(a, b)| difference(a, b, cfg.width, cfg.height)).collect())
+    }
+
+    /// Scores frames (any size; resized to the model's input), boxes in the frames' pixels.
+    pub fn score(&self, frames: &[Frame]) -> Result<Vec<ScoredFrame>, NoveltyError> {
+        if frames.is_empty() {
+            return Ok(Vec::new());
+        }
+        let cfg = self.config();
+        let images: Vec<TrainImage> = frames.iter().map(|f| TrainImage::from_frame(f, cfg.width, cfg.height)).collect();
+        let refs: Vec<&TrainImage> = images.iter().collect();
+        let maps = self.difference_maps(&refs)?;
+        Ok(frames.iter().zip(maps).map(|(f, m)| self.score_map(f.index, f.time_s, &m, f.width, f.height)).collect())
+    }
+
+    /// Boxes and score of one difference map for a `src_w`×`src_h` frame.
+    pub fn score_map(&self, index: u64, time_s: f64, map: &Map, src_w: u32, src_h: u32) -> ScoredFrame {
+        let (_, boxes) = detect(map, self.exclude.as_ref(), &self.settings.mask, src_w, src_h);
+        ScoredFrame { index, time_s, score: robust_max(map, self.exclude.as_ref()), anomalous: !boxes.is_empty(), boxes }
+    }
+}
+
+/// The highest 3×3 mean of the map outside `exclude` (a single hot pixel does not count).
+pub fn robust_max(map: &Map, exclude: Option<&Mask>) -> f32 {
+    let (w, h) = (map.width, map.height);
+    let mut best = 0.0f32;
+    for y in 1..h.saturating_sub(1) {
+        for x in 1..w.saturating_sub(1) {
+            if exclude.is_some_and(|e| e.data[y * w + x]) {
+                continue;
+            }
+            let mut s = 0.0;
+            for yy in y - 1..=y + 1 {
+                for xx in x - 1..=x + 1 {
+                    s += map.data[yy * w + xx];
+                }
+            }
+            best = best.max(s / 9.0);
+        }
+    }
+    best
+}
