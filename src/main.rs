@@ -56,6 +56,10 @@ struct ReviewArgs {
     /// Seconds between two still images, for photo transects (sets their timestamps).
     #[arg(long, value_name = "S", default_value_t = 1.0)]
     stills_interval: f64,
+    /// Novelty detector (from train-detector / eval-detector). Without it the review stops
+    /// after decoding.
+    #[arg(long, value_name = "FILE")]
+    model: Option<PathBuf>,
 }
 
 #[derive(Subcommand, Debug)]
@@ -228,6 +232,7 @@ fn run_review(args: ReviewArgs, quiet: bool) -> Result<ExitCode> {
         out,
         ingest: IngestOptions { sampling, size: args.size, threads: args.threads, stills_interval_s: args.stills_interval },
         quiet,
+        model: args.model,
     };
     let summary = review(&cfg)?;
     for input in &summary.inputs {
@@ -238,10 +243,12 @@ fn run_review(args: ReviewArgs, quiet: bool) -> Result<ExitCode> {
         }
         if let Some(info) = &input.info {
             println!(
-                "{}: {} frames decoded, {} analysed ({}x{} {}, {:.1} s) in {:.1} s ({:.0} frames/s); damage: {}",
+                "{}: {} frames decoded, {} analysed, {} anomalous, {} boxes ({}x{} {}, {:.1} s) in {:.1} s ({:.0} frames/s); damage: {}",
                 input.path.display(),
                 input.frames_decoded,
                 input.frames_analysed,
+                input.frames_anomalous,
+                input.detections,
                 info.width,
                 info.height,
                 info.codec,

@@ -1,9 +1,10 @@
-//! The review pipeline: inputs → frames → (detector, tracker, judge: later stages) → report.
+//! The review pipeline: inputs → frames → detector → (tracker, judge: later stages) → report.
 //!
 //! A decode thread pulls frames from each source into a bounded channel, so memory stays
-//! bounded whatever the length of the footage; the consumer side analyses them in order.
-//! Today the pipeline ends after ingest: it records, per input, what was decoded and analysed
-//! and any damage, in `report/review.json`.
+//! bounded whatever the length of the footage; the detector scores them in batches (frames of
+//! a batch in parallel, results in order). Per analysed frame the score, the anomaly flag and
+//! the boxes are appended to `report/frames.csv` and `report/detections.csv` batch by batch, so
+//! an interrupted run keeps what it computed; `report/review.json` sums up each input.
 
 use std::path::{Path, PathBuf};
 use std::sync::mpsc;
@@ -11,8 +12,15 @@ use std::time::Instant;
 
 use serde::Serialize;
 
+use std::io::Write;
+
 use crate::ingest::{self, DamageReport, Frame, IngestError, IngestOptions, SourceInfo};
+use crate::novelty::infer::{Detector, ScoredFrame, OVERLAY_SAMPLE_FRAMES};
+use crate::novelty::NoveltyError;
 use crate::progress::Progress;
+
+/// Frames scored together.
+const BATCH: usize = 16;
 
 /// What to review and how.
 #[derive(Clone, Debug)]
@@ -21,6 +29,8 @@ pub struct ReviewConfig {
     pub out: PathBuf,
     pub ingest: IngestOptions,
     pub quiet: bool,
+    /// The novelty detector; without one the review stops after ingest.
+    pub model: Option<PathBuf>,
 }
 
 /// Errors that stop a review as a whole (an unreadable input does not: it is recorded).
@@ -30,6 +40,8 @@ pub enum ReviewError {
     OutDir { path: PathBuf, source: std::io::Error },
     #[error("{path}: cannot write: {source}")]
     Write { path: PathBuf, source: std::io::Error },
+    #[error(transparent)]
+    Detector(#[from] NoveltyError),
 }
 
 /// The outcome for one input.
@@ -39,6 +51,11 @@ pub struct InputSummary {
     pub info: Option<SourceInfo>,
     pub frames_decoded: u64,
     pub frames_analysed: u64,
+    /// Analysed frames the detector flagged.
+    pub frames_anomalous: u64,
+    pub detections: u64,
+    /// Fraction of the picture excluded as a burned-in overlay.
+    pub overlay_excluded: f64,
     /// Presentation time of the first and last analysed frame.
     pub first_time_s: Option<f64>,
     pub last_time_s: Option<f64>,
@@ -57,6 +74,8 @@ pub struct ReviewSummary {
     pub out: PathBuf,
     pub inputs: Vec<InputSummary>,
     pub seconds: f64,
+    /// The detector used ("none": ingest only).
+    pub detector: String,
 }
 
 impl ReviewSummary {
@@ -75,14 +94,23 @@ pub fn review(cfg: &ReviewConfig) -> Result<ReviewSummary, ReviewError> {
     std::fs::create_dir_all(&cfg.out).map_err(|source| ReviewError::OutDir { path: cfg.out.clone(), source })?;
     let started = Instant::now();
     let summary_path = cfg.out.join("review.json");
+    let mut detector = match &cfg.model {
+        Some(p) => Some(Detector::load(p)?),
+        None => None,
+    };
+    let mut sink = CsvSink::create(&cfg.out)?;
     let mut summary = ReviewSummary {
         tool: format!("vip-review {}", env!("CARGO_PKG_VERSION")),
         out: cfg.out.clone(),
         inputs: Vec::new(),
         seconds: 0.0,
+        detector: match (&cfg.model, &detector) {
+            (Some(p), Some(d)) => format!("{} ({}, threshold {} by {})", p.display(), d.config().describe(), d.settings.mask.threshold, d.settings.threshold_rule),
+            _ => "none".into(),
+        },
     };
     for path in &cfg.inputs {
-        summary.inputs.push(review_input(path, cfg));
+        summary.inputs.push(review_input(path, cfg, detector.as_mut(), &mut sink)?);
         summary.seconds = started.elapsed().as_secs_f64();
         // Written after every input, so that an interrupted batch keeps what was done.
         write_json(&summary_path, &summary)?;
@@ -90,13 +118,16 @@ pub fn review(cfg: &ReviewConfig) -> Result<ReviewSummary, ReviewError> {
     Ok(summary)
 }
 
-fn review_input(path: &Path, cfg: &ReviewConfig) -> InputSummary {
+fn review_input(path: &Path, cfg: &ReviewConfig, mut detector: Option<&mut Detector>, sink: &mut CsvSink) -> Result<InputSummary, ReviewError> {
     let started = Instant::now();
     let mut summary = InputSummary {
         path: path.to_owned(),
         info: None,
         frames_decoded: 0,
         frames_analysed: 0,
+        frames_anomalous: 0,
+        detections: 0,
+        overlay_excluded: 0.0,
         first_time_s: None,
         last_time_s: None,
         damage: DamageReport::default(),
@@ -108,9 +139,18 @@ fn review_input(path: &Path, cfg: &ReviewConfig) -> InputSummary {
         Ok(s) => s,
         Err(e) => {
             summary.error = Some(e.to_string());
-            return summary;
+            return Ok(summary);
         }
     };
+    if let Some(det) = detector.as_deref_mut() {
+        // Burned-in overlays, from frames spread over this input (seeking, not a pass).
+        let spread = if source.info().kind == ingest::SourceKind::Video {
+            ingest::spread_frames(path, OVERLAY_SAMPLE_FRAMES, &cfg.ingest).unwrap_or_default()
+        } else {
+            Vec::new()
+        };
+        summary.overlay_excluded = det.learn_overlay(&spread);
+    }
     let info = source.info().clone();
     let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
     let progress = Progress::new(info.frames_expected, &name, "frames", cfg.quiet);
@@ -131,6 +171,25 @@ fn review_input(path: &Path, cfg: &ReviewConfig) -> InputSummary {
         };
         let _ = tx.send(Msg::Done { decoded: source.frames_decoded(), damage: source.damage().clone(), error });
     });
+    let video = path.display().to_string();
+    let mut batch: Vec<Frame> = Vec::with_capacity(BATCH);
+    let mut failure = None;
+    let mut flush = |batch: &mut Vec<Frame>, summary: &mut InputSummary| -> Result<(), ReviewError> {
+        if batch.is_empty() {
+            return Ok(());
+        }
+        let scored = match detector.as_deref() {
+            Some(det) => det.score(batch)?,
+            None => batch.iter().map(|f| ScoredFrame { index: f.index, time_s: f.time_s, score: 0.0, anomalous: false, boxes: Vec::new() }).collect(),
+        };
+        for s in &scored {
+            summary.frames_anomalous += s.anomalous as u64;
+            summary.detections += s.boxes.len() as u64;
+        }
+        sink.write(&video, &scored, detector.is_some())?;
+        batch.clear();
+        Ok(())
+    };
     for msg in rx {
         match msg {
             Msg::Frame(f) => {
@@ -140,6 +199,12 @@ fn review_input(path: &Path, cfg: &ReviewConfig) -> InputSummary {
                 progress.set_position(f.index + 1);
                 let elapsed = started.elapsed().as_secs_f64().max(1e-3);
                 progress.set_message(format!("{:.1}× real time", f.time_s / elapsed));
+                batch.push(f);
+                if batch.len() == BATCH && failure.is_none() {
+                    if let Err(e) = flush(&mut batch, &mut summary) {
+                        failure = Some(e);
+                    }
+                }
             }
             Msg::Done { decoded, damage, error } => {
                 summary.frames_decoded = decoded;
@@ -149,10 +214,67 @@ fn review_input(path: &Path, cfg: &ReviewConfig) -> InputSummary {
         }
     }
     let _ = decoder.join();
+    if failure.is_none() {
+        if let Err(e) = flush(&mut batch, &mut summary) {
+            failure = Some(e);
+        }
+    }
     progress.finish();
     summary.seconds = started.elapsed().as_secs_f64();
     summary.decode_fps = summary.frames_decoded as f64 / summary.seconds.max(1e-9);
-    summary
+    match failure {
+        Some(e) => Err(e),
+        None => Ok(summary),
+    }
+}
+
+/// Per-frame scores and per-frame boxes as CSV, appended batch by batch.
+struct CsvSink {
+    frames: std::io::BufWriter<std::fs::File>,
+    detections: std::io::BufWriter<std::fs::File>,
+    frames_path: PathBuf,
+    detections_path: PathBuf,
+}
+
+impl CsvSink {
+    fn create(dir: &Path) -> Result<Self, ReviewError> {
+        let open = |name: &str, header: &str| -> Result<(std::io::BufWriter<std::fs::File>, PathBuf), ReviewError> {
+            let path = dir.join(name);
+            let file = std::fs::File::create(&path).map_err(|source| ReviewError::Write { path: path.clone(), source })?;
+            let mut w = std::io::BufWriter::new(file);
+            writeln!(w, "{header}").map_err(|source| ReviewError::Write { path: path.clone(), source })?;
+            Ok((w, path))
+        };
+        let (frames, frames_path) = open("frames.csv", "video,frame_index,time_s,score,anomalous,boxes")?;
+        let (detections, detections_path) = open("detections.csv", "video,frame_index,time_s,x0,y0,x1,y1,max_error,mean_error,area_model_px")?;
+        Ok(CsvSink { frames, detections, frames_path, detections_path })
+    }
+
+    fn write(&mut self, video: &str, scored: &[ScoredFrame], scored_by_detector: bool) -> Result<(), ReviewError> {
+        let v = csv_field(video);
+        let fe = |source| ReviewError::Write { path: self.frames_path.clone(), source };
+        for s in scored {
+            let score = if scored_by_detector { format!("{:.2}", s.score) } else { String::new() };
+            writeln!(self.frames, "{v},{},{:.6},{score},{},{}", s.index, s.time_s, s.anomalous as u8, s.boxes.len()).map_err(fe)?;
+        }
+        self.frames.flush().map_err(fe)?;
+        let de = |source| ReviewError::Write { path: self.detections_path.clone(), source };
+        for s in scored {
+            for b in &s.boxes {
+                writeln!(self.detections, "{v},{},{:.6},{},{},{},{},{:.1},{:.1},{}", s.index, s.time_s, b.x0, b.y0, b.x1, b.y1, b.max_error, b.mean_error, b.area).map_err(de)?;
+            }
+        }
+        self.detections.flush().map_err(de)
+    }
+}
+
+/// A CSV field, quoted when it holds a comma, a quote or a line break.
+fn csv_field(s: &str) -> String {
+    if s.contains([',', '"', '\n', '\r']) {
+        format!("\"{}\"", s.replace('"', "\"\""))
+    } else {
+        s.to_string()
+    }
 }
 
 fn write_json<T: Serialize>(path: &Path, value: &T) -> Result<(), ReviewError> {

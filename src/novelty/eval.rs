@@ -7,8 +7,8 @@ use std::path::{Path, PathBuf};
 
 use serde::Serialize;
 
-use super::infer::Detector;
-use super::mask::{detect, dice, static_regions, Map, Mask, MaskParams};
+use super::infer::{overlay_exclusion, Detector, OVERLAY_SAMPLE_FRAMES};
+use super::mask::{detect, dice, Map, Mask, MaskParams};
 use super::{NoveltyError, TrainImage};
 use crate::ingest::{self, IngestOptions, Sampling};
 use crate::progress::Progress;
@@ -67,24 +67,10 @@ pub struct EvalReport {
     pub missed: Vec<String>,
 }
 
-/// Grey (0–255) frames spread over a video at `w`×`h`, for [`static_regions`].
+/// The overlay exclusion of a video, from frames spread over it.
 pub fn overlay_mask(video: &Path, w: usize, h: usize) -> Result<Option<Mask>, ingest::IngestError> {
-    let probe = ingest::open(video, &IngestOptions::default())?;
-    let n = probe.info().frames_expected.unwrap_or(1000).max(1);
-    drop(probe);
-    let every = (n / 40).max(1);
-    let opts = IngestOptions { sampling: Sampling::Every(every), size: Some((w as u32, h as u32)), ..Default::default() };
-    let mut src = ingest::open(video, &opts)?;
-    let mut greys = Vec::new();
-    while let Some(f) = src.next_frame()? {
-        let mut m = Map::new(w, h);
-        for i in 0..w * h {
-            let p = &f.rgb[i * 3..i * 3 + 3];
-            m.data[i] = 0.299 * p[0] as f32 + 0.587 * p[1] as f32 + 0.114 * p[2] as f32;
-        }
-        greys.push(m);
-    }
-    Ok(static_regions(&greys))
+    let frames = ingest::spread_frames(video, OVERLAY_SAMPLE_FRAMES, &IngestOptions::default())?;
+    Ok(overlay_exclusion(&frames, w, h))
 }
 
 impl EvalSet {

@@ -5,7 +5,8 @@ use std::path::Path;
 use candle_core::{Device, Tensor};
 use serde::{Deserialize, Serialize};
 
-use super::mask::{detect, difference, Detection, Map, Mask, MaskParams};
+use super::fast::FastAe;
+use super::mask::{detect, difference, static_regions, Detection, Map, Mask, MaskParams};
 use super::model::{load_model, save_model, AeConfig, Autoencoder, ModelFile};
 use super::train::batch_tensor;
 use super::{NoveltyError, TrainImage};
@@ -37,9 +38,11 @@ pub struct ScoredFrame {
     pub boxes: Vec<Detection>,
 }
 
-/// A trained autoencoder with its mask settings.
+/// A trained autoencoder with its mask settings. Inference runs on the fast path; the candle
+/// model is kept for training and reference.
 pub struct Detector {
     pub model: Autoencoder,
+    pub fast: FastAe,
     pub file: ModelFile,
     pub settings: DetectorSettings,
     /// Pixels (at model size) never counted: burned-in overlays.
@@ -57,14 +60,16 @@ impl Detector {
             None => DetectorSettings::default(),
         };
         let model = file.build(&device)?;
-        Ok(Detector { model, file, settings, exclude: None, device })
+        let fast = FastAe::new(&file.config, &file.tensors)?;
+        Ok(Detector { model, fast, file, settings, exclude: None, device })
     }
 
     pub fn from_tensors(config: AeConfig, tensors: std::collections::HashMap<String, Tensor>, settings: DetectorSettings) -> Result<Self, NoveltyError> {
         let device = Device::Cpu;
         let file = ModelFile { config, detector: None, tensors };
         let model = file.build(&device)?;
-        Ok(Detector { model, file, settings, exclude: None, device })
+        let fast = FastAe::new(&file.config, &file.tensors)?;
+        Ok(Detector { model, fast, file, settings, exclude: None, device })
     }
 
     pub fn save(&self, path: &Path) -> Result<(), NoveltyError> {
@@ -76,8 +81,18 @@ impl Detector {
         &self.file.config
     }
 
-    /// Difference maps (model size, 0–255) of a batch of images at the model's input size.
+    /// Difference maps (model size, 0–255) of a batch of images at the model's input size,
+    /// computed on the fast path, images in parallel.
     pub fn difference_maps(&self, images: &[&TrainImage]) -> Result<Vec<Map>, NoveltyError> {
+        let cfg = self.config();
+        let xs: Vec<Vec<f32>> = images.iter().map(|i| i.planar.iter().map(|&v| v as f32 * (1.0 / 255.0)).collect()).collect();
+        let refs: Vec<&[f32]> = xs.iter().map(|v| v.as_slice()).collect();
+        let ys = self.fast.forward_batch(&refs);
+        Ok(xs.iter().zip(&ys).map(|(a, b)| difference(a, b, cfg.width, cfg.height)).collect())
+    }
+
+    /// The same through the candle model (reference; slower).
+    pub fn difference_maps_candle(&self, images: &[&TrainImage]) -> Result<Vec<Map>, NoveltyError> {
         let c = |e: candle_core::Error| NoveltyError::Candle(e.to_string());
         let cfg = self.config();
         let x = batch_tensor(images, &self.device).map_err(c)?;
@@ -85,6 +100,14 @@ impl Detector {
         let xs = x.flatten_from(1).map_err(c)?.to_vec2::<f32>().map_err(c)?;
         let ys = y.flatten_from(1).map_err(c)?.to_vec2::<f32>().map_err(c)?;
         Ok(xs.iter().zip(&ys).map(|(a, b)| difference(a, b, cfg.width, cfg.height)).collect())
+    }
+
+    /// Finds burned-in overlays in frames spread over the footage and excludes them from
+    /// scoring (see [`overlay_exclusion`]). Returns the excluded fraction of the picture.
+    pub fn learn_overlay(&mut self, frames: &[Frame]) -> f64 {
+        let (w, h) = (self.config().width, self.config().height);
+        self.exclude = overlay_exclusion(frames, w, h);
+        self.exclude.as_ref().map_or(0.0, |m| m.count() as f64 / (w * h) as f64)
     }
 
     /// Scores frames (any size; resized to the model's input), boxes in the frames' pixels.
@@ -105,6 +128,30 @@ impl Detector {
         ScoredFrame { index, time_s, score: robust_max(map, self.exclude.as_ref()), anomalous: !boxes.is_empty(), boxes }
     }
 }
+
+/// Burned-in overlays (text, logos) at `w`×`h`, from frames spread over the footage: the
+/// static regions of their grey images. More than a quarter of the picture found static is not
+/// trusted (a camera that did not move makes everything look static): no exclusion then.
+pub fn overlay_exclusion(frames: &[Frame], w: usize, h: usize) -> Option<Mask> {
+    let greys: Vec<Map> = frames
+        .iter()
+        .map(|f| {
+            let img = TrainImage::from_frame(f, w, h);
+            let n = w * h;
+            let mut m = Map::new(w, h);
+            for i in 0..n {
+                m.data[i] = 0.299 * img.planar[i] as f32 + 0.587 * img.planar[n + i] as f32 + 0.114 * img.planar[2 * n + i] as f32;
+            }
+            m
+        })
+        .collect();
+    let mask = static_regions(&greys)?;
+    let frac = mask.count() as f64 / (w * h) as f64;
+    (frac > 0.0 && frac <= 0.25).then_some(mask)
+}
+
+/// Frames to look for overlays in.
+pub const OVERLAY_SAMPLE_FRAMES: usize = 40;
 
 /// The highest 3×3 mean of the map outside `exclude` (a single hot pixel does not count).
 pub fn robust_max(map: &Map, exclude: Option<&Mask>) -> f32 {

@@ -1,0 +1,113 @@
+//! The novelty detector end to end on small real clips: training lowers the loss, the saved
+//! model loads without flags, the fast path agrees with candle on real frames, and the review
+//! records per-frame scores and boxes.
+
+mod common;
+
+use std::process::Command;
+
+use vip_review::ingest::Sampling;
+use vip_review::novelty::infer::{Detector, DetectorSettings};
+use vip_review::novelty::loss::LossKind;
+use vip_review::novelty::model::AeConfig;
+use vip_review::novelty::{collect_images, train, TrainImage};
+use vip_review::progress::Progress;
+
+fn tiny_model(dir: &std::path::Path) -> std::path::PathBuf {
+    let (clip, _) = common::synth_clip(4.0, 31, 0, (160, 128), false);
+    let cfg = AeConfig::preset("cae1@64x64").unwrap();
+    let images = collect_images(&[clip.path().join("video.mp4")], 64, 64, Sampling::Fps(5.0), &Progress::hidden()).unwrap();
+    assert_eq!(images.len(), 20);
+    let tc = train::TrainConfig { loss: LossKind::SsimMse, lr: 3e-3, max_epochs: 6, patience: 50, ..train::TrainConfig::default() };
+    let device = candle_core::Device::Cpu;
+    let (tensors, report) = train::train(&cfg, &images, None, &tc, &device, &Progress::hidden()).unwrap();
+    assert_eq!(report.epochs, 6);
+    assert!(report.val_loss.last().unwrap() < &report.val_loss[0], "training lowers the validation loss: {:?}", report.val_loss);
+    let det = Detector::from_tensors(cfg, tensors, DetectorSettings::default()).unwrap();
+    let path = dir.join("tiny.safetensors");
+    det.save(&path).unwrap();
+    path
+}
+
+#[test]
+fn trained_model_round_trips_and_fast_path_matches_candle_on_real_frames() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = tiny_model(dir.path());
+    let det = Detector::load(&path).unwrap();
+    assert_eq!(det.config(), &AeConfig::preset("cae1@64x64").unwrap(), "architecture from the file's metadata");
+    let (clip, _) = common::synth_clip(2.0, 32, 2, (160, 128), false);
+    let images = collect_images(&[clip.path().join("video.mp4")], 64, 64, Sampling::Every(10), &Progress::hidden()).unwrap();
+    let refs: Vec<&TrainImage> = images.iter().collect();
+    let fast = det.difference_maps(&refs).unwrap();
+    let slow = det.difference_maps_candle(&refs).unwrap();
+    for (a, b) in fast.iter().zip(&slow) {
+        let max = a.data.iter().zip(&b.data).map(|(x, y)| (x - y).abs()).fold(0.0f32, f32::max);
+        assert!(max < 0.01, "fast and candle difference maps differ by {max} (0-255 scale)");
+    }
+}
+
+#[test]
+fn review_with_a_model_records_scores_and_boxes_per_analysed_frame() {
+    let dir = tempfile::tempdir().unwrap();
+    let model = tiny_model(dir.path());
+    let (clip, _) = common::synth_clip(3.0, 33, 3, (160, 128), true);
+    let report = dir.path().join("report");
+    let out = Command::new(common::bin())
+        .arg(clip.path().join("video.mp4"))
+        .args(["--out", report.to_str().unwrap(), "--model", model.to_str().unwrap(), "-q"])
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let frames = std::fs::read_to_string(report.join("frames.csv")).unwrap();
+    let mut lines = frames.lines();
+    assert_eq!(lines.next().unwrap(), "video,frame_index,time_s,score,anomalous,boxes");
+    let rows: Vec<Vec<String>> = lines.map(|l| l.split(',').map(String::from).collect()).collect();
+    assert_eq!(rows.len(), 15, "3 s at 5 analysed frames/s");
+    let detections = std::fs::read_to_string(report.join("detections.csv")).unwrap();
+    let det_rows: Vec<Vec<String>> = detections.lines().skip(1).map(|l| l.split(',').map(String::from).collect()).collect();
+    for r in &rows {
+        let index: u64 = r[1].parse().unwrap();
+        assert_eq!(index % 5, 0);
+        let t: f64 = r[2].parse().unwrap();
+        assert!((t - index as f64 / 25.0).abs() < 1e-6);
+        let score: f32 = r[3].parse().unwrap();
+        assert!((0.0..=255.0).contains(&score));
+        let n: usize = r[5].parse().unwrap();
+        assert_eq!(r[4] == "1", n > 0);
+        assert_eq!(det_rows.iter().filter(|d| d[1] == r[1]).count(), n);
+    }
+    for d in &det_rows {
+        let v: Vec<u32> = d[3..7].iter().map(|x| x.parse().unwrap()).collect();
+        assert!(v[0] < v[2] && v[2] <= 160 && v[1] < v[3] && v[3] <= 128, "box in video pixels: {v:?}");
+    }
+    let summary: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(report.join("review.json")).unwrap()).unwrap();
+    assert!(summary["detector"].as_str().unwrap().contains("cAE"));
+    assert_eq!(summary["inputs"][0]["frames_analysed"], 15);
+}
+
+#[test]
+fn eval_detector_reports_every_figure() {
+    let dir = tempfile::tempdir().unwrap();
+    let model = tiny_model(dir.path());
+    let (clip, _) = common::synth_clip(3.0, 34, 4, (160, 128), false);
+    let json = dir.path().join("eval.json");
+    let out = Command::new(common::bin())
+        .args(["eval-detector", "--model", model.to_str().unwrap(), "--truth", clip.path().to_str().unwrap(), "--sweep"])
+        .args(["--json", json.to_str().unwrap(), "--write-model", dir.path().join("tuned.safetensors").to_str().unwrap(), "-q"])
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let reports: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    let reports = reports.as_array().unwrap();
+    assert_eq!(reports.len(), 11, "the thesis's 11 thresholds");
+    for r in reports {
+        for key in ["dice_mean", "dice_sd", "false_positive_rate", "false_negative_rate", "pixel_auroc", "object_recall"] {
+            let v = r[key].as_f64().unwrap_or(f64::NAN);
+            assert!((0.0..=1.0).contains(&v), "{key} = {v}");
+        }
+    }
+    assert!(reports[0]["dice_all_frames"].as_f64() >= reports[10]["dice_all_frames"].as_f64(), "best first");
+    let tuned = Detector::load(&dir.path().join("tuned.safetensors")).unwrap();
+    assert_eq!(tuned.settings.threshold_rule, "dice-sweep");
+    assert_eq!(tuned.settings.mask.threshold as f64, reports[0]["threshold"].as_f64().unwrap());
+}
