@@ -60,6 +60,8 @@ impl H264Writer {
         enc.set_format(Pixel::YUV420P);
         enc.set_time_base(enc_tb);
         enc.set_frame_rate(Some(fps));
+        // A keyframe every two seconds: cheap seeking, as in most survey recordings.
+        enc.set_gop((2.0 * fps.numerator() as f64 / fps.denominator() as f64).round().max(1.0) as u32);
         enc.set_colorspace(ff::color::Space::SMPTE170M);
         enc.set_color_range(ff::color::Range::MPEG);
         enc.set_color_primaries(ff::color::Primaries::SMPTE170M);

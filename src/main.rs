@@ -9,7 +9,7 @@ use clap::{Args, Parser, Subcommand};
 
 use vip_review::ingest::{parse_size, IngestOptions, Sampling};
 use vip_review::progress::Progress;
-use vip_review::review::{review, ReviewConfig};
+use vip_review::review::{review, DetectorChoice, ReviewConfig};
 use vip_review::synth::objects::{class_index, CLASSES};
 use vip_review::synth::water::WaterType;
 use vip_review::synth::{self, SynthConfig};
@@ -56,10 +56,13 @@ struct ReviewArgs {
     /// Seconds between two still images, for photo transects (sets their timestamps).
     #[arg(long, value_name = "S", default_value_t = 1.0)]
     stills_interval: f64,
-    /// Novelty detector (from train-detector / eval-detector). Without it the review stops
-    /// after decoding.
-    #[arg(long, value_name = "FILE")]
+    /// Novelty detector to use as it is (from train-detector / eval-detector). By default the
+    /// shipped weights are fitted to each input first (a bounded fine-tune, reported).
+    #[arg(long, value_name = "FILE", conflicts_with = "no_detector")]
     model: Option<PathBuf>,
+    /// Decode and sample only: no novelty detection.
+    #[arg(long)]
+    no_detector: bool,
 }
 
 #[derive(Subcommand, Debug)]
@@ -100,6 +103,9 @@ struct EvalArgs {
     /// Also write the figures as JSON.
     #[arg(long, value_name = "FILE")]
     json: Option<PathBuf>,
+    /// Store the written model's weights as f16 (half the size).
+    #[arg(long)]
+    half: bool,
 }
 
 #[derive(Args, Debug)]
@@ -232,7 +238,11 @@ fn run_review(args: ReviewArgs, quiet: bool) -> Result<ExitCode> {
         out,
         ingest: IngestOptions { sampling, size: args.size, threads: args.threads, stills_interval_s: args.stills_interval },
         quiet,
-        model: args.model,
+        detector: match (args.model, args.no_detector) {
+            (Some(p), _) => DetectorChoice::Model(p),
+            (None, true) => DetectorChoice::None,
+            (None, false) => DetectorChoice::SelfFit,
+        },
     };
     let summary = review(&cfg)?;
     for input in &summary.inputs {
@@ -296,7 +306,7 @@ fn run_train(args: TrainArgs, quiet: bool) -> Result<ExitCode> {
     progress.finish();
     let settings = DetectorSettings { mask: MaskParams { threshold: args.threshold, ..MaskParams::default() }, threshold_rule: "default".into() };
     let det = Detector::from_tensors(config, tensors, settings)?;
-    det.save(&args.out)?;
+    det.save(&args.out, false)?;
     let report_path = args.out.with_extension("train.json");
     std::fs::write(&report_path, serde_json::to_string_pretty(&report)?).with_context(|| format!("{}", report_path.display()))?;
     println!(
@@ -353,7 +363,7 @@ fn run_eval(args: EvalArgs, quiet: bool) -> Result<ExitCode> {
     if let Some(out) = &args.write_model {
         det.settings.mask.threshold = best.threshold;
         det.settings.threshold_rule = if args.sweep { "dice-sweep".into() } else { det.settings.threshold_rule.clone() };
-        det.save(out)?;
+        det.save(out, args.half)?;
         println!("wrote {} with threshold {}", out.display(), best.threshold);
     }
     Ok(ExitCode::SUCCESS)

@@ -16,6 +16,7 @@ use std::io::Write;
 
 use crate::ingest::{self, DamageReport, Frame, IngestError, IngestOptions, SourceInfo};
 use crate::novelty::infer::{Detector, ScoredFrame, OVERLAY_SAMPLE_FRAMES};
+use crate::novelty::selffit::{fit_to_footage, FitReport};
 use crate::novelty::NoveltyError;
 use crate::progress::Progress;
 
@@ -29,8 +30,18 @@ pub struct ReviewConfig {
     pub out: PathBuf,
     pub ingest: IngestOptions,
     pub quiet: bool,
-    /// The novelty detector; without one the review stops after ingest.
-    pub model: Option<PathBuf>,
+    pub detector: DetectorChoice,
+}
+
+/// Where the review's detector comes from.
+#[derive(Clone, Debug, PartialEq)]
+pub enum DetectorChoice {
+    /// The shipped weights fitted to each input (the default).
+    SelfFit,
+    /// A trained model file, used as it is.
+    Model(PathBuf),
+    /// No detector: decode and sample only.
+    None,
 }
 
 /// Errors that stop a review as a whole (an unreadable input does not: it is recorded).
@@ -56,6 +67,11 @@ pub struct InputSummary {
     pub detections: u64,
     /// Fraction of the picture excluded as a burned-in overlay.
     pub overlay_excluded: f64,
+    /// What fitting the detector to this input did (self-fit only).
+    pub fit: Option<FitReport>,
+    /// The mask threshold used for this input and how it was chosen.
+    pub threshold: Option<f32>,
+    pub threshold_rule: Option<String>,
     /// Presentation time of the first and last analysed frame.
     pub first_time_s: Option<f64>,
     pub last_time_s: Option<f64>,
@@ -94,9 +110,10 @@ pub fn review(cfg: &ReviewConfig) -> Result<ReviewSummary, ReviewError> {
     std::fs::create_dir_all(&cfg.out).map_err(|source| ReviewError::OutDir { path: cfg.out.clone(), source })?;
     let started = Instant::now();
     let summary_path = cfg.out.join("review.json");
-    let mut detector = match &cfg.model {
-        Some(p) => Some(Detector::load(p)?),
-        None => None,
+    let mut detector = match &cfg.detector {
+        DetectorChoice::Model(p) => Some(Detector::load(p)?),
+        DetectorChoice::SelfFit => Some(Detector::shipped()?),
+        DetectorChoice::None => None,
     };
     let mut sink = CsvSink::create(&cfg.out)?;
     let mut summary = ReviewSummary {
@@ -104,13 +121,20 @@ pub fn review(cfg: &ReviewConfig) -> Result<ReviewSummary, ReviewError> {
         out: cfg.out.clone(),
         inputs: Vec::new(),
         seconds: 0.0,
-        detector: match (&cfg.model, &detector) {
-            (Some(p), Some(d)) => format!("{} ({}, threshold {} by {})", p.display(), d.config().describe(), d.settings.mask.threshold, d.settings.threshold_rule),
+        detector: match (&cfg.detector, &detector) {
+            (DetectorChoice::Model(p), Some(d)) => format!("{} ({})", p.display(), d.config().describe()),
+            (DetectorChoice::SelfFit, Some(d)) => format!("shipped weights fitted to each input ({})", d.config().describe()),
             _ => "none".into(),
         },
     };
     for path in &cfg.inputs {
-        summary.inputs.push(review_input(path, cfg, detector.as_mut(), &mut sink)?);
+        // Each input is fitted afresh from the shipped weights.
+        let mut fitted = match (&cfg.detector, &detector) {
+            (DetectorChoice::SelfFit, Some(_)) => Some(Detector::shipped()?),
+            _ => None,
+        };
+        let det = if fitted.is_some() { fitted.as_mut() } else { detector.as_mut() };
+        summary.inputs.push(review_input(path, cfg, det, &mut sink)?);
         summary.seconds = started.elapsed().as_secs_f64();
         // Written after every input, so that an interrupted batch keeps what was done.
         write_json(&summary_path, &summary)?;
@@ -128,6 +152,9 @@ fn review_input(path: &Path, cfg: &ReviewConfig, mut detector: Option<&mut Detec
         frames_anomalous: 0,
         detections: 0,
         overlay_excluded: 0.0,
+        fit: None,
+        threshold: None,
+        threshold_rule: None,
         first_time_s: None,
         last_time_s: None,
         damage: DamageReport::default(),
@@ -143,13 +170,31 @@ fn review_input(path: &Path, cfg: &ReviewConfig, mut detector: Option<&mut Detec
         }
     };
     if let Some(det) = detector.as_deref_mut() {
-        // Burned-in overlays, from frames spread over this input (seeking, not a pass).
-        let spread = if source.info().kind == ingest::SourceKind::Video {
-            ingest::spread_frames(path, OVERLAY_SAMPLE_FRAMES, &cfg.ingest).unwrap_or_default()
+        let self_fit = cfg.detector == DetectorChoice::SelfFit;
+        // Frames spread over this input (seeking, not a pass): for the overlay and the fit.
+        let info = source.info().clone();
+        let count = if self_fit { fit_sample_count(info.duration_s.unwrap_or(0.0)) } else { OVERLAY_SAMPLE_FRAMES };
+        let spread = if info.kind == ingest::SourceKind::Video {
+            ingest::spread_frames(path, count, &cfg.ingest, false).unwrap_or_default()
         } else {
-            Vec::new()
+            ingest::spread_stills(path, count, &cfg.ingest).unwrap_or_default()
         };
         summary.overlay_excluded = det.learn_overlay(&spread);
+        if self_fit {
+            let to_score = estimated_analysed(&info, &cfg.ingest.sampling);
+            let progress = Progress::new(None, "fit", "steps", cfg.quiet);
+            match fit_to_footage(det, &spread, to_score, &progress) {
+                Ok(fit) => summary.fit = Some(fit),
+                Err(e) => {
+                    progress.finish();
+                    summary.error = Some(format!("{}: cannot fit the detector: {e}", path.display()));
+                    return Ok(summary);
+                }
+            }
+            progress.finish();
+        }
+        summary.threshold = Some(det.settings.mask.threshold);
+        summary.threshold_rule = Some(det.settings.threshold_rule.clone());
     }
     let info = source.info().clone();
     let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
@@ -225,6 +270,24 @@ fn review_input(path: &Path, cfg: &ReviewConfig, mut detector: Option<&mut Detec
     match failure {
         Some(e) => Err(e),
         None => Ok(summary),
+    }
+}
+
+/// Frames to fit on: one every two seconds of footage, between 64 and 400.
+fn fit_sample_count(duration_s: f64) -> usize {
+    ((duration_s / 2.0) as usize).clamp(64, 400)
+}
+
+/// How many frames the sampling will analyse.
+fn estimated_analysed(info: &SourceInfo, sampling: &ingest::Sampling) -> u64 {
+    let frames = info.frames_expected.unwrap_or(0);
+    match *sampling {
+        ingest::Sampling::All => frames,
+        ingest::Sampling::Every(n) => frames.div_ceil(n.max(1)),
+        ingest::Sampling::Fps(f) => match (info.duration_s, info.fps) {
+            (Some(d), Some(fps)) => ((d * f.min(fps)).ceil() as u64).min(frames.max(1)),
+            _ => frames,
+        },
     }
 }
 

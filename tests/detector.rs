@@ -25,7 +25,7 @@ fn tiny_model(dir: &std::path::Path) -> std::path::PathBuf {
     assert!(report.val_loss.last().unwrap() < &report.val_loss[0], "training lowers the validation loss: {:?}", report.val_loss);
     let det = Detector::from_tensors(cfg, tensors, DetectorSettings::default()).unwrap();
     let path = dir.join("tiny.safetensors");
-    det.save(&path).unwrap();
+    det.save(&path, false).unwrap();
     path
 }
 
@@ -110,4 +110,36 @@ fn eval_detector_reports_every_figure() {
     let tuned = Detector::load(&dir.path().join("tuned.safetensors")).unwrap();
     assert_eq!(tuned.settings.threshold_rule, "dice-sweep");
     assert_eq!(tuned.settings.mask.threshold as f64, reports[0]["threshold"].as_f64().unwrap());
+}
+
+#[test]
+fn burned_in_overlay_is_found_and_the_seabed_is_not_excluded() {
+    use vip_review::ingest::{spread_frames, IngestOptions};
+    use vip_review::novelty::infer::overlay_exclusion;
+    use vip_review::synth::truth::Truth;
+    let (clip, cfg) = common::synth_clip(12.0, 35, 4, (640, 480), true);
+    let truth = Truth::load(&clip.path().join("truth.json")).unwrap();
+    let frames = spread_frames(&clip.path().join("video.mp4"), 40, &IngestOptions::default(), false).unwrap();
+    let mask = overlay_exclusion(&frames, cfg.width as usize, cfg.height as usize).expect("overlay found");
+    let (w, h) = (cfg.width as usize, cfg.height as usize);
+    let inside = |x: usize, y: usize| truth.overlay_regions.iter().any(|r| x >= r[0] as usize && x < r[2] as usize && y >= r[1] as usize && y < r[3] as usize);
+    let (mut in_total, mut in_hit, mut out_total, mut out_hit) = (0, 0, 0, 0);
+    for y in 0..h {
+        for x in 0..w {
+            let m = mask.data[y * w + x];
+            if inside(x, y) {
+                in_total += 1;
+                in_hit += m as usize;
+            } else {
+                out_total += 1;
+                out_hit += m as usize;
+            }
+        }
+    }
+    assert!(in_hit as f64 >= 0.95 * in_total as f64, "overlay covered {in_hit}/{in_total}");
+    assert!((out_hit as f64) <= 0.03 * out_total as f64, "seabed excluded {out_hit}/{out_total}");
+    let (plain, _) = common::synth_clip(12.0, 35, 4, (640, 480), false);
+    let frames = spread_frames(&plain.path().join("video.mp4"), 40, &IngestOptions::default(), false).unwrap();
+    let none = overlay_exclusion(&frames, w, h);
+    assert!(none.map_or(0, |m| m.count()) < w * h / 100, "no overlay, (almost) nothing excluded");
 }

@@ -270,7 +270,7 @@ fn other_containers_and_codecs_decode_frame_exactly() {
 fn spread_frames_seek_to_evenly_spaced_times_with_the_same_pixels() {
     let (dir, _) = common::synth_clip(4.0, 13, 2, (160, 128), false);
     let path = dir.path().join("video.mp4");
-    let spread = ingest::spread_frames(&path, 5, &opts(Sampling::All)).unwrap();
+    let spread = ingest::spread_frames(&path, 5, &opts(Sampling::All), true).unwrap();
     let times: Vec<f64> = spread.iter().map(|f| f.time_s).collect();
     assert_eq!(times, vec![0.4, 1.2, 2.0, 2.8, 3.6]);
     let mut all = ingest::open(&path, &opts(Sampling::All)).unwrap();

@@ -204,6 +204,18 @@ pub fn open(path: &Path, opts: &IngestOptions) -> Result<Box<dyn FrameSource>, I
     Ok(Box::new(VideoSource::open(path, opts)?))
 }
 
+/// `count` images spread evenly over a still-image source (all of them when there are fewer).
+pub fn spread_stills(path: &Path, count: usize, opts: &IngestOptions) -> Result<Vec<Frame>, IngestError> {
+    let n = collect_stills(path)?.len();
+    let every = (n / count.max(1)).max(1) as u64;
+    let mut src = open(path, &IngestOptions { sampling: Sampling::Every(every), ..opts.clone() })?;
+    let mut out = Vec::new();
+    while let Some(f) = src.next_frame()? {
+        out.push(f);
+    }
+    Ok(out)
+}
+
 /// Whether a path names an image by its extension.
 pub fn is_image_file(path: &Path) -> bool {
     has_extension(path, IMAGE_EXTENSIONS)

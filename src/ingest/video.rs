@@ -508,9 +508,13 @@ impl Decoder {
 }
 
 /// `count` frames spread evenly over a video (at 0.5/count, 1.5/count, … of its duration),
-/// found by seeking rather than by a pass over the file. Their indices are estimated from
-/// their times and the nominal frame rate. Fewer frames come back when seeking fails.
-pub fn spread_frames(path: &Path, count: usize, opts: &IngestOptions) -> Result<Vec<Frame>, IngestError> {
+/// found by seeking rather than by a pass over the file. With `exact`, each is the first frame
+/// at or after its target time (decoding forward from the keyframe before it); otherwise it is
+/// that keyframe itself, which costs one frame's decoding (for samples whose exact time does
+/// not matter: training frames, overlay detection). Indices are estimated from the times and
+/// the nominal frame rate. Fewer frames come back when seeking fails; duplicates (two targets
+/// in one GOP) are dropped.
+pub fn spread_frames(path: &Path, count: usize, opts: &IngestOptions, exact: bool) -> Result<Vec<Frame>, IngestError> {
     let mut dec = Decoder::open(path, opts)?;
     let mut conv = Converter::new(&dec.info);
     let duration = dec.info.duration_s.unwrap_or(0.0);
@@ -532,14 +536,20 @@ pub fn spread_frames(path: &Path, count: usize, opts: &IngestOptions) -> Result<
         // Decode forward from the keyframe to the first frame at or after the target.
         loop {
             match dec.next_decoded()? {
-                Some((_, t, f)) if t + 0.5 / fps >= target => {
-                    out.push(conv.convert(&f, (t * fps).round() as u64, t)?);
+                Some((_, t, f)) if !exact || t + 0.5 / fps >= target => {
+                    if out.last().is_none_or(|l: &Frame| l.time_s < t) {
+                        out.push(conv.convert(&f, (t * fps).round() as u64, t)?);
+                    }
                     break;
                 }
                 Some(_) => continue,
                 None => break,
             }
         }
+    }
+    if !exact && out.len() < count.min(16) {
+        // Few keyframes (long GOPs): seek exactly instead.
+        return spread_frames(path, count, opts, true);
     }
     Ok(out)
 }

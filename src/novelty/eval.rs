@@ -69,7 +69,7 @@ pub struct EvalReport {
 
 /// The overlay exclusion of a video, from frames spread over it.
 pub fn overlay_mask(video: &Path, w: usize, h: usize) -> Result<Option<Mask>, ingest::IngestError> {
-    let frames = ingest::spread_frames(video, OVERLAY_SAMPLE_FRAMES, &IngestOptions::default())?;
+    let frames = ingest::spread_frames(video, OVERLAY_SAMPLE_FRAMES, &IngestOptions::default(), false)?;
     Ok(overlay_exclusion(&frames, w, h))
 }
 

@@ -7,7 +7,7 @@ use serde::{Deserialize, Serialize};
 
 use super::fast::FastAe;
 use super::mask::{detect, difference, static_regions, Detection, Map, Mask, MaskParams};
-use super::model::{load_model, save_model, AeConfig, Autoencoder, ModelFile};
+use super::model::{load_model, load_model_bytes, save_model, AeConfig, Autoencoder, ModelFile};
 use super::train::batch_tensor;
 use super::{NoveltyError, TrainImage};
 use crate::ingest::Frame;
@@ -54,6 +54,11 @@ impl Detector {
     pub fn load(path: &Path) -> Result<Self, NoveltyError> {
         let device = Device::Cpu;
         let file = load_model(path, &device)?;
+        Self::from_file(file, path)
+    }
+
+    fn from_file(file: ModelFile, path: &Path) -> Result<Self, NoveltyError> {
+        let device = Device::Cpu;
         let settings = match &file.detector {
             Some(json) => serde_json::from_str(json)
                 .map_err(|e| NoveltyError::Model { path: path.to_owned(), reason: format!("bad detector settings: {e}") })?,
@@ -72,9 +77,16 @@ impl Detector {
         Ok(Detector { model, fast, file, settings, exclude: None, device })
     }
 
-    pub fn save(&self, path: &Path) -> Result<(), NoveltyError> {
+    /// The weights shipped inside the binary (trained on `synth --normal-only` footage; see
+    /// `models/README.md`).
+    pub fn shipped() -> Result<Self, NoveltyError> {
+        let label = Path::new(SHIPPED_NAME);
+        Self::from_file(load_model_bytes(SHIPPED, label, &Device::Cpu)?, label)
+    }
+
+    pub fn save(&self, path: &Path, half: bool) -> Result<(), NoveltyError> {
         let settings = serde_json::to_string(&self.settings).expect("settings serialise");
-        save_model(path, &self.file.tensors, &self.file.config, Some(&settings))
+        save_model(path, &self.file.tensors, &self.file.config, Some(&settings), half)
     }
 
     pub fn config(&self) -> &AeConfig {
@@ -129,26 +141,35 @@ impl Detector {
     }
 }
 
-/// Burned-in overlays (text, logos) at `w`×`h`, from frames spread over the footage: the
-/// static regions of their grey images. More than a quarter of the picture found static is not
-/// trusted (a camera that did not move makes everything look static): no exclusion then.
+/// Burned-in overlays (text, logos) as a mask at `w`×`h`, from frames spread over the footage:
+/// the static regions of their grey images, found at the frames' own resolution (thin glyph
+/// strokes blur into the moving seabed once downscaled) and then reduced to `w`×`h`, a model
+/// pixel excluded when any of its source pixels is. More than a quarter of the picture found
+/// static is not trusted (a camera that did not move makes everything look static).
 pub fn overlay_exclusion(frames: &[Frame], w: usize, h: usize) -> Option<Mask> {
+    let (fw, fh) = (frames.first()?.width as usize, frames.first()?.height as usize);
     let greys: Vec<Map> = frames
         .iter()
+        .filter(|f| (f.width as usize, f.height as usize) == (fw, fh))
         .map(|f| {
-            let img = TrainImage::from_frame(f, w, h);
-            let n = w * h;
-            let mut m = Map::new(w, h);
-            for i in 0..n {
-                m.data[i] = 0.299 * img.planar[i] as f32 + 0.587 * img.planar[n + i] as f32 + 0.114 * img.planar[2 * n + i] as f32;
+            let mut m = Map::new(fw, fh);
+            for (i, p) in f.rgb.chunks_exact(3).enumerate() {
+                m.data[i] = 0.299 * p[0] as f32 + 0.587 * p[1] as f32 + 0.114 * p[2] as f32;
             }
             m
         })
         .collect();
-    let mask = static_regions(&greys)?;
-    let frac = mask.count() as f64 / (w * h) as f64;
-    (frac > 0.0 && frac <= 0.25).then_some(mask)
+    let full = static_regions(&greys)?;
+    let frac = full.count() as f64 / (fw * fh) as f64;
+    if frac == 0.0 || frac > 0.25 {
+        return None;
+    }
+    Some(full.shrink_any(w, h))
 }
+
+/// The shipped default weights.
+pub const SHIPPED_NAME: &str = "models/default.safetensors";
+static SHIPPED: &[u8] = include_bytes!("../../models/default.safetensors");
 
 /// Frames to look for overlays in.
 pub const OVERLAY_SAMPLE_FRAMES: usize = 40;

@@ -1,6 +1,11 @@
 //! Reconstruction losses, computed in candle so that they train: MSE, SSIM (11×11 Gaussian
-//! window, σ = 1.5, as a depthwise convolution — groups = channels — which has a backward pass),
-//! and SSIM+MSE with both terms normalised.
+//! window, σ = 1.5) and SSIM+MSE with both terms normalised.
+//!
+//! The Gaussian window is separable, so SSIM's five blurs are computed as two matrix products
+//! with banded matrices, G_h · X · G_wᵀ, rows renormalised at the borders. On CPU this is ~20×
+//! faster to train than the depthwise 11×11 convolution (whose backward pass candle runs as a
+//! direct transposed convolution: 4.8 of 5.6 s per batch-4 step at 224×224, measured), and it
+//! equals that convolution away from the borders (a test checks it).
 
 use candle_core::{DType, Device, Result, Tensor, D};
 use serde::{Deserialize, Serialize};
@@ -54,10 +59,41 @@ pub fn gaussian_window(channels: usize, device: &Device) -> Result<Tensor> {
     Tensor::from_vec(w, (channels, 1, WINDOW, WINDOW), device)
 }
 
-/// Per-sample SSIM (mean of the SSIM map over the valid region and channels), shape (batch,).
-pub fn ssim_per_sample(x: &Tensor, y: &Tensor, window: &Tensor) -> Result<Tensor> {
-    let c = x.dim(1)?;
-    let blur = |t: &Tensor| t.conv2d(window, 0, 1, 1, c);
+/// A banded n×n matrix whose row i holds the 1-D Gaussian centred on i (renormalised where it
+/// is cut by the border).
+pub fn gaussian_band(n: usize, device: &Device) -> Result<Tensor> {
+    let half = (WINDOW / 2) as isize;
+    let g: Vec<f64> = (0..WINDOW).map(|i| (-(((i as isize - half) as f64).powi(2)) / (2.0 * SIGMA * SIGMA)).exp()).collect();
+    let mut m = vec![0f32; n * n];
+    for i in 0..n as isize {
+        let mut row = vec![0f64; n];
+        let mut sum = 0.0;
+        for (k, gk) in g.iter().enumerate() {
+            let j = i + k as isize - half;
+            if j >= 0 && j < n as isize {
+                row[j as usize] = *gk;
+                sum += gk;
+            }
+        }
+        for j in 0..n {
+            m[i as usize * n + j] = (row[j] / sum) as f32;
+        }
+    }
+    Tensor::from_vec(m, (n, n), device)
+}
+
+/// Separable Gaussian blur of an NCHW tensor: G_h · X · G_wᵀ per channel.
+fn blur(t: &Tensor, gh: &Tensor, gw_t: &Tensor) -> Result<Tensor> {
+    let (b, c, h, w) = t.dims4()?;
+    let flat = t.reshape((b * c, h, w))?;
+    let rows = flat.broadcast_matmul(gw_t)?;
+    gh.broadcast_matmul(&rows)?.reshape((b, c, h, w))
+}
+
+/// Per-sample SSIM (mean of the SSIM map over pixels and channels), shape (batch,).
+pub fn ssim_per_sample(x: &Tensor, y: &Tensor, bands: &(Tensor, Tensor)) -> Result<Tensor> {
+    let (gh, gw_t) = bands;
+    let blur = |t: &Tensor| blur(t, gh, gw_t);
     let mx = blur(x)?;
     let my = blur(y)?;
     let mx2 = mx.sqr()?;
@@ -82,13 +118,27 @@ pub fn mse_per_sample(x: &Tensor, y: &Tensor) -> Result<Tensor> {
 #[derive(Clone, Debug)]
 pub struct Loss {
     pub kind: LossKind,
-    window: Tensor,
+    device: Device,
+    /// (G_h, G_wᵀ) for the last input size.
+    bands: Option<((usize, usize), (Tensor, Tensor))>,
     scale: Option<(f64, f64)>,
 }
 
 impl Loss {
     pub fn new(kind: LossKind, device: &Device) -> Result<Self> {
-        Ok(Loss { kind, window: gaussian_window(3, device)?, scale: None })
+        Ok(Loss { kind, device: device.clone(), bands: None, scale: None })
+    }
+
+    fn bands_for(&mut self, x: &Tensor) -> Result<(Tensor, Tensor)> {
+        let (_, _, h, w) = x.dims4()?;
+        match &self.bands {
+            Some((size, b)) if *size == (h, w) => Ok(b.clone()),
+            _ => {
+                let b = (gaussian_band(h, &self.device)?, gaussian_band(w, &self.device)?.t()?.contiguous()?);
+                self.bands = Some(((h, w), b.clone()));
+                Ok(b)
+            }
+        }
     }
 
     /// The normalisation scales (1 − SSIM, MSE) in use, once fixed.
@@ -105,9 +155,13 @@ impl Loss {
     pub fn per_sample(&mut self, input: &Tensor, recon: &Tensor) -> Result<Tensor> {
         match self.kind {
             LossKind::Mse => mse_per_sample(input, recon),
-            LossKind::Ssim => ssim_per_sample(input, recon, &self.window)?.affine(-1.0, 1.0),
+            LossKind::Ssim => {
+                let bands = self.bands_for(input)?;
+                ssim_per_sample(input, recon, &bands)?.affine(-1.0, 1.0)
+            }
             LossKind::SsimMse => {
-                let dssim = ssim_per_sample(input, recon, &self.window)?.affine(-1.0, 1.0)?;
+                let bands = self.bands_for(input)?;
+                let dssim = ssim_per_sample(input, recon, &bands)?.affine(-1.0, 1.0)?;
                 let mse = mse_per_sample(input, recon)?;
                 let (s_ssim, s_mse) = match self.scale {
                     Some(s) => s,
@@ -130,12 +184,30 @@ impl Loss {
 mod tests {
     use super::*;
 
+    fn bands(h: usize, w: usize) -> (Tensor, Tensor) {
+        let dev = Device::Cpu;
+        (gaussian_band(h, &dev).unwrap(), gaussian_band(w, &dev).unwrap().t().unwrap().contiguous().unwrap())
+    }
+
+    /// Reference: the depthwise 11×11 convolution (padding 0) the separable form replaces.
+    #[test]
+    fn separable_blur_equals_the_depthwise_convolution_inside_the_border() {
+        let dev = Device::Cpu;
+        let window = gaussian_window(3, &dev).unwrap();
+        let sum: f32 = window.get(0).unwrap().sum_all().unwrap().to_scalar().unwrap();
+        assert!((sum - 1.0).abs() < 1e-5);
+        let x = Tensor::rand(0f32, 1f32, (2, 3, 30, 26), &dev).unwrap();
+        let conv = x.conv2d(&window, 0, 1, 1, 3).unwrap(); // (2, 3, 20, 16)
+        let (gh, gw) = bands(30, 26);
+        let sep = blur(&x, &gh, &gw).unwrap().narrow(2, 5, 20).unwrap().narrow(3, 5, 16).unwrap();
+        let diff: f32 = (conv - sep).unwrap().abs().unwrap().max_all().unwrap().to_scalar().unwrap();
+        assert!(diff < 1e-5, "{diff}");
+    }
+
     #[test]
     fn ssim_of_an_image_with_itself_is_one_and_drops_with_noise() {
         let dev = Device::Cpu;
-        let w = gaussian_window(3, &dev).unwrap();
-        let sum: f32 = w.get(0).unwrap().sum_all().unwrap().to_scalar().unwrap();
-        assert!((sum - 1.0).abs() < 1e-5);
+        let w = bands(32, 32);
         let x = Tensor::rand(0f32, 1f32, (2, 3, 32, 32), &dev).unwrap();
         let s = ssim_per_sample(&x, &x, &w).unwrap().to_vec1::<f32>().unwrap();
         assert!(s.iter().all(|v| (v - 1.0).abs() < 1e-4), "{s:?}");
@@ -152,7 +224,7 @@ mod tests {
     #[test]
     fn ssim_matches_the_closed_form_for_flat_images() {
         let dev = Device::Cpu;
-        let w = gaussian_window(3, &dev).unwrap();
+        let w = bands(16, 16);
         let x = Tensor::full(0.5f32, (1, 3, 16, 16), &dev).unwrap();
         let y = Tensor::full(0.6f32, (1, 3, 16, 16), &dev).unwrap();
         let s = ssim_per_sample(&x, &y, &w).unwrap().to_vec1::<f32>().unwrap()[0];

@@ -52,6 +52,21 @@ impl Mask {
         out
     }
 
+    /// Reduces to `width`×`height`: a pixel is set when any source pixel it covers is set.
+    pub fn shrink_any(&self, width: usize, height: usize) -> Mask {
+        let mut out = Mask::new(width, height);
+        for y in 0..self.height {
+            let oy = (y * height / self.height).min(height - 1);
+            for x in 0..self.width {
+                if self.data[y * self.width + x] {
+                    let ox = (x * width / self.width).min(width - 1);
+                    out.data[oy * width + ox] = true;
+                }
+            }
+        }
+        out
+    }
+
     fn erode(&self) -> Mask {
         self.morph(true)
     }
@@ -231,11 +246,13 @@ pub fn dice(a: &Mask, b: &Mask) -> f64 {
     }
 }
 
-/// Finds burned-in overlays (telemetry text, logos): pixels that keep returning to the same
-/// value over frames of a moving camera (at least a quarter of the frames within ±4 grey levels
-/// of one value, where moving seabed spreads out), grown along rows into whole text lines so
-/// that changing digits inside a line are covered too. `frames` are grey images (0–255) of one
-/// size, spread over the footage; at least 8 are needed.
+/// Finds burned-in overlays (telemetry text, logos): pixels that keep the same value over frames
+/// of a moving camera (at least 60 % of the frames within ±2 grey levels of the pixel's median)
+/// *and* sit on a sharp edge of the median image (a 3×3 range of 40 grey levels or more: glyph
+/// strokes against their outline), grown along rows into whole text lines so that changing
+/// digits inside a line are covered too. The edge condition keeps out the far, veiled part of
+/// the picture, which backscatter makes nearly constant but flat. `frames` are grey images
+/// (0–255) of one size, spread over the footage; at least 8 are needed.
 pub fn static_regions(frames: &[Map]) -> Option<Mask> {
     if frames.len() < 8 {
         return None;
@@ -243,51 +260,46 @@ pub fn static_regions(frames: &[Map]) -> Option<Mask> {
     let (w, h) = (frames[0].width, frames[0].height);
     let n = frames.len();
     let mut stat = Mask::new(w, h);
-    let mut hist = [0u16; 66];
+    let mut v = vec![0f32; n];
+    let mut median = Map::new(w, h);
     for i in 0..w * h {
-        hist.iter_mut().for_each(|c| *c = 0);
-        for f in frames {
-            hist[1 + (f.data[i].clamp(0.0, 255.0) as usize >> 2)] += 1;
+        for (k, f) in frames.iter().enumerate() {
+            v[k] = f.data[i];
         }
-        let mode = hist.windows(3).map(|t| t[0] + t[1] + t[2]).max().unwrap_or(0) as usize;
-        stat.data[i] = mode * 4 >= n;
+        v.sort_by(f32::total_cmp);
+        let m = v[n / 2];
+        median.data[i] = m;
+        let near = v.iter().filter(|&&x| (x - m).abs() <= 2.0).count();
+        stat.data[i] = near * 10 >= n * 6;
     }
-    // Grow along rows to join the glyphs of a line (a gap of up to three or four characters of
-    // changing digits), then a little in every direction for outlines and compression ringing.
-    let gap = (w / 12).max(4);
-    let mut rows = stat.clone();
     for y in 0..h {
-        let mut last: Option<usize> = None;
         for x in 0..w {
-            if stat.data[y * w + x] {
-                if let Some(l) = last {
-                    if x - l <= gap {
-                        for xx in l..x {
-                            rows.data[y * w + xx] = true;
-                        }
-                    }
-                }
-                last = Some(x);
+            if !stat.data[y * w + x] {
+                continue;
             }
+            let (mut lo, mut hi) = (f32::MAX, f32::MIN);
+            for yy in y.saturating_sub(1)..(y + 2).min(h) {
+                for xx in x.saturating_sub(1)..(x + 2).min(w) {
+                    lo = lo.min(median.data[yy * w + xx]);
+                    hi = hi.max(median.data[yy * w + xx]);
+                }
+            }
+            stat.data[y * w + x] = hi - lo >= 40.0;
         }
     }
-    // Keep only wide, thin runs (text lines), not isolated static pixels.
+    // A text line: a row with static edge pixels spread over at least a twelfth of the width
+    // is filled from its first to its last one, which covers the changing characters between
+    // (a clock's seconds, a depth's decimals). Then grown a little in every direction for
+    // outlines and compression ringing.
     let mut out = Mask::new(w, h);
+    let min_span = (w / 12).max(8);
     for y in 0..h {
-        let mut x = 0;
-        while x < w {
-            if rows.data[y * w + x] {
-                let start = x;
-                while x < w && rows.data[y * w + x] {
-                    x += 1;
-                }
-                if x - start >= gap * 2 {
-                    for xx in start..x {
-                        out.data[y * w + xx] = true;
-                    }
-                }
-            } else {
-                x += 1;
+        let row = &stat.data[y * w..(y + 1) * w];
+        let seeds = row.iter().filter(|&&b| b).count();
+        let (Some(first), Some(last)) = (row.iter().position(|&b| b), row.iter().rposition(|&b| b)) else { continue };
+        if last - first >= min_span && seeds >= min_span / 4 {
+            for x in first..=last {
+                out.data[y * w + x] = true;
             }
         }
     }

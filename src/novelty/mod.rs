@@ -7,6 +7,8 @@ pub mod infer;
 pub mod loss;
 pub mod mask;
 pub mod model;
+pub mod selffit;
+pub mod threshold;
 pub mod train;
 
 use std::path::PathBuf;

@@ -177,13 +177,19 @@ pub const DETECTOR_KEY: &str = "vip_review.detector";
 
 /// Saves named tensors with the model's config (and optional detector settings) as metadata,
 /// so that the file loads without flags.
-pub fn save_model(path: &Path, tensors: &HashMap<String, Tensor>, config: &AeConfig, detector: Option<&str>) -> Result<(), NoveltyError> {
+/// With `half`, weights are stored as f16 (half the size; loading converts back to f32).
+pub fn save_model(path: &Path, tensors: &HashMap<String, Tensor>, config: &AeConfig, detector: Option<&str>, half: bool) -> Result<(), NoveltyError> {
     let mut meta = HashMap::new();
     meta.insert(CONFIG_KEY.to_string(), serde_json::to_string(config).expect("config serialises"));
     if let Some(d) = detector {
         meta.insert(DETECTOR_KEY.to_string(), d.to_string());
     }
-    let mut items: Vec<(&String, &Tensor)> = tensors.iter().collect();
+    let dtype = if half { DType::F16 } else { DType::F32 };
+    let mut items: Vec<(&String, Tensor)> = tensors
+        .iter()
+        .map(|(k, v)| Ok((k, v.to_dtype(dtype)?)))
+        .collect::<candle_core::Result<_>>()
+        .map_err(|e| NoveltyError::Candle(e.to_string()))?;
     items.sort_by(|a, b| a.0.cmp(b.0));
     safetensors::serialize_to_file(items, Some(meta), path)
         .map_err(|e| NoveltyError::Model { path: path.to_owned(), reason: e.to_string() })
@@ -198,14 +204,19 @@ pub struct ModelFile {
 
 /// Reads a model file written by [`save_model`] (tensors converted to f32 on `device`).
 pub fn load_model(path: &Path, device: &Device) -> Result<ModelFile, NoveltyError> {
+    let bytes = std::fs::read(path).map_err(|e| NoveltyError::Model { path: path.to_owned(), reason: e.to_string() })?;
+    load_model_bytes(&bytes, path, device)
+}
+
+/// [`load_model`] from bytes in memory; `path` names them in errors.
+pub fn load_model_bytes(bytes: &[u8], path: &Path, device: &Device) -> Result<ModelFile, NoveltyError> {
     let err = |reason: String| NoveltyError::Model { path: path.to_owned(), reason };
-    let bytes = std::fs::read(path).map_err(|e| err(e.to_string()))?;
-    let (_, meta) = safetensors::SafeTensors::read_metadata(&bytes).map_err(|e| err(format!("not a safetensors file: {e}")))?;
+    let (_, meta) = safetensors::SafeTensors::read_metadata(bytes).map_err(|e| err(format!("not a safetensors file: {e}")))?;
     let meta = meta.metadata().clone().unwrap_or_default();
     let config: AeConfig = serde_json::from_str(meta.get(CONFIG_KEY).ok_or_else(|| err(format!("no '{CONFIG_KEY}' metadata: not a vip-review model")))?)
         .map_err(|e| err(format!("bad model config: {e}")))?;
     config.validate().map_err(err)?;
-    let tensors = candle_core::safetensors::load_buffer(&bytes, device).map_err(|e| err(e.to_string()))?;
+    let tensors = candle_core::safetensors::load_buffer(bytes, device).map_err(|e| err(e.to_string()))?;
     let tensors = tensors
         .into_iter()
         .map(|(k, v)| Ok((k, v.to_dtype(DType::F32)?)))

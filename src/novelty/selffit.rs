@@ -1,0 +1,105 @@
+//! The default way to get a detector: fit it on the footage under review. Anomalies are rare in
+//! inspection video, so frames spread over the whole video are nearly all normal; starting from
+//! the shipped weights, a short fine-tune with a trimmed loss (the worst-reconstructed quarter
+//! of each batch left out, which is where objects are) adapts the model to this site's seabed,
+//! water and lights. The threshold then comes from the footage's own errors
+//! ([`super::threshold`]). The budget is a fraction of the estimated scoring time.
+
+use std::time::{Duration, Instant};
+
+use serde::Serialize;
+
+use super::infer::Detector;
+use super::loss::LossKind;
+use super::threshold::unsupervised_threshold;
+use super::train::{train, TrainConfig};
+use super::{NoveltyError, TrainImage};
+use crate::ingest::Frame;
+use crate::progress::Progress;
+
+/// Share of the estimated review time the fit may take.
+pub const BUDGET_FRACTION: f64 = 0.12;
+/// The fit always gets at least this long (short clips), and at most the maximum.
+pub const MIN_BUDGET_S: f64 = 8.0;
+pub const MAX_BUDGET_S: f64 = 600.0;
+
+/// What the fit did (printed and kept in the report).
+#[derive(Clone, Debug, Serialize)]
+pub struct FitReport {
+    pub frames: usize,
+    pub steps: usize,
+    pub epochs: usize,
+    pub seconds: f64,
+    pub budget_s: f64,
+    /// Analysed frames expected, and the scoring time estimated for them.
+    pub frames_to_score: u64,
+    pub estimated_scoring_s: f64,
+    pub val_loss: f64,
+    pub threshold: f32,
+    pub normal_error: f32,
+}
+
+/// Fits `det` to `frames` (spread over the footage) and sets its threshold.
+pub fn fit_to_footage(det: &mut Detector, frames: &[Frame], frames_to_score: u64, progress: &Progress) -> Result<FitReport, NoveltyError> {
+    let cfg = det.config().clone();
+    let images: Vec<TrainImage> = frames.iter().map(|f| TrainImage::from_frame(f, cfg.width, cfg.height)).collect();
+    if images.len() < 8 {
+        return Err(NoveltyError::Data(format!("{} frames to fit on; at least 8 are needed", images.len())));
+    }
+    // How fast this machine scores: time the detector on the fit frames.
+    let t = Instant::now();
+    let refs: Vec<&TrainImage> = images.iter().collect();
+    let _ = det.difference_maps(&refs)?;
+    let per_frame = t.elapsed().as_secs_f64() / images.len() as f64;
+    let estimated = per_frame * frames_to_score as f64;
+    let budget = (BUDGET_FRACTION * estimated).clamp(MIN_BUDGET_S, MAX_BUDGET_S);
+    let tc = TrainConfig {
+        loss: LossKind::SsimMse,
+        trim: 0.25,
+        budget: Some(Duration::from_secs_f64(budget)),
+        max_epochs: 1000,
+        patience: 8,
+        ..TrainConfig::default()
+    };
+    let started = Instant::now();
+    let (tensors, report) = train(&cfg, &images, Some(&det.file), &tc, &det.device, progress)?;
+    let settings = det.settings.clone();
+    let exclude = det.exclude.take();
+    *det = Detector::from_tensors(cfg, tensors, settings)?;
+    det.exclude = exclude;
+    let maps = det.difference_maps(&refs)?;
+    let (threshold, normal) = unsupervised_threshold(&masked(&maps, det));
+    det.settings.mask.threshold = threshold;
+    det.settings.threshold_rule = "percentile".into();
+    Ok(FitReport {
+        frames: images.len(),
+        steps: report.steps,
+        epochs: report.epochs,
+        seconds: started.elapsed().as_secs_f64(),
+        budget_s: budget,
+        frames_to_score,
+        estimated_scoring_s: estimated,
+        val_loss: report.best_val_loss,
+        threshold,
+        normal_error: normal,
+    })
+}
+
+/// Difference maps with excluded (overlay) pixels zeroed, so they do not set the threshold.
+fn masked(maps: &[super::mask::Map], det: &Detector) -> Vec<super::mask::Map> {
+    match &det.exclude {
+        None => maps.to_vec(),
+        Some(ex) => maps
+            .iter()
+            .map(|m| {
+                let mut m = m.clone();
+                for (v, &e) in m.data.iter_mut().zip(&ex.data) {
+                    if e {
+                        *v = 0.0;
+                    }
+                }
+                m
+            })
+            .collect(),
+    }
+}
