@@ -94,6 +94,12 @@ struct EvalArgs {
     /// Use this threshold instead of the model's.
     #[arg(long)]
     threshold: Option<f32>,
+    /// Box-blur radius applied to the difference map (instead of the model's).
+    #[arg(long)]
+    smooth: Option<usize>,
+    /// Subtract each dive's usual error at each position (median over its frames).
+    #[arg(long)]
+    baseline: bool,
     /// Write the model with the chosen threshold here.
     #[arg(long, value_name = "FILE")]
     write_model: Option<PathBuf>,
@@ -251,6 +257,20 @@ fn run_review(args: ReviewArgs, quiet: bool) -> Result<ExitCode> {
             Some(e) => eprintln!("error after {} frames: {e}", input.frames_decoded),
             None => {}
         }
+        if let Some(fit) = &input.fit {
+            println!(
+                "{}: detector fitted to this footage: {} frames, {} steps in {:.1} s (budget {:.1} s = max(12 % of the {:.1} s estimated for scoring {} frames, 8 s)); threshold {:.1} (normal error {:.1})",
+                input.path.display(),
+                fit.frames,
+                fit.steps,
+                fit.seconds,
+                fit.budget_s,
+                fit.estimated_scoring_s,
+                fit.frames_to_score,
+                fit.threshold,
+                fit.normal_error
+            );
+        }
         if let Some(info) = &input.info {
             println!(
                 "{}: {} frames decoded, {} analysed, {} anomalous, {} boxes ({}x{} {}, {:.1} s) in {:.1} s ({:.0} frames/s); damage: {}",
@@ -304,7 +324,7 @@ fn run_train(args: TrainArgs, quiet: bool) -> Result<ExitCode> {
     let progress = Progress::new(Some(1), "train", "steps", quiet);
     let (tensors, report) = train::train(&config, &images, init.as_ref(), &tc, &device, &progress)?;
     progress.finish();
-    let settings = DetectorSettings { mask: MaskParams { threshold: args.threshold, ..MaskParams::default() }, threshold_rule: "default".into() };
+    let settings = DetectorSettings { mask: MaskParams { threshold: args.threshold, ..MaskParams::default() }, ..DetectorSettings::default() };
     let det = Detector::from_tensors(config, tensors, settings)?;
     det.save(&args.out, false)?;
     let report_path = args.out.with_extension("train.json");
@@ -329,6 +349,10 @@ fn run_eval(args: EvalArgs, quiet: bool) -> Result<ExitCode> {
     if let Some(t) = args.threshold {
         det.settings.mask.threshold = t;
     }
+    if let Some(r) = args.smooth {
+        det.settings.smooth = r;
+    }
+    det.settings.baseline |= args.baseline;
     let progress = Progress::new(None, "eval", "frames", quiet);
     let set = EvalSet::build(&det, &args.truth, !args.no_overlay_exclusion, &progress)?;
     progress.finish();

@@ -162,7 +162,13 @@ fn review_input(path: &Path, cfg: &ReviewConfig, mut detector: Option<&mut Detec
         decode_fps: 0.0,
         error: None,
     };
-    let mut source = match ingest::open(path, &cfg.ingest) {
+    // With a detector and no --size, the decoder scales frames to the model's input directly
+    // (swscale), and boxes are scaled back to the video's pixels.
+    let mut opts = cfg.ingest.clone();
+    if let (Some(det), None) = (detector.as_deref(), opts.size) {
+        opts.size = Some((det.config().width as u32, det.config().height as u32));
+    }
+    let mut source = match ingest::open(path, &opts) {
         Ok(s) => s,
         Err(e) => {
             summary.error = Some(e.to_string());
@@ -180,6 +186,10 @@ fn review_input(path: &Path, cfg: &ReviewConfig, mut detector: Option<&mut Detec
             ingest::spread_stills(path, count, &cfg.ingest).unwrap_or_default()
         };
         summary.overlay_excluded = det.learn_overlay(&spread);
+        if !self_fit {
+            // (The fit learns the baseline itself, after fitting.)
+            det.learn_baseline(&spread)?;
+        }
         if self_fit {
             let to_score = estimated_analysed(&info, &cfg.ingest.sampling);
             let progress = Progress::new(None, "fit", "steps", cfg.quiet);
@@ -217,6 +227,7 @@ fn review_input(path: &Path, cfg: &ReviewConfig, mut detector: Option<&mut Detec
         let _ = tx.send(Msg::Done { decoded: source.frames_decoded(), damage: source.damage().clone(), error });
     });
     let video = path.display().to_string();
+    let source_size = summary.info.as_ref().map(|i| (i.width, i.height));
     let mut batch: Vec<Frame> = Vec::with_capacity(BATCH);
     let mut failure = None;
     let mut flush = |batch: &mut Vec<Frame>, summary: &mut InputSummary| -> Result<(), ReviewError> {
@@ -224,7 +235,7 @@ fn review_input(path: &Path, cfg: &ReviewConfig, mut detector: Option<&mut Detec
             return Ok(());
         }
         let scored = match detector.as_deref() {
-            Some(det) => det.score(batch)?,
+            Some(det) => det.score_for(batch, source_size)?,
             None => batch.iter().map(|f| ScoredFrame { index: f.index, time_s: f.time_s, score: 0.0, anomalous: false, boxes: Vec::new() }).collect(),
         };
         for s in &scored {

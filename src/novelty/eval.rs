@@ -8,7 +8,7 @@ use std::path::{Path, PathBuf};
 use serde::Serialize;
 
 use super::infer::{overlay_exclusion, Detector, OVERLAY_SAMPLE_FRAMES};
-use super::mask::{detect, dice, Map, Mask, MaskParams};
+use super::mask::{box_blur, detect, dice, median_map, residual, Map, Mask, MaskParams};
 use super::{NoveltyError, TrainImage};
 use crate::ingest::{self, IngestOptions, Sampling};
 use crate::progress::Progress;
@@ -90,6 +90,7 @@ impl EvalSet {
             excludes.push(exclude);
             let class_of: HashMap<u32, String> = truth.objects.iter().map(|o| (o.id, o.class.clone())).collect();
             let area: HashMap<(u32, u64), u32> = truth.objects.iter().flat_map(|o| o.boxes.iter().map(move |b| ((o.id, b.frame), b.area))).collect();
+            let first_of_dir = frames.len();
             let opts = IngestOptions { sampling: Sampling::Every(truth.mask_every), size: Some((cfg.width as u32, cfg.height as u32)), ..Default::default() };
             let mut src = ingest::open(&video, &opts).map_err(|e| data(e.to_string()))?;
             let mut batch = Vec::new();
@@ -121,6 +122,15 @@ impl EvalSet {
                 if next.is_none() {
                     break;
                 }
+            }
+            // The map the detector thresholds: smoothed, less this dive's usual error.
+            let smoothed: Vec<Map> = frames[first_of_dir..].iter().map(|f| box_blur(&f.diff, det.settings.smooth)).collect();
+            let baseline = if det.settings.baseline { median_map(&smoothed) } else { None };
+            for (f, s) in frames[first_of_dir..].iter_mut().zip(smoothed) {
+                f.diff = match &baseline {
+                    Some(b) => residual(&s, b),
+                    None => s,
+                };
             }
         }
         Ok(EvalSet { frames, truth_size, excludes, objects, dirs: dirs.to_vec() })

@@ -6,7 +6,7 @@ use candle_core::{Device, Tensor};
 use serde::{Deserialize, Serialize};
 
 use super::fast::FastAe;
-use super::mask::{detect, difference, static_regions, Detection, Map, Mask, MaskParams};
+use super::mask::{box_blur, detect, difference, median_map, residual, static_regions, Detection, Map, Mask, MaskParams};
 use super::model::{load_model, load_model_bytes, save_model, AeConfig, Autoencoder, ModelFile};
 use super::train::batch_tensor;
 use super::{NoveltyError, TrainImage};
@@ -16,6 +16,12 @@ use crate::ingest::Frame;
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct DetectorSettings {
     pub mask: MaskParams,
+    /// Radius of the box blur applied to the difference map before thresholding (0 = none).
+    #[serde(default)]
+    pub smooth: usize,
+    /// Subtract the footage's usual error at each position (median over frames spread over it).
+    #[serde(default)]
+    pub baseline: bool,
     /// "dice-sweep" (ground-truth masks), "percentile" (the footage's own error distribution)
     /// or "default".
     pub threshold_rule: String,
@@ -23,7 +29,7 @@ pub struct DetectorSettings {
 
 impl Default for DetectorSettings {
     fn default() -> Self {
-        DetectorSettings { mask: MaskParams::default(), threshold_rule: "default".into() }
+        DetectorSettings { mask: MaskParams::default(), smooth: 2, baseline: true, threshold_rule: "default".into() }
     }
 }
 
@@ -47,6 +53,8 @@ pub struct Detector {
     pub settings: DetectorSettings,
     /// Pixels (at model size) never counted: burned-in overlays.
     pub exclude: Option<Mask>,
+    /// The usual (smoothed) error at each position, when `settings.baseline`.
+    pub baseline_map: Option<Map>,
     pub device: Device,
 }
 
@@ -66,7 +74,7 @@ impl Detector {
         };
         let model = file.build(&device)?;
         let fast = FastAe::new(&file.config, &file.tensors)?;
-        Ok(Detector { model, fast, file, settings, exclude: None, device })
+        Ok(Detector { model, fast, file, settings, exclude: None, baseline_map: None, device })
     }
 
     pub fn from_tensors(config: AeConfig, tensors: std::collections::HashMap<String, Tensor>, settings: DetectorSettings) -> Result<Self, NoveltyError> {
@@ -74,7 +82,7 @@ impl Detector {
         let file = ModelFile { config, detector: None, tensors };
         let model = file.build(&device)?;
         let fast = FastAe::new(&file.config, &file.tensors)?;
-        Ok(Detector { model, fast, file, settings, exclude: None, device })
+        Ok(Detector { model, fast, file, settings, exclude: None, baseline_map: None, device })
     }
 
     /// The weights shipped inside the binary (trained on `synth --normal-only` footage; see
@@ -91,6 +99,29 @@ impl Detector {
 
     pub fn config(&self) -> &AeConfig {
         &self.file.config
+    }
+
+    /// The map thresholding works on: the difference smoothed (`settings.smooth`) and, with a
+    /// baseline, less the usual error at each position.
+    pub fn anomaly_map(&self, diff: &Map) -> Map {
+        let s = box_blur(diff, self.settings.smooth);
+        match (&self.baseline_map, self.settings.baseline) {
+            (Some(b), true) => residual(&s, b),
+            _ => s,
+        }
+    }
+
+    /// Learns the baseline from frames spread over the footage (nearly all normal).
+    pub fn learn_baseline(&mut self, frames: &[Frame]) -> Result<(), NoveltyError> {
+        if !self.settings.baseline || frames.len() < 8 {
+            return Ok(());
+        }
+        let cfg = self.config().clone();
+        let images: Vec<TrainImage> = frames.iter().map(|f| TrainImage::from_frame(f, cfg.width, cfg.height)).collect();
+        let refs: Vec<&TrainImage> = images.iter().collect();
+        let maps: Vec<Map> = self.difference_maps(&refs)?.iter().map(|d| box_blur(d, self.settings.smooth)).collect();
+        self.baseline_map = median_map(&maps);
+        Ok(())
     }
 
     /// Difference maps (model size, 0–255) of a batch of images at the model's input size,
@@ -124,6 +155,12 @@ impl Detector {
 
     /// Scores frames (any size; resized to the model's input), boxes in the frames' pixels.
     pub fn score(&self, frames: &[Frame]) -> Result<Vec<ScoredFrame>, NoveltyError> {
+        self.score_for(frames, None)
+    }
+
+    /// Scores frames with boxes in the pixels of a `source` size (width, height): for frames the
+    /// decoder already scaled down to the model's input.
+    pub fn score_for(&self, frames: &[Frame], source: Option<(u32, u32)>) -> Result<Vec<ScoredFrame>, NoveltyError> {
         if frames.is_empty() {
             return Ok(Vec::new());
         }
@@ -131,13 +168,21 @@ impl Detector {
         let images: Vec<TrainImage> = frames.iter().map(|f| TrainImage::from_frame(f, cfg.width, cfg.height)).collect();
         let refs: Vec<&TrainImage> = images.iter().collect();
         let maps = self.difference_maps(&refs)?;
-        Ok(frames.iter().zip(maps).map(|(f, m)| self.score_map(f.index, f.time_s, &m, f.width, f.height)).collect())
+        Ok(frames
+            .iter()
+            .zip(maps)
+            .map(|(f, m)| {
+                let (w, h) = source.unwrap_or((f.width, f.height));
+                self.score_map(f.index, f.time_s, &m, w, h)
+            })
+            .collect())
     }
 
     /// Boxes and score of one difference map for a `src_w`×`src_h` frame.
-    pub fn score_map(&self, index: u64, time_s: f64, map: &Map, src_w: u32, src_h: u32) -> ScoredFrame {
-        let (_, boxes) = detect(map, self.exclude.as_ref(), &self.settings.mask, src_w, src_h);
-        ScoredFrame { index, time_s, score: robust_max(map, self.exclude.as_ref()), anomalous: !boxes.is_empty(), boxes }
+    pub fn score_map(&self, index: u64, time_s: f64, diff: &Map, src_w: u32, src_h: u32) -> ScoredFrame {
+        let map = self.anomaly_map(diff);
+        let (_, boxes) = detect(&map, self.exclude.as_ref(), &self.settings.mask, src_w, src_h);
+        ScoredFrame { index, time_s, score: robust_max(&map, self.exclude.as_ref()), anomalous: !boxes.is_empty(), boxes }
     }
 }
 

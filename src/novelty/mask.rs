@@ -114,6 +114,63 @@ pub fn difference(input: &[f32], recon: &[f32], width: usize, height: usize) -> 
     m
 }
 
+/// Mean over a (2r+1)×(2r+1) window (borders use the part inside the image): smooths the
+/// difference map so that pixel-scale texture and noise errors fall below object-scale ones.
+pub fn box_blur(m: &Map, r: usize) -> Map {
+    if r == 0 {
+        return m.clone();
+    }
+    let (w, h) = (m.width, m.height);
+    let pass = |src: &[f32], len: usize, stride: usize, count: usize, step: usize| -> Vec<f32> {
+        let mut out = vec![0.0f32; src.len()];
+        for line in 0..count {
+            let base = line * step;
+            let mut acc = 0.0f32;
+            let mut n = 0usize;
+            for k in 0..r.min(len) {
+                acc += src[base + k * stride];
+                n += 1;
+            }
+            for i in 0..len {
+                if i + r < len {
+                    acc += src[base + (i + r) * stride];
+                    n += 1;
+                }
+                if i > r {
+                    acc -= src[base + (i - r - 1) * stride];
+                    n -= 1;
+                }
+                out[base + i * stride] = acc / n as f32;
+            }
+        }
+        out
+    };
+    let rows = pass(&m.data, w, 1, h, w);
+    let data = pass(&rows, h, w, w, 1);
+    Map { width: w, height: h, data }
+}
+
+/// Pixelwise median of maps of one size.
+pub fn median_map(maps: &[Map]) -> Option<Map> {
+    let first = maps.first()?;
+    let mut out = Map::new(first.width, first.height);
+    let mut v = vec![0.0f32; maps.len()];
+    for i in 0..first.data.len() {
+        for (k, m) in maps.iter().enumerate() {
+            v[k] = m.data[i];
+        }
+        v.sort_by(f32::total_cmp);
+        out.data[i] = v[v.len() / 2];
+    }
+    Some(out)
+}
+
+/// What exceeds the usual error at each position: max(0, map − baseline).
+pub fn residual(map: &Map, baseline: &Map) -> Map {
+    let data = map.data.iter().zip(&baseline.data).map(|(a, b)| (a - b).max(0.0)).collect();
+    Map { width: map.width, height: map.height, data }
+}
+
 /// How a difference map becomes boxes.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct MaskParams {
@@ -313,6 +370,21 @@ pub fn static_regions(frames: &[Map]) -> Option<Mask> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn box_blur_is_a_window_mean() {
+        let mut m = Map::new(5, 4);
+        m.data[2 * 5 + 2] = 9.0;
+        let b = box_blur(&m, 1);
+        assert!((b.at(2, 2) - 1.0).abs() < 1e-6 && (b.at(1, 1) - 1.0).abs() < 1e-6 && b.at(4, 0) == 0.0);
+        // At a corner the window is 2×2.
+        let mut c = Map::new(3, 3);
+        c.data[0] = 4.0;
+        assert!((box_blur(&c, 1).at(0, 0) - 1.0).abs() < 1e-6);
+        let base = median_map(&[c.clone(), Map::new(3, 3), Map::new(3, 3)]).unwrap();
+        assert_eq!(base.at(0, 0), 0.0);
+        assert_eq!(residual(&c, &base).at(0, 0), 4.0);
+    }
 
     #[test]
     fn a_blob_becomes_one_box_in_source_pixels_and_specks_vanish() {

@@ -67,7 +67,8 @@ pub fn fit_to_footage(det: &mut Detector, frames: &[Frame], frames_to_score: u64
     let exclude = det.exclude.take();
     *det = Detector::from_tensors(cfg, tensors, settings)?;
     det.exclude = exclude;
-    let maps = det.difference_maps(&refs)?;
+    det.learn_baseline(frames)?;
+    let maps: Vec<super::mask::Map> = det.difference_maps(&refs)?.iter().map(|d| det.anomaly_map(d)).collect();
     let (threshold, normal) = unsupervised_threshold(&masked(&maps, det));
     det.settings.mask.threshold = threshold;
     det.settings.threshold_rule = "percentile".into();

@@ -1,0 +1,52 @@
+//! End-to-end review speed with a given model (`--model`, no fitting): a 640×480 25 fps
+//! synthetic dive analysed at the default 5 frames/s, against `ffmpeg -i clip -f null -`
+//! decoding the same file in the same run (target: the review consumes video at ≥ 70 % of
+//! ffmpeg's rate). Also prints the detector's share.
+//!
+//! Run: `cargo bench --bench review` (`-- --seconds 120` for a longer clip).
+
+use std::process::Command;
+use std::time::Instant;
+
+use vip_review::novelty::infer::Detector;
+use vip_review::progress::Progress;
+use vip_review::synth::{self, SynthConfig};
+
+fn main() {
+    let args: Vec<String> = std::env::args().collect();
+    let seconds = args.iter().position(|a| a == "--seconds").and_then(|i| args.get(i + 1)).and_then(|v| v.parse().ok()).unwrap_or(60.0);
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = SynthConfig { seconds, seed: 5, objects: (seconds / 6.0) as usize, overlay: true, ..SynthConfig::default() };
+    synth::run(&cfg, dir.path(), &Progress::hidden()).unwrap();
+    let clip = dir.path().join("video.mp4");
+    let model = dir.path().join("model.safetensors");
+    Detector::shipped().unwrap().save(&model, false).unwrap();
+    let time = |f: &mut dyn FnMut()| {
+        let t = Instant::now();
+        f();
+        t.elapsed().as_secs_f64()
+    };
+    let mut ffmpeg = || {
+        let ok = Command::new("ffmpeg").args(["-v", "error", "-nostdin", "-i"]).arg(&clip).args(["-f", "null", "-"]).status().unwrap().success();
+        assert!(ok);
+    };
+    let bin = env!("CARGO_BIN_EXE_vip-review");
+    let report = dir.path().join("report");
+    let mut review = || {
+        let out = Command::new(bin).arg(&clip).args(["--out", report.to_str().unwrap(), "--model", model.to_str().unwrap(), "-q"]).output().unwrap();
+        assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    };
+    let ff = (0..3).map(|_| time(&mut ffmpeg)).fold(f64::INFINITY, f64::min);
+    let ours = (0..2).map(|_| time(&mut review)).fold(f64::INFINITY, f64::min);
+    let frames = cfg.frame_count() as f64;
+    let ratio = ff / ours;
+    println!(
+        "review  {:.0} s of 640x480 video, 5 analysed frames/s: {:.0} video frames/s ({:.0} analysed/s); ffmpeg -f null {:.0} frames/s; ratio {:.2} (target >= 0.70) {}",
+        seconds,
+        frames / ours,
+        frames / ours / 5.0,
+        frames / ff,
+        ratio,
+        if ratio >= 0.7 { "PASS" } else { "FAIL" }
+    );
+}
