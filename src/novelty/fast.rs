@@ -254,14 +254,27 @@ fn bias_relu(x: &mut [f32], b: &[f32], plane: usize) {
 /// y = W x + b (optionally ReLU), W (n_out × n_in) row-major.
 fn dense(d: &Dense, x: &[f32], y: &mut [f32], relu: bool) {
     for (o, out) in y.iter_mut().enumerate().take(d.n_out) {
-        let row = &d.w[o * d.n_in..(o + 1) * d.n_in];
-        let mut s = 0.0f32;
-        for (a, b) in row.iter().zip(x) {
-            s += a * b;
-        }
-        let v = s + d.b[o];
+        let v = dot(&d.w[o * d.n_in..(o + 1) * d.n_in], x) + d.b[o];
         *out = if relu { v.max(0.0) } else { v };
     }
+}
+
+/// Dot product with eight independent accumulators, so that the compiler vectorises it.
+#[inline]
+fn dot(a: &[f32], b: &[f32]) -> f32 {
+    let mut acc = [0.0f32; 8];
+    let (ca, cb) = (a.chunks_exact(8), b.chunks_exact(8));
+    let (ra, rb) = (ca.remainder(), cb.remainder());
+    for (x, y) in ca.zip(cb) {
+        for k in 0..8 {
+            acc[k] += x[k] * y[k];
+        }
+    }
+    let mut s: f32 = acc.iter().sum();
+    for (x, y) in ra.iter().zip(rb) {
+        s += x * y;
+    }
+    s
 }
 
 /// 3×3 convolution, stride 1, padding 1, with bias (no activation), computed tap by tap: for
@@ -283,23 +296,14 @@ fn conv3x3_direct(c: &Conv, x: &[f32], h: usize, w: usize, out: &mut [f32]) {
                         }
                         let srow = &src[iy as usize * w..(iy as usize + 1) * w];
                         let drow = &mut dst[y * w..(y + 1) * w];
-                        // Interior columns without bounds checks; the edges apart.
-                        match kw {
-                            0 => {
-                                for x in 1..w {
-                                    drow[x] += wt * srow[x - 1];
-                                }
-                            }
-                            1 => {
-                                for x in 0..w {
-                                    drow[x] += wt * srow[x];
-                                }
-                            }
-                            _ => {
-                                for x in 0..w - 1 {
-                                    drow[x] += wt * srow[x + 1];
-                                }
-                            }
+                        // Shifted slices, zipped: bounds-check free and vectorised.
+                        let (d, s) = match kw {
+                            0 => (&mut drow[1..], &srow[..w - 1]),
+                            1 => (&mut drow[..], &srow[..]),
+                            _ => (&mut drow[..w - 1], &srow[1..]),
+                        };
+                        for (o, &v) in d.iter_mut().zip(s) {
+                            *o += wt * v;
                         }
                     }
                 }

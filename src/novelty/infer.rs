@@ -168,12 +168,14 @@ impl Detector {
         let images: Vec<TrainImage> = frames.iter().map(|f| TrainImage::from_frame(f, cfg.width, cfg.height)).collect();
         let refs: Vec<&TrainImage> = images.iter().collect();
         let maps = self.difference_maps(&refs)?;
+        // Post-processing (smoothing, baseline, morphology, components) per frame in parallel.
+        use rayon::prelude::*;
         Ok(frames
-            .iter()
-            .zip(maps)
+            .par_iter()
+            .zip(maps.par_iter())
             .map(|(f, m)| {
                 let (w, h) = source.unwrap_or((f.width, f.height));
-                self.score_map(f.index, f.time_s, &m, w, h)
+                self.score_map(f.index, f.time_s, m, w, h)
             })
             .collect())
     }
@@ -182,7 +184,9 @@ impl Detector {
     pub fn score_map(&self, index: u64, time_s: f64, diff: &Map, src_w: u32, src_h: u32) -> ScoredFrame {
         let map = self.anomaly_map(diff);
         let (_, boxes) = detect(&map, self.exclude.as_ref(), &self.settings.mask, src_w, src_h);
-        ScoredFrame { index, time_s, score: robust_max(&map, self.exclude.as_ref()), anomalous: !boxes.is_empty(), boxes }
+        // A smoothed map needs no further averaging against single hot pixels.
+        let score = if self.settings.smooth > 0 { plain_max(&map, self.exclude.as_ref()) } else { robust_max(&map, self.exclude.as_ref()) };
+        ScoredFrame { index, time_s, score, anomalous: !boxes.is_empty(), boxes }
     }
 }
 
@@ -218,6 +222,16 @@ static SHIPPED: &[u8] = include_bytes!("../../models/default.safetensors");
 
 /// Frames to look for overlays in.
 pub const OVERLAY_SAMPLE_FRAMES: usize = 40;
+
+/// The highest value of the map outside `exclude`.
+pub fn plain_max(map: &Map, exclude: Option<&Mask>) -> f32 {
+    map.data
+        .iter()
+        .enumerate()
+        .filter(|(i, _)| !exclude.is_some_and(|e| e.data[*i]))
+        .map(|(_, &v)| v)
+        .fold(0.0f32, f32::max)
+}
 
 /// The highest 3×3 mean of the map outside `exclude` (a single hot pixel does not count).
 pub fn robust_max(map: &Map, exclude: Option<&Mask>) -> f32 {
