@@ -65,10 +65,8 @@ fn take(t: &HashMap<String, Tensor>, name: &str) -> Result<Vec<f32>, NoveltyErro
 impl FastAe {
     pub fn new(config: &AeConfig, tensors: &HashMap<String, Tensor>) -> Result<Self, NoveltyError> {
         let mut enc = Vec::new();
-        let mut c_in = 3;
-        for (i, &f) in config.filters.iter().enumerate() {
-            enc.push(Conv { c_in, c_out: f, w: take(tensors, &format!("enc.{i}.weight"))?, b: take(tensors, &format!("enc.{i}.bias"))? });
-            c_in = f;
+        for (i, (c_in, c_out)) in config.encoder_channels().into_iter().enumerate() {
+            enc.push(Conv { c_in, c_out, w: take(tensors, &format!("enc.{i}.weight"))?, b: take(tensors, &format!("enc.{i}.bias"))? });
         }
         let dense = match config.family {
             Family::Dense => {
@@ -81,11 +79,9 @@ impl FastAe {
             }
             Family::Conv => None,
         };
-        let rev: Vec<usize> = config.filters.iter().rev().copied().collect();
         let mut dec = Vec::new();
-        for i in 0..rev.len() {
-            let c_out = if i + 1 < rev.len() { rev[i + 1] } else { rev[i] };
-            dec.push(ConvT { c_in: rev[i], c_out, w: take(tensors, &format!("dec.{i}.weight"))?, b: take(tensors, &format!("dec.{i}.bias"))? });
+        for (i, (c_in, c_out)) in config.decoder_channels().into_iter().enumerate() {
+            dec.push(ConvT { c_in, c_out, w: take(tensors, &format!("dec.{i}.weight"))?, b: take(tensors, &format!("dec.{i}.bias"))? });
         }
         let out = Conv { c_in: config.filters[0], c_out: 3, w: take(tensors, "out.weight")?, b: take(tensors, "out.bias")? };
         for c in enc.iter().chain(std::iter::once(&out)) {

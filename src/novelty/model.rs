@@ -91,6 +91,19 @@ impl AeConfig {
         (*self.filters.last().expect("validated"), self.height / k, self.width / k)
     }
 
+    /// (input, output) channels of each encoder layer.
+    pub fn encoder_channels(&self) -> Vec<(usize, usize)> {
+        let ins = std::iter::once(3).chain(self.filters.iter().copied());
+        ins.zip(self.filters.iter().copied()).collect()
+    }
+
+    /// (input, output) channels of each decoder layer: the encoder mirrored, the last layer
+    /// keeping the first encoder layer's width (the 3×3 conv to RGB follows).
+    pub fn decoder_channels(&self) -> Vec<(usize, usize)> {
+        let rev: Vec<usize> = self.filters.iter().rev().copied().collect();
+        (0..rev.len()).map(|i| (rev[i], *rev.get(i + 1).unwrap_or(&rev[i]))).collect()
+    }
+
     pub fn describe(&self) -> String {
         let f: Vec<String> = self.filters.iter().map(|f| f.to_string()).collect();
         match self.family {
@@ -115,10 +128,8 @@ impl Autoencoder {
         let down = Conv2dConfig { padding: 1, stride: 2, ..Default::default() };
         let up = ConvTranspose2dConfig { padding: 1, output_padding: 1, stride: 2, ..Default::default() };
         let mut enc = Vec::new();
-        let mut c_in = 3;
-        for (i, &f) in config.filters.iter().enumerate() {
-            enc.push(candle_nn::conv2d(c_in, f, 3, down, vb.pp(format!("enc.{i}")))?);
-            c_in = f;
+        for (i, (c_in, c_out)) in config.encoder_channels().into_iter().enumerate() {
+            enc.push(candle_nn::conv2d(c_in, c_out, 3, down, vb.pp(format!("enc.{i}")))?);
         }
         let latent = match config.family {
             Family::Dense => {
@@ -132,10 +143,8 @@ impl Autoencoder {
             Family::Conv => None,
         };
         let mut dec = Vec::new();
-        let rev: Vec<usize> = config.filters.iter().rev().copied().collect();
-        for i in 0..rev.len() {
-            let c_out = if i + 1 < rev.len() { rev[i + 1] } else { rev[i] };
-            dec.push(candle_nn::conv_transpose2d(rev[i], c_out, 3, up, vb.pp(format!("dec.{i}")))?);
+        for (i, (c_in, c_out)) in config.decoder_channels().into_iter().enumerate() {
+            dec.push(candle_nn::conv_transpose2d(c_in, c_out, 3, up, vb.pp(format!("dec.{i}")))?);
         }
         let out = candle_nn::conv2d(config.filters[0], 3, 3, Conv2dConfig { padding: 1, ..Default::default() }, vb.pp("out"))?;
         Ok(Autoencoder { config, enc, latent, dec, out })
