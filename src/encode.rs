@@ -5,7 +5,7 @@ use std::path::{Path, PathBuf};
 use ffmpeg_next as ff;
 use ff::format::Pixel;
 
-use crate::ingest::init_ffmpeg;
+use crate::ingest::{init_ffmpeg, Sws};
 
 /// Errors while writing a video, naming the file.
 #[derive(Debug, thiserror::Error)]
@@ -15,9 +15,6 @@ pub struct EncodeError {
     pub what: String,
 }
 
-/// The `SwsContext` is used by the owning thread only (see the ingest scaler).
-struct Sws(ff::software::scaling::Context);
-unsafe impl Send for Sws {}
 
 /// Writes packed RGB frames of one size to an H.264 (yuv420p, BT.601 limited range) MP4 with
 /// the moov atom first (playable while it downloads, and readable after a cut at the tail).

@@ -15,6 +15,7 @@ use serde::Serialize;
 
 pub use sampling::{Sampler, Sampling};
 pub use stills::{collect_stills, StillsSource, IMAGE_EXTENSIONS};
+pub(crate) use video::Sws;
 pub use video::{init_ffmpeg, spread_frames, VideoSource};
 
 /// One decoded frame, converted to packed RGB (3 bytes a pixel, rows without padding).

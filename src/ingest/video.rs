@@ -31,13 +31,15 @@ pub fn init_ffmpeg() {
     });
 }
 
-/// Owns an `SwsContext`. The context is plain heap state with no thread affinity; it is only
-/// ever used by the one thread that owns the source, so moving it between threads is sound.
+/// Owns an `SwsContext`. The context is plain heap state with no thread affinity; its owner
+/// uses it from one thread at a time, so moving it between threads is sound.
+pub(crate) struct Sws(pub(crate) ff::software::scaling::Context);
+unsafe impl Send for Sws {}
+
 struct Scaler {
-    ctx: ff::software::scaling::Context,
+    ctx: Sws,
     key: (Pixel, u32, u32),
 }
-unsafe impl Send for Scaler {}
 
 #[derive(Clone, Copy, PartialEq, Eq, Debug)]
 enum State {
@@ -175,11 +177,11 @@ impl Converter {
                 codec: self.codec.clone(),
                 reason: format!("cannot convert {:?} {}x{} to RGB: {e}", key.0, key.1, key.2),
             })?;
-            self.scaler = Some(Scaler { ctx, key });
+            self.scaler = Some(Scaler { ctx: Sws(ctx), key });
             self.converted = ff::frame::Video::empty();
         }
         let scaler = self.scaler.as_mut().expect("scaler set above");
-        scaler.ctx.run(decoded, &mut self.converted).map_err(|e| IngestError::Decoder {
+        scaler.ctx.0.run(decoded, &mut self.converted).map_err(|e| IngestError::Decoder {
             path: self.path.clone(),
             codec: self.codec.clone(),
             reason: format!("colour conversion failed: {e}"),

@@ -128,7 +128,7 @@ impl Detector {
     /// computed on the fast path, images in parallel.
     pub fn difference_maps(&self, images: &[&TrainImage]) -> Result<Vec<Map>, NoveltyError> {
         let cfg = self.config();
-        let xs: Vec<Vec<f32>> = images.iter().map(|i| i.planar.iter().map(|&v| v as f32 * (1.0 / 255.0)).collect()).collect();
+        let xs: Vec<Vec<f32>> = images.iter().map(|i| i.to_unit().collect()).collect();
         let refs: Vec<&[f32]> = xs.iter().map(|v| v.as_slice()).collect();
         let ys = self.fast.forward_batch(&refs);
         Ok(xs.iter().zip(&ys).map(|(a, b)| difference(a, b, cfg.width, cfg.height)).collect())

@@ -35,6 +35,11 @@ pub struct TrainImage {
 }
 
 impl TrainImage {
+    /// The pixels as the model sees them: planar f32 in [0, 1].
+    pub fn to_unit(&self) -> impl Iterator<Item = f32> + '_ {
+        self.planar.iter().map(|&v| v as f32 * (1.0 / 255.0))
+    }
+
     /// Converts a frame, resizing (bilinear) to `width`×`height` when its size differs.
     pub fn from_frame(frame: &Frame, width: usize, height: usize) -> Self {
         let (fw, fh) = (frame.width as usize, frame.height as usize);

@@ -80,7 +80,7 @@ pub fn batch_tensor(images: &[&TrainImage], device: &Device) -> candle_core::Res
     let (w, h) = (images[0].width, images[0].height);
     let mut data = Vec::with_capacity(images.len() * 3 * w * h);
     for img in images {
-        data.extend(img.planar.iter().map(|&v| v as f32 * (1.0 / 255.0)));
+        data.extend(img.to_unit());
     }
     Tensor::from_vec(data, (images.len(), 3, h, w), device)
 }
