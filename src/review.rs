@@ -128,9 +128,13 @@ pub fn review(cfg: &ReviewConfig) -> Result<ReviewSummary, ReviewError> {
         },
     };
     for path in &cfg.inputs {
-        // Each input is fitted afresh from the shipped weights.
-        let mut fitted = match (&cfg.detector, &detector) {
-            (DetectorChoice::SelfFit, Some(_)) => Some(Detector::shipped()?),
+        // Each input is fitted afresh from the shipped weights: the first takes the copy loaded
+        // above, later ones load their own.
+        let mut fitted = match cfg.detector {
+            DetectorChoice::SelfFit => Some(match detector.take() {
+                Some(d) => d,
+                None => Detector::shipped()?,
+            }),
             _ => None,
         };
         let det = if fitted.is_some() { fitted.as_mut() } else { detector.as_mut() };
