@@ -1,7 +1,8 @@
 //! Detector forward speed: candle's model against the fast path (im2col/col2im + gemm), same
 //! weights, same inputs, in one run. Prints images/s and the ratio.
 //!
-//! Run: `cargo bench --bench detector` (`-- --model dae2@320x256` for another architecture).
+//! Run: `cargo bench --bench detector` (`-- --model dae2@320x256` for another architecture,
+//! `-- --fast-only` to time the fast path alone).
 
 use std::collections::HashMap;
 use std::time::Instant;
@@ -24,20 +25,24 @@ fn main() {
     let x = Tensor::rand(0f32, 1f32, (batch, 3, cfg.height, cfg.width), &dev).unwrap();
     let xs = x.flatten_from(1).unwrap().to_vec2::<f32>().unwrap();
     let refs: Vec<&[f32]> = xs.iter().map(|v| v.as_slice()).collect();
+    let fast_only = args.iter().any(|a| a == "--fast-only");
     // Warm up both.
-    let _ = ae.forward(&x).unwrap();
+    if !fast_only {
+        let _ = ae.forward(&x).unwrap();
+    }
     let _ = fast.forward_batch(&refs);
     let rounds = 4;
     let t = Instant::now();
-    for _ in 0..rounds {
+    for _ in 0..if fast_only { 0 } else { rounds } {
         std::hint::black_box(ae.forward(&x).unwrap());
     }
     let candle = (rounds * batch) as f64 / t.elapsed().as_secs_f64();
     let t = Instant::now();
-    for _ in 0..rounds * 2 {
+    let fast_rounds = if fast_only { rounds * 8 } else { rounds * 2 };
+    for _ in 0..fast_rounds {
         std::hint::black_box(fast.forward_batch(&refs));
     }
-    let ours = (rounds * 2 * batch) as f64 / t.elapsed().as_secs_f64();
+    let ours = (fast_rounds * batch) as f64 / t.elapsed().as_secs_f64();
     println!(
         "detector {}: candle {:.1} images/s, fast path {:.1} images/s (batch {batch}, {} threads): {:.2}x",
         cfg.describe(),

@@ -76,6 +76,9 @@ pub struct InputSummary {
     pub first_time_s: Option<f64>,
     pub last_time_s: Option<f64>,
     pub damage: DamageReport,
+    /// Wall time before the main pass: frames spread over the input read by seeking, overlay
+    /// and baseline learnt, the detector fitted (self-fit).
+    pub prepare_seconds: f64,
     pub seconds: f64,
     /// Decoded frames per second of wall time.
     pub decode_fps: f64,
@@ -162,6 +165,7 @@ fn review_input(path: &Path, cfg: &ReviewConfig, mut detector: Option<&mut Detec
         first_time_s: None,
         last_time_s: None,
         damage: DamageReport::default(),
+        prepare_seconds: 0.0,
         seconds: 0.0,
         decode_fps: 0.0,
         error: None,
@@ -210,6 +214,7 @@ fn review_input(path: &Path, cfg: &ReviewConfig, mut detector: Option<&mut Detec
         summary.threshold = Some(det.settings.mask.threshold);
         summary.threshold_rule = Some(det.settings.threshold_rule.clone());
     }
+    summary.prepare_seconds = started.elapsed().as_secs_f64();
     let info = source.info().clone();
     let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
     let progress = Progress::new(info.frames_expected, &name, "frames", cfg.quiet);

@@ -46,12 +46,39 @@ pub struct FastAe {
     out: Conv,
 }
 
-/// Buffers one thread reuses between frames.
+/// Buffers one thread reuses between frames. They only grow: a layer writes every element of
+/// the part it uses, so nothing is cleared between layers or frames.
 #[derive(Default)]
 pub struct Scratch {
     a: Vec<f32>,
     b: Vec<f32>,
     cols: Vec<f32>,
+    zeros: Vec<f32>,
+}
+
+thread_local! {
+    static SCRATCH: std::cell::RefCell<Scratch> = std::cell::RefCell::new(Scratch::default());
+}
+
+/// Runs `f` with this thread's scratch buffers (kept for the thread's life, so that a batch
+/// does not allocate and clear megabytes of buffers again).
+fn with_scratch<R>(f: impl FnOnce(&mut Scratch) -> R) -> R {
+    SCRATCH.with(|cell| match cell.try_borrow_mut() {
+        Ok(mut s) => f(&mut s),
+        // Re-entered on this thread (a nested rayon job): use fresh buffers.
+        Err(_) => f(&mut Scratch::default()),
+    })
+}
+
+/// Bytes of tap columns a transposed convolution computes at a time (kept within L2).
+const STRIP_BYTES: usize = 512 * 1024;
+
+/// The first `n` elements of `v`, growing it when needed (contents unspecified).
+fn grow(v: &mut Vec<f32>, n: usize) -> &mut [f32] {
+    if v.len() < n {
+        v.resize(n, 0.0);
+    }
+    &mut v[..n]
 }
 
 fn take(t: &HashMap<String, Tensor>, name: &str) -> Result<Vec<f32>, NoveltyError> {
@@ -60,6 +87,23 @@ fn take(t: &HashMap<String, Tensor>, name: &str) -> Result<Vec<f32>, NoveltyErro
         .flatten_all()
         .and_then(|x| x.to_vec1::<f32>())
         .map_err(|e| NoveltyError::Candle(e.to_string()))
+}
+
+/// Runs `$body` compiled for AVX2+FMA when the CPU has them (detected once per call, cheap),
+/// else for the baseline target. The body's helpers are `#[inline(always)]`, so they are
+/// compiled with the same features.
+macro_rules! dispatch {
+    ($name:ident, $self:ident, ($($arg:ident: $ty:ty),*) -> $ret:ty, $body:block) => {{
+        #[cfg(target_arch = "x86_64")]
+        #[target_feature(enable = "avx2,fma")]
+        unsafe fn $name($self: &FastAe, $($arg: $ty),*) -> $ret $body
+        #[cfg(target_arch = "x86_64")]
+        if std::is_x86_feature_detected!("avx2") && std::is_x86_feature_detected!("fma") {
+            // SAFETY: the CPU has the features the function was compiled for.
+            return unsafe { $name($self, $($arg),*) };
+        }
+        $body
+    }};
 }
 
 impl FastAe {
@@ -99,48 +143,81 @@ impl FastAe {
 
     /// Reconstruction of one planar RGB image in [0, 1] (3 × height × width).
     pub fn forward(&self, x: &[f32], s: &mut Scratch) -> Vec<f32> {
-        let (mut h, mut w) = (self.config.height, self.config.width);
-        assert_eq!(x.len(), 3 * h * w, "input size");
-        s.a.clear();
-        s.a.extend_from_slice(x);
-        for conv in &self.enc {
-            conv_s2(conv, &s.a, h, w, &mut s.b, &mut s.cols);
-            std::mem::swap(&mut s.a, &mut s.b);
-            h /= 2;
-            w /= 2;
-        }
+        let mut code = self.encode(x, s);
         if let Some((down, up)) = &self.dense {
-            let mut z = vec![0.0f32; down.n_out];
-            dense(down, &s.a, &mut z, false);
-            s.b.resize(up.n_out, 0.0);
-            dense(up, &z, &mut s.b, true);
-            std::mem::swap(&mut s.a, &mut s.b);
+            let z = dense_batch(down, &[code.as_slice()], false);
+            code = dense_batch(up, &[z[0].as_slice()], true).pop().expect("one code");
         }
-        for conv in &self.dec {
-            convt_s2(conv, &s.a, h, w, &mut s.b, &mut s.cols);
-            std::mem::swap(&mut s.a, &mut s.b);
-            h *= 2;
-            w *= 2;
-        }
-        let mut out = vec![0.0f32; 3 * h * w];
-        conv3x3_direct(&self.out, &s.a, h, w, &mut out);
-        for v in &mut out {
-            *v = 1.0 / (1.0 + (-*v).exp());
-        }
-        out
+        self.decode(&code, s)
     }
 
-    /// Reconstructions of many images, in order, frames in parallel.
+    /// Reconstructions of many images, in order: encoders and decoders frame by frame in
+    /// parallel, the dense bottleneck as one matrix product for the whole batch (per frame it
+    /// would stream its weights from memory once per frame).
     pub fn forward_batch(&self, xs: &[&[f32]]) -> Vec<Vec<f32>> {
-        xs.par_iter().map_init(Scratch::default, |s, x| self.forward(x, s)).collect()
+        let mut codes: Vec<Vec<f32>> = xs.par_iter().map(|x| with_scratch(|s| self.encode(x, s))).collect();
+        if let Some((down, up)) = &self.dense {
+            let refs: Vec<&[f32]> = codes.iter().map(|c| c.as_slice()).collect();
+            let z = dense_batch(down, &refs, false);
+            let zr: Vec<&[f32]> = z.iter().map(|c| c.as_slice()).collect();
+            codes = dense_batch(up, &zr, true);
+        }
+        codes.par_iter().map(|z| with_scratch(|s| self.decode(z, s))).collect()
+    }
+
+    /// The encoder's output (the last stride-2 convolution's map, planar).
+    fn encode(&self, x: &[f32], s: &mut Scratch) -> Vec<f32> {
+        let this = self;
+        dispatch!(encode_avx2, this, (x: &[f32], s: &mut Scratch) -> Vec<f32>, {
+            let (mut h, mut w) = (this.config.height, this.config.width);
+            assert_eq!(x.len(), 3 * h * w, "input size");
+            let mut len = x.len();
+            grow(&mut s.a, len).copy_from_slice(x);
+            for conv in &this.enc {
+                let n_out = conv.c_out * (h / 2) * (w / 2);
+                conv_s2(conv, &s.a[..len], h, w, grow(&mut s.b, n_out), &mut s.cols);
+                std::mem::swap(&mut s.a, &mut s.b);
+                len = n_out;
+                h /= 2;
+                w /= 2;
+            }
+            s.a[..len].to_vec()
+        })
+    }
+
+    /// The decoder from a bottleneck map to the reconstruction (sigmoid output).
+    fn decode(&self, z: &[f32], s: &mut Scratch) -> Vec<f32> {
+        let this = self;
+        dispatch!(decode_avx2, this, (z: &[f32], s: &mut Scratch) -> Vec<f32>, {
+            let (mut c, mut h, mut w) = this.config.bottleneck();
+            let mut len = z.len();
+            debug_assert_eq!(len, c * h * w);
+            grow(&mut s.a, len).copy_from_slice(z);
+            for conv in &this.dec {
+                let n_out = conv.c_out * 4 * h * w;
+                convt_s2(conv, &s.a[..len], h, w, grow(&mut s.b, n_out), &mut s.cols, &mut s.zeros);
+                std::mem::swap(&mut s.a, &mut s.b);
+                len = n_out;
+                c = conv.c_out;
+                h *= 2;
+                w *= 2;
+            }
+            debug_assert_eq!(c, this.out.c_in);
+            let mut out = vec![0.0f32; 3 * h * w];
+            conv3x3_out(&this.out, &s.a[..len], h, w, &mut out, &mut s.cols);
+            out
+        })
     }
 }
 
-/// dst (m × n, row-major) = lhs (m × k, strides) · rhs (k × n, row-major), single-threaded.
+/// dst (m × n, row-major) = lhs (m × k) · rhs (k × n), strides as (column, row), single-threaded.
 #[allow(clippy::too_many_arguments)]
-fn matmul(m: usize, n: usize, k: usize, dst: &mut [f32], lhs: &[f32], lhs_cs: isize, lhs_rs: isize, rhs: &[f32]) {
-    debug_assert!(dst.len() >= m * n && rhs.len() >= k * n);
-    // SAFETY: the slices hold m×n, k×n and (by the strides the callers pass) m×k elements.
+#[inline(always)]
+fn matmul(m: usize, n: usize, k: usize, dst: &mut [f32], lhs: &[f32], lhs_cs: isize, lhs_rs: isize, rhs: &[f32], rhs_cs: isize, rhs_rs: isize) {
+    assert!(dst.len() >= m * n);
+    assert!(m == 0 || k == 0 || lhs.len() as isize > (m as isize - 1) * lhs_rs + (k as isize - 1) * lhs_cs);
+    assert!(n == 0 || k == 0 || rhs.len() as isize > (k as isize - 1) * rhs_rs + (n as isize - 1) * rhs_cs);
+    // SAFETY: the assertions above bound every element the strides address.
     unsafe {
         gemm::gemm(
             m,
@@ -154,8 +231,8 @@ fn matmul(m: usize, n: usize, k: usize, dst: &mut [f32], lhs: &[f32], lhs_cs: is
             lhs_cs,
             lhs_rs,
             rhs.as_ptr(),
-            1,
-            n as isize,
+            rhs_cs,
+            rhs_rs,
             0.0,
             1.0,
             false,
@@ -166,78 +243,118 @@ fn matmul(m: usize, n: usize, k: usize, dst: &mut [f32], lhs: &[f32], lhs_cs: is
     }
 }
 
-/// 3×3 convolution, stride 2, padding 1, then bias and ReLU: (c_in, h, w) → (c_out, h/2, w/2).
-fn conv_s2(c: &Conv, x: &[f32], h: usize, w: usize, out: &mut Vec<f32>, cols: &mut Vec<f32>) {
+/// 3×3 convolution, stride 2, padding 1, then bias and ReLU: (c_in, h, w) → (c_out, h/2, w/2),
+/// as im2col (every column element written: no clearing) and one gemm.
+#[inline(always)]
+fn conv_s2(c: &Conv, x: &[f32], h: usize, w: usize, out: &mut [f32], cols: &mut Vec<f32>) {
+    debug_assert!(h % 2 == 0 && w % 2 == 0);
     let (ho, wo) = (h / 2, w / 2);
     let n = ho * wo;
     let k = c.c_in * 9;
-    cols.clear();
-    cols.resize(k * n, 0.0);
+    let cols = grow(cols, k * n);
     for ci in 0..c.c_in {
         let plane = &x[ci * h * w..(ci + 1) * h * w];
         for kh in 0..3 {
             for kw in 0..3 {
                 let row = &mut cols[((ci * 9) + kh * 3 + kw) * n..][..n];
-                for oy in 0..ho {
+                for (oy, dst) in row.chunks_exact_mut(wo).enumerate() {
                     let iy = (2 * oy + kh) as isize - 1;
                     if iy < 0 || iy >= h as isize {
+                        dst.fill(0.0);
                         continue;
                     }
                     let src = &plane[iy as usize * w..(iy as usize + 1) * w];
-                    let dst = &mut row[oy * wo..(oy + 1) * wo];
-                    for (ox, d) in dst.iter_mut().enumerate() {
-                        let ix = (2 * ox + kw) as isize - 1;
-                        if ix >= 0 && (ix as usize) < w {
-                            *d = src[ix as usize];
+                    // Input column 2·ox + kw − 1, read from the pairs (2·ox, 2·ox + 1).
+                    match kw {
+                        0 => {
+                            dst[0] = 0.0;
+                            for (d, p) in dst[1..].iter_mut().zip(src.chunks_exact(2)) {
+                                *d = p[1];
+                            }
+                        }
+                        1 => {
+                            for (d, p) in dst.iter_mut().zip(src.chunks_exact(2)) {
+                                *d = p[0];
+                            }
+                        }
+                        _ => {
+                            for (d, p) in dst.iter_mut().zip(src.chunks_exact(2)) {
+                                *d = p[1];
+                            }
                         }
                     }
                 }
             }
         }
     }
-    out.clear();
-    out.resize(c.c_out * n, 0.0);
-    matmul(c.c_out, n, k, out, &c.w, 1, k as isize, cols);
+    matmul(c.c_out, n, k, out, &c.w, 1, k as isize, cols, 1, n as isize);
     bias_relu(out, &c.b, n);
 }
 
 /// 3×3 transposed convolution, stride 2, padding 1, output padding 1, then bias and ReLU:
-/// (c_in, h, w) → (c_out, 2h, 2w).
-fn convt_s2(c: &ConvT, x: &[f32], h: usize, w: usize, out: &mut Vec<f32>, cols: &mut Vec<f32>) {
+/// (c_in, h, w) → (c_out, 2h, 2w). One gemm gives each tap's contribution at input resolution;
+/// output pixel (2m + py, 2n + px) sums the taps of its phase (sub-pixel decomposition), so
+/// the taps are added as contiguous rows instead of scattered into the output.
+#[inline(always)]
+fn convt_s2(c: &ConvT, x: &[f32], h: usize, w: usize, out: &mut [f32], cols: &mut Vec<f32>, zeros: &mut Vec<f32>) {
     let n = h * w;
     let r = c.c_out * 9;
-    cols.clear();
-    cols.resize(r * n, 0.0);
-    // cols (r × n) = wᵀ (r × c_in) · x (c_in × n); w is (c_in × r) row-major.
-    matmul(r, n, c.c_in, cols, &c.w, r as isize, 1, x);
-    let (ho, wo) = (2 * h, 2 * w);
-    out.clear();
-    out.resize(c.c_out * ho * wo, 0.0);
-    for co in 0..c.c_out {
-        let dst = &mut out[co * ho * wo..(co + 1) * ho * wo];
-        for kh in 0..3 {
-            for kw in 0..3 {
-                let src = &cols[(co * 9 + kh * 3 + kw) * n..][..n];
-                for iy in 0..h {
-                    let oy = 2 * iy + kh;
-                    if oy == 0 || oy > ho {
-                        continue;
-                    }
-                    let drow = &mut dst[(oy - 1) * wo..oy * wo];
-                    let srow = &src[iy * w..(iy + 1) * w];
-                    for (ix, &v) in srow.iter().enumerate() {
-                        let ox = 2 * ix + kw;
-                        if ox >= 1 && ox <= wo {
-                            drow[ox - 1] += v;
-                        }
-                    }
+    // Input rows per strip: output rows 2m and 2m + 1 need tap rows m and m + 1.
+    let rows = (STRIP_BYTES / (4 * r * w)).saturating_sub(1).clamp(1, h);
+    let cols = grow(cols, r * (rows + 1) * w);
+    if zeros.len() < w {
+        zeros.resize(w, 0.0);
+    }
+    let zeros = &zeros[..w];
+    let wo = 2 * w;
+    let mut m0 = 0;
+    while m0 < h {
+        let m1 = (m0 + rows).min(h);
+        let sn = ((m1 + 1).min(h) - m0) * w;
+        // cols (r × sn) = wᵀ (r × c_in) · x[:, rows m0..] (c_in × sn); w is (c_in × r) row-major.
+        matmul(r, sn, c.c_in, cols, &c.w, r as isize, 1, &x[m0 * w..], 1, n as isize);
+        let cols = &*cols;
+        for co in 0..c.c_out {
+            let bias = c.b[co];
+            let tap = |kh: usize, kw: usize, m: usize| {
+                if m >= h {
+                    zeros
+                } else {
+                    &cols[(co * 9 + kh * 3 + kw) * sn + (m - m0) * w..][..w]
                 }
+            };
+            let dst = &mut out[co * 4 * n..][..4 * n];
+            for m in m0..m1 {
+                let (even, odd) = dst[2 * m * wo..(2 * m + 2) * wo].split_at_mut(wo);
+                // Output row 2m: tap row 1 at input row m; odd columns add tap column 0 at n + 1
+                // (none for the last column).
+                let (t11, t12, t10) = (tap(1, 1, m), tap(1, 2, m), tap(1, 0, m));
+                let (head, last) = even.split_at_mut(wo - 2);
+                for (((pair, &a), &b), &c1) in head.chunks_exact_mut(2).zip(t11).zip(t12).zip(&t10[1..]) {
+                    pair[0] = (a + bias).max(0.0);
+                    pair[1] = (b + c1 + bias).max(0.0);
+                }
+                last[0] = (t11[w - 1] + bias).max(0.0);
+                last[1] = (t12[w - 1] + bias).max(0.0);
+                // Output row 2m + 1: tap row 2 at input row m, tap row 0 at m + 1.
+                let (t21, t22, t20) = (tap(2, 1, m), tap(2, 2, m), tap(2, 0, m));
+                let (t01, t02, t00) = (tap(0, 1, m + 1), tap(0, 2, m + 1), tap(0, 0, m + 1));
+                let (head, last) = odd.split_at_mut(wo - 2);
+                for ((((((pair, &a), &b), &c1), &d), &e), &f) in
+                    head.chunks_exact_mut(2).zip(t21).zip(t01).zip(t22).zip(&t20[1..]).zip(t02).zip(&t00[1..])
+                {
+                    pair[0] = (a + b + bias).max(0.0);
+                    pair[1] = (c1 + d + e + f + bias).max(0.0);
+                }
+                last[0] = (t21[w - 1] + t01[w - 1] + bias).max(0.0);
+                last[1] = (t22[w - 1] + t02[w - 1] + bias).max(0.0);
             }
         }
+        m0 = m1;
     }
-    bias_relu(out, &c.b, ho * wo);
 }
 
+#[inline(always)]
 fn bias_relu(x: &mut [f32], b: &[f32], plane: usize) {
     for (ch, chunk) in x.chunks_exact_mut(plane).enumerate() {
         let bias = b[ch];
@@ -247,63 +364,99 @@ fn bias_relu(x: &mut [f32], b: &[f32], plane: usize) {
     }
 }
 
-/// y = W x + b (optionally ReLU), W (n_out × n_in) row-major.
-fn dense(d: &Dense, x: &[f32], y: &mut [f32], relu: bool) {
-    for (o, out) in y.iter_mut().enumerate().take(d.n_out) {
-        let v = dot(&d.w[o * d.n_in..(o + 1) * d.n_in], x) + d.b[o];
-        *out = if relu { v.max(0.0) } else { v };
+/// y = W x + b (optionally ReLU) for every x of a batch, as one gemm: Y (batch × n_out) =
+/// X (batch × n_in) · Wᵀ, W (n_out × n_in) row-major.
+fn dense_batch(d: &Dense, xs: &[&[f32]], relu: bool) -> Vec<Vec<f32>> {
+    let bsz = xs.len();
+    let mut x = Vec::with_capacity(bsz * d.n_in);
+    for v in xs {
+        assert_eq!(v.len(), d.n_in, "dense input size");
+        x.extend_from_slice(v);
     }
+    let mut y = vec![0.0f32; bsz * d.n_out];
+    matmul(bsz, d.n_out, d.n_in, &mut y, &x, 1, d.n_in as isize, &d.w, d.n_in as isize, 1);
+    y.chunks_exact(d.n_out)
+        .map(|row| row.iter().zip(&d.b).map(|(&v, &b)| if relu { (v + b).max(0.0) } else { v + b }).collect())
+        .collect()
 }
 
-/// Dot product with eight independent accumulators, so that the compiler vectorises it.
-#[inline]
-fn dot(a: &[f32], b: &[f32]) -> f32 {
-    let mut acc = [0.0f32; 8];
-    let (ca, cb) = (a.chunks_exact(8), b.chunks_exact(8));
-    let (ra, rb) = (ca.remainder(), cb.remainder());
-    for (x, y) in ca.zip(cb) {
-        for k in 0..8 {
-            acc[k] += x[k] * y[k];
+/// The output layer: 3×3 convolution, stride 1, padding 1, bias, sigmoid, to three channels,
+/// one output row at a time: the three input rows each channel needs are copied, zero-padded,
+/// into a small buffer (in L1), and blocks of 16 output pixels × 3 channels accumulate in
+/// registers over all taps before being stored once.
+#[inline(always)]
+fn conv3x3_out(c: &Conv, x: &[f32], h: usize, w: usize, out: &mut [f32], pad: &mut Vec<f32>) {
+    const B: usize = 16;
+    assert_eq!(c.c_out, 3, "the output layer has three channels");
+    let plane = h * w;
+    let wp = w + 2;
+    let taps = c.c_in * 9;
+    // Weights as [tap][channel].
+    let mut wk = vec![0.0f32; taps * 3];
+    for co in 0..3 {
+        for t in 0..taps {
+            wk[t * 3 + co] = c.w[co * taps + t];
         }
     }
-    let mut s: f32 = acc.iter().sum();
-    for (x, y) in ra.iter().zip(rb) {
-        s += x * y;
-    }
-    s
-}
-
-/// 3×3 convolution, stride 1, padding 1, with bias (no activation), computed tap by tap: for
-/// few output channels this beats im2col, whose column buffer would not fit in cache.
-fn conv3x3_direct(c: &Conv, x: &[f32], h: usize, w: usize, out: &mut [f32]) {
-    let plane = h * w;
-    for co in 0..c.c_out {
-        let dst = &mut out[co * plane..(co + 1) * plane];
-        dst.iter_mut().for_each(|v| *v = c.b[co]);
+    let pad = grow(pad, c.c_in * 3 * wp);
+    let sig = |v: f32| 1.0 / (1.0 + (-v).exp());
+    for y in 0..h {
         for ci in 0..c.c_in {
-            let src = &x[ci * plane..(ci + 1) * plane];
             for kh in 0..3 {
-                for kw in 0..3 {
-                    let wt = c.w[((co * c.c_in + ci) * 3 + kh) * 3 + kw];
-                    for y in 0..h {
-                        let iy = y as isize + kh as isize - 1;
-                        if iy < 0 || iy >= h as isize {
-                            continue;
+                let dst = &mut pad[(ci * 3 + kh) * wp..][..wp];
+                let iy = y as isize + kh as isize - 1;
+                if iy < 0 || iy >= h as isize {
+                    dst.fill(0.0);
+                } else {
+                    dst[0] = 0.0;
+                    dst[1..=w].copy_from_slice(&x[ci * plane + iy as usize * w..][..w]);
+                    dst[w + 1] = 0.0;
+                }
+            }
+        }
+        let pad = &*pad;
+        let mut x0 = 0;
+        while x0 < w {
+            let len = B.min(w - x0);
+            let (mut a0, mut a1, mut a2) = ([c.b[0]; B], [c.b[1]; B], [c.b[2]; B]);
+            if len == B {
+                for ci in 0..c.c_in {
+                    for kh in 0..3 {
+                        let row = &pad[(ci * 3 + kh) * wp..][..wp];
+                        for kw in 0..3 {
+                            let s: &[f32; B] = row[x0 + kw..x0 + kw + B].try_into().expect("block");
+                            let wv = &wk[((ci * 9) + kh * 3 + kw) * 3..][..3];
+                            let (w0, w1, w2) = (wv[0], wv[1], wv[2]);
+                            for i in 0..B {
+                                a0[i] += w0 * s[i];
+                                a1[i] += w1 * s[i];
+                                a2[i] += w2 * s[i];
+                            }
                         }
-                        let srow = &src[iy as usize * w..(iy as usize + 1) * w];
-                        let drow = &mut dst[y * w..(y + 1) * w];
-                        // Shifted slices, zipped: bounds-check free and vectorised.
-                        let (d, s) = match kw {
-                            0 => (&mut drow[1..], &srow[..w - 1]),
-                            1 => (&mut drow[..], &srow[..]),
-                            _ => (&mut drow[..w - 1], &srow[1..]),
-                        };
-                        for (o, &v) in d.iter_mut().zip(s) {
-                            *o += wt * v;
+                    }
+                }
+            } else {
+                for ci in 0..c.c_in {
+                    for kh in 0..3 {
+                        let row = &pad[(ci * 3 + kh) * wp..][..wp];
+                        for kw in 0..3 {
+                            let wv = &wk[((ci * 9) + kh * 3 + kw) * 3..][..3];
+                            for i in 0..len {
+                                let s = row[x0 + kw + i];
+                                a0[i] += wv[0] * s;
+                                a1[i] += wv[1] * s;
+                                a2[i] += wv[2] * s;
+                            }
                         }
                     }
                 }
             }
+            for (co, acc) in [&a0, &a1, &a2].into_iter().enumerate() {
+                for (o, &v) in out[co * plane + y * w + x0..][..len].iter_mut().zip(acc) {
+                    *o = sig(v);
+                }
+            }
+            x0 += len;
         }
     }
 }
@@ -335,6 +488,14 @@ mod tests {
     #[test]
     fn fast_path_matches_candle_for_the_dense_autoencoder() {
         check(AeConfig { width: 64, height: 96, ..AeConfig::dae_model2() });
+    }
+
+    #[test]
+    fn fast_path_matches_candle_when_transposed_convolutions_run_in_strips() {
+        // Wide enough that the last transposed convolution takes several row strips.
+        let cfg = AeConfig { width: 256, height: 64, ..AeConfig::dae_model2() };
+        assert!(STRIP_BYTES / (4 * 9 * cfg.filters[0] * cfg.width / 2) < cfg.height / 2);
+        check(cfg);
     }
 
     #[test]

@@ -197,8 +197,9 @@ impl Detector {
 /// static is not trusted (a camera that did not move makes everything look static).
 pub fn overlay_exclusion(frames: &[Frame], w: usize, h: usize) -> Option<Mask> {
     let (fw, fh) = (frames.first()?.width as usize, frames.first()?.height as usize);
+    use rayon::prelude::*;
     let greys: Vec<Map> = frames
-        .iter()
+        .par_iter()
         .filter(|f| (f.width as usize, f.height as usize) == (fw, fh))
         .map(|f| {
             let mut m = Map::new(fw, fh);

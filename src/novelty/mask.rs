@@ -75,28 +75,36 @@ impl Mask {
         self.morph(false)
     }
 
-    /// 3×3 erosion (`all`) or dilation (any).
+    /// 3×3 erosion (`all`) or dilation (any) over the neighbours inside the picture, as a
+    /// horizontal then a vertical 3-tap pass over shifted rows.
     fn morph(&self, all: bool) -> Mask {
         let (w, h) = (self.width, self.height);
         let mut out = Mask::new(w, h);
-        for y in 0..h {
-            for x in 0..w {
-                let mut v = all;
-                'n: for yy in y.saturating_sub(1)..(y + 2).min(h) {
-                    for xx in x.saturating_sub(1)..(x + 2).min(w) {
-                        let p = self.data[yy * w + xx];
-                        if all && !p {
-                            v = false;
-                            break 'n;
-                        }
-                        if !all && p {
-                            v = true;
-                            break 'n;
-                        }
-                    }
-                }
-                out.data[y * w + x] = v;
+        if w == 0 || h == 0 {
+            return out;
+        }
+        let op = |a: bool, b: bool| if all { a & b } else { a | b };
+        // Three taps over a line; the missing neighbour at either end counts as the pixel itself.
+        let pass3 = |l: &[bool], c: &[bool], r: &[bool], o: &mut [bool]| {
+            for (((o, &l), &c), &r) in o.iter_mut().zip(l).zip(c).zip(r) {
+                *o = op(op(l, c), r);
             }
+        };
+        let mut hz = vec![false; w * h];
+        for (src, dst) in self.data.chunks_exact(w).zip(hz.chunks_exact_mut(w)) {
+            if w == 1 {
+                dst[0] = src[0];
+                continue;
+            }
+            dst[0] = op(src[0], src[1]);
+            dst[w - 1] = op(src[w - 2], src[w - 1]);
+            pass3(&src[..w - 2], &src[1..w - 1], &src[2..], &mut dst[1..w - 1]);
+        }
+        for y in 0..h {
+            let up = &hz[y.saturating_sub(1) * w..][..w];
+            let mid = &hz[y * w..][..w];
+            let down = &hz[(y + 1).min(h - 1) * w..][..w];
+            pass3(up, mid, down, &mut out.data[y * w..(y + 1) * w]);
         }
         out
     }
@@ -317,18 +325,22 @@ pub fn static_regions(frames: &[Map]) -> Option<Mask> {
     let (w, h) = (frames[0].width, frames[0].height);
     let n = frames.len();
     let mut stat = Mask::new(w, h);
-    let mut v = vec![0f32; n];
     let mut median = Map::new(w, h);
-    for i in 0..w * h {
-        for (k, f) in frames.iter().enumerate() {
-            v[k] = f.data[i];
+    // Rows in parallel: per pixel the median over frames and how many frames lie within 2 of it.
+    use rayon::prelude::*;
+    stat.data.par_chunks_mut(w).zip(median.data.par_chunks_mut(w)).enumerate().for_each(|(y, (srow, mrow))| {
+        let mut v = vec![0f32; n];
+        for x in 0..w {
+            let i = y * w + x;
+            for (k, f) in frames.iter().enumerate() {
+                v[k] = f.data[i];
+            }
+            let m = *v.select_nth_unstable_by(n / 2, f32::total_cmp).1;
+            mrow[x] = m;
+            let near = v.iter().filter(|&&x| (x - m).abs() <= 2.0).count();
+            srow[x] = near * 10 >= n * 6;
         }
-        v.sort_by(f32::total_cmp);
-        let m = v[n / 2];
-        median.data[i] = m;
-        let near = v.iter().filter(|&&x| (x - m).abs() <= 2.0).count();
-        stat.data[i] = near * 10 >= n * 6;
-    }
+    });
     for y in 0..h {
         for x in 0..w {
             if !stat.data[y * w + x] {
@@ -369,6 +381,40 @@ pub fn static_regions(frames: &[Map]) -> Option<Mask> {
 
 #[cfg(test)]
 mod tests {
+
+    /// The neighbourhood rule the fast morphology must keep.
+    fn morph_reference(m: &Mask, all: bool) -> Mask {
+        let (w, h) = (m.width, m.height);
+        let mut out = Mask::new(w, h);
+        for y in 0..h {
+            for x in 0..w {
+                let mut v = all;
+                for yy in y.saturating_sub(1)..(y + 2).min(h) {
+                    for xx in x.saturating_sub(1)..(x + 2).min(w) {
+                        let p = m.data[yy * w + xx];
+                        v = if all { v && p } else { v || p };
+                    }
+                }
+                out.data[y * w + x] = v;
+            }
+        }
+        out
+    }
+
+    #[test]
+    fn erosion_and_dilation_match_the_neighbourhood_rule() {
+        let mut rng = crate::rng::Rng::new(7);
+        for (w, h) in [(1, 1), (1, 5), (5, 1), (2, 2), (17, 9), (64, 48)] {
+            for density in [0.2, 0.5, 0.9] {
+                let mut m = Mask::new(w, h);
+                for v in m.data.iter_mut() {
+                    *v = rng.f64() < density;
+                }
+                assert_eq!(m.erode().data, morph_reference(&m, true).data, "erode {w}x{h}");
+                assert_eq!(m.dilate().data, morph_reference(&m, false).data, "dilate {w}x{h}");
+            }
+        }
+    }
     use super::*;
 
     #[test]
