@@ -43,6 +43,10 @@ fn main() {
         std::hint::black_box(fast.forward_batch(&refs));
     }
     let ours = (fast_rounds * batch) as f64 / t.elapsed().as_secs_f64();
+    if fast_only {
+        println!("detector {}: fast path {ours:.1} images/s (batch {batch}, {} threads)", cfg.describe(), rayon::current_num_threads());
+        return;
+    }
     println!(
         "detector {}: candle {:.1} images/s, fast path {:.1} images/s (batch {batch}, {} threads): {:.2}x",
         cfg.describe(),

@@ -259,10 +259,11 @@ fn run_review(args: ReviewArgs, quiet: bool) -> Result<ExitCode> {
         }
         if let Some(fit) = &input.fit {
             println!(
-                "{}: detector fitted to this footage: {} frames, {} steps in {:.1} s (budget {:.1} s = max(12 % of the {:.1} s estimated for scoring {} frames, 8 s)); threshold {:.1} (normal error {:.1})",
+                "{}: detector fitted to this footage: {} frames read, {} training steps in {:.1} s, {:.1} s in all (budget {:.1} s = max(12 % of the {:.1} s estimated for scoring {} frames, 8 s)); threshold {:.1} (normal error {:.1})",
                 input.path.display(),
                 fit.frames,
                 fit.steps,
+                fit.train_seconds,
                 fit.seconds,
                 fit.budget_s,
                 fit.estimated_scoring_s,

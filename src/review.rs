@@ -16,7 +16,7 @@ use std::io::Write;
 
 use crate::ingest::{self, DamageReport, Frame, IngestError, IngestOptions, SourceInfo};
 use crate::novelty::infer::{Detector, ScoredFrame, OVERLAY_SAMPLE_FRAMES};
-use crate::novelty::selffit::{fit_to_footage, FitReport};
+use crate::novelty::selffit::{fit_to_footage, FitBudget, FitReport};
 use crate::novelty::NoveltyError;
 use crate::progress::Progress;
 
@@ -185,31 +185,31 @@ fn review_input(path: &Path, cfg: &ReviewConfig, mut detector: Option<&mut Detec
     };
     if let Some(det) = detector.as_deref_mut() {
         let self_fit = cfg.detector == DetectorChoice::SelfFit;
-        // Frames spread over this input (seeking, not a pass): for the overlay and the fit.
         let info = source.info().clone();
-        let count = if self_fit { fit_sample_count(info.duration_s.unwrap_or(0.0)) } else { OVERLAY_SAMPLE_FRAMES };
+        let budget = if self_fit { Some(FitBudget::measure(det, estimated_analysed(&info, &cfg.ingest.sampling))?) } else { None };
+        // Frames spread over this input (seeking, not a pass): for the overlay and the fit.
+        let count = budget.as_ref().map_or(OVERLAY_SAMPLE_FRAMES, |b| b.frames_to_read(info.duration_s.unwrap_or(0.0)));
         let spread = if info.kind == ingest::SourceKind::Video {
             ingest::spread_frames(path, count, &cfg.ingest, false).unwrap_or_default()
         } else {
             ingest::spread_stills(path, count, &cfg.ingest).unwrap_or_default()
         };
         summary.overlay_excluded = det.learn_overlay(&spread);
-        if !self_fit {
+        match &budget {
             // (The fit learns the baseline itself, after fitting.)
-            det.learn_baseline(&spread)?;
-        }
-        if self_fit {
-            let to_score = estimated_analysed(&info, &cfg.ingest.sampling);
-            let progress = Progress::new(None, "fit", "steps", cfg.quiet);
-            match fit_to_footage(det, &spread, to_score, &progress) {
-                Ok(fit) => summary.fit = Some(fit),
-                Err(e) => {
-                    progress.finish();
-                    summary.error = Some(format!("{}: cannot fit the detector: {e}", path.display()));
-                    return Ok(summary);
+            None => det.learn_baseline(&spread)?,
+            Some(budget) => {
+                let progress = Progress::new(None, "fit", "steps", cfg.quiet);
+                match fit_to_footage(det, &spread, budget, &progress) {
+                    Ok(fit) => summary.fit = Some(fit),
+                    Err(e) => {
+                        progress.finish();
+                        summary.error = Some(format!("{}: cannot fit the detector: {e}", path.display()));
+                        return Ok(summary);
+                    }
                 }
+                progress.finish();
             }
-            progress.finish();
         }
         summary.threshold = Some(det.settings.mask.threshold);
         summary.threshold_rule = Some(det.settings.threshold_rule.clone());
@@ -291,11 +291,6 @@ fn review_input(path: &Path, cfg: &ReviewConfig, mut detector: Option<&mut Detec
         Some(e) => Err(e),
         None => Ok(summary),
     }
-}
-
-/// Frames to fit on: one every two seconds of footage, between 64 and 400.
-fn fit_sample_count(duration_s: f64) -> usize {
-    ((duration_s / 2.0) as usize).clamp(64, 400)
 }
 
 /// How many frames the sampling will analyse.

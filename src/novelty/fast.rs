@@ -399,8 +399,17 @@ fn conv3x3_out(c: &Conv, x: &[f32], h: usize, w: usize, out: &mut [f32], pad: &m
         }
     }
     let pad = grow(pad, c.c_in * 3 * wp);
-    let sig = |v: f32| 1.0 / (1.0 + (-v).exp());
+    #[cfg(target_arch = "x86_64")]
+    let fma = std::is_x86_feature_detected!("avx2") && std::is_x86_feature_detected!("fma");
     for y in 0..h {
+        // Sigmoid of a block's accumulators into the three output planes at row y.
+        let store = |a0: &[f32; B], a1: &[f32; B], a2: &[f32; B], x0: usize, len: usize, out: &mut [f32]| {
+            for (co, acc) in [a0, a1, a2].into_iter().enumerate() {
+                for (o, &v) in out[co * plane + y * w + x0..][..len].iter_mut().zip(acc) {
+                    *o = 1.0 / (1.0 + (-v).exp());
+                }
+            }
+        };
         for ci in 0..c.c_in {
             for kh in 0..3 {
                 let dst = &mut pad[(ci * 3 + kh) * wp..][..wp];
@@ -420,6 +429,15 @@ fn conv3x3_out(c: &Conv, x: &[f32], h: usize, w: usize, out: &mut [f32], pad: &m
             let len = B.min(w - x0);
             let (mut a0, mut a1, mut a2) = ([c.b[0]; B], [c.b[1]; B], [c.b[2]; B]);
             if len == B {
+                #[cfg(target_arch = "x86_64")]
+                if fma {
+                    // SAFETY: the CPU has AVX2 and FMA (checked above); the block lies inside
+                    // the padded rows (x0 + B + 2 <= wp) and the weights hold c_in·27 values.
+                    unsafe { out_block_fma(pad, wp, c.c_in, &wk, x0, &mut a0, &mut a1, &mut a2) };
+                    store(&a0, &a1, &a2, x0, len, out);
+                    x0 += len;
+                    continue;
+                }
                 for ci in 0..c.c_in {
                     for kh in 0..3 {
                         let row = &pad[(ci * 3 + kh) * wp..][..wp];
@@ -451,14 +469,49 @@ fn conv3x3_out(c: &Conv, x: &[f32], h: usize, w: usize, out: &mut [f32], pad: &m
                     }
                 }
             }
-            for (co, acc) in [&a0, &a1, &a2].into_iter().enumerate() {
-                for (o, &v) in out[co * plane + y * w + x0..][..len].iter_mut().zip(acc) {
-                    *o = sig(v);
-                }
-            }
+            store(&a0, &a1, &a2, x0, len, out);
             x0 += len;
         }
     }
+}
+
+/// 16 output pixels × 3 channels of the output layer, accumulated in six AVX registers with
+/// fused multiply-adds over every tap (`a0..a2` come in holding the biases).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+#[allow(clippy::too_many_arguments)]
+unsafe fn out_block_fma(pad: &[f32], wp: usize, c_in: usize, wk: &[f32], x0: usize, a0: &mut [f32; 16], a1: &mut [f32; 16], a2: &mut [f32; 16]) {
+    use std::arch::x86_64::*;
+    assert!((c_in * 3 - 1) * wp + x0 + 18 <= pad.len() && wk.len() >= c_in * 27);
+    let mut r00 = _mm256_loadu_ps(a0.as_ptr());
+    let mut r01 = _mm256_loadu_ps(a0.as_ptr().add(8));
+    let mut r10 = _mm256_loadu_ps(a1.as_ptr());
+    let mut r11 = _mm256_loadu_ps(a1.as_ptr().add(8));
+    let mut r20 = _mm256_loadu_ps(a2.as_ptr());
+    let mut r21 = _mm256_loadu_ps(a2.as_ptr().add(8));
+    for ci in 0..c_in {
+        for kh in 0..3 {
+            let row = pad.as_ptr().add((ci * 3 + kh) * wp + x0);
+            for kw in 0..3 {
+                let s0 = _mm256_loadu_ps(row.add(kw));
+                let s1 = _mm256_loadu_ps(row.add(kw + 8));
+                let wv = wk.as_ptr().add((ci * 9 + kh * 3 + kw) * 3);
+                let (w0, w1, w2) = (_mm256_set1_ps(*wv), _mm256_set1_ps(*wv.add(1)), _mm256_set1_ps(*wv.add(2)));
+                r00 = _mm256_fmadd_ps(w0, s0, r00);
+                r01 = _mm256_fmadd_ps(w0, s1, r01);
+                r10 = _mm256_fmadd_ps(w1, s0, r10);
+                r11 = _mm256_fmadd_ps(w1, s1, r11);
+                r20 = _mm256_fmadd_ps(w2, s0, r20);
+                r21 = _mm256_fmadd_ps(w2, s1, r21);
+            }
+        }
+    }
+    _mm256_storeu_ps(a0.as_mut_ptr(), r00);
+    _mm256_storeu_ps(a0.as_mut_ptr().add(8), r01);
+    _mm256_storeu_ps(a1.as_mut_ptr(), r10);
+    _mm256_storeu_ps(a1.as_mut_ptr().add(8), r11);
+    _mm256_storeu_ps(a2.as_mut_ptr(), r20);
+    _mm256_storeu_ps(a2.as_mut_ptr().add(8), r21);
 }
 
 #[cfg(test)]

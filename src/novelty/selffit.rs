@@ -29,7 +29,10 @@ pub struct FitReport {
     pub frames: usize,
     pub steps: usize,
     pub epochs: usize,
+    /// The whole fit: reading its frames, training, baseline and threshold.
     pub seconds: f64,
+    /// Of which training (and its validation).
+    pub train_seconds: f64,
     pub budget_s: f64,
     /// Analysed frames expected, and the scoring time estimated for them.
     pub frames_to_score: u64,
@@ -39,24 +42,61 @@ pub struct FitReport {
     pub normal_error: f32,
 }
 
-/// Fits `det` to `frames` (spread over the footage) and sets its threshold.
-pub fn fit_to_footage(det: &mut Detector, frames: &[Frame], frames_to_score: u64, progress: &Progress) -> Result<FitReport, NoveltyError> {
+/// The fit's time budget for an input: the whole of it, from reading the frames to fit on to
+/// the threshold, is held to [`BUDGET_FRACTION`] of the time scoring is expected to take.
+#[derive(Clone, Debug)]
+pub struct FitBudget {
+    pub total_s: f64,
+    pub frames_to_score: u64,
+    pub estimated_scoring_s: f64,
+    /// Seconds the detector takes per frame on this machine (measured).
+    pub per_frame_s: f64,
+    /// When the fit's work began (reading its frames counts).
+    pub started: Instant,
+}
+
+impl FitBudget {
+    /// Measures how fast `det` scores here (a batch of blank frames) and sets the budget for
+    /// `frames_to_score` analysed frames.
+    pub fn measure(det: &Detector, frames_to_score: u64) -> Result<Self, NoveltyError> {
+        let started = Instant::now();
+        let cfg = det.config();
+        let blank = TrainImage { width: cfg.width, height: cfg.height, planar: vec![96; 3 * cfg.width * cfg.height] };
+        let batch: Vec<&TrainImage> = std::iter::repeat_n(&blank, 16).collect();
+        let _ = det.difference_maps(&batch)?; // warm up buffers and threads
+        let t = Instant::now();
+        let _ = det.difference_maps(&batch)?;
+        let per_frame_s = t.elapsed().as_secs_f64() / batch.len() as f64;
+        let estimated_scoring_s = per_frame_s * frames_to_score as f64;
+        let total_s = (BUDGET_FRACTION * estimated_scoring_s).clamp(MIN_BUDGET_S, MAX_BUDGET_S);
+        Ok(FitBudget { total_s, frames_to_score, estimated_scoring_s, per_frame_s, started })
+    }
+
+    /// Frames worth reading for the fit: one every two seconds of footage, between 64 and 400,
+    /// and no more than the budget can use (reading one by seeking costs a few hundredths of a
+    /// second; a training step of 4 frames about a second here).
+    pub fn frames_to_read(&self, duration_s: f64) -> usize {
+        ((duration_s / 2.0) as usize).clamp(64, 400).min(((self.total_s * 8.0) as usize).max(64))
+    }
+}
+
+/// Fits `det` to `frames` (spread over the footage) and sets its threshold, within `budget`.
+pub fn fit_to_footage(det: &mut Detector, frames: &[Frame], budget: &FitBudget, progress: &Progress) -> Result<FitReport, NoveltyError> {
     let cfg = det.config().clone();
     let images: Vec<TrainImage> = frames.iter().map(|f| TrainImage::from_frame(f, cfg.width, cfg.height)).collect();
     if images.len() < 8 {
         return Err(NoveltyError::Data(format!("{} frames to fit on; at least 8 are needed", images.len())));
     }
-    // How fast this machine scores: time the detector on the fit frames.
-    let t = Instant::now();
     let refs: Vec<&TrainImage> = images.iter().collect();
-    let _ = det.difference_maps(&refs)?;
-    let per_frame = t.elapsed().as_secs_f64() / images.len() as f64;
-    let estimated = per_frame * frames_to_score as f64;
-    let budget = (BUDGET_FRACTION * estimated).clamp(MIN_BUDGET_S, MAX_BUDGET_S);
+    // Training gets what is left once reading the frames (spent) and the work after training
+    // (validation, baseline and threshold: about three passes over the fit frames) are paid
+    // for; never less than a quarter of the budget.
+    let after = 3.0 * budget.per_frame_s * images.len() as f64;
+    let train_s = (budget.total_s - budget.started.elapsed().as_secs_f64() - after).max(0.25 * budget.total_s);
     let tc = TrainConfig {
         loss: LossKind::SsimMse,
         trim: 0.25,
-        budget: Some(Duration::from_secs_f64(budget)),
+        budget: Some(Duration::from_secs_f64(train_s)),
         max_epochs: 1000,
         patience: 8,
         ..TrainConfig::default()
@@ -76,10 +116,11 @@ pub fn fit_to_footage(det: &mut Detector, frames: &[Frame], frames_to_score: u64
         frames: images.len(),
         steps: report.steps,
         epochs: report.epochs,
-        seconds: started.elapsed().as_secs_f64(),
-        budget_s: budget,
-        frames_to_score,
-        estimated_scoring_s: estimated,
+        seconds: budget.started.elapsed().as_secs_f64(),
+        train_seconds: started.elapsed().as_secs_f64(),
+        budget_s: budget.total_s,
+        frames_to_score: budget.frames_to_score,
+        estimated_scoring_s: budget.estimated_scoring_s,
         val_loss: report.best_val_loss,
         threshold,
         normal_error: normal,

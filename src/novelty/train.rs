@@ -8,6 +8,7 @@ use candle_core::{DType, Device, Tensor};
 use candle_nn::{AdamW, Optimizer, ParamsAdamW, VarBuilder, VarMap};
 use serde::Serialize;
 
+use super::fast::FastAe;
 use super::loss::{Loss, LossKind};
 use super::model::{AeConfig, Autoencoder, ModelFile};
 use super::{NoveltyError, TrainImage};
@@ -190,7 +191,7 @@ pub fn train(
                 report.stopped_by = if over_budget { "time budget".into() } else { "step limit".into() };
                 report.train_loss.push(sum / count as f64);
                 report.epochs = epoch + 1;
-                let v = validate(&model, &mut loss, images, val_idx, tc, device)?;
+                let v = validate(&varmap, config, &mut loss, images, val_idx, tc, device)?;
                 report.val_loss.push(v);
                 if v < report.best_val_loss {
                     report.best_val_loss = v;
@@ -201,7 +202,7 @@ pub fn train(
             }
         }
         report.train_loss.push(sum / count.max(1) as f64);
-        let v = validate(&model, &mut loss, images, val_idx, tc, device)?;
+        let v = validate(&varmap, config, &mut loss, images, val_idx, tc, device)?;
         report.val_loss.push(v);
         report.epochs = epoch + 1;
         progress.set_message(format!("epoch {} val {v:.5}", epoch + 1));
@@ -228,14 +229,21 @@ pub fn train(
     Ok((best, report))
 }
 
-fn validate(model: &Autoencoder, loss: &mut Loss, images: &[TrainImage], idx: &[usize], tc: &TrainConfig, device: &Device) -> Result<f64, NoveltyError> {
+/// Validation loss, reconstructions from the fast path (the same outputs as the candle model,
+/// several times faster: validation would otherwise take a good part of a short fit's budget).
+fn validate(vm: &VarMap, config: &AeConfig, loss: &mut Loss, images: &[TrainImage], idx: &[usize], tc: &TrainConfig, device: &Device) -> Result<f64, NoveltyError> {
     let c = |e: candle_core::Error| NoveltyError::Candle(e.to_string());
+    let tensors: std::collections::HashMap<String, Tensor> = vm.data().lock().expect("varmap").iter().map(|(k, v)| (k.clone(), v.as_tensor().clone())).collect();
+    let fast = FastAe::new(config, &tensors)?;
     let mut sum = 0.0;
     let mut n = 0;
-    for chunk in idx.chunks(tc.batch.max(8)) {
+    for chunk in idx.chunks(tc.batch.max(16)) {
         let imgs: Vec<&TrainImage> = chunk.iter().map(|&i| &images[i]).collect();
         let x = batch_tensor(&imgs, device).map_err(c)?;
-        let y = model.forward(&x).map_err(c)?;
+        let xs: Vec<Vec<f32>> = imgs.iter().map(|i| i.to_unit().collect()).collect();
+        let refs: Vec<&[f32]> = xs.iter().map(|v| v.as_slice()).collect();
+        let ys: Vec<f32> = fast.forward_batch(&refs).concat();
+        let y = Tensor::from_vec(ys, x.shape(), device).map_err(c)?;
         let per = loss.per_sample(&x, &y).map_err(c)?;
         let l = trimmed_mean(&per, tc.trim).map_err(c)?;
         sum += l.to_dtype(DType::F64).map_err(c)?.to_scalar::<f64>().map_err(c)? * chunk.len() as f64;
