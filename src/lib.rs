@@ -12,3 +12,4 @@ pub mod review;
 pub mod rng;
 pub mod synth;
 pub mod timefmt;
+pub mod track;

@@ -78,6 +78,33 @@ enum Command {
     /// Dice, frame false-positive/negative rates, pixel AUROC, object recall. With --sweep,
     /// choose the mask threshold that maximises mean Dice (use validation dives, not test dives).
     EvalDetector(EvalArgs),
+    /// Evaluate object tracking on synth output folders: how many ground-truth objects map to
+    /// exactly one track, fragmentation, merges, misses and false tracks. Boxes come from the
+    /// review's detector (self-fit, or --model) or, with --truth-boxes, from the truth itself
+    /// (the tracker alone).
+    EvalObjects(EvalObjectsArgs),
+}
+
+#[derive(Args, Debug)]
+struct EvalObjectsArgs {
+    /// Synth output folders with ground truth.
+    #[arg(long, required = true, num_args = 1.., value_name = "DIR")]
+    truth: Vec<PathBuf>,
+    /// The detector (default: the shipped weights fitted to each video).
+    #[arg(long, value_name = "FILE", conflicts_with = "truth_boxes")]
+    model: Option<PathBuf>,
+    /// Feed the tracker the truth's boxes instead of the detector's.
+    #[arg(long)]
+    truth_boxes: bool,
+    /// Analysed frames per second of video.
+    #[arg(long, default_value_t = 5.0)]
+    fps: f64,
+    /// Keep each review's report files here (default: a temporary folder, removed).
+    #[arg(long, value_name = "DIR")]
+    out: Option<PathBuf>,
+    /// Also write the figures as JSON.
+    #[arg(long, value_name = "FILE")]
+    json: Option<PathBuf>,
 }
 
 #[derive(Args, Debug)]
@@ -223,6 +250,7 @@ fn run(cli: Cli) -> Result<ExitCode> {
         Some(Command::Synth(args)) => run_synth(args, cli.quiet),
         Some(Command::TrainDetector(args)) => run_train(args, cli.quiet),
         Some(Command::EvalDetector(args)) => run_eval(args, cli.quiet),
+        Some(Command::EvalObjects(args)) => run_eval_objects(args, cli.quiet),
         None => run_review(cli.review, cli.quiet),
     }
 }
@@ -390,6 +418,57 @@ fn run_eval(args: EvalArgs, quiet: bool) -> Result<ExitCode> {
         det.settings.threshold_rule = if args.sweep { "dice-sweep".into() } else { det.settings.threshold_rule.clone() };
         det.save(out, args.half)?;
         println!("wrote {} with threshold {}", out.display(), best.threshold);
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+fn run_eval_objects(args: EvalObjectsArgs, quiet: bool) -> Result<ExitCode> {
+    use vip_review::track::eval::{eval_objects, BoxSource, ObjectScores};
+    if !(args.fps > 0.0) {
+        bail!("--fps must be positive");
+    }
+    let source = match (&args.model, args.truth_boxes) {
+        (_, true) => BoxSource::Truth,
+        (Some(m), false) => BoxSource::Review(DetectorChoice::Model(m.clone())),
+        (None, false) => BoxSource::Review(DetectorChoice::SelfFit),
+    };
+    let temp = std::env::temp_dir().join(format!("vip-review-eval-objects-{}", std::process::id()));
+    let work = args.out.clone().unwrap_or_else(|| temp.clone());
+    let result = eval_objects(&args.truth, &source, Sampling::Fps(args.fps), &work, quiet);
+    if args.out.is_none() {
+        let _ = std::fs::remove_dir_all(&temp);
+    }
+    let dives = result?;
+    let what = match &source {
+        BoxSource::Truth => "truth boxes".to_string(),
+        BoxSource::Review(DetectorChoice::Model(m)) => format!("detector {}", m.display()),
+        BoxSource::Review(_) => "detector: shipped weights fitted to each video".to_string(),
+    };
+    println!("tracks from {what}, {} analysed frames/s", args.fps);
+    println!("{:<28} {:>7} {:>10} {:>10} {:>7} {:>7} {:>7} {:>7}", "dive", "objects", "one track", "fragment.", "missed", "tracks", "false", "merged");
+    let mut total = ObjectScores::default();
+    let row = |name: &str, s: &ObjectScores| {
+        println!(
+            "{:<28} {:>7} {:>9.1}% {:>9.1}% {:>6.1}% {:>7} {:>7} {:>7}",
+            name,
+            s.trackable_objects,
+            100.0 * s.one_track_rate(),
+            100.0 * s.fragmentation_rate(),
+            100.0 * s.miss_rate(),
+            s.tracks,
+            s.false_tracks,
+            s.merged_tracks
+        )
+    };
+    for d in &dives {
+        row(&d.dir.display().to_string(), &d.scores);
+        total.add(&d.scores);
+    }
+    if dives.len() > 1 {
+        row("all", &total);
+    }
+    if let Some(path) = &args.json {
+        std::fs::write(path, serde_json::to_string_pretty(&dives)?).with_context(|| format!("{}", path.display()))?;
     }
     Ok(ExitCode::SUCCESS)
 }

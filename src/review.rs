@@ -19,6 +19,7 @@ use crate::novelty::infer::{Detector, ScoredFrame, OVERLAY_SAMPLE_FRAMES};
 use crate::novelty::selffit::{fit_to_footage, FitBudget, FitReport};
 use crate::novelty::NoveltyError;
 use crate::progress::Progress;
+use crate::track::{Track, TrackerParams, Tracker, TrackerStats};
 
 /// Frames scored together.
 const BATCH: usize = 16;
@@ -65,6 +66,9 @@ pub struct InputSummary {
     /// Analysed frames the detector flagged.
     pub frames_anomalous: u64,
     pub detections: u64,
+    /// Objects (tracks kept) and what the tracker did.
+    pub objects: u64,
+    pub tracker: Option<TrackerStats>,
     /// Fraction of the picture excluded as a burned-in overlay.
     pub overlay_excluded: f64,
     /// What fitting the detector to this input did (self-fit only).
@@ -103,6 +107,15 @@ impl ReviewSummary {
     }
 }
 
+/// Where the review's results go, as they are computed (an interrupted run keeps what each
+/// sink already wrote).
+pub trait Sink {
+    /// Scored frames of `video`, in order, a batch at a time.
+    fn frames(&mut self, video: &Path, scored: &[ScoredFrame]) -> Result<(), ReviewError>;
+    /// An object of `video` whose track closed.
+    fn object(&mut self, video: &Path, track: &Track) -> Result<(), ReviewError>;
+}
+
 enum Msg {
     Frame(Frame),
     Done { decoded: u64, damage: DamageReport, error: Option<IngestError> },
@@ -110,6 +123,22 @@ enum Msg {
 
 /// Reviews every input in turn; an input that fails is recorded and the others go on.
 pub fn review(cfg: &ReviewConfig) -> Result<ReviewSummary, ReviewError> {
+    review_with(cfg, &mut NoSink)
+}
+
+struct NoSink;
+
+impl Sink for NoSink {
+    fn frames(&mut self, _: &Path, _: &[ScoredFrame]) -> Result<(), ReviewError> {
+        Ok(())
+    }
+    fn object(&mut self, _: &Path, _: &Track) -> Result<(), ReviewError> {
+        Ok(())
+    }
+}
+
+/// [`review`], also handing every result to `extra` (besides the report's own files).
+pub fn review_with(cfg: &ReviewConfig, extra: &mut dyn Sink) -> Result<ReviewSummary, ReviewError> {
     std::fs::create_dir_all(&cfg.out).map_err(|source| ReviewError::OutDir { path: cfg.out.clone(), source })?;
     let started = Instant::now();
     let summary_path = cfg.out.join("review.json");
@@ -118,7 +147,7 @@ pub fn review(cfg: &ReviewConfig) -> Result<ReviewSummary, ReviewError> {
         DetectorChoice::SelfFit => Some(Detector::shipped()?),
         DetectorChoice::None => None,
     };
-    let mut sink = CsvSink::create(&cfg.out)?;
+    let mut sink = CsvSink::create(&cfg.out, detector.is_some())?;
     let mut summary = ReviewSummary {
         tool: format!("vip-review {}", env!("CARGO_PKG_VERSION")),
         out: cfg.out.clone(),
@@ -141,7 +170,7 @@ pub fn review(cfg: &ReviewConfig) -> Result<ReviewSummary, ReviewError> {
             _ => None,
         };
         let det = if fitted.is_some() { fitted.as_mut() } else { detector.as_mut() };
-        summary.inputs.push(review_input(path, cfg, det, &mut sink)?);
+        summary.inputs.push(review_input(path, cfg, det, &mut Both(&mut sink, extra))?);
         summary.seconds = started.elapsed().as_secs_f64();
         // Written after every input, so that an interrupted batch keeps what was done.
         write_json(&summary_path, &summary)?;
@@ -149,7 +178,21 @@ pub fn review(cfg: &ReviewConfig) -> Result<ReviewSummary, ReviewError> {
     Ok(summary)
 }
 
-fn review_input(path: &Path, cfg: &ReviewConfig, mut detector: Option<&mut Detector>, sink: &mut CsvSink) -> Result<InputSummary, ReviewError> {
+/// Two sinks as one.
+struct Both<'a>(&'a mut dyn Sink, &'a mut dyn Sink);
+
+impl Sink for Both<'_> {
+    fn frames(&mut self, video: &Path, scored: &[ScoredFrame]) -> Result<(), ReviewError> {
+        self.0.frames(video, scored)?;
+        self.1.frames(video, scored)
+    }
+    fn object(&mut self, video: &Path, track: &Track) -> Result<(), ReviewError> {
+        self.0.object(video, track)?;
+        self.1.object(video, track)
+    }
+}
+
+fn review_input(path: &Path, cfg: &ReviewConfig, mut detector: Option<&mut Detector>, sink: &mut dyn Sink) -> Result<InputSummary, ReviewError> {
     let started = Instant::now();
     let mut summary = InputSummary {
         path: path.to_owned(),
@@ -158,6 +201,8 @@ fn review_input(path: &Path, cfg: &ReviewConfig, mut detector: Option<&mut Detec
         frames_analysed: 0,
         frames_anomalous: 0,
         detections: 0,
+        objects: 0,
+        tracker: None,
         overlay_excluded: 0.0,
         fit: None,
         threshold: None,
@@ -170,13 +215,9 @@ fn review_input(path: &Path, cfg: &ReviewConfig, mut detector: Option<&mut Detec
         decode_fps: 0.0,
         error: None,
     };
-    // With a detector and no --size, the decoder scales frames to the model's input directly
-    // (swscale), and boxes are scaled back to the video's pixels.
-    let mut opts = cfg.ingest.clone();
-    if let (Some(det), None) = (detector.as_deref(), opts.size) {
-        opts.size = Some((det.config().width as u32, det.config().height as u32));
-    }
-    let mut source = match ingest::open(path, &opts) {
+    // Frames come at the video's size (or --size): the detector scales them to its input, and
+    // object crops are cut from them.
+    let mut source = match ingest::open(path, &cfg.ingest) {
         Ok(s) => s,
         Err(e) => {
             summary.error = Some(e.to_string());
@@ -235,23 +276,28 @@ fn review_input(path: &Path, cfg: &ReviewConfig, mut detector: Option<&mut Detec
         };
         let _ = tx.send(Msg::Done { decoded: source.frames_decoded(), damage: source.damage().clone(), error });
     });
-    let video = path.display().to_string();
-    let source_size = summary.info.as_ref().map(|i| (i.width, i.height));
+    let mut tracker = Tracker::new(TrackerParams::default());
+    tracker.exclude(detector.as_deref().and_then(|d| d.exclude.clone()));
     let mut batch: Vec<Frame> = Vec::with_capacity(BATCH);
     let mut failure = None;
-    let mut flush = |batch: &mut Vec<Frame>, summary: &mut InputSummary| -> Result<(), ReviewError> {
+    let flush = |batch: &mut Vec<Frame>, summary: &mut InputSummary, tracker: &mut Tracker, sink: &mut dyn Sink| -> Result<(), ReviewError> {
         if batch.is_empty() {
             return Ok(());
         }
         let scored = match detector.as_deref() {
-            Some(det) => det.score_for(batch, source_size)?,
+            Some(det) => det.score(batch)?,
             None => batch.iter().map(|f| ScoredFrame { index: f.index, time_s: f.time_s, score: 0.0, anomalous: false, boxes: Vec::new() }).collect(),
         };
         for s in &scored {
             summary.frames_anomalous += s.anomalous as u64;
             summary.detections += s.boxes.len() as u64;
         }
-        sink.write(&video, &scored, detector.is_some())?;
+        sink.frames(path, &scored)?;
+        for (f, s) in batch.iter().zip(&scored) {
+            for t in tracker.push(f, s, None) {
+                sink.object(path, &t)?;
+            }
+        }
         batch.clear();
         Ok(())
     };
@@ -266,7 +312,7 @@ fn review_input(path: &Path, cfg: &ReviewConfig, mut detector: Option<&mut Detec
                 progress.set_message(format!("{:.1}× real time", f.time_s / elapsed));
                 batch.push(f);
                 if batch.len() == BATCH && failure.is_none() {
-                    if let Err(e) = flush(&mut batch, &mut summary) {
+                    if let Err(e) = flush(&mut batch, &mut summary, &mut tracker, sink) {
                         failure = Some(e);
                     }
                 }
@@ -280,10 +326,20 @@ fn review_input(path: &Path, cfg: &ReviewConfig, mut detector: Option<&mut Detec
     }
     let _ = decoder.join();
     if failure.is_none() {
-        if let Err(e) = flush(&mut batch, &mut summary) {
+        if let Err(e) = flush(&mut batch, &mut summary, &mut tracker, sink) {
             failure = Some(e);
         }
     }
+    if failure.is_none() {
+        for t in tracker.finish() {
+            if let Err(e) = sink.object(path, &t) {
+                failure = Some(e);
+                break;
+            }
+        }
+    }
+    summary.objects = tracker.stats.tracks_kept;
+    summary.tracker = Some(tracker.stats.clone());
     progress.finish();
     summary.seconds = started.elapsed().as_secs_f64();
     summary.decode_fps = summary.frames_decoded as f64 / summary.seconds.max(1e-9);
@@ -306,43 +362,71 @@ fn estimated_analysed(info: &SourceInfo, sampling: &ingest::Sampling) -> u64 {
     }
 }
 
-/// Per-frame scores and per-frame boxes as CSV, appended batch by batch.
+/// Per-frame scores, per-frame boxes and objects' tracks as CSV, appended as they come.
 struct CsvSink {
-    frames: std::io::BufWriter<std::fs::File>,
-    detections: std::io::BufWriter<std::fs::File>,
-    frames_path: PathBuf,
-    detections_path: PathBuf,
+    /// False without a detector: the score column stays empty.
+    with_scores: bool,
+    frames: Csv,
+    detections: Csv,
+    tracks: Csv,
+}
+
+struct Csv {
+    w: std::io::BufWriter<std::fs::File>,
+    path: PathBuf,
+}
+
+impl Csv {
+    fn create(dir: &Path, name: &str, header: &str) -> Result<Self, ReviewError> {
+        let path = dir.join(name);
+        let file = std::fs::File::create(&path).map_err(|source| ReviewError::Write { path: path.clone(), source })?;
+        let mut csv = Csv { w: std::io::BufWriter::new(file), path };
+        csv.line(format_args!("{header}"))?;
+        Ok(csv)
+    }
+
+    fn line(&mut self, args: std::fmt::Arguments) -> Result<(), ReviewError> {
+        writeln!(self.w, "{args}").map_err(|source| ReviewError::Write { path: self.path.clone(), source })
+    }
+
+    fn flush(&mut self) -> Result<(), ReviewError> {
+        self.w.flush().map_err(|source| ReviewError::Write { path: self.path.clone(), source })
+    }
 }
 
 impl CsvSink {
-    fn create(dir: &Path) -> Result<Self, ReviewError> {
-        let open = |name: &str, header: &str| -> Result<(std::io::BufWriter<std::fs::File>, PathBuf), ReviewError> {
-            let path = dir.join(name);
-            let file = std::fs::File::create(&path).map_err(|source| ReviewError::Write { path: path.clone(), source })?;
-            let mut w = std::io::BufWriter::new(file);
-            writeln!(w, "{header}").map_err(|source| ReviewError::Write { path: path.clone(), source })?;
-            Ok((w, path))
-        };
-        let (frames, frames_path) = open("frames.csv", "video,frame_index,time_s,score,anomalous,boxes")?;
-        let (detections, detections_path) = open("detections.csv", "video,frame_index,time_s,x0,y0,x1,y1,max_error,mean_error,area_model_px")?;
-        Ok(CsvSink { frames, detections, frames_path, detections_path })
+    fn create(dir: &Path, with_scores: bool) -> Result<Self, ReviewError> {
+        Ok(CsvSink {
+            with_scores,
+            frames: Csv::create(dir, "frames.csv", "video,frame_index,time_s,score,anomalous,boxes")?,
+            detections: Csv::create(dir, "detections.csv", "video,frame_index,time_s,x0,y0,x1,y1,max_error,mean_error,area_model_px")?,
+            tracks: Csv::create(dir, "tracks.csv", "video,object,frame_index,time_s,x0,y0,x1,y1,score")?,
+        })
     }
+}
 
-    fn write(&mut self, video: &str, scored: &[ScoredFrame], scored_by_detector: bool) -> Result<(), ReviewError> {
-        let v = csv_field(video);
-        let fe = |source| ReviewError::Write { path: self.frames_path.clone(), source };
+impl Sink for CsvSink {
+    fn frames(&mut self, video: &Path, scored: &[ScoredFrame]) -> Result<(), ReviewError> {
+        let v = csv_field(&video.display().to_string());
         for s in scored {
-            let score = if scored_by_detector { format!("{:.2}", s.score) } else { String::new() };
-            writeln!(self.frames, "{v},{},{:.6},{score},{},{}", s.index, s.time_s, s.anomalous as u8, s.boxes.len()).map_err(fe)?;
+            let score = if self.with_scores { format!("{:.2}", s.score) } else { String::new() };
+            self.frames.line(format_args!("{v},{},{:.6},{score},{},{}", s.index, s.time_s, s.anomalous as u8, s.boxes.len()))?;
         }
-        self.frames.flush().map_err(fe)?;
-        let de = |source| ReviewError::Write { path: self.detections_path.clone(), source };
+        self.frames.flush()?;
         for s in scored {
             for b in &s.boxes {
-                writeln!(self.detections, "{v},{},{:.6},{},{},{},{},{:.1},{:.1},{}", s.index, s.time_s, b.x0, b.y0, b.x1, b.y1, b.max_error, b.mean_error, b.area).map_err(de)?;
+                self.detections.line(format_args!("{v},{},{:.6},{},{},{},{},{:.1},{:.1},{}", s.index, s.time_s, b.x0, b.y0, b.x1, b.y1, b.max_error, b.mean_error, b.area))?;
             }
         }
-        self.detections.flush().map_err(de)
+        self.detections.flush()
+    }
+
+    fn object(&mut self, video: &Path, track: &Track) -> Result<(), ReviewError> {
+        let v = csv_field(&video.display().to_string());
+        for b in &track.boxes {
+            self.tracks.line(format_args!("{v},{},{},{:.6},{:.0},{:.0},{:.0},{:.0},{:.1}", track.id, b.frame_index, b.time_s, b.x0, b.y0, b.x1, b.y1, b.score))?;
+        }
+        self.tracks.flush()
     }
 }
 

@@ -1,0 +1,322 @@
+//! How tracks map to the ground-truth objects of synth footage (`vip-review eval-objects`).
+//!
+//! A track box and a truth box of the same frame *overlap* when their IoU is at least 0.1 or
+//! either's centre lies inside the other. Each track belongs to the truth object it overlaps in
+//! most frames (none: a false track); it is a *merge* when it also overlaps another object in
+//! at least two frames. An object is trackable when it shows at least [`MIN_VISIBLE_PX`] pixels
+//! in at least two analysed frames; a trackable object is *one track* when exactly one track
+//! belongs to it, *fragmented* with more, *missed* with none.
+
+use std::collections::{BTreeMap, HashMap, HashSet};
+
+use serde::Serialize;
+
+use std::path::{Path, PathBuf};
+
+use super::{Track, TrackBox, Tracker, TrackerParams};
+use crate::ingest::{IngestError, IngestOptions, Sampling};
+use crate::novelty::eval::MIN_VISIBLE_PX;
+use crate::novelty::infer::ScoredFrame;
+use crate::novelty::mask::Detection;
+use crate::review::{review_with, DetectorChoice, ReviewConfig, ReviewError, Sink};
+use crate::synth::truth::{FrameBox, Truth};
+
+/// The figures of one dive (or of several, summed).
+#[derive(Clone, Debug, Default, Serialize, PartialEq)]
+pub struct ObjectScores {
+    pub trackable_objects: usize,
+    pub one_track: usize,
+    pub fragmented: usize,
+    pub missed: usize,
+    pub tracks: usize,
+    /// Tracks that overlap no object.
+    pub false_tracks: usize,
+    /// Tracks that overlap two or more objects.
+    pub merged_tracks: usize,
+}
+
+impl ObjectScores {
+    pub fn add(&mut self, o: &ObjectScores) {
+        self.trackable_objects += o.trackable_objects;
+        self.one_track += o.one_track;
+        self.fragmented += o.fragmented;
+        self.missed += o.missed;
+        self.tracks += o.tracks;
+        self.false_tracks += o.false_tracks;
+        self.merged_tracks += o.merged_tracks;
+    }
+
+    fn rate(n: usize, d: usize) -> f64 {
+        if d == 0 {
+            0.0
+        } else {
+            n as f64 / d as f64
+        }
+    }
+
+    /// Fraction of trackable objects that map to exactly one track.
+    pub fn one_track_rate(&self) -> f64 {
+        Self::rate(self.one_track, self.trackable_objects)
+    }
+    pub fn fragmentation_rate(&self) -> f64 {
+        Self::rate(self.fragmented, self.trackable_objects)
+    }
+    pub fn miss_rate(&self) -> f64 {
+        Self::rate(self.missed, self.trackable_objects)
+    }
+    pub fn merge_rate(&self) -> f64 {
+        Self::rate(self.merged_tracks, self.tracks)
+    }
+}
+
+fn overlaps(t: &TrackBox, g: &FrameBox) -> bool {
+    let g = TrackBox { x0: g.x0 as f64, y0: g.y0 as f64, x1: g.x1 as f64, y1: g.y1 as f64, ..*t };
+    let inside = |b: &TrackBox, (x, y): (f64, f64)| x >= b.x0 && x < b.x1 && y >= b.y0 && y < b.y1;
+    t.iou(&g) >= 0.1 || inside(&g, t.centre()) || inside(t, g.centre())
+}
+
+/// Truth boxes of every analysed frame: frame index → (object id, box), for objects showing at
+/// least `MIN_VISIBLE_PX` pixels there.
+pub fn visible_boxes(truth: &Truth, analysed: &HashSet<u64>) -> HashMap<u64, Vec<(u32, FrameBox)>> {
+    let mut by_frame: HashMap<u64, Vec<(u32, FrameBox)>> = HashMap::new();
+    for o in &truth.objects {
+        for b in &o.boxes {
+            if b.area >= MIN_VISIBLE_PX && analysed.contains(&b.frame) {
+                by_frame.entry(b.frame).or_default().push((o.id, *b));
+            }
+        }
+    }
+    by_frame
+}
+
+/// Scores `tracks` of one dive against its truth; `analysed` are the frames the review analysed.
+pub fn score_tracks(truth: &Truth, analysed: &HashSet<u64>, tracks: &[Track]) -> ObjectScores {
+    let visible = visible_boxes(truth, analysed);
+    let mut frames_visible: BTreeMap<u32, usize> = BTreeMap::new();
+    for boxes in visible.values() {
+        for (id, _) in boxes {
+            *frames_visible.entry(*id).or_default() += 1;
+        }
+    }
+    let trackable: Vec<u32> = frames_visible.iter().filter(|(_, &n)| n >= 2).map(|(&id, _)| id).collect();
+    let mut s = ObjectScores { trackable_objects: trackable.len(), tracks: tracks.len(), ..Default::default() };
+    let mut owner_tracks: HashMap<u32, usize> = HashMap::new();
+    for t in tracks {
+        let mut hits: HashMap<u32, usize> = HashMap::new();
+        for b in &t.boxes {
+            for (id, g) in visible.get(&b.frame_index).into_iter().flatten() {
+                if overlaps(b, g) {
+                    *hits.entry(*id).or_default() += 1;
+                }
+            }
+        }
+        match hits.iter().max_by_key(|(&id, &n)| (n, std::cmp::Reverse(id))) {
+            None => s.false_tracks += 1,
+            Some((&id, _)) => {
+                *owner_tracks.entry(id).or_default() += 1;
+                if hits.iter().filter(|(&other, &n)| other != id && n >= 2).count() > 0 {
+                    s.merged_tracks += 1;
+                }
+            }
+        }
+    }
+    for id in &trackable {
+        match owner_tracks.get(id).copied().unwrap_or(0) {
+            0 => s.missed += 1,
+            1 => s.one_track += 1,
+            _ => s.fragmented += 1,
+        }
+    }
+    s
+}
+
+/// Where eval-objects' boxes come from.
+#[derive(Clone, Debug)]
+pub enum BoxSource {
+    /// The review's own detector (self-fit or a model file): the whole pipeline.
+    Review(DetectorChoice),
+    /// The truth boxes themselves (objects with at least `MIN_VISIBLE_PX` pixels): measures the
+    /// tracker alone, without the detector's misses and false alarms.
+    Truth,
+}
+
+/// One dive's outcome.
+#[derive(Clone, Debug, Serialize)]
+pub struct DiveObjects {
+    pub dir: PathBuf,
+    pub analysed_frames: usize,
+    pub scores: ObjectScores,
+}
+
+/// Runs the tracker (and, for [`BoxSource::Review`], the detector) over each synth folder's
+/// video at `sampling` and scores the tracks against its truth. `work` holds each review's
+/// report files.
+pub fn eval_objects(dirs: &[PathBuf], source: &BoxSource, sampling: Sampling, work: &Path, quiet: bool) -> Result<Vec<DiveObjects>, EvalError> {
+    let mut out = Vec::new();
+    for dir in dirs {
+        let truth = Truth::load(&dir.join("truth.json")).map_err(EvalError::Truth)?;
+        let video = dir.join("video.mp4");
+        let ingest = IngestOptions { sampling: sampling.clone(), ..IngestOptions::default() };
+        let (analysed, tracks) = match source {
+            BoxSource::Truth => truth_tracks(&truth, &video, &ingest)?,
+            BoxSource::Review(choice) => {
+                let cfg = ReviewConfig { inputs: vec![video.clone()], out: work.join(dir.file_name().unwrap_or_default()), ingest, quiet, detector: choice.clone() };
+                let mut c = Collect::default();
+                let summary = review_with(&cfg, &mut c)?;
+                if let Some(e) = summary.inputs.iter().find_map(|i| i.error.clone()) {
+                    return Err(EvalError::Input(e));
+                }
+                (c.analysed, c.tracks)
+            }
+        };
+        out.push(DiveObjects { dir: dir.clone(), analysed_frames: analysed.len(), scores: score_tracks(&truth, &analysed, &tracks) });
+    }
+    Ok(out)
+}
+
+/// Errors of eval-objects.
+#[derive(Debug, thiserror::Error)]
+pub enum EvalError {
+    #[error("{0}")]
+    Truth(String),
+    #[error("{0}")]
+    Input(String),
+    #[error(transparent)]
+    Ingest(#[from] IngestError),
+    #[error(transparent)]
+    Review(#[from] ReviewError),
+}
+
+#[derive(Default)]
+struct Collect {
+    analysed: HashSet<u64>,
+    tracks: Vec<Track>,
+}
+
+impl Sink for Collect {
+    fn frames(&mut self, _: &Path, scored: &[ScoredFrame]) -> Result<(), ReviewError> {
+        self.analysed.extend(scored.iter().map(|s| s.index));
+        Ok(())
+    }
+    fn object(&mut self, _: &Path, track: &Track) -> Result<(), ReviewError> {
+        self.tracks.push(track.clone());
+        Ok(())
+    }
+}
+
+/// The tracker fed with the truth's boxes at the analysed frames.
+fn truth_tracks(truth: &Truth, video: &Path, ingest: &IngestOptions) -> Result<(HashSet<u64>, Vec<Track>), EvalError> {
+    let mut source = crate::ingest::open(video, ingest)?;
+    let mut analysed = HashSet::new();
+    let mut all = Vec::new();
+    let mut tracker = Tracker::new(TrackerParams::default());
+    // Overlays found as the review finds them (at its detector's size).
+    let spread = crate::ingest::spread_frames(video, crate::novelty::infer::OVERLAY_SAMPLE_FRAMES, ingest, false).unwrap_or_default();
+    tracker.exclude(crate::novelty::infer::overlay_exclusion(&spread, 224, 224));
+    let by_frame = {
+        let mut m: HashMap<u64, Vec<FrameBox>> = HashMap::new();
+        for o in &truth.objects {
+            for b in &o.boxes {
+                if b.area >= MIN_VISIBLE_PX {
+                    m.entry(b.frame).or_default().push(*b);
+                }
+            }
+        }
+        m
+    };
+    while let Some(f) = source.next_frame()? {
+        analysed.insert(f.index);
+        let boxes = by_frame
+            .get(&f.index)
+            .into_iter()
+            .flatten()
+            .map(|b| Detection { x0: b.x0, y0: b.y0, x1: b.x1, y1: b.y1, max_error: 255.0, mean_error: 255.0, area: b.area })
+            .collect::<Vec<_>>();
+        let scored = ScoredFrame { index: f.index, time_s: f.time_s, score: 0.0, anomalous: !boxes.is_empty(), boxes };
+        all.extend(tracker.push(&f, &scored, None));
+    }
+    all.extend(tracker.finish());
+    Ok((analysed, all))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::synth::truth::{Position, TruthObject};
+
+    fn truth(objects: Vec<(u32, Vec<FrameBox>)>) -> Truth {
+        Truth {
+            format: crate::synth::truth::TRUTH_FORMAT.into(),
+            generator: "test".into(),
+            seed: 0,
+            fps: 25.0,
+            width: 640,
+            height: 480,
+            frames: 100,
+            water: "II".into(),
+            overlay: false,
+            normal_only: false,
+            mask_every: 5,
+            mask_bits: 8,
+            start_time: "2026-01-01T00:00:00.000Z".into(),
+            overlay_regions: vec![],
+            pipe_radius_m: 0.5,
+            rov_speed_m_s: 0.3,
+            classes: vec!["crab".into()],
+            objects: objects
+                .into_iter()
+                .map(|(id, boxes)| TruthObject {
+                    id,
+                    class: "crab".into(),
+                    biological: true,
+                    moving: false,
+                    size_m: 0.2,
+                    first_frame: boxes.first().map(|b| b.frame),
+                    last_frame: boxes.last().map(|b| b.frame),
+                    visible_frames: boxes.len() as u64,
+                    pass_time_s: 1.0,
+                    position: Position { latitude: 0.0, longitude: 0.0, depth_m: 100.0, x_m: 0.0, y_m: 0.0, kp_km: 0.0, offset_m: 0.0 },
+                    boxes,
+                })
+                .collect(),
+        }
+    }
+
+    fn gbox(frame: u64, x0: u32, y0: u32) -> FrameBox {
+        FrameBox { frame, x0, y0, x1: x0 + 20, y1: y0 + 20, area: 300 }
+    }
+
+    fn track(id: u64, boxes: &[(u64, f64, f64)]) -> Track {
+        Track {
+            id,
+            boxes: boxes.iter().map(|&(f, x, y)| TrackBox { frame_index: f, time_s: f as f64 / 25.0, x0: x, y0: y, x1: x + 20.0, y1: y + 20.0, score: 1.0 }).collect(),
+            crops: vec![],
+        }
+    }
+
+    #[test]
+    fn counts_one_track_fragmented_missed_false_and_merged() {
+        let t = truth(vec![
+            (1, vec![gbox(0, 10, 10), gbox(5, 10, 30), gbox(10, 10, 50)]),
+            (2, vec![gbox(0, 200, 10), gbox(5, 200, 30), gbox(10, 200, 50)]),
+            (3, vec![gbox(0, 400, 10), gbox(5, 400, 30)]),
+            // Never visible enough: not trackable.
+            (4, vec![FrameBox { area: 10, ..gbox(0, 500, 300) }]),
+        ]);
+        let analysed: HashSet<u64> = [0, 5, 10].into_iter().collect();
+        let tracks = vec![
+            track(1, &[(0, 10.0, 10.0), (5, 12.0, 30.0), (10, 10.0, 52.0)]),
+            // Object 2 in two pieces.
+            track(2, &[(0, 200.0, 10.0)]),
+            track(3, &[(5, 200.0, 30.0), (10, 200.0, 50.0)]),
+            // Nothing there.
+            track(4, &[(0, 300.0, 300.0), (5, 300.0, 320.0)]),
+        ];
+        let s = score_tracks(&t, &analysed, &tracks);
+        assert_eq!(s, ObjectScores { trackable_objects: 3, one_track: 1, fragmented: 1, missed: 1, tracks: 4, false_tracks: 1, merged_tracks: 0 });
+        // One track running over objects 1 and 2: a merge.
+        let merged = vec![track(1, &[(0, 10.0, 10.0), (5, 10.0, 30.0), (0, 200.0, 10.0), (5, 200.0, 30.0), (10, 200.0, 50.0)])];
+        let s = score_tracks(&t, &analysed, &merged);
+        assert_eq!((s.merged_tracks, s.one_track, s.missed), (1, 1, 2));
+    }
+}

@@ -1,0 +1,331 @@
+//! Global image motion between two analysed frames: the camera moves with the ROV, so an object
+//! lying still on the seabed moves across the picture. Estimated as the integer shift that
+//! minimises the mean absolute difference of grey thumbnails, coarse to fine: a wide search on
+//! an 80-pixel wide thumbnail, then ±2 pixels on each finer level up to 320 pixels wide. The
+//! thumbnails are high-passed (less their local mean) so that what the camera carries along —
+//! its light cone and the veiling of the water, brighter in the middle and fading with range —
+//! does not pull the estimate to zero; what is left is the texture of the seabed.
+
+use crate::ingest::Frame;
+use crate::novelty::mask::Mask;
+
+/// A high-passed grey image of a frame, at several scales (finest first).
+#[derive(Clone, Debug)]
+pub struct Thumb {
+    levels: Vec<Grey>,
+    /// Source pixels per finest-level pixel (x, y).
+    scale: (f64, f64),
+}
+
+#[derive(Clone, Debug)]
+struct Grey {
+    w: usize,
+    h: usize,
+    data: Vec<f32>,
+    /// Pixels that count (None: all): burned-in overlays stay put while the seabed moves and
+    /// would pull the estimate to zero.
+    valid: Option<Vec<bool>>,
+}
+
+/// Width of the coarsest level and of the finest.
+const COARSE_W: usize = 80;
+const FINE_W: usize = 320;
+/// Radius (finest-level pixels) of the local mean taken away.
+const HIGH_PASS_R: usize = 6;
+/// Coarse search radius as a fraction of the thumbnail's size (a quarter of the picture
+/// between two analysed frames is already a fast pass).
+const SEARCH_FRACTION: f64 = 0.25;
+/// The best coarse shift must beat the mean over the search window by this fraction, or the
+/// picture has too little texture to tell (turbid water, bare sand) and there is no estimate.
+const MIN_CONTRAST: f32 = 0.08;
+/// At least this fraction of the thumbnail must overlap for a shift to count.
+const MIN_OVERLAP: f64 = 0.4;
+
+/// Motion from one frame to the next: content at (x, y) moved to (x + dx, y + dy), in source
+/// pixels, with the residual mean absolute grey difference at that shift (0–255).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Shift {
+    pub dx: f64,
+    pub dy: f64,
+    pub residual: f32,
+}
+
+impl Thumb {
+    pub fn from_frame(f: &Frame) -> Self {
+        Self::from_frame_excluding(f, None)
+    }
+
+    /// The thumbnail with the pixels of `exclude` (a mask of the picture at any size) left out.
+    pub fn from_frame_excluding(f: &Frame, exclude: Option<&Mask>) -> Self {
+        let (fw, fh) = (f.width as usize, f.height as usize);
+        let fine_w = FINE_W.min(fw.max(1));
+        let fine_h = ((fh as f64 * fine_w as f64 / fw.max(1) as f64).round() as usize).max(1);
+        let mut fine = Grey::from_rgb(&f.rgb, fw, fh, fine_w, fine_h).high_pass(HIGH_PASS_R);
+        if let Some(m) = exclude.filter(|m| m.count() > 0) {
+            // A thumbnail pixel is left out when the mask is set near it (the local mean taken
+            // away around the overlay carries it too).
+            let near = HIGH_PASS_R as isize + 1;
+            let mut valid = vec![true; fine_w * fine_h];
+            for my in 0..m.height {
+                for mx in 0..m.width {
+                    if !m.data[my * m.width + mx] {
+                        continue;
+                    }
+                    let (tx0, tx1) = (mx * fine_w / m.width, ((mx + 1) * fine_w).div_ceil(m.width));
+                    let (ty0, ty1) = (my * fine_h / m.height, ((my + 1) * fine_h).div_ceil(m.height));
+                    for ty in (ty0 as isize - near).max(0)..(ty1 as isize + near).min(fine_h as isize) {
+                        for tx in (tx0 as isize - near).max(0)..(tx1 as isize + near).min(fine_w as isize) {
+                            valid[ty as usize * fine_w + tx as usize] = false;
+                        }
+                    }
+                }
+            }
+            fine.valid = Some(valid);
+        }
+        let mut levels = vec![fine];
+        while levels.last().is_some_and(|l| l.w / 2 >= COARSE_W && l.h >= 8) {
+            let next = levels.last().expect("a level").half();
+            levels.push(next);
+        }
+        Thumb { levels, scale: (fw as f64 / fine_w as f64, fh as f64 / fine_h as f64) }
+    }
+}
+
+impl Grey {
+    /// Box-averaged grey image of an RGB frame.
+    fn from_rgb(rgb: &[u8], fw: usize, fh: usize, w: usize, h: usize) -> Self {
+        let mut data = vec![0.0f32; w * h];
+        let mut count = vec![0u32; w * h];
+        for y in 0..fh {
+            let ty = (y * h / fh.max(1)).min(h - 1);
+            for x in 0..fw {
+                let tx = (x * w / fw.max(1)).min(w - 1);
+                let p = &rgb[(y * fw + x) * 3..][..3];
+                data[ty * w + tx] += 0.299 * p[0] as f32 + 0.587 * p[1] as f32 + 0.114 * p[2] as f32;
+                count[ty * w + tx] += 1;
+            }
+        }
+        for (d, &c) in data.iter_mut().zip(&count) {
+            *d /= c.max(1) as f32;
+        }
+        Grey { w, h, data, valid: None }
+    }
+
+    /// The image less its (2r+1)² box mean.
+    fn high_pass(&self, r: usize) -> Grey {
+        let (w, h) = (self.w, self.h);
+        // Summed-area table.
+        let mut sat = vec![0.0f64; (w + 1) * (h + 1)];
+        for y in 0..h {
+            let mut row = 0.0;
+            for x in 0..w {
+                row += self.data[y * w + x] as f64;
+                sat[(y + 1) * (w + 1) + x + 1] = sat[y * (w + 1) + x + 1] + row;
+            }
+        }
+        let mut data = vec![0.0f32; w * h];
+        for y in 0..h {
+            let (y0, y1) = (y.saturating_sub(r), (y + r + 1).min(h));
+            for x in 0..w {
+                let (x0, x1) = (x.saturating_sub(r), (x + r + 1).min(w));
+                let sum = sat[y1 * (w + 1) + x1] - sat[y0 * (w + 1) + x1] - sat[y1 * (w + 1) + x0] + sat[y0 * (w + 1) + x0];
+                let mean = sum / ((y1 - y0) * (x1 - x0)) as f64;
+                data[y * w + x] = self.data[y * w + x] - mean as f32;
+            }
+        }
+        Grey { w, h, data, valid: self.valid.clone() }
+    }
+
+    fn half(&self) -> Grey {
+        let (w, h) = ((self.w / 2).max(1), (self.h / 2).max(1));
+        let mut data = vec![0.0f32; w * h];
+        let mut valid = self.valid.as_ref().map(|_| vec![true; w * h]);
+        for y in 0..h {
+            for x in 0..w {
+                let mut s = 0.0;
+                let mut n = 0.0;
+                for yy in 2 * y..(2 * y + 2).min(self.h) {
+                    for xx in 2 * x..(2 * x + 2).min(self.w) {
+                        s += self.data[yy * self.w + xx];
+                        n += 1.0;
+                        if let (Some(v), Some(src)) = (valid.as_mut(), self.valid.as_ref()) {
+                            v[y * w + x] &= src[yy * self.w + xx];
+                        }
+                    }
+                }
+                data[y * w + x] = s / n;
+            }
+        }
+        Grey { w, h, data, valid }
+    }
+
+    /// Mean absolute difference between `self` at (x, y) and `next` at (x + dx, y + dy) over
+    /// their overlap, or None when the overlap is too small.
+    fn mad(&self, next: &Grey, dx: isize, dy: isize) -> Option<f32> {
+        let (w, h) = (self.w as isize, self.h as isize);
+        let (x0, x1) = (0.max(-dx), w.min(w - dx));
+        let (y0, y1) = (0.max(-dy), h.min(h - dy));
+        if x1 <= x0 || y1 <= y0 {
+            return None;
+        }
+        let mut n = ((x1 - x0) * (y1 - y0)) as usize;
+        if (n as f64) < MIN_OVERLAP * (self.w * self.h) as f64 {
+            return None;
+        }
+        let mut s = 0.0f32;
+        match (&self.valid, &next.valid) {
+            (Some(va), Some(vb)) => {
+                n = 0;
+                for y in y0..y1 {
+                    let (ia, ib) = ((y * w + x0) as usize, ((y + dy) * w + x0 + dx) as usize);
+                    let len = (x1 - x0) as usize;
+                    for k in 0..len {
+                        if va[ia + k] && vb[ib + k] {
+                            s += (self.data[ia + k] - next.data[ib + k]).abs();
+                            n += 1;
+                        }
+                    }
+                }
+                let counted = va.iter().filter(|&&v| v).count().min(vb.iter().filter(|&&v| v).count());
+                if (n as f64) < MIN_OVERLAP * counted as f64 || n == 0 {
+                    return None;
+                }
+            }
+            _ => {
+                for y in y0..y1 {
+                    let a = &self.data[(y * w + x0) as usize..(y * w + x1) as usize];
+                    let b = &next.data[((y + dy) * w + x0 + dx) as usize..((y + dy) * w + x1 + dx) as usize];
+                    s += a.iter().zip(b).map(|(p, q)| (p - q).abs()).sum::<f32>();
+                }
+            }
+        }
+        Some(s / n as f32)
+    }
+
+    /// The best shift within the window, its residual, and how much better it is than the
+    /// window's mean (0: a flat surface, nothing to go by; 1: a sharp minimum).
+    fn best_shift(&self, next: &Grey, cx: isize, cy: isize, rx: isize, ry: isize) -> Option<(isize, isize, f32, f32)> {
+        let mut best: Option<(isize, isize, f32)> = None;
+        let (mut sum, mut n) = (0.0f64, 0usize);
+        for dy in cy - ry..=cy + ry {
+            for dx in cx - rx..=cx + rx {
+                if let Some(v) = self.mad(next, dx, dy) {
+                    sum += v as f64;
+                    n += 1;
+                    // Ties go to the smaller shift (flat, textureless water).
+                    let better = match best {
+                        None => true,
+                        Some((bx, by, bv)) => v < bv - 1e-6 || ((v - bv).abs() <= 1e-6 && dx.abs() + dy.abs() < bx.abs() + by.abs()),
+                    };
+                    if better {
+                        best = Some((dx, dy, v));
+                    }
+                }
+            }
+        }
+        let (x, y, v) = best?;
+        let mean = (sum / n as f64) as f32;
+        Some((x, y, v, if mean > 0.0 { (mean - v) / mean } else { 0.0 }))
+    }
+}
+
+/// The global shift from `prev` to `next` (thumbnails of frames of the same size), or None
+/// when no shift leaves enough of the picture to compare or the picture is too flat to tell.
+pub fn estimate_shift(prev: &Thumb, next: &Thumb) -> Option<Shift> {
+    if prev.levels.len() != next.levels.len() || prev.levels[0].w != next.levels[0].w || prev.levels[0].h != next.levels[0].h {
+        return None;
+    }
+    let coarsest = prev.levels.len() - 1;
+    let c = &prev.levels[coarsest];
+    let rx = ((c.w as f64 * SEARCH_FRACTION) as isize).max(1);
+    let ry = ((c.h as f64 * SEARCH_FRACTION) as isize).max(1);
+    let (mut x, mut y, mut residual, contrast) = c.best_shift(&next.levels[coarsest], 0, 0, rx, ry)?;
+    if contrast < MIN_CONTRAST {
+        return None;
+    }
+    for l in (0..coarsest).rev() {
+        (x, y, residual, _) = prev.levels[l].best_shift(&next.levels[l], 2 * x, 2 * y, 2, 2)?;
+    }
+    Some(Shift { dx: x as f64 * prev.scale.0, dy: y as f64 * prev.scale.1, residual })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Value noise: a hash of the integer lattice, interpolated bilinearly (seabed-like texture).
+    fn noise(u: f64, v: f64) -> f64 {
+        let h = |x: i64, y: i64| {
+            let mut z = (x as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15) ^ (y as u64).wrapping_mul(0xC2B2_AE3D_27D4_EB4F);
+            z ^= z >> 29;
+            z = z.wrapping_mul(0xBF58_476D_1CE4_E5B9);
+            (z >> 40) as f64 / (1u64 << 24) as f64
+        };
+        let (x0, y0) = (u.floor(), v.floor());
+        let (tx, ty) = (u - x0, v - y0);
+        let (x0, y0) = (x0 as i64, y0 as i64);
+        (h(x0, y0) * (1.0 - tx) + h(x0 + 1, y0) * tx) * (1.0 - ty) + (h(x0, y0 + 1) * (1.0 - tx) + h(x0 + 1, y0 + 1) * tx) * ty
+    }
+
+    /// A textured frame whose content is offset by (ox, oy) pixels, under a light cone that
+    /// stays with the camera.
+    pub(crate) fn textured(w: u32, h: u32, ox: i64, oy: i64) -> Frame {
+        let mut rgb = vec![0u8; (w * h * 3) as usize];
+        for y in 0..h as i64 {
+            for x in 0..w as i64 {
+                let (u, v) = ((x - ox) as f64, (y - oy) as f64);
+                let light = 1.0 - 0.5 * (((x as f64 / w as f64) - 0.5).powi(2) + ((y as f64 / h as f64) - 0.5).powi(2));
+                let g = light * (60.0 + 120.0 * noise(u / 7.0, v / 7.0) + 40.0 * noise(u / 31.0, v / 31.0));
+                let i = ((y * w as i64 + x) * 3) as usize;
+                rgb[i..i + 3].fill(g.clamp(0.0, 255.0) as u8);
+            }
+        }
+        Frame { index: 0, time_s: 0.0, width: w, height: h, rgb }
+    }
+
+    #[test]
+    fn recovers_a_known_camera_shift() {
+        let a = Thumb::from_frame(&textured(640, 480, 0, 0));
+        for (ox, oy) in [(0i64, 0i64), (0, 40), (24, -32), (-60, 80)] {
+            let b = Thumb::from_frame(&textured(640, 480, ox, oy));
+            let s = estimate_shift(&a, &b).expect("a shift");
+            assert!((s.dx - ox as f64).abs() <= 2.0 && (s.dy - oy as f64).abs() <= 2.0, "({ox}, {oy}) estimated as {s:?}");
+        }
+    }
+
+    #[test]
+    fn a_burned_in_overlay_does_not_pin_the_estimate_to_zero() {
+        // A bright static text band over the top and bottom of a faint (turbid) moving seabed.
+        let overlay = |mut f: Frame| {
+            for v in f.rgb.iter_mut() {
+                *v = (100.0 + (*v as f64 - 100.0) * 0.1) as u8;
+            }
+            for y in (0..40).chain(440..480) {
+                for x in 0..640 {
+                    if (x / 6 + y / 9) % 3 == 0 {
+                        let i = (y * 640 + x) * 3;
+                        f.rgb[i..i + 3].fill(250);
+                    }
+                }
+            }
+            f
+        };
+        let mut mask = Mask::new(64, 48);
+        for y in (0..4).chain(44..48) {
+            for x in 0..64 {
+                mask.data[y * 64 + x] = true;
+            }
+        }
+        let a = Thumb::from_frame_excluding(&overlay(textured(640, 480, 0, 0)), Some(&mask));
+        let b = Thumb::from_frame_excluding(&overlay(textured(640, 480, 0, 36)), Some(&mask));
+        let s = estimate_shift(&a, &b).expect("a shift");
+        assert!(s.dx.abs() <= 2.0 && (s.dy - 36.0).abs() <= 2.0, "estimated as {s:?}");
+    }
+
+    #[test]
+    fn a_featureless_picture_gives_no_estimate() {
+        let flat = Frame { index: 0, time_s: 0.0, width: 320, height: 240, rgb: vec![90; 320 * 240 * 3] };
+        let t = Thumb::from_frame(&flat);
+        assert_eq!(estimate_shift(&t, &t), None);
+    }
+}
