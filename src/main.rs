@@ -127,6 +127,13 @@ struct EvalArgs {
     /// Subtract each dive's usual error at each position (median over its frames).
     #[arg(long)]
     baseline: bool,
+    /// Weight of colour against brightness in the difference (0 = brightness only; instead of
+    /// the model's).
+    #[arg(long, value_name = "K", conflicts_with = "rgb_mean")]
+    chroma: Option<f32>,
+    /// Use the plain mean RGB difference (older models' setting).
+    #[arg(long)]
+    rgb_mean: bool,
     /// Write the model with the chosen threshold here.
     #[arg(long, value_name = "FILE")]
     write_model: Option<PathBuf>,
@@ -382,6 +389,15 @@ fn run_eval(args: EvalArgs, quiet: bool) -> Result<ExitCode> {
         det.settings.smooth = r;
     }
     det.settings.baseline |= args.baseline;
+    if let Some(k) = args.chroma {
+        if !(k >= 0.0) {
+            bail!("--chroma must be 0 or more");
+        }
+        det.settings.chroma = Some(k);
+    }
+    if args.rgb_mean {
+        det.settings.chroma = None;
+    }
     let progress = Progress::new(None, "eval", "frames", quiet);
     let set = EvalSet::build(&det, &args.truth, !args.no_overlay_exclusion, &progress)?;
     progress.finish();

@@ -22,6 +22,10 @@ pub struct DetectorSettings {
     /// Subtract the footage's usual error at each position (median over frames spread over it).
     #[serde(default)]
     pub baseline: bool,
+    /// Weight of colour against brightness in the difference (see [`difference`]); absent in
+    /// older model files, which used the plain RGB mean.
+    #[serde(default)]
+    pub chroma: Option<f32>,
     /// "dice-sweep" (ground-truth masks), "percentile" (the footage's own error distribution)
     /// or "default".
     pub threshold_rule: String,
@@ -29,7 +33,7 @@ pub struct DetectorSettings {
 
 impl Default for DetectorSettings {
     fn default() -> Self {
-        DetectorSettings { mask: MaskParams::default(), smooth: 2, baseline: true, threshold_rule: "default".into() }
+        DetectorSettings { mask: MaskParams::default(), smooth: 2, baseline: true, chroma: Some(DEFAULT_CHROMA), threshold_rule: "default".into() }
     }
 }
 
@@ -131,7 +135,7 @@ impl Detector {
         let xs: Vec<Vec<f32>> = images.iter().map(|i| i.to_unit().collect()).collect();
         let refs: Vec<&[f32]> = xs.iter().map(|v| v.as_slice()).collect();
         let ys = self.fast.forward_batch(&refs);
-        Ok(xs.iter().zip(&ys).map(|(a, b)| difference(a, b, cfg.width, cfg.height)).collect())
+        Ok(xs.iter().zip(&ys).map(|(a, b)| difference(a, b, cfg.width, cfg.height, self.settings.chroma)).collect())
     }
 
     /// The same through the candle model (reference; slower).
@@ -142,7 +146,7 @@ impl Detector {
         let y = self.model.forward(&x).map_err(c)?;
         let xs = x.flatten_from(1).map_err(c)?.to_vec2::<f32>().map_err(c)?;
         let ys = y.flatten_from(1).map_err(c)?.to_vec2::<f32>().map_err(c)?;
-        Ok(xs.iter().zip(&ys).map(|(a, b)| difference(a, b, cfg.width, cfg.height)).collect())
+        Ok(xs.iter().zip(&ys).map(|(a, b)| difference(a, b, cfg.width, cfg.height, self.settings.chroma)).collect())
     }
 
     /// Finds burned-in overlays in frames spread over the footage and excludes them from
@@ -216,6 +220,11 @@ pub fn overlay_exclusion(frames: &[Frame], w: usize, h: usize) -> Option<Mask> {
     }
     Some(full.shrink_any(w, h))
 }
+
+/// Colour weight of new detectors' difference: on the validation dives (val-1, val-2) mean
+/// Dice on frames with objects at the best swept threshold was 0.03 for the RGB mean, 0.24
+/// for k = 4 and 0.25 for k = 8 (pixel AUROC 0.88, 0.88, 0.83).
+pub const DEFAULT_CHROMA: f32 = 4.0;
 
 /// The shipped default weights.
 pub const SHIPPED_NAME: &str = "models/default.safetensors";

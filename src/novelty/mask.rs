@@ -110,14 +110,30 @@ impl Mask {
     }
 }
 
-/// Per-pixel reconstruction error on the 0–255 scale: the mean absolute difference over the
-/// three channels of two planar RGB images in [0, 1] (as the model sees them).
-pub fn difference(input: &[f32], recon: &[f32], width: usize, height: usize) -> Map {
+/// Per-pixel reconstruction error on the 0–255 scale between two planar RGB images in [0, 1]
+/// (as the model sees them). With `chroma` None: the mean absolute difference over the three
+/// channels. With `Some(k)`: |ΔY| + k·(|ΔCb| + |ΔCr|) (BT.601), which weighs colour against
+/// brightness: in green-blue water the seabed's errors are mostly brightness (texture, specks,
+/// light), while animals and debris differ from it in colour as much as in brightness.
+pub fn difference(input: &[f32], recon: &[f32], width: usize, height: usize, chroma: Option<f32>) -> Map {
     let n = width * height;
     let mut m = Map::new(width, height);
-    for i in 0..n {
-        let d = (input[i] - recon[i]).abs() + (input[n + i] - recon[n + i]).abs() + (input[2 * n + i] - recon[2 * n + i]).abs();
-        m.data[i] = d * (255.0 / 3.0);
+    match chroma {
+        None => {
+            for i in 0..n {
+                let d = (input[i] - recon[i]).abs() + (input[n + i] - recon[n + i]).abs() + (input[2 * n + i] - recon[2 * n + i]).abs();
+                m.data[i] = d * (255.0 / 3.0);
+            }
+        }
+        Some(k) => {
+            for i in 0..n {
+                let (r, g, b) = (input[i] - recon[i], input[n + i] - recon[n + i], input[2 * n + i] - recon[2 * n + i]);
+                let y = 0.299 * r + 0.587 * g + 0.114 * b;
+                let cb = -0.168_736 * r - 0.331_264 * g + 0.5 * b;
+                let cr = 0.5 * r - 0.418_688 * g - 0.081_312 * b;
+                m.data[i] = (y.abs() + k * (cb.abs() + cr.abs())) * 255.0;
+            }
+        }
     }
     m
 }
@@ -399,6 +415,22 @@ mod tests {
             }
         }
         out
+    }
+
+    #[test]
+    fn the_colour_weighted_difference_sees_a_colour_change_of_equal_brightness() {
+        // One pixel, planar RGB: a green-blue seabed and a reddish object of the same luma.
+        let seabed = [0.2f32, 0.5, 0.5];
+        let luma = |p: [f32; 3]| 0.299 * p[0] + 0.587 * p[1] + 0.114 * p[2];
+        let r = 0.6f32;
+        let g = (luma(seabed) - 0.299 * r - 0.114 * 0.3) / 0.587;
+        let object = [r, g, 0.3];
+        assert!((luma(object) - luma(seabed)).abs() < 1e-6);
+        let plain = difference(&object, &seabed, 1, 1, None).data[0];
+        assert!((plain - 255.0 / 3.0 * (0.4 + (g - 0.5).abs() + 0.2)).abs() < 1e-3);
+        assert!(difference(&object, &seabed, 1, 1, Some(0.0)).data[0] < 1e-3, "brightness only: no difference");
+        let k4 = difference(&object, &seabed, 1, 1, Some(4.0)).data[0];
+        assert!(k4 > 2.0 * plain, "colour weighted {k4} vs plain {plain}");
     }
 
     #[test]
