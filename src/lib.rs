@@ -6,6 +6,7 @@
 
 pub mod encode;
 pub mod ingest;
+pub mod judge;
 pub mod progress;
 pub mod novelty;
 pub mod review;

@@ -1,0 +1,143 @@
+//! A compact feature vector of an object crop (64×64 RGB) for the classifier: raw pixels are
+//! 12 288 numbers, far too many for an RBF SVM that is retrained during the review.
+//!
+//! - colour of the object against its surroundings: mean and spread of R, G, B in the crop's
+//!   centre, less those of its border ring (the seabed around it), which cancels most of the
+//!   water's colour cast (6 + 3 values);
+//! - a hue histogram of the centre weighted by saturation (12) and a brightness histogram (8);
+//! - gradient orientations (HOG-like): 4×4 cells of 16 pixels, 8 unsigned orientations,
+//!   magnitude-weighted, each cell normalised (128).
+//!
+//! 157 numbers in all; the classifier standardises them.
+
+use crate::track::CROP_SIZE;
+
+/// Length of [`features`]' output.
+pub const FEATURES: usize = 9 + 12 + 8 + 128;
+
+/// The feature vector of a `CROP_SIZE`² RGB crop.
+pub fn features(rgb: &[u8]) -> Vec<f64> {
+    let n = CROP_SIZE;
+    assert_eq!(rgb.len(), n * n * 3, "crop size");
+    let px = |x: usize, y: usize| -> [f64; 3] {
+        let i = (y * n + x) * 3;
+        [rgb[i] as f64 / 255.0, rgb[i + 1] as f64 / 255.0, rgb[i + 2] as f64 / 255.0]
+    };
+    // The crop holds the object's box enlarged by 1.25: the centre is mostly object, the outer
+    // eighth on each side mostly seabed.
+    let ring = n / 8;
+    let (mut cs, mut cs2, mut cn) = ([0.0f64; 3], [0.0f64; 3], 0.0);
+    let (mut bs, mut bn) = ([0.0f64; 3], 0.0);
+    let mut hue = [0.0f64; 12];
+    let mut val = [0.0f64; 8];
+    for y in 0..n {
+        for x in 0..n {
+            let p = px(x, y);
+            let border = x < ring || y < ring || x >= n - ring || y >= n - ring;
+            if border {
+                for c in 0..3 {
+                    bs[c] += p[c];
+                }
+                bn += 1.0;
+                continue;
+            }
+            for c in 0..3 {
+                cs[c] += p[c];
+                cs2[c] += p[c] * p[c];
+            }
+            cn += 1.0;
+            let (h, s, v) = hsv(p);
+            hue[((h * 12.0) as usize).min(11)] += s;
+            val[((v * 8.0) as usize).min(7)] += 1.0;
+        }
+    }
+    let mut out = Vec::with_capacity(FEATURES);
+    for c in 0..3 {
+        let m = cs[c] / cn;
+        out.push(m - bs[c] / bn);
+        out.push((cs2[c] / cn - m * m).max(0.0).sqrt());
+    }
+    for c in 0..3 {
+        out.push(cs[c] / cn);
+    }
+    let hs: f64 = hue.iter().sum::<f64>().max(1e-9);
+    out.extend(hue.iter().map(|v| v / hs));
+    out.extend(val.iter().map(|v| v / cn));
+    // Gradient orientation histograms.
+    let grey = |x: usize, y: usize| {
+        let p = px(x.min(n - 1), y.min(n - 1));
+        0.299 * p[0] + 0.587 * p[1] + 0.114 * p[2]
+    };
+    let cell = n / 4;
+    let mut hog = [[0.0f64; 8]; 16];
+    for y in 0..n {
+        for x in 0..n {
+            let gx = grey(x + 1, y) - grey(x.saturating_sub(1), y);
+            let gy = grey(x, y + 1) - grey(x, y.saturating_sub(1));
+            let mag = gx.hypot(gy);
+            if mag == 0.0 {
+                continue;
+            }
+            let mut a = gy.atan2(gx);
+            if a < 0.0 {
+                a += std::f64::consts::PI;
+            }
+            let bin = ((a / std::f64::consts::PI * 8.0) as usize).min(7);
+            hog[(y / cell) * 4 + x / cell][bin] += mag;
+        }
+    }
+    for c in &hog {
+        let norm = c.iter().map(|v| v * v).sum::<f64>().sqrt() + 1e-3;
+        out.extend(c.iter().map(|v| v / norm));
+    }
+    debug_assert_eq!(out.len(), FEATURES);
+    out
+}
+
+/// Hue in [0, 1), saturation and value of an RGB triple in [0, 1].
+fn hsv([r, g, b]: [f64; 3]) -> (f64, f64, f64) {
+    let max = r.max(g).max(b);
+    let min = r.min(g).min(b);
+    let d = max - min;
+    let h = if d == 0.0 {
+        0.0
+    } else if max == r {
+        ((g - b) / d).rem_euclid(6.0) / 6.0
+    } else if max == g {
+        ((b - r) / d + 2.0) / 6.0
+    } else {
+        ((r - g) / d + 4.0) / 6.0
+    };
+    (h.clamp(0.0, 0.999_999), if max > 0.0 { d / max } else { 0.0 }, max)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn crop(f: impl Fn(usize, usize) -> [u8; 3]) -> Vec<u8> {
+        let mut v = Vec::with_capacity(CROP_SIZE * CROP_SIZE * 3);
+        for y in 0..CROP_SIZE {
+            for x in 0..CROP_SIZE {
+                v.extend_from_slice(&f(x, y));
+            }
+        }
+        v
+    }
+
+    #[test]
+    fn features_tell_a_red_disc_from_a_striped_grey_object_on_the_same_seabed() {
+        let seabed = [40u8, 110, 100];
+        let red = crop(|x, y| if (x as f64 - 32.0).hypot(y as f64 - 32.0) < 18.0 { [200, 60, 50] } else { seabed });
+        let stripes = crop(|x, y| if (16..48).contains(&x) && (16..48).contains(&y) && (x / 4) % 2 == 0 { [120, 120, 120] } else { seabed });
+        let (a, b) = (features(&red), features(&stripes));
+        assert_eq!(a.len(), FEATURES);
+        assert!(a.iter().chain(&b).all(|v| v.is_finite()));
+        // Red minus the seabed's red, in the centre: positive for the disc, about nil for grey.
+        assert!(a[0] > 0.2 && b[0] < 0.1, "{} {}", a[0], b[0]);
+        let dist: f64 = a.iter().zip(&b).map(|(x, y)| (x - y).powi(2)).sum::<f64>().sqrt();
+        assert!(dist > 1.0, "distance {dist}");
+        // The same crop gives the same vector.
+        assert_eq!(features(&red), a);
+    }
+}

@@ -1,0 +1,233 @@
+//! One-vs-rest RBF SVM over crop features (linfa-svm is binary; one model per class, fitted in
+//! parallel), with Platt probabilities calibrated on held-out samples, the entropy of the
+//! normalised probabilities and the confidence (the top class's decision value, the signed
+//! distance to its hyperplane in the kernel space), as the thesis's stop rule needs them.
+//!
+//! Parameters follow scikit-learn's convention (`gamma` in exp(−gamma·|x − y|²)); linfa's
+//! Gaussian kernel takes eps = 1/gamma.
+
+use linfa::prelude::*;
+use linfa::composing::platt_scaling::{platt_newton_method, platt_predict, PlattParams};
+use linfa_svm::Svm;
+use ndarray::{Array1, Array2, ArrayView1};
+use rayon::prelude::*;
+use serde::Serialize;
+
+/// The SVM's settings.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+pub struct SvmSettings {
+    pub c: f64,
+    pub gamma: f64,
+}
+
+impl Default for SvmSettings {
+    /// The thesis's C = 10; gamma for standardised features of our length (scikit-learn's
+    /// "scale" rule, 1 / features), chosen by the grid search of `eval-classifier`.
+    fn default() -> Self {
+        SvmSettings { c: 10.0, gamma: 0.01 }
+    }
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum SvmError {
+    #[error("a classifier needs samples of at least two classes, got {0}")]
+    TooFewClasses(usize),
+    #[error("class {0} has no samples")]
+    EmptyClass(String),
+    #[error("training the SVM of class {class}: {reason}")]
+    Fit { class: String, reason: String },
+}
+
+/// A labelled sample: features and class index.
+#[derive(Clone, Debug)]
+pub struct Sample {
+    pub x: Vec<f64>,
+    pub class: usize,
+    /// Samples of one group (the crops of one object) stay on one side of a held-out split.
+    pub group: u64,
+}
+
+struct Binary {
+    svm: Svm<f64, bool>,
+    /// Platt's sigmoid: P(class | x) = 1 / (1 + exp(a·f + b)).
+    a: f64,
+    b: f64,
+}
+
+/// What the classifier says of one crop.
+#[derive(Clone, Debug, Serialize, PartialEq)]
+pub struct Judgement {
+    /// Most probable class.
+    pub class: usize,
+    /// Platt probability of each class, normalised to sum to 1.
+    pub probabilities: Vec<f64>,
+    /// Entropy (nats) of the normalised probabilities.
+    pub entropy: f64,
+    /// Decision value of the top class's model (distance to its hyperplane).
+    pub confidence: f64,
+}
+
+/// One-vs-rest RBF SVM.
+pub struct Classifier {
+    pub classes: Vec<String>,
+    pub settings: SvmSettings,
+    mean: Vec<f64>,
+    sd: Vec<f64>,
+    models: Vec<Binary>,
+}
+
+impl Classifier {
+    /// Trains on `samples` (class indices into `classes`): a fifth of the groups of each class
+    /// is held out to calibrate Platt's sigmoids (on training decision values they come out
+    /// overconfident), then the SVMs are refitted on everything.
+    pub fn train(classes: &[String], samples: &[Sample], settings: SvmSettings) -> Result<Self, SvmError> {
+        if classes.len() < 2 {
+            return Err(SvmError::TooFewClasses(classes.len()));
+        }
+        for (i, c) in classes.iter().enumerate() {
+            if !samples.iter().any(|s| s.class == i) {
+                return Err(SvmError::EmptyClass(c.clone()));
+            }
+        }
+        let dims = samples[0].x.len();
+        let n = samples.len() as f64;
+        let mut mean = vec![0.0; dims];
+        let mut sd = vec![0.0; dims];
+        for s in samples {
+            for (m, v) in mean.iter_mut().zip(&s.x) {
+                *m += v / n;
+            }
+        }
+        for s in samples {
+            for ((d, v), m) in sd.iter_mut().zip(&s.x).zip(&mean) {
+                *d += (v - m).powi(2) / n;
+            }
+        }
+        for d in &mut sd {
+            *d = d.sqrt().max(1e-6);
+        }
+        let z: Vec<Vec<f64>> = samples.iter().map(|s| standardise(&s.x, &mean, &sd)).collect();
+        // Held out for calibration: every fifth group of each class (by group id), for classes
+        // with at least three groups.
+        let held: Vec<bool> = {
+            let mut by_class: Vec<Vec<u64>> = vec![Vec::new(); classes.len()];
+            for s in samples {
+                by_class[s.class].push(s.group);
+            }
+            for g in &mut by_class {
+                g.sort_unstable();
+                g.dedup();
+            }
+            samples
+                .iter()
+                .map(|s| {
+                    let groups = &by_class[s.class];
+                    groups.len() >= 3 && groups.binary_search(&s.group).map_or(false, |rank| rank % 5 == 4 || (groups.len() < 5 && rank == groups.len() - 1))
+                })
+                .collect()
+        };
+        let models: Result<Vec<Binary>, SvmError> = (0..classes.len())
+            .into_par_iter()
+            .map(|k| {
+                let fit = |idx: &[usize]| fit_binary(&z, samples, idx, k, settings).map_err(|reason| SvmError::Fit { class: classes[k].clone(), reason });
+                let train: Vec<usize> = (0..samples.len()).filter(|&i| !held[i]).collect();
+                let cal: Vec<usize> = (0..samples.len()).filter(|&i| held[i]).collect();
+                let has_both = |idx: &[usize]| idx.iter().any(|&i| samples[i].class == k) && idx.iter().any(|&i| samples[i].class != k);
+                let all: Vec<usize> = (0..samples.len()).collect();
+                // Calibrate on held-out decision values when there are both labels there.
+                let (a, b) = if has_both(&cal) && has_both(&train) {
+                    let svm = fit(&train)?;
+                    platt(&svm, &z, samples, &cal, k)
+                } else {
+                    let svm = fit(&all)?;
+                    platt(&svm, &z, samples, &all, k)
+                };
+                Ok(Binary { svm: fit(&all)?, a, b })
+            })
+            .collect();
+        Ok(Classifier { classes: classes.to_vec(), settings, mean, sd, models: models? })
+    }
+
+    /// Probabilities, entropy and confidence for one feature vector.
+    pub fn judge(&self, x: &[f64]) -> Judgement {
+        let z = Array1::from(standardise(x, &self.mean, &self.sd));
+        let decisions: Vec<f64> = self.models.iter().map(|m| decision(&m.svm, z.view())).collect();
+        let raw: Vec<f64> = self.models.iter().zip(&decisions).map(|(m, &f)| *platt_predict(f, m.a, m.b) as f64).collect();
+        let sum: f64 = raw.iter().sum::<f64>().max(1e-12);
+        let probabilities: Vec<f64> = raw.iter().map(|p| p / sum).collect();
+        let entropy = -probabilities.iter().filter(|&&p| p > 0.0).map(|p| p * p.ln()).sum::<f64>();
+        let class = probabilities.iter().enumerate().max_by(|a, b| a.1.total_cmp(b.1)).map(|(i, _)| i).unwrap_or(0);
+        Judgement { class, confidence: decisions[class], probabilities, entropy }
+    }
+
+    /// Support vectors over all the class models (a size measure).
+    pub fn support_vectors(&self) -> usize {
+        self.models.iter().map(|m| m.svm.nsupport()).sum()
+    }
+}
+
+fn standardise(x: &[f64], mean: &[f64], sd: &[f64]) -> Vec<f64> {
+    x.iter().zip(mean).zip(sd).map(|((v, m), s)| (v - m) / s).collect()
+}
+
+/// The raw decision value: the weighted kernel sum less rho.
+fn decision(svm: &Svm<f64, bool>, x: ArrayView1<f64>) -> f64 {
+    svm.weighted_sum(&x) - svm.rho
+}
+
+fn fit_binary(z: &[Vec<f64>], samples: &[Sample], idx: &[usize], k: usize, s: SvmSettings) -> Result<Svm<f64, bool>, String> {
+    let dims = z[0].len();
+    let mut records = Array2::<f64>::zeros((idx.len(), dims));
+    for (r, &i) in idx.iter().enumerate() {
+        records.row_mut(r).assign(&ArrayView1::from(&z[i]));
+    }
+    let targets: Array1<bool> = idx.iter().map(|&i| samples[i].class == k).collect();
+    let data = Dataset::new(records, targets);
+    Svm::<f64, bool>::params().pos_neg_weights(s.c, s.c).gaussian_kernel(1.0 / s.gamma).fit(&data).map_err(|e| e.to_string())
+}
+
+/// Platt's (a, b) from the decision values of `idx`.
+fn platt(svm: &Svm<f64, bool>, z: &[Vec<f64>], samples: &[Sample], idx: &[usize], k: usize) -> (f64, f64) {
+    let values: Array1<f64> = idx.iter().map(|&i| decision(svm, ArrayView1::from(&z[i]))).collect();
+    let labels: Array1<bool> = idx.iter().map(|&i| samples[i].class == k).collect();
+    let params = PlattParams::<f64, ()>::default().check().expect("default Platt parameters are valid");
+    // If Newton's method fails (separable values), a steep sigmoid through zero.
+    platt_newton_method(values.view(), labels.view(), &params).unwrap_or((-5.0, 0.0))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn separates_three_clusters_and_is_unsure_between_them() {
+        let mut rng = crate::rng::Rng::new(3);
+        let centres = [[0.0, 0.0], [4.0, 0.0], [0.0, 4.0]];
+        let mut samples = Vec::new();
+        for (k, c) in centres.iter().enumerate() {
+            for g in 0..10u64 {
+                for _ in 0..4 {
+                    samples.push(Sample { x: vec![c[0] + rng.range(-0.8, 0.8), c[1] + rng.range(-0.8, 0.8)], class: k, group: k as u64 * 100 + g });
+                }
+            }
+        }
+        let classes: Vec<String> = ["a", "b", "c"].iter().map(|s| s.to_string()).collect();
+        let clf = Classifier::train(&classes, &samples, SvmSettings { c: 10.0, gamma: 0.5 }).unwrap();
+        for (k, c) in centres.iter().enumerate() {
+            let j = clf.judge(&[c[0], c[1]]);
+            assert_eq!(j.class, k);
+            assert!(j.probabilities[k] > 0.6 && j.confidence > 0.0, "{j:?}");
+            assert!((j.probabilities.iter().sum::<f64>() - 1.0).abs() < 1e-9);
+        }
+        // Between all three: higher entropy than at a centre.
+        let mid = clf.judge(&[1.4, 1.4]);
+        let sure = clf.judge(&[4.0, 0.0]);
+        assert!(mid.entropy > sure.entropy, "{mid:?} vs {sure:?}");
+    }
+
+    #[test]
+    fn one_class_is_not_a_classifier() {
+        let s = vec![Sample { x: vec![0.0], class: 0, group: 0 }];
+        assert!(matches!(Classifier::train(&["a".into()], &s, SvmSettings::default()), Err(SvmError::TooFewClasses(1))));
+    }
+}
