@@ -83,6 +83,37 @@ enum Command {
     /// review's detector (self-fit, or --model) or, with --truth-boxes, from the truth itself
     /// (the tracker alone).
     EvalObjects(EvalObjectsArgs),
+    /// Evaluate the object classifier (crop features + one-vs-rest RBF SVM with Platt
+    /// probabilities) on crops of synth objects, split by object: feature choice, a grid search
+    /// of C and gamma, held-out accuracy, and accuracy against the number of classes.
+    EvalClassifier(EvalClassifierArgs),
+}
+
+#[derive(Args, Debug)]
+struct EvalClassifierArgs {
+    /// Synth output folders with ground truth.
+    #[arg(long, required = true, num_args = 1.., value_name = "DIR")]
+    truth: Vec<PathBuf>,
+    /// Analysed frames per second of video.
+    #[arg(long, default_value_t = 5.0)]
+    fps: f64,
+    /// Crops kept per object (evenly spread over the frames it shows in).
+    #[arg(long, default_value_t = 8)]
+    max_crops: usize,
+    /// SVM C and gamma (scikit-learn's convention) when not grid-searched.
+    #[arg(long, default_value_t = 10.0)]
+    c: f64,
+    #[arg(long, default_value_t = 0.01)]
+    gamma: f64,
+    /// Grid-search C and gamma by 3-fold cross-validation over the training objects.
+    #[arg(long)]
+    grid: bool,
+    /// Accuracy against the number of classes, with this many random class subsets each.
+    #[arg(long, value_name = "REPS")]
+    by_classes: Option<usize>,
+    /// Also write the figures as JSON.
+    #[arg(long, value_name = "FILE")]
+    json: Option<PathBuf>,
 }
 
 #[derive(Args, Debug)]
@@ -258,6 +289,7 @@ fn run(cli: Cli) -> Result<ExitCode> {
         Some(Command::TrainDetector(args)) => run_train(args, cli.quiet),
         Some(Command::EvalDetector(args)) => run_eval(args, cli.quiet),
         Some(Command::EvalObjects(args)) => run_eval_objects(args, cli.quiet),
+        Some(Command::EvalClassifier(args)) => run_eval_classifier(args),
         None => run_review(cli.review, cli.quiet),
     }
 }
@@ -485,6 +517,73 @@ fn run_eval_objects(args: EvalObjectsArgs, quiet: bool) -> Result<ExitCode> {
     }
     if let Some(path) = &args.json {
         std::fs::write(path, serde_json::to_string_pretty(&dives)?).with_context(|| format!("{}", path.display()))?;
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+fn run_eval_classifier(args: EvalClassifierArgs) -> Result<ExitCode> {
+    use vip_review::judge::eval::{accuracy, accuracy_by_classes, cross_validate, CropSet, FeatureKind};
+    use vip_review::judge::svm::SvmSettings;
+    if !(args.fps > 0.0) || args.max_crops == 0 {
+        bail!("--fps and --max-crops must be positive");
+    }
+    let set = CropSet::collect(&args.truth, args.fps, args.max_crops)?;
+    let (train, test) = set.split();
+    let crops = |v: &[&vip_review::judge::eval::ObjectCrops]| v.iter().map(|o| o.crops.len()).sum::<usize>();
+    println!(
+        "{} classes, {} objects ({} train, {} test), {} crops ({} train, {} test)",
+        set.classes.len(),
+        set.objects.len(),
+        train.len(),
+        test.len(),
+        crops(&train) + crops(&test),
+        crops(&train),
+        crops(&test)
+    );
+    if set.classes.len() < 2 {
+        bail!("the folders hold objects of {} class(es); at least 2 are needed", set.classes.len());
+    }
+    let all: Vec<usize> = (0..set.classes.len()).collect();
+    let mut settings = SvmSettings { c: args.c, gamma: args.gamma };
+    let mut json = serde_json::Map::new();
+    let mut grid_rows = Vec::new();
+    if args.grid {
+        println!("grid search (3-fold cross-validation over training objects, crop accuracy):");
+        let mut best = (f64::MIN, settings);
+        for c in [1.0, 10.0, 100.0] {
+            for gamma in [0.001, 0.003, 0.01, 0.03, 0.1] {
+                let s = SvmSettings { c, gamma };
+                let a = cross_validate(&set, &train, FeatureKind::Compact, s, 3)?;
+                println!("  C {c:>5} gamma {gamma:<6} {:.1}%", 100.0 * a);
+                grid_rows.push(serde_json::json!({"c": c, "gamma": gamma, "cv_accuracy": a}));
+                if a > best.0 {
+                    best = (a, s);
+                }
+            }
+        }
+        settings = best.1;
+        println!("chosen: C {} gamma {} (cross-validated {:.1}%)", settings.c, settings.gamma, 100.0 * best.0);
+        json.insert("grid".into(), serde_json::Value::Array(grid_rows));
+    }
+    println!("{:<34} {:>9} {:>9} {:>8} {:>10} {:>6}", "features (held-out objects)", "crops", "objects", "train s", "ms/crop", "SVs");
+    let mut rows = Vec::new();
+    for (kind, name) in [(FeatureKind::Compact, "compact (167: colour, HOG, shape)"), (FeatureKind::Pixels16, "pixels 16x16 (768)")] {
+        let a = accuracy(&set, &train, &test, &all, kind, settings)?;
+        println!("{:<34} {:>8.1}% {:>8.1}% {:>8.2} {:>10.3} {:>6}", name, 100.0 * a.crops, 100.0 * a.objects, a.train_s, a.predict_ms, a.support_vectors);
+        rows.push(serde_json::json!({"features": format!("{kind:?}"), "accuracy": a}));
+    }
+    json.insert("settings".into(), serde_json::json!(settings));
+    json.insert("features".into(), serde_json::Value::Array(rows));
+    if let Some(reps) = args.by_classes {
+        println!("accuracy against the number of classes ({reps} random class subsets each, compact features):");
+        let curve = accuracy_by_classes(&set, &train, &test, FeatureKind::Compact, settings, reps.max(1), 7)?;
+        for (k, mean, sd) in &curve {
+            println!("  {k:>3} classes {:>5.1}% ± {:.1}", 100.0 * mean, 100.0 * sd);
+        }
+        json.insert("by_classes".into(), serde_json::json!(curve));
+    }
+    if let Some(path) = &args.json {
+        std::fs::write(path, serde_json::to_string_pretty(&json)?).with_context(|| format!("{}", path.display()))?;
     }
     Ok(ExitCode::SUCCESS)
 }

@@ -6,14 +6,18 @@
 //!   water's colour cast (6 + 3 values);
 //! - a hue histogram of the centre weighted by saturation (12) and a brightness histogram (8);
 //! - gradient orientations (HOG-like): 4×4 cells of 16 pixels, 8 unsigned orientations,
-//!   magnitude-weighted, each cell normalised (128).
+//!   magnitude-weighted, each cell normalised (128);
+//! - shape of the object's silhouette (pixels whose colour is far from the seabed around):
+//!   log colour ratios object/seabed (3), filled fraction, elongation, compactness, and the
+//!   fraction of the silhouette in four rings around the centre (a tyre is a ring, a starfish
+//!   thins out, a can fills its box) (7).
 //!
-//! 157 numbers in all; the classifier standardises them.
+//! 167 numbers in all; the classifier standardises them.
 
 use crate::track::CROP_SIZE;
 
 /// Length of [`features`]' output.
-pub const FEATURES: usize = 9 + 12 + 8 + 128;
+pub const FEATURES: usize = 9 + 12 + 8 + 128 + 10;
 
 /// The feature vector of a `CROP_SIZE`² RGB crop.
 pub fn features(rgb: &[u8]) -> Vec<f64> {
@@ -90,6 +94,59 @@ pub fn features(rgb: &[u8]) -> Vec<f64> {
         let norm = c.iter().map(|v| v * v).sum::<f64>().sqrt() + 1e-3;
         out.extend(c.iter().map(|v| v / norm));
     }
+    // Silhouette: colour distance from the seabed's mean, thresholded halfway to its 95th
+    // percentile.
+    let bg = [bs[0] / bn, bs[1] / bn, bs[2] / bn];
+    let dist: Vec<f64> = (0..n * n)
+        .map(|i| {
+            let p = px(i % n, i / n);
+            ((p[0] - bg[0]).powi(2) + (p[1] - bg[1]).powi(2) + (p[2] - bg[2]).powi(2)).sqrt()
+        })
+        .collect();
+    let mut sorted = dist.clone();
+    sorted.sort_by(f64::total_cmp);
+    let t = 0.5 * sorted[(sorted.len() * 95) / 100];
+    let fg: Vec<bool> = dist.iter().map(|&d| d > t && t > 0.0).collect();
+    let area = fg.iter().filter(|&&b| b).count() as f64;
+    let (mut fs, mut fc) = ([0.0f64; 3], 0.0);
+    for (i, _) in fg.iter().enumerate().filter(|(_, &b)| b) {
+        let p = px(i % n, i / n);
+        for c in 0..3 {
+            fs[c] += p[c];
+        }
+        fc += 1.0;
+    }
+    for c in 0..3 {
+        let obj = if fc > 0.0 { fs[c] / fc } else { bg[c] };
+        out.push(((obj + 0.02) / (bg[c] + 0.02)).ln());
+    }
+    out.push(area / (n * n) as f64);
+    let (mut mx, mut my) = (0.0, 0.0);
+    for (i, _) in fg.iter().enumerate().filter(|(_, &b)| b) {
+        mx += (i % n) as f64;
+        my += (i / n) as f64;
+    }
+    let (mx, my) = if area > 0.0 { (mx / area, my / area) } else { (n as f64 / 2.0, n as f64 / 2.0) };
+    let (mut sxx, mut syy, mut sxy) = (0.0, 0.0, 0.0);
+    let mut perimeter = 0.0;
+    let mut rings = [0.0f64; 4];
+    for (i, _) in fg.iter().enumerate().filter(|(_, &b)| b) {
+        let (x, y) = ((i % n) as f64 - mx, (i / n) as f64 - my);
+        sxx += x * x;
+        syy += y * y;
+        sxy += x * y;
+        let (cx, cy) = (i % n, i / n);
+        let edge = cx == 0 || cy == 0 || cx == n - 1 || cy == n - 1 || !fg[i - 1] || !fg[i + 1] || !fg[i - n] || !fg[i + n];
+        perimeter += edge as u8 as f64;
+        let r = ((cx as f64 - n as f64 / 2.0).hypot(cy as f64 - n as f64 / 2.0) / (n as f64 / 2.0) * 4.0) as usize;
+        rings[r.min(3)] += 1.0;
+    }
+    let (a, b, c) = (sxx / area.max(1.0), syy / area.max(1.0), sxy / area.max(1.0));
+    let root = ((a - b).powi(2) + 4.0 * c * c).sqrt();
+    let (l1, l2) = ((a + b + root) / 2.0, ((a + b - root) / 2.0).max(0.0));
+    out.push(if l1 > 0.0 { (l2 / l1).sqrt() } else { 1.0 });
+    out.push(if area > 0.0 { perimeter * perimeter / (4.0 * std::f64::consts::PI * area) / 10.0 } else { 0.0 });
+    out.extend(rings.iter().map(|v| v / area.max(1.0)));
     debug_assert_eq!(out.len(), FEATURES);
     out
 }

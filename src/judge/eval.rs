@@ -1,0 +1,287 @@
+//! `vip-review eval-classifier`: the classifier on crops of synth objects (truth boxes at the
+//! analysed frames, cut as the review cuts them), split by object so that no object has crops on
+//! both sides: feature choice, a grid search of C and gamma by cross-validation, held-out
+//! accuracy, and accuracy against the number of classes (the thesis's Figure 5.5).
+
+use std::collections::HashMap;
+use std::path::PathBuf;
+use std::time::Instant;
+
+use serde::Serialize;
+
+use super::features::features;
+use super::svm::{Classifier, Sample, SvmError, SvmSettings};
+use crate::ingest::{IngestError, IngestOptions, Sampling};
+use crate::novelty::eval::MIN_VISIBLE_PX;
+use crate::rng::Rng;
+use crate::synth::truth::Truth;
+use crate::track::{crop, TrackBox, CROP_SIZE};
+
+/// Crops of one object.
+#[derive(Clone, Debug)]
+pub struct ObjectCrops {
+    /// Unique over the set (folder index × 10 000 + object id).
+    pub key: u64,
+    pub class: usize,
+    pub crops: Vec<Vec<u8>>,
+}
+
+/// Crops of every object of some synth folders.
+#[derive(Clone, Debug)]
+pub struct CropSet {
+    pub classes: Vec<String>,
+    pub objects: Vec<ObjectCrops>,
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum EvalError {
+    #[error("{0}")]
+    Truth(String),
+    #[error(transparent)]
+    Ingest(#[from] IngestError),
+    #[error(transparent)]
+    Svm(#[from] SvmError),
+    #[error("{0}")]
+    Data(String),
+}
+
+/// How crops become vectors.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+pub enum FeatureKind {
+    /// [`features`]: colour against surroundings, histograms, gradient orientations, silhouette (167).
+    Compact,
+    /// The crop's pixels at 16×16 (768): the raw-pixel baseline, shrunk to be trainable.
+    Pixels16,
+}
+
+impl FeatureKind {
+    pub fn vector(self, rgb: &[u8]) -> Vec<f64> {
+        match self {
+            FeatureKind::Compact => features(rgb),
+            FeatureKind::Pixels16 => {
+                let k = CROP_SIZE / 16;
+                let mut v = Vec::with_capacity(16 * 16 * 3);
+                for y in 0..16 {
+                    for x in 0..16 {
+                        for c in 0..3 {
+                            let mut s = 0.0;
+                            for yy in 0..k {
+                                for xx in 0..k {
+                                    s += rgb[((y * k + yy) * CROP_SIZE + x * k + xx) * 3 + c] as f64;
+                                }
+                            }
+                            v.push(s / (k * k) as f64 / 255.0);
+                        }
+                    }
+                }
+                v
+            }
+        }
+    }
+}
+
+impl CropSet {
+    /// Crops of every object showing at least `MIN_VISIBLE_PX` pixels, at `fps` analysed frames
+    /// per second, at most `max_per_object` per object (evenly spread over its frames). Views
+    /// cut by the picture's edge (an object entering or leaving) or touching a burned-in
+    /// overlay's region are left out: they show a sliver of the object, or text.
+    pub fn collect(dirs: &[PathBuf], fps: f64, max_per_object: usize) -> Result<Self, EvalError> {
+        let mut classes: Vec<String> = Vec::new();
+        let mut objects = Vec::new();
+        for (d, dir) in dirs.iter().enumerate() {
+            let truth = Truth::load(&dir.join("truth.json")).map_err(EvalError::Truth)?;
+            let mut boxes: HashMap<u64, Vec<(u32, TrackBox)>> = HashMap::new();
+            for o in &truth.objects {
+                let clear = |b: &&crate::synth::truth::FrameBox| {
+                    let cut = b.x0 == 0 || b.y0 == 0 || b.x1 >= truth.width || b.y1 >= truth.height;
+                    let under = truth.overlay_regions.iter().any(|r| b.x0 < r[2] && r[0] < b.x1 && b.y0 < r[3] && r[1] < b.y1);
+                    !cut && !under
+                };
+                for b in o.boxes.iter().filter(|b| b.area >= MIN_VISIBLE_PX).filter(clear) {
+                    let tb = TrackBox { frame_index: b.frame, time_s: b.frame as f64 / truth.fps, x0: b.x0 as f64, y0: b.y0 as f64, x1: b.x1 as f64, y1: b.y1 as f64, score: 0.0 };
+                    boxes.entry(b.frame).or_default().push((o.id, tb));
+                }
+            }
+            let mut crops: HashMap<u32, Vec<Vec<u8>>> = HashMap::new();
+            let ingest = IngestOptions { sampling: Sampling::Fps(fps), ..IngestOptions::default() };
+            let mut source = crate::ingest::open(&dir.join("video.mp4"), &ingest)?;
+            while let Some(f) = source.next_frame()? {
+                for (id, b) in boxes.get(&f.index).into_iter().flatten() {
+                    crops.entry(*id).or_default().push(crop(&f, b, (1.0, 1.0)));
+                }
+            }
+            for o in &truth.objects {
+                let Some(mut c) = crops.remove(&o.id) else { continue };
+                if c.len() > max_per_object {
+                    let step = c.len() as f64 / max_per_object as f64;
+                    c = (0..max_per_object).map(|i| c[(i as f64 * step) as usize].clone()).collect();
+                }
+                let class = match classes.iter().position(|k| k == &o.class) {
+                    Some(i) => i,
+                    None => {
+                        classes.push(o.class.clone());
+                        classes.len() - 1
+                    }
+                };
+                objects.push(ObjectCrops { key: d as u64 * 10_000 + o.id as u64, class, crops: c });
+            }
+        }
+        Ok(CropSet { classes, objects })
+    }
+
+    /// Objects split into (train, test): per class every third object (in key order) is a
+    /// test object.
+    pub fn split(&self) -> (Vec<&ObjectCrops>, Vec<&ObjectCrops>) {
+        let mut by_class: HashMap<usize, Vec<&ObjectCrops>> = HashMap::new();
+        for o in &self.objects {
+            by_class.entry(o.class).or_default().push(o);
+        }
+        let (mut train, mut test) = (Vec::new(), Vec::new());
+        let mut keys: Vec<usize> = by_class.keys().copied().collect();
+        keys.sort_unstable();
+        for k in keys {
+            let mut objs = by_class.remove(&k).unwrap_or_default();
+            objs.sort_by_key(|o| o.key);
+            for (i, o) in objs.into_iter().enumerate() {
+                if i % 3 == 2 {
+                    test.push(o);
+                } else {
+                    train.push(o);
+                }
+            }
+        }
+        (train, test)
+    }
+}
+
+/// Samples of `objects` restricted to `classes` (indices into the set's classes), renumbered.
+fn samples(objects: &[&ObjectCrops], classes: &[usize], kind: FeatureKind) -> Vec<Sample> {
+    let mut out = Vec::new();
+    for o in objects {
+        let Some(c) = classes.iter().position(|&k| k == o.class) else { continue };
+        for rgb in &o.crops {
+            out.push(Sample { x: kind.vector(rgb), class: c, group: o.key });
+        }
+    }
+    out
+}
+
+/// Accuracy of a classifier trained on `train` over `test` (per crop, and per object by the
+/// mean of its crops' probabilities).
+#[derive(Clone, Debug, Serialize)]
+pub struct Accuracy {
+    pub crops: f64,
+    pub objects: f64,
+    pub train_samples: usize,
+    pub test_samples: usize,
+    pub train_s: f64,
+    /// Per crop, features excluded.
+    pub predict_ms: f64,
+    pub support_vectors: usize,
+}
+
+pub fn accuracy(set: &CropSet, train: &[&ObjectCrops], test: &[&ObjectCrops], classes: &[usize], kind: FeatureKind, s: SvmSettings) -> Result<Accuracy, EvalError> {
+    let tr = samples(train, classes, kind);
+    let names: Vec<String> = classes.iter().map(|&k| set.classes[k].clone()).collect();
+    let t = Instant::now();
+    let clf = Classifier::train(&names, &tr, s)?;
+    let train_s = t.elapsed().as_secs_f64();
+    let (mut right, mut n, mut obj_right, mut obj_n) = (0usize, 0usize, 0usize, 0usize);
+    let t = Instant::now();
+    for o in test {
+        let Some(c) = classes.iter().position(|&k| k == o.class) else { continue };
+        let mut mean = vec![0.0; classes.len()];
+        for rgb in &o.crops {
+            let j = clf.judge(&kind.vector(rgb));
+            right += (j.class == c) as usize;
+            n += 1;
+            for (m, p) in mean.iter_mut().zip(&j.probabilities) {
+                *m += p;
+            }
+        }
+        let top = mean.iter().enumerate().max_by(|a, b| a.1.total_cmp(b.1)).map(|(i, _)| i);
+        obj_right += (top == Some(c)) as usize;
+        obj_n += 1;
+    }
+    if n == 0 {
+        return Err(EvalError::Data("no test crops".into()));
+    }
+    Ok(Accuracy {
+        crops: right as f64 / n as f64,
+        objects: obj_right as f64 / obj_n.max(1) as f64,
+        train_samples: tr.len(),
+        test_samples: n,
+        train_s,
+        predict_ms: t.elapsed().as_secs_f64() * 1e3 / n as f64,
+        support_vectors: clf.support_vectors(),
+    })
+}
+
+/// Mean crop accuracy of `s` by `folds`-fold cross-validation over the objects of `train`.
+pub fn cross_validate(set: &CropSet, train: &[&ObjectCrops], kind: FeatureKind, s: SvmSettings, folds: usize) -> Result<f64, EvalError> {
+    let all: Vec<usize> = (0..set.classes.len()).collect();
+    let mut sum = 0.0;
+    for f in 0..folds {
+        let (fit, held): (Vec<&ObjectCrops>, Vec<&ObjectCrops>) = {
+            let (mut a, mut b) = (Vec::new(), Vec::new());
+            for (i, o) in train.iter().enumerate() {
+                if i % folds == f {
+                    b.push(*o);
+                } else {
+                    a.push(*o);
+                }
+            }
+            (a, b)
+        };
+        sum += accuracy(set, &fit, &held, &all, kind, s)?.crops;
+    }
+    Ok(sum / folds as f64)
+}
+
+/// Accuracy against the number of classes: for each count, `reps` random class subsets.
+pub fn accuracy_by_classes(set: &CropSet, train: &[&ObjectCrops], test: &[&ObjectCrops], kind: FeatureKind, s: SvmSettings, reps: usize, seed: u64) -> Result<Vec<(usize, f64, f64)>, EvalError> {
+    let mut rng = Rng::new(seed);
+    let mut out = Vec::new();
+    for k in 2..=set.classes.len() {
+        let mut accs = Vec::new();
+        for _ in 0..reps {
+            let mut order: Vec<usize> = (0..set.classes.len()).collect();
+            for i in (1..order.len()).rev() {
+                order.swap(i, rng.below(i + 1));
+            }
+            order.truncate(k);
+            accs.push(accuracy(set, train, test, &order, kind, s)?.crops);
+        }
+        let mean = accs.iter().sum::<f64>() / accs.len() as f64;
+        let sd = (accs.iter().map(|a| (a - mean).powi(2)).sum::<f64>() / accs.len() as f64).sqrt();
+        out.push((k, mean, sd));
+    }
+    Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    /// Writes a mosaic of crops (one row per class) when VIP_CROP_MOSAIC names a file and
+    /// VIP_CROP_DIRS lists synth folders: a look at what the classifier sees.
+    #[test]
+    fn crop_mosaic_for_inspection() {
+        let (Some(out), Some(dirs)) = (std::env::var_os("VIP_CROP_MOSAIC"), std::env::var("VIP_CROP_DIRS").ok()) else { return };
+        let dirs: Vec<std::path::PathBuf> = dirs.split(',').map(Into::into).collect();
+        let set = super::CropSet::collect(&dirs, 5.0, 8).unwrap();
+        let n = super::CROP_SIZE;
+        let cols = 16;
+        let rows = set.classes.len();
+        let mut img = vec![0u8; rows * n * cols * n * 3];
+        for (r, _) in set.classes.iter().enumerate() {
+            let crops: Vec<&Vec<u8>> = set.objects.iter().filter(|o| o.class == r).flat_map(|o| o.crops.iter().step_by(3)).take(cols).collect();
+            for (c, crop) in crops.iter().enumerate() {
+                for y in 0..n {
+                    let dst = ((r * n + y) * cols * n + c * n) * 3;
+                    img[dst..dst + n * 3].copy_from_slice(&crop[y * n * 3..(y + 1) * n * 3]);
+                }
+            }
+        }
+        std::fs::write(&out, &img).unwrap();
+        eprintln!("{} x {} rgb24, classes {:?}", cols * n, rows * n, set.classes);
+    }
+}
