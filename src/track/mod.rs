@@ -103,6 +103,9 @@ pub struct Crop {
     pub frame_index: u64,
     pub time_s: f64,
     pub rgb: Vec<u8>,
+    /// The box touched the picture's edge or a burned-in overlay: a partial view, kept only
+    /// while the track has no clear one.
+    pub partial: bool,
 }
 
 /// One object: its boxes over time and crops of it.
@@ -248,7 +251,8 @@ impl Tracker {
                 self.stats.fragments_merged += 1;
             }
         }
-        for (l, tb) in self.live.iter_mut().zip(track_box) {
+        let partial: Vec<bool> = track_box.iter().map(|tb| tb.is_some_and(|b| self.partial(&b))).collect();
+        for ((l, tb), partial) in self.live.iter_mut().zip(track_box).zip(partial) {
             if let Some(tb) = tb {
                 l.track.boxes.push(tb);
                 let steps = l.unseen.max(1) as f64;
@@ -259,7 +263,7 @@ impl Tracker {
                 l.predicted = tb;
                 l.predicted_moving = tb;
                 l.unseen = 0;
-                add_crop(&mut l.track.crops, frame, &tb, (kx, ky), self.params.max_crops);
+                add_crop(&mut l.track.crops, frame, &tb, (kx, ky), self.params.max_crops, partial);
             }
         }
         // New tracks; boxes of one new object overlapping each other become one.
@@ -280,7 +284,8 @@ impl Tracker {
             let mut track = Track { id: self.next_id, boxes: vec![b], crops: Vec::new() };
             self.next_id += 1;
             self.stats.tracks_started += 1;
-            add_crop(&mut track.crops, frame, &b, (kx, ky), self.params.max_crops);
+            let partial = self.partial(&b);
+            add_crop(&mut track.crops, frame, &b, (kx, ky), self.params.max_crops, partial);
             self.live.push(Live { track, predicted: b, predicted_moving: b, velocity: (0.0, 0.0), unseen: 0 });
         }
         // Close what was not seen for too long or left the picture.
@@ -325,6 +330,19 @@ impl Tracker {
         }
     }
 
+    /// Whether box `b` (source pixels) touches the picture's edge or an excluded overlay.
+    fn partial(&self, b: &TrackBox) -> bool {
+        let (w, h) = self.size;
+        if b.x0 <= 0.5 || b.y0 <= 0.5 || b.x1 >= w - 0.5 || b.y1 >= h - 0.5 {
+            return true;
+        }
+        let Some(m) = &self.exclude else { return false };
+        let (sx, sy) = (m.width as f64 / w, m.height as f64 / h);
+        let (x0, x1) = ((b.x0 * sx) as usize, ((b.x1 * sx).ceil() as usize).min(m.width));
+        let (y0, y1) = ((b.y0 * sy) as usize, ((b.y1 * sy).ceil() as usize).min(m.height));
+        (y0..y1).any(|y| (x0..x1).any(|x| m.data[y * m.width + x]))
+    }
+
     /// How well box `b` continues a track predicted at `p` (higher is better), or None.
     fn match_quality(&self, p: &TrackBox, b: &TrackBox) -> Option<f64> {
         let iou = p.iou(b);
@@ -354,9 +372,17 @@ fn displacement(a: &TrackBox, b: &TrackBox, size: (f64, f64)) -> (f64, f64) {
 }
 
 /// Appends a crop of `frame` around `b` (source pixels, `k` source pixels per frame pixel),
-/// thinning the crops to every other one when there are more than `max`.
-fn add_crop(crops: &mut Vec<Crop>, frame: &Frame, b: &TrackBox, k: (f64, f64), max: usize) {
-    crops.push(Crop { frame_index: b.frame_index, time_s: b.time_s, rgb: crop(frame, b, k) });
+/// thinning the crops to every other one when there are more than `max`. Partial views are
+/// kept only until the first clear one, which replaces them.
+fn add_crop(crops: &mut Vec<Crop>, frame: &Frame, b: &TrackBox, k: (f64, f64), max: usize, partial: bool) {
+    let have_clear = crops.iter().any(|c| !c.partial);
+    if partial && have_clear {
+        return;
+    }
+    if !partial && !have_clear {
+        crops.clear();
+    }
+    crops.push(Crop { frame_index: b.frame_index, time_s: b.time_s, rgb: crop(frame, b, k), partial });
     if crops.len() > max.max(2) {
         let mut i = 0;
         crops.retain(|_| {
@@ -436,7 +462,9 @@ mod tests {
         closed.extend(t.finish());
         assert_eq!(closed.len(), 1, "{closed:?}");
         assert_eq!(closed[0].boxes.len(), 5);
+        // The first box touches no edge: every view is clear and kept.
         assert_eq!(closed[0].crops.len(), 5);
+        assert!(closed[0].crops.iter().all(|c| !c.partial));
         assert!(closed[0].crops.iter().all(|c| c.rgb.len() == CROP_SIZE * CROP_SIZE * 3));
     }
 
@@ -456,6 +484,9 @@ mod tests {
         closed.extend(t.finish());
         assert_eq!(closed.len(), 1, "{:?}", closed.iter().map(|t| t.boxes.len()).collect::<Vec<_>>());
         assert_eq!(closed[0].boxes.len(), 12);
+        // The views cut by the top edge gave way to clear ones.
+        assert!(!closed[0].crops.is_empty() && closed[0].crops.iter().all(|c| !c.partial));
+        assert!(closed[0].crops[0].frame_index >= 5);
     }
 
     #[test]
