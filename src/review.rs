@@ -293,8 +293,9 @@ fn review_input(path: &Path, cfg: &ReviewConfig, mut detector: Option<&mut Detec
             summary.detections += s.boxes.len() as u64;
         }
         sink.frames(path, &scored)?;
-        for (f, s) in batch.iter().zip(&scored) {
-            for t in tracker.push(f, s, None) {
+        let motions = tracker.motions(batch);
+        for ((f, s), m) in batch.iter().zip(&scored).zip(motions) {
+            for t in tracker.push_moved(f, s, None, m) {
                 sink.object(path, &t)?;
             }
         }

@@ -125,6 +125,13 @@ impl Track {
     }
 }
 
+/// The camera motion into one analysed frame: its thumbnail and the shift from the previous
+/// one (None: not measurable, or the first frame).
+pub struct Motion {
+    thumb: Thumb,
+    raw: Option<Shift>,
+}
+
 struct Live {
     track: Track,
     /// Last box moved by the camera motion since it was seen.
@@ -181,16 +188,37 @@ impl Tracker {
     /// pixels when `source` is None, else in a `source` (width, height) picture; returns the
     /// tracks that closed.
     pub fn push(&mut self, frame: &Frame, scored: &ScoredFrame, source: Option<(u32, u32)>) -> Vec<Track> {
+        let motion = self.motions(std::slice::from_ref(frame)).pop().expect("one frame, one motion");
+        self.push_moved(frame, scored, source, motion)
+    }
+
+    /// The camera motion into each of `frames` (the next analysed frames, in order), computed
+    /// in parallel: hand each to [`Tracker::push_moved`] with its frame.
+    pub fn motions(&self, frames: &[Frame]) -> Vec<Motion> {
+        use rayon::prelude::*;
+        let thumbs: Vec<Thumb> = frames.par_iter().map(|f| Thumb::from_frame_excluding(f, self.exclude.as_ref())).collect();
+        let raw: Vec<Option<Shift>> = (0..thumbs.len())
+            .into_par_iter()
+            .map(|i| {
+                let prev = if i == 0 { self.prev.as_ref() } else { Some(&thumbs[i - 1]) };
+                prev.and_then(|p| estimate_shift(p, &thumbs[i]))
+            })
+            .collect();
+        thumbs.into_iter().zip(raw).map(|(thumb, raw)| Motion { thumb, raw }).collect()
+    }
+
+    /// [`Tracker::push`] with the motion already computed by [`Tracker::motions`].
+    pub fn push_moved(&mut self, frame: &Frame, scored: &ScoredFrame, source: Option<(u32, u32)>, motion: Motion) -> Vec<Track> {
         let (sw, sh) = source.unwrap_or((frame.width, frame.height));
         self.size = (sw as f64, sh as f64);
-        let thumb = Thumb::from_frame_excluding(frame, self.exclude.as_ref());
-        // No estimate (too little of the picture to compare): the camera is taken to move as it
-        // did last. The ROV moves smoothly, so the shift used is the median of the last three
-        // estimates: one bad estimate (turbid water, a textureless stretch) does not count.
+        let Motion { thumb, raw } = motion;
+        // No estimate (too little of the picture to compare, or too flat): the camera is taken
+        // to move as it did last. The ROV moves smoothly, so the shift used is the median of
+        // the last three estimates: one bad estimate (turbid water, a textureless stretch) does
+        // not count.
         let shift = match &self.prev {
-            Some(p) => {
-                // (No estimate: the camera is taken to go on as it went.)
-                let raw = estimate_shift(p, &thumb).unwrap_or(self.last_shift);
+            Some(_) => {
+                let raw = raw.unwrap_or(self.last_shift);
                 self.last_shift = raw;
                 self.recent.push(raw);
                 if self.recent.len() > 3 {
@@ -487,6 +515,26 @@ mod tests {
         // The views cut by the top edge gave way to clear ones.
         assert!(!closed[0].crops.is_empty() && closed[0].crops.iter().all(|c| !c.partial));
         assert!(closed[0].crops[0].frame_index >= 5);
+    }
+
+    #[test]
+    fn motion_computed_for_a_batch_tracks_as_frame_by_frame() {
+        let frames: Vec<Frame> = (0..6u64).map(|k| frame(k * 5, 640, 480, 30 * k as i64)).collect();
+        let boxes: Vec<ScoredFrame> = (0..6u64).map(|k| scored(k * 5, &[(300, 40 + 30 * k as u32, 324, 64 + 30 * k as u32)])).collect();
+        let mut one = Tracker::new(TrackerParams::default());
+        let mut a: Vec<Track> = frames.iter().zip(&boxes).flat_map(|(f, s)| one.push(f, s, None)).collect();
+        a.extend(one.finish());
+        let mut batch = Tracker::new(TrackerParams::default());
+        let mut b = Vec::new();
+        for (fs, ss) in frames.chunks(4).zip(boxes.chunks(4)) {
+            let motions = batch.motions(fs);
+            for ((f, s), m) in fs.iter().zip(ss).zip(motions) {
+                b.extend(batch.push_moved(f, s, None, m));
+            }
+        }
+        b.extend(batch.finish());
+        assert_eq!(a.len(), 1);
+        assert_eq!(a.iter().map(|t| &t.boxes).collect::<Vec<_>>(), b.iter().map(|t| &t.boxes).collect::<Vec<_>>());
     }
 
     #[test]
