@@ -341,12 +341,13 @@ fn run_review(args: ReviewArgs, quiet: bool) -> Result<ExitCode> {
         }
         if let Some(info) = &input.info {
             println!(
-                "{}: {} frames decoded, {} analysed, {} anomalous, {} boxes ({}x{} {}, {:.1} s) in {:.1} s ({:.0} frames/s); damage: {}",
+                "{}: {} frames decoded, {} analysed, {} anomalous, {} boxes, {} objects ({}x{} {}, {:.1} s) in {:.1} s ({:.0} frames/s); damage: {}",
                 input.path.display(),
                 input.frames_decoded,
                 input.frames_analysed,
                 input.frames_anomalous,
                 input.detections,
+                input.objects,
                 info.width,
                 info.height,
                 info.codec,

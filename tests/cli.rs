@@ -36,6 +36,30 @@ fn synth_then_review_records_frames_at_the_default_rate() {
     assert_eq!(input["info"]["width"], 160);
     assert!(input["error"].is_null());
     assert!(err.is_empty(), "-q prints no progress: {err}");
+    let tracks = std::fs::read_to_string(report.join("tracks.csv")).unwrap();
+    assert!(tracks.starts_with("video,object,frame_index,time_s,x0,y0,x1,y1,score\n"), "{tracks}");
+    assert_eq!(input["objects"].as_u64().unwrap() as usize, {
+        let mut ids: Vec<&str> = tracks.lines().skip(1).map(|l| l.split(',').nth(1).unwrap()).collect();
+        ids.dedup();
+        ids.len()
+    });
+}
+
+#[test]
+fn eval_objects_maps_every_object_to_one_track_when_fed_the_truth_boxes() {
+    let dir = tempfile::tempdir().unwrap();
+    let clip = dir.path().join("clip");
+    let (code, out, err) = run(&["synth", "--out", clip.to_str().unwrap(), "--seconds", "16", "--size", "320x240", "--objects", "3", "--seed", "11", "-q"]);
+    assert_eq!(code, 0, "{out}{err}");
+    let json = dir.path().join("objects.json");
+    let (code, out, err) = run(&["eval-objects", "--truth", clip.to_str().unwrap(), "--truth-boxes", "--json", json.to_str().unwrap(), "-q"]);
+    assert_eq!(code, 0, "{out}{err}");
+    assert!(out.contains("one track"), "{out}");
+    let dives: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    let s = &dives[0]["scores"];
+    assert!(s["trackable_objects"].as_u64().unwrap() >= 1, "{s}");
+    assert_eq!(s["one_track"], s["trackable_objects"], "{s}");
+    assert_eq!(s["false_tracks"], 0, "{s}");
 }
 
 #[test]
