@@ -101,9 +101,9 @@ struct EvalClassifierArgs {
     #[arg(long, default_value_t = 8)]
     max_crops: usize,
     /// SVM C and gamma (scikit-learn's convention) when not grid-searched.
-    #[arg(long, default_value_t = 10.0)]
+    #[arg(long, default_value_t = 1.0)]
     c: f64,
-    #[arg(long, default_value_t = 0.01)]
+    #[arg(long, default_value_t = 0.003)]
     gamma: f64,
     /// Grid-search C and gamma by 3-fold cross-validation over the training objects.
     #[arg(long)]

@@ -21,10 +21,11 @@ pub struct SvmSettings {
 }
 
 impl Default for SvmSettings {
-    /// The thesis's C = 10; gamma for standardised features of our length (scikit-learn's
-    /// "scale" rule, 1 / features), chosen by the grid search of `eval-classifier`.
+    /// Chosen by `eval-classifier --grid` on 14 synth dives (3-fold cross-validation over 247
+    /// training objects of 12 classes): C = 1, gamma = 0.003 gave 58.8 %, the thesis's C = 10
+    /// with gamma = 0.001 58.6 %, gamma ≥ 0.03 at most 41.8 %.
     fn default() -> Self {
-        SvmSettings { c: 10.0, gamma: 0.01 }
+        SvmSettings { c: 1.0, gamma: 0.003 }
     }
 }
 
