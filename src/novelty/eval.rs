@@ -54,8 +54,9 @@ pub struct EvalReport {
     pub frames_left_out: usize,
     pub dice_mean: f64,
     pub dice_sd: f64,
-    /// Mean Dice over all frames (an empty prediction on an empty frame scores 1): the sweep's
-    /// criterion.
+    /// Mean Dice over all frames (an empty prediction on an empty frame scores 1). Not the
+    /// sweep's criterion: dominated by the many frames without objects, it favours thresholds
+    /// that find nothing (on the val dives it chose 60, which found 2 of 16 held-out objects).
     pub dice_all_frames: f64,
     pub false_positive_rate: f64,
     pub false_negative_rate: f64,
@@ -244,11 +245,11 @@ impl EvalSet {
         auc / (np * nn)
     }
 
-    /// Sweeps thresholds and returns the reports, best (highest mean Dice over all frames)
-    /// first.
+    /// Sweeps thresholds and returns the reports, best first: the highest mean Dice on frames
+    /// with objects (the thesis's figure), ties to the lower false-positive rate.
     pub fn sweep(&self, base: &MaskParams, thresholds: &[f32]) -> Vec<EvalReport> {
         let mut out: Vec<EvalReport> = thresholds.iter().map(|&t| self.evaluate(&MaskParams { threshold: t, ..base.clone() })).collect();
-        out.sort_by(|a, b| b.dice_all_frames.total_cmp(&a.dice_all_frames));
+        out.sort_by(|a, b| b.dice_mean.total_cmp(&a.dice_mean).then(a.false_positive_rate.total_cmp(&b.false_positive_rate)));
         out
     }
 
