@@ -18,7 +18,7 @@ use serde::Serialize;
 use crate::ingest::Frame;
 use crate::novelty::infer::ScoredFrame;
 use crate::novelty::mask::Mask;
-use motion::{estimate_shift, Shift, Thumb};
+use motion::{estimate_shift, Shift, Thumb, ThumbExclusion};
 
 /// Side of an object crop (RGB), as in the thesis.
 pub const CROP_SIZE: usize = 64;
@@ -166,8 +166,9 @@ pub struct Tracker {
     prev: Option<Thumb>,
     next_id: u64,
     size: (f64, f64),
-    /// Left out of motion estimation (burned-in overlays).
+    /// Left out of motion estimation (burned-in overlays), and its thumbnail form.
     exclude: Option<Mask>,
+    thumb_exclusion: Option<ThumbExclusion>,
     last_shift: Shift,
     recent: Vec<Shift>,
     pub stats: TrackerStats,
@@ -175,13 +176,14 @@ pub struct Tracker {
 
 impl Tracker {
     pub fn new(params: TrackerParams) -> Self {
-        Tracker { params, live: Vec::new(), prev: None, next_id: 1, size: (0.0, 0.0), exclude: None, last_shift: Shift::default(), recent: Vec::new(), stats: TrackerStats::default() }
+        Tracker { params, live: Vec::new(), prev: None, next_id: 1, size: (0.0, 0.0), exclude: None, thumb_exclusion: None, last_shift: Shift::default(), recent: Vec::new(), stats: TrackerStats::default() }
     }
 
     /// Pixels (a mask of the picture at any size) to leave out of the camera-motion estimate:
     /// burned-in overlays, which stay put while the seabed moves.
     pub fn exclude(&mut self, mask: Option<Mask>) {
         self.exclude = mask;
+        self.thumb_exclusion = None;
     }
 
     /// Takes the next analysed frame (in order) and its boxes, which are in the frame's own
@@ -194,9 +196,15 @@ impl Tracker {
 
     /// The camera motion into each of `frames` (the next analysed frames, in order), computed
     /// in parallel: hand each to [`Tracker::push_moved`] with its frame.
-    pub fn motions(&self, frames: &[Frame]) -> Vec<Motion> {
+    pub fn motions(&mut self, frames: &[Frame]) -> Vec<Motion> {
         use rayon::prelude::*;
-        let thumbs: Vec<Thumb> = frames.par_iter().map(|f| Thumb::from_frame_excluding(f, self.exclude.as_ref())).collect();
+        if let (Some(m), Some(f)) = (&self.exclude, frames.first()) {
+            if !self.thumb_exclusion.as_ref().is_some_and(|e| e.fits(f)) {
+                self.thumb_exclusion = ThumbExclusion::new(m, f.width, f.height);
+            }
+        }
+        let ex = self.thumb_exclusion.as_ref();
+        let thumbs: Vec<Thumb> = frames.par_iter().map(|f| Thumb::from_frame_excluding(f, ex)).collect();
         let raw: Vec<Option<Shift>> = (0..thumbs.len())
             .into_par_iter()
             .map(|i| {

@@ -1,7 +1,7 @@
 //! Global image motion between two analysed frames: the camera moves with the ROV, so an object
 //! lying still on the seabed moves across the picture. Estimated as the integer shift that
 //! minimises the mean absolute difference of grey thumbnails, coarse to fine: a wide search on
-//! an 80-pixel wide thumbnail, then ±2 pixels on each finer level up to 320 pixels wide. The
+//! a 40-pixel wide thumbnail, then ±2 pixels on each finer level up to 320 pixels wide. The
 //! thumbnails are high-passed (less their local mean) so that what the camera carries along —
 //! its light cone and the veiling of the water, brighter in the middle and fading with range —
 //! does not pull the estimate to zero; what is left is the texture of the seabed.
@@ -22,13 +22,95 @@ struct Grey {
     w: usize,
     h: usize,
     data: Vec<f32>,
-    /// Pixels that count (None: all): burned-in overlays stay put while the seabed moves and
-    /// would pull the estimate to zero.
-    valid: Option<Vec<bool>>,
+    /// Weight of each pixel, 1 or 0 (None: all count): burned-in overlays stay put while the
+    /// seabed moves and would pull the estimate to zero.
+    weight: Option<Vec<f32>>,
+    /// Sum of the weights.
+    counted: f32,
+}
+
+/// The thumbnail pixels an exclusion mask leaves out, for frames of one size (computed once).
+#[derive(Clone, Debug)]
+pub struct ThumbExclusion {
+    frame: (u32, u32),
+    weight: Vec<f32>,
+}
+
+impl ThumbExclusion {
+    /// For `frame_w`×`frame_h` frames, from a mask of the picture at any size. A thumbnail
+    /// pixel is left out when the mask is set near it (the local mean taken away around the
+    /// overlay carries it too). None when the mask is empty.
+    pub fn new(m: &Mask, frame_w: u32, frame_h: u32) -> Option<Self> {
+        if m.count() == 0 {
+            return None;
+        }
+        let (fine_w, fine_h) = fine_size(frame_w as usize, frame_h as usize);
+        let near = HIGH_PASS_R as isize + 1;
+        let mut weight = vec![1.0f32; fine_w * fine_h];
+        for my in 0..m.height {
+            for mx in 0..m.width {
+                if !m.data[my * m.width + mx] {
+                    continue;
+                }
+                let (tx0, tx1) = (mx * fine_w / m.width, ((mx + 1) * fine_w).div_ceil(m.width));
+                let (ty0, ty1) = (my * fine_h / m.height, ((my + 1) * fine_h).div_ceil(m.height));
+                for ty in (ty0 as isize - near).max(0)..(ty1 as isize + near).min(fine_h as isize) {
+                    for tx in (tx0 as isize - near).max(0)..(tx1 as isize + near).min(fine_w as isize) {
+                        weight[ty as usize * fine_w + tx as usize] = 0.0;
+                    }
+                }
+            }
+        }
+        Some(ThumbExclusion { frame: (frame_w, frame_h), weight })
+    }
+
+    /// Whether it was made for frames of this size.
+    pub fn fits(&self, f: &Frame) -> bool {
+        self.frame == (f.width, f.height)
+    }
+}
+
+/// Size of the finest level for a `fw`×`fh` frame.
+fn fine_size(fw: usize, fh: usize) -> (usize, usize) {
+    let fine_w = FINE_W.min(fw.max(1));
+    (fine_w, ((fh as f64 * fine_w as f64 / fw.max(1) as f64).round() as usize).max(1))
+}
+
+/// Sum of |a − b| and of the weights wa·wb over four rows, eight lanes at a time.
+fn weighted_sad(a: &[f32], b: &[f32], wa: &[f32], wb: &[f32]) -> (f32, f32) {
+    let (mut s, mut n) = ([0.0f32; 8], [0.0f32; 8]);
+    let chunks = a.chunks_exact(8).zip(b.chunks_exact(8)).zip(wa.chunks_exact(8)).zip(wb.chunks_exact(8));
+    for (((p, q), u), v) in chunks {
+        for k in 0..8 {
+            let m = u[k] * v[k];
+            s[k] += (p[k] - q[k]).abs() * m;
+            n[k] += m;
+        }
+    }
+    let r = a.len() / 8 * 8;
+    let (mut ts, mut tn): (f32, f32) = (s.iter().sum(), n.iter().sum());
+    for k in r..a.len() {
+        let m = wa[k] * wb[k];
+        ts += (a[k] - b[k]).abs() * m;
+        tn += m;
+    }
+    (ts, tn)
+}
+
+/// Sum of |a − b|, eight lanes at a time.
+fn sad(a: &[f32], b: &[f32]) -> f32 {
+    let mut s = [0.0f32; 8];
+    for (p, q) in a.chunks_exact(8).zip(b.chunks_exact(8)) {
+        for k in 0..8 {
+            s[k] += (p[k] - q[k]).abs();
+        }
+    }
+    let r = a.len() / 8 * 8;
+    s.iter().sum::<f32>() + a[r..].iter().zip(&b[r..]).map(|(p, q)| (p - q).abs()).sum::<f32>()
 }
 
 /// Width of the coarsest level and of the finest.
-const COARSE_W: usize = 80;
+const COARSE_W: usize = 40;
 const FINE_W: usize = 320;
 /// Radius (finest-level pixels) of the local mean taken away.
 const HIGH_PASS_R: usize = 6;
@@ -55,32 +137,14 @@ impl Thumb {
         Self::from_frame_excluding(f, None)
     }
 
-    /// The thumbnail with the pixels of `exclude` (a mask of the picture at any size) left out.
-    pub fn from_frame_excluding(f: &Frame, exclude: Option<&Mask>) -> Self {
+    /// The thumbnail with the pixels of `exclude` left out.
+    pub fn from_frame_excluding(f: &Frame, exclude: Option<&ThumbExclusion>) -> Self {
         let (fw, fh) = (f.width as usize, f.height as usize);
-        let fine_w = FINE_W.min(fw.max(1));
-        let fine_h = ((fh as f64 * fine_w as f64 / fw.max(1) as f64).round() as usize).max(1);
+        let (fine_w, fine_h) = fine_size(fw, fh);
         let mut fine = Grey::from_rgb(&f.rgb, fw, fh, fine_w, fine_h).high_pass(HIGH_PASS_R);
-        if let Some(m) = exclude.filter(|m| m.count() > 0) {
-            // A thumbnail pixel is left out when the mask is set near it (the local mean taken
-            // away around the overlay carries it too).
-            let near = HIGH_PASS_R as isize + 1;
-            let mut valid = vec![true; fine_w * fine_h];
-            for my in 0..m.height {
-                for mx in 0..m.width {
-                    if !m.data[my * m.width + mx] {
-                        continue;
-                    }
-                    let (tx0, tx1) = (mx * fine_w / m.width, ((mx + 1) * fine_w).div_ceil(m.width));
-                    let (ty0, ty1) = (my * fine_h / m.height, ((my + 1) * fine_h).div_ceil(m.height));
-                    for ty in (ty0 as isize - near).max(0)..(ty1 as isize + near).min(fine_h as isize) {
-                        for tx in (tx0 as isize - near).max(0)..(tx1 as isize + near).min(fine_w as isize) {
-                            valid[ty as usize * fine_w + tx as usize] = false;
-                        }
-                    }
-                }
-            }
-            fine.valid = Some(valid);
+        if let Some(e) = exclude.filter(|e| e.fits(f)) {
+            fine.counted = e.weight.iter().sum();
+            fine.weight = Some(e.weight.clone());
         }
         let mut levels = vec![fine];
         while levels.last().is_some_and(|l| l.w / 2 >= COARSE_W && l.h >= 8) {
@@ -96,19 +160,19 @@ impl Grey {
     fn from_rgb(rgb: &[u8], fw: usize, fh: usize, w: usize, h: usize) -> Self {
         let mut data = vec![0.0f32; w * h];
         let mut count = vec![0u32; w * h];
+        let xmap: Vec<usize> = (0..fw).map(|x| (x * w / fw.max(1)).min(w - 1)).collect();
         for y in 0..fh {
             let ty = (y * h / fh.max(1)).min(h - 1);
-            for x in 0..fw {
-                let tx = (x * w / fw.max(1)).min(w - 1);
-                let p = &rgb[(y * fw + x) * 3..][..3];
-                data[ty * w + tx] += 0.299 * p[0] as f32 + 0.587 * p[1] as f32 + 0.114 * p[2] as f32;
-                count[ty * w + tx] += 1;
+            let (row, counts) = (&mut data[ty * w..(ty + 1) * w], &mut count[ty * w..(ty + 1) * w]);
+            for (p, &tx) in rgb[y * fw * 3..(y + 1) * fw * 3].chunks_exact(3).zip(&xmap) {
+                row[tx] += 0.299 * p[0] as f32 + 0.587 * p[1] as f32 + 0.114 * p[2] as f32;
+                counts[tx] += 1;
             }
         }
         for (d, &c) in data.iter_mut().zip(&count) {
             *d /= c.max(1) as f32;
         }
-        Grey { w, h, data, valid: None }
+        Grey { w, h, data, weight: None, counted: (w * h) as f32 }
     }
 
     /// The image less its (2r+1)² box mean.
@@ -133,13 +197,13 @@ impl Grey {
                 data[y * w + x] = self.data[y * w + x] - mean as f32;
             }
         }
-        Grey { w, h, data, valid: self.valid.clone() }
+        Grey { w, h, data, weight: self.weight.clone(), counted: self.counted }
     }
 
     fn half(&self) -> Grey {
         let (w, h) = ((self.w / 2).max(1), (self.h / 2).max(1));
         let mut data = vec![0.0f32; w * h];
-        let mut valid = self.valid.as_ref().map(|_| vec![true; w * h]);
+        let mut weight = self.weight.as_ref().map(|_| vec![1.0f32; w * h]);
         for y in 0..h {
             for x in 0..w {
                 let mut s = 0.0;
@@ -148,15 +212,16 @@ impl Grey {
                     for xx in 2 * x..(2 * x + 2).min(self.w) {
                         s += self.data[yy * self.w + xx];
                         n += 1.0;
-                        if let (Some(v), Some(src)) = (valid.as_mut(), self.valid.as_ref()) {
-                            v[y * w + x] &= src[yy * self.w + xx];
+                        if let (Some(v), Some(src)) = (weight.as_mut(), self.weight.as_ref()) {
+                            v[y * w + x] = v[y * w + x].min(src[yy * self.w + xx]);
                         }
                     }
                 }
                 data[y * w + x] = s / n;
             }
         }
-        Grey { w, h, data, valid }
+        let counted = weight.as_ref().map_or((w * h) as f32, |v| v.iter().sum());
+        Grey { w, h, data, weight, counted }
     }
 
     /// Mean absolute difference between `self` at (x, y) and `next` at (x + dx, y + dy) over
@@ -168,38 +233,34 @@ impl Grey {
         if x1 <= x0 || y1 <= y0 {
             return None;
         }
-        let mut n = ((x1 - x0) * (y1 - y0)) as usize;
+        let n = ((x1 - x0) * (y1 - y0)) as usize;
         if (n as f64) < MIN_OVERLAP * (self.w * self.h) as f64 {
             return None;
         }
-        let mut s = 0.0f32;
-        match (&self.valid, &next.valid) {
-            (Some(va), Some(vb)) => {
-                n = 0;
+        let rows = |y: isize| ((y * w + x0) as usize..(y * w + x1) as usize, ((y + dy) * w + x0 + dx) as usize..((y + dy) * w + x1 + dx) as usize);
+        match (&self.weight, &next.weight) {
+            (Some(wa), Some(wb)) => {
+                let (mut s, mut n) = (0.0f32, 0.0f32);
                 for y in y0..y1 {
-                    let (ia, ib) = ((y * w + x0) as usize, ((y + dy) * w + x0 + dx) as usize);
-                    let len = (x1 - x0) as usize;
-                    for k in 0..len {
-                        if va[ia + k] && vb[ib + k] {
-                            s += (self.data[ia + k] - next.data[ib + k]).abs();
-                            n += 1;
-                        }
-                    }
+                    let (ra, rb) = rows(y);
+                    let (ds, dn) = weighted_sad(&self.data[ra.clone()], &next.data[rb.clone()], &wa[ra], &wb[rb]);
+                    s += ds;
+                    n += dn;
                 }
-                let counted = va.iter().filter(|&&v| v).count().min(vb.iter().filter(|&&v| v).count());
-                if (n as f64) < MIN_OVERLAP * counted as f64 || n == 0 {
+                if n < MIN_OVERLAP as f32 * self.counted.min(next.counted) || n == 0.0 {
                     return None;
                 }
+                Some(s / n)
             }
             _ => {
+                let mut s = 0.0f32;
                 for y in y0..y1 {
-                    let a = &self.data[(y * w + x0) as usize..(y * w + x1) as usize];
-                    let b = &next.data[((y + dy) * w + x0 + dx) as usize..((y + dy) * w + x1 + dx) as usize];
-                    s += a.iter().zip(b).map(|(p, q)| (p - q).abs()).sum::<f32>();
+                    let (ra, rb) = rows(y);
+                    s += sad(&self.data[ra], &next.data[rb]);
                 }
+                Some(s / n as f32)
             }
         }
-        Some(s / n as f32)
     }
 
     /// The best shift within the window, its residual, and how much better it is than the
@@ -316,8 +377,9 @@ mod tests {
                 mask.data[y * 64 + x] = true;
             }
         }
-        let a = Thumb::from_frame_excluding(&overlay(textured(640, 480, 0, 0)), Some(&mask));
-        let b = Thumb::from_frame_excluding(&overlay(textured(640, 480, 0, 36)), Some(&mask));
+        let ex = ThumbExclusion::new(&mask, 640, 480).expect("a mask");
+        let a = Thumb::from_frame_excluding(&overlay(textured(640, 480, 0, 0)), Some(&ex));
+        let b = Thumb::from_frame_excluding(&overlay(textured(640, 480, 0, 36)), Some(&ex));
         let s = estimate_shift(&a, &b).expect("a shift");
         assert!(s.dx.abs() <= 2.0 && (s.dy - 36.0).abs() <= 2.0, "estimated as {s:?}");
     }
