@@ -143,3 +143,31 @@ fn burned_in_overlay_is_found_and_the_seabed_is_not_excluded() {
     let none = overlay_exclusion(&frames, w, h);
     assert!(none.map_or(0, |m| m.count()) < w * h / 100, "no overlay, (almost) nothing excluded");
 }
+
+/// The review resizes full-resolution frames for the detector itself, while training and
+/// evaluation frames come scaled by swscale: the two must agree, or the review scores aliasing
+/// the model never saw (a point-sampled bilinear resize: 99.9th percentile 6 grey levels off,
+/// the tent filter 4).
+#[test]
+fn frames_resized_for_the_detector_match_the_decoders_scaling() {
+    use vip_review::ingest::{self, IngestOptions, Sampling};
+    use vip_review::novelty::TrainImage;
+    let (dir, _) = common::synth_clip(1.0, 21, 2, (640, 480), false);
+    let video = dir.path().join("video.mp4");
+    let scaled = IngestOptions { sampling: Sampling::Every(5), size: Some((224, 224)), ..Default::default() };
+    let full = IngestOptions { sampling: Sampling::Every(5), ..Default::default() };
+    let (mut a, mut b) = (ingest::open(&video, &scaled).unwrap(), ingest::open(&video, &full).unwrap());
+    let mut frames = 0;
+    while let (Some(fa), Some(fb)) = (a.next_frame().unwrap(), b.next_frame().unwrap()) {
+        assert_eq!(fa.index, fb.index);
+        let ta = TrainImage::from_frame(&fa, 224, 224);
+        let tb = TrainImage::from_frame(&fb, 224, 224);
+        let mut d: Vec<u8> = ta.planar.iter().zip(&tb.planar).map(|(&x, &y)| x.abs_diff(y)).collect();
+        let mad = d.iter().map(|&v| v as f64).sum::<f64>() / d.len() as f64;
+        d.sort_unstable();
+        let p999 = d[d.len() * 999 / 1000];
+        assert!(mad < 1.0 && p999 <= 5, "frame {}: mean difference {mad:.2} grey levels, 99.9th percentile {p999}", fa.index);
+        frames += 1;
+    }
+    assert_eq!(frames, 5);
+}

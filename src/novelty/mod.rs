@@ -40,7 +40,10 @@ impl TrainImage {
         self.planar.iter().map(|&v| v as f32 * (1.0 / 255.0))
     }
 
-    /// Converts a frame, resizing (bilinear) to `width`×`height` when its size differs.
+    /// Converts a frame, resizing to `width`×`height` when its size differs. The filter is a
+    /// tent whose width follows the scale (on a downscale it spans the source pixels each output
+    /// pixel covers), as swscale's bilinear filter is: training frames come scaled by swscale,
+    /// and a point-sampled resize would alias sand and specks into errors the model never saw.
     pub fn from_frame(frame: &Frame, width: usize, height: usize) -> Self {
         let (fw, fh) = (frame.width as usize, frame.height as usize);
         let mut planar = vec![0u8; 3 * width * height];
@@ -51,27 +54,65 @@ impl TrainImage {
                     planar[c * plane + i] = frame.rgb[i * 3 + c];
                 }
             }
-        } else {
-            let (sx, sy) = (fw as f32 / width as f32, fh as f32 / height as f32);
-            for y in 0..height {
-                let fy = ((y as f32 + 0.5) * sy - 0.5).clamp(0.0, (fh - 1) as f32);
-                let (y0, ty) = (fy as usize, fy - (fy as usize) as f32);
-                let y1 = (y0 + 1).min(fh - 1);
-                for x in 0..width {
-                    let fx = ((x as f32 + 0.5) * sx - 0.5).clamp(0.0, (fw - 1) as f32);
-                    let (x0, tx) = (fx as usize, fx - (fx as usize) as f32);
-                    let x1 = (x0 + 1).min(fw - 1);
+            return TrainImage { width, height, planar };
+        }
+        let xs = tent_weights(fw, width);
+        let ys = tent_weights(fh, height);
+        // Horizontal pass into f32 rows (source rows × output width × 3), then vertical.
+        let mut tmp = vec![0.0f32; fh * width * 3];
+        for y in 0..fh {
+            let src = &frame.rgb[y * fw * 3..(y + 1) * fw * 3];
+            let dst = &mut tmp[y * width * 3..(y + 1) * width * 3];
+            for (x, (start, w)) in xs.iter().enumerate() {
+                let mut acc = [0.0f32; 3];
+                for (k, &wt) in w.iter().enumerate() {
+                    let p = &src[(start + k) * 3..(start + k) * 3 + 3];
                     for c in 0..3 {
-                        let p = |xx: usize, yy: usize| frame.rgb[(yy * fw + xx) * 3 + c] as f32;
-                        let top = p(x0, y0) + (p(x1, y0) - p(x0, y0)) * tx;
-                        let bottom = p(x0, y1) + (p(x1, y1) - p(x0, y1)) * tx;
-                        planar[c * plane + y * width + x] = (top + (bottom - top) * ty + 0.5) as u8;
+                        acc[c] += wt * p[c] as f32;
                     }
+                }
+                dst[x * 3..x * 3 + 3].copy_from_slice(&acc);
+            }
+        }
+        for (y, (start, w)) in ys.iter().enumerate() {
+            for x in 0..width {
+                let mut acc = [0.0f32; 3];
+                for (k, &wt) in w.iter().enumerate() {
+                    let p = &tmp[((start + k) * width + x) * 3..][..3];
+                    for c in 0..3 {
+                        acc[c] += wt * p[c];
+                    }
+                }
+                for c in 0..3 {
+                    planar[c * plane + y * width + x] = (acc[c] + 0.5).clamp(0.0, 255.0) as u8;
                 }
             }
         }
         TrainImage { width, height, planar }
     }
+}
+
+/// For each of `dst` output samples along an axis of `src` input samples: the first input
+/// sample and the normalised weights of a tent filter centred on the output sample, half-width
+/// one output pixel in input units (at least one input pixel).
+fn tent_weights(src: usize, dst: usize) -> Vec<(usize, Vec<f32>)> {
+    let scale = src as f64 / dst as f64;
+    let radius = scale.max(1.0);
+    (0..dst)
+        .map(|i| {
+            let centre = (i as f64 + 0.5) * scale - 0.5;
+            let lo = (((centre - radius).floor() as isize + 1).max(0) as usize).min(src - 1);
+            let hi = (((centre + radius).ceil() as isize - 1).max(0) as usize).min(src - 1);
+            let mut w: Vec<f32> = (lo..=hi.max(lo)).map(|j| (1.0 - ((j as f64 - centre).abs() / radius)).max(0.0) as f32).collect();
+            let sum: f32 = w.iter().sum();
+            if sum > 0.0 {
+                w.iter_mut().for_each(|v| *v /= sum);
+            } else {
+                w = vec![1.0];
+            }
+            (lo, w)
+        })
+        .collect()
 }
 
 /// Frames of `inputs` at the model's input size, sampled by `sampling`: the training set of a
