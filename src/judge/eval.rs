@@ -12,9 +12,9 @@ use serde::Serialize;
 use super::features::features;
 use super::svm::{Classifier, Sample, SvmError, SvmSettings};
 use crate::ingest::{IngestError, IngestOptions, Sampling};
-use crate::novelty::eval::MIN_VISIBLE_PX;
 use crate::rng::Rng;
 use crate::synth::truth::Truth;
+use crate::track::eval::visible_boxes_where;
 use crate::track::{crop, TrackBox, CROP_SIZE};
 
 /// Crops of one object.
@@ -90,24 +90,18 @@ impl CropSet {
         let mut objects = Vec::new();
         for (d, dir) in dirs.iter().enumerate() {
             let truth = Truth::load(&dir.join("truth.json")).map_err(EvalError::Truth)?;
-            let mut boxes: HashMap<u64, Vec<(u32, TrackBox)>> = HashMap::new();
-            for o in &truth.objects {
-                let clear = |b: &&crate::synth::truth::FrameBox| {
-                    let cut = b.x0 == 0 || b.y0 == 0 || b.x1 >= truth.width || b.y1 >= truth.height;
-                    let under = truth.overlay_regions.iter().any(|r| b.x0 < r[2] && r[0] < b.x1 && b.y0 < r[3] && r[1] < b.y1);
-                    !cut && !under
-                };
-                for b in o.boxes.iter().filter(|b| b.area >= MIN_VISIBLE_PX).filter(clear) {
-                    let tb = TrackBox { frame_index: b.frame, time_s: b.frame as f64 / truth.fps, x0: b.x0 as f64, y0: b.y0 as f64, x1: b.x1 as f64, y1: b.y1 as f64, score: 0.0 };
-                    boxes.entry(b.frame).or_default().push((o.id, tb));
-                }
-            }
+            let boxes = visible_boxes_where(&truth, |b| {
+                let cut = b.x0 == 0 || b.y0 == 0 || b.x1 >= truth.width || b.y1 >= truth.height;
+                let under = truth.overlay_regions.iter().any(|r| b.x0 < r[2] && r[0] < b.x1 && b.y0 < r[3] && r[1] < b.y1);
+                !cut && !under
+            });
             let mut crops: HashMap<u32, Vec<Vec<u8>>> = HashMap::new();
             let ingest = IngestOptions { sampling: Sampling::Fps(fps), ..IngestOptions::default() };
             let mut source = crate::ingest::open(&dir.join("video.mp4"), &ingest)?;
             while let Some(f) = source.next_frame()? {
                 for (id, b) in boxes.get(&f.index).into_iter().flatten() {
-                    crops.entry(*id).or_default().push(crop(&f, b, (1.0, 1.0)));
+                    let tb = TrackBox { frame_index: b.frame, time_s: f.time_s, x0: b.x0 as f64, y0: b.y0 as f64, x1: b.x1 as f64, y1: b.y1 as f64, score: 0.0 };
+                    crops.entry(*id).or_default().push(crop(&f, &tb, (1.0, 1.0)));
                 }
             }
             for o in &truth.objects {

@@ -78,12 +78,16 @@ fn overlaps(t: &TrackBox, g: &FrameBox) -> bool {
 /// Truth boxes of every analysed frame: frame index → (object id, box), for objects showing at
 /// least `MIN_VISIBLE_PX` pixels there.
 pub fn visible_boxes(truth: &Truth, analysed: &HashSet<u64>) -> HashMap<u64, Vec<(u32, FrameBox)>> {
+    visible_boxes_where(truth, |b| analysed.contains(&b.frame))
+}
+
+/// Truth boxes by frame index, (object id, box), of objects showing at least
+/// `MIN_VISIBLE_PX` pixels there, for the boxes `keep` accepts.
+pub fn visible_boxes_where(truth: &Truth, keep: impl Fn(&FrameBox) -> bool) -> HashMap<u64, Vec<(u32, FrameBox)>> {
     let mut by_frame: HashMap<u64, Vec<(u32, FrameBox)>> = HashMap::new();
     for o in &truth.objects {
-        for b in &o.boxes {
-            if b.area >= MIN_VISIBLE_PX && analysed.contains(&b.frame) {
-                by_frame.entry(b.frame).or_default().push((o.id, *b));
-            }
+        for b in o.boxes.iter().filter(|b| b.area >= MIN_VISIBLE_PX && keep(b)) {
+            by_frame.entry(b.frame).or_default().push((o.id, *b));
         }
     }
     by_frame
@@ -213,24 +217,14 @@ fn truth_tracks(truth: &Truth, video: &Path, ingest: &IngestOptions) -> Result<(
     // Overlays found as the review finds them (at its detector's size).
     let spread = crate::ingest::spread_frames(video, crate::novelty::infer::OVERLAY_SAMPLE_FRAMES, ingest, false).unwrap_or_default();
     tracker.exclude(crate::novelty::infer::overlay_exclusion(&spread, 224, 224));
-    let by_frame = {
-        let mut m: HashMap<u64, Vec<FrameBox>> = HashMap::new();
-        for o in &truth.objects {
-            for b in &o.boxes {
-                if b.area >= MIN_VISIBLE_PX {
-                    m.entry(b.frame).or_default().push(*b);
-                }
-            }
-        }
-        m
-    };
+    let by_frame = visible_boxes_where(truth, |_| true);
     while let Some(f) = source.next_frame()? {
         analysed.insert(f.index);
         let boxes = by_frame
             .get(&f.index)
             .into_iter()
             .flatten()
-            .map(|b| Detection { x0: b.x0, y0: b.y0, x1: b.x1, y1: b.y1, max_error: 255.0, mean_error: 255.0, area: b.area })
+            .map(|(_, b)| Detection { x0: b.x0, y0: b.y0, x1: b.x1, y1: b.y1, max_error: 255.0, mean_error: 255.0, area: b.area })
             .collect::<Vec<_>>();
         let scored = ScoredFrame { index: f.index, time_s: f.time_s, score: 0.0, anomalous: !boxes.is_empty(), boxes };
         all.extend(tracker.push(&f, &scored, None));
