@@ -11,6 +11,7 @@ pub mod progress;
 pub mod novelty;
 pub mod review;
 pub mod rng;
+pub mod store;
 pub mod synth;
 pub mod timefmt;
 pub mod track;

@@ -9,7 +9,7 @@ use clap::{Args, Parser, Subcommand};
 
 use vip_review::ingest::{parse_size, IngestOptions, Sampling};
 use vip_review::progress::Progress;
-use vip_review::review::{review, DetectorChoice, ReviewConfig};
+use vip_review::review::{default_knowledge_path, review, DetectorChoice, KnowledgeChoice, ReviewConfig};
 use vip_review::synth::objects::{class_index, CLASSES};
 use vip_review::synth::water::WaterType;
 use vip_review::synth::{self, SynthConfig};
@@ -63,6 +63,14 @@ struct ReviewArgs {
     /// Decode and sample only: no novelty detection.
     #[arg(long)]
     no_detector: bool,
+    /// The class library (SQLite) objects are judged against and new classes go to, carried
+    /// from one inspection to the next. Default: $XDG_DATA_HOME/vip-review/knowledge.sqlite
+    /// (~/.local/share/vip-review/knowledge.sqlite).
+    #[arg(long, value_name = "FILE", conflicts_with = "no_knowledge")]
+    knowledge: Option<PathBuf>,
+    /// Judge objects against a library kept in memory for this run only (nothing read or kept).
+    #[arg(long)]
+    no_knowledge: bool,
 }
 
 #[derive(Subcommand, Debug)]
@@ -87,6 +95,81 @@ enum Command {
     /// probabilities) on crops of synth objects, split by object: feature choice, a grid search
     /// of C and gamma, held-out accuracy, and accuracy against the number of classes.
     EvalClassifier(EvalClassifierArgs),
+    /// Train the learned stop rule (DRQN: LSTM(32) → Dense(16) → Dense(3)) on episodes drawn
+    /// from synth dives: each episode is one object's crop sequence judged by a classifier
+    /// trained on a random subset of classes that holds the object's class or not.
+    TrainStopRule(TrainStopArgs),
+    /// Compare stop rules on held-out episodes: DRQN variants (gamma, step reward) against the
+    /// thesis's baselines (a dense net on the first crop, on the last crop) and a tuned
+    /// confidence/entropy threshold rule; mean crops used and known/new accuracy ± 95 % CI.
+    EvalStopRule(EvalStopArgs),
+}
+
+#[derive(Args, Debug)]
+struct EpisodeArgs {
+    /// Synth output folders with ground truth (objects of at least three classes).
+    #[arg(long, required = true, num_args = 1.., value_name = "DIR")]
+    truth: Vec<PathBuf>,
+    /// Analysed frames per second of video.
+    #[arg(long, default_value_t = 5.0)]
+    fps: f64,
+    /// Crops per object sequence, at most (evenly spread over the frames it shows in).
+    #[arg(long, default_value_t = 20)]
+    max_crops: usize,
+    /// Random classifiers for the training episodes, and objects each judges.
+    #[arg(long, default_value_t = 30)]
+    classifiers: usize,
+    #[arg(long, default_value_t = 40)]
+    per_classifier: usize,
+    /// Training episodes (the thesis's 1200) and how many of them act at random (200).
+    #[arg(long, default_value_t = 1200)]
+    episodes: usize,
+    #[arg(long, default_value_t = 200)]
+    random_episodes: usize,
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// The random classifiers' SVM C and gamma (default: the classifier's own settings).
+    #[arg(long)]
+    svm_c: Option<f64>,
+    #[arg(long)]
+    svm_gamma: Option<f64>,
+}
+
+#[derive(Args, Debug)]
+struct TrainStopArgs {
+    #[command(flatten)]
+    episodes: EpisodeArgs,
+    /// Discount and reward per extra crop (the thesis's best: 0.99 and 0).
+    #[arg(long, default_value_t = 0.99)]
+    gamma: f32,
+    #[arg(long, default_value_t = 0.0, allow_negative_numbers = true)]
+    step_reward: f32,
+    /// Where the weights go (safetensors).
+    #[arg(long, required = true, value_name = "FILE")]
+    out: PathBuf,
+}
+
+#[derive(Args, Debug)]
+struct EvalStopArgs {
+    #[command(flatten)]
+    episodes: EpisodeArgs,
+    /// Random classifiers for the test episodes, and objects each judges.
+    #[arg(long, default_value_t = 12)]
+    test_classifiers: usize,
+    #[arg(long, default_value_t = 50)]
+    test_per_classifier: usize,
+    /// Trainings per variant (test episodes pooled over them).
+    #[arg(long, default_value_t = 3)]
+    repeats: usize,
+    /// Stop-rule weights to score as well (e.g. the shipped models/stop-rule.safetensors).
+    #[arg(long, value_name = "FILE")]
+    model: Vec<PathBuf>,
+    /// Also write the table as JSON.
+    #[arg(long, value_name = "FILE")]
+    json: Option<PathBuf>,
+    /// Only the baselines (no DRQN trainings): a quick look at how separable the episodes are.
+    #[arg(long)]
+    baselines_only: bool,
 }
 
 #[derive(Args, Debug)]
@@ -290,6 +373,8 @@ fn run(cli: Cli) -> Result<ExitCode> {
         Some(Command::EvalDetector(args)) => run_eval(args, cli.quiet),
         Some(Command::EvalObjects(args)) => run_eval_objects(args, cli.quiet),
         Some(Command::EvalClassifier(args)) => run_eval_classifier(args),
+        Some(Command::TrainStopRule(args)) => run_train_stop(args),
+        Some(Command::EvalStopRule(args)) => run_eval_stop(args),
         None => run_review(cli.review, cli.quiet),
     }
 }
@@ -308,13 +393,18 @@ fn run_review(args: ReviewArgs, quiet: bool) -> Result<ExitCode> {
     }
     let cfg = ReviewConfig {
         inputs: args.inputs,
-        out,
+        out: out.clone(),
         ingest: IngestOptions { sampling, size: args.size, threads: args.threads, stills_interval_s: args.stills_interval },
         quiet,
         detector: match (args.model, args.no_detector) {
             (Some(p), _) => DetectorChoice::Model(p),
             (None, true) => DetectorChoice::None,
             (None, false) => DetectorChoice::SelfFit,
+        },
+        knowledge: match (args.knowledge, args.no_knowledge) {
+            (Some(p), _) => KnowledgeChoice::File(p),
+            (None, true) => KnowledgeChoice::InMemory,
+            (None, false) => KnowledgeChoice::File(default_knowledge_path(&out)),
         },
     };
     let summary = review(&cfg)?;
@@ -356,7 +446,19 @@ fn run_review(args: ReviewArgs, quiet: bool) -> Result<ExitCode> {
                 input.decode_fps,
                 input.damage.summary()
             );
+            if input.objects > 0 && summary.knowledge.is_some() {
+                println!("{}: {} objects: {} known, {} new (now classes)", input.path.display(), input.objects, input.objects_known, input.objects_new);
+            }
         }
+    }
+    if let Some(k) = &summary.knowledge {
+        println!(
+            "class library {}: {} classes ({} at start), {} retrainings",
+            k.path.as_ref().map_or("(in memory)".to_string(), |p| p.display().to_string()),
+            k.classes.len(),
+            k.classes_at_start,
+            k.retrainings
+        );
     }
     println!("report: {}", cfg.out.join("review.json").display());
     Ok(if summary.failed_inputs() > 0 { ExitCode::from(3) } else { ExitCode::SUCCESS })
@@ -585,6 +687,85 @@ fn run_eval_classifier(args: EvalClassifierArgs) -> Result<ExitCode> {
     }
     if let Some(path) = &args.json {
         std::fs::write(path, serde_json::to_string_pretty(&json)?).with_context(|| format!("{}", path.display()))?;
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+fn episodes(a: &EpisodeArgs, test: Option<(usize, usize)>) -> Result<vip_review::judge::stop_eval::Episodes> {
+    use vip_review::judge::stop_eval::{EpisodePlan, Episodes};
+    if !(a.fps > 0.0) || a.max_crops < 2 || a.classifiers == 0 || a.per_classifier == 0 {
+        bail!("--fps, --classifiers and --per-classifier must be positive and --max-crops at least 2");
+    }
+    let train = EpisodePlan { classifiers: a.classifiers, per_classifier: a.per_classifier, seed: a.seed };
+    let test = test.map(|(c, p)| EpisodePlan { classifiers: c, per_classifier: p, seed: a.seed + 1000 });
+    let d = vip_review::judge::svm::SvmSettings::default();
+    let svm = vip_review::judge::svm::SvmSettings { c: a.svm_c.unwrap_or(d.c), gamma: a.svm_gamma.unwrap_or(d.gamma) };
+    let ep = Episodes::build(&a.truth, a.fps, a.max_crops, svm, train, test)?;
+    let mean = |t: &[vip_review::judge::env::Trace]| t.iter().map(|t| t.len()).sum::<usize>() as f64 / t.len().max(1) as f64;
+    println!(
+        "{} classes, {} objects; {} training episodes ({:.1} crops each), {} test episodes ({:.1} crops each), built in {:.1} s",
+        ep.classes,
+        ep.objects,
+        ep.train.len(),
+        mean(&ep.train),
+        ep.test.len(),
+        mean(&ep.test),
+        ep.seconds
+    );
+    Ok(ep)
+}
+
+fn drqn_settings(a: &EpisodeArgs) -> vip_review::judge::stop_rule::DrqnSettings {
+    vip_review::judge::stop_rule::DrqnSettings { episodes: a.episodes, random_episodes: a.random_episodes, seed: a.seed, ..Default::default() }
+}
+
+fn run_train_stop(args: TrainStopArgs) -> Result<ExitCode> {
+    use vip_review::judge::stop_rule::{decide, outcome, save, train, DrqnSettings};
+    let ep = episodes(&args.episodes, None)?;
+    let s = DrqnSettings { gamma: args.gamma, step_reward: args.step_reward, ..drqn_settings(&args.episodes) };
+    let (rule, vars, report) = train(&ep.train, &s)?;
+    let o = outcome(&ep.train, |t| decide(&rule, t).unwrap_or((false, t.len())));
+    save(&vars, &report, &args.out)?;
+    println!(
+        "{}: {} episodes, {} updates in {:.1} s; on its training episodes {:.1}% right with {:.2} crops (mean reward of the last 200 episodes {:.2})",
+        args.out.display(),
+        report.episodes,
+        report.updates,
+        report.seconds,
+        100.0 * o.accuracy(),
+        o.mean_crops(),
+        report.final_mean_reward
+    );
+    Ok(ExitCode::SUCCESS)
+}
+
+fn run_eval_stop(args: EvalStopArgs) -> Result<ExitCode> {
+    use vip_review::judge::stop_eval::table;
+    use vip_review::judge::stop_rule::StopRule;
+    let ep = episodes(&args.episodes, Some((args.test_classifiers, args.test_per_classifier)))?;
+    if ep.test.is_empty() {
+        bail!("no test episodes: the folders hold too few objects");
+    }
+    let models: Vec<(String, StopRule)> = args.model.iter().map(|p| Ok((p.display().to_string(), StopRule::load(p)?))).collect::<Result<_>>()?;
+    let extra: Vec<(String, &StopRule)> = models.iter().map(|(n, r)| (n.clone(), r)).collect();
+    let variants: &[(f32, f32)] = if args.baselines_only { &[] } else { vip_review::judge::stop_eval::VARIANTS };
+    let rows = table(&ep, &drqn_settings(&args.episodes), args.repeats.max(1), variants, &extra, |name| eprintln!("training {name}"))?;
+    println!("{:<52} {:>10} {:>16} {:>8} {:>8} {:>9}", "rule (held-out episodes)", "mean crops", "accuracy ± CI", "known", "new", "train s");
+    for r in &rows {
+        let o = &r.outcome;
+        println!(
+            "{:<52} {:>10.2} {:>9.1} ± {:<4.1} {:>7.1}% {:>7.1}% {:>9.1}",
+            r.name,
+            o.mean_crops(),
+            100.0 * o.accuracy(),
+            100.0 * o.ci95(),
+            100.0 * o.known_accuracy,
+            100.0 * o.new_accuracy,
+            r.train_seconds
+        );
+    }
+    if let Some(path) = &args.json {
+        std::fs::write(path, serde_json::to_string_pretty(&rows)?).with_context(|| format!("{}", path.display()))?;
     }
     Ok(ExitCode::SUCCESS)
 }

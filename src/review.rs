@@ -19,7 +19,9 @@ use crate::novelty::infer::{Detector, ScoredFrame, OVERLAY_SAMPLE_FRAMES};
 use crate::novelty::selffit::{fit_to_footage, FitBudget, FitReport};
 use crate::novelty::NoveltyError;
 use crate::progress::Progress;
-use crate::track::{Track, TrackerParams, Tracker, TrackerStats};
+use crate::judge::knowledge::{Decision, Knowledge, KnowledgeError, KnowledgeSettings};
+use crate::judge::stop_rule::StopRule;
+use crate::track::{Track, TrackerParams, Tracker, TrackerStats, CROP_SIZE};
 
 /// Frames scored together.
 const BATCH: usize = 16;
@@ -32,6 +34,26 @@ pub struct ReviewConfig {
     pub ingest: IngestOptions,
     pub quiet: bool,
     pub detector: DetectorChoice,
+    /// The class library objects are judged against and new classes are added to.
+    pub knowledge: KnowledgeChoice,
+}
+
+/// Where the class library lives.
+#[derive(Clone, Debug, PartialEq)]
+pub enum KnowledgeChoice {
+    /// This SQLite file (created if missing).
+    File(PathBuf),
+    /// A library for this run only, kept in memory.
+    InMemory,
+    /// No known/new decision at all (tracks only).
+    Off,
+}
+
+/// The library file used when none is named: `$XDG_DATA_HOME/vip-review/knowledge.sqlite`
+/// (`~/.local/share/vip-review/knowledge.sqlite` on Linux), or next to the report when there is
+/// no home directory.
+pub fn default_knowledge_path(out: &Path) -> PathBuf {
+    directories::ProjectDirs::from("", "", "vip-review").map(|d| d.data_dir().join("knowledge.sqlite")).unwrap_or_else(|| out.join("knowledge.sqlite"))
 }
 
 /// Where the review's detector comes from.
@@ -54,6 +76,8 @@ pub enum ReviewError {
     Write { path: PathBuf, source: std::io::Error },
     #[error(transparent)]
     Detector(#[from] NoveltyError),
+    #[error("class library: {0}")]
+    Knowledge(#[from] KnowledgeError),
 }
 
 /// The outcome for one input.
@@ -68,6 +92,9 @@ pub struct InputSummary {
     pub detections: u64,
     /// Objects (tracks kept) and what the tracker did.
     pub objects: u64,
+    /// Of those, objects judged new (they became classes) and known.
+    pub objects_new: u64,
+    pub objects_known: u64,
     pub tracker: Option<TrackerStats>,
     /// Fraction of the picture excluded as a burned-in overlay.
     pub overlay_excluded: f64,
@@ -99,6 +126,19 @@ pub struct ReviewSummary {
     pub seconds: f64,
     /// The detector used ("none": ingest only).
     pub detector: String,
+    /// The class library used, its classes at the end, and the stop rule.
+    pub knowledge: Option<KnowledgeSummary>,
+}
+
+#[derive(Clone, Debug, Serialize)]
+pub struct KnowledgeSummary {
+    /// The SQLite file (none: in memory).
+    pub path: Option<PathBuf>,
+    pub classes_at_start: usize,
+    pub classes: Vec<String>,
+    pub retrainings: u32,
+    /// Time objects spent waiting for a retraining classifier.
+    pub wait_seconds: f64,
 }
 
 impl ReviewSummary {
@@ -112,8 +152,9 @@ impl ReviewSummary {
 pub trait Sink {
     /// Scored frames of `video`, in order, a batch at a time.
     fn frames(&mut self, video: &Path, scored: &[ScoredFrame]) -> Result<(), ReviewError>;
-    /// An object of `video` whose track closed.
-    fn object(&mut self, video: &Path, track: &Track) -> Result<(), ReviewError>;
+    /// An object of `video` whose track closed, and what the class library made of it (none
+    /// when the review runs without one).
+    fn object(&mut self, video: &Path, track: &Track, decision: Option<&Decision>) -> Result<(), ReviewError>;
 }
 
 enum Msg {
@@ -132,7 +173,7 @@ impl Sink for NoSink {
     fn frames(&mut self, _: &Path, _: &[ScoredFrame]) -> Result<(), ReviewError> {
         Ok(())
     }
-    fn object(&mut self, _: &Path, _: &Track) -> Result<(), ReviewError> {
+    fn object(&mut self, _: &Path, _: &Track, _: Option<&Decision>) -> Result<(), ReviewError> {
         Ok(())
     }
 }
@@ -148,6 +189,12 @@ pub fn review_with(cfg: &ReviewConfig, extra: &mut dyn Sink) -> Result<ReviewSum
         DetectorChoice::None => None,
     };
     let mut sink = CsvSink::create(&cfg.out, detector.is_some())?;
+    let mut knowledge = match (&cfg.knowledge, &cfg.detector) {
+        (_, DetectorChoice::None) | (KnowledgeChoice::Off, _) => None,
+        (KnowledgeChoice::File(p), _) => Some(Knowledge::open(Some(p), StopRule::shipped().map_err(KnowledgeError::from)?, KnowledgeSettings::default())?),
+        (KnowledgeChoice::InMemory, _) => Some(Knowledge::open(None, StopRule::shipped().map_err(KnowledgeError::from)?, KnowledgeSettings::default())?),
+    };
+    let classes_at_start = knowledge.as_ref().map_or(0, |k| k.class_names().len());
     let mut summary = ReviewSummary {
         tool: format!("vip-review {}", env!("CARGO_PKG_VERSION")),
         out: cfg.out.clone(),
@@ -158,6 +205,7 @@ pub fn review_with(cfg: &ReviewConfig, extra: &mut dyn Sink) -> Result<ReviewSum
             (DetectorChoice::SelfFit, Some(d)) => format!("shipped weights fitted to each input ({})", d.config().describe()),
             _ => "none".into(),
         },
+        knowledge: None,
     };
     for path in &cfg.inputs {
         // Each input is fitted afresh from the shipped weights: the first takes the copy loaded
@@ -170,8 +218,15 @@ pub fn review_with(cfg: &ReviewConfig, extra: &mut dyn Sink) -> Result<ReviewSum
             _ => None,
         };
         let det = if fitted.is_some() { fitted.as_mut() } else { detector.as_mut() };
-        summary.inputs.push(review_input(path, cfg, det, &mut Both(&mut sink, extra))?);
+        summary.inputs.push(review_input(path, cfg, det, knowledge.as_mut(), &mut Both(&mut sink, extra))?);
         summary.seconds = started.elapsed().as_secs_f64();
+        summary.knowledge = knowledge.as_ref().map(|k| KnowledgeSummary {
+            path: k.path().map(Path::to_owned),
+            classes_at_start,
+            classes: k.class_names(),
+            retrainings: k.retrainings,
+            wait_seconds: k.retrain_seconds,
+        });
         // Written after every input, so that an interrupted batch keeps what was done.
         write_json(&summary_path, &summary)?;
     }
@@ -186,13 +241,13 @@ impl Sink for Both<'_> {
         self.0.frames(video, scored)?;
         self.1.frames(video, scored)
     }
-    fn object(&mut self, video: &Path, track: &Track) -> Result<(), ReviewError> {
-        self.0.object(video, track)?;
-        self.1.object(video, track)
+    fn object(&mut self, video: &Path, track: &Track, decision: Option<&Decision>) -> Result<(), ReviewError> {
+        self.0.object(video, track, decision)?;
+        self.1.object(video, track, decision)
     }
 }
 
-fn review_input(path: &Path, cfg: &ReviewConfig, mut detector: Option<&mut Detector>, sink: &mut dyn Sink) -> Result<InputSummary, ReviewError> {
+fn review_input(path: &Path, cfg: &ReviewConfig, mut detector: Option<&mut Detector>, mut knowledge: Option<&mut Knowledge>, sink: &mut dyn Sink) -> Result<InputSummary, ReviewError> {
     let started = Instant::now();
     let mut summary = InputSummary {
         path: path.to_owned(),
@@ -202,6 +257,8 @@ fn review_input(path: &Path, cfg: &ReviewConfig, mut detector: Option<&mut Detec
         frames_anomalous: 0,
         detections: 0,
         objects: 0,
+        objects_new: 0,
+        objects_known: 0,
         tracker: None,
         overlay_excluded: 0.0,
         fit: None,
@@ -280,7 +337,23 @@ fn review_input(path: &Path, cfg: &ReviewConfig, mut detector: Option<&mut Detec
     tracker.exclude(detector.as_deref().and_then(|d| d.exclude.clone()));
     let mut batch: Vec<Frame> = Vec::with_capacity(BATCH);
     let mut failure = None;
-    let flush = |batch: &mut Vec<Frame>, summary: &mut InputSummary, tracker: &mut Tracker, sink: &mut dyn Sink| -> Result<(), ReviewError> {
+    // A closed track: judged against the library, then handed to the sinks.
+    let close = |t: &Track, summary: &mut InputSummary, knowledge: Option<&mut Knowledge>, sink: &mut dyn Sink| -> Result<(), ReviewError> {
+        let decision = match knowledge {
+            Some(k) => Some(k.decide(path, t)?),
+            None => None,
+        };
+        if let Some(d) = &decision {
+            if d.is_new {
+                summary.objects_new += 1;
+            } else {
+                summary.objects_known += 1;
+            }
+        }
+        sink.object(path, t, decision.as_ref())
+    };
+    let flush = |batch: &mut Vec<Frame>, summary: &mut InputSummary, tracker: &mut Tracker, knowledge: Option<&mut Knowledge>, sink: &mut dyn Sink| -> Result<(), ReviewError> {
+        let mut knowledge = knowledge;
         if batch.is_empty() {
             return Ok(());
         }
@@ -296,7 +369,7 @@ fn review_input(path: &Path, cfg: &ReviewConfig, mut detector: Option<&mut Detec
         let motions = tracker.motions(batch);
         for ((f, s), m) in batch.iter().zip(&scored).zip(motions) {
             for t in tracker.push_moved(f, s, None, m) {
-                sink.object(path, &t)?;
+                close(&t, summary, knowledge.as_deref_mut(), sink)?;
             }
         }
         batch.clear();
@@ -313,7 +386,7 @@ fn review_input(path: &Path, cfg: &ReviewConfig, mut detector: Option<&mut Detec
                 progress.set_message(format!("{:.1}× real time", f.time_s / elapsed));
                 batch.push(f);
                 if batch.len() == BATCH && failure.is_none() {
-                    if let Err(e) = flush(&mut batch, &mut summary, &mut tracker, sink) {
+                    if let Err(e) = flush(&mut batch, &mut summary, &mut tracker, knowledge.as_deref_mut(), sink) {
                         failure = Some(e);
                     }
                 }
@@ -327,13 +400,13 @@ fn review_input(path: &Path, cfg: &ReviewConfig, mut detector: Option<&mut Detec
     }
     let _ = decoder.join();
     if failure.is_none() {
-        if let Err(e) = flush(&mut batch, &mut summary, &mut tracker, sink) {
+        if let Err(e) = flush(&mut batch, &mut summary, &mut tracker, knowledge.as_deref_mut(), sink) {
             failure = Some(e);
         }
     }
     if failure.is_none() {
         for t in tracker.finish() {
-            if let Err(e) = sink.object(path, &t) {
+            if let Err(e) = close(&t, &mut summary, knowledge.as_deref_mut(), sink) {
                 failure = Some(e);
                 break;
             }
@@ -370,6 +443,9 @@ struct CsvSink {
     frames: Csv,
     detections: Csv,
     tracks: Csv,
+    objects: Csv,
+    /// report/objects/: the best view of each object as PNG.
+    views: PathBuf,
 }
 
 struct Csv {
@@ -402,6 +478,12 @@ impl CsvSink {
             frames: Csv::create(dir, "frames.csv", "video,frame_index,time_s,score,anomalous,boxes")?,
             detections: Csv::create(dir, "detections.csv", "video,frame_index,time_s,x0,y0,x1,y1,max_error,mean_error,area_model_px")?,
             tracks: Csv::create(dir, "tracks.csv", "video,object,frame_index,time_s,x0,y0,x1,y1,score")?,
+            objects: Csv::create(
+                dir,
+                "objects.csv",
+                "video,object,start_s,end_s,boxes,class,is_new,probability,confidence,entropy,crops_used,decided_by,best_view_frame,best_view_time_s,best_view_png",
+            )?,
+            views: dir.join("objects"),
         })
     }
 }
@@ -422,12 +504,49 @@ impl Sink for CsvSink {
         self.detections.flush()
     }
 
-    fn object(&mut self, video: &Path, track: &Track) -> Result<(), ReviewError> {
+    fn object(&mut self, video: &Path, track: &Track, decision: Option<&Decision>) -> Result<(), ReviewError> {
         let v = csv_field(&video.display().to_string());
         for b in &track.boxes {
             self.tracks.line(format_args!("{v},{},{},{:.6},{:.0},{:.0},{:.0},{:.0},{:.1}", track.id, b.frame_index, b.time_s, b.x0, b.y0, b.x1, b.y1, b.score))?;
         }
-        self.tracks.flush()
+        self.tracks.flush()?;
+        let opt = |x: Option<f64>, d: usize| x.map_or(String::new(), |x| format!("{x:.d$}"));
+        let (first, last) = (track.first(), track.last());
+        let Some(d) = decision else {
+            self.objects.line(format_args!("{v},{},{:.6},{:.6},{},,,,,,,,,,", track.id, first.time_s, last.time_s, track.boxes.len()))?;
+            return self.objects.flush();
+        };
+        let view = track.crops.get(d.best_view);
+        let png = match view {
+            Some(c) => {
+                std::fs::create_dir_all(&self.views).map_err(|source| ReviewError::Write { path: self.views.clone(), source })?;
+                let stem = video.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
+                let name = format!("{stem}-{:05}.png", track.id);
+                let path = self.views.join(&name);
+                image::save_buffer(&path, &c.rgb, CROP_SIZE as u32, CROP_SIZE as u32, image::ColorType::Rgb8)
+                    .map_err(|e| ReviewError::Write { path: path.clone(), source: std::io::Error::other(e.to_string()) })?;
+                format!("objects/{name}")
+            }
+            None => String::new(),
+        };
+        self.objects.line(format_args!(
+            "{v},{},{:.6},{:.6},{},{},{},{},{},{},{},{},{},{},{}",
+            track.id,
+            first.time_s,
+            last.time_s,
+            track.boxes.len(),
+            csv_field(&d.class),
+            d.is_new as u8,
+            opt(d.probability, 4),
+            opt(d.confidence, 4),
+            opt(d.entropy, 4),
+            d.crops_used,
+            csv_field(d.how),
+            view.map_or(String::new(), |c| c.frame_index.to_string()),
+            view.map_or(String::new(), |c| format!("{:.6}", c.time_s)),
+            png
+        ))?;
+        self.objects.flush()
     }
 }
 

@@ -16,6 +16,12 @@ pub fn format_timestamp(unix_s: f64, decimals: usize) -> String {
 }
 
 /// Gregorian date of a count of days since 1970-01-01 (Howard Hinnant's algorithm).
+/// The current time as ISO 8601 UTC, whole seconds.
+pub fn now_iso8601() -> String {
+    let now = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map(|d| d.as_secs_f64()).unwrap_or(0.0);
+    format_timestamp(now.floor(), 0)
+}
+
 pub fn civil_from_days(z: i64) -> (i64, u32, u32) {
     let z = z + 719_468;
     let era = z.div_euclid(146_097);

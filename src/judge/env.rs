@@ -1,0 +1,209 @@
+//! The stop rule's training environment (the thesis's §3.1.4.1): an episode is the crop
+//! sequence of one object judged by one randomly drawn classifier, trained on a random subset
+//! of classes that holds the object's class (a known object) or not (a new one), so that the
+//! rule learns to read the classifier's answers, not one classifier.
+//!
+//! Objects of each class are dealt in key order to three roles: objects the random classifiers
+//! are trained on, objects whose sequences train the rule, and objects whose sequences test
+//! it. A known episode's object is therefore never one its classifier was trained on, as in a
+//! real inspection (another individual of a class seen before).
+
+use rayon::prelude::*;
+use serde::Serialize;
+
+use super::eval::CropSet;
+use super::features::features;
+use super::svm::{Classifier, Judgement, Sample, SvmError, SvmSettings};
+use crate::rng::Rng;
+
+/// Inputs of the rule per crop: [confidence, Δconfidence, entropy, Δentropy, image number].
+pub const STATE_DIM: usize = 5;
+
+/// One object's crops as feature vectors, in the order the camera saw them.
+#[derive(Clone, Debug)]
+pub struct ObjectSequence {
+    pub key: u64,
+    pub class: usize,
+    pub features: Vec<Vec<f64>>,
+}
+
+/// Which part of the data an object serves.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+pub enum Role {
+    /// Trains the random classifiers.
+    Classifier,
+    /// Its sequences train the stop rule.
+    Train,
+    /// Its sequences test the stop rule.
+    Test,
+}
+
+/// The state of step `i` (0-based) from the judgements of crops 0..=i.
+pub fn state(judgements: &[Judgement], i: usize) -> [f32; STATE_DIM] {
+    let j = &judgements[i];
+    let (conf, ent) = (j.confidence, normalised_entropy(j));
+    let (dc, de) = if i == 0 {
+        (0.0, 0.0)
+    } else {
+        let p = &judgements[i - 1];
+        (conf - p.confidence, ent - normalised_entropy(p))
+    };
+    [conf as f32, dc as f32, ent as f32, de as f32, (i + 1) as f32 / 10.0]
+}
+
+/// Entropy in units of ln(classes), so that it reads the same whatever the library's size
+/// (0: sure of one class, 1: no idea).
+pub fn normalised_entropy(j: &Judgement) -> f64 {
+    let k = j.probabilities.len().max(2) as f64;
+    j.entropy / k.ln()
+}
+
+/// One episode: the states of an object's crops under one classifier and the right answer.
+#[derive(Clone, Debug, Serialize)]
+pub struct Trace {
+    pub known: bool,
+    pub states: Vec<[f32; STATE_DIM]>,
+    /// Which classifier of the run judged it, and the object.
+    pub classifier: usize,
+    pub object: u64,
+}
+
+impl Trace {
+    pub fn len(&self) -> usize {
+        self.states.len()
+    }
+    pub fn is_empty(&self) -> bool {
+        self.states.is_empty()
+    }
+}
+
+/// Traces of `objects` judged by `clf`; `known(class)` says whether a class is in it.
+pub fn trace_of(clf: &Classifier, features: &[Vec<f64>], known: bool, classifier: usize, object: u64) -> Trace {
+    let judgements: Vec<Judgement> = features.iter().map(|x| clf.judge(x)).collect();
+    Trace { known, states: (0..judgements.len()).map(|i| state(&judgements, i)).collect(), classifier, object }
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum EnvError {
+    #[error("the environment needs objects of at least 3 classes with 3 objects each; got {0}")]
+    TooFewClasses(usize),
+    #[error(transparent)]
+    Svm(#[from] SvmError),
+}
+
+/// The environment's data: sequences and their roles.
+pub struct Environment {
+    pub classes: Vec<String>,
+    pub objects: Vec<ObjectSequence>,
+    pub roles: Vec<Role>,
+    pub settings: SvmSettings,
+    /// Crops per object used to train a random classifier (evenly spread).
+    pub classifier_crops: usize,
+}
+
+impl Environment {
+    /// Feature sequences of a crop set (objects with at least two crops), roles dealt per class
+    /// in key order: classifier, train, test, classifier, train, test, …
+    pub fn new(set: &CropSet, settings: SvmSettings) -> Result<Self, EnvError> {
+        let mut objects: Vec<ObjectSequence> = set
+            .objects
+            .par_iter()
+            .filter(|o| o.crops.len() >= 2)
+            .map(|o| ObjectSequence { key: o.key, class: o.class, features: o.crops.iter().map(|c| features(c)).collect() })
+            .collect();
+        objects.sort_by_key(|o| (o.class, o.key));
+        let mut roles = Vec::with_capacity(objects.len());
+        let mut seen = vec![0usize; set.classes.len()];
+        for o in &objects {
+            roles.push([Role::Classifier, Role::Train, Role::Test][seen[o.class] % 3]);
+            seen[o.class] += 1;
+        }
+        let usable = seen.iter().filter(|&&n| n >= 3).count();
+        if usable < 3 {
+            return Err(EnvError::TooFewClasses(usable));
+        }
+        Ok(Environment { classes: set.classes.clone(), objects, roles, settings, classifier_crops: 8 })
+    }
+
+    fn usable_classes(&self) -> Vec<usize> {
+        (0..self.classes.len()).filter(|&c| self.roles.iter().zip(&self.objects).filter(|(_, o)| o.class == c).count() >= 3).collect()
+    }
+
+    /// A classifier trained on a random subset of 2 … n−1 classes (the classifier role's
+    /// objects), and that subset.
+    pub fn random_classifier(&self, rng: &mut Rng) -> Result<(Classifier, Vec<usize>), EnvError> {
+        let mut pool = self.usable_classes();
+        for i in (1..pool.len()).rev() {
+            pool.swap(i, rng.below(i + 1));
+        }
+        let k = 2 + rng.below(pool.len() - 2);
+        pool.truncate(k);
+        pool.sort_unstable();
+        let mut samples = Vec::new();
+        for (o, role) in self.objects.iter().zip(&self.roles) {
+            let Some(c) = pool.iter().position(|&p| p == o.class) else { continue };
+            if *role != Role::Classifier {
+                continue;
+            }
+            let n = o.features.len();
+            let take = n.min(self.classifier_crops);
+            for i in 0..take {
+                samples.push(Sample { x: o.features[i * n / take].clone(), class: c, group: o.key });
+            }
+        }
+        let names: Vec<String> = pool.iter().map(|&c| self.classes[c].clone()).collect();
+        Ok((Classifier::train(&names, &samples, self.settings)?, pool))
+    }
+
+    /// `classifiers` random classifiers, each judging `per_classifier` objects of `role`, half
+    /// known and half new (as far as the role's objects allow), in a shuffled order.
+    pub fn traces(&self, role: Role, classifiers: usize, per_classifier: usize, seed: u64) -> Result<Vec<Trace>, EnvError> {
+        let mut rng = Rng::new(seed);
+        let plans: Vec<(u64, u64)> = (0..classifiers).map(|i| (rng.next_u64(), i as u64)).collect();
+        let per: Result<Vec<Vec<Trace>>, EnvError> = plans
+            .into_par_iter()
+            .map(|(s, ci)| {
+                let mut rng = Rng::new(s);
+                let (clf, known) = self.random_classifier(&mut rng)?;
+                let candidates: Vec<&ObjectSequence> = self.objects.iter().zip(&self.roles).filter(|(_, r)| **r == role).map(|(o, _)| o).collect();
+                let (kn, nw): (Vec<&ObjectSequence>, Vec<&ObjectSequence>) = candidates.into_iter().partition(|o| known.contains(&o.class));
+                let mut out = Vec::with_capacity(per_classifier);
+                for i in 0..per_classifier {
+                    let from = if (i % 2 == 0 && !kn.is_empty()) || nw.is_empty() { &kn } else { &nw };
+                    if from.is_empty() {
+                        break;
+                    }
+                    let o = from[rng.below(from.len())];
+                    out.push(trace_of(&clf, &o.features, known.contains(&o.class), ci as usize, o.key));
+                }
+                Ok(out)
+            })
+            .collect();
+        let mut all: Vec<Trace> = per?.into_iter().flatten().collect();
+        for i in (1..all.len()).rev() {
+            all.swap(i, rng.below(i + 1));
+        }
+        Ok(all)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn judgement(p: &[f64], confidence: f64) -> Judgement {
+        let entropy = -p.iter().filter(|&&v| v > 0.0).map(|v| v * v.ln()).sum::<f64>();
+        Judgement { class: 0, probabilities: p.to_vec(), entropy, confidence }
+    }
+
+    #[test]
+    fn states_carry_the_changes_since_the_previous_crop() {
+        let js = vec![judgement(&[0.5, 0.5], 0.2), judgement(&[0.9, 0.1], 1.5)];
+        let s0 = state(&js, 0);
+        assert_eq!([s0[1], s0[3]], [0.0, 0.0]);
+        assert!((s0[2] - 1.0).abs() < 1e-6, "uniform over two classes is entropy 1: {s0:?}");
+        let s1 = state(&js, 1);
+        assert!((s1[0] - 1.5).abs() < 1e-6 && (s1[1] - 1.3).abs() < 1e-6);
+        assert!(s1[3] < 0.0 && (s1[4] - 0.2).abs() < 1e-6, "{s1:?}");
+    }
+}

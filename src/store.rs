@@ -1,0 +1,269 @@
+//! The SQLite files vip-review keeps (sqlx): the class library (`--knowledge`). Every SQL
+//! statement of the crate is in this file. sqlx is asynchronous; the store runs its own
+//! single-thread runtime and offers a blocking interface, so the pipeline stays synchronous.
+
+use std::path::{Path, PathBuf};
+
+use sqlx::sqlite::{SqliteConnectOptions, SqliteJournalMode, SqlitePool, SqlitePoolOptions};
+use sqlx::Row;
+
+#[derive(Debug, thiserror::Error)]
+pub enum StoreError {
+    #[error("{path}: {reason}")]
+    Db { path: PathBuf, reason: String },
+    #[error("{path}: {reason}")]
+    Invalid { path: PathBuf, reason: String },
+}
+
+/// A crop kept in the library.
+#[derive(Clone, Debug, PartialEq)]
+pub struct StoredCrop {
+    pub object_key: String,
+    pub width: u32,
+    pub height: u32,
+    pub rgb: Vec<u8>,
+    pub features: Vec<f64>,
+    pub video: Option<String>,
+    pub frame_index: Option<u64>,
+    pub time_s: Option<f64>,
+}
+
+/// A class as stored.
+#[derive(Clone, Debug, PartialEq)]
+pub struct StoredClass {
+    pub id: i64,
+    pub name: String,
+    pub created_at: String,
+    pub first_video: Option<String>,
+    pub first_time_s: Option<f64>,
+    pub objects: u32,
+    pub crops: Vec<StoredCrop>,
+}
+
+/// The class library's database.
+pub struct KnowledgeStore {
+    path: PathBuf,
+    rt: tokio::runtime::Runtime,
+    pool: SqlitePool,
+}
+
+static KNOWLEDGE_MIGRATIONS: sqlx::migrate::Migrator = sqlx::migrate!("./migrations/knowledge");
+
+impl KnowledgeStore {
+    /// Opens (creating if missing) the library at `path` and brings its schema up to date.
+    pub fn open(path: &Path) -> Result<Self, StoreError> {
+        let db = |e: &dyn std::fmt::Display| StoreError::Db { path: path.to_owned(), reason: e.to_string() };
+        if let Some(parent) = path.parent().filter(|p| !p.as_os_str().is_empty()) {
+            std::fs::create_dir_all(parent).map_err(|e| db(&e))?;
+        }
+        let rt = tokio::runtime::Builder::new_current_thread().enable_all().build().map_err(|e| db(&e))?;
+        let opts = SqliteConnectOptions::new().filename(path).create_if_missing(true).journal_mode(SqliteJournalMode::Wal).foreign_keys(true);
+        let pool = rt
+            .block_on(SqlitePoolOptions::new().max_connections(1).connect_with(opts))
+            .map_err(|e| StoreError::Db { path: path.to_owned(), reason: format!("not an SQLite database we can open ({e})") })?;
+        rt.block_on(KNOWLEDGE_MIGRATIONS.run(&pool))
+            .map_err(|e| StoreError::Invalid { path: path.to_owned(), reason: format!("not a vip-review class library, or a newer one ({e})") })?;
+        Ok(KnowledgeStore { path: path.to_owned(), rt, pool })
+    }
+
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+
+    fn err(&self, e: impl std::fmt::Display) -> StoreError {
+        StoreError::Db { path: self.path.clone(), reason: e.to_string() }
+    }
+
+    pub fn meta(&self, key: &str) -> Result<Option<String>, StoreError> {
+        self.rt
+            .block_on(sqlx::query("SELECT value FROM meta WHERE key = ?").bind(key).fetch_optional(&self.pool))
+            .map(|r| r.map(|r| r.get::<String, _>(0)))
+            .map_err(|e| self.err(e))
+    }
+
+    pub fn set_meta(&self, key: &str, value: &str) -> Result<(), StoreError> {
+        self.rt
+            .block_on(sqlx::query("INSERT INTO meta(key, value) VALUES (?, ?) ON CONFLICT(key) DO UPDATE SET value = excluded.value").bind(key).bind(value).execute(&self.pool))
+            .map(|_| ())
+            .map_err(|e| self.err(e))
+    }
+
+    /// Every class with its crops, by id.
+    pub fn classes(&self) -> Result<Vec<StoredClass>, StoreError> {
+        self.rt.block_on(async {
+            let rows = sqlx::query("SELECT id, name, created_at, first_video, first_time_s, objects FROM classes ORDER BY id").fetch_all(&self.pool).await.map_err(|e| self.err(e))?;
+            let mut out = Vec::with_capacity(rows.len());
+            for r in rows {
+                let id: i64 = r.get(0);
+                let crops = sqlx::query("SELECT object_key, width, height, rgb, features, video, frame_index, time_s FROM crops WHERE class_id = ? ORDER BY id")
+                    .bind(id)
+                    .fetch_all(&self.pool)
+                    .await
+                    .map_err(|e| self.err(e))?
+                    .into_iter()
+                    .map(|c| {
+                        let width: i64 = c.get(1);
+                        let height: i64 = c.get(2);
+                        let rgb: Vec<u8> = c.get(3);
+                        let raw: Vec<u8> = c.get(4);
+                        if rgb.len() != (width * height * 3) as usize || raw.len() % 8 != 0 {
+                            return Err(StoreError::Invalid { path: self.path.clone(), reason: format!("class {id}: a crop's pixels or features have the wrong length") });
+                        }
+                        Ok(StoredCrop {
+                            object_key: c.get(0),
+                            width: width as u32,
+                            height: height as u32,
+                            rgb,
+                            features: raw.chunks_exact(8).map(|b| f64::from_le_bytes(b.try_into().expect("8 bytes"))).collect(),
+                            video: c.get(5),
+                            frame_index: c.get::<Option<i64>, _>(6).map(|v| v as u64),
+                            time_s: c.get(7),
+                        })
+                    })
+                    .collect::<Result<Vec<_>, _>>()?;
+                out.push(StoredClass {
+                    id,
+                    name: r.get(1),
+                    created_at: r.get(2),
+                    first_video: r.get(3),
+                    first_time_s: r.get(4),
+                    objects: r.get::<i64, _>(5) as u32,
+                    crops,
+                });
+            }
+            Ok(out)
+        })
+    }
+
+    /// Adds a class with its crops in one transaction; returns its id.
+    pub fn add_class(&self, name: &str, created_at: &str, first_video: Option<&str>, first_time_s: Option<f64>, crops: &[StoredCrop]) -> Result<i64, StoreError> {
+        self.rt.block_on(async {
+            let mut tx = self.pool.begin().await.map_err(|e| self.err(e))?;
+            let id: i64 = sqlx::query("INSERT INTO classes(name, created_at, first_video, first_time_s, objects) VALUES (?, ?, ?, ?, 1) RETURNING id")
+                .bind(name)
+                .bind(created_at)
+                .bind(first_video)
+                .bind(first_time_s)
+                .fetch_one(&mut *tx)
+                .await
+                .map_err(|e| self.err(e))?
+                .get(0);
+            for c in crops {
+                insert_crop(&mut tx, id, c).await.map_err(|e| self.err(e))?;
+            }
+            tx.commit().await.map_err(|e| self.err(e))?;
+            Ok(id)
+        })
+    }
+
+    /// Adds crops to a class (a known object that also teaches) and counts an object more.
+    pub fn add_object(&self, class_id: i64, crops: &[StoredCrop]) -> Result<(), StoreError> {
+        self.rt.block_on(async {
+            let mut tx = self.pool.begin().await.map_err(|e| self.err(e))?;
+            sqlx::query("UPDATE classes SET objects = objects + 1 WHERE id = ?").bind(class_id).execute(&mut *tx).await.map_err(|e| self.err(e))?;
+            for c in crops {
+                insert_crop(&mut tx, class_id, c).await.map_err(|e| self.err(e))?;
+            }
+            tx.commit().await.map_err(|e| self.err(e))
+        })
+    }
+
+    /// Renames a class; the new name must be free.
+    pub fn rename(&self, from: &str, to: &str) -> Result<(), StoreError> {
+        let done = self.rt.block_on(sqlx::query("UPDATE classes SET name = ? WHERE name = ?").bind(to).bind(from).execute(&self.pool));
+        match done {
+            Ok(r) if r.rows_affected() == 1 => Ok(()),
+            Ok(_) => Err(StoreError::Invalid { path: self.path.clone(), reason: format!("no class named '{from}'") }),
+            Err(e) if e.to_string().contains("UNIQUE") => Err(StoreError::Invalid { path: self.path.clone(), reason: format!("a class named '{to}' exists already (merge them instead)") }),
+            Err(e) => Err(self.err(e)),
+        }
+    }
+
+    /// Moves every crop and object of `from` into `into` and deletes `from`.
+    pub fn merge(&self, from: &str, into: &str) -> Result<(), StoreError> {
+        if from == into {
+            return Err(StoreError::Invalid { path: self.path.clone(), reason: format!("cannot merge '{from}' into itself") });
+        }
+        self.rt.block_on(async {
+            let mut tx = self.pool.begin().await.map_err(|e| self.err(e))?;
+            let id = |name: &str| sqlx::query("SELECT id, objects FROM classes WHERE name = ?").bind(name.to_owned());
+            let a = id(from).fetch_optional(&mut *tx).await.map_err(|e| self.err(e))?;
+            let b = id(into).fetch_optional(&mut *tx).await.map_err(|e| self.err(e))?;
+            let (Some(a), Some(b)) = (a, b) else {
+                return Err(StoreError::Invalid { path: self.path.clone(), reason: format!("both classes must exist: '{from}', '{into}'") });
+            };
+            let (ida, objects_a): (i64, i64) = (a.get(0), a.get(1));
+            let idb: i64 = b.get(0);
+            sqlx::query("UPDATE crops SET class_id = ? WHERE class_id = ?").bind(idb).bind(ida).execute(&mut *tx).await.map_err(|e| self.err(e))?;
+            sqlx::query("UPDATE classes SET objects = objects + ? WHERE id = ?").bind(objects_a).bind(idb).execute(&mut *tx).await.map_err(|e| self.err(e))?;
+            sqlx::query("DELETE FROM classes WHERE id = ?").bind(ida).execute(&mut *tx).await.map_err(|e| self.err(e))?;
+            tx.commit().await.map_err(|e| self.err(e))
+        })
+    }
+
+    /// Counts an object labelled with a class.
+    pub fn count_object(&self, class_id: i64) -> Result<(), StoreError> {
+        self.add_object(class_id, &[])
+    }
+}
+
+async fn insert_crop(tx: &mut sqlx::Transaction<'_, sqlx::Sqlite>, class_id: i64, c: &StoredCrop) -> Result<(), sqlx::Error> {
+    let features: Vec<u8> = c.features.iter().flat_map(|v| v.to_le_bytes()).collect();
+    sqlx::query("INSERT INTO crops(class_id, object_key, width, height, rgb, features, video, frame_index, time_s) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?)")
+        .bind(class_id)
+        .bind(&c.object_key)
+        .bind(c.width as i64)
+        .bind(c.height as i64)
+        .bind(&c.rgb)
+        .bind(features)
+        .bind(&c.video)
+        .bind(c.frame_index.map(|v| v as i64))
+        .bind(c.time_s)
+        .execute(&mut **tx)
+        .await?;
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn crop(key: &str, v: u8) -> StoredCrop {
+        StoredCrop { object_key: key.into(), width: 2, height: 1, rgb: vec![v; 6], features: vec![v as f64, -1.5], video: Some("a.mp4".into()), frame_index: Some(3), time_s: Some(0.6) }
+    }
+
+    #[test]
+    fn classes_survive_reopening_and_can_be_renamed_and_merged() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("kb.sqlite");
+        {
+            let s = KnowledgeStore::open(&p).unwrap();
+            s.add_class("unknown-0001", "2026-12-15T00:00:00Z", Some("a.mp4"), Some(1.0), &[crop("a#1", 1), crop("a#1", 2)]).unwrap();
+            let b = s.add_class("unknown-0002", "2026-12-15T00:00:00Z", None, None, &[crop("a#2", 3)]).unwrap();
+            s.add_object(b, &[crop("a#3", 4)]).unwrap();
+            s.set_meta("next_unknown", "3").unwrap();
+        }
+        let s = KnowledgeStore::open(&p).unwrap();
+        let cs = s.classes().unwrap();
+        assert_eq!(cs.len(), 2);
+        assert_eq!(cs[0].crops, vec![crop("a#1", 1), crop("a#1", 2)]);
+        assert_eq!((cs[1].objects, cs[1].crops.len()), (2, 2));
+        assert_eq!(s.meta("next_unknown").unwrap().as_deref(), Some("3"));
+        s.rename("unknown-0001", "crab").unwrap();
+        assert!(matches!(s.rename("unknown-0002", "crab"), Err(StoreError::Invalid { .. })));
+        assert!(matches!(s.rename("nothing", "x"), Err(StoreError::Invalid { .. })));
+        s.merge("unknown-0002", "crab").unwrap();
+        let cs = s.classes().unwrap();
+        assert_eq!(cs.len(), 1);
+        assert_eq!((cs[0].name.as_str(), cs[0].objects, cs[0].crops.len()), ("crab", 3, 4));
+    }
+
+    #[test]
+    fn a_file_that_is_not_a_library_is_named_in_the_error() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("notes.sqlite");
+        std::fs::write(&p, b"these are my notes, not a database").unwrap();
+        let e = KnowledgeStore::open(&p).err().expect("must fail").to_string();
+        assert!(e.contains("notes.sqlite"), "{e}");
+    }
+}
