@@ -103,6 +103,57 @@ enum Command {
     /// thesis's baselines (a dense net on the first crop, on the last crop) and a tuned
     /// confidence/entropy threshold rule; mean crops used and known/new accuracy ± 95 % CI.
     EvalStopRule(EvalStopArgs),
+    /// The class library, for the human in the loop: list classes, rename one (unknown-0007 →
+    /// a species name), merge two that are one kind.
+    Classes(ClassesArgs),
+    /// Known/new accuracy over a series of synth dives reviewed in order with one class library
+    /// carried between them (starting empty): the learned stop rule against the baselines, each
+    /// given the same series. Objects come from the truth (one track each), so this measures the
+    /// classifier, the stop rule and the library, not the detector.
+    EvalKnowledge(EvalKnowledgeArgs),
+}
+
+#[derive(Args, Debug)]
+struct EvalKnowledgeArgs {
+    /// The series, in review order.
+    #[arg(long, required = true, num_args = 1.., value_name = "DIR")]
+    truth: Vec<PathBuf>,
+    /// Dives whose episodes train the baselines (dense nets, threshold rule); not the series.
+    #[arg(long, required = true, num_args = 1.., value_name = "DIR")]
+    train_truth: Vec<PathBuf>,
+    /// Stop-rule weights (default: the shipped ones).
+    #[arg(long, value_name = "FILE")]
+    model: Option<PathBuf>,
+    /// Analysed frames per second, crops per object at most.
+    #[arg(long, default_value_t = 5.0)]
+    fps: f64,
+    #[arg(long, default_value_t = 20)]
+    max_crops: usize,
+    /// Cosine similarity above which a "new" object is a duplicate of a class.
+    #[arg(long)]
+    duplicate_cosine: Option<f64>,
+    /// Also write the figures as JSON.
+    #[arg(long, value_name = "FILE")]
+    json: Option<PathBuf>,
+}
+
+#[derive(Args, Debug)]
+struct ClassesArgs {
+    /// The library (default: the review's default, $XDG_DATA_HOME/vip-review/knowledge.sqlite).
+    #[arg(long, value_name = "FILE")]
+    knowledge: Option<PathBuf>,
+    #[command(subcommand)]
+    action: Option<ClassAction>,
+}
+
+#[derive(Subcommand, Debug)]
+enum ClassAction {
+    /// List classes with their objects and crops (the default).
+    List,
+    /// Rename a class.
+    Rename { from: String, to: String },
+    /// Merge class FROM into class INTO (its crops and objects move; FROM is deleted).
+    Merge { from: String, into: String },
 }
 
 #[derive(Args, Debug)]
@@ -375,6 +426,8 @@ fn run(cli: Cli) -> Result<ExitCode> {
         Some(Command::EvalClassifier(args)) => run_eval_classifier(args),
         Some(Command::TrainStopRule(args)) => run_train_stop(args),
         Some(Command::EvalStopRule(args)) => run_eval_stop(args),
+        Some(Command::Classes(args)) => run_classes(args),
+        Some(Command::EvalKnowledge(args)) => run_eval_knowledge(args),
         None => run_review(cli.review, cli.quiet),
     }
 }
@@ -766,6 +819,106 @@ fn run_eval_stop(args: EvalStopArgs) -> Result<ExitCode> {
     }
     if let Some(path) = &args.json {
         std::fs::write(path, serde_json::to_string_pretty(&rows)?).with_context(|| format!("{}", path.display()))?;
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+fn run_eval_knowledge(args: EvalKnowledgeArgs) -> Result<ExitCode> {
+    use vip_review::judge::knowledge::{DenseAt, KnowledgeSettings, Policy};
+    use vip_review::judge::knowledge_eval::{run_series, truth_objects, SeriesScore};
+    use vip_review::judge::stop_eval::{EpisodePlan, Episodes};
+    use vip_review::judge::stop_rule::{DenseBaseline, StopRule, ThresholdRule};
+    if !(args.fps > 0.0) || args.max_crops < 2 {
+        bail!("--fps must be positive and --max-crops at least 2");
+    }
+    let mut settings = KnowledgeSettings::default();
+    if let Some(c) = args.duplicate_cosine {
+        settings.duplicate_cosine = c;
+    }
+    let dives = truth_objects(&args.truth, args.fps, args.max_crops)?;
+    println!("series: {} dives, {} objects", dives.len(), dives.iter().map(|d| d.len()).sum::<usize>());
+    let ep = Episodes::build(&args.train_truth, args.fps, args.max_crops, settings.svm, EpisodePlan { classifiers: 30, per_classifier: 40, seed: 1 }, None)?;
+    println!("baselines trained on {} episodes of {} classes", ep.train.len(), ep.classes);
+    let rule = match &args.model {
+        Some(p) => StopRule::load(p)?,
+        None => StopRule::shipped()?,
+    };
+    let threshold = ThresholdRule::tune(&ep.train, 5);
+    let policies: Vec<(String, Policy)> = vec![
+        ("baseline: first crop".into(), Policy::Dense(DenseBaseline::train(&ep.train, |_| 0, 1)?, DenseAt::First)),
+        ("baseline: last crop".into(), Policy::Dense(DenseBaseline::train(&ep.train, |t| t.len() - 1, 1)?, DenseAt::Last)),
+        (format!("threshold rule: {} crops, conf > {:.1}, entropy < {:.2}", threshold.crops, threshold.confidence, threshold.entropy), Policy::Threshold(threshold)),
+        (format!("DRQN ({})", args.model.as_ref().map_or("shipped".to_string(), |p| p.display().to_string())), Policy::Drqn(rule)),
+    ];
+    println!("{:<50} {:>6} {:>10} {:>15} {:>8} {:>8} {:>9} {:>8}", "rule (series, library carried)", "dive", "mean crops", "accuracy ± CI", "known", "new", "labelled", "classes");
+    let mut json = Vec::new();
+    for (name, policy) in policies {
+        let t = std::time::Instant::now();
+        let scores = run_series(&args.truth, &dives, policy, settings)?;
+        eprintln!("{name}: series reviewed in {:.1} s", t.elapsed().as_secs_f64());
+        let mut total = SeriesScore::default();
+        let row = |dive: &str, s: &SeriesScore| {
+            println!(
+                "{:<50} {:>6} {:>10.2} {:>8.1} ± {:<4.1} {:>4}/{:<3} {:>4}/{:<3} {:>5}/{:<3} {:>8}",
+                name,
+                dive,
+                s.mean_crops(),
+                100.0 * s.accuracy(),
+                100.0 * s.ci95(),
+                s.known_right,
+                s.truly_known,
+                s.new_right,
+                s.truly_new,
+                s.labelled_right,
+                s.truly_known,
+                s.classes_after
+            )
+        };
+        for (i, s) in scores.iter().enumerate() {
+            row(&format!("{}", i + 1), s);
+            total.add(s);
+        }
+        row("all", &total);
+        json.push(serde_json::json!({"rule": name, "dives": scores, "all": total}));
+    }
+    if let Some(path) = &args.json {
+        std::fs::write(path, serde_json::to_string_pretty(&json)?).with_context(|| format!("{}", path.display()))?;
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+fn run_classes(args: ClassesArgs) -> Result<ExitCode> {
+    use vip_review::store::KnowledgeStore;
+    let path = args.knowledge.unwrap_or_else(|| default_knowledge_path(std::path::Path::new(".")));
+    if !path.exists() {
+        bail!("{}: no class library here (a review creates it; --knowledge names another)", path.display());
+    }
+    let store = KnowledgeStore::open(&path)?;
+    match args.action.unwrap_or(ClassAction::List) {
+        ClassAction::List => {
+            let classes = store.classes()?;
+            println!("{}: {} classes", path.display(), classes.len());
+            println!("{:<24} {:>7} {:>6}  {:<20}  first seen", "class", "objects", "crops", "created");
+            for c in classes {
+                let first = match (&c.first_video, c.first_time_s) {
+                    (Some(v), Some(t)) => format!("{v} at {}", vip_review::timefmt::format_hms(t, 1)),
+                    (Some(v), None) => v.clone(),
+                    _ => String::new(),
+                };
+                println!("{:<24} {:>7} {:>6}  {:<20}  {first}", c.name, c.objects, c.crops.len(), c.created_at);
+            }
+        }
+        ClassAction::Rename { from, to } => {
+            if to.trim().is_empty() {
+                bail!("the new name is empty");
+            }
+            store.rename(&from, to.trim())?;
+            println!("{from} is now {}", to.trim());
+        }
+        ClassAction::Merge { from, into } => {
+            store.merge(&from, &into)?;
+            println!("{from} merged into {into}");
+        }
     }
     Ok(ExitCode::SUCCESS)
 }

@@ -19,7 +19,7 @@ use crate::novelty::infer::{Detector, ScoredFrame, OVERLAY_SAMPLE_FRAMES};
 use crate::novelty::selffit::{fit_to_footage, FitBudget, FitReport};
 use crate::novelty::NoveltyError;
 use crate::progress::Progress;
-use crate::judge::knowledge::{Decision, Knowledge, KnowledgeError, KnowledgeSettings};
+use crate::judge::knowledge::{Decision, Knowledge, KnowledgeError, KnowledgeSettings, Policy};
 use crate::judge::stop_rule::StopRule;
 use crate::track::{Track, TrackerParams, Tracker, TrackerStats, CROP_SIZE};
 
@@ -76,7 +76,7 @@ pub enum ReviewError {
     Write { path: PathBuf, source: std::io::Error },
     #[error(transparent)]
     Detector(#[from] NoveltyError),
-    #[error("class library: {0}")]
+    #[error(transparent)]
     Knowledge(#[from] KnowledgeError),
 }
 
@@ -191,8 +191,8 @@ pub fn review_with(cfg: &ReviewConfig, extra: &mut dyn Sink) -> Result<ReviewSum
     let mut sink = CsvSink::create(&cfg.out, detector.is_some())?;
     let mut knowledge = match (&cfg.knowledge, &cfg.detector) {
         (_, DetectorChoice::None) | (KnowledgeChoice::Off, _) => None,
-        (KnowledgeChoice::File(p), _) => Some(Knowledge::open(Some(p), StopRule::shipped().map_err(KnowledgeError::from)?, KnowledgeSettings::default())?),
-        (KnowledgeChoice::InMemory, _) => Some(Knowledge::open(None, StopRule::shipped().map_err(KnowledgeError::from)?, KnowledgeSettings::default())?),
+        (KnowledgeChoice::File(p), _) => Some(Knowledge::open(Some(p), Policy::Drqn(StopRule::shipped().map_err(KnowledgeError::from)?), KnowledgeSettings::default())?),
+        (KnowledgeChoice::InMemory, _) => Some(Knowledge::open(None, Policy::Drqn(StopRule::shipped().map_err(KnowledgeError::from)?), KnowledgeSettings::default())?),
     };
     let classes_at_start = knowledge.as_ref().map_or(0, |k| k.class_names().len());
     let mut summary = ReviewSummary {

@@ -57,7 +57,7 @@ impl KnowledgeStore {
             std::fs::create_dir_all(parent).map_err(|e| db(&e))?;
         }
         let rt = tokio::runtime::Builder::new_current_thread().enable_all().build().map_err(|e| db(&e))?;
-        let opts = SqliteConnectOptions::new().filename(path).create_if_missing(true).journal_mode(SqliteJournalMode::Wal).foreign_keys(true);
+        let opts = SqliteConnectOptions::new().filename(path).create_if_missing(true).journal_mode(SqliteJournalMode::Wal).foreign_keys(true).busy_timeout(std::time::Duration::from_secs(60));
         let pool = rt
             .block_on(SqlitePoolOptions::new().max_connections(1).connect_with(opts))
             .map_err(|e| StoreError::Db { path: path.to_owned(), reason: format!("not an SQLite database we can open ({e})") })?;
@@ -135,12 +135,28 @@ impl KnowledgeStore {
         })
     }
 
-    /// Adds a class with its crops in one transaction; returns its id.
-    pub fn add_class(&self, name: &str, created_at: &str, first_video: Option<&str>, first_time_s: Option<f64>, crops: &[StoredCrop]) -> Result<i64, StoreError> {
+    /// Adds a class named `{prefix}-NNNN` with the next free number, with its crops, in one
+    /// write transaction (so that reviews sharing the library at the same time never take the
+    /// same name); returns its id and name.
+    pub fn add_numbered_class(&self, prefix: &str, created_at: &str, first_video: Option<&str>, first_time_s: Option<f64>, crops: &[StoredCrop]) -> Result<(i64, String), StoreError> {
         self.rt.block_on(async {
-            let mut tx = self.pool.begin().await.map_err(|e| self.err(e))?;
+            let mut tx = self.pool.begin_with("BEGIN IMMEDIATE").await.map_err(|e| self.err(e))?;
+            let mut next: u64 = sqlx::query("SELECT value FROM meta WHERE key = 'next_number'")
+                .fetch_optional(&mut *tx)
+                .await
+                .map_err(|e| self.err(e))?
+                .and_then(|r| r.get::<String, _>(0).parse().ok())
+                .unwrap_or(1);
+            let name = loop {
+                let name = format!("{prefix}-{next:04}");
+                next += 1;
+                let taken = sqlx::query("SELECT 1 FROM classes WHERE name = ?").bind(&name).fetch_optional(&mut *tx).await.map_err(|e| self.err(e))?;
+                if taken.is_none() {
+                    break name;
+                }
+            };
             let id: i64 = sqlx::query("INSERT INTO classes(name, created_at, first_video, first_time_s, objects) VALUES (?, ?, ?, ?, 1) RETURNING id")
-                .bind(name)
+                .bind(&name)
                 .bind(created_at)
                 .bind(first_video)
                 .bind(first_time_s)
@@ -151,15 +167,20 @@ impl KnowledgeStore {
             for c in crops {
                 insert_crop(&mut tx, id, c).await.map_err(|e| self.err(e))?;
             }
+            sqlx::query("INSERT INTO meta(key, value) VALUES ('next_number', ?) ON CONFLICT(key) DO UPDATE SET value = excluded.value")
+                .bind(next.to_string())
+                .execute(&mut *tx)
+                .await
+                .map_err(|e| self.err(e))?;
             tx.commit().await.map_err(|e| self.err(e))?;
-            Ok(id)
+            Ok((id, name))
         })
     }
 
     /// Adds crops to a class (a known object that also teaches) and counts an object more.
     pub fn add_object(&self, class_id: i64, crops: &[StoredCrop]) -> Result<(), StoreError> {
         self.rt.block_on(async {
-            let mut tx = self.pool.begin().await.map_err(|e| self.err(e))?;
+            let mut tx = self.pool.begin_with("BEGIN IMMEDIATE").await.map_err(|e| self.err(e))?;
             sqlx::query("UPDATE classes SET objects = objects + 1 WHERE id = ?").bind(class_id).execute(&mut *tx).await.map_err(|e| self.err(e))?;
             for c in crops {
                 insert_crop(&mut tx, class_id, c).await.map_err(|e| self.err(e))?;
@@ -185,7 +206,7 @@ impl KnowledgeStore {
             return Err(StoreError::Invalid { path: self.path.clone(), reason: format!("cannot merge '{from}' into itself") });
         }
         self.rt.block_on(async {
-            let mut tx = self.pool.begin().await.map_err(|e| self.err(e))?;
+            let mut tx = self.pool.begin_with("BEGIN IMMEDIATE").await.map_err(|e| self.err(e))?;
             let id = |name: &str| sqlx::query("SELECT id, objects FROM classes WHERE name = ?").bind(name.to_owned());
             let a = id(from).fetch_optional(&mut *tx).await.map_err(|e| self.err(e))?;
             let b = id(into).fetch_optional(&mut *tx).await.map_err(|e| self.err(e))?;
@@ -238,17 +259,17 @@ mod tests {
         let p = dir.path().join("kb.sqlite");
         {
             let s = KnowledgeStore::open(&p).unwrap();
-            s.add_class("unknown-0001", "2026-12-15T00:00:00Z", Some("a.mp4"), Some(1.0), &[crop("a#1", 1), crop("a#1", 2)]).unwrap();
-            let b = s.add_class("unknown-0002", "2026-12-15T00:00:00Z", None, None, &[crop("a#2", 3)]).unwrap();
+            let (_, a) = s.add_numbered_class("unknown", "2026-12-15T00:00:00Z", Some("a.mp4"), Some(1.0), &[crop("a#1", 1), crop("a#1", 2)]).unwrap();
+            let (b, name) = s.add_numbered_class("unknown", "2026-12-15T00:00:00Z", None, None, &[crop("a#2", 3)]).unwrap();
+            assert_eq!((a.as_str(), name.as_str()), ("unknown-0001", "unknown-0002"));
             s.add_object(b, &[crop("a#3", 4)]).unwrap();
-            s.set_meta("next_unknown", "3").unwrap();
         }
         let s = KnowledgeStore::open(&p).unwrap();
         let cs = s.classes().unwrap();
         assert_eq!(cs.len(), 2);
         assert_eq!(cs[0].crops, vec![crop("a#1", 1), crop("a#1", 2)]);
         assert_eq!((cs[1].objects, cs[1].crops.len()), (2, 2));
-        assert_eq!(s.meta("next_unknown").unwrap().as_deref(), Some("3"));
+        assert_eq!(s.meta("next_number").unwrap().as_deref(), Some("3"));
         s.rename("unknown-0001", "crab").unwrap();
         assert!(matches!(s.rename("unknown-0002", "crab"), Err(StoreError::Invalid { .. })));
         assert!(matches!(s.rename("nothing", "x"), Err(StoreError::Invalid { .. })));
@@ -256,6 +277,30 @@ mod tests {
         let cs = s.classes().unwrap();
         assert_eq!(cs.len(), 1);
         assert_eq!((cs[0].name.as_str(), cs[0].objects, cs[0].crops.len()), ("crab", 3, 4));
+    }
+
+    #[test]
+    fn reviews_sharing_a_library_at_the_same_time_never_take_the_same_class_name() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("kb.sqlite");
+        KnowledgeStore::open(&p).unwrap();
+        let names: Vec<String> = std::thread::scope(|sc| {
+            let hs: Vec<_> = (0..4)
+                .map(|t| {
+                    let p = p.clone();
+                    sc.spawn(move || {
+                        let s = KnowledgeStore::open(&p).unwrap();
+                        (0..5).map(|i| s.add_numbered_class("unknown", "now", None, None, &[crop(&format!("{t}#{i}"), i)]).unwrap().1).collect::<Vec<_>>()
+                    })
+                })
+                .collect();
+            hs.into_iter().flat_map(|h| h.join().unwrap()).collect()
+        });
+        let mut sorted = names.clone();
+        sorted.sort();
+        sorted.dedup();
+        assert_eq!(sorted.len(), 20, "{names:?}");
+        assert_eq!(KnowledgeStore::open(&p).unwrap().classes().unwrap().len(), 20);
     }
 
     #[test]

@@ -4,8 +4,12 @@ mod common;
 
 use std::process::Command;
 
+/// Runs the binary with its default class library in a folder of this test process, never
+/// the user's own data folder.
 fn run(args: &[&str]) -> (i32, String, String) {
-    let out = Command::new(common::bin()).args(args).output().expect("binary runs");
+    static DATA: std::sync::OnceLock<tempfile::TempDir> = std::sync::OnceLock::new();
+    let data = DATA.get_or_init(|| tempfile::tempdir().unwrap());
+    let out = Command::new(common::bin()).args(args).env("XDG_DATA_HOME", data.path()).output().expect("binary runs");
     (out.status.code().unwrap_or(-1), String::from_utf8_lossy(&out.stdout).into(), String::from_utf8_lossy(&out.stderr).into())
 }
 
@@ -96,4 +100,53 @@ fn bad_settings_get_clear_messages() {
     let (code, _, err) = run(&["footage.mp4", "--out", out, "--every", "0"]);
     assert_eq!(code, 1);
     assert!(err.contains("--every"), "{err}");
+}
+
+#[test]
+fn what_a_review_learns_is_known_in_the_next_review_and_classes_can_be_renamed() {
+    let dir = tempfile::tempdir().unwrap();
+    let clip = dir.path().join("clip");
+    let (code, out, err) = run(&["synth", "--out", clip.to_str().unwrap(), "--seconds", "24", "--size", "320x240", "--objects", "6", "--seed", "11", "-q"]);
+    assert_eq!(code, 0, "{out}{err}");
+    let kb = dir.path().join("kb.sqlite");
+    let video = clip.join("video.mp4");
+    let review = |name: &str| {
+        let report = dir.path().join(name);
+        let (code, out, err) = run(&[video.to_str().unwrap(), "--out", report.to_str().unwrap(), "--knowledge", kb.to_str().unwrap(), "-q"]);
+        assert_eq!(code, 0, "{out}{err}");
+        let summary: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(report.join("review.json")).unwrap()).unwrap();
+        let objects = std::fs::read_to_string(report.join("objects.csv")).unwrap();
+        (report, summary, objects)
+    };
+    let (report, first, objects) = review("r1");
+    let k = &first["knowledge"];
+    let learned = k["classes"].as_array().unwrap().len();
+    assert_eq!(k["classes_at_start"], 0);
+    assert!(learned >= 1, "{k}");
+    let rows: Vec<Vec<&str>> = objects.lines().skip(1).map(|l| l.split(',').collect()).collect();
+    assert_eq!(rows.len() as u64, first["inputs"][0]["objects"].as_u64().unwrap());
+    assert!(objects.starts_with("video,object,start_s,end_s,boxes,class,is_new,"), "{objects}");
+    // Every object has a class, a decision and a best view on disk; the new ones are the classes.
+    for r in &rows {
+        assert!(!r[5].is_empty() && (r[6] == "0" || r[6] == "1"), "{r:?}");
+        assert!(report.join(r[14]).is_file(), "best view {r:?}");
+    }
+    assert_eq!(rows.iter().filter(|r| r[6] == "1").count(), learned);
+    // The second inspection starts from the library and adds no class for the same objects
+    // seen again.
+    let (_, second, objects) = review("r2");
+    assert_eq!(second["knowledge"]["classes_at_start"].as_u64().unwrap() as usize, learned);
+    let known = objects.lines().skip(1).filter(|l| l.split(',').nth(6) == Some("0")).count();
+    assert!(known * 2 >= objects.lines().count() - 1, "most objects seen before are known: {objects}");
+    // The human in the loop.
+    let (code, out, err) = run(&["classes", "--knowledge", kb.to_str().unwrap()]);
+    assert_eq!(code, 0, "{err}");
+    assert!(out.contains("unknown-0001"), "{out}");
+    let (code, _, err) = run(&["classes", "--knowledge", kb.to_str().unwrap(), "rename", "unknown-0001", "crab"]);
+    assert_eq!(code, 0, "{err}");
+    let (_, out, _) = run(&["classes", "--knowledge", kb.to_str().unwrap(), "list"]);
+    assert!(out.contains("crab") && !out.contains("unknown-0001 "), "{out}");
+    let (code, _, err) = run(&["classes", "--knowledge", dir.path().join("none.sqlite").to_str().unwrap()]);
+    assert_eq!(code, 1);
+    assert!(err.contains("none.sqlite"), "{err}");
 }

@@ -24,6 +24,8 @@ pub struct ObjectCrops {
     pub key: u64,
     pub class: usize,
     pub crops: Vec<Vec<u8>>,
+    /// Frame index and time of each crop.
+    pub times: Vec<(u64, f64)>,
 }
 
 /// Crops of every object of some synth folders.
@@ -95,13 +97,13 @@ impl CropSet {
                 let under = truth.overlay_regions.iter().any(|r| b.x0 < r[2] && r[0] < b.x1 && b.y0 < r[3] && r[1] < b.y1);
                 !cut && !under
             });
-            let mut crops: HashMap<u32, Vec<Vec<u8>>> = HashMap::new();
+            let mut crops: HashMap<u32, Vec<(Vec<u8>, (u64, f64))>> = HashMap::new();
             let ingest = IngestOptions { sampling: Sampling::Fps(fps), ..IngestOptions::default() };
             let mut source = crate::ingest::open(&dir.join("video.mp4"), &ingest)?;
             while let Some(f) = source.next_frame()? {
                 for (id, b) in boxes.get(&f.index).into_iter().flatten() {
                     let tb = TrackBox { frame_index: b.frame, time_s: f.time_s, x0: b.x0 as f64, y0: b.y0 as f64, x1: b.x1 as f64, y1: b.y1 as f64, score: 0.0 };
-                    crops.entry(*id).or_default().push(crop(&f, &tb, (1.0, 1.0)));
+                    crops.entry(*id).or_default().push((crop(&f, &tb, (1.0, 1.0)), (f.index, f.time_s)));
                 }
             }
             for o in &truth.objects {
@@ -117,7 +119,8 @@ impl CropSet {
                         classes.len() - 1
                     }
                 };
-                objects.push(ObjectCrops { key: d as u64 * 10_000 + o.id as u64, class, crops: c });
+                let (crops, times) = c.into_iter().unzip();
+                objects.push(ObjectCrops { key: d as u64 * 10_000 + o.id as u64, class, crops, times });
             }
         }
         Ok(CropSet { classes, objects })

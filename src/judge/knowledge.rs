@@ -15,7 +15,7 @@ use serde::Serialize;
 
 use super::env::state;
 use super::features::features;
-use super::stop_rule::{greedy, StopRule, KNOWN, LOOK};
+use super::stop_rule::{greedy, DenseBaseline, StopRule, ThresholdRule, KNOWN, LOOK};
 use super::svm::{Classifier, Judgement, Sample, SvmError, SvmSettings};
 use crate::store::{KnowledgeStore, StoreError, StoredCrop};
 use crate::track::{Track, CROP_SIZE};
@@ -49,16 +49,48 @@ pub struct KnowledgeSettings {
 }
 
 impl Default for KnowledgeSettings {
+    /// Duplicate cosine 0.5: on three synth dives (cls-1…3, 119 objects of 12 classes,
+    /// `cargo run --release --example duplicate_cosine`) 16.6 % of same-class pairs of objects
+    /// reach it and 1.6 % of different-class pairs (0.6: 9.6 % and 0.5 %). The check is meant
+    /// to be sure when it merges: a new kind wrongly merged is a find lost.
     fn default() -> Self {
-        KnowledgeSettings { svm: SvmSettings::default(), duplicate_cosine: 0.9, crops_per_class: 48 }
+        KnowledgeSettings { svm: SvmSettings::default(), duplicate_cosine: 0.5, crops_per_class: 48 }
     }
 }
+
+/// Classes the library needs before the duplicate check runs (its standardisation needs a
+/// spread of kinds).
+pub const MIN_CLASSES_FOR_DUPLICATES: usize = 3;
 
 struct LibClass {
     id: i64,
     name: String,
     features: Vec<Vec<f64>>,
+    /// What each crop adds to its background: its features less those of a plain crop of its
+    /// border's colour (for the duplicate check).
+    added: Vec<Vec<f64>>,
     groups: Vec<u64>,
+}
+
+/// A crop's features less those of a plain crop the mean colour of its outer ring: what the
+/// object adds to the seabed around it, comparable between objects seen on different ground.
+pub fn added_features(rgb: &[u8], feats: &[f64]) -> Vec<f64> {
+    let n = CROP_SIZE;
+    let ring = 4;
+    let mut sum = [0f64; 3];
+    let mut count = 0f64;
+    for y in 0..n {
+        for x in 0..n {
+            if x < ring || y < ring || x >= n - ring || y >= n - ring {
+                for c in 0..3 {
+                    sum[c] += rgb[(y * n + x) * 3 + c] as f64;
+                }
+                count += 1.0;
+            }
+        }
+    }
+    let plain: Vec<u8> = (0..n * n).flat_map(|_| (0..3).map(|c| (sum[c] / count).round() as u8).collect::<Vec<_>>()).collect();
+    feats.iter().zip(features(&plain)).map(|(a, b)| a - b).collect()
 }
 
 /// The decision on one object.
@@ -83,6 +115,21 @@ pub struct Decision {
     pub waited_s: f64,
 }
 
+/// What decides when to stop looking and whether the object is known.
+pub enum Policy {
+    /// The learned stop rule.
+    Drqn(StopRule),
+    /// Baselines: a confidence/entropy threshold rule, a dense net on the first or last crop.
+    Threshold(ThresholdRule),
+    Dense(DenseBaseline, DenseAt),
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum DenseAt {
+    First,
+    Last,
+}
+
 /// The library in memory, its store, the current classifier and the one being trained.
 pub struct Knowledge {
     store: Option<KnowledgeStore>,
@@ -91,7 +138,7 @@ pub struct Knowledge {
     classifier: Option<Arc<Classifier>>,
     /// A retraining in progress: the thread and the class count it was started for.
     pending: Option<JoinHandle<Result<Classifier, SvmError>>>,
-    rule: StopRule,
+    policy: Policy,
     pub settings: KnowledgeSettings,
     pub retrainings: u32,
     pub retrain_seconds: f64,
@@ -104,20 +151,20 @@ fn group_of(key: &str) -> u64 {
 
 impl Knowledge {
     /// Opens the library at `path` (created if missing); `None` keeps it in memory only.
-    pub fn open(path: Option<&Path>, rule: StopRule, settings: KnowledgeSettings) -> Result<Self, KnowledgeError> {
+    pub fn open(path: Option<&Path>, policy: Policy, settings: KnowledgeSettings) -> Result<Self, KnowledgeError> {
         let store = path.map(KnowledgeStore::open).transpose()?;
         let mut classes = Vec::new();
-        let mut next_unknown = 1;
+        let next_unknown = 1;
         if let Some(s) = &store {
             let recompute = s.meta("features_version")?.as_deref().is_some_and(|v| v != FEATURES_VERSION);
             for c in s.classes()? {
-                let feats = c.crops.iter().map(|k| if recompute || k.features.is_empty() { features(&k.rgb) } else { k.features.clone() }).collect();
-                classes.push(LibClass { id: c.id, name: c.name, groups: c.crops.iter().map(|k| group_of(&k.object_key)).collect(), features: feats });
+                let feats: Vec<Vec<f64>> = c.crops.iter().map(|k| if recompute || k.features.is_empty() { features(&k.rgb) } else { k.features.clone() }).collect();
+                let added = c.crops.iter().zip(&feats).map(|(k, f)| added_features(&k.rgb, f)).collect();
+                classes.push(LibClass { id: c.id, name: c.name, groups: c.crops.iter().map(|k| group_of(&k.object_key)).collect(), features: feats, added });
             }
             s.set_meta("features_version", FEATURES_VERSION)?;
-            next_unknown = s.meta("next_unknown")?.and_then(|v| v.parse().ok()).unwrap_or(1);
         }
-        let mut k = Knowledge { store, classes, next_unknown, classifier: None, pending: None, rule, settings, retrainings: 0, retrain_seconds: 0.0 };
+        let mut k = Knowledge { store, classes, next_unknown, classifier: None, pending: None, policy, settings, retrainings: 0, retrain_seconds: 0.0 };
         k.retrain();
         Ok(k)
     }
@@ -182,23 +229,41 @@ impl Knowledge {
             views = (0..track.crops.len()).collect();
         }
         let feats: Vec<Vec<f64>> = views.iter().map(|&i| features(&track.crops[i].rgb)).collect();
+        let added: Vec<Vec<f64>> = views.iter().zip(&feats).map(|(&i, f)| added_features(&track.crops[i].rgb, f)).collect();
         let key = format!("{}#{}", video.display(), track.id);
         let (clf, waited) = self.classifier()?;
         let middle = views.get(views.len() / 2).copied().unwrap_or(0);
         let Some(clf) = clf.filter(|_| !feats.is_empty()) else {
             // No classifier yet: the first class is new; with one class, the duplicate check.
-            if let Some(i) = self.duplicate_of(&feats) {
+            if let Some(i) = self.duplicate_of(&added) {
                 return self.known(i, None, &[], views.len(), middle, "duplicate check", waited);
             }
-            return self.learn(video, track, &views, feats, &key, None, &[], views.len(), middle, "first classes", waited);
+            return self.learn(video, track, &views, feats, added, &key, None, &[], views.len(), middle, "first classes", waited);
         };
         let mut judged: Vec<Judgement> = Vec::new();
-        let mut ep = self.rule.begin();
+        let mut states = Vec::new();
+        let mut ep = match &self.policy {
+            Policy::Drqn(rule) => Some(rule.begin()),
+            _ => None,
+        };
         let mut action = super::stop_rule::NEW;
         for (i, x) in feats.iter().enumerate() {
             judged.push(clf.judge(x));
-            let q = self.rule.step(&mut ep, &state(&judged, i))?;
-            action = greedy(&q, i + 1 == feats.len());
+            states.push(state(&judged, i));
+            let last = i + 1 == feats.len();
+            action = match (&self.policy, ep.as_mut()) {
+                (Policy::Drqn(rule), Some(ep)) => greedy(&rule.step(ep, &states[i])?, last),
+                (Policy::Threshold(r), _) if i + 1 >= r.crops || last => {
+                    let t = super::env::Trace { known: false, states: states.clone(), classifier: 0, object: 0 };
+                    if r.decide(&t).0 { KNOWN } else { super::stop_rule::NEW }
+                }
+                (Policy::Dense(net, at), _) => match at {
+                    DenseAt::First => if net.is_known(&states[0])? { KNOWN } else { super::stop_rule::NEW },
+                    DenseAt::Last if last => if net.is_known(&states[i])? { KNOWN } else { super::stop_rule::NEW },
+                    DenseAt::Last => LOOK,
+                },
+                _ => LOOK,
+            };
             if action != LOOK {
                 break;
             }
@@ -217,10 +282,10 @@ impl Knowledge {
             // Classes are appended in order, so the classifier's index is the library's.
             return self.known(top, Some(summary), &judged, used, best_view, "stop rule", waited);
         }
-        if let Some(i) = self.duplicate_of(&feats) {
+        if let Some(i) = self.duplicate_of(&added) {
             return self.known(i, Some(summary), &judged, used, best_view, "duplicate check", waited);
         }
-        self.learn(video, track, &views, feats, &key, Some(summary), &judged, used, best_view, "stop rule", waited)
+        self.learn(video, track, &views, feats, added, &key, Some(summary), &judged, used, best_view, "stop rule", waited)
     }
 
     #[allow(clippy::too_many_arguments)]
@@ -242,38 +307,38 @@ impl Knowledge {
     }
 
     #[allow(clippy::too_many_arguments)]
-    fn learn(&mut self, video: &Path, track: &Track, views: &[usize], feats: Vec<Vec<f64>>, key: &str, summary: Option<(f64, f64, f64)>, _judged: &[Judgement], used: usize, best_view: usize, how: &'static str, waited_s: f64) -> Result<Decision, KnowledgeError> {
-        let name = loop {
-            let n = format!("unknown-{:04}", self.next_unknown);
-            self.next_unknown += 1;
-            if !self.classes.iter().any(|c| c.name == n) {
-                break n;
-            }
-        };
+    fn learn(&mut self, video: &Path, track: &Track, views: &[usize], feats: Vec<Vec<f64>>, added: Vec<Vec<f64>>, key: &str, summary: Option<(f64, f64, f64)>, _judged: &[Judgement], used: usize, best_view: usize, how: &'static str, waited_s: f64) -> Result<Decision, KnowledgeError> {
         let group = group_of(key);
-        let mut id = self.classes.len() as i64 + 1;
-        if let Some(s) = &self.store {
-            let crops: Vec<StoredCrop> = views
-                .iter()
-                .zip(&feats)
-                .map(|(&i, f)| {
-                    let c = &track.crops[i];
-                    StoredCrop {
-                        object_key: key.to_owned(),
-                        width: CROP_SIZE as u32,
-                        height: CROP_SIZE as u32,
-                        rgb: c.rgb.clone(),
-                        features: f.clone(),
-                        video: Some(video.display().to_string()),
-                        frame_index: Some(c.frame_index),
-                        time_s: Some(c.time_s),
-                    }
-                })
-                .collect();
-            id = s.add_class(&name, &crate::timefmt::now_iso8601(), Some(&video.display().to_string()), Some(track.first().time_s), &crops)?;
-            s.set_meta("next_unknown", &self.next_unknown.to_string())?;
-        }
-        self.classes.push(LibClass { id, name: name.clone(), groups: vec![group; feats.len()], features: feats });
+        let (id, name) = match &self.store {
+            Some(s) => {
+                let crops: Vec<StoredCrop> = views
+                    .iter()
+                    .zip(&feats)
+                    .map(|(&i, f)| {
+                        let c = &track.crops[i];
+                        StoredCrop {
+                            object_key: key.to_owned(),
+                            width: CROP_SIZE as u32,
+                            height: CROP_SIZE as u32,
+                            rgb: c.rgb.clone(),
+                            features: f.clone(),
+                            video: Some(video.display().to_string()),
+                            frame_index: Some(c.frame_index),
+                            time_s: Some(c.time_s),
+                        }
+                    })
+                    .collect();
+                s.add_numbered_class("unknown", &crate::timefmt::now_iso8601(), Some(&video.display().to_string()), Some(track.first().time_s), &crops)?
+            }
+            None => loop {
+                let n = format!("unknown-{:04}", self.next_unknown);
+                self.next_unknown += 1;
+                if !self.classes.iter().any(|c| c.name == n) {
+                    break (self.classes.len() as i64 + 1, n);
+                }
+            },
+        };
+        self.classes.push(LibClass { id, name: name.clone(), groups: vec![group; feats.len()], features: feats, added });
         self.retrain();
         Ok(Decision {
             class: name,
@@ -288,19 +353,21 @@ impl Knowledge {
         })
     }
 
-    /// The class whose mean standardised features are closest (cosine) to the object's, if
-    /// at least `duplicate_cosine`.
-    fn duplicate_of(&self, feats: &[Vec<f64>]) -> Option<usize> {
-        if self.classes.is_empty() || feats.is_empty() {
+    /// The class whose mean added features, standardised over the library and the object,
+    /// point the same way as the object's, if the cosine of the angle is at least
+    /// `duplicate_cosine`. Standardising needs a spread of classes: below
+    /// [`MIN_CLASSES_FOR_DUPLICATES`] there is no check.
+    fn duplicate_of(&self, added: &[Vec<f64>]) -> Option<usize> {
+        if self.classes.len() < MIN_CLASSES_FOR_DUPLICATES || added.is_empty() {
             return None;
         }
-        let all: Vec<&Vec<f64>> = self.classes.iter().flat_map(|c| c.features.iter()).chain(feats.iter()).collect();
-        let dims = feats[0].len();
+        let all: Vec<&Vec<f64>> = self.classes.iter().flat_map(|c| c.added.iter()).chain(added.iter()).collect();
+        let dims = added[0].len();
         let n = all.len() as f64;
         let mean: Vec<f64> = (0..dims).map(|d| all.iter().map(|v| v[d]).sum::<f64>() / n).collect();
         let sd: Vec<f64> = (0..dims).map(|d| (all.iter().map(|v| (v[d] - mean[d]).powi(2)).sum::<f64>() / n).sqrt().max(1e-6)).collect();
         let centre = |vs: &[Vec<f64>]| -> Vec<f64> { (0..dims).map(|d| vs.iter().map(|v| (v[d] - mean[d]) / sd[d]).sum::<f64>() / vs.len() as f64).collect() };
-        let o = centre(feats);
+        let o = centre(added);
         let cos = |a: &[f64], b: &[f64]| {
             let dot: f64 = a.iter().zip(b).map(|(x, y)| x * y).sum();
             dot / (a.iter().map(|x| x * x).sum::<f64>().sqrt() * b.iter().map(|x| x * x).sum::<f64>().sqrt()).max(1e-12)
@@ -308,9 +375,83 @@ impl Knowledge {
         self.classes
             .iter()
             .enumerate()
-            .map(|(i, c)| (i, cos(&o, &centre(&c.features))))
+            .map(|(i, c)| (i, cos(&o, &centre(&c.added))))
             .filter(|&(_, s)| s >= self.settings.duplicate_cosine)
             .max_by(|a, b| a.1.total_cmp(&b.1))
             .map(|(i, _)| i)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::rng::Rng;
+    use crate::track::Crop;
+
+    /// A track of `n` noisy crops drawn by `f`.
+    fn track(id: u64, n: usize, seed: u64, f: impl Fn(usize, usize) -> [u8; 3]) -> Track {
+        let mut rng = Rng::new(seed);
+        let crops = (0..n)
+            .map(|i| {
+                let mut rgb = Vec::with_capacity(CROP_SIZE * CROP_SIZE * 3);
+                for y in 0..CROP_SIZE {
+                    for x in 0..CROP_SIZE {
+                        for v in f(x, y) {
+                            rgb.push((v as f64 + rng.range(-12.0, 12.0)).clamp(0.0, 255.0) as u8);
+                        }
+                    }
+                }
+                Crop { frame_index: i as u64 * 5, time_s: i as f64 * 0.2, rgb, partial: false }
+            })
+            .collect();
+        let b = crate::track::TrackBox { frame_index: 0, time_s: 0.0, x0: 0.0, y0: 0.0, x1: 10.0, y1: 10.0, score: 1.0 };
+        Track { id, boxes: vec![b], crops }
+    }
+
+    const SEABED: [u8; 3] = [40, 110, 100];
+    fn disc(x: usize, y: usize) -> [u8; 3] {
+        if (x as f64 - 32.0).hypot(y as f64 - 32.0) < 18.0 { [200, 60, 50] } else { SEABED }
+    }
+    fn stripes(x: usize, y: usize) -> [u8; 3] {
+        if (16..48).contains(&x) && (16..48).contains(&y) && (x / 4) % 2 == 0 { [120, 120, 120] } else { SEABED }
+    }
+    fn ring(x: usize, y: usize) -> [u8; 3] {
+        let r = (x as f64 - 32.0).hypot(y as f64 - 32.0);
+        if (10.0..20.0).contains(&r) { [230, 220, 90] } else { SEABED }
+    }
+
+    fn knowledge(path: Option<&Path>) -> Knowledge {
+        Knowledge::open(path, Policy::Drqn(StopRule::shipped().unwrap()), KnowledgeSettings::default()).unwrap()
+    }
+
+    #[test]
+    fn new_kinds_become_classes_that_the_next_inspection_knows() {
+        let dir = tempfile::tempdir().unwrap();
+        let kb = dir.path().join("kb.sqlite");
+        let video = Path::new("dive.mp4");
+        {
+            let mut k = knowledge(Some(&kb));
+            let a = k.decide(video, &track(1, 8, 1, disc)).unwrap();
+            assert!(a.is_new && a.class == "unknown-0001" && a.how == "first classes", "{a:?}");
+            let b = k.decide(video, &track(2, 8, 2, stripes)).unwrap();
+            assert!(b.is_new && b.class == "unknown-0002", "{b:?}");
+            let c = k.decide(video, &track(3, 8, 3, ring)).unwrap();
+            assert!(c.is_new, "a third kind is new: {c:?}");
+            assert!(c.probability.is_some() && c.crops_used >= 1 && c.best_view < 8, "{c:?}");
+            // Another individual of the first kind: known (by the rule or the duplicate check).
+            let d = k.decide(video, &track(4, 8, 4, disc)).unwrap();
+            assert!(!d.is_new && d.class == "unknown-0001", "{d:?}");
+            k.settle().unwrap();
+            assert!(k.retrainings >= 1);
+        }
+        let mut k = knowledge(Some(&kb));
+        assert_eq!(k.class_names(), ["unknown-0001", "unknown-0002", "unknown-0003"]);
+        let e = k.decide(video, &track(5, 8, 5, stripes)).unwrap();
+        assert!(!e.is_new && e.class == "unknown-0002", "{e:?}");
+        // Numbering goes on where it stopped.
+        let f = k.decide(video, &track(6, 8, 6, |x, y| if x < 32 && y < 32 { [20, 20, 20] } else { [230, 230, 230] })).unwrap();
+        if f.is_new {
+            assert_eq!(f.class, "unknown-0004");
+        }
     }
 }

@@ -6,6 +6,7 @@ pub mod env;
 pub mod eval;
 pub mod features;
 pub mod knowledge;
+pub mod knowledge_eval;
 pub mod stop_eval;
 pub mod stop_rule;
 pub mod svm;
