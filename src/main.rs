@@ -132,6 +132,9 @@ struct EvalKnowledgeArgs {
     /// Cosine similarity above which a "new" object is a duplicate of a class.
     #[arg(long)]
     duplicate_cosine: Option<f64>,
+    /// Objects judged known add their crops to their class.
+    #[arg(long)]
+    learn_known: bool,
     /// Also write the figures as JSON.
     #[arg(long, value_name = "FILE")]
     json: Option<PathBuf>,
@@ -835,6 +838,7 @@ fn run_eval_knowledge(args: EvalKnowledgeArgs) -> Result<ExitCode> {
     if let Some(c) = args.duplicate_cosine {
         settings.duplicate_cosine = c;
     }
+    settings.learn_known = args.learn_known;
     let dives = truth_objects(&args.truth, args.fps, args.max_crops)?;
     println!("series: {} dives, {} objects", dives.len(), dives.iter().map(|d| d.len()).sum::<usize>());
     let ep = Episodes::build(&args.train_truth, args.fps, args.max_crops, settings.svm, EpisodePlan { classifiers: 30, per_classifier: 40, seed: 1 }, None)?;
@@ -848,6 +852,7 @@ fn run_eval_knowledge(args: EvalKnowledgeArgs) -> Result<ExitCode> {
         ("baseline: first crop".into(), Policy::Dense(DenseBaseline::train(&ep.train, |_| 0, 1)?, DenseAt::First)),
         ("baseline: last crop".into(), Policy::Dense(DenseBaseline::train(&ep.train, |t| t.len() - 1, 1)?, DenseAt::Last)),
         (format!("threshold rule: {} crops, conf > {:.1}, entropy < {:.2}", threshold.crops, threshold.confidence, threshold.entropy), Policy::Threshold(threshold)),
+        ("reference: always known once there is a classifier".into(), Policy::Threshold(ThresholdRule { crops: 1, confidence: f32::MIN, entropy: f32::MAX })),
         (format!("DRQN ({})", args.model.as_ref().map_or("shipped".to_string(), |p| p.display().to_string())), Policy::Drqn(rule)),
     ];
     println!("{:<50} {:>6} {:>10} {:>15} {:>8} {:>8} {:>9} {:>8}", "rule (series, library carried)", "dive", "mean crops", "accuracy ± CI", "known", "new", "labelled", "classes");

@@ -46,6 +46,9 @@ pub struct KnowledgeSettings {
     pub duplicate_cosine: f64,
     /// Crops of a class used to train the classifier, at most (evenly spread).
     pub crops_per_class: usize,
+    /// Objects judged known add their crops to their class too (the class learns more
+    /// individuals of its kind; a wrong "known" teaches it wrong).
+    pub learn_known: bool,
 }
 
 impl Default for KnowledgeSettings {
@@ -54,7 +57,7 @@ impl Default for KnowledgeSettings {
     /// reach it and 1.6 % of different-class pairs (0.6: 9.6 % and 0.5 %). The check is meant
     /// to be sure when it merges: a new kind wrongly merged is a find lost.
     fn default() -> Self {
-        KnowledgeSettings { svm: SvmSettings::default(), duplicate_cosine: 0.5, crops_per_class: 48 }
+        KnowledgeSettings { svm: SvmSettings::default(), duplicate_cosine: 0.5, crops_per_class: 48, learn_known: false }
     }
 }
 
@@ -113,6 +116,36 @@ pub struct Decision {
     pub how: &'static str,
     /// Seconds this object waited for a retraining classifier.
     pub waited_s: f64,
+}
+
+/// An object's views, as the library stores them.
+struct Lesson<'a> {
+    video: &'a Path,
+    track: &'a Track,
+    views: &'a [usize],
+    feats: &'a [Vec<f64>],
+    added: &'a [Vec<f64>],
+    key: &'a str,
+}
+
+fn stored_crops(l: &Lesson) -> Vec<StoredCrop> {
+    l.views
+        .iter()
+        .zip(l.feats)
+        .map(|(&i, f)| {
+            let c = &l.track.crops[i];
+            StoredCrop {
+                object_key: l.key.to_owned(),
+                width: CROP_SIZE as u32,
+                height: CROP_SIZE as u32,
+                rgb: c.rgb.clone(),
+                features: f.clone(),
+                video: Some(l.video.display().to_string()),
+                frame_index: Some(c.frame_index),
+                time_s: Some(c.time_s),
+            }
+        })
+        .collect()
 }
 
 /// What decides when to stop looking and whether the object is known.
@@ -236,7 +269,7 @@ impl Knowledge {
         let Some(clf) = clf.filter(|_| !feats.is_empty()) else {
             // No classifier yet: the first class is new; with one class, the duplicate check.
             if let Some(i) = self.duplicate_of(&added) {
-                return self.known(i, None, &[], views.len(), middle, "duplicate check", waited);
+                return self.known(i, None, Lesson { video, track, views: &views, feats: &feats, added: &added, key: &key }, views.len(), middle, "duplicate check", waited);
             }
             return self.learn(video, track, &views, feats, added, &key, None, &[], views.len(), middle, "first classes", waited);
         };
@@ -280,17 +313,27 @@ impl Knowledge {
         let summary = (mean[top], last.confidence, super::env::normalised_entropy(last));
         if action == KNOWN {
             // Classes are appended in order, so the classifier's index is the library's.
-            return self.known(top, Some(summary), &judged, used, best_view, "stop rule", waited);
+            return self.known(top, Some(summary), Lesson { video, track, views: &views, feats: &feats, added: &added, key: &key }, used, best_view, "stop rule", waited);
         }
         if let Some(i) = self.duplicate_of(&added) {
-            return self.known(i, Some(summary), &judged, used, best_view, "duplicate check", waited);
+            return self.known(i, Some(summary), Lesson { video, track, views: &views, feats: &feats, added: &added, key: &key }, used, best_view, "duplicate check", waited);
         }
         self.learn(video, track, &views, feats, added, &key, Some(summary), &judged, used, best_view, "stop rule", waited)
     }
 
     #[allow(clippy::too_many_arguments)]
-    fn known(&mut self, i: usize, summary: Option<(f64, f64, f64)>, _judged: &[Judgement], used: usize, best_view: usize, how: &'static str, waited_s: f64) -> Result<Decision, KnowledgeError> {
-        if let Some(s) = &self.store {
+    fn known(&mut self, i: usize, summary: Option<(f64, f64, f64)>, lesson: Lesson, used: usize, best_view: usize, how: &'static str, waited_s: f64) -> Result<Decision, KnowledgeError> {
+        if self.settings.learn_known {
+            let crops = stored_crops(&lesson);
+            if let Some(s) = &self.store {
+                s.add_object(self.classes[i].id, &crops)?;
+            }
+            let c = &mut self.classes[i];
+            c.features.extend(lesson.feats.iter().cloned());
+            c.added.extend(lesson.added.iter().cloned());
+            c.groups.extend(std::iter::repeat_n(group_of(lesson.key), lesson.feats.len()));
+            self.retrain();
+        } else if let Some(s) = &self.store {
             s.count_object(self.classes[i].id)?;
         }
         Ok(Decision {
@@ -311,23 +354,7 @@ impl Knowledge {
         let group = group_of(key);
         let (id, name) = match &self.store {
             Some(s) => {
-                let crops: Vec<StoredCrop> = views
-                    .iter()
-                    .zip(&feats)
-                    .map(|(&i, f)| {
-                        let c = &track.crops[i];
-                        StoredCrop {
-                            object_key: key.to_owned(),
-                            width: CROP_SIZE as u32,
-                            height: CROP_SIZE as u32,
-                            rgb: c.rgb.clone(),
-                            features: f.clone(),
-                            video: Some(video.display().to_string()),
-                            frame_index: Some(c.frame_index),
-                            time_s: Some(c.time_s),
-                        }
-                    })
-                    .collect();
+                let crops = stored_crops(&Lesson { video, track, views, feats: &feats, added: &added, key });
                 s.add_numbered_class("unknown", &crate::timefmt::now_iso8601(), Some(&video.display().to_string()), Some(track.first().time_s), &crops)?
             }
             None => loop {
