@@ -118,6 +118,32 @@ pub struct Decision {
     pub waited_s: f64,
 }
 
+/// How a decision came about, before the class is known.
+struct Verdict {
+    /// Mean probability of the top class, last confidence, last normalised entropy.
+    summary: Option<(f64, f64, f64)>,
+    used: usize,
+    best_view: usize,
+    how: &'static str,
+    waited_s: f64,
+}
+
+impl Verdict {
+    fn decision(self, class: String, is_new: bool) -> Decision {
+        Decision {
+            class,
+            is_new,
+            probability: self.summary.map(|s| s.0),
+            confidence: self.summary.map(|s| s.1),
+            entropy: self.summary.map(|s| s.2),
+            crops_used: self.used,
+            best_view: self.best_view,
+            how: self.how,
+            waited_s: self.waited_s,
+        }
+    }
+}
+
 /// An object's views, as the library stores them.
 struct Lesson<'a> {
     video: &'a Path,
@@ -265,13 +291,14 @@ impl Knowledge {
         let added: Vec<Vec<f64>> = views.iter().zip(&feats).map(|(&i, f)| added_features(&track.crops[i].rgb, f)).collect();
         let key = format!("{}#{}", video.display(), track.id);
         let (clf, waited) = self.classifier()?;
+        let lesson = Lesson { video, track, views: &views, feats: &feats, added: &added, key: &key };
         let middle = views.get(views.len() / 2).copied().unwrap_or(0);
         let Some(clf) = clf.filter(|_| !feats.is_empty()) else {
             // No classifier yet: the first class is new; with one class, the duplicate check.
             if let Some(i) = self.duplicate_of(&added) {
-                return self.known(i, None, Lesson { video, track, views: &views, feats: &feats, added: &added, key: &key }, views.len(), middle, "duplicate check", waited);
+                return self.known(i, lesson, Verdict { summary: None, used: views.len(), best_view: middle, how: "duplicate check", waited_s: waited });
             }
-            return self.learn(video, track, &views, feats, added, &key, None, &[], views.len(), middle, "first classes", waited);
+            return self.learn(lesson, Verdict { summary: None, used: views.len(), best_view: middle, how: "first classes", waited_s: waited });
         };
         let mut judged: Vec<Judgement> = Vec::new();
         let mut states = Vec::new();
@@ -310,19 +337,18 @@ impl Knowledge {
         // The class: the highest mean probability over the crops used.
         let mean: Vec<f64> = (0..clf.classes.len()).map(|k| judged.iter().map(|j| j.probabilities[k]).sum::<f64>() / used as f64).collect();
         let top = mean.iter().enumerate().max_by(|a, b| a.1.total_cmp(b.1)).map(|(k, _)| k).unwrap_or(0);
-        let summary = (mean[top], last.confidence, super::env::normalised_entropy(last));
+        let verdict = Verdict { summary: Some((mean[top], last.confidence, super::env::normalised_entropy(last))), used, best_view, how: "stop rule", waited_s: waited };
         if action == KNOWN {
             // Classes are appended in order, so the classifier's index is the library's.
-            return self.known(top, Some(summary), Lesson { video, track, views: &views, feats: &feats, added: &added, key: &key }, used, best_view, "stop rule", waited);
+            return self.known(top, lesson, Verdict { how: "stop rule", ..verdict });
         }
         if let Some(i) = self.duplicate_of(&added) {
-            return self.known(i, Some(summary), Lesson { video, track, views: &views, feats: &feats, added: &added, key: &key }, used, best_view, "duplicate check", waited);
+            return self.known(i, lesson, Verdict { how: "duplicate check", ..verdict });
         }
-        self.learn(video, track, &views, feats, added, &key, Some(summary), &judged, used, best_view, "stop rule", waited)
+        self.learn(lesson, verdict)
     }
 
-    #[allow(clippy::too_many_arguments)]
-    fn known(&mut self, i: usize, summary: Option<(f64, f64, f64)>, lesson: Lesson, used: usize, best_view: usize, how: &'static str, waited_s: f64) -> Result<Decision, KnowledgeError> {
+    fn known(&mut self, i: usize, lesson: Lesson, verdict: Verdict) -> Result<Decision, KnowledgeError> {
         if self.settings.learn_known {
             let crops = stored_crops(&lesson);
             if let Some(s) = &self.store {
@@ -336,26 +362,14 @@ impl Knowledge {
         } else if let Some(s) = &self.store {
             s.count_object(self.classes[i].id)?;
         }
-        Ok(Decision {
-            class: self.classes[i].name.clone(),
-            is_new: false,
-            probability: summary.map(|s| s.0),
-            confidence: summary.map(|s| s.1),
-            entropy: summary.map(|s| s.2),
-            crops_used: used,
-            best_view,
-            how,
-            waited_s,
-        })
+        Ok(verdict.decision(self.classes[i].name.clone(), false))
     }
 
-    #[allow(clippy::too_many_arguments)]
-    fn learn(&mut self, video: &Path, track: &Track, views: &[usize], feats: Vec<Vec<f64>>, added: Vec<Vec<f64>>, key: &str, summary: Option<(f64, f64, f64)>, _judged: &[Judgement], used: usize, best_view: usize, how: &'static str, waited_s: f64) -> Result<Decision, KnowledgeError> {
-        let group = group_of(key);
+    fn learn(&mut self, lesson: Lesson, verdict: Verdict) -> Result<Decision, KnowledgeError> {
         let (id, name) = match &self.store {
             Some(s) => {
-                let crops = stored_crops(&Lesson { video, track, views, feats: &feats, added: &added, key });
-                s.add_numbered_class("unknown", &crate::timefmt::now_iso8601(), Some(&video.display().to_string()), Some(track.first().time_s), &crops)?
+                let video = lesson.video.display().to_string();
+                s.add_numbered_class("unknown", &crate::timefmt::now_iso8601(), Some(&video), Some(lesson.track.first().time_s), &stored_crops(&lesson))?
             }
             None => loop {
                 let n = format!("unknown-{:04}", self.next_unknown);
@@ -365,19 +379,10 @@ impl Knowledge {
                 }
             },
         };
-        self.classes.push(LibClass { id, name: name.clone(), groups: vec![group; feats.len()], features: feats, added });
+        let groups = vec![group_of(lesson.key); lesson.feats.len()];
+        self.classes.push(LibClass { id, name: name.clone(), groups, features: lesson.feats.to_vec(), added: lesson.added.to_vec() });
         self.retrain();
-        Ok(Decision {
-            class: name,
-            is_new: true,
-            probability: summary.map(|s| s.0),
-            confidence: summary.map(|s| s.1),
-            entropy: summary.map(|s| s.2),
-            crops_used: used,
-            best_view,
-            how,
-            waited_s,
-        })
+        Ok(verdict.decision(name, true))
     }
 
     /// The class whose mean added features, standardised over the library and the object,

@@ -48,8 +48,7 @@ impl SeriesScore {
         self.crops_used as f64 / self.objects.max(1) as f64
     }
     pub fn ci95(&self) -> f64 {
-        let p = self.accuracy();
-        1.96 * (p * (1.0 - p) / self.objects.max(1) as f64).sqrt()
+        super::stop_rule::ci95(self.correct, self.objects)
     }
     pub fn add(&mut self, o: &SeriesScore) {
         self.objects += o.objects;

@@ -320,11 +320,15 @@ impl Outcome {
     pub fn mean_crops(&self) -> f64 {
         self.crops_used as f64 / self.episodes.max(1) as f64
     }
-    /// Half-width of the 95 % normal-approximation confidence interval of the accuracy.
     pub fn ci95(&self) -> f64 {
-        let p = self.accuracy();
-        1.96 * (p * (1.0 - p) / self.episodes.max(1) as f64).sqrt()
+        ci95(self.correct, self.episodes)
     }
+}
+
+/// Half-width of the 95 % normal-approximation confidence interval of `correct` of `n`.
+pub fn ci95(correct: usize, n: usize) -> f64 {
+    let p = correct as f64 / n.max(1) as f64;
+    1.96 * (p * (1.0 - p) / n.max(1) as f64).sqrt()
 }
 
 /// Scores a decision function: for each trace, (is-known decision, crops used).
