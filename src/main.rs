@@ -132,9 +132,10 @@ struct EvalKnowledgeArgs {
     /// Cosine similarity above which a "new" object is a duplicate of a class.
     #[arg(long)]
     duplicate_cosine: Option<f64>,
-    /// Objects judged known add their crops to their class.
+    /// Objects judged known do not add their crops to their class (the review's default is
+    /// that they do).
     #[arg(long)]
-    learn_known: bool,
+    no_learn_known: bool,
     /// Also write the figures as JSON.
     #[arg(long, value_name = "FILE")]
     json: Option<PathBuf>,
@@ -838,7 +839,7 @@ fn run_eval_knowledge(args: EvalKnowledgeArgs) -> Result<ExitCode> {
     if let Some(c) = args.duplicate_cosine {
         settings.duplicate_cosine = c;
     }
-    settings.learn_known = args.learn_known;
+    settings.learn_known = !args.no_learn_known;
     let dives = truth_objects(&args.truth, args.fps, args.max_crops)?;
     println!("series: {} dives, {} objects", dives.len(), dives.iter().map(|d| d.len()).sum::<usize>());
     let ep = Episodes::build(&args.train_truth, args.fps, args.max_crops, settings.svm, EpisodePlan { classifiers: 30, per_classifier: 40, seed: 1 }, None)?;
