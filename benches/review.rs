@@ -1,4 +1,5 @@
-//! End-to-end review speed with a given model (`--model`, no fitting): a 640×480 25 fps
+//! End-to-end review speed with a given model (`--model`, no fitting; objects judged against a
+//! fresh in-memory class library, `--no-knowledge`): a 640×480 25 fps
 //! synthetic dive analysed at the default 5 frames/s, against `ffmpeg -i clip -f null -`
 //! decoding the same file in the same run (target: the review consumes video at ≥ 70 % of
 //! ffmpeg's rate). Also prints the detector's share.
@@ -33,7 +34,7 @@ fn main() {
     let bin = env!("CARGO_BIN_EXE_vip-review");
     let report = dir.path().join("report");
     let mut review = || {
-        let out = Command::new(bin).arg(&clip).args(["--out", report.to_str().unwrap(), "--model", model.to_str().unwrap(), "-q"]).output().unwrap();
+        let out = Command::new(bin).arg(&clip).args(["--out", report.to_str().unwrap(), "--model", model.to_str().unwrap(), "--no-knowledge", "-q"]).output().unwrap();
         assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     };
     let ff = (0..3).map(|_| time(&mut ffmpeg)).fold(f64::INFINITY, f64::min);

@@ -58,7 +58,7 @@ impl Default for KnowledgeSettings {
     /// reach it and 1.6 % of different-class pairs (0.6: 9.6 % and 0.5 %). The check is meant
     /// to be sure when it merges: a new kind wrongly merged is a find lost.
     fn default() -> Self {
-        KnowledgeSettings { svm: SvmSettings::default(), duplicate_cosine: 0.5, crops_per_class: 48, learn_known: true }
+        KnowledgeSettings { svm: SvmSettings::default(), duplicate_cosine: 0.5, crops_per_class: 24, learn_known: true }
     }
 }
 
@@ -117,6 +117,10 @@ pub struct Decision {
     pub how: &'static str,
     /// Seconds this object waited for a retraining classifier.
     pub waited_s: f64,
+}
+
+struct Pending {
+    handle: JoinHandle<Result<Classifier, SvmError>>,
 }
 
 /// How a decision came about, before the class is known.
@@ -196,8 +200,9 @@ pub struct Knowledge {
     classes: Vec<LibClass>,
     next_unknown: u32,
     classifier: Option<Arc<Classifier>>,
-    /// A retraining in progress: the thread and the class count it was started for.
-    pending: Option<JoinHandle<Result<Classifier, SvmError>>>,
+    /// A retraining in progress, and whether another was asked for meanwhile.
+    pending: Option<Pending>,
+    dirty: bool,
     policy: Policy,
     pub settings: KnowledgeSettings,
     pub retrainings: u32,
@@ -224,7 +229,7 @@ impl Knowledge {
             }
             s.set_meta("features_version", FEATURES_VERSION)?;
         }
-        let mut k = Knowledge { store, classes, next_unknown, classifier: None, pending: None, policy, settings, retrainings: 0, retrain_seconds: 0.0 };
+        let mut k = Knowledge { store, classes, next_unknown, classifier: None, pending: None, dirty: false, policy, settings, retrainings: 0, retrain_seconds: 0.0 };
         k.retrain();
         Ok(k)
     }
@@ -237,12 +242,22 @@ impl Knowledge {
         self.store.as_ref().map(|s| s.path())
     }
 
-    /// Starts retraining on the library as it is now (nothing with fewer than two classes).
+    /// Asks for the classifier to be retrained on the library as it is now (nothing with fewer
+    /// than two classes). One retraining runs at a time, on its own thread; a request while one
+    /// runs is remembered and started when it ends.
     fn retrain(&mut self) {
         if self.classes.len() < 2 {
             self.classifier = None;
             return;
         }
+        if self.pending.is_some() {
+            self.dirty = true;
+        } else {
+            self.start_retrain();
+        }
+    }
+
+    fn start_retrain(&mut self) {
         let names = self.class_names();
         let cap = self.settings.crops_per_class;
         let mut samples = Vec::new();
@@ -255,30 +270,57 @@ impl Knowledge {
             }
         }
         let settings = self.settings.svm;
-        // A retraining still running is superseded: it is joined (not used) first so that two
-        // never run at once.
-        if let Some(h) = self.pending.take() {
-            let _ = h.join();
-        }
-        self.pending = Some(std::thread::spawn(move || Classifier::train(&names, &samples, settings)));
+        self.dirty = false;
+        self.pending = Some(Pending { handle: std::thread::spawn(move || Classifier::train(&names, &samples, settings)) });
     }
 
-    /// The classifier, waiting for a retraining to finish; the seconds waited.
+    /// Takes a finished retraining (waiting for it if `wait`), and starts the next if asked.
+    fn collect(&mut self, wait: bool) -> Result<(), KnowledgeError> {
+        let Some(p) = self.pending.take() else {
+            if self.dirty {
+                self.start_retrain();
+            }
+            return Ok(());
+        };
+        if !wait && !p.handle.is_finished() {
+            self.pending = Some(p);
+            return Ok(());
+        }
+        let clf = p.handle.join().map_err(|_| KnowledgeError::Panicked)??;
+        self.classifier = Some(Arc::new(clf));
+        self.retrainings += 1;
+        if self.dirty {
+            self.start_retrain();
+        }
+        Ok(())
+    }
+
+    /// The classifier, and the seconds waited for it. An object waits when the library has a
+    /// class the current classifier lacks (it must be able to say "known" of it); a retraining
+    /// that only refines the classes (crops of known objects) finishes in the background while
+    /// objects go on with the current one.
     fn classifier(&mut self) -> Result<(Option<Arc<Classifier>>, f64), KnowledgeError> {
         let t = Instant::now();
-        if let Some(h) = self.pending.take() {
-            let clf = h.join().map_err(|_| KnowledgeError::Panicked)??;
-            self.classifier = Some(Arc::new(clf));
-            self.retrainings += 1;
+        loop {
+            let behind = self.classes.len() >= 2 && self.classifier.as_ref().map_or(true, |c| c.classes.len() < self.classes.len());
+            if behind && (self.pending.is_some() || self.dirty) {
+                self.collect(true)?;
+            } else {
+                self.collect(false)?;
+                break;
+            }
         }
         let waited = t.elapsed().as_secs_f64();
         self.retrain_seconds += waited;
         Ok((self.classifier.clone(), waited))
     }
 
-    /// Waits for a retraining in progress (at the end of a review).
+    /// Waits for every requested retraining (at the end of a review).
     pub fn settle(&mut self) -> Result<(), KnowledgeError> {
-        self.classifier().map(|_| ())
+        while self.pending.is_some() || self.dirty {
+            self.collect(true)?;
+        }
+        Ok(())
     }
 
     /// Decides whether the object of `track` (from `video`) is known or new, learning it if new.
