@@ -336,11 +336,12 @@ impl Knowledge {
         let (clf, waited) = self.classifier()?;
         let lesson = Lesson { video, track, views: &views, feats: &feats, added: &added, key: &key };
         let middle = views.get(views.len() / 2).copied().unwrap_or(0);
-        let Some(clf) = clf.filter(|_| !feats.is_empty()) else {
-            // No classifier yet: the first class is new; with one class, the duplicate check.
-            if let Some(i) = self.duplicate_of(&added) {
-                return self.known(i, lesson, Verdict { summary: None, used: views.len(), best_view: middle, how: "duplicate check", waited_s: waited });
-            }
+        if feats.is_empty() {
+            // A track without crops (none is made so; kept safe): nothing to judge or learn.
+            return Ok(Verdict { summary: None, used: 0, best_view: 0, how: "no views", waited_s: waited }.decision(String::new(), false));
+        }
+        let Some(clf) = clf else {
+            // Fewer than two classes: no classifier yet, so the object is a class of its own.
             return self.learn(lesson, Verdict { summary: None, used: views.len(), best_view: middle, how: "first classes", waited_s: waited });
         };
         let mut judged: Vec<Judgement> = Vec::new();
@@ -531,5 +532,15 @@ mod tests {
         if f.is_new {
             assert_eq!(f.class, "unknown-0004");
         }
+    }
+
+    #[test]
+    fn a_track_without_crops_is_recorded_and_teaches_nothing() {
+        let mut k = knowledge(None);
+        let mut t = track(1, 1, 1, disc);
+        t.crops.clear();
+        let d = k.decide(Path::new("dive.mp4"), &t).unwrap();
+        assert_eq!((d.how, d.crops_used, d.is_new), ("no views", 0, false));
+        assert!(k.class_names().is_empty());
     }
 }
