@@ -510,11 +510,13 @@ fn run_review(args: ReviewArgs, quiet: bool) -> Result<ExitCode> {
     }
     if let Some(k) = &summary.knowledge {
         println!(
-            "class library {}: {} classes ({} at start), {} retrainings",
+            "class library {}: {} classes ({} at start), {} full trainings, {} classes added incrementally, {:.1} s waited",
             k.path.as_ref().map_or("(in memory)".to_string(), |p| p.display().to_string()),
             k.classes.len(),
             k.classes_at_start,
-            k.retrainings
+            k.retrainings,
+            k.extensions,
+            k.wait_seconds
         );
     }
     println!("report: {}", cfg.out.join("review.json").display());

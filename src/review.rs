@@ -136,8 +136,10 @@ pub struct KnowledgeSummary {
     pub path: Option<PathBuf>,
     pub classes_at_start: usize,
     pub classes: Vec<String>,
+    /// Full trainings of the classifier, and classes added by fitting their model alone.
     pub retrainings: u32,
-    /// Time objects spent waiting for a retraining classifier.
+    pub extensions: u32,
+    /// Time objects spent waiting for the classifier or adding a class to it.
     pub wait_seconds: f64,
 }
 
@@ -225,6 +227,7 @@ pub fn review_with(cfg: &ReviewConfig, extra: &mut dyn Sink) -> Result<ReviewSum
             classes_at_start,
             classes: k.class_names(),
             retrainings: k.retrainings,
+            extensions: k.extensions,
             wait_seconds: k.retrain_seconds,
         });
         // Written after every input, so that an interrupted batch keeps what was done.

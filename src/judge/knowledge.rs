@@ -62,6 +62,9 @@ impl Default for KnowledgeSettings {
     }
 }
 
+/// Library changes (classes added, known objects' crops) between two full trainings.
+pub const REFRESH_AFTER: u32 = 8;
+
 /// Classes the library needs before the duplicate check runs (its standardisation needs a
 /// spread of kinds).
 pub const MIN_CLASSES_FOR_DUPLICATES: usize = 3;
@@ -203,9 +206,14 @@ pub struct Knowledge {
     /// A retraining in progress, and whether another was asked for meanwhile.
     pending: Option<Pending>,
     dirty: bool,
+    /// Changes to the library since the last full training started.
+    changes: u32,
     policy: Policy,
     pub settings: KnowledgeSettings,
+    /// Full trainings taken, classes added by fitting their model alone, and the seconds
+    /// objects spent waiting for the classifier or adding a class.
     pub retrainings: u32,
+    pub extensions: u32,
     pub retrain_seconds: f64,
 }
 
@@ -229,7 +237,7 @@ impl Knowledge {
             }
             s.set_meta("features_version", FEATURES_VERSION)?;
         }
-        let mut k = Knowledge { store, classes, next_unknown, classifier: None, pending: None, dirty: false, policy, settings, retrainings: 0, retrain_seconds: 0.0 };
+        let mut k = Knowledge { store, classes, next_unknown, classifier: None, pending: None, dirty: false, changes: 0, policy, settings, retrainings: 0, extensions: 0, retrain_seconds: 0.0 };
         k.retrain();
         Ok(k)
     }
@@ -250,6 +258,13 @@ impl Knowledge {
             self.classifier = None;
             return;
         }
+        // Between full trainings the classifier is extended class by class; a full one every
+        // REFRESH_AFTER changes (classes added, known objects' crops) keeps the cores for the
+        // review.
+        self.changes += 1;
+        if self.classifier.is_some() && self.changes < REFRESH_AFTER {
+            return;
+        }
         if self.pending.is_some() {
             self.dirty = true;
         } else {
@@ -257,8 +272,8 @@ impl Knowledge {
         }
     }
 
-    fn start_retrain(&mut self) {
-        let names = self.class_names();
+    /// The library's training samples: at most `crops_per_class` crops a class, evenly spread.
+    fn samples(&self) -> Vec<Sample> {
         let cap = self.settings.crops_per_class;
         let mut samples = Vec::new();
         for (i, c) in self.classes.iter().enumerate() {
@@ -269,8 +284,15 @@ impl Knowledge {
                 samples.push(Sample { x: c.features[k].clone(), class: i, group: c.groups[k] });
             }
         }
+        samples
+    }
+
+    fn start_retrain(&mut self) {
+        let names = self.class_names();
+        let samples = self.samples();
         let settings = self.settings.svm;
         self.dirty = false;
+        self.changes = 0;
         self.pending = Some(Pending { handle: std::thread::spawn(move || Classifier::train(&names, &samples, settings)) });
     }
 
@@ -287,8 +309,12 @@ impl Knowledge {
             return Ok(());
         }
         let clf = p.handle.join().map_err(|_| KnowledgeError::Panicked)??;
-        self.classifier = Some(Arc::new(clf));
-        self.retrainings += 1;
+        // A training started before the last class was added is already out of date (the
+        // current classifier has that class); another was asked for.
+        if clf.classes.len() == self.classes.len() {
+            self.classifier = Some(Arc::new(clf));
+            self.retrainings += 1;
+        }
         if self.dirty {
             self.start_retrain();
         }
@@ -425,7 +451,19 @@ impl Knowledge {
         };
         let groups = vec![group_of(lesson.key); lesson.feats.len()];
         self.classes.push(LibClass { id, name: name.clone(), groups, features: lesson.feats.to_vec(), added: lesson.added.to_vec() });
-        self.retrain();
+        match self.classifier.clone() {
+            // The incremental step: the new class's model alone, now (the next object can know
+            // it), and a full training in the background.
+            Some(clf) if clf.classes.len() + 1 == self.classes.len() => {
+                let t = Instant::now();
+                self.classifier = Some(Arc::new(clf.with_new_class(&name, &self.samples())?));
+                self.extensions += 1;
+                self.retrain_seconds += t.elapsed().as_secs_f64();
+                self.retrain();
+            }
+            // The first classifier (two classes): a full training the next object waits for.
+            _ => self.retrain(),
+        }
         Ok(verdict.decision(name, true))
     }
 

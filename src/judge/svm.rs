@@ -10,6 +10,8 @@ use linfa::prelude::*;
 use linfa::composing::platt_scaling::{platt_newton_method, platt_predict, PlattParams};
 use linfa_svm::Svm;
 use ndarray::{Array1, Array2, ArrayView1};
+use std::sync::Arc;
+
 use rayon::prelude::*;
 use serde::Serialize;
 
@@ -74,7 +76,7 @@ pub struct Classifier {
     pub settings: SvmSettings,
     mean: Vec<f64>,
     sd: Vec<f64>,
-    models: Vec<Binary>,
+    models: Vec<Arc<Binary>>,
 }
 
 impl Classifier {
@@ -108,45 +110,28 @@ impl Classifier {
             *d = d.sqrt().max(1e-6);
         }
         let z: Vec<Vec<f64>> = samples.iter().map(|s| standardise(&s.x, &mean, &sd)).collect();
-        // Held out for calibration: every fifth group of each class (by group id), for classes
-        // with at least three groups.
-        let held: Vec<bool> = {
-            let mut by_class: Vec<Vec<u64>> = vec![Vec::new(); classes.len()];
-            for s in samples {
-                by_class[s.class].push(s.group);
-            }
-            for g in &mut by_class {
-                g.sort_unstable();
-                g.dedup();
-            }
-            samples
-                .iter()
-                .map(|s| {
-                    let groups = &by_class[s.class];
-                    groups.len() >= 3 && groups.binary_search(&s.group).map_or(false, |rank| rank % 5 == 4 || (groups.len() < 5 && rank == groups.len() - 1))
-                })
-                .collect()
-        };
-        let models: Result<Vec<Binary>, SvmError> = (0..classes.len())
-            .into_par_iter()
-            .map(|k| {
-                let fit = |idx: &[usize]| fit_binary(&z, samples, idx, k, settings).map_err(|reason| SvmError::Fit { class: classes[k].clone(), reason });
-                let train: Vec<usize> = (0..samples.len()).filter(|&i| !held[i]).collect();
-                let cal: Vec<usize> = (0..samples.len()).filter(|&i| held[i]).collect();
-                let has_both = |idx: &[usize]| idx.iter().any(|&i| samples[i].class == k) && idx.iter().any(|&i| samples[i].class != k);
-                let all: Vec<usize> = (0..samples.len()).collect();
-                // Calibrate on held-out decision values when there are both labels there.
-                let (a, b) = if has_both(&cal) && has_both(&train) {
-                    let svm = fit(&train)?;
-                    platt(&svm, &z, samples, &cal, k)
-                } else {
-                    let svm = fit(&all)?;
-                    platt(&svm, &z, samples, &all, k)
-                };
-                Ok(Binary { svm: fit(&all)?, a, b })
-            })
-            .collect();
+        let held = held_out(classes.len(), samples);
+        let models: Result<Vec<Arc<Binary>>, SvmError> = (0..classes.len()).into_par_iter().map(|k| fit_class(&z, samples, &held, k, &classes[k], settings).map(Arc::new)).collect();
         Ok(Classifier { classes: classes.to_vec(), settings, mean, sd, models: models? })
+    }
+
+    /// This classifier with one class more (the last index of `samples`' classes): only the new
+    /// class's model is fitted (against every sample), the others are kept as they are and the
+    /// standardisation stays. The incremental step between two full trainings: the kept models
+    /// have not seen the new class among their negatives.
+    pub fn with_new_class(&self, name: &str, samples: &[Sample]) -> Result<Classifier, SvmError> {
+        let k = self.classes.len();
+        if !samples.iter().any(|s| s.class == k) {
+            return Err(SvmError::EmptyClass(name.to_string()));
+        }
+        let z: Vec<Vec<f64>> = samples.iter().map(|s| standardise(&s.x, &self.mean, &self.sd)).collect();
+        let held = held_out(k + 1, samples);
+        let model = fit_class(&z, samples, &held, k, name, self.settings)?;
+        let mut classes = self.classes.clone();
+        classes.push(name.to_string());
+        let mut models = self.models.clone();
+        models.push(Arc::new(model));
+        Ok(Classifier { classes, settings: self.settings, mean: self.mean.clone(), sd: self.sd.clone(), models })
     }
 
     /// Probabilities, entropy and confidence for one feature vector.
@@ -165,6 +150,44 @@ impl Classifier {
     pub fn support_vectors(&self) -> usize {
         self.models.iter().map(|m| m.svm.nsupport()).sum()
     }
+}
+
+/// Held out for calibration: every fifth group of each class (by group id), for classes with
+/// at least three groups (the last of classes with three or four).
+fn held_out(classes: usize, samples: &[Sample]) -> Vec<bool> {
+    let mut by_class: Vec<Vec<u64>> = vec![Vec::new(); classes];
+    for s in samples {
+        by_class[s.class].push(s.group);
+    }
+    for g in &mut by_class {
+        g.sort_unstable();
+        g.dedup();
+    }
+    samples
+        .iter()
+        .map(|s| {
+            let groups = &by_class[s.class];
+            groups.len() >= 3 && groups.binary_search(&s.group).map_or(false, |rank| rank % 5 == 4 || (groups.len() < 5 && rank == groups.len() - 1))
+        })
+        .collect()
+}
+
+/// Class `k`'s model: Platt's sigmoid from held-out decision values when both labels are
+/// there (else from the training values), the SVM refitted on everything.
+fn fit_class(z: &[Vec<f64>], samples: &[Sample], held: &[bool], k: usize, name: &str, settings: SvmSettings) -> Result<Binary, SvmError> {
+    let fit = |idx: &[usize]| fit_binary(z, samples, idx, k, settings).map_err(|reason| SvmError::Fit { class: name.to_string(), reason });
+    let train: Vec<usize> = (0..samples.len()).filter(|&i| !held[i]).collect();
+    let cal: Vec<usize> = (0..samples.len()).filter(|&i| held[i]).collect();
+    let has_both = |idx: &[usize]| idx.iter().any(|&i| samples[i].class == k) && idx.iter().any(|&i| samples[i].class != k);
+    let all: Vec<usize> = (0..samples.len()).collect();
+    let (a, b) = if has_both(&cal) && has_both(&train) {
+        let svm = fit(&train)?;
+        platt(&svm, z, samples, &cal, k)
+    } else {
+        let svm = fit(&all)?;
+        platt(&svm, z, samples, &all, k)
+    };
+    Ok(Binary { svm: fit(&all)?, a, b })
 }
 
 fn standardise(x: &[f64], mean: &[f64], sd: &[f64]) -> Vec<f64> {
@@ -224,6 +247,29 @@ mod tests {
         let mid = clf.judge(&[1.4, 1.4]);
         let sure = clf.judge(&[4.0, 0.0]);
         assert!(mid.entropy > sure.entropy, "{mid:?} vs {sure:?}");
+    }
+
+    #[test]
+    fn a_class_added_incrementally_is_recognised_and_the_others_still_are() {
+        let mut rng = crate::rng::Rng::new(4);
+        let centres = [[0.0, 0.0], [4.0, 0.0], [0.0, 4.0]];
+        let mut samples = Vec::new();
+        for (k, c) in centres.iter().enumerate() {
+            for g in 0..10u64 {
+                for _ in 0..4 {
+                    samples.push(Sample { x: vec![c[0] + rng.range(-0.8, 0.8), c[1] + rng.range(-0.8, 0.8)], class: k, group: k as u64 * 100 + g });
+                }
+            }
+        }
+        let two: Vec<Sample> = samples.iter().filter(|s| s.class < 2).cloned().collect();
+        let s = SvmSettings { c: 10.0, gamma: 0.5 };
+        let clf = Classifier::train(&["a".into(), "b".into()], &two, s).unwrap();
+        let three = clf.with_new_class("c", &samples).unwrap();
+        assert_eq!(three.classes, ["a", "b", "c"]);
+        for (k, c) in centres.iter().enumerate() {
+            assert_eq!(three.judge(&[c[0], c[1]]).class, k, "centre {k}");
+        }
+        assert!(matches!(clf.with_new_class("d", &two), Err(SvmError::EmptyClass(_))));
     }
 
     #[test]
