@@ -136,6 +136,9 @@ struct EvalKnowledgeArgs {
     /// that they do).
     #[arg(long)]
     no_learn_known: bool,
+    /// Library changes between two full trainings of the classifier (1: after every change).
+    #[arg(long)]
+    refresh_after: Option<u32>,
     /// Also write the figures as JSON.
     #[arg(long, value_name = "FILE")]
     json: Option<PathBuf>,
@@ -842,6 +845,9 @@ fn run_eval_knowledge(args: EvalKnowledgeArgs) -> Result<ExitCode> {
         settings.duplicate_cosine = c;
     }
     settings.learn_known = !args.no_learn_known;
+    if let Some(n) = args.refresh_after {
+        settings.refresh_after = n.max(1);
+    }
     let dives = truth_objects(&args.truth, args.fps, args.max_crops)?;
     println!("series: {} dives, {} objects", dives.len(), dives.iter().map(|d| d.len()).sum::<usize>());
     let ep = Episodes::build(&args.train_truth, args.fps, args.max_crops, settings.svm, EpisodePlan { classifiers: 30, per_classifier: 40, seed: 1 }, None)?;

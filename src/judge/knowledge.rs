@@ -50,6 +50,8 @@ pub struct KnowledgeSettings {
     /// individuals of its kind; a wrong "known" teaches it wrong). On the three-dive series
     /// (`eval-knowledge`) it raised the stop rule's known/new accuracy from 48.9 % to 64.4 %.
     pub learn_known: bool,
+    /// Library changes (classes added, known objects' crops) between two full trainings.
+    pub refresh_after: u32,
 }
 
 impl Default for KnowledgeSettings {
@@ -58,12 +60,9 @@ impl Default for KnowledgeSettings {
     /// reach it and 1.6 % of different-class pairs (0.6: 9.6 % and 0.5 %). The check is meant
     /// to be sure when it merges: a new kind wrongly merged is a find lost.
     fn default() -> Self {
-        KnowledgeSettings { svm: SvmSettings::default(), duplicate_cosine: 0.5, crops_per_class: 24, learn_known: true }
+        KnowledgeSettings { svm: SvmSettings::default(), duplicate_cosine: 0.5, crops_per_class: 24, learn_known: true, refresh_after: 8 }
     }
 }
-
-/// Library changes (classes added, known objects' crops) between two full trainings.
-pub const REFRESH_AFTER: u32 = 8;
 
 /// Classes the library needs before the duplicate check runs (its standardisation needs a
 /// spread of kinds).
@@ -259,10 +258,10 @@ impl Knowledge {
             return;
         }
         // Between full trainings the classifier is extended class by class; a full one every
-        // REFRESH_AFTER changes (classes added, known objects' crops) keeps the cores for the
-        // review.
+        // `refresh_after` changes (classes added, known objects' crops) keeps the cores for
+        // the review.
         self.changes += 1;
-        if self.classifier.is_some() && self.changes < REFRESH_AFTER {
+        if self.classifier.is_some() && self.changes < self.settings.refresh_after {
             return;
         }
         if self.pending.is_some() {
