@@ -112,7 +112,9 @@ fn what_a_review_learns_is_known_in_the_next_review_and_classes_can_be_renamed()
     let video = clip.join("video.mp4");
     let review = |name: &str| {
         let report = dir.path().join(name);
-        let (code, out, err) = run(&[video.to_str().unwrap(), "--out", report.to_str().unwrap(), "--knowledge", kb.to_str().unwrap(), "-q"]);
+        // A fixed detector: the self-fit's time budget makes its boxes differ from run to run.
+        let model = concat!(env!("CARGO_MANIFEST_DIR"), "/models/default.safetensors");
+        let (code, out, err) = run(&[video.to_str().unwrap(), "--out", report.to_str().unwrap(), "--knowledge", kb.to_str().unwrap(), "--model", model, "-q"]);
         assert_eq!(code, 0, "{out}{err}");
         let summary: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(report.join("review.json")).unwrap()).unwrap();
         let objects = std::fs::read_to_string(report.join("objects.csv")).unwrap();
@@ -137,7 +139,7 @@ fn what_a_review_learns_is_known_in_the_next_review_and_classes_can_be_renamed()
     let (_, second, objects) = review("r2");
     assert_eq!(second["knowledge"]["classes_at_start"].as_u64().unwrap() as usize, learned);
     let known = objects.lines().skip(1).filter(|l| l.split(',').nth(6) == Some("0")).count();
-    assert!(known * 2 >= objects.lines().count() - 1, "most objects seen before are known: {objects}");
+    assert!(known * 10 >= (objects.lines().count() - 1) * 9, "objects seen before are known: {objects}");
     // The human in the loop.
     let (code, out, err) = run(&["classes", "--knowledge", kb.to_str().unwrap()]);
     assert_eq!(code, 0, "{err}");
