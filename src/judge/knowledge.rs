@@ -52,6 +52,9 @@ pub struct KnowledgeSettings {
     pub learn_known: bool,
     /// Library changes (classes added, known objects' crops) between two full trainings.
     pub refresh_after: u32,
+    /// Wait for a background training before each object, so that which classifier judges
+    /// an object does not depend on thread timing (for evaluations; off in the review).
+    pub wait_for_refresh: bool,
 }
 
 impl Default for KnowledgeSettings {
@@ -60,7 +63,7 @@ impl Default for KnowledgeSettings {
     /// reach it and 1.6 % of different-class pairs (0.6: 9.6 % and 0.5 %). The check is meant
     /// to be sure when it merges: a new kind wrongly merged is a find lost.
     fn default() -> Self {
-        KnowledgeSettings { svm: SvmSettings::default(), duplicate_cosine: 0.5, crops_per_class: 24, learn_known: true, refresh_after: 8 }
+        KnowledgeSettings { svm: SvmSettings::default(), duplicate_cosine: 0.5, crops_per_class: 24, learn_known: true, refresh_after: 8, wait_for_refresh: false }
     }
 }
 
@@ -328,7 +331,7 @@ impl Knowledge {
         let t = Instant::now();
         loop {
             let behind = self.classes.len() >= 2 && self.classifier.as_ref().map_or(true, |c| c.classes.len() < self.classes.len());
-            if behind && (self.pending.is_some() || self.dirty) {
+            if (behind || self.settings.wait_for_refresh) && (self.pending.is_some() || self.dirty) {
                 self.collect(true)?;
             } else {
                 self.collect(false)?;

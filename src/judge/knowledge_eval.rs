@@ -87,7 +87,9 @@ pub fn truth_objects(dirs: &[PathBuf], fps: f64, max_crops: usize) -> Result<Vec
 
 /// Runs the series with `policy` and a library that starts empty (in memory).
 pub fn run_series(dirs: &[PathBuf], dives: &[Vec<(String, Track)>], policy: Policy, settings: KnowledgeSettings) -> Result<Vec<SeriesScore>, SeriesError> {
-    let mut k = Knowledge::open(None, policy, settings)?;
+    // Each object waits for a background training in progress: the figures do not depend on
+    // thread timing.
+    let mut k = Knowledge::open(None, policy, KnowledgeSettings { wait_for_refresh: true, ..settings })?;
     // Library class → the ground-truth class of the object it was made from.
     let mut made_from: HashMap<String, String> = HashMap::new();
     let mut out = Vec::new();
