@@ -48,7 +48,8 @@ pub struct KnowledgeSettings {
     pub crops_per_class: usize,
     /// Objects judged known add their crops to their class too (the class learns more
     /// individuals of its kind; a wrong "known" teaches it wrong). On the three-dive series
-    /// (`eval-knowledge`) it raised the stop rule's known/new accuracy from 48.9 % to 64.4 %.
+    /// a-b-c (`eval-knowledge`, `--no-learn-known` for the other side) it raised every rule:
+    /// the stop rule 50.0 % → 55.6 %, the last-crop baseline 58.9 % → 70.0 %.
     pub learn_known: bool,
     /// Library changes (classes added, known objects' crops) between two full trainings.
     pub refresh_after: u32,
