@@ -223,18 +223,25 @@ fn platt(svm: &Svm<f64, bool>, z: &[Vec<f64>], samples: &[Sample], idx: &[usize]
 mod tests {
     use super::*;
 
-    #[test]
-    fn separates_three_clusters_and_is_unsure_between_them() {
-        let mut rng = crate::rng::Rng::new(3);
-        let centres = [[0.0, 0.0], [4.0, 0.0], [0.0, 4.0]];
+    const CENTRES: [[f64; 2]; 3] = [[0.0, 0.0], [4.0, 0.0], [0.0, 4.0]];
+
+    /// Three clusters of 10 groups × 4 samples around `CENTRES`.
+    fn three_clusters(seed: u64) -> Vec<Sample> {
+        let mut rng = crate::rng::Rng::new(seed);
         let mut samples = Vec::new();
-        for (k, c) in centres.iter().enumerate() {
+        for (k, c) in CENTRES.iter().enumerate() {
             for g in 0..10u64 {
                 for _ in 0..4 {
                     samples.push(Sample { x: vec![c[0] + rng.range(-0.8, 0.8), c[1] + rng.range(-0.8, 0.8)], class: k, group: k as u64 * 100 + g });
                 }
             }
         }
+        samples
+    }
+
+    #[test]
+    fn separates_three_clusters_and_is_unsure_between_them() {
+        let (centres, samples) = (CENTRES, three_clusters(3));
         let classes: Vec<String> = ["a", "b", "c"].iter().map(|s| s.to_string()).collect();
         let clf = Classifier::train(&classes, &samples, SvmSettings { c: 10.0, gamma: 0.5 }).unwrap();
         for (k, c) in centres.iter().enumerate() {
@@ -251,16 +258,7 @@ mod tests {
 
     #[test]
     fn a_class_added_incrementally_is_recognised_and_the_others_still_are() {
-        let mut rng = crate::rng::Rng::new(4);
-        let centres = [[0.0, 0.0], [4.0, 0.0], [0.0, 4.0]];
-        let mut samples = Vec::new();
-        for (k, c) in centres.iter().enumerate() {
-            for g in 0..10u64 {
-                for _ in 0..4 {
-                    samples.push(Sample { x: vec![c[0] + rng.range(-0.8, 0.8), c[1] + rng.range(-0.8, 0.8)], class: k, group: k as u64 * 100 + g });
-                }
-            }
-        }
+        let (centres, samples) = (CENTRES, three_clusters(4));
         let two: Vec<Sample> = samples.iter().filter(|s| s.class < 2).cloned().collect();
         let s = SvmSettings { c: 10.0, gamma: 0.5 };
         let clf = Classifier::train(&["a".into(), "b".into()], &two, s).unwrap();
