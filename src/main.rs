@@ -858,8 +858,8 @@ fn run_eval_knowledge(args: EvalKnowledgeArgs) -> Result<ExitCode> {
     };
     let threshold = ThresholdRule::tune(&ep.train, 5);
     let policies: Vec<(String, Policy)> = vec![
-        ("baseline: first crop".into(), Policy::Dense(DenseBaseline::train(&ep.train, |_| 0, 1)?, DenseAt::First)),
-        ("baseline: last crop".into(), Policy::Dense(DenseBaseline::train(&ep.train, |t| t.len() - 1, 1)?, DenseAt::Last)),
+        ("baseline: first crop".into(), Policy::Dense(DenseBaseline::train(&ep.train, |_| 0)?, DenseAt::First)),
+        ("baseline: last crop".into(), Policy::Dense(DenseBaseline::train(&ep.train, |t| t.len() - 1)?, DenseAt::Last)),
         (format!("threshold rule: {} crops, conf > {:.1}, entropy < {:.2}", threshold.crops, threshold.confidence, threshold.entropy), Policy::Threshold(threshold)),
         ("reference: always known once there is a classifier".into(), Policy::Threshold(ThresholdRule { crops: 1, confidence: f32::MIN, entropy: f32::MAX })),
         (format!("DRQN ({})", args.model.as_ref().map_or("shipped".to_string(), |p| p.display().to_string())), Policy::Drqn(rule)),

@@ -82,8 +82,8 @@ pub fn table(ep: &Episodes, base: &DrqnSettings, repeats: usize, variants: &[(f3
     progress("baseline: dense net on the first crop");
     rows.push(timed("baseline: first crop".into(), &mut || {
         let outs: Result<Vec<Outcome>, StopEvalError> = (0..repeats)
-            .map(|r| {
-                let net = DenseBaseline::train(&ep.train, |_| 0, r as u64)?;
+            .map(|_| {
+                let net = DenseBaseline::train(&ep.train, |_| 0)?;
                 Ok(outcome(&ep.test, |t| (net.is_known(&t.states[0]).unwrap_or(false), 1)))
             })
             .collect();
@@ -92,8 +92,8 @@ pub fn table(ep: &Episodes, base: &DrqnSettings, repeats: usize, variants: &[(f3
     progress("baseline: dense net on the last crop");
     rows.push(timed("baseline: last crop".into(), &mut || {
         let outs: Result<Vec<Outcome>, StopEvalError> = (0..repeats)
-            .map(|r| {
-                let net = DenseBaseline::train(&ep.train, |t| t.len() - 1, r as u64)?;
+            .map(|_| {
+                let net = DenseBaseline::train(&ep.train, |t| t.len() - 1)?;
                 Ok(outcome(&ep.test, |t| (net.is_known(&t.states[t.len() - 1]).unwrap_or(false), t.len())))
             })
             .collect();

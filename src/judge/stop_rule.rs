@@ -380,11 +380,11 @@ impl DenseBaseline {
         self.fc3.forward(&self.fc2.forward(&self.fc1.forward(x)?.relu()?)?.relu()?)
     }
 
-    /// Trains on the state at `pick(trace)` of each trace: 300 epochs of full-batch Adam.
-    pub fn train(traces: &[Trace], pick: impl Fn(&Trace) -> usize, seed: u64) -> candle_core::Result<Self> {
+    /// Trains on the state at `pick(trace)` of each trace: 300 epochs of full-batch Adam (from
+    /// candle's unseeded initialisation, so repeated trainings differ).
+    pub fn train(traces: &[Trace], pick: impl Fn(&Trace) -> usize) -> candle_core::Result<Self> {
         let device = Device::Cpu;
         let vars = VarMap::new();
-        let _ = seed;
         let net = DenseBaseline::new(VarBuilder::from_varmap(&vars, DType::F32, &device))?;
         let x: Vec<f32> = traces.iter().flat_map(|t| t.states[pick(t)]).collect();
         let y: Vec<u32> = traces.iter().map(|t| t.known as u32).collect();
@@ -480,7 +480,7 @@ mod tests {
         assert!(o.accuracy() > 0.9, "{o:?} {report:?}");
         assert!(o.mean_crops() > 1.5, "it must look past the first crop: {o:?}");
         // The first crop alone is a coin toss.
-        let first = DenseBaseline::train(&train_set, |_| 0, 1).unwrap();
+        let first = DenseBaseline::train(&train_set, |_| 0).unwrap();
         let f = outcome(&test_set, |t| (first.is_known(&t.states[0]).unwrap(), 1));
         assert!(f.accuracy() < 0.7, "{f:?}");
     }
