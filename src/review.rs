@@ -193,8 +193,13 @@ pub fn review_with(cfg: &ReviewConfig, extra: &mut dyn Sink) -> Result<ReviewSum
     let mut sink = CsvSink::create(&cfg.out, detector.is_some())?;
     let mut knowledge = match (&cfg.knowledge, &cfg.detector) {
         (_, DetectorChoice::None) | (KnowledgeChoice::Off, _) => None,
-        (KnowledgeChoice::File(p), _) => Some(Knowledge::open(Some(p), Policy::Drqn(StopRule::shipped().map_err(KnowledgeError::from)?), KnowledgeSettings::default())?),
-        (KnowledgeChoice::InMemory, _) => Some(Knowledge::open(None, Policy::Drqn(StopRule::shipped().map_err(KnowledgeError::from)?), KnowledgeSettings::default())?),
+        (choice, _) => {
+            let path = match choice {
+                KnowledgeChoice::File(p) => Some(p.as_path()),
+                _ => None,
+            };
+            Some(Knowledge::open(path, Policy::Drqn(StopRule::shipped().map_err(KnowledgeError::from)?), KnowledgeSettings::default())?)
+        }
     };
     let classes_at_start = knowledge.as_ref().map_or(0, |k| k.class_names().len());
     let mut summary = ReviewSummary {

@@ -204,6 +204,7 @@ pub enum DenseAt {
 pub struct Knowledge {
     store: Option<KnowledgeStore>,
     classes: Vec<LibClass>,
+    /// Next number for an in-memory library's `unknown-NNNN` (a stored one numbers in SQL).
     next_unknown: u32,
     classifier: Option<Arc<Classifier>>,
     /// A retraining in progress, and whether another was asked for meanwhile.
@@ -230,7 +231,6 @@ impl Knowledge {
     pub fn open(path: Option<&Path>, policy: Policy, settings: KnowledgeSettings) -> Result<Self, KnowledgeError> {
         let store = path.map(KnowledgeStore::open).transpose()?;
         let mut classes = Vec::new();
-        let next_unknown = 1;
         if let Some(s) = &store {
             let recompute = s.meta("features_version")?.as_deref().is_some_and(|v| v != FEATURES_VERSION);
             for c in s.classes()? {
@@ -240,7 +240,7 @@ impl Knowledge {
             }
             s.set_meta("features_version", FEATURES_VERSION)?;
         }
-        let mut k = Knowledge { store, classes, next_unknown, classifier: None, pending: None, dirty: false, changes: 0, policy, settings, retrainings: 0, extensions: 0, retrain_seconds: 0.0 };
+        let mut k = Knowledge { store, classes, next_unknown: 1, classifier: None, pending: None, dirty: false, changes: 0, policy, settings, retrainings: 0, extensions: 0, retrain_seconds: 0.0 };
         k.retrain();
         Ok(k)
     }
