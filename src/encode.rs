@@ -34,8 +34,9 @@ pub struct H264Writer {
 }
 
 impl H264Writer {
-    /// `fps` as a rational (e.g. 25/1, 30000/1001); `crf` is x264's constant rate factor.
-    pub fn create(path: &Path, width: u32, height: u32, fps: ff::Rational, crf: u32, preset: &str) -> Result<Self, EncodeError> {
+    /// `fps` as a rational (e.g. 25/1, 30000/1001); `crf` is x264's constant rate factor;
+    /// `creation_time` (ISO 8601) is written to the container, as cameras do.
+    pub fn create(path: &Path, width: u32, height: u32, fps: ff::Rational, crf: u32, preset: &str, creation_time: Option<&str>) -> Result<Self, EncodeError> {
         init_ffmpeg();
         let err = |what: String| EncodeError { path: path.to_owned(), what };
         if width % 2 != 0 || height % 2 != 0 {
@@ -74,6 +75,11 @@ impl H264Writer {
         ost.set_time_base(enc_tb);
         ost.set_avg_frame_rate(fps);
         ost.set_rate(fps);
+        if let Some(t) = creation_time {
+            let mut meta = ff::Dictionary::new();
+            meta.set("creation_time", t);
+            octx.set_metadata(meta);
+        }
         let mut hdr = ff::Dictionary::new();
         hdr.set("movflags", "+faststart");
         octx.write_header_with(hdr).map_err(|e| err(format!("cannot write the header: {e}")))?;

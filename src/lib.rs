@@ -1,13 +1,16 @@
 //! vip-review: reviews recorded ROV pipeline-inspection video for marine biologists.
 //!
 //! The modules follow the data flow: [`ingest`] (video or stills → frames) → novelty detection →
-//! tracking → classification and stop rule → report. [`synth`] renders inspection footage with
+//! tracking → classification and stop rule → [`report`] (HTML, exports; the database in
+//! [`store`]), with positions from [`nav`]. [`synth`] renders inspection footage with
 //! exact ground truth, for samples, tests and training data. [`review`] wires the stages.
 
 pub mod encode;
 pub mod ingest;
 pub mod judge;
+pub mod nav;
 pub mod progress;
+pub mod report;
 pub mod novelty;
 pub mod review;
 pub mod rng;

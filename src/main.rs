@@ -71,6 +71,20 @@ struct ReviewArgs {
     /// Judge objects against a library kept in memory for this run only (nothing read or kept).
     #[arg(long)]
     no_knowledge: bool,
+    /// ROV navigation log for positions: CSV (a time column, seconds from the video's start
+    /// such as time_s or wall-clock ISO 8601 such as timestamp; latitude, longitude, depth,
+    /// heading in common spellings), NMEA 0183 (GGA/RMC/ZDA/DPT/HDT) or an SRT telemetry
+    /// sidecar. Give one for all inputs or one per input, in order.
+    #[arg(long, value_name = "FILE")]
+    nav: Vec<PathBuf>,
+    /// Seconds within which a navigation sample is joined to a detection (interpolated between
+    /// samples on both sides, else the nearest); beyond, no position. VARS's window.
+    #[arg(long, value_name = "S", default_value_t = vip_review::nav::DEFAULT_TOLERANCE_S)]
+    nav_tolerance: f64,
+    /// Wall-clock time of the (first) video's first frame, ISO 8601 (e.g.
+    /// 2026-06-01T08:00:00Z), when its container has none or it is wrong.
+    #[arg(long, value_name = "TIME")]
+    start_time: Option<String>,
 }
 
 #[derive(Subcommand, Debug)]
@@ -111,6 +125,16 @@ enum Command {
     /// given the same series. Objects come from the truth (one track each), so this measures the
     /// classifier, the stop rule and the library, not the detector.
     EvalKnowledge(EvalKnowledgeArgs),
+    /// Render a report's pages and exports again from its database (report.sqlite): after an
+    /// interrupted run, or to refresh class names after `classes rename`.
+    Render(RenderArgs),
+}
+
+#[derive(Args, Debug)]
+struct RenderArgs {
+    /// The report folder (holding report.sqlite).
+    #[arg(value_name = "DIR")]
+    report: PathBuf,
 }
 
 #[derive(Args, Debug)]
@@ -435,8 +459,21 @@ fn run(cli: Cli) -> Result<ExitCode> {
         Some(Command::EvalStopRule(args)) => run_eval_stop(args),
         Some(Command::Classes(args)) => run_classes(args),
         Some(Command::EvalKnowledge(args)) => run_eval_knowledge(args),
+        Some(Command::Render(args)) => run_render(args),
         None => run_review(cli.review, cli.quiet),
     }
+}
+
+fn run_render(args: RenderArgs) -> Result<ExitCode> {
+    let db = args.report.join(vip_review::report::DB_NAME);
+    if !db.is_file() {
+        bail!("{}: no report database here (expected {})", args.report.display(), db.display());
+    }
+    let store = vip_review::store::ReportStore::open(&db)?;
+    vip_review::report::render(&args.report, &store)?;
+    let objects = store.objects()?.len();
+    println!("{}: rendered index.html, {objects} object pages and the exports from {}", args.report.display(), db.display());
+    Ok(ExitCode::SUCCESS)
 }
 
 fn run_review(args: ReviewArgs, quiet: bool) -> Result<ExitCode> {
@@ -450,6 +487,23 @@ fn run_review(args: ReviewArgs, quiet: bool) -> Result<ExitCode> {
     };
     if !(args.stills_interval > 0.0) {
         bail!("--stills-interval must be positive");
+    }
+    if !(args.nav_tolerance >= 0.0) {
+        bail!("--nav-tolerance must be zero or positive");
+    }
+    if args.nav.len() > 1 && args.nav.len() != args.inputs.len() {
+        bail!("--nav: give one navigation log for all inputs or one per input ({} logs for {} inputs)", args.nav.len(), args.inputs.len());
+    }
+    let start_time = match &args.start_time {
+        Some(t) => Some(vip_review::timefmt::parse_iso8601(t).map_err(|e| anyhow::anyhow!("--start-time '{t}': {e}"))?),
+        None => None,
+    };
+    // A log that cannot be read at all stops the run before hours of review (a log whose
+    // wall-clock times need a start the video lacks is reported per video instead).
+    for p in &args.nav {
+        if let Err(e) = vip_review::nav::NavLog::read(p, Some(start_time.unwrap_or(0.0)), args.nav_tolerance) {
+            bail!("{e}");
+        }
     }
     let cfg = ReviewConfig {
         inputs: args.inputs,
@@ -466,6 +520,7 @@ fn run_review(args: ReviewArgs, quiet: bool) -> Result<ExitCode> {
             (None, true) => KnowledgeChoice::InMemory,
             (None, false) => KnowledgeChoice::File(default_knowledge_path(&out)),
         },
+        nav: vip_review::report::NavChoice { files: args.nav, tolerance_s: args.nav_tolerance, start_time },
     };
     let summary = review(&cfg)?;
     for input in &summary.inputs {

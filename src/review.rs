@@ -20,8 +20,10 @@ use crate::novelty::selffit::{fit_to_footage, FitBudget, FitReport};
 use crate::novelty::NoveltyError;
 use crate::progress::Progress;
 use crate::judge::knowledge::{Decision, Knowledge, KnowledgeError, KnowledgeSettings, Policy};
-use crate::judge::stop_rule::StopRule;
-use crate::track::{Track, TrackerParams, Tracker, TrackerStats, CROP_SIZE};
+use crate::judge::stop_rule::{StopRule, SHIPPED_STOP_RULE};
+use crate::report::export::csv_field;
+use crate::report::{sha256_hex, NavChoice, ReportError, ReportSink};
+use crate::track::{Track, TrackerParams, Tracker, TrackerStats};
 
 /// Frames scored together.
 const BATCH: usize = 16;
@@ -36,6 +38,8 @@ pub struct ReviewConfig {
     pub detector: DetectorChoice,
     /// The class library objects are judged against and new classes are added to.
     pub knowledge: KnowledgeChoice,
+    /// Navigation logs and the video's wall-clock start, for positions and times.
+    pub nav: NavChoice,
 }
 
 /// Where the class library lives.
@@ -78,6 +82,8 @@ pub enum ReviewError {
     Detector(#[from] NoveltyError),
     #[error(transparent)]
     Knowledge(#[from] KnowledgeError),
+    #[error(transparent)]
+    Report(#[from] ReportError),
 }
 
 /// The outcome for one input.
@@ -152,11 +158,19 @@ impl ReviewSummary {
 /// Where the review's results go, as they are computed (an interrupted run keeps what each
 /// sink already wrote).
 pub trait Sink {
+    /// A video (or set of stills) opened for review, before its first frame.
+    fn begin(&mut self, _video: &Path, _info: &SourceInfo) -> Result<(), ReviewError> {
+        Ok(())
+    }
     /// Scored frames of `video`, in order, a batch at a time.
     fn frames(&mut self, video: &Path, scored: &[ScoredFrame]) -> Result<(), ReviewError>;
     /// An object of `video` whose track closed, and what the class library made of it (none
     /// when the review runs without one).
     fn object(&mut self, video: &Path, track: &Track, decision: Option<&Decision>) -> Result<(), ReviewError>;
+    /// The input is done (or could not be read: `summary.error`).
+    fn end(&mut self, _summary: &InputSummary) -> Result<(), ReviewError> {
+        Ok(())
+    }
 }
 
 enum Msg {
@@ -202,6 +216,7 @@ pub fn review_with(cfg: &ReviewConfig, extra: &mut dyn Sink) -> Result<ReviewSum
         }
     };
     let classes_at_start = knowledge.as_ref().map_or(0, |k| k.class_names().len());
+    let mut report = ReportSink::create(&cfg.out, &run_parameters(cfg), &run_models(cfg), cfg.ingest.clone(), cfg.nav.clone(), cfg.inputs.len())?;
     let mut summary = ReviewSummary {
         tool: format!("vip-review {}", env!("CARGO_PKG_VERSION")),
         out: cfg.out.clone(),
@@ -225,7 +240,17 @@ pub fn review_with(cfg: &ReviewConfig, extra: &mut dyn Sink) -> Result<ReviewSum
             _ => None,
         };
         let det = if fitted.is_some() { fitted.as_mut() } else { detector.as_mut() };
-        summary.inputs.push(review_input(path, cfg, det, knowledge.as_mut(), &mut Both(&mut sink, extra))?);
+        let done = review_input(path, cfg, det, knowledge.as_mut(), &mut Both(&mut sink, &mut Both(&mut report, extra)));
+        let input = match done {
+            Ok(i) => i,
+            Err(e) => {
+                // What was committed stays; the run is marked failed and the pages rendered.
+                let classes = knowledge.as_ref().map(|k| k.class_names()).unwrap_or_default();
+                let _ = report.finish(Some(&e.to_string()), &classes);
+                return Err(e);
+            }
+        };
+        summary.inputs.push(input);
         summary.seconds = started.elapsed().as_secs_f64();
         summary.knowledge = knowledge.as_ref().map(|k| KnowledgeSummary {
             path: k.path().map(Path::to_owned),
@@ -238,13 +263,68 @@ pub fn review_with(cfg: &ReviewConfig, extra: &mut dyn Sink) -> Result<ReviewSum
         // Written after every input, so that an interrupted batch keeps what was done.
         write_json(&summary_path, &summary)?;
     }
+    let classes = knowledge.as_ref().map(|k| k.class_names()).unwrap_or_default();
+    report.finish(None, &classes)?;
     Ok(summary)
+}
+
+/// The run's parameters as the report database records them.
+fn run_parameters(cfg: &ReviewConfig) -> serde_json::Value {
+    serde_json::json!({
+        "inputs": cfg.inputs.iter().map(|p| p.display().to_string()).collect::<Vec<_>>(),
+        "out": cfg.out.display().to_string(),
+        "sampling": format!("{:?}", cfg.ingest.sampling),
+        "size": cfg.ingest.size,
+        "detector": match &cfg.detector {
+            DetectorChoice::SelfFit => "self-fit".to_string(),
+            DetectorChoice::Model(p) => p.display().to_string(),
+            DetectorChoice::None => "none".to_string(),
+        },
+        "knowledge": match &cfg.knowledge {
+            KnowledgeChoice::File(p) => p.display().to_string(),
+            KnowledgeChoice::InMemory => "in memory".to_string(),
+            KnowledgeChoice::Off => "off".to_string(),
+        },
+        "nav": cfg.nav.files.iter().map(|p| p.display().to_string()).collect::<Vec<_>>(),
+        "nav_tolerance_s": cfg.nav.tolerance_s,
+        "start_time": cfg.nav.start_time.map(|t| crate::timefmt::format_timestamp(t, 3)),
+    })
+}
+
+/// The model files a run used, with their SHA-256.
+fn run_models(cfg: &ReviewConfig) -> serde_json::Value {
+    let mut models = Vec::new();
+    match &cfg.detector {
+        DetectorChoice::Model(p) => models.push(serde_json::json!({
+            "role": "detector",
+            "path": p.display().to_string(),
+            "sha256": std::fs::read(p).ok().map(|b| sha256_hex(&b)),
+        })),
+        DetectorChoice::SelfFit => models.push(serde_json::json!({
+            "role": "detector (shipped, fitted to each input)",
+            "path": crate::novelty::infer::SHIPPED_NAME,
+            "sha256": sha256_hex(crate::novelty::infer::SHIPPED),
+        })),
+        DetectorChoice::None => {}
+    }
+    if cfg.knowledge != KnowledgeChoice::Off && cfg.detector != DetectorChoice::None {
+        models.push(serde_json::json!({ "role": "stop rule (shipped)", "path": "models/stop-rule.safetensors", "sha256": sha256_hex(SHIPPED_STOP_RULE) }));
+    }
+    serde_json::Value::Array(models)
 }
 
 /// Two sinks as one.
 struct Both<'a>(&'a mut dyn Sink, &'a mut dyn Sink);
 
 impl Sink for Both<'_> {
+    fn begin(&mut self, video: &Path, info: &SourceInfo) -> Result<(), ReviewError> {
+        self.0.begin(video, info)?;
+        self.1.begin(video, info)
+    }
+    fn end(&mut self, summary: &InputSummary) -> Result<(), ReviewError> {
+        self.0.end(summary)?;
+        self.1.end(summary)
+    }
     fn frames(&mut self, video: &Path, scored: &[ScoredFrame]) -> Result<(), ReviewError> {
         self.0.frames(video, scored)?;
         self.1.frames(video, scored)
@@ -255,7 +335,13 @@ impl Sink for Both<'_> {
     }
 }
 
-fn review_input(path: &Path, cfg: &ReviewConfig, mut detector: Option<&mut Detector>, mut knowledge: Option<&mut Knowledge>, sink: &mut dyn Sink) -> Result<InputSummary, ReviewError> {
+fn review_input(path: &Path, cfg: &ReviewConfig, detector: Option<&mut Detector>, knowledge: Option<&mut Knowledge>, sink: &mut dyn Sink) -> Result<InputSummary, ReviewError> {
+    let summary = review_input_frames(path, cfg, detector, knowledge, sink)?;
+    sink.end(&summary)?;
+    Ok(summary)
+}
+
+fn review_input_frames(path: &Path, cfg: &ReviewConfig, mut detector: Option<&mut Detector>, mut knowledge: Option<&mut Knowledge>, sink: &mut dyn Sink) -> Result<InputSummary, ReviewError> {
     let started = Instant::now();
     let mut summary = InputSummary {
         path: path.to_owned(),
@@ -322,6 +408,7 @@ fn review_input(path: &Path, cfg: &ReviewConfig, mut detector: Option<&mut Detec
     }
     summary.prepare_seconds = started.elapsed().as_secs_f64();
     let info = source.info().clone();
+    sink.begin(path, &info)?;
     let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
     let progress = Progress::new(info.frames_expected, &name, "frames", cfg.quiet);
     summary.info = Some(info);
@@ -444,16 +531,14 @@ fn estimated_analysed(info: &SourceInfo, sampling: &ingest::Sampling) -> u64 {
     }
 }
 
-/// Per-frame scores, per-frame boxes and objects' tracks as CSV, appended as they come.
+/// Per-frame scores, per-frame boxes and objects' tracks as CSV, appended as they come (the
+/// objects themselves are in the report database and its exports).
 struct CsvSink {
     /// False without a detector: the score column stays empty.
     with_scores: bool,
     frames: Csv,
     detections: Csv,
     tracks: Csv,
-    objects: Csv,
-    /// report/objects/: the best view of each object as PNG.
-    views: PathBuf,
 }
 
 struct Csv {
@@ -486,12 +571,6 @@ impl CsvSink {
             frames: Csv::create(dir, "frames.csv", "video,frame_index,time_s,score,anomalous,boxes")?,
             detections: Csv::create(dir, "detections.csv", "video,frame_index,time_s,x0,y0,x1,y1,max_error,mean_error,area_model_px")?,
             tracks: Csv::create(dir, "tracks.csv", "video,object,frame_index,time_s,x0,y0,x1,y1,score")?,
-            objects: Csv::create(
-                dir,
-                "objects.csv",
-                "video,object,start_s,end_s,boxes,class,is_new,probability,confidence,entropy,crops_used,decided_by,best_view_frame,best_view_time_s,best_view_png",
-            )?,
-            views: dir.join("objects"),
         })
     }
 }
@@ -512,58 +591,12 @@ impl Sink for CsvSink {
         self.detections.flush()
     }
 
-    fn object(&mut self, video: &Path, track: &Track, decision: Option<&Decision>) -> Result<(), ReviewError> {
+    fn object(&mut self, video: &Path, track: &Track, _: Option<&Decision>) -> Result<(), ReviewError> {
         let v = csv_field(&video.display().to_string());
         for b in &track.boxes {
             self.tracks.line(format_args!("{v},{},{},{:.6},{:.0},{:.0},{:.0},{:.0},{:.1}", track.id, b.frame_index, b.time_s, b.x0, b.y0, b.x1, b.y1, b.score))?;
         }
-        self.tracks.flush()?;
-        let opt = |x: Option<f64>, d: usize| x.map_or(String::new(), |x| format!("{x:.d$}"));
-        let (first, last) = (track.first(), track.last());
-        let Some(d) = decision else {
-            self.objects.line(format_args!("{v},{},{:.6},{:.6},{},,,,,,,,,,", track.id, first.time_s, last.time_s, track.boxes.len()))?;
-            return self.objects.flush();
-        };
-        let view = track.crops.get(d.best_view);
-        let png = match view {
-            Some(c) => {
-                std::fs::create_dir_all(&self.views).map_err(|source| ReviewError::Write { path: self.views.clone(), source })?;
-                let stem = video.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
-                let name = format!("{stem}-{:05}.png", track.id);
-                let path = self.views.join(&name);
-                image::save_buffer(&path, &c.rgb, CROP_SIZE as u32, CROP_SIZE as u32, image::ColorType::Rgb8)
-                    .map_err(|e| ReviewError::Write { path: path.clone(), source: std::io::Error::other(e.to_string()) })?;
-                format!("objects/{name}")
-            }
-            None => String::new(),
-        };
-        self.objects.line(format_args!(
-            "{v},{},{:.6},{:.6},{},{},{},{},{},{},{},{},{},{},{}",
-            track.id,
-            first.time_s,
-            last.time_s,
-            track.boxes.len(),
-            csv_field(&d.class),
-            d.is_new as u8,
-            opt(d.probability, 4),
-            opt(d.confidence, 4),
-            opt(d.entropy, 4),
-            d.crops_used,
-            csv_field(d.how),
-            view.map_or(String::new(), |c| c.frame_index.to_string()),
-            view.map_or(String::new(), |c| format!("{:.6}", c.time_s)),
-            png
-        ))?;
-        self.objects.flush()
-    }
-}
-
-/// A CSV field, quoted when it holds a comma, a quote or a line break.
-fn csv_field(s: &str) -> String {
-    if s.contains([',', '"', '\n', '\r']) {
-        format!("\"{}\"", s.replace('"', "\"\""))
-    } else {
-        s.to_string()
+        self.tracks.flush()
     }
 }
 

@@ -61,7 +61,7 @@ fn variable_frame_rate_video_keeps_its_own_timestamps() {
     let path = dir.path().join("vfr.mp4");
     // Millisecond time base; bursts at 25 fps and 50 fps with a pause between.
     let ms: Vec<i64> = (0..10).map(|i| i * 40).chain((0..20).map(|i| 1000 + i * 20)).chain([1700, 2300, 2310]).collect();
-    let mut w = vip_review::encode::H264Writer::create(&path, 64, 48, vip_review::encode::fps_rational(1000.0), 20, "veryfast").unwrap();
+    let mut w = vip_review::encode::H264Writer::create(&path, 64, 48, vip_review::encode::fps_rational(1000.0), 20, "veryfast", None).unwrap();
     for (k, &t) in ms.iter().enumerate() {
         w.push_at(&vec![(k * 7 % 255) as u8; 64 * 48 * 3], t).unwrap();
     }
@@ -135,7 +135,7 @@ fn audio_only_file_has_no_video_stream() {
 fn video_with_zero_frames_is_an_error_not_an_empty_success() {
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("empty.mp4");
-    let w = vip_review::encode::H264Writer::create(&path, 64, 64, vip_review::encode::fps_rational(25.0), 23, "veryfast").unwrap();
+    let w = vip_review::encode::H264Writer::create(&path, 64, 64, vip_review::encode::fps_rational(25.0), 23, "veryfast", None).unwrap();
     assert_eq!(w.finish().unwrap(), 0);
     let result = ingest::open(&path, &opts(Sampling::All)).and_then(|mut s| {
         while s.next_frame()?.is_some() {}

@@ -16,7 +16,7 @@ use serde::Serialize;
 pub use sampling::{Sampler, Sampling};
 pub use stills::{collect_stills, StillsSource, IMAGE_EXTENSIONS};
 pub(crate) use video::Sws;
-pub use video::{init_ffmpeg, spread_frames, VideoSource};
+pub use video::{frames_at_times, init_ffmpeg, spread_frames, VideoSource};
 
 /// One decoded frame, converted to packed RGB (3 bytes a pixel, rows without padding).
 #[derive(Clone, Debug)]
@@ -215,6 +215,18 @@ pub fn spread_stills(path: &Path, count: usize, opts: &IngestOptions) -> Result<
         out.push(f);
     }
     Ok(out)
+}
+
+/// The frames of a source at the given (index, time) pairs, as the review saw them: by index
+/// for stills, by seeking to the time for video (see [`video::frames_at_times`]).
+pub fn frames_at(path: &Path, wanted: &[(u64, f64)], opts: &IngestOptions) -> Result<Vec<Option<Frame>>, IngestError> {
+    let meta = std::fs::metadata(path).map_err(|e| IngestError::Io { path: path.to_owned(), source: e })?;
+    if meta.is_dir() || is_list_file(path) || is_image_file(path) {
+        let mut src = StillsSource::new(path.to_owned(), collect_stills(path)?, opts)?;
+        return Ok(wanted.iter().map(|&(i, _)| src.frame(i)).collect());
+    }
+    let times: Vec<f64> = wanted.iter().map(|w| w.1).collect();
+    video::frames_at_times(path, &times, opts)
 }
 
 /// Whether a path names an image by its extension.

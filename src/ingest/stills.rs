@@ -129,6 +129,13 @@ impl StillsSource {
         })
     }
 
+    /// The image at `index` in delivery order (at the delivered size), if it can be read.
+    pub fn frame(&mut self, index: u64) -> Option<Frame> {
+        self.next = usize::try_from(index).ok()?;
+        self.sampler = Sampler::new(super::Sampling::All);
+        self.next_frame().ok().flatten().filter(|f| f.index == index)
+    }
+
     /// The image files in delivery order.
     pub fn images(&self) -> &[PathBuf] {
         &self.images

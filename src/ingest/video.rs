@@ -556,6 +556,55 @@ pub fn spread_frames(path: &Path, count: usize, opts: &IngestOptions, exact: boo
     Ok(out)
 }
 
+/// The frames at the given presentation times (in any order), found by seeking: each is the
+/// first frame at or after its time, at the size the review's frames have; `None` where the
+/// video could not deliver it. Times close after the previous one are reached by decoding on,
+/// without a seek.
+pub fn frames_at_times(path: &Path, times: &[f64], opts: &IngestOptions) -> Result<Vec<Option<Frame>>, IngestError> {
+    let mut dec = Decoder::open(path, opts)?;
+    let mut conv = Converter::new(&dec.info);
+    let fps = dec.info.fps.unwrap_or(25.0);
+    let mut order: Vec<usize> = (0..times.len()).collect();
+    order.sort_by(|&a, &b| times[a].total_cmp(&times[b]));
+    let mut out: Vec<Option<Frame>> = vec![None; times.len()];
+    // The last frame decoded (time, frame): reused when two requests want the same frame.
+    let mut last: Option<Frame> = None;
+    for k in order {
+        let target = times[k];
+        let close_ahead = last.as_ref().is_some_and(|f| f.time_s + 0.5 / fps <= target && target - f.time_s < 3.0);
+        if let Some(f) = last.as_ref().filter(|f| f.time_s + 0.5 / fps >= target && f.time_s - target < 0.5 / fps) {
+            out[k] = Some(f.clone());
+            continue;
+        }
+        if !close_ahead {
+            let ts = (target.max(0.0) * ff::ffi::AV_TIME_BASE as f64) as i64;
+            if dec.input.seek(ts, ..ts).is_err() {
+                continue;
+            }
+            dec.decoder.flush();
+            dec.state = State::Reading;
+            dec.last_pts = None;
+            dec.sampler = Sampler::new(super::Sampling::All);
+        }
+        loop {
+            match dec.next_decoded()? {
+                Some((_, t, f)) if t + 0.5 / fps >= target => {
+                    let frame = conv.convert(&f, (t * fps).round() as u64, t)?;
+                    out[k] = Some(frame.clone());
+                    last = Some(frame);
+                    break;
+                }
+                Some(_) => continue,
+                None => {
+                    last = None;
+                    break;
+                }
+            }
+        }
+    }
+    Ok(out)
+}
+
 fn describe_open_error(e: &ff::Error) -> String {
     match e {
         ff::Error::InvalidData => "unrecognised or damaged container".into(),

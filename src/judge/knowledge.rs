@@ -123,6 +123,26 @@ pub struct Decision {
     pub how: &'static str,
     /// Seconds this object waited for a retraining classifier.
     pub waited_s: f64,
+    /// What the classifier said of each crop looked at, and what the rule did then.
+    pub trace: Vec<TraceStep>,
+    /// The known classes most like the object (up to three, best first) with their mean
+    /// probability over the crops used: for a new object, what it resembles.
+    pub ranked: Vec<(String, f64)>,
+}
+
+/// One crop looked at while deciding.
+#[derive(Clone, Debug, PartialEq, serde::Serialize)]
+pub struct TraceStep {
+    /// Index into the track's crops.
+    pub crop: usize,
+    /// The most probable class for this crop and its normalised probability.
+    pub class: String,
+    pub probability: f64,
+    pub confidence: f64,
+    /// Entropy in units of ln(number of classes) (0–1).
+    pub entropy: f64,
+    /// "look", "new" or "known".
+    pub action: &'static str,
 }
 
 struct Pending {
@@ -137,6 +157,8 @@ struct Verdict {
     best_view: usize,
     how: &'static str,
     waited_s: f64,
+    trace: Vec<TraceStep>,
+    ranked: Vec<(String, f64)>,
 }
 
 impl Verdict {
@@ -151,6 +173,8 @@ impl Verdict {
             best_view: self.best_view,
             how: self.how,
             waited_s: self.waited_s,
+            trace: self.trace,
+            ranked: self.ranked,
         }
     }
 }
@@ -367,11 +391,11 @@ impl Knowledge {
         let middle = views.get(views.len() / 2).copied().unwrap_or(0);
         if feats.is_empty() {
             // A track without crops (none is made so; kept safe): nothing to judge or learn.
-            return Ok(Verdict { summary: None, used: 0, best_view: 0, how: "no views", waited_s: waited }.decision(String::new(), false));
+            return Ok(Verdict { summary: None, used: 0, best_view: 0, how: "no views", waited_s: waited, trace: Vec::new(), ranked: Vec::new() }.decision(String::new(), false));
         }
         let Some(clf) = clf else {
             // Fewer than two classes: no classifier yet, so the object is a class of its own.
-            return self.learn(lesson, Verdict { summary: None, used: views.len(), best_view: middle, how: "first classes", waited_s: waited });
+            return self.learn(lesson, Verdict { summary: None, used: views.len(), best_view: middle, how: "first classes", waited_s: waited, trace: Vec::new(), ranked: Vec::new() });
         };
         let mut judged: Vec<Judgement> = Vec::new();
         let mut states = Vec::new();
@@ -402,6 +426,22 @@ impl Knowledge {
             }
         }
         let used = judged.len();
+        let trace: Vec<TraceStep> = judged
+            .iter()
+            .enumerate()
+            .map(|(i, j)| TraceStep {
+                crop: views[i],
+                class: self.classes.get(j.class).map_or_else(String::new, |c| c.name.clone()),
+                probability: j.probabilities[j.class],
+                confidence: j.confidence,
+                entropy: super::env::normalised_entropy(j),
+                action: match (i + 1 == used, action) {
+                    (false, _) => "look",
+                    (true, KNOWN) => "known",
+                    (true, _) => "new",
+                },
+            })
+            .collect();
         let best = (0..used)
             .min_by(|&a, &b| judged[a].entropy.total_cmp(&judged[b].entropy).then(judged[b].confidence.total_cmp(&judged[a].confidence)))
             .unwrap_or(0);
@@ -410,7 +450,10 @@ impl Knowledge {
         // The class: the highest mean probability over the crops used.
         let mean: Vec<f64> = (0..clf.classes.len()).map(|k| judged.iter().map(|j| j.probabilities[k]).sum::<f64>() / used as f64).collect();
         let top = mean.iter().enumerate().max_by(|a, b| a.1.total_cmp(b.1)).map(|(k, _)| k).unwrap_or(0);
-        let verdict = Verdict { summary: Some((mean[top], last.confidence, super::env::normalised_entropy(last))), used, best_view, how: "stop rule", waited_s: waited };
+        let mut order: Vec<usize> = (0..mean.len()).collect();
+        order.sort_by(|&a, &b| mean[b].total_cmp(&mean[a]));
+        let ranked = order.iter().take(3).filter_map(|&k| self.classes.get(k).map(|c| (c.name.clone(), mean[k]))).collect();
+        let verdict = Verdict { summary: Some((mean[top], last.confidence, super::env::normalised_entropy(last))), used, best_view, how: "stop rule", waited_s: waited, trace, ranked };
         if action == KNOWN {
             // Classes are appended in order, so the classifier's index is the library's.
             return self.known(top, lesson, Verdict { how: "stop rule", ..verdict });

@@ -100,11 +100,13 @@ impl StopRule {
 
     /// The weights in the repository, trained by the command in `models/README.md`.
     pub fn shipped() -> Result<Self, StopRuleError> {
-        let bytes = include_bytes!("../../models/stop-rule.safetensors");
-        let tensors = candle_core::safetensors::load_buffer(bytes, &Device::Cpu)?;
+        let tensors = candle_core::safetensors::load_buffer(SHIPPED_STOP_RULE, &Device::Cpu)?;
         Ok(StopRule::new(VarBuilder::from_tensors(tensors, DType::F32, &Device::Cpu))?)
     }
 }
+
+/// The shipped weights (`models/stop-rule.safetensors`), built into the binary.
+pub static SHIPPED_STOP_RULE: &[u8] = include_bytes!("../../models/stop-rule.safetensors");
 
 /// The action a greedy rule takes given Q values; at the last crop it must stop.
 pub fn greedy(q: &[f32; 3], last: bool) -> usize {

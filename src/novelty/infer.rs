@@ -228,7 +228,7 @@ pub const DEFAULT_CHROMA: f32 = 4.0;
 
 /// The shipped default weights.
 pub const SHIPPED_NAME: &str = "models/default.safetensors";
-static SHIPPED: &[u8] = include_bytes!("../../models/default.safetensors");
+pub static SHIPPED: &[u8] = include_bytes!("../../models/default.safetensors");
 
 /// Frames to look for overlays in.
 pub const OVERLAY_SAMPLE_FRAMES: usize = 40;

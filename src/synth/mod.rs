@@ -195,7 +195,7 @@ pub fn run(cfg: &SynthConfig, dir: &Path, progress: &Progress) -> Result<SynthSu
 
     // Encode on its own thread while the next batch renders.
     let (tx, rx) = mpsc::sync_channel::<Vec<u8>>(48);
-    let mut writer = H264Writer::create(&video_path, cfg.width, cfg.height, fps_rational(cfg.fps), cfg.crf, "veryfast")?;
+    let mut writer = H264Writer::create(&video_path, cfg.width, cfg.height, fps_rational(cfg.fps), cfg.crf, "veryfast", Some(&format_timestamp(cfg.start_unix_s, 6)))?;
     let encoder = std::thread::spawn(move || -> Result<u64, EncodeError> {
         for rgb in rx {
             writer.push(&rgb)?;

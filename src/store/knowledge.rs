@@ -1,19 +1,12 @@
-//! The SQLite files vip-review keeps (sqlx): the class library (`--knowledge`). Every SQL
-//! statement of the crate is in this file. sqlx is asynchronous; the store runs its own
-//! single-thread runtime and offers a blocking interface, so the pipeline stays synchronous.
+//! The class library (`--knowledge`): classes, their crops and features, carried between
+//! inspections.
 
 use std::path::{Path, PathBuf};
 
-use sqlx::sqlite::{SqliteConnectOptions, SqliteJournalMode, SqlitePool, SqlitePoolOptions};
+use sqlx::sqlite::SqlitePool;
 use sqlx::Row;
 
-#[derive(Debug, thiserror::Error)]
-pub enum StoreError {
-    #[error("{path}: {reason}")]
-    Db { path: PathBuf, reason: String },
-    #[error("{path}: {reason}")]
-    Invalid { path: PathBuf, reason: String },
-}
+use super::{open_sqlite, StoreError};
 
 /// A crop kept in the library.
 #[derive(Clone, Debug, PartialEq)]
@@ -52,17 +45,7 @@ static KNOWLEDGE_MIGRATIONS: sqlx::migrate::Migrator = sqlx::migrate!("./migrati
 impl KnowledgeStore {
     /// Opens (creating if missing) the library at `path` and brings its schema up to date.
     pub fn open(path: &Path) -> Result<Self, StoreError> {
-        let db = |e: &dyn std::fmt::Display| StoreError::Db { path: path.to_owned(), reason: e.to_string() };
-        if let Some(parent) = path.parent().filter(|p| !p.as_os_str().is_empty()) {
-            std::fs::create_dir_all(parent).map_err(|e| db(&e))?;
-        }
-        let rt = tokio::runtime::Builder::new_current_thread().enable_all().build().map_err(|e| db(&e))?;
-        let opts = SqliteConnectOptions::new().filename(path).create_if_missing(true).journal_mode(SqliteJournalMode::Wal).foreign_keys(true).busy_timeout(std::time::Duration::from_secs(60));
-        let pool = rt
-            .block_on(SqlitePoolOptions::new().max_connections(1).connect_with(opts))
-            .map_err(|e| StoreError::Db { path: path.to_owned(), reason: format!("not an SQLite database we can open ({e})") })?;
-        rt.block_on(KNOWLEDGE_MIGRATIONS.run(&pool))
-            .map_err(|e| StoreError::Invalid { path: path.to_owned(), reason: format!("not a vip-review class library, or a newer one ({e})") })?;
+        let (rt, pool) = open_sqlite(path, &KNOWLEDGE_MIGRATIONS, "a vip-review class library")?;
         Ok(KnowledgeStore { path: path.to_owned(), rt, pool })
     }
 

@@ -1,0 +1,176 @@
+//! Exports next to index.html, in the formats the field loads: `objects.csv` (one row per
+//! object), VIAME CSV (`tracks.viame.csv`, loadable in DIVE) and Darwin Core occurrences
+//! (`occurrences.csv`, objects with a position).
+
+use std::fmt::Write as _;
+use std::path::Path;
+
+use super::html::{ObjectView, ReportData};
+use super::{write_atomic, ReportError};
+use crate::timefmt::format_hms;
+
+/// A CSV field, quoted when it holds a comma, a quote or a line break.
+pub fn csv_field(s: &str) -> String {
+    if s.contains([',', '"', '\n', '\r']) {
+        format!("\"{}\"", s.replace('"', "\"\""))
+    } else {
+        s.to_string()
+    }
+}
+
+fn opt(x: Option<f64>, decimals: usize) -> String {
+    x.map_or(String::new(), |v| format!("{v:.decimals$}"))
+}
+
+pub fn write_all(out: &Path, data: &ReportData) -> Result<(), ReportError> {
+    write_atomic(&out.join("objects.csv"), objects_csv(data).as_bytes())?;
+    write_atomic(&out.join("occurrences.csv"), occurrences_csv(data).as_bytes())?;
+    let videos: Vec<i64> = data.videos.iter().filter(|v| v.row.status != "failed").map(|v| v.row.id).collect();
+    for v in &data.videos {
+        if v.row.status == "failed" {
+            continue;
+        }
+        // One VIAME file a video (DIVE loads one a video): tracks.viame.csv when there is one.
+        let name = if videos.len() == 1 { "tracks.viame.csv".to_string() } else { format!("tracks-{}.viame.csv", v.slug) };
+        write_atomic(&out.join(name), viame_csv(data, v.row.id, v.row.fps.unwrap_or(25.0)).as_bytes())?;
+    }
+    Ok(())
+}
+
+/// One row per object.
+pub fn objects_csv(data: &ReportData) -> String {
+    let mut s = String::from(
+        "object_id,video,start_s,end_s,start_hms,end_hms,start_utc,end_utc,first_frame,last_frame,latitude,longitude,depth_m,position,folder,class,is_new,probability,confidence,entropy,crops_used,decided_by,best_view_frame,best_view_time_s,best_view_utc\n",
+    );
+    for o in &data.objects {
+        let r = &o.row;
+        let _ = writeln!(
+            s,
+            "{},{},{:.6},{:.6},{},{},{},{},{},{},{},{},{},{},{}/,{},{},{},{},{},{},{},{},{},{}",
+            r.id,
+            csv_field(&o.video),
+            r.start_s,
+            r.end_s,
+            format_hms(r.start_s, 3),
+            format_hms(r.end_s, 3),
+            o.start_utc.as_deref().unwrap_or(""),
+            o.end_utc.as_deref().unwrap_or(""),
+            r.first_frame,
+            r.last_frame,
+            opt(r.latitude, 8),
+            opt(r.longitude, 8),
+            opt(r.depth_m, 2),
+            csv_field(&o.position_text),
+            r.folder,
+            csv_field(r.class.as_deref().unwrap_or("")),
+            r.is_new.map_or("", |n| if n { "true" } else { "false" }),
+            opt(r.probability, 4),
+            opt(r.confidence, 4),
+            opt(r.entropy, 4),
+            r.crops_used.map_or(String::new(), |n| n.to_string()),
+            csv_field(r.decided_by.as_deref().unwrap_or("")),
+            r.best_view_frame.map_or(String::new(), |n| n.to_string()),
+            opt(r.best_view_time_s, 6),
+            o.best_utc.as_deref().unwrap_or(""),
+        );
+    }
+    s
+}
+
+/// The class/score pairs of an object, best first: a known object's most likely classes; a new
+/// one's own class (score 1: it is the only member) and then the known classes it resembles;
+/// an object nobody judged is "unclassified".
+pub fn class_pairs(o: &ObjectView) -> Vec<(String, f64)> {
+    match (&o.row.class, o.row.is_new) {
+        (Some(c), Some(true)) => std::iter::once((c.clone(), 1.0)).chain(o.ranked.iter().cloned()).collect(),
+        (Some(c), _) if !o.ranked.is_empty() => {
+            let mut pairs = o.ranked.clone();
+            if pairs[0].0 != *c {
+                pairs.insert(0, (c.clone(), o.row.probability.unwrap_or(0.0)));
+            }
+            pairs
+        }
+        (Some(c), _) if !c.is_empty() => vec![(c.clone(), o.row.probability.unwrap_or(1.0))],
+        _ => vec![("unclassified".into(), 1.0)],
+    }
+}
+
+/// VIAME CSV (DIVE's import format) of one video: per detection its track, video time,
+/// 0-based frame index, box, detection confidence, -1 for the length, class/score pairs and
+/// `(trk-atr) is_new`.
+pub fn viame_csv(data: &ReportData, video: i64, fps: f64) -> String {
+    let mut s = String::new();
+    s.push_str("# 1: Detection or Track-id,2: Video or Image Identifier,3: Unique Frame Identifier,4-7: Img-bbox(TL_x,TL_y,BR_x,BR_y),8: Detection or Length Confidence,9: Target Length (0 or -1 if invalid),10-11+: Repeated Species,Confidence Pairs or Attributes\n");
+    let _ = writeln!(s, "# metadata,fps: {},exported_by: vip-review {}", trim_float(fps), env!("CARGO_PKG_VERSION"));
+    for o in data.objects.iter().filter(|o| o.row.video_id == video) {
+        let pairs: String = class_pairs(o).iter().map(|(c, p)| format!(",{},{:.4}", csv_field(c), p)).collect();
+        let is_new = match o.row.is_new {
+            Some(true) => ",(trk-atr) is_new true",
+            Some(false) => ",(trk-atr) is_new false",
+            None => "",
+        };
+        for d in &o.detections {
+            // Boxes in whole pixels (DIVE rounds them); x1/y1 are exclusive here, BR inclusive there.
+            let _ = writeln!(
+                s,
+                "{},{},{},{},{},{},{},{:.4},-1{}{}",
+                o.row.id,
+                format_hms(d.time_s, 6),
+                d.frame_index,
+                d.x0.round() as i64,
+                d.y0.round() as i64,
+                (d.x1.round() as i64 - 1).max(d.x0.round() as i64),
+                (d.y1.round() as i64 - 1).max(d.y0.round() as i64),
+                (d.score / 255.0).clamp(0.0, 1.0),
+                pairs,
+                is_new
+            );
+        }
+    }
+    s
+}
+
+fn trim_float(x: f64) -> String {
+    let s = format!("{x:.6}");
+    s.trim_end_matches('0').trim_end_matches('.').to_string()
+}
+
+/// Darwin Core occurrences of the objects with a position (others have no place to record).
+pub fn occurrences_csv(data: &ReportData) -> String {
+    let mut s = String::from(
+        "occurrenceID,basisOfRecord,eventDate,eventTime,decimalLatitude,decimalLongitude,geodeticDatum,minimumDepthInMeters,maximumDepthInMeters,scientificName,verbatimIdentification,identificationRemarks,associatedMedia,occurrenceRemarks\n",
+    );
+    for o in data.objects.iter().filter(|o| o.row.latitude.is_some() && o.row.longitude.is_some()) {
+        let r = &o.row;
+        let class = r.class.clone().unwrap_or_else(|| "unclassified".into());
+        // A class still called unknown-NNNN is no taxon: scientificName stays empty until a
+        // biologist names it (vip-review classes rename).
+        let named = !(class.starts_with("unknown-") || class == "unclassified");
+        let remarks = match r.is_new {
+            Some(true) => "new class made by vip-review from this object",
+            Some(false) => "known class, vip-review",
+            None => "not classified",
+        };
+        let prob = r.probability.map_or(String::new(), |p| format!(" (probability {p:.2})"));
+        let event = o.best_utc.clone().or_else(|| o.start_utc.clone()).unwrap_or_default();
+        let (date, time) = event.split_once('T').map_or((String::new(), String::new()), |(d, t)| (d.to_string(), t.to_string()));
+        let depth = |x: Option<f64>| x.or(r.depth_m).map_or(String::new(), |d| format!("{d:.1}"));
+        let _ = writeln!(
+            s,
+            "{},MachineObservation,{},{},{:.8},{:.8},WGS84,{},{},{},{},{},{},{}",
+            csv_field(&format!("vip-review:{}:{}", data.run.started_at, r.id)),
+            if event.is_empty() { String::new() } else { event.clone() },
+            if date.is_empty() { String::new() } else { time },
+            r.latitude.unwrap_or_default(),
+            r.longitude.unwrap_or_default(),
+            depth(r.min_depth_m),
+            depth(r.max_depth_m),
+            csv_field(if named { &class } else { "" }),
+            csv_field(&class),
+            csv_field(&format!("{remarks}{prob}")),
+            csv_field(&format!("{}/best.png|{}/frame.jpg", r.folder, r.folder)),
+            csv_field(&format!("{} at {} (frame {})", o.video, format_hms(r.best_view_time_s.unwrap_or(r.start_s), 3), r.best_view_frame.unwrap_or(r.first_frame))),
+        );
+    }
+    s
+}

@@ -1,0 +1,360 @@
+//! The report a biologist opens: `report/report.sqlite` written as the review goes (through
+//! [`crate::store::ReportStore`]), a folder per object (`objects/<id>/`: crops, best view, the
+//! full frame with its box, an animated strip), and, rendered from the database after every
+//! input, the HTML pages ([`html`]) and the exports ([`export`]: objects.csv, VIAME CSV,
+//! Darwin Core occurrences). `vip-review render report/` renders them again from the database,
+//! for example after an interrupted run.
+
+pub mod export;
+pub mod html;
+
+use std::path::{Path, PathBuf};
+use std::thread::JoinHandle;
+
+use crate::ingest::{self, IngestOptions, SourceInfo};
+use crate::judge::knowledge::Decision;
+use crate::nav::{Fix, NavLog};
+use crate::novelty::infer::ScoredFrame;
+use crate::review::{InputSummary, ReviewError, Sink};
+use crate::store::{object_folder, CropRow, DetectionRow, FrameRow, ObjectRow, ReportStore, StepRow, StoreError, VideoRow};
+use crate::timefmt::{format_timestamp, now_iso8601, parse_iso8601};
+use crate::track::{Track, CROP_SIZE};
+
+/// The database's file name in the report folder.
+pub const DB_NAME: &str = "report.sqlite";
+
+#[derive(Debug, thiserror::Error)]
+pub enum ReportError {
+    #[error(transparent)]
+    Store(#[from] StoreError),
+    #[error("{path}: cannot write: {reason}")]
+    Write { path: PathBuf, reason: String },
+    #[error("{path}: {reason}")]
+    Template { path: PathBuf, reason: String },
+}
+
+/// Where positions come from.
+#[derive(Clone, Debug, Default)]
+pub struct NavChoice {
+    /// One log for every input, or one per input (in order); empty: none.
+    pub files: Vec<PathBuf>,
+    pub tolerance_s: f64,
+    /// Wall-clock start of the (first) video, Unix seconds, overriding the container's.
+    pub start_time: Option<f64>,
+}
+
+/// The video being reviewed.
+struct Current {
+    row: VideoRow,
+    path: PathBuf,
+    nav: Result<NavLog, String>,
+    hasher: Option<JoinHandle<Option<(u64, String)>>>,
+    /// Best views whose full frame is written at the end of the input: (folder, frame, time,
+    /// box).
+    views: Vec<(PathBuf, u64, f64, [f64; 4])>,
+}
+
+/// The review's sink for the report database, the object folders and (after each input) the
+/// pages and exports.
+pub struct ReportSink {
+    out: PathBuf,
+    store: ReportStore,
+    run: i64,
+    ingest: IngestOptions,
+    nav: NavChoice,
+    inputs: usize,
+    seen: usize,
+    next_id: i64,
+    current: Option<Current>,
+}
+
+impl ReportSink {
+    /// A new report database in `out` (replacing a previous one) with this run's record.
+    pub fn create(out: &Path, parameters: &serde_json::Value, models: &serde_json::Value, ingest: IngestOptions, nav: NavChoice, inputs: usize) -> Result<Self, ReportError> {
+        let store = ReportStore::create(&out.join(DB_NAME))?;
+        let run = store.begin_run(&format!("vip-review {}", env!("CARGO_PKG_VERSION")), &now_iso8601(), &parameters.to_string(), &models.to_string())?;
+        Ok(ReportSink { out: out.to_owned(), next_id: store.next_object_id()?, store, run, ingest, nav, inputs, seen: 0, current: None })
+    }
+
+    /// Records the end of the run (its status, the class library's names) and renders.
+    pub fn finish(&mut self, error: Option<&str>, classes: &[String]) -> Result<(), ReportError> {
+        self.store.set_classes(self.run, classes)?;
+        self.store.finish_run(self.run, &now_iso8601(), if error.is_some() { "failed" } else { "finished" }, error)?;
+        render(&self.out, &self.store)
+    }
+
+    fn nav_file(&self) -> Option<&Path> {
+        match self.nav.files.len() {
+            0 => None,
+            1 => Some(&self.nav.files[0]),
+            _ => self.nav.files.get(self.seen).map(PathBuf::as_path),
+        }
+    }
+}
+
+/// A video's wall-clock start: `--start-time` for the first input (later inputs of a batch
+/// use their own containers'), else the container's `creation_time`.
+fn start_of(info: &SourceInfo, given: Option<f64>, first: bool) -> Option<(f64, &'static str)> {
+    match given {
+        Some(t) if first => Some((t, "--start-time")),
+        _ => info.creation_time.as_deref().and_then(|t| parse_iso8601(t).ok()).map(|t| (t, "container")),
+    }
+}
+
+fn write_err(path: &Path, e: impl std::fmt::Display) -> ReviewError {
+    ReviewError::Write { path: path.to_owned(), source: std::io::Error::other(e.to_string()) }
+}
+
+fn sha256_file(path: &Path) -> Option<(u64, String)> {
+    use sha2::Digest;
+    use std::io::Read;
+    let mut f = std::fs::File::open(path).ok()?;
+    let mut h = sha2::Sha256::new();
+    let mut buf = vec![0u8; 1 << 20];
+    let mut n = 0u64;
+    loop {
+        let k = f.read(&mut buf).ok()?;
+        if k == 0 {
+            break;
+        }
+        n += k as u64;
+        h.update(&buf[..k]);
+    }
+    Some((n, h.finalize().iter().map(|b| format!("{b:02x}")).collect()))
+}
+
+/// SHA-256 of bytes, hex.
+pub fn sha256_hex(bytes: &[u8]) -> String {
+    use sha2::Digest;
+    sha2::Sha256::digest(bytes).iter().map(|b| format!("{b:02x}")).collect()
+}
+
+impl Sink for ReportSink {
+    fn begin(&mut self, video: &Path, info: &SourceInfo) -> Result<(), ReviewError> {
+        let mut start = start_of(info, self.nav.start_time, self.seen == 0);
+        let nav = match self.nav_file() {
+            None => Err("no navigation given (--nav)".to_string()),
+            Some(p) => NavLog::read(p, start.map(|s| s.0), self.nav.tolerance_s).map_err(|e| e.to_string()),
+        };
+        // No start from the container or the command line: a log with both clocks gives it.
+        if start.is_none() {
+            start = nav.as_ref().ok().and_then(|n| n.implied_start).map(|t| (t, "navigation log"));
+        }
+        let hasher = if video.is_file() {
+            let p = video.to_owned();
+            Some(std::thread::spawn(move || sha256_file(&p)))
+        } else {
+            None
+        };
+        let mut row = VideoRow {
+            run_id: self.run,
+            path: video.display().to_string(),
+            kind: Some(format!("{:?}", info.kind).to_lowercase()),
+            codec: Some(info.codec.clone()),
+            width: Some(info.out_width as i64),
+            height: Some(info.out_height as i64),
+            fps: info.fps,
+            duration_s: info.duration_s,
+            frames_expected: info.frames_expected.map(|n| n as i64),
+            start_utc: start.map(|s| format_timestamp(s.0, 3)),
+            start_utc_source: start.map(|s| s.1.to_string()),
+            nav_file: self.nav_file().map(|p| p.display().to_string()),
+            nav_samples: nav.as_ref().ok().map(|n| n.samples.len() as i64),
+            status: "reviewing".into(),
+            error: nav.as_ref().err().filter(|_| self.nav_file().is_some()).map(|e| format!("navigation not used: {e}")),
+            ..Default::default()
+        };
+        row.id = self.store.add_video(&row).map_err(ReportError::from)?;
+        self.current = Some(Current { row, path: video.to_owned(), nav, hasher, views: Vec::new() });
+        Ok(())
+    }
+
+    fn frames(&mut self, _video: &Path, scored: &[ScoredFrame]) -> Result<(), ReviewError> {
+        let Some(cur) = &self.current else { return Ok(()) };
+        let rows: Vec<FrameRow> = scored
+            .iter()
+            .map(|s| FrameRow { frame_index: s.index as i64, time_s: s.time_s, score: Some(s.score as f64).filter(|v| v.is_finite()), anomalous: s.anomalous, boxes: s.boxes.len() as i64 })
+            .collect();
+        self.store.add_frames(cur.row.id, &rows).map_err(ReportError::from)?;
+        Ok(())
+    }
+
+    fn object(&mut self, _video: &Path, track: &Track, decision: Option<&Decision>) -> Result<(), ReviewError> {
+        let Some(cur) = self.current.as_mut() else { return Ok(()) };
+        let id = self.next_id;
+        let folder_rel = object_folder(id);
+        let folder = self.out.join(&folder_rel);
+        std::fs::create_dir_all(&folder).map_err(|source| ReviewError::Write { path: folder.clone(), source })?;
+        // The crops, the best view, and the crops side by side (the animated strip).
+        let mut crops = Vec::with_capacity(track.crops.len());
+        for (i, c) in track.crops.iter().enumerate() {
+            let name = format!("crop-{i:02}.png");
+            let p = folder.join(&name);
+            image::save_buffer(&p, &c.rgb, CROP_SIZE as u32, CROP_SIZE as u32, image::ColorType::Rgb8).map_err(|e| write_err(&p, e))?;
+            crops.push(CropRow { idx: i as i64, frame_index: c.frame_index as i64, time_s: c.time_s, partial: c.partial, file: format!("{folder_rel}/{name}") });
+        }
+        let best = decision.map(|d| d.best_view).filter(|&b| b < track.crops.len()).or((!track.crops.is_empty()).then(|| track.crops.len() / 2));
+        if let Some(b) = best {
+            let p = folder.join("best.png");
+            image::save_buffer(&p, &track.crops[b].rgb, CROP_SIZE as u32, CROP_SIZE as u32, image::ColorType::Rgb8).map_err(|e| write_err(&p, e))?;
+        }
+        if !track.crops.is_empty() {
+            let n = track.crops.len();
+            let mut strip = image::RgbImage::new((CROP_SIZE * n) as u32, CROP_SIZE as u32);
+            for (i, c) in track.crops.iter().enumerate() {
+                let tile = image::RgbImage::from_raw(CROP_SIZE as u32, CROP_SIZE as u32, c.rgb.clone()).expect("crop size");
+                image::imageops::replace(&mut strip, &tile, (i * CROP_SIZE) as i64, 0);
+            }
+            let p = folder.join("strip.png");
+            strip.save(&p).map_err(|e| write_err(&p, e))?;
+        }
+        // Where and when the best view is: its crop's frame, else the track's strongest box.
+        let strongest = track.boxes.iter().max_by(|a, b| a.score.total_cmp(&b.score)).expect("a track has a box");
+        let (view_frame, view_time) = match best {
+            Some(b) => (track.crops[b].frame_index, track.crops[b].time_s),
+            None => (strongest.frame_index, strongest.time_s),
+        };
+        let view_box = track.boxes.iter().find(|b| b.frame_index == view_frame).unwrap_or(strongest);
+        let fix: Result<Fix, String> = cur.nav.clone().and_then(|n| n.at(view_time));
+        let depths: Vec<f64> = match &cur.nav {
+            Ok(n) => track.boxes.iter().filter_map(|b| n.at(b.time_s).ok().and_then(|f| f.depth_m)).collect(),
+            Err(_) => Vec::new(),
+        };
+        let fold = |f: fn(f64, f64) -> f64| depths.iter().copied().reduce(f);
+        let known = decision.filter(|d| !d.is_new);
+        let row = ObjectRow {
+            id,
+            video_id: cur.row.id,
+            track: track.id as i64,
+            first_frame: track.first().frame_index as i64,
+            last_frame: track.last().frame_index as i64,
+            start_s: track.first().time_s,
+            end_s: track.last().time_s,
+            class: decision.map(|d| d.class.clone()),
+            is_new: decision.map(|d| d.is_new),
+            probability: known.and_then(|d| d.probability),
+            ranked: decision.filter(|d| !d.ranked.is_empty()).map(|d| serde_json::to_string(&d.ranked).expect("ranked serialises")),
+            confidence: decision.and_then(|d| d.confidence),
+            entropy: decision.and_then(|d| d.entropy),
+            crops_used: decision.map(|d| d.crops_used as i64),
+            decided_by: decision.map(|d| d.how.to_string()),
+            best_view_crop: best.map(|b| b as i64),
+            best_view_frame: Some(view_frame as i64),
+            best_view_time_s: Some(view_time),
+            latitude: fix.as_ref().ok().map(|f| f.latitude),
+            longitude: fix.as_ref().ok().map(|f| f.longitude),
+            depth_m: fix.as_ref().ok().and_then(|f| f.depth_m),
+            heading_deg: fix.as_ref().ok().and_then(|f| f.heading_deg),
+            min_depth_m: fold(f64::min),
+            max_depth_m: fold(f64::max),
+            position_method: fix.as_ref().ok().map(|f| f.method.as_str().to_string()),
+            position_note: fix.as_ref().err().cloned(),
+            folder: folder_rel,
+        };
+        let detections: Vec<DetectionRow> =
+            track.boxes.iter().map(|b| DetectionRow { frame_index: b.frame_index as i64, time_s: b.time_s, x0: b.x0, y0: b.y0, x1: b.x1, y1: b.y1, score: b.score as f64 }).collect();
+        let steps: Vec<StepRow> = decision
+            .map(|d| {
+                d.trace
+                    .iter()
+                    .enumerate()
+                    .map(|(i, s)| StepRow { step: i as i64, crop: s.crop as i64, class: s.class.clone(), probability: s.probability, confidence: s.confidence, entropy: s.entropy, action: s.action.to_string() })
+                    .collect()
+            })
+            .unwrap_or_default();
+        self.store.add_object(&row, &detections, &crops, &steps).map_err(ReportError::from)?;
+        self.next_id += 1;
+        cur.views.push((folder, view_frame, view_time, [view_box.x0, view_box.y0, view_box.x1, view_box.y1]));
+        Ok(())
+    }
+
+    fn end(&mut self, summary: &InputSummary) -> Result<(), ReviewError> {
+        let cur = match self.current.take() {
+            Some(c) => c,
+            None => {
+                // The input could not be opened: recorded as a failed video.
+                let row = VideoRow { run_id: self.run, path: summary.path.display().to_string(), status: "failed".into(), error: summary.error.clone(), ..Default::default() };
+                self.store.add_video(&row).map_err(ReportError::from)?;
+                self.seen += 1;
+                return render(&self.out, &self.store).map_err(ReviewError::from);
+            }
+        };
+        write_full_frames(&cur.path, &cur.views, &self.ingest)?;
+        let mut row = cur.row;
+        if let Some((bytes, hash)) = cur.hasher.and_then(|h| h.join().ok()).flatten() {
+            row.bytes = Some(bytes as i64);
+            row.content_sha256 = Some(hash);
+        }
+        row.frames_decoded = Some(summary.frames_decoded as i64);
+        row.frames_analysed = Some(summary.frames_analysed as i64);
+        row.seconds = Some(summary.seconds);
+        row.status = if summary.error.is_some() && summary.frames_analysed == 0 { "failed" } else { "done" }.into();
+        let errors: Vec<String> = row.error.take().into_iter().chain(summary.error.clone()).collect();
+        row.error = (!errors.is_empty()).then(|| errors.join("; "));
+        row.damage = (!summary.damage.is_clean()).then(|| summary.damage.summary());
+        self.store.update_video(&row).map_err(ReportError::from)?;
+        self.seen += 1;
+        let _ = self.inputs;
+        render(&self.out, &self.store).map_err(ReviewError::from)
+    }
+}
+
+/// The full frame of each best view with its box drawn, as `frame.jpg` in the object's folder.
+fn write_full_frames(video: &Path, views: &[(PathBuf, u64, f64, [f64; 4])], opts: &IngestOptions) -> Result<(), ReviewError> {
+    if views.is_empty() {
+        return Ok(());
+    }
+    let wanted: Vec<(u64, f64)> = views.iter().map(|v| (v.1, v.2)).collect();
+    // A video that cannot be read again leaves the pages without full frames, not the review.
+    let Ok(frames) = ingest::frames_at(video, &wanted, &IngestOptions { sampling: ingest::Sampling::All, ..opts.clone() }) else { return Ok(()) };
+    for ((folder, _, _, b), f) in views.iter().zip(frames) {
+        let Some(f) = f else { continue };
+        let Some(mut img) = image::RgbImage::from_raw(f.width, f.height, f.rgb) else { continue };
+        draw_box(&mut img, *b);
+        let p = folder.join("frame.jpg");
+        let file = std::fs::File::create(&p).map_err(|source| ReviewError::Write { path: p.clone(), source })?;
+        let mut enc = image::codecs::jpeg::JpegEncoder::new_with_quality(std::io::BufWriter::new(file), 88);
+        enc.encode_image(&img).map_err(|e| write_err(&p, e))?;
+    }
+    Ok(())
+}
+
+/// A 2-pixel yellow box just outside the object's box, edged in black so that it shows on any
+/// water.
+fn draw_box(img: &mut image::RgbImage, b: [f64; 4]) {
+    let (w, h) = (img.width() as i64, img.height() as i64);
+    let (x0, y0, x1, y1) = (b[0].floor() as i64 - 1, b[1].floor() as i64 - 1, b[2].ceil() as i64, b[3].ceil() as i64);
+    let mut put = |x: i64, y: i64, c: [u8; 3]| {
+        if x >= 0 && y >= 0 && x < w && y < h {
+            img.put_pixel(x as u32, y as u32, image::Rgb(c));
+        }
+    };
+    for (e, c) in [(0i64, [0u8, 0, 0]), (1, [255, 220, 0]), (2, [255, 220, 0]), (3, [0, 0, 0])] {
+        for x in (x0 - e)..=(x1 + e) {
+            put(x, y0 - e, c);
+            put(x, y1 + e, c);
+        }
+        for y in (y0 - e)..=(y1 + e) {
+            put(x0 - e, y, c);
+            put(x1 + e, y, c);
+        }
+    }
+}
+
+/// Renders the pages and exports from the report database in `out`.
+pub fn render(out: &Path, store: &ReportStore) -> Result<(), ReportError> {
+    let data = html::ReportData::load(store)?;
+    export::write_all(out, &data)?;
+    html::write_all(out, &data)
+}
+
+/// Writes `text` to `path` by way of a temporary file, so that a reader never sees half a file.
+pub(crate) fn write_atomic(path: &Path, text: &[u8]) -> Result<(), ReportError> {
+    let tmp = PathBuf::from(format!("{}.tmp", path.display()));
+    let werr = |e: std::io::Error| ReportError::Write { path: path.to_owned(), reason: e.to_string() };
+    if let Some(parent) = path.parent() {
+        std::fs::create_dir_all(parent).map_err(werr)?;
+    }
+    std::fs::write(&tmp, text).map_err(werr)?;
+    std::fs::rename(&tmp, path).map_err(werr)
+}

@@ -1,0 +1,49 @@
+//! The SQLite files vip-review keeps (sqlx): the class library (`--knowledge`, [`KnowledgeStore`])
+//! and the report database (`report/report.sqlite`, [`ReportStore`]). Every SQL statement of the
+//! crate is in this module, so that another backend (PostgreSQL for bulk re-processing) can be
+//! added here without touching the pipeline. sqlx is asynchronous; each store runs its own
+//! single-thread runtime and offers a blocking interface, so the pipeline stays synchronous.
+//! Queries are checked at run time (no `DATABASE_URL` at build time); the schemas are sqlx
+//! migrations embedded from `migrations/` (build.rs reruns the build when they change).
+
+mod knowledge;
+mod report;
+
+use std::path::{Path, PathBuf};
+
+use sqlx::sqlite::{SqliteConnectOptions, SqliteJournalMode, SqlitePool, SqlitePoolOptions, SqliteSynchronous};
+
+pub use knowledge::{KnowledgeStore, StoredClass, StoredCrop};
+pub use report::{object_folder, ClassRow, CropRow, DetectionRow, FrameRow, ObjectRow, ReportStore, RunRow, StepRow, VideoRow};
+
+#[derive(Debug, thiserror::Error)]
+pub enum StoreError {
+    #[error("{path}: {reason}")]
+    Db { path: PathBuf, reason: String },
+    #[error("{path}: {reason}")]
+    Invalid { path: PathBuf, reason: String },
+}
+
+/// Opens (creating if missing) the SQLite file at `path` in WAL mode and runs `migrations`;
+/// `what` names the kind of file in the error when it is something else.
+fn open_sqlite(path: &Path, migrations: &sqlx::migrate::Migrator, what: &str) -> Result<(tokio::runtime::Runtime, SqlitePool), StoreError> {
+    let db = |e: &dyn std::fmt::Display| StoreError::Db { path: path.to_owned(), reason: e.to_string() };
+    if let Some(parent) = path.parent().filter(|p| !p.as_os_str().is_empty()) {
+        std::fs::create_dir_all(parent).map_err(|e| db(&e))?;
+    }
+    let rt = tokio::runtime::Builder::new_current_thread().enable_all().build().map_err(|e| db(&e))?;
+    let opts = SqliteConnectOptions::new()
+        .filename(path)
+        .create_if_missing(true)
+        .journal_mode(SqliteJournalMode::Wal)
+        // WAL + NORMAL: a committed transaction survives the process being killed (not a power
+        // cut before the next checkpoint), at a fraction of FULL's fsyncs.
+        .synchronous(SqliteSynchronous::Normal)
+        .foreign_keys(true)
+        .busy_timeout(std::time::Duration::from_secs(60));
+    let pool = rt
+        .block_on(SqlitePoolOptions::new().max_connections(1).connect_with(opts))
+        .map_err(|e| StoreError::Db { path: path.to_owned(), reason: format!("not an SQLite database we can open ({e})") })?;
+    rt.block_on(migrations.run(&pool)).map_err(|e| StoreError::Invalid { path: path.to_owned(), reason: format!("not {what}, or a newer one ({e})") })?;
+    Ok((rt, pool))
+}

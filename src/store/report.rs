@@ -1,0 +1,450 @@
+//! The report database, `report/report.sqlite`: runs, videos, every analysed frame, objects with
+//! their detections, crops and stop-rule trace, and the classes at the end of the run. Written
+//! as the review goes, one transaction per batch of frames and one per object.
+
+use std::path::{Path, PathBuf};
+
+use serde::Serialize;
+use sqlx::sqlite::SqlitePool;
+
+use super::{open_sqlite, StoreError};
+
+static REPORT_MIGRATIONS: sqlx::migrate::Migrator = sqlx::migrate!("./migrations/report");
+
+#[derive(Clone, Debug, Default, PartialEq, Serialize, sqlx::FromRow)]
+pub struct RunRow {
+    pub id: i64,
+    pub tool: String,
+    pub started_at: String,
+    pub finished_at: Option<String>,
+    pub status: String,
+    pub parameters: String,
+    pub models: String,
+    pub error: Option<String>,
+}
+
+#[derive(Clone, Debug, Default, PartialEq, Serialize, sqlx::FromRow)]
+pub struct VideoRow {
+    pub id: i64,
+    pub run_id: i64,
+    pub path: String,
+    pub bytes: Option<i64>,
+    pub content_sha256: Option<String>,
+    pub kind: Option<String>,
+    pub codec: Option<String>,
+    pub width: Option<i64>,
+    pub height: Option<i64>,
+    pub fps: Option<f64>,
+    pub duration_s: Option<f64>,
+    pub frames_expected: Option<i64>,
+    pub start_utc: Option<String>,
+    pub start_utc_source: Option<String>,
+    pub nav_file: Option<String>,
+    pub nav_samples: Option<i64>,
+    pub status: String,
+    pub frames_decoded: Option<i64>,
+    pub frames_analysed: Option<i64>,
+    pub seconds: Option<f64>,
+    pub error: Option<String>,
+    pub damage: Option<String>,
+}
+
+#[derive(Clone, Debug, Default, PartialEq, Serialize, sqlx::FromRow)]
+pub struct FrameRow {
+    pub frame_index: i64,
+    pub time_s: f64,
+    pub score: Option<f64>,
+    pub anomalous: bool,
+    pub boxes: i64,
+}
+
+#[derive(Clone, Debug, Default, PartialEq, Serialize, sqlx::FromRow)]
+pub struct ObjectRow {
+    pub id: i64,
+    pub video_id: i64,
+    pub track: i64,
+    pub first_frame: i64,
+    pub last_frame: i64,
+    pub start_s: f64,
+    pub end_s: f64,
+    pub class: Option<String>,
+    pub is_new: Option<bool>,
+    pub probability: Option<f64>,
+    pub ranked: Option<String>,
+    pub confidence: Option<f64>,
+    pub entropy: Option<f64>,
+    pub crops_used: Option<i64>,
+    pub decided_by: Option<String>,
+    pub best_view_crop: Option<i64>,
+    pub best_view_frame: Option<i64>,
+    pub best_view_time_s: Option<f64>,
+    pub latitude: Option<f64>,
+    pub longitude: Option<f64>,
+    pub depth_m: Option<f64>,
+    pub heading_deg: Option<f64>,
+    pub min_depth_m: Option<f64>,
+    pub max_depth_m: Option<f64>,
+    pub position_method: Option<String>,
+    pub position_note: Option<String>,
+    pub folder: String,
+}
+
+#[derive(Clone, Debug, Default, PartialEq, Serialize, sqlx::FromRow)]
+pub struct DetectionRow {
+    pub frame_index: i64,
+    pub time_s: f64,
+    pub x0: f64,
+    pub y0: f64,
+    pub x1: f64,
+    pub y1: f64,
+    pub score: f64,
+}
+
+#[derive(Clone, Debug, Default, PartialEq, Serialize, sqlx::FromRow)]
+pub struct CropRow {
+    pub idx: i64,
+    pub frame_index: i64,
+    pub time_s: f64,
+    pub partial: bool,
+    pub file: String,
+}
+
+#[derive(Clone, Debug, Default, PartialEq, Serialize, sqlx::FromRow)]
+pub struct StepRow {
+    pub step: i64,
+    pub crop: i64,
+    pub class: String,
+    pub probability: f64,
+    pub confidence: f64,
+    pub entropy: f64,
+    pub action: String,
+}
+
+#[derive(Clone, Debug, Default, PartialEq, Serialize, sqlx::FromRow)]
+pub struct ClassRow {
+    pub name: String,
+}
+
+/// The report database.
+pub struct ReportStore {
+    path: PathBuf,
+    rt: tokio::runtime::Runtime,
+    pool: SqlitePool,
+}
+
+/// The folder of an object, relative to the report.
+pub fn object_folder(id: i64) -> String {
+    format!("objects/{id:05}")
+}
+
+impl ReportStore {
+    /// A new, empty database at `path` (a previous report's file there is replaced).
+    pub fn create(path: &Path) -> Result<Self, StoreError> {
+        for suffix in ["", "-wal", "-shm"] {
+            let p = PathBuf::from(format!("{}{suffix}", path.display()));
+            match std::fs::remove_file(&p) {
+                Ok(()) => {}
+                Err(e) if e.kind() == std::io::ErrorKind::NotFound => {}
+                Err(e) => return Err(StoreError::Db { path: p, reason: format!("cannot replace the previous report: {e}") }),
+            }
+        }
+        Self::open(path)
+    }
+
+    /// Opens an existing report database (or creates one).
+    pub fn open(path: &Path) -> Result<Self, StoreError> {
+        let (rt, pool) = open_sqlite(path, &REPORT_MIGRATIONS, "a vip-review report database")?;
+        Ok(ReportStore { path: path.to_owned(), rt, pool })
+    }
+
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+
+    fn err(&self, e: impl std::fmt::Display) -> StoreError {
+        StoreError::Db { path: self.path.clone(), reason: e.to_string() }
+    }
+
+    pub fn begin_run(&self, tool: &str, started_at: &str, parameters: &str, models: &str) -> Result<i64, StoreError> {
+        self.rt
+            .block_on(
+                sqlx::query_scalar("INSERT INTO runs(tool, started_at, status, parameters, models) VALUES (?, ?, 'running', ?, ?) RETURNING id")
+                    .bind(tool)
+                    .bind(started_at)
+                    .bind(parameters)
+                    .bind(models)
+                    .fetch_one(&self.pool),
+            )
+            .map_err(|e| self.err(e))
+    }
+
+    pub fn finish_run(&self, run: i64, finished_at: &str, status: &str, error: Option<&str>) -> Result<(), StoreError> {
+        self.rt
+            .block_on(sqlx::query("UPDATE runs SET finished_at = ?, status = ?, error = ? WHERE id = ?").bind(finished_at).bind(status).bind(error).bind(run).execute(&self.pool))
+            .map(|_| ())
+            .map_err(|e| self.err(e))
+    }
+
+    /// Inserts a video (its `id` is ignored) and returns its id.
+    pub fn add_video(&self, v: &VideoRow) -> Result<i64, StoreError> {
+        self.rt
+            .block_on(
+                bind_video(sqlx::query_scalar(
+                    "INSERT INTO videos(run_id, path, bytes, content_sha256, kind, codec, width, height, fps, duration_s, frames_expected, start_utc, start_utc_source, nav_file, nav_samples, status, frames_decoded, frames_analysed, seconds, error, damage)
+                     VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?) RETURNING id",
+                ), v)
+                .fetch_one(&self.pool),
+            )
+            .map_err(|e| self.err(e))
+    }
+
+    /// Rewrites a video's row (by `v.id`).
+    pub fn update_video(&self, v: &VideoRow) -> Result<(), StoreError> {
+        self.rt
+            .block_on(
+                bind_video(sqlx::query_scalar::<_, i64>(
+                    "UPDATE videos SET run_id = ?, path = ?, bytes = ?, content_sha256 = ?, kind = ?, codec = ?, width = ?, height = ?, fps = ?, duration_s = ?, frames_expected = ?, start_utc = ?, start_utc_source = ?, nav_file = ?, nav_samples = ?, status = ?, frames_decoded = ?, frames_analysed = ?, seconds = ?, error = ?, damage = ?
+                     WHERE id = ? RETURNING id",
+                ), v)
+                .bind(v.id)
+                .fetch_optional(&self.pool),
+            )
+            .map(|_| ())
+            .map_err(|e| self.err(e))
+    }
+
+    /// Every frame of a batch, in one transaction.
+    pub fn add_frames(&self, video: i64, frames: &[FrameRow]) -> Result<(), StoreError> {
+        self.rt.block_on(async {
+            let mut tx = self.pool.begin().await.map_err(|e| self.err(e))?;
+            for f in frames {
+                sqlx::query("INSERT OR REPLACE INTO frames(video_id, frame_index, time_s, score, anomalous, boxes) VALUES (?, ?, ?, ?, ?, ?)")
+                    .bind(video)
+                    .bind(f.frame_index)
+                    .bind(f.time_s)
+                    .bind(f.score)
+                    .bind(f.anomalous)
+                    .bind(f.boxes)
+                    .execute(&mut *tx)
+                    .await
+                    .map_err(|e| self.err(e))?;
+            }
+            tx.commit().await.map_err(|e| self.err(e))
+        })
+    }
+
+    /// The id the next object will get.
+    pub fn next_object_id(&self) -> Result<i64, StoreError> {
+        self.rt.block_on(sqlx::query_scalar("SELECT COALESCE(MAX(id), 0) + 1 FROM objects").fetch_one(&self.pool)).map_err(|e| self.err(e))
+    }
+
+    /// An object (with its id, see [`ReportStore::next_object_id`]) with its detections, crops
+    /// and trace, in one transaction.
+    pub fn add_object(&self, o: &ObjectRow, detections: &[DetectionRow], crops: &[CropRow], steps: &[StepRow]) -> Result<(), StoreError> {
+        let (id, folder) = (o.id, &o.folder);
+        self.rt.block_on(async {
+            let mut tx = self.pool.begin().await.map_err(|e| self.err(e))?;
+            sqlx::query(
+                "INSERT INTO objects(id, video_id, track, first_frame, last_frame, start_s, end_s, class, is_new, probability, ranked, confidence, entropy, crops_used, decided_by,
+                 best_view_crop, best_view_frame, best_view_time_s, latitude, longitude, depth_m, heading_deg, min_depth_m, max_depth_m, position_method, position_note, folder)
+                 VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
+            )
+            .bind(id)
+            .bind(o.video_id)
+            .bind(o.track)
+            .bind(o.first_frame)
+            .bind(o.last_frame)
+            .bind(o.start_s)
+            .bind(o.end_s)
+            .bind(&o.class)
+            .bind(o.is_new)
+            .bind(o.probability)
+            .bind(&o.ranked)
+            .bind(o.confidence)
+            .bind(o.entropy)
+            .bind(o.crops_used)
+            .bind(&o.decided_by)
+            .bind(o.best_view_crop)
+            .bind(o.best_view_frame)
+            .bind(o.best_view_time_s)
+            .bind(o.latitude)
+            .bind(o.longitude)
+            .bind(o.depth_m)
+            .bind(o.heading_deg)
+            .bind(o.min_depth_m)
+            .bind(o.max_depth_m)
+            .bind(&o.position_method)
+            .bind(&o.position_note)
+            .bind(folder)
+            .execute(&mut *tx)
+            .await
+            .map_err(|e| self.err(e))?;
+            for d in detections {
+                sqlx::query("INSERT INTO detections(object_id, frame_index, time_s, x0, y0, x1, y1, score) VALUES (?, ?, ?, ?, ?, ?, ?, ?)")
+                    .bind(id)
+                    .bind(d.frame_index)
+                    .bind(d.time_s)
+                    .bind(d.x0)
+                    .bind(d.y0)
+                    .bind(d.x1)
+                    .bind(d.y1)
+                    .bind(d.score)
+                    .execute(&mut *tx)
+                    .await
+                    .map_err(|e| self.err(e))?;
+            }
+            for c in crops {
+                sqlx::query("INSERT INTO crops(object_id, idx, frame_index, time_s, partial, file) VALUES (?, ?, ?, ?, ?, ?)")
+                    .bind(id)
+                    .bind(c.idx)
+                    .bind(c.frame_index)
+                    .bind(c.time_s)
+                    .bind(c.partial)
+                    .bind(&c.file)
+                    .execute(&mut *tx)
+                    .await
+                    .map_err(|e| self.err(e))?;
+            }
+            for s in steps {
+                sqlx::query("INSERT INTO steps(object_id, step, crop, class, probability, confidence, entropy, action) VALUES (?, ?, ?, ?, ?, ?, ?, ?)")
+                    .bind(id)
+                    .bind(s.step)
+                    .bind(s.crop)
+                    .bind(&s.class)
+                    .bind(s.probability)
+                    .bind(s.confidence)
+                    .bind(s.entropy)
+                    .bind(&s.action)
+                    .execute(&mut *tx)
+                    .await
+                    .map_err(|e| self.err(e))?;
+            }
+            tx.commit().await.map_err(|e| self.err(e))
+        })
+    }
+
+    /// The class library's names at the end of a run (replacing what was recorded before).
+    pub fn set_classes(&self, run: i64, names: &[String]) -> Result<(), StoreError> {
+        self.rt.block_on(async {
+            let mut tx = self.pool.begin().await.map_err(|e| self.err(e))?;
+            sqlx::query("DELETE FROM classes WHERE run_id = ?").bind(run).execute(&mut *tx).await.map_err(|e| self.err(e))?;
+            for n in names {
+                sqlx::query("INSERT OR IGNORE INTO classes(run_id, name) VALUES (?, ?)").bind(run).bind(n).execute(&mut *tx).await.map_err(|e| self.err(e))?;
+            }
+            tx.commit().await.map_err(|e| self.err(e))
+        })
+    }
+
+    pub fn runs(&self) -> Result<Vec<RunRow>, StoreError> {
+        self.rt.block_on(sqlx::query_as("SELECT * FROM runs ORDER BY id").fetch_all(&self.pool)).map_err(|e| self.err(e))
+    }
+
+    pub fn videos(&self) -> Result<Vec<VideoRow>, StoreError> {
+        self.rt.block_on(sqlx::query_as("SELECT * FROM videos ORDER BY id").fetch_all(&self.pool)).map_err(|e| self.err(e))
+    }
+
+    pub fn frames(&self, video: i64) -> Result<Vec<FrameRow>, StoreError> {
+        self.rt
+            .block_on(sqlx::query_as("SELECT frame_index, time_s, score, anomalous, boxes FROM frames WHERE video_id = ? ORDER BY frame_index").bind(video).fetch_all(&self.pool))
+            .map_err(|e| self.err(e))
+    }
+
+    pub fn objects(&self) -> Result<Vec<ObjectRow>, StoreError> {
+        self.rt.block_on(sqlx::query_as("SELECT * FROM objects ORDER BY id").fetch_all(&self.pool)).map_err(|e| self.err(e))
+    }
+
+    pub fn detections(&self, object: i64) -> Result<Vec<DetectionRow>, StoreError> {
+        self.rt
+            .block_on(sqlx::query_as("SELECT frame_index, time_s, x0, y0, x1, y1, score FROM detections WHERE object_id = ? ORDER BY frame_index, id").bind(object).fetch_all(&self.pool))
+            .map_err(|e| self.err(e))
+    }
+
+    pub fn crops(&self, object: i64) -> Result<Vec<CropRow>, StoreError> {
+        self.rt
+            .block_on(sqlx::query_as("SELECT idx, frame_index, time_s, partial, file FROM crops WHERE object_id = ? ORDER BY idx").bind(object).fetch_all(&self.pool))
+            .map_err(|e| self.err(e))
+    }
+
+    pub fn steps(&self, object: i64) -> Result<Vec<StepRow>, StoreError> {
+        self.rt
+            .block_on(sqlx::query_as("SELECT step, crop, class, probability, confidence, entropy, action FROM steps WHERE object_id = ? ORDER BY step").bind(object).fetch_all(&self.pool))
+            .map_err(|e| self.err(e))
+    }
+
+    pub fn classes(&self, run: i64) -> Result<Vec<ClassRow>, StoreError> {
+        self.rt.block_on(sqlx::query_as("SELECT name FROM classes WHERE run_id = ? ORDER BY name").bind(run).fetch_all(&self.pool)).map_err(|e| self.err(e))
+    }
+}
+
+fn bind_video<'q, O>(
+    q: sqlx::query::QueryScalar<'q, sqlx::Sqlite, O, sqlx::sqlite::SqliteArguments>,
+    v: &'q VideoRow,
+) -> sqlx::query::QueryScalar<'q, sqlx::Sqlite, O, sqlx::sqlite::SqliteArguments> {
+    q.bind(v.run_id)
+        .bind(&v.path)
+        .bind(v.bytes)
+        .bind(&v.content_sha256)
+        .bind(&v.kind)
+        .bind(&v.codec)
+        .bind(v.width)
+        .bind(v.height)
+        .bind(v.fps)
+        .bind(v.duration_s)
+        .bind(v.frames_expected)
+        .bind(&v.start_utc)
+        .bind(&v.start_utc_source)
+        .bind(&v.nav_file)
+        .bind(v.nav_samples)
+        .bind(&v.status)
+        .bind(v.frames_decoded)
+        .bind(v.frames_analysed)
+        .bind(v.seconds)
+        .bind(&v.error)
+        .bind(&v.damage)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_run_round_trips_and_objects_get_their_folders() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("report.sqlite");
+        let s = ReportStore::create(&p).unwrap();
+        let run = s.begin_run("vip-review test", "2026-12-15T00:00:00Z", "{}", "[]").unwrap();
+        let mut v = VideoRow { run_id: run, path: "a, \"b\".mp4".into(), status: "reviewing".into(), fps: Some(25.0), ..Default::default() };
+        v.id = s.add_video(&v).unwrap();
+        s.add_frames(v.id, &[FrameRow { frame_index: 0, time_s: 0.0, score: Some(3.5), anomalous: false, boxes: 0 }, FrameRow { frame_index: 5, time_s: 0.2, score: None, anomalous: true, boxes: 2 }]).unwrap();
+        let o = ObjectRow { video_id: v.id, track: 7, first_frame: 5, last_frame: 10, start_s: 0.2, end_s: 0.4, class: Some("crab".into()), is_new: Some(true), ..Default::default() };
+        let d = DetectionRow { frame_index: 5, time_s: 0.2, x0: 1.0, y0: 2.0, x1: 30.0, y1: 40.0, score: 99.0 };
+        let step = StepRow { step: 0, crop: 0, class: "crab".into(), probability: 0.7, confidence: 1.5, entropy: 0.3, action: "new".into() };
+        let id = s.next_object_id().unwrap();
+        assert_eq!(id, 1);
+        s.add_object(&ObjectRow { id, folder: object_folder(id), ..o.clone() }, &[d.clone()], &[], &[step.clone()]).unwrap();
+        assert_eq!(s.next_object_id().unwrap(), 2);
+        s.add_object(&ObjectRow { id: 2, track: 8, folder: object_folder(2), ..o.clone() }, &[], &[], &[]).unwrap();
+        // An object with a taken id is refused and leaves nothing behind.
+        assert!(s.add_object(&ObjectRow { id: 2, track: 9, folder: object_folder(2), ..o }, &[DetectionRow::default()], &[], &[]).is_err());
+        assert!(s.detections(2).unwrap().is_empty());
+        v.status = "done".into();
+        v.frames_analysed = Some(2);
+        s.update_video(&v).unwrap();
+        s.set_classes(run, &["crab".into(), "crab".into(), "unknown-0001".into()]).unwrap();
+        s.finish_run(run, "2026-12-15T00:01:00Z", "finished", None).unwrap();
+        drop(s);
+        let s = ReportStore::open(&p).unwrap();
+        assert_eq!(s.runs().unwrap()[0].status, "finished");
+        assert_eq!(s.videos().unwrap(), vec![v.clone()]);
+        assert_eq!(s.frames(v.id).unwrap().len(), 2);
+        let objs = s.objects().unwrap();
+        assert_eq!(objs[0].folder, "objects/00001");
+        assert_eq!(objs[0].class.as_deref(), Some("crab"));
+        assert_eq!(s.detections(id).unwrap(), vec![d]);
+        assert_eq!(s.steps(id).unwrap(), vec![step]);
+        assert_eq!(s.classes(run).unwrap().len(), 2);
+        // A new report replaces the previous one.
+        drop(s);
+        assert!(ReportStore::create(&p).unwrap().objects().unwrap().is_empty());
+    }
+}
