@@ -2,6 +2,7 @@
 # Installs what vip-review needs to build and test on Debian 12 / Ubuntu, if it is missing:
 # FFmpeg's development libraries (ffmpeg-next links against them), clang for bindgen,
 # pkg-config, a C toolchain, and the ffmpeg/ffprobe commands the tests compare against.
+# With --test, also Debian's chromium and chromedriver for the report's browser test.
 # Idempotent: installs nothing when everything is there. As root it uses apt-get; otherwise it
 # names the missing packages and the command to install them.
 set -euo pipefail
@@ -12,6 +13,9 @@ packages=(
   libavfilter-dev libavdevice-dev libswresample-dev
   ffmpeg
 )
+if [ "${1:-}" = "--test" ]; then
+  packages+=(chromium chromium-driver)
+fi
 
 missing=()
 for p in "${packages[@]}"; do

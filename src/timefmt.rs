@@ -1,17 +1,17 @@
 //! Times as the field writes them: ISO 8601 UTC wall-clock times and video times.
 
-/// ISO 8601 UTC timestamp of a Unix time with `decimals` digits of seconds.
+/// ISO 8601 UTC timestamp of a Unix time with `decimals` digits of seconds, rounded to that
+/// precision (so that start + t for t = 0.6 s reads .600, not .599 from the sum's float error).
 pub fn format_timestamp(unix_s: f64, decimals: usize) -> String {
-    let secs = unix_s.floor() as i64;
-    let frac = unix_s - secs as f64;
+    let scale = 10i64.pow(decimals as u32);
+    let ticks = (unix_s * scale as f64).round() as i64;
+    let (secs, f) = (ticks.div_euclid(scale), ticks.rem_euclid(scale));
     let (days, rem) = (secs.div_euclid(86_400), secs.rem_euclid(86_400));
     let (y, m, d) = civil_from_days(days);
     let (hh, mm, ss) = (rem / 3600, (rem % 3600) / 60, rem % 60);
     if decimals == 0 {
         return format!("{y:04}-{m:02}-{d:02}T{hh:02}:{mm:02}:{ss:02}Z");
     }
-    let scale = 10f64.powi(decimals as i32);
-    let f = ((frac * scale).floor() as i64).min(scale as i64 - 1);
     format!("{y:04}-{m:02}-{d:02}T{hh:02}:{mm:02}:{ss:02}.{f:0decimals$}Z")
 }
 
@@ -124,6 +124,15 @@ mod tests {
             let (y, m, d) = civil_from_days(days);
             assert_eq!(days_from_civil(y, m, d), days);
         }
+    }
+
+    #[test]
+    fn wall_clock_times_round_to_the_shown_precision() {
+        // 1780300800 + 0.6 is 1780300800.5999999 in f64: it used to read .599.
+        assert_eq!(format_timestamp(1_780_300_800.0 + 0.6, 3), "2026-06-01T08:00:00.600Z");
+        assert_eq!(format_timestamp(1_780_300_800.9996, 3), "2026-06-01T08:00:01.000Z");
+        assert_eq!(format_timestamp(1_780_300_859.9999, 0), "2026-06-01T08:01:00Z");
+        assert_eq!(format_timestamp(-0.25, 2), "1969-12-31T23:59:59.75Z");
     }
 
     #[test]

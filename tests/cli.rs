@@ -125,21 +125,22 @@ fn what_a_review_learns_is_known_in_the_next_review_and_classes_can_be_renamed()
     let learned = k["classes"].as_array().unwrap().len();
     assert_eq!(k["classes_at_start"], 0);
     assert!(learned >= 1, "{k}");
-    let rows: Vec<Vec<&str>> = objects.lines().skip(1).map(|l| l.split(',').collect()).collect();
+    let rows = common::csv_records(&objects);
     assert_eq!(rows.len() as u64, first["inputs"][0]["objects"].as_u64().unwrap());
-    assert!(objects.starts_with("video,object,start_s,end_s,boxes,class,is_new,"), "{objects}");
     // Every object has a class, a decision and a best view on disk; the new ones are the classes.
     for r in &rows {
-        assert!(!r[5].is_empty() && (r[6] == "0" || r[6] == "1"), "{r:?}");
-        assert!(report.join(r[14]).is_file(), "best view {r:?}");
+        assert!(!r["class"].is_empty() && (r["is_new"] == "true" || r["is_new"] == "false"), "{r:?}");
+        assert!(report.join(&r["folder"]).join("best.png").is_file(), "best view {r:?}");
+        assert!(report.join(&r["folder"]).join("index.html").is_file(), "object page {r:?}");
     }
-    assert_eq!(rows.iter().filter(|r| r[6] == "1").count(), learned);
+    assert_eq!(rows.iter().filter(|r| r["is_new"] == "true").count(), learned);
     // The second inspection starts from the library and adds no class for the same objects
     // seen again.
     let (_, second, objects) = review("r2");
     assert_eq!(second["knowledge"]["classes_at_start"].as_u64().unwrap() as usize, learned);
-    let known = objects.lines().skip(1).filter(|l| l.split(',').nth(6) == Some("0")).count();
-    assert!(known * 10 >= (objects.lines().count() - 1) * 9, "objects seen before are known: {objects}");
+    let rows = common::csv_records(&objects);
+    let known = rows.iter().filter(|r| r["is_new"] == "false").count();
+    assert!(known * 10 >= rows.len() * 9, "objects seen before are known: {objects}");
     // The human in the loop.
     let (code, out, err) = run(&["classes", "--knowledge", kb.to_str().unwrap()]);
     assert_eq!(code, 0, "{err}");

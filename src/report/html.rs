@@ -272,8 +272,19 @@ const INDEX: &str = include_str!("../../templates/index.html");
 const OBJECT: &str = include_str!("../../templates/object.html");
 const STYLE: &str = include_str!("../../templates/style.css");
 
+/// Percent-encodes a value for a URL component (tera's own urlencode needs its builtins).
+fn urlencode(value: &tera::Value, _: &std::collections::HashMap<String, tera::Value>) -> tera::Result<tera::Value> {
+    let s = tera::try_get_value!("urlencode", "value", String, value);
+    let out: String = s
+        .bytes()
+        .map(|b| if b.is_ascii_alphanumeric() || b"-_.~".contains(&b) { (b as char).to_string() } else { format!("%{b:02X}") })
+        .collect();
+    Ok(tera::Value::String(out))
+}
+
 fn templates() -> Result<tera::Tera, tera::Error> {
     let mut t = tera::Tera::default();
+    t.register_filter("urlencode", urlencode);
     t.add_raw_templates(vec![("style.css", STYLE), ("index.html", INDEX), ("object.html", OBJECT)])?;
     Ok(t)
 }

@@ -358,3 +358,34 @@ pub(crate) fn write_atomic(path: &Path, text: &[u8]) -> Result<(), ReportError> 
     std::fs::write(&tmp, text).map_err(werr)?;
     std::fs::rename(&tmp, path).map_err(werr)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::store::{StepRow, VideoRow};
+
+    #[test]
+    fn class_names_a_user_typed_are_escaped_in_every_page_and_quoted_in_the_csv() {
+        let dir = tempfile::tempdir().unwrap();
+        let store = ReportStore::create(&dir.path().join(DB_NAME)).unwrap();
+        let run = store.begin_run("vip-review test", "2026-12-15T00:00:00Z", "{}", "[]").unwrap();
+        let v = VideoRow { run_id: run, path: "dive.mp4".into(), status: "done".into(), fps: Some(25.0), duration_s: Some(10.0), start_utc: Some("2026-06-01T08:00:00.000Z".into()), ..Default::default() };
+        let vid = store.add_video(&v).unwrap();
+        let evil = "<img src=x onerror=alert(1)>, \"Asterias\"";
+        let o = ObjectRow { id: 1, video_id: vid, track: 1, first_frame: 25, last_frame: 50, start_s: 1.0, end_s: 2.0, class: Some(evil.into()), is_new: Some(false), probability: Some(0.8), best_view_frame: Some(30), best_view_time_s: Some(1.2), folder: object_folder(1), ..Default::default() };
+        let step = StepRow { step: 0, crop: 0, class: evil.into(), probability: 0.8, confidence: 1.0, entropy: 0.2, action: "known".into() };
+        store.add_object(&o, &[DetectionRow { frame_index: 30, time_s: 1.2, x0: 1.0, y0: 2.0, x1: 10.0, y1: 12.0, score: 80.0 }], &[], &[step]).unwrap();
+        store.set_classes(run, &[evil.into()]).unwrap();
+        store.finish_run(run, "2026-12-15T00:01:00Z", "finished", None).unwrap();
+        render(dir.path(), &store).unwrap();
+        for page in ["index.html", "objects/00001/index.html"] {
+            let html = std::fs::read_to_string(dir.path().join(page)).unwrap();
+            assert!(!html.contains("<img src=x"), "{page} has the raw name");
+            assert!(html.contains("&lt;img src=x onerror=alert(1)&gt;"), "{page}");
+        }
+        let csv = std::fs::read_to_string(dir.path().join("objects.csv")).unwrap();
+        assert!(csv.contains("\"<img src=x onerror=alert(1)>, \"\"Asterias\"\"\""), "{csv}");
+        // The wall-clock times are the video's start plus the presentation time.
+        assert!(csv.contains("2026-06-01T08:00:01.200Z"), "{csv}");
+    }
+}

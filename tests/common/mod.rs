@@ -72,3 +72,67 @@ pub fn write_wav(path: &Path) {
     }
     std::fs::write(path, out).unwrap();
 }
+
+/// A strict RFC 4180 reader: rows of fields (quoted fields may hold commas, quotes and line
+/// breaks); panics on a stray quote.
+pub fn parse_csv(text: &str) -> Vec<Vec<String>> {
+    let mut rows = Vec::new();
+    let mut row = Vec::new();
+    let mut field = String::new();
+    let mut chars = text.chars().peekable();
+    let mut quoted = false;
+    let mut was_quoted = false;
+    while let Some(c) = chars.next() {
+        if quoted {
+            match c {
+                '"' if chars.peek() == Some(&'"') => {
+                    field.push('"');
+                    chars.next();
+                }
+                '"' => quoted = false,
+                c => field.push(c),
+            }
+            continue;
+        }
+        match c {
+            '"' => {
+                assert!(field.is_empty() && !was_quoted, "stray quote in {field:?}");
+                quoted = true;
+                was_quoted = true;
+            }
+            ',' => {
+                row.push(std::mem::take(&mut field));
+                was_quoted = false;
+            }
+            '\n' => {
+                row.push(std::mem::take(&mut field));
+                rows.push(std::mem::take(&mut row));
+                was_quoted = false;
+            }
+            '\r' => {}
+            c => {
+                assert!(!was_quoted, "text after a closing quote");
+                field.push(c);
+            }
+        }
+    }
+    assert!(!quoted, "unterminated quote");
+    if !field.is_empty() || !row.is_empty() {
+        row.push(field);
+        rows.push(row);
+    }
+    rows
+}
+
+/// The rows of a CSV with a header, as maps from column name to value.
+pub fn csv_records(text: &str) -> Vec<std::collections::HashMap<String, String>> {
+    let rows = parse_csv(text);
+    let header = rows[0].clone();
+    rows[1..]
+        .iter()
+        .map(|r| {
+            assert_eq!(r.len(), header.len(), "row {r:?} has {} fields, the header {}", r.len(), header.len());
+            header.iter().cloned().zip(r.iter().cloned()).collect()
+        })
+        .collect()
+}

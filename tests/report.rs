@@ -1,0 +1,477 @@
+//! The report a biologist opens, made by the real binary from the shipped sample dive (video,
+//! truth, navigation): the database, the exports (read strictly), positions and times against
+//! the synth truth, an interrupted run, and the pages in a real headless browser.
+
+mod common;
+
+use std::collections::HashMap;
+use std::io::{Read, Write};
+use std::net::TcpStream;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
+use std::sync::OnceLock;
+use std::time::{Duration, Instant};
+
+use vip_review::store::ReportStore;
+
+const SAMPLE: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/samples/dive-0001");
+const MODEL: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/models/default.safetensors");
+
+fn run(args: &[&str], data: &Path) -> (i32, String, String) {
+    let out = Command::new(common::bin()).args(args).env("XDG_DATA_HOME", data).output().expect("binary runs");
+    (out.status.code().unwrap_or(-1), String::from_utf8_lossy(&out.stdout).into_owned(), String::from_utf8_lossy(&out.stderr).into_owned())
+}
+
+/// The sample reviewed once (with its navigation) for every test of this file.
+fn sample_report() -> &'static Path {
+    static REPORT: OnceLock<PathBuf> = OnceLock::new();
+    REPORT.get_or_init(|| {
+        let dir = tempfile::tempdir().unwrap().keep();
+        let report = dir.join("report");
+        let video = format!("{SAMPLE}/video.mp4");
+        let nav = format!("{SAMPLE}/nav.csv");
+        let (code, out, err) = run(&[&video, "--out", report.to_str().unwrap(), "--model", MODEL, "--no-knowledge", "--nav", &nav, "-q"], &dir);
+        assert_eq!(code, 0, "{out}{err}");
+        report
+    })
+}
+
+fn truth() -> serde_json::Value {
+    serde_json::from_str(&std::fs::read_to_string(format!("{SAMPLE}/truth.json")).unwrap()).unwrap()
+}
+
+/// nav.csv's (time_s, lat, lon, depth) rows, read here independently of the crate.
+fn nav_rows() -> Vec<[f64; 4]> {
+    common::csv_records(&std::fs::read_to_string(format!("{SAMPLE}/nav.csv")).unwrap())
+        .iter()
+        .map(|r| [r["time_s"].parse().unwrap(), r["latitude"].parse().unwrap(), r["longitude"].parse().unwrap(), r["depth_m"].parse().unwrap()])
+        .collect()
+}
+
+fn interpolate(rows: &[[f64; 4]], t: f64) -> [f64; 3] {
+    let i = rows.iter().position(|r| r[0] >= t).unwrap();
+    if rows[i][0] == t || i == 0 {
+        return [rows[i][1], rows[i][2], rows[i][3]];
+    }
+    let (a, b) = (rows[i - 1], rows[i]);
+    let w = (t - a[0]) / (b[0] - a[0]);
+    [a[1] + (b[1] - a[1]) * w, a[2] + (b[2] - a[2]) * w, a[3] + (b[3] - a[3]) * w]
+}
+
+fn metres(lat1: f64, lon1: f64, lat2: f64, lon2: f64) -> f64 {
+    let r = 6_371_000.0;
+    let dy = (lat2 - lat1).to_radians() * r;
+    let dx = (lon2 - lon1).to_radians() * r * ((lat1 + lat2) / 2.0).to_radians().cos();
+    dx.hypot(dy)
+}
+
+fn iou(a: [f64; 4], b: [f64; 4]) -> f64 {
+    let iw = (a[2].min(b[2]) - a[0].max(b[0])).max(0.0);
+    let ih = (a[3].min(b[3]) - a[1].max(b[1])).max(0.0);
+    let inter = iw * ih;
+    inter / ((a[2] - a[0]) * (a[3] - a[1]) + (b[2] - b[0]) * (b[3] - b[1]) - inter)
+}
+
+#[test]
+fn positions_are_the_navigation_at_the_best_view_and_near_where_synth_put_the_object() {
+    let report = sample_report();
+    let store = ReportStore::open(&report.join("report.sqlite")).unwrap();
+    let objects = store.objects().unwrap();
+    assert!(!objects.is_empty());
+    let nav = nav_rows();
+    let truth = truth();
+    let fps = truth["fps"].as_f64().unwrap();
+    let start = vip_review::timefmt::parse_iso8601(truth["start_time"].as_str().unwrap()).unwrap();
+    let csv = common::csv_records(&std::fs::read_to_string(report.join("objects.csv")).unwrap());
+    assert_eq!(csv.len(), objects.len());
+    let mut matched = 0;
+    for (o, row) in objects.iter().zip(&csv) {
+        // The position is the navigation interpolated at the best view's time.
+        let t = o.best_view_time_s.unwrap();
+        let [lat, lon, depth] = interpolate(&nav, t);
+        assert!((o.latitude.unwrap() - lat).abs() < 1e-9 && (o.longitude.unwrap() - lon).abs() < 1e-9, "object {}: {:?} vs {lat},{lon}", o.id, (o.latitude, o.longitude));
+        assert!((o.depth_m.unwrap() - depth).abs() < 1e-6);
+        assert_eq!(o.position_method.as_deref(), Some("interpolated"));
+        // Frame index, presentation time and wall-clock time agree in the database and exports.
+        assert!((t - o.best_view_frame.unwrap() as f64 / fps).abs() < 1e-6);
+        assert!((o.start_s - o.first_frame as f64 / fps).abs() < 1e-6 && (o.end_s - o.last_frame as f64 / fps).abs() < 1e-6);
+        assert_eq!(row["object_id"], o.id.to_string());
+        assert_eq!(row["start_hms"], vip_review::timefmt::format_hms(o.start_s, 3));
+        assert_eq!(row["first_frame"], o.first_frame.to_string());
+        let utc = vip_review::timefmt::parse_iso8601(&row["best_view_utc"]).unwrap();
+        assert!((utc - (start + t)).abs() < 0.002, "object {}: {} vs start + {t}", o.id, row["best_view_utc"]);
+        // The synth object it is: the truth box overlapping its detections, within one
+        // analysed frame (5 video frames at 5 analysed frames/s) of each detection's frame.
+        let dets = store.detections(o.id).unwrap();
+        let found = truth["objects"].as_array().unwrap().iter().find(|tobj| {
+            let boxes = tobj["boxes"].as_array().unwrap();
+            dets.iter().filter(|d| {
+                boxes.iter().any(|b| {
+                    let f = b["frame"].as_i64().unwrap();
+                    (f - d.frame_index).abs() <= 5 && iou([d.x0, d.y0, d.x1, d.y1], [b["x0"].as_f64().unwrap(), b["y0"].as_f64().unwrap(), b["x1"].as_f64().unwrap(), b["y1"].as_f64().unwrap()]) > 0.3
+                })
+            }).count() * 2 >= dets.len()
+        });
+        if let Some(tobj) = found {
+            matched += 1;
+            let p = &tobj["position"];
+            let d = metres(o.latitude.unwrap(), o.longitude.unwrap(), p["latitude"].as_f64().unwrap(), p["longitude"].as_f64().unwrap());
+            assert!(d <= 3.0, "object {} is {d:.2} m from synth object {}", o.id, tobj["id"]);
+            let first = tobj["first_frame"].as_f64().unwrap() / fps;
+            let last = tobj["last_frame"].as_f64().unwrap() / fps;
+            assert!(o.start_s >= first - 0.2 && o.end_s <= last + 0.2, "object {} seen {}–{} s, truth {first}–{last} s", o.id, o.start_s, o.end_s);
+        }
+    }
+    assert!(matched >= 1, "no reported object matched a synth object");
+    // Darwin Core: every object with a position, eventDate in ISO 8601.
+    let occ = common::csv_records(&std::fs::read_to_string(report.join("occurrences.csv")).unwrap());
+    assert_eq!(occ.len(), objects.len());
+    for r in &occ {
+        assert_eq!(r["basisOfRecord"], "MachineObservation");
+        assert!(vip_review::timefmt::parse_iso8601(&r["eventDate"]).is_ok(), "{r:?}");
+        assert!(r["decimalLatitude"].parse::<f64>().is_ok() && r["minimumDepthInMeters"].parse::<f64>().unwrap() <= r["maximumDepthInMeters"].parse::<f64>().unwrap());
+    }
+}
+
+/// A strict reader of VIAME CSV as DIVE imports it.
+fn read_viame(text: &str) -> (f64, Vec<(i64, String, i64, [i64; 4], f64, Vec<(String, f64)>, HashMap<String, String>)>) {
+    let mut fps = None;
+    let mut rows = Vec::new();
+    let lines: Vec<&str> = text.lines().collect();
+    assert!(lines[0].starts_with("# 1: Detection or Track-id,2: Video or Image Identifier,3: Unique Frame Identifier,4-7: Img-bbox(TL_x,TL_y,BR_x,BR_y)"), "{}", lines[0]);
+    for line in &lines {
+        if let Some(meta) = line.strip_prefix("# metadata,") {
+            for kv in meta.split(',') {
+                if let Some(v) = kv.trim().strip_prefix("fps: ") {
+                    fps = Some(v.parse::<f64>().expect("fps is a number"));
+                }
+            }
+        }
+    }
+    for fields in common::parse_csv(text).into_iter().filter(|r| !r[0].starts_with('#')) {
+        assert!(fields.len() >= 11, "too few columns: {fields:?}");
+        let track: i64 = fields[0].parse().expect("track id is an integer");
+        let time = fields[1].clone();
+        let (h, rest) = time.split_once(':').expect("HH:MM:SS.ffffff");
+        let (m, s) = rest.split_once(':').expect("HH:MM:SS.ffffff");
+        assert!(h.len() == 2 && m.len() == 2 && s.len() == 9 && s.as_bytes()[2] == b'.', "time {time}");
+        let frame: i64 = fields[2].parse().expect("frame is an integer");
+        assert!(frame >= 0);
+        let b: Vec<i64> = fields[3..7].iter().map(|v| v.parse().expect("box in integer pixels")).collect();
+        assert!(b[0] <= b[2] && b[1] <= b[3], "TL before BR: {b:?}");
+        let conf: f64 = fields[7].parse().unwrap();
+        assert!((0.0..=1.0).contains(&conf));
+        assert_eq!(fields[8], "-1");
+        let mut pairs = Vec::new();
+        let mut attrs = HashMap::new();
+        let mut i = 9;
+        while i < fields.len() {
+            if let Some(a) = fields[i].strip_prefix("(trk-atr) ") {
+                let (k, v) = a.split_once(' ').expect("attribute name and value");
+                attrs.insert(k.to_string(), v.to_string());
+                i += 1;
+            } else {
+                assert!(attrs.is_empty(), "class/score pairs come before attributes");
+                let score: f64 = fields[i + 1].parse().expect("score after class");
+                pairs.push((fields[i].clone(), score));
+                i += 2;
+            }
+        }
+        assert!(!pairs.is_empty());
+        rows.push((track, time, frame, [b[0], b[1], b[2], b[3]], conf, pairs, attrs));
+    }
+    (fps.expect("# metadata,fps: line"), rows)
+}
+
+#[test]
+fn viame_csv_parses_strictly_and_its_boxes_are_the_databases_detections() {
+    let report = sample_report();
+    let (fps, rows) = read_viame(&std::fs::read_to_string(report.join("tracks.viame.csv")).unwrap());
+    assert_eq!(fps, 25.0);
+    let store = ReportStore::open(&report.join("report.sqlite")).unwrap();
+    let objects = store.objects().unwrap();
+    let mut n = 0;
+    for o in &objects {
+        let dets = store.detections(o.id).unwrap();
+        let mine: Vec<_> = rows.iter().filter(|r| r.0 == o.id).collect();
+        assert_eq!(mine.len(), dets.len(), "object {}", o.id);
+        for (r, d) in mine.iter().zip(&dets) {
+            assert_eq!(r.2, d.frame_index);
+            assert_eq!(r.1, vip_review::timefmt::format_hms(d.frame_index as f64 / fps, 6), "video time agrees with the frame index");
+            assert_eq!(r.3, [d.x0.round() as i64, d.y0.round() as i64, d.x1.round() as i64 - 1, d.y1.round() as i64 - 1]);
+            assert_eq!(r.5[0].0, *o.class.as_ref().unwrap(), "best class first");
+            assert!(r.5.windows(2).all(|w| w[0].1 >= w[1].1) || o.is_new == Some(true), "pairs best first: {:?}", r.5);
+            assert_eq!(r.6["is_new"], if o.is_new.unwrap() { "true" } else { "false" });
+        }
+        n += dets.len();
+    }
+    assert_eq!(n, rows.len());
+}
+
+#[test]
+fn an_interrupted_run_leaves_a_readable_database_with_the_objects_committed() {
+    let dir = tempfile::tempdir().unwrap();
+    // Three passes of the sample dive, every frame analysed: long enough to kill half-way.
+    let list = dir.path().join("list.txt");
+    std::fs::write(&list, format!("file '{SAMPLE}/video.mp4'\n").repeat(3)).unwrap();
+    let long = dir.path().join("long.mp4");
+    let st = Command::new("ffmpeg").args(["-v", "error", "-f", "concat", "-safe", "0", "-i", list.to_str().unwrap(), "-c", "copy", long.to_str().unwrap()]).status().unwrap();
+    assert!(st.success());
+    let report = dir.path().join("report");
+    let mut child = Command::new(common::bin())
+        .args([long.to_str().unwrap(), "--out", report.to_str().unwrap(), "--model", MODEL, "--no-knowledge", "--every", "1", "-q"])
+        .env("XDG_DATA_HOME", dir.path())
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    let db = report.join("report.sqlite");
+    let t0 = Instant::now();
+    let committed = loop {
+        assert!(t0.elapsed() < Duration::from_secs(300), "no object committed in 5 minutes");
+        assert!(child.try_wait().unwrap().is_none(), "the run ended before it could be interrupted");
+        if db.is_file() {
+            if let Ok(n) = ReportStore::open(&db).and_then(|s| s.objects()).map(|o| o.len()) {
+                if n >= 2 {
+                    break n;
+                }
+            }
+        }
+        std::thread::sleep(Duration::from_millis(50));
+    };
+    child.kill().unwrap(); // SIGKILL: no chance to tidy up
+    child.wait().unwrap();
+    let store = ReportStore::open(&db).unwrap();
+    assert_eq!(store.runs().unwrap()[0].status, "running", "the run never finished");
+    let objects = store.objects().unwrap();
+    assert!(objects.len() >= committed);
+    for o in &objects {
+        assert!(store.detections(o.id).unwrap().len() >= 2, "object {} whole", o.id);
+        assert!(!store.crops(o.id).unwrap().is_empty());
+    }
+    let video = &store.videos().unwrap()[0];
+    assert_eq!(video.status, "reviewing");
+    let frames = store.frames(video.id).unwrap();
+    assert!(frames.len() as i64 > objects.last().unwrap().last_frame, "frames up to the last object are committed");
+    drop(store);
+    // The pages and exports can be made from what was kept.
+    let (code, out, err) = run(&["render", report.to_str().unwrap()], dir.path());
+    assert_eq!(code, 0, "{out}{err}");
+    let index = std::fs::read_to_string(report.join("index.html")).unwrap();
+    assert_eq!(index.matches("class=\"card\"").count(), objects.len());
+    assert!(index.contains("id=\"run-status\">running<"));
+    assert_eq!(common::csv_records(&std::fs::read_to_string(report.join("objects.csv")).unwrap()).len(), objects.len());
+}
+
+#[test]
+fn names_from_the_outside_world_are_escaped_in_the_pages() {
+    let dir = tempfile::tempdir().unwrap();
+    let odd = dir.path().join("<script>alert(1)<script> & \"x\".mp4");
+    std::fs::copy(format!("{SAMPLE}/video.mp4"), &odd).unwrap();
+    let report = dir.path().join("report");
+    let (code, out, err) = run(&[odd.to_str().unwrap(), "--out", report.to_str().unwrap(), "--model", MODEL, "--no-knowledge", "-q"], dir.path());
+    assert_eq!(code, 0, "{out}{err}");
+    let index = std::fs::read_to_string(report.join("index.html")).unwrap();
+    assert!(!index.contains("<script>alert"), "file name inserted as HTML");
+    assert!(index.contains("&lt;script&gt;alert(1)&lt;script&gt; &amp; &quot;x&quot;.mp4"), "escaped name missing");
+    // Without navigation, the pages say why there is no position.
+    let page = std::fs::read_to_string(report.join("objects/00001/index.html")).unwrap();
+    assert!(page.contains("no navigation given (--nav)"), "{page}");
+}
+
+// --- A real browser (Debian's chromium, driven by chromedriver over the W3C WebDriver protocol).
+
+struct Driver {
+    child: std::process::Child,
+    port: u16,
+    session: String,
+}
+
+fn http(port: u16, method: &str, path: &str, body: Option<&serde_json::Value>) -> serde_json::Value {
+    let mut s = TcpStream::connect(("127.0.0.1", port)).expect("chromedriver listens");
+    let body = body.map(|b| b.to_string()).unwrap_or_default();
+    write!(s, "{method} {path} HTTP/1.1\r\nHost: 127.0.0.1\r\nContent-Type: application/json\r\nContent-Length: {}\r\nConnection: close\r\n\r\n{body}", body.len()).unwrap();
+    // chromedriver keeps connections open: read the headers, then exactly the body.
+    let mut raw = Vec::new();
+    let mut buf = [0u8; 65536];
+    let head_end = loop {
+        if let Some(i) = raw.windows(4).position(|w| w == b"\r\n\r\n") {
+            break i + 4;
+        }
+        let n = s.read(&mut buf).unwrap();
+        assert!(n > 0, "{method} {path}: connection closed before the headers");
+        raw.extend_from_slice(&buf[..n]);
+    };
+    let head = String::from_utf8_lossy(&raw[..head_end]).to_ascii_lowercase();
+    let length = head.lines().find_map(|l| l.strip_prefix("content-length:")).map(|v| v.trim().parse::<usize>().unwrap());
+    let body = match length {
+        Some(len) => {
+            while raw.len() < head_end + len {
+                let n = s.read(&mut buf).unwrap();
+                assert!(n > 0, "{method} {path}: body cut short");
+                raw.extend_from_slice(&buf[..n]);
+            }
+            String::from_utf8_lossy(&raw[head_end..head_end + len]).into_owned()
+        }
+        None => {
+            // Chunked: read to the terminating chunk.
+            while !raw.ends_with(b"0\r\n\r\n") {
+                let n = s.read(&mut buf).unwrap();
+                if n == 0 {
+                    break;
+                }
+                raw.extend_from_slice(&buf[..n]);
+            }
+            let mut out = String::new();
+            let text = String::from_utf8_lossy(&raw[head_end..]).into_owned();
+            let mut r = text.as_str();
+            while let Some((len, tail)) = r.split_once("\r\n") {
+                let n = usize::from_str_radix(len.trim(), 16).unwrap_or(0);
+                if n == 0 {
+                    break;
+                }
+                out.push_str(&tail[..n]);
+                r = &tail[n + 2..];
+            }
+            out
+        }
+    };
+    serde_json::from_str(&body).unwrap_or_else(|e| panic!("{method} {path}: {e}: {body}"))
+}
+
+impl Driver {
+    fn start() -> Option<Driver> {
+        let chromedriver = ["/usr/bin/chromedriver", "/usr/lib/chromium/chromedriver"].into_iter().find(|p| Path::new(p).exists());
+        let Some(chromedriver) = chromedriver else {
+            assert!(std::env::var_os("VIP_SKIP_BROWSER").is_some(), "chromium and chromedriver are needed for the browser test (scripts/setup.sh --test installs them; VIP_SKIP_BROWSER=1 skips it)");
+            return None;
+        };
+        let port = std::net::TcpListener::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port();
+        let child = Command::new(chromedriver).arg(format!("--port={port}")).stdout(Stdio::null()).stderr(Stdio::null()).spawn().unwrap();
+        let t0 = Instant::now();
+        while TcpStream::connect(("127.0.0.1", port)).is_err() {
+            assert!(t0.elapsed() < Duration::from_secs(20), "chromedriver did not start");
+            std::thread::sleep(Duration::from_millis(50));
+        }
+        let profile = tempfile::tempdir().unwrap().keep();
+        let caps = serde_json::json!({"capabilities": {"alwaysMatch": {
+            "browserName": "chrome",
+            "goog:loggingPrefs": {"browser": "ALL"},
+            "goog:chromeOptions": {
+                "binary": "/usr/bin/chromium",
+                "args": ["--headless=new", "--no-sandbox", "--disable-gpu", "--disable-dev-shm-usage", "--disable-background-networking", "--disable-component-update", "--disable-sync", "--no-first-run", "--window-size=1280,1000", format!("--user-data-dir={}", profile.display())]
+            }
+        }}});
+        let r = http(port, "POST", "/session", Some(&caps));
+        let session = r["value"]["sessionId"].as_str().unwrap_or_else(|| panic!("no session: {r}")).to_string();
+        Some(Driver { child, port, session })
+    }
+
+    fn cmd(&self, method: &str, path: &str, body: Option<serde_json::Value>) -> serde_json::Value {
+        let r = http(self.port, method, &format!("/session/{}{path}", self.session), body.as_ref());
+        assert!(r["value"].get("error").is_none(), "{method} {path}: {r}");
+        r["value"].clone()
+    }
+
+    fn go(&self, url: &str) {
+        self.cmd("POST", "/url", Some(serde_json::json!({ "url": url })));
+    }
+
+    fn js(&self, script: &str) -> serde_json::Value {
+        self.cmd("POST", "/execute/sync", Some(serde_json::json!({ "script": script, "args": [] })))
+    }
+
+    fn severe_logs(&self) -> Vec<String> {
+        let logs = self.cmd("POST", "/se/log", Some(serde_json::json!({ "type": "browser" })));
+        logs.as_array().unwrap().iter().filter(|l| l["level"] == "SEVERE").map(|l| l["message"].to_string()).collect()
+    }
+
+    fn screenshot(&self, path: &Path) {
+        let b64 = self.cmd("GET", "/screenshot", None);
+        std::fs::write(path, base64(b64.as_str().unwrap())).unwrap();
+    }
+}
+
+impl Drop for Driver {
+    fn drop(&mut self) {
+        let _ = http(self.port, "DELETE", &format!("/session/{}", self.session), None);
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+}
+
+fn base64(s: &str) -> Vec<u8> {
+    let val = |c: u8| match c {
+        b'A'..=b'Z' => c - b'A',
+        b'a'..=b'z' => c - b'a' + 26,
+        b'0'..=b'9' => c - b'0' + 52,
+        b'+' => 62,
+        _ => 63,
+    };
+    let bytes: Vec<u8> = s.bytes().filter(|c| c.is_ascii_alphanumeric() || *c == b'+' || *c == b'/').collect();
+    bytes.chunks(4).flat_map(|c| {
+        let n = c.iter().enumerate().fold(0u32, |a, (i, &b)| a | (val(b) as u32) << (18 - 6 * i));
+        let out = [(n >> 16) as u8, (n >> 8) as u8, n as u8];
+        out.into_iter().take(c.len() - 1)
+    }).collect()
+}
+
+#[test]
+fn the_pages_work_in_a_real_browser_from_file_urls_without_network() {
+    let report = sample_report();
+    let Some(d) = Driver::start() else { return };
+    let store = ReportStore::open(&report.join("report.sqlite")).unwrap();
+    let objects = store.objects().unwrap();
+    let index = format!("file://{}", report.join("index.html").display());
+    d.go(&index);
+    assert_eq!(d.severe_logs(), Vec::<String>::new(), "console errors on index.html");
+    let visible = "return Array.from(document.querySelectorAll('#gallery .card')).filter(c => c.offsetParent !== null).length";
+    assert_eq!(d.js(visible), objects.len());
+    assert_eq!(d.js("return document.querySelectorAll('svg.timeline a.marker').length"), objects.len());
+    // Every image the gallery shows is there and decodes (lazy ones loaded now).
+    d.js("document.querySelectorAll('img[loading=lazy]').forEach(i => i.loading = 'eager')");
+    let t0 = Instant::now();
+    let broken = "return Array.from(document.images).filter(i => !(i.complete && i.naturalWidth > 0)).length";
+    while d.js(broken) != 0 && t0.elapsed() < Duration::from_secs(10) {
+        std::thread::sleep(Duration::from_millis(100));
+    }
+    assert_eq!(d.js(broken), 0, "broken images on index.html");
+    let out = PathBuf::from(env!("CARGO_TARGET_TMPDIR"));
+    d.screenshot(&out.join("report-index.png"));
+    // Filters: by status, then by class, as a user picks them.
+    let new = objects.iter().filter(|o| o.is_new == Some(true)).count();
+    d.js("const s = document.getElementById('filter-status'); s.value = 'new'; s.dispatchEvent(new Event('change'));");
+    assert_eq!(d.js(visible), new);
+    assert_eq!(d.js("return document.getElementById('shown').textContent"), new.to_string());
+    d.js("const s = document.getElementById('filter-status'); s.value = ''; s.dispatchEvent(new Event('change'));");
+    let class = objects[0].class.clone().unwrap();
+    let of_class = objects.iter().filter(|o| o.class.as_deref() == Some(&class)).count();
+    let el = d.cmd("POST", "/element", Some(serde_json::json!({"using": "css selector", "value": format!("#filter-class option[value='{class}']")})));
+    let id = el.as_object().unwrap().values().next().unwrap().as_str().unwrap().to_string();
+    d.cmd("POST", &format!("/element/{id}/click"), Some(serde_json::json!({})));
+    assert_eq!(d.js(visible), of_class, "class filter {class}");
+    // A filter in the address, and the class list's links to it.
+    d.go(&format!("{index}#status=known"));
+    assert_eq!(d.js(visible), objects.iter().filter(|o| o.is_new == Some(false)).count());
+    let link = d.cmd("POST", "/element", Some(serde_json::json!({"using": "css selector", "value": "#classes li a"})));
+    let id = link.as_object().unwrap().values().next().unwrap().as_str().unwrap().to_string();
+    d.cmd("POST", &format!("/element/{id}/click"), Some(serde_json::json!({})));
+    let first_class = d.js("return document.getElementById('filter-class').value");
+    let n = objects.iter().filter(|o| o.class.as_deref() == first_class.as_str()).count();
+    assert!(n > 0, "{first_class}");
+    assert_eq!(d.js(visible), n, "class link {first_class}");
+    // Click through to an object's page from the gallery.
+    d.go(&index);
+    let card = d.cmd("POST", "/element", Some(serde_json::json!({"using": "css selector", "value": "#gallery .card a"})));
+    let id = card.as_object().unwrap().values().next().unwrap().as_str().unwrap().to_string();
+    d.cmd("POST", &format!("/element/{id}/click"), Some(serde_json::json!({})));
+    let url = d.cmd("GET", "/url", None);
+    assert!(url.as_str().unwrap().ends_with("objects/00001/index.html"), "{url}");
+    assert_eq!(d.severe_logs(), Vec::<String>::new(), "console errors on the object page");
+    assert_eq!(d.js(broken), 0, "broken images on the object page");
+    let crops = store.crops(1).unwrap().len();
+    assert_eq!(d.js("return document.querySelectorAll('.crops img').length"), crops);
+    assert_eq!(d.js("return document.querySelectorAll('#trace tr').length"), store.steps(1).unwrap().len() + if store.steps(1).unwrap().is_empty() { 0 } else { 1 });
+    assert!(d.js("return document.getElementById('position').textContent").as_str().unwrap().contains("° N"));
+    d.screenshot(&out.join("report-object.png"));
+}
