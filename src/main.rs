@@ -577,7 +577,7 @@ fn run_review(args: ReviewArgs, quiet: bool) -> Result<ExitCode> {
             k.wait_seconds
         );
     }
-    println!("report: {}", cfg.out.join("review.json").display());
+    println!("report: {} (database {}, exports objects.csv, tracks.viame.csv, occurrences.csv; summary review.json)", cfg.out.join("index.html").display(), cfg.out.join(vip_review::report::DB_NAME).display());
     Ok(if summary.failed_inputs() > 0 { ExitCode::from(3) } else { ExitCode::SUCCESS })
 }
 

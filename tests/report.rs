@@ -22,7 +22,8 @@ fn run(args: &[&str], data: &Path) -> (i32, String, String) {
     (out.status.code().unwrap_or(-1), String::from_utf8_lossy(&out.stdout).into_owned(), String::from_utf8_lossy(&out.stderr).into_owned())
 }
 
-/// The sample reviewed once (with its navigation) for every test of this file.
+/// The sample reviewed once as a user would (the default self-fitted detector, with its
+/// navigation) for every test of this file.
 fn sample_report() -> &'static Path {
     static REPORT: OnceLock<PathBuf> = OnceLock::new();
     REPORT.get_or_init(|| {
@@ -30,7 +31,7 @@ fn sample_report() -> &'static Path {
         let report = dir.join("report");
         let video = format!("{SAMPLE}/video.mp4");
         let nav = format!("{SAMPLE}/nav.csv");
-        let (code, out, err) = run(&[&video, "--out", report.to_str().unwrap(), "--model", MODEL, "--no-knowledge", "--nav", &nav, "-q"], &dir);
+        let (code, out, err) = run(&[&video, "--out", report.to_str().unwrap(), "--no-knowledge", "--nav", &nav, "-q"], &dir);
         assert_eq!(code, 0, "{out}{err}");
         report
     })
@@ -65,11 +66,11 @@ fn metres(lat1: f64, lon1: f64, lat2: f64, lon2: f64) -> f64 {
     dx.hypot(dy)
 }
 
-fn iou(a: [f64; 4], b: [f64; 4]) -> f64 {
+/// The fraction of box `a` inside box `b` (the detector's boxes can be parts of an object).
+fn inside(a: [f64; 4], b: [f64; 4]) -> f64 {
     let iw = (a[2].min(b[2]) - a[0].max(b[0])).max(0.0);
     let ih = (a[3].min(b[3]) - a[1].max(b[1])).max(0.0);
-    let inter = iw * ih;
-    inter / ((a[2] - a[0]) * (a[3] - a[1]) + (b[2] - b[0]) * (b[3] - b[1]) - inter)
+    iw * ih / ((a[2] - a[0]) * (a[3] - a[1])).max(1e-9)
 }
 
 #[test]
@@ -85,6 +86,7 @@ fn positions_are_the_navigation_at_the_best_view_and_near_where_synth_put_the_ob
     let csv = common::csv_records(&std::fs::read_to_string(report.join("objects.csv")).unwrap());
     assert_eq!(csv.len(), objects.len());
     let mut matched = 0;
+    let mut worst: f64 = 0.0;
     for (o, row) in objects.iter().zip(&csv) {
         // The position is the navigation interpolated at the best view's time.
         let t = o.best_view_time_s.unwrap();
@@ -100,15 +102,15 @@ fn positions_are_the_navigation_at_the_best_view_and_near_where_synth_put_the_ob
         assert_eq!(row["first_frame"], o.first_frame.to_string());
         let utc = vip_review::timefmt::parse_iso8601(&row["best_view_utc"]).unwrap();
         assert!((utc - (start + t)).abs() < 0.002, "object {}: {} vs start + {t}", o.id, row["best_view_utc"]);
-        // The synth object it is: the truth box overlapping its detections, within one
-        // analysed frame (5 video frames at 5 analysed frames/s) of each detection's frame.
+        // The synth object it is: the one whose truth boxes hold most of its detections, within
+        // one analysed frame (5 video frames at 5 analysed frames/s) of each detection's frame.
         let dets = store.detections(o.id).unwrap();
         let found = truth["objects"].as_array().unwrap().iter().find(|tobj| {
             let boxes = tobj["boxes"].as_array().unwrap();
             dets.iter().filter(|d| {
                 boxes.iter().any(|b| {
                     let f = b["frame"].as_i64().unwrap();
-                    (f - d.frame_index).abs() <= 5 && iou([d.x0, d.y0, d.x1, d.y1], [b["x0"].as_f64().unwrap(), b["y0"].as_f64().unwrap(), b["x1"].as_f64().unwrap(), b["y1"].as_f64().unwrap()]) > 0.3
+                    (f - d.frame_index).abs() <= 5 && inside([d.x0, d.y0, d.x1, d.y1], [b["x0"].as_f64().unwrap(), b["y0"].as_f64().unwrap(), b["x1"].as_f64().unwrap(), b["y1"].as_f64().unwrap()]) > 0.5
                 })
             }).count() * 2 >= dets.len()
         });
@@ -117,11 +119,13 @@ fn positions_are_the_navigation_at_the_best_view_and_near_where_synth_put_the_ob
             let p = &tobj["position"];
             let d = metres(o.latitude.unwrap(), o.longitude.unwrap(), p["latitude"].as_f64().unwrap(), p["longitude"].as_f64().unwrap());
             assert!(d <= 3.0, "object {} is {d:.2} m from synth object {}", o.id, tobj["id"]);
+            worst = worst.max(d);
             let first = tobj["first_frame"].as_f64().unwrap() / fps;
             let last = tobj["last_frame"].as_f64().unwrap() / fps;
             assert!(o.start_s >= first - 0.2 && o.end_s <= last + 0.2, "object {} seen {}–{} s, truth {first}–{last} s", o.id, o.start_s, o.end_s);
         }
     }
+    eprintln!("{matched} of {} reported objects are synth objects, at most {worst:.2} m from where synth put them", objects.len());
     assert!(matched >= 1, "no reported object matched a synth object");
     // Darwin Core: every object with a position, eventDate in ISO 8601.
     let occ = common::csv_records(&std::fs::read_to_string(report.join("occurrences.csv")).unwrap());
