@@ -125,8 +125,8 @@ enum Command {
     /// given the same series. Objects come from the truth (one track each), so this measures the
     /// classifier, the stop rule and the library, not the detector.
     EvalKnowledge(EvalKnowledgeArgs),
-    /// Render a report's pages and exports again from its database (report.sqlite): after an
-    /// interrupted run, or to refresh class names after `classes rename`.
+    /// Render a report's pages and exports again from its database (report.sqlite), for
+    /// example after an interrupted run (the pages are otherwise written after each input).
     Render(RenderArgs),
 }
 

@@ -37,6 +37,34 @@ fn synthesized_clip_decodes_to_its_exact_frame_count_and_timestamps() {
 }
 
 #[test]
+fn frames_found_by_seeking_are_the_frames_of_a_full_pass() {
+    // The report's full frames are read again by seeking after the pass: they must be the
+    // very frames the review saw, in any order of request, near or far apart.
+    let (dir, _) = common::synth_clip(6.0, 9, 2, (160, 128), false);
+    let path = dir.path().join("video.mp4");
+    let mut src = ingest::open(&path, &opts(Sampling::All)).unwrap();
+    let mut all = Vec::new();
+    while let Some(f) = src.next_frame().unwrap() {
+        all.push(f);
+    }
+    let wanted = [(120u64, 4.8), (3, 0.12), (4, 0.16), (149, 5.96), (120, 4.8), (60, 2.4)];
+    let got = ingest::frames_at(&path, &wanted, &opts(Sampling::All)).unwrap();
+    for ((index, t), f) in wanted.iter().zip(got) {
+        let f = f.unwrap_or_else(|| panic!("frame {index} not found"));
+        assert!((f.time_s - t).abs() < 1e-9, "frame {index}: {} s", f.time_s);
+        assert!(f.rgb == all[*index as usize].rgb, "frame {index}: other pixels");
+    }
+    // Stills by index.
+    let stills = dir.path().join("stills");
+    std::fs::create_dir(&stills).unwrap();
+    for k in [0usize, 50, 100] {
+        image::save_buffer(stills.join(format!("img{k:03}.png")), &all[k].rgb, all[k].width, all[k].height, image::ColorType::Rgb8).unwrap();
+    }
+    let got = ingest::frames_at(&stills, &[(2, 2.0), (0, 0.0)], &opts(Sampling::All)).unwrap();
+    assert!(got[0].as_ref().unwrap().rgb == all[100].rgb && got[1].as_ref().unwrap().rgb == all[0].rgb);
+}
+
+#[test]
 fn decoded_pixels_match_the_rendered_frame() {
     let (dir, cfg) = common::synth_clip(1.0, 3, 1, (320, 240), true);
     let scene = vip_review::synth::build_scene(&cfg).unwrap();

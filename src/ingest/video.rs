@@ -472,6 +472,20 @@ impl Decoder {
 
 impl Decoder {
     /// The next sampled frame as decoded (not yet converted), with its index and time.
+    /// Seeks to the keyframe at or before `target` seconds and readies the decoder to decode
+    /// every frame from there; false when the container cannot seek.
+    fn seek_before(&mut self, target: f64) -> bool {
+        let ts = (target.max(0.0) * ff::ffi::AV_TIME_BASE as f64) as i64;
+        if self.input.seek(ts, ..ts).is_err() {
+            return false;
+        }
+        self.decoder.flush();
+        self.state = State::Reading;
+        self.last_pts = None;
+        self.sampler = Sampler::new(super::Sampling::All);
+        true
+    }
+
     fn next_decoded(&mut self) -> Result<Option<(u64, f64, ff::frame::Video)>, IngestError> {
         loop {
             if self.state == State::Done {
@@ -527,14 +541,9 @@ pub fn spread_frames(path: &Path, count: usize, opts: &IngestOptions, exact: boo
     }
     for k in 0..count {
         let target = duration * (k as f64 + 0.5) / count as f64;
-        let ts = (target * ff::ffi::AV_TIME_BASE as f64) as i64;
-        if dec.input.seek(ts, ..ts).is_err() {
+        if !dec.seek_before(target) {
             continue;
         }
-        dec.decoder.flush();
-        dec.state = State::Reading;
-        dec.last_pts = None;
-        dec.sampler = Sampler::new(super::Sampling::All);
         // Decode forward from the keyframe to the first frame at or after the target.
         loop {
             match dec.next_decoded()? {
@@ -576,15 +585,8 @@ pub fn frames_at_times(path: &Path, times: &[f64], opts: &IngestOptions) -> Resu
             out[k] = Some(f.clone());
             continue;
         }
-        if !close_ahead {
-            let ts = (target.max(0.0) * ff::ffi::AV_TIME_BASE as f64) as i64;
-            if dec.input.seek(ts, ..ts).is_err() {
-                continue;
-            }
-            dec.decoder.flush();
-            dec.state = State::Reading;
-            dec.last_pts = None;
-            dec.sampler = Sampler::new(super::Sampling::All);
+        if !close_ahead && !dec.seek_before(target) {
+            continue;
         }
         loop {
             match dec.next_decoded()? {
