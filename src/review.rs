@@ -216,7 +216,7 @@ pub fn review_with(cfg: &ReviewConfig, extra: &mut dyn Sink) -> Result<ReviewSum
         }
     };
     let classes_at_start = knowledge.as_ref().map_or(0, |k| k.class_names().len());
-    let mut report = ReportSink::create(&cfg.out, &run_parameters(cfg), &run_models(cfg), cfg.ingest.clone(), cfg.nav.clone(), cfg.inputs.len())?;
+    let mut report = ReportSink::create(&cfg.out, &run_parameters(cfg), &run_models(cfg), cfg.ingest.clone(), cfg.nav.clone(), cfg.inputs.len(), detector.is_some())?;
     let mut summary = ReviewSummary {
         tool: format!("vip-review {}", env!("CARGO_PKG_VERSION")),
         out: cfg.out.clone(),

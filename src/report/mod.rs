@@ -62,18 +62,21 @@ pub struct ReportSink {
     run: i64,
     ingest: IngestOptions,
     nav: NavChoice,
+    /// Inputs in the run, and inputs done.
     inputs: usize,
     seen: usize,
+    /// False without a detector: frames have no score.
+    with_scores: bool,
     next_id: i64,
     current: Option<Current>,
 }
 
 impl ReportSink {
     /// A new report database in `out` (replacing a previous one) with this run's record.
-    pub fn create(out: &Path, parameters: &serde_json::Value, models: &serde_json::Value, ingest: IngestOptions, nav: NavChoice, inputs: usize) -> Result<Self, ReportError> {
+    pub fn create(out: &Path, parameters: &serde_json::Value, models: &serde_json::Value, ingest: IngestOptions, nav: NavChoice, inputs: usize, with_scores: bool) -> Result<Self, ReportError> {
         let store = ReportStore::create(&out.join(DB_NAME))?;
         let run = store.begin_run(&format!("vip-review {}", env!("CARGO_PKG_VERSION")), &now_iso8601(), &parameters.to_string(), &models.to_string())?;
-        Ok(ReportSink { out: out.to_owned(), next_id: store.next_object_id()?, store, run, ingest, nav, inputs, seen: 0, current: None })
+        Ok(ReportSink { out: out.to_owned(), next_id: store.next_object_id()?, store, run, ingest, nav, inputs, seen: 0, with_scores, current: None })
     }
 
     /// Records the end of the run (its status, the class library's names) and renders.
@@ -81,6 +84,14 @@ impl ReportSink {
         self.store.set_classes(self.run, classes)?;
         self.store.finish_run(self.run, &now_iso8601(), if error.is_some() { "failed" } else { "finished" }, error)?;
         render(&self.out, &self.store)
+    }
+
+    /// The pages after an input that is not the last (the last is rendered by `finish`).
+    fn render_between_inputs(&self) -> Result<(), ReviewError> {
+        if self.seen < self.inputs {
+            render(&self.out, &self.store)?;
+        }
+        Ok(())
     }
 
     fn nav_file(&self) -> Option<&Path> {
@@ -173,7 +184,7 @@ impl Sink for ReportSink {
         let Some(cur) = &self.current else { return Ok(()) };
         let rows: Vec<FrameRow> = scored
             .iter()
-            .map(|s| FrameRow { frame_index: s.index as i64, time_s: s.time_s, score: Some(s.score as f64).filter(|v| v.is_finite()), anomalous: s.anomalous, boxes: s.boxes.len() as i64 })
+            .map(|s| FrameRow { frame_index: s.index as i64, time_s: s.time_s, score: Some(s.score as f64).filter(|v| self.with_scores && v.is_finite()), anomalous: s.anomalous, boxes: s.boxes.len() as i64 })
             .collect();
         self.store.add_frames(cur.row.id, &rows).map_err(ReportError::from)?;
         Ok(())
@@ -215,7 +226,7 @@ impl Sink for ReportSink {
             None => (strongest.frame_index, strongest.time_s),
         };
         let view_box = track.boxes.iter().find(|b| b.frame_index == view_frame).unwrap_or(strongest);
-        let fix: Result<Fix, String> = cur.nav.clone().and_then(|n| n.at(view_time));
+        let fix: Result<Fix, String> = cur.nav.as_ref().map_err(Clone::clone).and_then(|n| n.at(view_time));
         let depths: Vec<f64> = match &cur.nav {
             Ok(n) => track.boxes.iter().filter_map(|b| n.at(b.time_s).ok().and_then(|f| f.depth_m)).collect(),
             Err(_) => Vec::new(),
@@ -276,7 +287,7 @@ impl Sink for ReportSink {
                 let row = VideoRow { run_id: self.run, path: summary.path.display().to_string(), status: "failed".into(), error: summary.error.clone(), ..Default::default() };
                 self.store.add_video(&row).map_err(ReportError::from)?;
                 self.seen += 1;
-                return render(&self.out, &self.store).map_err(ReviewError::from);
+                return self.render_between_inputs();
             }
         };
         write_full_frames(&cur.path, &cur.views, &self.ingest)?;
@@ -294,8 +305,7 @@ impl Sink for ReportSink {
         row.damage = (!summary.damage.is_clean()).then(|| summary.damage.summary());
         self.store.update_video(&row).map_err(ReportError::from)?;
         self.seen += 1;
-        let _ = self.inputs;
-        render(&self.out, &self.store).map_err(ReviewError::from)
+        self.render_between_inputs()
     }
 }
 
