@@ -180,14 +180,17 @@ fn fit_class(z: &[Vec<f64>], samples: &[Sample], held: &[bool], k: usize, name: 
     let cal: Vec<usize> = (0..samples.len()).filter(|&i| held[i]).collect();
     let has_both = |idx: &[usize]| idx.iter().any(|&i| samples[i].class == k) && idx.iter().any(|&i| samples[i].class != k);
     let all: Vec<usize> = (0..samples.len()).collect();
-    let (a, b) = if has_both(&cal) && has_both(&train) {
-        let svm = fit(&train)?;
-        platt(&svm, z, samples, &cal, k)
+    if has_both(&cal) && has_both(&train) {
+        // Calibrated on held-out objects, then refitted on everything.
+        let (a, b) = platt(&fit(&train)?, z, samples, &cal, k);
+        Ok(Binary { svm: fit(&all)?, a, b })
     } else {
+        // Nothing held out to calibrate on (a class of one object): one fit serves both (it
+        // was fitted twice on the same samples).
         let svm = fit(&all)?;
-        platt(&svm, z, samples, &all, k)
-    };
-    Ok(Binary { svm: fit(&all)?, a, b })
+        let (a, b) = platt(&svm, z, samples, &all, k);
+        Ok(Binary { svm, a, b })
+    }
 }
 
 fn standardise(x: &[f64], mean: &[f64], sd: &[f64]) -> Vec<f64> {
