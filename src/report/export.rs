@@ -153,14 +153,14 @@ pub fn occurrences_csv(data: &ReportData) -> String {
         };
         let prob = r.probability.map_or(String::new(), |p| format!(" (probability {p:.2})"));
         let event = o.best_utc.clone().or_else(|| o.start_utc.clone()).unwrap_or_default();
-        let (date, time) = event.split_once('T').map_or((String::new(), String::new()), |(d, t)| (d.to_string(), t.to_string()));
+        let time = event.split_once('T').map_or(String::new(), |(_, t)| t.to_string());
         let depth = |x: Option<f64>| x.or(r.depth_m).map_or(String::new(), |d| format!("{d:.1}"));
         let _ = writeln!(
             s,
             "{},MachineObservation,{},{},{:.8},{:.8},WGS84,{},{},{},{},{},{},{}",
             csv_field(&format!("vip-review:{}:{}", data.run.started_at, r.id)),
-            if event.is_empty() { String::new() } else { event.clone() },
-            if date.is_empty() { String::new() } else { time },
+            event,
+            time,
             r.latitude.unwrap_or_default(),
             r.longitude.unwrap_or_default(),
             depth(r.min_depth_m),

@@ -125,7 +125,8 @@ fn max_overlap(mut spans: Vec<(f64, f64)>) -> usize {
 }
 
 impl ReportData {
-    pub fn load(store: &ReportStore) -> Result<Self, ReportError> {
+    /// Everything in `store`, a report written into `out`.
+    pub fn load(store: &ReportStore, out: &Path) -> Result<Self, ReportError> {
         let run = store.runs()?.pop().unwrap_or_default();
         let videos_rows = store.videos()?;
         let starts: BTreeMap<i64, Option<f64>> = videos_rows.iter().map(|v| (v.id, v.start_utc.as_deref().and_then(|t| parse_iso8601(t).ok()))).collect();
@@ -162,7 +163,7 @@ impl ReportData {
                 end_utc: utc(start, row.end_s),
                 best_utc: utc(start, best_t),
                 position_text,
-                has_frame: false,
+                has_frame: out.join(&row.folder).join("frame.jpg").is_file(),
                 best_box,
                 label: format!("{:05}", row.id),
                 detections,
@@ -304,11 +305,7 @@ fn template_error(path: &Path, e: tera::Error) -> ReportError {
 /// index.html and every object's page.
 pub fn write_all(out: &Path, data: &ReportData) -> Result<(), ReportError> {
     let tera = templates().map_err(|e| template_error(Path::new("templates"), e))?;
-    let mut data = data.clone();
-    for o in &mut data.objects {
-        o.has_frame = out.join(&o.row.folder).join("frame.jpg").is_file();
-    }
-    let ctx = tera::Context::from_serialize(&data).map_err(|e| template_error(out, e))?;
+    let ctx = tera::Context::from_serialize(data).map_err(|e| template_error(out, e))?;
     let index = out.join("index.html");
     let html = tera.render("index.html", &ctx).map_err(|e| template_error(&index, e))?;
     write_atomic(&index, html.as_bytes())?;

@@ -353,7 +353,7 @@ fn draw_box(img: &mut image::RgbImage, b: [f64; 4]) {
 
 /// Renders the pages and exports from the report database in `out`.
 pub fn render(out: &Path, store: &ReportStore) -> Result<(), ReportError> {
-    let data = html::ReportData::load(store)?;
+    let data = html::ReportData::load(store, out)?;
     export::write_all(out, &data)?;
     html::write_all(out, &data)
 }
