@@ -521,6 +521,7 @@ fn run_review(args: ReviewArgs, quiet: bool) -> Result<ExitCode> {
             (None, false) => KnowledgeChoice::File(default_knowledge_path(&out)),
         },
         nav: vip_review::report::NavChoice { files: args.nav, tolerance_s: args.nav_tolerance, start_time },
+        report: true,
     };
     let summary = review(&cfg)?;
     for input in &summary.inputs {

@@ -40,6 +40,9 @@ pub struct ReviewConfig {
     pub knowledge: KnowledgeChoice,
     /// Navigation logs and the video's wall-clock start, for positions and times.
     pub nav: NavChoice,
+    /// Write the report (database, object folders, pages, exports); evaluations that only
+    /// collect tracks leave it out.
+    pub report: bool,
 }
 
 /// Where the class library lives.
@@ -216,7 +219,10 @@ pub fn review_with(cfg: &ReviewConfig, extra: &mut dyn Sink) -> Result<ReviewSum
         }
     };
     let classes_at_start = knowledge.as_ref().map_or(0, |k| k.class_names().len());
-    let mut report = ReportSink::create(&cfg.out, &run_parameters(cfg), &run_models(cfg), cfg.ingest.clone(), cfg.nav.clone(), cfg.inputs.len(), detector.is_some())?;
+    let mut report = match cfg.report {
+        true => Some(ReportSink::create(&cfg.out, &run_parameters(cfg), &run_models(cfg), cfg.ingest.clone(), cfg.nav.clone(), cfg.inputs.len(), detector.is_some())?),
+        false => None,
+    };
     let mut summary = ReviewSummary {
         tool: format!("vip-review {}", env!("CARGO_PKG_VERSION")),
         out: cfg.out.clone(),
@@ -240,13 +246,20 @@ pub fn review_with(cfg: &ReviewConfig, extra: &mut dyn Sink) -> Result<ReviewSum
             _ => None,
         };
         let det = if fitted.is_some() { fitted.as_mut() } else { detector.as_mut() };
-        let done = review_input(path, cfg, det, knowledge.as_mut(), &mut Both(&mut sink, &mut Both(&mut report, extra)));
+        let mut no_report = NoSink;
+        let report_sink: &mut dyn Sink = match report.as_mut() {
+            Some(r) => r,
+            None => &mut no_report,
+        };
+        let done = review_input(path, cfg, det, knowledge.as_mut(), &mut Both(&mut sink, &mut Both(report_sink, extra)));
         let input = match done {
             Ok(i) => i,
             Err(e) => {
                 // What was committed stays; the run is marked failed and the pages rendered.
                 let classes = knowledge.as_ref().map(|k| k.class_names()).unwrap_or_default();
-                let _ = report.finish(Some(&e.to_string()), &classes);
+                if let Some(r) = report.as_mut() {
+                    let _ = r.finish(Some(&e.to_string()), &classes);
+                }
                 return Err(e);
             }
         };
@@ -264,7 +277,9 @@ pub fn review_with(cfg: &ReviewConfig, extra: &mut dyn Sink) -> Result<ReviewSum
         write_json(&summary_path, &summary)?;
     }
     let classes = knowledge.as_ref().map(|k| k.class_names()).unwrap_or_default();
-    report.finish(None, &classes)?;
+    if let Some(r) = report.as_mut() {
+        r.finish(None, &classes)?;
+    }
     Ok(summary)
 }
 
