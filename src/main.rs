@@ -185,6 +185,9 @@ enum ClassAction {
     Rename { from: String, to: String },
     /// Merge class FROM into class INTO (its crops and objects move; FROM is deleted).
     Merge { from: String, into: String },
+    /// Delete a class and its crops (e.g. one made from a false detection of seabed); objects
+    /// like it will be new again.
+    Delete { name: String },
 }
 
 #[derive(Args, Debug)]
@@ -988,6 +991,10 @@ fn run_classes(args: ClassesArgs) -> Result<ExitCode> {
         ClassAction::Merge { from, into } => {
             store.merge(&from, &into)?;
             println!("{from} merged into {into}");
+        }
+        ClassAction::Delete { name } => {
+            let crops = store.delete(&name)?;
+            println!("{name} deleted ({crops} crops)");
         }
     }
     Ok(ExitCode::SUCCESS)

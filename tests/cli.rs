@@ -149,6 +149,14 @@ fn what_a_review_learns_is_known_in_the_next_review_and_classes_can_be_renamed()
     assert_eq!(code, 0, "{err}");
     let (_, out, _) = run(&["classes", "--knowledge", kb.to_str().unwrap(), "list"]);
     assert!(out.contains("crab") && !out.contains("unknown-0001 "), "{out}");
+    let (code, out, err) = run(&["classes", "--knowledge", kb.to_str().unwrap(), "delete", "crab"]);
+    assert_eq!(code, 0, "{err}");
+    assert!(out.contains("crab deleted"), "{out}");
+    let (_, out, _) = run(&["classes", "--knowledge", kb.to_str().unwrap(), "list"]);
+    assert!(!out.contains("crab"), "{out}");
+    let (code, _, err) = run(&["classes", "--knowledge", kb.to_str().unwrap(), "delete", "crab"]);
+    assert_eq!(code, 1);
+    assert!(err.contains("no class named 'crab'"), "{err}");
     let (code, _, err) = run(&["classes", "--knowledge", dir.path().join("none.sqlite").to_str().unwrap()]);
     assert_eq!(code, 1);
     assert!(err.contains("none.sqlite"), "{err}");

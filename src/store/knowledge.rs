@@ -205,6 +205,21 @@ impl KnowledgeStore {
         })
     }
 
+    /// Deletes a class with its crops; returns how many crops went.
+    pub fn delete(&self, name: &str) -> Result<u64, StoreError> {
+        self.rt.block_on(async {
+            let mut tx = self.pool.begin_with("BEGIN IMMEDIATE").await.map_err(|e| self.err(e))?;
+            let id: Option<i64> = sqlx::query_scalar("SELECT id FROM classes WHERE name = ?").bind(name).fetch_optional(&mut *tx).await.map_err(|e| self.err(e))?;
+            let Some(id) = id else {
+                return Err(StoreError::Invalid { path: self.path.clone(), reason: format!("no class named '{name}'") });
+            };
+            let crops = sqlx::query("DELETE FROM crops WHERE class_id = ?").bind(id).execute(&mut *tx).await.map_err(|e| self.err(e))?.rows_affected();
+            sqlx::query("DELETE FROM classes WHERE id = ?").bind(id).execute(&mut *tx).await.map_err(|e| self.err(e))?;
+            tx.commit().await.map_err(|e| self.err(e))?;
+            Ok(crops)
+        })
+    }
+
     /// Counts an object labelled with a class.
     pub fn count_object(&self, class_id: i64) -> Result<(), StoreError> {
         self.add_object(class_id, &[])
@@ -260,6 +275,13 @@ mod tests {
         let cs = s.classes().unwrap();
         assert_eq!(cs.len(), 1);
         assert_eq!((cs[0].name.as_str(), cs[0].objects, cs[0].crops.len()), ("crab", 3, 4));
+        // A class made from a false detection goes, with its crops; the numbering goes on.
+        let (_, seabed) = s.add_numbered_class("unknown", "now", None, None, &[crop("a#9", 9), crop("a#9", 8)]).unwrap();
+        assert_eq!(seabed, "unknown-0003");
+        assert_eq!(s.delete(&seabed).unwrap(), 2);
+        assert!(matches!(s.delete(&seabed), Err(StoreError::Invalid { .. })));
+        assert_eq!(s.classes().unwrap().len(), 1);
+        assert_eq!(s.add_numbered_class("unknown", "now", None, None, &[]).unwrap().1, "unknown-0004", "a deleted name is not reused");
     }
 
     #[test]
