@@ -432,6 +432,13 @@ fn the_pages_work_in_a_real_browser_from_file_urls_without_network() {
     let visible = "return Array.from(document.querySelectorAll('#gallery .card')).filter(c => c.offsetParent !== null).length";
     assert_eq!(d.js(visible), objects.len());
     assert_eq!(d.js("return document.querySelectorAll('svg.timeline a.marker').length"), objects.len());
+    // The map: the ROV's track and a dot per object with a position, inside the picture.
+    assert_eq!(d.js("return document.querySelectorAll('svg.map a.dot').length"), objects.iter().filter(|o| o.latitude.is_some()).count());
+    assert_eq!(
+        d.js("const s = document.querySelector('svg.map'); const v = s.viewBox.baseVal; return Array.from(s.querySelectorAll('circle')).filter(c => c.cx.baseVal.value < 0 || c.cx.baseVal.value > v.width || c.cy.baseVal.value < 0 || c.cy.baseVal.value > v.height).length"),
+        0
+    );
+    assert!(d.js("return document.querySelector('svg.map polyline.track').points.length").as_u64().unwrap() >= 2);
     // Every image the gallery shows is there and decodes (lazy ones loaded now).
     d.js("document.querySelectorAll('img[loading=lazy]').forEach(i => i.loading = 'eager')");
     let t0 = Instant::now();

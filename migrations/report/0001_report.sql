@@ -101,6 +101,17 @@ CREATE TABLE crops (
     PRIMARY KEY (object_id, idx)
 ) WITHOUT ROWID;
 
+-- The navigation used for a video, on its clock (for the report's map).
+CREATE TABLE navigation (
+    video_id     INTEGER NOT NULL REFERENCES videos(id),
+    time_s       REAL NOT NULL,
+    latitude     REAL NOT NULL,
+    longitude    REAL NOT NULL,
+    depth_m      REAL,
+    heading_deg  REAL
+);
+CREATE INDEX navigation_by_video ON navigation(video_id, time_s);
+
 -- The stop rule's trace: one row per crop looked at.
 CREATE TABLE steps (
     object_id    INTEGER NOT NULL REFERENCES objects(id),

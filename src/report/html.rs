@@ -10,7 +10,7 @@ use std::path::Path;
 use serde::Serialize;
 
 use super::{write_atomic, ReportError};
-use crate::store::{CropRow, DetectionRow, FrameRow, ObjectRow, ReportStore, RunRow, StepRow, VideoRow};
+use crate::store::{CropRow, DetectionRow, FrameRow, NavRow, ObjectRow, ReportStore, RunRow, StepRow, VideoRow};
 use crate::timefmt::{format_hms, format_timestamp, parse_iso8601};
 
 /// An object as the pages and exports show it.
@@ -47,6 +47,20 @@ pub struct VideoView {
     pub objects: usize,
     pub frames_anomalous: usize,
     pub timeline: Option<Timeline>,
+    pub map: Option<MapView>,
+}
+
+/// The ROV's track during a video and the objects on it, laid out for an inline SVG (north up,
+/// metres to scale).
+#[derive(Clone, Debug, Serialize)]
+pub struct MapView {
+    pub width: f64,
+    pub height: f64,
+    pub path: String,
+    pub dots: Vec<Marker>,
+    pub scale_px: f64,
+    pub scale_label: String,
+    pub span_label: String,
 }
 
 /// A video's timeline, laid out for an inline SVG.
@@ -195,6 +209,7 @@ impl ReportData {
                 objects: mine.len(),
                 frames_anomalous: frames.iter().filter(|f| f.anomalous).count(),
                 timeline: timeline(&v, &frames, &mine),
+                map: map(&v, &store.navigation(v.id)?, &mine),
                 row: v,
             });
         }
@@ -267,6 +282,52 @@ fn timeline(v: &VideoRow, frames: &[FrameRow], objects: &[&ObjectView]) -> Optio
         })
         .collect();
     Some(Timeline { width: TL_WIDTH, height: TL_HEIGHT, points, ticks, markers, max_score: format!("{max:.0}") })
+}
+
+const MAP_WIDTH: f64 = 1000.0;
+
+fn map(v: &VideoRow, nav: &[NavRow], objects: &[&ObjectView]) -> Option<MapView> {
+    // The part of the log the video covers.
+    let end = v.duration_s.unwrap_or(f64::INFINITY);
+    let nav: Vec<&NavRow> = nav.iter().filter(|n| n.time_s >= -1.0 && n.time_s <= end + 1.0).collect();
+    let placed: Vec<&&ObjectView> = objects.iter().filter(|o| o.row.latitude.is_some() && o.row.longitude.is_some()).collect();
+    if nav.len() < 2 && placed.is_empty() {
+        return None;
+    }
+    let pts: Vec<(f64, f64)> = nav.iter().map(|n| (n.latitude, n.longitude)).chain(placed.iter().map(|o| (o.row.latitude.unwrap(), o.row.longitude.unwrap()))).collect();
+    let lat0 = pts.iter().map(|p| p.0).sum::<f64>() / pts.len() as f64;
+    let (mx, my) = (111_320.0 * lat0.to_radians().cos(), 110_540.0);
+    let xs = pts.iter().map(|p| p.1 * mx);
+    let ys = pts.iter().map(|p| -p.0 * my);
+    let (x_min, x_max) = xs.fold((f64::INFINITY, f64::NEG_INFINITY), |a, x| (a.0.min(x), a.1.max(x)));
+    let (y_min, y_max) = ys.fold((f64::INFINITY, f64::NEG_INFINITY), |a, y| (a.0.min(y), a.1.max(y)));
+    let (span_x, span_y) = ((x_max - x_min).max(1.0), (y_max - y_min).max(1.0));
+    let pad = 16.0;
+    let height = ((MAP_WIDTH - 2.0 * pad) * span_y / span_x + 2.0 * pad).clamp(140.0, 420.0);
+    let scale = ((MAP_WIDTH - 2.0 * pad) / span_x).min((height - 2.0 * pad) / span_y);
+    // Centred in the box.
+    let (ox, oy) = ((MAP_WIDTH - span_x * scale) / 2.0, (height - span_y * scale) / 2.0);
+    let at = |lat: f64, lon: f64| (ox + (lon * mx - x_min) * scale, oy + (-lat * my - y_min) * scale);
+    let step = nav.len().div_ceil(2000).max(1);
+    let path = nav.iter().step_by(step).map(|n| at(n.latitude, n.longitude)).map(|(x, y)| format!("{x:.1},{y:.1}")).collect::<Vec<_>>().join(" ");
+    let dots = placed
+        .iter()
+        .map(|o| {
+            let (x, y) = at(o.row.latitude.unwrap(), o.row.longitude.unwrap());
+            Marker {
+                x,
+                w: 0.0,
+                y,
+                id: o.row.id,
+                href: format!("{}/index.html", o.row.folder),
+                title: format!("{} {} at {}, {}", o.label, o.row.class.as_deref().unwrap_or("unclassified"), o.start_hms, o.position_text),
+                is_new: o.row.is_new == Some(true),
+            }
+        })
+        .collect();
+    let metres = [1.0, 2.0, 5.0, 10.0, 20.0, 50.0, 100.0, 200.0, 500.0, 1000.0, 2000.0, 5000.0, 10_000.0, 20_000.0, 50_000.0].into_iter().rev().find(|m| m * scale <= MAP_WIDTH / 4.0).unwrap_or(1.0);
+    let label = |m: f64| if m >= 1000.0 { format!("{:.0} km", m / 1000.0) } else { format!("{m:.0} m") };
+    Some(MapView { width: MAP_WIDTH, height, path, dots, scale_px: metres * scale, scale_label: label(metres), span_label: format!("{} × {}", label(span_x.round()), label(span_y.round())) })
 }
 
 const INDEX: &str = include_str!("../../templates/index.html");

@@ -16,7 +16,7 @@ use crate::judge::knowledge::Decision;
 use crate::nav::{Fix, NavLog};
 use crate::novelty::infer::ScoredFrame;
 use crate::review::{InputSummary, ReviewError, Sink};
-use crate::store::{object_folder, CropRow, DetectionRow, FrameRow, ObjectRow, ReportStore, StepRow, StoreError, VideoRow};
+use crate::store::{object_folder, CropRow, DetectionRow, FrameRow, NavRow, ObjectRow, ReportStore, StepRow, StoreError, VideoRow};
 use crate::timefmt::{format_timestamp, now_iso8601, parse_iso8601};
 use crate::track::{Track, CROP_SIZE};
 
@@ -176,6 +176,10 @@ impl Sink for ReportSink {
             ..Default::default()
         };
         row.id = self.store.add_video(&row).map_err(ReportError::from)?;
+        if let Ok(n) = &nav {
+            let rows: Vec<NavRow> = n.samples.iter().map(|s| NavRow { time_s: s.t, latitude: s.latitude, longitude: s.longitude, depth_m: s.depth_m, heading_deg: s.heading_deg }).collect();
+            self.store.add_navigation(row.id, &rows).map_err(ReportError::from)?;
+        }
         self.current = Some(Current { row, path: video.to_owned(), nav, hasher, views: Vec::new() });
         Ok(())
     }

@@ -14,7 +14,7 @@ use std::path::{Path, PathBuf};
 use sqlx::sqlite::{SqliteConnectOptions, SqliteJournalMode, SqlitePool, SqlitePoolOptions, SqliteSynchronous};
 
 pub use knowledge::{KnowledgeStore, StoredClass, StoredCrop};
-pub use report::{object_folder, ClassRow, CropRow, DetectionRow, FrameRow, ObjectRow, ReportStore, RunRow, StepRow, VideoRow};
+pub use report::{object_folder, ClassRow, CropRow, DetectionRow, FrameRow, NavRow, ObjectRow, ReportStore, RunRow, StepRow, VideoRow};
 
 #[derive(Debug, thiserror::Error)]
 pub enum StoreError {

@@ -121,6 +121,15 @@ pub struct StepRow {
 }
 
 #[derive(Clone, Debug, Default, PartialEq, Serialize, sqlx::FromRow)]
+pub struct NavRow {
+    pub time_s: f64,
+    pub latitude: f64,
+    pub longitude: f64,
+    pub depth_m: Option<f64>,
+    pub heading_deg: Option<f64>,
+}
+
+#[derive(Clone, Debug, Default, PartialEq, Serialize, sqlx::FromRow)]
 pub struct ClassRow {
     pub name: String,
 }
@@ -321,6 +330,32 @@ impl ReportStore {
             }
             tx.commit().await.map_err(|e| self.err(e))
         })
+    }
+
+    /// The navigation samples used for a video, in one transaction.
+    pub fn add_navigation(&self, video: i64, samples: &[NavRow]) -> Result<(), StoreError> {
+        self.rt.block_on(async {
+            let mut tx = self.pool.begin().await.map_err(|e| self.err(e))?;
+            for n in samples {
+                sqlx::query("INSERT INTO navigation(video_id, time_s, latitude, longitude, depth_m, heading_deg) VALUES (?, ?, ?, ?, ?, ?)")
+                    .bind(video)
+                    .bind(n.time_s)
+                    .bind(n.latitude)
+                    .bind(n.longitude)
+                    .bind(n.depth_m)
+                    .bind(n.heading_deg)
+                    .execute(&mut *tx)
+                    .await
+                    .map_err(|e| self.err(e))?;
+            }
+            tx.commit().await.map_err(|e| self.err(e))
+        })
+    }
+
+    pub fn navigation(&self, video: i64) -> Result<Vec<NavRow>, StoreError> {
+        self.rt
+            .block_on(sqlx::query_as("SELECT time_s, latitude, longitude, depth_m, heading_deg FROM navigation WHERE video_id = ? ORDER BY time_s").bind(video).fetch_all(&self.pool))
+            .map_err(|e| self.err(e))
     }
 
     /// The class library's names at the end of a run (replacing what was recorded before).
