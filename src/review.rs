@@ -22,7 +22,7 @@ use crate::progress::Progress;
 use crate::judge::knowledge::{Decision, Knowledge, KnowledgeError, KnowledgeSettings, Policy};
 use crate::judge::stop_rule::{StopRule, SHIPPED_STOP_RULE};
 use crate::report::export::csv_field;
-use crate::report::{sha256_hex, NavChoice, ReportError, ReportSink};
+use crate::report::{sha256_file, sha256_hex, write_atomic, NavChoice, ReportError, ReportSink};
 use crate::track::{Track, TrackerParams, Tracker, TrackerStats};
 
 /// Frames scored together.
@@ -313,7 +313,7 @@ fn run_models(cfg: &ReviewConfig) -> serde_json::Value {
         DetectorChoice::Model(p) => models.push(serde_json::json!({
             "role": "detector",
             "path": p.display().to_string(),
-            "sha256": std::fs::read(p).ok().map(|b| sha256_hex(&b)),
+            "sha256": sha256_file(p).map(|(_, h)| h),
         })),
         DetectorChoice::SelfFit => models.push(serde_json::json!({
             "role": "detector (shipped, fitted to each input)",
@@ -617,7 +617,5 @@ impl Sink for CsvSink {
 
 fn write_json<T: Serialize>(path: &Path, value: &T) -> Result<(), ReviewError> {
     let text = serde_json::to_string_pretty(value).expect("summary serialises");
-    let tmp = path.with_extension("json.tmp");
-    std::fs::write(&tmp, text).map_err(|source| ReviewError::Write { path: tmp.clone(), source })?;
-    std::fs::rename(&tmp, path).map_err(|source| ReviewError::Write { path: path.to_owned(), source })
+    Ok(write_atomic(path, text.as_bytes())?)
 }

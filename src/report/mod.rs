@@ -116,7 +116,8 @@ fn write_err(path: &Path, e: impl std::fmt::Display) -> ReviewError {
     ReviewError::Write { path: path.to_owned(), source: std::io::Error::other(e.to_string()) }
 }
 
-fn sha256_file(path: &Path) -> Option<(u64, String)> {
+/// Size and SHA-256 (hex) of a file, read in 1 MiB pieces; None if it cannot be read.
+pub fn sha256_file(path: &Path) -> Option<(u64, String)> {
     use sha2::Digest;
     use std::io::Read;
     let mut f = std::fs::File::open(path).ok()?;
@@ -131,13 +132,17 @@ fn sha256_file(path: &Path) -> Option<(u64, String)> {
         n += k as u64;
         h.update(&buf[..k]);
     }
-    Some((n, h.finalize().iter().map(|b| format!("{b:02x}")).collect()))
+    Some((n, hex(&h.finalize())))
 }
 
 /// SHA-256 of bytes, hex.
 pub fn sha256_hex(bytes: &[u8]) -> String {
     use sha2::Digest;
-    sha2::Sha256::digest(bytes).iter().map(|b| format!("{b:02x}")).collect()
+    hex(&sha2::Sha256::digest(bytes))
+}
+
+fn hex(bytes: &[u8]) -> String {
+    bytes.iter().map(|b| format!("{b:02x}")).collect()
 }
 
 impl Sink for ReportSink {
@@ -363,7 +368,7 @@ pub fn render(out: &Path, store: &ReportStore) -> Result<(), ReportError> {
 }
 
 /// Writes `text` to `path` by way of a temporary file, so that a reader never sees half a file.
-pub(crate) fn write_atomic(path: &Path, text: &[u8]) -> Result<(), ReportError> {
+pub fn write_atomic(path: &Path, text: &[u8]) -> Result<(), ReportError> {
     let tmp = PathBuf::from(format!("{}.tmp", path.display()));
     let werr = |e: std::io::Error| ReportError::Write { path: path.to_owned(), reason: e.to_string() };
     if let Some(parent) = path.parent() {
