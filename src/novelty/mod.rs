@@ -1,6 +1,7 @@
 //! Novelty detection: an autoencoder learns what normal seabed and pipeline look like; what it
 //! cannot reconstruct is novel, and the difference image gives a mask and boxes.
 
+pub mod convop;
 pub mod eval;
 pub mod fast;
 pub mod infer;

@@ -10,6 +10,7 @@ use std::collections::HashMap;
 use std::path::Path;
 
 use candle_core::{DType, Device, Module, Tensor};
+use super::convop;
 use candle_nn::{Conv2d, Conv2dConfig, ConvTranspose2d, ConvTranspose2dConfig, Linear, VarBuilder};
 use serde::{Deserialize, Serialize};
 
@@ -154,7 +155,7 @@ impl Autoencoder {
     pub fn encode(&self, x: &Tensor) -> candle_core::Result<Tensor> {
         let mut h = x.clone();
         for c in &self.enc {
-            h = c.forward(&h)?.relu()?;
+            h = conv(c, &h, 1, 2)?.relu()?;
         }
         match &self.latent {
             Some((l, _)) => l.forward(&h.flatten_from(1)?),
@@ -165,7 +166,7 @@ impl Autoencoder {
     pub fn forward(&self, x: &Tensor) -> candle_core::Result<Tensor> {
         let mut h = x.clone();
         for c in &self.enc {
-            h = c.forward(&h)?.relu()?;
+            h = conv(c, &h, 1, 2)?.relu()?;
         }
         if let Some((l, e)) = &self.latent {
             let (c, hh, ww) = self.config.bottleneck();
@@ -173,9 +174,23 @@ impl Autoencoder {
             h = e.forward(&l.forward(&h.flatten_from(1)?)?)?.relu()?.reshape((b, c, hh, ww))?;
         }
         for d in &self.dec {
-            h = d.forward(&h)?.relu()?;
+            let y = convop::conv_transpose2d(&h, d.weight(), 1, 1, 2)?;
+            h = with_bias(y, d.bias())?.relu()?;
         }
-        candle_nn::ops::sigmoid(&self.out.forward(&h)?)
+        candle_nn::ops::sigmoid(&conv(&self.out, &h, 1, 1)?)
+    }
+}
+
+/// A convolution layer's forward pass through [`convop::conv2d`] (same result as candle's,
+/// a faster backward pass).
+fn conv(c: &Conv2d, x: &Tensor, padding: usize, stride: usize) -> candle_core::Result<Tensor> {
+    with_bias(convop::conv2d(x, c.weight(), padding, stride)?, c.bias())
+}
+
+fn with_bias(y: Tensor, bias: Option<&Tensor>) -> candle_core::Result<Tensor> {
+    match bias {
+        Some(b) => y.broadcast_add(&b.reshape((1, b.dim(0)?, 1, 1))?),
+        None => Ok(y),
     }
 }
 

@@ -1,0 +1,54 @@
+//! Development aid: writes the model-size input, reconstruction, difference and anomaly map of
+//! the frames at the given times (seconds) as PPM/PGM (maps ×3 so that 85 is white), with the
+//! overlay exclusion and baseline learnt as the review learns them.
+//! `cargo run --release --example dump_maps -- MODEL VIDEO OUTDIR T1 T2 ...`
+use std::io::Write;
+use std::path::Path;
+use vip_review::ingest::{self, IngestOptions};
+use vip_review::novelty::infer::Detector;
+use vip_review::novelty::TrainImage;
+
+fn main() {
+    let a: Vec<String> = std::env::args().collect();
+    let mut det = Detector::load(Path::new(&a[1])).unwrap();
+    let video = Path::new(&a[2]);
+    let out = Path::new(&a[3]);
+    let times: Vec<f64> = a[4..].iter().map(|s| s.parse().unwrap()).collect();
+    let opts = IngestOptions::default();
+    let spread = ingest::spread_frames(video, 48, &opts, false).unwrap();
+    det.learn_overlay(&spread);
+    det.learn_baseline(&spread).unwrap();
+    let wanted: Vec<(u64, f64)> = times.iter().map(|&t| ((t * 25.0) as u64, t)).collect();
+    let frames = ingest::frames_at(video, &wanted, &opts).unwrap();
+    let cfg = det.config().clone();
+    for (k, f) in frames.iter().enumerate() {
+        let f = f.as_ref().unwrap();
+        let img = TrainImage::from_frame(f, cfg.width, cfg.height);
+        let x: Vec<f32> = img.to_unit().collect();
+        let y = det.fast.forward_batch(&[&x])[0].clone();
+        let d = det.difference_maps(&[&img]).unwrap().remove(0);
+        let m = det.anomaly_map(&d);
+        let (w, h) = (cfg.width, cfg.height);
+        let n = w * h;
+        for (name, v) in [("in", &x), ("rec", &y)] {
+            let mut file = std::fs::File::create(out.join(format!("{k}-{name}.ppm"))).unwrap();
+            write!(file, "P6 {w} {h} 255\n").unwrap();
+            let mut buf = Vec::with_capacity(3 * n);
+            for i in 0..n {
+                for c in 0..3 {
+                    buf.push((v[c * n + i].clamp(0.0, 1.0) * 255.0) as u8);
+                }
+            }
+            file.write_all(&buf).unwrap();
+        }
+        for (name, mm) in [("diff", &d), ("anom", &m)] {
+            let mut file = std::fs::File::create(out.join(format!("{k}-{name}.pgm"))).unwrap();
+            write!(file, "P5 {w} {h} 255\n").unwrap();
+            let buf: Vec<u8> = mm.data.iter().map(|&v| (v * 3.0).clamp(0.0, 255.0) as u8).collect();
+            file.write_all(&buf).unwrap();
+        }
+        let mut s = m.data.clone();
+        s.sort_by(f32::total_cmp);
+        println!("frame {k} t={} anomaly p50 {:.1} p99 {:.1} max {:.1}", times[k], s[s.len() / 2], s[s.len() * 99 / 100], s[s.len() - 1]);
+    }
+}
