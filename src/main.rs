@@ -308,9 +308,14 @@ struct EvalObjectsArgs {
 
 #[derive(Args, Debug)]
 struct EvalArgs {
-    /// The detector (from train-detector).
-    #[arg(long, value_name = "FILE")]
-    model: PathBuf,
+    /// The detector (from train-detector); with --self-fit, the weights fitted (default: the
+    /// shipped ones).
+    #[arg(long, value_name = "FILE", required_unless_present = "self_fit")]
+    model: Option<PathBuf>,
+    /// Evaluate the review's default: the detector fitted to each video as the review fits it
+    /// (same budget), its threshold from that video's own errors (the percentile rule).
+    #[arg(long, conflicts_with_all = ["sweep", "threshold", "write_model"])]
+    self_fit: bool,
     /// Synth output folders with ground truth.
     #[arg(long, required = true, num_args = 1.., value_name = "DIR")]
     truth: Vec<PathBuf>,
@@ -333,6 +338,10 @@ struct EvalArgs {
     /// Use the plain mean RGB difference (older models' setting).
     #[arg(long)]
     rgb_mean: bool,
+    /// Hysteresis: grow each detection over pixels above this fraction of the threshold (0–1;
+    /// 1 = one threshold; instead of the model's).
+    #[arg(long, value_name = "FRACTION")]
+    low: Option<f32>,
     /// Write the model with the chosen threshold here.
     #[arg(long, value_name = "FILE")]
     write_model: Option<PathBuf>,
@@ -486,7 +495,7 @@ fn run_review(args: ReviewArgs, quiet: bool) -> Result<ExitCode> {
         (Some(n), _) => Sampling::Every(n),
         (None, Some(f)) if !(f > 0.0) => bail!("--fps must be positive"),
         (None, Some(f)) => Sampling::Fps(f),
-        (None, None) => Sampling::Fps(5.0),
+        (None, None) => Sampling::Fps(vip_review::review::DEFAULT_ANALYSIS_FPS),
     };
     if !(args.stills_interval > 0.0) {
         bail!("--stills-interval must be positive");
@@ -637,7 +646,14 @@ fn run_train(args: TrainArgs, quiet: bool) -> Result<ExitCode> {
 
 fn run_eval(args: EvalArgs, quiet: bool) -> Result<ExitCode> {
     use vip_review::novelty::{eval::{EvalSet, SWEEP}, infer::Detector};
-    let mut det = Detector::load(&args.model)?;
+    let load = || -> Result<Detector> {
+        Ok(match &args.model {
+            Some(m) => Detector::load(m)?,
+            None => Detector::shipped()?,
+        })
+    };
+    let mut det = load()?;
+    let model_name = args.model.as_ref().map_or_else(|| "shipped weights".to_string(), |m| m.display().to_string());
     if let Some(t) = args.threshold {
         det.settings.mask.threshold = t;
     }
@@ -654,11 +670,38 @@ fn run_eval(args: EvalArgs, quiet: bool) -> Result<ExitCode> {
     if args.rgb_mean {
         det.settings.chroma = None;
     }
+    if let Some(low) = args.low {
+        if !(0.0..=1.0).contains(&low) {
+            bail!("--low must be between 0 and 1");
+        }
+        det.settings.mask.low = low;
+    }
     let progress = Progress::new(None, "eval", "frames", quiet);
-    let set = EvalSet::build(&det, &args.truth, !args.no_overlay_exclusion, &progress)?;
+    let set = if args.self_fit {
+        let mut set = EvalSet::empty();
+        for dir in &args.truth {
+            let mut fitted = load()?;
+            fitted.settings = det.settings.clone();
+            let (fit, threshold) = self_fit_for_eval(&mut fitted, dir, !args.no_overlay_exclusion, quiet)?;
+            println!("{}: fitted in {:.1} s ({} steps on {} frames), threshold {:.1} (percentile rule)", dir.display(), fit.seconds, fit.steps, fit.frames, threshold);
+            let mut one = EvalSet::build(&fitted, std::slice::from_ref(dir), !args.no_overlay_exclusion, &progress)?;
+            one.own_thresholds[0] = Some(threshold);
+            set.append(one)?;
+        }
+        set
+    } else {
+        EvalSet::build(&det, &args.truth, !args.no_overlay_exclusion, &progress)?
+    };
     progress.finish();
-    let reports = if args.sweep { set.sweep(&det.settings.mask, SWEEP) } else { vec![set.evaluate(&det.settings.mask)] };
-    println!("model {} ({}), {} frames from {} folders", args.model.display(), det.config().describe(), set.frame_count(), args.truth.len());
+    let reports = if args.sweep {
+        set.sweep(&det.settings.mask, SWEEP)
+    } else if args.self_fit {
+        vec![set.evaluate_own(&det.settings.mask)]
+    } else {
+        vec![set.evaluate(&det.settings.mask)]
+    };
+    let how = if args.self_fit { ", fitted to each video (threshold column: the mean of theirs)" } else { "" };
+    println!("model {model_name} ({}){how}, {} frames from {} folders", det.config().describe(), set.frame_count(), args.truth.len());
     println!("{:>9} {:>15} {:>10} {:>7} {:>7} {:>7} {:>8}", "threshold", "dice(objects)", "dice(all)", "FPR", "FNR", "AUROC", "recall");
     for r in &reports {
         println!(
@@ -686,12 +729,31 @@ fn run_eval(args: EvalArgs, quiet: bool) -> Result<ExitCode> {
         std::fs::write(path, serde_json::to_string_pretty(&reports)?).with_context(|| format!("{}", path.display()))?;
     }
     if let Some(out) = &args.write_model {
+        // (clap rules out --write-model with --self-fit)
         det.settings.mask.threshold = best.threshold;
         det.settings.threshold_rule = if args.sweep { "dice-sweep".into() } else { det.settings.threshold_rule.clone() };
         det.save(out, args.half)?;
         println!("wrote {} with threshold {}", out.display(), best.threshold);
     }
     Ok(ExitCode::SUCCESS)
+}
+
+/// Fits `det` to a synth folder's video as the review does for an input of its length
+/// (budget, frames spread over it, overlay exclusion, trimmed fine-tune, percentile threshold).
+fn self_fit_for_eval(det: &mut vip_review::novelty::infer::Detector, dir: &std::path::Path, exclude_overlay: bool, quiet: bool) -> Result<(vip_review::novelty::selffit::FitReport, f32)> {
+    use vip_review::novelty::selffit::{fit_to_footage, FitBudget};
+    let video = dir.join("video.mp4");
+    let truth = vip_review::synth::truth::Truth::load(&dir.join("truth.json")).map_err(|e| anyhow::anyhow!(e))?;
+    let duration = truth.frames as f64 / truth.fps;
+    let budget = FitBudget::measure(det, (duration * vip_review::review::DEFAULT_ANALYSIS_FPS).ceil() as u64)?;
+    let spread = vip_review::ingest::spread_frames(&video, budget.frames_to_read(duration), &vip_review::ingest::IngestOptions::default(), false)?;
+    if exclude_overlay {
+        det.learn_overlay(&spread);
+    }
+    let progress = Progress::new(None, "fit", "steps", quiet);
+    let fit = fit_to_footage(det, &spread, &budget, &progress)?;
+    progress.finish();
+    Ok((fit, det.settings.mask.threshold))
 }
 
 fn run_eval_objects(args: EvalObjectsArgs, quiet: bool) -> Result<ExitCode> {

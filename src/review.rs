@@ -534,6 +534,9 @@ fn review_input_frames(path: &Path, cfg: &ReviewConfig, mut detector: Option<&mu
 }
 
 /// How many frames the sampling will analyse.
+/// Frames analysed per second of video unless told otherwise (`--fps`, `--every`).
+pub const DEFAULT_ANALYSIS_FPS: f64 = 5.0;
+
 fn estimated_analysed(info: &SourceInfo, sampling: &ingest::Sampling) -> u64 {
     let frames = info.frames_expected.unwrap_or(0);
     match *sampling {

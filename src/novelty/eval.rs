@@ -42,6 +42,9 @@ pub struct EvalSet {
     /// (dir, object id) → class, for every object visible with MIN_VISIBLE_PX somewhere.
     objects: HashMap<(usize, u32), String>,
     pub dirs: Vec<PathBuf>,
+    /// A threshold of each folder's own (a detector fitted to that video), used by
+    /// [`EvalSet::evaluate_own`].
+    pub own_thresholds: Vec<Option<f32>>,
 }
 
 /// The figures `eval-detector` prints.
@@ -134,18 +137,56 @@ impl EvalSet {
                 };
             }
         }
-        Ok(EvalSet { frames, truth_size, excludes, objects, dirs: dirs.to_vec() })
+        Ok(EvalSet { frames, truth_size, excludes, objects, dirs: dirs.to_vec(), own_thresholds: vec![None; dirs.len()] })
+    }
+
+    /// Adds the folders of `other` (evaluated with another detector, e.g. one fitted to each
+    /// video) to this set.
+    pub fn append(&mut self, other: EvalSet) -> Result<(), NoveltyError> {
+        if !self.dirs.is_empty() && other.truth_size != self.truth_size {
+            return Err(NoveltyError::Data(format!("truth size {:?} differs from {:?}", other.truth_size, self.truth_size)));
+        }
+        let offset = self.dirs.len();
+        self.truth_size = other.truth_size;
+        self.frames.extend(other.frames.into_iter().map(|f| EvalFrame { dir: f.dir + offset, ..f }));
+        self.excludes.extend(other.excludes);
+        self.objects.extend(other.objects.into_iter().map(|((d, id), c)| ((d + offset, id), c)));
+        self.dirs.extend(other.dirs);
+        self.own_thresholds.extend(other.own_thresholds);
+        Ok(())
+    }
+
+    /// An empty set to [`EvalSet::append`] to.
+    pub fn empty() -> Self {
+        EvalSet { frames: Vec::new(), truth_size: (0, 0), excludes: Vec::new(), objects: HashMap::new(), dirs: Vec::new(), own_thresholds: Vec::new() }
     }
 
     /// The figures at one set of mask parameters.
     pub fn evaluate(&self, p: &MaskParams) -> EvalReport {
+        self.evaluate_with(p, false)
+    }
+
+    /// The figures with each folder's own threshold where it has one (`p`'s elsewhere); the
+    /// report's threshold is their mean.
+    pub fn evaluate_own(&self, p: &MaskParams) -> EvalReport {
+        let mut r = self.evaluate_with(p, true);
+        let own: Vec<f32> = self.own_thresholds.iter().map(|t| t.unwrap_or(p.threshold)).collect();
+        r.threshold = own.iter().sum::<f32>() / own.len().max(1) as f32;
+        r
+    }
+
+    fn evaluate_with(&self, p: &MaskParams, own: bool) -> EvalReport {
+        let per_dir: Vec<MaskParams> = self.own_thresholds.iter().map(|t| match (own, t) {
+            (true, Some(t)) => MaskParams { threshold: *t, ..p.clone() },
+            _ => p.clone(),
+        }).collect();
         let (tw, th) = self.truth_size;
         let mut dices = Vec::new();
         let mut dice_all = Vec::new();
         let (mut pos, mut neg, mut fp, mut fn_, mut left_out) = (0, 0, 0, 0, 0);
         let mut detected: std::collections::HashSet<(usize, u32)> = Default::default();
         for f in &self.frames {
-            let (mask, boxes) = detect(&f.diff, self.excludes[f.dir].as_ref(), p, tw, th);
+            let (mask, boxes) = detect(&f.diff, self.excludes[f.dir].as_ref(), &per_dir[f.dir], tw, th);
             let pred = mask.resize(tw as usize, th as usize);
             let mut gt = Mask::new(tw as usize, th as usize);
             for (g, &id) in gt.data.iter_mut().zip(&f.truth) {

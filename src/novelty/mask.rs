@@ -206,11 +206,26 @@ pub struct MaskParams {
     pub dilate: usize,
     /// Smallest component kept, in model pixels.
     pub min_area: usize,
+    /// Hysteresis: a component is grown over pixels above `low × threshold` and kept when some
+    /// pixel in it is above `threshold` (1 = a single threshold; absent in older model files).
+    #[serde(default = "one")]
+    pub low: f32,
+}
+
+fn one() -> f32 {
+    1.0
 }
 
 impl Default for MaskParams {
     fn default() -> Self {
-        MaskParams { threshold: 40.0, open: true, dilate: 1, min_area: 6 }
+        MaskParams { threshold: 40.0, open: true, dilate: 1, min_area: 6, low: 1.0 }
+    }
+}
+
+impl MaskParams {
+    /// The level a pixel must pass to belong to a component.
+    pub fn grow_level(&self) -> f32 {
+        self.threshold * self.low.clamp(0.0, 1.0)
     }
 }
 
@@ -234,7 +249,7 @@ pub fn detect(diff: &Map, exclude: Option<&Mask>, p: &MaskParams, src_w: u32, sr
     let (w, h) = (diff.width, diff.height);
     let mut m = Mask::new(w, h);
     for i in 0..w * h {
-        m.data[i] = diff.data[i] > p.threshold && !exclude.is_some_and(|e| e.data[i]);
+        m.data[i] = diff.data[i] > p.grow_level() && !exclude.is_some_and(|e| e.data[i]);
     }
     if p.open {
         m = m.erode().dilate();
@@ -242,7 +257,9 @@ pub fn detect(diff: &Map, exclude: Option<&Mask>, p: &MaskParams, src_w: u32, sr
     for _ in 0..p.dilate {
         m = m.dilate();
     }
-    let boxes = components(&m, diff, p.min_area, src_w, src_h);
+    let mut boxes = components(&m, diff, p.min_area, src_w, src_h);
+    // Hysteresis: only components reaching the threshold somewhere.
+    boxes.retain(|d| d.max_error > p.threshold);
     // The mask keeps only the components that became detections.
     let mut kept = Mask::new(w, h);
     let (sx, sy) = (src_w as f32 / w as f32, src_h as f32 / h as f32);
