@@ -113,6 +113,35 @@ fn eval_detector_reports_every_figure() {
 }
 
 #[test]
+fn eval_detector_self_fit_gives_each_video_its_own_threshold() {
+    let dir = tempfile::tempdir().unwrap();
+    let model = tiny_model(dir.path());
+    let (a, _) = common::synth_clip(2.0, 35, 2, (160, 128), false);
+    let (b, _) = common::synth_clip(2.0, 36, 2, (160, 128), true);
+    let json = dir.path().join("eval.json");
+    let out = Command::new(common::bin())
+        .args(["eval-detector", "--self-fit", "--model", model.to_str().unwrap(), "--truth", a.path().to_str().unwrap(), b.path().to_str().unwrap()])
+        .args(["--json", json.to_str().unwrap(), "-q"])
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    let own: Vec<f64> = stdout
+        .lines()
+        .filter(|l| l.contains("(percentile rule)"))
+        .map(|l| l.split("threshold ").nth(1).unwrap().split(' ').next().unwrap().parse().unwrap())
+        .collect();
+    assert_eq!(own.len(), 2, "one fit a video: {stdout}");
+    let reports: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    let r = &reports.as_array().unwrap()[0];
+    assert!((r["threshold"].as_f64().unwrap() - (own[0] + own[1]) / 2.0).abs() < 0.1, "{r} vs {own:?}");
+    assert_eq!(r["frames"].as_u64().unwrap(), 20, "both videos' masked frames");
+    // A sweep is a choice made with ground truth: not mixed with the footage's own thresholds.
+    let out = Command::new(common::bin()).args(["eval-detector", "--self-fit", "--sweep", "--truth", a.path().to_str().unwrap()]).output().unwrap();
+    assert!(!out.status.success());
+}
+
+#[test]
 fn burned_in_overlay_is_found_and_the_seabed_is_not_excluded() {
     use vip_review::ingest::{spread_frames, IngestOptions};
     use vip_review::novelty::infer::overlay_exclusion;

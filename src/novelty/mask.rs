@@ -482,6 +482,34 @@ mod tests {
     }
 
     #[test]
+    fn hysteresis_grows_a_peak_over_its_shoulder_and_drops_blobs_without_a_peak() {
+        let mut d = Map::new(40, 30);
+        // An object: a 4×4 core at 60 in an 8×8 shoulder at 30.
+        for y in 4..12 {
+            for x in 4..12 {
+                d.data[y * 40 + x] = if (6..10).contains(&y) && (6..10).contains(&x) { 60.0 } else { 30.0 };
+            }
+        }
+        // Texture: a 6×6 patch at 30 with no peak.
+        for y in 20..26 {
+            for x in 25..31 {
+                d.data[y * 40 + x] = 30.0;
+            }
+        }
+        let single = MaskParams { threshold: 40.0, dilate: 0, ..MaskParams::default() };
+        let (m1, b1) = detect(&d, None, &single, 40, 30);
+        assert_eq!((b1.len(), m1.count()), (1, 16), "one threshold keeps the core only");
+        let grown = MaskParams { low: 0.5, ..single };
+        let (m2, b2) = detect(&d, None, &grown, 40, 30);
+        assert_eq!(b2.len(), 1, "the patch without a peak is dropped: {b2:?}");
+        assert_eq!((b2[0].x0, b2[0].y0, b2[0].x1, b2[0].y1), (4, 4, 12, 12));
+        assert_eq!(m2.count(), 64);
+        // Older model files have no `low`: one threshold.
+        let old: MaskParams = serde_json::from_str(r#"{"threshold":40.0,"open":true,"dilate":0,"min_area":6}"#).unwrap();
+        assert_eq!(old, single);
+    }
+
+    #[test]
     fn a_blob_becomes_one_box_in_source_pixels_and_specks_vanish() {
         let mut d = Map::new(40, 30);
         for y in 10..16 {
