@@ -12,7 +12,8 @@ fn main() {
     let all: Vec<&Vec<f64>> = added.iter().flat_map(|(_, v)| v.iter()).collect();
     let n = all.len() as f64;
     let sd: Vec<f64> = (0..dims).map(|d| { let m = all.iter().map(|v| v[d]).sum::<f64>() / n; (all.iter().map(|v| (v[d] - m).powi(2)).sum::<f64>() / n).sqrt().max(1e-6) }).collect();
-    let gm: Vec<f64> = (0..dims).map(|d| if std::env::var_os("CENTRE").is_some() { all.iter().map(|v| v[d]).sum::<f64>() / n } else { 0.0 }).collect();
+    // Centred and scaled over all objects, as the review's check does.
+    let gm: Vec<f64> = (0..dims).map(|d| all.iter().map(|v| v[d]).sum::<f64>() / n).collect();
     let mean = |vs: &[Vec<f64>]| -> Vec<f64> { (0..dims).map(|d| vs.iter().map(|v| (v[d] - gm[d]) / sd[d]).sum::<f64>() / vs.len() as f64).collect() };
     let means: Vec<(usize, Vec<f64>)> = added.iter().map(|(c, v)| (*c, mean(v))).collect();
     let cos = |a: &[f64], b: &[f64]| { let dot: f64 = a.iter().zip(b).map(|(x, y)| x * y).sum(); dot / (a.iter().map(|x| x * x).sum::<f64>().sqrt() * b.iter().map(|x| x * x).sum::<f64>().sqrt()).max(1e-12) };

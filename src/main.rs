@@ -271,8 +271,12 @@ struct EvalClassifierArgs {
     /// SVM C and gamma (scikit-learn's convention) when not grid-searched.
     #[arg(long, default_value_t = 1.0)]
     c: f64,
-    #[arg(long, default_value_t = 0.003)]
+    #[arg(long, default_value_t = 0.01)]
     gamma: f64,
+    /// Features the grid search and the accuracy-against-classes curve use: compact (167, the
+    /// cell-grid HOG), radial (71, rotation-invariant gradients; the review's) or pixels16.
+    #[arg(long, default_value = "radial", value_parser = ["compact", "radial", "pixels16"])]
+    features: String,
     /// Grid-search C and gamma by 3-fold cross-validation over the training objects.
     #[arg(long)]
     grid: bool,
@@ -831,15 +835,20 @@ fn run_eval_classifier(args: EvalClassifierArgs) -> Result<ExitCode> {
     }
     let all: Vec<usize> = (0..set.classes.len()).collect();
     let mut settings = SvmSettings { c: args.c, gamma: args.gamma };
+    let chosen = match args.features.as_str() {
+        "compact" => FeatureKind::Compact,
+        "pixels16" => FeatureKind::Pixels16,
+        _ => FeatureKind::Radial,
+    };
     let mut json = serde_json::Map::new();
     let mut grid_rows = Vec::new();
     if args.grid {
-        println!("grid search (3-fold cross-validation over training objects, crop accuracy):");
+        println!("grid search (3-fold cross-validation over training objects, crop accuracy, {} features):", args.features);
         let mut best = (f64::MIN, settings);
         for c in [1.0, 10.0, 100.0] {
             for gamma in [0.001, 0.003, 0.01, 0.03, 0.1] {
                 let s = SvmSettings { c, gamma };
-                let a = cross_validate(&set, &train, FeatureKind::Compact, s, 3)?;
+                let a = cross_validate(&set, &train, chosen, s, 3)?;
                 println!("  C {c:>5} gamma {gamma:<6} {:.1}%", 100.0 * a);
                 grid_rows.push(serde_json::json!({"c": c, "gamma": gamma, "cv_accuracy": a}));
                 if a > best.0 {
@@ -853,7 +862,7 @@ fn run_eval_classifier(args: EvalClassifierArgs) -> Result<ExitCode> {
     }
     println!("{:<34} {:>9} {:>9} {:>8} {:>10} {:>6}", "features (held-out objects)", "crops", "objects", "train s", "ms/crop", "SVs");
     let mut rows = Vec::new();
-    for (kind, name) in [(FeatureKind::Compact, "compact (167: colour, HOG, shape)"), (FeatureKind::Pixels16, "pixels 16x16 (768)")] {
+    for (kind, name) in [(FeatureKind::Compact, "compact (167: colour, HOG, shape)"), (FeatureKind::Radial, "radial (71: colour, turn-free HOG, shape)"), (FeatureKind::Pixels16, "pixels 16x16 (768)")] {
         let a = accuracy(&set, &train, &test, &all, kind, settings)?;
         println!("{:<34} {:>8.1}% {:>8.1}% {:>8.2} {:>10.3} {:>6}", name, 100.0 * a.crops, 100.0 * a.objects, a.train_s, a.predict_ms, a.support_vectors);
         rows.push(serde_json::json!({"features": format!("{kind:?}"), "accuracy": a}));
@@ -861,8 +870,8 @@ fn run_eval_classifier(args: EvalClassifierArgs) -> Result<ExitCode> {
     json.insert("settings".into(), serde_json::json!(settings));
     json.insert("features".into(), serde_json::Value::Array(rows));
     if let Some(reps) = args.by_classes {
-        println!("accuracy against the number of classes ({reps} random class subsets each, compact features):");
-        let curve = accuracy_by_classes(&set, &train, &test, FeatureKind::Compact, settings, reps.max(1), 7)?;
+        println!("accuracy against the number of classes ({reps} random class subsets each, {} features):", args.features);
+        let curve = accuracy_by_classes(&set, &train, &test, chosen, settings, reps.max(1), 7)?;
         for (k, mean, sd) in &curve {
             println!("  {k:>3} classes {:>5.1}% ± {:.1}", 100.0 * mean, 100.0 * sd);
         }

@@ -9,7 +9,7 @@ use std::time::Instant;
 
 use serde::Serialize;
 
-use super::features::features;
+use super::features::{features, features_with, Gradients};
 use super::svm::{Classifier, Sample, SvmError, SvmSettings};
 use crate::ingest::{IngestError, IngestOptions, Sampling};
 use crate::rng::Rng;
@@ -50,16 +50,20 @@ pub enum EvalError {
 /// How crops become vectors.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
 pub enum FeatureKind {
-    /// [`features`]: colour against surroundings, histograms, gradient orientations, silhouette (167).
+    /// [`features`] with a 4×4 grid of gradient-orientation cells (167; the review's features
+    /// until the rotation-invariant ones measured better).
     Compact,
     /// The crop's pixels at 16×16 (768): the raw-pixel baseline, shrunk to be trainable.
     Pixels16,
+    /// [`features`], the review's: rotation-invariant gradients (71).
+    Radial,
 }
 
 impl FeatureKind {
     pub fn vector(self, rgb: &[u8]) -> Vec<f64> {
         match self {
-            FeatureKind::Compact => features(rgb),
+            FeatureKind::Compact => features_with(rgb, Gradients::Cells),
+            FeatureKind::Radial => features(rgb),
             FeatureKind::Pixels16 => {
                 let k = CROP_SIZE / 16;
                 let mut v = Vec::with_capacity(16 * 16 * 3);

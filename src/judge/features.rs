@@ -5,22 +5,43 @@
 //!   centre, less those of its border ring (the seabed around it), which cancels most of the
 //!   water's colour cast (6 + 3 values);
 //! - a hue histogram of the centre weighted by saturation (12) and a brightness histogram (8);
-//! - gradient orientations (HOG-like): 4×4 cells of 16 pixels, 8 unsigned orientations,
-//!   magnitude-weighted, each cell normalised (128);
+//! - gradient orientations, magnitude-weighted, that do not change when the object turns: in
+//!   three rings about the crop's centre, each gradient's orientation relative to the radius
+//!   through it (8 bins a ring), and the whole crop's orientation histogram turned to start at
+//!   its strongest bin (8) — 32 in all. (A HOG over a 4×4 grid of cells, 128 numbers, is kept as
+//!   [`Gradients::Cells`] for comparison: objects lie any way round, and on 14 synth dives it
+//!   gave 74.1 % of held-out objects right against 85.3 %, `eval-classifier`);
 //! - shape of the object's silhouette (pixels whose colour is far from the seabed around):
 //!   log colour ratios object/seabed (3), filled fraction, elongation, compactness, and the
 //!   fraction of the silhouette in four rings around the centre (a tyre is a ring, a starfish
 //!   thins out, a can fills its box) (7).
 //!
-//! 167 numbers in all; the classifier standardises them.
+//! 71 numbers in all; the classifier standardises them.
 
 use crate::track::CROP_SIZE;
 
 /// Length of [`features`]' output.
-pub const FEATURES: usize = 9 + 12 + 8 + 128 + 10;
+pub const FEATURES: usize = 9 + 12 + 8 + 32 + 10;
 
-/// The feature vector of a `CROP_SIZE`² RGB crop.
+/// How gradients are described.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Gradients {
+    /// 4×4 cells × 8 orientations (128): depends on how the object lies in the crop.
+    Cells,
+    /// Orientation relative to the direction from the crop's centre, in 3 rings × 8 bins, plus
+    /// the whole crop's orientations turned to their strongest (32): the same for an object
+    /// turned about the centre.
+    Radial,
+}
+
+/// The feature vector of a `CROP_SIZE`² RGB crop, as the classifier uses it (rotation-invariant
+/// gradients; see [`Gradients`]).
 pub fn features(rgb: &[u8]) -> Vec<f64> {
+    features_with(rgb, Gradients::Radial)
+}
+
+/// [`features`] with a choice of gradient description.
+pub fn features_with(rgb: &[u8], gradients: Gradients) -> Vec<f64> {
     let n = CROP_SIZE;
     assert_eq!(rgb.len(), n * n * 3, "crop size");
     let px = |x: usize, y: usize| -> [f64; 3] {
@@ -67,32 +88,9 @@ pub fn features(rgb: &[u8]) -> Vec<f64> {
     let hs: f64 = hue.iter().sum::<f64>().max(1e-9);
     out.extend(hue.iter().map(|v| v / hs));
     out.extend(val.iter().map(|v| v / cn));
-    // Gradient orientation histograms.
-    let grey = |x: usize, y: usize| {
-        let p = px(x.min(n - 1), y.min(n - 1));
-        0.299 * p[0] + 0.587 * p[1] + 0.114 * p[2]
-    };
-    let cell = n / 4;
-    let mut hog = [[0.0f64; 8]; 16];
-    for y in 0..n {
-        for x in 0..n {
-            let gx = grey(x + 1, y) - grey(x.saturating_sub(1), y);
-            let gy = grey(x, y + 1) - grey(x, y.saturating_sub(1));
-            let mag = gx.hypot(gy);
-            if mag == 0.0 {
-                continue;
-            }
-            let mut a = gy.atan2(gx);
-            if a < 0.0 {
-                a += std::f64::consts::PI;
-            }
-            let bin = ((a / std::f64::consts::PI * 8.0) as usize).min(7);
-            hog[(y / cell) * 4 + x / cell][bin] += mag;
-        }
-    }
-    for c in &hog {
-        let norm = c.iter().map(|v| v * v).sum::<f64>().sqrt() + 1e-3;
-        out.extend(c.iter().map(|v| v / norm));
+    match gradients {
+        Gradients::Cells => out.extend(cell_hog(&px)),
+        Gradients::Radial => out.extend(radial_hog(&px)),
     }
     // Silhouette: colour distance from the seabed's mean, thresholded halfway to its 95th
     // percentile.
@@ -147,7 +145,84 @@ pub fn features(rgb: &[u8]) -> Vec<f64> {
     out.push(if l1 > 0.0 { (l2 / l1).sqrt() } else { 1.0 });
     out.push(if area > 0.0 { perimeter * perimeter / (4.0 * std::f64::consts::PI * area) / 10.0 } else { 0.0 });
     out.extend(rings.iter().map(|v| v / area.max(1.0)));
-    debug_assert_eq!(out.len(), FEATURES);
+    out
+}
+
+type Pixel<'a> = &'a dyn Fn(usize, usize) -> [f64; 3];
+
+/// Luma gradient (gx, gy) at (x, y), central differences clamped at the edges.
+fn gradient(px: Pixel, x: usize, y: usize) -> (f64, f64) {
+    let n = CROP_SIZE;
+    let grey = |x: usize, y: usize| {
+        let p = px(x.min(n - 1), y.min(n - 1));
+        0.299 * p[0] + 0.587 * p[1] + 0.114 * p[2]
+    };
+    (grey(x + 1, y) - grey(x.saturating_sub(1), y), grey(x, y + 1) - grey(x, y.saturating_sub(1)))
+}
+
+/// Unsigned orientation in [0, π) (a gradient pointing left is the same edge as one pointing
+/// right: atan2's π folds to 0).
+fn orientation(gx: f64, gy: f64) -> f64 {
+    gy.atan2(gx).rem_euclid(std::f64::consts::PI)
+}
+
+fn normalised(c: &[f64]) -> impl Iterator<Item = f64> + '_ {
+    let norm = c.iter().map(|v| v * v).sum::<f64>().sqrt() + 1e-3;
+    c.iter().map(move |v| v / norm)
+}
+
+/// Gradient orientation histograms: 4×4 cells of 16 pixels, 8 unsigned orientations,
+/// magnitude-weighted, each cell normalised (128).
+fn cell_hog(px: Pixel) -> Vec<f64> {
+    let n = CROP_SIZE;
+    let cell = n / 4;
+    let mut hog = [[0.0f64; 8]; 16];
+    for y in 0..n {
+        for x in 0..n {
+            let (gx, gy) = gradient(px, x, y);
+            let mag = gx.hypot(gy);
+            if mag == 0.0 {
+                continue;
+            }
+            let bin = ((orientation(gx, gy) / std::f64::consts::PI * 8.0) as usize).min(7);
+            hog[(y / cell) * 4 + x / cell][bin] += mag;
+        }
+    }
+    hog.iter().flat_map(|c| normalised(c).collect::<Vec<_>>()).collect()
+}
+
+/// Rotation-invariant gradients (32): in three rings about the centre, the histogram (8 bins)
+/// of each gradient's orientation relative to the radius through it (an edge running round
+/// the object and one pointing out of it stay apart whichever way the object lies); and the
+/// whole crop's orientation histogram (8) turned so that its strongest bin comes first.
+fn radial_hog(px: Pixel) -> Vec<f64> {
+    let n = CROP_SIZE;
+    let pi = std::f64::consts::PI;
+    let c = (n as f64 - 1.0) / 2.0;
+    let mut rings = [[0.0f64; 8]; 3];
+    let mut global = [0.0f64; 8];
+    for y in 0..n {
+        for x in 0..n {
+            let (gx, gy) = gradient(px, x, y);
+            let mag = gx.hypot(gy);
+            if mag == 0.0 {
+                continue;
+            }
+            let (dx, dy) = (x as f64 - c, y as f64 - c);
+            let r = dx.hypot(dy) / (n as f64 / 2.0);
+            let o = orientation(gx, gy);
+            global[((o / pi * 8.0) as usize).min(7)] += mag;
+            if r >= 1.0 || r < 1e-9 {
+                continue;
+            }
+            let rel = (o - orientation(dx, dy)).rem_euclid(pi);
+            rings[((r * 3.0) as usize).min(2)][((rel / pi * 8.0) as usize).min(7)] += mag;
+        }
+    }
+    let peak = (0..8).max_by(|&a, &b| global[a].total_cmp(&global[b])).unwrap_or(0);
+    let turned: Vec<f64> = (0..8).map(|k| global[(peak + k) % 8]).collect();
+    let mut out: Vec<f64> = rings.iter().flat_map(|c| normalised(c).collect::<Vec<_>>()).collect();
+    out.extend(normalised(&turned));
     out
 }
 
@@ -196,5 +271,21 @@ mod tests {
         assert!(dist > 1.0, "distance {dist}");
         // The same crop gives the same vector.
         assert_eq!(features(&red), a);
+    }
+
+    /// An object turned by a right angle keeps its features (the cell-grid HOG does not): a
+    /// bar lying across the crop and the same bar standing up.
+    #[test]
+    fn an_object_turned_about_the_centre_keeps_its_features() {
+        let seabed = [40u8, 110, 100];
+        let bar = |x: usize, y: usize| (10..54).contains(&x) && (26..38).contains(&y) && !((20..24).contains(&x) && y > 32);
+        let lying = crop(|x, y| if bar(x, y) { [180, 150, 60] } else { seabed });
+        let standing = crop(|x, y| if bar(y, CROP_SIZE - 1 - x) { [180, 150, 60] } else { seabed });
+        let dist = |a: &[f64], b: &[f64]| a.iter().zip(b).map(|(x, y)| (x - y).powi(2)).sum::<f64>().sqrt();
+        let (r1, r2) = (features_with(&lying, Gradients::Radial), features_with(&standing, Gradients::Radial));
+        let (c1, c2) = (features_with(&lying, Gradients::Cells), features_with(&standing, Gradients::Cells));
+        assert_eq!(r1.len(), FEATURES);
+        assert!(dist(&r1, &r2) < 0.05, "turned: {}", dist(&r1, &r2));
+        assert!(dist(&c1, &c2) > 1.0, "the cell grid sees a different object: {}", dist(&c1, &c2));
     }
 }

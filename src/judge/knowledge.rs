@@ -21,7 +21,7 @@ use crate::store::{KnowledgeStore, StoreError, StoredCrop};
 use crate::track::{Track, CROP_SIZE};
 
 /// Bumped when [`features`] changes: stored features of another version are recomputed.
-pub const FEATURES_VERSION: &str = "1";
+pub const FEATURES_VERSION: &str = "2";
 
 #[derive(Debug, thiserror::Error)]
 pub enum KnowledgeError {
@@ -59,12 +59,13 @@ pub struct KnowledgeSettings {
 }
 
 impl Default for KnowledgeSettings {
-    /// Duplicate cosine 0.5: on three synth dives (cls-1…3, 119 objects of 12 classes,
-    /// `cargo run --release --example duplicate_cosine`) 16.6 % of same-class pairs of objects
-    /// reach it and 1.6 % of different-class pairs (0.6: 9.6 % and 0.5 %). The check is meant
-    /// to be sure when it merges: a new kind wrongly merged is a find lost.
+    /// Duplicate cosine 0.6: on three synth dives (cls-1…3, 119 objects of 12 classes,
+    /// `cargo run --release --example duplicate_cosine`) 27.2 % of same-class pairs of objects
+    /// reach it and 1.7 % of different-class pairs (0.5: 38.3 % and 4.3 %; 0.7: 16.2 % and
+    /// 0.6 %). The check is meant to be sure when it merges: a new kind wrongly merged is a
+    /// find lost. (With the earlier cell-grid features 0.5 gave 16.6 % and 1.6 %.)
     fn default() -> Self {
-        KnowledgeSettings { svm: SvmSettings::default(), duplicate_cosine: 0.5, crops_per_class: 24, learn_known: true, refresh_after: 8, wait_for_refresh: false }
+        KnowledgeSettings { svm: SvmSettings::default(), duplicate_cosine: 0.6, crops_per_class: 24, learn_known: true, refresh_after: 8, wait_for_refresh: false }
     }
 }
 
@@ -187,6 +188,11 @@ struct Lesson<'a> {
     feats: &'a [Vec<f64>],
     added: &'a [Vec<f64>],
     key: &'a str,
+}
+
+/// Two feature vectors bit for bit (features are a function of the crop's pixels: the same crop).
+fn same_features(a: &[f64], b: &[f64]) -> bool {
+    a.len() == b.len() && a.iter().zip(b).all(|(x, y)| x.to_bits() == y.to_bits())
 }
 
 fn stored_crops(l: &Lesson) -> Vec<StoredCrop> {
@@ -458,22 +464,43 @@ impl Knowledge {
             // Classes are appended in order, so the classifier's index is the library's.
             return self.known(top, lesson, Verdict { how: "stop rule", ..verdict });
         }
+        if let Some(i) = self.seen_before(&feats) {
+            return self.known(i, lesson, Verdict { how: "seen before", ..verdict });
+        }
         if let Some(i) = self.duplicate_of(&added) {
             return self.known(i, lesson, Verdict { how: "duplicate check", ..verdict });
         }
         self.learn(lesson, verdict)
     }
 
+    /// The class that already holds at least half of these crops, feature for feature: the same
+    /// footage reviewed again (an archive re-processed with its library) finds its own crops,
+    /// which the classifier may not have been trained on (it takes at most
+    /// `crops_per_class` a class) and, among overlapping classes, may doubt.
+    fn seen_before(&self, feats: &[Vec<f64>]) -> Option<usize> {
+        self.classes
+            .iter()
+            .enumerate()
+            .map(|(i, c)| (i, feats.iter().filter(|f| c.features.iter().any(|g| same_features(f, g))).count()))
+            .filter(|&(_, n)| n > 0 && 2 * n >= feats.len())
+            .max_by_key(|&(_, n)| n)
+            .map(|(i, _)| i)
+    }
+
     fn known(&mut self, i: usize, lesson: Lesson, verdict: Verdict) -> Result<Decision, KnowledgeError> {
-        if self.settings.learn_known {
-            let crops = stored_crops(&lesson);
+        // Crops the class holds already (the same footage seen again) are not stored twice.
+        let fresh: Vec<bool> = lesson.feats.iter().map(|f| !self.classes[i].features.iter().any(|g| same_features(f, g))).collect();
+        if self.settings.learn_known && fresh.contains(&true) {
+            let crops: Vec<StoredCrop> = stored_crops(&lesson).into_iter().zip(&fresh).filter(|(_, &f)| f).map(|(c, _)| c).collect();
             if let Some(s) = &self.store {
                 s.add_object(self.classes[i].id, &crops)?;
             }
             let c = &mut self.classes[i];
-            c.features.extend(lesson.feats.iter().cloned());
-            c.added.extend(lesson.added.iter().cloned());
-            c.groups.extend(std::iter::repeat_n(group_of(lesson.key), lesson.feats.len()));
+            for ((f, a), _) in lesson.feats.iter().zip(lesson.added).zip(&fresh).filter(|(_, &f)| f) {
+                c.features.push(f.clone());
+                c.added.push(a.clone());
+                c.groups.push(group_of(lesson.key));
+            }
             self.retrain();
         } else if let Some(s) = &self.store {
             s.count_object(self.classes[i].id)?;
@@ -626,5 +653,33 @@ mod tests {
         let d = k.decide(Path::new("dive.mp4"), &t).unwrap();
         assert_eq!((d.how, d.crops_used, d.is_new), ("no views", 0, false));
         assert!(k.class_names().is_empty());
+    }
+
+    /// The same footage reviewed again with its library (an archive re-processed): every object
+    /// is known, as the class it became, and the library gains no class and no crop.
+    #[test]
+    fn footage_reviewed_again_finds_its_own_objects_known() {
+        let dir = tempfile::tempdir().unwrap();
+        let kb = dir.path().join("kb.sqlite");
+        let video = Path::new("dive.mp4");
+        // Look-alike seabed patches: the classifier cannot tell them apart with confidence.
+        let patch = |shade: u8| move |x: usize, y: usize| if (x / 8 + y / 8) % 2 == 0 { [40 + shade, 110, 100] } else { [44 + shade, 108, 102] };
+        let tracks: Vec<Track> = (0..6).map(|i| track(i + 1, 6, 40 + i, patch(i as u8))).collect();
+        let first: Vec<String> = {
+            let mut k = knowledge(Some(&kb));
+            let d: Vec<String> = tracks.iter().map(|t| k.decide(video, t).unwrap().class).collect();
+            k.settle().unwrap();
+            d
+        };
+        let before = KnowledgeStore::open(&kb).unwrap().classes().unwrap();
+        let mut k = knowledge(Some(&kb));
+        for (t, class) in tracks.iter().zip(&first) {
+            let d = k.decide(video, t).unwrap();
+            assert!(!d.is_new && &d.class == class, "{d:?} (first: {class})");
+        }
+        k.settle().unwrap();
+        let after = KnowledgeStore::open(&kb).unwrap().classes().unwrap();
+        assert_eq!(before.len(), after.len());
+        assert_eq!(before.iter().map(|c| c.crops.len()).sum::<usize>(), after.iter().map(|c| c.crops.len()).sum::<usize>());
     }
 }

@@ -24,10 +24,11 @@ pub struct SvmSettings {
 
 impl Default for SvmSettings {
     /// Chosen by `eval-classifier --grid` on 14 synth dives (3-fold cross-validation over 247
-    /// training objects of 12 classes): C = 1, gamma = 0.003 gave 58.8 %, the thesis's C = 10
-    /// with gamma = 0.001 58.6 %, gamma ≥ 0.03 at most 41.8 %.
+    /// training objects of 12 classes, the review's 71 features): C = 1 with gamma = 0.01 gave
+    /// 72.2 %, the thesis's C = 10 with gamma = 0.001 72.0 %, gamma ≥ 0.03 at most 66.7 %.
+    /// (With the earlier 167 features the grid had chosen C = 1, gamma = 0.003.)
     fn default() -> Self {
-        SvmSettings { c: 1.0, gamma: 0.003 }
+        SvmSettings { c: 1.0, gamma: 0.01 }
     }
 }
 
