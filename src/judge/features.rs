@@ -166,6 +166,22 @@ fn orientation(gx: f64, gy: f64) -> f64 {
     gy.atan2(gx).rem_euclid(std::f64::consts::PI)
 }
 
+/// Every pixel with a gradient: (x, y, unsigned orientation, magnitude).
+fn gradients(px: Pixel) -> impl Iterator<Item = (usize, usize, f64, f64)> + '_ {
+    let n = CROP_SIZE;
+    (0..n * n).filter_map(move |i| {
+        let (x, y) = (i % n, i / n);
+        let (gx, gy) = gradient(px, x, y);
+        let mag = gx.hypot(gy);
+        (mag > 0.0).then(|| (x, y, orientation(gx, gy), mag))
+    })
+}
+
+/// One of 8 bins over [0, π).
+fn bin8(angle: f64) -> usize {
+    ((angle / std::f64::consts::PI * 8.0) as usize).min(7)
+}
+
 fn normalised(c: &[f64]) -> impl Iterator<Item = f64> + '_ {
     let norm = c.iter().map(|v| v * v).sum::<f64>().sqrt() + 1e-3;
     c.iter().map(move |v| v / norm)
@@ -177,16 +193,8 @@ fn cell_hog(px: Pixel) -> Vec<f64> {
     let n = CROP_SIZE;
     let cell = n / 4;
     let mut hog = [[0.0f64; 8]; 16];
-    for y in 0..n {
-        for x in 0..n {
-            let (gx, gy) = gradient(px, x, y);
-            let mag = gx.hypot(gy);
-            if mag == 0.0 {
-                continue;
-            }
-            let bin = ((orientation(gx, gy) / std::f64::consts::PI * 8.0) as usize).min(7);
-            hog[(y / cell) * 4 + x / cell][bin] += mag;
-        }
+    for (x, y, o, mag) in gradients(px) {
+        hog[(y / cell) * 4 + x / cell][bin8(o)] += mag;
     }
     hog.iter().flat_map(|c| normalised(c).collect::<Vec<_>>()).collect()
 }
@@ -201,23 +209,14 @@ fn radial_hog(px: Pixel) -> Vec<f64> {
     let c = (n as f64 - 1.0) / 2.0;
     let mut rings = [[0.0f64; 8]; 3];
     let mut global = [0.0f64; 8];
-    for y in 0..n {
-        for x in 0..n {
-            let (gx, gy) = gradient(px, x, y);
-            let mag = gx.hypot(gy);
-            if mag == 0.0 {
-                continue;
-            }
-            let (dx, dy) = (x as f64 - c, y as f64 - c);
-            let r = dx.hypot(dy) / (n as f64 / 2.0);
-            let o = orientation(gx, gy);
-            global[((o / pi * 8.0) as usize).min(7)] += mag;
-            if r >= 1.0 || r < 1e-9 {
-                continue;
-            }
-            let rel = (o - orientation(dx, dy)).rem_euclid(pi);
-            rings[((r * 3.0) as usize).min(2)][((rel / pi * 8.0) as usize).min(7)] += mag;
+    for (x, y, o, mag) in gradients(px) {
+        global[bin8(o)] += mag;
+        let (dx, dy) = (x as f64 - c, y as f64 - c);
+        let r = dx.hypot(dy) / (n as f64 / 2.0);
+        if r >= 1.0 || r < 1e-9 {
+            continue;
         }
+        rings[((r * 3.0) as usize).min(2)][bin8((o - orientation(dx, dy)).rem_euclid(pi))] += mag;
     }
     let peak = (0..8).max_by(|&a, &b| global[a].total_cmp(&global[b])).unwrap_or(0);
     let turned: Vec<f64> = (0..8).map(|k| global[(peak + k) % 8]).collect();
