@@ -478,18 +478,21 @@ impl Knowledge {
     /// which the classifier may not have been trained on (it takes at most
     /// `crops_per_class` a class) and, among overlapping classes, may doubt.
     fn seen_before(&self, feats: &[Vec<f64>]) -> Option<usize> {
-        self.classes
-            .iter()
-            .enumerate()
-            .map(|(i, c)| (i, feats.iter().filter(|f| c.features.iter().any(|g| same_features(f, g))).count()))
+        (0..self.classes.len())
+            .map(|i| (i, self.held_by(i, feats).iter().filter(|&&h| h).count()))
             .filter(|&(_, n)| n > 0 && 2 * n >= feats.len())
             .max_by_key(|&(_, n)| n)
             .map(|(i, _)| i)
     }
 
+    /// For each crop (by its features), whether class `i` holds it already.
+    fn held_by(&self, i: usize, feats: &[Vec<f64>]) -> Vec<bool> {
+        feats.iter().map(|f| self.classes[i].features.iter().any(|g| same_features(f, g))).collect()
+    }
+
     fn known(&mut self, i: usize, lesson: Lesson, verdict: Verdict) -> Result<Decision, KnowledgeError> {
         // Crops the class holds already (the same footage seen again) are not stored twice.
-        let fresh: Vec<bool> = lesson.feats.iter().map(|f| !self.classes[i].features.iter().any(|g| same_features(f, g))).collect();
+        let fresh: Vec<bool> = self.held_by(i, lesson.feats).iter().map(|&h| !h).collect();
         if self.settings.learn_known && fresh.contains(&true) {
             let crops: Vec<StoredCrop> = stored_crops(&lesson).into_iter().zip(&fresh).filter(|(_, &f)| f).map(|(c, _)| c).collect();
             if let Some(s) = &self.store {
