@@ -167,7 +167,7 @@ fn orientation(gx: f64, gy: f64) -> f64 {
 }
 
 /// Every pixel with a gradient: (x, y, unsigned orientation, magnitude).
-fn gradients(px: Pixel) -> impl Iterator<Item = (usize, usize, f64, f64)> + '_ {
+fn gradients(px: Pixel<'_>) -> impl Iterator<Item = (usize, usize, f64, f64)> + '_ {
     let n = CROP_SIZE;
     (0..n * n).filter_map(move |i| {
         let (x, y) = (i % n, i / n);

@@ -14,7 +14,7 @@ use std::time::Instant;
 use serde::Serialize;
 
 use super::env::state;
-use super::features::features;
+use super::features::{features, FEATURES};
 use super::stop_rule::{greedy, DenseBaseline, StopRule, ThresholdRule, KNOWN, LOOK};
 use super::svm::{Classifier, Judgement, Sample, SvmError, SvmSettings};
 use crate::store::{KnowledgeStore, StoreError, StoredCrop};
@@ -262,13 +262,23 @@ impl Knowledge {
         let store = path.map(KnowledgeStore::open).transpose()?;
         let mut classes = Vec::new();
         if let Some(s) = &store {
-            let recompute = s.meta("features_version")?.as_deref().is_some_and(|v| v != FEATURES_VERSION);
-            for c in s.classes()? {
-                let feats: Vec<Vec<f64>> = c.crops.iter().map(|k| if recompute || k.features.is_empty() { features(&k.rgb) } else { k.features.clone() }).collect();
+            // Features of another version (or of the wrong length: a library written while
+            // the version was set but the stored vectors were not) are computed again and
+            // written back, so that the file never mixes two kinds.
+            let mut stored = s.classes()?;
+            let stale = s.meta("features_version")?.as_deref() != Some(FEATURES_VERSION)
+                || stored.iter().flat_map(|c| &c.crops).any(|k| k.features.len() != FEATURES);
+            if stale && stored.iter().any(|c| !c.crops.is_empty()) {
+                s.recompute_features(features, FEATURES_VERSION)?;
+                stored = s.classes()?;
+            } else {
+                s.set_meta("features_version", FEATURES_VERSION)?;
+            }
+            for c in stored {
+                let feats: Vec<Vec<f64>> = c.crops.iter().map(|k| k.features.clone()).collect();
                 let added = c.crops.iter().zip(&feats).map(|(k, f)| added_features(&k.rgb, f)).collect();
                 classes.push(LibClass { id: c.id, name: c.name, groups: c.crops.iter().map(|k| group_of(&k.object_key)).collect(), features: feats, added });
             }
-            s.set_meta("features_version", FEATURES_VERSION)?;
         }
         let mut k = Knowledge { store, classes, next_unknown: 1, classifier: None, pending: None, dirty: false, changes: 0, policy, settings, retrainings: 0, extensions: 0, retrain_seconds: 0.0 };
         k.retrain();
@@ -684,5 +694,45 @@ mod tests {
         let after = KnowledgeStore::open(&kb).unwrap().classes().unwrap();
         assert_eq!(before.len(), after.len());
         assert_eq!(before.iter().map(|c| c.crops.len()).sum::<usize>(), after.iter().map(|c| c.crops.len()).sum::<usize>());
+    }
+
+    /// A library written with other features (version 1: 167 numbers a crop) is brought to this
+    /// version on open — its stored vectors too, so that the next open does not find the
+    /// version set and the old vectors left (which made the SVM panic on mismatched lengths) —
+    /// and so is one already in that broken state.
+    #[test]
+    fn a_library_with_features_of_another_version_is_brought_up_to_date() {
+        let dir = tempfile::tempdir().unwrap();
+        let kb = dir.path().join("kb.sqlite");
+        let video = Path::new("dive.mp4");
+        for broken_version in ["1", FEATURES_VERSION] {
+            let _ = std::fs::remove_file(&kb);
+            {
+                let store = KnowledgeStore::open(&kb).unwrap();
+                for (i, f) in [disc as fn(usize, usize) -> [u8; 3], stripes, ring].into_iter().enumerate() {
+                    let t = track(i as u64 + 1, 4, i as u64, f);
+                    let crops: Vec<StoredCrop> = t
+                        .crops
+                        .iter()
+                        .map(|c| StoredCrop { object_key: format!("old#{i}"), width: CROP_SIZE as u32, height: CROP_SIZE as u32, rgb: c.rgb.clone(), features: vec![0.5; 167], video: None, frame_index: None, time_s: None })
+                        .collect();
+                    store.add_numbered_class("unknown", "2026-01-01T00:00:00Z", None, None, &crops).unwrap();
+                }
+                store.set_meta("features_version", broken_version).unwrap();
+            }
+            for _ in 0..2 {
+                let mut k = knowledge(Some(&kb));
+                let d = k.decide(video, &track(9, 6, 9, disc)).unwrap();
+                assert!(!d.class.is_empty(), "{d:?}");
+                k.settle().unwrap();
+            }
+            let store = KnowledgeStore::open(&kb).unwrap();
+            assert_eq!(store.meta("features_version").unwrap().as_deref(), Some(FEATURES_VERSION));
+            for c in store.classes().unwrap() {
+                for k in &c.crops {
+                    assert_eq!(k.features, features(&k.rgb), "class {} (written as version {broken_version})", c.name);
+                }
+            }
+        }
     }
 }

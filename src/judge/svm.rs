@@ -40,6 +40,8 @@ pub enum SvmError {
     EmptyClass(String),
     #[error("training the SVM of class {class}: {reason}")]
     Fit { class: String, reason: String },
+    #[error("samples of {0} and of {1} features cannot train one classifier")]
+    MixedLengths(usize, usize),
 }
 
 /// A labelled sample: features and class index.
@@ -94,6 +96,9 @@ impl Classifier {
             }
         }
         let dims = samples[0].x.len();
+        if let Some(s) = samples.iter().find(|s| s.x.len() != dims) {
+            return Err(SvmError::MixedLengths(dims, s.x.len()));
+        }
         let n = samples.len() as f64;
         let mut mean = vec![0.0; dims];
         let mut sd = vec![0.0; dims];
@@ -124,6 +129,9 @@ impl Classifier {
         let k = self.classes.len();
         if !samples.iter().any(|s| s.class == k) {
             return Err(SvmError::EmptyClass(name.to_string()));
+        }
+        if let Some(s) = samples.iter().find(|s| s.x.len() != self.mean.len()) {
+            return Err(SvmError::MixedLengths(self.mean.len(), s.x.len()));
         }
         let z: Vec<Vec<f64>> = samples.iter().map(|s| standardise(&s.x, &self.mean, &self.sd)).collect();
         let held = held_out(k + 1, samples);
@@ -272,6 +280,14 @@ mod tests {
             assert_eq!(three.judge(&[c[0], c[1]]).class, k, "centre {k}");
         }
         assert!(matches!(clf.with_new_class("d", &two), Err(SvmError::EmptyClass(_))));
+    }
+
+    #[test]
+    fn samples_of_two_feature_lengths_are_an_error_not_a_panic() {
+        let mut samples = three_clusters(1);
+        samples[3].x.push(0.0);
+        let names: Vec<String> = ["a", "b", "c"].iter().map(|s| s.to_string()).collect();
+        assert!(matches!(Classifier::train(&names, &samples, SvmSettings::default()), Err(SvmError::MixedLengths(..))));
     }
 
     #[test]

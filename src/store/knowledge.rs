@@ -220,6 +220,29 @@ impl KnowledgeStore {
         })
     }
 
+    /// Computes every crop's features again with `f` and stores them, with `version` as the
+    /// library's features version, in one write transaction: after a change of the feature
+    /// definition the file holds one kind of vector only.
+    pub fn recompute_features(&self, f: impl Fn(&[u8]) -> Vec<f64>, version: &str) -> Result<usize, StoreError> {
+        self.rt.block_on(async {
+            let mut tx = self.pool.begin_with("BEGIN IMMEDIATE").await.map_err(|e| self.err(e))?;
+            let rows = sqlx::query("SELECT id, rgb FROM crops").fetch_all(&mut *tx).await.map_err(|e| self.err(e))?;
+            for r in &rows {
+                let id: i64 = r.get(0);
+                let rgb: Vec<u8> = r.get(1);
+                let bytes: Vec<u8> = f(&rgb).iter().flat_map(|v| v.to_le_bytes()).collect();
+                sqlx::query("UPDATE crops SET features = ? WHERE id = ?").bind(bytes).bind(id).execute(&mut *tx).await.map_err(|e| self.err(e))?;
+            }
+            sqlx::query("INSERT INTO meta(key, value) VALUES ('features_version', ?) ON CONFLICT(key) DO UPDATE SET value = excluded.value")
+                .bind(version)
+                .execute(&mut *tx)
+                .await
+                .map_err(|e| self.err(e))?;
+            tx.commit().await.map_err(|e| self.err(e))?;
+            Ok(rows.len())
+        })
+    }
+
     /// Counts an object labelled with a class.
     pub fn count_object(&self, class_id: i64) -> Result<(), StoreError> {
         self.add_object(class_id, &[])
