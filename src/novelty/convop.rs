@@ -17,6 +17,8 @@
 use candle_core::{CpuStorage, CustomOp2, Layout, Result, Shape, Tensor};
 use rayon::prelude::*;
 
+use super::fast::matmul;
+
 /// `x` (n, c_in, h, w) convolved with `w` (c_out, c_in, k, k), as candle's `conv2d` (dilation 1,
 /// one group), computed as im2col + gemm forward and backward.
 pub fn conv2d(x: &Tensor, w: &Tensor, padding: usize, stride: usize) -> Result<Tensor> {
@@ -27,39 +29,6 @@ pub fn conv2d(x: &Tensor, w: &Tensor, padding: usize, stride: usize) -> Result<T
 /// candle's `conv_transpose2d` (dilation 1), computed as gemm + col2im forward and backward.
 pub fn conv_transpose2d(x: &Tensor, w: &Tensor, padding: usize, output_padding: usize, stride: usize) -> Result<Tensor> {
     x.apply_op2(w, ConvTOp { padding, output_padding, stride })
-}
-
-/// dst (m × n, row-major, overwritten or accumulated) = lhs · rhs with explicit strides
-/// (column stride, row stride), single-threaded (callers parallelise over images).
-#[allow(clippy::too_many_arguments)]
-fn gemm_into(m: usize, n: usize, k: usize, dst: &mut [f32], accumulate: bool, lhs: &[f32], lhs_cs: usize, lhs_rs: usize, rhs: &[f32], rhs_cs: usize, rhs_rs: usize) {
-    assert!(dst.len() >= m * n);
-    assert!(m == 0 || k == 0 || lhs.len() > (m - 1) * lhs_rs + (k - 1) * lhs_cs);
-    assert!(n == 0 || k == 0 || rhs.len() > (k - 1) * rhs_rs + (n - 1) * rhs_cs);
-    // SAFETY: the assertions above bound every element the strides address.
-    unsafe {
-        gemm::gemm(
-            m,
-            n,
-            k,
-            dst.as_mut_ptr(),
-            1,
-            n as isize,
-            accumulate,
-            lhs.as_ptr(),
-            lhs_cs as isize,
-            lhs_rs as isize,
-            rhs.as_ptr(),
-            rhs_cs as isize,
-            rhs_rs as isize,
-            1.0,
-            1.0,
-            false,
-            false,
-            false,
-            gemm::Parallelism::None,
-        );
-    }
 }
 
 /// Geometry of one convolution: input (c, h, w), kernel k0×k1, stride, padding, and the grid of
@@ -152,7 +121,7 @@ fn conv_forward(x: &[f32], (n, c_in, h, w): (usize, usize, usize, usize), kern: 
         let mut cols = vec![0.0f32; kk * ohw];
         im2col(&x[b * c_in * hw..(b + 1) * c_in * hw], g, &mut cols);
         // out (c_out × ohw) = w (c_out × kk) · cols (kk × ohw)
-        gemm_into(c_out, ohw, kk, dst, false, kern, 1, kk, &cols, 1, ohw);
+        matmul(c_out, ohw, kk, dst, kern, 1, kk as isize, &cols, 1, ohw as isize);
     });
     Ok((out, Shape::from((n, c_out, g.oh, g.ow))))
 }
@@ -169,7 +138,7 @@ fn convt_forward(x: &[f32], (n, c_in, h, w): (usize, usize, usize, usize), kern:
     out.par_chunks_mut(c_out * ohw).enumerate().for_each(|(b, dst)| {
         // cols (r × hw) = wᵀ (r × c_in) · x (c_in × hw); w is (c_in × r) row-major.
         let mut cols = vec![0.0f32; r * hw];
-        gemm_into(r, hw, c_in, &mut cols, false, kern, r, 1, &x[b * c_in * hw..(b + 1) * c_in * hw], 1, hw);
+        matmul(r, hw, c_in, &mut cols, kern, r as isize, 1, &x[b * c_in * hw..(b + 1) * c_in * hw], 1, hw as isize);
         col2im(&cols, g, dst);
     });
     Ok((out, Shape::from((n, c_out, oh, ow))))
@@ -186,7 +155,7 @@ fn kernel_grad(a: &[f32], m: usize, src: &[f32], g: Geom, n: usize) -> Vec<f32> 
         let mut cols = vec![0.0f32; r * q];
         im2col(&src[b * src_len..(b + 1) * src_len], g, &mut cols);
         let mut acc = vec![0.0f32; m * r];
-        gemm_into(m, r, q, &mut acc, false, &a[b * m * q..(b + 1) * m * q], 1, q, &cols, q, 1);
+        matmul(m, r, q, &mut acc, &a[b * m * q..(b + 1) * m * q], 1, q as isize, &cols, q as isize, 1);
         acc
     };
     (0..n).into_par_iter().map(partial).reduce(|| vec![0.0f32; m * r], |mut x, y| {

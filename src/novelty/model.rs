@@ -155,7 +155,7 @@ impl Autoencoder {
     pub fn encode(&self, x: &Tensor) -> candle_core::Result<Tensor> {
         let mut h = x.clone();
         for c in &self.enc {
-            h = conv(c, &h, 1, 2)?.relu()?;
+            h = conv(c, &h)?.relu()?;
         }
         match &self.latent {
             Some((l, _)) => l.forward(&h.flatten_from(1)?),
@@ -166,7 +166,7 @@ impl Autoencoder {
     pub fn forward(&self, x: &Tensor) -> candle_core::Result<Tensor> {
         let mut h = x.clone();
         for c in &self.enc {
-            h = conv(c, &h, 1, 2)?.relu()?;
+            h = conv(c, &h)?.relu()?;
         }
         if let Some((l, e)) = &self.latent {
             let (c, hh, ww) = self.config.bottleneck();
@@ -174,17 +174,18 @@ impl Autoencoder {
             h = e.forward(&l.forward(&h.flatten_from(1)?)?)?.relu()?.reshape((b, c, hh, ww))?;
         }
         for d in &self.dec {
-            let y = convop::conv_transpose2d(&h, d.weight(), 1, 1, 2)?;
+            let k = d.config();
+            let y = convop::conv_transpose2d(&h, d.weight(), k.padding, k.output_padding, k.stride)?;
             h = with_bias(y, d.bias())?.relu()?;
         }
-        candle_nn::ops::sigmoid(&conv(&self.out, &h, 1, 1)?)
+        candle_nn::ops::sigmoid(&conv(&self.out, &h)?)
     }
 }
 
-/// A convolution layer's forward pass through [`convop::conv2d`] (same result as candle's,
-/// a faster backward pass).
-fn conv(c: &Conv2d, x: &Tensor, padding: usize, stride: usize) -> candle_core::Result<Tensor> {
-    with_bias(convop::conv2d(x, c.weight(), padding, stride)?, c.bias())
+/// A convolution layer's forward pass through [`convop::conv2d`] with the layer's padding and
+/// stride (same result as candle's, a faster backward pass).
+fn conv(c: &Conv2d, x: &Tensor) -> candle_core::Result<Tensor> {
+    with_bias(convop::conv2d(x, c.weight(), c.config().padding, c.config().stride)?, c.bias())
 }
 
 fn with_bias(y: Tensor, bias: Option<&Tensor>) -> candle_core::Result<Tensor> {
