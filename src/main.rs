@@ -320,6 +320,10 @@ struct EvalArgs {
     /// (same budget), its threshold from that video's own errors (the percentile rule).
     #[arg(long, conflicts_with_all = ["sweep", "threshold", "write_model"])]
     self_fit: bool,
+    /// Score each video at its own threshold from the percentile rule (as the review picks one
+    /// without ground truth), with the model as it is (no fit).
+    #[arg(long, conflicts_with_all = ["self_fit", "sweep", "threshold", "write_model"])]
+    own_threshold: bool,
     /// Synth output folders with ground truth.
     #[arg(long, required = true, num_args = 1.., value_name = "DIR")]
     truth: Vec<PathBuf>,
@@ -335,6 +339,7 @@ struct EvalArgs {
     /// Subtract each dive's usual error at each position (median over its frames).
     #[arg(long)]
     baseline: bool,
+
     /// Weight of colour against brightness in the difference (0 = brightness only; instead of
     /// the model's).
     #[arg(long, value_name = "K", conflicts_with = "rgb_mean")]
@@ -694,17 +699,28 @@ fn run_eval(args: EvalArgs, quiet: bool) -> Result<ExitCode> {
         }
         set
     } else {
-        EvalSet::build(&det, &args.truth, !args.no_overlay_exclusion, &progress)?
+        let mut set = EvalSet::build(&det, &args.truth, !args.no_overlay_exclusion, &progress)?;
+        if args.own_threshold {
+            let ts = set.set_own_thresholds(|maps| vip_review::novelty::threshold::unsupervised_threshold(maps).0);
+            for (dir, t) in args.truth.iter().zip(ts) {
+                println!("{}: threshold {t:.1} (percentile rule)", dir.display());
+            }
+        }
+        set
     };
     progress.finish();
     let reports = if args.sweep {
         set.sweep(&det.settings.mask, SWEEP)
-    } else if args.self_fit {
+    } else if args.self_fit || args.own_threshold {
         vec![set.evaluate_own(&det.settings.mask)]
     } else {
         vec![set.evaluate(&det.settings.mask)]
     };
-    let how = if args.self_fit { ", fitted to each video (threshold column: the mean of theirs)" } else { "" };
+    let how = match (args.self_fit, args.own_threshold) {
+        (true, _) => ", fitted to each video (threshold column: the mean of theirs)",
+        (_, true) => ", each video at its own threshold (threshold column: the mean of theirs)",
+        _ => "",
+    };
     println!("model {model_name} ({}){how}, {} frames from {} folders", det.config().describe(), set.frame_count(), args.truth.len());
     println!("{:>9} {:>15} {:>10} {:>7} {:>7} {:>7} {:>8}", "threshold", "dice(objects)", "dice(all)", "FPR", "FNR", "AUROC", "recall");
     for r in &reports {

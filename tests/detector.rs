@@ -139,6 +139,25 @@ fn eval_detector_self_fit_gives_each_video_its_own_threshold() {
     // A sweep is a choice made with ground truth: not mixed with the footage's own thresholds.
     let out = Command::new(common::bin()).args(["eval-detector", "--self-fit", "--sweep", "--truth", a.path().to_str().unwrap()]).output().unwrap();
     assert!(!out.status.success());
+    // --own-threshold: the model as it is, each video at the percentile rule's threshold of
+    // its own maps.
+    let out = Command::new(common::bin())
+        .args(["eval-detector", "--own-threshold", "--model", model.to_str().unwrap(), "--truth", a.path().to_str().unwrap(), b.path().to_str().unwrap()])
+        .args(["--json", json.to_str().unwrap(), "-q"])
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    let own: Vec<f64> = stdout
+        .lines()
+        .filter(|l| l.contains("(percentile rule)"))
+        .map(|l| l.split("threshold ").nth(1).unwrap().split(' ').next().unwrap().parse().unwrap())
+        .collect();
+    assert_eq!(own.len(), 2, "one threshold a video: {stdout}");
+    assert!(own.iter().all(|t| (5.0..=200.0).contains(t)), "{own:?}");
+    let reports: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    let r = &reports.as_array().unwrap()[0];
+    assert!((r["threshold"].as_f64().unwrap() - (own[0] + own[1]) / 2.0).abs() < 0.1, "{r} vs {own:?}");
 }
 
 #[test]

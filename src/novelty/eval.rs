@@ -161,6 +161,19 @@ impl EvalSet {
         EvalSet { frames: Vec::new(), truth_size: (0, 0), excludes: Vec::new(), objects: HashMap::new(), dirs: Vec::new(), own_thresholds: Vec::new() }
     }
 
+    /// Gives each folder its own threshold from `rule` applied to its thresholded maps (overlay
+    /// pixels zeroed), as the review picks one without ground truth; returns them.
+    pub fn set_own_thresholds(&mut self, rule: impl Fn(&[Map]) -> f32) -> Vec<f32> {
+        let mut out = Vec::with_capacity(self.dirs.len());
+        for k in 0..self.dirs.len() {
+            let maps: Vec<Map> = self.frames.iter().filter(|f| f.dir == k).map(|f| f.diff.without(self.excludes[k].as_ref())).collect();
+            let t = rule(&maps);
+            self.own_thresholds[k] = Some(t);
+            out.push(t);
+        }
+        out
+    }
+
     /// The figures at one set of mask parameters.
     pub fn evaluate(&self, p: &MaskParams) -> EvalReport {
         self.evaluate_with(p, false)

@@ -16,6 +16,19 @@ impl Map {
         Map { width, height, data: vec![0.0; width * height] }
     }
 
+    /// This map with the `exclude`d (overlay) pixels zeroed, so they set no threshold.
+    pub fn without(&self, exclude: Option<&Mask>) -> Map {
+        let mut m = self.clone();
+        if let Some(ex) = exclude {
+            for (v, &e) in m.data.iter_mut().zip(&ex.data) {
+                if e {
+                    *v = 0.0;
+                }
+            }
+        }
+        m
+    }
+
     #[inline]
     pub fn at(&self, x: usize, y: usize) -> f32 {
         self.data[y * self.width + x]

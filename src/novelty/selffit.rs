@@ -109,7 +109,7 @@ pub fn fit_to_footage(det: &mut Detector, frames: &[Frame], budget: &FitBudget, 
     det.exclude = exclude;
     det.learn_baseline(frames)?;
     let maps: Vec<super::mask::Map> = det.difference_maps(&refs)?.iter().map(|d| det.anomaly_map(d)).collect();
-    let (threshold, normal) = unsupervised_threshold(&masked(&maps, det));
+    let (threshold, normal) = unsupervised_threshold(&maps.iter().map(|m| m.without(det.exclude.as_ref())).collect::<Vec<_>>());
     det.settings.mask.threshold = threshold;
     det.settings.threshold_rule = "percentile".into();
     Ok(FitReport {
@@ -127,21 +127,3 @@ pub fn fit_to_footage(det: &mut Detector, frames: &[Frame], budget: &FitBudget, 
     })
 }
 
-/// Difference maps with excluded (overlay) pixels zeroed, so they do not set the threshold.
-fn masked(maps: &[super::mask::Map], det: &Detector) -> Vec<super::mask::Map> {
-    match &det.exclude {
-        None => maps.to_vec(),
-        Some(ex) => maps
-            .iter()
-            .map(|m| {
-                let mut m = m.clone();
-                for (v, &e) in m.data.iter_mut().zip(&ex.data) {
-                    if e {
-                        *v = 0.0;
-                    }
-                }
-                m
-            })
-            .collect(),
-    }
-}
