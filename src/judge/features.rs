@@ -3,8 +3,10 @@
 //!
 //! - colour of the object against its surroundings: mean and spread of R, G, B in the crop's
 //!   centre, less those of its border ring (the seabed around it), which cancels most of the
-//!   water's colour cast (6 + 3 values);
-//! - a hue histogram of the centre weighted by saturation (12) and a brightness histogram (8);
+//!   water's colour cast (6 values), and the centre's mean colour relative to the border (3);
+//! - a hue histogram of the centre weighted by saturation (12) and a brightness histogram (8),
+//!   both of the centre's pixels relative to the seabed around (each channel over the border
+//!   ring's mean), so that a crab in green water has the hue of the same crab in blue water;
 //! - gradient orientations, magnitude-weighted, that do not change when the object turns: in
 //!   three rings about the crop's centre, each gradient's orientation relative to the radius
 //!   through it (8 bins a ring), and the whole crop's orientation histogram turned to start at
@@ -51,27 +53,39 @@ pub fn features_with(rgb: &[u8], gradients: Gradients) -> Vec<f64> {
     // The crop holds the object's box enlarged by 1.25: the centre is mostly object, the outer
     // eighth on each side mostly seabed.
     let ring = n / 8;
-    let (mut cs, mut cs2, mut cn) = ([0.0f64; 3], [0.0f64; 3], 0.0);
+    let border = |x: usize, y: usize| x < ring || y < ring || x >= n - ring || y >= n - ring;
     let (mut bs, mut bn) = ([0.0f64; 3], 0.0);
+    for y in 0..n {
+        for x in (0..n).filter(|&x| border(x, y)) {
+            let p = px(x, y);
+            for c in 0..3 {
+                bs[c] += p[c];
+            }
+            bn += 1.0;
+        }
+    }
+    // Hue and brightness are read relative to the seabed around the object (each channel over
+    // the border ring's mean, von Kries style): the water's colour cast and the lamps' falloff
+    // multiply every channel, and a crab in green water is otherwise another hue than the same
+    // crab in blue water.
+    let white: [f64; 3] = std::array::from_fn(|c| 0.5 / (bs[c] / bn).max(0.02));
+    let (mut cs, mut cs2, mut cn) = ([0.0f64; 3], [0.0f64; 3], 0.0);
+    let mut rel = [0.0f64; 3];
     let mut hue = [0.0f64; 12];
     let mut val = [0.0f64; 8];
     for y in 0..n {
-        for x in 0..n {
+        for x in (0..n).filter(|&x| !border(x, y)) {
             let p = px(x, y);
-            let border = x < ring || y < ring || x >= n - ring || y >= n - ring;
-            if border {
-                for c in 0..3 {
-                    bs[c] += p[c];
-                }
-                bn += 1.0;
-                continue;
-            }
             for c in 0..3 {
                 cs[c] += p[c];
                 cs2[c] += p[c] * p[c];
             }
             cn += 1.0;
-            let (h, s, v) = hsv(p);
+            let q: [f64; 3] = std::array::from_fn(|c| (p[c] * white[c]).min(1.0));
+            for c in 0..3 {
+                rel[c] += q[c];
+            }
+            let (h, s, v) = hsv(q);
             hue[((h * 12.0) as usize).min(11)] += s;
             val[((v * 8.0) as usize).min(7)] += 1.0;
         }
@@ -83,7 +97,7 @@ pub fn features_with(rgb: &[u8], gradients: Gradients) -> Vec<f64> {
         out.push((cs2[c] / cn - m * m).max(0.0).sqrt());
     }
     for c in 0..3 {
-        out.push(cs[c] / cn);
+        out.push(rel[c] / cn);
     }
     let hs: f64 = hue.iter().sum::<f64>().max(1e-9);
     out.extend(hue.iter().map(|v| v / hs));
@@ -286,5 +300,21 @@ mod tests {
         assert_eq!(r1.len(), FEATURES);
         assert!(dist(&r1, &r2) < 0.05, "turned: {}", dist(&r1, &r2));
         assert!(dist(&c1, &c2) > 1.0, "the cell grid sees a different object: {}", dist(&c1, &c2));
+    }
+
+    /// The same object on the same seabed seen through greener, dimmer water: its hue and
+    /// brightness histograms and its colour relative to the seabed stay (they shifted with the
+    /// water before 2026-12-15, when hue and brightness were read from the raw pixels).
+    #[test]
+    fn a_colour_cast_on_object_and_seabed_leaves_hue_and_brightness_features() {
+        let disc = |cast: [f64; 3]| {
+            let tint = |p: [u8; 3]| -> [u8; 3] { std::array::from_fn(|c| (p[c] as f64 * cast[c]).round() as u8) };
+            crop(move |x, y| if (x as f64 - 32.0).hypot(y as f64 - 32.0) < 18.0 { tint([200, 90, 60]) } else { tint([120, 120, 110]) })
+        };
+        let (a, b) = (features(&disc([1.0, 1.0, 1.0])), features(&disc([0.55, 0.85, 0.7])));
+        // Relative colour (6..9), hue (9..21) and brightness (21..29) histograms.
+        let dist: f64 = a[6..29].iter().zip(&b[6..29]).map(|(x, y)| (x - y).powi(2)).sum::<f64>().sqrt();
+        assert!(dist < 0.05, "histograms moved by {dist}: {:?} vs {:?}", &a[6..29], &b[6..29]);
+        assert!((a[9..21].iter().sum::<f64>() - 1.0).abs() < 1e-9);
     }
 }

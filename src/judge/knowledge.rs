@@ -21,7 +21,7 @@ use crate::store::{KnowledgeStore, StoreError, StoredCrop};
 use crate::track::{Track, CROP_SIZE};
 
 /// Bumped when [`features`] changes: stored features of another version are recomputed.
-pub const FEATURES_VERSION: &str = "2";
+pub const FEATURES_VERSION: &str = "3";
 
 #[derive(Debug, thiserror::Error)]
 pub enum KnowledgeError {
