@@ -60,10 +60,11 @@ pub struct KnowledgeSettings {
 
 impl Default for KnowledgeSettings {
     /// Duplicate cosine 0.6: on three synth dives (cls-1…3, 119 objects of 12 classes,
-    /// `cargo run --release --example duplicate_cosine`) 27.2 % of same-class pairs of objects
-    /// reach it and 1.7 % of different-class pairs (0.5: 38.3 % and 4.3 %; 0.7: 16.2 % and
-    /// 0.6 %). The check is meant to be sure when it merges: a new kind wrongly merged is a
-    /// find lost. (With the earlier cell-grid features 0.5 gave 16.6 % and 1.6 %.)
+    /// `cargo run --release --example duplicate_cosine`) 22.8 % of same-class pairs of objects
+    /// reach it and 0.91 % of different-class pairs (0.5: 33.8 % and 2.3 %; 0.7: 15.8 % and
+    /// 0.31 %). The check is meant to be sure when it merges: a new kind wrongly merged is a
+    /// find lost. (With hue read from the raw pixels 0.6 gave 27.2 % and 1.7 %; with the
+    /// earlier cell-grid features 0.5 gave 16.6 % and 1.6 %.)
     fn default() -> Self {
         KnowledgeSettings { svm: SvmSettings::default(), duplicate_cosine: 0.6, crops_per_class: 24, learn_known: true, refresh_after: 8, wait_for_refresh: false }
     }
