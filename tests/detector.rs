@@ -112,6 +112,27 @@ fn eval_detector_reports_every_figure() {
     assert_eq!(tuned.settings.mask.threshold as f64, reports[0]["threshold"].as_f64().unwrap());
 }
 
+/// Runs `eval-detector MODE --model M --truth DIRS… --json J`; returns the per-video thresholds
+/// it printed ("(percentile rule)" lines) and the first report.
+fn eval_own(mode: &str, model: &std::path::Path, dirs: &[&std::path::Path], json: &std::path::Path) -> (Vec<f64>, serde_json::Value) {
+    let out = Command::new(common::bin())
+        .args(["eval-detector", mode, "--model", model.to_str().unwrap(), "--truth"])
+        .args(dirs.iter().map(|d| d.to_str().unwrap()))
+        .args(["--json", json.to_str().unwrap(), "-q"])
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    let own: Vec<f64> = stdout
+        .lines()
+        .filter(|l| l.contains("(percentile rule)"))
+        .map(|l| l.split("threshold ").nth(1).unwrap().split(' ').next().unwrap().parse().unwrap())
+        .collect();
+    assert_eq!(own.len(), dirs.len(), "one threshold a video: {stdout}");
+    let reports: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(json).unwrap()).unwrap();
+    (own, reports.as_array().unwrap()[0].clone())
+}
+
 #[test]
 fn eval_detector_self_fit_gives_each_video_its_own_threshold() {
     let dir = tempfile::tempdir().unwrap();
@@ -119,21 +140,7 @@ fn eval_detector_self_fit_gives_each_video_its_own_threshold() {
     let (a, _) = common::synth_clip(2.0, 35, 2, (160, 128), false);
     let (b, _) = common::synth_clip(2.0, 36, 2, (160, 128), true);
     let json = dir.path().join("eval.json");
-    let out = Command::new(common::bin())
-        .args(["eval-detector", "--self-fit", "--model", model.to_str().unwrap(), "--truth", a.path().to_str().unwrap(), b.path().to_str().unwrap()])
-        .args(["--json", json.to_str().unwrap(), "-q"])
-        .output()
-        .unwrap();
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
-    let stdout = String::from_utf8_lossy(&out.stdout);
-    let own: Vec<f64> = stdout
-        .lines()
-        .filter(|l| l.contains("(percentile rule)"))
-        .map(|l| l.split("threshold ").nth(1).unwrap().split(' ').next().unwrap().parse().unwrap())
-        .collect();
-    assert_eq!(own.len(), 2, "one fit a video: {stdout}");
-    let reports: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
-    let r = &reports.as_array().unwrap()[0];
+    let (own, r) = eval_own("--self-fit", &model, &[a.path(), b.path()], &json);
     assert!((r["threshold"].as_f64().unwrap() - (own[0] + own[1]) / 2.0).abs() < 0.1, "{r} vs {own:?}");
     assert_eq!(r["frames"].as_u64().unwrap(), 20, "both videos' masked frames");
     // A sweep is a choice made with ground truth: not mixed with the footage's own thresholds.
@@ -141,22 +148,8 @@ fn eval_detector_self_fit_gives_each_video_its_own_threshold() {
     assert!(!out.status.success());
     // --own-threshold: the model as it is, each video at the percentile rule's threshold of
     // its own maps.
-    let out = Command::new(common::bin())
-        .args(["eval-detector", "--own-threshold", "--model", model.to_str().unwrap(), "--truth", a.path().to_str().unwrap(), b.path().to_str().unwrap()])
-        .args(["--json", json.to_str().unwrap(), "-q"])
-        .output()
-        .unwrap();
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
-    let stdout = String::from_utf8_lossy(&out.stdout);
-    let own: Vec<f64> = stdout
-        .lines()
-        .filter(|l| l.contains("(percentile rule)"))
-        .map(|l| l.split("threshold ").nth(1).unwrap().split(' ').next().unwrap().parse().unwrap())
-        .collect();
-    assert_eq!(own.len(), 2, "one threshold a video: {stdout}");
+    let (own, r) = eval_own("--own-threshold", &model, &[a.path(), b.path()], &json);
     assert!(own.iter().all(|t| (5.0..=200.0).contains(t)), "{own:?}");
-    let reports: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
-    let r = &reports.as_array().unwrap()[0];
     assert!((r["threshold"].as_f64().unwrap() - (own[0] + own[1]) / 2.0).abs() < 0.1, "{r} vs {own:?}");
 }
 
