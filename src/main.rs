@@ -339,7 +339,6 @@ struct EvalArgs {
     /// Subtract each dive's usual error at each position (median over its frames).
     #[arg(long)]
     baseline: bool,
-
     /// Weight of colour against brightness in the difference (0 = brightness only; instead of
     /// the model's).
     #[arg(long, value_name = "K", conflicts_with = "rgb_mean")]
