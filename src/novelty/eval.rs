@@ -166,7 +166,7 @@ impl EvalSet {
     pub fn set_own_thresholds(&mut self, rule: impl Fn(&[Map]) -> f32) -> Vec<f32> {
         let mut out = Vec::with_capacity(self.dirs.len());
         for k in 0..self.dirs.len() {
-            let maps: Vec<Map> = self.frames.iter().filter(|f| f.dir == k).map(|f| f.diff.without(self.excludes[k].as_ref())).collect();
+            let maps: Vec<Map> = self.frames.iter().filter(|f| f.dir == k).map(|f| f.diff.clone().without(self.excludes[k].as_ref())).collect();
             let t = rule(&maps);
             self.own_thresholds[k] = Some(t);
             out.push(t);

@@ -17,16 +17,15 @@ impl Map {
     }
 
     /// This map with the `exclude`d (overlay) pixels zeroed, so they set no threshold.
-    pub fn without(&self, exclude: Option<&Mask>) -> Map {
-        let mut m = self.clone();
+    pub fn without(mut self, exclude: Option<&Mask>) -> Map {
         if let Some(ex) = exclude {
-            for (v, &e) in m.data.iter_mut().zip(&ex.data) {
+            for (v, &e) in self.data.iter_mut().zip(&ex.data) {
                 if e {
                     *v = 0.0;
                 }
             }
         }
-        m
+        self
     }
 
     #[inline]

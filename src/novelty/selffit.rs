@@ -108,8 +108,9 @@ pub fn fit_to_footage(det: &mut Detector, frames: &[Frame], budget: &FitBudget, 
     *det = Detector::from_tensors(cfg, tensors, settings)?;
     det.exclude = exclude;
     det.learn_baseline(frames)?;
-    let maps: Vec<super::mask::Map> = det.difference_maps(&refs)?.iter().map(|d| det.anomaly_map(d)).collect();
-    let (threshold, normal) = unsupervised_threshold(&maps.iter().map(|m| m.without(det.exclude.as_ref())).collect::<Vec<_>>());
+    // (overlay pixels zeroed, so they do not set the threshold)
+    let maps: Vec<super::mask::Map> = det.difference_maps(&refs)?.iter().map(|d| det.anomaly_map(d).without(det.exclude.as_ref())).collect();
+    let (threshold, normal) = unsupervised_threshold(&maps);
     det.settings.mask.threshold = threshold;
     det.settings.threshold_rule = "percentile".into();
     Ok(FitReport {
