@@ -143,36 +143,60 @@ impl FastAe {
 
     /// Reconstruction of one planar RGB image in [0, 1] (3 × height × width).
     pub fn forward(&self, x: &[f32], s: &mut Scratch) -> Vec<f32> {
-        let mut code = self.encode(x, s);
+        let stats = self.stats(x);
+        let mut code = self.encode(x, stats.as_ref(), s);
         if let Some((down, up)) = &self.dense {
             let z = dense_batch(down, &[code.as_slice()], false);
             code = dense_batch(up, &[z[0].as_slice()], true).pop().expect("one code");
         }
-        self.decode(&code, s)
+        self.decode(&code, stats.as_ref(), s)
+    }
+
+    /// Per-channel (mean, standard deviation) of a planar image when the model standardises its
+    /// input ([`AeConfig::normalise`], the same statistics as the candle model's).
+    fn stats(&self, x: &[f32]) -> Option<[(f32, f32); 3]> {
+        if !self.config.normalise {
+            return None;
+        }
+        let plane = x.len() / 3;
+        let mut st = [(0.0f32, 0.0f32); 3];
+        for (c, p) in x.chunks_exact(plane).enumerate() {
+            let mean = (p.iter().map(|&v| v as f64).sum::<f64>() / plane as f64) as f32;
+            let var = p.iter().map(|&v| ((v - mean) as f64).powi(2)).sum::<f64>() / plane as f64;
+            st[c] = (mean, (var.sqrt() as f32).max(super::model::NORM_MIN_SD));
+        }
+        Some(st)
     }
 
     /// Reconstructions of many images, in order: encoders and decoders frame by frame in
     /// parallel, the dense bottleneck as one matrix product for the whole batch (per frame it
     /// would stream its weights from memory once per frame).
     pub fn forward_batch(&self, xs: &[&[f32]]) -> Vec<Vec<f32>> {
-        let mut codes: Vec<Vec<f32>> = xs.par_iter().map(|x| with_scratch(|s| self.encode(x, s))).collect();
+        let stats: Vec<Option<[(f32, f32); 3]>> = xs.iter().map(|x| self.stats(x)).collect();
+        let mut codes: Vec<Vec<f32>> = xs.par_iter().zip(&stats).map(|(x, st)| with_scratch(|s| self.encode(x, st.as_ref(), s))).collect();
         if let Some((down, up)) = &self.dense {
             let refs: Vec<&[f32]> = codes.iter().map(|c| c.as_slice()).collect();
             let z = dense_batch(down, &refs, false);
             let zr: Vec<&[f32]> = z.iter().map(|c| c.as_slice()).collect();
             codes = dense_batch(up, &zr, true);
         }
-        codes.par_iter().map(|z| with_scratch(|s| self.decode(z, s))).collect()
+        codes.par_iter().zip(&stats).map(|(z, st)| with_scratch(|s| self.decode(z, st.as_ref(), s))).collect()
     }
 
     /// The encoder's output (the last stride-2 convolution's map, planar).
-    fn encode(&self, x: &[f32], s: &mut Scratch) -> Vec<f32> {
+    fn encode(&self, x: &[f32], stats: Option<&[(f32, f32); 3]>, s: &mut Scratch) -> Vec<f32> {
         let this = self;
-        dispatch!(encode_avx2, this, (x: &[f32], s: &mut Scratch) -> Vec<f32>, {
+        dispatch!(encode_avx2, this, (x: &[f32], stats: Option<&[(f32, f32); 3]>, s: &mut Scratch) -> Vec<f32>, {
             let (mut h, mut w) = (this.config.height, this.config.width);
             assert_eq!(x.len(), 3 * h * w, "input size");
             let mut len = x.len();
-            grow(&mut s.a, len).copy_from_slice(x);
+            let a = grow(&mut s.a, len);
+            a.copy_from_slice(x);
+            if let Some(st) = stats {
+                for (p, &(mean, sd)) in a.chunks_exact_mut(h * w).zip(st) {
+                    p.iter_mut().for_each(|v| *v = (*v - mean) / sd);
+                }
+            }
             for conv in &this.enc {
                 let n_out = conv.c_out * (h / 2) * (w / 2);
                 conv_s2(conv, &s.a[..len], h, w, grow(&mut s.b, n_out), &mut s.cols);
@@ -185,10 +209,11 @@ impl FastAe {
         })
     }
 
-    /// The decoder from a bottleneck map to the reconstruction (sigmoid output).
-    fn decode(&self, z: &[f32], s: &mut Scratch) -> Vec<f32> {
+    /// The decoder from a bottleneck map to the reconstruction (sigmoid output, or the linear
+    /// output mapped back with the input's statistics when the model standardises).
+    fn decode(&self, z: &[f32], stats: Option<&[(f32, f32); 3]>, s: &mut Scratch) -> Vec<f32> {
         let this = self;
-        dispatch!(decode_avx2, this, (z: &[f32], s: &mut Scratch) -> Vec<f32>, {
+        dispatch!(decode_avx2, this, (z: &[f32], stats: Option<&[(f32, f32); 3]>, s: &mut Scratch) -> Vec<f32>, {
             let (mut c, mut h, mut w) = this.config.bottleneck();
             let mut len = z.len();
             debug_assert_eq!(len, c * h * w);
@@ -204,7 +229,7 @@ impl FastAe {
             }
             debug_assert_eq!(c, this.out.c_in);
             let mut out = vec![0.0f32; 3 * h * w];
-            conv3x3_out(&this.out, &s.a[..len], h, w, &mut out, &mut s.cols);
+            conv3x3_out(&this.out, &s.a[..len], h, w, &mut out, &mut s.cols, stats);
             out
         })
     }
@@ -380,12 +405,13 @@ fn dense_batch(d: &Dense, xs: &[&[f32]], relu: bool) -> Vec<Vec<f32>> {
         .collect()
 }
 
-/// The output layer: 3×3 convolution, stride 1, padding 1, bias, sigmoid, to three channels,
+/// The output layer: 3×3 convolution, stride 1, padding 1, bias, then a sigmoid (or, with
+/// `affine`, each channel's value × sd + mean), to three channels,
 /// one output row at a time: the three input rows each channel needs are copied, zero-padded,
 /// into a small buffer (in L1), and blocks of 16 output pixels × 3 channels accumulate in
 /// registers over all taps before being stored once.
 #[inline(always)]
-fn conv3x3_out(c: &Conv, x: &[f32], h: usize, w: usize, out: &mut [f32], pad: &mut Vec<f32>) {
+fn conv3x3_out(c: &Conv, x: &[f32], h: usize, w: usize, out: &mut [f32], pad: &mut Vec<f32>, affine: Option<&[(f32, f32); 3]>) {
     const B: usize = 16;
     assert_eq!(c.c_out, 3, "the output layer has three channels");
     let plane = h * w;
@@ -402,11 +428,14 @@ fn conv3x3_out(c: &Conv, x: &[f32], h: usize, w: usize, out: &mut [f32], pad: &m
     #[cfg(target_arch = "x86_64")]
     let fma = std::is_x86_feature_detected!("avx2") && std::is_x86_feature_detected!("fma");
     for y in 0..h {
-        // Sigmoid of a block's accumulators into the three output planes at row y.
+        // A block's accumulators, through the sigmoid or the affine map, into the three output
+        // planes at row y.
         let store = |a0: &[f32; B], a1: &[f32; B], a2: &[f32; B], x0: usize, len: usize, out: &mut [f32]| {
             for (co, acc) in [a0, a1, a2].into_iter().enumerate() {
-                for (o, &v) in out[co * plane + y * w + x0..][..len].iter_mut().zip(acc) {
-                    *o = 1.0 / (1.0 + (-v).exp());
+                let dst = out[co * plane + y * w + x0..][..len].iter_mut().zip(acc);
+                match affine {
+                    Some(st) => dst.for_each(|(o, &v)| *o = v * st[co].1 + st[co].0),
+                    None => dst.for_each(|(o, &v)| *o = 1.0 / (1.0 + (-v).exp())),
                 }
             }
         };
@@ -554,5 +583,11 @@ mod tests {
     #[test]
     fn fast_path_matches_candle_for_the_convolutional_autoencoder() {
         check(AeConfig { width: 48, height: 32, ..AeConfig::cae_model1() });
+    }
+
+    #[test]
+    fn fast_path_matches_candle_for_models_that_standardise_each_frame() {
+        check(AeConfig { width: 64, height: 96, normalise: true, ..AeConfig::dae_model2() });
+        check(AeConfig { width: 48, height: 32, normalise: true, ..AeConfig::cae_model1() });
     }
 }

@@ -35,34 +35,49 @@ pub struct AeConfig {
     /// Input size (pixels); both must be divisible by 2^layers.
     pub width: usize,
     pub height: usize,
+    /// Each frame is standardised per channel (its own mean and standard deviation) before the
+    /// encoder, and the output layer's linear result is mapped back with the same statistics
+    /// (no sigmoid): the network learns the picture's structure, not the water's colour and
+    /// contrast. Files written before the option have it off.
+    #[serde(default)]
+    pub normalise: bool,
 }
+
+/// Floor of a channel's standard deviation (0–1 scale) in [`AeConfig::normalise`]: a flat
+/// picture is not blown up into its noise.
+pub const NORM_MIN_SD: f32 = 0.02;
 
 impl AeConfig {
     /// The thesis's "dAE Model 2" (filters 16, 32, 32, 64, 64; latent 256) at 224×224.
     pub fn dae_model2() -> Self {
-        AeConfig { family: Family::Dense, filters: vec![16, 32, 32, 64, 64], latent: 256, width: 224, height: 224 }
+        AeConfig { family: Family::Dense, filters: vec![16, 32, 32, 64, 64], latent: 256, width: 224, height: 224, normalise: false }
     }
 
     /// The thesis's "cAE Model 1" (filters 16, 8, 8, 8) at 224×224.
     pub fn cae_model1() -> Self {
-        AeConfig { family: Family::Conv, filters: vec![16, 8, 8, 8], latent: 0, width: 224, height: 224 }
+        AeConfig { family: Family::Conv, filters: vec![16, 8, 8, 8], latent: 0, width: 224, height: 224, normalise: false }
     }
 
-    /// A named preset: `dae2`, `dae2-512`, `cae1`, each optionally with `@WxH` (e.g.
-    /// `dae2@320x256`).
+    /// A named preset: `dae2`, `dae2-512`, `cae1`, each optionally with `+norm` (per-frame
+    /// standardisation, [`AeConfig::normalise`]) and `@WxH` (e.g. `dae2+norm@320x256`).
     pub fn preset(name: &str) -> Result<Self, String> {
         let (base, size) = match name.split_once('@') {
             Some((b, s)) => (b, Some(s)),
             None => (name, None),
         };
+        let (base, normalise) = match base.strip_suffix("+norm") {
+            Some(b) => (b, true),
+            None => (base, false),
+        };
         let mut cfg = match base {
             "dae2" => Self::dae_model2(),
             "dae2-512" => AeConfig { latent: 512, ..Self::dae_model2() },
-            "dae1" => AeConfig { family: Family::Dense, filters: vec![32, 64, 64], latent: 256, width: 224, height: 224 },
+            "dae1" => AeConfig { family: Family::Dense, filters: vec![32, 64, 64], latent: 256, width: 224, height: 224, normalise: false },
             "cae1" => Self::cae_model1(),
-            "cae2" => AeConfig { family: Family::Conv, filters: vec![16, 8, 8, 8, 8], latent: 0, width: 224, height: 224 },
-            other => return Err(format!("unknown model '{other}' (dae1, dae2, dae2-512, cae1, cae2, optionally @WxH)")),
+            "cae2" => AeConfig { family: Family::Conv, filters: vec![16, 8, 8, 8, 8], latent: 0, width: 224, height: 224, normalise: false },
+            other => return Err(format!("unknown model '{other}' (dae1, dae2, dae2-512, cae1, cae2, optionally +norm and @WxH)")),
         };
+        cfg.normalise = normalise;
         if let Some(s) = size {
             let (w, h) = crate::ingest::parse_size(s)?;
             cfg.width = w as usize;
@@ -108,8 +123,8 @@ impl AeConfig {
     pub fn describe(&self) -> String {
         let f: Vec<String> = self.filters.iter().map(|f| f.to_string()).collect();
         match self.family {
-            Family::Dense => format!("dAE [{}] latent {} at {}x{}", f.join(","), self.latent, self.width, self.height),
-            Family::Conv => format!("cAE [{}] at {}x{}", f.join(","), self.width, self.height),
+            Family::Dense => format!("dAE [{}] latent {} at {}x{}{}", f.join(","), self.latent, self.width, self.height, if self.normalise { ", per-frame standardised" } else { "" }),
+            Family::Conv => format!("cAE [{}] at {}x{}{}", f.join(","), self.width, self.height, if self.normalise { ", per-frame standardised" } else { "" }),
         }
     }
 }
@@ -153,7 +168,13 @@ impl Autoencoder {
 
     /// The encoder's output (the dense latent, or the last conv map flattened).
     pub fn encode(&self, x: &Tensor) -> candle_core::Result<Tensor> {
-        let mut h = x.clone();
+        let mut h = match self.config.normalise {
+            true => {
+                let (mean, sd) = frame_stats(x)?;
+                x.broadcast_sub(&mean)?.broadcast_div(&sd)?
+            }
+            false => x.clone(),
+        };
         for c in &self.enc {
             h = conv(c, &h)?.relu()?;
         }
@@ -164,7 +185,11 @@ impl Autoencoder {
     }
 
     pub fn forward(&self, x: &Tensor) -> candle_core::Result<Tensor> {
-        let mut h = x.clone();
+        let stats = if self.config.normalise { Some(frame_stats(x)?) } else { None };
+        let mut h = match &stats {
+            Some((mean, sd)) => x.broadcast_sub(mean)?.broadcast_div(sd)?,
+            None => x.clone(),
+        };
         for c in &self.enc {
             h = conv(c, &h)?.relu()?;
         }
@@ -178,8 +203,22 @@ impl Autoencoder {
             let y = convop::conv_transpose2d(&h, d.weight(), k.padding, k.output_padding, k.stride)?;
             h = with_bias(y, d.bias())?.relu()?;
         }
-        candle_nn::ops::sigmoid(&conv(&self.out, &h)?)
+        let y = conv(&self.out, &h)?;
+        match &stats {
+            Some((mean, sd)) => y.broadcast_mul(sd)?.broadcast_add(mean),
+            None => candle_nn::ops::sigmoid(&y),
+        }
     }
+}
+
+/// Per-image, per-channel mean and standard deviation (floored at [`NORM_MIN_SD`]) of NCHW
+/// images, each (N, C, 1, 1), held out of the gradient.
+fn frame_stats(x: &Tensor) -> candle_core::Result<(Tensor, Tensor)> {
+    let x = x.detach();
+    let mean = x.mean_keepdim(3)?.mean_keepdim(2)?;
+    let var = x.broadcast_sub(&mean)?.sqr()?.mean_keepdim(3)?.mean_keepdim(2)?;
+    let sd = var.sqrt()?.maximum(NORM_MIN_SD as f64)?;
+    Ok((mean, sd))
 }
 
 /// A convolution layer's forward pass through [`convop::conv2d`] with the layer's padding and

@@ -1,0 +1,17 @@
+//! Development aid: the review's crop features of every truth object of some synth folders, as
+//! CSV on stdout (dive, object key, class, crop index, then the features), for looking at the
+//! feature space outside the tool. `cargo run --release --example dump_features -- DIRS…`
+use vip_review::judge::eval::CropSet;
+use vip_review::judge::features::features;
+
+fn main() {
+    let dirs: Vec<std::path::PathBuf> = std::env::args().skip(1).map(Into::into).collect();
+    let set = CropSet::collect(&dirs, 5.0, 20).expect("crops");
+    for o in &set.objects {
+        for (i, c) in o.crops.iter().enumerate() {
+            let f = features(c);
+            let cols: Vec<String> = f.iter().map(|v| format!("{v:.6}")).collect();
+            println!("{},{},{},{},{}", o.key / 10_000, o.key, set.classes[o.class], i, cols.join(","));
+        }
+    }
+}
