@@ -372,7 +372,8 @@ struct TrainArgs {
     /// Where to write the model (safetensors; architecture and settings inside).
     #[arg(long, value_name = "FILE")]
     out: PathBuf,
-    /// Architecture: dae1, dae2, dae2-512, cae1, cae2, optionally @WxH (e.g. dae2@320x256).
+    /// Architecture: dae1, dae2, dae2-512, cae1, cae2, optionally +norm (each frame standardised
+    /// per channel; the shipped model is cae1+norm) and @WxH (e.g. cae1+norm@320x256).
     #[arg(long, default_value = "dae2")]
     model: String,
     /// Loss: mse, ssim or ssim+mse.

@@ -324,5 +324,37 @@ mod tests {
         assert_eq!(AeConfig::preset("cae1@320x256").unwrap().width, 320);
         assert!(AeConfig::preset("dae2@100x100").is_err(), "100 is not divisible by 32");
         assert!(AeConfig::preset("vae").is_err());
+        let n = AeConfig::preset("cae1+norm@320x256").unwrap();
+        assert!(n.normalise && n.width == 320 && n.family == Family::Conv);
+        assert!(!AeConfig::preset("cae1").unwrap().normalise);
+    }
+
+    #[test]
+    fn model_files_written_before_standardisation_load_with_it_off() {
+        let old = r#"{"family":"dense","filters":[16,32,32,64,64],"latent":256,"width":224,"height":224}"#;
+        let cfg: AeConfig = serde_json::from_str(old).unwrap();
+        assert_eq!(cfg, AeConfig::dae_model2());
+    }
+
+    #[test]
+    fn a_standardising_model_follows_a_colour_cast_of_its_input() {
+        // Per-channel gain and offset (a water's cast, a dimmer lamp) move the reconstruction by
+        // the same gain and offset: the network itself sees the same standardised picture.
+        let dev = Device::Cpu;
+        let cfg = AeConfig { width: 32, height: 32, normalise: true, ..AeConfig::cae_model1() };
+        let vm = VarMap::new();
+        let ae = Autoencoder::new(cfg.clone(), VarBuilder::from_varmap(&vm, DType::F32, &dev)).unwrap();
+        let x = Tensor::rand(0.2f32, 0.6f32, (1, 3, 32, 32), &dev).unwrap();
+        let gain = Tensor::new(&[0.5f32, 0.8, 1.2], &dev).unwrap().reshape((1, 3, 1, 1)).unwrap();
+        let offset = Tensor::new(&[0.1f32, 0.05, -0.1], &dev).unwrap().reshape((1, 3, 1, 1)).unwrap();
+        let cast = |t: &Tensor| t.broadcast_mul(&gain).unwrap().broadcast_add(&offset).unwrap();
+        let y = ae.forward(&x).unwrap();
+        let y_cast = ae.forward(&cast(&x)).unwrap();
+        let diff = (cast(&y) - y_cast).unwrap().abs().unwrap().max_all().unwrap().to_scalar::<f32>().unwrap();
+        assert!(diff < 1e-4, "reconstruction of the cast picture differs by {diff}");
+        // Without the standardisation it does not.
+        let plain = Autoencoder::new(AeConfig { normalise: false, ..cfg }, VarBuilder::from_varmap(&vm, DType::F32, &dev)).unwrap();
+        let diff = (cast(&plain.forward(&x).unwrap()) - plain.forward(&cast(&x)).unwrap()).unwrap().abs().unwrap().max_all().unwrap().to_scalar::<f32>().unwrap();
+        assert!(diff > 1e-3, "the plain model follows the cast too ({diff})");
     }
 }
