@@ -374,7 +374,7 @@ struct TrainArgs {
     out: PathBuf,
     /// Architecture: dae1, dae2, dae2-512, cae1, cae2, optionally +norm (each frame standardised
     /// per channel; the shipped model is cae1+norm) and @WxH (e.g. cae1+norm@320x256).
-    #[arg(long, default_value = "dae2")]
+    #[arg(long, default_value = "cae1+norm")]
     model: String,
     /// Loss: mse, ssim or ssim+mse.
     #[arg(long, default_value = "ssim+mse")]

@@ -15,7 +15,7 @@ use vip_review::progress::Progress;
 
 fn tiny_model(dir: &std::path::Path) -> std::path::PathBuf {
     let (clip, _) = common::synth_clip(4.0, 31, 0, (160, 128), false);
-    let cfg = AeConfig::preset("cae1@64x64").unwrap();
+    let cfg = AeConfig::preset("cae1+norm@64x64").unwrap();
     let images = collect_images(&[clip.path().join("video.mp4")], 64, 64, Sampling::Fps(5.0), &Progress::hidden()).unwrap();
     assert_eq!(images.len(), 20);
     let tc = train::TrainConfig { loss: LossKind::SsimMse, lr: 3e-3, max_epochs: 6, patience: 50, ..train::TrainConfig::default() };
@@ -34,7 +34,7 @@ fn trained_model_round_trips_and_fast_path_matches_candle_on_real_frames() {
     let dir = tempfile::tempdir().unwrap();
     let path = tiny_model(dir.path());
     let det = Detector::load(&path).unwrap();
-    assert_eq!(det.config(), &AeConfig::preset("cae1@64x64").unwrap(), "architecture from the file's metadata");
+    assert_eq!(det.config(), &AeConfig::preset("cae1+norm@64x64").unwrap(), "architecture from the file's metadata");
     let (clip, _) = common::synth_clip(2.0, 32, 2, (160, 128), false);
     let images = collect_images(&[clip.path().join("video.mp4")], 64, 64, Sampling::Every(10), &Progress::hidden()).unwrap();
     let refs: Vec<&TrainImage> = images.iter().collect();
