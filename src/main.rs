@@ -321,8 +321,10 @@ struct EvalArgs {
     #[arg(long, conflicts_with_all = ["sweep", "threshold", "write_model"])]
     self_fit: bool,
     /// Score each video at its own threshold from the percentile rule (as the review picks one
-    /// without ground truth), with the model as it is (no fit).
-    #[arg(long, conflicts_with_all = ["self_fit", "sweep", "threshold", "write_model"])]
+    /// without ground truth), with the model as it is (no fit). With --write-model the file
+    /// keeps the rule: reviews with it set each input's threshold the same way. (A model file
+    /// that keeps the rule is scored so without this flag too.)
+    #[arg(long, conflicts_with_all = ["self_fit", "sweep", "threshold"])]
     own_threshold: bool,
     /// Synth output folders with ground truth.
     #[arg(long, required = true, num_args = 1.., value_name = "DIR")]
@@ -686,6 +688,7 @@ fn run_eval(args: EvalArgs, quiet: bool) -> Result<ExitCode> {
         det.settings.mask.low = low;
     }
     let progress = Progress::new(None, "eval", "frames", quiet);
+    let own = args.own_threshold || (!args.self_fit && !args.sweep && args.threshold.is_none() && det.settings.threshold_rule == "percentile");
     let set = if args.self_fit {
         let mut set = EvalSet::empty();
         for dir in &args.truth {
@@ -700,7 +703,7 @@ fn run_eval(args: EvalArgs, quiet: bool) -> Result<ExitCode> {
         set
     } else {
         let mut set = EvalSet::build(&det, &args.truth, !args.no_overlay_exclusion, &progress)?;
-        if args.own_threshold {
+        if own {
             let ts = set.set_own_thresholds(|maps| vip_review::novelty::threshold::unsupervised_threshold(maps).0);
             for (dir, t) in args.truth.iter().zip(ts) {
                 println!("{}: threshold {t:.1} (percentile rule)", dir.display());
@@ -711,12 +714,12 @@ fn run_eval(args: EvalArgs, quiet: bool) -> Result<ExitCode> {
     progress.finish();
     let reports = if args.sweep {
         set.sweep(&det.settings.mask, SWEEP)
-    } else if args.self_fit || args.own_threshold {
+    } else if args.self_fit || own {
         vec![set.evaluate_own(&det.settings.mask)]
     } else {
         vec![set.evaluate(&det.settings.mask)]
     };
-    let how = match (args.self_fit, args.own_threshold) {
+    let how = match (args.self_fit, own) {
         (true, _) => ", fitted to each video (threshold column: the mean of theirs)",
         (_, true) => ", each video at its own threshold (threshold column: the mean of theirs)",
         _ => "",
@@ -751,7 +754,15 @@ fn run_eval(args: EvalArgs, quiet: bool) -> Result<ExitCode> {
     if let Some(out) = &args.write_model {
         // (clap rules out --write-model with --self-fit)
         det.settings.mask.threshold = best.threshold;
-        det.settings.threshold_rule = if args.sweep { "dice-sweep".into() } else { det.settings.threshold_rule.clone() };
+        // With --own-threshold the file keeps the percentile rule: a review with it sets each
+        // input's threshold from that input's own errors.
+        det.settings.threshold_rule = if own {
+            "percentile".into()
+        } else if args.sweep {
+            "dice-sweep".into()
+        } else {
+            det.settings.threshold_rule.clone()
+        };
         det.save(out, args.half)?;
         println!("wrote {} with threshold {}", out.display(), best.threshold);
     }

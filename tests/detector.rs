@@ -86,6 +86,35 @@ fn review_with_a_model_records_scores_and_boxes_per_analysed_frame() {
 }
 
 #[test]
+fn a_model_that_keeps_the_percentile_rule_gets_each_inputs_own_threshold_in_a_review() {
+    let dir = tempfile::tempdir().unwrap();
+    let tiny = tiny_model(dir.path());
+    let (clip, _) = common::synth_clip(3.0, 34, 2, (160, 128), false);
+    let review = |rule: &str| {
+        let mut det = Detector::load(&tiny).unwrap();
+        det.settings.mask.threshold = 200.0;
+        det.settings.threshold_rule = rule.to_string();
+        let model = dir.path().join(format!("{rule}.safetensors"));
+        det.save(&model, false).unwrap();
+        let report = dir.path().join(format!("report-{rule}"));
+        let out = Command::new(common::bin())
+            .arg(clip.path().join("video.mp4"))
+            .args(["--out", report.to_str().unwrap(), "--model", model.to_str().unwrap(), "--no-knowledge", "-q"])
+            .output()
+            .unwrap();
+        assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+        let summary: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(report.join("review.json")).unwrap()).unwrap();
+        let input = &summary["inputs"][0];
+        (input["threshold"].as_f64().unwrap(), input["threshold_rule"].as_str().unwrap().to_string())
+    };
+    let (t, rule) = review("percentile");
+    assert_eq!(rule, "percentile");
+    assert!(t < 200.0, "the input's own threshold, not the file's 200: {t}");
+    let (t, rule) = review("dice-sweep");
+    assert_eq!((t, rule.as_str()), (200.0, "dice-sweep"), "a swept threshold is kept");
+}
+
+#[test]
 fn eval_detector_reports_every_figure() {
     let dir = tempfile::tempdir().unwrap();
     let model = tiny_model(dir.path());

@@ -108,11 +108,7 @@ pub fn fit_to_footage(det: &mut Detector, frames: &[Frame], budget: &FitBudget, 
     *det = Detector::from_tensors(cfg, tensors, settings)?;
     det.exclude = exclude;
     det.learn_baseline(frames)?;
-    // (overlay pixels zeroed, so they do not set the threshold)
-    let maps: Vec<super::mask::Map> = det.difference_maps(&refs)?.iter().map(|d| det.anomaly_map(d).without(det.exclude.as_ref())).collect();
-    let (threshold, normal) = unsupervised_threshold(&maps);
-    det.settings.mask.threshold = threshold;
-    det.settings.threshold_rule = "percentile".into();
+    let (threshold, normal) = threshold_from_maps(det, &refs)?;
     Ok(FitReport {
         frames: images.len(),
         steps: report.steps,
@@ -128,3 +124,25 @@ pub fn fit_to_footage(det: &mut Detector, frames: &[Frame], budget: &FitBudget, 
     })
 }
 
+/// Sets `det`'s threshold by the percentile rule from these frames of the footage (spread over
+/// it) and marks the rule "percentile": what the fit ends with, and what a review with a model
+/// file whose rule is "percentile" does for each input (no fit). Returns the threshold and the
+/// footage's usual error.
+pub fn threshold_from_footage(det: &mut Detector, frames: &[Frame]) -> Result<(f32, f32), NoveltyError> {
+    let cfg = det.config().clone();
+    let images: Vec<TrainImage> = frames.iter().map(|f| TrainImage::from_frame(f, cfg.width, cfg.height)).collect();
+    if images.is_empty() {
+        return Err(NoveltyError::Data("no frames to set the threshold from".into()));
+    }
+    let refs: Vec<&TrainImage> = images.iter().collect();
+    threshold_from_maps(det, &refs)
+}
+
+fn threshold_from_maps(det: &mut Detector, refs: &[&TrainImage]) -> Result<(f32, f32), NoveltyError> {
+    // (overlay pixels zeroed, so they do not set the threshold)
+    let maps: Vec<super::mask::Map> = det.difference_maps(refs)?.iter().map(|d| det.anomaly_map(d).without(det.exclude.as_ref())).collect();
+    let (threshold, normal) = unsupervised_threshold(&maps);
+    det.settings.mask.threshold = threshold;
+    det.settings.threshold_rule = "percentile".into();
+    Ok((threshold, normal))
+}
