@@ -172,7 +172,7 @@ impl FastAe {
     /// parallel, the dense bottleneck as one matrix product for the whole batch (per frame it
     /// would stream its weights from memory once per frame).
     pub fn forward_batch(&self, xs: &[&[f32]]) -> Vec<Vec<f32>> {
-        let stats: Vec<Option<[(f32, f32); 3]>> = xs.iter().map(|x| self.stats(x)).collect();
+        let stats: Vec<Option<[(f32, f32); 3]>> = xs.par_iter().map(|x| self.stats(x)).collect();
         let mut codes: Vec<Vec<f32>> = xs.par_iter().zip(&stats).map(|(x, st)| with_scratch(|s| self.encode(x, st.as_ref(), s))).collect();
         if let Some((down, up)) = &self.dense {
             let refs: Vec<&[f32]> = codes.iter().map(|c| c.as_slice()).collect();

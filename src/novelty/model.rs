@@ -122,9 +122,10 @@ impl AeConfig {
 
     pub fn describe(&self) -> String {
         let f: Vec<String> = self.filters.iter().map(|f| f.to_string()).collect();
+        let norm = if self.normalise { ", per-frame standardised" } else { "" };
         match self.family {
-            Family::Dense => format!("dAE [{}] latent {} at {}x{}{}", f.join(","), self.latent, self.width, self.height, if self.normalise { ", per-frame standardised" } else { "" }),
-            Family::Conv => format!("cAE [{}] at {}x{}{}", f.join(","), self.width, self.height, if self.normalise { ", per-frame standardised" } else { "" }),
+            Family::Dense => format!("dAE [{}] latent {} at {}x{}{norm}", f.join(","), self.latent, self.width, self.height),
+            Family::Conv => format!("cAE [{}] at {}x{}{norm}", f.join(","), self.width, self.height),
         }
     }
 }
@@ -166,15 +167,19 @@ impl Autoencoder {
         Ok(Autoencoder { config, enc, latent, dec, out })
     }
 
+    /// The encoder's input: `x` itself, or `x` standardised with its per-image statistics
+    /// (returned too, for mapping the output back) when the model standardises.
+    fn standardised(&self, x: &Tensor) -> candle_core::Result<(Tensor, Option<(Tensor, Tensor)>)> {
+        if !self.config.normalise {
+            return Ok((x.clone(), None));
+        }
+        let (mean, sd) = frame_stats(x)?;
+        Ok((x.broadcast_sub(&mean)?.broadcast_div(&sd)?, Some((mean, sd))))
+    }
+
     /// The encoder's output (the dense latent, or the last conv map flattened).
     pub fn encode(&self, x: &Tensor) -> candle_core::Result<Tensor> {
-        let mut h = match self.config.normalise {
-            true => {
-                let (mean, sd) = frame_stats(x)?;
-                x.broadcast_sub(&mean)?.broadcast_div(&sd)?
-            }
-            false => x.clone(),
-        };
+        let (mut h, _) = self.standardised(x)?;
         for c in &self.enc {
             h = conv(c, &h)?.relu()?;
         }
@@ -185,11 +190,7 @@ impl Autoencoder {
     }
 
     pub fn forward(&self, x: &Tensor) -> candle_core::Result<Tensor> {
-        let stats = if self.config.normalise { Some(frame_stats(x)?) } else { None };
-        let mut h = match &stats {
-            Some((mean, sd)) => x.broadcast_sub(mean)?.broadcast_div(sd)?,
-            None => x.clone(),
-        };
+        let (mut h, stats) = self.standardised(x)?;
         for c in &self.enc {
             h = conv(c, &h)?.relu()?;
         }
