@@ -16,7 +16,7 @@ use std::io::Write;
 
 use crate::ingest::{self, DamageReport, Frame, IngestError, IngestOptions, SourceInfo};
 use crate::novelty::infer::{Detector, ScoredFrame, OVERLAY_SAMPLE_FRAMES};
-use crate::novelty::selffit::{fit_to_footage, threshold_from_footage, FitBudget, FitReport};
+use crate::novelty::selffit::{fit_to_footage, learn_baseline_and_threshold, FitBudget, FitReport};
 use crate::novelty::NoveltyError;
 use crate::progress::Progress;
 use crate::judge::knowledge::{Decision, Knowledge, KnowledgeError, KnowledgeSettings, Policy};
@@ -404,16 +404,14 @@ fn review_input_frames(path: &Path, cfg: &ReviewConfig, mut detector: Option<&mu
         summary.overlay_excluded = det.learn_overlay(&spread);
         match &budget {
             // (The fit learns the baseline itself, after fitting.)
-            None => {
-                det.learn_baseline(&spread)?;
-                // A model whose threshold is the percentile rule's gets this input's own.
-                if det.settings.threshold_rule == "percentile" && !spread.is_empty() {
-                    if let Err(e) = threshold_from_footage(det, &spread) {
-                        summary.error = Some(format!("{}: cannot set the detector's threshold: {e}", path.display()));
-                        return Ok(summary);
-                    }
+            // A model whose threshold is the percentile rule's gets this input's own.
+            None if det.settings.threshold_rule == "percentile" && !spread.is_empty() => {
+                if let Err(e) = learn_baseline_and_threshold(det, &spread) {
+                    summary.error = Some(format!("{}: cannot set the detector's threshold: {e}", path.display()));
+                    return Ok(summary);
                 }
             }
+            None => det.learn_baseline(&spread)?,
             Some(budget) => {
                 let progress = Progress::new(None, "fit", "steps", cfg.quiet);
                 match fit_to_footage(det, &spread, budget, &progress) {

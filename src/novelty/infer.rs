@@ -120,12 +120,26 @@ impl Detector {
         if !self.settings.baseline || frames.len() < 8 {
             return Ok(());
         }
-        let cfg = self.config().clone();
+        let diffs = self.frame_differences(frames)?;
+        self.learn_baseline_from(&diffs);
+        Ok(())
+    }
+
+    /// The same from the difference maps of such frames (already computed for other uses).
+    pub fn learn_baseline_from(&mut self, diffs: &[Map]) {
+        if !self.settings.baseline || diffs.len() < 8 {
+            return;
+        }
+        let maps: Vec<Map> = diffs.iter().map(|d| box_blur(d, self.settings.smooth)).collect();
+        self.baseline_map = median_map(&maps);
+    }
+
+    /// Difference maps of frames, resized to the model's input.
+    pub fn frame_differences(&self, frames: &[Frame]) -> Result<Vec<Map>, NoveltyError> {
+        let cfg = self.config();
         let images: Vec<TrainImage> = frames.iter().map(|f| TrainImage::from_frame(f, cfg.width, cfg.height)).collect();
         let refs: Vec<&TrainImage> = images.iter().collect();
-        let maps: Vec<Map> = self.difference_maps(&refs)?.iter().map(|d| box_blur(d, self.settings.smooth)).collect();
-        self.baseline_map = median_map(&maps);
-        Ok(())
+        self.difference_maps(&refs)
     }
 
     /// Difference maps (model size, 0–255) of a batch of images at the model's input size,

@@ -107,8 +107,9 @@ pub fn fit_to_footage(det: &mut Detector, frames: &[Frame], budget: &FitBudget, 
     let exclude = det.exclude.take();
     *det = Detector::from_tensors(cfg, tensors, settings)?;
     det.exclude = exclude;
-    det.learn_baseline(frames)?;
-    let (threshold, normal) = threshold_from_maps(det, &refs)?;
+    let diffs = det.difference_maps(&refs)?;
+    det.learn_baseline_from(&diffs);
+    let (threshold, normal) = threshold_from_diffs(det, &diffs);
     Ok(FitReport {
         frames: images.len(),
         steps: report.steps,
@@ -124,25 +125,24 @@ pub fn fit_to_footage(det: &mut Detector, frames: &[Frame], budget: &FitBudget, 
     })
 }
 
-/// Sets `det`'s threshold by the percentile rule from these frames of the footage (spread over
-/// it) and marks the rule "percentile": what the fit ends with, and what a review with a model
-/// file whose rule is "percentile" does for each input (no fit). Returns the threshold and the
-/// footage's usual error.
-pub fn threshold_from_footage(det: &mut Detector, frames: &[Frame]) -> Result<(f32, f32), NoveltyError> {
-    let cfg = det.config().clone();
-    let images: Vec<TrainImage> = frames.iter().map(|f| TrainImage::from_frame(f, cfg.width, cfg.height)).collect();
-    if images.is_empty() {
+/// Learns the baseline and sets `det`'s threshold by the percentile rule from these frames of the
+/// footage (spread over it; one pass of the model over them), marking the rule "percentile":
+/// what the fit ends with, and what a review with a model file whose rule is "percentile" does
+/// for each input (no fit). Returns the threshold and the footage's usual error.
+pub fn learn_baseline_and_threshold(det: &mut Detector, frames: &[Frame]) -> Result<(f32, f32), NoveltyError> {
+    if frames.is_empty() {
         return Err(NoveltyError::Data("no frames to set the threshold from".into()));
     }
-    let refs: Vec<&TrainImage> = images.iter().collect();
-    threshold_from_maps(det, &refs)
+    let diffs = det.frame_differences(frames)?;
+    det.learn_baseline_from(&diffs);
+    Ok(threshold_from_diffs(det, &diffs))
 }
 
-fn threshold_from_maps(det: &mut Detector, refs: &[&TrainImage]) -> Result<(f32, f32), NoveltyError> {
+fn threshold_from_diffs(det: &mut Detector, diffs: &[super::mask::Map]) -> (f32, f32) {
     // (overlay pixels zeroed, so they do not set the threshold)
-    let maps: Vec<super::mask::Map> = det.difference_maps(refs)?.iter().map(|d| det.anomaly_map(d).without(det.exclude.as_ref())).collect();
+    let maps: Vec<super::mask::Map> = diffs.iter().map(|d| det.anomaly_map(d).without(det.exclude.as_ref())).collect();
     let (threshold, normal) = unsupervised_threshold(&maps);
     det.settings.mask.threshold = threshold;
     det.settings.threshold_rule = "percentile".into();
-    Ok((threshold, normal))
+    (threshold, normal)
 }
