@@ -215,10 +215,13 @@ fn viame_csv_parses_strictly_and_its_boxes_are_the_databases_detections() {
 #[test]
 fn an_interrupted_run_leaves_a_readable_database_with_the_objects_committed() {
     let dir = tempfile::tempdir().unwrap();
-    // Eight passes of the sample dive, every frame analysed: long enough to kill half-way (with
-    // three, the faster cAE+norm detector sometimes finished the run before it was killed).
+    // Seven passes of the sample dive, every frame analysed: long enough to kill half-way (with
+    // three, the faster cAE+norm detector sometimes finished the run before it was killed). Not
+    // eight: the 40 frames the threshold is set from are spread 4 s apart over 160 s, which in a
+    // 20 s loop is the same 5 frames eight times, each showing objects at the same places, so
+    // the threshold took them for normal and nothing was found; over 140 s they are 40 frames.
     let list = dir.path().join("list.txt");
-    std::fs::write(&list, format!("file '{SAMPLE}/video.mp4'\n").repeat(8)).unwrap();
+    std::fs::write(&list, format!("file '{SAMPLE}/video.mp4'\n").repeat(7)).unwrap();
     let long = dir.path().join("long.mp4");
     let st = Command::new("ffmpeg").args(["-v", "error", "-f", "concat", "-safe", "0", "-i", list.to_str().unwrap(), "-c", "copy", long.to_str().unwrap()]).status().unwrap();
     assert!(st.success());

@@ -260,6 +260,33 @@ impl EvalSet {
         }
     }
 
+    /// Development aid (threshold rules): per folder, each frame's anomaly-map values at
+    /// pixels at least `margin` map pixels away from any object of the truth (overlay pixels
+    /// left out), i.e. what a rule that knew the truth would call the normal pixels.
+    pub fn normal_pixels(&self, margin: usize) -> Vec<Vec<Vec<f32>>> {
+        let (tw, th) = (self.truth_size.0 as usize, self.truth_size.1 as usize);
+        let mut out = vec![Vec::new(); self.dirs.len()];
+        for f in &self.frames {
+            let (w, h) = (f.diff.width, f.diff.height);
+            let mut obj = vec![false; w * h];
+            for y in 0..h {
+                for x in 0..w {
+                    if f.truth[(y * th / h) * tw + x * tw / w] != 0 {
+                        let (y0, y1) = (y.saturating_sub(margin), (y + margin + 1).min(h));
+                        let (x0, x1) = (x.saturating_sub(margin), (x + margin + 1).min(w));
+                        for yy in y0..y1 {
+                            obj[yy * w + x0..yy * w + x1].iter_mut().for_each(|o| *o = true);
+                        }
+                    }
+                }
+            }
+            let ex = self.excludes[f.dir].as_ref();
+            let v: Vec<f32> = (0..w * h).filter(|&i| !obj[i] && !ex.is_some_and(|e| e.data[i])).map(|i| f.diff.data[i]).collect();
+            out[f.dir].push(v);
+        }
+        out
+    }
+
     /// Area under the ROC curve of the per-pixel difference (model size; truth resized by
     /// nearest neighbour), by a 1024-bin histogram; overlay pixels left out.
     pub fn pixel_auroc(&self) -> f64 {

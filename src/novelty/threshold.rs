@@ -2,17 +2,39 @@
 //! errors (in the spirit of BIIGLE's MAIA, which thresholds at a percentile of the error of the
 //! very volume it reviews).
 //!
-//! Inspection footage is mostly normal: in frames spread over a dive, nearly every pixel is
-//! seabed or pipe. Per frame we take a high percentile of the pixel errors; the median of that
-//! over frames describes how well *normal* pixels are reconstructed, whatever the few frames
-//! with objects do. The threshold is that level times a margin.
+//! Inspection footage is mostly normal, in two senses that objects break differently:
+//! - *at each place in the picture*: objects pass through the frame with the moving camera, so
+//!   any one pixel position shows an object in few of the frames spread over a dive, even where
+//!   every frame shows one somewhere (dense footage: the shipped sample, a colonised stretch of
+//!   pipe). Per position, the level its error exceeds in a tenth of the frames (90th percentile
+//!   over time); the 99.9th percentile of that over positions.
+//! - *in most frames*: where the ROV holds station on an object, the object stays at one place
+//!   in many frames, but fewer than half of them. The median over frames of each frame's
+//!   99.9th-percentile error.
+//!
+//! Both estimate how badly *normal* pixels are reconstructed where the seabed or pipe is
+//! hardest (on clean footage they agree: measured with the truth, their ratio to the normal
+//! pixels' level averages 0.96 and 1 by definition), and objects can only raise either, so the
+//! normal level is the lower of the two; the threshold is that times a margin.
+//!
+//! (The first rule used only the per-frame estimate, ×1.5: it took the objects' own error for
+//! the normal level as soon as more than half the frames showed one — on the shipped sample it
+//! set 61.8 where the normal pixels' level, measured with the truth, is 15.3, and found 2 of the
+//! 12 objects. `examples/threshold_rules` compares the rules; the README has the figures.)
+
+use rayon::prelude::*;
 
 use super::mask::Map;
 
-/// Percentile of a frame's pixel errors that stands for its normal pixels' worst.
+/// The share of frames in which a position's normal error may exceed the level.
+pub const TIME_QUANTILE: f64 = 0.9;
+/// Quantile over positions of the per-position level.
+pub const SPACE_QUANTILE: f64 = 0.999;
+/// Quantile of each frame's errors in the per-frame estimate.
 pub const FRAME_PERCENTILE: f64 = 0.999;
-/// Margin above the normal level.
-pub const MARGIN: f32 = 1.5;
+/// Margin above the normal level (chosen on the validation dives val-1…4, where it keeps the
+/// frame false-positive rate near the first rule's; see the README).
+pub const MARGIN: f32 = 1.75;
 
 /// The `q`-quantile of the values (0 ≤ q ≤ 1), by sorting a copy.
 pub fn quantile(values: &[f32], q: f64) -> f32 {
@@ -25,11 +47,32 @@ pub fn quantile(values: &[f32], q: f64) -> f32 {
     v[k]
 }
 
-/// The unsupervised threshold of a set of difference maps (0–255 scale), and the normal level
-/// it was derived from.
+/// Per position, the `q`-quantile of the maps' values over the maps (all of one size).
+pub fn quantile_over_time(maps: &[Map], q: f64) -> Vec<f32> {
+    let Some(first) = maps.first() else { return Vec::new() };
+    let n = first.data.len();
+    let k = ((maps.len() - 1) as f64 * q.clamp(0.0, 1.0)).round() as usize;
+    (0..n)
+        .into_par_iter()
+        .with_min_len(1024)
+        .map_init(
+            || Vec::with_capacity(maps.len()),
+            |col: &mut Vec<f32>, i| {
+                col.clear();
+                col.extend(maps.iter().map(|m| m.data.get(i).copied().unwrap_or(0.0)));
+                *col.select_nth_unstable_by(k, f32::total_cmp).1
+            },
+        )
+        .collect()
+}
+
+/// The unsupervised threshold of a set of difference maps (0–255 scale, one size), and the
+/// normal level it was derived from.
 pub fn unsupervised_threshold(maps: &[Map]) -> (f32, f32) {
+    let by_place = quantile(&quantile_over_time(maps, TIME_QUANTILE), SPACE_QUANTILE);
     let per_frame: Vec<f32> = maps.iter().map(|m| quantile(&m.data, FRAME_PERCENTILE)).collect();
-    let normal = quantile(&per_frame, 0.5);
+    let by_frame = quantile(&per_frame, 0.5);
+    let normal = by_place.min(by_frame);
     ((normal * MARGIN).clamp(5.0, 200.0), normal)
 }
 
@@ -37,24 +80,92 @@ pub fn unsupervised_threshold(maps: &[Map]) -> (f32, f32) {
 mod tests {
     use super::*;
 
+    /// Normal error 0..19 at every position (position-dependent), so the normal level is 19.
+    fn normal_frame() -> Map {
+        let mut m = Map::new(100, 100);
+        for (i, v) in m.data.iter_mut().enumerate() {
+            *v = ((i + i / 100) % 20) as f32;
+        }
+        m
+    }
+
+    fn put_object(m: &mut Map, x0: usize, y0: usize, side: usize) {
+        for y in y0..y0 + side {
+            for x in x0..x0 + side {
+                m.data[y * 100 + x] = 150.0;
+            }
+        }
+    }
+
     #[test]
     fn a_minority_of_frames_with_objects_does_not_move_the_threshold() {
-        let mk = |hot: bool| {
-            let mut m = Map::new(100, 100);
-            for (i, v) in m.data.iter_mut().enumerate() {
-                *v = (i % 20) as f32; // normal error 0..19
-            }
-            if hot {
-                for v in m.data.iter_mut().take(500) {
-                    *v = 150.0; // an object: 5 % of the frame
+        let maps: Vec<Map> = (0..10)
+            .map(|i| {
+                let mut m = normal_frame();
+                if i < 3 {
+                    put_object(&mut m, 30 * i, 20 * i, 20); // 4 % of the frame, a new place each time
                 }
-            }
-            m
-        };
-        let maps: Vec<Map> = (0..10).map(|i| mk(i < 3)).collect();
+                m
+            })
+            .collect();
         let (t, normal) = unsupervised_threshold(&maps);
         assert_eq!(normal, 19.0);
-        assert!((t - 28.5).abs() < 1e-4, "{t}");
+        assert!((t - 19.0 * MARGIN).abs() < 1e-4, "{t}");
         assert_eq!(quantile(&[3.0, 1.0, 2.0], 0.5), 2.0);
+    }
+
+    #[test]
+    fn an_object_held_at_one_place_in_a_minority_of_frames_does_not_set_the_threshold() {
+        // Station keeping: the same place shows an object in 3 of 10 frames (above a tenth, so
+        // the per-place estimate alone would take it for normal).
+        let maps: Vec<Map> = (0..10)
+            .map(|i| {
+                let mut m = normal_frame();
+                if i < 3 {
+                    put_object(&mut m, 40, 40, 20);
+                }
+                m
+            })
+            .collect();
+        assert_eq!(quantile(&quantile_over_time(&maps, TIME_QUANTILE), SPACE_QUANTILE), 150.0);
+        let (t, normal) = unsupervised_threshold(&maps);
+        assert_eq!(normal, 19.0, "threshold {t}");
+    }
+
+    #[test]
+    fn objects_in_every_frame_at_moving_places_do_not_set_the_threshold() {
+        // Dense footage: each of 40 frames shows an object (1 % of the frame, error 150), at a
+        // place that moves with the camera, so that no position shows one in more than a tenth
+        // of the frames. The first rule (median over frames of each frame's 99.9th percentile)
+        // took 150 for the normal level.
+        let mut cover = vec![0u32; 100 * 100];
+        let maps: Vec<Map> = (0..40)
+            .map(|f| {
+                let mut m = normal_frame();
+                put_object(&mut m, (f * 23) % 90, (f * 37) % 90, 10);
+                for (c, v) in cover.iter_mut().zip(&m.data) {
+                    *c += (*v == 150.0) as u32;
+                }
+                m
+            })
+            .collect();
+        assert!(cover.iter().all(|&c| c <= 4), "objects must move: {}", cover.iter().max().unwrap());
+        let (t, normal) = unsupervised_threshold(&maps);
+        assert_eq!(normal, 19.0, "threshold {t}");
+        let old: Vec<f32> = maps.iter().map(|m| quantile(&m.data, 0.999)).collect();
+        assert_eq!(quantile(&old, 0.5), 150.0, "the case the first rule got wrong");
+    }
+
+    #[test]
+    fn quantile_over_time_is_per_position() {
+        let mut a = Map::new(2, 1);
+        a.data = vec![1.0, 10.0];
+        let mut b = Map::new(2, 1);
+        b.data = vec![3.0, 20.0];
+        let mut c = Map::new(2, 1);
+        c.data = vec![2.0, 30.0];
+        assert_eq!(quantile_over_time(&[a.clone(), b.clone(), c.clone()], 0.5), vec![2.0, 20.0]);
+        assert_eq!(quantile_over_time(&[a, b, c], 1.0), vec![3.0, 30.0]);
+        assert!(quantile_over_time(&[], 0.9).is_empty());
     }
 }
