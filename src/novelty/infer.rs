@@ -182,12 +182,12 @@ impl Detector {
         if frames.is_empty() {
             return Ok(Vec::new());
         }
+        use rayon::prelude::*;
         let cfg = self.config();
-        let images: Vec<TrainImage> = frames.iter().map(|f| TrainImage::from_frame(f, cfg.width, cfg.height)).collect();
+        let images: Vec<TrainImage> = frames.par_iter().map(|f| TrainImage::from_frame(f, cfg.width, cfg.height)).collect();
         let refs: Vec<&TrainImage> = images.iter().collect();
         let maps = self.difference_maps(&refs)?;
         // Post-processing (smoothing, baseline, morphology, components) per frame in parallel.
-        use rayon::prelude::*;
         Ok(frames
             .par_iter()
             .zip(maps.par_iter())

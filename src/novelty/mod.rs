@@ -59,33 +59,32 @@ impl TrainImage {
         }
         let xs = tent_weights(fw, width);
         let ys = tent_weights(fh, height);
-        // Horizontal pass into f32 rows (source rows × output width × 3), then vertical.
+        // Horizontal pass into f32 rows (source rows × output width × 3), then vertical, whole
+        // rows at a time (each tap's row added in tap order: the same sums as pixel by pixel).
         let mut tmp = vec![0.0f32; fh * width * 3];
-        for y in 0..fh {
-            let src = &frame.rgb[y * fw * 3..(y + 1) * fw * 3];
-            let dst = &mut tmp[y * width * 3..(y + 1) * width * 3];
-            for (x, (start, w)) in xs.iter().enumerate() {
+        for (src, dst) in frame.rgb.chunks_exact(fw * 3).zip(tmp.chunks_exact_mut(width * 3)) {
+            for ((start, w), out) in xs.iter().zip(dst.chunks_exact_mut(3)) {
                 let mut acc = [0.0f32; 3];
-                for (k, &wt) in w.iter().enumerate() {
-                    let p = &src[(start + k) * 3..(start + k) * 3 + 3];
-                    for c in 0..3 {
-                        acc[c] += wt * p[c] as f32;
-                    }
+                for (p, &wt) in src[start * 3..(start + w.len()) * 3].chunks_exact(3).zip(w) {
+                    acc[0] += wt * p[0] as f32;
+                    acc[1] += wt * p[1] as f32;
+                    acc[2] += wt * p[2] as f32;
                 }
-                dst[x * 3..x * 3 + 3].copy_from_slice(&acc);
+                out.copy_from_slice(&acc);
             }
         }
+        let mut acc = vec![0.0f32; width * 3];
         for (y, (start, w)) in ys.iter().enumerate() {
-            for x in 0..width {
-                let mut acc = [0.0f32; 3];
-                for (k, &wt) in w.iter().enumerate() {
-                    let p = &tmp[((start + k) * width + x) * 3..][..3];
-                    for c in 0..3 {
-                        acc[c] += wt * p[c];
-                    }
+            acc.iter_mut().for_each(|a| *a = 0.0);
+            for (k, &wt) in w.iter().enumerate() {
+                let row = &tmp[(start + k) * width * 3..(start + k + 1) * width * 3];
+                for (a, &p) in acc.iter_mut().zip(row) {
+                    *a += wt * p;
                 }
+            }
+            for (x, px) in acc.chunks_exact(3).enumerate() {
                 for c in 0..3 {
-                    planar[c * plane + y * width + x] = (acc[c] + 0.5).clamp(0.0, 255.0) as u8;
+                    planar[c * plane + y * width + x] = (px[c] + 0.5).clamp(0.0, 255.0) as u8;
                 }
             }
         }
@@ -136,4 +135,52 @@ pub fn collect_images(
         }
     }
     Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The resize as first written, pixel by pixel: the row-at-a-time version must give the
+    /// same bytes.
+    fn resize_pixel_by_pixel(frame: &Frame, width: usize, height: usize) -> Vec<u8> {
+        let (fw, fh) = (frame.width as usize, frame.height as usize);
+        let plane = width * height;
+        let mut planar = vec![0u8; 3 * plane];
+        let (xs, ys) = (tent_weights(fw, width), tent_weights(fh, height));
+        let mut tmp = vec![0.0f32; fh * width * 3];
+        for y in 0..fh {
+            for (x, (start, w)) in xs.iter().enumerate() {
+                for c in 0..3 {
+                    let mut acc = 0.0f32;
+                    for (k, &wt) in w.iter().enumerate() {
+                        acc += wt * frame.rgb[(y * fw + start + k) * 3 + c] as f32;
+                    }
+                    tmp[(y * width + x) * 3 + c] = acc;
+                }
+            }
+        }
+        for (y, (start, w)) in ys.iter().enumerate() {
+            for x in 0..width {
+                for c in 0..3 {
+                    let mut acc = 0.0f32;
+                    for (k, &wt) in w.iter().enumerate() {
+                        acc += wt * tmp[((start + k) * width + x) * 3 + c];
+                    }
+                    planar[c * plane + y * width + x] = (acc + 0.5).clamp(0.0, 255.0) as u8;
+                }
+            }
+        }
+        planar
+    }
+
+    #[test]
+    fn the_resize_gives_the_same_bytes_as_pixel_by_pixel() {
+        let mut rng = crate::rng::Rng::new(7);
+        for &(fw, fh, w, h) in &[(640usize, 480usize, 224usize, 224usize), (97, 61, 40, 33), (30, 20, 64, 48), (50, 50, 50, 17)] {
+            let rgb: Vec<u8> = (0..fw * fh * 3).map(|_| (rng.f64() * 256.0) as u8).collect();
+            let frame = Frame { index: 0, time_s: 0.0, width: fw as u32, height: fh as u32, rgb };
+            assert_eq!(TrainImage::from_frame(&frame, w, h).planar, resize_pixel_by_pixel(&frame, w, h), "{fw}x{fh} -> {w}x{h}");
+        }
+    }
 }
