@@ -832,6 +832,21 @@ fn run_eval_objects(args: EvalObjectsArgs, quiet: bool) -> Result<ExitCode> {
     if dives.len() > 1 {
         row("all", &total);
     }
+    if total.fragmented > 0 {
+        let mut gaps = total.fragment_gaps.clone();
+        gaps.sort_unstable();
+        let within = |n: usize| gaps.iter().filter(|&&g| g <= n).count();
+        println!(
+            "fragmented objects came apart {} times: {} with two tracks on the object in one frame, {} passed from one running track to another, {} lost and found again after a gap (gap in analysed frames: median {}, {} within 10, {} within 25)",
+            total.fragment_splits_overlapping + total.fragment_splits_taken_over + gaps.len(),
+            total.fragment_splits_overlapping,
+            total.fragment_splits_taken_over,
+            gaps.len(),
+            gaps.get(gaps.len() / 2).map_or("-".to_string(), |g| g.to_string()),
+            within(10),
+            within(25)
+        );
+    }
     if let Some(path) = &args.json {
         std::fs::write(path, serde_json::to_string_pretty(&dives)?).with_context(|| format!("{}", path.display()))?;
     }

@@ -33,6 +33,15 @@ pub struct ObjectScores {
     pub false_tracks: usize,
     /// Tracks that overlap two or more objects.
     pub merged_tracks: usize,
+    /// How fragmented objects came apart, over each pair of one object's tracks in order of
+    /// their start: the next began while the previous still ran, and both had a box on the
+    /// object in some frame (two boxes on one object)...
+    pub fragment_splits_overlapping: usize,
+    /// ...or it began while the previous still ran, never on the object in the same frame (the
+    /// object passed from one track to the other, e.g. the first strayed to something else)...
+    pub fragment_splits_taken_over: usize,
+    /// ...or after it ended, this many analysed frames later (lost, then found again).
+    pub fragment_gaps: Vec<usize>,
 }
 
 impl ObjectScores {
@@ -44,6 +53,9 @@ impl ObjectScores {
         self.tracks += o.tracks;
         self.false_tracks += o.false_tracks;
         self.merged_tracks += o.merged_tracks;
+        self.fragment_splits_overlapping += o.fragment_splits_overlapping;
+        self.fragment_splits_taken_over += o.fragment_splits_taken_over;
+        self.fragment_gaps.extend_from_slice(&o.fragment_gaps);
     }
 
     fn rate(n: usize, d: usize) -> f64 {
@@ -105,6 +117,8 @@ pub fn score_tracks(truth: &Truth, analysed: &HashSet<u64>, tracks: &[Track]) ->
     let trackable: Vec<u32> = frames_visible.iter().filter(|(_, &n)| n >= 2).map(|(&id, _)| id).collect();
     let mut s = ObjectScores { trackable_objects: trackable.len(), tracks: tracks.len(), ..Default::default() };
     let mut owner_tracks: HashMap<u32, usize> = HashMap::new();
+    let mut own: HashMap<u32, Vec<&Track>> = HashMap::new();
+    let mut spans: HashMap<u32, Vec<(u64, u64, usize)>> = HashMap::new();
     for t in tracks {
         let mut hits: HashMap<u32, usize> = HashMap::new();
         for b in &t.boxes {
@@ -118,17 +132,46 @@ pub fn score_tracks(truth: &Truth, analysed: &HashSet<u64>, tracks: &[Track]) ->
             None => s.false_tracks += 1,
             Some((&id, _)) => {
                 *owner_tracks.entry(id).or_default() += 1;
+                own.entry(id).or_default().push(t);
+                let v = spans.entry(id).or_default();
+                v.push((t.first().frame_index, t.last().frame_index, v.len()));
                 if hits.iter().filter(|(&other, &n)| other != id && n >= 2).count() > 0 {
                     s.merged_tracks += 1;
                 }
             }
         }
     }
+    let mut order: Vec<u64> = analysed.iter().copied().collect();
+    order.sort_unstable();
     for id in &trackable {
         match owner_tracks.get(id).copied().unwrap_or(0) {
             0 => s.missed += 1,
             1 => s.one_track += 1,
-            _ => s.fragmented += 1,
+            _ => {
+                s.fragmented += 1;
+                let mut sp = spans[id].clone();
+                sp.sort_unstable();
+                // the frames where the track's box is on this object
+                let frames_of = |k: usize| -> HashSet<u64> {
+                    let on = |b: &TrackBox| visible.get(&b.frame_index).into_iter().flatten().any(|(o, g)| o == id && overlaps(b, g));
+                    own[id][k].boxes.iter().filter(|b| on(b)).map(|b| b.frame_index).collect()
+                };
+                let mut end = sp[0].1;
+                let mut seen: HashSet<u64> = frames_of(sp[0].2);
+                for &(first, last, k) in &sp[1..] {
+                    let mine = frames_of(k);
+                    if first <= end && !mine.is_disjoint(&seen) {
+                        s.fragment_splits_overlapping += 1;
+                    } else if first <= end {
+                        s.fragment_splits_taken_over += 1;
+                    } else {
+                        // analysed frames strictly between the end of one and the start of the next
+                        s.fragment_gaps.push(order.partition_point(|&f| f < first) - order.partition_point(|&f| f <= end));
+                    }
+                    end = end.max(last);
+                    seen.extend(mine);
+                }
+            }
         }
     }
     s
@@ -307,7 +350,21 @@ mod tests {
             track(4, &[(0, 300.0, 300.0), (5, 300.0, 320.0)]),
         ];
         let s = score_tracks(&t, &analysed, &tracks);
-        assert_eq!(s, ObjectScores { trackable_objects: 3, one_track: 1, fragmented: 1, missed: 1, tracks: 4, false_tracks: 1, merged_tracks: 0 });
+        let expected = ObjectScores { trackable_objects: 3, one_track: 1, fragmented: 1, missed: 1, tracks: 4, false_tracks: 1, merged_tracks: 0, fragment_splits_overlapping: 0, fragment_splits_taken_over: 0, fragment_gaps: vec![0] };
+        assert_eq!(s, expected, "object 2 lost after frame 0, found again at the next analysed frame");
+        // Object 2 with a second box on it at frames 5 and 10, and lost over frame 5.
+        let split = vec![
+            track(2, &[(0, 200.0, 10.0), (5, 200.0, 30.0), (10, 200.0, 50.0)]),
+            track(3, &[(5, 205.0, 30.0), (10, 205.0, 50.0)]),
+        ];
+        let s = score_tracks(&t, &analysed, &split);
+        assert_eq!((s.fragmented, s.fragment_splits_overlapping, s.fragment_splits_taken_over, s.fragment_gaps.len()), (1, 1, 0, 0));
+        // Lost at frame 5 while still live, and picked up at 10 by a new track.
+        let taken = vec![track(2, &[(0, 200.0, 10.0), (10, 230.0, 80.0)]), track(3, &[(10, 200.0, 50.0)])];
+        let s = score_tracks(&t, &analysed, &taken);
+        assert_eq!((s.fragment_splits_overlapping, s.fragment_splits_taken_over), (0, 1));
+        let lost = vec![track(2, &[(0, 200.0, 10.0)]), track(3, &[(10, 200.0, 50.0)])];
+        assert_eq!(score_tracks(&t, &analysed, &lost).fragment_gaps, vec![1], "frame 5 between them");
         // One track running over objects 1 and 2: a merge.
         let merged = vec![track(1, &[(0, 10.0, 10.0), (5, 10.0, 30.0), (0, 200.0, 10.0), (5, 200.0, 30.0), (10, 200.0, 50.0)])];
         let s = score_tracks(&t, &analysed, &merged);

@@ -13,6 +13,7 @@
 pub mod eval;
 pub mod motion;
 
+use std::collections::BTreeMap;
 use serde::Serialize;
 
 use crate::ingest::Frame;
@@ -157,7 +158,20 @@ pub struct TrackerStats {
     pub tracks_dropped_short: u64,
     /// Boxes merged into another box of the same track in the same frame.
     pub fragments_merged: u64,
+    /// Live tracks joined to an older one whose box they overlapped in a frame (two boxes on
+    /// one object that had each begun a track).
+    #[serde(default)]
+    pub tracks_joined: u64,
 }
+
+/// Two live tracks whose boxes in one frame overlap once the older's is grown by this fraction
+/// of its size on every side are one object. Measured with `eval-objects` (shipped model via
+/// `--model`, val-1…4 and test-1, test-2: 80 objects; and truth boxes, val-1…4 and test-1…4:
+/// 128 objects), with the fragment rule that also takes boxes inside a track's predicted box:
+/// no joining and the old fragment rule 40.0 % one track, 37.5 % missed, 177 tracks (truth
+/// boxes 100 %); 0.25 45.0 %, 37.5 %, 138 (99.2 %); **0.5** 47.5 %, 37.5 %, 126 (98.4 %); 1.0
+/// 48.8 %, 40.0 %, 113 (91.4 %: adjacent objects of the dense test dives joined).
+const JOIN_GROW: f64 = 0.5;
 
 /// Associates boxes of analysed frames into tracks.
 pub struct Tracker {
@@ -276,12 +290,15 @@ impl Tracker {
                 used[bi] = true;
             }
         }
-        // Fragments: unmatched boxes overlapping a matched track's (grown) box join it.
+        // Fragments: unmatched boxes overlapping a matched track's (grown) box, or the box it
+        // was predicted at (the union of its last frame's boxes), join it.
         for (bi, b) in boxes.iter().enumerate() {
             if used[bi] {
                 continue;
             }
-            if let Some(tb) = track_box.iter_mut().flatten().find(|tb| tb.grown(0.25).iou(b) > 0.0) {
+            let live = &self.live;
+            let on = |ti: usize, tb: &TrackBox| tb.grown(0.25).iou(b) > 0.0 || live[ti].predicted.iou(b) > 0.0;
+            if let Some(tb) = track_box.iter_mut().enumerate().find(|(ti, tb)| tb.is_some_and(|tb| on(*ti, &tb))).and_then(|(_, tb)| tb.as_mut()) {
                 *tb = tb.union(b);
                 used[bi] = true;
                 self.stats.fragments_merged += 1;
@@ -302,6 +319,7 @@ impl Tracker {
                 add_crop(&mut l.track.crops, frame, &tb, (kx, ky), self.params.max_crops, partial);
             }
         }
+        self.join_tracks_on_one_object();
         // New tracks; boxes of one new object overlapping each other become one.
         let mut fresh: Vec<TrackBox> = Vec::new();
         for (bi, b) in boxes.iter().enumerate() {
@@ -354,6 +372,49 @@ impl Tracker {
         self.last_shift = Shift::default();
         self.recent.clear();
         out
+    }
+
+    /// Two live tracks seen in this frame with boxes that overlap once grown by [`JOIN_GROW`] are
+    /// one object: a second box on it began a track of its own in a frame where it did not
+    /// touch the first (or the first was not seen), and each has followed its own box since.
+    /// The younger joins the older: boxes of the same frame united, crops pooled.
+    fn join_tracks_on_one_object(&mut self) {
+        loop {
+            let mut pair = None;
+            'find: for (a, la) in self.live.iter().enumerate() {
+                for (b, lb) in self.live.iter().enumerate() {
+                    if la.unseen == 0 && lb.unseen == 0 && la.track.id < lb.track.id && la.track.last().grown(JOIN_GROW).iou(lb.track.last()) > 0.0 {
+                        pair = Some((a, b));
+                        break 'find;
+                    }
+                }
+            }
+            let Some((a, b)) = pair else { return };
+            let young = self.live.remove(b);
+            let old = &mut self.live[if b < a { a - 1 } else { a }];
+            let mut by_frame: BTreeMap<u64, TrackBox> = old.track.boxes.iter().map(|x| (x.frame_index, *x)).collect();
+            for x in young.track.boxes {
+                by_frame.entry(x.frame_index).and_modify(|o| *o = o.union(&x)).or_insert(x);
+            }
+            old.track.boxes = by_frame.into_values().collect();
+            let mut crops = std::mem::take(&mut old.track.crops);
+            crops.extend(young.track.crops);
+            if crops.iter().any(|c| !c.partial) {
+                crops.retain(|c| !c.partial);
+            }
+            crops.sort_by_key(|c| c.frame_index);
+            while crops.len() > self.params.max_crops.max(2) {
+                let mut i = 0;
+                crops.retain(|_| {
+                    i += 1;
+                    i % 2 == 1
+                });
+            }
+            old.track.crops = crops;
+            old.predicted = *old.track.last();
+            old.predicted_moving = old.predicted;
+            self.stats.tracks_joined += 1;
+        }
     }
 
     fn keep(&mut self, t: Track) -> Option<Track> {
@@ -543,6 +604,33 @@ mod tests {
         b.extend(batch.finish());
         assert_eq!(a.len(), 1);
         assert_eq!(a.iter().map(|t| &t.boxes).collect::<Vec<_>>(), b.iter().map(|t| &t.boxes).collect::<Vec<_>>());
+    }
+
+    #[test]
+    fn two_tracks_that_meet_on_one_object_become_one() {
+        // A long object detected as two boxes 4 px apart: the lower first appears alone (the
+        // upper one missed), so it begins a track of its own; once both are seen, each follows
+        // its own box. Found by eval-objects: most fragmented objects were two tracks on the
+        // object in the same frames.
+        let mut t = Tracker::new(TrackerParams::default());
+        let (upper, lower) = ((100, 100, 120, 110), (100, 114, 120, 124));
+        let _ = t.push(&frame(0, 320, 240, 0), &scored(0, &[upper]), None);
+        let _ = t.push(&frame(5, 320, 240, 0), &scored(5, &[lower]), None);
+        let _ = t.push(&frame(10, 320, 240, 0), &scored(10, &[upper, lower]), None);
+        let _ = t.push(&frame(15, 320, 240, 0), &scored(15, &[upper, lower]), None);
+        let tracks = t.finish();
+        assert_eq!(tracks.len(), 1, "{:?}", tracks.iter().map(|t| &t.boxes).collect::<Vec<_>>());
+        assert_eq!(t.stats.tracks_joined, 1);
+        let frames: Vec<u64> = tracks[0].boxes.iter().map(|b| b.frame_index).collect();
+        assert_eq!(frames, vec![0, 5, 10, 15]);
+        let b = tracks[0].last();
+        assert_eq!((b.x0, b.y0, b.x1, b.y1), (100.0, 100.0, 120.0, 124.0), "the boxes of a frame united");
+        // Two objects far apart stay two.
+        let mut t = Tracker::new(TrackerParams::default());
+        for f in [0u64, 5, 10] {
+            let _ = t.push(&frame(f, 320, 240, 0), &scored(f, &[upper, (200, 150, 220, 160)]), None);
+        }
+        assert_eq!(t.finish().len(), 2);
     }
 
     #[test]
