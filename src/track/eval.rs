@@ -116,9 +116,8 @@ pub fn score_tracks(truth: &Truth, analysed: &HashSet<u64>, tracks: &[Track]) ->
     }
     let trackable: Vec<u32> = frames_visible.iter().filter(|(_, &n)| n >= 2).map(|(&id, _)| id).collect();
     let mut s = ObjectScores { trackable_objects: trackable.len(), tracks: tracks.len(), ..Default::default() };
-    let mut owner_tracks: HashMap<u32, usize> = HashMap::new();
+    // The tracks that belong to each object.
     let mut own: HashMap<u32, Vec<&Track>> = HashMap::new();
-    let mut spans: HashMap<u32, Vec<(u64, u64, usize)>> = HashMap::new();
     for t in tracks {
         let mut hits: HashMap<u32, usize> = HashMap::new();
         for b in &t.boxes {
@@ -131,10 +130,7 @@ pub fn score_tracks(truth: &Truth, analysed: &HashSet<u64>, tracks: &[Track]) ->
         match hits.iter().max_by_key(|(&id, &n)| (n, std::cmp::Reverse(id))) {
             None => s.false_tracks += 1,
             Some((&id, _)) => {
-                *owner_tracks.entry(id).or_default() += 1;
                 own.entry(id).or_default().push(t);
-                let v = spans.entry(id).or_default();
-                v.push((t.first().frame_index, t.last().frame_index, v.len()));
                 if hits.iter().filter(|(&other, &n)| other != id && n >= 2).count() > 0 {
                     s.merged_tracks += 1;
                 }
@@ -144,22 +140,23 @@ pub fn score_tracks(truth: &Truth, analysed: &HashSet<u64>, tracks: &[Track]) ->
     let mut order: Vec<u64> = analysed.iter().copied().collect();
     order.sort_unstable();
     for id in &trackable {
-        match owner_tracks.get(id).copied().unwrap_or(0) {
+        match own.get(id).map_or(0, |v| v.len()) {
             0 => s.missed += 1,
             1 => s.one_track += 1,
             _ => {
                 s.fragmented += 1;
-                let mut sp = spans[id].clone();
-                sp.sort_unstable();
+                let mut mine_in_order = own[id].clone();
+                mine_in_order.sort_by_key(|t| (t.first().frame_index, t.last().frame_index));
                 // the frames where the track's box is on this object
-                let frames_of = |k: usize| -> HashSet<u64> {
+                let frames_of = |t: &Track| -> HashSet<u64> {
                     let on = |b: &TrackBox| visible.get(&b.frame_index).into_iter().flatten().any(|(o, g)| o == id && overlaps(b, g));
-                    own[id][k].boxes.iter().filter(|b| on(b)).map(|b| b.frame_index).collect()
+                    t.boxes.iter().filter(|b| on(b)).map(|b| b.frame_index).collect()
                 };
-                let mut end = sp[0].1;
-                let mut seen: HashSet<u64> = frames_of(sp[0].2);
-                for &(first, last, k) in &sp[1..] {
-                    let mine = frames_of(k);
+                let mut end = mine_in_order[0].last().frame_index;
+                let mut seen: HashSet<u64> = frames_of(mine_in_order[0]);
+                for t in &mine_in_order[1..] {
+                    let (first, last) = (t.first().frame_index, t.last().frame_index);
+                    let mine = frames_of(t);
                     if first <= end && !mine.is_disjoint(&seen) {
                         s.fragment_splits_overlapping += 1;
                     } else if first <= end {

@@ -14,6 +14,7 @@ pub mod eval;
 pub mod motion;
 
 use std::collections::BTreeMap;
+
 use serde::Serialize;
 
 use crate::ingest::Frame;
@@ -160,7 +161,6 @@ pub struct TrackerStats {
     pub fragments_merged: u64,
     /// Live tracks joined to an older one whose box they overlapped in a frame (two boxes on
     /// one object that had each begun a track).
-    #[serde(default)]
     pub tracks_joined: u64,
 }
 
@@ -404,11 +404,7 @@ impl Tracker {
             }
             crops.sort_by_key(|c| c.frame_index);
             while crops.len() > self.params.max_crops.max(2) {
-                let mut i = 0;
-                crops.retain(|_| {
-                    i += 1;
-                    i % 2 == 1
-                });
+                halve(&mut crops);
             }
             old.track.crops = crops;
             old.predicted = *old.track.last();
@@ -481,12 +477,17 @@ fn add_crop(crops: &mut Vec<Crop>, frame: &Frame, b: &TrackBox, k: (f64, f64), m
     }
     crops.push(Crop { frame_index: b.frame_index, time_s: b.time_s, rgb: crop(frame, b, k), partial });
     if crops.len() > max.max(2) {
-        let mut i = 0;
-        crops.retain(|_| {
-            i += 1;
-            i % 2 == 1
-        });
+        halve(crops);
     }
+}
+
+/// Keeps every other crop (the first, the third, …): crops stay spread over the track.
+fn halve(crops: &mut Vec<Crop>) {
+    let mut i = 0;
+    crops.retain(|_| {
+        i += 1;
+        i % 2 == 1
+    });
 }
 
 /// A `CROP_SIZE`² RGB crop: the square around the box's centre with side 1.25 × its larger
