@@ -97,17 +97,23 @@ mod tests {
         }
     }
 
-    #[test]
-    fn a_minority_of_frames_with_objects_does_not_move_the_threshold() {
-        let maps: Vec<Map> = (0..10)
+    /// Ten normal frames, the first three with a 20×20 object (4 % of the frame) at `place(i)`.
+    fn three_of_ten_with_an_object(place: impl Fn(usize) -> (usize, usize)) -> Vec<Map> {
+        (0..10)
             .map(|i| {
                 let mut m = normal_frame();
                 if i < 3 {
-                    put_object(&mut m, 30 * i, 20 * i, 20); // 4 % of the frame, a new place each time
+                    let (x, y) = place(i);
+                    put_object(&mut m, x, y, 20);
                 }
                 m
             })
-            .collect();
+            .collect()
+    }
+
+    #[test]
+    fn a_minority_of_frames_with_objects_does_not_move_the_threshold() {
+        let maps = three_of_ten_with_an_object(|i| (30 * i, 20 * i)); // a new place each time
         let (t, normal) = unsupervised_threshold(&maps);
         assert_eq!(normal, 19.0);
         assert!((t - 19.0 * MARGIN).abs() < 1e-4, "{t}");
@@ -118,15 +124,7 @@ mod tests {
     fn an_object_held_at_one_place_in_a_minority_of_frames_does_not_set_the_threshold() {
         // Station keeping: the same place shows an object in 3 of 10 frames (above a tenth, so
         // the per-place estimate alone would take it for normal).
-        let maps: Vec<Map> = (0..10)
-            .map(|i| {
-                let mut m = normal_frame();
-                if i < 3 {
-                    put_object(&mut m, 40, 40, 20);
-                }
-                m
-            })
-            .collect();
+        let maps = three_of_ten_with_an_object(|_| (40, 40));
         assert_eq!(quantile(&quantile_over_time(&maps, TIME_QUANTILE), SPACE_QUANTILE), 150.0);
         let (t, normal) = unsupervised_threshold(&maps);
         assert_eq!(normal, 19.0, "threshold {t}");
