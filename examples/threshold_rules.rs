@@ -7,7 +7,7 @@
 use vip_review::novelty::eval::EvalSet;
 use vip_review::novelty::infer::Detector;
 use vip_review::novelty::mask::Map;
-use vip_review::novelty::threshold::{quantile, unsupervised_threshold};
+use vip_review::novelty::threshold::{quantile, quantile_over_time, unsupervised_threshold};
 use vip_review::progress::Progress;
 
 fn pooled(maps: &[Map], q: f64) -> f32 {
@@ -44,19 +44,10 @@ fn cells(maps: &[Map], g: usize, cell_q: f64, over_cells: f64, over_frames: f64)
     quantile(&v, over_frames)
 }
 
-/// Per position, the `qt` quantile over frames; then the `qs` quantile of that map.
+/// Per position, the `qt` quantile over frames (the review's own helper); then the `qs`
+/// quantile of that map.
 fn temporal(maps: &[Map], qt: f64, qs: f64) -> f32 {
-    let n = maps[0].data.len();
-    let mut col = vec![0f32; maps.len()];
-    let env: Vec<f32> = (0..n)
-        .map(|i| {
-            for (c, m) in col.iter_mut().zip(maps) {
-                *c = m.data[i];
-            }
-            quantile(&col, qt)
-        })
-        .collect();
-    quantile(&env, qs)
+    quantile(&quantile_over_time(maps, qt), qs)
 }
 
 type Stat = Box<dyn Fn(&[Map]) -> f32>;
@@ -123,8 +114,7 @@ fn main() {
     type Rule = Box<dyn Fn(&[Map]) -> f32>;
     let rules: Vec<(&str, Rule)> = vec![
         ("first: median frame q99.9 x1.5", Box::new(|m: &[Map]| 1.5 * per_frame(m, 0.999, 0.5))),
-        ("review: t90 s99.9 x1.75", Box::new(|m: &[Map]| unsupervised_threshold(m).0)),
-        ("min(t90 s99.9, mf q99.9) x1.75", Box::new(|m: &[Map]| 1.75 * temporal(m, 0.9, 0.999).min(per_frame(m, 0.999, 0.5)))),
+        ("review: min(t90s99.9,mf q99.9) x1.75", Box::new(|m: &[Map]| unsupervised_threshold(m).0)),
         ("min(t90 s99.9, mf q99.9) x2", Box::new(|m: &[Map]| 2.0 * temporal(m, 0.9, 0.999).min(per_frame(m, 0.999, 0.5)))),
     ];
     // What the rules should find: the normal pixels' own level (truth-masked).
