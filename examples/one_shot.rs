@@ -11,7 +11,7 @@
 //! that thresholds this evidence), and how often the nearest individual is of the right kind on
 //! known trials.
 //!
-//! `cargo run --release --example one_shot -- [--k K] [--trials N] DIRS…`
+//! `cargo run --release --example one_shot -- [--k K] [--trials N] [--dims A..B,…] DIRS…`
 use vip_review::judge::eval::CropSet;
 use vip_review::judge::features::features;
 use vip_review::rng::Rng;
@@ -30,11 +30,31 @@ fn main() {
     };
     let k = take("--k", 5);
     let trials = take("--trials", 4000);
+    // `--dims A..B,C..D`: only those features (to see which groups carry a kind).
+    let dims_arg = args.iter().position(|a| a == "--dims").map(|i| {
+        let v = args[i + 1].clone();
+        args.drain(i..i + 2);
+        v
+    });
+    let keep: Option<Vec<usize>> = dims_arg.map(|v| {
+        v.split(',')
+            .flat_map(|r| {
+                let (a, b) = r.split_once("..").expect("ranges A..B");
+                a.parse::<usize>().expect("a number")..b.parse::<usize>().expect("a number")
+            })
+            .collect()
+    });
     let dirs: Vec<std::path::PathBuf> = args.iter().map(Into::into).collect();
     let set = CropSet::collect(&dirs, 5.0, 20).expect("crops");
 
     // Per object: its folder, kind and features (standardised over every crop of the set).
-    let feats: Vec<Vec<Vec<f64>>> = set.objects.iter().map(|o| o.crops.iter().map(|c| features(c)).collect()).collect();
+    let select = |f: Vec<f64>| -> Vec<f64> {
+        match &keep {
+            Some(k) => k.iter().map(|&d| f[d]).collect(),
+            None => f,
+        }
+    };
+    let feats: Vec<Vec<Vec<f64>>> = set.objects.iter().map(|o| o.crops.iter().map(|c| select(features(c))).collect()).collect();
     let all: Vec<&Vec<f64>> = feats.iter().flatten().collect();
     let dims = all[0].len();
     let n = all.len() as f64;

@@ -81,6 +81,11 @@ struct ReviewArgs {
     /// samples on both sides, else the nearest); beyond, no position. VARS's window.
     #[arg(long, value_name = "S", default_value_t = vip_review::nav::DEFAULT_TOLERANCE_S)]
     nav_tolerance: f64,
+    /// A video longer than one and a half of these (seconds) is taken in stretches of about
+    /// this length, each with its own overlay, usual error and percentile threshold (learnt
+    /// from frames spread over the stretch): water, seabed and lights change over a dive.
+    #[arg(long, value_name = "S", default_value_t = vip_review::review::DEFAULT_STRETCH_S)]
+    stretch: f64,
     /// Wall-clock time of the (first) video's first frame, ISO 8601 (e.g.
     /// 2026-06-01T08:00:00Z), when its container has none or it is wrong.
     #[arg(long, value_name = "TIME")]
@@ -145,9 +150,13 @@ struct EvalKnowledgeArgs {
     /// Dives whose episodes train the baselines (dense nets, threshold rule); not the series.
     #[arg(long, required = true, num_args = 1.., value_name = "DIR")]
     train_truth: Vec<PathBuf>,
-    /// Stop-rule weights (default: the shipped ones).
-    #[arg(long, value_name = "FILE")]
-    model: Option<PathBuf>,
+    /// Stop-rule weights, one row each (default: the shipped ones).
+    #[arg(long, value_name = "FILE", num_args = 1..)]
+    model: Vec<PathBuf>,
+    /// The share of known objects in the baselines' training episodes (give the same as the
+    /// DRQN's `train-stop-rule --known-share`).
+    #[arg(long, default_value_t = 0.5)]
+    known_share: f64,
     /// Analysed frames per second, crops per object at most.
     #[arg(long, default_value_t = 5.0)]
     fps: f64,
@@ -213,6 +222,10 @@ struct EpisodeArgs {
     random_episodes: usize,
     #[arg(long, default_value_t = 1)]
     seed: u64,
+    /// The share of training episodes whose object's kind the episode's classifier holds
+    /// (known); the rest are new. In a survey most objects are of kinds seen before.
+    #[arg(long, default_value_t = 0.5)]
+    known_share: f64,
     /// The random classifiers' SVM C and gamma (default: the classifier's own settings).
     #[arg(long)]
     svm_c: Option<f64>,
@@ -514,6 +527,9 @@ fn run_review(args: ReviewArgs, quiet: bool) -> Result<ExitCode> {
     if !(args.nav_tolerance >= 0.0) {
         bail!("--nav-tolerance must be zero or positive");
     }
+    if !(args.stretch > 0.0) {
+        bail!("--stretch must be positive");
+    }
     if args.nav.len() > 1 && args.nav.len() != args.inputs.len() {
         bail!("--nav: give one navigation log for all inputs or one per input ({} logs for {} inputs)", args.nav.len(), args.inputs.len());
     }
@@ -545,6 +561,7 @@ fn run_review(args: ReviewArgs, quiet: bool) -> Result<ExitCode> {
         },
         nav: vip_review::report::NavChoice { files: args.nav, tolerance_s: args.nav_tolerance, start_time },
         report: true,
+        stretch_s: args.stretch,
     };
     let summary = review(&cfg)?;
     for input in &summary.inputs {
@@ -566,6 +583,21 @@ fn run_review(args: ReviewArgs, quiet: bool) -> Result<ExitCode> {
                 fit.frames_to_score,
                 fit.threshold,
                 fit.normal_error
+            );
+        }
+        if !input.stretches.is_empty() {
+            let t: Vec<f32> = input.stretches.iter().map(|c| c.threshold).collect();
+            let lo = t.iter().copied().fold(f32::INFINITY, f32::min);
+            let hi = t.iter().copied().fold(0.0f32, f32::max);
+            let overlays = input.stretches.iter().filter(|c| c.overlay_excluded > 0.0).count();
+            println!(
+                "{}: {} stretches of about {:.0} s, each with its own threshold ({:.1}–{:.1}); an overlay excluded in {} of them",
+                input.path.display(),
+                input.stretches.len(),
+                input.stretches[0].to_s - input.stretches[0].from_s,
+                lo,
+                hi,
+                overlays
             );
         }
         if let Some(info) = &input.info {
@@ -930,8 +962,12 @@ fn episodes(a: &EpisodeArgs, test: Option<(usize, usize)>) -> Result<vip_review:
     if !(a.fps > 0.0) || a.max_crops < 2 || a.classifiers == 0 || a.per_classifier == 0 {
         bail!("--fps, --classifiers and --per-classifier must be positive and --max-crops at least 2");
     }
-    let train = EpisodePlan { classifiers: a.classifiers, per_classifier: a.per_classifier, seed: a.seed };
-    let test = test.map(|(c, p)| EpisodePlan { classifiers: c, per_classifier: p, seed: a.seed + 1000 });
+    if !(0.0..=1.0).contains(&a.known_share) {
+        bail!("--known-share must be between 0 and 1");
+    }
+    let train = EpisodePlan { classifiers: a.classifiers, per_classifier: a.per_classifier, known_share: a.known_share, seed: a.seed };
+    // Held-out episodes stay half known, half new, so that every rule is scored alike.
+    let test = test.map(|(c, p)| EpisodePlan { classifiers: c, per_classifier: p, known_share: 0.5, seed: a.seed + 1000 });
     let d = vip_review::judge::svm::SvmSettings::default();
     let svm = vip_review::judge::svm::SvmSettings { c: a.svm_c.unwrap_or(d.c), gamma: a.svm_gamma.unwrap_or(d.gamma) };
     let ep = Episodes::build(&a.truth, a.fps, a.max_crops, svm, train, test)?;
@@ -1022,20 +1058,24 @@ fn run_eval_knowledge(args: EvalKnowledgeArgs) -> Result<ExitCode> {
     }
     let dives = truth_objects(&args.truth, args.fps, args.max_crops)?;
     println!("series: {} dives, {} objects", dives.len(), dives.iter().map(|d| d.len()).sum::<usize>());
-    let ep = Episodes::build(&args.train_truth, args.fps, args.max_crops, settings.svm, EpisodePlan { classifiers: 30, per_classifier: 40, seed: 1 }, None)?;
-    println!("baselines trained on {} episodes of {} classes", ep.train.len(), ep.classes);
-    let rule = match &args.model {
-        Some(p) => StopRule::load(p)?,
-        None => StopRule::shipped()?,
-    };
+    if !(0.0..=1.0).contains(&args.known_share) {
+        bail!("--known-share must be between 0 and 1");
+    }
+    let ep = Episodes::build(&args.train_truth, args.fps, args.max_crops, settings.svm, EpisodePlan { classifiers: 30, per_classifier: 40, known_share: args.known_share, seed: 1 }, None)?;
+    println!("baselines trained on {} episodes of {} classes ({:.0} % known)", ep.train.len(), ep.classes, 100.0 * args.known_share);
     let threshold = ThresholdRule::tune(&ep.train, 5);
-    let policies: Vec<(String, Policy)> = vec![
+    let mut policies: Vec<(String, Policy)> = vec![
         ("baseline: first crop".into(), Policy::Dense(DenseBaseline::train(&ep.train, |_| 0)?, DenseAt::First)),
         ("baseline: last crop".into(), Policy::Dense(DenseBaseline::train(&ep.train, |t| t.len() - 1)?, DenseAt::Last)),
         (format!("threshold rule: {} crops, conf > {:.1}, entropy < {:.2}", threshold.crops, threshold.confidence, threshold.entropy), Policy::Threshold(threshold)),
         ("reference: always known once there is a classifier".into(), Policy::Threshold(ThresholdRule { crops: 1, confidence: f32::MIN, entropy: f32::MAX })),
-        (format!("DRQN ({})", args.model.as_ref().map_or("shipped".to_string(), |p| p.display().to_string())), Policy::Drqn(rule)),
     ];
+    if args.model.is_empty() {
+        policies.push(("DRQN (shipped)".into(), Policy::Drqn(StopRule::shipped()?)));
+    }
+    for p in &args.model {
+        policies.push((format!("DRQN ({})", p.display()), Policy::Drqn(StopRule::load(p)?)));
+    }
     println!("{:<50} {:>6} {:>10} {:>15} {:>8} {:>8} {:>9} {:>8}", "rule (series, library carried)", "dive", "mean crops", "accuracy ± CI", "known", "new", "labelled", "classes");
     let mut json = Vec::new();
     for (name, policy) in policies {

@@ -43,6 +43,43 @@ pub struct ReviewConfig {
     /// Write the report (database, object folders, pages, exports); evaluations that only
     /// collect tracks leave it out.
     pub report: bool,
+    /// Seconds of video after which the detector's view of the footage (overlay, usual error,
+    /// threshold) is learnt anew: see [`stretches`].
+    pub stretch_s: f64,
+}
+
+/// The default of [`ReviewConfig::stretch_s`]: ten minutes.
+pub const DEFAULT_STRETCH_S: f64 = 600.0;
+
+/// Frames spread over each stretch to learn its conditions from.
+pub const STRETCH_FRAMES: usize = 40;
+
+/// Where each stretch of a video of `duration_s` starts, with stretches of about `stretch_s`
+/// (the nearest whole number of them, at least one). Water, seabed, lights and overlays change
+/// over a long dive: one threshold from frames spread over hours would be the worst stretch's
+/// (on 600 s made of seven dives one after the other it was 98 where the dives alone had
+/// 13–49, and 11 objects were found instead of 128), so a video longer than one and a half
+/// stretches learns its overlay, usual error and percentile threshold anew in each stretch,
+/// from frames spread over that stretch.
+pub fn stretches(duration_s: f64, stretch_s: f64) -> Vec<f64> {
+    if !(duration_s > 0.0) || !(stretch_s > 0.0) {
+        return vec![0.0];
+    }
+    let k = (duration_s / stretch_s).round().max(1.0) as usize;
+    (0..k).map(|i| duration_s * i as f64 / k as f64).collect()
+}
+
+/// What the detector learnt of one stretch of a video.
+#[derive(Clone, Debug, Serialize)]
+pub struct StretchConditions {
+    pub from_s: f64,
+    pub to_s: f64,
+    /// Frames it was learnt from.
+    pub frames: usize,
+    pub threshold: f32,
+    /// The usual error of the stretch's normal pixels the threshold comes from.
+    pub normal_error: f32,
+    pub overlay_excluded: f64,
 }
 
 /// Where the class library lives.
@@ -109,9 +146,12 @@ pub struct InputSummary {
     pub overlay_excluded: f64,
     /// What fitting the detector to this input did (self-fit only).
     pub fit: Option<FitReport>,
-    /// The mask threshold used for this input and how it was chosen.
+    /// The mask threshold used for this input and how it was chosen (with stretches: the one
+    /// learnt from the whole input before the pass, which the stretches' replace).
     pub threshold: Option<f32>,
     pub threshold_rule: Option<String>,
+    /// Conditions learnt per stretch of a long video (empty: one set for the whole input).
+    pub stretches: Vec<StretchConditions>,
     /// Presentation time of the first and last analysed frame.
     pub first_time_s: Option<f64>,
     pub last_time_s: Option<f64>,
@@ -373,6 +413,7 @@ fn review_input_frames(path: &Path, cfg: &ReviewConfig, mut detector: Option<&mu
         fit: None,
         threshold: None,
         threshold_rule: None,
+        stretches: Vec::new(),
         first_time_s: None,
         last_time_s: None,
         damage: DamageReport::default(),
@@ -452,6 +493,15 @@ fn review_input_frames(path: &Path, cfg: &ReviewConfig, mut detector: Option<&mu
     });
     let mut tracker = Tracker::new(TrackerParams::default());
     tracker.exclude(detector.as_deref().and_then(|d| d.exclude.clone()));
+    // A long video's stretches, each with conditions of its own (a percentile threshold only:
+    // a model's swept threshold holds everywhere).
+    let duration = summary.info.as_ref().and_then(|i| i.duration_s).unwrap_or(0.0);
+    let starts = match (detector.as_deref(), summary.info.as_ref().map(|i| i.kind)) {
+        (Some(det), Some(ingest::SourceKind::Video)) if det.settings.threshold_rule == "percentile" => stretches(duration, cfg.stretch_s),
+        _ => vec![0.0],
+    };
+    // With one stretch the conditions learnt before the pass hold throughout.
+    let mut next_stretch = if starts.len() > 1 { 0 } else { starts.len() };
     let mut batch: Vec<Frame> = Vec::with_capacity(BATCH);
     let mut failure = None;
     // A closed track: judged against the library, then handed to the sinks.
@@ -469,12 +519,12 @@ fn review_input_frames(path: &Path, cfg: &ReviewConfig, mut detector: Option<&mu
         }
         sink.object(path, t, decision.as_ref())
     };
-    let flush = |batch: &mut Vec<Frame>, summary: &mut InputSummary, tracker: &mut Tracker, knowledge: Option<&mut Knowledge>, sink: &mut dyn Sink| -> Result<(), ReviewError> {
+    let flush = |batch: &mut Vec<Frame>, detector: Option<&Detector>, summary: &mut InputSummary, tracker: &mut Tracker, knowledge: Option<&mut Knowledge>, sink: &mut dyn Sink| -> Result<(), ReviewError> {
         let mut knowledge = knowledge;
         if batch.is_empty() {
             return Ok(());
         }
-        let scored = match detector.as_deref() {
+        let scored = match detector {
             Some(det) => det.score(batch)?,
             None => batch.iter().map(|f| ScoredFrame { index: f.index, time_s: f.time_s, score: 0.0, anomalous: false, boxes: Vec::new() }).collect(),
         };
@@ -495,6 +545,24 @@ fn review_input_frames(path: &Path, cfg: &ReviewConfig, mut detector: Option<&mu
     for msg in rx {
         match msg {
             Msg::Frame(f) => {
+                // Entering a stretch: the frames before it are scored with the last one's
+                // conditions, then this one's are learnt.
+                if next_stretch < starts.len() && f.time_s + 1e-6 >= starts[next_stretch] && failure.is_none() {
+                    if let Err(e) = flush(&mut batch, detector.as_deref(), &mut summary, &mut tracker, knowledge.as_deref_mut(), sink) {
+                        failure = Some(e);
+                    }
+                    while next_stretch + 1 < starts.len() && f.time_s + 1e-6 >= starts[next_stretch + 1] {
+                        next_stretch += 1;
+                    }
+                    let to = starts.get(next_stretch + 1).copied().unwrap_or(duration);
+                    if let Some(det) = detector.as_deref_mut() {
+                        if let Some(c) = learn_stretch(det, path, (starts[next_stretch], to), &cfg.ingest) {
+                            tracker.exclude(det.exclude.clone());
+                            summary.stretches.push(c);
+                        }
+                    }
+                    next_stretch += 1;
+                }
                 summary.frames_analysed += 1;
                 summary.first_time_s.get_or_insert(f.time_s);
                 summary.last_time_s = Some(f.time_s);
@@ -503,7 +571,7 @@ fn review_input_frames(path: &Path, cfg: &ReviewConfig, mut detector: Option<&mu
                 progress.set_message(format!("{:.1}× real time", f.time_s / elapsed));
                 batch.push(f);
                 if batch.len() == BATCH && failure.is_none() {
-                    if let Err(e) = flush(&mut batch, &mut summary, &mut tracker, knowledge.as_deref_mut(), sink) {
+                    if let Err(e) = flush(&mut batch, detector.as_deref(), &mut summary, &mut tracker, knowledge.as_deref_mut(), sink) {
                         failure = Some(e);
                     }
                 }
@@ -517,7 +585,7 @@ fn review_input_frames(path: &Path, cfg: &ReviewConfig, mut detector: Option<&mu
     }
     let _ = decoder.join();
     if failure.is_none() {
-        if let Err(e) = flush(&mut batch, &mut summary, &mut tracker, knowledge.as_deref_mut(), sink) {
+        if let Err(e) = flush(&mut batch, detector.as_deref(), &mut summary, &mut tracker, knowledge.as_deref_mut(), sink) {
             failure = Some(e);
         }
     }
@@ -537,6 +605,25 @@ fn review_input_frames(path: &Path, cfg: &ReviewConfig, mut detector: Option<&mu
     match failure {
         Some(e) => Err(e),
         None => Ok(summary),
+    }
+}
+
+/// Learns `det`'s overlay, usual error and threshold from frames spread over the stretch
+/// `from_s..to_s` of the video; `None` (the previous conditions stay) when fewer than 8 frames
+/// could be read there.
+fn learn_stretch(det: &mut Detector, path: &Path, (from_s, to_s): (f64, f64), opts: &IngestOptions) -> Option<StretchConditions> {
+    let frames = ingest::spread_frames_within(path, Some((from_s, to_s)), STRETCH_FRAMES, opts, false).ok()?;
+    if frames.len() < 8 {
+        return None;
+    }
+    let before = (det.exclude.clone(), det.baseline_map.clone(), det.settings.mask.threshold);
+    let overlay_excluded = det.learn_overlay(&frames);
+    match learn_baseline_and_threshold(det, &frames) {
+        Ok((threshold, normal_error)) => Some(StretchConditions { from_s, to_s, frames: frames.len(), threshold, normal_error, overlay_excluded }),
+        Err(_) => {
+            (det.exclude, det.baseline_map, det.settings.mask.threshold) = before;
+            None
+        }
     }
 }
 
@@ -628,4 +715,21 @@ impl Sink for CsvSink {
 fn write_json<T: Serialize>(path: &Path, value: &T) -> Result<(), ReviewError> {
     let text = serde_json::to_string_pretty(value).expect("summary serialises");
     Ok(write_atomic(path, text.as_bytes())?)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Stretches: the nearest whole number of `stretch_s` (one below one and a half of it),
+    /// evenly spread; nothing odd for unknown or zero lengths.
+    #[test]
+    fn stretches_cover_the_video_evenly_from_one_and_a_half_lengths() {
+        assert_eq!(stretches(840.0, 600.0), vec![0.0]);
+        assert_eq!(stretches(960.0, 600.0), vec![0.0, 480.0]);
+        assert_eq!(stretches(3600.0, 600.0).len(), 6);
+        assert_eq!(stretches(40.0, 20.0), vec![0.0, 20.0]);
+        assert_eq!(stretches(0.0, 600.0), vec![0.0]);
+        assert_eq!(stretches(f64::NAN, 600.0), vec![0.0]);
+    }
 }

@@ -161,3 +161,65 @@ fn what_a_review_learns_is_known_in_the_next_review_and_classes_can_be_renamed()
     assert_eq!(code, 1);
     assert!(err.contains("none.sqlite"), "{err}");
 }
+
+/// Two dives one after the other in one file — clear water, then turbid water with a burned-in
+/// overlay — reviewed in stretches the length of each: each stretch learns its own overlay
+/// and threshold, the same as that dive reviewed alone. Before stretches (2026-12-16) one
+/// threshold came from frames of both, and the overlay, present in half the frames, was not
+/// excluded; on 600 s made of seven dives that found 11 objects instead of 128.
+#[test]
+fn a_long_video_learns_each_stretch_s_overlay_and_threshold() {
+    let dir = tempfile::tempdir().unwrap();
+    let clip = |name: &str, water: &str, overlay: bool| {
+        let out = dir.path().join(name);
+        let mut args = vec!["synth", "--out", out.to_str().unwrap(), "--seconds", "20", "--size", "320x240", "--objects", "3", "--seed", "21", "--water", water, "-q"];
+        if overlay {
+            args.push("--overlay");
+        }
+        let (code, _, err) = run(&args);
+        assert_eq!(code, 0, "{err}");
+        out.join("video.mp4")
+    };
+    let (clear, turbid) = (clip("clear", "II", false), clip("turbid", "5C", true));
+    let list = dir.path().join("list.txt");
+    std::fs::write(&list, format!("file '{}'\nfile '{}'\n", clear.display(), turbid.display())).unwrap();
+    let both = dir.path().join("both.mp4");
+    let ok = Command::new("ffmpeg").args(["-v", "error", "-nostdin", "-y", "-f", "concat", "-safe", "0", "-i"]).arg(&list).args(["-c", "copy"]).arg(&both).status().unwrap().success();
+    assert!(ok, "ffmpeg concatenates the two dives");
+    let model = concat!(env!("CARGO_MANIFEST_DIR"), "/models/default.safetensors");
+    let review = |video: &std::path::Path, out: &str, stretch: &str| -> serde_json::Value {
+        let out = dir.path().join(out);
+        let (code, stdout, err) = run(&[video.to_str().unwrap(), "--out", out.to_str().unwrap(), "--model", model, "--no-knowledge", "--stretch", stretch, "-q"]);
+        assert_eq!(code, 0, "{err}");
+        let v: serde_json::Value = serde_json::from_slice(&std::fs::read(out.join("review.json")).unwrap()).unwrap();
+        let input = v["inputs"][0].clone();
+        if input["stretches"].as_array().is_some_and(|s| !s.is_empty()) {
+            assert!(stdout.contains("stretches of about"), "{stdout}");
+        }
+        input
+    };
+    let alone: Vec<serde_json::Value> = [(&clear, "r-clear"), (&turbid, "r-turbid")].iter().map(|(v, o)| review(v, o, "20")).collect();
+    let whole = review(&both, "r-whole", "1000");
+    let split = review(&both, "r-split", "20");
+    assert!(whole["stretches"].as_array().unwrap().is_empty());
+    let stretches = split["stretches"].as_array().unwrap();
+    assert_eq!(stretches.len(), 2, "{split}");
+    // The overlay is excluded in the turbid stretch only, as in that dive alone; the whole
+    // file's conditions (from frames of both) do not exclude it.
+    assert_eq!(stretches[0]["overlay_excluded"].as_f64().unwrap(), 0.0);
+    assert!(stretches[1]["overlay_excluded"].as_f64().unwrap() > 0.0, "{stretches:?}");
+    assert!(alone[1]["overlay_excluded"].as_f64().unwrap() > 0.0);
+    for (s, a) in stretches.iter().zip(&alone) {
+        let (t, ta) = (s["threshold"].as_f64().unwrap(), a["threshold"].as_f64().unwrap());
+        assert!((t - ta).abs() <= 0.05 * ta, "stretch threshold {t} against the dive alone {ta}");
+    }
+    let tw = whole["threshold"].as_f64().unwrap();
+    let clear_t = alone[0]["threshold"].as_f64().unwrap();
+    assert!(tw > 1.2 * clear_t, "the whole file's one threshold {tw} is not the clear dive's {clear_t}");
+    // And the objects: as many as in the two dives alone (one may be lost or joined at the
+    // cut); the whole file's one threshold (83 against 20 and 24 when written) misses most.
+    let objects = |v: &serde_json::Value| v["objects"].as_u64().unwrap();
+    let apart = objects(&alone[0]) + objects(&alone[1]);
+    assert!(objects(&split) + 1 >= apart, "{} objects in stretches, {apart} in the dives alone", objects(&split));
+    assert!(2 * objects(&whole) < objects(&split), "{} objects with one threshold, {} in stretches", objects(&whole), objects(&split));
+}

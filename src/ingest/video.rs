@@ -531,23 +531,31 @@ impl Decoder {
 /// the nominal frame rate. Fewer frames come back when seeking fails; duplicates (two targets
 /// in one GOP) are dropped.
 pub fn spread_frames(path: &Path, count: usize, opts: &IngestOptions, exact: bool) -> Result<Vec<Frame>, IngestError> {
+    spread_frames_within(path, None, count, opts, exact)
+}
+
+/// [`spread_frames`] over the stretch `from_s..to_s` of the video (`None`: the whole video):
+/// the targets are spread over the stretch, and no frame before it comes back (a keyframe
+/// before the stretch's start is decoded on from).
+pub fn spread_frames_within(path: &Path, within: Option<(f64, f64)>, count: usize, opts: &IngestOptions, exact: bool) -> Result<Vec<Frame>, IngestError> {
     let mut dec = Decoder::open(path, opts)?;
     let mut conv = Converter::new(&dec.info);
     let duration = dec.info.duration_s.unwrap_or(0.0);
     let fps = dec.info.fps.unwrap_or(25.0);
+    let (from, to) = within.unwrap_or((0.0, duration));
     let mut out = Vec::new();
-    if duration <= 0.0 || count == 0 {
+    if to <= from || count == 0 {
         return Ok(out);
     }
     for k in 0..count {
-        let target = duration * (k as f64 + 0.5) / count as f64;
+        let target = from + (to - from) * (k as f64 + 0.5) / count as f64;
         if !dec.seek_before(target) {
             continue;
         }
         // Decode forward from the keyframe to the first frame at or after the target.
         loop {
             match dec.next_decoded()? {
-                Some((_, t, f)) if !exact || t + 0.5 / fps >= target => {
+                Some((_, t, f)) if (!exact || t + 0.5 / fps >= target) && t + 0.5 / fps >= from => {
                     if out.last().is_none_or(|l: &Frame| l.time_s < t) {
                         out.push(conv.convert(&f, (t * fps).round() as u64, t)?);
                     }
@@ -560,7 +568,7 @@ pub fn spread_frames(path: &Path, count: usize, opts: &IngestOptions, exact: boo
     }
     if !exact && out.len() < count.min(16) {
         // Few keyframes (long GOPs): seek exactly instead.
-        return spread_frames(path, count, opts, true);
+        return spread_frames_within(path, within, count, opts, true);
     }
     Ok(out)
 }

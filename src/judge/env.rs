@@ -155,9 +155,10 @@ impl Environment {
         Ok((Classifier::train(&names, &samples, self.settings)?, pool))
     }
 
-    /// `classifiers` random classifiers, each judging `per_classifier` objects of `role`, half
-    /// known and half new (as far as the role's objects allow), in a shuffled order.
-    pub fn traces(&self, role: Role, classifiers: usize, per_classifier: usize, seed: u64) -> Result<Vec<Trace>, EnvError> {
+    /// `classifiers` random classifiers, each judging `per_classifier` objects of `role`, the
+    /// share `known_share` of them known and the rest new (as far as the role's objects allow;
+    /// 0.5 alternates, known first), in a shuffled order.
+    pub fn traces(&self, role: Role, classifiers: usize, per_classifier: usize, known_share: f64, seed: u64) -> Result<Vec<Trace>, EnvError> {
         let mut rng = Rng::new(seed);
         let plans: Vec<(u64, u64)> = (0..classifiers).map(|i| (rng.next_u64(), i as u64)).collect();
         let per: Result<Vec<Vec<Trace>>, EnvError> = plans
@@ -169,7 +170,9 @@ impl Environment {
                 let (kn, nw): (Vec<&ObjectSequence>, Vec<&ObjectSequence>) = candidates.into_iter().partition(|o| known.contains(&o.class));
                 let mut out = Vec::with_capacity(per_classifier);
                 for i in 0..per_classifier {
-                    let from = if (i % 2 == 0 && !kn.is_empty()) || nw.is_empty() { &kn } else { &nw };
+                    // Known when the running count of known objects due steps up here.
+                    let due_known = ((i + 1) as f64 * known_share).ceil() > (i as f64 * known_share).ceil();
+                    let from = if (due_known && !kn.is_empty()) || nw.is_empty() { &kn } else { &nw };
                     if from.is_empty() {
                         break;
                     }
@@ -190,6 +193,8 @@ impl Environment {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::judge::eval::ObjectCrops;
+    use crate::track::CROP_SIZE;
 
     fn judgement(p: &[f64], confidence: f64) -> Judgement {
         let entropy = -p.iter().filter(|&&v| v > 0.0).map(|v| v * v.ln()).sum::<f64>();
@@ -205,5 +210,44 @@ mod tests {
         let s1 = state(&js, 1);
         assert!((s1[0] - 1.5).abs() < 1e-6 && (s1[1] - 1.3).abs() < 1e-6);
         assert!(s1[3] < 0.0 && (s1[4] - 0.2).abs() < 1e-6, "{s1:?}");
+    }
+
+    /// Four kinds of discs (one colour each), three individuals a kind: one per role.
+    fn crop_set() -> CropSet {
+        let colours = [[200u8, 60, 50], [60, 200, 80], [70, 80, 210], [220, 210, 60]];
+        let mut rng = Rng::new(7);
+        let mut objects = Vec::new();
+        for (class, col) in colours.iter().enumerate() {
+            for individual in 0..3u64 {
+                let crops = (0..4)
+                    .map(|_| {
+                        let r = 14.0 + 6.0 * rng.f64();
+                        let mut v = Vec::with_capacity(CROP_SIZE * CROP_SIZE * 3);
+                        for y in 0..CROP_SIZE {
+                            for x in 0..CROP_SIZE {
+                                let inside = (x as f64 - 32.0).hypot(y as f64 - 32.0) < r;
+                                let p = if inside { *col } else { [90, 110, 100] };
+                                v.extend(p.map(|c| c.saturating_add(rng.below(12) as u8)));
+                            }
+                        }
+                        v
+                    })
+                    .collect();
+                objects.push(ObjectCrops { key: class as u64 * 100 + individual, class, crops, times: vec![(0, 0.0); 4] });
+            }
+        }
+        CropSet { classes: ["red", "green", "blue", "yellow"].map(String::from).to_vec(), objects }
+    }
+
+    /// `train-stop-rule --known-share`: the share of known episodes is the one asked for (and
+    /// 0.5 still alternates, as every earlier rule was trained).
+    #[test]
+    fn episodes_hold_the_asked_share_of_known_objects() {
+        let env = Environment::new(&crop_set(), SvmSettings::default()).unwrap();
+        for (share, known) in [(0.5, 8), (0.75, 12), (1.0, 16)] {
+            let traces = env.traces(Role::Train, 2, 8, share, 3).unwrap();
+            assert_eq!(traces.len(), 16);
+            assert_eq!(traces.iter().filter(|t| t.known).count(), known, "share {share}");
+        }
     }
 }

@@ -29,6 +29,8 @@ pub struct EpisodePlan {
     /// Random classifiers, and objects judged by each.
     pub classifiers: usize,
     pub per_classifier: usize,
+    /// The share of episodes whose object's kind the classifier holds (0.5: half and half).
+    pub known_share: f64,
     pub seed: u64,
 }
 
@@ -48,9 +50,9 @@ impl Episodes {
         let started = Instant::now();
         let set = CropSet::collect(dirs, fps, max_crops)?;
         let env = Environment::new(&set, svm)?;
-        let tr = env.traces(Role::Train, train.classifiers, train.per_classifier, train.seed)?;
+        let tr = env.traces(Role::Train, train.classifiers, train.per_classifier, train.known_share, train.seed)?;
         let te = match test {
-            Some(p) => env.traces(Role::Test, p.classifiers, p.per_classifier, p.seed)?,
+            Some(p) => env.traces(Role::Test, p.classifiers, p.per_classifier, p.known_share, p.seed)?,
             None => Vec::new(),
         };
         Ok(Episodes { classes: set.classes.len(), objects: env.objects.len(), train: tr, test: te, seconds: started.elapsed().as_secs_f64() })

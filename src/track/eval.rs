@@ -204,7 +204,7 @@ pub fn eval_objects(dirs: &[PathBuf], source: &BoxSource, sampling: Sampling, wo
         let (analysed, tracks) = match source {
             BoxSource::Truth => truth_tracks(&truth, &video, &ingest)?,
             BoxSource::Review(choice) => {
-                let cfg = ReviewConfig { inputs: vec![video.clone()], out: work.join(dir.file_name().unwrap_or_default()), ingest, quiet, detector: choice.clone(), knowledge: crate::review::KnowledgeChoice::Off, nav: Default::default(), report: false };
+                let cfg = ReviewConfig { inputs: vec![video.clone()], out: work.join(dir.file_name().unwrap_or_default()), ingest, quiet, detector: choice.clone(), knowledge: crate::review::KnowledgeChoice::Off, nav: Default::default(), report: false, stretch_s: crate::review::DEFAULT_STRETCH_S };
                 let mut c = Collect::default();
                 let summary = review_with(&cfg, &mut c)?;
                 if let Some(e) = summary.inputs.iter().find_map(|i| i.error.clone()) {
