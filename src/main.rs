@@ -591,13 +591,14 @@ fn run_review(args: ReviewArgs, quiet: bool) -> Result<ExitCode> {
             let hi = t.iter().copied().fold(0.0f32, f32::max);
             let overlays = input.stretches.iter().filter(|c| c.overlay_excluded > 0.0).count();
             println!(
-                "{}: {} stretches of about {:.0} s, each with its own threshold ({:.1}–{:.1}); an overlay excluded in {} of them",
+                "{}: {} stretches of about {:.0} s, each with its own threshold ({:.1}–{:.1}); an overlay excluded in {} of them; learnt in {:.1} s",
                 input.path.display(),
                 input.stretches.len(),
                 input.stretches[0].to_s - input.stretches[0].from_s,
                 lo,
                 hi,
-                overlays
+                overlays,
+                input.stretches.iter().map(|c| c.seconds).sum::<f64>()
             );
         }
         if let Some(info) = &input.info {

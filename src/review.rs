@@ -80,6 +80,8 @@ pub struct StretchConditions {
     /// The usual error of the stretch's normal pixels the threshold comes from.
     pub normal_error: f32,
     pub overlay_excluded: f64,
+    /// Wall time spent learning them (reading the frames by seeking, scoring them).
+    pub seconds: f64,
 }
 
 /// Where the class library lives.
@@ -612,6 +614,7 @@ fn review_input_frames(path: &Path, cfg: &ReviewConfig, mut detector: Option<&mu
 /// `from_s..to_s` of the video; `None` (the previous conditions stay) when fewer than 8 frames
 /// could be read there.
 fn learn_stretch(det: &mut Detector, path: &Path, (from_s, to_s): (f64, f64), opts: &IngestOptions) -> Option<StretchConditions> {
+    let started = Instant::now();
     let frames = ingest::spread_frames_within(path, Some((from_s, to_s)), STRETCH_FRAMES, opts, false).ok()?;
     if frames.len() < 8 {
         return None;
@@ -619,7 +622,7 @@ fn learn_stretch(det: &mut Detector, path: &Path, (from_s, to_s): (f64, f64), op
     let before = (det.exclude.clone(), det.baseline_map.clone(), det.settings.mask.threshold);
     let overlay_excluded = det.learn_overlay(&frames);
     match learn_baseline_and_threshold(det, &frames) {
-        Ok((threshold, normal_error)) => Some(StretchConditions { from_s, to_s, frames: frames.len(), threshold, normal_error, overlay_excluded }),
+        Ok((threshold, normal_error)) => Some(StretchConditions { from_s, to_s, frames: frames.len(), threshold, normal_error, overlay_excluded, seconds: started.elapsed().as_secs_f64() }),
         Err(_) => {
             (det.exclude, det.baseline_map, det.settings.mask.threshold) = before;
             None

@@ -64,6 +64,26 @@ fn frames_found_by_seeking_are_the_frames_of_a_full_pass() {
     assert!(got[0].as_ref().unwrap().rgb == all[100].rgb && got[1].as_ref().unwrap().rgb == all[0].rgb);
 }
 
+/// The report's full frames (one per object) come one at a time, in time order, as the
+/// visitor takes them: the review of a 60-minute clip held the best-view frames of all its 368
+/// objects at once at the end (peak 475 MB instead of 190) before 2026-12-16.
+#[test]
+fn full_frames_for_the_report_come_one_at_a_time_in_time_order() {
+    let (dir, _) = common::synth_clip(6.0, 9, 2, (160, 128), false);
+    let path = dir.path().join("video.mp4");
+    let wanted = [(120u64, 4.8), (3, 0.12), (4, 0.16), (149, 5.96), (120, 4.8), (60, 2.4)];
+    let all = ingest::frames_at(&path, &wanted, &opts(Sampling::All)).unwrap();
+    let mut visited: Vec<(usize, f64)> = Vec::new();
+    ingest::frames_at_each(&path, &wanted, &opts(Sampling::All), &mut |k, f| {
+        assert!(f.rgb == all[k].as_ref().unwrap().rgb, "request {k}: other pixels than frames_at's");
+        visited.push((k, f.time_s));
+        // The frame is the visitor's: dropped here, before the next is decoded.
+    })
+    .unwrap();
+    assert_eq!(visited.len(), wanted.len());
+    assert!(visited.windows(2).all(|w| w[0].1 <= w[1].1), "not in time order: {visited:?}");
+}
+
 #[test]
 fn decoded_pixels_match_the_rendered_frame() {
     let (dir, cfg) = common::synth_clip(1.0, 3, 1, (320, 240), true);

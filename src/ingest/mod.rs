@@ -229,6 +229,23 @@ pub fn frames_at(path: &Path, wanted: &[(u64, f64)], opts: &IngestOptions) -> Re
     video::frames_at_times(path, &times, opts)
 }
 
+/// [`frames_at`] one frame at a time (see [`video::frames_at_times_each`]): `visit(k, frame)`
+/// for `wanted[k]`, in time order for video; memory holds one frame at a time.
+pub fn frames_at_each(path: &Path, wanted: &[(u64, f64)], opts: &IngestOptions, visit: &mut dyn FnMut(usize, Frame)) -> Result<(), IngestError> {
+    let meta = std::fs::metadata(path).map_err(|e| IngestError::Io { path: path.to_owned(), source: e })?;
+    if meta.is_dir() || is_list_file(path) || is_image_file(path) {
+        let mut src = StillsSource::new(path.to_owned(), collect_stills(path)?, opts)?;
+        for (k, &(i, _)) in wanted.iter().enumerate() {
+            if let Some(f) = src.frame(i) {
+                visit(k, f);
+            }
+        }
+        return Ok(());
+    }
+    let times: Vec<f64> = wanted.iter().map(|w| w.1).collect();
+    video::frames_at_times_each(path, &times, opts, visit)
+}
+
 /// Whether a path names an image by its extension.
 pub fn is_image_file(path: &Path) -> bool {
     has_extension(path, IMAGE_EXTENSIONS)

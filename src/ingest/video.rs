@@ -576,21 +576,30 @@ pub fn spread_frames_within(path: &Path, within: Option<(f64, f64)>, count: usiz
 /// The frames at the given presentation times (in any order), found by seeking: each is the
 /// first frame at or after its time, at the size the review's frames have; `None` where the
 /// video could not deliver it. Times close after the previous one are reached by decoding on,
-/// without a seek.
+/// without a seek. (Holds every frame at once: for many, see [`frames_at_times_each`].)
 pub fn frames_at_times(path: &Path, times: &[f64], opts: &IngestOptions) -> Result<Vec<Option<Frame>>, IngestError> {
+    let mut out: Vec<Option<Frame>> = vec![None; times.len()];
+    frames_at_times_each(path, times, opts, &mut |k, f| out[k] = Some(f))?;
+    Ok(out)
+}
+
+/// [`frames_at_times`] one frame at a time: `visit(k, frame)` gets the frame for `times[k]`,
+/// in time order, as soon as it is decoded, so that memory holds one frame whatever the number
+/// asked for (a long video's report asks for one per object). Times the video cannot deliver
+/// are not visited.
+pub fn frames_at_times_each(path: &Path, times: &[f64], opts: &IngestOptions, visit: &mut dyn FnMut(usize, Frame)) -> Result<(), IngestError> {
     let mut dec = Decoder::open(path, opts)?;
     let mut conv = Converter::new(&dec.info);
     let fps = dec.info.fps.unwrap_or(25.0);
     let mut order: Vec<usize> = (0..times.len()).collect();
     order.sort_by(|&a, &b| times[a].total_cmp(&times[b]));
-    let mut out: Vec<Option<Frame>> = vec![None; times.len()];
     // The last frame decoded (time, frame): reused when two requests want the same frame.
     let mut last: Option<Frame> = None;
     for k in order {
         let target = times[k];
         let close_ahead = last.as_ref().is_some_and(|f| f.time_s + 0.5 / fps <= target && target - f.time_s < 3.0);
         if let Some(f) = last.as_ref().filter(|f| f.time_s + 0.5 / fps >= target && f.time_s - target < 0.5 / fps) {
-            out[k] = Some(f.clone());
+            visit(k, f.clone());
             continue;
         }
         if !close_ahead && !dec.seek_before(target) {
@@ -600,7 +609,7 @@ pub fn frames_at_times(path: &Path, times: &[f64], opts: &IngestOptions) -> Resu
             match dec.next_decoded()? {
                 Some((_, t, f)) if t + 0.5 / fps >= target => {
                     let frame = conv.convert(&f, (t * fps).round() as u64, t)?;
-                    out[k] = Some(frame.clone());
+                    visit(k, frame.clone());
                     last = Some(frame);
                     break;
                 }
@@ -612,7 +621,7 @@ pub fn frames_at_times(path: &Path, times: &[f64], opts: &IngestOptions) -> Resu
             }
         }
     }
-    Ok(out)
+    Ok(())
 }
 
 fn describe_open_error(e: &ff::Error) -> String {

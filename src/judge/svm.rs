@@ -212,6 +212,7 @@ fn decision(svm: &Svm<f64, bool>, x: ArrayView1<f64>) -> f64 {
 }
 
 fn fit_binary(z: &[Vec<f64>], samples: &[Sample], idx: &[usize], k: usize, s: SvmSettings) -> Result<Svm<f64, bool>, String> {
+    let idx = &thin_negatives(idx, samples, k, MAX_NEGATIVES);
     let dims = z[0].len();
     let mut records = Array2::<f64>::zeros((idx.len(), dims));
     for (r, &i) in idx.iter().enumerate() {
@@ -220,6 +221,35 @@ fn fit_binary(z: &[Vec<f64>], samples: &[Sample], idx: &[usize], k: usize, s: Sv
     let targets: Array1<bool> = idx.iter().map(|&i| samples[i].class == k).collect();
     let data = Dataset::new(records, targets);
     Svm::<f64, bool>::params().pos_neg_weights(s.c, s.c).gaussian_kernel(1.0 / s.gamma).fit(&data).map_err(|e| e.to_string())
+}
+
+/// Negatives one binary model is fitted on, at most. linfa-svm holds the whole kernel matrix
+/// (n² f64), so a library that grew to 200 classes of 24 crops needed 184 MB a model, two
+/// models at once, and one of thousands of classes would not fit in memory at all: each class's
+/// model keeps all of its own samples and at most this many of the others', spread over them.
+/// (A library of up to 83 full classes, every figure in the README, is below it.)
+pub const MAX_NEGATIVES: usize = 2000;
+
+/// `idx` with at most `max` of its samples of classes other than `k`, taken at an even stride
+/// (the samples come class by class, so each class keeps its share); all of class `k`'s stay.
+fn thin_negatives(idx: &[usize], samples: &[Sample], k: usize, max: usize) -> Vec<usize> {
+    let negatives = idx.iter().filter(|&&i| samples[i].class != k).count();
+    if negatives <= max {
+        return idx.to_vec();
+    }
+    let mut seen = 0usize;
+    idx.iter()
+        .copied()
+        .filter(|&i| {
+            if samples[i].class == k {
+                return true;
+            }
+            // The j-th negative is kept when it moves floor(j * max / negatives) on.
+            let keep = (seen + 1) * max / negatives > seen * max / negatives;
+            seen += 1;
+            keep
+        })
+        .collect()
 }
 
 /// Platt's (a, b) from the decision values of `idx`.
@@ -294,5 +324,21 @@ mod tests {
     fn one_class_is_not_a_classifier() {
         let s = vec![Sample { x: vec![0.0], class: 0, group: 0 }];
         assert!(matches!(Classifier::train(&["a".into()], &s, SvmSettings::default()), Err(SvmError::TooFewClasses(1))));
+    }
+
+    /// A binary model's training set stays bounded however large the library grows (its
+    /// kernel matrix is n²): all of its class, at most `max` others, every other class
+    /// represented in proportion.
+    #[test]
+    fn a_large_library_fits_each_model_on_at_most_max_negatives() {
+        let samples: Vec<Sample> = (0..40).flat_map(|k| (0..24).map(move |j| Sample { x: vec![k as f64, j as f64], class: k, group: k as u64 })).collect();
+        let idx: Vec<usize> = (0..samples.len()).collect();
+        let kept = thin_negatives(&idx, &samples, 7, 300);
+        let of = |k: usize| kept.iter().filter(|&&i| samples[i].class == k).count();
+        assert_eq!(of(7), 24, "all of the model's own class");
+        assert_eq!(kept.len() - 24, 300);
+        assert!((0..40).filter(|&k| k != 7).all(|k| (7..=8).contains(&of(k))), "{:?}", (0..40).map(of).collect::<Vec<_>>());
+        // Below the cap nothing changes (every figure measured so far).
+        assert_eq!(thin_negatives(&idx, &samples, 7, 2000), idx);
     }
 }

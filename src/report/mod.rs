@@ -11,7 +11,7 @@ pub mod html;
 use std::path::{Path, PathBuf};
 use std::thread::JoinHandle;
 
-use crate::ingest::{self, IngestOptions, SourceInfo};
+use crate::ingest::{self, Frame, IngestOptions, SourceInfo};
 use crate::judge::knowledge::Decision;
 use crate::nav::{Fix, NavLog};
 use crate::novelty::infer::ScoredFrame;
@@ -324,18 +324,29 @@ fn write_full_frames(video: &Path, views: &[(PathBuf, u64, f64, [f64; 4])], opts
         return Ok(());
     }
     let wanted: Vec<(u64, f64)> = views.iter().map(|v| (v.1, v.2)).collect();
-    // A video that cannot be read again leaves the pages without full frames, not the review.
-    let Ok(frames) = ingest::frames_at(video, &wanted, &IngestOptions { sampling: ingest::Sampling::All, ..opts.clone() }) else { return Ok(()) };
-    for ((folder, _, _, b), f) in views.iter().zip(frames) {
-        let Some(f) = f else { continue };
-        let Some(mut img) = image::RgbImage::from_raw(f.width, f.height, f.rgb) else { continue };
-        draw_box(&mut img, *b);
+    // One frame at a time (a long video has hundreds of objects: holding all their frames at
+    // once took 285 MB for 368 objects). The first write error stops the writing.
+    let mut failed: Option<ReviewError> = None;
+    let mut write = |k: usize, f: Frame| {
+        if failed.is_some() {
+            return;
+        }
+        let (folder, b) = (&views[k].0, views[k].3);
+        let Some(mut img) = image::RgbImage::from_raw(f.width, f.height, f.rgb) else { return };
+        draw_box(&mut img, b);
         let p = folder.join("frame.jpg");
-        let file = std::fs::File::create(&p).map_err(|source| ReviewError::Write { path: p.clone(), source })?;
-        let mut enc = image::codecs::jpeg::JpegEncoder::new_with_quality(std::io::BufWriter::new(file), 88);
-        enc.encode_image(&img).map_err(|e| write_err(&p, e))?;
+        let written = std::fs::File::create(&p).map_err(|source| ReviewError::Write { path: p.clone(), source }).and_then(|file| {
+            let mut enc = image::codecs::jpeg::JpegEncoder::new_with_quality(std::io::BufWriter::new(file), 88);
+            enc.encode_image(&img).map_err(|e| write_err(&p, e))
+        });
+        failed = written.err();
+    };
+    // A video that cannot be read again leaves the pages without full frames, not the review.
+    let _ = ingest::frames_at_each(video, &wanted, &IngestOptions { sampling: ingest::Sampling::All, ..opts.clone() }, &mut write);
+    match failed {
+        Some(e) => Err(e),
+        None => Ok(()),
     }
-    Ok(())
 }
 
 /// A 2-pixel yellow box just outside the object's box, edged in black so that it shows on any
