@@ -224,10 +224,11 @@ fn fit_binary(z: &[Vec<f64>], samples: &[Sample], idx: &[usize], k: usize, s: Sv
 }
 
 /// Negatives one binary model is fitted on, at most. linfa-svm holds the whole kernel matrix
-/// (n² f64), so a library that grew to 200 classes of 24 crops needed 184 MB a model, two
-/// models at once, and one of thousands of classes would not fit in memory at all: each class's
-/// model keeps all of its own samples and at most this many of the others', spread over them.
-/// (A library of up to 83 full classes, every figure in the README, is below it.)
+/// (n² f64), so a library's memory and training time grew with the square of its size: a full
+/// training of 200 classes of 24 crops took 393 MB and 298 s, with this cap 88 MB and 63 s
+/// (80 classes, below the cap: 70 MB, 17 s; `examples/svm_memory`). Each class's model keeps
+/// all of its own samples and at most this many of the others', spread over them. (A library
+/// of up to 83 full classes, every figure in the README, is below it.)
 pub const MAX_NEGATIVES: usize = 2000;
 
 /// `idx` with at most `max` of its samples of classes other than `k`, taken at an even stride

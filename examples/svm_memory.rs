@@ -1,0 +1,19 @@
+//! Development aid: time and peak memory of a full training of the one-vs-rest classifier
+//! on a library of K synthetic classes (24 crops of 71 numbers each, three objects a class),
+//! for `MAX_NEGATIVES` in `src/judge/svm.rs`. Run under `/usr/bin/time -f "%M KB %e s"`.
+//!
+//! `cargo run --release --example svm_memory -- K`
+use vip_review::judge::svm::{Classifier, Sample, SvmSettings};
+fn main() {
+    let classes: usize = std::env::args().nth(1).unwrap().parse().unwrap();
+    let mut rng = vip_review::rng::Rng::new(1);
+    let mut samples = Vec::new();
+    for k in 0..classes {
+        let centre: Vec<f64> = (0..71).map(|_| rng.range(-1.0, 1.0)).collect();
+        for g in 0..3u64 { for _ in 0..8 { samples.push(Sample { x: centre.iter().map(|c| c + rng.range(-1.0, 1.0)).collect(), class: k, group: k as u64 * 10 + g }); } }
+    }
+    let names: Vec<String> = (0..classes).map(|k| format!("c{k}")).collect();
+    let t = std::time::Instant::now();
+    let clf = Classifier::train(&names, &samples, SvmSettings::default()).unwrap();
+    println!("{classes} classes, {} samples: trained in {:.1} s, {} support vectors", samples.len(), t.elapsed().as_secs_f64(), clf.support_vectors());
+}
