@@ -480,7 +480,14 @@ fn the_pages_work_in_a_real_browser_from_file_urls_without_network() {
     let card = d.cmd("POST", "/element", Some(serde_json::json!({"using": "css selector", "value": "#gallery .card a"})));
     let id = card.as_object().unwrap().values().next().unwrap().as_str().unwrap().to_string();
     d.cmd("POST", &format!("/element/{id}/click"), Some(serde_json::json!({})));
-    let url = d.cmd("GET", "/url", None);
+    // The click starts a navigation; the address reads "" until it has begun (seen once in
+    // four runs on 2026-12-16), so wait for it.
+    let t0 = Instant::now();
+    let mut url = d.cmd("GET", "/url", None);
+    while url.as_str() == Some("") && t0.elapsed() < Duration::from_secs(10) {
+        std::thread::sleep(Duration::from_millis(100));
+        url = d.cmd("GET", "/url", None);
+    }
     assert!(url.as_str().unwrap().ends_with("objects/00001/index.html"), "{url}");
     assert_eq!(d.severe_logs(), Vec::<String>::new(), "console errors on the object page");
     assert_eq!(d.js(broken), 0, "broken images on the object page");

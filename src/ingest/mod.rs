@@ -16,7 +16,7 @@ use serde::Serialize;
 pub use sampling::{Sampler, Sampling};
 pub use stills::{collect_stills, StillsSource, IMAGE_EXTENSIONS};
 pub(crate) use video::Sws;
-pub use video::{frames_at_times, init_ffmpeg, spread_frames, spread_frames_within, VideoSource};
+pub use video::{init_ffmpeg, spread_frames, spread_frames_within, VideoSource};
 
 /// One decoded frame, converted to packed RGB (3 bytes a pixel, rows without padding).
 #[derive(Clone, Debug)]
@@ -218,19 +218,18 @@ pub fn spread_stills(path: &Path, count: usize, opts: &IngestOptions) -> Result<
 }
 
 /// The frames of a source at the given (index, time) pairs, as the review saw them: by index
-/// for stills, by seeking to the time for video (see [`video::frames_at_times`]).
+/// for stills, by seeking to the time for video (see [`video::frames_at_times_each`]); `None`
+/// where the source could not deliver one. (Holds every frame at once: for many, see
+/// [`frames_at_each`].)
 pub fn frames_at(path: &Path, wanted: &[(u64, f64)], opts: &IngestOptions) -> Result<Vec<Option<Frame>>, IngestError> {
-    let meta = std::fs::metadata(path).map_err(|e| IngestError::Io { path: path.to_owned(), source: e })?;
-    if meta.is_dir() || is_list_file(path) || is_image_file(path) {
-        let mut src = StillsSource::new(path.to_owned(), collect_stills(path)?, opts)?;
-        return Ok(wanted.iter().map(|&(i, _)| src.frame(i)).collect());
-    }
-    let times: Vec<f64> = wanted.iter().map(|w| w.1).collect();
-    video::frames_at_times(path, &times, opts)
+    let mut out: Vec<Option<Frame>> = vec![None; wanted.len()];
+    frames_at_each(path, wanted, opts, &mut |k, f| out[k] = Some(f))?;
+    Ok(out)
 }
 
-/// [`frames_at`] one frame at a time (see [`video::frames_at_times_each`]): `visit(k, frame)`
-/// for `wanted[k]`, in time order for video; memory holds one frame at a time.
+/// [`frames_at`] one frame at a time: `visit(k, frame)` for `wanted[k]`, in time order for
+/// video, as soon as it is read; memory holds one frame whatever the number asked for (a long
+/// video's report asks for one per object). What cannot be delivered is not visited.
 pub fn frames_at_each(path: &Path, wanted: &[(u64, f64)], opts: &IngestOptions, visit: &mut dyn FnMut(usize, Frame)) -> Result<(), IngestError> {
     let meta = std::fs::metadata(path).map_err(|e| IngestError::Io { path: path.to_owned(), source: e })?;
     if meta.is_dir() || is_list_file(path) || is_image_file(path) {

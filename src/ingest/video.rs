@@ -573,20 +573,11 @@ pub fn spread_frames_within(path: &Path, within: Option<(f64, f64)>, count: usiz
     Ok(out)
 }
 
-/// The frames at the given presentation times (in any order), found by seeking: each is the
-/// first frame at or after its time, at the size the review's frames have; `None` where the
-/// video could not deliver it. Times close after the previous one are reached by decoding on,
-/// without a seek. (Holds every frame at once: for many, see [`frames_at_times_each`].)
-pub fn frames_at_times(path: &Path, times: &[f64], opts: &IngestOptions) -> Result<Vec<Option<Frame>>, IngestError> {
-    let mut out: Vec<Option<Frame>> = vec![None; times.len()];
-    frames_at_times_each(path, times, opts, &mut |k, f| out[k] = Some(f))?;
-    Ok(out)
-}
-
-/// [`frames_at_times`] one frame at a time: `visit(k, frame)` gets the frame for `times[k]`,
-/// in time order, as soon as it is decoded, so that memory holds one frame whatever the number
-/// asked for (a long video's report asks for one per object). Times the video cannot deliver
-/// are not visited.
+/// The frames at the given presentation times (in any order), found by seeking, one at a
+/// time: `visit(k, frame)` gets the first frame at or after `times[k]`, at the size the
+/// review's frames have, in time order, as soon as it is decoded. Times close after the
+/// previous one are reached by decoding on, without a seek; times the video cannot deliver are
+/// not visited.
 pub fn frames_at_times_each(path: &Path, times: &[f64], opts: &IngestOptions, visit: &mut dyn FnMut(usize, Frame)) -> Result<(), IngestError> {
     let mut dec = Decoder::open(path, opts)?;
     let mut conv = Converter::new(&dec.info);
