@@ -59,14 +59,19 @@ pub struct KnowledgeSettings {
 }
 
 impl Default for KnowledgeSettings {
-    /// Duplicate cosine 0.6: on three synth dives (cls-1…3, 119 objects of 12 classes,
-    /// `cargo run --release --example duplicate_cosine`) 22.8 % of same-class pairs of objects
-    /// reach it and 0.91 % of different-class pairs (0.5: 33.8 % and 2.3 %; 0.7: 15.8 % and
-    /// 0.31 %). The check is meant to be sure when it merges: a new kind wrongly merged is a
-    /// find lost. (With hue read from the raw pixels 0.6 gave 27.2 % and 1.7 %; with the
-    /// earlier cell-grid features 0.5 gave 16.6 % and 1.6 %.)
+    /// Duplicate cosine 0.5: on three synth dives (cls-1…3, 119 objects of 12 classes,
+    /// `cargo run --release --example duplicate_cosine`) 33.8 % of same-class pairs of objects
+    /// reach it and 2.31 % of different-class pairs (0.6: 22.8 % and 0.91 %; 0.7: 15.8 % and
+    /// 0.31 %). Chosen on the two three-dive series by known/new accuracy (`eval-knowledge
+    /// --duplicate-cosine C`, shipped stop rule: a-b-c 0.4 / 0.5 / 0.6 gave 75.6 / 84.4 / 70.0 %,
+    /// d-e-f 59.6 / 71.9 / 67.4 %) and confirmed on a third series made for it, g-h-i (0.5:
+    /// 71.6 %, 0.6: 64.8 %; every baseline rose too). The price: more new kinds merged into a
+    /// class they resemble (new objects called new over the three series 36 of 50 at 0.6, 35 of
+    /// 53 at 0.5), against far fewer known kinds made into duplicate classes (known called
+    /// known 144 of 217 → 168 of 214). Until 2026-12-16 it was 0.6, meant to be sure when it
+    /// merges.
     fn default() -> Self {
-        KnowledgeSettings { svm: SvmSettings::default(), duplicate_cosine: 0.6, crops_per_class: 24, learn_known: true, refresh_after: 8, wait_for_refresh: false }
+        KnowledgeSettings { svm: SvmSettings::default(), duplicate_cosine: 0.5, crops_per_class: 24, learn_known: true, refresh_after: 8, wait_for_refresh: false }
     }
 }
 
