@@ -4,16 +4,22 @@
 //!
 //! `cargo run --release --example svm_memory -- K`
 use vip_review::judge::svm::{Classifier, Sample, SvmSettings};
+
 fn main() {
-    let classes: usize = std::env::args().nth(1).unwrap().parse().unwrap();
+    let classes: usize = std::env::args().nth(1).and_then(|v| v.parse().ok()).expect("the number of classes");
     let mut rng = vip_review::rng::Rng::new(1);
     let mut samples = Vec::new();
     for k in 0..classes {
         let centre: Vec<f64> = (0..71).map(|_| rng.range(-1.0, 1.0)).collect();
-        for g in 0..3u64 { for _ in 0..8 { samples.push(Sample { x: centre.iter().map(|c| c + rng.range(-1.0, 1.0)).collect(), class: k, group: k as u64 * 10 + g }); } }
+        for g in 0..3u64 {
+            for _ in 0..8 {
+                let x = centre.iter().map(|c| c + rng.range(-1.0, 1.0)).collect();
+                samples.push(Sample { x, class: k, group: k as u64 * 10 + g });
+            }
+        }
     }
     let names: Vec<String> = (0..classes).map(|k| format!("c{k}")).collect();
     let t = std::time::Instant::now();
-    let clf = Classifier::train(&names, &samples, SvmSettings::default()).unwrap();
+    let clf = Classifier::train(&names, &samples, SvmSettings::default()).expect("training");
     println!("{classes} classes, {} samples: trained in {:.1} s, {} support vectors", samples.len(), t.elapsed().as_secs_f64(), clf.support_vectors());
 }

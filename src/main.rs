@@ -155,7 +155,7 @@ struct EvalKnowledgeArgs {
     model: Vec<PathBuf>,
     /// The share of known objects in the baselines' training episodes (give the same as the
     /// DRQN's `train-stop-rule --known-share`).
-    #[arg(long, default_value_t = 0.5)]
+    #[arg(long, default_value_t = 0.5, value_parser = parse_share)]
     known_share: f64,
     /// Analysed frames per second, crops per object at most.
     #[arg(long, default_value_t = 5.0)]
@@ -224,7 +224,7 @@ struct EpisodeArgs {
     seed: u64,
     /// The share of training episodes whose object's kind the episode's classifier holds
     /// (known); the rest are new. In a survey most objects are of kinds seen before.
-    #[arg(long, default_value_t = 0.5)]
+    #[arg(long, default_value_t = 0.5, value_parser = parse_share)]
     known_share: f64,
     /// The random classifiers' SVM C and gamma (default: the classifier's own settings).
     #[arg(long)]
@@ -958,13 +958,18 @@ fn run_eval_classifier(args: EvalClassifierArgs) -> Result<ExitCode> {
     Ok(ExitCode::SUCCESS)
 }
 
+/// A share between 0 and 1 (`--known-share`).
+fn parse_share(s: &str) -> Result<f64, String> {
+    match s.parse::<f64>() {
+        Ok(v) if (0.0..=1.0).contains(&v) => Ok(v),
+        _ => Err(format!("{s:?} is not a share between 0 and 1")),
+    }
+}
+
 fn episodes(a: &EpisodeArgs, test: Option<(usize, usize)>) -> Result<vip_review::judge::stop_eval::Episodes> {
     use vip_review::judge::stop_eval::{EpisodePlan, Episodes};
     if !(a.fps > 0.0) || a.max_crops < 2 || a.classifiers == 0 || a.per_classifier == 0 {
         bail!("--fps, --classifiers and --per-classifier must be positive and --max-crops at least 2");
-    }
-    if !(0.0..=1.0).contains(&a.known_share) {
-        bail!("--known-share must be between 0 and 1");
     }
     let train = EpisodePlan { classifiers: a.classifiers, per_classifier: a.per_classifier, known_share: a.known_share, seed: a.seed };
     // Held-out episodes stay half known, half new, so that every rule is scored alike.
@@ -1059,9 +1064,6 @@ fn run_eval_knowledge(args: EvalKnowledgeArgs) -> Result<ExitCode> {
     }
     let dives = truth_objects(&args.truth, args.fps, args.max_crops)?;
     println!("series: {} dives, {} objects", dives.len(), dives.iter().map(|d| d.len()).sum::<usize>());
-    if !(0.0..=1.0).contains(&args.known_share) {
-        bail!("--known-share must be between 0 and 1");
-    }
     let ep = Episodes::build(&args.train_truth, args.fps, args.max_crops, settings.svm, EpisodePlan { classifiers: 30, per_classifier: 40, known_share: args.known_share, seed: 1 }, None)?;
     println!("baselines trained on {} episodes of {} classes ({:.0} % known)", ep.train.len(), ep.classes, 100.0 * args.known_share);
     let threshold = ThresholdRule::tune(&ep.train, 5);

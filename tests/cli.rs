@@ -100,6 +100,12 @@ fn bad_settings_get_clear_messages() {
     let (code, _, err) = run(&["footage.mp4", "--out", out, "--every", "0"]);
     assert_eq!(code, 1);
     assert!(err.contains("--every"), "{err}");
+    let (code, _, err) = run(&["footage.mp4", "--out", out, "--stretch", "0"]);
+    assert_eq!(code, 1);
+    assert!(err.contains("--stretch"), "{err}");
+    let (code, _, err) = run(&["train-stop-rule", "--truth", out, "--out", "rule.safetensors", "--known-share", "1.5"]);
+    assert_eq!(code, 2, "a share out of 0..1 is a usage error");
+    assert!(err.contains("--known-share") && err.contains("between 0 and 1"), "{err}");
 }
 
 #[test]
