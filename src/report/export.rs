@@ -7,6 +7,7 @@ use std::path::Path;
 
 use super::html::{ObjectView, ReportData};
 use super::{write_atomic, ReportError};
+use crate::store::ReportStore;
 use crate::timefmt::format_hms;
 
 /// A CSV field, quoted when it holds a comma, a quote or a line break.
@@ -22,7 +23,7 @@ fn opt(x: Option<f64>, decimals: usize) -> String {
     x.map_or(String::new(), |v| format!("{v:.decimals$}"))
 }
 
-pub fn write_all(out: &Path, data: &ReportData) -> Result<(), ReportError> {
+pub fn write_all(out: &Path, data: &ReportData, store: &ReportStore) -> Result<(), ReportError> {
     write_atomic(&out.join("objects.csv"), objects_csv(data).as_bytes())?;
     write_atomic(&out.join("occurrences.csv"), occurrences_csv(data).as_bytes())?;
     let videos: Vec<i64> = data.videos.iter().filter(|v| v.row.status != "failed").map(|v| v.row.id).collect();
@@ -32,7 +33,7 @@ pub fn write_all(out: &Path, data: &ReportData) -> Result<(), ReportError> {
         }
         // One VIAME file a video (DIVE loads one a video): tracks.viame.csv when there is one.
         let name = if videos.len() == 1 { "tracks.viame.csv".to_string() } else { format!("tracks-{}.viame.csv", v.slug) };
-        write_atomic(&out.join(name), viame_csv(data, v.row.id, v.row.fps.unwrap_or(25.0)).as_bytes())?;
+        write_atomic(&out.join(name), viame_csv(data, store, v.row.id, v.row.fps.unwrap_or(25.0))?.as_bytes())?;
     }
     Ok(())
 }
@@ -97,8 +98,8 @@ pub fn class_pairs(o: &ObjectView) -> Vec<(String, f64)> {
 
 /// VIAME CSV (DIVE's import format) of one video: per detection its track, video time,
 /// 0-based frame index, box, detection confidence, -1 for the length, class/score pairs and
-/// `(trk-atr) is_new`.
-pub fn viame_csv(data: &ReportData, video: i64, fps: f64) -> String {
+/// `(trk-atr) is_new`. Each object's boxes are read from `store` in turn.
+pub fn viame_csv(data: &ReportData, store: &ReportStore, video: i64, fps: f64) -> Result<String, ReportError> {
     let mut s = String::new();
     s.push_str("# 1: Detection or Track-id,2: Video or Image Identifier,3: Unique Frame Identifier,4-7: Img-bbox(TL_x,TL_y,BR_x,BR_y),8: Detection or Length Confidence,9: Target Length (0 or -1 if invalid),10-11+: Repeated Species,Confidence Pairs or Attributes\n");
     let _ = writeln!(s, "# metadata,fps: {},exported_by: vip-review {}", trim_float(fps), env!("CARGO_PKG_VERSION"));
@@ -109,7 +110,7 @@ pub fn viame_csv(data: &ReportData, video: i64, fps: f64) -> String {
             Some(false) => ",(trk-atr) is_new false",
             None => "",
         };
-        for d in &o.detections {
+        for d in &store.detections(o.row.id)? {
             // Boxes in whole pixels (DIVE rounds them); x1/y1 are exclusive here, BR inclusive there.
             let _ = writeln!(
                 s,
@@ -127,7 +128,7 @@ pub fn viame_csv(data: &ReportData, video: i64, fps: f64) -> String {
             );
         }
     }
-    s
+    Ok(s)
 }
 
 fn trim_float(x: f64) -> String {

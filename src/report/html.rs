@@ -13,15 +13,14 @@ use super::{write_atomic, ReportError};
 use crate::store::{CropRow, DetectionRow, FrameRow, NavRow, ObjectRow, ReportStore, RunRow, StepRow, VideoRow};
 use crate::timefmt::{format_hms, format_timestamp, parse_iso8601};
 
-/// An object as the pages and exports show it.
+/// An object as the index, the timelines, maps and exports show it: what its row says, without
+/// its per-frame boxes, crops and decision steps (those are read for its own page only, one
+/// object at a time: a long survey's report holds thousands of objects).
 #[derive(Clone, Debug, Serialize)]
 pub struct ObjectView {
     pub row: ObjectRow,
     pub video: String,
     pub video_name: String,
-    pub detections: Vec<DetectionRow>,
-    pub crops: Vec<CropRow>,
-    pub steps: Vec<StepRow>,
     pub ranked: Vec<(String, f64)>,
     pub start_hms: String,
     pub end_hms: String,
@@ -32,9 +31,28 @@ pub struct ObjectView {
     /// "59.92579883 N, 1.60322400 E, 100.6 m (interpolated)" or why there is none.
     pub position_text: String,
     pub has_frame: bool,
+    pub label: String,
+}
+
+/// An object's own page: its view and, read from the database for this page alone, its boxes,
+/// crops and the stop rule's steps.
+#[derive(Debug, Serialize)]
+pub struct ObjectPage<'a> {
+    #[serde(flatten)]
+    pub view: &'a ObjectView,
+    pub detections: Vec<DetectionRow>,
+    pub crops: Vec<CropRow>,
+    pub steps: Vec<StepRow>,
     /// The best view's box, for the page's description.
     pub best_box: Option<DetectionRow>,
-    pub label: String,
+}
+
+impl<'a> ObjectPage<'a> {
+    pub fn load(store: &ReportStore, view: &'a ObjectView) -> Result<Self, ReportError> {
+        let detections = store.detections(view.row.id)?;
+        let best_box = view.row.best_view_frame.and_then(|f| detections.iter().find(|d| d.frame_index == f).cloned());
+        Ok(ObjectPage { view, crops: store.crops(view.row.id)?, steps: store.steps(view.row.id)?, best_box, detections })
+    }
 }
 
 #[derive(Clone, Debug, Serialize)]
@@ -148,8 +166,6 @@ impl ReportData {
         let mut objects = Vec::new();
         for row in store.objects()? {
             let start = starts.get(&row.video_id).copied().flatten();
-            let detections = store.detections(row.id)?;
-            let best_box = row.best_view_frame.and_then(|f| detections.iter().find(|d| d.frame_index == f).cloned());
             let position_text = match (row.latitude, row.longitude) {
                 (Some(la), Some(lo)) => format!(
                     "{:.6}° {}, {:.6}° {}{}{}",
@@ -167,8 +183,6 @@ impl ReportData {
             objects.push(ObjectView {
                 video_name: file_name(&video),
                 video,
-                crops: store.crops(row.id)?,
-                steps: store.steps(row.id)?,
                 ranked: row.ranked.as_deref().and_then(|r| serde_json::from_str(r).ok()).unwrap_or_default(),
                 start_hms: format_hms(row.start_s, 3),
                 end_hms: format_hms(row.end_s, 3),
@@ -178,9 +192,7 @@ impl ReportData {
                 best_utc: utc(start, best_t),
                 position_text,
                 has_frame: out.join(&row.folder).join("frame.jpg").is_file(),
-                best_box,
                 label: format!("{:05}", row.id),
-                detections,
                 row,
             });
         }
@@ -363,8 +375,8 @@ fn template_error(path: &Path, e: tera::Error) -> ReportError {
     ReportError::Template { path: path.to_owned(), reason }
 }
 
-/// index.html and every object's page.
-pub fn write_all(out: &Path, data: &ReportData) -> Result<(), ReportError> {
+/// index.html and every object's page (each page's details read from `store` as it is written).
+pub fn write_all(out: &Path, data: &ReportData, store: &ReportStore) -> Result<(), ReportError> {
     let tera = templates().map_err(|e| template_error(Path::new("templates"), e))?;
     let ctx = tera::Context::from_serialize(data).map_err(|e| template_error(out, e))?;
     let index = out.join("index.html");
@@ -375,7 +387,7 @@ pub fn write_all(out: &Path, data: &ReportData) -> Result<(), ReportError> {
         // Each page gets its object only (the whole report per page would be quadratic).
         let mut ctx = tera::Context::new();
         ctx.insert("tool", &data.tool);
-        ctx.insert("o", o);
+        ctx.insert("o", &ObjectPage::load(store, o)?);
         ctx.insert("prev", &i.checked_sub(1).map(|k| data.objects[k].label.clone()));
         ctx.insert("next", &data.objects.get(i + 1).map(|n| n.label.clone()));
         let html = tera.render("object.html", &ctx).map_err(|e| template_error(&page, e))?;

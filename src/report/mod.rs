@@ -374,8 +374,8 @@ fn draw_box(img: &mut image::RgbImage, b: [f64; 4]) {
 /// Renders the pages and exports from the report database in `out`.
 pub fn render(out: &Path, store: &ReportStore) -> Result<(), ReportError> {
     let data = html::ReportData::load(store, out)?;
-    export::write_all(out, &data)?;
-    html::write_all(out, &data)
+    export::write_all(out, &data, store)?;
+    html::write_all(out, &data, store)
 }
 
 /// Writes `text` to `path` by way of a temporary file, so that a reader never sees half a file.
@@ -417,5 +417,38 @@ mod tests {
         assert!(csv.contains("\"<img src=x onerror=alert(1)>, \"\"Asterias\"\"\""), "{csv}");
         // The wall-clock times are the video's start plus the presentation time.
         assert!(csv.contains("2026-06-01T08:00:01.200Z"), "{csv}");
+    }
+
+    /// A long survey's report holds thousands of objects: the data every page shares (index,
+    /// exports) carries no object's per-frame boxes, crops or steps — each object's page reads
+    /// its own from the database as it is written (rendering 4000 objects peaked at 264 MB
+    /// before, 60 MB after: `cargo run --release --example report_memory -- 4000`).
+    #[test]
+    fn object_pages_read_their_own_details_and_the_shared_data_holds_none() {
+        let dir = tempfile::tempdir().unwrap();
+        let store = ReportStore::create(&dir.path().join(DB_NAME)).unwrap();
+        let run = store.begin_run("vip-review test", "2026-12-16T00:00:00Z", "{}", "[]").unwrap();
+        let vid = store.add_video(&VideoRow { run_id: run, path: "dive.mp4".into(), status: "done".into(), fps: Some(25.0), duration_s: Some(60.0), ..Default::default() }).unwrap();
+        for (id, boxes, action) in [(1i64, 3usize, "known"), (2, 7, "new")] {
+            let o = ObjectRow { id, video_id: vid, track: id, first_frame: 25 * id, last_frame: 25 * id + 50, start_s: id as f64, end_s: id as f64 + 2.0, class: Some(format!("kind-{id}")), is_new: Some(action == "new"), best_view_frame: Some(25 * id + 5), folder: object_folder(id), ..Default::default() };
+            let dets: Vec<DetectionRow> = (0..boxes).map(|k| DetectionRow { frame_index: 25 * id + 5 * k as i64, time_s: id as f64 + 0.2 * k as f64, x0: 10.0 * id as f64, y0: 2.0, x1: 40.0, y1: 30.0, score: 50.0 }).collect();
+            let step = StepRow { step: 0, crop: 0, class: format!("kind-{id}"), probability: 0.5, confidence: 1.0, entropy: 0.3, action: action.into() };
+            store.add_object(&o, &dets, &[], &[step]).unwrap();
+        }
+        store.finish_run(run, "2026-12-16T00:01:00Z", "finished", None).unwrap();
+        let data = html::ReportData::load(&store, dir.path()).unwrap();
+        let shared = serde_json::to_string(&data).unwrap();
+        for key in ["\"detections\"", "\"crops\"", "\"steps\"", "\"best_box\""] {
+            assert!(!shared.contains(key), "the shared report data carries {key}");
+        }
+        render(dir.path(), &store).unwrap();
+        for (id, boxes, action, x0) in [(1, 3, "known", 10), (2, 7, "new", 20)] {
+            let page = std::fs::read_to_string(dir.path().join(object_folder(id)).join("index.html")).unwrap();
+            assert!(page.contains(&format!("{boxes} analysed frames")), "object {id}: {page}");
+            assert!(page.contains(&format!("<td>{action}</td>")), "object {id}'s step");
+            assert!(page.contains(&format!("Box {x0}, 2 – 40, 30")), "object {id}'s best box");
+        }
+        let viame = std::fs::read_to_string(dir.path().join("tracks.viame.csv")).unwrap();
+        assert_eq!(viame.lines().filter(|l| !l.starts_with('#')).count(), 10, "{viame}");
     }
 }
