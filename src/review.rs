@@ -15,9 +15,10 @@ use serde::Serialize;
 use std::io::Write;
 
 use crate::ingest::{self, DamageReport, Frame, IngestError, IngestOptions, SourceInfo};
-use crate::novelty::infer::{Detector, ScoredFrame, OVERLAY_SAMPLE_FRAMES};
-use crate::novelty::selffit::{fit_to_footage, learn_baseline_and_threshold, FitBudget, FitReport};
-use crate::novelty::NoveltyError;
+use crate::novelty::infer::{grey_of, Detector, ScoredFrame, OVERLAY_SAMPLE_FRAMES};
+use crate::novelty::mask::Grey;
+use crate::novelty::selffit::{fit_to_footage, learn_baseline_and_threshold, learn_baseline_and_threshold_images, FitBudget, FitReport};
+use crate::novelty::{NoveltyError, TrainImage};
 use crate::progress::Progress;
 use crate::judge::knowledge::{Decision, Knowledge, KnowledgeError, KnowledgeSettings, Policy};
 use crate::judge::stop_rule::{StopRule, SHIPPED_STOP_RULE};
@@ -615,14 +616,33 @@ fn review_input_frames(path: &Path, cfg: &ReviewConfig, mut detector: Option<&mu
 /// could be read there.
 fn learn_stretch(det: &mut Detector, path: &Path, (from_s, to_s): (f64, f64), opts: &IngestOptions) -> Option<StretchConditions> {
     let started = Instant::now();
-    let frames = ingest::spread_frames_within(path, Some((from_s, to_s)), STRETCH_FRAMES, opts, false).ok()?;
-    if frames.len() < 8 {
+    // Each frame is kept only as what is learnt from it — its grey image for the overlay and its
+    // model-size image for the threshold, a third of the frame — while the pass's decoder and
+    // its queue of frames are alive: 40 whole frames held here were the review's peak memory
+    // on long videos.
+    let (w, h) = (det.config().width, det.config().height);
+    let sample = |exact: bool| -> Option<(Vec<Grey>, Vec<TrainImage>)> {
+        let (mut greys, mut images) = (Vec::new(), Vec::new());
+        ingest::spread_frames_within_each(path, Some((from_s, to_s)), STRETCH_FRAMES, opts, exact, &mut |f| {
+            greys.push(grey_of(&f));
+            images.push(TrainImage::from_frame(&f, w, h));
+        })
+        .ok()?;
+        Some((greys, images))
+    };
+    let (mut greys, mut images) = sample(false)?;
+    if greys.len() < STRETCH_FRAMES.min(16) {
+        // Few keyframes (long GOPs): seek exactly instead.
+        (greys, images) = sample(true)?;
+    }
+    if images.len() < 8 {
         return None;
     }
     let before = (det.exclude.clone(), det.baseline_map.clone(), det.settings.mask.threshold);
-    let overlay_excluded = det.learn_overlay(&frames);
-    match learn_baseline_and_threshold(det, &frames) {
-        Ok((threshold, normal_error)) => Some(StretchConditions { from_s, to_s, frames: frames.len(), threshold, normal_error, overlay_excluded, seconds: started.elapsed().as_secs_f64() }),
+    let overlay_excluded = det.learn_overlay_from(&greys);
+    drop(greys);
+    match learn_baseline_and_threshold_images(det, &images) {
+        Ok((threshold, normal_error)) => Some(StretchConditions { from_s, to_s, frames: images.len(), threshold, normal_error, overlay_excluded, seconds: started.elapsed().as_secs_f64() }),
         Err(_) => {
             (det.exclude, det.baseline_map, det.settings.mask.threshold) = before;
             None

@@ -241,3 +241,22 @@ fn frames_resized_for_the_detector_match_the_decoders_scaling() {
     }
     assert_eq!(frames, 5);
 }
+
+/// Difference maps are computed 16 images at a time (the inputs and reconstructions of the 40–48
+/// frames spread over a stretch were the review's peak memory): the maps of a long list are
+/// those of each image alone.
+#[test]
+fn difference_maps_of_many_images_are_each_images_own() {
+    let det = Detector::shipped().unwrap();
+    let cfg = det.config().clone();
+    let (clip, _) = common::synth_clip(4.0, 33, 3, (320, 240), false);
+    let images = collect_images(&[clip.path().join("video.mp4")], cfg.width, cfg.height, Sampling::Every(2), &Progress::hidden()).unwrap();
+    assert!(images.len() > 2 * vip_review::novelty::infer::DIFFERENCE_CHUNK, "{} images", images.len());
+    let refs: Vec<&TrainImage> = images.iter().collect();
+    let all = det.difference_maps(&refs).unwrap();
+    assert_eq!(all.len(), images.len());
+    for (k, img) in images.iter().enumerate().step_by(7) {
+        let alone = det.difference_maps(&[img]).unwrap().remove(0);
+        assert!(alone.data == all[k].data, "image {k}'s map differs when computed with the others");
+    }
+}

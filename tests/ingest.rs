@@ -331,3 +331,28 @@ fn spread_frames_seek_to_evenly_spaced_times_with_the_same_pixels() {
     }
     assert_eq!(k, 5);
 }
+
+/// The stretch learning keeps only what it learns from each frame: the visiting form must find
+/// the frames the collecting one keeps, in the same order, with the same pixels.
+#[test]
+fn spread_frames_within_each_visits_the_frames_spread_frames_within_keeps() {
+    let (dir, _) = common::synth_clip(6.0, 14, 2, (160, 128), false);
+    let path = dir.path().join("video.mp4");
+    for exact in [false, true] {
+        let kept = ingest::spread_frames_within(&path, Some((1.0, 5.0)), 6, &opts(Sampling::All), exact).unwrap();
+        let mut seen = Vec::new();
+        let n = ingest::spread_frames_within_each(&path, Some((1.0, 5.0)), 6, &opts(Sampling::All), exact, &mut |f| seen.push(f)).unwrap();
+        assert_eq!(n, seen.len());
+        if exact {
+            assert_eq!(n, 6, "exact seeking finds every target");
+        }
+        assert!(seen.iter().all(|f| f.time_s >= 1.0 - 0.02 && f.time_s < 5.0), "{:?}", seen.iter().map(|f| f.time_s).collect::<Vec<_>>());
+        if n >= 6usize.min(16) || exact {
+            assert_eq!(seen.len(), kept.len(), "exact {exact}");
+            for (a, b) in seen.iter().zip(&kept) {
+                assert_eq!((a.index, a.time_s), (b.index, b.time_s));
+                assert!(a.rgb == b.rgb);
+            }
+        }
+    }
+}

@@ -538,14 +538,28 @@ pub fn spread_frames(path: &Path, count: usize, opts: &IngestOptions, exact: boo
 /// the targets are spread over the stretch, and no frame before it comes back (a keyframe
 /// before the stretch's start is decoded on from).
 pub fn spread_frames_within(path: &Path, within: Option<(f64, f64)>, count: usize, opts: &IngestOptions, exact: bool) -> Result<Vec<Frame>, IngestError> {
+    let mut out = Vec::new();
+    spread_frames_within_each(path, within, count, opts, exact, &mut |f| out.push(f))?;
+    if !exact && out.len() < count.min(16) {
+        // Few keyframes (long GOPs): seek exactly instead.
+        return spread_frames_within(path, within, count, opts, true);
+    }
+    Ok(out)
+}
+
+/// The frames [`spread_frames_within`] finds, each handed to `visit` as soon as it is decoded
+/// (in time order) instead of all kept: for callers that keep less than a whole frame of each.
+/// No fallback to exact seeking here; returns how many frames were visited.
+pub fn spread_frames_within_each(path: &Path, within: Option<(f64, f64)>, count: usize, opts: &IngestOptions, exact: bool, visit: &mut dyn FnMut(Frame)) -> Result<usize, IngestError> {
     let mut dec = Decoder::open(path, opts)?;
     let mut conv = Converter::new(&dec.info);
     let duration = dec.info.duration_s.unwrap_or(0.0);
     let fps = dec.info.fps.unwrap_or(25.0);
     let (from, to) = within.unwrap_or((0.0, duration));
-    let mut out = Vec::new();
+    let mut last: Option<f64> = None;
+    let mut visited = 0;
     if to <= from || count == 0 {
-        return Ok(out);
+        return Ok(0);
     }
     for k in 0..count {
         let target = from + (to - from) * (k as f64 + 0.5) / count as f64;
@@ -556,8 +570,10 @@ pub fn spread_frames_within(path: &Path, within: Option<(f64, f64)>, count: usiz
         loop {
             match dec.next_decoded()? {
                 Some((_, t, f)) if (!exact || t + 0.5 / fps >= target) && t + 0.5 / fps >= from => {
-                    if out.last().is_none_or(|l: &Frame| l.time_s < t) {
-                        out.push(conv.convert(&f, (t * fps).round() as u64, t)?);
+                    if last.is_none_or(|l| l < t) {
+                        visit(conv.convert(&f, (t * fps).round() as u64, t)?);
+                        last = Some(t);
+                        visited += 1;
                     }
                     break;
                 }
@@ -566,11 +582,7 @@ pub fn spread_frames_within(path: &Path, within: Option<(f64, f64)>, count: usiz
             }
         }
     }
-    if !exact && out.len() < count.min(16) {
-        // Few keyframes (long GOPs): seek exactly instead.
-        return spread_frames_within(path, within, count, opts, true);
-    }
-    Ok(out)
+    Ok(visited)
 }
 
 /// The frames at the given presentation times (in any order), found by seeking, one at a

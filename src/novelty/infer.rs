@@ -6,7 +6,7 @@ use candle_core::{Device, Tensor};
 use serde::{Deserialize, Serialize};
 
 use super::fast::FastAe;
-use super::mask::{box_blur, detect, difference, median_map, residual, static_regions, Detection, Map, Mask, MaskParams};
+use super::mask::{box_blur, detect, difference, median_map, residual, static_regions, Detection, Grey, Map, Mask, MaskParams};
 use super::model::{load_model, load_model_bytes, save_model, AeConfig, Autoencoder, ModelFile};
 use super::train::batch_tensor;
 use super::{NoveltyError, TrainImage};
@@ -144,12 +144,18 @@ impl Detector {
 
     /// Difference maps (model size, 0–255) of a batch of images at the model's input size,
     /// computed on the fast path, images in parallel.
+    /// Taken 16 at a time: an input and its reconstruction as f32 are 8 times the image, and
+    /// the 40–48 frames spread over a stretch or a video at once were the review's peak memory.
     pub fn difference_maps(&self, images: &[&TrainImage]) -> Result<Vec<Map>, NoveltyError> {
         let cfg = self.config();
-        let xs: Vec<Vec<f32>> = images.iter().map(|i| i.to_unit().collect()).collect();
-        let refs: Vec<&[f32]> = xs.iter().map(|v| v.as_slice()).collect();
-        let ys = self.fast.forward_batch(&refs);
-        Ok(xs.iter().zip(&ys).map(|(a, b)| difference(a, b, cfg.width, cfg.height, self.settings.chroma)).collect())
+        let mut out = Vec::with_capacity(images.len());
+        for chunk in images.chunks(DIFFERENCE_CHUNK) {
+            let xs: Vec<Vec<f32>> = chunk.iter().map(|i| i.to_unit().collect()).collect();
+            let refs: Vec<&[f32]> = xs.iter().map(|v| v.as_slice()).collect();
+            let ys = self.fast.forward_batch(&refs);
+            out.extend(xs.iter().zip(&ys).map(|(a, b)| difference(a, b, cfg.width, cfg.height, self.settings.chroma)));
+        }
+        Ok(out)
     }
 
     /// The same through the candle model (reference; slower).
@@ -166,8 +172,18 @@ impl Detector {
     /// Finds burned-in overlays in frames spread over the footage and excludes them from
     /// scoring (see [`overlay_exclusion`]). Returns the excluded fraction of the picture.
     pub fn learn_overlay(&mut self, frames: &[Frame]) -> f64 {
+        let greys: Vec<Grey> = {
+            use rayon::prelude::*;
+            frames.par_iter().map(grey_of).collect()
+        };
+        self.learn_overlay_from(&greys)
+    }
+
+    /// The same from the frames' grey images ([`grey_of`]), for callers that do not keep the
+    /// frames themselves.
+    pub fn learn_overlay_from(&mut self, greys: &[Grey]) -> f64 {
         let (w, h) = (self.config().width, self.config().height);
-        self.exclude = overlay_exclusion(frames, w, h);
+        self.exclude = overlay_from_greys(greys, w, h);
         self.exclude.as_ref().map_or(0.0, |m| m.count() as f64 / (w * h) as f64)
     }
 
@@ -214,20 +230,27 @@ impl Detector {
 /// pixel excluded when any of its source pixels is. More than a quarter of the picture found
 /// static is not trusted (a camera that did not move makes everything look static).
 pub fn overlay_exclusion(frames: &[Frame], w: usize, h: usize) -> Option<Mask> {
-    let (fw, fh) = (frames.first()?.width as usize, frames.first()?.height as usize);
     use rayon::prelude::*;
-    let greys: Vec<Map> = frames
-        .par_iter()
-        .filter(|f| (f.width as usize, f.height as usize) == (fw, fh))
-        .map(|f| {
-            let mut m = Map::new(fw, fh);
-            for (i, p) in f.rgb.chunks_exact(3).enumerate() {
-                m.data[i] = 0.299 * p[0] as f32 + 0.587 * p[1] as f32 + 0.114 * p[2] as f32;
-            }
-            m
-        })
-        .collect();
-    let full = static_regions(&greys)?;
+    let greys: Vec<Grey> = frames.par_iter().map(grey_of).collect();
+    overlay_from_greys(&greys, w, h)
+}
+
+/// A frame's grey image (BT.601 luma, rounded), as the overlay search reads it.
+pub fn grey_of(f: &Frame) -> Grey {
+    Grey { width: f.width as usize, height: f.height as usize, data: f.rgb.chunks_exact(3).map(|p| (0.299 * p[0] as f32 + 0.587 * p[1] as f32 + 0.114 * p[2] as f32).round() as u8).collect() }
+}
+
+/// [`overlay_exclusion`] from grey images (those of the first one's size).
+pub fn overlay_from_greys(greys: &[Grey], w: usize, h: usize) -> Option<Mask> {
+    let (fw, fh) = (greys.first()?.width, greys.first()?.height);
+    let same: Vec<Grey>;
+    let greys = if greys.iter().all(|g| (g.width, g.height) == (fw, fh)) {
+        greys
+    } else {
+        same = greys.iter().filter(|g| (g.width, g.height) == (fw, fh)).cloned().collect();
+        &same
+    };
+    let full = static_regions(greys)?;
     let frac = full.count() as f64 / (fw * fh) as f64;
     if frac == 0.0 || frac > 0.25 {
         return None;
@@ -239,6 +262,9 @@ pub fn overlay_exclusion(frames: &[Frame], w: usize, h: usize) -> Option<Mask> {
 /// Dice on frames with objects at the best swept threshold was 0.03 for the RGB mean, 0.24
 /// for k = 4 and 0.25 for k = 8 (pixel AUROC 0.88, 0.88, 0.83).
 pub const DEFAULT_CHROMA: f32 = 4.0;
+
+/// Images whose reconstructions [`Detector::difference_maps`] holds at once (the review's batch).
+pub const DIFFERENCE_CHUNK: usize = 16;
 
 /// The shipped default weights.
 pub const SHIPPED_NAME: &str = "models/default.safetensors";

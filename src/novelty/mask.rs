@@ -11,6 +11,15 @@ pub struct Map {
     pub data: Vec<f32>,
 }
 
+/// A grey image (0–255), a quarter of a [`Map`]'s memory: the overlay search holds dozens of
+/// full-resolution frames at once.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Grey {
+    pub width: usize,
+    pub height: usize,
+    pub data: Vec<u8>,
+}
+
 impl Map {
     pub fn new(width: usize, height: usize) -> Self {
         Map { width, height, data: vec![0.0; width * height] }
@@ -375,7 +384,7 @@ pub fn dice(a: &Mask, b: &Mask) -> f64 {
 /// digits inside a line are covered too. The edge condition keeps out the far, veiled part of
 /// the picture, which backscatter makes nearly constant but flat. `frames` are grey images
 /// (0–255) of one size, spread over the footage; at least 8 are needed.
-pub fn static_regions(frames: &[Map]) -> Option<Mask> {
+pub fn static_regions(frames: &[Grey]) -> Option<Mask> {
     if frames.len() < 8 {
         return None;
     }
@@ -386,15 +395,15 @@ pub fn static_regions(frames: &[Map]) -> Option<Mask> {
     // Rows in parallel: per pixel the median over frames and how many frames lie within 2 of it.
     use rayon::prelude::*;
     stat.data.par_chunks_mut(w).zip(median.data.par_chunks_mut(w)).enumerate().for_each(|(y, (srow, mrow))| {
-        let mut v = vec![0f32; n];
+        let mut v = vec![0u8; n];
         for x in 0..w {
             let i = y * w + x;
             for (k, f) in frames.iter().enumerate() {
                 v[k] = f.data[i];
             }
-            let m = *v.select_nth_unstable_by(n / 2, f32::total_cmp).1;
-            mrow[x] = m;
-            let near = v.iter().filter(|&&x| (x - m).abs() <= 2.0).count();
+            let m = *v.select_nth_unstable(n / 2).1;
+            mrow[x] = m as f32;
+            let near = v.iter().filter(|&&x| x.abs_diff(m) <= 2).count();
             srow[x] = near * 10 >= n * 6;
         }
     });
@@ -600,17 +609,17 @@ mod tests {
         let (w, h) = (160, 40);
         let mut frames = Vec::new();
         for k in 0..12 {
-            let mut m = Map::new(w, h);
+            let mut m = Grey { width: w, height: h, data: vec![0; w * h] };
             for y in 0..h {
                 for x in 0..w {
                     // Moving texture.
-                    m.data[y * w + x] = (((x + 3 * k) * 37 + y * 91) % 97) as f32 * 2.0;
+                    m.data[y * w + x] = ((((x + 3 * k) * 37 + y * 91) % 97) * 2) as u8;
                 }
             }
             // A line of "glyphs" at rows 2–6, with a changing digit at columns 30–34.
             for y in 2..7 {
                 for x in (4..60).step_by(3) {
-                    let v = if (30..35).contains(&x) { (k * 40 % 255) as f32 } else { 250.0 };
+                    let v = if (30..35).contains(&x) { (k * 40 % 255) as u8 } else { 250 };
                     m.data[y * w + x] = v;
                 }
             }

@@ -138,6 +138,17 @@ pub fn learn_baseline_and_threshold(det: &mut Detector, frames: &[Frame]) -> Res
     Ok(threshold_from_diffs(det, &diffs))
 }
 
+/// [`learn_baseline_and_threshold`] from the frames already at the model's input size.
+pub fn learn_baseline_and_threshold_images(det: &mut Detector, images: &[TrainImage]) -> Result<(f32, f32), NoveltyError> {
+    if images.is_empty() {
+        return Err(NoveltyError::Data("no frames to set the threshold from".into()));
+    }
+    let refs: Vec<&TrainImage> = images.iter().collect();
+    let diffs = det.difference_maps(&refs)?;
+    det.learn_baseline_from(&diffs);
+    Ok(threshold_from_diffs(det, &diffs))
+}
+
 fn threshold_from_diffs(det: &mut Detector, diffs: &[super::mask::Map]) -> (f32, f32) {
     // (overlay pixels zeroed, so they do not set the threshold)
     let maps: Vec<super::mask::Map> = diffs.iter().map(|d| det.anomaly_map(d).without(det.exclude.as_ref())).collect();
