@@ -621,6 +621,9 @@ fn learn_stretch(det: &mut Detector, path: &Path, (from_s, to_s): (f64, f64), op
     // its queue of frames are alive: 40 whole frames held here were the review's peak memory
     // on long videos.
     let (w, h) = (det.config().width, det.config().height);
+    // One decoding thread: a seek wants one frame, which frame threads only delay (each holds
+    // frames of its own).
+    let opts = &IngestOptions { threads: 1, ..opts.clone() };
     let sample = |exact: bool| -> Option<(Vec<Grey>, Vec<TrainImage>)> {
         let (mut greys, mut images) = (Vec::new(), Vec::new());
         ingest::spread_frames_within_each(path, Some((from_s, to_s)), STRETCH_FRAMES, opts, exact, &mut |f| {
