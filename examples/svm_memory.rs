@@ -1,6 +1,7 @@
 //! Development aid: time and peak memory of a full training of the one-vs-rest classifier
 //! on a library of K synthetic classes (24 crops of 71 numbers each, three objects a class),
-//! for `MAX_NEGATIVES` in `src/judge/svm.rs`. Run under `/usr/bin/time -f "%M KB %e s"`.
+//! for `MAX_NEGATIVES` in `src/judge/svm.rs`, and the time to judge one crop (the review judges
+//! every crop of every object it looks at). Run under `/usr/bin/time -f "%M KB %e s"`.
 //!
 //! `cargo run --release --example svm_memory -- K`
 use vip_review::judge::svm::{Classifier, Sample, SvmSettings};
@@ -21,5 +22,14 @@ fn main() {
     let names: Vec<String> = (0..classes).map(|k| format!("c{k}")).collect();
     let t = std::time::Instant::now();
     let clf = Classifier::train(&names, &samples, SvmSettings::default()).expect("training");
-    println!("{classes} classes, {} samples: trained in {:.1} s, {} support vectors", samples.len(), t.elapsed().as_secs_f64(), clf.support_vectors());
+    println!("{classes} classes, {} samples: trained in {:.1} s, {} support vectors ({} distinct)", samples.len(), t.elapsed().as_secs_f64(), clf.support_vectors(), clf.pooled_rows());
+    let hwm = std::fs::read_to_string("/proc/self/status").unwrap_or_default().lines().find(|l| l.starts_with("VmHWM")).unwrap_or("").to_string();
+    println!("after training: {hwm}");
+    let t = std::time::Instant::now();
+    let n = 200;
+    let mut sure = 0.0;
+    for s in samples.iter().step_by(samples.len().div_ceil(n)).take(n) {
+        sure += clf.judge(&s.x).confidence;
+    }
+    println!("judging a crop: {:.2} ms (mean confidence {:.2})", t.elapsed().as_secs_f64() * 1000.0 / n as f64, sure / n as f64);
 }

@@ -54,10 +54,71 @@ pub struct Sample {
 }
 
 struct Binary {
-    svm: Svm<f64, bool>,
+    /// Support vectors (rows of the classifier's [`Pool`]) and their weights, as linfa-svm
+    /// fitted them: the decision value is Σ coef·K(sv, x) − rho.
+    sv: Vec<u32>,
+    coef: Vec<f64>,
+    rho: f64,
     /// Platt's sigmoid: P(class | x) = 1 / (1 + exp(a·f + b)).
     a: f64,
     b: f64,
+}
+
+/// The support vectors of all of a classifier's models, each row once: one-vs-rest models are
+/// fitted on nearly the same samples, so most rows are support vectors of many of them (each
+/// linfa model kept its own copy). A crop's kernel values against the pool are computed once
+/// and every model sums its own.
+#[derive(Clone, Debug, Default)]
+struct Pool {
+    dims: usize,
+    rows: Vec<f64>,
+    /// Rows by a hash of their bits.
+    index: std::collections::HashMap<u64, Vec<u32>>,
+}
+
+impl Pool {
+    fn len(&self) -> usize {
+        if self.dims == 0 {
+            0
+        } else {
+            self.rows.len() / self.dims
+        }
+    }
+
+    fn row(&self, r: u32) -> &[f64] {
+        &self.rows[r as usize * self.dims..(r as usize + 1) * self.dims]
+    }
+
+    /// The row's index, added when it is not there yet.
+    fn intern(&mut self, row: &[f64]) -> u32 {
+        self.dims = row.len();
+        let h = row.iter().fold(0xcbf2_9ce4_8422_2325u64, |h, v| (h ^ v.to_bits()).wrapping_mul(0x100_0000_01b3));
+        if let Some(found) = self.index.get(&h).and_then(|c| c.iter().copied().find(|&r| self.row(r) == row)) {
+            return found;
+        }
+        let r = self.len() as u32;
+        self.rows.extend_from_slice(row);
+        self.index.entry(h).or_default().push(r);
+        r
+    }
+}
+
+/// A fitted model before its support vectors join a pool: linfa's model and the samples it was
+/// fitted on. (Pooled once all models are fitted: small allocations made between the parallel
+/// fits' n² kernel matrices kept the allocator from reusing their memory — 200 classes peaked
+/// at 143 MB instead of 88.)
+struct Fitted {
+    svm: Svm<f64, bool>,
+    idx: Vec<usize>,
+    a: f64,
+    b: f64,
+}
+
+impl Fitted {
+    fn pooled(self, z: &[Vec<f64>], pool: &mut Pool) -> Binary {
+        let (sv, coef) = support_of(&self.svm, &self.idx);
+        Binary { sv: sv.iter().map(|&i| pool.intern(&z[i])).collect(), coef, rho: self.svm.rho, a: self.a, b: self.b }
+    }
 }
 
 /// What the classifier says of one crop.
@@ -79,6 +140,7 @@ pub struct Classifier {
     pub settings: SvmSettings,
     mean: Vec<f64>,
     sd: Vec<f64>,
+    pool: Arc<Pool>,
     models: Vec<Arc<Binary>>,
 }
 
@@ -117,8 +179,10 @@ impl Classifier {
         }
         let z: Vec<Vec<f64>> = samples.iter().map(|s| standardise(&s.x, &mean, &sd)).collect();
         let held = held_out(classes.len(), samples);
-        let models: Result<Vec<Arc<Binary>>, SvmError> = (0..classes.len()).into_par_iter().map(|k| fit_class(&z, samples, &held, k, &classes[k], settings).map(Arc::new)).collect();
-        Ok(Classifier { classes: classes.to_vec(), settings, mean, sd, models: models? })
+        let fitted: Result<Vec<Fitted>, SvmError> = (0..classes.len()).into_par_iter().map(|k| fit_class(&z, samples, &held, k, &classes[k], settings)).collect();
+        let mut pool = Pool::default();
+        let models = fitted?.into_iter().map(|f| Arc::new(f.pooled(&z, &mut pool))).collect();
+        Ok(Classifier { classes: classes.to_vec(), settings, mean, sd, pool: Arc::new(pool), models })
     }
 
     /// This classifier with one class more (the last index of `samples`' classes): only the new
@@ -135,18 +199,36 @@ impl Classifier {
         }
         let z: Vec<Vec<f64>> = samples.iter().map(|s| standardise(&s.x, &self.mean, &self.sd)).collect();
         let held = held_out(k + 1, samples);
-        let model = fit_class(&z, samples, &held, k, name, self.settings)?;
+        let fitted = fit_class(&z, samples, &held, k, name, self.settings)?;
+        let mut pool = (*self.pool).clone();
+        let model = fitted.pooled(&z, &mut pool);
         let mut classes = self.classes.clone();
         classes.push(name.to_string());
         let mut models = self.models.clone();
         models.push(Arc::new(model));
-        Ok(Classifier { classes, settings: self.settings, mean: self.mean.clone(), sd: self.sd.clone(), models })
+        Ok(Classifier { classes, settings: self.settings, mean: self.mean.clone(), sd: self.sd.clone(), pool: Arc::new(pool), models })
     }
 
     /// Probabilities, entropy and confidence for one feature vector.
     pub fn judge(&self, x: &[f64]) -> Judgement {
-        let z = Array1::from(standardise(x, &self.mean, &self.sd));
-        let decisions: Vec<f64> = self.models.iter().map(|m| decision(&m.svm, z.view())).collect();
+        self.judgement(self.judge_decisions(x))
+    }
+
+    /// Each class model's raw decision value for one feature vector.
+    pub fn judge_decisions(&self, x: &[f64]) -> Vec<f64> {
+        let z = standardise(x, &self.mean, &self.sd);
+        // The Gaussian kernel as linfa computes it (eps = 1/gamma), against each pooled row once.
+        let eps = 1.0 / self.settings.gamma;
+        let kernel: Vec<f64> = (0..self.pool.len() as u32)
+            .map(|r| {
+                let d = self.pool.row(r).iter().zip(&z).map(|(a, b)| (*a - *b) * (*a - *b)).sum::<f64>();
+                (-d / eps).exp()
+            })
+            .collect();
+        self.models.iter().map(|m| m.sv.iter().zip(&m.coef).map(|(&r, a)| kernel[r as usize] * *a).sum::<f64>() - m.rho).collect()
+    }
+
+    fn judgement(&self, decisions: Vec<f64>) -> Judgement {
         let raw: Vec<f64> = self.models.iter().zip(&decisions).map(|(m, &f)| *platt_predict(f, m.a, m.b) as f64).collect();
         let sum: f64 = raw.iter().sum::<f64>().max(1e-12);
         let probabilities: Vec<f64> = raw.iter().map(|p| p / sum).collect();
@@ -155,9 +237,15 @@ impl Classifier {
         Judgement { class, confidence: decisions[class], probabilities, entropy }
     }
 
-    /// Support vectors over all the class models (a size measure).
+    /// Support vectors over all the class models (a size measure; rows shared by several
+    /// models count once for each).
     pub fn support_vectors(&self) -> usize {
-        self.models.iter().map(|m| m.svm.nsupport()).sum()
+        self.models.iter().map(|m| m.sv.len()).sum()
+    }
+
+    /// Distinct support vectors (the rows a crop's kernel values are computed against).
+    pub fn pooled_rows(&self) -> usize {
+        self.pool.len()
     }
 }
 
@@ -183,22 +271,28 @@ fn held_out(classes: usize, samples: &[Sample]) -> Vec<bool> {
 
 /// Class `k`'s model: Platt's sigmoid from held-out decision values when both labels are
 /// there (else from the training values), the SVM refitted on everything.
-fn fit_class(z: &[Vec<f64>], samples: &[Sample], held: &[bool], k: usize, name: &str, settings: SvmSettings) -> Result<Binary, SvmError> {
+fn fit_class(z: &[Vec<f64>], samples: &[Sample], held: &[bool], k: usize, name: &str, settings: SvmSettings) -> Result<Fitted, SvmError> {
     let fit = |idx: &[usize]| fit_binary(z, samples, idx, k, settings).map_err(|reason| SvmError::Fit { class: name.to_string(), reason });
+    let fitted = |(svm, idx): (Svm<f64, bool>, Vec<usize>), (a, b): (f64, f64)| -> Result<Fitted, SvmError> {
+        if svm.alpha.len() != idx.len() {
+            return Err(SvmError::Fit { class: name.to_string(), reason: format!("{} weights for {} samples", svm.alpha.len(), idx.len()) });
+        }
+        Ok(Fitted { svm, idx, a, b })
+    };
     let train: Vec<usize> = (0..samples.len()).filter(|&i| !held[i]).collect();
     let cal: Vec<usize> = (0..samples.len()).filter(|&i| held[i]).collect();
     let has_both = |idx: &[usize]| idx.iter().any(|&i| samples[i].class == k) && idx.iter().any(|&i| samples[i].class != k);
     let all: Vec<usize> = (0..samples.len()).collect();
     if has_both(&cal) && has_both(&train) {
         // Calibrated on held-out objects, then refitted on everything.
-        let (a, b) = platt(&fit(&train)?, z, samples, &cal, k);
-        Ok(Binary { svm: fit(&all)?, a, b })
+        let (a, b) = platt(&fit(&train)?.0, z, samples, &cal, k);
+        fitted(fit(&all)?, (a, b))
     } else {
         // Nothing held out to calibrate on (a class of one object): one fit serves both (it
         // was fitted twice on the same samples).
-        let svm = fit(&all)?;
-        let (a, b) = platt(&svm, z, samples, &all, k);
-        Ok(Binary { svm, a, b })
+        let one = fit(&all)?;
+        let ab = platt(&one.0, z, samples, &all, k);
+        fitted(one, ab)
     }
 }
 
@@ -211,8 +305,17 @@ fn decision(svm: &Svm<f64, bool>, x: ArrayView1<f64>) -> f64 {
     svm.weighted_sum(&x) - svm.rho
 }
 
-fn fit_binary(z: &[Vec<f64>], samples: &[Sample], idx: &[usize], k: usize, s: SvmSettings) -> Result<Svm<f64, bool>, String> {
-    let idx = &thin_negatives(idx, samples, k, MAX_NEGATIVES);
+/// The support vectors of `svm` fitted on the samples `idx` (in order): the samples whose
+/// weight linfa-svm counts (|alpha| > 100 ε, as its `weighted_sum` filters them), with it.
+/// (`idx` and the weights have one entry a sample: checked when the model is fitted.)
+fn support_of(svm: &Svm<f64, bool>, idx: &[usize]) -> (Vec<usize>, Vec<f64>) {
+    idx.iter().zip(&svm.alpha).filter(|(_, a)| a.abs() > 100.0 * f64::EPSILON).map(|(&i, &a)| (i, a)).unzip()
+}
+
+/// The fitted SVM and the samples it was fitted on (`idx` with negatives thinned).
+fn fit_binary(z: &[Vec<f64>], samples: &[Sample], idx: &[usize], k: usize, s: SvmSettings) -> Result<(Svm<f64, bool>, Vec<usize>), String> {
+    let kept = thin_negatives(idx, samples, k, MAX_NEGATIVES);
+    let idx = &kept;
     let dims = z[0].len();
     let mut records = Array2::<f64>::zeros((idx.len(), dims));
     for (r, &i) in idx.iter().enumerate() {
@@ -220,7 +323,8 @@ fn fit_binary(z: &[Vec<f64>], samples: &[Sample], idx: &[usize], k: usize, s: Sv
     }
     let targets: Array1<bool> = idx.iter().map(|&i| samples[i].class == k).collect();
     let data = Dataset::new(records, targets);
-    Svm::<f64, bool>::params().pos_neg_weights(s.c, s.c).gaussian_kernel(1.0 / s.gamma).fit(&data).map_err(|e| e.to_string())
+    let svm = Svm::<f64, bool>::params().pos_neg_weights(s.c, s.c).gaussian_kernel(1.0 / s.gamma).fit(&data).map_err(|e| e.to_string())?;
+    Ok((svm, kept))
 }
 
 /// Negatives one binary model is fitted on, at most. linfa-svm holds the whole kernel matrix
@@ -319,6 +423,34 @@ mod tests {
         samples[3].x.push(0.0);
         let names: Vec<String> = ["a", "b", "c"].iter().map(|s| s.to_string()).collect();
         assert!(matches!(Classifier::train(&names, &samples, SvmSettings::default()), Err(SvmError::MixedLengths(..))));
+    }
+
+    /// The pooled support vectors give exactly linfa-svm's decision values (its own
+    /// `weighted_sum − rho` over the support vectors each model kept), and rows shared by the
+    /// one-vs-rest models are stored once.
+    #[test]
+    fn pooled_support_vectors_give_linfas_decision_values() {
+        let samples = three_clusters(5);
+        let s = SvmSettings { c: 10.0, gamma: 0.5 };
+        let names: Vec<String> = ["a", "b", "c"].iter().map(|s| s.to_string()).collect();
+        let clf = Classifier::train(&names, &samples, s).unwrap();
+        let z: Vec<Vec<f64>> = samples.iter().map(|x| standardise(&x.x, &clf.mean, &clf.sd)).collect();
+        let all: Vec<usize> = (0..samples.len()).collect();
+        let mut rng = crate::rng::Rng::new(9);
+        for k in 0..3 {
+            let (svm, _) = fit_binary(&z, &samples, &all, k, s).unwrap();
+            assert_eq!(svm.nsupport(), clf.models[k].sv.len(), "class {k}");
+            for _ in 0..20 {
+                let x = [rng.range(-2.0, 6.0), rng.range(-2.0, 6.0)];
+                let zx = Array1::from(standardise(&x, &clf.mean, &clf.sd));
+                let want = decision(&svm, zx.view());
+                let j = clf.judge(&x);
+                let got = clf.judge_decisions(&x)[k];
+                assert_eq!(got.to_bits(), want.to_bits(), "class {k} at {x:?}: {got} vs linfa's {want}");
+                assert!(j.probabilities.iter().all(|p| p.is_finite()));
+            }
+        }
+        assert!(clf.pooled_rows() < clf.support_vectors(), "{} pooled rows for {} support vectors", clf.pooled_rows(), clf.support_vectors());
     }
 
     #[test]
