@@ -624,20 +624,8 @@ fn learn_stretch(det: &mut Detector, path: &Path, (from_s, to_s): (f64, f64), op
     // One decoding thread: a seek wants one frame, which frame threads only delay (each holds
     // frames of its own).
     let opts = &IngestOptions { threads: 1, ..opts.clone() };
-    let sample = |exact: bool| -> Option<(Vec<Grey>, Vec<TrainImage>)> {
-        let (mut greys, mut images) = (Vec::new(), Vec::new());
-        ingest::spread_frames_within_each(path, Some((from_s, to_s)), STRETCH_FRAMES, opts, exact, &mut |f| {
-            greys.push(grey_of(&f));
-            images.push(TrainImage::from_frame(&f, w, h));
-        })
-        .ok()?;
-        Some((greys, images))
-    };
-    let (mut greys, mut images) = sample(false)?;
-    if greys.len() < STRETCH_FRAMES.min(16) {
-        // Few keyframes (long GOPs): seek exactly instead.
-        (greys, images) = sample(true)?;
-    }
+    let kept = ingest::spread_frames_within_map(path, Some((from_s, to_s)), STRETCH_FRAMES, opts, false, |f| (grey_of(&f), TrainImage::from_frame(&f, w, h))).ok()?;
+    let (greys, images): (Vec<Grey>, Vec<TrainImage>) = kept.into_iter().unzip();
     if images.len() < 8 {
         return None;
     }

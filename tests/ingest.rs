@@ -332,27 +332,19 @@ fn spread_frames_seek_to_evenly_spaced_times_with_the_same_pixels() {
     assert_eq!(k, 5);
 }
 
-/// The stretch learning keeps only what it learns from each frame: the visiting form must find
-/// the frames the collecting one keeps, in the same order, with the same pixels.
+/// The stretch learning keeps only what it learns from each frame: the mapping form must see
+/// the frames the collecting one keeps, in the same order, with the same pixels, and fall back
+/// to exact seeking as it does.
 #[test]
-fn spread_frames_within_each_visits_the_frames_spread_frames_within_keeps() {
+fn spread_frames_within_map_sees_the_frames_spread_frames_within_keeps() {
     let (dir, _) = common::synth_clip(6.0, 14, 2, (160, 128), false);
     let path = dir.path().join("video.mp4");
     for exact in [false, true] {
         let kept = ingest::spread_frames_within(&path, Some((1.0, 5.0)), 6, &opts(Sampling::All), exact).unwrap();
-        let mut seen = Vec::new();
-        let n = ingest::spread_frames_within_each(&path, Some((1.0, 5.0)), 6, &opts(Sampling::All), exact, &mut |f| seen.push(f)).unwrap();
-        assert_eq!(n, seen.len());
-        if exact {
-            assert_eq!(n, 6, "exact seeking finds every target");
-        }
-        assert!(seen.iter().all(|f| f.time_s >= 1.0 - 0.02 && f.time_s < 5.0), "{:?}", seen.iter().map(|f| f.time_s).collect::<Vec<_>>());
-        if n >= 6usize.min(16) || exact {
-            assert_eq!(seen.len(), kept.len(), "exact {exact}");
-            for (a, b) in seen.iter().zip(&kept) {
-                assert_eq!((a.index, a.time_s), (b.index, b.time_s));
-                assert!(a.rgb == b.rgb);
-            }
-        }
+        let seen = ingest::spread_frames_within_map(&path, Some((1.0, 5.0)), 6, &opts(Sampling::All), exact, |f| (f.index, f.time_s, f.rgb.iter().map(|&v| v as u64).sum::<u64>())).unwrap();
+        assert_eq!(seen.len(), 6, "exact {exact}: a frame for each target (the short clip has few keyframes: exact seeking)");
+        assert!(seen.iter().all(|s| s.1 >= 1.0 - 0.02 && s.1 < 5.0), "{seen:?}");
+        let want: Vec<(u64, f64, u64)> = kept.iter().map(|f| (f.index, f.time_s, f.rgb.iter().map(|&v| v as u64).sum::<u64>())).collect();
+        assert_eq!(seen, want, "exact {exact}");
     }
 }

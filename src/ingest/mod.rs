@@ -16,7 +16,7 @@ use serde::Serialize;
 pub use sampling::{Sampler, Sampling};
 pub use stills::{collect_stills, StillsSource, IMAGE_EXTENSIONS};
 pub(crate) use video::Sws;
-pub use video::{init_ffmpeg, spread_frames, spread_frames_within, spread_frames_within_each, VideoSource};
+pub use video::{init_ffmpeg, spread_frames, spread_frames_within, spread_frames_within_map, VideoSource};
 
 /// One decoded frame, converted to packed RGB (3 bytes a pixel, rows without padding).
 #[derive(Clone, Debug)]

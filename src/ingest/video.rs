@@ -538,28 +538,33 @@ pub fn spread_frames(path: &Path, count: usize, opts: &IngestOptions, exact: boo
 /// the targets are spread over the stretch, and no frame before it comes back (a keyframe
 /// before the stretch's start is decoded on from).
 pub fn spread_frames_within(path: &Path, within: Option<(f64, f64)>, count: usize, opts: &IngestOptions, exact: bool) -> Result<Vec<Frame>, IngestError> {
+    spread_frames_within_map(path, within, count, opts, exact, |f| f)
+}
+
+/// [`spread_frames_within`] keeping of each frame only `keep(frame)`, made as soon as the frame
+/// is decoded (in time order): for callers that need less than whole frames (a long video's
+/// stretch learns from 40 of them while the review's own decoding goes on).
+pub fn spread_frames_within_map<T>(path: &Path, within: Option<(f64, f64)>, count: usize, opts: &IngestOptions, exact: bool, mut keep: impl FnMut(Frame) -> T) -> Result<Vec<T>, IngestError> {
     let mut out = Vec::new();
-    spread_frames_within_each(path, within, count, opts, exact, &mut |f| out.push(f))?;
+    visit_spread(path, within, count, opts, exact, &mut |f| out.push(keep(f)))?;
     if !exact && out.len() < count.min(16) {
         // Few keyframes (long GOPs): seek exactly instead.
-        return spread_frames_within(path, within, count, opts, true);
+        out.clear();
+        visit_spread(path, within, count, opts, true, &mut |f| out.push(keep(f)))?;
     }
     Ok(out)
 }
 
-/// The frames [`spread_frames_within`] finds, each handed to `visit` as soon as it is decoded
-/// (in time order) instead of all kept: for callers that keep less than a whole frame of each.
-/// No fallback to exact seeking here; returns how many frames were visited.
-pub fn spread_frames_within_each(path: &Path, within: Option<(f64, f64)>, count: usize, opts: &IngestOptions, exact: bool, visit: &mut dyn FnMut(Frame)) -> Result<usize, IngestError> {
+/// Hands each frame [`spread_frames_within`] finds to `visit` (no fallback to exact seeking).
+fn visit_spread(path: &Path, within: Option<(f64, f64)>, count: usize, opts: &IngestOptions, exact: bool, visit: &mut dyn FnMut(Frame)) -> Result<(), IngestError> {
     let mut dec = Decoder::open(path, opts)?;
     let mut conv = Converter::new(&dec.info);
     let duration = dec.info.duration_s.unwrap_or(0.0);
     let fps = dec.info.fps.unwrap_or(25.0);
     let (from, to) = within.unwrap_or((0.0, duration));
     let mut last: Option<f64> = None;
-    let mut visited = 0;
     if to <= from || count == 0 {
-        return Ok(0);
+        return Ok(());
     }
     for k in 0..count {
         let target = from + (to - from) * (k as f64 + 0.5) / count as f64;
@@ -573,7 +578,6 @@ pub fn spread_frames_within_each(path: &Path, within: Option<(f64, f64)>, count:
                     if last.is_none_or(|l| l < t) {
                         visit(conv.convert(&f, (t * fps).round() as u64, t)?);
                         last = Some(t);
-                        visited += 1;
                     }
                     break;
                 }
@@ -582,7 +586,7 @@ pub fn spread_frames_within_each(path: &Path, within: Option<(f64, f64)>, count:
             }
         }
     }
-    Ok(visited)
+    Ok(())
 }
 
 /// The frames at the given presentation times (in any order), found by seeking, one at a

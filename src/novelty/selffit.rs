@@ -130,12 +130,9 @@ pub fn fit_to_footage(det: &mut Detector, frames: &[Frame], budget: &FitBudget, 
 /// what the fit ends with, and what a review with a model file whose rule is "percentile" does
 /// for each input (no fit). Returns the threshold and the footage's usual error.
 pub fn learn_baseline_and_threshold(det: &mut Detector, frames: &[Frame]) -> Result<(f32, f32), NoveltyError> {
-    if frames.is_empty() {
-        return Err(NoveltyError::Data("no frames to set the threshold from".into()));
-    }
-    let diffs = det.frame_differences(frames)?;
-    det.learn_baseline_from(&diffs);
-    Ok(threshold_from_diffs(det, &diffs))
+    let (w, h) = (det.config().width, det.config().height);
+    let images: Vec<TrainImage> = frames.iter().map(|f| TrainImage::from_frame(f, w, h)).collect();
+    learn_baseline_and_threshold_images(det, &images)
 }
 
 /// [`learn_baseline_and_threshold`] from the frames already at the model's input size.
