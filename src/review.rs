@@ -149,8 +149,8 @@ pub struct InputSummary {
     pub overlay_excluded: f64,
     /// What fitting the detector to this input did (self-fit only).
     pub fit: Option<FitReport>,
-    /// The mask threshold used for this input and how it was chosen (with stretches: the one
-    /// learnt from the whole input before the pass, which the stretches' replace).
+    /// The mask threshold used for this input and how it was chosen (with stretches: the first
+    /// stretch's, or after a self-fit the whole input's, which the stretches' replace).
     pub threshold: Option<f32>,
     pub threshold_rule: Option<String>,
     /// Conditions learnt per stretch of a long video (empty: one set for the whole input).
@@ -434,7 +434,24 @@ fn review_input_frames(path: &Path, cfg: &ReviewConfig, mut detector: Option<&mu
             return Ok(summary);
         }
     };
-    if let Some(det) = detector.as_deref_mut() {
+    // A long video reviewed with a model that keeps the percentile rule learns its first
+    // stretch's conditions here instead of the whole video's, which that stretch would replace
+    // at once (the self-fit fits on the whole video first, and then its stretches take over).
+    let mut first_stretch_learnt = false;
+    if let Some(det) = detector.as_deref_mut().filter(|d| cfg.detector != DetectorChoice::SelfFit && d.settings.threshold_rule == "percentile") {
+        let info = source.info();
+        let starts = if info.kind == ingest::SourceKind::Video { stretches(info.duration_s.unwrap_or(0.0), cfg.stretch_s) } else { vec![0.0] };
+        if starts.len() > 1 {
+            if let Some(c) = learn_stretch(det, path, (starts[0], starts[1]), &cfg.ingest) {
+                summary.overlay_excluded = c.overlay_excluded;
+                summary.threshold = Some(c.threshold);
+                summary.threshold_rule = Some(det.settings.threshold_rule.clone());
+                summary.stretches.push(c);
+                first_stretch_learnt = true;
+            }
+        }
+    }
+    if let Some(det) = detector.as_deref_mut().filter(|_| !first_stretch_learnt) {
         let self_fit = cfg.detector == DetectorChoice::SelfFit;
         let info = source.info().clone();
         let budget = if self_fit { Some(FitBudget::measure(det, estimated_analysed(&info, &cfg.ingest.sampling))?) } else { None };
@@ -503,8 +520,9 @@ fn review_input_frames(path: &Path, cfg: &ReviewConfig, mut detector: Option<&mu
         (Some(det), Some(ingest::SourceKind::Video)) if det.settings.threshold_rule == "percentile" => stretches(duration, cfg.stretch_s),
         _ => vec![0.0],
     };
-    // With one stretch the conditions learnt before the pass hold throughout.
-    let mut next_stretch = if starts.len() > 1 { 0 } else { starts.len() };
+    // With one stretch the conditions learnt before the pass hold throughout (and the first of
+    // several may have been learnt before it).
+    let mut next_stretch = if starts.len() > 1 { first_stretch_learnt as usize } else { starts.len() };
     let mut batch: Vec<Frame> = Vec::with_capacity(BATCH);
     let mut failure = None;
     // A closed track: judged against the library, then handed to the sinks.

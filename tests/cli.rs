@@ -219,6 +219,10 @@ fn a_long_video_learns_each_stretch_s_overlay_and_threshold() {
         let (t, ta) = (s["threshold"].as_f64().unwrap(), a["threshold"].as_f64().unwrap());
         assert!((t - ta).abs() <= 0.05 * ta, "stretch threshold {t} against the dive alone {ta}");
     }
+    // The first stretch's conditions are learnt before the pass in place of the whole file's
+    // (which it replaced at once when both were learnt): the summary reports the ones used.
+    assert_eq!(split["threshold"].as_f64().unwrap(), stretches[0]["threshold"].as_f64().unwrap(), "{split}");
+    assert_eq!(split["overlay_excluded"].as_f64().unwrap(), stretches[0]["overlay_excluded"].as_f64().unwrap());
     let tw = whole["threshold"].as_f64().unwrap();
     let clear_t = alone[0]["threshold"].as_f64().unwrap();
     assert!(tw > 1.2 * clear_t, "the whole file's one threshold {tw} is not the clear dive's {clear_t}");
