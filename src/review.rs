@@ -70,6 +70,16 @@ pub fn stretches(duration_s: f64, stretch_s: f64) -> Vec<f64> {
     (0..k).map(|i| duration_s * i as f64 / k as f64).collect()
 }
 
+/// Where the stretches of an input start for `det`: a video's [`stretches`] when `det` keeps the
+/// percentile rule (a model's swept threshold holds everywhere), else one from the start.
+fn stretch_starts(det: &Detector, info: &SourceInfo, stretch_s: f64) -> Vec<f64> {
+    if info.kind == ingest::SourceKind::Video && det.settings.threshold_rule == "percentile" {
+        stretches(info.duration_s.unwrap_or(0.0), stretch_s)
+    } else {
+        vec![0.0]
+    }
+}
+
 /// What the detector learnt of one stretch of a video.
 #[derive(Clone, Debug, Serialize)]
 pub struct StretchConditions {
@@ -439,8 +449,7 @@ fn review_input_frames(path: &Path, cfg: &ReviewConfig, mut detector: Option<&mu
     // at once (the self-fit fits on the whole video first, and then its stretches take over).
     let mut first_stretch_learnt = false;
     if let Some(det) = detector.as_deref_mut().filter(|d| cfg.detector != DetectorChoice::SelfFit && d.settings.threshold_rule == "percentile") {
-        let info = source.info();
-        let starts = if info.kind == ingest::SourceKind::Video { stretches(info.duration_s.unwrap_or(0.0), cfg.stretch_s) } else { vec![0.0] };
+        let starts = stretch_starts(det, source.info(), cfg.stretch_s);
         if starts.len() > 1 {
             if let Some(c) = learn_stretch(det, path, (starts[0], starts[1]), &cfg.ingest) {
                 summary.overlay_excluded = c.overlay_excluded;
@@ -513,11 +522,10 @@ fn review_input_frames(path: &Path, cfg: &ReviewConfig, mut detector: Option<&mu
     });
     let mut tracker = Tracker::new(TrackerParams::default());
     tracker.exclude(detector.as_deref().and_then(|d| d.exclude.clone()));
-    // A long video's stretches, each with conditions of its own (a percentile threshold only:
-    // a model's swept threshold holds everywhere).
+    // A long video's stretches, each with conditions of its own.
     let duration = summary.info.as_ref().and_then(|i| i.duration_s).unwrap_or(0.0);
-    let starts = match (detector.as_deref(), summary.info.as_ref().map(|i| i.kind)) {
-        (Some(det), Some(ingest::SourceKind::Video)) if det.settings.threshold_rule == "percentile" => stretches(duration, cfg.stretch_s),
+    let starts = match (detector.as_deref(), summary.info.as_ref()) {
+        (Some(det), Some(info)) => stretch_starts(det, info, cfg.stretch_s),
         _ => vec![0.0],
     };
     // With one stretch the conditions learnt before the pass hold throughout (and the first of
