@@ -8,7 +8,8 @@
 
 use linfa::prelude::*;
 use linfa::composing::platt_scaling::{platt_newton_method, platt_predict, PlattParams};
-use linfa_svm::Svm;
+use linfa_kernel::{Kernel, KernelInner, KernelMethod};
+use linfa_svm::{Svm, SolverParams};
 use ndarray::{Array1, Array2, ArrayView1};
 use std::sync::Arc;
 
@@ -108,7 +109,7 @@ impl Pool {
 /// fits' n² kernel matrices kept the allocator from reusing their memory — 200 classes peaked
 /// at 143 MB instead of 88.)
 struct Fitted {
-    svm: Svm<f64, bool>,
+    svm: Svm<f64, f64>,
     idx: Vec<usize>,
     a: f64,
     b: f64,
@@ -179,7 +180,11 @@ impl Classifier {
         }
         let z: Vec<Vec<f64>> = samples.iter().map(|s| standardise(&s.x, &mean, &sd)).collect();
         let held = held_out(classes.len(), samples);
-        let fitted: Result<Vec<Fitted>, SvmError> = (0..classes.len()).into_par_iter().map(|k| fit_class(&z, samples, &held, k, &classes[k], settings)).collect();
+        // Every class's model is fitted (twice) on nearly the same samples: their kernel
+        // matrix is computed once.
+        let gram = Gram::shared(&z, settings.gamma);
+        let fitted: Result<Vec<Fitted>, SvmError> = (0..classes.len()).into_par_iter().map(|k| fit_class(&gram, samples, &held, k, &classes[k], settings)).collect();
+        drop(gram);
         let mut pool = Pool::default();
         let models = fitted?.into_iter().map(|f| Arc::new(f.pooled(&z, &mut pool))).collect();
         Ok(Classifier { classes: classes.to_vec(), settings, mean, sd, pool: Arc::new(pool), models })
@@ -199,7 +204,7 @@ impl Classifier {
         }
         let z: Vec<Vec<f64>> = samples.iter().map(|s| standardise(&s.x, &self.mean, &self.sd)).collect();
         let held = held_out(k + 1, samples);
-        let fitted = fit_class(&z, samples, &held, k, name, self.settings)?;
+        let fitted = fit_class(&Gram::direct(&z, self.settings.gamma), samples, &held, k, name, self.settings)?;
         let mut pool = (*self.pool).clone();
         let model = fitted.pooled(&z, &mut pool);
         let mut classes = self.classes.clone();
@@ -217,14 +222,9 @@ impl Classifier {
     /// Each class model's raw decision value for one feature vector.
     pub fn judge_decisions(&self, x: &[f64]) -> Vec<f64> {
         let z = standardise(x, &self.mean, &self.sd);
-        // The Gaussian kernel as linfa computes it (eps = 1/gamma), against each pooled row once.
+        // Against each pooled row once.
         let eps = 1.0 / self.settings.gamma;
-        let kernel: Vec<f64> = (0..self.pool.len() as u32)
-            .map(|r| {
-                let d = self.pool.row(r).iter().zip(&z).map(|(a, b)| (*a - *b) * (*a - *b)).sum::<f64>();
-                (-d / eps).exp()
-            })
-            .collect();
+        let kernel: Vec<f64> = (0..self.pool.len() as u32).map(|r| gaussian(self.pool.row(r), &z, eps)).collect();
         self.models.iter().map(|m| m.sv.iter().zip(&m.coef).map(|(&r, a)| kernel[r as usize] * *a).sum::<f64>() - m.rho).collect()
     }
 
@@ -271,9 +271,9 @@ fn held_out(classes: usize, samples: &[Sample]) -> Vec<bool> {
 
 /// Class `k`'s model: Platt's sigmoid from held-out decision values when both labels are
 /// there (else from the training values), the SVM refitted on everything.
-fn fit_class(z: &[Vec<f64>], samples: &[Sample], held: &[bool], k: usize, name: &str, settings: SvmSettings) -> Result<Fitted, SvmError> {
-    let fit = |idx: &[usize]| fit_binary(z, samples, idx, k, settings).map_err(|reason| SvmError::Fit { class: name.to_string(), reason });
-    let fitted = |(svm, idx): (Svm<f64, bool>, Vec<usize>), (a, b): (f64, f64)| -> Result<Fitted, SvmError> {
+fn fit_class(gram: &Gram, samples: &[Sample], held: &[bool], k: usize, name: &str, settings: SvmSettings) -> Result<Fitted, SvmError> {
+    let fit = |idx: &[usize]| fit_binary(gram, samples, idx, k, settings).map_err(|reason| SvmError::Fit { class: name.to_string(), reason });
+    let fitted = |(svm, idx): (Svm<f64, f64>, Vec<usize>), (a, b): (f64, f64)| -> Result<Fitted, SvmError> {
         if svm.alpha.len() != idx.len() {
             return Err(SvmError::Fit { class: name.to_string(), reason: format!("{} weights for {} samples", svm.alpha.len(), idx.len()) });
         }
@@ -285,13 +285,13 @@ fn fit_class(z: &[Vec<f64>], samples: &[Sample], held: &[bool], k: usize, name: 
     let all: Vec<usize> = (0..samples.len()).collect();
     if has_both(&cal) && has_both(&train) {
         // Calibrated on held-out objects, then refitted on everything.
-        let (a, b) = platt(&fit(&train)?.0, z, samples, &cal, k);
+        let (a, b) = platt(gram, &fit(&train)?, samples, &cal, k);
         fitted(fit(&all)?, (a, b))
     } else {
         // Nothing held out to calibrate on (a class of one object): one fit serves both (it
         // was fitted twice on the same samples).
         let one = fit(&all)?;
-        let ab = platt(&one.0, z, samples, &all, k);
+        let ab = platt(gram, &one, samples, &all, k);
         fitted(one, ab)
     }
 }
@@ -300,30 +300,136 @@ fn standardise(x: &[f64], mean: &[f64], sd: &[f64]) -> Vec<f64> {
     x.iter().zip(mean).zip(sd).map(|((v, m), s)| (v - m) / s).collect()
 }
 
-/// The raw decision value: the weighted kernel sum less rho.
-fn decision(svm: &Svm<f64, bool>, x: ArrayView1<f64>) -> f64 {
-    svm.weighted_sum(&x) - svm.rho
+/// The Gaussian kernel exactly as linfa-kernel computes it: exp(−|a − b|² / eps), eps = 1/gamma,
+/// the squared differences summed in order (so that a model fitted on these values is the one
+/// linfa-svm's own `fit` gives, bit for bit; a test checks it).
+fn gaussian(a: &[f64], b: &[f64], eps: f64) -> f64 {
+    let d = a.iter().zip(b).map(|(x, y)| (*x - *y) * (*x - *y)).sum::<f64>();
+    (-d / eps).exp()
+}
+
+/// Kernel values between a training's samples (standardised, `z`). linfa-svm's `fit` computes
+/// the n × n matrix from the records on every call, so a one-vs-rest training of N classes
+/// computed the same matrix 2N times (a calibration fit and a final fit a class): half of a
+/// 10-minute review's CPU on object-rich footage went there (`perf record`). A full training
+/// computes it once ([`Gram::shared`]) and each fit takes its rows; one model alone (a class
+/// added incrementally) computes its own ([`Gram::direct`]).
+struct Gram<'a> {
+    z: &'a [Vec<f64>],
+    eps: f64,
+    /// The upper triangle, row by row, when computed once for all.
+    shared: Option<Vec<f64>>,
+}
+
+/// Samples a training shares one kernel matrix for, at most (its upper triangle, n²/2 f64: 2048
+/// rows take 16 MiB; a
+/// larger library's models are each fitted on a thinned set of their own, see [`MAX_NEGATIVES`],
+/// and compute their own matrices as linfa did).
+pub const SHARED_GRAM_MAX: usize = 2048;
+
+impl<'a> Gram<'a> {
+    fn direct(z: &'a [Vec<f64>], gamma: f64) -> Self {
+        Gram { z, eps: 1.0 / gamma, shared: None }
+    }
+
+    fn shared(z: &'a [Vec<f64>], gamma: f64) -> Self {
+        let mut g = Gram::direct(z, gamma);
+        let n = z.len();
+        if n <= SHARED_GRAM_MAX {
+            // Row i holds columns i..n (the matrix is symmetric bit for bit).
+            let mut k = vec![0.0; n * (n + 1) / 2];
+            let mut rows: Vec<(usize, &mut [f64])> = Vec::with_capacity(n);
+            let mut rest = k.as_mut_slice();
+            for i in 0..n {
+                let (row, tail) = rest.split_at_mut(n - i);
+                rows.push((i, row));
+                rest = tail;
+            }
+            rows.into_par_iter().for_each(|(i, row)| {
+                for (v, j) in row.iter_mut().zip(i..n) {
+                    *v = gaussian(&z[i], &z[j], g.eps);
+                }
+            });
+            g.shared = Some(k);
+        }
+        g
+    }
+
+    fn at(&self, i: usize, j: usize) -> f64 {
+        match &self.shared {
+            Some(k) => {
+                // (a − b)² = (b − a)² exactly, so K(i, j) = K(j, i) bit for bit.
+                let (i, j) = if i <= j { (i, j) } else { (j, i) };
+                let n = self.z.len();
+                // Rows 0..i hold n + (n − 1) + … + (n − i + 1) = i·n − i(i − 1)/2 values.
+                k[i * n - i * i.saturating_sub(1) / 2 + (j - i)]
+            }
+            None => gaussian(&self.z[i], &self.z[j], self.eps),
+        }
+    }
+
+    /// The kernel matrix of the samples `idx` (ascending), as linfa-kernel builds it.
+    fn of(&self, idx: &[usize]) -> Kernel<f64> {
+        debug_assert!(idx.windows(2).all(|w| w[0] < w[1]));
+        let m = idx.len();
+        let n = self.z.len();
+        let mut k = Array2::<f64>::zeros((m, m));
+        // The upper triangle row by row (for c ≥ r, idx[c] ≥ idx[r]: row idx[r] of the
+        // shared triangle), then mirrored in tiles.
+        for (r, &i) in idx.iter().enumerate() {
+            let row = k.row_mut(r).into_slice().expect("a new array is contiguous");
+            match &self.shared {
+                Some(tri) => {
+                    let from = &tri[i * n - i * i.saturating_sub(1) / 2..][..n - i];
+                    for (v, &j) in row[r..].iter_mut().zip(&idx[r..]) {
+                        *v = from[j - i];
+                    }
+                }
+                None => {
+                    for (v, &j) in row[r..].iter_mut().zip(&idx[r..]) {
+                        *v = gaussian(&self.z[i], &self.z[j], self.eps);
+                    }
+                }
+            }
+        }
+        const TILE: usize = 64;
+        for r0 in (0..m).step_by(TILE) {
+            for c0 in (0..=r0).step_by(TILE) {
+                for r in r0..(r0 + TILE).min(m) {
+                    for c in c0..(c0 + TILE).min(r) {
+                        k[(r, c)] = k[(c, r)];
+                    }
+                }
+            }
+        }
+        Kernel { inner: KernelInner::Dense(k), method: KernelMethod::Gaussian(self.eps) }
+    }
 }
 
 /// The support vectors of `svm` fitted on the samples `idx` (in order): the samples whose
 /// weight linfa-svm counts (|alpha| > 100 ε, as its `weighted_sum` filters them), with it.
 /// (`idx` and the weights have one entry a sample: checked when the model is fitted.)
-fn support_of(svm: &Svm<f64, bool>, idx: &[usize]) -> (Vec<usize>, Vec<f64>) {
+fn support_of(svm: &Svm<f64, f64>, idx: &[usize]) -> (Vec<usize>, Vec<f64>) {
     idx.iter().zip(&svm.alpha).filter(|(_, a)| a.abs() > 100.0 * f64::EPSILON).map(|(&i, &a)| (i, a)).unzip()
 }
 
-/// The fitted SVM and the samples it was fitted on (`idx` with negatives thinned).
-fn fit_binary(z: &[Vec<f64>], samples: &[Sample], idx: &[usize], k: usize, s: SvmSettings) -> Result<(Svm<f64, bool>, Vec<usize>), String> {
+/// The fitted SVM and the samples it was fitted on (`idx` with negatives thinned): linfa-svm's
+/// C-SVC solver with its defaults (`Svm::params()`: eps 1e-7, no shrinking) on the kernel
+/// matrix of those samples.
+fn fit_binary(gram: &Gram, samples: &[Sample], idx: &[usize], k: usize, s: SvmSettings) -> Result<(Svm<f64, f64>, Vec<usize>), String> {
     let kept = thin_negatives(idx, samples, k, MAX_NEGATIVES);
     let idx = &kept;
-    let dims = z[0].len();
+    let dims = gram.z[0].len();
     let mut records = Array2::<f64>::zeros((idx.len(), dims));
     for (r, &i) in idx.iter().enumerate() {
-        records.row_mut(r).assign(&ArrayView1::from(&z[i]));
+        records.row_mut(r).assign(&ArrayView1::from(&gram.z[i]));
     }
-    let targets: Array1<bool> = idx.iter().map(|&i| samples[i].class == k).collect();
-    let data = Dataset::new(records, targets);
-    let svm = Svm::<f64, bool>::params().pos_neg_weights(s.c, s.c).gaussian_kernel(1.0 / s.gamma).fit(&data).map_err(|e| e.to_string())?;
+    let targets: Vec<bool> = idx.iter().map(|&i| samples[i].class == k).collect();
+    if !(targets.contains(&true) && targets.contains(&false)) {
+        return Err("a binary model needs samples of both labels".into());
+    }
+    let params = SolverParams { eps: 1e-7, shrinking: false };
+    let svm = linfa_svm::fit_c(params, records.view(), gram.of(idx), &targets, s.c, s.c);
     Ok((svm, kept))
 }
 
@@ -357,9 +463,12 @@ fn thin_negatives(idx: &[usize], samples: &[Sample], k: usize, max: usize) -> Ve
         .collect()
 }
 
-/// Platt's (a, b) from the decision values of `idx`.
-fn platt(svm: &Svm<f64, bool>, z: &[Vec<f64>], samples: &[Sample], idx: &[usize], k: usize) -> (f64, f64) {
-    let values: Array1<f64> = idx.iter().map(|&i| decision(svm, ArrayView1::from(&z[i]))).collect();
+/// Platt's (a, b) from the decision values of `idx` under `fit` (the SVM and the samples it
+/// was fitted on), taken from the training's kernel values: the same sum, in the same order, as
+/// linfa-svm's `weighted_sum` over the support vectors.
+fn platt(gram: &Gram, (svm, fitted_on): &(Svm<f64, f64>, Vec<usize>), samples: &[Sample], idx: &[usize], k: usize) -> (f64, f64) {
+    let (sv, coef) = support_of(svm, fitted_on);
+    let values: Array1<f64> = idx.iter().map(|&i| sv.iter().zip(&coef).map(|(&j, a)| gram.at(j, i) * *a).sum::<f64>() - svm.rho).collect();
     let labels: Array1<bool> = idx.iter().map(|&i| samples[i].class == k).collect();
     let params = PlattParams::<f64, ()>::default().check().expect("default Platt parameters are valid");
     // If Newton's method fails (separable values), a steep sigmoid through zero.
@@ -384,6 +493,56 @@ mod tests {
             }
         }
         samples
+    }
+
+    /// linfa-svm's own model of class `k` on the samples `idx` (its `fit` computes the kernel
+    /// from the records).
+    fn linfa_fit(z: &[Vec<f64>], samples: &[Sample], idx: &[usize], k: usize, s: SvmSettings) -> Svm<f64, bool> {
+        let mut records = Array2::<f64>::zeros((idx.len(), z[0].len()));
+        for (r, &i) in idx.iter().enumerate() {
+            records.row_mut(r).assign(&ArrayView1::from(&z[i]));
+        }
+        let targets: Array1<bool> = idx.iter().map(|&i| samples[i].class == k).collect();
+        Svm::<f64, bool>::params().pos_neg_weights(s.c, s.c).gaussian_kernel(1.0 / s.gamma).fit(&Dataset::new(records, targets)).unwrap()
+    }
+
+    /// The raw decision value of linfa's model: its weighted kernel sum less rho.
+    fn decision<T>(svm: &Svm<f64, T>, x: ArrayView1<f64>) -> f64 {
+        svm.weighted_sum(&x) - svm.rho
+    }
+
+    /// Fitting on kernel values computed once per training (or once for a model alone) gives
+    /// linfa-svm's own models bit for bit: the same weights and rho, on all samples and on a
+    /// subset (the calibration fit's), and the same Platt inputs.
+    #[test]
+    fn a_kernel_computed_once_gives_linfa_svms_own_models() {
+        let samples = three_clusters(6);
+        let s = SvmSettings { c: 10.0, gamma: 0.5 };
+        let z: Vec<Vec<f64>> = samples.iter().map(|x| x.x.clone()).collect();
+        let all: Vec<usize> = (0..samples.len()).collect();
+        let some: Vec<usize> = (0..samples.len()).filter(|i| i % 3 != 1).collect();
+        let (shared, direct) = (Gram::shared(&z, s.gamma), Gram::direct(&z, s.gamma));
+        assert!(shared.shared.is_some() && direct.shared.is_none());
+        for k in 0..3 {
+            for idx in [&all, &some] {
+                let want = linfa_fit(&z, &samples, idx, k, s);
+                for gram in [&shared, &direct] {
+                    let got = fit_binary(gram, &samples, idx, k, s).unwrap();
+                    assert_eq!(got.1, *idx);
+                    let bits = |v: &[f64]| v.iter().map(|a| a.to_bits()).collect::<Vec<_>>();
+                    assert_eq!(bits(&got.0.alpha), bits(&want.alpha), "class {k}, {} samples", idx.len());
+                    assert_eq!(got.0.rho.to_bits(), want.rho.to_bits());
+                    // Platt's inputs from the kernel values are linfa's decision values.
+                    let held: Vec<usize> = (0..samples.len()).filter(|i| i % 3 == 1).collect();
+                    let values: Vec<f64> = held.iter().map(|&i| decision(&want, ArrayView1::from(&z[i]))).collect();
+                    let labels: Array1<bool> = held.iter().map(|&i| samples[i].class == k).collect();
+                    let params = PlattParams::<f64, ()>::default().check().unwrap();
+                    let ab = platt_newton_method(Array1::from(values).view(), labels.view(), &params).unwrap_or((-5.0, 0.0));
+                    let got_ab = platt(gram, &got, &samples, &held, k);
+                    assert_eq!((got_ab.0.to_bits(), got_ab.1.to_bits()), (ab.0.to_bits(), ab.1.to_bits()));
+                }
+            }
+        }
     }
 
     #[test]
@@ -438,7 +597,7 @@ mod tests {
         let all: Vec<usize> = (0..samples.len()).collect();
         let mut rng = crate::rng::Rng::new(9);
         for k in 0..3 {
-            let (svm, _) = fit_binary(&z, &samples, &all, k, s).unwrap();
+            let svm = linfa_fit(&z, &samples, &all, k, s);
             assert_eq!(svm.nsupport(), clf.models[k].sv.len(), "class {k}");
             for _ in 0..20 {
                 let x = [rng.range(-2.0, 6.0), rng.range(-2.0, 6.0)];
