@@ -154,7 +154,17 @@ pub struct TraceStep {
 
 struct Pending {
     handle: JoinHandle<Result<Classifier, SvmError>>,
+    /// Objects decided when it started: it is taken up at object `started_at + ADOPT_AFTER`.
+    started_at: u64,
 }
+
+/// Objects decided between the start of a background retraining and the object that takes it
+/// up, waiting for it if it has not finished. The review's outcomes then do not depend on how
+/// fast the machine is or how busy: until 2026-12-17 a retraining was taken up by the first
+/// object after it finished, so the same video gave other known/new decisions when training
+/// got faster (a 10-minute clip: 59 new objects, then 54). Eight objects is `refresh_after`'s
+/// default, the changes between two full trainings.
+pub const ADOPT_AFTER: u64 = 8;
 
 /// How a decision came about, before the class is known.
 struct Verdict {
@@ -250,6 +260,12 @@ pub struct Knowledge {
     changes: u32,
     policy: Policy,
     pub settings: KnowledgeSettings,
+    /// Objects decided so far (a retraining is taken up a fixed number of objects after it
+    /// started).
+    decisions: u64,
+    /// Held back in each background training (tests: a slow machine).
+    #[cfg(test)]
+    train_delay: std::time::Duration,
     /// Full trainings taken, classes added by fitting their model alone, and the seconds
     /// objects spent waiting for the classifier or adding a class.
     pub retrainings: u32,
@@ -286,7 +302,23 @@ impl Knowledge {
                 classes.push(LibClass { id: c.id, name: c.name, groups: c.crops.iter().map(|k| group_of(&k.object_key)).collect(), features: feats, added });
             }
         }
-        let mut k = Knowledge { store, classes, next_unknown: 1, classifier: None, pending: None, dirty: false, changes: 0, policy, settings, retrainings: 0, extensions: 0, retrain_seconds: 0.0 };
+        let mut k = Knowledge {
+            store,
+            classes,
+            next_unknown: 1,
+            classifier: None,
+            pending: None,
+            dirty: false,
+            changes: 0,
+            policy,
+            settings,
+            decisions: 0,
+            #[cfg(test)]
+            train_delay: std::time::Duration::ZERO,
+            retrainings: 0,
+            extensions: 0,
+            retrain_seconds: 0.0,
+        };
         k.retrain();
         Ok(k)
     }
@@ -342,10 +374,18 @@ impl Knowledge {
         let settings = self.settings.svm;
         self.dirty = false;
         self.changes = 0;
-        self.pending = Some(Pending { handle: std::thread::spawn(move || Classifier::train(&names, &samples, settings)) });
+        #[cfg(test)]
+        let delay = self.train_delay;
+        let handle = std::thread::spawn(move || {
+            #[cfg(test)]
+            std::thread::sleep(delay);
+            Classifier::train(&names, &samples, settings)
+        });
+        self.pending = Some(Pending { handle, started_at: self.decisions });
     }
 
-    /// Takes a finished retraining (waiting for it if `wait`), and starts the next if asked.
+    /// Takes up the retraining when `wait` or when its object has come ([`ADOPT_AFTER`]),
+    /// waiting for it to finish, and starts the next if asked.
     fn collect(&mut self, wait: bool) -> Result<(), KnowledgeError> {
         let Some(p) = self.pending.take() else {
             if self.dirty {
@@ -353,7 +393,7 @@ impl Knowledge {
             }
             return Ok(());
         };
-        if !wait && !p.handle.is_finished() {
+        if !wait && self.decisions < p.started_at + ADOPT_AFTER {
             self.pending = Some(p);
             return Ok(());
         }
@@ -408,6 +448,7 @@ impl Knowledge {
         let feats: Vec<Vec<f64>> = views.iter().map(|&i| features(&track.crops[i].rgb)).collect();
         let added: Vec<Vec<f64>> = views.iter().zip(&feats).map(|(&i, f)| added_features(&track.crops[i].rgb, f)).collect();
         let key = format!("{}#{}", video.display(), track.id);
+        self.decisions += 1;
         let (clf, waited) = self.classifier()?;
         let lesson = Lesson { video, track, views: &views, feats: &feats, added: &added, key: &key };
         let middle = views.get(views.len() / 2).copied().unwrap_or(0);
@@ -661,6 +702,37 @@ mod tests {
         let f = k.decide(video, &track(6, 8, 6, |x, y| if x < 32 && y < 32 { [20, 20, 20] } else { [230, 230, 230] })).unwrap();
         if f.is_new {
             assert_eq!(f.class, "unknown-0004");
+        }
+    }
+
+    /// A review's decisions do not depend on how fast background trainings finish: the same
+    /// objects judged on a "fast machine" (trainings done before the next object comes) and a
+    /// "slow" one (each training held back 150 ms, objects coming at once) meet the same
+    /// classifiers and are decided the same.
+    #[test]
+    fn decisions_do_not_depend_on_how_fast_the_library_retrains() {
+        let video = Path::new("dive.mp4");
+        let kinds: [fn(usize, usize) -> [u8; 3]; 3] = [disc, stripes, ring];
+        let tracks: Vec<Track> = (0..30u64).map(|i| track(i + 1, 6, 100 + i, kinds[(i % 3) as usize])).collect();
+        let run = |delay_ms: u64, pause_ms: u64| {
+            let mut k = knowledge(None);
+            k.train_delay = std::time::Duration::from_millis(delay_ms);
+            let mut out = Vec::new();
+            for t in &tracks {
+                let mut d = k.decide(video, t).unwrap();
+                d.waited_s = 0.0;
+                out.push((d, k.retrainings));
+                std::thread::sleep(std::time::Duration::from_millis(pause_ms));
+            }
+            k.settle().unwrap();
+            (out, k.retrainings)
+        };
+        let (fast, fast_total) = run(0, 40);
+        let (slow, slow_total) = run(150, 0);
+        assert!(fast_total >= 3, "the series takes several full trainings ({fast_total})");
+        assert_eq!(fast_total, slow_total);
+        for (i, (f, s)) in fast.iter().zip(&slow).enumerate() {
+            assert_eq!(f, s, "object {i}");
         }
     }
 
