@@ -397,9 +397,16 @@ impl Knowledge {
             self.pending = Some(p);
             return Ok(());
         }
-        let clf = p.handle.join().map_err(|_| KnowledgeError::Panicked)??;
-        // A training started before the last class was added is already out of date (the
-        // current classifier has that class); another was asked for.
+        let mut clf = p.handle.join().map_err(|_| KnowledgeError::Panicked)??;
+        // Classes added since it started get their models fitted alone, as when they were
+        // added (the current classifier has them so). (Until 2026-12-17 such a training was
+        // dropped; taken up eight objects on, nearly every one would be.)
+        while clf.classes.len() < self.classes.len() {
+            let k = clf.classes.len();
+            let samples: Vec<Sample> = self.samples().into_iter().filter(|s| s.class <= k).collect();
+            clf = clf.with_new_class(&self.classes[k].name, &samples)?;
+            self.extensions += 1;
+        }
         if clf.classes.len() == self.classes.len() {
             self.classifier = Some(Arc::new(clf));
             self.retrainings += 1;

@@ -382,12 +382,14 @@ impl DenseBaseline {
         self.fc3.forward(&self.fc2.forward(&self.fc1.forward(x)?.relu()?)?.relu()?)
     }
 
-    /// Trains on the state at `pick(trace)` of each trace: 300 epochs of full-batch Adam (from
-    /// candle's unseeded initialisation, so repeated trainings differ).
+    /// Trains on the state at `pick(trace)` of each trace: 300 epochs of full-batch Adam from
+    /// a seeded initialisation (until 2026-12-17 candle's unseeded one: the same evaluation
+    /// run twice gave the first-crop baseline 71.1 % and 61.1 % on a-b-c).
     pub fn train(traces: &[Trace], pick: impl Fn(&Trace) -> usize) -> candle_core::Result<Self> {
         let device = Device::Cpu;
         let vars = VarMap::new();
         let net = DenseBaseline::new(VarBuilder::from_varmap(&vars, DType::F32, &device))?;
+        seed_linear_vars(&vars, BASELINE_SEED)?;
         let x: Vec<f32> = traces.iter().flat_map(|t| t.states[pick(t)]).collect();
         let y: Vec<u32> = traces.iter().map(|t| t.known as u32).collect();
         let x = Tensor::from_vec(x, (traces.len(), STATE_DIM), &device)?;
@@ -405,6 +407,30 @@ impl DenseBaseline {
         let o = self.forward(&x)?.i(0)?.to_vec1::<f32>()?;
         Ok(o[1] > o[0])
     }
+}
+
+/// The dense baselines' initial weights come from this seed.
+const BASELINE_SEED: u64 = 17;
+
+/// Sets the `*.weight` (out × in) and `*.bias` variables of `vars` from `seed`, with the spread
+/// of candle's default linear initialisation: weights uniform in ±√(6 / in) (the variance of
+/// its Kaiming normal), biases uniform in ±1/√in. Variables are visited by name.
+fn seed_linear_vars(vars: &VarMap, seed: u64) -> candle_core::Result<()> {
+    let data = vars.data().lock().expect("the variable map's lock is not poisoned");
+    let mut names: Vec<&String> = data.keys().collect();
+    names.sort();
+    let mut rng = crate::rng::Rng::new(seed);
+    for name in names {
+        let var = &data[name];
+        let fan_in = match name.strip_suffix(".bias") {
+            Some(layer) => data.get(&format!("{layer}.weight")).map_or(1, |w| w.dims().get(1).copied().unwrap_or(1)),
+            None => var.dims().get(1).copied().unwrap_or(1),
+        } as f64;
+        let bound = if name.ends_with(".bias") { 1.0 / fan_in.sqrt() } else { (6.0 / fan_in).sqrt() };
+        let values: Vec<f32> = (0..var.elem_count()).map(|_| rng.range(-bound, bound) as f32).collect();
+        var.set(&Tensor::from_vec(values, var.shape(), var.device())?)?;
+    }
+    Ok(())
 }
 
 /// A hand rule: after `crops` crops (or all, if fewer), known when the mean confidence is above
@@ -485,6 +511,29 @@ mod tests {
         let first = DenseBaseline::train(&train_set, |_| 0).unwrap();
         let f = outcome(&test_set, |t| (first.is_known(&t.states[0]).unwrap(), 1));
         assert!(f.accuracy() < 0.7, "{f:?}");
+    }
+
+    /// A dense baseline trained twice on the same traces is the same net (the evaluation
+    /// tables' baseline rows are reproducible), and its weights start in candle's spread.
+    #[test]
+    fn dense_baselines_trained_twice_are_the_same_net() {
+        let traces = toy(120, 4);
+        let (a, b) = (DenseBaseline::train(&traces, |t| t.len() - 1).unwrap(), DenseBaseline::train(&traces, |t| t.len() - 1).unwrap());
+        let weights = |n: &DenseBaseline| n.fc1.weight().flatten_all().unwrap().to_vec1::<f32>().unwrap();
+        assert_eq!(weights(&a), weights(&b));
+        for t in &traces {
+            let s = t.states.last().unwrap();
+            assert_eq!(a.forward(&Tensor::from_slice(s, (1, STATE_DIM), &Device::Cpu).unwrap()).unwrap().to_vec2::<f32>().unwrap(), b.forward(&Tensor::from_slice(s, (1, STATE_DIM), &Device::Cpu).unwrap()).unwrap().to_vec2::<f32>().unwrap());
+        }
+        let vars = VarMap::new();
+        let _ = DenseBaseline::new(VarBuilder::from_varmap(&vars, DType::F32, &Device::Cpu)).unwrap();
+        seed_linear_vars(&vars, 1).unwrap();
+        let data = vars.data().lock().unwrap();
+        let w = data["fc1.weight"].flatten_all().unwrap().to_vec1::<f32>().unwrap();
+        let bound = (6.0f32 / STATE_DIM as f32).sqrt();
+        assert!(w.iter().all(|v| v.abs() <= bound) && w.iter().any(|v| v.abs() > bound / 2.0));
+        let bias = data["fc3.bias"].flatten_all().unwrap().to_vec1::<f32>().unwrap();
+        assert!(bias.iter().all(|v| v.abs() <= 0.25), "fc3 takes 16 inputs: ±1/4 ({bias:?})");
     }
 
     #[test]
