@@ -401,11 +401,8 @@ impl Knowledge {
         // Classes added since it started get their models fitted alone, as when they were
         // added (the current classifier has them so). (Until 2026-12-17 such a training was
         // dropped; taken up eight objects on, nearly every one would be.)
-        while clf.classes.len() < self.classes.len() {
-            let k = clf.classes.len();
-            let samples: Vec<Sample> = self.samples().into_iter().filter(|s| s.class <= k).collect();
-            clf = clf.with_new_class(&self.classes[k].name, &samples)?;
-            self.extensions += 1;
+        if clf.classes.len() < self.classes.len() {
+            clf = self.extended(&clf)?;
         }
         if clf.classes.len() == self.classes.len() {
             self.classifier = Some(Arc::new(clf));
@@ -596,8 +593,7 @@ impl Knowledge {
             // it), and a full training in the background.
             Some(clf) if clf.classes.len() + 1 == self.classes.len() => {
                 let t = Instant::now();
-                self.classifier = Some(Arc::new(clf.with_new_class(&name, &self.samples())?));
-                self.extensions += 1;
+                self.classifier = Some(Arc::new(self.extended(&clf)?));
                 self.retrain_seconds += t.elapsed().as_secs_f64();
                 self.retrain();
             }
@@ -605,6 +601,21 @@ impl Knowledge {
             _ => self.retrain(),
         }
         Ok(verdict.decision(name, true))
+    }
+
+    /// `clf` with a model for each library class it lacks (at least one), fitted alone against
+    /// the library's samples of the classes before it: the incremental step.
+    fn extended(&mut self, clf: &Classifier) -> Result<Classifier, KnowledgeError> {
+        let samples = self.samples();
+        let of = |k: usize| samples.iter().filter(|s| s.class <= k).cloned().collect::<Vec<Sample>>();
+        let k = clf.classes.len();
+        let mut out = clf.with_new_class(&self.classes[k].name, &of(k))?;
+        while out.classes.len() < self.classes.len() {
+            let k = out.classes.len();
+            out = out.with_new_class(&self.classes[k].name, &of(k))?;
+        }
+        self.extensions += (out.classes.len() - k) as u32;
+        Ok(out)
     }
 
     /// The class whose mean added features, standardised over the library and the object,

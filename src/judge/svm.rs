@@ -322,9 +322,8 @@ struct Gram<'a> {
 }
 
 /// Samples a training shares one kernel matrix for, at most (its upper triangle, n²/2 f64: 2048
-/// rows take 16 MiB; a
-/// larger library's models are each fitted on a thinned set of their own, see [`MAX_NEGATIVES`],
-/// and compute their own matrices as linfa did).
+/// rows take 16 MiB; a larger library's models are each fitted on a thinned set of their own,
+/// see [`MAX_NEGATIVES`], and compute their own matrices as linfa did).
 pub const SHARED_GRAM_MAX: usize = 2048;
 
 impl<'a> Gram<'a> {
@@ -355,14 +354,18 @@ impl<'a> Gram<'a> {
         g
     }
 
+    /// Where row `i` (columns i..n) of the shared triangle starts: rows 0..i hold
+    /// n + (n − 1) + … + (n − i + 1) = i·n − i(i − 1)/2 values.
+    fn row_start(&self, i: usize) -> usize {
+        i * self.z.len() - i * i.saturating_sub(1) / 2
+    }
+
     fn at(&self, i: usize, j: usize) -> f64 {
         match &self.shared {
             Some(k) => {
                 // (a − b)² = (b − a)² exactly, so K(i, j) = K(j, i) bit for bit.
                 let (i, j) = if i <= j { (i, j) } else { (j, i) };
-                let n = self.z.len();
-                // Rows 0..i hold n + (n − 1) + … + (n − i + 1) = i·n − i(i − 1)/2 values.
-                k[i * n - i * i.saturating_sub(1) / 2 + (j - i)]
+                k[self.row_start(i) + (j - i)]
             }
             None => gaussian(&self.z[i], &self.z[j], self.eps),
         }
@@ -380,7 +383,7 @@ impl<'a> Gram<'a> {
             let row = k.row_mut(r).into_slice().expect("a new array is contiguous");
             match &self.shared {
                 Some(tri) => {
-                    let from = &tri[i * n - i * i.saturating_sub(1) / 2..][..n - i];
+                    let from = &tri[self.row_start(i)..][..n - i];
                     for (v, &j) in row[r..].iter_mut().zip(&idx[r..]) {
                         *v = from[j - i];
                     }
