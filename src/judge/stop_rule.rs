@@ -174,6 +174,9 @@ pub fn train(traces: &[Trace], s: &DrqnSettings) -> Result<(StopRule, VarMap, Tr
     let device = Device::Cpu;
     let online_vars = VarMap::new();
     let online = StopRule::new(VarBuilder::from_varmap(&online_vars, DType::F32, &device))?;
+    // Seeded (until 2026-12-17 candle's unseeded initialisation: the seed drove only the
+    // episodes, so a training could not be repeated).
+    seed_vars(&online_vars, s.seed)?;
     let target_vars = VarMap::new();
     let target = StopRule::new(VarBuilder::from_varmap(&target_vars, DType::F32, &device))?;
     copy_vars(&online_vars, &target_vars)?;
@@ -389,7 +392,7 @@ impl DenseBaseline {
         let device = Device::Cpu;
         let vars = VarMap::new();
         let net = DenseBaseline::new(VarBuilder::from_varmap(&vars, DType::F32, &device))?;
-        seed_linear_vars(&vars, BASELINE_SEED)?;
+        seed_vars(&vars, BASELINE_SEED)?;
         let x: Vec<f32> = traces.iter().flat_map(|t| t.states[pick(t)]).collect();
         let y: Vec<u32> = traces.iter().map(|t| t.known as u32).collect();
         let x = Tensor::from_vec(x, (traces.len(), STATE_DIM), &device)?;
@@ -412,22 +415,25 @@ impl DenseBaseline {
 /// The dense baselines' initial weights come from this seed.
 const BASELINE_SEED: u64 = 17;
 
-/// Sets the `*.weight` (out × in) and `*.bias` variables of `vars` from `seed`, with the spread
-/// of candle's default linear initialisation: weights uniform in ±√(6 / in) (the variance of
-/// its Kaiming normal), biases uniform in ±1/√in. Variables are visited by name.
-fn seed_linear_vars(vars: &VarMap, seed: u64) -> candle_core::Result<()> {
+/// Sets every variable of `vars` from `seed`, with the spread of candle's default
+/// initialisation: matrices (out × in: linear weights, the LSTM's input and hidden weights)
+/// uniform in ±√(6 / in) (its Kaiming uniform, and the variance of the Kaiming normal it gives
+/// linear weights), a linear layer's `*.bias` uniform in ±1/√in, other vectors (the LSTM's
+/// biases) zero. Variables are visited by name, so the same seed gives the same net.
+fn seed_vars(vars: &VarMap, seed: u64) -> candle_core::Result<()> {
     let data = vars.data().lock().expect("the variable map's lock is not poisoned");
     let mut names: Vec<&String> = data.keys().collect();
     names.sort();
     let mut rng = crate::rng::Rng::new(seed);
     for name in names {
         let var = &data[name];
-        let fan_in = match name.strip_suffix(".bias") {
-            Some(layer) => data.get(&format!("{layer}.weight")).map_or(1, |w| w.dims().get(1).copied().unwrap_or(1)),
-            None => var.dims().get(1).copied().unwrap_or(1),
-        } as f64;
-        let bound = if name.ends_with(".bias") { 1.0 / fan_in.sqrt() } else { (6.0 / fan_in).sqrt() };
-        let values: Vec<f32> = (0..var.elem_count()).map(|_| rng.range(-bound, bound) as f32).collect();
+        let linear_in = name.strip_suffix(".bias").and_then(|layer| data.get(&format!("{layer}.weight"))).and_then(|w| w.dims().get(1).copied());
+        let bound = match (var.dims(), linear_in) {
+            (&[_, fan_in], _) => (6.0 / fan_in as f64).sqrt(),
+            (_, Some(fan_in)) => 1.0 / (fan_in as f64).sqrt(),
+            _ => 0.0,
+        };
+        let values: Vec<f32> = (0..var.elem_count()).map(|_| if bound > 0.0 { rng.range(-bound, bound) as f32 } else { 0.0 }).collect();
         var.set(&Tensor::from_vec(values, var.shape(), var.device())?)?;
     }
     Ok(())
@@ -527,13 +533,27 @@ mod tests {
         }
         let vars = VarMap::new();
         let _ = DenseBaseline::new(VarBuilder::from_varmap(&vars, DType::F32, &Device::Cpu)).unwrap();
-        seed_linear_vars(&vars, 1).unwrap();
+        seed_vars(&vars, 1).unwrap();
         let data = vars.data().lock().unwrap();
         let w = data["fc1.weight"].flatten_all().unwrap().to_vec1::<f32>().unwrap();
         let bound = (6.0f32 / STATE_DIM as f32).sqrt();
         assert!(w.iter().all(|v| v.abs() <= bound) && w.iter().any(|v| v.abs() > bound / 2.0));
         let bias = data["fc3.bias"].flatten_all().unwrap().to_vec1::<f32>().unwrap();
         assert!(bias.iter().all(|v| v.abs() <= 0.25), "fc3 takes 16 inputs: ±1/4 ({bias:?})");
+    }
+
+    /// Training the stop rule twice with one seed gives the same rule; another seed another.
+    #[test]
+    fn a_stop_rule_trained_twice_with_one_seed_is_the_same_rule() {
+        let traces = toy(40, 5);
+        let s = DrqnSettings { episodes: 60, random_episodes: 10, ..DrqnSettings::default() };
+        let outputs = |s: &DrqnSettings| {
+            let (rule, _, _) = train(&traces, s).unwrap();
+            let mut ep = rule.begin();
+            traces[0].states.iter().map(|st| rule.step(&mut ep, st).unwrap()).collect::<Vec<_>>()
+        };
+        assert_eq!(outputs(&s), outputs(&s));
+        assert_ne!(outputs(&s), outputs(&DrqnSettings { seed: s.seed + 1, ..s.clone() }));
     }
 
     #[test]
