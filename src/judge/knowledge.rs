@@ -608,13 +608,12 @@ impl Knowledge {
     fn extended(&mut self, clf: &Classifier) -> Result<Classifier, KnowledgeError> {
         let samples = self.samples();
         let of = |k: usize| samples.iter().filter(|s| s.class <= k).cloned().collect::<Vec<Sample>>();
-        let k = clf.classes.len();
-        let mut out = clf.with_new_class(&self.classes[k].name, &of(k))?;
-        while out.classes.len() < self.classes.len() {
-            let k = out.classes.len();
+        let from = clf.classes.len();
+        let mut out = clf.with_new_class(&self.classes[from].name, &of(from))?;
+        for k in from + 1..self.classes.len() {
             out = out.with_new_class(&self.classes[k].name, &of(k))?;
         }
-        self.extensions += (out.classes.len() - k) as u32;
+        self.extensions += (self.classes.len() - from) as u32;
         Ok(out)
     }
 
