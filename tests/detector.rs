@@ -52,12 +52,17 @@ fn review_with_a_model_records_scores_and_boxes_per_analysed_frame() {
     let model = tiny_model(dir.path());
     let (clip, _) = common::synth_clip(3.0, 33, 3, (160, 128), true);
     let report = dir.path().join("report");
+    // The default class library goes to XDG_DATA_HOME: a test's run must not add classes to
+    // the library of whoever runs the tests (this one did, until 2026-12-17).
+    let data = dir.path().join("data");
     let out = Command::new(common::bin())
         .arg(clip.path().join("video.mp4"))
         .args(["--out", report.to_str().unwrap(), "--model", model.to_str().unwrap(), "-q"])
+        .env("XDG_DATA_HOME", &data)
         .output()
         .unwrap();
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(data.join("vip-review/knowledge.sqlite").is_file(), "the review's library is the test's own");
     let frames = std::fs::read_to_string(report.join("frames.csv")).unwrap();
     let mut lines = frames.lines();
     assert_eq!(lines.next().unwrap(), "video,frame_index,time_s,score,anomalous,boxes");
