@@ -422,6 +422,11 @@ struct TrainArgs {
     threshold: f32,
     #[arg(long, default_value_t = 1)]
     seed: u64,
+    /// Train a learned difference (a critic) behind the autoencoder of `--init`, which stays as
+    /// it is: normal frames get random blobs pasted in and the critic learns to mark them from
+    /// the frame and its reconstruction. Its filters, e.g. 12,24,32,48.
+    #[arg(long, value_name = "FILTERS", num_args = 0..=1, default_missing_value = "12,24,32,48")]
+    critic: Option<String>,
 }
 
 #[derive(Args, Debug)]
@@ -650,9 +655,18 @@ fn run_train(args: TrainArgs, quiet: bool) -> Result<ExitCode> {
         Some(p) => Some(load_model(p, &device)?),
         None => None,
     };
+    let config = match (&args.critic, &init) {
+        (Some(_), Some(init)) => init.config.clone(),
+        (Some(_), None) => bail!("--critic trains behind an autoencoder: give it with --init"),
+        _ => config,
+    };
     let collecting = Progress::new(None, "frames", "frames", quiet);
     let images = collect_images(&args.normal, config.width, config.height, Sampling::Fps(args.sample_fps), &collecting)?;
     collecting.finish();
+    if let Some(filters) = &args.critic {
+        let init = init.expect("checked above");
+        return run_train_critic(&args, filters, init, &images, quiet);
+    }
     eprintln!("training {} on {} frames from {} inputs", config.describe(), images.len(), args.normal.len());
     let tc = train::TrainConfig {
         loss,
@@ -683,6 +697,50 @@ fn run_train(args: TrainArgs, quiet: bool) -> Result<ExitCode> {
         report.seconds,
         report.best_val_loss,
         report.best_epoch,
+        report_path.display()
+    );
+    Ok(ExitCode::SUCCESS)
+}
+
+/// `train-detector --critic`: the learned difference behind a frozen autoencoder.
+fn run_train_critic(args: &TrainArgs, filters: &str, init: vip_review::novelty::model::ModelFile, images: &[vip_review::novelty::TrainImage], quiet: bool) -> Result<ExitCode> {
+    use vip_review::novelty::{critic::{train_critic, CriticConfig, CriticTrainConfig}, fast::FastAe, infer::{Detector, DetectorSettings}, mask::MaskParams};
+    let filters: Vec<usize> = filters.split(',').map(|f| f.trim().parse()).collect::<Result<_, _>>().context("--critic: filters are numbers separated by commas")?;
+    if filters.is_empty() || filters.contains(&0) {
+        bail!("--critic: filters must be positive");
+    }
+    let cc = CriticConfig { filters };
+    let device = candle_core::Device::Cpu;
+    let fast = FastAe::new(&init.config, &init.tensors)?;
+    let tc = CriticTrainConfig {
+        lr: args.lr,
+        batch: args.batch.max(1),
+        budget: std::time::Duration::from_secs_f64(args.budget_minutes.unwrap_or(10.0) * 60.0),
+        seed: args.seed,
+        ..CriticTrainConfig::default()
+    };
+    eprintln!("training a critic {:?} behind {} on {} frames", cc.filters, init.config.describe(), images.len());
+    let progress = Progress::new(None, "train", "steps", quiet);
+    let prior = init.critic.as_ref().filter(|c| **c == cc).map(|_| &init.tensors);
+    let (tensors, report) = train_critic(&fast, &cc, images, prior, &tc, &device, &progress)?;
+    progress.finish();
+    let mut all: std::collections::HashMap<String, candle_core::Tensor> = init.tensors.iter().filter(|(k, _)| !k.starts_with("critic.")).map(|(k, v)| (k.clone(), v.clone())).collect();
+    all.extend(tensors);
+    // The critic's map is a probability × 100: half is its own boundary, no baseline to remove.
+    let settings = DetectorSettings { mask: MaskParams { threshold: 50.0, ..MaskParams::default() }, smooth: 0, baseline: false, threshold_rule: "critic".into(), ..DetectorSettings::default() };
+    let file = vip_review::novelty::model::ModelFile { config: init.config.clone(), detector: Some(serde_json::to_string(&settings)?), critic: Some(cc), tensors: all };
+    vip_review::novelty::model::save_model(&args.out, &file, false)?;
+    let det = Detector::load(&args.out)?;
+    drop(det);
+    let report_path = args.out.with_extension("train.json");
+    std::fs::write(&report_path, serde_json::to_string_pretty(&report)?).with_context(|| format!("{}", report_path.display()))?;
+    println!(
+        "{}: critic trained {} steps in {:.0} s; loss by tenths {:?}; held-out blob Dice {:.3}; report {}",
+        args.out.display(),
+        report.steps,
+        report.seconds,
+        report.loss.iter().map(|l| (l * 1000.0).round() / 1000.0).collect::<Vec<_>>(),
+        report.held_out_dice,
         report_path.display()
     );
     Ok(ExitCode::SUCCESS)

@@ -5,6 +5,7 @@ use std::path::Path;
 use candle_core::{Device, Tensor};
 use serde::{Deserialize, Serialize};
 
+use super::critic::Critic;
 use super::fast::FastAe;
 use super::mask::{box_blur, detect, difference, median_map, residual, static_regions, Detection, Grey, Map, Mask, MaskParams};
 use super::model::{load_model, load_model_bytes, save_model, AeConfig, Autoencoder, ModelFile};
@@ -59,6 +60,9 @@ pub struct Detector {
     pub exclude: Option<Mask>,
     /// The usual (smoothed) error at each position, when `settings.baseline`.
     pub baseline_map: Option<Map>,
+    /// The learned difference ([`super::critic`]), when the model file has one: the difference
+    /// map is then its anomaly probability × 100 instead of the colour-weighted error.
+    pub critic: Option<Critic>,
     pub device: Device,
 }
 
@@ -78,15 +82,19 @@ impl Detector {
         };
         let model = file.build(&device)?;
         let fast = FastAe::new(&file.config, &file.tensors)?;
-        Ok(Detector { model, fast, file, settings, exclude: None, baseline_map: None, device })
+        let critic = match &file.critic {
+            Some(cc) => Some(Critic::from_tensors(cc, &file.tensors, &device).map_err(|e| NoveltyError::Model { path: path.to_owned(), reason: format!("critic: {e}") })?),
+            None => None,
+        };
+        Ok(Detector { model, fast, file, settings, exclude: None, baseline_map: None, critic, device })
     }
 
     pub fn from_tensors(config: AeConfig, tensors: std::collections::HashMap<String, Tensor>, settings: DetectorSettings) -> Result<Self, NoveltyError> {
         let device = Device::Cpu;
-        let file = ModelFile { config, detector: None, tensors };
+        let file = ModelFile { config, detector: None, critic: None, tensors };
         let model = file.build(&device)?;
         let fast = FastAe::new(&file.config, &file.tensors)?;
-        Ok(Detector { model, fast, file, settings, exclude: None, baseline_map: None, device })
+        Ok(Detector { model, fast, file, settings, exclude: None, baseline_map: None, critic: None, device })
     }
 
     /// The weights shipped inside the binary (trained on `synth --normal-only` footage; see
@@ -98,7 +106,8 @@ impl Detector {
 
     pub fn save(&self, path: &Path, half: bool) -> Result<(), NoveltyError> {
         let settings = serde_json::to_string(&self.settings).expect("settings serialise");
-        save_model(path, &self.file.tensors, &self.file.config, Some(&settings), half)
+        let file = ModelFile { config: self.file.config.clone(), detector: Some(settings), critic: self.file.critic.clone(), tensors: self.file.tensors.clone() };
+        save_model(path, &file, half)
     }
 
     pub fn config(&self) -> &AeConfig {
@@ -153,7 +162,14 @@ impl Detector {
             let xs: Vec<Vec<f32>> = chunk.iter().map(|i| i.to_unit().collect()).collect();
             let refs: Vec<&[f32]> = xs.iter().map(|v| v.as_slice()).collect();
             let ys = self.fast.forward_batch(&refs);
-            out.extend(xs.iter().zip(&ys).map(|(a, b)| difference(a, b, cfg.width, cfg.height, self.settings.chroma)));
+            match &self.critic {
+                Some(critic) => {
+                    let yr: Vec<&[f32]> = ys.iter().map(|v| v.as_slice()).collect();
+                    let ps = critic.probabilities(&refs, &yr, cfg.width, cfg.height, &self.device).map_err(|e| NoveltyError::Candle(e.to_string()))?;
+                    out.extend(ps.into_iter().map(|p| Map { width: cfg.width, height: cfg.height, data: p.into_iter().map(|v| v * 100.0).collect() }));
+                }
+                None => out.extend(xs.iter().zip(&ys).map(|(a, b)| difference(a, b, cfg.width, cfg.height, self.settings.chroma))),
+            }
         }
         Ok(out)
     }

@@ -2,6 +2,7 @@
 //! cannot reconstruct is novel, and the difference image gives a mask and boxes.
 
 pub mod convop;
+pub mod critic;
 pub mod eval;
 pub mod fast;
 pub mod infer;

@@ -14,6 +14,7 @@ use super::convop;
 use candle_nn::{Conv2d, Conv2dConfig, ConvTranspose2d, ConvTranspose2dConfig, Linear, VarBuilder};
 use serde::{Deserialize, Serialize};
 
+use super::critic::CriticConfig;
 use super::NoveltyError;
 
 /// Dense or fully convolutional.
@@ -239,13 +240,19 @@ fn with_bias(y: Tensor, bias: Option<&Tensor>) -> candle_core::Result<Tensor> {
 pub const CONFIG_KEY: &str = "vip_review.autoencoder";
 /// Metadata key that holds the detector settings (threshold etc.) as JSON, when known.
 pub const DETECTOR_KEY: &str = "vip_review.detector";
+/// Metadata key that holds the learned difference's [`CriticConfig`] as JSON, when the file has one.
+pub const CRITIC_KEY: &str = "vip_review.critic";
 
 /// Saves named tensors with the model's config (and optional detector settings) as metadata,
 /// so that the file loads without flags.
 /// With `half`, weights are stored as f16 (half the size; loading converts back to f32).
-pub fn save_model(path: &Path, tensors: &HashMap<String, Tensor>, config: &AeConfig, detector: Option<&str>, half: bool) -> Result<(), NoveltyError> {
+pub fn save_model(path: &Path, file: &ModelFile, half: bool) -> Result<(), NoveltyError> {
+    let (tensors, config, detector) = (&file.tensors, &file.config, file.detector.as_deref());
     let mut meta = HashMap::new();
     meta.insert(CONFIG_KEY.to_string(), serde_json::to_string(config).expect("config serialises"));
+    if let Some(c) = &file.critic {
+        meta.insert(CRITIC_KEY.to_string(), serde_json::to_string(c).expect("critic config serialises"));
+    }
     if let Some(d) = detector {
         meta.insert(DETECTOR_KEY.to_string(), d.to_string());
     }
@@ -264,6 +271,9 @@ pub fn save_model(path: &Path, tensors: &HashMap<String, Tensor>, config: &AeCon
 pub struct ModelFile {
     pub config: AeConfig,
     pub detector: Option<String>,
+    /// The learned difference behind the autoencoder, when the file has one (its tensors are
+    /// among `tensors`, named `critic.…`).
+    pub critic: Option<CriticConfig>,
     pub tensors: HashMap<String, Tensor>,
 }
 
@@ -287,7 +297,11 @@ pub fn load_model_bytes(bytes: &[u8], path: &Path, device: &Device) -> Result<Mo
         .map(|(k, v)| Ok((k, v.to_dtype(DType::F32)?)))
         .collect::<candle_core::Result<HashMap<_, _>>>()
         .map_err(|e| err(e.to_string()))?;
-    Ok(ModelFile { config, detector: meta.get(DETECTOR_KEY).cloned(), tensors })
+    let critic = match meta.get(CRITIC_KEY) {
+        Some(j) => Some(serde_json::from_str(j).map_err(|e| err(format!("bad critic config: {e}")))?),
+        None => None,
+    };
+    Ok(ModelFile { config, detector: meta.get(DETECTOR_KEY).cloned(), critic, tensors })
 }
 
 impl ModelFile {
