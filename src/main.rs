@@ -427,6 +427,9 @@ struct TrainArgs {
     /// the frame and its reconstruction. Its filters, e.g. 12,24,32,48.
     #[arg(long, value_name = "FILTERS", num_args = 0..=1, default_missing_value = "12,24,32,48")]
     critic: Option<String>,
+    /// With --critic: train on the frames as they are (not mirrored or recoloured).
+    #[arg(long, requires = "critic")]
+    no_augment: bool,
 }
 
 #[derive(Args, Debug)]
@@ -717,6 +720,7 @@ fn run_train_critic(args: &TrainArgs, filters: &str, init: vip_review::novelty::
         batch: args.batch.max(1),
         budget: std::time::Duration::from_secs_f64(args.budget_minutes.unwrap_or(10.0) * 60.0),
         seed: args.seed,
+        augment: !args.no_augment,
         ..CriticTrainConfig::default()
     };
     eprintln!("training a critic {:?} behind {} on {} frames", cc.filters, init.config.describe(), images.len());

@@ -57,3 +57,30 @@ mod tests {
         assert_ne!(Rng::new(5).next_u64(), Rng::new(6).next_u64());
     }
 }
+
+/// Sets every variable of `vars` from `seed`, with the spread of candle's default
+/// initialisation: weights (out × in, or out × in × k × k for a convolution, in × out × k × k
+/// for a transposed one, as candle reckons fan-in from the second dimension and the kernel)
+/// uniform in ±√(6 / fan-in) (its Kaiming uniform, and the variance of the Kaiming normal it
+/// gives linear and convolution weights), a layer's `*.bias` uniform in ±1/√fan-in, other
+/// vectors (the LSTM's biases) zero. Variables are visited by name, so the same seed gives the
+/// same net (candle's own initialisation is not seeded).
+pub fn seed_vars(vars: &candle_nn::VarMap, seed: u64) -> candle_core::Result<()> {
+    let data = vars.data().lock().expect("the variable map's lock is not poisoned");
+    let mut names: Vec<&String> = data.keys().collect();
+    names.sort();
+    let mut rng = Rng::new(seed);
+    let fan_in = |dims: &[usize]| dims.get(1).map(|d| d * dims[2..].iter().product::<usize>());
+    for name in names {
+        let var = &data[name];
+        let layer_in = name.strip_suffix(".bias").and_then(|layer| data.get(&format!("{layer}.weight"))).and_then(|w| fan_in(w.dims()));
+        let bound = match (fan_in(var.dims()), layer_in) {
+            (Some(f), _) => (6.0 / f as f64).sqrt(),
+            (None, Some(f)) => 1.0 / (f as f64).sqrt(),
+            _ => 0.0,
+        };
+        let values: Vec<f32> = (0..var.elem_count()).map(|_| if bound > 0.0 { rng.range(-bound, bound) as f32 } else { 0.0 }).collect();
+        var.set(&candle_core::Tensor::from_vec(values, var.shape(), var.device())?)?;
+    }
+    Ok(())
+}

@@ -471,7 +471,16 @@ fn the_pages_work_in_a_real_browser_from_file_urls_without_network() {
     let link = d.cmd("POST", "/element", Some(serde_json::json!({"using": "css selector", "value": "#classes li a"})));
     let id = link.as_object().unwrap().values().next().unwrap().as_str().unwrap().to_string();
     d.cmd("POST", &format!("/element/{id}/click"), Some(serde_json::json!({})));
-    let first_class = d.js("return document.getElementById('filter-class').value");
+    // The link changes the address's fragment; the page applies it on `hashchange`, which under
+    // load (the whole suite at once) came after this read: wait for it.
+    let mut first_class = serde_json::Value::from("");
+    for _ in 0..100 {
+        first_class = d.js("return document.getElementById('filter-class').value");
+        if first_class != "" {
+            break;
+        }
+        std::thread::sleep(std::time::Duration::from_millis(50));
+    }
     let n = objects.iter().filter(|o| o.class.as_deref() == first_class.as_str()).count();
     assert!(n > 0, "{first_class}");
     assert_eq!(d.js(visible), n, "class link {first_class}");

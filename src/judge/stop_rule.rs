@@ -9,6 +9,7 @@
 //! have earned: each replayed step updates both stop actions, and "look again" wherever the
 //! next state was seen.
 
+use crate::rng::seed_vars;
 use std::collections::HashMap;
 use std::path::Path;
 
@@ -414,30 +415,6 @@ impl DenseBaseline {
 
 /// The dense baselines' initial weights come from this seed.
 const BASELINE_SEED: u64 = 17;
-
-/// Sets every variable of `vars` from `seed`, with the spread of candle's default
-/// initialisation: matrices (out × in: linear weights, the LSTM's input and hidden weights)
-/// uniform in ±√(6 / in) (its Kaiming uniform, and the variance of the Kaiming normal it gives
-/// linear weights), a linear layer's `*.bias` uniform in ±1/√in, other vectors (the LSTM's
-/// biases) zero. Variables are visited by name, so the same seed gives the same net.
-fn seed_vars(vars: &VarMap, seed: u64) -> candle_core::Result<()> {
-    let data = vars.data().lock().expect("the variable map's lock is not poisoned");
-    let mut names: Vec<&String> = data.keys().collect();
-    names.sort();
-    let mut rng = crate::rng::Rng::new(seed);
-    for name in names {
-        let var = &data[name];
-        let linear_in = name.strip_suffix(".bias").and_then(|layer| data.get(&format!("{layer}.weight"))).and_then(|w| w.dims().get(1).copied());
-        let bound = match (var.dims(), linear_in) {
-            (&[_, fan_in], _) => (6.0 / fan_in as f64).sqrt(),
-            (_, Some(fan_in)) => 1.0 / (fan_in as f64).sqrt(),
-            _ => 0.0,
-        };
-        let values: Vec<f32> = (0..var.elem_count()).map(|_| if bound > 0.0 { rng.range(-bound, bound) as f32 } else { 0.0 }).collect();
-        var.set(&Tensor::from_vec(values, var.shape(), var.device())?)?;
-    }
-    Ok(())
-}
 
 /// A hand rule: after `crops` crops (or all, if fewer), known when the mean confidence is above
 /// `confidence` and the mean normalised entropy below `entropy`.

@@ -97,6 +97,22 @@ impl Detector {
         Ok(Detector { model, fast, file, settings, exclude: None, baseline_map: None, critic: None, device })
     }
 
+    /// Puts fitted autoencoder weights in place of the current ones, keeping the settings, the
+    /// overlay exclusion and the critic (a learnt baseline is dropped: it was the old model's).
+    pub fn replace_autoencoder(&mut self, tensors: std::collections::HashMap<String, Tensor>) -> Result<(), NoveltyError> {
+        let mut all = tensors;
+        for (k, v) in &self.file.tensors {
+            if k.starts_with(super::critic::CRITIC_PREFIX) {
+                all.insert(k.clone(), v.clone());
+            }
+        }
+        self.file.tensors = all;
+        self.model = self.file.build(&self.device)?;
+        self.fast = FastAe::new(&self.file.config, &self.file.tensors)?;
+        self.baseline_map = None;
+        Ok(())
+    }
+
     /// The weights shipped inside the binary (trained on `synth --normal-only` footage; see
     /// `models/README.md`).
     pub fn shipped() -> Result<Self, NoveltyError> {

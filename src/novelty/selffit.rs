@@ -103,10 +103,7 @@ pub fn fit_to_footage(det: &mut Detector, frames: &[Frame], budget: &FitBudget, 
     };
     let started = Instant::now();
     let (tensors, report) = train(&cfg, &images, Some(&det.file), &tc, &det.device, progress)?;
-    let settings = det.settings.clone();
-    let exclude = det.exclude.take();
-    *det = Detector::from_tensors(cfg, tensors, settings)?;
-    det.exclude = exclude;
+    det.replace_autoencoder(tensors)?;
     let diffs = det.difference_maps(&refs)?;
     det.learn_baseline_from(&diffs);
     let (threshold, normal) = threshold_from_diffs(det, &diffs);
@@ -150,6 +147,10 @@ fn threshold_from_diffs(det: &mut Detector, diffs: &[super::mask::Map]) -> (f32,
     // (overlay pixels zeroed, so they do not set the threshold)
     let maps: Vec<super::mask::Map> = diffs.iter().map(|d| det.anomaly_map(d).without(det.exclude.as_ref())).collect();
     let (threshold, normal) = unsupervised_threshold(&maps);
+    if det.critic.is_some() {
+        // A critic's map is a probability: its threshold stays the model's own.
+        return (det.settings.mask.threshold, normal);
+    }
     det.settings.mask.threshold = threshold;
     det.settings.threshold_rule = "percentile".into();
     (threshold, normal)
