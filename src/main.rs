@@ -707,7 +707,7 @@ fn run_train(args: TrainArgs, quiet: bool) -> Result<ExitCode> {
 
 /// `train-detector --critic`: the learned difference behind a frozen autoencoder.
 fn run_train_critic(args: &TrainArgs, filters: &str, init: vip_review::novelty::model::ModelFile, images: &[vip_review::novelty::TrainImage], quiet: bool) -> Result<ExitCode> {
-    use vip_review::novelty::{critic::{train_critic, CriticConfig, CriticTrainConfig}, fast::FastAe, infer::{Detector, DetectorSettings}, mask::MaskParams};
+    use vip_review::novelty::{critic::{train_critic, CriticConfig, CriticTrainConfig, CRITIC_PREFIX}, fast::FastAe, infer::{Detector, DetectorSettings}, mask::MaskParams};
     let filters: Vec<usize> = filters.split(',').map(|f| f.trim().parse()).collect::<Result<_, _>>().context("--critic: filters are numbers separated by commas")?;
     if filters.is_empty() || filters.contains(&0) {
         bail!("--critic: filters must be positive");
@@ -728,14 +728,13 @@ fn run_train_critic(args: &TrainArgs, filters: &str, init: vip_review::novelty::
     let prior = init.critic.as_ref().filter(|c| **c == cc).map(|_| &init.tensors);
     let (tensors, report) = train_critic(&fast, &cc, images, prior, &tc, &device, &progress)?;
     progress.finish();
-    let mut all: std::collections::HashMap<String, candle_core::Tensor> = init.tensors.iter().filter(|(k, _)| !k.starts_with("critic.")).map(|(k, v)| (k.clone(), v.clone())).collect();
+    let mut all: std::collections::HashMap<String, candle_core::Tensor> = init.tensors.iter().filter(|(k, _)| !k.starts_with(CRITIC_PREFIX)).map(|(k, v)| (k.clone(), v.clone())).collect();
     all.extend(tensors);
     // The critic's map is a probability × 100: half is its own boundary, no baseline to remove.
     let settings = DetectorSettings { mask: MaskParams { threshold: 50.0, ..MaskParams::default() }, smooth: 0, baseline: false, threshold_rule: "critic".into(), ..DetectorSettings::default() };
     let file = vip_review::novelty::model::ModelFile { config: init.config.clone(), detector: Some(serde_json::to_string(&settings)?), critic: Some(cc), tensors: all };
     vip_review::novelty::model::save_model(&args.out, &file, false)?;
-    let det = Detector::load(&args.out)?;
-    drop(det);
+    Detector::load(&args.out)?; // the file written loads as any model file does
     let report_path = args.out.with_extension("train.json");
     std::fs::write(&report_path, serde_json::to_string_pretty(&report)?).with_context(|| format!("{}", report_path.display()))?;
     println!(

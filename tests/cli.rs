@@ -106,6 +106,9 @@ fn bad_settings_get_clear_messages() {
     let (code, _, err) = run(&["train-stop-rule", "--truth", out, "--out", "rule.safetensors", "--known-share", "1.5"]);
     assert_eq!(code, 2, "a share out of 0..1 is a usage error");
     assert!(err.contains("--known-share") && err.contains("between 0 and 1"), "{err}");
+    let (code, _, err) = run(&["train-detector", "--normal", out, "--out", "m.safetensors", "--critic"]);
+    assert_eq!(code, 1);
+    assert!(err.contains("--critic") && err.contains("--init"), "{err}");
 }
 
 #[test]
