@@ -484,16 +484,22 @@ mod tests {
         assert!(marked >= 36, "only {marked} of 40 draws marked any pixel");
     }
 
+    /// A 32×32 standardising cAE with fresh weights: its config and tensors.
+    fn tiny_autoencoder(dev: &Device) -> (AeConfig, HashMap<String, Tensor>) {
+        let ae = AeConfig { width: 32, height: 32, normalise: true, ..AeConfig::cae_model1() };
+        let vm = VarMap::new();
+        crate::novelty::model::Autoencoder::new(ae.clone(), VarBuilder::from_varmap(&vm, DType::F32, dev)).unwrap();
+        let tensors = vm.data().lock().unwrap().iter().map(|(k, v)| (k.clone(), v.as_tensor().clone())).collect();
+        (ae, tensors)
+    }
+
     #[test]
     fn a_model_file_keeps_its_critic() {
         let dev = Device::Cpu;
-        let ae = AeConfig { width: 32, height: 32, normalise: true, ..AeConfig::cae_model1() };
-        let vm = VarMap::new();
-        crate::novelty::model::Autoencoder::new(ae.clone(), VarBuilder::from_varmap(&vm, DType::F32, &dev)).unwrap();
+        let (ae, mut tensors) = tiny_autoencoder(&dev);
         let cc = CriticConfig { filters: vec![4, 6, 8] };
         let cvm = VarMap::new();
         let critic = Critic::new(cc.clone(), VarBuilder::from_varmap(&cvm, DType::F32, &dev)).unwrap();
-        let mut tensors: HashMap<String, Tensor> = vm.data().lock().unwrap().iter().map(|(k, v)| (k.clone(), v.as_tensor().clone())).collect();
         tensors.extend(cvm.data().lock().unwrap().iter().map(|(k, v)| (format!("{CRITIC_PREFIX}.{k}"), v.as_tensor().clone())));
         let dir = tempfile::tempdir().unwrap();
         let path = dir.path().join("m.safetensors");
@@ -515,17 +521,14 @@ mod tests {
         let ae_only: HashMap<String, Tensor> = det.file.tensors.iter().filter(|(k, _)| !k.starts_with(CRITIC_PREFIX)).map(|(k, v)| (k.clone(), (v * 0.5).unwrap())).collect();
         det.replace_autoencoder(ae_only).unwrap();
         assert_eq!(det.critic.as_ref().unwrap().probabilities(&[&x], &[&y], 32, 32, &dev).unwrap(), want);
-        assert!(det.file.tensors.keys().any(|k| k.starts_with("critic.")));
+        assert!(det.file.tensors.keys().any(|k| k.starts_with(CRITIC_PREFIX)));
         assert_ne!(det.difference_maps(&[&img]).unwrap().remove(0).data, map.data, "the new autoencoder is used");
     }
 
     #[test]
     fn training_lowers_the_critic_s_loss_from_seeded_weights() {
         let dev = Device::Cpu;
-        let ae = AeConfig { width: 32, height: 32, normalise: true, ..AeConfig::cae_model1() };
-        let vm = VarMap::new();
-        crate::novelty::model::Autoencoder::new(ae.clone(), VarBuilder::from_varmap(&vm, DType::F32, &dev)).unwrap();
-        let tensors: HashMap<String, Tensor> = vm.data().lock().unwrap().iter().map(|(k, v)| (k.clone(), v.as_tensor().clone())).collect();
+        let (ae, tensors) = tiny_autoencoder(&dev);
         let fast = FastAe::new(&ae, &tensors).unwrap();
         let images: Vec<TrainImage> = (0..16).map(|s| textured(32, 32, s)).collect();
         let tc = CriticTrainConfig { lr: 3e-3, batch: 8, budget: Duration::from_secs(120), max_steps: Some(60), ..CriticTrainConfig::default() };
