@@ -15,7 +15,7 @@ use candle_nn::{AdamW, Conv2d, Conv2dConfig, ConvTranspose2d, ConvTranspose2dCon
 use serde::{Deserialize, Serialize};
 
 use super::convop;
-use super::fast::FastAe;
+use super::fast::{channel_stats, FastAe};
 use super::{NoveltyError, TrainImage};
 use crate::progress::Progress;
 use crate::rng::Rng;
@@ -122,12 +122,11 @@ pub fn critic_input(xs: &[&[f32]], ys: &[&[f32]], width: usize, height: usize, d
     let mut data = Vec::with_capacity(xs.len() * CRITIC_INPUT * n);
     for (x, y) in xs.iter().zip(ys) {
         let mut planes = [Vec::new(), Vec::new(), Vec::new()];
-        for c in 0..3 {
+        let stats = channel_stats(&x[..3 * n]);
+        for (c, &(m, sd)) in stats.iter().enumerate() {
             let xc = &x[c * n..(c + 1) * n];
             let yc = &y[c * n..(c + 1) * n];
-            let mean = xc.iter().map(|&v| v as f64).sum::<f64>() / n as f64;
-            let var = xc.iter().map(|&v| (v as f64 - mean).powi(2)).sum::<f64>() / n as f64;
-            let (m, s) = (mean as f32, 1.0 / (var.sqrt() as f32).max(super::model::NORM_MIN_SD));
+            let s = 1.0 / sd;
             planes[0].extend(xc.iter().map(|&v| (v - m) * s));
             planes[1].extend(yc.iter().map(|&v| (v - m) * s));
             planes[2].extend(xc.iter().zip(yc).map(|(&a, &b)| (a - b) * s));

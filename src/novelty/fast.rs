@@ -155,17 +155,7 @@ impl FastAe {
     /// Per-channel (mean, standard deviation) of a planar image when the model standardises its
     /// input ([`AeConfig::normalise`], the same statistics as the candle model's).
     fn stats(&self, x: &[f32]) -> Option<[(f32, f32); 3]> {
-        if !self.config.normalise {
-            return None;
-        }
-        let plane = x.len() / 3;
-        let mut st = [(0.0f32, 0.0f32); 3];
-        for (c, p) in x.chunks_exact(plane).enumerate() {
-            let mean = (p.iter().map(|&v| v as f64).sum::<f64>() / plane as f64) as f32;
-            let var = p.iter().map(|&v| ((v - mean) as f64).powi(2)).sum::<f64>() / plane as f64;
-            st[c] = (mean, (var.sqrt() as f32).max(super::model::NORM_MIN_SD));
-        }
-        Some(st)
+        self.config.normalise.then(|| channel_stats(x))
     }
 
     /// Reconstructions of many images, in order: encoders and decoders frame by frame in
@@ -590,4 +580,17 @@ mod tests {
         check(AeConfig { width: 64, height: 96, normalise: true, ..AeConfig::dae_model2() });
         check(AeConfig { width: 48, height: 32, normalise: true, ..AeConfig::cae_model1() });
     }
+}
+
+/// Per-channel (mean, standard deviation floored at [`super::model::NORM_MIN_SD`]) of a planar
+/// 3-channel image: what a standardising model and the critic's input divide by.
+pub fn channel_stats(x: &[f32]) -> [(f32, f32); 3] {
+    let plane = x.len() / 3;
+    let mut st = [(0.0f32, 0.0f32); 3];
+    for (c, p) in x.chunks_exact(plane).enumerate() {
+        let mean = (p.iter().map(|&v| v as f64).sum::<f64>() / plane as f64) as f32;
+        let var = p.iter().map(|&v| ((v - mean) as f64).powi(2)).sum::<f64>() / plane as f64;
+        st[c] = (mean, (var.sqrt() as f32).max(super::model::NORM_MIN_SD));
+    }
+    st
 }
