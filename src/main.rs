@@ -430,6 +430,10 @@ struct TrainArgs {
     /// With --critic: train on the frames as they are (not mirrored or recoloured).
     #[arg(long, requires = "critic")]
     no_augment: bool,
+    /// With --critic: share of each frame's pixels outside its pasted blobs, those the critic
+    /// marks most, left out of the loss (for footage that may hold real objects)
+    #[arg(long, requires = "critic", default_value_t = 0.0)]
+    critic_trim: f64,
 }
 
 #[derive(Args, Debug)]
@@ -721,6 +725,7 @@ fn run_train_critic(args: &TrainArgs, filters: &str, init: vip_review::novelty::
         budget: std::time::Duration::from_secs_f64(args.budget_minutes.unwrap_or(10.0) * 60.0),
         seed: args.seed,
         augment: !args.no_augment,
+        trim: args.critic_trim,
         ..CriticTrainConfig::default()
     };
     eprintln!("training a critic {:?} behind {} on {} frames", cc.filters, init.config.describe(), images.len());

@@ -42,6 +42,13 @@ impl Rng {
     pub fn u32(&mut self) -> u32 {
         self.next_u64() as u32
     }
+
+    /// Shuffles `v` in place (Fisher–Yates from the end, one draw per position).
+    pub fn shuffle<T>(&mut self, v: &mut [T]) {
+        for i in (1..v.len()).rev() {
+            v.swap(i, self.below(i + 1));
+        }
+    }
 }
 
 #[cfg(test)]
@@ -55,6 +62,18 @@ mod tests {
             assert_eq!(a.next_u64(), b.next_u64());
         }
         assert_ne!(Rng::new(5).next_u64(), Rng::new(6).next_u64());
+    }
+
+    #[test]
+    fn shuffle_is_a_seeded_permutation() {
+        let mut v: Vec<usize> = (0..50).collect();
+        Rng::new(3).shuffle(&mut v);
+        let mut w: Vec<usize> = (0..50).collect();
+        Rng::new(3).shuffle(&mut w);
+        assert_eq!(v, w);
+        assert_ne!(v, (0..50).collect::<Vec<_>>());
+        w.sort();
+        assert_eq!(w, (0..50).collect::<Vec<_>>());
     }
 }
 

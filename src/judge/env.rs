@@ -133,9 +133,7 @@ impl Environment {
     /// objects), and that subset.
     pub fn random_classifier(&self, rng: &mut Rng) -> Result<(Classifier, Vec<usize>), EnvError> {
         let mut pool = self.usable_classes();
-        for i in (1..pool.len()).rev() {
-            pool.swap(i, rng.below(i + 1));
-        }
+        rng.shuffle(&mut pool);
         let k = 2 + rng.below(pool.len() - 2);
         pool.truncate(k);
         pool.sort_unstable();
@@ -183,9 +181,7 @@ impl Environment {
             })
             .collect();
         let mut all: Vec<Trace> = per?.into_iter().flatten().collect();
-        for i in (1..all.len()).rev() {
-            all.swap(i, rng.below(i + 1));
-        }
+        rng.shuffle(&mut all);
         Ok(all)
     }
 }

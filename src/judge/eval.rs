@@ -247,9 +247,7 @@ pub fn accuracy_by_classes(set: &CropSet, train: &[&ObjectCrops], test: &[&Objec
         let mut accs = Vec::new();
         for _ in 0..reps {
             let mut order: Vec<usize> = (0..set.classes.len()).collect();
-            for i in (1..order.len()).rev() {
-                order.swap(i, rng.below(i + 1));
-            }
+            rng.shuffle(&mut order);
             order.truncate(k);
             accs.push(accuracy(set, train, test, &order, kind, s)?.crops);
         }

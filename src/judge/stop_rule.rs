@@ -190,9 +190,7 @@ pub fn train(traces: &[Trace], s: &DrqnSettings) -> Result<(StopRule, VarMap, Tr
     let mut updates = 0;
     for e in 0..s.episodes {
         if e % traces.len() == 0 {
-            for i in (1..order.len()).rev() {
-                order.swap(i, rng.below(i + 1));
-            }
+            rng.shuffle(&mut order);
         }
         let tr = &traces[order[e % traces.len()]];
         let epsilon = if e < s.random_episodes {

@@ -149,12 +149,15 @@ pub struct CriticTrainConfig {
     pub clean_share: f64,
     /// Mirror and recolour the training frames ([`augment`]).
     pub augment: bool,
+    /// Share of each image's pixels outside its blobs left out of the loss: those the critic
+    /// marks most (a fit on footage under review, whose frames hold the few real objects).
+    pub trim: f64,
     pub seed: u64,
 }
 
 impl Default for CriticTrainConfig {
     fn default() -> Self {
-        CriticTrainConfig { lr: 5e-4, batch: 8, budget: Duration::from_secs(600), max_steps: None, clean_share: 0.2, augment: true, seed: 1 }
+        CriticTrainConfig { lr: 5e-4, batch: 8, budget: Duration::from_secs(600), max_steps: None, clean_share: 0.2, augment: true, trim: 0.0, seed: 1 }
     }
 }
 
@@ -189,9 +192,7 @@ pub fn train_critic(
     let started = Instant::now();
     let mut rng = Rng::new(tc.seed);
     let mut order: Vec<usize> = (0..images.len()).collect();
-    for i in (1..order.len()).rev() {
-        order.swap(i, rng.below(i + 1));
-    }
+    rng.shuffle(&mut order);
     let n_val = (images.len() / 10).clamp(4, 64);
     let (val_idx, train_idx) = order.split_at(n_val);
     let varmap = VarMap::new();
@@ -224,7 +225,7 @@ pub fn train_critic(
                 }
             })
             .collect();
-        let l = critic_loss(ae, &critic, &batch, w, h, device).map_err(c)?;
+        let l = critic_loss(ae, &critic, &batch, w, h, tc.trim, device).map_err(c)?;
         opt.backward_step(&l).map_err(c)?;
         losses.push(l.to_dtype(DType::F64).map_err(c)?.to_scalar::<f64>().map_err(c)?);
         steps += 1;
@@ -274,25 +275,52 @@ pub fn train_critic(
 }
 
 /// Mean per-pixel binary cross-entropy plus a soft Dice term per image with blobs (blobs are a
-/// few per cent of the pixels; the Dice term keeps small ones from being ignored).
-fn critic_loss(ae: &FastAe, critic: &Critic, batch: &[(TrainImage, Vec<f32>)], w: usize, h: usize, device: &Device) -> candle_core::Result<Tensor> {
+/// few per cent of the pixels; the Dice term keeps small ones from being ignored). With `trim`
+/// > 0, that share of each image's pixels outside its blobs with the highest cross-entropy
+/// (where the critic sees something it was not given) counts in neither term.
+fn critic_loss(ae: &FastAe, critic: &Critic, batch: &[(TrainImage, Vec<f32>)], w: usize, h: usize, trim: f64, device: &Device) -> candle_core::Result<Tensor> {
     let xs: Vec<Vec<f32>> = batch.iter().map(|(i, _)| i.to_unit().collect()).collect();
     let xr: Vec<&[f32]> = xs.iter().map(|v| v.as_slice()).collect();
     let ys = ae.forward_batch(&xr);
     let yr: Vec<&[f32]> = ys.iter().map(|v| v.as_slice()).collect();
     let input = critic_input(&xr, &yr, w, h, device)?;
     let target: Vec<f32> = batch.iter().flat_map(|(_, m)| m.iter().copied()).collect();
-    let t = Tensor::from_vec(target, (batch.len(), 1, h, w), device)?;
+    let t = Tensor::from_vec(target.clone(), (batch.len(), 1, h, w), device)?;
     let z = critic.forward(&input)?;
     // BCE with logits: max(z, 0) − z·t + log(1 + e^(−|z|)).
-    let bce = ((z.relu()? - (&z * &t)?)? + ((z.abs()?.neg()?.exp()? + 1.0)?.log()?))?.mean_all()?;
+    let bce = ((z.relu()? - (&z * &t)?)? + ((z.abs()?.neg()?.exp()? + 1.0)?.log()?))?;
     let p = candle_nn::ops::sigmoid(&z)?.flatten_from(1)?;
     let t = t.flatten_from(1)?;
+    let (bce, p) = if trim > 0.0 {
+        let keep = Tensor::from_vec(trim_weights(&bce.flatten_all()?.to_vec1::<f32>()?, &target, w * h, trim), (batch.len(), w * h), device)?;
+        let kept = keep.sum_all()?;
+        ((bce.flatten_from(1)? * &keep)?.sum_all()?.div(&kept)?, (p * keep)?)
+    } else {
+        (bce.mean_all()?, p)
+    };
     let inter = (&p * &t)?.sum(1)?;
     let denom = (p.sum(1)? + t.sum(1)?)?;
     let dice = ((inter * 2.0)? + 1.0)?.div(&(denom + 1.0)?)?;
     let soft_dice = (1.0 - dice)?.mean_all()?;
     bce + soft_dice
+}
+
+/// 1 for each pixel that counts in the loss, 0 for the `trim` share of each image's pixels
+/// outside its blobs (target 0) with the highest loss.
+fn trim_weights(loss: &[f32], target: &[f32], per_image: usize, trim: f64) -> Vec<f32> {
+    let mut keep = vec![1.0f32; loss.len()];
+    for (k, (l, t)) in loss.chunks(per_image).zip(target.chunks(per_image)).enumerate() {
+        let mut outside: Vec<(f32, usize)> = l.iter().zip(t).enumerate().filter(|(_, (_, &t))| t < 0.5).map(|(i, (&l, _))| (l, i)).collect();
+        let n = ((outside.len() as f64 * trim) as usize).min(outside.len());
+        if n == 0 {
+            continue;
+        }
+        outside.select_nth_unstable_by(n - 1, |a, b| b.0.total_cmp(&a.0));
+        for &(_, i) in &outside[..n] {
+            keep[k * per_image + i] = 0.0;
+        }
+    }
+    keep
 }
 
 /// A normal frame as another site might show it: mirrored left–right and/or top–bottom (the
@@ -454,6 +482,22 @@ mod tests {
         let mut rng = Rng::new(seed);
         let planar = (0..3 * w * h).map(|i| (60.0 + 40.0 * ((i % w) as f64 * 0.7).sin() + rng.range(0.0, 20.0)) as u8).collect();
         TrainImage { width: w, height: h, planar }
+    }
+
+    #[test]
+    fn trimming_leaves_out_only_the_worst_pixels_outside_the_blobs() {
+        // Two images of 10 pixels; image 0 has a blob on pixels 0–1 (with the highest loss,
+        // which must still count), image 1 none.
+        let loss = [9.0, 8.0, 0.1, 5.0, 0.2, 0.3, 4.0, 0.1, 0.1, 0.1, /* image 1 */ 0.1, 0.1, 7.0, 0.1, 0.1, 0.1, 0.1, 0.1, 6.0, 0.1];
+        let mut target = [0.0f32; 20];
+        target[0] = 1.0;
+        target[1] = 1.0;
+        // 25 % of image 0's 8 outside pixels (2: the losses 5 and 4), of image 1's 10 (2: 7 and 6).
+        let keep = trim_weights(&loss, &target, 10, 0.25);
+        let dropped: Vec<usize> = (0..20).filter(|&i| keep[i] == 0.0).collect();
+        assert_eq!(dropped, vec![3, 6, 12, 18]);
+        assert!(trim_weights(&loss, &target, 10, 0.0).iter().all(|&k| k == 1.0));
+        assert!(trim_weights(&loss, &target, 10, 0.05).iter().all(|&k| k == 1.0), "less than one pixel an image: none left out");
     }
 
     #[test]

@@ -125,9 +125,7 @@ pub fn train(
     let started = Instant::now();
     let mut rng = Rng::new(tc.seed);
     let mut order: Vec<usize> = (0..images.len()).collect();
-    for i in (1..order.len()).rev() {
-        order.swap(i, rng.below(i + 1));
-    }
+    rng.shuffle(&mut order);
     let n_val = ((images.len() as f64 * tc.val_fraction).round() as usize).clamp(1, images.len() - 1);
     let (val_idx, train_idx) = order.split_at(n_val);
     let mut train_idx = train_idx.to_vec();
@@ -170,9 +168,7 @@ pub fn train(
     let mut best = snapshot(&varmap);
     let mut since_best = 0;
     'epochs: for epoch in 0..tc.max_epochs {
-        for i in (1..train_idx.len()).rev() {
-            train_idx.swap(i, rng.below(i + 1));
-        }
+        rng.shuffle(&mut train_idx);
         let mut sum = 0.0;
         let mut count = 0;
         for chunk in train_idx.chunks(tc.batch) {

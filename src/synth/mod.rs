@@ -163,9 +163,7 @@ fn place_objects(cfg: &SynthConfig, tr: &Trajectory, length: f64, rng: &mut Rng)
     let mut order = Vec::with_capacity(k);
     while order.len() < k {
         let mut round = pool.clone();
-        for i in (1..round.len()).rev() {
-            round.swap(i, rng.below(i + 1));
-        }
+        rng.shuffle(&mut round);
         order.extend(round);
     }
     let mut out = Vec::with_capacity(k);
