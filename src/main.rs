@@ -296,6 +296,10 @@ struct EvalClassifierArgs {
     /// Accuracy against the number of classes, with this many random class subsets each.
     #[arg(long, value_name = "REPS")]
     by_classes: Option<usize>,
+    /// Classes are single objects, as in the thesis (each object's crops dealt alternately to
+    /// training and test), so that the curve of --by-classes reaches 50 classes and more.
+    #[arg(long, conflicts_with = "grid")]
+    individuals: bool,
     /// Also write the figures as JSON.
     #[arg(long, value_name = "FILE")]
     json: Option<PathBuf>,
@@ -958,13 +962,21 @@ fn run_eval_classifier(args: EvalClassifierArgs) -> Result<ExitCode> {
     if !(args.fps > 0.0) || args.max_crops == 0 {
         bail!("--fps and --max-crops must be positive");
     }
-    let set = CropSet::collect(&args.truth, args.fps, args.max_crops)?;
-    let (train, test) = set.split();
+    let kinds = CropSet::collect(&args.truth, args.fps, args.max_crops)?;
+    let individuals = args.individuals.then(|| kinds.individuals());
+    let (set, train, test) = match &individuals {
+        Some((set, train, test)) => (set, train.iter().collect(), test.iter().collect()),
+        None => {
+            let (train, test) = kinds.split();
+            (&kinds, train, test)
+        }
+    };
     let crops = |v: &[&vip_review::judge::eval::ObjectCrops]| v.iter().map(|o| o.crops.len()).sum::<usize>();
     println!(
-        "{} classes, {} objects ({} train, {} test), {} crops ({} train, {} test)",
+        "{} classes{}, {} objects ({} train, {} test), {} crops ({} train, {} test)",
         set.classes.len(),
-        set.objects.len(),
+        if args.individuals { " (one an object; each object's crops alternately train and test)" } else { "" },
+        kinds.objects.len(),
         train.len(),
         test.len(),
         crops(&train) + crops(&test),
@@ -1012,7 +1024,11 @@ fn run_eval_classifier(args: EvalClassifierArgs) -> Result<ExitCode> {
     json.insert("features".into(), serde_json::Value::Array(rows));
     if let Some(reps) = args.by_classes {
         println!("accuracy against the number of classes ({reps} random class subsets each, {} features):", args.features);
-        let curve = accuracy_by_classes(&set, &train, &test, chosen, settings, reps.max(1), 7)?;
+        // Every count up to the kinds synth has; for single objects the thesis's Figure 5.5 steps.
+        let mut counts: Vec<usize> = if args.individuals { [2, 3, 5, 10, 15, 20, 25, 30, 40, 50, 75, 100].into_iter().chain([set.classes.len()]).collect() } else { (2..=set.classes.len()).collect() };
+        counts.sort_unstable();
+        counts.dedup();
+        let curve = accuracy_by_classes(set, &train, &test, chosen, settings, &counts, reps.max(1), 7)?;
         for (k, mean, sd) in &curve {
             println!("  {k:>3} classes {:>5.1}% ± {:.1}", 100.0 * mean, 100.0 * sd);
         }

@@ -153,6 +153,28 @@ impl CropSet {
         }
         (train, test)
     }
+
+    /// The thesis's setting, where a class was one object: every object with at least two
+    /// crops becomes a class of its own (named after its kind and key), its crops in time
+    /// order dealt alternately to training and test. Returns that set and its (train, test).
+    pub fn individuals(&self) -> (CropSet, Vec<ObjectCrops>, Vec<ObjectCrops>) {
+        let mut classes = Vec::new();
+        let (mut train, mut test) = (Vec::new(), Vec::new());
+        let mut objects: Vec<&ObjectCrops> = self.objects.iter().filter(|o| o.crops.len() >= 2).collect();
+        objects.sort_by_key(|o| o.key);
+        for o in objects {
+            let class = classes.len();
+            classes.push(format!("{}#{}", self.classes[o.class], o.key));
+            let half = |parity: usize| {
+                let (crops, times) = o.crops.iter().zip(&o.times).enumerate().filter(|(i, _)| i % 2 == parity).map(|(_, (c, t))| (c.clone(), *t)).unzip();
+                ObjectCrops { key: o.key, class, crops, times }
+            };
+            train.push(half(0));
+            test.push(half(1));
+        }
+        let objects = train.iter().chain(&test).cloned().collect();
+        (CropSet { classes, objects }, train, test)
+    }
 }
 
 /// Samples of `objects` restricted to `classes` (indices into the set's classes), renumbered.
@@ -239,11 +261,13 @@ pub fn cross_validate(set: &CropSet, train: &[&ObjectCrops], kind: FeatureKind, 
     Ok(sum / folds as f64)
 }
 
-/// Accuracy against the number of classes: for each count, `reps` random class subsets.
-pub fn accuracy_by_classes(set: &CropSet, train: &[&ObjectCrops], test: &[&ObjectCrops], kind: FeatureKind, s: SvmSettings, reps: usize, seed: u64) -> Result<Vec<(usize, f64, f64)>, EvalError> {
+/// Accuracy against the number of classes: for each count of `counts` (those the set has), `reps`
+/// random class subsets.
+#[allow(clippy::too_many_arguments)]
+pub fn accuracy_by_classes(set: &CropSet, train: &[&ObjectCrops], test: &[&ObjectCrops], kind: FeatureKind, s: SvmSettings, counts: &[usize], reps: usize, seed: u64) -> Result<Vec<(usize, f64, f64)>, EvalError> {
     let mut rng = Rng::new(seed);
     let mut out = Vec::new();
-    for k in 2..=set.classes.len() {
+    for &k in counts.iter().filter(|&&k| (2..=set.classes.len()).contains(&k)) {
         let mut accs = Vec::new();
         for _ in 0..reps {
             let mut order: Vec<usize> = (0..set.classes.len()).collect();
@@ -260,6 +284,24 @@ pub fn accuracy_by_classes(set: &CropSet, train: &[&ObjectCrops], test: &[&Objec
 
 #[cfg(test)]
 mod tests {
+    use super::*;
+
+    #[test]
+    fn individuals_make_each_object_a_class_with_its_crops_dealt_alternately() {
+        let obj = |key: u64, class: usize, n: usize| ObjectCrops { key, class, crops: (0..n).map(|i| vec![i as u8; 3]).collect(), times: (0..n).map(|i| (i as u64, i as f64)).collect() };
+        let kinds = CropSet { classes: vec!["crab".into(), "tyre".into()], objects: vec![obj(7, 0, 5), obj(3, 1, 4), obj(9, 0, 1), obj(5, 0, 2)] };
+        let (set, train, test) = kinds.individuals();
+        // The one-crop object is left out; classes in key order.
+        assert_eq!(set.classes, vec!["tyre#3", "crab#5", "crab#7"]);
+        assert_eq!(train.iter().map(|o| o.class).collect::<Vec<_>>(), vec![0, 1, 2]);
+        assert_eq!(test.iter().map(|o| o.class).collect::<Vec<_>>(), vec![0, 1, 2]);
+        // Object 7's five crops: 0, 2, 4 train, 1, 3 test, with their times.
+        assert_eq!(train[2].crops, vec![vec![0u8; 3], vec![2; 3], vec![4; 3]]);
+        assert_eq!(test[2].crops, vec![vec![1u8; 3], vec![3; 3]]);
+        assert_eq!(test[2].times, vec![(1, 1.0), (3, 3.0)]);
+        assert_eq!(set.objects.len(), 6);
+    }
+
     /// Writes a mosaic of crops (one row per class) when VIP_CROP_MOSAIC names a file and
     /// VIP_CROP_DIRS lists synth folders: a look at what the classifier sees.
     #[test]
