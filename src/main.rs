@@ -226,6 +226,11 @@ struct EpisodeArgs {
     /// (known); the rest are new. In a survey most objects are of kinds seen before.
     #[arg(long, default_value_t = 0.5, value_parser = parse_share)]
     known_share: f64,
+    /// The thesis's setting: N objects drawn at random are the classes, each object's crops
+    /// dealt to three sequences of it (classifiers, training episodes, test episodes), so that
+    /// "known" means the very object was seen before (give --max-crops 30 or so: a third each).
+    #[arg(long, value_name = "N")]
+    individuals: Option<usize>,
     /// The random classifiers' SVM C and gamma (default: the classifier's own settings).
     #[arg(long)]
     svm_c: Option<f64>,
@@ -963,9 +968,12 @@ fn run_eval_classifier(args: EvalClassifierArgs) -> Result<ExitCode> {
         bail!("--fps and --max-crops must be positive");
     }
     let kinds = CropSet::collect(&args.truth, args.fps, args.max_crops)?;
-    let individuals = args.individuals.then(|| kinds.individuals());
+    let individuals = args.individuals.then(|| kinds.individuals(2));
     let (set, train, test) = match &individuals {
-        Some((set, train, test)) => (set, train.iter().collect(), test.iter().collect()),
+        Some((set, part)) => {
+            let of = |p: usize| set.objects.iter().zip(part).filter(|(_, &q)| q == p).map(|(o, _)| o).collect();
+            (set, of(0), of(1))
+        }
         None => {
             let (train, test) = kinds.split();
             (&kinds, train, test)
@@ -1058,7 +1066,7 @@ fn episodes(a: &EpisodeArgs, test: Option<(usize, usize)>) -> Result<vip_review:
     let test = test.map(|(c, p)| EpisodePlan { classifiers: c, per_classifier: p, known_share: 0.5, seed: a.seed + 1000 });
     let d = vip_review::judge::svm::SvmSettings::default();
     let svm = vip_review::judge::svm::SvmSettings { c: a.svm_c.unwrap_or(d.c), gamma: a.svm_gamma.unwrap_or(d.gamma) };
-    let ep = Episodes::build(&a.truth, a.fps, a.max_crops, svm, train, test)?;
+    let ep = Episodes::build(&a.truth, a.fps, a.max_crops, svm, train, test, a.individuals)?;
     let mean = |t: &[vip_review::judge::env::Trace]| t.iter().map(|t| t.len()).sum::<usize>() as f64 / t.len().max(1) as f64;
     println!(
         "{} classes, {} objects; {} training episodes ({:.1} crops each), {} test episodes ({:.1} crops each), built in {:.1} s",
@@ -1146,7 +1154,7 @@ fn run_eval_knowledge(args: EvalKnowledgeArgs) -> Result<ExitCode> {
     }
     let dives = truth_objects(&args.truth, args.fps, args.max_crops)?;
     println!("series: {} dives, {} objects", dives.len(), dives.iter().map(|d| d.len()).sum::<usize>());
-    let ep = Episodes::build(&args.train_truth, args.fps, args.max_crops, settings.svm, EpisodePlan { classifiers: 30, per_classifier: 40, known_share: args.known_share, seed: 1 }, None)?;
+    let ep = Episodes::build(&args.train_truth, args.fps, args.max_crops, settings.svm, EpisodePlan { classifiers: 30, per_classifier: 40, known_share: args.known_share, seed: 1 }, None, None)?;
     println!("baselines trained on {} episodes of {} classes ({:.0} % known)", ep.train.len(), ep.classes, 100.0 * args.known_share);
     let threshold = ThresholdRule::tune(&ep.train, 5);
     let mut policies: Vec<(String, Policy)> = vec![

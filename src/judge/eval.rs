@@ -154,26 +154,39 @@ impl CropSet {
         (train, test)
     }
 
-    /// The thesis's setting, where a class was one object: every object with at least two
-    /// crops becomes a class of its own (named after its kind and key), its crops in time
-    /// order dealt alternately to training and test. Returns that set and its (train, test).
-    pub fn individuals(&self) -> (CropSet, Vec<ObjectCrops>, Vec<ObjectCrops>) {
+    /// The thesis's setting, where a class was one object: every object with at least
+    /// `parts` crops becomes a class of its own (named after its kind and key), its crops in
+    /// time order dealt in turn to `parts` sequences of it (the thesis had several sequences of
+    /// each object). Returns that set, its objects (the sequences: a class's in part order,
+    /// keys `key × 10 + part`) and each one's part. `parts` is 1 to 10.
+    pub fn individuals(&self, parts: usize) -> (CropSet, Vec<usize>) {
+        assert!((1..=10).contains(&parts), "1 to 10 parts");
         let mut classes = Vec::new();
-        let (mut train, mut test) = (Vec::new(), Vec::new());
-        let mut objects: Vec<&ObjectCrops> = self.objects.iter().filter(|o| o.crops.len() >= 2).collect();
-        objects.sort_by_key(|o| o.key);
-        for o in objects {
+        let (mut objects, mut part_of) = (Vec::new(), Vec::new());
+        let mut sources: Vec<&ObjectCrops> = self.objects.iter().filter(|o| o.crops.len() >= parts).collect();
+        sources.sort_by_key(|o| o.key);
+        for o in sources {
             let class = classes.len();
             classes.push(format!("{}#{}", self.classes[o.class], o.key));
-            let half = |parity: usize| {
-                let (crops, times) = o.crops.iter().zip(&o.times).enumerate().filter(|(i, _)| i % 2 == parity).map(|(_, (c, t))| (c.clone(), *t)).unzip();
-                ObjectCrops { key: o.key, class, crops, times }
-            };
-            train.push(half(0));
-            test.push(half(1));
+            for part in 0..parts {
+                let (crops, times) = o.crops.iter().zip(&o.times).enumerate().filter(|(i, _)| i % parts == part).map(|(_, (c, t))| (c.clone(), *t)).unzip();
+                objects.push(ObjectCrops { key: o.key * 10 + part as u64, class, crops, times });
+                part_of.push(part);
+            }
         }
-        let objects = train.iter().chain(&test).cloned().collect();
-        (CropSet { classes, objects }, train, test)
+        (CropSet { classes, objects }, part_of)
+    }
+
+    /// The same set with only `n` of its classes (drawn with `seed`; all when it has no more),
+    /// renumbered in their order.
+    pub fn with_classes(&self, n: usize, seed: u64) -> CropSet {
+        let mut pick: Vec<usize> = (0..self.classes.len()).collect();
+        Rng::new(seed).shuffle(&mut pick);
+        pick.truncate(n);
+        pick.sort_unstable();
+        let classes = pick.iter().map(|&k| self.classes[k].clone()).collect();
+        let objects = self.objects.iter().filter_map(|o| pick.iter().position(|&k| k == o.class).map(|c| ObjectCrops { class: c, ..o.clone() })).collect();
+        CropSet { classes, objects }
     }
 }
 
@@ -287,19 +300,30 @@ mod tests {
     use super::*;
 
     #[test]
-    fn individuals_make_each_object_a_class_with_its_crops_dealt_alternately() {
+    fn individuals_make_each_object_a_class_with_its_crops_dealt_in_turn() {
         let obj = |key: u64, class: usize, n: usize| ObjectCrops { key, class, crops: (0..n).map(|i| vec![i as u8; 3]).collect(), times: (0..n).map(|i| (i as u64, i as f64)).collect() };
         let kinds = CropSet { classes: vec!["crab".into(), "tyre".into()], objects: vec![obj(7, 0, 5), obj(3, 1, 4), obj(9, 0, 1), obj(5, 0, 2)] };
-        let (set, train, test) = kinds.individuals();
-        // The one-crop object is left out; classes in key order.
+        let (set, part) = kinds.individuals(2);
+        // The one-crop object is left out; classes in key order, each with its two sequences.
         assert_eq!(set.classes, vec!["tyre#3", "crab#5", "crab#7"]);
-        assert_eq!(train.iter().map(|o| o.class).collect::<Vec<_>>(), vec![0, 1, 2]);
-        assert_eq!(test.iter().map(|o| o.class).collect::<Vec<_>>(), vec![0, 1, 2]);
-        // Object 7's five crops: 0, 2, 4 train, 1, 3 test, with their times.
-        assert_eq!(train[2].crops, vec![vec![0u8; 3], vec![2; 3], vec![4; 3]]);
-        assert_eq!(test[2].crops, vec![vec![1u8; 3], vec![3; 3]]);
-        assert_eq!(test[2].times, vec![(1, 1.0), (3, 3.0)]);
-        assert_eq!(set.objects.len(), 6);
+        assert_eq!(set.objects.iter().map(|o| (o.class, o.key)).collect::<Vec<_>>(), vec![(0, 30), (0, 31), (1, 50), (1, 51), (2, 70), (2, 71)]);
+        assert_eq!(part, vec![0, 1, 0, 1, 0, 1]);
+        // Object 7's five crops: 0, 2, 4 in the first sequence, 1, 3 in the second, with their times.
+        assert_eq!(set.objects[4].crops, vec![vec![0u8; 3], vec![2; 3], vec![4; 3]]);
+        assert_eq!(set.objects[5].crops, vec![vec![1u8; 3], vec![3; 3]]);
+        assert_eq!(set.objects[5].times, vec![(1, 1.0), (3, 3.0)]);
+        // Three sequences need three crops: object 5 (two) is left out.
+        assert_eq!(kinds.individuals(3).0.classes, vec!["tyre#3", "crab#7"]);
+        // Two of the three classes, renumbered, their objects kept.
+        let two = set.with_classes(2, 1);
+        assert_eq!(two.classes.len(), 2);
+        assert_eq!(two.objects.len(), 4);
+        for o in &two.objects {
+            let before = set.objects.iter().find(|x| x.key == o.key).unwrap();
+            assert_eq!(two.classes[o.class], set.classes[before.class]);
+            assert_eq!(o.crops, before.crops);
+        }
+        assert_eq!(set.with_classes(10, 1).classes, set.classes);
     }
 
     /// Writes a mosaic of crops (one row per class) when VIP_CROP_MOSAIC names a file and

@@ -45,10 +45,17 @@ pub struct Episodes {
 
 impl Episodes {
     /// Crops at `fps` (at most `max_crops` an object), training episodes by `train` and test
-    /// episodes by `test` (other classifiers, other objects).
-    pub fn build(dirs: &[PathBuf], fps: f64, max_crops: usize, svm: SvmSettings, train: EpisodePlan, test: Option<EpisodePlan>) -> Result<Self, StopEvalError> {
+    /// episodes by `test` (other classifiers, other objects). With `individuals: Some(n)`, the
+    /// thesis's setting: `n` objects drawn at random are the classes, each object's crops dealt
+    /// to three sequences of it (one trains the random classifiers, one the rule's episodes,
+    /// one the test episodes), so that a known object is one its classifier has seen.
+    #[allow(clippy::too_many_arguments)]
+    pub fn build(dirs: &[PathBuf], fps: f64, max_crops: usize, svm: SvmSettings, train: EpisodePlan, test: Option<EpisodePlan>, individuals: Option<usize>) -> Result<Self, StopEvalError> {
         let started = Instant::now();
-        let set = CropSet::collect(dirs, fps, max_crops)?;
+        let mut set = CropSet::collect(dirs, fps, max_crops)?;
+        if let Some(n) = individuals {
+            set = set.individuals(3).0.with_classes(n, train.seed);
+        }
         let env = Environment::new(&set, svm)?;
         let tr = env.traces(Role::Train, train.classifiers, train.per_classifier, train.known_share, train.seed)?;
         let te = match test {
