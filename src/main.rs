@@ -229,7 +229,7 @@ struct EpisodeArgs {
     /// The thesis's setting: N objects drawn at random are the classes, each object's crops
     /// dealt to three sequences of it (classifiers, training episodes, test episodes), so that
     /// "known" means the very object was seen before (give --max-crops 30 or so: a third each).
-    #[arg(long, value_name = "N")]
+    #[arg(long, value_name = "N", value_parser = parse_individuals)]
     individuals: Option<usize>,
     /// The random classifiers' SVM C and gamma (default: the classifier's own settings).
     #[arg(long)]
@@ -441,7 +441,7 @@ struct TrainArgs {
     no_augment: bool,
     /// With --critic: share of each frame's pixels outside its pasted blobs, those the critic
     /// marks most, left out of the loss (for footage that may hold real objects)
-    #[arg(long, requires = "critic", default_value_t = 0.0)]
+    #[arg(long, requires = "critic", default_value_t = 0.0, value_parser = parse_trim)]
     critic_trim: f64,
 }
 
@@ -1046,6 +1046,23 @@ fn run_eval_classifier(args: EvalClassifierArgs) -> Result<ExitCode> {
         std::fs::write(path, serde_json::to_string_pretty(&json)?).with_context(|| format!("{}", path.display()))?;
     }
     Ok(ExitCode::SUCCESS)
+}
+
+/// A share from 0 up to, not including, 1 (`--critic-trim`: all of a frame left out leaves
+/// nothing to learn from).
+fn parse_trim(s: &str) -> Result<f64, String> {
+    match s.parse::<f64>() {
+        Ok(v) if (0.0..1.0).contains(&v) => Ok(v),
+        _ => Err(format!("{s:?} is not a share from 0 up to (not including) 1")),
+    }
+}
+
+/// Objects as classes (`--individuals`): the environment needs three at least.
+fn parse_individuals(s: &str) -> Result<usize, String> {
+    match s.parse::<usize>() {
+        Ok(v) if v >= 3 => Ok(v),
+        _ => Err(format!("{s:?} is not a number of objects of 3 or more")),
+    }
 }
 
 /// A share between 0 and 1 (`--known-share`).

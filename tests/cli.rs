@@ -109,6 +109,12 @@ fn bad_settings_get_clear_messages() {
     let (code, _, err) = run(&["train-detector", "--normal", out, "--out", "m.safetensors", "--critic"]);
     assert_eq!(code, 1);
     assert!(err.contains("--critic") && err.contains("--init"), "{err}");
+    let (code, _, err) = run(&["train-detector", "--normal", out, "--out", "m.safetensors", "--critic", "--critic-trim", "1"]);
+    assert_eq!(code, 2);
+    assert!(err.contains("--critic-trim") && err.contains("not including"), "{err}");
+    let (code, _, err) = run(&["eval-stop-rule", "--truth", out, "--individuals", "2"]);
+    assert_eq!(code, 2);
+    assert!(err.contains("--individuals") && err.contains("3 or more"), "{err}");
 }
 
 #[test]
