@@ -118,24 +118,24 @@ fn with_bias(y: Tensor, bias: Option<&Tensor>) -> candle_core::Result<Tensor> {
 /// The critic's input for images and reconstructions (planar, unit range, `width`×`height`):
 /// per image, (x − μ)/σ, (y − μ)/σ and their difference, μ and σ the frame's own per channel.
 pub fn critic_input(xs: &[&[f32]], ys: &[&[f32]], width: usize, height: usize, device: &Device) -> candle_core::Result<Tensor> {
-    let n = width * height;
-    let mut data = Vec::with_capacity(xs.len() * CRITIC_INPUT * n);
-    for (x, y) in xs.iter().zip(ys) {
-        let mut planes = [Vec::new(), Vec::new(), Vec::new()];
-        let stats = channel_stats(&x[..3 * n]);
-        for (c, &(m, sd)) in stats.iter().enumerate() {
-            let xc = &x[c * n..(c + 1) * n];
-            let yc = &y[c * n..(c + 1) * n];
-            let s = 1.0 / sd;
-            planes[0].extend(xc.iter().map(|&v| (v - m) * s));
-            planes[1].extend(yc.iter().map(|&v| (v - m) * s));
-            planes[2].extend(xc.iter().zip(yc).map(|(&a, &b)| (a - b) * s));
-        }
-        for p in planes {
-            data.extend(p);
-        }
-    }
+    let data: Vec<f32> = xs.iter().zip(ys).flat_map(|(x, y)| critic_planes(x, y, width * height)).collect();
     Tensor::from_vec(data, (xs.len(), CRITIC_INPUT, height, width), device)
+}
+
+/// One image's critic input ([`CRITIC_INPUT`] planes of `n` pixels) from the image and its
+/// reconstruction (planar, unit range).
+pub fn critic_planes(x: &[f32], y: &[f32], n: usize) -> Vec<f32> {
+    let mut planes = [Vec::with_capacity(3 * n), Vec::with_capacity(3 * n), Vec::with_capacity(3 * n)];
+    let stats = channel_stats(&x[..3 * n]);
+    for (c, &(m, sd)) in stats.iter().enumerate() {
+        let xc = &x[c * n..(c + 1) * n];
+        let yc = &y[c * n..(c + 1) * n];
+        let s = 1.0 / sd;
+        planes[0].extend(xc.iter().map(|&v| (v - m) * s));
+        planes[1].extend(yc.iter().map(|&v| (v - m) * s));
+        planes[2].extend(xc.iter().zip(yc).map(|(&a, &b)| (a - b) * s));
+    }
+    planes.concat()
 }
 
 /// How to train a critic.
@@ -566,6 +566,43 @@ mod tests {
         assert_eq!(det.critic.as_ref().unwrap().probabilities(&[&x], &[&y], 32, 32, &dev).unwrap(), want);
         assert!(det.file.tensors.keys().any(|k| k.starts_with(CRITIC_PREFIX)));
         assert_ne!(det.difference_maps(&[&img]).unwrap().remove(0).data, map.data, "the new autoencoder is used");
+    }
+
+    #[test]
+    fn the_fast_critic_gives_the_candle_critic_s_probabilities() {
+        let dev = Device::Cpu;
+        // Three levels (the picture halves three times), wide enough that the full-resolution
+        // layers take several row strips.
+        let (w, h) = (208, 48);
+        let cc = CriticConfig { filters: vec![12, 16, 20, 24] };
+        let vm = VarMap::new();
+        let critic = Critic::new(cc.clone(), VarBuilder::from_varmap(&vm, DType::F32, &dev)).unwrap();
+        crate::rng::seed_vars(&vm, 5).unwrap();
+        let tensors: HashMap<String, Tensor> = vm.data().lock().unwrap().iter().map(|(k, v)| (format!("{CRITIC_PREFIX}.{k}"), v.as_tensor().clone())).collect();
+        let fast = crate::novelty::fast::FastCritic::new(&cc.filters, &tensors, CRITIC_PREFIX).unwrap();
+        let mut rng = Rng::new(9);
+        let xs: Vec<Vec<f32>> = (0..3).map(|_| (0..3 * w * h).map(|_| rng.f64() as f32).collect()).collect();
+        let ys: Vec<Vec<f32>> = xs.iter().map(|x| x.iter().map(|&v| (v + 0.2 * (rng.f64() as f32 - 0.5)).clamp(0.0, 1.0)).collect()).collect();
+        let xr: Vec<&[f32]> = xs.iter().map(|v| v.as_slice()).collect();
+        let yr: Vec<&[f32]> = ys.iter().map(|v| v.as_slice()).collect();
+        let reference = critic.probabilities(&xr, &yr, w, h, &dev).unwrap();
+        let inputs: Vec<Vec<f32>> = xs.iter().zip(&ys).map(|(x, y)| critic_planes(x, y, w * h)).collect();
+        let got = fast.probabilities_batch(&inputs, w, h);
+        let mut worst = 0.0f32;
+        for (a, b) in reference.iter().zip(&got) {
+            assert_eq!(a.len(), b.len());
+            for (p, q) in a.iter().zip(b) {
+                worst = worst.max((p - q).abs());
+            }
+        }
+        // Probabilities spread over the range (the comparison is not of constants).
+        let spread = reference[0].iter().fold((1.0f32, 0.0f32), |(lo, hi), &p| (lo.min(p), hi.max(p)));
+        assert!(spread.1 - spread.0 > 0.05, "{spread:?}");
+        assert!(worst < 1e-5, "largest difference {worst}");
+        // A file missing a layer is an error, not a panic.
+        let mut short = tensors.clone();
+        short.remove(&format!("{CRITIC_PREFIX}.up.1.weight"));
+        assert!(crate::novelty::fast::FastCritic::new(&cc.filters, &short, CRITIC_PREFIX).is_err());
     }
 
     #[test]

@@ -93,10 +93,13 @@ fn take(t: &HashMap<String, Tensor>, name: &str) -> Result<Vec<f32>, NoveltyErro
 /// else for the baseline target. The body's helpers are `#[inline(always)]`, so they are
 /// compiled with the same features.
 macro_rules! dispatch {
-    ($name:ident, $self:ident, ($($arg:ident: $ty:ty),*) -> $ret:ty, $body:block) => {{
+    ($name:ident, $self:ident, ($($arg:ident: $ty:ty),*) -> $ret:ty, $body:block) => {
+        dispatch!($name, $self: FastAe, ($($arg: $ty),*) -> $ret, $body)
+    };
+    ($name:ident, $self:ident: $sty:ty, ($($arg:ident: $ty:ty),*) -> $ret:ty, $body:block) => {{
         #[cfg(target_arch = "x86_64")]
         #[target_feature(enable = "avx2,fma")]
-        unsafe fn $name($self: &FastAe, $($arg: $ty),*) -> $ret $body
+        unsafe fn $name($self: &$sty, $($arg: $ty),*) -> $ret $body
         #[cfg(target_arch = "x86_64")]
         if std::is_x86_feature_detected!("avx2") && std::is_x86_feature_detected!("fma") {
             // SAFETY: the CPU has the features the function was compiled for.
@@ -222,6 +225,142 @@ impl FastAe {
             conv3x3_out(&this.out, &s.a[..len], h, w, &mut out, &mut s.cols, stats);
             out
         })
+    }
+}
+
+/// The critic's weights laid out for the fast path ([`super::critic::Critic`]: a 3×3 layer at
+/// full resolution, stride-2 levels down, transposed convolutions up with each level added
+/// back, a 3×3 layer to one logit), giving the candle critic's probabilities (a test checks it).
+pub struct FastCritic {
+    first: Conv,
+    down: Vec<Conv>,
+    up: Vec<ConvT>,
+    out: Conv,
+}
+
+impl FastCritic {
+    /// From a model file's tensors, named `{prefix}.first.weight` and so on.
+    pub fn new(filters: &[usize], tensors: &HashMap<String, Tensor>, prefix: &str) -> Result<Self, NoveltyError> {
+        if filters.is_empty() {
+            return Err(NoveltyError::Candle("a critic needs at least one layer".into()));
+        }
+        let named = |layer: &str, part: &str| take(tensors, &format!("{prefix}.{layer}.{part}"));
+        let conv = |layer: &str, c_in: usize, c_out: usize| -> Result<Conv, NoveltyError> {
+            let c = Conv { c_in, c_out, w: named(layer, "weight")?, b: named(layer, "bias")? };
+            if c.w.len() != c_out * c_in * 9 || c.b.len() != c_out {
+                return Err(NoveltyError::Candle(format!("critic layer {layer}: weights of the wrong size")));
+            }
+            Ok(c)
+        };
+        let first = conv("first", super::critic::CRITIC_INPUT, filters[0])?;
+        let out = conv("out", filters[0], 1)?;
+        let mut down = Vec::new();
+        let mut up = Vec::new();
+        for i in 1..filters.len() {
+            down.push(conv(&format!("down.{}", i - 1), filters[i - 1], filters[i])?);
+            let layer = format!("up.{}", i - 1);
+            let t = ConvT { c_in: filters[i], c_out: filters[i - 1], w: named(&layer, "weight")?, b: named(&layer, "bias")? };
+            if t.w.len() != t.c_in * t.c_out * 9 || t.b.len() != t.c_out {
+                return Err(NoveltyError::Candle(format!("critic layer {layer}: weights of the wrong size")));
+            }
+            up.push(t);
+        }
+        Ok(FastCritic { first, down, up, out })
+    }
+
+    /// Each pixel's anomaly probability (0–1) for many images from their critic inputs
+    /// ([`super::critic::critic_planes`], `width`×`height`), images in parallel.
+    pub fn probabilities_batch(&self, inputs: &[Vec<f32>], width: usize, height: usize) -> Vec<Vec<f32>> {
+        inputs.par_iter().map(|x| with_scratch(|s| self.probabilities(x, width, height, s))).collect()
+    }
+
+    /// The same for one image.
+    pub fn probabilities(&self, input: &[f32], width: usize, height: usize, s: &mut Scratch) -> Vec<f32> {
+        let this = self;
+        dispatch!(critic_avx2, this: FastCritic, (input: &[f32], width: usize, height: usize, s: &mut Scratch) -> Vec<f32>, {
+            let (mut h, mut w) = (height, width);
+            assert_eq!(input.len(), super::critic::CRITIC_INPUT * h * w, "critic input size");
+            assert!(this.down.is_empty() || (h % (1 << this.down.len()) == 0 && w % (1 << this.down.len()) == 0), "the critic's levels halve the picture");
+            let mut first = vec![0.0f32; this.first.c_out * h * w];
+            conv_s1(&this.first, input, h, w, &mut first, &mut s.cols, &mut s.a, true);
+            let mut levels = vec![first];
+            for d in &this.down {
+                let mut next = vec![0.0f32; d.c_out * (h / 2) * (w / 2)];
+                conv_s2(d, levels.last().expect("a level"), h, w, &mut next, &mut s.cols);
+                levels.push(next);
+                h /= 2;
+                w /= 2;
+            }
+            let mut cur = levels.pop().expect("a level");
+            for (i, u) in this.up.iter().enumerate().rev() {
+                let mut next = vec![0.0f32; u.c_out * 4 * h * w];
+                convt_s2(u, &cur, h, w, &mut next, &mut s.cols, &mut s.zeros);
+                for (v, &skip) in next.iter_mut().zip(&levels[i]) {
+                    *v += skip;
+                }
+                cur = next;
+                h *= 2;
+                w *= 2;
+            }
+            let mut logits = vec![0.0f32; h * w];
+            conv_s1(&this.out, &cur, h, w, &mut logits, &mut s.cols, &mut s.a, false);
+            logits.iter_mut().for_each(|v| *v = 1.0 / (1.0 + (-*v).exp()));
+            logits
+        })
+    }
+}
+
+/// 3×3 convolution, stride 1, padding 1, then bias (and ReLU when `relu`): (c_in, h, w) →
+/// (c_out, h, w), as im2col and gemm over strips of rows (the columns of a whole 224×224 frame
+/// of 9 channels would be 16 MB).
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+fn conv_s1(c: &Conv, x: &[f32], h: usize, w: usize, out: &mut [f32], cols: &mut Vec<f32>, tmp: &mut Vec<f32>, relu: bool) {
+    let k = c.c_in * 9;
+    let rows = (STRIP_BYTES / (4 * k * w)).clamp(1, h);
+    let cols = grow(cols, k * rows * w);
+    let tmp = grow(tmp, c.c_out * rows * w);
+    let plane = h * w;
+    let mut r0 = 0;
+    while r0 < h {
+        let r1 = (r0 + rows).min(h);
+        let n = (r1 - r0) * w;
+        for ci in 0..c.c_in {
+            let src_plane = &x[ci * plane..(ci + 1) * plane];
+            for kh in 0..3 {
+                for kw in 0..3 {
+                    let row = &mut cols[(ci * 9 + kh * 3 + kw) * n..][..n];
+                    for (oy, dst) in row.chunks_exact_mut(w).enumerate() {
+                        let iy = (r0 + oy + kh) as isize - 1;
+                        if iy < 0 || iy >= h as isize {
+                            dst.fill(0.0);
+                            continue;
+                        }
+                        let src = &src_plane[iy as usize * w..][..w];
+                        match kw {
+                            0 => {
+                                dst[0] = 0.0;
+                                dst[1..].copy_from_slice(&src[..w - 1]);
+                            }
+                            1 => dst.copy_from_slice(src),
+                            _ => {
+                                dst[..w - 1].copy_from_slice(&src[1..]);
+                                dst[w - 1] = 0.0;
+                            }
+                        }
+                    }
+                }
+            }
+        }
+        matmul(c.c_out, n, k, tmp, &c.w, 1, k as isize, cols, 1, n as isize);
+        for co in 0..c.c_out {
+            let bias = c.b[co];
+            let dst = &mut out[co * plane + r0 * w..][..n];
+            for (d, &v) in dst.iter_mut().zip(&tmp[co * n..][..n]) {
+                *d = if relu { (v + bias).max(0.0) } else { v + bias };
+            }
+        }
+        r0 = r1;
     }
 }
 

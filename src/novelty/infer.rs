@@ -5,8 +5,8 @@ use std::path::Path;
 use candle_core::{Device, Tensor};
 use serde::{Deserialize, Serialize};
 
-use super::critic::Critic;
-use super::fast::FastAe;
+use super::critic::{critic_planes, Critic};
+use super::fast::{FastAe, FastCritic};
 use super::mask::{box_blur, detect, difference, median_map, residual, static_regions, Detection, Grey, Map, Mask, MaskParams};
 use super::model::{load_model, load_model_bytes, save_model, AeConfig, Autoencoder, ModelFile};
 use super::train::batch_tensor;
@@ -63,6 +63,8 @@ pub struct Detector {
     /// The learned difference ([`super::critic`]), when the model file has one: the difference
     /// map is then its anomaly probability × 100 instead of the colour-weighted error.
     pub critic: Option<Critic>,
+    /// The same critic on the fast path (what scoring runs).
+    pub fast_critic: Option<FastCritic>,
     pub device: Device,
 }
 
@@ -86,7 +88,11 @@ impl Detector {
             Some(cc) => Some(Critic::from_tensors(cc, &file.tensors, &device).map_err(|e| NoveltyError::Model { path: path.to_owned(), reason: format!("critic: {e}") })?),
             None => None,
         };
-        Ok(Detector { model, fast, file, settings, exclude: None, baseline_map: None, critic, device })
+        let fast_critic = match &file.critic {
+            Some(cc) => Some(FastCritic::new(&cc.filters, &file.tensors, super::critic::CRITIC_PREFIX).map_err(|e| NoveltyError::Model { path: path.to_owned(), reason: format!("critic: {e}") })?),
+            None => None,
+        };
+        Ok(Detector { model, fast, file, settings, exclude: None, baseline_map: None, critic, fast_critic, device })
     }
 
     pub fn from_tensors(config: AeConfig, tensors: std::collections::HashMap<String, Tensor>, settings: DetectorSettings) -> Result<Self, NoveltyError> {
@@ -94,7 +100,7 @@ impl Detector {
         let file = ModelFile { config, detector: None, critic: None, tensors };
         let model = file.build(&device)?;
         let fast = FastAe::new(&file.config, &file.tensors)?;
-        Ok(Detector { model, fast, file, settings, exclude: None, baseline_map: None, critic: None, device })
+        Ok(Detector { model, fast, file, settings, exclude: None, baseline_map: None, critic: None, fast_critic: None, device })
     }
 
     /// Puts fitted autoencoder weights in place of the current ones, keeping the settings, the
@@ -172,16 +178,17 @@ impl Detector {
     /// Taken 16 at a time: an input and its reconstruction as f32 are 8 times the image, and
     /// the 40–48 frames spread over a stretch or a video at once were the review's peak memory.
     pub fn difference_maps(&self, images: &[&TrainImage]) -> Result<Vec<Map>, NoveltyError> {
+        use rayon::prelude::*;
         let cfg = self.config();
         let mut out = Vec::with_capacity(images.len());
         for chunk in images.chunks(DIFFERENCE_CHUNK) {
             let xs: Vec<Vec<f32>> = chunk.iter().map(|i| i.to_unit().collect()).collect();
             let refs: Vec<&[f32]> = xs.iter().map(|v| v.as_slice()).collect();
             let ys = self.fast.forward_batch(&refs);
-            match &self.critic {
+            match &self.fast_critic {
                 Some(critic) => {
-                    let yr: Vec<&[f32]> = ys.iter().map(|v| v.as_slice()).collect();
-                    let ps = critic.probabilities(&refs, &yr, cfg.width, cfg.height, &self.device).map_err(|e| NoveltyError::Candle(e.to_string()))?;
+                    let inputs: Vec<Vec<f32>> = xs.par_iter().zip(&ys).map(|(x, y)| critic_planes(x, y, cfg.width * cfg.height)).collect();
+                    let ps = critic.probabilities_batch(&inputs, cfg.width, cfg.height);
                     out.extend(ps.into_iter().map(|p| Map { width: cfg.width, height: cfg.height, data: p.into_iter().map(|v| v * 100.0).collect() }));
                 }
                 None => out.extend(xs.iter().zip(&ys).map(|(a, b)| difference(a, b, cfg.width, cfg.height, self.settings.chroma))),
