@@ -726,6 +726,7 @@ fn run_train_critic(args: &TrainArgs, filters: &str, init: vip_review::novelty::
         bail!("--critic: filters must be positive");
     }
     let cc = CriticConfig { filters };
+    cc.check_size(init.config.width, init.config.height).map_err(anyhow::Error::msg).context("--critic")?;
     let device = candle_core::Device::Cpu;
     let fast = FastAe::new(&init.config, &init.tensors)?;
     let tc = CriticTrainConfig {

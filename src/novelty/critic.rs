@@ -26,6 +26,18 @@ pub struct CriticConfig {
     pub filters: Vec<usize>,
 }
 
+impl CriticConfig {
+    /// Whether the critic's levels fit a `width`×`height` picture (each halves it).
+    pub fn check_size(&self, width: usize, height: usize) -> Result<(), String> {
+        let levels = self.filters.len().saturating_sub(1) as u32;
+        let step = 1usize.checked_shl(levels).filter(|&s| s <= width.min(height)).ok_or_else(|| format!("{levels} stride-2 levels do not fit {width}x{height}"))?;
+        if width % step != 0 || height % step != 0 {
+            return Err(format!("{levels} stride-2 levels need a picture size divisible by {step}; the model's is {width}x{height}"));
+        }
+        Ok(())
+    }
+}
+
 impl Default for CriticConfig {
     fn default() -> Self {
         CriticConfig { filters: vec![12, 24, 32, 48] }
@@ -599,6 +611,10 @@ mod tests {
         let spread = reference[0].iter().fold((1.0f32, 0.0f32), |(lo, hi), &p| (lo.min(p), hi.max(p)));
         assert!(spread.1 - spread.0 > 0.05, "{spread:?}");
         assert!(worst < 1e-5, "largest difference {worst}");
+        // Levels that do not halve the picture evenly are refused before any scoring.
+        assert!(cc.check_size(w, h).is_ok());
+        assert!(CriticConfig { filters: vec![4; 6] }.check_size(w, h).unwrap_err().contains("divisible by 32"));
+        assert!(CriticConfig { filters: vec![4; 80] }.check_size(w, h).is_err());
         // A file missing a layer is an error, not a panic.
         let mut short = tensors.clone();
         short.remove(&format!("{CRITIC_PREFIX}.up.1.weight"));

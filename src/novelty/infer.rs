@@ -88,6 +88,9 @@ impl Detector {
             Some(cc) => Some(Critic::from_tensors(cc, &file.tensors, &device).map_err(|e| NoveltyError::Model { path: path.to_owned(), reason: format!("critic: {e}") })?),
             None => None,
         };
+        if let Some(cc) = &file.critic {
+            cc.check_size(file.config.width, file.config.height).map_err(|reason| NoveltyError::Model { path: path.to_owned(), reason: format!("critic: {reason}") })?;
+        }
         let fast_critic = match &file.critic {
             Some(cc) => Some(FastCritic::new(&cc.filters, &file.tensors, super::critic::CRITIC_PREFIX).map_err(|e| NoveltyError::Model { path: path.to_owned(), reason: format!("critic: {e}") })?),
             None => None,
