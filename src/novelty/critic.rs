@@ -570,6 +570,9 @@ mod tests {
         let map = det.difference_maps(&[&img]).unwrap().remove(0);
         assert_eq!((map.width, map.height), (32, 32));
         assert!(map.data.iter().all(|v| (0.0..=100.0).contains(v)));
+        let rec = det.fast.forward_batch(&[&x]).remove(0);
+        let of_rec = critic.probabilities(&[&x], &[&rec], 32, 32, &dev).unwrap().remove(0);
+        assert!(map.data.iter().zip(&of_rec).all(|(m, p)| (m - 100.0 * p).abs() < 1e-3), "the fast path's map is the candle critic's");
         // A self-fit puts new autoencoder weights in place: the critic stays (it used to be
         // dropped with the rest of the file when the fitted detector was rebuilt).
         let mut det = det;
@@ -578,6 +581,17 @@ mod tests {
         assert_eq!(det.critic.as_ref().unwrap().probabilities(&[&x], &[&y], 32, 32, &dev).unwrap(), want);
         assert!(det.file.tensors.keys().any(|k| k.starts_with(CRITIC_PREFIX)));
         assert_ne!(det.difference_maps(&[&img]).unwrap().remove(0).data, map.data, "the new autoencoder is used");
+        // A critic of more levels than the model's size can halve is refused when the file
+        // loads (its fast path would have panicked on the first frame).
+        let deep = CriticConfig { filters: vec![4; 7] };
+        let dvm = VarMap::new();
+        Critic::new(deep.clone(), VarBuilder::from_varmap(&dvm, DType::F32, &dev)).unwrap();
+        let mut tensors: HashMap<String, Tensor> = det.file.tensors.iter().filter(|(k, _)| !k.starts_with(CRITIC_PREFIX)).map(|(k, v)| (k.clone(), v.clone())).collect();
+        tensors.extend(dvm.data().lock().unwrap().iter().map(|(k, v)| (format!("{CRITIC_PREFIX}.{k}"), v.as_tensor().clone())));
+        let bad = dir.path().join("deep.safetensors");
+        save_model(&bad, &ModelFile { config: det.file.config.clone(), detector: None, critic: Some(deep), tensors }, false).unwrap();
+        let err = crate::novelty::infer::Detector::load(&bad).err().expect("refused").to_string();
+        assert!(err.contains("deep.safetensors") && err.contains("do not fit"), "{err}");
     }
 
     #[test]
