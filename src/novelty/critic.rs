@@ -560,7 +560,8 @@ mod tests {
         let path = dir.path().join("m.safetensors");
         save_model(&path, &ModelFile { config: ae, detector: None, critic: Some(cc), tensors }, false).unwrap();
         let det = crate::novelty::infer::Detector::load(&path).unwrap();
-        let loaded = det.critic.as_ref().expect("the critic loads with the model");
+        assert!(det.critic.is_some(), "the critic loads with the model");
+        let loaded = Critic::from_tensors(det.file.critic.as_ref().unwrap(), &det.file.tensors, &dev).unwrap();
         let img = textured(32, 32, 3);
         let x: Vec<f32> = img.to_unit().collect();
         let y: Vec<f32> = x.iter().map(|v| v * 0.9 + 0.05).collect();
@@ -578,7 +579,9 @@ mod tests {
         let mut det = det;
         let ae_only: HashMap<String, Tensor> = det.file.tensors.iter().filter(|(k, _)| !k.starts_with(CRITIC_PREFIX)).map(|(k, v)| (k.clone(), (v * 0.5).unwrap())).collect();
         det.replace_autoencoder(ae_only).unwrap();
-        assert_eq!(det.critic.as_ref().unwrap().probabilities(&[&x], &[&y], 32, 32, &dev).unwrap(), want);
+        assert!(det.critic.is_some());
+        let kept = Critic::from_tensors(det.file.critic.as_ref().unwrap(), &det.file.tensors, &dev).unwrap();
+        assert_eq!(kept.probabilities(&[&x], &[&y], 32, 32, &dev).unwrap(), want);
         assert!(det.file.tensors.keys().any(|k| k.starts_with(CRITIC_PREFIX)));
         assert_ne!(det.difference_maps(&[&img]).unwrap().remove(0).data, map.data, "the new autoencoder is used");
         // A critic of more levels than the model's size can halve is refused when the file

@@ -5,7 +5,7 @@ use std::path::Path;
 use candle_core::{Device, Tensor};
 use serde::{Deserialize, Serialize};
 
-use super::critic::{critic_planes, Critic};
+use super::critic::critic_planes;
 use super::fast::{FastAe, FastCritic};
 use super::mask::{box_blur, detect, difference, median_map, residual, static_regions, Detection, Grey, Map, Mask, MaskParams};
 use super::model::{load_model, load_model_bytes, save_model, AeConfig, Autoencoder, ModelFile};
@@ -60,11 +60,11 @@ pub struct Detector {
     pub exclude: Option<Mask>,
     /// The usual (smoothed) error at each position, when `settings.baseline`.
     pub baseline_map: Option<Map>,
-    /// The learned difference ([`super::critic`]), when the model file has one: the difference
-    /// map is then its anomaly probability × 100 instead of the colour-weighted error.
-    pub critic: Option<Critic>,
-    /// The same critic on the fast path (what scoring runs).
-    pub fast_critic: Option<FastCritic>,
+    /// The learned difference ([`super::critic`]) on the fast path, when the model file has
+    /// one: the difference map is then its anomaly probability × 100 instead of the
+    /// colour-weighted error. (Its candle model, for training and reference, is
+    /// [`super::critic::Critic::from_tensors`] of the file.)
+    pub critic: Option<FastCritic>,
     pub device: Device,
 }
 
@@ -85,17 +85,14 @@ impl Detector {
         let model = file.build(&device)?;
         let fast = FastAe::new(&file.config, &file.tensors)?;
         let critic = match &file.critic {
-            Some(cc) => Some(Critic::from_tensors(cc, &file.tensors, &device).map_err(|e| NoveltyError::Model { path: path.to_owned(), reason: format!("critic: {e}") })?),
+            Some(cc) => Some(
+                cc.check_size(file.config.width, file.config.height)
+                    .and_then(|()| FastCritic::new(&cc.filters, &file.tensors, super::critic::CRITIC_PREFIX).map_err(|e| e.to_string()))
+                    .map_err(|reason| NoveltyError::Model { path: path.to_owned(), reason: format!("critic: {reason}") })?,
+            ),
             None => None,
         };
-        if let Some(cc) = &file.critic {
-            cc.check_size(file.config.width, file.config.height).map_err(|reason| NoveltyError::Model { path: path.to_owned(), reason: format!("critic: {reason}") })?;
-        }
-        let fast_critic = match &file.critic {
-            Some(cc) => Some(FastCritic::new(&cc.filters, &file.tensors, super::critic::CRITIC_PREFIX).map_err(|e| NoveltyError::Model { path: path.to_owned(), reason: format!("critic: {e}") })?),
-            None => None,
-        };
-        Ok(Detector { model, fast, file, settings, exclude: None, baseline_map: None, critic, fast_critic, device })
+        Ok(Detector { model, fast, file, settings, exclude: None, baseline_map: None, critic, device })
     }
 
     pub fn from_tensors(config: AeConfig, tensors: std::collections::HashMap<String, Tensor>, settings: DetectorSettings) -> Result<Self, NoveltyError> {
@@ -103,7 +100,7 @@ impl Detector {
         let file = ModelFile { config, detector: None, critic: None, tensors };
         let model = file.build(&device)?;
         let fast = FastAe::new(&file.config, &file.tensors)?;
-        Ok(Detector { model, fast, file, settings, exclude: None, baseline_map: None, critic: None, fast_critic: None, device })
+        Ok(Detector { model, fast, file, settings, exclude: None, baseline_map: None, critic: None, device })
     }
 
     /// Puts fitted autoencoder weights in place of the current ones, keeping the settings, the
@@ -188,7 +185,7 @@ impl Detector {
             let xs: Vec<Vec<f32>> = chunk.iter().map(|i| i.to_unit().collect()).collect();
             let refs: Vec<&[f32]> = xs.iter().map(|v| v.as_slice()).collect();
             let ys = self.fast.forward_batch(&refs);
-            match &self.fast_critic {
+            match &self.critic {
                 Some(critic) => {
                     let inputs: Vec<Vec<f32>> = xs.par_iter().zip(&ys).map(|(x, y)| critic_planes(x, y, cfg.width * cfg.height)).collect();
                     let ps = critic.probabilities_batch(&inputs, cfg.width, cfg.height);
