@@ -121,6 +121,19 @@ impl AeConfig {
         (0..rev.len()).map(|i| (rev[i], *rev.get(i + 1).unwrap_or(&rev[i]))).collect()
     }
 
+    /// Whether weights trained for `other` fit this model: the same architecture, and for the
+    /// dAE the same input size (its dense layers depend on it). A fully convolutional model's
+    /// weights fit any input size, so a model for 640×480 footage (e.g. `cae1+norm@320x256`)
+    /// can start from the 224×224 one.
+    pub fn takes_weights_of(&self, other: &AeConfig) -> bool {
+        let same_size = self.width == other.width && self.height == other.height;
+        self.family == other.family
+            && self.filters == other.filters
+            && self.latent == other.latent
+            && self.normalise == other.normalise
+            && (same_size || self.family == Family::Conv)
+    }
+
     pub fn describe(&self) -> String {
         let f: Vec<String> = self.filters.iter().map(|f| f.to_string()).collect();
         let norm = if self.normalise { ", per-frame standardised" } else { "" };
@@ -342,6 +355,30 @@ mod tests {
         let n = AeConfig::preset("cae1+norm@320x256").unwrap();
         assert!(n.normalise && n.width == 320 && n.family == Family::Conv);
         assert!(!AeConfig::preset("cae1").unwrap().normalise);
+    }
+
+    #[test]
+    fn only_a_fully_convolutional_model_takes_weights_trained_at_another_size() {
+        let p = |n: &str| AeConfig::preset(n).unwrap();
+        assert!(p("cae1+norm@320x256").takes_weights_of(&p("cae1+norm")));
+        assert!(!p("dae2@320x256").takes_weights_of(&p("dae2")), "the dense layers depend on the size");
+        assert!(p("dae2").takes_weights_of(&p("dae2")));
+        assert!(!p("cae1+norm").takes_weights_of(&p("cae1")), "standardisation changes what the weights mean");
+        assert!(!p("cae2").takes_weights_of(&p("cae1")));
+        // And such weights do run at the new size, with every tensor the same shape.
+        let dev = Device::Cpu;
+        let (small, large) = (AeConfig { width: 32, height: 32, ..p("cae1+norm") }, AeConfig { width: 64, height: 48, ..p("cae1+norm") });
+        let (vs, vl) = (VarMap::new(), VarMap::new());
+        Autoencoder::new(small, VarBuilder::from_varmap(&vs, DType::F32, &dev)).unwrap();
+        let ae = Autoencoder::new(large, VarBuilder::from_varmap(&vl, DType::F32, &dev)).unwrap();
+        let shapes = |vm: &VarMap| -> Vec<(String, Vec<usize>)> {
+            let mut v: Vec<_> = vm.data().lock().unwrap().iter().map(|(k, t)| (k.clone(), t.dims().to_vec())).collect();
+            v.sort();
+            v
+        };
+        assert_eq!(shapes(&vs), shapes(&vl));
+        let y = ae.forward(&Tensor::rand(0f32, 1f32, (1, 3, 48, 64), &dev).unwrap()).unwrap();
+        assert_eq!(y.dims(), &[1, 3, 48, 64]);
     }
 
     #[test]

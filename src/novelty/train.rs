@@ -118,7 +118,7 @@ pub fn train(
         return Err(NoveltyError::Data(format!("image {}x{}, model input {}x{}", bad.width, bad.height, config.width, config.height)));
     }
     if let Some(init) = init {
-        if &init.config != config {
+        if !config.takes_weights_of(&init.config) {
             return Err(NoveltyError::Data(format!("initial weights are a {}, not a {}", init.config.describe(), config.describe())));
         }
     }
