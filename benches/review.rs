@@ -4,7 +4,8 @@
 //! decoding the same file in the same run (target: the review consumes video at ≥ 70 % of
 //! ffmpeg's rate). (Where the time goes: `perf record` of the same command; see the README.)
 //!
-//! Run: `cargo bench --bench review` (`-- --seconds 120` for a longer clip).
+//! Run: `cargo bench --bench review` (`-- --seconds 120` for a longer clip). Also prints the
+//! review with `--decode-all` (non-reference frames the sampling does not take decoded too).
 
 use std::process::Command;
 use std::time::Instant;
@@ -33,12 +34,17 @@ fn main() {
     };
     let bin = env!("CARGO_BIN_EXE_vip-review");
     let report = dir.path().join("report");
-    let mut review = || {
-        let out = Command::new(bin).arg(&clip).args(["--out", report.to_str().unwrap(), "--model", model.to_str().unwrap(), "--no-knowledge", "-q"]).output().unwrap();
+    let review = |extra: &[&str]| {
+        let out = Command::new(bin).arg(&clip).args(["--out", report.to_str().unwrap(), "--model", model.to_str().unwrap(), "--no-knowledge", "-q"]).args(extra).output().unwrap();
         assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     };
     let ff = (0..3).map(|_| time(&mut ffmpeg)).fold(f64::INFINITY, f64::min);
-    let ours = (0..2).map(|_| time(&mut review)).fold(f64::INFINITY, f64::min);
+    // Alternating, so that a machine's drift falls on both.
+    let (mut ours, mut all) = (f64::INFINITY, f64::INFINITY);
+    for _ in 0..2 {
+        ours = ours.min(time(&mut || review(&[])));
+        all = all.min(time(&mut || review(&["--decode-all"])));
+    }
     let frames = cfg.frame_count() as f64;
     let ratio = ff / ours;
     println!(
@@ -50,4 +56,5 @@ fn main() {
         ratio,
         if ratio >= 0.7 { "PASS" } else { "FAIL" }
     );
+    println!("        decoding every frame (--decode-all): {:.0} video frames/s, ratio {:.2}", frames / all, ff / all);
 }

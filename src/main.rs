@@ -56,6 +56,10 @@ struct ReviewArgs {
     /// Seconds between two still images, for photo transects (sets their timestamps).
     #[arg(long, value_name = "S", default_value_t = 1.0)]
     stills_interval: f64,
+    /// Decode every frame of a video (by default the non-reference frames the analysis rate
+    /// does not take are left undecoded: the same frames are analysed, for less decoding).
+    #[arg(long)]
+    decode_all: bool,
     /// Novelty detector to use as it is (from train-detector / eval-detector). By default the
     /// shipped weights are fitted to each input first (a bounded fine-tune, reported).
     #[arg(long, value_name = "FILE", conflicts_with = "no_detector")]
@@ -568,7 +572,7 @@ fn run_review(args: ReviewArgs, quiet: bool) -> Result<ExitCode> {
     let cfg = ReviewConfig {
         inputs: args.inputs,
         out: out.clone(),
-        ingest: IngestOptions { sampling, size: args.size, threads: args.threads, stills_interval_s: args.stills_interval },
+        ingest: IngestOptions { sampling, size: args.size, threads: args.threads, stills_interval_s: args.stills_interval, decode_all: args.decode_all },
         quiet,
         detector: match (args.model, args.no_detector) {
             (Some(p), _) => DetectorChoice::Model(p),
@@ -624,9 +628,13 @@ fn run_review(args: ReviewArgs, quiet: bool) -> Result<ExitCode> {
         }
         if let Some(info) = &input.info {
             println!(
-                "{}: {} frames decoded, {} analysed, {} anomalous, {} boxes, {} objects ({}x{} {}, {:.1} s) in {:.1} s ({:.0} frames/s); damage: {}",
+                "{}: {} frames{}, {} analysed, {} anomalous, {} boxes, {} objects ({}x{} {}, {:.1} s) in {:.1} s ({:.0} frames/s); damage: {}",
                 input.path.display(),
                 input.frames_decoded,
+                match input.frames_skipped {
+                    0 => " decoded".to_string(),
+                    n => format!(" read ({n} not decoded: non-reference frames the analysis rate does not take)"),
+                },
                 input.frames_analysed,
                 input.frames_anomalous,
                 input.detections,

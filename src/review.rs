@@ -144,7 +144,10 @@ pub enum ReviewError {
 pub struct InputSummary {
     pub path: PathBuf,
     pub info: Option<SourceInfo>,
+    /// Frames of the stream read (decoded, or left undecoded: `frames_skipped`).
     pub frames_decoded: u64,
+    /// Non-reference frames the analysis rate does not take, left undecoded.
+    pub frames_skipped: u64,
     pub frames_analysed: u64,
     /// Analysed frames the detector flagged.
     pub frames_anomalous: u64,
@@ -231,7 +234,7 @@ pub trait Sink {
 
 enum Msg {
     Frame(Frame),
-    Done { decoded: u64, damage: DamageReport, error: Option<IngestError> },
+    Done { decoded: u64, skipped: u64, damage: DamageReport, error: Option<IngestError> },
 }
 
 /// Reviews every input in turn; an input that fails is recorded and the others go on.
@@ -415,6 +418,7 @@ fn review_input_frames(path: &Path, cfg: &ReviewConfig, mut detector: Option<&mu
         path: path.to_owned(),
         info: None,
         frames_decoded: 0,
+        frames_skipped: 0,
         frames_analysed: 0,
         frames_anomalous: 0,
         detections: 0,
@@ -518,7 +522,7 @@ fn review_input_frames(path: &Path, cfg: &ReviewConfig, mut detector: Option<&mu
                 Err(e) => break Some(e),
             }
         };
-        let _ = tx.send(Msg::Done { decoded: source.frames_decoded(), damage: source.damage().clone(), error });
+        let _ = tx.send(Msg::Done { decoded: source.frames_decoded(), skipped: source.frames_skipped(), damage: source.damage().clone(), error });
     });
     let mut tracker = Tracker::new(TrackerParams::default());
     tracker.exclude(detector.as_deref().and_then(|d| d.exclude.clone()));
@@ -605,8 +609,9 @@ fn review_input_frames(path: &Path, cfg: &ReviewConfig, mut detector: Option<&mu
                     }
                 }
             }
-            Msg::Done { decoded, damage, error } => {
+            Msg::Done { decoded, skipped, damage, error } => {
                 summary.frames_decoded = decoded;
+                summary.frames_skipped = skipped;
                 summary.damage = damage;
                 summary.error = error.map(|e| e.to_string());
             }

@@ -348,3 +348,84 @@ fn spread_frames_within_map_sees_the_frames_spread_frames_within_keeps() {
         assert_eq!(seen, want, "exact {exact}");
     }
 }
+
+#[test]
+fn frames_left_undecoded_are_frames_the_sampling_does_not_take() {
+    // At an analysis rate, non-reference frames the sampler will not take are not decoded: the
+    // frames delivered must be the very frames of decoding everything, with the same indices,
+    // times, pixels and damage report, on whole, cut and corrupted files alike.
+    let (dir, cfg) = common::synth_clip(6.0, 12, 2, (320, 240), false);
+    let path = dir.path().join("video.mp4");
+    let cut = dir.path().join("cut.mp4");
+    common::truncate_copy(&path, &cut, 0.7);
+    let bad = dir.path().join("bad.mp4");
+    common::corrupt_copy(&path, &bad, 0.5, 3000);
+    let read = |p: &Path, sampling: Sampling, decode_all: bool| {
+        let mut src = ingest::open(p, &IngestOptions { sampling, decode_all, ..IngestOptions::default() }).unwrap();
+        let mut frames = Vec::new();
+        while let Some(f) = src.next_frame().unwrap() {
+            frames.push(f);
+        }
+        (frames, src.frames_decoded(), src.frames_skipped(), src.damage().clone())
+    };
+    for (file, whole) in [(&path, true), (&cut, false)] {
+        for fps in [5.0, 3.0, 7.0, 1.0] {
+            let (skipping, read_s, skipped, damage_s) = read(file, Sampling::Fps(fps), false);
+            let (all, read_a, none, damage_a) = read(file, Sampling::Fps(fps), true);
+            let what = format!("{} at {fps} frames/s", file.display());
+            assert_eq!(none, 0, "{what}");
+            assert!(skipped > 0, "{what}: nothing left undecoded");
+            assert_eq!(skipping.len(), all.len(), "{what}");
+            for (a, b) in skipping.iter().zip(&all) {
+                assert_eq!((a.index, a.time_s), (b.index, b.time_s), "{what}");
+                assert!(a.rgb == b.rgb, "{what}: frame {} has other pixels", a.index);
+            }
+            assert_eq!(read_s, read_a, "{what}: frames read");
+            assert_eq!((damage_s.missing_frames, damage_s.truncated.is_some()), (damage_a.missing_frames, damage_a.truncated.is_some()), "{what}");
+            if whole {
+                assert_eq!(read_s, cfg.frame_count(), "{what}");
+                assert!(damage_s.is_clean(), "{what}: {damage_s:?}");
+            }
+        }
+    }
+    // Damage the decoder reports only once it has the later packets: a frame lost just before
+    // a time on the grid can move the frame taken there by a frame or two, but every frame
+    // delivered is the frame of that index decoding everything, and about as many come.
+    let (every, ..) = read(&bad, Sampling::All, true);
+    let (skipping, _, skipped, damage) = read(&bad, Sampling::Fps(5.0), false);
+    let (all, ..) = read(&bad, Sampling::Fps(5.0), true);
+    assert!(skipped > 0 && !damage.is_clean());
+    assert!(skipping.len().abs_diff(all.len()) <= 2, "{} frames against {}", skipping.len(), all.len());
+    for f in &skipping {
+        let same = every.iter().find(|g| g.index == f.index).unwrap_or_else(|| panic!("frame {} not in the full decode", f.index));
+        assert!(same.time_s == f.time_s && same.rgb == f.rgb, "frame {}", f.index);
+    }
+    // Every frame, or every Nth by count: all decoded.
+    assert_eq!(read(&path, Sampling::All, false).2, 0);
+    assert_eq!(read(&path, Sampling::Every(5), false).2, 0);
+}
+
+#[test]
+fn keyframes_found_by_seeking_are_the_frames_of_a_full_pass() {
+    // Frames spread over a video (overlay, baseline, threshold, fitting) are its keyframes,
+    // each decoded alone right after its seek: the very frames of decoding everything.
+    let (dir, _) = common::synth_clip(8.0, 13, 2, (320, 240), false);
+    let path = dir.path().join("video.mp4");
+    let mut src = ingest::open(&path, &opts(Sampling::All)).unwrap();
+    let mut all = Vec::new();
+    while let Some(f) = src.next_frame().unwrap() {
+        all.push(f);
+    }
+    for threads in [0, 1] {
+        let o = IngestOptions { threads, ..opts(Sampling::All) };
+        let spread = ingest::spread_frames(&path, 12, &o, false).unwrap();
+        assert!(spread.len() >= 3, "{} keyframes", spread.len());
+        for w in spread.windows(2) {
+            assert!(w[0].time_s < w[1].time_s);
+        }
+        for f in &spread {
+            let same = all.iter().find(|g| (g.time_s - f.time_s).abs() < 1e-9).unwrap_or_else(|| panic!("no frame at {} s", f.time_s));
+            assert!(same.rgb == f.rgb, "the keyframe at {} s has other pixels", f.time_s);
+        }
+    }
+}

@@ -171,11 +171,15 @@ pub struct IngestOptions {
     pub threads: usize,
     /// Seconds between two still images (their "frame rate" is its inverse).
     pub stills_interval_s: f64,
+    /// Decode every frame. By default a video sampled at a rate (`Sampling::Fps`) leaves
+    /// undecoded the non-reference frames (no other frame is predicted from them) that the
+    /// sampling will not take: the frames delivered are the same, for less decoding.
+    pub decode_all: bool,
 }
 
 impl Default for IngestOptions {
     fn default() -> Self {
-        IngestOptions { sampling: Sampling::All, size: None, threads: 0, stills_interval_s: 1.0 }
+        IngestOptions { sampling: Sampling::All, size: None, threads: 0, stills_interval_s: 1.0, decode_all: false }
     }
 }
 
@@ -187,8 +191,13 @@ pub trait FrameSource: Send {
     fn next_frame(&mut self) -> Result<Option<Frame>, IngestError>;
     /// Damage counted so far (complete once `next_frame` returned `Ok(None)`).
     fn damage(&self) -> &DamageReport;
-    /// Frames decoded so far, sampled or not.
+    /// Frames of the stream read so far, sampled or not: decoded, or left undecoded as
+    /// non-reference frames the sampling does not take (see [`FrameSource::frames_skipped`]).
     fn frames_decoded(&self) -> u64;
+    /// Of those, frames left undecoded ([`IngestOptions::decode_all`]).
+    fn frames_skipped(&self) -> u64 {
+        0
+    }
 }
 
 /// Opens `path` as the right kind of source: a folder of images, a text file listing images

@@ -45,11 +45,66 @@ impl Sampler {
             }
         }
     }
+
+    /// Whether a frame at `time_s`, whose predecessor in presentation order is at `prev_s`,
+    /// may still be taken once it reaches [`Sampler::take`] (frames between now and then taken
+    /// as the grid says). False only when it certainly will not be, so that a decoder can skip
+    /// decoding it: before the next time due, or with no point of the time grid in
+    /// (`prev_s`, `time_s`]. Frames far ahead of the grid, the first frame and index-based
+    /// sampling are never ruled out.
+    pub fn may_take(&self, time_s: f64, prev_s: f64) -> bool {
+        let Sampling::Fps(fps) = self.sampling else { return true };
+        let Some(next) = self.next_time else { return true };
+        let period = 1.0 / fps;
+        if time_s < next - 5e-7 {
+            return false; // the time due only moves forward
+        }
+        if time_s > next + 4.0 * period {
+            return true;
+        }
+        // The last grid point the frame reaches (with the same slack as `take`).
+        let g = next + ((time_s + 5e-7 - next) / period).floor() * period;
+        g > prev_s + 5e-7
+    }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn may_take_rules_out_only_frames_the_sampler_does_not_take() {
+        // 25 fps at 5, 30000/1001 fps at 2 and 7, and a rate that does not divide the frame rate.
+        for (rate, fps) in [(25.0, 5.0), (30000.0 / 1001.0, 2.0), (30000.0 / 1001.0, 7.0), (25.0, 3.0), (50.0, 25.0)] {
+            let d = 1.0 / rate;
+            let mut s = Sampler::new(Sampling::Fps(fps));
+            let (mut ruled_out, mut taken) = (0, 0);
+            for i in 0..600u64 {
+                let t = i as f64 * d;
+                // Asked with the sampler as it stands now and as it stood a few frames earlier
+                // (a decoder decides at packet time, frames ahead of what the sampler has seen).
+                let may = s.may_take(t, t - d);
+                let take = s.take(i, t);
+                assert!(may || !take, "{rate} fps at {fps}: frame {i} ruled out but taken");
+                ruled_out += usize::from(!may);
+                taken += usize::from(take);
+            }
+            assert!(ruled_out + taken >= 590, "{rate} fps at {fps}: {ruled_out} ruled out, {taken} taken of 600");
+        }
+        // Stale: the sampler has seen frames up to 0.2 s; frames up to 0.6 s ahead are judged on
+        // the grid it will follow.
+        let mut s = Sampler::new(Sampling::Fps(5.0));
+        for i in 0..=5u64 {
+            s.take(i, i as f64 / 25.0);
+        }
+        let ahead: Vec<u64> = (6..16u64).filter(|&i| s.may_take(i as f64 / 25.0, (i - 1) as f64 / 25.0)).collect();
+        assert_eq!(ahead, vec![10, 15]);
+        // Never ruled out: the first frame, frames far ahead (a gap may restart the grid),
+        // index-based sampling.
+        assert!(Sampler::new(Sampling::Fps(5.0)).may_take(0.04, 0.0));
+        assert!(s.may_take(3.04, 3.0));
+        assert!(Sampler::new(Sampling::Every(5)).may_take(0.04, 0.0));
+    }
 
     #[test]
     fn fps_sampling_takes_every_fifth_frame_of_25fps() {

@@ -57,6 +57,7 @@ pub struct VideoSource {
     converter: Converter,
     damage: DamageReport,
     decoded: Arc<AtomicU64>,
+    skipped: Arc<AtomicU64>,
     done: bool,
     thread: Option<JoinHandle<()>>,
 }
@@ -86,7 +87,19 @@ struct Decoder {
     decoded: ff::frame::Video,
     sampler: Sampler,
     damage: DamageReport,
+    /// Frames read: decoded, or left undecoded (counted in `frames_skipped` too).
     frames_decoded: Arc<AtomicU64>,
+    frames_skipped: Arc<AtomicU64>,
+    /// Whether non-reference frames the sampler will not take are left undecoded.
+    skip_unsampled: bool,
+    /// Timestamps of the packets sent with non-reference frames discarded: each is a frame
+    /// the decoder leaves out if it is one (a reference frame still comes out).
+    discarding: std::collections::BTreeSet<i64>,
+    /// Whether the decoder is discarding non-reference frames now.
+    discard_on: bool,
+    /// Non-reference frames before this time (seconds) are not wanted either: a search for
+    /// a frame at a given time decodes on to it.
+    discard_before: Option<f64>,
     /// Index the next frame gets: decoded frames plus the slots of frames found missing.
     next_index: u64,
     last_pts: Option<i64>,
@@ -105,6 +118,7 @@ impl VideoSource {
         let mut dec = Decoder::open(path, opts)?;
         let info = dec.info.clone();
         let decoded = dec.frames_decoded.clone();
+        let skipped = dec.frames_skipped.clone();
         let (tx, rx) = sync_channel(QUEUE);
         let thread = std::thread::Builder::new()
             .name("vip-decode".into())
@@ -132,6 +146,7 @@ impl VideoSource {
             rx,
             damage: DamageReport::default(),
             decoded,
+            skipped,
             done: false,
             thread: Some(thread),
         })
@@ -242,6 +257,10 @@ impl FrameSource for VideoSource {
     fn frames_decoded(&self) -> u64 {
         self.decoded.load(Ordering::Relaxed)
     }
+
+    fn frames_skipped(&self) -> u64 {
+        self.skipped.load(Ordering::Relaxed)
+    }
 }
 
 impl Decoder {
@@ -347,6 +366,11 @@ impl Decoder {
             sampler: Sampler::new(opts.sampling),
             damage: DamageReport::default(),
             frames_decoded: Arc::new(AtomicU64::new(0)),
+            frames_skipped: Arc::new(AtomicU64::new(0)),
+            skip_unsampled: !opts.decode_all,
+            discarding: Default::default(),
+            discard_on: false,
+            discard_before: None,
             next_index: 0,
             last_pts: None,
             last_time_s: 0.0,
@@ -374,6 +398,7 @@ impl Decoder {
                     if packet.stream() != self.stream_index {
                         continue;
                     }
+                    self.discard_unless_sampled(&packet);
                     if let Err(e) = self.decoder.send_packet(&packet) {
                         let t = packet.pts().or(packet.dts()).map(|p| self.ticks_to_s(p));
                         self.damage.bad_packets += 1;
@@ -420,17 +445,29 @@ impl Decoder {
             Some(p) => self.ticks_to_s(p),
             None => index as f64 / self.info.fps.unwrap_or(25.0),
         };
+        // Frames left undecoded since the last one (discarded packets up to this frame's; this
+        // one came out, so it was a reference frame).
+        let skipped = match pts {
+            Some(p) if !self.discarding.is_empty() => {
+                let later = self.discarding.split_off(&(p + 1));
+                let passed = std::mem::replace(&mut self.discarding, later);
+                passed.range(self.last_pts.map_or(i64::MIN, |l| l + 1)..p).count() as u64
+            }
+            _ => 0,
+        };
         if let (Some(p), Some(last), Some(ticks)) = (pts, self.last_pts, self.frame_ticks) {
             let step = (p - last) as f64 / ticks;
-            if step > 1.5 {
-                let lost = step.round() as u64 - 1;
+            let slots = if step > 1.5 { step.round() as u64 - 1 } else { 0 }.max(skipped);
+            let lost = slots - skipped;
+            if lost > 0 {
                 self.damage.missing_frames += lost;
                 self.damage.record(Some(self.last_time_s), None, format!("{lost} frames missing before {time_s:.3} s"));
-                // Keep indices tied to time: a lost frame still had its slot.
-                self.next_index += lost;
-                index = self.next_index;
             }
+            // Keep indices tied to time: a lost or skipped frame still had its slot.
+            self.next_index += slots;
+            index = self.next_index;
         }
+        self.count_skipped(skipped);
         if self.decoded.is_corrupt() || self.decoded.has_decode_errors() {
             self.damage.corrupt_frames += 1;
             self.damage.record(Some(time_s), None, "frame decoded with concealed errors".into());
@@ -444,6 +481,12 @@ impl Decoder {
 
     fn finish(&mut self) -> Result<(), IngestError> {
         self.state = State::Done;
+        // Frames left undecoded after the last one that came out.
+        let after = self.last_pts.map_or(i64::MIN, |l| l + 1);
+        let tail = self.discarding.range(after..).count() as u64;
+        self.discarding.clear();
+        self.next_index += tail;
+        self.count_skipped(tail);
         if self.frames_decoded.load(Ordering::Relaxed) == 0 {
             let detail = if self.damage.is_clean() {
                 String::new()
@@ -483,7 +526,77 @@ impl Decoder {
         self.state = State::Reading;
         self.last_pts = None;
         self.sampler = Sampler::new(super::Sampling::All);
+        self.discarding.clear();
         true
+    }
+
+    /// Right after [`Decoder::seek_before`]: decodes only the first packet there, when it is a
+    /// keyframe, and returns its frame (time, picture). The decoder is drained by it; the next
+    /// seek readies it again. `None` when that packet is not a keyframe (it has gone to the
+    /// decoder as usual, so decoding on from there works) or gives no frame.
+    fn first_frame_after_seek(&mut self) -> Option<(f64, ff::frame::Video)> {
+        let mut packet = ff::Packet::empty();
+        loop {
+            match packet.read(&mut self.input) {
+                Ok(()) if packet.stream() == self.stream_index => break,
+                Ok(()) | Err(ff::Error::InvalidData) => continue,
+                Err(_) => return None,
+            }
+        }
+        if self.decoder.send_packet(&packet).is_err() || !packet.is_key() {
+            return None;
+        }
+        let _ = self.decoder.send_eof();
+        self.state = State::Draining;
+        while self.decoder.receive_frame(&mut self.decoded).is_ok() {
+            if let Some((_, t)) = self.account() {
+                return Some((t, std::mem::replace(&mut self.decoded, ff::frame::Video::empty())));
+            }
+        }
+        None
+    }
+
+    fn count_skipped(&mut self, n: u64) {
+        if n > 0 {
+            self.frames_skipped.fetch_add(n, Ordering::Relaxed);
+            self.frames_decoded.fetch_add(n, Ordering::Relaxed);
+        }
+    }
+
+    /// Before `packet` goes to the decoder: discards its frame if it is a non-reference frame
+    /// (the decoder knows) that the sampler will not take (known from its timestamp on a
+    /// constant-rate stream; frames are taken by time). Everything else is decoded. On a
+    /// stream damaged where the decoder has not yet reported it, a frame lost just before a
+    /// time on the grid can make the sampler take a frame after it that was discarded, and the
+    /// next decoded one is taken instead: a frame or two later than decoding everything.
+    fn discard_unless_sampled(&mut self, packet: &ff::Packet) {
+        let discard = match (packet.pts(), self.start_pts) {
+            (Some(p), Some(_)) if self.skip_unsampled => {
+                let t = self.ticks_to_s(p);
+                let unwanted = self.discard_before.is_some_and(|b| t < b - 1e-6);
+                unwanted
+                    || match self.frame_ticks {
+                        // A damaged stream can lose the frame that would have been taken before
+                        // this one, and then this one is taken: once damage is seen, everything
+                        // is decoded.
+                        Some(ticks) if self.damage.is_clean() && self.last_pts.is_some_and(|l| p > l) => {
+                            // The frame before it in presentation order, half a tick early so
+                            // that a frame exactly on the grid is its own, not the next one's.
+                            let prev = t - (ticks - 0.5) * self.tb_num as f64 / self.tb_den as f64;
+                            !self.sampler.may_take(t, prev)
+                        }
+                        _ => false,
+                    }
+            }
+            _ => false,
+        };
+        if discard {
+            self.discarding.insert(packet.pts().expect("checked"));
+        }
+        if discard != self.discard_on {
+            self.decoder.skip_frame(if discard { ff::codec::discard::Discard::NonReference } else { ff::codec::discard::Discard::Default });
+            self.discard_on = discard;
+        }
     }
 
     fn next_decoded(&mut self) -> Result<Option<(u64, f64, ff::frame::Video)>, IngestError> {
@@ -571,6 +684,18 @@ fn visit_spread(path: &Path, within: Option<(f64, f64)>, count: usize, opts: &In
         if !dec.seek_before(target) {
             continue;
         }
+        if !exact {
+            // The keyframe alone: its packet, then the end of the stream, so that the decoder
+            // gives it at once instead of after the frames its reordering and threads hold
+            // back (three to five frames decoded a seek otherwise).
+            if let Some((t, f)) = dec.first_frame_after_seek() {
+                if t + 0.5 / fps >= from && last.is_none_or(|l| l < t) {
+                    visit(conv.convert(&f, (t * fps).round() as u64, t)?);
+                    last = Some(t);
+                }
+                continue;
+            }
+        }
         // Decode forward from the keyframe to the first frame at or after the target.
         loop {
             match dec.next_decoded()? {
@@ -612,6 +737,8 @@ pub fn frames_at_times_each(path: &Path, times: &[f64], opts: &IngestOptions, vi
         if !close_ahead && !dec.seek_before(target) {
             continue;
         }
+        // The frames before the one wanted are decoded only as far as others need them.
+        dec.discard_before = Some(target - 0.5 / fps);
         loop {
             match dec.next_decoded()? {
                 Some((_, t, f)) if t + 0.5 / fps >= target => {

@@ -161,7 +161,8 @@ impl Detector {
         if !self.settings.baseline || diffs.len() < 8 {
             return;
         }
-        let maps: Vec<Map> = diffs.iter().map(|d| box_blur(d, self.settings.smooth)).collect();
+        use rayon::prelude::*;
+        let maps: Vec<Map> = diffs.par_iter().map(|d| box_blur(d, self.settings.smooth)).collect();
         self.baseline_map = median_map(&maps);
     }
 

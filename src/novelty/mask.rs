@@ -197,16 +197,20 @@ pub fn box_blur(m: &Map, r: usize) -> Map {
 
 /// Pixelwise median of maps of one size.
 pub fn median_map(maps: &[Map]) -> Option<Map> {
+    use rayon::prelude::*;
     let first = maps.first()?;
     let mut out = Map::new(first.width, first.height);
-    let mut v = vec![0.0f32; maps.len()];
-    for i in 0..first.data.len() {
-        for (k, m) in maps.iter().enumerate() {
-            v[k] = m.data[i];
-        }
-        v.sort_by(f32::total_cmp);
-        out.data[i] = v[v.len() / 2];
-    }
+    let mid = maps.len() / 2;
+    // Positions in parallel; the middle value by selection (what sorting would put there).
+    out.data.par_iter_mut().enumerate().with_min_len(1024).for_each_init(
+        || vec![0.0f32; maps.len()],
+        |v, (i, o)| {
+            for (k, m) in maps.iter().enumerate() {
+                v[k] = m.data[i];
+            }
+            *o = *v.select_nth_unstable_by(mid, f32::total_cmp).1;
+        },
+    );
     Some(out)
 }
 

@@ -128,7 +128,8 @@ pub fn fit_to_footage(det: &mut Detector, frames: &[Frame], budget: &FitBudget, 
 /// for each input (no fit). Returns the threshold and the footage's usual error.
 pub fn learn_baseline_and_threshold(det: &mut Detector, frames: &[Frame]) -> Result<(f32, f32), NoveltyError> {
     let (w, h) = (det.config().width, det.config().height);
-    let images: Vec<TrainImage> = frames.iter().map(|f| TrainImage::from_frame(f, w, h)).collect();
+    use rayon::prelude::*;
+    let images: Vec<TrainImage> = frames.par_iter().map(|f| TrainImage::from_frame(f, w, h)).collect();
     learn_baseline_and_threshold_images(det, &images)
 }
 
@@ -145,7 +146,9 @@ pub fn learn_baseline_and_threshold_images(det: &mut Detector, images: &[TrainIm
 
 fn threshold_from_diffs(det: &mut Detector, diffs: &[super::mask::Map]) -> (f32, f32) {
     // (overlay pixels zeroed, so they do not set the threshold)
-    let maps: Vec<super::mask::Map> = diffs.iter().map(|d| det.anomaly_map(d).without(det.exclude.as_ref())).collect();
+    use rayon::prelude::*;
+    let d: &Detector = det;
+    let maps: Vec<super::mask::Map> = diffs.par_iter().map(|m| d.anomaly_map(m).without(d.exclude.as_ref())).collect();
     let (threshold, normal) = unsupervised_threshold(&maps);
     if det.critic.is_some() {
         // A critic's map is a probability: its threshold stays the model's own.

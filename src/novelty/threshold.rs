@@ -42,9 +42,9 @@ pub fn quantile(values: &[f32], q: f64) -> f32 {
         return 0.0;
     }
     let mut v = values.to_vec();
-    v.sort_by(f32::total_cmp);
     let k = ((v.len() - 1) as f64 * q.clamp(0.0, 1.0)).round() as usize;
-    v[k]
+    // The k-th smallest, as sorting would give it (a selection, not a sort).
+    *v.select_nth_unstable_by(k, f32::total_cmp).1
 }
 
 /// Per position, the `q`-quantile of the maps' values over the maps (all of one size).
@@ -70,7 +70,7 @@ pub fn quantile_over_time(maps: &[Map], q: f64) -> Vec<f32> {
 /// normal level it was derived from.
 pub fn unsupervised_threshold(maps: &[Map]) -> (f32, f32) {
     let by_place = quantile(&quantile_over_time(maps, TIME_QUANTILE), SPACE_QUANTILE);
-    let per_frame: Vec<f32> = maps.iter().map(|m| quantile(&m.data, FRAME_PERCENTILE)).collect();
+    let per_frame: Vec<f32> = maps.par_iter().map(|m| quantile(&m.data, FRAME_PERCENTILE)).collect();
     let by_frame = quantile(&per_frame, 0.5);
     let normal = by_place.min(by_frame);
     ((normal * MARGIN).clamp(5.0, 200.0), normal)
