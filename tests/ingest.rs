@@ -19,6 +19,16 @@ fn drain(src: &mut dyn FrameSource) -> Vec<(u64, f64)> {
     out
 }
 
+/// Every frame of a video, decoded in one pass.
+fn every_frame(path: &Path) -> Vec<ingest::Frame> {
+    let mut src = ingest::open(path, &opts(Sampling::All)).unwrap();
+    let mut all = Vec::new();
+    while let Some(f) = src.next_frame().unwrap() {
+        all.push(f);
+    }
+    all
+}
+
 #[test]
 fn synthesized_clip_decodes_to_its_exact_frame_count_and_timestamps() {
     let (dir, cfg) = common::synth_clip(3.0, 7, 2, (320, 240), false);
@@ -42,11 +52,7 @@ fn frames_found_by_seeking_are_the_frames_of_a_full_pass() {
     // very frames the review saw, in any order of request, near or far apart.
     let (dir, _) = common::synth_clip(6.0, 9, 2, (160, 128), false);
     let path = dir.path().join("video.mp4");
-    let mut src = ingest::open(&path, &opts(Sampling::All)).unwrap();
-    let mut all = Vec::new();
-    while let Some(f) = src.next_frame().unwrap() {
-        all.push(f);
-    }
+    let all = every_frame(&path);
     let wanted = [(120u64, 4.8), (3, 0.12), (4, 0.16), (149, 5.96), (120, 4.8), (60, 2.4)];
     let got = ingest::frames_at(&path, &wanted, &opts(Sampling::All)).unwrap();
     for ((index, t), f) in wanted.iter().zip(got) {
@@ -400,6 +406,19 @@ fn frames_left_undecoded_are_frames_the_sampling_does_not_take() {
         let same = every.iter().find(|g| g.index == f.index).unwrap_or_else(|| panic!("frame {} not in the full decode", f.index));
         assert!(same.time_s == f.time_s && same.rgb == f.rgb, "frame {}", f.index);
     }
+    // Other codecs with B-frames, in other containers (their timestamps as those carry them).
+    for (name, args) in [("b.avi", ["-c:v", "mpeg4", "-bf", "2"]), ("b.ts", ["-c:v", "mpeg2video", "-bf", "2"])] {
+        let out = dir.path().join(name);
+        let status = std::process::Command::new("ffmpeg").args(["-v", "error", "-nostdin", "-y", "-i"]).arg(&path).args(args).arg(&out).status().expect("ffmpeg is installed by the setup script");
+        assert!(status.success());
+        let (skipping, read_s, skipped, damage) = read(&out, Sampling::Fps(5.0), false);
+        let (all, read_a, ..) = read(&out, Sampling::Fps(5.0), true);
+        assert!(skipped > 0 && damage.is_clean() && read_s == read_a, "{name}: {skipped} skipped, {damage:?}");
+        assert_eq!(skipping.len(), all.len(), "{name}");
+        for (a, b) in skipping.iter().zip(&all) {
+            assert!((a.index, a.time_s) == (b.index, b.time_s) && a.rgb == b.rgb, "{name}: frame {} against {}", a.index, b.index);
+        }
+    }
     // Every frame, or every Nth by count: all decoded.
     assert_eq!(read(&path, Sampling::All, false).2, 0);
     assert_eq!(read(&path, Sampling::Every(5), false).2, 0);
@@ -411,11 +430,7 @@ fn keyframes_found_by_seeking_are_the_frames_of_a_full_pass() {
     // each decoded alone right after its seek: the very frames of decoding everything.
     let (dir, _) = common::synth_clip(8.0, 13, 2, (320, 240), false);
     let path = dir.path().join("video.mp4");
-    let mut src = ingest::open(&path, &opts(Sampling::All)).unwrap();
-    let mut all = Vec::new();
-    while let Some(f) = src.next_frame().unwrap() {
-        all.push(f);
-    }
+    let all = every_frame(&path);
     for threads in [0, 1] {
         let o = IngestOptions { threads, ..opts(Sampling::All) };
         let spread = ingest::spread_frames(&path, 12, &o, false).unwrap();
