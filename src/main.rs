@@ -633,7 +633,7 @@ fn run_review(args: ReviewArgs, quiet: bool) -> Result<ExitCode> {
                 input.frames_decoded,
                 match input.frames_skipped {
                     0 => " decoded".to_string(),
-                    n => format!(" read ({n} not decoded: non-reference frames the analysis rate does not take)"),
+                    n => format!(" read ({n} not decoded: non-reference frames the sampling does not take)"),
                 },
                 input.frames_analysed,
                 input.frames_anomalous,

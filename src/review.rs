@@ -146,7 +146,7 @@ pub struct InputSummary {
     pub info: Option<SourceInfo>,
     /// Frames of the stream read (decoded, or left undecoded: `frames_skipped`).
     pub frames_decoded: u64,
-    /// Non-reference frames the analysis rate does not take, left undecoded.
+    /// Non-reference frames the sampling (rate or every Nth) does not take, left undecoded.
     pub frames_skipped: u64,
     pub frames_analysed: u64,
     /// Analysed frames the detector flagged.

@@ -357,9 +357,9 @@ fn spread_frames_within_map_sees_the_frames_spread_frames_within_keeps() {
 
 #[test]
 fn frames_left_undecoded_are_frames_the_sampling_does_not_take() {
-    // At an analysis rate, non-reference frames the sampler will not take are not decoded: the
-    // frames delivered must be the very frames of decoding everything, with the same indices,
-    // times, pixels and damage report, on whole, cut and corrupted files alike.
+    // At an analysis rate or every Nth frame, non-reference frames the sampler will not take are
+    // not decoded: the frames delivered must be the very frames of decoding everything, with the
+    // same indices, times, pixels and damage report, on whole, cut and corrupted files alike.
     let (dir, cfg) = common::synth_clip(6.0, 12, 2, (320, 240), false);
     let path = dir.path().join("video.mp4");
     let cut = dir.path().join("cut.mp4");
@@ -375,10 +375,11 @@ fn frames_left_undecoded_are_frames_the_sampling_does_not_take() {
         (frames, src.frames_decoded(), src.frames_skipped(), src.damage().clone())
     };
     for (file, whole) in [(&path, true), (&cut, false)] {
-        for fps in [5.0, 3.0, 7.0, 1.0] {
-            let (skipping, read_s, skipped, damage_s) = read(file, Sampling::Fps(fps), false);
-            let (all, read_a, none, damage_a) = read(file, Sampling::Fps(fps), true);
-            let what = format!("{} at {fps} frames/s", file.display());
+        let samplings = [Sampling::Fps(5.0), Sampling::Fps(3.0), Sampling::Fps(7.0), Sampling::Fps(1.0), Sampling::Every(5), Sampling::Every(2), Sampling::Every(7)];
+        for sampling in samplings {
+            let (skipping, read_s, skipped, damage_s) = read(file, sampling, false);
+            let (all, read_a, none, damage_a) = read(file, sampling, true);
+            let what = format!("{} at {sampling:?}", file.display());
             assert_eq!(none, 0, "{what}");
             assert!(skipped > 0, "{what}: nothing left undecoded");
             assert_eq!(skipping.len(), all.len(), "{what}");
@@ -406,22 +407,32 @@ fn frames_left_undecoded_are_frames_the_sampling_does_not_take() {
         let same = every.iter().find(|g| g.index == f.index).unwrap_or_else(|| panic!("frame {} not in the full decode", f.index));
         assert!(same.time_s == f.time_s && same.rgb == f.rgb, "frame {}", f.index);
     }
+    // By index, indices tied to time: a lost frame takes its slot, so the frames are the same.
+    let (skipping, _, skipped, _) = read(&bad, Sampling::Every(5), false);
+    let (all, ..) = read(&bad, Sampling::Every(5), true);
+    assert!(skipped > 0);
+    assert_eq!(skipping.len(), all.len());
+    for (a, b) in skipping.iter().zip(&all) {
+        assert!((a.index, a.time_s) == (b.index, b.time_s) && a.rgb == b.rgb, "every 5 of the damaged clip: frame {} against {}", a.index, b.index);
+    }
     // Other codecs with B-frames, in other containers (their timestamps as those carry them).
     for (name, args) in [("b.avi", ["-c:v", "mpeg4", "-bf", "2"]), ("b.ts", ["-c:v", "mpeg2video", "-bf", "2"])] {
         let out = dir.path().join(name);
         let status = std::process::Command::new("ffmpeg").args(["-v", "error", "-nostdin", "-y", "-i"]).arg(&path).args(args).arg(&out).status().expect("ffmpeg is installed by the setup script");
         assert!(status.success());
-        let (skipping, read_s, skipped, damage) = read(&out, Sampling::Fps(5.0), false);
-        let (all, read_a, ..) = read(&out, Sampling::Fps(5.0), true);
-        assert!(skipped > 0 && damage.is_clean() && read_s == read_a, "{name}: {skipped} skipped, {damage:?}");
-        assert_eq!(skipping.len(), all.len(), "{name}");
-        for (a, b) in skipping.iter().zip(&all) {
-            assert!((a.index, a.time_s) == (b.index, b.time_s) && a.rgb == b.rgb, "{name}: frame {} against {}", a.index, b.index);
+        for sampling in [Sampling::Fps(5.0), Sampling::Every(5)] {
+            let (skipping, read_s, skipped, damage) = read(&out, sampling, false);
+            let (all, read_a, ..) = read(&out, sampling, true);
+            assert!(skipped > 0 && damage.is_clean() && read_s == read_a, "{name} at {sampling:?}: {skipped} skipped, {damage:?}");
+            assert_eq!(skipping.len(), all.len(), "{name} at {sampling:?}");
+            for (a, b) in skipping.iter().zip(&all) {
+                assert!((a.index, a.time_s) == (b.index, b.time_s) && a.rgb == b.rgb, "{name} at {sampling:?}: frame {} against {}", a.index, b.index);
+            }
         }
     }
-    // Every frame, or every Nth by count: all decoded.
+    // Every frame: all decoded.
     assert_eq!(read(&path, Sampling::All, false).2, 0);
-    assert_eq!(read(&path, Sampling::Every(5), false).2, 0);
+    assert_eq!(read(&path, Sampling::Every(1), false).2, 0);
 }
 
 #[test]

@@ -66,6 +66,22 @@ impl Sampler {
         let g = next + ((time_s + 5e-7 - next) / period).floor() * period;
         g > prev_s + 5e-7
     }
+
+    /// Whether index-based sampling (`Every(n)`, n > 1) decides: then [`Sampler::may_take_index`]
+    /// answers for a frame whose index is known ahead, and [`Sampler::may_take`] never rules
+    /// one out.
+    pub fn by_index(&self) -> bool {
+        matches!(self.sampling, Sampling::Every(n) if n > 1)
+    }
+
+    /// Whether the frame that will get this index may be taken: false only for the frames
+    /// between index-based sampling's every Nth.
+    pub fn may_take_index(&self, index: u64) -> bool {
+        match self.sampling {
+            Sampling::Every(n) => index % n.max(1) == 0,
+            _ => true,
+        }
+    }
 }
 
 #[cfg(test)]
@@ -104,6 +120,23 @@ mod tests {
         assert!(Sampler::new(Sampling::Fps(5.0)).may_take(0.04, 0.0));
         assert!(s.may_take(3.04, 3.0));
         assert!(Sampler::new(Sampling::Every(5)).may_take(0.04, 0.0));
+    }
+
+    #[test]
+    fn may_take_index_rules_out_only_frames_every_n_does_not_take() {
+        for n in [1u64, 2, 3, 5, 7] {
+            let mut s = Sampler::new(Sampling::Every(n));
+            assert_eq!(s.by_index(), n > 1);
+            for i in 0..100u64 {
+                let may = s.may_take_index(i);
+                assert_eq!(may, s.take(i, i as f64 / 25.0), "every {n}: frame {i}");
+            }
+        }
+        // Other samplings never rule a frame out by its index.
+        for sampling in [Sampling::All, Sampling::Fps(5.0)] {
+            let s = Sampler::new(sampling);
+            assert!(!s.by_index() && (0..50).all(|i| s.may_take_index(i)));
+        }
     }
 
     #[test]

@@ -565,13 +565,13 @@ impl Decoder {
 
     /// Before `packet` goes to the decoder: discards its frame if it is a non-reference frame
     /// (the decoder knows) that the sampler will not take (known from its timestamp on a
-    /// constant-rate stream; frames are taken by time). Everything else is decoded. On a
+    /// constant-rate stream: frames are taken by time, or by an index tied to time). Everything else is decoded. On a
     /// stream damaged where the decoder has not yet reported it, a frame lost just before a
     /// time on the grid can make the sampler take a frame after it that was discarded, and the
     /// next decoded one is taken instead: a frame or two later than decoding everything.
     fn discard_unless_sampled(&mut self, packet: &ff::Packet) {
         let discard = match (packet.pts(), self.start_pts) {
-            (Some(p), Some(_)) if self.skip_unsampled => {
+            (Some(p), Some(_)) if self.skip_unsampled && !packet.is_corrupt() => {
                 let t = self.ticks_to_s(p);
                 let unwanted = self.discard_before.is_some_and(|b| t < b - 1e-6);
                 unwanted
@@ -580,10 +580,20 @@ impl Decoder {
                         // this one, and then this one is taken: once damage is seen, everything
                         // is decoded.
                         Some(ticks) if self.damage.is_clean() && self.last_pts.is_some_and(|l| p > l) => {
-                            // The frame before it in presentation order, half a tick early so
-                            // that a frame exactly on the grid is its own, not the next one's.
-                            let prev = t - (ticks - 0.5) * self.tb_num as f64 / self.tb_den as f64;
-                            !self.sampler.may_take(t, prev)
+                            if self.sampler.by_index() {
+                                // Indices are tied to time (`account`): the frame's index is the
+                                // last one's plus its distance in frame durations, when that
+                                // distance is a whole number of them.
+                                let steps = (p - self.last_pts.expect("checked")) as f64 / ticks;
+                                let whole = steps.round();
+                                (steps - whole).abs() < 0.1
+                                    && !self.sampler.may_take_index(self.next_index.saturating_sub(1) + whole as u64)
+                            } else {
+                                // The frame before it in presentation order, half a tick early so
+                                // that a frame exactly on the grid is its own, not the next one's.
+                                let prev = t - (ticks - 0.5) * self.tb_num as f64 / self.tb_den as f64;
+                                !self.sampler.may_take(t, prev)
+                            }
                         }
                         _ => false,
                     }
