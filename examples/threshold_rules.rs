@@ -103,10 +103,10 @@ fn stats_table(set: &mut EvalSet, dirs: &[std::path::PathBuf]) {
 
 fn main() {
     let args: Vec<String> = std::env::args().skip(1).collect();
-    let det = Detector::load(std::path::Path::new(&args[0])).unwrap();
+    let mut det = Detector::load(std::path::Path::new(&args[0])).unwrap();
     let dirs: Vec<std::path::PathBuf> = args[1..].iter().map(Into::into).collect();
     let progress = Progress::new(None, "eval", "frames", true);
-    let mut set = EvalSet::build(&det, &dirs, true, &progress).unwrap();
+    let mut set = EvalSet::build(&mut det, &dirs, true, &progress).unwrap();
     if std::env::var("STATS").is_ok() {
         stats_table(&mut set, &dirs);
         return;

@@ -374,6 +374,10 @@ struct EvalArgs {
     /// Use the plain mean RGB difference (older models' setting).
     #[arg(long)]
     rgb_mean: bool,
+    /// Weight of each video's colour rarity added to the difference (0 = none; instead of the
+    /// model's; each video's learnt from frames spread over it).
+    #[arg(long, value_name = "W")]
+    rarity: Option<f32>,
     /// Hysteresis: grow each detection over pixels above this fraction of the threshold (0–1;
     /// 1 = one threshold; instead of the model's).
     #[arg(long, value_name = "FRACTION")]
@@ -798,6 +802,12 @@ fn run_eval(args: EvalArgs, quiet: bool) -> Result<ExitCode> {
     if args.rgb_mean {
         det.settings.chroma = None;
     }
+    if let Some(w) = args.rarity {
+        if !(w >= 0.0) {
+            bail!("--rarity must be 0 or more");
+        }
+        det.settings.rarity = (w > 0.0).then_some(w);
+    }
     if let Some(low) = args.low {
         if !(0.0..=1.0).contains(&low) {
             bail!("--low must be between 0 and 1");
@@ -813,13 +823,13 @@ fn run_eval(args: EvalArgs, quiet: bool) -> Result<ExitCode> {
             fitted.settings = det.settings.clone();
             let (fit, threshold) = self_fit_for_eval(&mut fitted, dir, !args.no_overlay_exclusion, quiet)?;
             println!("{}: fitted in {:.1} s ({} steps on {} frames), threshold {:.1} (percentile rule)", dir.display(), fit.seconds, fit.steps, fit.frames, threshold);
-            let mut one = EvalSet::build(&fitted, std::slice::from_ref(dir), !args.no_overlay_exclusion, &progress)?;
+            let mut one = EvalSet::build(&mut fitted, std::slice::from_ref(dir), !args.no_overlay_exclusion, &progress)?;
             one.own_thresholds[0] = Some(threshold);
             set.append(one)?;
         }
         set
     } else {
-        let mut set = EvalSet::build(&det, &args.truth, !args.no_overlay_exclusion, &progress)?;
+        let mut set = EvalSet::build(&mut det, &args.truth, !args.no_overlay_exclusion, &progress)?;
         if own {
             let ts = set.set_own_thresholds(|maps| vip_review::novelty::threshold::unsupervised_threshold(maps).0);
             for (dir, t) in args.truth.iter().zip(ts) {

@@ -660,13 +660,13 @@ fn learn_stretch(det: &mut Detector, path: &Path, (from_s, to_s): (f64, f64), op
     if images.len() < 8 {
         return None;
     }
-    let before = (det.exclude.clone(), det.baseline_map.clone(), det.settings.mask.threshold);
+    let before = (det.exclude.clone(), det.baseline_map.clone(), det.settings.mask.threshold, det.rarity.clone());
     let overlay_excluded = det.learn_overlay_from(&greys);
     drop(greys);
     match learn_baseline_and_threshold_images(det, &images) {
         Ok((threshold, normal_error)) => Some(StretchConditions { from_s, to_s, frames: images.len(), threshold, normal_error, overlay_excluded, seconds: started.elapsed().as_secs_f64() }),
         Err(_) => {
-            (det.exclude, det.baseline_map, det.settings.mask.threshold) = before;
+            (det.exclude, det.baseline_map, det.settings.mask.threshold, det.rarity) = before;
             None
         }
     }

@@ -265,3 +265,35 @@ fn difference_maps_of_many_images_are_each_images_own() {
         assert!(alone.data == all[k].data, "image {k}'s map differs when computed with the others");
     }
 }
+
+#[test]
+fn colour_rarity_is_learnt_from_the_footage_and_added_to_the_difference() {
+    let mut det = Detector::shipped().unwrap();
+    assert_eq!(det.settings.rarity, Some(vip_review::novelty::rarity::DEFAULT_WEIGHT), "the shipped model weighs it in");
+    let cfg = det.config().clone();
+    let (clip, _) = common::synth_clip(4.0, 34, 3, (320, 240), false);
+    let images = collect_images(&[clip.path().join("video.mp4")], cfg.width, cfg.height, Sampling::Every(4), &Progress::hidden()).unwrap();
+    let refs: Vec<&TrainImage> = images.iter().collect();
+    let plain = det.difference_maps(&refs).unwrap();
+    // Not learnt where the settings leave it out.
+    let w = det.settings.rarity.take();
+    det.learn_rarity(&refs);
+    assert!(det.rarity.is_none());
+    det.settings.rarity = w;
+    det.learn_rarity(&refs);
+    let rarity = det.rarity.clone().expect("learnt");
+    let with = det.difference_maps(&refs).unwrap();
+    let mut raised = 0;
+    for ((p, m), img) in plain.iter().zip(&with).zip(&images) {
+        let r = rarity.map(img);
+        for ((&a, &b), &x) in p.data.iter().zip(&m.data).zip(&r.data) {
+            assert!((b - (a + w.unwrap() * x).min(255.0)).abs() < 1e-4, "{b} against {a} + {} × {x}", w.unwrap());
+            raised += usize::from(b > a);
+        }
+    }
+    assert!(raised > 0, "some colour of a clip with objects is rare");
+    // A saved model keeps the weight.
+    let dir = tempfile::tempdir().unwrap();
+    det.save(&dir.path().join("m.safetensors"), true).unwrap();
+    assert_eq!(Detector::load(&dir.path().join("m.safetensors")).unwrap().settings.rarity, w);
+}

@@ -78,8 +78,18 @@ pub fn overlay_mask(video: &Path, w: usize, h: usize) -> Result<Option<Mask>, in
 }
 
 impl EvalSet {
-    /// Runs the detector over every masked frame of the synth folders `dirs`.
-    pub fn build(det: &Detector, dirs: &[PathBuf], exclude_overlay: bool, progress: &Progress) -> Result<Self, NoveltyError> {
+    /// Runs the detector over every masked frame of the synth folders `dirs`. A detector
+    /// whose settings weigh in colour rarity and that has none learnt yet learns each video's
+    /// from frames spread over it, as a review does (one fitted to a video keeps its own); it
+    /// is left as it came.
+    pub fn build(det: &mut Detector, dirs: &[PathBuf], exclude_overlay: bool, progress: &Progress) -> Result<Self, NoveltyError> {
+        let given = det.rarity.clone();
+        let out = Self::build_each(det, given.is_none(), dirs, exclude_overlay, progress);
+        det.rarity = given;
+        out
+    }
+
+    fn build_each(det: &mut Detector, learn_rarity: bool, dirs: &[PathBuf], exclude_overlay: bool, progress: &Progress) -> Result<Self, NoveltyError> {
         let cfg = det.config().clone();
         let mut frames = Vec::new();
         let mut excludes = Vec::new();
@@ -90,6 +100,11 @@ impl EvalSet {
             let truth = Truth::load(&dir.join("truth.json")).map_err(data)?;
             truth_size = (truth.width, truth.height);
             let video = dir.join("video.mp4");
+            if learn_rarity && det.settings.rarity.is_some() {
+                let spread = ingest::spread_frames(&video, OVERLAY_SAMPLE_FRAMES, &IngestOptions::default(), false).map_err(|e| data(e.to_string()))?;
+                let images: Vec<TrainImage> = spread.iter().map(|f| TrainImage::from_frame(f, cfg.width, cfg.height)).collect();
+                det.learn_rarity(&images.iter().collect::<Vec<_>>());
+            }
             let exclude = if exclude_overlay { overlay_mask(&video, cfg.width, cfg.height).map_err(|e| data(e.to_string()))? } else { None };
             excludes.push(exclude);
             let class_of: HashMap<u32, String> = truth.objects.iter().map(|o| (o.id, o.class.clone())).collect();
@@ -332,6 +347,12 @@ impl EvalSet {
         let mut out: Vec<EvalReport> = thresholds.iter().map(|&t| self.evaluate(&MaskParams { threshold: t, ..base.clone() })).collect();
         out.sort_by(|a, b| b.dice_mean.total_cmp(&a.dice_mean).then(a.false_positive_rate.total_cmp(&b.false_positive_rate)));
         out
+    }
+
+    /// Development aid: each frame's map (smoothed, less the baseline) with its folder and
+    /// frame index, to replace or combine with another map before scoring.
+    pub fn maps_mut(&mut self) -> impl Iterator<Item = (usize, u64, &mut Map)> {
+        self.frames.iter_mut().map(|f| (f.dir, f.frame, &mut f.diff))
     }
 
     pub fn frame_count(&self) -> usize {

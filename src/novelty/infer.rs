@@ -8,6 +8,7 @@ use serde::{Deserialize, Serialize};
 use super::critic::critic_planes;
 use super::fast::{FastAe, FastCritic};
 use super::mask::{box_blur, detect, difference, median_map, residual, static_regions, Detection, Grey, Map, Mask, MaskParams};
+use super::rarity::ColourRarity;
 use super::model::{load_model, load_model_bytes, save_model, AeConfig, Autoencoder, ModelFile};
 use super::train::batch_tensor;
 use super::{NoveltyError, TrainImage};
@@ -27,6 +28,10 @@ pub struct DetectorSettings {
     /// older model files, which used the plain RGB mean.
     #[serde(default)]
     pub chroma: Option<f32>,
+    /// Weight of the footage's colour rarity ([`super::rarity`]) added to the difference; absent
+    /// (none) in older model files.
+    #[serde(default)]
+    pub rarity: Option<f32>,
     /// "dice-sweep" (ground-truth masks), "percentile" (the footage's own error distribution)
     /// or "default".
     pub threshold_rule: String,
@@ -34,7 +39,7 @@ pub struct DetectorSettings {
 
 impl Default for DetectorSettings {
     fn default() -> Self {
-        DetectorSettings { mask: MaskParams::default(), smooth: 2, baseline: true, chroma: Some(DEFAULT_CHROMA), threshold_rule: "default".into() }
+        DetectorSettings { mask: MaskParams::default(), smooth: 2, baseline: true, chroma: Some(DEFAULT_CHROMA), rarity: Some(super::rarity::DEFAULT_WEIGHT), threshold_rule: "default".into() }
     }
 }
 
@@ -65,6 +70,8 @@ pub struct Detector {
     /// colour-weighted error. (Its candle model, for training and reference, is
     /// [`super::critic::Critic::from_tensors`] of the file.)
     pub critic: Option<FastCritic>,
+    /// This footage's colour rarity, when `settings.rarity` and learnt ([`Detector::learn_rarity`]).
+    pub rarity: Option<ColourRarity>,
     pub device: Device,
 }
 
@@ -92,7 +99,7 @@ impl Detector {
             ),
             None => None,
         };
-        Ok(Detector { model, fast, file, settings, exclude: None, baseline_map: None, critic, device })
+        Ok(Detector { model, fast, file, settings, exclude: None, baseline_map: None, critic, rarity: None, device })
     }
 
     pub fn from_tensors(config: AeConfig, tensors: std::collections::HashMap<String, Tensor>, settings: DetectorSettings) -> Result<Self, NoveltyError> {
@@ -100,7 +107,7 @@ impl Detector {
         let file = ModelFile { config, detector: None, critic: None, tensors };
         let model = file.build(&device)?;
         let fast = FastAe::new(&file.config, &file.tensors)?;
-        Ok(Detector { model, fast, file, settings, exclude: None, baseline_map: None, critic: None, device })
+        Ok(Detector { model, fast, file, settings, exclude: None, baseline_map: None, critic: None, rarity: None, device })
     }
 
     /// Puts fitted autoencoder weights in place of the current ones, keeping the settings, the
@@ -146,12 +153,26 @@ impl Detector {
         }
     }
 
-    /// Learns the baseline from frames spread over the footage (nearly all normal).
+    /// Learns the footage's colour rarity from images spread over it (model size), when the
+    /// settings weigh it in (not with a critic, whose map is a probability); before the
+    /// baseline and the threshold, which are learnt on the maps it is part of.
+    pub fn learn_rarity(&mut self, images: &[&TrainImage]) {
+        if self.settings.rarity.is_some_and(|w| w > 0.0) && self.critic.is_none() {
+            self.rarity = ColourRarity::learn(images);
+        }
+    }
+
+    /// Learns the colour rarity ([`Detector::learn_rarity`]) and the baseline from frames
+    /// spread over the footage (nearly all normal).
     pub fn learn_baseline(&mut self, frames: &[Frame]) -> Result<(), NoveltyError> {
+        let cfg = self.config();
+        let images: Vec<TrainImage> = frames.iter().map(|f| TrainImage::from_frame(f, cfg.width, cfg.height)).collect();
+        self.learn_rarity(&images.iter().collect::<Vec<_>>());
         if !self.settings.baseline || frames.len() < 8 {
             return Ok(());
         }
-        let diffs = self.frame_differences(frames)?;
+        let refs: Vec<&TrainImage> = images.iter().collect();
+        let diffs = self.difference_maps(&refs)?;
         self.learn_baseline_from(&diffs);
         Ok(())
     }
@@ -192,7 +213,10 @@ impl Detector {
                     let ps = critic.probabilities_batch(&inputs, cfg.width, cfg.height);
                     out.extend(ps.into_iter().map(|p| Map { width: cfg.width, height: cfg.height, data: p.into_iter().map(|v| v * 100.0).collect() }));
                 }
-                None => out.extend(xs.iter().zip(&ys).map(|(a, b)| difference(a, b, cfg.width, cfg.height, self.settings.chroma))),
+                None => {
+                    let maps: Vec<Map> = xs.par_iter().zip(&ys).zip(chunk).map(|((a, b), img)| self.difference_of(a, b, img)).collect();
+                    out.extend(maps);
+                }
             }
         }
         Ok(out)
@@ -201,12 +225,22 @@ impl Detector {
     /// The same through the candle model (reference; slower).
     pub fn difference_maps_candle(&self, images: &[&TrainImage]) -> Result<Vec<Map>, NoveltyError> {
         let c = |e: candle_core::Error| NoveltyError::Candle(e.to_string());
-        let cfg = self.config();
         let x = batch_tensor(images, &self.device).map_err(c)?;
         let y = self.model.forward(&x).map_err(c)?;
         let xs = x.flatten_from(1).map_err(c)?.to_vec2::<f32>().map_err(c)?;
         let ys = y.flatten_from(1).map_err(c)?.to_vec2::<f32>().map_err(c)?;
-        Ok(xs.iter().zip(&ys).map(|(a, b)| difference(a, b, cfg.width, cfg.height, self.settings.chroma)).collect())
+        Ok(xs.iter().zip(&ys).zip(images).map(|((a, b), img)| self.difference_of(a, b, img)).collect())
+    }
+
+    /// The difference map of an input (unit planar) and its reconstruction, with the colour
+    /// rarity of the image added when learnt.
+    fn difference_of(&self, input: &[f32], recon: &[f32], img: &TrainImage) -> Map {
+        let cfg = self.config();
+        let mut d = difference(input, recon, cfg.width, cfg.height, self.settings.chroma);
+        if let (Some(r), Some(w)) = (&self.rarity, self.settings.rarity) {
+            r.add_to(&mut d, img, w);
+        }
+        d
     }
 
     /// Finds burned-in overlays in frames spread over the footage and excludes them from

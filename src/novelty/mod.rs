@@ -9,6 +9,7 @@ pub mod infer;
 pub mod loss;
 pub mod mask;
 pub mod model;
+pub mod rarity;
 pub mod selffit;
 pub mod threshold;
 pub mod train;

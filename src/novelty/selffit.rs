@@ -104,6 +104,7 @@ pub fn fit_to_footage(det: &mut Detector, frames: &[Frame], budget: &FitBudget, 
     let started = Instant::now();
     let (tensors, report) = train(&cfg, &images, Some(&det.file), &tc, &det.device, progress)?;
     det.replace_autoencoder(tensors)?;
+    det.learn_rarity(&refs);
     let diffs = det.difference_maps(&refs)?;
     det.learn_baseline_from(&diffs);
     let (threshold, normal) = threshold_from_diffs(det, &diffs);
@@ -139,6 +140,7 @@ pub fn learn_baseline_and_threshold_images(det: &mut Detector, images: &[TrainIm
         return Err(NoveltyError::Data("no frames to set the threshold from".into()));
     }
     let refs: Vec<&TrainImage> = images.iter().collect();
+    det.learn_rarity(&refs);
     let diffs = det.difference_maps(&refs)?;
     det.learn_baseline_from(&diffs);
     Ok(threshold_from_diffs(det, &diffs))

@@ -1,0 +1,99 @@
+//! Development aid: how rare each pixel's colour is within its own video, as a novelty map
+//! beside (or combined with) the autoencoder's difference. Colour is taken relative to the
+//! pixel's surroundings (each channel over its box-blurred frame), so the water's cast and
+//! the lamps' falloff cancel; a 3-D histogram of those relative colours over the video's
+//! analysed frames gives each pixel's rarity −ln p.
+//!
+//! `cargo run --release --example colour_rarity -- MODEL DIR…`
+use std::path::PathBuf;
+
+use vip_review::ingest::{self, IngestOptions, Sampling};
+use vip_review::novelty::eval::{EvalSet, SWEEP};
+use vip_review::novelty::infer::Detector;
+use vip_review::novelty::mask::{box_blur, Map};
+use vip_review::novelty::threshold::unsupervised_threshold;
+use vip_review::progress::Progress;
+use vip_review::synth::truth::Truth;
+
+const BINS: usize = 32;
+const RANGE: f32 = 1.0; // relative log-colour in [-RANGE, RANGE]
+
+fn env(name: &str, default: f32) -> f32 {
+    std::env::var(name).ok().and_then(|v| v.parse().ok()).unwrap_or(default)
+}
+
+/// Relative log colour (lightness, two chroma axes) of every pixel, binned.
+fn bins_of(rgb: &[u8], w: usize, h: usize, radius: usize, light: f32) -> Vec<u32> {
+    let mut ch = Vec::new();
+    for c in 0..3 {
+        let m = Map { width: w, height: h, data: (0..w * h).map(|i| rgb[i * 3 + c] as f32).collect() };
+        let b = box_blur(&m, radius);
+        ch.push((m, b));
+    }
+    let q = |v: f32| (((v + RANGE) / (2.0 * RANGE) * BINS as f32) as isize).clamp(0, BINS as isize - 1) as usize;
+    (0..w * h)
+        .map(|i| {
+            let r: Vec<f32> = ch.iter().map(|(m, b)| ((m.data[i] + 4.0) / (b.data[i] + 4.0)).ln()).collect();
+            let l = light * (r[0] + r[1] + r[2]) / 3.0;
+            let u = r[0] - r[1];
+            let v = r[2] - r[1];
+            (q(l) * BINS * BINS + q(u) * BINS + q(v)) as u32
+        })
+        .collect()
+}
+
+fn main() -> anyhow::Result<()> {
+    let args: Vec<String> = std::env::args().skip(1).collect();
+    let mut det = Detector::load(std::path::Path::new(&args[0]))?;
+    let dirs: Vec<PathBuf> = args[1..].iter().map(PathBuf::from).collect();
+    let (w, h) = (det.config().width, det.config().height);
+    let radius = env("RADIUS", 12.0) as usize;
+    let scale = env("SCALE", 12.0);
+    let mix = env("MIX", -1.0); // < 0: rarity alone; else AE map + MIX × rarity
+    let smooth = env("SMOOTH", 2.0) as usize;
+    let light = env("LIGHT", 1.0);
+    let progress = Progress::new(None, "eval", "frames", true);
+    let mut set = EvalSet::build(&mut det, &dirs, true, &progress)?;
+    // Rarity maps, per folder.
+    let mut rarity: std::collections::HashMap<(usize, u64), Map> = Default::default();
+    for (k, dir) in dirs.iter().enumerate() {
+        let truth = Truth::load(&dir.join("truth.json")).map_err(anyhow::Error::msg)?;
+        let opts = IngestOptions { sampling: Sampling::Every(truth.mask_every), size: Some((w as u32, h as u32)), ..Default::default() };
+        let mut src = ingest::open(&dir.join("video.mp4"), &opts)?;
+        let mut frames = Vec::new();
+        while let Some(f) = src.next_frame()? {
+            frames.push((f.index, bins_of(&f.rgb, w, h, radius, light)));
+        }
+        let mut hist = vec![0u64; BINS * BINS * BINS];
+        for (_, b) in &frames {
+            for &x in b {
+                hist[x as usize] += 1;
+            }
+        }
+        let total = hist.iter().sum::<u64>() as f32;
+        for (index, b) in frames {
+            let m = Map { width: w, height: h, data: b.iter().map(|&x| (-((hist[x as usize] as f32 + 1.0) / total).ln() * scale - 6.0 * scale).clamp(0.0, 255.0)).collect() };
+            rarity.insert((k, index), box_blur(&m, smooth));
+        }
+    }
+    let ae_auroc = set.pixel_auroc();
+    for (k, index, map) in set.maps_mut() {
+        let r = &rarity[&(k, index)];
+        if mix < 0.0 {
+            map.data.copy_from_slice(&r.data);
+        } else {
+            for (a, &b) in map.data.iter_mut().zip(&r.data) {
+                *a = (*a + mix * b).min(255.0);
+            }
+        }
+    }
+    println!("pixel AUROC: autoencoder {ae_auroc:.3}, now {:.3} (mix {mix}, radius {radius}, scale {scale})", set.pixel_auroc());
+    let ts = set.set_own_thresholds(|maps| unsupervised_threshold(maps).0);
+    let base = det.settings.mask.clone();
+    let r = set.evaluate_own(&base);
+    println!("own thresholds {ts:?}: dice {:.3} ± {:.3}, FPR {:.1} %, FNR {:.1} %, recall {}/{}", r.dice_mean, r.dice_sd, 100.0 * r.false_positive_rate, 100.0 * r.false_negative_rate, r.objects_detected, r.objects);
+    for r in set.sweep(&base, SWEEP).iter().take(4) {
+        println!("swept {:>4.0}: dice {:.3} ± {:.3}, FPR {:.1} %, FNR {:.1} %, recall {}/{}", r.threshold, r.dice_mean, r.dice_sd, 100.0 * r.false_positive_rate, 100.0 * r.false_negative_rate, r.objects_detected, r.objects);
+    }
+    Ok(())
+}
