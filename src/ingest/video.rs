@@ -565,10 +565,12 @@ impl Decoder {
 
     /// Before `packet` goes to the decoder: discards its frame if it is a non-reference frame
     /// (the decoder knows) that the sampler will not take (known from its timestamp on a
-    /// constant-rate stream: frames are taken by time, or by an index tied to time). Everything else is decoded. On a
-    /// stream damaged where the decoder has not yet reported it, a frame lost just before a
-    /// time on the grid can make the sampler take a frame after it that was discarded, and the
-    /// next decoded one is taken instead: a frame or two later than decoding everything.
+    /// constant-rate stream: frames are taken by time, or by an index tied to time), unless the
+    /// demuxer marks the packet corrupt. Everything else is decoded. On a stream damaged where
+    /// the decoder has not yet reported it, a frame lost just before a time on the grid can make
+    /// the sampler take a frame after it that was discarded, and the next decoded one is taken
+    /// instead: a frame or two later than decoding everything (by time; by index, a lost frame
+    /// keeps its slot and nothing moves).
     fn discard_unless_sampled(&mut self, packet: &ff::Packet) {
         let discard = match (packet.pts(), self.start_pts) {
             (Some(p), Some(_)) if self.skip_unsampled && !packet.is_corrupt() => {
