@@ -3,7 +3,7 @@
 //! a Dice sweep (the thesis's thresholds 0, 5, 10, 20, …, 90 on 0–255 differences).
 
 use std::collections::HashMap;
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
 use serde::Serialize;
 
@@ -71,12 +71,6 @@ pub struct EvalReport {
     pub missed: Vec<String>,
 }
 
-/// The overlay exclusion of a video, from frames spread over it.
-pub fn overlay_mask(video: &Path, w: usize, h: usize) -> Result<Option<Mask>, ingest::IngestError> {
-    let frames = ingest::spread_frames(video, OVERLAY_SAMPLE_FRAMES, &IngestOptions::default(), false)?;
-    Ok(overlay_exclusion(&frames, w, h))
-}
-
 impl EvalSet {
     /// Runs the detector over every masked frame of the synth folders `dirs`. A detector
     /// whose settings weigh in colour rarity and that has none learnt yet learns each video's
@@ -100,12 +94,20 @@ impl EvalSet {
             let truth = Truth::load(&dir.join("truth.json")).map_err(data)?;
             truth_size = (truth.width, truth.height);
             let video = dir.join("video.mp4");
-            if learn_rarity && det.settings.rarity.is_some() {
-                let spread = ingest::spread_frames(&video, OVERLAY_SAMPLE_FRAMES, &IngestOptions::default(), false).map_err(|e| data(e.to_string()))?;
+            // Frames spread over the video, as a review reads them: for the overlay and the
+            // colour rarity.
+            let rarity = learn_rarity && det.settings.rarity.is_some();
+            let spread = if exclude_overlay || rarity {
+                ingest::spread_frames(&video, OVERLAY_SAMPLE_FRAMES, &IngestOptions::default(), false).map_err(|e| data(e.to_string()))?
+            } else {
+                Vec::new()
+            };
+            if rarity {
                 let images: Vec<TrainImage> = spread.iter().map(|f| TrainImage::from_frame(f, cfg.width, cfg.height)).collect();
                 det.learn_rarity(&images.iter().collect::<Vec<_>>());
             }
-            let exclude = if exclude_overlay { overlay_mask(&video, cfg.width, cfg.height).map_err(|e| data(e.to_string()))? } else { None };
+            let exclude = if exclude_overlay { overlay_exclusion(&spread, cfg.width, cfg.height) } else { None };
+            drop(spread);
             excludes.push(exclude);
             let class_of: HashMap<u32, String> = truth.objects.iter().map(|o| (o.id, o.class.clone())).collect();
             let area: HashMap<(u32, u64), u32> = truth.objects.iter().flat_map(|o| o.boxes.iter().map(move |b| ((o.id, b.frame), b.area))).collect();

@@ -187,14 +187,6 @@ impl Detector {
         self.baseline_map = median_map(&maps);
     }
 
-    /// Difference maps of frames, resized to the model's input.
-    pub fn frame_differences(&self, frames: &[Frame]) -> Result<Vec<Map>, NoveltyError> {
-        let cfg = self.config();
-        let images: Vec<TrainImage> = frames.iter().map(|f| TrainImage::from_frame(f, cfg.width, cfg.height)).collect();
-        let refs: Vec<&TrainImage> = images.iter().collect();
-        self.difference_maps(&refs)
-    }
-
     /// Difference maps (model size, 0–255) of a batch of images at the model's input size,
     /// computed on the fast path, images in parallel.
     /// Taken 16 at a time: an input and its reconstruction as f32 are 8 times the image, and
