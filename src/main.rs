@@ -875,6 +875,16 @@ fn run_eval(args: EvalArgs, quiet: bool) -> Result<ExitCode> {
         best.frames_left_out,
         if best.missed.is_empty() { "none".to_string() } else { best.missed.join(", ") }
     );
+    let sizes: Vec<String> = best
+        .misses_by_size
+        .iter()
+        .filter(|b| b.frames > 0)
+        .map(|b| {
+            let what = b.up_to_px.map_or_else(|| format!("> {} px", vip_review::novelty::eval::SIZE_BUCKETS[2]), |n| format!("≤ {n} px"));
+            format!("{what}: {} of {} missed ({:.1} %)", b.missed, b.frames, 100.0 * b.missed as f64 / b.frames as f64)
+        })
+        .collect();
+    println!("frames with objects by their largest object's visible area: {}", if sizes.is_empty() { "none".to_string() } else { sizes.join("; ") });
     if let Some(path) = &args.json {
         std::fs::write(path, serde_json::to_string_pretty(&reports)?).with_context(|| format!("{}", path.display()))?;
     }

@@ -139,6 +139,14 @@ fn eval_detector_reports_every_figure() {
             let v = r[key].as_f64().unwrap_or(f64::NAN);
             assert!((0.0..=1.0).contains(&v), "{key} = {v}");
         }
+        // The false negatives by object size add up to the frame figures.
+        let sizes = r["misses_by_size"].as_array().unwrap();
+        assert_eq!(sizes.len(), 4);
+        let sum = |k: &str| sizes.iter().map(|b| b[k].as_u64().unwrap()).sum::<u64>();
+        let pos = r["frames_with_objects"].as_u64().unwrap();
+        assert!(pos > 0);
+        assert_eq!(sum("frames"), pos);
+        assert!((sum("missed") as f64 / pos as f64 - r["false_negative_rate"].as_f64().unwrap()).abs() < 1e-9);
     }
     assert!(reports[0]["dice_all_frames"].as_f64() >= reports[10]["dice_all_frames"].as_f64(), "best first");
     let tuned = Detector::load(&dir.path().join("tuned.safetensors")).unwrap();

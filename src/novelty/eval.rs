@@ -69,6 +69,23 @@ pub struct EvalReport {
     pub object_recall: f64,
     /// Classes of the objects never detected.
     pub missed: Vec<String>,
+    /// Frames with objects and those of them with no detection (the false negatives), by the
+    /// visible area of the frame's largest object (pixels at the truth's size): up to each of
+    /// [`SIZE_BUCKETS`], and above the last.
+    pub misses_by_size: Vec<SizeBucket>,
+}
+
+/// Upper ends (pixels at the truth's size, 640×480 for synth) of the object sizes
+/// [`EvalReport::misses_by_size`] counts: 16², 32², 64².
+pub const SIZE_BUCKETS: [u32; 3] = [256, 1024, 4096];
+
+/// One size class of frames with objects.
+#[derive(Clone, Debug, Default, Serialize)]
+pub struct SizeBucket {
+    /// Largest object up to this many pixels (`None`: above the last bucket).
+    pub up_to_px: Option<u32>,
+    pub frames: usize,
+    pub missed: usize,
 }
 
 impl EvalSet {
@@ -215,6 +232,7 @@ impl EvalSet {
         let mut dice_all = Vec::new();
         let (mut pos, mut neg, mut fp, mut fn_, mut left_out) = (0, 0, 0, 0, 0);
         let mut detected: std::collections::HashSet<(usize, u32)> = Default::default();
+        let mut by_size: Vec<SizeBucket> = SIZE_BUCKETS.iter().map(|&b| Some(b)).chain([None]).map(|up_to_px| SizeBucket { up_to_px, ..Default::default() }).collect();
         for f in &self.frames {
             let (mask, boxes) = detect(&f.diff, self.excludes[f.dir].as_ref(), &per_dir[f.dir], tw, th);
             let pred = mask.resize(tw as usize, th as usize);
@@ -227,8 +245,12 @@ impl EvalSet {
             if !f.visible.is_empty() {
                 dices.push(d);
                 pos += 1;
+                let largest = f.visible.iter().map(|&id| f.truth.iter().filter(|&&t| t as u32 == id).count()).max().unwrap_or(0) as u32;
+                let bucket = SIZE_BUCKETS.iter().position(|&b| largest <= b).unwrap_or(SIZE_BUCKETS.len());
+                by_size[bucket].frames += 1;
                 if boxes.is_empty() {
                     fn_ += 1;
+                    by_size[bucket].missed += 1;
                 }
             } else if !f.any {
                 neg += 1;
@@ -274,6 +296,7 @@ impl EvalSet {
             objects_detected: detected.len(),
             object_recall: if self.objects.is_empty() { 1.0 } else { detected.len() as f64 / self.objects.len() as f64 },
             missed,
+            misses_by_size: by_size,
         }
     }
 
