@@ -4,7 +4,11 @@
 //! the lamps' falloff cancel; a 3-D histogram of those relative colours over the video's
 //! analysed frames gives each pixel's rarity −ln p.
 //!
-//! `cargo run --release --example colour_rarity -- MODEL DIR…`
+//! `cargo run --release --example colour_rarity -- MODEL DIR…`; settings by environment:
+//! `MIX` (< 0: the rarity alone; else the detector's map + MIX × this rarity), `RADIUS`,
+//! `SCALE`, `SMOOTH`, `LIGHT` (weight of the lightness axis); `ZQ` > 0 scales each position's
+//! map by how much it usually varies (its ZQ quantile over the video's frames; `ZC` the floor as
+//! a fraction of the median position's); `FACTOR` multiplies the percentile rule's thresholds.
 use std::path::PathBuf;
 
 use vip_review::ingest::{self, IngestOptions, Sampling};
@@ -87,8 +91,25 @@ fn main() -> anyhow::Result<()> {
             }
         }
     }
+    // Development: each position's map scaled by how much it usually varies (ZQ: the quantile
+    // over time taken as that spread; ZC: the floor, as a fraction of the median spread).
+    let zq = env("ZQ", 0.0);
+    if zq > 0.0 {
+        let zc = env("ZC", 0.5);
+        for k in 0..dirs.len() {
+            let maps: Vec<Map> = set.maps_mut().filter(|(d, _, _)| *d == k).map(|(_, _, m)| m.clone()).collect();
+            let spread = vip_review::novelty::threshold::quantile_over_time(&maps, zq as f64);
+            let global = vip_review::novelty::threshold::quantile(&spread, 0.5).max(1.0);
+            for (_, _, m) in set.maps_mut().filter(|(d, _, _)| *d == k) {
+                for (v, &sp) in m.data.iter_mut().zip(&spread) {
+                    *v = (*v * (global * (1.0 + zc)) / (sp + zc * global)).min(255.0);
+                }
+            }
+        }
+    }
     println!("pixel AUROC: autoencoder {ae_auroc:.3}, now {:.3} (mix {mix}, radius {radius}, scale {scale})", set.pixel_auroc());
-    let ts = set.set_own_thresholds(|maps| unsupervised_threshold(maps).0);
+    let factor = env("FACTOR", 1.0);
+    let ts = set.set_own_thresholds(|maps| unsupervised_threshold(maps).0 * factor);
     let base = det.settings.mask.clone();
     let r = set.evaluate_own(&base);
     println!("own thresholds {ts:?}: dice {:.3} ± {:.3}, FPR {:.1} %, FNR {:.1} %, recall {}/{}", r.dice_mean, r.dice_sd, 100.0 * r.false_positive_rate, 100.0 * r.false_negative_rate, r.objects_detected, r.objects);
