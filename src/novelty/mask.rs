@@ -191,7 +191,28 @@ pub fn box_blur(m: &Map, r: usize) -> Map {
         out
     };
     let rows = pass(&m.data, w, 1, h, w);
-    let data = pass(&rows, h, w, w, 1);
+    // The vertical pass a whole row at a time: each column's sums are the same operations in
+    // the same order as walking down it (so the same values), on contiguous memory.
+    let mut data = vec![0.0f32; rows.len()];
+    let mut acc = vec![0.0f32; w];
+    let row = |y: usize| &rows[y * w..(y + 1) * w];
+    let mut n = 0usize;
+    for k in 0..r.min(h) {
+        acc.iter_mut().zip(row(k)).for_each(|(a, &v)| *a += v);
+        n += 1;
+    }
+    for i in 0..h {
+        if i + r < h {
+            acc.iter_mut().zip(row(i + r)).for_each(|(a, &v)| *a += v);
+            n += 1;
+        }
+        if i > r {
+            acc.iter_mut().zip(row(i - r - 1)).for_each(|(a, &v)| *a -= v);
+            n -= 1;
+        }
+        let nf = n as f32;
+        data[i * w..(i + 1) * w].iter_mut().zip(&acc).for_each(|(o, &a)| *o = a / nf);
+    }
     Map { width: w, height: h, data }
 }
 
@@ -502,6 +523,45 @@ mod tests {
         }
     }
     use super::*;
+
+    /// The box blur as first written: both passes walking each line with a stride.
+    fn box_blur_reference(m: &Map, r: usize) -> Map {
+        let (w, h) = (m.width, m.height);
+        let pass = |src: &[f32], len: usize, stride: usize, count: usize, step: usize| -> Vec<f32> {
+            let mut out = vec![0.0f32; src.len()];
+            for line in 0..count {
+                let base = line * step;
+                let (mut acc, mut n) = (0.0f32, 0usize);
+                for k in 0..r.min(len) {
+                    acc += src[base + k * stride];
+                    n += 1;
+                }
+                for i in 0..len {
+                    if i + r < len {
+                        acc += src[base + (i + r) * stride];
+                        n += 1;
+                    }
+                    if i > r {
+                        acc -= src[base + (i - r - 1) * stride];
+                        n -= 1;
+                    }
+                    out[base + i * stride] = acc / n as f32;
+                }
+            }
+            out
+        };
+        let rows = pass(&m.data, w, 1, h, w);
+        Map { width: w, height: h, data: pass(&rows, h, w, w, 1) }
+    }
+
+    #[test]
+    fn box_blur_by_rows_gives_the_column_walk_s_values() {
+        let mut rng = crate::rng::Rng::new(7);
+        for (w, h, r) in [(224, 224, 24), (224, 224, 2), (37, 5, 3), (5, 37, 9), (8, 8, 20), (1, 9, 2)] {
+            let m = Map { width: w, height: h, data: (0..w * h).map(|_| (rng.below(256) as f32) * 0.37).collect() };
+            assert!(box_blur(&m, r).data == box_blur_reference(&m, r).data, "{w}x{h} radius {r}");
+        }
+    }
 
     #[test]
     fn box_blur_is_a_window_mean() {
