@@ -159,6 +159,33 @@ pub fn difference(input: &[f32], recon: &[f32], width: usize, height: usize, chr
     m
 }
 
+/// One pass of [`box_blur`] along `count` lines of `len` values (`stride` apart, lines `step`
+/// apart): each value the mean of the values within `r` of it on its line.
+fn window_means(src: &[f32], r: usize, len: usize, stride: usize, count: usize, step: usize) -> Vec<f32> {
+    let mut out = vec![0.0f32; src.len()];
+    for line in 0..count {
+        let base = line * step;
+        let mut acc = 0.0f32;
+        let mut n = 0usize;
+        for k in 0..r.min(len) {
+            acc += src[base + k * stride];
+            n += 1;
+        }
+        for i in 0..len {
+            if i + r < len {
+                acc += src[base + (i + r) * stride];
+                n += 1;
+            }
+            if i > r {
+                acc -= src[base + (i - r - 1) * stride];
+                n -= 1;
+            }
+            out[base + i * stride] = acc / n as f32;
+        }
+    }
+    out
+}
+
 /// Mean over a (2r+1)×(2r+1) window (borders use the part inside the image): smooths the
 /// difference map so that pixel-scale texture and noise errors fall below object-scale ones.
 pub fn box_blur(m: &Map, r: usize) -> Map {
@@ -166,31 +193,7 @@ pub fn box_blur(m: &Map, r: usize) -> Map {
         return m.clone();
     }
     let (w, h) = (m.width, m.height);
-    let pass = |src: &[f32], len: usize, stride: usize, count: usize, step: usize| -> Vec<f32> {
-        let mut out = vec![0.0f32; src.len()];
-        for line in 0..count {
-            let base = line * step;
-            let mut acc = 0.0f32;
-            let mut n = 0usize;
-            for k in 0..r.min(len) {
-                acc += src[base + k * stride];
-                n += 1;
-            }
-            for i in 0..len {
-                if i + r < len {
-                    acc += src[base + (i + r) * stride];
-                    n += 1;
-                }
-                if i > r {
-                    acc -= src[base + (i - r - 1) * stride];
-                    n -= 1;
-                }
-                out[base + i * stride] = acc / n as f32;
-            }
-        }
-        out
-    };
-    let rows = pass(&m.data, w, 1, h, w);
+    let rows = window_means(&m.data, r, w, 1, h, w);
     // The vertical pass a whole row at a time: each column's sums are the same operations in
     // the same order as walking down it (so the same values), on contiguous memory.
     let mut data = vec![0.0f32; rows.len()];
@@ -524,34 +527,11 @@ mod tests {
     }
     use super::*;
 
-    /// The box blur as first written: both passes walking each line with a stride.
+    /// The box blur as first written: the vertical pass too walking each column with a stride.
     fn box_blur_reference(m: &Map, r: usize) -> Map {
         let (w, h) = (m.width, m.height);
-        let pass = |src: &[f32], len: usize, stride: usize, count: usize, step: usize| -> Vec<f32> {
-            let mut out = vec![0.0f32; src.len()];
-            for line in 0..count {
-                let base = line * step;
-                let (mut acc, mut n) = (0.0f32, 0usize);
-                for k in 0..r.min(len) {
-                    acc += src[base + k * stride];
-                    n += 1;
-                }
-                for i in 0..len {
-                    if i + r < len {
-                        acc += src[base + (i + r) * stride];
-                        n += 1;
-                    }
-                    if i > r {
-                        acc -= src[base + (i - r - 1) * stride];
-                        n -= 1;
-                    }
-                    out[base + i * stride] = acc / n as f32;
-                }
-            }
-            out
-        };
-        let rows = pass(&m.data, w, 1, h, w);
-        Map { width: w, height: h, data: pass(&rows, h, w, w, 1) }
+        let rows = window_means(&m.data, r, w, 1, h, w);
+        Map { width: w, height: h, data: window_means(&rows, r, h, w, w, 1) }
     }
 
     #[test]
