@@ -171,9 +171,10 @@ pub struct IngestOptions {
     pub threads: usize,
     /// Seconds between two still images (their "frame rate" is its inverse).
     pub stills_interval_s: f64,
-    /// Decode every frame. By default a video sampled at a rate (`Sampling::Fps`) leaves
-    /// undecoded the non-reference frames (no other frame is predicted from them) that the
-    /// sampling will not take: the frames delivered are the same, for less decoding.
+    /// Decode every frame. By default a video sampled at a rate (`Sampling::Fps`) or every Nth
+    /// frame (`Sampling::Every`) leaves undecoded the non-reference frames (no other frame is
+    /// predicted from them) that the sampling will not take: the frames delivered are the
+    /// same, for less decoding.
     pub decode_all: bool,
 }
 

@@ -221,21 +221,10 @@ pub fn box_blur(m: &Map, r: usize) -> Map {
 
 /// Pixelwise median of maps of one size.
 pub fn median_map(maps: &[Map]) -> Option<Map> {
-    use rayon::prelude::*;
     let first = maps.first()?;
-    let mut out = Map::new(first.width, first.height);
-    let mid = maps.len() / 2;
-    // Positions in parallel; the middle value by selection (what sorting would put there).
-    out.data.par_iter_mut().enumerate().with_min_len(1024).for_each_init(
-        || vec![0.0f32; maps.len()],
-        |v, (i, o)| {
-            for (k, m) in maps.iter().enumerate() {
-                v[k] = m.data[i];
-            }
-            *o = *v.select_nth_unstable_by(mid, f32::total_cmp).1;
-        },
-    );
-    Some(out)
+    // The middle value at each position (the upper one of an even count): the 0.5-quantile over
+    // time, whose rank round((n − 1) / 2) is n / 2.
+    Some(Map { width: first.width, height: first.height, data: super::threshold::quantile_over_time(maps, 0.5) })
 }
 
 /// What exceeds the usual error at each position: max(0, map − baseline).
@@ -556,6 +545,9 @@ mod tests {
         let base = median_map(&[c.clone(), Map::new(3, 3), Map::new(3, 3)]).unwrap();
         assert_eq!(base.at(0, 0), 0.0);
         assert_eq!(residual(&c, &base).at(0, 0), 4.0);
+        // Of an even count, the upper middle value (as sorting and taking n / 2 gave it).
+        let four: Vec<Map> = [4.0, 1.0, 3.0, 2.0].iter().map(|&v| Map { width: 2, height: 1, data: vec![v, -v] }).collect();
+        assert_eq!(median_map(&four).unwrap().data, vec![3.0, -2.0]);
     }
 
     #[test]
