@@ -56,8 +56,9 @@ struct ReviewArgs {
     /// Seconds between two still images, for photo transects (sets their timestamps).
     #[arg(long, value_name = "S", default_value_t = 1.0)]
     stills_interval: f64,
-    /// Decode every frame of a video (by default the non-reference frames the analysis rate
-    /// does not take are left undecoded: the same frames are analysed, for less decoding).
+    /// Decode every frame of a video (by default the non-reference frames the sampling, --fps
+    /// or --every, does not take are left undecoded: the same frames are analysed, for less
+    /// decoding).
     #[arg(long)]
     decode_all: bool,
     /// Novelty detector to use as it is (from train-detector / eval-detector). By default the
