@@ -353,6 +353,19 @@ struct EvalArgs {
     /// that keeps the rule is scored so without this flag too.)
     #[arg(long, conflicts_with_all = ["self_fit", "sweep", "threshold"])]
     own_threshold: bool,
+    /// Take each frame's difference against the same frame rendered again without its objects
+    /// (synth's renderer, from the settings truth.json records) instead of the model's
+    /// reconstruction: what a perfect reconstruction would score with this difference,
+    /// smoothing and threshold — the ceiling of the approach on this footage. The model still
+    /// gives the input size and the settings.
+    #[arg(long, conflicts_with_all = ["self_fit", "write_model"])]
+    clean_render: bool,
+    /// Count an object in a frame only where its contrast is at least C: the mean absolute
+    /// change (0–255, over R, G, B) it makes to the pixels it covers outside the burned-in
+    /// overlay, from the frame rendered again with and without it (synth's renderer). Objects
+    /// the water has faded out, or wholly under the overlay's text, are left out like slivers.
+    #[arg(long, value_name = "C")]
+    min_contrast: Option<f32>,
     /// Synth output folders with ground truth.
     #[arg(long, required = true, num_args = 1.., value_name = "DIR")]
     truth: Vec<PathBuf>,
@@ -778,7 +791,7 @@ fn run_train_critic(args: &TrainArgs, filters: &str, init: vip_review::novelty::
 }
 
 fn run_eval(args: EvalArgs, quiet: bool) -> Result<ExitCode> {
-    use vip_review::novelty::{eval::{EvalSet, SWEEP}, infer::Detector};
+    use vip_review::novelty::{eval::{EvalOptions, EvalSet, Reference, SWEEP}, infer::Detector};
     let load = || -> Result<Detector> {
         Ok(match &args.model {
             Some(m) => Detector::load(m)?,
@@ -809,6 +822,11 @@ fn run_eval(args: EvalArgs, quiet: bool) -> Result<ExitCode> {
         }
         det.settings.rarity = (w > 0.0).then_some(w);
     }
+    if let Some(c) = args.min_contrast {
+        if !(c >= 0.0) {
+            bail!("--min-contrast must be 0 or more");
+        }
+    }
     if let Some(low) = args.low {
         if !(0.0..=1.0).contains(&low) {
             bail!("--low must be between 0 and 1");
@@ -824,13 +842,15 @@ fn run_eval(args: EvalArgs, quiet: bool) -> Result<ExitCode> {
             fitted.settings = det.settings.clone();
             let (fit, threshold) = self_fit_for_eval(&mut fitted, dir, !args.no_overlay_exclusion, quiet)?;
             println!("{}: fitted in {:.1} s ({} steps on {} frames), threshold {:.1} (percentile rule)", dir.display(), fit.seconds, fit.steps, fit.frames, threshold);
-            let mut one = EvalSet::build(&mut fitted, std::slice::from_ref(dir), !args.no_overlay_exclusion, &progress)?;
+            let opts = EvalOptions { min_contrast: args.min_contrast, ..EvalOptions::default() };
+            let mut one = EvalSet::build_with(&mut fitted, std::slice::from_ref(dir), !args.no_overlay_exclusion, &opts, &progress)?;
             one.own_thresholds[0] = Some(threshold);
             set.append(one)?;
         }
         set
     } else {
-        let mut set = EvalSet::build(&mut det, &args.truth, !args.no_overlay_exclusion, &progress)?;
+        let opts = EvalOptions { reference: if args.clean_render { Reference::CleanRender } else { Reference::Model }, min_contrast: args.min_contrast };
+        let mut set = EvalSet::build_with(&mut det, &args.truth, !args.no_overlay_exclusion, &opts, &progress)?;
         if own {
             let ts = set.set_own_thresholds(|maps| vip_review::novelty::threshold::unsupervised_threshold(maps).0);
             for (dir, t) in args.truth.iter().zip(ts) {
@@ -852,7 +872,11 @@ fn run_eval(args: EvalArgs, quiet: bool) -> Result<ExitCode> {
         (_, true) => ", each video at its own threshold (threshold column: the mean of theirs)",
         _ => "",
     };
-    println!("model {model_name} ({}){how}, {} frames from {} folders", det.config().describe(), set.frame_count(), args.truth.len());
+    let mut against = if args.clean_render { ", differences against each frame rendered without its objects (not the model's reconstruction)".to_string() } else { String::new() };
+    if let Some(c) = args.min_contrast {
+        against += &format!(", objects counted where their contrast is at least {c}");
+    }
+    println!("model {model_name} ({}){how}{against}, {} frames from {} folders", det.config().describe(), set.frame_count(), args.truth.len());
     println!("{:>9} {:>15} {:>10} {:>7} {:>7} {:>7} {:>8}", "threshold", "dice(objects)", "dice(all)", "FPR", "FNR", "AUROC", "recall");
     for r in &reports {
         println!(

@@ -115,6 +115,12 @@ fn bad_settings_get_clear_messages() {
     let (code, _, err) = run(&["eval-stop-rule", "--truth", out, "--individuals", "2"]);
     assert_eq!(code, 2);
     assert!(err.contains("--individuals") && err.contains("3 or more"), "{err}");
+    let (code, _, err) = run(&["eval-detector", "--truth", out, "--self-fit", "--min-contrast=-1"]);
+    assert_eq!(code, 1);
+    assert!(err.contains("--min-contrast") && err.contains("0 or more"), "{err}");
+    let (code, _, err) = run(&["eval-detector", "--truth", out, "--self-fit", "--clean-render"]);
+    assert_eq!(code, 2, "a fitted detector has no clean render to compare: usage error");
+    assert!(err.contains("--clean-render"), "{err}");
 }
 
 #[test]

@@ -305,3 +305,42 @@ fn colour_rarity_is_learnt_from_the_footage_and_added_to_the_difference() {
     det.save(&dir.path().join("m.safetensors"), true).unwrap();
     assert_eq!(Detector::load(&dir.path().join("m.safetensors")).unwrap().settings.rarity, w);
 }
+
+#[test]
+fn a_clean_render_in_place_of_the_reconstruction_finds_what_shows_and_contrast_leaves_out_what_does_not() {
+    use vip_review::novelty::eval::{EvalOptions, EvalSet, Reference};
+    use vip_review::novelty::mask::MaskParams;
+    let dir = tempfile::tempdir().unwrap();
+    let mut det = Detector::load(&tiny_model(dir.path())).unwrap();
+    det.settings.rarity = None;
+    let (clip, _) = common::synth_clip(4.0, 37, 4, (160, 128), true);
+    let dirs = [clip.path().to_path_buf()];
+    let build = |det: &mut Detector, reference, min_contrast| EvalSet::build_with(det, &dirs, true, &EvalOptions { reference, min_contrast }, &Progress::hidden()).unwrap();
+    let mask = det.settings.mask.clone();
+    let at = |set: &EvalSet, t: f32| set.evaluate(&MaskParams { threshold: t, ..mask.clone() });
+    let model = build(&mut det, Reference::Model, None);
+    let clean = build(&mut det, Reference::CleanRender, None);
+    assert_eq!(clean.frame_count(), model.frame_count());
+    // Against the frame without its objects only the objects (and the video's compression
+    // error) differ: the pixels rank far better than the tiny model's reconstruction does.
+    let (m, c) = (model.pixel_auroc(), clean.pixel_auroc());
+    assert!(c > 0.95 && c > m, "AUROC against clean renders {c}, against the model {m}");
+    let r = at(&clean, 10.0);
+    assert!(r.frames_with_objects > 0 && r.objects > 0);
+    assert!(r.false_negative_rate < 0.5, "{r:?}");
+    // No least contrast, or 0: the same frames and objects as before.
+    let zero = at(&build(&mut det, Reference::Model, Some(0.0)), 10.0);
+    let none = at(&model, 10.0);
+    assert_eq!((zero.frames_with_objects, zero.frames_left_out, zero.objects), (none.frames_with_objects, none.frames_left_out, none.objects));
+    assert_eq!(zero.dice_mean, none.dice_mean);
+    // A contrast no object has: nothing left to find, every frame with objects left out.
+    let none_show = at(&build(&mut det, Reference::Model, Some(256.0)), 10.0);
+    assert_eq!((none_show.frames_with_objects, none_show.objects), (0, 0));
+    assert_eq!(none_show.frames_left_out, none.frames_left_out + none.frames_with_objects);
+    // A folder whose truth.json does not describe its video is refused, named.
+    let truth_path = clip.path().join("truth.json");
+    let text = std::fs::read_to_string(&truth_path).unwrap();
+    std::fs::write(&truth_path, text.replacen("\"seed\": 37", "\"seed\": 38", 1)).unwrap();
+    let err = EvalSet::build_with(&mut det, &dirs, true, &EvalOptions { reference: Reference::CleanRender, min_contrast: None }, &Progress::hidden()).err().unwrap().to_string();
+    assert!(err.contains(&clip.path().display().to_string()) && err.contains("cannot be rebuilt"), "{err}");
+}

@@ -150,3 +150,34 @@ fn nav_log_follows_the_rov_and_passes_over_each_object() {
         assert!((o.position.depth_m - (rows[k][3] + rows[k][4])).abs() < 0.3, "object on the seabed");
     }
 }
+
+#[test]
+fn the_scene_rebuilt_from_truth_json_renders_the_clip_s_frames_again() {
+    use vip_review::progress::Progress;
+    use vip_review::synth::scene_of_truth;
+    // With --classes too, which the truth does not record, and an overlay.
+    let dir = tempfile::tempdir().unwrap();
+    let classes = vec![objects_index("crab"), objects_index("tyre"), objects_index("rope")];
+    let cfg = SynthConfig { seconds: 3.0, seed: 21, width: 160, height: 128, objects: 4, classes, overlay: true, water: vip_review::synth::water::WaterType::by_name("3C").unwrap(), ..SynthConfig::default() };
+    vip_review::synth::run(&cfg, dir.path(), &Progress::hidden()).unwrap();
+    let truth = Truth::load(&dir.path().join("truth.json")).unwrap();
+    let scene = scene_of_truth(&truth).unwrap();
+    let original = build_scene(&cfg).unwrap();
+    for frame in truth.mask_frames() {
+        let (_, _, ids) = read_mask(&dir.path().join(Truth::mask_name(frame))).unwrap();
+        let again = scene.render(frame, true);
+        assert!(again.ids == ids, "frame {frame}: the mask again");
+        assert!(again.rgb == original.render(frame, true).rgb, "frame {frame}: the pixels again");
+    }
+    // A truth that does not match what its settings make is refused, not rendered wrong.
+    let mut other = truth.clone();
+    other.objects[0].pass_time_s += 1.0;
+    assert!(scene_of_truth(&other).is_err());
+    let mut other = truth.clone();
+    other.water = "9X".into();
+    assert!(scene_of_truth(&other).unwrap_err().to_string().contains("9X"));
+}
+
+fn objects_index(name: &str) -> usize {
+    vip_review::synth::objects::class_index(name).unwrap()
+}

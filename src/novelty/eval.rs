@@ -88,19 +88,108 @@ pub struct SizeBucket {
     pub missed: usize,
 }
 
+/// What a frame's difference is taken against.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Reference {
+    /// The detector's reconstruction of it (the detector under evaluation).
+    Model,
+    /// The same frame rendered again without its objects (synth's renderer, from the settings
+    /// `truth.json` records): what a perfect reconstruction would be, so the figures are the
+    /// ceiling of reconstruction-based detection with the detector's difference, smoothing and
+    /// thresholds on this footage (the decoded video's compression error is all that is left
+    /// on normal pixels).
+    CleanRender,
+}
+
+/// How [`EvalSet::build_with`] evaluates.
+#[derive(Clone, Debug)]
+pub struct EvalOptions {
+    pub reference: Reference,
+    /// Count an object in a frame only when its contrast there is at least this: the mean
+    /// absolute change (0–255, over the three channels) it makes to the pixels it covers outside
+    /// the truth's overlay regions, from the frame rendered with and without it. An object the
+    /// water has faded into the background, or one wholly under the burned-in text, is then
+    /// left out like a sliver (its frame counts neither as a miss nor as a false alarm). Needs
+    /// the scene rebuilt from `truth.json`.
+    pub min_contrast: Option<f32>,
+}
+
+impl Default for EvalOptions {
+    fn default() -> Self {
+        EvalOptions { reference: Reference::Model, min_contrast: None }
+    }
+}
+
+/// The pixels (row-major, at the truth's size) inside the truth's overlay regions.
+fn overlay_pixels(truth: &Truth) -> Vec<bool> {
+    let (w, h) = (truth.width as usize, truth.height as usize);
+    let mut m = vec![false; w * h];
+    for &[x0, y0, x1, y1] in &truth.overlay_regions {
+        for y in (y0 as usize).min(h)..(y1 as usize).min(h) {
+            for x in (x0 as usize).min(w)..(x1 as usize).min(w) {
+                m[y * w + x] = true;
+            }
+        }
+    }
+    m
+}
+
+/// Each object's contrast in a frame: the mean absolute change over the three channels that it
+/// makes to the pixels it covers outside `overlay` (`with`: the frame rendered with its
+/// objects, `clean`: without); 0 for an object wholly under the overlay.
+pub fn object_contrast(with: &crate::synth::render::Rendered, clean: &[u8], overlay: &[bool]) -> HashMap<u32, f32> {
+    let mut sums: HashMap<u32, (f64, usize)> = HashMap::new();
+    for (i, &id) in with.ids.iter().enumerate() {
+        if id == 0 {
+            continue;
+        }
+        let e = sums.entry(id as u32).or_default();
+        if overlay.get(i).copied().unwrap_or(false) {
+            continue;
+        }
+        let d: i32 = (0..3).map(|c| (with.rgb[i * 3 + c] as i32 - clean[i * 3 + c] as i32).abs()).sum();
+        e.0 += d as f64 / 3.0;
+        e.1 += 1;
+    }
+    sums.into_iter().map(|(id, (s, n))| (id, if n == 0 { 0.0 } else { (s / n as f64) as f32 })).collect()
+}
+
+/// The scene of a synth folder, checked to reproduce its first mask exactly.
+fn clean_scene(truth: &Truth, dir: &std::path::Path) -> Result<crate::synth::render::Scene, NoveltyError> {
+    let data = |e: String| NoveltyError::Data(format!("{}: {e}", dir.display()));
+    let scene = crate::synth::scene_of_truth(truth).map_err(|e| data(e.to_string()))?;
+    let first = truth.mask_frames().next().ok_or_else(|| data("no masked frames".into()))?;
+    let (_, _, ids) = read_mask(&dir.join(Truth::mask_name(first))).map_err(data)?;
+    if scene.render(first, true).ids != ids {
+        return Err(data(format!("frame {first} rendered again does not match its mask: the scene cannot be rebuilt from truth.json")));
+    }
+    Ok(scene)
+}
+
 impl EvalSet {
     /// Runs the detector over every masked frame of the synth folders `dirs`. A detector
     /// whose settings weigh in colour rarity and that has none learnt yet learns each video's
     /// from frames spread over it, as a review does (one fitted to a video keeps its own); it
     /// is left as it came.
     pub fn build(det: &mut Detector, dirs: &[PathBuf], exclude_overlay: bool, progress: &Progress) -> Result<Self, NoveltyError> {
+        Self::build_with(det, dirs, exclude_overlay, &EvalOptions::default(), progress)
+    }
+
+    /// [`EvalSet::build`] with the difference taken against `opts.reference`, counting the
+    /// objects `opts.min_contrast` leaves.
+    pub fn build_with(det: &mut Detector, dirs: &[PathBuf], exclude_overlay: bool, opts: &EvalOptions, progress: &Progress) -> Result<Self, NoveltyError> {
+        if let Some(c) = opts.min_contrast {
+            if !(c >= 0.0) {
+                return Err(NoveltyError::Data(format!("the least contrast must be 0 or more, not {c}")));
+            }
+        }
         let given = det.rarity.clone();
-        let out = Self::build_each(det, given.is_none(), dirs, exclude_overlay, progress);
+        let out = Self::build_each(det, given.is_none(), dirs, exclude_overlay, opts, progress);
         det.rarity = given;
         out
     }
 
-    fn build_each(det: &mut Detector, learn_rarity: bool, dirs: &[PathBuf], exclude_overlay: bool, progress: &Progress) -> Result<Self, NoveltyError> {
+    fn build_each(det: &mut Detector, learn_rarity: bool, dirs: &[PathBuf], exclude_overlay: bool, opts: &EvalOptions, progress: &Progress) -> Result<Self, NoveltyError> {
         let cfg = det.config().clone();
         let mut frames = Vec::new();
         let mut excludes = Vec::new();
@@ -129,8 +218,12 @@ impl EvalSet {
             let class_of: HashMap<u32, String> = truth.objects.iter().map(|o| (o.id, o.class.clone())).collect();
             let area: HashMap<(u32, u64), u32> = truth.objects.iter().flat_map(|o| o.boxes.iter().map(move |b| ((o.id, b.frame), b.area))).collect();
             let first_of_dir = frames.len();
-            let opts = IngestOptions { sampling: Sampling::Every(truth.mask_every), size: Some((cfg.width as u32, cfg.height as u32)), ..Default::default() };
-            let mut src = ingest::open(&video, &opts).map_err(|e| data(e.to_string()))?;
+            let scene = if opts.reference == Reference::CleanRender || opts.min_contrast.is_some() { Some(clean_scene(&truth, dir)?) } else { None };
+            // Against renders, frames are decoded at full size and both scaled alike.
+            let size = (opts.reference == Reference::Model).then_some((cfg.width as u32, cfg.height as u32));
+            let overlay = overlay_pixels(&truth);
+            let ingest_opts = IngestOptions { sampling: Sampling::Every(truth.mask_every), size, ..Default::default() };
+            let mut src = ingest::open(&video, &ingest_opts).map_err(|e| data(e.to_string()))?;
             let mut batch = Vec::new();
             loop {
                 let next = src.next_frame().map_err(|e| data(e.to_string()))?;
@@ -140,8 +233,36 @@ impl EvalSet {
                 if batch.len() == 16 || (next.is_none() && !batch.is_empty()) {
                     let imgs: Vec<TrainImage> = batch.iter().map(|f| TrainImage::from_frame(f, cfg.width, cfg.height)).collect();
                     let refs: Vec<&TrainImage> = imgs.iter().collect();
-                    let maps = det.difference_maps(&refs)?;
-                    for (f, diff) in batch.drain(..).zip(maps) {
+                    // Each frame rendered again: without its objects, and the contrast of each
+                    // of them (None without a scene).
+                    let renders: Vec<(Option<TrainImage>, Option<HashMap<u32, f32>>)> = match &scene {
+                        None => batch.iter().map(|_| (None, None)).collect(),
+                        Some(scene) => {
+                            use rayon::prelude::*;
+                            scene.forget_ground_before(scene.pose_at(batch[0].index).s - 4.0);
+                            batch
+                                .par_iter()
+                                .map(|f| {
+                                    let clean = scene.render(f.index, false).rgb;
+                                    let contrast = opts.min_contrast.map(|_| object_contrast(&scene.render(f.index, true), &clean, &overlay));
+                                    let image = (opts.reference == Reference::CleanRender).then(|| {
+                                        let clean = crate::ingest::Frame { index: f.index, time_s: f.time_s, width: f.width, height: f.height, rgb: clean };
+                                        TrainImage::from_frame(&clean, cfg.width, cfg.height)
+                                    });
+                                    (image, contrast)
+                                })
+                                .collect()
+                        }
+                    };
+                    let maps = match opts.reference {
+                        Reference::Model => det.difference_maps(&refs)?,
+                        Reference::CleanRender => imgs
+                            .iter()
+                            .zip(&renders)
+                            .map(|(i, (c, _))| det.difference_between(i, c.as_ref().expect("a clean render of every frame")))
+                            .collect::<Result<Vec<Map>, _>>()?,
+                    };
+                    for ((f, diff), (_, contrast)) in batch.drain(..).zip(maps).zip(renders) {
                         let (tw, th, ids) = read_mask(&dir.join(Truth::mask_name(f.index))).map_err(data)?;
                         if (tw, th) != truth_size {
                             return Err(data(format!("{}: mask size {tw}x{th}, truth says {}x{}", dir.display(), truth_size.0, truth_size.1)));
@@ -149,7 +270,11 @@ impl EvalSet {
                         let mut present: Vec<u32> = ids.iter().filter(|&&v| v != 0).map(|&v| v as u32).collect();
                         present.sort_unstable();
                         present.dedup();
-                        let visible: Vec<u32> = present.iter().copied().filter(|&id| area.get(&(id, f.index)).copied().unwrap_or(0) >= MIN_VISIBLE_PX).collect();
+                        let shows = |id: u32| match (&contrast, opts.min_contrast) {
+                            (Some(c), Some(min)) => c.get(&id).is_some_and(|&c| c >= min),
+                            _ => true,
+                        };
+                        let visible: Vec<u32> = present.iter().copied().filter(|&id| area.get(&(id, f.index)).copied().unwrap_or(0) >= MIN_VISIBLE_PX && shows(id)).collect();
                         for &id in &visible {
                             objects.insert((k, id), class_of.get(&id).cloned().unwrap_or_default());
                         }
@@ -387,5 +512,24 @@ impl EvalSet {
     /// Frames listed by (dir, frame index), for reports.
     pub fn frame_ids(&self) -> Vec<(usize, u64)> {
         self.frames.iter().map(|f| (f.dir, f.frame)).collect()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::synth::render::Rendered;
+
+    #[test]
+    fn object_contrast_is_the_mean_change_an_object_makes_outside_the_overlay() {
+        // 4×1 picture: object 1 on pixels 0 and 1 (pixel 1 under the overlay), object 2 on
+        // pixel 3 only, under the overlay; pixel 2 background.
+        let with = Rendered { index: 0, rgb: vec![10, 20, 30, 200, 200, 200, 0, 0, 0, 9, 9, 9], ids: vec![1, 1, 0, 2], boxes: Vec::new() };
+        let clean = vec![16, 20, 24, 0, 0, 0, 50, 50, 50, 0, 0, 0];
+        let overlay = vec![false, true, false, true];
+        let c = object_contrast(&with, &clean, &overlay);
+        assert_eq!(c.len(), 2);
+        assert!((c[&1] - 4.0).abs() < 1e-6, "(6 + 0 + 6) / 3 on pixel 0 alone: {}", c[&1]);
+        assert_eq!(c[&2], 0.0, "wholly under the overlay: does not show");
     }
 }

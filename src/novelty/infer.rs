@@ -224,6 +224,22 @@ impl Detector {
         Ok(xs.iter().zip(&ys).zip(images).map(|((a, b), img)| self.difference_of(a, b, img)).collect())
     }
 
+    /// The difference map of an image against a reference image of the same size in place of
+    /// the model's reconstruction (e.g. the same frame rendered without its objects: what a
+    /// perfect reconstruction would be), computed as [`Detector::difference_maps`] computes it
+    /// from a reconstruction, colour rarity included when learnt.
+    pub fn difference_between(&self, image: &TrainImage, reference: &TrainImage) -> Result<Map, NoveltyError> {
+        let cfg = self.config();
+        for (what, i) in [("image", image), ("reference", reference)] {
+            if (i.width, i.height) != (cfg.width, cfg.height) {
+                return Err(NoveltyError::Data(format!("{what} is {}x{}, the model takes {}x{}", i.width, i.height, cfg.width, cfg.height)));
+            }
+        }
+        let x: Vec<f32> = image.to_unit().collect();
+        let y: Vec<f32> = reference.to_unit().collect();
+        Ok(self.difference_of(&x, &y, image))
+    }
+
     /// The difference map of an input (unit planar) and its reconstruction, with the colour
     /// rarity of the image added when learnt.
     fn difference_of(&self, input: &[f32], recon: &[f32], img: &TrainImage) -> Map {

@@ -142,6 +142,49 @@ pub fn build_scene(cfg: &SynthConfig) -> Result<Scene, SynthError> {
     Ok(Scene::new(&mut rng, route, trajectory, cfg.water, camera, cfg.fps, objects, cfg.overlay, cfg.start_unix_s))
 }
 
+/// The scene a synth folder's `truth.json` was rendered from, rebuilt from the settings it
+/// records (seed, size, frame rate, length, water, overlay, start time, objects), so that any of
+/// its frames can be rendered again — with or without its objects. The truth does not record
+/// `--classes`: the whole class list is tried, then the classes its objects have; the rebuilt
+/// objects must be the truth's (id, class, pass time), or this is an error.
+pub fn scene_of_truth(truth: &Truth) -> Result<Scene, SynthError> {
+    let water = water::WaterType::by_name(&truth.water).ok_or_else(|| SynthError::Invalid(format!("unknown water type '{}'", truth.water)))?;
+    let start_unix_s = crate::timefmt::parse_iso8601(&truth.start_time).map_err(|e| SynthError::Invalid(format!("start_time '{}': {e}", truth.start_time)))?;
+    let base = SynthConfig {
+        seconds: truth.frames as f64 / truth.fps,
+        seed: truth.seed,
+        fps: truth.fps,
+        width: truth.width,
+        height: truth.height,
+        water,
+        objects: truth.objects.len(),
+        classes: Vec::new(),
+        normal_only: truth.normal_only,
+        overlay: truth.overlay,
+        mask_every: truth.mask_every.max(1),
+        start_unix_s,
+        ..SynthConfig::default()
+    };
+    if base.frame_count() != truth.frames {
+        return Err(SynthError::Invalid(format!("{} frames at {} fps is not a whole number of the renderer's frames", truth.frames, truth.fps)));
+    }
+    let mut present: Vec<usize> = truth.objects.iter().filter_map(|o| objects::class_index(&o.class)).collect();
+    present.sort_unstable();
+    present.dedup();
+    let same = |scene: &Scene| {
+        scene.objects.len() == truth.objects.len()
+            && scene.objects.iter().zip(&truth.objects).all(|(a, b)| a.id == b.id && a.spec().name == b.class && (a.t0 - b.pass_time_s).abs() < 1e-6)
+    };
+    for classes in [Vec::new(), present] {
+        let cfg = SynthConfig { classes, ..base.clone() };
+        let scene = build_scene(&cfg)?;
+        if same(&scene) {
+            return Ok(scene);
+        }
+    }
+    Err(SynthError::Invalid("the scene cannot be rebuilt from the truth's settings (another generator version, or objects drawn from a class list the truth does not record)".into()))
+}
+
 fn place_objects(cfg: &SynthConfig, tr: &Trajectory, length: f64, rng: &mut Rng) -> Result<Vec<Instance>, SynthError> {
     let k = cfg.objects;
     if k == 0 {
