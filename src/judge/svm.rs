@@ -432,8 +432,68 @@ fn fit_binary(gram: &Gram, samples: &[Sample], idx: &[usize], k: usize, s: SvmSe
         return Err("a binary model needs samples of both labels".into());
     }
     let params = SolverParams { eps: 1e-7, shrinking: false };
-    let svm = linfa_svm::fit_c(params, records.view(), gram.of(idx), &targets, s.c, s.c);
+    let svm = match &gram.shared {
+        Some(_) => linfa_svm::fit_c_with(params, records.view(), SharedColumns::new(gram, idx, &targets), &targets, s.c, s.c),
+        None => linfa_svm::fit_c(params, records.view(), gram.of(idx), &targets, s.c, s.c),
+    };
     Ok((svm, kept))
+}
+
+/// The kernel matrix of the samples `idx` as linfa-svm's solver reads it — a column at a time,
+/// through its permutation of the samples, signed by the targets, as its `PermutableKernel`
+/// gives them — straight from the training's shared triangle, instead of an m × m copy for
+/// each model: the fits running at the same time each held one (two of 20 MB for a library of
+/// 67 classes of 24 crops, the review's peak memory on an hour of footage).
+struct SharedColumns<'g> {
+    gram: &'g Gram<'g>,
+    idx: &'g [usize],
+    targets: Vec<bool>,
+    /// The solver's order of the samples (positions in `idx`).
+    order: Vec<usize>,
+    /// The kernel's method for the solver (an empty matrix: the values come from `gram`).
+    method: Kernel<f64>,
+}
+
+impl<'g> SharedColumns<'g> {
+    fn new(gram: &'g Gram<'g>, idx: &'g [usize], targets: &[bool]) -> Self {
+        let method = Kernel { inner: KernelInner::Dense(Array2::zeros((0, 0))), method: KernelMethod::Gaussian(gram.eps) };
+        SharedColumns { gram, idx, targets: targets.to_vec(), order: (0..idx.len()).collect(), method }
+    }
+}
+
+impl linfa_svm::Permutable<f64> for SharedColumns<'_> {
+    fn swap_indices(&mut self, i: usize, j: usize) {
+        self.order.swap(i, j);
+    }
+
+    fn distances(&self, i: usize, length: usize) -> Vec<f64> {
+        let a = self.order[i];
+        let (row, ta) = (self.idx[a], self.targets[a]);
+        self.order[..length]
+            .iter()
+            .map(|&b| {
+                let v = self.gram.at(row, self.idx[b]);
+                if self.targets[b] != ta {
+                    -v
+                } else {
+                    v
+                }
+            })
+            .collect()
+    }
+
+    fn self_distance(&self, i: usize) -> f64 {
+        let r = self.idx[self.order[i]];
+        self.gram.at(r, r)
+    }
+
+    fn inner(&self) -> &Kernel<f64> {
+        &self.method
+    }
+
+    fn into_inner(self) -> Kernel<f64> {
+        self.method
+    }
 }
 
 /// Negatives one binary model is fitted on, at most. linfa-svm holds the whole kernel matrix
@@ -514,9 +574,10 @@ mod tests {
         svm.weighted_sum(&x) - svm.rho
     }
 
-    /// Fitting on kernel values computed once per training (or once for a model alone) gives
-    /// linfa-svm's own models bit for bit: the same weights and rho, on all samples and on a
-    /// subset (the calibration fit's), and the same Platt inputs.
+    /// Fitting on kernel values computed once per training (read column by column from the
+    /// shared triangle, [`SharedColumns`]) or once for a model alone (a matrix of its own)
+    /// gives linfa-svm's own models bit for bit: the same weights and rho, on all samples and on
+    /// a subset (the calibration fit's), and the same Platt inputs.
     #[test]
     fn a_kernel_computed_once_gives_linfa_svms_own_models() {
         let samples = three_clusters(6);
