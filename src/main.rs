@@ -326,6 +326,11 @@ struct EvalObjectsArgs {
     /// Feed the tracker the truth's boxes instead of the detector's.
     #[arg(long)]
     truth_boxes: bool,
+    /// Count an object in an analysed frame only where its contrast is at least C (as
+    /// `eval-detector --min-contrast`: the mean absolute change it makes to its pixels outside
+    /// the overlay, from the frame rendered again with and without it).
+    #[arg(long, value_name = "C")]
+    min_contrast: Option<f32>,
     /// Analysed frames per second of video.
     #[arg(long, default_value_t = 5.0)]
     fps: f64,
@@ -961,7 +966,12 @@ fn run_eval_objects(args: EvalObjectsArgs, quiet: bool) -> Result<ExitCode> {
     };
     let temp = std::env::temp_dir().join(format!("vip-review-eval-objects-{}", std::process::id()));
     let work = args.out.clone().unwrap_or_else(|| temp.clone());
-    let result = eval_objects(&args.truth, &source, Sampling::Fps(args.fps), &work, quiet);
+    if let Some(c) = args.min_contrast {
+        if !(c >= 0.0) {
+            bail!("--min-contrast must be 0 or more");
+        }
+    }
+    let result = eval_objects(&args.truth, &source, Sampling::Fps(args.fps), args.min_contrast, &work, quiet);
     if args.out.is_none() {
         let _ = std::fs::remove_dir_all(&temp);
     }

@@ -248,3 +248,28 @@ fn a_long_video_learns_each_stretch_s_overlay_and_threshold() {
     assert!(objects(&split) + 1 >= apart, "{} objects in stretches, {apart} in the dives alone", objects(&split));
     assert!(2 * objects(&whole) < objects(&split), "{} objects with one threshold, {} in stretches", objects(&whole), objects(&split));
 }
+
+#[test]
+fn eval_objects_counts_only_objects_that_show_when_asked() {
+    let (clip, _) = common::synth_clip(6.0, 41, 4, (160, 128), true);
+    let dir = clip.path().to_str().unwrap();
+    let json = clip.path().join("objects.json");
+    let trackable = |min: &str| {
+        let (code, out, err) = run(&["eval-objects", "--truth", dir, "--truth-boxes", "--min-contrast", min, "--json", json.to_str().unwrap(), "-q"]);
+        assert_eq!(code, 0, "{out}{err}");
+        let dives: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+        let s = &dives[0]["scores"];
+        (s["trackable_objects"].as_u64().unwrap(), s["false_tracks"].as_u64().unwrap())
+    };
+    let (all, false_tracks) = trackable("0");
+    assert!(all > 0 && false_tracks == 0, "{all} {false_tracks}");
+    let (code, out, _) = run(&["eval-objects", "--truth", dir, "--truth-boxes", "--json", json.to_str().unwrap(), "-q"]);
+    assert_eq!(code, 0);
+    assert!(out.contains(&format!("{all:>7}")), "the same objects without --min-contrast: {out}");
+    // No object changes its pixels by 256 on average: none to find, and the tracks on them
+    // are not false ones.
+    assert_eq!(trackable("256"), (0, 0));
+    let (code, _, err) = run(&["eval-objects", "--truth", dir, "--truth-boxes", "--min-contrast=-2"]);
+    assert_eq!(code, 1);
+    assert!(err.contains("--min-contrast"), "{err}");
+}

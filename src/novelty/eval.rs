@@ -154,6 +154,25 @@ pub fn object_contrast(with: &crate::synth::render::Rendered, clean: &[u8], over
     sums.into_iter().map(|(id, (s, n))| (id, if n == 0 { 0.0 } else { (s / n as f64) as f32 })).collect()
 }
 
+/// The contrast of every object in each of `frames` (see [`object_contrast`]), by (object id,
+/// frame index), from the folder's scene rebuilt from its truth.
+pub fn contrasts_of(truth: &Truth, dir: &std::path::Path, frames: &[u64]) -> Result<HashMap<(u32, u64), f32>, NoveltyError> {
+    use rayon::prelude::*;
+    let scene = clean_scene(truth, dir)?;
+    let overlay = overlay_pixels(truth);
+    let mut frames = frames.to_vec();
+    frames.sort_unstable();
+    let mut out = HashMap::new();
+    for chunk in frames.chunks(64) {
+        scene.forget_ground_before(scene.pose_at(chunk[0]).s - 4.0);
+        let each: Vec<(u64, HashMap<u32, f32>)> = chunk.par_iter().map(|&i| (i, object_contrast(&scene.render(i, true), &scene.render(i, false).rgb, &overlay))).collect();
+        for (i, c) in each {
+            out.extend(c.into_iter().map(|(id, v)| ((id, i), v)));
+        }
+    }
+    Ok(out)
+}
+
 /// The scene of a synth folder, checked to reproduce its first mask exactly.
 fn clean_scene(truth: &Truth, dir: &std::path::Path) -> Result<crate::synth::render::Scene, NoveltyError> {
     let data = |e: String| NoveltyError::Data(format!("{}: {e}", dir.display()));

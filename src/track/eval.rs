@@ -107,10 +107,19 @@ pub fn visible_boxes_where(truth: &Truth, keep: impl Fn(&FrameBox) -> bool) -> H
 
 /// Scores `tracks` of one dive against its truth; `analysed` are the frames the review analysed.
 pub fn score_tracks(truth: &Truth, analysed: &HashSet<u64>, tracks: &[Track]) -> ObjectScores {
+    score_tracks_where(truth, analysed, tracks, |_, _| true)
+}
+
+/// [`score_tracks`] counting an object in a frame only where `shows(object id, frame index)`
+/// (e.g. where it has the least contrast asked for): an object must show in two analysed frames
+/// to be one to find; tracks still belong to the object they lie on.
+pub fn score_tracks_where(truth: &Truth, analysed: &HashSet<u64>, tracks: &[Track], shows: impl Fn(u32, u64) -> bool) -> ObjectScores {
     let visible = visible_boxes(truth, analysed);
+    // Objects count where they show; a track on one where it does not is still its track (not
+    // a false one), as for an object seen in one analysed frame only.
     let mut frames_visible: BTreeMap<u32, usize> = BTreeMap::new();
-    for boxes in visible.values() {
-        for (id, _) in boxes {
+    for (frame, boxes) in &visible {
+        for (id, _) in boxes.iter().filter(|(id, _)| shows(*id, *frame)) {
             *frames_visible.entry(*id).or_default() += 1;
         }
     }
@@ -195,7 +204,9 @@ pub struct DiveObjects {
 /// Runs the tracker (and, for [`BoxSource::Review`], the detector) over each synth folder's
 /// video at `sampling` and scores the tracks against its truth. `work` holds each review's
 /// report files.
-pub fn eval_objects(dirs: &[PathBuf], source: &BoxSource, sampling: Sampling, work: &Path, quiet: bool) -> Result<Vec<DiveObjects>, EvalError> {
+/// With `min_contrast`, an object counts in a frame only where its contrast is at least that
+/// ([`crate::novelty::eval::EvalOptions::min_contrast`]; the scene is rebuilt from the truth).
+pub fn eval_objects(dirs: &[PathBuf], source: &BoxSource, sampling: Sampling, min_contrast: Option<f32>, work: &Path, quiet: bool) -> Result<Vec<DiveObjects>, EvalError> {
     let mut out = Vec::new();
     for dir in dirs {
         let truth = Truth::load(&dir.join("truth.json")).map_err(EvalError::Truth)?;
@@ -213,7 +224,15 @@ pub fn eval_objects(dirs: &[PathBuf], source: &BoxSource, sampling: Sampling, wo
                 (c.analysed, c.tracks)
             }
         };
-        out.push(DiveObjects { dir: dir.clone(), analysed_frames: analysed.len(), scores: score_tracks(&truth, &analysed, &tracks) });
+        let scores = match min_contrast {
+            None => score_tracks(&truth, &analysed, &tracks),
+            Some(min) => {
+                let frames: Vec<u64> = analysed.iter().copied().collect();
+                let contrast = crate::novelty::eval::contrasts_of(&truth, dir, &frames).map_err(|e| EvalError::Truth(e.to_string()))?;
+                score_tracks_where(&truth, &analysed, &tracks, |id, frame| contrast.get(&(id, frame)).is_some_and(|&c| c >= min))
+            }
+        };
+        out.push(DiveObjects { dir: dir.clone(), analysed_frames: analysed.len(), scores });
     }
     Ok(out)
 }
@@ -366,5 +385,24 @@ mod tests {
         let merged = vec![track(1, &[(0, 10.0, 10.0), (5, 10.0, 30.0), (0, 200.0, 10.0), (5, 200.0, 30.0), (10, 200.0, 50.0)])];
         let s = score_tracks(&t, &analysed, &merged);
         assert_eq!((s.merged_tracks, s.one_track, s.missed), (1, 1, 2));
+    }
+
+    #[test]
+    fn objects_that_do_not_show_are_neither_missed_nor_found() {
+        let t = truth(vec![(1, vec![gbox(0, 10, 10), gbox(5, 10, 30), gbox(10, 10, 50)]), (3, vec![gbox(0, 400, 10), gbox(5, 400, 30)])]);
+        let analysed: HashSet<u64> = [0, 5, 10].into_iter().collect();
+        let tracks = vec![track(1, &[(0, 10.0, 10.0), (5, 12.0, 30.0), (10, 10.0, 52.0)])];
+        let all = score_tracks(&t, &analysed, &tracks);
+        assert_eq!((all.trackable_objects, all.one_track, all.missed), (2, 1, 1));
+        assert_eq!(score_tracks_where(&t, &analysed, &tracks, |_, _| true), all);
+        // Object 3 never shows: not trackable, so not missed.
+        let s = score_tracks_where(&t, &analysed, &tracks, |id, _| id != 3);
+        assert_eq!((s.trackable_objects, s.one_track, s.missed, s.false_tracks), (1, 1, 0, 0));
+        // Object 1 shows in frame 0 alone: not trackable (one frame); its track is still its.
+        let s = score_tracks_where(&t, &analysed, &tracks, |id, f| id == 1 && f == 0);
+        assert_eq!((s.trackable_objects, s.false_tracks), (0, 0));
+        // Shown nowhere: nothing to find, and its track is not a false one.
+        let s = score_tracks_where(&t, &analysed, &tracks, |_, _| false);
+        assert_eq!((s.trackable_objects, s.false_tracks, s.missed), (0, 0, 0));
     }
 }
