@@ -174,6 +174,10 @@ struct EvalKnowledgeArgs {
     /// that they do).
     #[arg(long)]
     no_learn_known: bool,
+    /// Only the series' objects' crops from frames where they show at least this contrast (as
+    /// `eval-detector --min-contrast`), and only objects with two such crops.
+    #[arg(long, value_name = "C")]
+    min_contrast: Option<f32>,
     /// Library changes between two full trainings of the classifier (1: after every change).
     #[arg(long)]
     refresh_after: Option<u32>,
@@ -1233,7 +1237,12 @@ fn run_eval_knowledge(args: EvalKnowledgeArgs) -> Result<ExitCode> {
     if let Some(n) = args.refresh_after {
         settings.refresh_after = n.max(1);
     }
-    let dives = truth_objects(&args.truth, args.fps, args.max_crops)?;
+    if let Some(c) = args.min_contrast {
+        if !(c >= 0.0) {
+            bail!("--min-contrast must be 0 or more");
+        }
+    }
+    let dives = truth_objects(&args.truth, args.fps, args.max_crops, args.min_contrast)?;
     println!("series: {} dives, {} objects", dives.len(), dives.iter().map(|d| d.len()).sum::<usize>());
     let ep = Episodes::build(&args.train_truth, args.fps, args.max_crops, settings.svm, EpisodePlan { classifiers: 30, per_classifier: 40, known_share: args.known_share, seed: 1 }, None, None)?;
     println!("baselines trained on {} episodes of {} classes ({:.0} % known)", ep.train.len(), ep.classes, 100.0 * args.known_share);

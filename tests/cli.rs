@@ -273,3 +273,22 @@ fn eval_objects_counts_only_objects_that_show_when_asked() {
     assert_eq!(code, 1);
     assert!(err.contains("--min-contrast"), "{err}");
 }
+
+#[test]
+fn a_series_on_objects_that_show_keeps_their_crops_from_frames_where_they_show() {
+    use vip_review::judge::knowledge_eval::truth_objects;
+    let (clip, _) = common::synth_clip(6.0, 43, 4, (160, 128), false);
+    let dirs = vec![clip.path().to_path_buf()];
+    let all = truth_objects(&dirs, 5.0, 20, None).unwrap();
+    let shown = truth_objects(&dirs, 5.0, 20, Some(0.0)).unwrap();
+    assert!(!all[0].is_empty());
+    // Contrast 0: every crop of every object with two of them, in the same order.
+    let with_two: Vec<(&String, usize)> = all[0].iter().filter(|(_, t)| t.crops.len() >= 2).map(|(c, t)| (c, t.crops.len())).collect();
+    assert_eq!(shown[0].iter().map(|(c, t)| (c, t.crops.len())).collect::<Vec<_>>(), with_two);
+    // A contrast no object has: no object left.
+    assert!(truth_objects(&dirs, 5.0, 20, Some(256.0)).unwrap()[0].is_empty());
+    // Some middle level keeps fewer crops, never more.
+    let some = truth_objects(&dirs, 5.0, 20, Some(10.0)).unwrap();
+    let crops = |d: &Vec<Vec<(String, vip_review::track::Track)>>| d[0].iter().map(|(_, t)| t.crops.len()).sum::<usize>();
+    assert!(crops(&some) <= crops(&shown));
+}

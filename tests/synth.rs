@@ -157,10 +157,11 @@ fn the_scene_rebuilt_from_truth_json_renders_the_clip_s_frames_again() {
     use vip_review::synth::scene_of_truth;
     // With --classes too, which the truth does not record, and an overlay.
     let dir = tempfile::tempdir().unwrap();
-    let classes = vec![objects_index("crab"), objects_index("tyre"), objects_index("rope")];
+    let classes = vec![objects_index("rope"), objects_index("crab"), objects_index("tyre")];
     let cfg = SynthConfig { seconds: 3.0, seed: 21, width: 160, height: 128, objects: 4, classes, overlay: true, water: vip_review::synth::water::WaterType::by_name("3C").unwrap(), ..SynthConfig::default() };
     vip_review::synth::run(&cfg, dir.path(), &Progress::hidden()).unwrap();
     let truth = Truth::load(&dir.path().join("truth.json")).unwrap();
+    assert_eq!(truth.class_pool, ["rope", "crab", "tyre"], "--classes recorded in its order");
     let scene = scene_of_truth(&truth).unwrap();
     let original = build_scene(&cfg).unwrap();
     for frame in truth.mask_frames() {
@@ -172,6 +173,11 @@ fn the_scene_rebuilt_from_truth_json_renders_the_clip_s_frames_again() {
     // A truth that does not match what its settings make is refused, not rendered wrong.
     let mut other = truth.clone();
     other.objects[0].pass_time_s += 1.0;
+    assert!(scene_of_truth(&other).is_err());
+    // A truth file from before the pool was recorded: its order cannot be told, so it is refused
+    // rather than rendered with another draw of objects.
+    let mut other = truth.clone();
+    other.class_pool.clear();
     assert!(scene_of_truth(&other).is_err());
     let mut other = truth.clone();
     other.water = "9X".into();

@@ -19,6 +19,8 @@ use crate::track::{Crop, Track, TrackBox};
 
 #[derive(Debug, thiserror::Error)]
 pub enum SeriesError {
+    #[error("{0}")]
+    Data(String),
     #[error(transparent)]
     Crops(#[from] EvalError),
     #[error(transparent)]
@@ -63,20 +65,38 @@ impl SeriesScore {
     }
 }
 
-/// Every object of each dive as a track of its own, in order of first appearance.
-pub fn truth_objects(dirs: &[PathBuf], fps: f64, max_crops: usize) -> Result<Vec<Vec<(String, Track)>>, SeriesError> {
+/// Every object of each dive as a track of its own, in order of first appearance. With
+/// `min_contrast`, only its crops from frames where it shows that much contrast (see
+/// `eval-detector --min-contrast`), and only objects with two such crops.
+pub fn truth_objects(dirs: &[PathBuf], fps: f64, max_crops: usize, min_contrast: Option<f32>) -> Result<Vec<Vec<(String, Track)>>, SeriesError> {
     dirs.iter()
         .map(|d| {
             let set = CropSet::collect(std::slice::from_ref(d), fps, max_crops)?;
+            let shows: Option<HashMap<(u32, u64), f32>> = match min_contrast {
+                None => None,
+                Some(_) => {
+                    let truth = crate::synth::truth::Truth::load(&d.join("truth.json")).map_err(SeriesError::Data)?;
+                    let frames: Vec<u64> = set.objects.iter().flat_map(|o| o.times.iter().map(|t| t.0)).collect();
+                    Some(crate::novelty::eval::contrasts_of(&truth, d, &frames).map_err(|e| SeriesError::Data(e.to_string()))?)
+                }
+            };
             let mut objs: Vec<(String, Track)> = set
                 .objects
                 .iter()
-                .filter(|o| !o.crops.is_empty())
-                .map(|o| {
-                    let crops: Vec<Crop> = o.crops.iter().zip(&o.times).map(|(rgb, &(frame_index, time_s))| Crop { frame_index, time_s, rgb: rgb.clone(), partial: false }).collect();
-                    let (frame_index, time_s) = o.times[0];
+                .filter_map(|o| {
+                    let id = (o.key % 10_000) as u32;
+                    let keep = |frame: u64| match (&shows, min_contrast) {
+                        (Some(c), Some(min)) => c.get(&(id, frame)).is_some_and(|&v| v >= min),
+                        _ => true,
+                    };
+                    let crops: Vec<Crop> = o.crops.iter().zip(&o.times).filter(|(_, t)| keep(t.0)).map(|(rgb, &(frame_index, time_s))| Crop { frame_index, time_s, rgb: rgb.clone(), partial: false }).collect();
+                    let enough = if min_contrast.is_some() { 2 } else { 1 };
+                    if crops.len() < enough {
+                        return None;
+                    }
+                    let (frame_index, time_s) = (crops[0].frame_index, crops[0].time_s);
                     let b = TrackBox { frame_index, time_s, x0: 0.0, y0: 0.0, x1: 1.0, y1: 1.0, score: 0.0 };
-                    (set.classes[o.class].clone(), Track { id: o.key % 10_000, boxes: vec![b], crops })
+                    Some((set.classes[o.class].clone(), Track { id: o.key % 10_000, boxes: vec![b], crops }))
                 })
                 .collect();
             objs.sort_by(|a, b| a.1.first().time_s.total_cmp(&b.1.first().time_s));

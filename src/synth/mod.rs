@@ -144,9 +144,10 @@ pub fn build_scene(cfg: &SynthConfig) -> Result<Scene, SynthError> {
 
 /// The scene a synth folder's `truth.json` was rendered from, rebuilt from the settings it
 /// records (seed, size, frame rate, length, water, overlay, start time, objects), so that any of
-/// its frames can be rendered again — with or without its objects. The truth does not record
-/// `--classes`: the whole class list is tried, then the classes its objects have; the rebuilt
-/// objects must be the truth's (id, class, pass time), or this is an error.
+/// its frames can be rendered again — with or without its objects. Truth files written before
+/// `class_pool` was recorded do not say `--classes`: the whole class list is tried, then the
+/// classes its objects have in list order; the rebuilt objects must be the truth's (id, class,
+/// pass time), or this is an error.
 pub fn scene_of_truth(truth: &Truth) -> Result<Scene, SynthError> {
     let water = water::WaterType::by_name(&truth.water).ok_or_else(|| SynthError::Invalid(format!("unknown water type '{}'", truth.water)))?;
     let start_unix_s = crate::timefmt::parse_iso8601(&truth.start_time).map_err(|e| SynthError::Invalid(format!("start_time '{}': {e}", truth.start_time)))?;
@@ -168,14 +169,22 @@ pub fn scene_of_truth(truth: &Truth) -> Result<Scene, SynthError> {
     if base.frame_count() != truth.frames {
         return Err(SynthError::Invalid(format!("{} frames at {} fps is not a whole number of the renderer's frames", truth.frames, truth.fps)));
     }
-    let mut present: Vec<usize> = truth.objects.iter().filter_map(|o| objects::class_index(&o.class)).collect();
-    present.sort_unstable();
-    present.dedup();
+    // The pool recorded, or for older truth files: all classes, then the classes present in
+    // their list order (`--classes` given in that order).
+    let pools: Vec<Vec<usize>> = if truth.class_pool.is_empty() {
+        let mut present: Vec<usize> = truth.objects.iter().filter_map(|o| objects::class_index(&o.class)).collect();
+        present.sort_unstable();
+        present.dedup();
+        vec![Vec::new(), present]
+    } else {
+        let pool: Option<Vec<usize>> = truth.class_pool.iter().map(|c| objects::class_index(c)).collect();
+        vec![pool.ok_or_else(|| SynthError::Invalid(format!("class_pool {:?} names a class this version does not have", truth.class_pool)))?]
+    };
     let same = |scene: &Scene| {
         scene.objects.len() == truth.objects.len()
             && scene.objects.iter().zip(&truth.objects).all(|(a, b)| a.id == b.id && a.spec().name == b.class && (a.t0 - b.pass_time_s).abs() < 1e-6)
     };
-    for classes in [Vec::new(), present] {
+    for classes in pools {
         let cfg = SynthConfig { classes, ..base.clone() };
         let scene = build_scene(&cfg)?;
         if same(&scene) {
@@ -393,6 +402,7 @@ fn make_truth(cfg: &SynthConfig, scene: &Scene, mut boxes: Vec<Vec<FrameBox>>, f
         pipe_radius_m: scene.look.pipe_radius as f64,
         rov_speed_m_s: scene.trajectory.speed,
         classes: CLASSES.iter().map(|c| c.name.to_string()).collect(),
+        class_pool: cfg.classes.iter().map(|&i| CLASSES[i].name.to_string()).collect(),
         objects,
     }
 }

@@ -33,6 +33,10 @@ pub struct Truth {
     pub pipe_radius_m: f64,
     pub rov_speed_m_s: f64,
     pub classes: Vec<String>,
+    /// The classes objects were drawn from (`synth --classes`), in the order given; empty when
+    /// all were (and in truth files written before it was recorded).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub class_pool: Vec<String>,
     pub objects: Vec<TruthObject>,
 }
 

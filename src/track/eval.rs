@@ -316,6 +316,7 @@ mod tests {
             pipe_radius_m: 0.5,
             rov_speed_m_s: 0.3,
             classes: vec!["crab".into()],
+            class_pool: Vec::new(),
             objects: objects
                 .into_iter()
                 .map(|(id, boxes)| TruthObject {
