@@ -831,11 +831,7 @@ fn run_eval(args: EvalArgs, quiet: bool) -> Result<ExitCode> {
         }
         det.settings.rarity = (w > 0.0).then_some(w);
     }
-    if let Some(c) = args.min_contrast {
-        if !(c >= 0.0) {
-            bail!("--min-contrast must be 0 or more");
-        }
-    }
+    check_min_contrast(args.min_contrast)?;
     if let Some(low) = args.low {
         if !(0.0..=1.0).contains(&low) {
             bail!("--low must be between 0 and 1");
@@ -970,11 +966,7 @@ fn run_eval_objects(args: EvalObjectsArgs, quiet: bool) -> Result<ExitCode> {
     };
     let temp = std::env::temp_dir().join(format!("vip-review-eval-objects-{}", std::process::id()));
     let work = args.out.clone().unwrap_or_else(|| temp.clone());
-    if let Some(c) = args.min_contrast {
-        if !(c >= 0.0) {
-            bail!("--min-contrast must be 0 or more");
-        }
-    }
+    check_min_contrast(args.min_contrast)?;
     let result = eval_objects(&args.truth, &source, Sampling::Fps(args.fps), args.min_contrast, &work, quiet);
     if args.out.is_none() {
         let _ = std::fs::remove_dir_all(&temp);
@@ -1118,6 +1110,14 @@ fn run_eval_classifier(args: EvalClassifierArgs) -> Result<ExitCode> {
 
 /// A share from 0 up to, not including, 1 (`--critic-trim`: all of a frame left out leaves
 /// nothing to learn from).
+/// `--min-contrast` of the evaluations: 0 or more.
+fn check_min_contrast(c: Option<f32>) -> Result<()> {
+    if c.is_some_and(|c| !(c >= 0.0)) {
+        bail!("--min-contrast must be 0 or more");
+    }
+    Ok(())
+}
+
 fn parse_trim(s: &str) -> Result<f64, String> {
     match s.parse::<f64>() {
         Ok(v) if (0.0..1.0).contains(&v) => Ok(v),
@@ -1237,11 +1237,7 @@ fn run_eval_knowledge(args: EvalKnowledgeArgs) -> Result<ExitCode> {
     if let Some(n) = args.refresh_after {
         settings.refresh_after = n.max(1);
     }
-    if let Some(c) = args.min_contrast {
-        if !(c >= 0.0) {
-            bail!("--min-contrast must be 0 or more");
-        }
-    }
+    check_min_contrast(args.min_contrast)?;
     let dives = truth_objects(&args.truth, args.fps, args.max_crops, args.min_contrast)?;
     println!("series: {} dives, {} objects", dives.len(), dives.iter().map(|d| d.len()).sum::<usize>());
     let ep = Episodes::build(&args.train_truth, args.fps, args.max_crops, settings.svm, EpisodePlan { classifiers: 30, per_classifier: 40, known_share: args.known_share, seed: 1 }, None, None)?;
