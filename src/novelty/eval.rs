@@ -237,10 +237,13 @@ impl EvalSet {
             let class_of: HashMap<u32, String> = truth.objects.iter().map(|o| (o.id, o.class.clone())).collect();
             let area: HashMap<(u32, u64), u32> = truth.objects.iter().flat_map(|o| o.boxes.iter().map(move |b| ((o.id, b.frame), b.area))).collect();
             let first_of_dir = frames.len();
-            let scene = if opts.reference == Reference::CleanRender || opts.min_contrast.is_some() { Some(clean_scene(&truth, dir)?) } else { None };
+            let scene = if opts.reference == Reference::CleanRender { Some(clean_scene(&truth, dir)?) } else { None };
+            let contrast = match opts.min_contrast {
+                Some(_) => Some(contrasts_of(&truth, dir, &truth.mask_frames().collect::<Vec<_>>())?),
+                None => None,
+            };
             // Against renders, frames are decoded at full size and both scaled alike.
-            let size = (opts.reference == Reference::Model).then_some((cfg.width as u32, cfg.height as u32));
-            let overlay = overlay_pixels(&truth);
+            let size = scene.is_none().then_some((cfg.width as u32, cfg.height as u32));
             let ingest_opts = IngestOptions { sampling: Sampling::Every(truth.mask_every), size, ..Default::default() };
             let mut src = ingest::open(&video, &ingest_opts).map_err(|e| data(e.to_string()))?;
             let mut batch = Vec::new();
@@ -252,36 +255,23 @@ impl EvalSet {
                 if batch.len() == 16 || (next.is_none() && !batch.is_empty()) {
                     let imgs: Vec<TrainImage> = batch.iter().map(|f| TrainImage::from_frame(f, cfg.width, cfg.height)).collect();
                     let refs: Vec<&TrainImage> = imgs.iter().collect();
-                    // Each frame rendered again: without its objects, and the contrast of each
-                    // of them (None without a scene).
-                    let renders: Vec<(Option<TrainImage>, Option<HashMap<u32, f32>>)> = match &scene {
-                        None => batch.iter().map(|_| (None, None)).collect(),
+                    let maps = match &scene {
+                        None => det.difference_maps(&refs)?,
                         Some(scene) => {
+                            // Each frame rendered again without its objects.
                             use rayon::prelude::*;
                             scene.forget_ground_before(scene.pose_at(batch[0].index).s - 4.0);
-                            batch
+                            let cleans: Vec<TrainImage> = batch
                                 .par_iter()
                                 .map(|f| {
-                                    let clean = scene.render(f.index, false).rgb;
-                                    let contrast = opts.min_contrast.map(|_| object_contrast(&scene.render(f.index, true), &clean, &overlay));
-                                    let image = (opts.reference == Reference::CleanRender).then(|| {
-                                        let clean = crate::ingest::Frame { index: f.index, time_s: f.time_s, width: f.width, height: f.height, rgb: clean };
-                                        TrainImage::from_frame(&clean, cfg.width, cfg.height)
-                                    });
-                                    (image, contrast)
+                                    let clean = crate::ingest::Frame { index: f.index, time_s: f.time_s, width: f.width, height: f.height, rgb: scene.render(f.index, false).rgb };
+                                    TrainImage::from_frame(&clean, cfg.width, cfg.height)
                                 })
-                                .collect()
+                                .collect();
+                            imgs.iter().zip(&cleans).map(|(i, c)| det.difference_between(i, c)).collect::<Result<Vec<Map>, _>>()?
                         }
                     };
-                    let maps = match opts.reference {
-                        Reference::Model => det.difference_maps(&refs)?,
-                        Reference::CleanRender => imgs
-                            .iter()
-                            .zip(&renders)
-                            .map(|(i, (c, _))| det.difference_between(i, c.as_ref().expect("a clean render of every frame")))
-                            .collect::<Result<Vec<Map>, _>>()?,
-                    };
-                    for ((f, diff), (_, contrast)) in batch.drain(..).zip(maps).zip(renders) {
+                    for (f, diff) in batch.drain(..).zip(maps) {
                         let (tw, th, ids) = read_mask(&dir.join(Truth::mask_name(f.index))).map_err(data)?;
                         if (tw, th) != truth_size {
                             return Err(data(format!("{}: mask size {tw}x{th}, truth says {}x{}", dir.display(), truth_size.0, truth_size.1)));
@@ -290,7 +280,7 @@ impl EvalSet {
                         present.sort_unstable();
                         present.dedup();
                         let shows = |id: u32| match (&contrast, opts.min_contrast) {
-                            (Some(c), Some(min)) => c.get(&id).is_some_and(|&c| c >= min),
+                            (Some(c), Some(min)) => c.get(&(id, f.index)).is_some_and(|&c| c >= min),
                             _ => true,
                         };
                         let visible: Vec<u32> = present.iter().copied().filter(|&id| area.get(&(id, f.index)).copied().unwrap_or(0) >= MIN_VISIBLE_PX && shows(id)).collect();
