@@ -526,12 +526,32 @@ struct SynthArgs {
 }
 
 fn main() -> ExitCode {
+    one_malloc_arena();
     let cli = Cli::parse();
     match run(cli) {
         Ok(code) => code,
         Err(e) => {
             eprintln!("error: {e:#}");
             ExitCode::from(1)
+        }
+    }
+}
+
+/// glibc's malloc gives each thread that allocates an arena of its own (up to eight per core):
+/// frames pass from the decoder's thread to rayon's and the tracker's, and the review's peak
+/// grew with the video's length much more than its heap (+11 MB over the hour: `heaptrack`).
+/// One arena (`/usr/bin/time -v vip-review long.mp4 --out r --model models/default.safetensors
+/// --no-knowledge`): peak RSS of the 10-minute clip 154.2, 156.6, 153.8 MB → 149.7, 149.5,
+/// 149.7 MB; of the 60-minute clip 197.8, 196.7 MB (+27 %) → 168.6, 171.7, 172.6 MB (+14 %);
+/// wall time within the runs' spread at 10 minutes, 2:10 → 2:13–2:18 for the hour; `cargo
+/// bench --bench review` 571 video frames/s against 564 with glibc's default (README, *Speed
+/// and memory*). A `MALLOC_ARENA_MAX` in the environment is left to glibc.
+fn one_malloc_arena() {
+    #[cfg(all(target_os = "linux", target_env = "gnu"))]
+    if std::env::var_os("MALLOC_ARENA_MAX").is_none() {
+        // SAFETY: mallopt only sets a malloc parameter; called before any other thread exists.
+        unsafe {
+            libc::mallopt(libc::M_ARENA_MAX, 1);
         }
     }
 }
