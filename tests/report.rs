@@ -484,7 +484,10 @@ fn the_pages_work_in_a_real_browser_from_file_urls_without_network() {
     let n = objects.iter().filter(|o| o.class.as_deref() == first_class.as_str()).count();
     assert!(n > 0, "{first_class}");
     assert_eq!(d.js(visible), n, "class link {first_class}");
-    // Click through to an object's page from the gallery.
+    // Click through to an object's page from the gallery: its first card, by video and start
+    // (not necessarily object 1: tracks are numbered as they close, and one that began earlier
+    // can close later, as on the sample since the tracker's near rule).
+    let first = objects.iter().min_by(|a, b| a.video_id.cmp(&b.video_id).then(a.start_s.total_cmp(&b.start_s))).unwrap();
     d.go(&index);
     let card = d.cmd("POST", "/element", Some(serde_json::json!({"using": "css selector", "value": "#gallery .card a"})));
     let id = card.as_object().unwrap().values().next().unwrap().as_str().unwrap().to_string();
@@ -497,12 +500,13 @@ fn the_pages_work_in_a_real_browser_from_file_urls_without_network() {
         std::thread::sleep(Duration::from_millis(100));
         url = d.cmd("GET", "/url", None);
     }
-    assert!(url.as_str().unwrap().ends_with("objects/00001/index.html"), "{url}");
+    assert!(url.as_str().unwrap().ends_with(&format!("{}/index.html", first.folder)), "{url} is not object {}'s page", first.id);
     assert_eq!(d.severe_logs(), Vec::<String>::new(), "console errors on the object page");
     assert_eq!(d.js(broken), 0, "broken images on the object page");
-    let crops = store.crops(1).unwrap().len();
+    let crops = store.crops(first.id).unwrap().len();
     assert_eq!(d.js("return document.querySelectorAll('.crops img').length"), crops);
-    assert_eq!(d.js("return document.querySelectorAll('#trace tr').length"), store.steps(1).unwrap().len() + if store.steps(1).unwrap().is_empty() { 0 } else { 1 });
+    let steps = store.steps(first.id).unwrap().len();
+    assert_eq!(d.js("return document.querySelectorAll('#trace tr').length"), steps + if steps == 0 { 0 } else { 1 });
     assert!(d.js("return document.getElementById('position').textContent").as_str().unwrap().contains("° N"));
     d.screenshot(&out.join("report-object.png"));
 }
