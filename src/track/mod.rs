@@ -469,14 +469,31 @@ impl Tracker {
 
 /// How far an object moved from box `a` to box `b` in a `size` picture: per axis, the centre's
 /// motion, or for a box cut by the picture's edge (entering or leaving) the motion of its other
-/// side, since the centre of a cut box lags the object.
+/// side, since the centre of a cut box lags the object; where the two sides moved in opposite
+/// directions, the smaller of their motions.
 fn displacement(a: &TrackBox, b: &TrackBox, size: (f64, f64)) -> (f64, f64) {
     let axis = |a0: f64, a1: f64, b0: f64, b1: f64, len: f64| {
         let (low, high) = (a0 <= 0.5 || b0 <= 0.5, a1 >= len - 0.5 || b1 >= len - 0.5);
         match (low, high) {
             (true, false) => b1 - a1,
             (false, true) => b0 - a0,
-            _ => (b0 + b1 - a0 - a1) / 2.0,
+            _ => {
+                // Sides moving apart or together: the box gained or lost a piece of the object
+                // (a new object's pieces united in one frame, one of them not seen in the next),
+                // and the centre moved with the piece; the side that moved least stayed on the
+                // same part. Found on the sample: a piece 22 px beside the first box of metal
+                // debris threw its velocity off and the debris became two tracks.
+                let (d0, d1) = (b0 - a0, b1 - a1);
+                if d0 * d1 < 0.0 {
+                    if d0.abs() < d1.abs() {
+                        d0
+                    } else {
+                        d1
+                    }
+                } else {
+                    (d0 + d1) / 2.0
+                }
+            }
         }
     };
     (axis(a.x0, a.x1, b.x0, b.x1, size.0), axis(a.y0, a.y1, b.y0, b.y1, size.1))
@@ -693,6 +710,23 @@ mod tests {
         let tracks = t.finish();
         assert_eq!(tracks.len(), 2);
         assert!(tracks.iter().all(|t| t.boxes.len() == 4));
+    }
+
+    #[test]
+    fn a_new_object_s_pieces_united_do_not_throw_its_velocity_off() {
+        // From the sample (metal debris, frames 305–320): a new object's first box was two
+        // pieces united; the next frame saw one. The velocity from the centres (+15 px across,
+        // against the object's −8) put the prediction beside the third box, and the debris
+        // became two tracks. The object moves on its own here (−8, +20 a step), so the camera's
+        // shift (none) does not predict it either.
+        let mut t = Tracker::new(TrackerParams::default());
+        let steps: [&[(u32, u32, u32, u32)]; 4] = [&[(182, 25, 206, 41), (228, 27, 252, 48)], &[(220, 47, 244, 68)], &[(212, 67, 236, 88)], &[(204, 87, 228, 108)]];
+        for (k, boxes) in steps.iter().enumerate() {
+            let i = 305 + 5 * k as u64;
+            let _ = t.push(&frame(i, 640, 480, 0), &scored(i, boxes), None);
+        }
+        let tracks = t.finish();
+        assert_eq!(tracks.iter().map(|t| t.boxes.len()).collect::<Vec<_>>(), vec![4]);
     }
 
     #[test]
