@@ -307,7 +307,7 @@ impl Tracker {
                 used[bi] = true;
             }
         }
-        // Fragments: unmatched boxes near a matched track's box, or inside the box it
+        // Fragments: unmatched boxes near a matched track's box, or overlapping the box it
         // was predicted at (the union of its last frame's boxes), join it.
         for (bi, b) in boxes.iter().enumerate() {
             if used[bi] {
