@@ -15,6 +15,7 @@ use serde::Serialize;
 
 use super::eval::{CropSet, EvalError};
 use super::knowledge::{Knowledge, KnowledgeError, KnowledgeSettings, Policy};
+use crate::novelty::eval::Showing;
 use crate::track::{Crop, Track, TrackBox};
 
 #[derive(Debug, thiserror::Error)]
@@ -72,12 +73,12 @@ pub fn truth_objects(dirs: &[PathBuf], fps: f64, max_crops: usize, min_contrast:
     dirs.iter()
         .map(|d| {
             let set = CropSet::collect(std::slice::from_ref(d), fps, max_crops)?;
-            let shows: Option<HashMap<(u32, u64), f32>> = match min_contrast {
+            let showing = match min_contrast {
                 None => None,
-                Some(_) => {
+                Some(min) => {
                     let truth = crate::synth::truth::Truth::load(&d.join("truth.json")).map_err(SeriesError::Data)?;
                     let frames: Vec<u64> = set.objects.iter().flat_map(|o| o.times.iter().map(|t| t.0)).collect();
-                    Some(crate::novelty::eval::contrasts_of(&truth, d, &frames).map_err(|e| SeriesError::Data(e.to_string()))?)
+                    Some(Showing::of(&truth, d, &frames, min).map_err(|e| SeriesError::Data(e.to_string()))?)
                 }
             };
             let mut objs: Vec<(String, Track)> = set
@@ -85,12 +86,9 @@ pub fn truth_objects(dirs: &[PathBuf], fps: f64, max_crops: usize, min_contrast:
                 .iter()
                 .filter_map(|o| {
                     let id = (o.key % 10_000) as u32;
-                    let keep = |frame: u64| match (&shows, min_contrast) {
-                        (Some(c), Some(min)) => c.get(&(id, frame)).is_some_and(|&v| v >= min),
-                        _ => true,
-                    };
+                    let keep = |frame: u64| showing.as_ref().is_none_or(|s| s.shows(id, frame));
                     let crops: Vec<Crop> = o.crops.iter().zip(&o.times).filter(|(_, t)| keep(t.0)).map(|(rgb, &(frame_index, time_s))| Crop { frame_index, time_s, rgb: rgb.clone(), partial: false }).collect();
-                    let enough = if min_contrast.is_some() { 2 } else { 1 };
+                    let enough = if showing.is_some() { 2 } else { 1 };
                     if crops.len() < enough {
                         return None;
                     }

@@ -173,6 +173,24 @@ pub fn contrasts_of(truth: &Truth, dir: &std::path::Path, frames: &[u64]) -> Res
     Ok(out)
 }
 
+/// Where the objects of a synth folder show at least a contrast (`--min-contrast`): their
+/// [`contrasts_of`] the frames asked for, held against it.
+pub struct Showing {
+    contrast: HashMap<(u32, u64), f32>,
+    min: f32,
+}
+
+impl Showing {
+    pub fn of(truth: &Truth, dir: &std::path::Path, frames: &[u64], min: f32) -> Result<Self, NoveltyError> {
+        Ok(Showing { contrast: contrasts_of(truth, dir, frames)?, min })
+    }
+
+    /// Whether object `id` shows at least the contrast in frame `frame` (one of those asked for).
+    pub fn shows(&self, id: u32, frame: u64) -> bool {
+        self.contrast.get(&(id, frame)).is_some_and(|&c| c >= self.min)
+    }
+}
+
 /// The scene of a synth folder, checked to reproduce its first mask exactly.
 fn clean_scene(truth: &Truth, dir: &std::path::Path) -> Result<crate::synth::render::Scene, NoveltyError> {
     let data = |e: String| NoveltyError::Data(format!("{}: {e}", dir.display()));
@@ -238,10 +256,7 @@ impl EvalSet {
             let area: HashMap<(u32, u64), u32> = truth.objects.iter().flat_map(|o| o.boxes.iter().map(move |b| ((o.id, b.frame), b.area))).collect();
             let first_of_dir = frames.len();
             let scene = if opts.reference == Reference::CleanRender { Some(clean_scene(&truth, dir)?) } else { None };
-            let contrast = match opts.min_contrast {
-                Some(_) => Some(contrasts_of(&truth, dir, &truth.mask_frames().collect::<Vec<_>>())?),
-                None => None,
-            };
+            let showing = opts.min_contrast.map(|min| Showing::of(&truth, dir, &truth.mask_frames().collect::<Vec<_>>(), min)).transpose()?;
             // Against renders, frames are decoded at full size and both scaled alike.
             let size = scene.is_none().then_some((cfg.width as u32, cfg.height as u32));
             let ingest_opts = IngestOptions { sampling: Sampling::Every(truth.mask_every), size, ..Default::default() };
@@ -279,10 +294,7 @@ impl EvalSet {
                         let mut present: Vec<u32> = ids.iter().filter(|&&v| v != 0).map(|&v| v as u32).collect();
                         present.sort_unstable();
                         present.dedup();
-                        let shows = |id: u32| match (&contrast, opts.min_contrast) {
-                            (Some(c), Some(min)) => c.get(&(id, f.index)).is_some_and(|&c| c >= min),
-                            _ => true,
-                        };
+                        let shows = |id: u32| showing.as_ref().is_none_or(|s| s.shows(id, f.index));
                         let visible: Vec<u32> = present.iter().copied().filter(|&id| area.get(&(id, f.index)).copied().unwrap_or(0) >= MIN_VISIBLE_PX && shows(id)).collect();
                         for &id in &visible {
                             objects.insert((k, id), class_of.get(&id).cloned().unwrap_or_default());

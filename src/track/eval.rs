@@ -15,7 +15,7 @@ use std::path::{Path, PathBuf};
 
 use super::{Track, TrackBox, Tracker, TrackerParams};
 use crate::ingest::{IngestError, IngestOptions, Sampling};
-use crate::novelty::eval::MIN_VISIBLE_PX;
+use crate::novelty::eval::{Showing, MIN_VISIBLE_PX};
 use crate::novelty::infer::ScoredFrame;
 use crate::novelty::mask::Detection;
 use crate::review::{review_with, DetectorChoice, ReviewConfig, ReviewError, Sink};
@@ -228,8 +228,8 @@ pub fn eval_objects(dirs: &[PathBuf], source: &BoxSource, sampling: Sampling, mi
             None => score_tracks(&truth, &analysed, &tracks),
             Some(min) => {
                 let frames: Vec<u64> = analysed.iter().copied().collect();
-                let contrast = crate::novelty::eval::contrasts_of(&truth, dir, &frames).map_err(|e| EvalError::Truth(e.to_string()))?;
-                score_tracks_where(&truth, &analysed, &tracks, |id, frame| contrast.get(&(id, frame)).is_some_and(|&c| c >= min))
+                let showing = Showing::of(&truth, dir, &frames, min).map_err(|e| EvalError::Truth(e.to_string()))?;
+                score_tracks_where(&truth, &analysed, &tracks, |id, frame| showing.shows(id, frame))
             }
         };
         out.push(DiveObjects { dir: dir.clone(), analysed_frames: analysed.len(), scores });
