@@ -301,8 +301,9 @@ struct EvalClassifierArgs {
     #[arg(long, default_value_t = 0.01)]
     gamma: f64,
     /// Features the grid search and the accuracy-against-classes curve use: compact (167, the
-    /// cell-grid HOG), radial (71, rotation-invariant gradients; the review's) or pixels16.
-    #[arg(long, default_value = "radial", value_parser = ["compact", "radial", "pixels16"])]
+    /// cell-grid HOG), radial (71, rotation-invariant gradients), sized (73, radial and the
+    /// box's size; the review's) or pixels16.
+    #[arg(long, default_value = "sized", value_parser = ["compact", "radial", "sized", "pixels16"])]
     features: String,
     /// Grid-search C and gamma by 3-fold cross-validation over the training objects.
     #[arg(long)]
@@ -1079,7 +1080,8 @@ fn run_eval_classifier(args: EvalClassifierArgs) -> Result<ExitCode> {
     let chosen = match args.features.as_str() {
         "compact" => FeatureKind::Compact,
         "pixels16" => FeatureKind::Pixels16,
-        _ => FeatureKind::Radial,
+        "radial" => FeatureKind::Radial,
+        _ => FeatureKind::Sized,
     };
     let mut json = serde_json::Map::new();
     let mut grid_rows = Vec::new();
@@ -1103,7 +1105,7 @@ fn run_eval_classifier(args: EvalClassifierArgs) -> Result<ExitCode> {
     }
     println!("{:<34} {:>9} {:>9} {:>8} {:>10} {:>6}", "features (held-out objects)", "crops", "objects", "train s", "ms/crop", "SVs");
     let mut rows = Vec::new();
-    for (kind, name) in [(FeatureKind::Compact, "compact (167: colour, HOG, shape)"), (FeatureKind::Radial, "radial (71: colour, turn-free HOG, shape)"), (FeatureKind::Pixels16, "pixels 16x16 (768)")] {
+    for (kind, name) in [(FeatureKind::Compact, "compact (167: colour, HOG, shape)"), (FeatureKind::Radial, "radial (71: colour, turn-free HOG, shape)"), (FeatureKind::Sized, "sized (73: radial and box size)"), (FeatureKind::Pixels16, "pixels 16x16 (768)")] {
         let a = accuracy(&set, &train, &test, &all, kind, settings)?;
         println!("{:<34} {:>8.1}% {:>8.1}% {:>8.2} {:>10.3} {:>6}", name, 100.0 * a.crops, 100.0 * a.objects, a.train_s, a.predict_ms, a.support_vectors);
         rows.push(serde_json::json!({"features": format!("{kind:?}"), "accuracy": a}));

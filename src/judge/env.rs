@@ -12,7 +12,7 @@ use rayon::prelude::*;
 use serde::Serialize;
 
 use super::eval::CropSet;
-use super::features::features;
+use super::features::{object_feature_weights, object_features};
 use super::svm::{Classifier, Judgement, Sample, SvmError, SvmSettings};
 use crate::rng::Rng;
 
@@ -109,7 +109,7 @@ impl Environment {
             .objects
             .par_iter()
             .filter(|o| o.crops.len() >= 2)
-            .map(|o| ObjectSequence { key: o.key, class: o.class, features: o.crops.iter().map(|c| features(c)).collect() })
+            .map(|o| ObjectSequence { key: o.key, class: o.class, features: o.crops.iter().zip(&o.sizes).map(|(c, &size)| object_features(c, size)).collect() })
             .collect();
         objects.sort_by_key(|o| (o.class, o.key));
         let mut roles = Vec::with_capacity(objects.len());
@@ -150,7 +150,7 @@ impl Environment {
             }
         }
         let names: Vec<String> = pool.iter().map(|&c| self.classes[c].clone()).collect();
-        Ok((Classifier::train(&names, &samples, self.settings)?, pool))
+        Ok((Classifier::train_weighted(&names, &samples, self.settings, &object_feature_weights())?, pool))
     }
 
     /// `classifiers` random classifiers, each judging `per_classifier` objects of `role`, the
@@ -229,7 +229,7 @@ mod tests {
                         v
                     })
                     .collect();
-                objects.push(ObjectCrops { key: class as u64 * 100 + individual, class, crops, times: vec![(0, 0.0); 4] });
+                objects.push(ObjectCrops { key: class as u64 * 100 + individual, class, crops, times: vec![(0, 0.0); 4], sizes: vec![[0.1, 0.1]; 4] });
             }
         }
         CropSet { classes: ["red", "green", "blue", "yellow"].map(String::from).to_vec(), objects }

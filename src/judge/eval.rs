@@ -9,13 +9,13 @@ use std::time::Instant;
 
 use serde::Serialize;
 
-use super::features::{features, features_with, Gradients};
+use super::features::{features, features_with, object_feature_weights, object_features, Gradients};
 use super::svm::{Classifier, Sample, SvmError, SvmSettings};
 use crate::ingest::{IngestError, IngestOptions, Sampling};
 use crate::rng::Rng;
 use crate::synth::truth::Truth;
 use crate::track::eval::visible_boxes_where;
-use crate::track::{crop, TrackBox, CROP_SIZE};
+use crate::track::{box_size, crop, TrackBox, CROP_SIZE};
 
 /// Crops of one object.
 #[derive(Clone, Debug)]
@@ -26,6 +26,8 @@ pub struct ObjectCrops {
     pub crops: Vec<Vec<u8>>,
     /// Frame index and time of each crop.
     pub times: Vec<(u64, f64)>,
+    /// Each crop's box size ([`crate::track::box_size`]).
+    pub sizes: Vec<[f64; 2]>,
 }
 
 /// Crops of every object of some synth folders.
@@ -55,15 +57,26 @@ pub enum FeatureKind {
     Compact,
     /// The crop's pixels at 16×16 (768): the raw-pixel baseline, shrunk to be trainable.
     Pixels16,
-    /// [`features`], the review's: rotation-invariant gradients (71).
+    /// [`features`]: rotation-invariant gradients (71), appearance alone.
     Radial,
+    /// [`object_features`], the review's: [`FeatureKind::Radial`] and the box's size (73).
+    Sized,
 }
 
 impl FeatureKind {
-    pub fn vector(self, rgb: &[u8]) -> Vec<f64> {
+    /// The classifier's per-feature weights for this kind (empty: all 1).
+    pub fn weights(self) -> Vec<f64> {
+        match self {
+            FeatureKind::Sized => object_feature_weights(),
+            _ => Vec::new(),
+        }
+    }
+
+    pub fn vector(self, rgb: &[u8], box_size: [f64; 2]) -> Vec<f64> {
         match self {
             FeatureKind::Compact => features_with(rgb, Gradients::Cells),
             FeatureKind::Radial => features(rgb),
+            FeatureKind::Sized => object_features(rgb, box_size),
             FeatureKind::Pixels16 => {
                 let k = CROP_SIZE / 16;
                 let mut v = Vec::with_capacity(16 * 16 * 3);
@@ -101,13 +114,13 @@ impl CropSet {
                 let under = truth.overlay_regions.iter().any(|r| b.x0 < r[2] && r[0] < b.x1 && b.y0 < r[3] && r[1] < b.y1);
                 !cut && !under
             });
-            let mut crops: HashMap<u32, Vec<(Vec<u8>, (u64, f64))>> = HashMap::new();
+            let mut crops: HashMap<u32, Vec<(Vec<u8>, (u64, f64), [f64; 2])>> = HashMap::new();
             let ingest = IngestOptions { sampling: Sampling::Fps(fps), ..IngestOptions::default() };
             let mut source = crate::ingest::open(&dir.join("video.mp4"), &ingest)?;
             while let Some(f) = source.next_frame()? {
                 for (id, b) in boxes.get(&f.index).into_iter().flatten() {
                     let tb = TrackBox { frame_index: b.frame, time_s: f.time_s, x0: b.x0 as f64, y0: b.y0 as f64, x1: b.x1 as f64, y1: b.y1 as f64, score: 0.0 };
-                    crops.entry(*id).or_default().push((crop(&f, &tb, (1.0, 1.0)), (f.index, f.time_s)));
+                    crops.entry(*id).or_default().push((crop(&f, &tb, (1.0, 1.0)), (f.index, f.time_s), box_size(&tb, truth.width as f64)));
                 }
             }
             for o in &truth.objects {
@@ -123,8 +136,13 @@ impl CropSet {
                         classes.len() - 1
                     }
                 };
-                let (crops, times) = c.into_iter().unzip();
-                objects.push(ObjectCrops { key: d as u64 * 10_000 + o.id as u64, class, crops, times });
+                let (mut crops, mut times, mut sizes) = (Vec::new(), Vec::new(), Vec::new());
+                for (rgb, t, size) in c {
+                    crops.push(rgb);
+                    times.push(t);
+                    sizes.push(size);
+                }
+                objects.push(ObjectCrops { key: d as u64 * 10_000 + o.id as u64, class, crops, times, sizes });
             }
         }
         Ok(CropSet { classes, objects })
@@ -169,8 +187,11 @@ impl CropSet {
             let class = classes.len();
             classes.push(format!("{}#{}", self.classes[o.class], o.key));
             for part in 0..parts {
-                let (crops, times) = o.crops.iter().zip(&o.times).enumerate().filter(|(i, _)| i % parts == part).map(|(_, (c, t))| (c.clone(), *t)).unzip();
-                objects.push(ObjectCrops { key: o.key * 10 + part as u64, class, crops, times });
+                let mine = |i: &usize| i % parts == part;
+                let crops = o.crops.iter().enumerate().filter(|(i, _)| mine(i)).map(|(_, c)| c.clone()).collect();
+                let times = o.times.iter().enumerate().filter(|(i, _)| mine(i)).map(|(_, t)| *t).collect();
+                let sizes = o.sizes.iter().enumerate().filter(|(i, _)| mine(i)).map(|(_, s)| *s).collect();
+                objects.push(ObjectCrops { key: o.key * 10 + part as u64, class, crops, times, sizes });
                 part_of.push(part);
             }
         }
@@ -195,8 +216,8 @@ fn samples(objects: &[&ObjectCrops], classes: &[usize], kind: FeatureKind) -> Ve
     let mut out = Vec::new();
     for o in objects {
         let Some(c) = classes.iter().position(|&k| k == o.class) else { continue };
-        for rgb in &o.crops {
-            out.push(Sample { x: kind.vector(rgb), class: c, group: o.key });
+        for (rgb, &size) in o.crops.iter().zip(&o.sizes) {
+            out.push(Sample { x: kind.vector(rgb, size), class: c, group: o.key });
         }
     }
     out
@@ -220,15 +241,15 @@ pub fn accuracy(set: &CropSet, train: &[&ObjectCrops], test: &[&ObjectCrops], cl
     let tr = samples(train, classes, kind);
     let names: Vec<String> = classes.iter().map(|&k| set.classes[k].clone()).collect();
     let t = Instant::now();
-    let clf = Classifier::train(&names, &tr, s)?;
+    let clf = Classifier::train_weighted(&names, &tr, s, &kind.weights())?;
     let train_s = t.elapsed().as_secs_f64();
     let (mut right, mut n, mut obj_right, mut obj_n) = (0usize, 0usize, 0usize, 0usize);
     let t = Instant::now();
     for o in test {
         let Some(c) = classes.iter().position(|&k| k == o.class) else { continue };
         let mut mean = vec![0.0; classes.len()];
-        for rgb in &o.crops {
-            let j = clf.judge(&kind.vector(rgb));
+        for (rgb, &size) in o.crops.iter().zip(&o.sizes) {
+            let j = clf.judge(&kind.vector(rgb, size));
             right += (j.class == c) as usize;
             n += 1;
             for (m, p) in mean.iter_mut().zip(&j.probabilities) {
@@ -301,7 +322,7 @@ mod tests {
 
     #[test]
     fn individuals_make_each_object_a_class_with_its_crops_dealt_in_turn() {
-        let obj = |key: u64, class: usize, n: usize| ObjectCrops { key, class, crops: (0..n).map(|i| vec![i as u8; 3]).collect(), times: (0..n).map(|i| (i as u64, i as f64)).collect() };
+        let obj = |key: u64, class: usize, n: usize| ObjectCrops { key, class, crops: (0..n).map(|i| vec![i as u8; 3]).collect(), times: (0..n).map(|i| (i as u64, i as f64)).collect(), sizes: (0..n).map(|i| [i as f64, 0.0]).collect() };
         let kinds = CropSet { classes: vec!["crab".into(), "tyre".into()], objects: vec![obj(7, 0, 5), obj(3, 1, 4), obj(9, 0, 1), obj(5, 0, 2)] };
         let (set, part) = kinds.individuals(2);
         // The one-crop object is left out; classes in key order, each with its two sequences.
@@ -312,6 +333,7 @@ mod tests {
         assert_eq!(set.objects[4].crops, vec![vec![0u8; 3], vec![2; 3], vec![4; 3]]);
         assert_eq!(set.objects[5].crops, vec![vec![1u8; 3], vec![3; 3]]);
         assert_eq!(set.objects[5].times, vec![(1, 1.0), (3, 3.0)]);
+        assert_eq!(set.objects[5].sizes, vec![[1.0, 0.0], [3.0, 0.0]]);
         // Three sequences need three crops: object 5 (two) is left out.
         assert_eq!(kinds.individuals(3).0.classes, vec!["tyre#3", "crab#7"]);
         // Two of the three classes, renumbered, their objects kept.

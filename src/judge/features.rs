@@ -25,6 +25,33 @@ use crate::track::CROP_SIZE;
 /// Length of [`features`]' output.
 pub const FEATURES: usize = 9 + 12 + 8 + 32 + 10;
 
+/// Length of [`object_features`]: a crop's [`FEATURES`] and the size of its box (2).
+pub const OBJECT_FEATURES: usize = FEATURES + 2;
+
+/// How much each of the two size features counts in the classifier's distance against one
+/// (standardised) appearance feature. Size tells kinds apart where appearance does not (a soda
+/// can and a tyre are both a dark round thing in turbid water): on the two three-dive series
+/// (179 objects), `cargo run --release --example one_shot -- --size W`'s known/new AUROC of
+/// the nearest individual went 0.615 (appearance alone) → 0.646 (W 2), 0.679 (4), 0.692 (6),
+/// 0.695 (8), 0.689 (12); on cls-1…6 0.652 → 0.695 (4), 0.696 (6), 0.692 (8); size alone 0.631.
+pub const SIZE_WEIGHT: f64 = 5.0;
+
+/// The classifier's input for one view of an object: the crop's appearance ([`features`]) and
+/// the log of its box's size in the picture ([`crate::track::box_size`]).
+pub fn object_features(rgb: &[u8], box_size: [f64; 2]) -> Vec<f64> {
+    let mut f = features(rgb);
+    f.extend(box_size.map(|v| v.max(1e-4).ln()));
+    f
+}
+
+/// Per-dimension weights of [`object_features`] for the classifier (appearance 1, size
+/// [`SIZE_WEIGHT`]).
+pub fn object_feature_weights() -> Vec<f64> {
+    let mut w = vec![1.0; FEATURES];
+    w.extend([SIZE_WEIGHT; 2]);
+    w
+}
+
 /// How gradients are described.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Gradients {
@@ -316,5 +343,43 @@ mod tests {
         let dist: f64 = a[6..29].iter().zip(&b[6..29]).map(|(x, y)| (x - y).powi(2)).sum::<f64>().sqrt();
         assert!(dist < 0.05, "histograms moved by {dist}: {:?} vs {:?}", &a[6..29], &b[6..29]);
         assert!((a[9..21].iter().sum::<f64>() - 1.0).abs() < 1e-9);
+    }
+
+    /// Two kinds that look the same in their crops (a crop is scaled to 64 × 64 whatever the
+    /// object's size) are told apart by the size of their boxes: a soda can and a tyre in
+    /// turbid water are both a dark round thing.
+    #[test]
+    fn objects_that_look_alike_are_told_apart_by_their_size() {
+        use crate::judge::svm::{Classifier, Sample, SvmSettings};
+        use crate::rng::Rng;
+        let seabed = [40u8, 110, 100];
+        let mut rng = Rng::new(3);
+        let mut view = |big: bool| {
+            let rgb: Vec<u8> = crop(|x, y| if (x as f64 - 32.0).hypot(y as f64 - 32.0) < 20.0 { [30, 30, 32] } else { seabed })
+                .into_iter()
+                .map(|v| (v as f64 + rng.range(-10.0, 10.0)).clamp(0.0, 255.0) as u8)
+                .collect();
+            let side = if big { 0.12 } else { 0.03 } * rng.range(0.85, 1.15);
+            (rgb, [side, side])
+        };
+        let mut samples = Vec::new();
+        let mut held = Vec::new();
+        for i in 0..40 {
+            let big = i % 2 == 1;
+            let (rgb, size) = view(big);
+            let s = Sample { x: object_features(&rgb, size), class: big as usize, group: i };
+            if i < 30 { samples.push(s) } else { held.push(s) }
+        }
+        assert_eq!(samples[0].x.len(), OBJECT_FEATURES);
+        let names = ["soda-can".to_string(), "tyre".to_string()];
+        let clf = Classifier::train_weighted(&names, &samples, SvmSettings::default(), &object_feature_weights()).unwrap();
+        for s in &held {
+            assert_eq!(clf.judge(&s.x).class, s.class, "a view of the {}", names[s.class]);
+        }
+        // Appearance alone cannot tell them apart: no better than chance on the held views.
+        let strip = |s: &Sample| Sample { x: s.x[..FEATURES].to_vec(), class: s.class, group: s.group };
+        let flat = Classifier::train(&names, &samples.iter().map(strip).collect::<Vec<_>>(), SvmSettings::default()).unwrap();
+        let right = held.iter().filter(|s| flat.judge(&s.x[..FEATURES]).class == s.class).count();
+        assert!(right <= 7, "{right} of 10 by appearance alone");
     }
 }

@@ -14,14 +14,20 @@ use std::time::Instant;
 use serde::Serialize;
 
 use super::env::state;
-use super::features::{features, FEATURES};
+use super::features::{features, object_feature_weights, object_features, OBJECT_FEATURES};
 use super::stop_rule::{greedy, DenseBaseline, StopRule, ThresholdRule, KNOWN, LOOK};
 use super::svm::{Classifier, Judgement, Sample, SvmError, SvmSettings};
 use crate::store::{KnowledgeStore, StoreError, StoredCrop};
 use crate::track::{Track, CROP_SIZE};
 
 /// Bumped when [`features`] changes: stored features of another version are recomputed.
-pub const FEATURES_VERSION: &str = "3";
+pub const FEATURES_VERSION: &str = "4";
+
+/// The box size given to crops stored before the library recorded it (features version 3 and
+/// earlier): about the median of the synth objects' boxes at 640×480 (√(w·h) 0.08 and the
+/// longer side 0.10 of the picture's width). Such a class judges by appearance as before, with
+/// a middling size; its kind's next objects add crops with their own.
+pub const UNRECORDED_BOX_SIZE: [f64; 2] = [0.08, 0.10];
 
 #[derive(Debug, thiserror::Error)]
 pub enum KnowledgeError {
@@ -91,6 +97,8 @@ struct LibClass {
 
 /// A crop's features less those of a plain crop the mean colour of its outer ring: what the
 /// object adds to the seabed around it, comparable between objects seen on different ground.
+/// Appearance only: of [`object_features`] the first [`super::features::FEATURES`] (the box's
+/// size has no plain-crop counterpart).
 pub fn added_features(rgb: &[u8], feats: &[f64]) -> Vec<f64> {
     let n = CROP_SIZE;
     let ring = 4;
@@ -226,6 +234,7 @@ fn stored_crops(l: &Lesson) -> Vec<StoredCrop> {
                 video: Some(l.video.display().to_string()),
                 frame_index: Some(c.frame_index),
                 time_s: Some(c.time_s),
+                box_size: Some(c.box_size),
             }
         })
         .collect()
@@ -289,9 +298,9 @@ impl Knowledge {
             // written back, so that the file never mixes two kinds.
             let mut stored = s.classes()?;
             let stale = s.meta("features_version")?.as_deref() != Some(FEATURES_VERSION)
-                || stored.iter().flat_map(|c| &c.crops).any(|k| k.features.len() != FEATURES);
+                || stored.iter().flat_map(|c| &c.crops).any(|k| k.features.len() != OBJECT_FEATURES);
             if stale && stored.iter().any(|c| !c.crops.is_empty()) {
-                s.recompute_features(features, FEATURES_VERSION)?;
+                s.recompute_features(|rgb, size| object_features(rgb, size.unwrap_or(UNRECORDED_BOX_SIZE)), FEATURES_VERSION)?;
                 stored = s.classes()?;
             } else {
                 s.set_meta("features_version", FEATURES_VERSION)?;
@@ -379,7 +388,7 @@ impl Knowledge {
         let handle = std::thread::spawn(move || {
             #[cfg(test)]
             std::thread::sleep(delay);
-            Classifier::train(&names, &samples, settings)
+            Classifier::train_weighted(&names, &samples, settings, &object_feature_weights())
         });
         self.pending = Some(Pending { handle, started_at: self.decisions });
     }
@@ -449,7 +458,7 @@ impl Knowledge {
         if views.is_empty() {
             views = (0..track.crops.len()).collect();
         }
-        let feats: Vec<Vec<f64>> = views.iter().map(|&i| features(&track.crops[i].rgb)).collect();
+        let feats: Vec<Vec<f64>> = views.iter().map(|&i| object_features(&track.crops[i].rgb, track.crops[i].box_size)).collect();
         let added: Vec<Vec<f64>> = views.iter().zip(&feats).map(|(&i, f)| added_features(&track.crops[i].rgb, f)).collect();
         let key = format!("{}#{}", video.display(), track.id);
         self.decisions += 1;
@@ -665,7 +674,7 @@ mod tests {
                         }
                     }
                 }
-                Crop { frame_index: i as u64 * 5, time_s: i as f64 * 0.2, rgb, partial: false }
+                Crop { frame_index: i as u64 * 5, time_s: i as f64 * 0.2, rgb, partial: false, box_size: [0.1, 0.12] }
             })
             .collect();
         let b = crate::track::TrackBox { frame_index: 0, time_s: 0.0, x0: 0.0, y0: 0.0, x1: 10.0, y1: 10.0, score: 1.0 };
@@ -809,7 +818,7 @@ mod tests {
                     let crops: Vec<StoredCrop> = t
                         .crops
                         .iter()
-                        .map(|c| StoredCrop { object_key: format!("old#{i}"), width: CROP_SIZE as u32, height: CROP_SIZE as u32, rgb: c.rgb.clone(), features: vec![0.5; 167], video: None, frame_index: None, time_s: None })
+                        .map(|c| StoredCrop { object_key: format!("old#{i}"), width: CROP_SIZE as u32, height: CROP_SIZE as u32, rgb: c.rgb.clone(), features: vec![0.5; 167], video: None, frame_index: None, time_s: None, box_size: None })
                         .collect();
                     store.add_numbered_class("unknown", "2026-01-01T00:00:00Z", None, None, &crops).unwrap();
                 }
@@ -825,7 +834,8 @@ mod tests {
             assert_eq!(store.meta("features_version").unwrap().as_deref(), Some(FEATURES_VERSION));
             for c in store.classes().unwrap() {
                 for k in &c.crops {
-                    assert_eq!(k.features, features(&k.rgb), "class {} (written as version {broken_version})", c.name);
+                    // Crops stored before box sizes were recorded get the middling size.
+                    assert_eq!(k.features, object_features(&k.rgb, k.box_size.unwrap_or(UNRECORDED_BOX_SIZE)), "class {} (written as version {broken_version})", c.name);
                 }
             }
         }

@@ -85,16 +85,24 @@ pub fn truth_objects(dirs: &[PathBuf], fps: f64, max_crops: usize, min_contrast:
                 .objects
                 .iter()
                 .filter_map(|o| {
-                    let id = (o.key % 10_000) as u32;
+                    let key = o.key % 10_000;
+                    let id = key as u32;
                     let keep = |frame: u64| showing.as_ref().is_none_or(|s| s.shows(id, frame));
-                    let crops: Vec<Crop> = o.crops.iter().zip(&o.times).filter(|(_, t)| keep(t.0)).map(|(rgb, &(frame_index, time_s))| Crop { frame_index, time_s, rgb: rgb.clone(), partial: false }).collect();
+                    let crops: Vec<Crop> = o
+                        .crops
+                        .iter()
+                        .zip(&o.times)
+                        .zip(&o.sizes)
+                        .filter(|((_, t), _)| keep(t.0))
+                        .map(|((rgb, &(frame_index, time_s)), &box_size)| Crop { frame_index, time_s, rgb: rgb.clone(), partial: false, box_size })
+                        .collect();
                     let enough = if showing.is_some() { 2 } else { 1 };
                     if crops.len() < enough {
                         return None;
                     }
                     let (frame_index, time_s) = (crops[0].frame_index, crops[0].time_s);
                     let b = TrackBox { frame_index, time_s, x0: 0.0, y0: 0.0, x1: 1.0, y1: 1.0, score: 0.0 };
-                    Some((set.classes[o.class].clone(), Track { id: o.key % 10_000, boxes: vec![b], crops }))
+                    Some((set.classes[o.class].clone(), Track { id: key, boxes: vec![b], crops }))
                 })
                 .collect();
             objs.sort_by(|a, b| a.1.first().time_s.total_cmp(&b.1.first().time_s));

@@ -43,6 +43,8 @@ pub enum SvmError {
     Fit { class: String, reason: String },
     #[error("samples of {0} and of {1} features cannot train one classifier")]
     MixedLengths(usize, usize),
+    #[error("{1} feature weights for samples of {0} features")]
+    WeightLengths(usize, usize),
 }
 
 /// A labelled sample: features and class index.
@@ -150,6 +152,12 @@ impl Classifier {
     /// is held out to calibrate Platt's sigmoids (on training decision values they come out
     /// overconfident), then the SVMs are refitted on everything.
     pub fn train(classes: &[String], samples: &[Sample], settings: SvmSettings) -> Result<Self, SvmError> {
+        Self::train_weighted(classes, samples, settings, &[])
+    }
+
+    /// [`Classifier::train`] with each feature's standardised value multiplied by its weight
+    /// (`weights` empty: all 1), so that some features count more in the kernel's distance.
+    pub fn train_weighted(classes: &[String], samples: &[Sample], settings: SvmSettings, weights: &[f64]) -> Result<Self, SvmError> {
         if classes.len() < 2 {
             return Err(SvmError::TooFewClasses(classes.len()));
         }
@@ -175,8 +183,11 @@ impl Classifier {
                 *d += (v - m).powi(2) / n;
             }
         }
-        for d in &mut sd {
-            *d = d.sqrt().max(1e-6);
+        if !weights.is_empty() && weights.len() != dims {
+            return Err(SvmError::WeightLengths(dims, weights.len()));
+        }
+        for (i, d) in sd.iter_mut().enumerate() {
+            *d = d.sqrt().max(1e-6) / weights.get(i).copied().unwrap_or(1.0);
         }
         let z: Vec<Vec<f64>> = samples.iter().map(|s| standardise(&s.x, &mean, &sd)).collect();
         let held = held_out(classes.len(), samples);

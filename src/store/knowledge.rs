@@ -19,6 +19,9 @@ pub struct StoredCrop {
     pub video: Option<String>,
     pub frame_index: Option<u64>,
     pub time_s: Option<f64>,
+    /// The box's size in the picture ([`crate::track::box_size`]); `None` for crops stored
+    /// before the library recorded it.
+    pub box_size: Option<[f64; 2]>,
 }
 
 /// A class as stored.
@@ -78,7 +81,7 @@ impl KnowledgeStore {
             let mut out = Vec::with_capacity(rows.len());
             for r in rows {
                 let id: i64 = r.get(0);
-                let crops = sqlx::query("SELECT object_key, width, height, rgb, features, video, frame_index, time_s FROM crops WHERE class_id = ? ORDER BY id")
+                let crops = sqlx::query("SELECT object_key, width, height, rgb, features, video, frame_index, time_s, box_size, box_long FROM crops WHERE class_id = ? ORDER BY id")
                     .bind(id)
                     .fetch_all(&self.pool)
                     .await
@@ -101,6 +104,10 @@ impl KnowledgeStore {
                             video: c.get(5),
                             frame_index: c.get::<Option<i64>, _>(6).map(|v| v as u64),
                             time_s: c.get(7),
+                            box_size: match (c.get::<Option<f64>, _>(8), c.get::<Option<f64>, _>(9)) {
+                                (Some(a), Some(b)) => Some([a, b]),
+                                _ => None,
+                            },
                         })
                     })
                     .collect::<Result<Vec<_>, _>>()?;
@@ -223,14 +230,18 @@ impl KnowledgeStore {
     /// Computes every crop's features again with `f` and stores them, with `version` as the
     /// library's features version, in one write transaction: after a change of the feature
     /// definition the file holds one kind of vector only.
-    pub fn recompute_features(&self, f: impl Fn(&[u8]) -> Vec<f64>, version: &str) -> Result<usize, StoreError> {
+    pub fn recompute_features(&self, f: impl Fn(&[u8], Option<[f64; 2]>) -> Vec<f64>, version: &str) -> Result<usize, StoreError> {
         self.rt.block_on(async {
             let mut tx = self.pool.begin_with("BEGIN IMMEDIATE").await.map_err(|e| self.err(e))?;
-            let rows = sqlx::query("SELECT id, rgb FROM crops").fetch_all(&mut *tx).await.map_err(|e| self.err(e))?;
+            let rows = sqlx::query("SELECT id, rgb, box_size, box_long FROM crops").fetch_all(&mut *tx).await.map_err(|e| self.err(e))?;
             for r in &rows {
                 let id: i64 = r.get(0);
                 let rgb: Vec<u8> = r.get(1);
-                let bytes: Vec<u8> = f(&rgb).iter().flat_map(|v| v.to_le_bytes()).collect();
+                let size = match (r.get::<Option<f64>, _>(2), r.get::<Option<f64>, _>(3)) {
+                    (Some(a), Some(b)) => Some([a, b]),
+                    _ => None,
+                };
+                let bytes: Vec<u8> = f(&rgb, size).iter().flat_map(|v| v.to_le_bytes()).collect();
                 sqlx::query("UPDATE crops SET features = ? WHERE id = ?").bind(bytes).bind(id).execute(&mut *tx).await.map_err(|e| self.err(e))?;
             }
             sqlx::query("INSERT INTO meta(key, value) VALUES ('features_version', ?) ON CONFLICT(key) DO UPDATE SET value = excluded.value")
@@ -251,7 +262,7 @@ impl KnowledgeStore {
 
 async fn insert_crop(tx: &mut sqlx::Transaction<'_, sqlx::Sqlite>, class_id: i64, c: &StoredCrop) -> Result<(), sqlx::Error> {
     let features: Vec<u8> = c.features.iter().flat_map(|v| v.to_le_bytes()).collect();
-    sqlx::query("INSERT INTO crops(class_id, object_key, width, height, rgb, features, video, frame_index, time_s) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?)")
+    sqlx::query("INSERT INTO crops(class_id, object_key, width, height, rgb, features, video, frame_index, time_s, box_size, box_long) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)")
         .bind(class_id)
         .bind(&c.object_key)
         .bind(c.width as i64)
@@ -261,6 +272,8 @@ async fn insert_crop(tx: &mut sqlx::Transaction<'_, sqlx::Sqlite>, class_id: i64
         .bind(&c.video)
         .bind(c.frame_index.map(|v| v as i64))
         .bind(c.time_s)
+        .bind(c.box_size.map(|v| v[0]))
+        .bind(c.box_size.map(|v| v[1]))
         .execute(&mut **tx)
         .await?;
     Ok(())
@@ -271,7 +284,7 @@ mod tests {
     use super::*;
 
     fn crop(key: &str, v: u8) -> StoredCrop {
-        StoredCrop { object_key: key.into(), width: 2, height: 1, rgb: vec![v; 6], features: vec![v as f64, -1.5], video: Some("a.mp4".into()), frame_index: Some(3), time_s: Some(0.6) }
+        StoredCrop { object_key: key.into(), width: 2, height: 1, rgb: vec![v; 6], features: vec![v as f64, -1.5], video: Some("a.mp4".into()), frame_index: Some(3), time_s: Some(0.6), box_size: Some([0.1, 0.2]) }
     }
 
     #[test]

@@ -115,6 +115,16 @@ pub struct Crop {
     /// The box touched the picture's edge or a burned-in overlay: a partial view, kept only
     /// while the track has no clear one.
     pub partial: bool,
+    /// How big the object looks: see [`box_size`].
+    pub box_size: [f64; 2],
+}
+
+/// The size of box `b` in the picture: √(width × height) and its longer side, each as a
+/// fraction of the picture's width (the crop is scaled to a fixed size, so this is the only
+/// trace of how big the object is; at a survey's steady altitude it stands for metres).
+pub fn box_size(b: &TrackBox, picture_width: f64) -> [f64; 2] {
+    let (w, h) = ((b.x1 - b.x0).max(1.0), (b.y1 - b.y0).max(1.0));
+    [(w * h).sqrt() / picture_width, w.max(h) / picture_width]
 }
 
 /// One object: its boxes over time and crops of it.
@@ -249,7 +259,7 @@ impl Tracker {
     pub fn push_moved(&mut self, frame: &Frame, scored: &ScoredFrame, source: Option<(u32, u32)>, motion: Motion) -> Vec<Track> {
         let (sw, sh) = source.unwrap_or((frame.width, frame.height));
         self.size = (sw as f64, sh as f64);
-        let side = self.size.0.max(self.size.1);
+        let side = self.larger_side();
         let Motion { thumb, raw } = motion;
         // No estimate (too little of the picture to compare, or too flat): the camera is taken
         // to move as it did last. The ROV moves smoothly, so the shift used is the median of
@@ -391,12 +401,17 @@ impl Tracker {
         out
     }
 
+    /// The picture's larger side in pixels (what [`NEAR_CAP`] is a share of).
+    fn larger_side(&self) -> f64 {
+        self.size.0.max(self.size.1)
+    }
+
     /// Two live tracks seen in this frame with boxes that are near ([`NEAR_GROW`]) are
     /// one object: a second box on it began a track of its own in a frame where it did not
     /// touch the first (or the first was not seen), and each has followed its own box since.
     /// The younger joins the older: boxes of the same frame united, crops pooled.
     fn join_tracks_on_one_object(&mut self) {
-        let side = self.size.0.max(self.size.1);
+        let side = self.larger_side();
         loop {
             let mut pair = None;
             'find: for (a, la) in self.live.iter().enumerate() {
@@ -510,7 +525,8 @@ fn add_crop(crops: &mut Vec<Crop>, frame: &Frame, b: &TrackBox, k: (f64, f64), m
     if !partial && !have_clear {
         crops.clear();
     }
-    crops.push(Crop { frame_index: b.frame_index, time_s: b.time_s, rgb: crop(frame, b, k), partial });
+    let size = box_size(b, frame.width as f64 * k.0);
+    crops.push(Crop { frame_index: b.frame_index, time_s: b.time_s, rgb: crop(frame, b, k), partial, box_size: size });
     if crops.len() > max.max(2) {
         halve(crops);
     }
@@ -710,6 +726,12 @@ mod tests {
         let tracks = t.finish();
         assert_eq!(tracks.len(), 2);
         assert!(tracks.iter().all(|t| t.boxes.len() == 4));
+        // Each crop records how big its box was in the picture (the crop itself is 64 × 64).
+        let mut sizes: Vec<[f64; 2]> = tracks.iter().map(|t| t.crops[0].box_size).collect();
+        sizes.sort_by(|a, b| a[1].total_cmp(&b[1]));
+        let near = |a: [f64; 2], b: [f64; 2]| (a[0] - b[0]).abs() < 1e-9 && (a[1] - b[1]).abs() < 1e-9;
+        assert!(near(sizes[0], [(24.0f64 * 18.0).sqrt() / 640.0, 24.0 / 640.0]), "{sizes:?}");
+        assert!(near(sizes[1], [(120.0f64 * 200.0).sqrt() / 640.0, 200.0 / 640.0]), "{sizes:?}");
     }
 
     #[test]
