@@ -11,9 +11,13 @@
 //! that thresholds this evidence), and how often the nearest individual is of the right kind on
 //! known trials.
 //!
-//! `cargo run --release --example one_shot -- [--k K] [--trials N] [--dims A..B,…] DIRS…`
+//! The features are the review's ([`object_features`]: appearance and box size), the size's two
+//! numbers weighted by `--size W` (default [`SIZE_WEIGHT`], the classifier's; 0 leaves them
+//! out, appearance alone).
+//!
+//! `cargo run --release --example one_shot -- [--k K] [--trials N] [--dims A..B,…] [--size W] DIRS…`
 use vip_review::judge::eval::CropSet;
-use vip_review::judge::features::features;
+use vip_review::judge::features::{object_features, FEATURES, SIZE_WEIGHT};
 use vip_review::rng::Rng;
 
 fn main() {
@@ -44,22 +48,42 @@ fn main() {
             })
             .collect()
     });
+    // `--size W`: the weight of the box size's two numbers (0: left out).
+    let size_w: f64 = match args.iter().position(|a| a == "--size") {
+        Some(i) => {
+            let v = args[i + 1].parse().expect("a number");
+            args.drain(i..i + 2);
+            v
+        }
+        None => SIZE_WEIGHT,
+    };
     let dirs: Vec<std::path::PathBuf> = args.iter().map(Into::into).collect();
     let set = CropSet::collect(&dirs, 5.0, 20).expect("crops");
 
     // Per object: its folder, kind and features (standardised over every crop of the set).
+    // Appearance dimensions kept (`--dims`), then the two size numbers unless weighted 0.
     let select = |f: Vec<f64>| -> Vec<f64> {
-        match &keep {
+        let mut out: Vec<f64> = match &keep {
             Some(k) => k.iter().map(|&d| f[d]).collect(),
-            None => f,
+            None => f[..FEATURES].to_vec(),
+        };
+        if size_w > 0.0 {
+            out.extend_from_slice(&f[FEATURES..]);
         }
+        out
     };
-    let feats: Vec<Vec<Vec<f64>>> = set.objects.iter().map(|o| o.crops.iter().map(|c| select(features(c))).collect()).collect();
+    let feats: Vec<Vec<Vec<f64>>> = set.objects.iter().map(|o| o.crops.iter().zip(&o.sizes).map(|(c, &size)| select(object_features(c, size))).collect()).collect();
     let all: Vec<&Vec<f64>> = feats.iter().flatten().collect();
     let dims = all[0].len();
     let n = all.len() as f64;
     let mean: Vec<f64> = (0..dims).map(|d| all.iter().map(|v| v[d]).sum::<f64>() / n).collect();
-    let sd: Vec<f64> = (0..dims).map(|d| (all.iter().map(|v| (v[d] - mean[d]).powi(2)).sum::<f64>() / n).sqrt().max(1e-6)).collect();
+    let mut sd: Vec<f64> = (0..dims).map(|d| (all.iter().map(|v| (v[d] - mean[d]).powi(2)).sum::<f64>() / n).sqrt().max(1e-6)).collect();
+    if size_w > 0.0 {
+        // As the classifier weighs them: a standardised size number counts `size_w` times.
+        for s in &mut sd[dims - 2..] {
+            *s /= size_w;
+        }
+    }
     let centre = |vs: &[Vec<f64>]| -> Vec<f64> { (0..dims).map(|d| vs.iter().map(|v| (v[d] - mean[d]) / sd[d]).sum::<f64>() / vs.len() as f64).collect() };
     let objects: Vec<(u64, usize, Vec<f64>, Vec<f64>)> = set
         .objects
