@@ -170,6 +170,9 @@ impl Classifier {
         if let Some(s) = samples.iter().find(|s| s.x.len() != dims) {
             return Err(SvmError::MixedLengths(dims, s.x.len()));
         }
+        if !weights.is_empty() && weights.len() != dims {
+            return Err(SvmError::WeightLengths(dims, weights.len()));
+        }
         let n = samples.len() as f64;
         let mut mean = vec![0.0; dims];
         let mut sd = vec![0.0; dims];
@@ -182,9 +185,6 @@ impl Classifier {
             for ((d, v), m) in sd.iter_mut().zip(&s.x).zip(&mean) {
                 *d += (v - m).powi(2) / n;
             }
-        }
-        if !weights.is_empty() && weights.len() != dims {
-            return Err(SvmError::WeightLengths(dims, weights.len()));
         }
         for (i, d) in sd.iter_mut().enumerate() {
             *d = d.sqrt().max(1e-6) / weights.get(i).copied().unwrap_or(1.0);
@@ -657,6 +657,9 @@ mod tests {
         samples[3].x.push(0.0);
         let names: Vec<String> = ["a", "b", "c"].iter().map(|s| s.to_string()).collect();
         assert!(matches!(Classifier::train(&names, &samples, SvmSettings::default()), Err(SvmError::MixedLengths(..))));
+        // Weights for another number of features, likewise.
+        let same = three_clusters(1);
+        assert!(matches!(Classifier::train_weighted(&names, &same, SvmSettings::default(), &[1.0; 7]), Err(SvmError::WeightLengths(..))));
     }
 
     /// The pooled support vectors give exactly linfa-svm's decision values (its own
