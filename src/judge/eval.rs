@@ -187,10 +187,10 @@ impl CropSet {
             let class = classes.len();
             classes.push(format!("{}#{}", self.classes[o.class], o.key));
             for part in 0..parts {
-                let mine = |i: &usize| i % parts == part;
-                let crops = o.crops.iter().enumerate().filter(|(i, _)| mine(i)).map(|(_, c)| c.clone()).collect();
-                let times = o.times.iter().enumerate().filter(|(i, _)| mine(i)).map(|(_, t)| *t).collect();
-                let sizes = o.sizes.iter().enumerate().filter(|(i, _)| mine(i)).map(|(_, s)| *s).collect();
+                let mine: Vec<usize> = (part..o.crops.len()).step_by(parts).collect();
+                let crops = mine.iter().map(|&i| o.crops[i].clone()).collect();
+                let times = mine.iter().map(|&i| o.times[i]).collect();
+                let sizes = mine.iter().map(|&i| o.sizes[i]).collect();
                 objects.push(ObjectCrops { key: o.key * 10 + part as u64, class, crops, times, sizes });
                 part_of.push(part);
             }

@@ -97,7 +97,7 @@ struct LibClass {
 
 /// A crop's features less those of a plain crop the mean colour of its outer ring: what the
 /// object adds to the seabed around it, comparable between objects seen on different ground.
-/// Appearance only: of [`object_features`] the first [`super::features::FEATURES`] (the box's
+/// Appearance only: of [`object_features`] the first [`FEATURES`] (the box's
 /// size has no plain-crop counterpart).
 pub fn added_features(rgb: &[u8], feats: &[f64]) -> Vec<f64> {
     let n = CROP_SIZE;

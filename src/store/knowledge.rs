@@ -104,10 +104,7 @@ impl KnowledgeStore {
                             video: c.get(5),
                             frame_index: c.get::<Option<i64>, _>(6).map(|v| v as u64),
                             time_s: c.get(7),
-                            box_size: match (c.get::<Option<f64>, _>(8), c.get::<Option<f64>, _>(9)) {
-                                (Some(a), Some(b)) => Some([a, b]),
-                                _ => None,
-                            },
+                            box_size: box_size_at(&c, 8),
                         })
                     })
                     .collect::<Result<Vec<_>, _>>()?;
@@ -237,11 +234,7 @@ impl KnowledgeStore {
             for r in &rows {
                 let id: i64 = r.get(0);
                 let rgb: Vec<u8> = r.get(1);
-                let size = match (r.get::<Option<f64>, _>(2), r.get::<Option<f64>, _>(3)) {
-                    (Some(a), Some(b)) => Some([a, b]),
-                    _ => None,
-                };
-                let bytes: Vec<u8> = f(&rgb, size).iter().flat_map(|v| v.to_le_bytes()).collect();
+                let bytes: Vec<u8> = f(&rgb, box_size_at(r, 2)).iter().flat_map(|v| v.to_le_bytes()).collect();
                 sqlx::query("UPDATE crops SET features = ? WHERE id = ?").bind(bytes).bind(id).execute(&mut *tx).await.map_err(|e| self.err(e))?;
             }
             sqlx::query("INSERT INTO meta(key, value) VALUES ('features_version', ?) ON CONFLICT(key) DO UPDATE SET value = excluded.value")
@@ -257,6 +250,15 @@ impl KnowledgeStore {
     /// Counts an object labelled with a class.
     pub fn count_object(&self, class_id: i64) -> Result<(), StoreError> {
         self.add_object(class_id, &[])
+    }
+}
+
+/// A crop's box size from its `box_size` and `box_long` columns, selected at `first` and the
+/// one after it (`None` for crops stored before they were recorded).
+fn box_size_at(row: &sqlx::sqlite::SqliteRow, first: usize) -> Option<[f64; 2]> {
+    match (row.get::<Option<f64>, _>(first), row.get::<Option<f64>, _>(first + 1)) {
+        (Some(a), Some(b)) => Some([a, b]),
+        _ => None,
     }
 }
 
