@@ -12,7 +12,7 @@
 use std::path::PathBuf;
 
 use vip_review::ingest::{self, IngestOptions, Sampling};
-use vip_review::novelty::eval::{EvalSet, SWEEP};
+use vip_review::lab::detector_eval::{EvalSet, SWEEP};
 use vip_review::novelty::infer::Detector;
 use vip_review::novelty::mask::{box_blur, Map};
 use vip_review::novelty::threshold::unsupervised_threshold;

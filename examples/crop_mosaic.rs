@@ -2,7 +2,7 @@
 //! `--per N` objects each, to look at what the classifier is given.
 //!
 //! `cargo run --release --example crop_mosaic -- --out mosaic.png [--per N] DIRS…`
-use vip_review::judge::eval::CropSet;
+use vip_review::lab::classifier_eval::CropSet;
 use vip_review::track::CROP_SIZE;
 
 fn main() {

@@ -1,7 +1,7 @@
 //! Development aid: the review's crop features of every truth object of some synth folders, as
 //! CSV on stdout (dive, object key, class, crop index, then the features), for looking at the
 //! feature space outside the tool. `cargo run --release --example dump_features -- DIRS…`
-use vip_review::judge::eval::CropSet;
+use vip_review::lab::classifier_eval::CropSet;
 use vip_review::judge::features::features;
 
 fn main() {

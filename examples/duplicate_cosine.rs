@@ -1,6 +1,6 @@
 //! Development aid: how the duplicate check's cosine separates objects of one class from
 //! objects of different classes, on synth folders given as arguments (5 fps, 20 crops an object).
-use vip_review::judge::eval::CropSet;
+use vip_review::lab::classifier_eval::CropSet;
 use vip_review::judge::features::features;
 use vip_review::judge::knowledge::added_features;
 

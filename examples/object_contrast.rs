@@ -6,7 +6,7 @@
 
 use std::path::Path;
 
-use vip_review::novelty::eval::{contrasts_of, MIN_VISIBLE_PX};
+use vip_review::lab::detector_eval::{contrasts_of, MIN_VISIBLE_PX};
 use vip_review::synth::truth::Truth;
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {

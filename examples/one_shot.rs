@@ -16,7 +16,7 @@
 //! out, appearance alone).
 //!
 //! `cargo run --release --example one_shot -- [--k K] [--trials N] [--dims A..B,…] [--size W] DIRS…`
-use vip_review::judge::eval::CropSet;
+use vip_review::lab::classifier_eval::CropSet;
 use vip_review::judge::features::{object_features, FEATURES, SIZE_WEIGHT};
 use vip_review::rng::Rng;
 

@@ -4,7 +4,7 @@
 //! `cargo run --release --example threshold_rules -- MODEL DIR…`; with `STATS=1`, the ratio of
 //! the truth's normal level (the 99.9th percentile of the pixels away from objects, median over
 //! frames) to each candidate estimate, per folder, and its spread.
-use vip_review::novelty::eval::EvalSet;
+use vip_review::lab::detector_eval::EvalSet;
 use vip_review::novelty::infer::Detector;
 use vip_review::novelty::mask::Map;
 use vip_review::novelty::threshold::{quantile, quantile_over_time, unsupervised_threshold};

@@ -5,14 +5,18 @@
 //! [`store`]), with positions from [`nav`]. [`synth`] renders inspection footage with
 //! exact ground truth, for samples, tests and training data. [`review`] wires the stages.
 
+pub mod alloc;
 pub mod encode;
+pub mod files;
 pub mod ingest;
 pub mod judge;
+pub mod lab;
 pub mod nav;
 pub mod progress;
 pub mod report;
 pub mod novelty;
 pub mod review;
+pub mod sink;
 pub mod rng;
 pub mod store;
 pub mod synth;

@@ -1,10 +1,11 @@
-//! The review pipeline: inputs → frames → detector → (tracker, judge: later stages) → report.
+//! The review pipeline: inputs → frames → detector → tracker → judge → sinks.
 //!
 //! A decode thread pulls frames from each source into a bounded channel, so memory stays
 //! bounded whatever the length of the footage; the detector scores them in batches (frames of
-//! a batch in parallel, results in order). Per analysed frame the score, the anomaly flag and
-//! the boxes are appended to `report/frames.csv` and `report/detections.csv` batch by batch, so
-//! an interrupted run keeps what it computed; `report/review.json` sums up each input.
+//! a batch in parallel, results in order), the tracker follows the boxes over time and each
+//! closed track is judged against the class library. Every result goes to the [`Sink`] the
+//! caller gives as it is computed, so an interrupted run keeps what the sinks wrote;
+//! `review.json` in the output folder sums up each input, rewritten after every input.
 
 use std::path::{Path, PathBuf};
 use std::sync::mpsc;
@@ -12,19 +13,18 @@ use std::time::Instant;
 
 use serde::Serialize;
 
-use std::io::Write;
-
+use crate::files::{sha256_file, sha256_hex, write_atomic};
 use crate::ingest::{self, DamageReport, Frame, IngestError, IngestOptions, SourceInfo};
-use crate::novelty::infer::{grey_of, Detector, ScoredFrame, OVERLAY_SAMPLE_FRAMES};
+use crate::judge::knowledge::{Knowledge, KnowledgeError, KnowledgeSettings, Policy};
+use crate::judge::stop_rule::{StopRule, SHIPPED_STOP_RULE};
+use crate::novelty::infer::{grey_of, Detector, ScoredFrame, ThresholdOrigin, OVERLAY_SAMPLE_FRAMES};
 use crate::novelty::mask::Grey;
-use crate::novelty::selffit::{fit_to_footage, learn_baseline_and_threshold, learn_baseline_and_threshold_images, FitBudget, FitReport};
+use crate::novelty::selffit::{fit_to_footage, learn_baseline_and_threshold, learn_baseline_and_threshold_images, FitBudget};
 use crate::novelty::{NoveltyError, TrainImage};
 use crate::progress::Progress;
-use crate::judge::knowledge::{Decision, Knowledge, KnowledgeError, KnowledgeSettings, Policy};
-use crate::judge::stop_rule::{StopRule, SHIPPED_STOP_RULE};
-use crate::report::export::csv_field;
-use crate::report::{sha256_file, sha256_hex, write_atomic, NavChoice, ReportError, ReportSink};
-use crate::track::{Track, TrackerParams, Tracker, TrackerStats};
+pub use crate::sink::{InputSummary, StretchConditions};
+use crate::sink::{NoSink, Sink, SinkError};
+use crate::track::{Track, Tracker, TrackerParams};
 
 /// Frames scored together.
 const BATCH: usize = 16;
@@ -39,11 +39,6 @@ pub struct ReviewConfig {
     pub detector: DetectorChoice,
     /// The class library objects are judged against and new classes are added to.
     pub knowledge: KnowledgeChoice,
-    /// Navigation logs and the video's wall-clock start, for positions and times.
-    pub nav: NavChoice,
-    /// Write the report (database, object folders, pages, exports); evaluations that only
-    /// collect tracks leave it out.
-    pub report: bool,
     /// Seconds of video after which the detector's view of the footage (overlay, usual error,
     /// threshold) is learnt anew: see [`stretches`].
     pub stretch_s: f64,
@@ -73,26 +68,11 @@ pub fn stretches(duration_s: f64, stretch_s: f64) -> Vec<f64> {
 /// Where the stretches of an input start for `det`: a video's [`stretches`] when `det` keeps the
 /// percentile rule (a model's swept threshold holds everywhere), else one from the start.
 fn stretch_starts(det: &Detector, info: &SourceInfo, stretch_s: f64) -> Vec<f64> {
-    if info.kind == ingest::SourceKind::Video && det.settings.threshold_rule == "percentile" {
+    if info.kind == ingest::SourceKind::Video && det.settings.threshold_rule == ThresholdOrigin::Percentile {
         stretches(info.duration_s.unwrap_or(0.0), stretch_s)
     } else {
         vec![0.0]
     }
-}
-
-/// What the detector learnt of one stretch of a video.
-#[derive(Clone, Debug, Serialize)]
-pub struct StretchConditions {
-    pub from_s: f64,
-    pub to_s: f64,
-    /// Frames it was learnt from.
-    pub frames: usize,
-    pub threshold: f32,
-    /// The usual error of the stretch's normal pixels the threshold comes from.
-    pub normal_error: f32,
-    pub overlay_excluded: f64,
-    /// Wall time spent learning them (reading the frames by seeking, scoring them).
-    pub seconds: f64,
 }
 
 /// Where the class library lives.
@@ -136,50 +116,7 @@ pub enum ReviewError {
     #[error(transparent)]
     Knowledge(#[from] KnowledgeError),
     #[error(transparent)]
-    Report(#[from] ReportError),
-}
-
-/// The outcome for one input.
-#[derive(Clone, Debug, Serialize)]
-pub struct InputSummary {
-    pub path: PathBuf,
-    pub info: Option<SourceInfo>,
-    /// Frames of the stream read (decoded, or left undecoded: `frames_skipped`).
-    pub frames_decoded: u64,
-    /// Non-reference frames the sampling (rate or every Nth) does not take, left undecoded.
-    pub frames_skipped: u64,
-    pub frames_analysed: u64,
-    /// Analysed frames the detector flagged.
-    pub frames_anomalous: u64,
-    pub detections: u64,
-    /// Objects (tracks kept) and what the tracker did.
-    pub objects: u64,
-    /// Of those, objects judged new (they became classes) and known.
-    pub objects_new: u64,
-    pub objects_known: u64,
-    pub tracker: Option<TrackerStats>,
-    /// Fraction of the picture excluded as a burned-in overlay.
-    pub overlay_excluded: f64,
-    /// What fitting the detector to this input did (self-fit only).
-    pub fit: Option<FitReport>,
-    /// The mask threshold used for this input and how it was chosen (with stretches: the first
-    /// stretch's, or after a self-fit the whole input's, which the stretches' replace).
-    pub threshold: Option<f32>,
-    pub threshold_rule: Option<String>,
-    /// Conditions learnt per stretch of a long video (empty: one set for the whole input).
-    pub stretches: Vec<StretchConditions>,
-    /// Presentation time of the first and last analysed frame.
-    pub first_time_s: Option<f64>,
-    pub last_time_s: Option<f64>,
-    pub damage: DamageReport,
-    /// Wall time before the main pass: frames spread over the input read by seeking, overlay
-    /// and baseline learnt, the detector fitted (self-fit).
-    pub prepare_seconds: f64,
-    pub seconds: f64,
-    /// Decoded frames per second of wall time.
-    pub decode_fps: f64,
-    /// Why the input could not be (fully) read, if so.
-    pub error: Option<String>,
+    Sink(#[from] SinkError),
 }
 
 /// The outcome of a review.
@@ -214,24 +151,6 @@ impl ReviewSummary {
     }
 }
 
-/// Where the review's results go, as they are computed (an interrupted run keeps what each
-/// sink already wrote).
-pub trait Sink {
-    /// A video (or set of stills) opened for review, before its first frame.
-    fn begin(&mut self, _video: &Path, _info: &SourceInfo) -> Result<(), ReviewError> {
-        Ok(())
-    }
-    /// Scored frames of `video`, in order, a batch at a time.
-    fn frames(&mut self, video: &Path, scored: &[ScoredFrame]) -> Result<(), ReviewError>;
-    /// An object of `video` whose track closed, and what the class library made of it (none
-    /// when the review runs without one).
-    fn object(&mut self, video: &Path, track: &Track, decision: Option<&Decision>) -> Result<(), ReviewError>;
-    /// The input is done (or could not be read: `summary.error`).
-    fn end(&mut self, _summary: &InputSummary) -> Result<(), ReviewError> {
-        Ok(())
-    }
-}
-
 enum Msg {
     Frame(Frame),
     Done { decoded: u64, skipped: u64, damage: DamageReport, error: Option<IngestError> },
@@ -242,19 +161,8 @@ pub fn review(cfg: &ReviewConfig) -> Result<ReviewSummary, ReviewError> {
     review_with(cfg, &mut NoSink)
 }
 
-struct NoSink;
-
-impl Sink for NoSink {
-    fn frames(&mut self, _: &Path, _: &[ScoredFrame]) -> Result<(), ReviewError> {
-        Ok(())
-    }
-    fn object(&mut self, _: &Path, _: &Track, _: Option<&Decision>) -> Result<(), ReviewError> {
-        Ok(())
-    }
-}
-
-/// [`review`], also handing every result to `extra` (besides the report's own files).
-pub fn review_with(cfg: &ReviewConfig, extra: &mut dyn Sink) -> Result<ReviewSummary, ReviewError> {
+/// [`review`], handing every result to `sink` as it is computed.
+pub fn review_with(cfg: &ReviewConfig, sink: &mut dyn Sink) -> Result<ReviewSummary, ReviewError> {
     std::fs::create_dir_all(&cfg.out).map_err(|source| ReviewError::OutDir { path: cfg.out.clone(), source })?;
     let started = Instant::now();
     let summary_path = cfg.out.join("review.json");
@@ -263,7 +171,6 @@ pub fn review_with(cfg: &ReviewConfig, extra: &mut dyn Sink) -> Result<ReviewSum
         DetectorChoice::SelfFit => Some(Detector::shipped()?),
         DetectorChoice::None => None,
     };
-    let mut sink = CsvSink::create(&cfg.out, detector.is_some())?;
     let mut knowledge = match (&cfg.knowledge, &cfg.detector) {
         (_, DetectorChoice::None) | (KnowledgeChoice::Off, _) => None,
         (choice, _) => {
@@ -275,10 +182,6 @@ pub fn review_with(cfg: &ReviewConfig, extra: &mut dyn Sink) -> Result<ReviewSum
         }
     };
     let classes_at_start = knowledge.as_ref().map_or(0, |k| k.class_names().len());
-    let mut report = match cfg.report {
-        true => Some(ReportSink::create(&cfg.out, &run_parameters(cfg), &run_models(cfg), cfg.ingest.clone(), cfg.nav.clone(), cfg.inputs.len(), detector.is_some())?),
-        false => None,
-    };
     let mut summary = ReviewSummary {
         tool: format!("vip-review {}", env!("CARGO_PKG_VERSION")),
         out: cfg.out.clone(),
@@ -302,20 +205,13 @@ pub fn review_with(cfg: &ReviewConfig, extra: &mut dyn Sink) -> Result<ReviewSum
             _ => None,
         };
         let det = if fitted.is_some() { fitted.as_mut() } else { detector.as_mut() };
-        let mut no_report = NoSink;
-        let report_sink: &mut dyn Sink = match report.as_mut() {
-            Some(r) => r,
-            None => &mut no_report,
-        };
-        let done = review_input(path, cfg, det, knowledge.as_mut(), &mut Both(&mut sink, &mut Both(report_sink, extra)));
+        let done = review_input(path, cfg, det, knowledge.as_mut(), sink);
         let input = match done {
             Ok(i) => i,
             Err(e) => {
                 // What was committed stays; the run is marked failed and the pages rendered.
                 let classes = knowledge.as_ref().map(|k| k.class_names()).unwrap_or_default();
-                if let Some(r) = report.as_mut() {
-                    let _ = r.finish(Some(&e.to_string()), &classes);
-                }
+                let _ = sink.finish(Some(&e.to_string()), &classes);
                 return Err(e);
             }
         };
@@ -333,13 +229,22 @@ pub fn review_with(cfg: &ReviewConfig, extra: &mut dyn Sink) -> Result<ReviewSum
         write_json(&summary_path, &summary)?;
     }
     let classes = knowledge.as_ref().map(|k| k.class_names()).unwrap_or_default();
-    if let Some(r) = report.as_mut() {
-        r.finish(None, &classes)?;
-    }
+    sink.finish(None, &classes)?;
     Ok(summary)
 }
 
-/// The run's parameters as the report database records them.
+impl ReviewConfig {
+    /// The run's parameters as a report records them.
+    pub fn parameters(&self) -> serde_json::Value {
+        run_parameters(self)
+    }
+
+    /// The model files the run uses, with their SHA-256.
+    pub fn models(&self) -> serde_json::Value {
+        run_models(self)
+    }
+}
+
 fn run_parameters(cfg: &ReviewConfig) -> serde_json::Value {
     serde_json::json!({
         "inputs": cfg.inputs.iter().map(|p| p.display().to_string()).collect::<Vec<_>>(),
@@ -356,13 +261,9 @@ fn run_parameters(cfg: &ReviewConfig) -> serde_json::Value {
             KnowledgeChoice::InMemory => "in memory".to_string(),
             KnowledgeChoice::Off => "off".to_string(),
         },
-        "nav": cfg.nav.files.iter().map(|p| p.display().to_string()).collect::<Vec<_>>(),
-        "nav_tolerance_s": cfg.nav.tolerance_s,
-        "start_time": cfg.nav.start_time.map(|t| crate::timefmt::format_timestamp(t, 3)),
     })
 }
 
-/// The model files a run used, with their SHA-256.
 fn run_models(cfg: &ReviewConfig) -> serde_json::Value {
     let mut models = Vec::new();
     match &cfg.detector {
@@ -382,28 +283,6 @@ fn run_models(cfg: &ReviewConfig) -> serde_json::Value {
         models.push(serde_json::json!({ "role": "stop rule (shipped)", "path": "models/stop-rule.safetensors", "sha256": sha256_hex(SHIPPED_STOP_RULE) }));
     }
     serde_json::Value::Array(models)
-}
-
-/// Two sinks as one.
-struct Both<'a>(&'a mut dyn Sink, &'a mut dyn Sink);
-
-impl Sink for Both<'_> {
-    fn begin(&mut self, video: &Path, info: &SourceInfo) -> Result<(), ReviewError> {
-        self.0.begin(video, info)?;
-        self.1.begin(video, info)
-    }
-    fn end(&mut self, summary: &InputSummary) -> Result<(), ReviewError> {
-        self.0.end(summary)?;
-        self.1.end(summary)
-    }
-    fn frames(&mut self, video: &Path, scored: &[ScoredFrame]) -> Result<(), ReviewError> {
-        self.0.frames(video, scored)?;
-        self.1.frames(video, scored)
-    }
-    fn object(&mut self, video: &Path, track: &Track, decision: Option<&Decision>) -> Result<(), ReviewError> {
-        self.0.object(video, track, decision)?;
-        self.1.object(video, track, decision)
-    }
 }
 
 fn review_input(path: &Path, cfg: &ReviewConfig, detector: Option<&mut Detector>, knowledge: Option<&mut Knowledge>, sink: &mut dyn Sink) -> Result<InputSummary, ReviewError> {
@@ -452,13 +331,13 @@ fn review_input_frames(path: &Path, cfg: &ReviewConfig, mut detector: Option<&mu
     // stretch's conditions here instead of the whole video's, which that stretch would replace
     // at once (the self-fit fits on the whole video first, and then its stretches take over).
     let mut first_stretch_learnt = false;
-    if let Some(det) = detector.as_deref_mut().filter(|d| cfg.detector != DetectorChoice::SelfFit && d.settings.threshold_rule == "percentile") {
+    if let Some(det) = detector.as_deref_mut().filter(|d| cfg.detector != DetectorChoice::SelfFit && d.settings.threshold_rule == ThresholdOrigin::Percentile) {
         let starts = stretch_starts(det, source.info(), cfg.stretch_s);
         if starts.len() > 1 {
             if let Some(c) = learn_stretch(det, path, (starts[0], starts[1]), &cfg.ingest) {
                 summary.overlay_excluded = c.overlay_excluded;
                 summary.threshold = Some(c.threshold);
-                summary.threshold_rule = Some(det.settings.threshold_rule.clone());
+                summary.threshold_rule = Some(det.settings.threshold_rule);
                 summary.stretches.push(c);
                 first_stretch_learnt = true;
             }
@@ -479,7 +358,7 @@ fn review_input_frames(path: &Path, cfg: &ReviewConfig, mut detector: Option<&mu
         match &budget {
             // (The fit learns the baseline itself, after fitting.)
             // A model whose threshold is the percentile rule's gets this input's own.
-            None if det.settings.threshold_rule == "percentile" && !spread.is_empty() => {
+            None if det.settings.threshold_rule == ThresholdOrigin::Percentile && !spread.is_empty() => {
                 if let Err(e) = learn_baseline_and_threshold(det, &spread) {
                     summary.error = Some(format!("{}: cannot set the detector's threshold: {e}", path.display()));
                     return Ok(summary);
@@ -500,7 +379,7 @@ fn review_input_frames(path: &Path, cfg: &ReviewConfig, mut detector: Option<&mu
             }
         }
         summary.threshold = Some(det.settings.mask.threshold);
-        summary.threshold_rule = Some(det.settings.threshold_rule.clone());
+        summary.threshold_rule = Some(det.settings.threshold_rule);
     }
     summary.prepare_seconds = started.elapsed().as_secs_f64();
     let info = source.info().clone();
@@ -550,7 +429,7 @@ fn review_input_frames(path: &Path, cfg: &ReviewConfig, mut detector: Option<&mu
                 summary.objects_known += 1;
             }
         }
-        sink.object(path, t, decision.as_ref())
+        Ok(sink.object(path, t, decision.as_ref())?)
     };
     let flush = |batch: &mut Vec<Frame>, detector: Option<&Detector>, summary: &mut InputSummary, tracker: &mut Tracker, knowledge: Option<&mut Knowledge>, sink: &mut dyn Sink| -> Result<(), ReviewError> {
         let mut knowledge = knowledge;
@@ -688,78 +567,9 @@ fn estimated_analysed(info: &SourceInfo, sampling: &ingest::Sampling) -> u64 {
     }
 }
 
-/// Per-frame scores, per-frame boxes and objects' tracks as CSV, appended as they come (the
-/// objects themselves are in the report database and its exports).
-struct CsvSink {
-    /// False without a detector: the score column stays empty.
-    with_scores: bool,
-    frames: Csv,
-    detections: Csv,
-    tracks: Csv,
-}
-
-struct Csv {
-    w: std::io::BufWriter<std::fs::File>,
-    path: PathBuf,
-}
-
-impl Csv {
-    fn create(dir: &Path, name: &str, header: &str) -> Result<Self, ReviewError> {
-        let path = dir.join(name);
-        let file = std::fs::File::create(&path).map_err(|source| ReviewError::Write { path: path.clone(), source })?;
-        let mut csv = Csv { w: std::io::BufWriter::new(file), path };
-        csv.line(format_args!("{header}"))?;
-        Ok(csv)
-    }
-
-    fn line(&mut self, args: std::fmt::Arguments) -> Result<(), ReviewError> {
-        writeln!(self.w, "{args}").map_err(|source| ReviewError::Write { path: self.path.clone(), source })
-    }
-
-    fn flush(&mut self) -> Result<(), ReviewError> {
-        self.w.flush().map_err(|source| ReviewError::Write { path: self.path.clone(), source })
-    }
-}
-
-impl CsvSink {
-    fn create(dir: &Path, with_scores: bool) -> Result<Self, ReviewError> {
-        Ok(CsvSink {
-            with_scores,
-            frames: Csv::create(dir, "frames.csv", "video,frame_index,time_s,score,anomalous,boxes")?,
-            detections: Csv::create(dir, "detections.csv", "video,frame_index,time_s,x0,y0,x1,y1,max_error,mean_error,area_model_px")?,
-            tracks: Csv::create(dir, "tracks.csv", "video,object,frame_index,time_s,x0,y0,x1,y1,score")?,
-        })
-    }
-}
-
-impl Sink for CsvSink {
-    fn frames(&mut self, video: &Path, scored: &[ScoredFrame]) -> Result<(), ReviewError> {
-        let v = csv_field(&video.display().to_string());
-        for s in scored {
-            let score = if self.with_scores { format!("{:.2}", s.score) } else { String::new() };
-            self.frames.line(format_args!("{v},{},{:.6},{score},{},{}", s.index, s.time_s, s.anomalous as u8, s.boxes.len()))?;
-        }
-        self.frames.flush()?;
-        for s in scored {
-            for b in &s.boxes {
-                self.detections.line(format_args!("{v},{},{:.6},{},{},{},{},{:.1},{:.1},{}", s.index, s.time_s, b.x0, b.y0, b.x1, b.y1, b.max_error, b.mean_error, b.area))?;
-            }
-        }
-        self.detections.flush()
-    }
-
-    fn object(&mut self, video: &Path, track: &Track, _: Option<&Decision>) -> Result<(), ReviewError> {
-        let v = csv_field(&video.display().to_string());
-        for b in &track.boxes {
-            self.tracks.line(format_args!("{v},{},{},{:.6},{:.0},{:.0},{:.0},{:.0},{:.1}", track.id, b.frame_index, b.time_s, b.x0, b.y0, b.x1, b.y1, b.score))?;
-        }
-        self.tracks.flush()
-    }
-}
-
 fn write_json<T: Serialize>(path: &Path, value: &T) -> Result<(), ReviewError> {
     let text = serde_json::to_string_pretty(value).expect("summary serialises");
-    Ok(write_atomic(path, text.as_bytes())?)
+    write_atomic(path, text.as_bytes()).map_err(|source| ReviewError::Write { path: path.to_owned(), source })
 }
 
 #[cfg(test)]

@@ -4,30 +4,59 @@ mod common;
 
 use std::process::Command;
 
-/// Runs the binary with its default class library in a folder of this test process, never
+/// Runs `vip-review` with its default class library in a folder of this test process, never
 /// the user's own data folder.
 fn run(args: &[&str]) -> (i32, String, String) {
+    run_binary(&common::bin(), args)
+}
+
+/// Runs `vip-lab` the same way.
+fn lab(args: &[&str]) -> (i32, String, String) {
+    run_binary(&common::lab(), args)
+}
+
+fn run_binary(bin: &std::path::Path, args: &[&str]) -> (i32, String, String) {
     static DATA: std::sync::OnceLock<tempfile::TempDir> = std::sync::OnceLock::new();
     let data = DATA.get_or_init(|| tempfile::tempdir().unwrap());
-    let out = Command::new(common::bin()).args(args).env("XDG_DATA_HOME", data.path()).output().expect("binary runs");
+    let out = Command::new(bin).args(args).env("XDG_DATA_HOME", data.path()).output().expect("binary runs");
     (out.status.code().unwrap_or(-1), String::from_utf8_lossy(&out.stdout).into(), String::from_utf8_lossy(&out.stderr).into())
 }
 
+/// The subcommands `--help` lists (the lines of its "Commands:" section).
+fn commands_in_help(help: &str) -> Vec<String> {
+    help.lines()
+        .skip_while(|l| !l.starts_with("Commands:"))
+        .skip(1)
+        .take_while(|l| l.starts_with("  "))
+        .filter(|l| !l.starts_with("   "))
+        .filter_map(|l| l.split_whitespace().next().map(str::to_string))
+        .collect()
+}
+
 #[test]
-fn help_explains_the_main_job_and_subcommands() {
+fn help_lists_only_the_user_s_commands_and_the_lab_has_the_rest() {
     let (code, out, _) = run(&["--help"]);
     assert_eq!(code, 0);
-    assert!(out.contains("--out") && out.contains("--every") && out.contains("--fps") && out.contains("synth"), "{out}");
-    let (code, out, _) = run(&["synth", "--help"]);
+    assert!(out.contains("--out") && out.contains("--every") && out.contains("--fps"), "{out}");
+    assert_eq!(commands_in_help(&out), ["classes", "render", "help"], "{out}");
+    let (code, out, _) = lab(&["--help"]);
+    assert_eq!(code, 0);
+    let lab_commands = commands_in_help(&out);
+    for c in ["synth", "train-detector", "eval-detector", "eval-objects", "eval-classifier", "train-stop-rule", "eval-stop-rule", "eval-knowledge"] {
+        assert!(lab_commands.iter().any(|l| l == c), "{c} missing from vip-lab --help: {out}");
+    }
+    let (code, out, _) = lab(&["synth", "--help"]);
     assert_eq!(code, 0);
     assert!(out.contains("--normal-only") && out.contains("--water"), "{out}");
+    let (code, _, err) = run(&["synth", "--out", "x"]);
+    assert_ne!(code, 0, "synth is not a vip-review command: {err}");
 }
 
 #[test]
 fn synth_then_review_records_frames_at_the_default_rate() {
     let dir = tempfile::tempdir().unwrap();
     let clip = dir.path().join("clip");
-    let (code, out, err) = run(&["synth", "--out", clip.to_str().unwrap(), "--seconds", "2", "--size", "160x128", "--objects", "2", "--seed", "5", "-q"]);
+    let (code, out, err) = lab(&["synth", "--out", clip.to_str().unwrap(), "--seconds", "2", "--size", "160x128", "--objects", "2", "--seed", "5", "-q"]);
     assert_eq!(code, 0, "{out}{err}");
     assert!(out.contains("50 frames"), "{out}");
     let report = dir.path().join("report");
@@ -53,10 +82,10 @@ fn synth_then_review_records_frames_at_the_default_rate() {
 fn eval_objects_maps_every_object_to_one_track_when_fed_the_truth_boxes() {
     let dir = tempfile::tempdir().unwrap();
     let clip = dir.path().join("clip");
-    let (code, out, err) = run(&["synth", "--out", clip.to_str().unwrap(), "--seconds", "16", "--size", "320x240", "--objects", "3", "--seed", "11", "-q"]);
+    let (code, out, err) = lab(&["synth", "--out", clip.to_str().unwrap(), "--seconds", "16", "--size", "320x240", "--objects", "3", "--seed", "11", "-q"]);
     assert_eq!(code, 0, "{out}{err}");
     let json = dir.path().join("objects.json");
-    let (code, out, err) = run(&["eval-objects", "--truth", clip.to_str().unwrap(), "--truth-boxes", "--json", json.to_str().unwrap(), "-q"]);
+    let (code, out, err) = lab(&["eval-objects", "--truth", clip.to_str().unwrap(), "--truth-boxes", "--json", json.to_str().unwrap(), "-q"]);
     assert_eq!(code, 0, "{out}{err}");
     assert!(out.contains("one track"), "{out}");
     let dives: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
@@ -70,7 +99,7 @@ fn eval_objects_maps_every_object_to_one_track_when_fed_the_truth_boxes() {
 fn unreadable_input_is_named_and_the_others_are_still_reviewed() {
     let dir = tempfile::tempdir().unwrap();
     let clip = dir.path().join("clip");
-    let (code, ..) = run(&["synth", "--out", clip.to_str().unwrap(), "--seconds", "1", "--size", "96x64", "--objects", "1", "-q"]);
+    let (code, ..) = lab(&["synth", "--out", clip.to_str().unwrap(), "--seconds", "1", "--size", "96x64", "--objects", "1", "-q"]);
     assert_eq!(code, 0);
     let report = dir.path().join("report");
     let missing = dir.path().join("lost-dive.mp4");
@@ -83,42 +112,106 @@ fn unreadable_input_is_named_and_the_others_are_still_reviewed() {
 }
 
 #[test]
-fn bad_settings_get_clear_messages() {
+fn synth_names_the_water_types_when_given_an_unknown_one() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().to_str().unwrap();
-    let (code, _, err) = run(&["synth", "--out", out, "--water", "muddy"]);
+    let (code, _, err) = lab(&["synth", "--out", out, "--water", "muddy"]);
     assert_eq!(code, 1);
     assert!(err.contains("muddy") && err.contains("3C"), "{err}");
-    let (code, _, err) = run(&["synth", "--out", out, "--classes", "crab,unicorn"]);
+}
+
+#[test]
+fn synth_names_the_classes_when_given_an_unknown_one() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().to_str().unwrap();
+    let (code, _, err) = lab(&["synth", "--out", out, "--classes", "crab,unicorn"]);
     assert_eq!(code, 1);
     assert!(err.contains("unicorn") && err.contains("starfish"), "{err}");
-    let (code, _, err) = run(&["synth", "--out", out, "--seconds", "2", "--objects", "40"]);
+}
+
+#[test]
+fn synth_says_when_the_objects_do_not_fit_the_dive() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().to_str().unwrap();
+    let (code, _, err) = lab(&["synth", "--out", out, "--seconds", "2", "--objects", "40"]);
     assert_eq!(code, 1);
     assert!(err.contains("do not fit"), "{err}");
+}
+
+#[test]
+fn a_review_without_out_is_a_usage_error() {
     let (code, _, _) = run(&["footage.mp4"]);
     assert_eq!(code, 2, "--out is required (usage error)");
+}
+
+#[test]
+fn every_zero_is_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().to_str().unwrap();
     let (code, _, err) = run(&["footage.mp4", "--out", out, "--every", "0"]);
     assert_eq!(code, 1);
     assert!(err.contains("--every"), "{err}");
+}
+
+#[test]
+fn a_stretch_of_zero_is_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().to_str().unwrap();
     let (code, _, err) = run(&["footage.mp4", "--out", out, "--stretch", "0"]);
     assert_eq!(code, 1);
     assert!(err.contains("--stretch"), "{err}");
-    let (code, _, err) = run(&["train-stop-rule", "--truth", out, "--out", "rule.safetensors", "--known-share", "1.5"]);
+}
+
+#[test]
+fn a_known_share_outside_zero_to_one_is_a_usage_error() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().to_str().unwrap();
+    let (code, _, err) = lab(&["train-stop-rule", "--truth", out, "--out", "rule.safetensors", "--known-share", "1.5"]);
     assert_eq!(code, 2, "a share out of 0..1 is a usage error");
     assert!(err.contains("--known-share") && err.contains("between 0 and 1"), "{err}");
-    let (code, _, err) = run(&["train-detector", "--normal", out, "--out", "m.safetensors", "--critic"]);
+}
+
+#[test]
+fn a_critic_needs_an_autoencoder_to_train_behind() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().to_str().unwrap();
+    let (code, _, err) = lab(&["train-detector", "--normal", out, "--out", "m.safetensors", "--critic"]);
     assert_eq!(code, 1);
     assert!(err.contains("--critic") && err.contains("--init"), "{err}");
-    let (code, _, err) = run(&["train-detector", "--normal", out, "--out", "m.safetensors", "--critic", "--critic-trim", "1"]);
+}
+
+#[test]
+fn a_critic_trim_of_one_is_a_usage_error() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().to_str().unwrap();
+    let (code, _, err) = lab(&["train-detector", "--normal", out, "--out", "m.safetensors", "--critic", "--critic-trim", "1"]);
     assert_eq!(code, 2);
     assert!(err.contains("--critic-trim") && err.contains("not including"), "{err}");
-    let (code, _, err) = run(&["eval-stop-rule", "--truth", out, "--individuals", "2"]);
+}
+
+#[test]
+fn fewer_than_three_individuals_is_a_usage_error() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().to_str().unwrap();
+    let (code, _, err) = lab(&["eval-stop-rule", "--truth", out, "--individuals", "2"]);
     assert_eq!(code, 2);
     assert!(err.contains("--individuals") && err.contains("3 or more"), "{err}");
-    let (code, _, err) = run(&["eval-detector", "--truth", out, "--self-fit", "--min-contrast=-1"]);
+}
+
+#[test]
+fn a_negative_min_contrast_is_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().to_str().unwrap();
+    let (code, _, err) = lab(&["eval-detector", "--truth", out, "--self-fit", "--min-contrast=-1"]);
     assert_eq!(code, 1);
     assert!(err.contains("--min-contrast") && err.contains("0 or more"), "{err}");
-    let (code, _, err) = run(&["eval-detector", "--truth", out, "--self-fit", "--clean-render"]);
+}
+
+#[test]
+fn a_clean_render_with_a_self_fit_is_a_usage_error() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().to_str().unwrap();
+    let (code, _, err) = lab(&["eval-detector", "--truth", out, "--self-fit", "--clean-render"]);
     assert_eq!(code, 2, "a fitted detector has no clean render to compare: usage error");
     assert!(err.contains("--clean-render"), "{err}");
 }
@@ -127,7 +220,7 @@ fn bad_settings_get_clear_messages() {
 fn what_a_review_learns_is_known_in_the_next_review_and_classes_can_be_renamed() {
     let dir = tempfile::tempdir().unwrap();
     let clip = dir.path().join("clip");
-    let (code, out, err) = run(&["synth", "--out", clip.to_str().unwrap(), "--seconds", "24", "--size", "320x240", "--objects", "6", "--seed", "11", "-q"]);
+    let (code, out, err) = lab(&["synth", "--out", clip.to_str().unwrap(), "--seconds", "24", "--size", "320x240", "--objects", "6", "--seed", "11", "-q"]);
     assert_eq!(code, 0, "{out}{err}");
     let kb = dir.path().join("kb.sqlite");
     let video = clip.join("video.mp4");
@@ -197,7 +290,7 @@ fn a_long_video_learns_each_stretch_s_overlay_and_threshold() {
         if overlay {
             args.push("--overlay");
         }
-        let (code, _, err) = run(&args);
+        let (code, _, err) = lab(&args);
         assert_eq!(code, 0, "{err}");
         out.join("video.mp4")
     };
@@ -255,7 +348,7 @@ fn eval_objects_counts_only_objects_that_show_when_asked() {
     let dir = clip.path().to_str().unwrap();
     let json = clip.path().join("objects.json");
     let trackable = |min: &str| {
-        let (code, out, err) = run(&["eval-objects", "--truth", dir, "--truth-boxes", "--min-contrast", min, "--json", json.to_str().unwrap(), "-q"]);
+        let (code, out, err) = lab(&["eval-objects", "--truth", dir, "--truth-boxes", "--min-contrast", min, "--json", json.to_str().unwrap(), "-q"]);
         assert_eq!(code, 0, "{out}{err}");
         let dives: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
         let s = &dives[0]["scores"];
@@ -263,20 +356,20 @@ fn eval_objects_counts_only_objects_that_show_when_asked() {
     };
     let (all, false_tracks) = trackable("0");
     assert!(all > 0 && false_tracks == 0, "{all} {false_tracks}");
-    let (code, out, _) = run(&["eval-objects", "--truth", dir, "--truth-boxes", "--json", json.to_str().unwrap(), "-q"]);
+    let (code, out, _) = lab(&["eval-objects", "--truth", dir, "--truth-boxes", "--json", json.to_str().unwrap(), "-q"]);
     assert_eq!(code, 0);
     assert!(out.contains(&format!("{all:>7}")), "the same objects without --min-contrast: {out}");
     // No object changes its pixels by 256 on average: none to find, and the tracks on them
     // are not false ones.
     assert_eq!(trackable("256"), (0, 0));
-    let (code, _, err) = run(&["eval-objects", "--truth", dir, "--truth-boxes", "--min-contrast=-2"]);
+    let (code, _, err) = lab(&["eval-objects", "--truth", dir, "--truth-boxes", "--min-contrast=-2"]);
     assert_eq!(code, 1);
     assert!(err.contains("--min-contrast"), "{err}");
 }
 
 #[test]
 fn a_series_on_objects_that_show_keeps_their_crops_from_frames_where_they_show() {
-    use vip_review::judge::knowledge_eval::truth_objects;
+    use vip_review::lab::knowledge_eval::truth_objects;
     let (clip, _) = common::synth_clip(6.0, 43, 4, (160, 128), false);
     let dirs = vec![clip.path().to_path_buf()];
     let all = truth_objects(&dirs, 5.0, 20, None).unwrap();

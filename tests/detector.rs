@@ -7,7 +7,7 @@ mod common;
 use std::process::Command;
 
 use vip_review::ingest::Sampling;
-use vip_review::novelty::infer::{Detector, DetectorSettings};
+use vip_review::novelty::infer::{Detector, DetectorSettings, ThresholdOrigin};
 use vip_review::novelty::loss::LossKind;
 use vip_review::novelty::model::AeConfig;
 use vip_review::novelty::{collect_images, train, TrainImage};
@@ -95,13 +95,13 @@ fn a_model_that_keeps_the_percentile_rule_gets_each_inputs_own_threshold_in_a_re
     let dir = tempfile::tempdir().unwrap();
     let tiny = tiny_model(dir.path());
     let (clip, _) = common::synth_clip(3.0, 34, 2, (160, 128), false);
-    let review = |rule: &str| {
+    let review = |rule: ThresholdOrigin| {
         let mut det = Detector::load(&tiny).unwrap();
         det.settings.mask.threshold = 200.0;
-        det.settings.threshold_rule = rule.to_string();
-        let model = dir.path().join(format!("{rule}.safetensors"));
+        det.settings.threshold_rule = rule;
+        let model = dir.path().join(format!("{}.safetensors", rule.as_str()));
         det.save(&model, false).unwrap();
-        let report = dir.path().join(format!("report-{rule}"));
+        let report = dir.path().join(format!("report-{}", rule.as_str()));
         let out = Command::new(common::bin())
             .arg(clip.path().join("video.mp4"))
             .args(["--out", report.to_str().unwrap(), "--model", model.to_str().unwrap(), "--no-knowledge", "-q"])
@@ -112,10 +112,10 @@ fn a_model_that_keeps_the_percentile_rule_gets_each_inputs_own_threshold_in_a_re
         let input = &summary["inputs"][0];
         (input["threshold"].as_f64().unwrap(), input["threshold_rule"].as_str().unwrap().to_string())
     };
-    let (t, rule) = review("percentile");
+    let (t, rule) = review(ThresholdOrigin::Percentile);
     assert_eq!(rule, "percentile");
     assert!(t < 200.0, "the input's own threshold, not the file's 200: {t}");
-    let (t, rule) = review("dice-sweep");
+    let (t, rule) = review(ThresholdOrigin::DiceSweep);
     assert_eq!((t, rule.as_str()), (200.0, "dice-sweep"), "a swept threshold is kept");
 }
 
@@ -125,7 +125,7 @@ fn eval_detector_reports_every_figure() {
     let model = tiny_model(dir.path());
     let (clip, _) = common::synth_clip(3.0, 34, 4, (160, 128), false);
     let json = dir.path().join("eval.json");
-    let out = Command::new(common::bin())
+    let out = Command::new(common::lab())
         .args(["eval-detector", "--model", model.to_str().unwrap(), "--truth", clip.path().to_str().unwrap(), "--sweep"])
         .args(["--json", json.to_str().unwrap(), "--write-model", dir.path().join("tuned.safetensors").to_str().unwrap(), "-q"])
         .output()
@@ -150,14 +150,14 @@ fn eval_detector_reports_every_figure() {
     }
     assert!(reports[0]["dice_all_frames"].as_f64() >= reports[10]["dice_all_frames"].as_f64(), "best first");
     let tuned = Detector::load(&dir.path().join("tuned.safetensors")).unwrap();
-    assert_eq!(tuned.settings.threshold_rule, "dice-sweep");
+    assert_eq!(tuned.settings.threshold_rule, ThresholdOrigin::DiceSweep);
     assert_eq!(tuned.settings.mask.threshold as f64, reports[0]["threshold"].as_f64().unwrap());
 }
 
 /// Runs `eval-detector MODE --model M --truth DIRS… --json J`; returns the per-video thresholds
 /// it printed ("(percentile rule)" lines) and the first report.
 fn eval_own(mode: &str, model: &std::path::Path, dirs: &[&std::path::Path], json: &std::path::Path) -> (Vec<f64>, serde_json::Value) {
-    let out = Command::new(common::bin())
+    let out = Command::new(common::lab())
         .args(["eval-detector", mode, "--model", model.to_str().unwrap(), "--truth"])
         .args(dirs.iter().map(|d| d.to_str().unwrap()))
         .args(["--json", json.to_str().unwrap(), "-q"])
@@ -186,7 +186,7 @@ fn eval_detector_self_fit_gives_each_video_its_own_threshold() {
     assert!((r["threshold"].as_f64().unwrap() - (own[0] + own[1]) / 2.0).abs() < 0.1, "{r} vs {own:?}");
     assert_eq!(r["frames"].as_u64().unwrap(), 20, "both videos' masked frames");
     // A sweep is a choice made with ground truth: not mixed with the footage's own thresholds.
-    let out = Command::new(common::bin()).args(["eval-detector", "--self-fit", "--sweep", "--truth", a.path().to_str().unwrap()]).output().unwrap();
+    let out = Command::new(common::lab()).args(["eval-detector", "--self-fit", "--sweep", "--truth", a.path().to_str().unwrap()]).output().unwrap();
     assert!(!out.status.success());
     // --own-threshold: the model as it is, each video at the percentile rule's threshold of
     // its own maps.
@@ -308,7 +308,7 @@ fn colour_rarity_is_learnt_from_the_footage_and_added_to_the_difference() {
 
 #[test]
 fn a_clean_render_in_place_of_the_reconstruction_finds_what_shows_and_contrast_leaves_out_what_does_not() {
-    use vip_review::novelty::eval::{EvalOptions, EvalSet, Reference};
+    use vip_review::lab::detector_eval::{EvalOptions, EvalSet, Reference};
     use vip_review::novelty::mask::MaskParams;
     let dir = tempfile::tempdir().unwrap();
     let mut det = Detector::load(&tiny_model(dir.path())).unwrap();

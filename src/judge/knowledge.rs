@@ -13,9 +13,8 @@ use std::time::Instant;
 
 use serde::Serialize;
 
-use super::env::state;
 use super::features::{features, object_feature_weights, object_features, FEATURES, OBJECT_FEATURES};
-use super::stop_rule::{greedy, DenseBaseline, StopRule, ThresholdRule, KNOWN, LOOK};
+use super::stop_rule::{greedy, state, DenseBaseline, StopRule, ThresholdRule, KNOWN, LOOK};
 use super::svm::{Classifier, Judgement, Sample, SvmError, SvmSettings};
 use crate::store::{KnowledgeStore, StoreError, StoredCrop};
 use crate::track::{Track, CROP_SIZE};
@@ -489,7 +488,7 @@ impl Knowledge {
             action = match (&self.policy, ep.as_mut()) {
                 (Policy::Drqn(rule), Some(ep)) => greedy(&rule.step(ep, &states[i])?, last),
                 (Policy::Threshold(r), _) if i + 1 >= r.crops || last => {
-                    let t = super::env::Trace { known: false, states: states.clone(), classifier: 0, object: 0 };
+                    let t = super::stop_rule::Trace { known: false, states: states.clone(), classifier: 0, object: 0 };
                     if r.decide(&t).0 { KNOWN } else { super::stop_rule::NEW }
                 }
                 (Policy::Dense(net, at), _) => match at {
@@ -512,7 +511,7 @@ impl Knowledge {
                 class: self.classes.get(j.class).map_or_else(String::new, |c| c.name.clone()),
                 probability: j.probabilities[j.class],
                 confidence: j.confidence,
-                entropy: super::env::normalised_entropy(j),
+                entropy: super::stop_rule::normalised_entropy(j),
                 action: match (i + 1 == used, action) {
                     (false, _) => "look",
                     (true, KNOWN) => "known",
@@ -531,7 +530,7 @@ impl Knowledge {
         let mut order: Vec<usize> = (0..mean.len()).collect();
         order.sort_by(|&a, &b| mean[b].total_cmp(&mean[a]));
         let ranked = order.iter().take(3).filter_map(|&k| self.classes.get(k).map(|c| (c.name.clone(), mean[k]))).collect();
-        let verdict = Verdict { summary: Some((mean[top], last.confidence, super::env::normalised_entropy(last))), used, best_view, how: "stop rule", waited_s: waited, trace, ranked };
+        let verdict = Verdict { summary: Some((mean[top], last.confidence, super::stop_rule::normalised_entropy(last))), used, best_view, how: "stop rule", waited_s: waited, trace, ranked };
         if action == KNOWN {
             // Classes are appended in order, so the classifier's index is the library's.
             return self.known(top, lesson, Verdict { how: "stop rule", ..verdict });

@@ -18,9 +18,56 @@ use candle_nn::rnn::{LSTMConfig, LSTMState, LSTM, RNN};
 use candle_nn::{linear, AdamW, Linear, Module, Optimizer, ParamsAdamW, VarBuilder, VarMap};
 use serde::Serialize;
 
-use super::env::{Trace, STATE_DIM};
+use super::svm::{Classifier, Judgement};
 use crate::rng::Rng;
 
+/// Inputs of the rule per crop: [confidence, Δconfidence, entropy, Δentropy, image number].
+pub const STATE_DIM: usize = 5;
+
+/// The state of step `i` (0-based) from the judgements of crops 0..=i.
+pub fn state(judgements: &[Judgement], i: usize) -> [f32; STATE_DIM] {
+    let j = &judgements[i];
+    let (conf, ent) = (j.confidence, normalised_entropy(j));
+    let (dc, de) = if i == 0 {
+        (0.0, 0.0)
+    } else {
+        let p = &judgements[i - 1];
+        (conf - p.confidence, ent - normalised_entropy(p))
+    };
+    [conf as f32, dc as f32, ent as f32, de as f32, (i + 1) as f32 / 10.0]
+}
+
+/// Entropy in units of ln(classes), so that it reads the same whatever the library's size
+/// (0: sure of one class, 1: no idea).
+pub fn normalised_entropy(j: &Judgement) -> f64 {
+    let k = j.probabilities.len().max(2) as f64;
+    j.entropy / k.ln()
+}
+
+/// One episode: the states of an object's crops under one classifier and the right answer.
+#[derive(Clone, Debug, Serialize)]
+pub struct Trace {
+    pub known: bool,
+    pub states: Vec<[f32; STATE_DIM]>,
+    /// Which classifier of the run judged it, and the object.
+    pub classifier: usize,
+    pub object: u64,
+}
+
+impl Trace {
+    pub fn len(&self) -> usize {
+        self.states.len()
+    }
+    pub fn is_empty(&self) -> bool {
+        self.states.is_empty()
+    }
+}
+
+/// Traces of `objects` judged by `clf`; `known(class)` says whether a class is in it.
+pub fn trace_of(clf: &Classifier, features: &[Vec<f64>], known: bool, classifier: usize, object: u64) -> Trace {
+    let judgements: Vec<Judgement> = features.iter().map(|x| clf.judge(x)).collect();
+    Trace { known, states: (0..judgements.len()).map(|i| state(&judgements, i)).collect(), classifier, object }
+}
 pub const LOOK: usize = 0;
 pub const NEW: usize = 1;
 pub const KNOWN: usize = 2;

@@ -17,7 +17,7 @@
 use candle_core::{CpuStorage, CustomOp2, Layout, Result, Shape, Tensor};
 use rayon::prelude::*;
 
-use super::fast::matmul;
+use super::gemm::matmul;
 
 /// `x` (n, c_in, h, w) convolved with `w` (c_out, c_in, k, k), as candle's `conv2d` (dilation 1,
 /// one group), computed as im2col + gemm forward and backward.

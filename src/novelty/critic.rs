@@ -12,7 +12,7 @@ use std::time::{Duration, Instant};
 
 use candle_core::{DType, Device, Tensor};
 use candle_nn::{AdamW, Conv2d, Conv2dConfig, ConvTranspose2d, ConvTranspose2dConfig, Optimizer, ParamsAdamW, VarBuilder, VarMap};
-use serde::{Deserialize, Serialize};
+use serde::Serialize;
 
 use super::convop;
 use super::fast::{channel_stats, FastAe};
@@ -20,36 +20,7 @@ use super::{NoveltyError, TrainImage};
 use crate::progress::Progress;
 use crate::rng::Rng;
 
-/// The critic's shape: channels of its full-resolution layer and of each stride-2 level.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-pub struct CriticConfig {
-    pub filters: Vec<usize>,
-}
-
-impl CriticConfig {
-    /// Whether the critic's levels fit a `width`×`height` picture (each halves it).
-    pub fn check_size(&self, width: usize, height: usize) -> Result<(), String> {
-        let levels = self.filters.len().saturating_sub(1) as u32;
-        let step = 1usize.checked_shl(levels).filter(|&s| s <= width.min(height)).ok_or_else(|| format!("{levels} stride-2 levels do not fit {width}x{height}"))?;
-        if width % step != 0 || height % step != 0 {
-            return Err(format!("{levels} stride-2 levels need a picture size divisible by {step}; the model's is {width}x{height}"));
-        }
-        Ok(())
-    }
-}
-
-impl Default for CriticConfig {
-    fn default() -> Self {
-        CriticConfig { filters: vec![12, 24, 32, 48] }
-    }
-}
-
-/// Channels of the critic's input: the frame and its reconstruction, both standardised with
-/// the frame's own per-channel statistics, and their signed difference.
-pub const CRITIC_INPUT: usize = 9;
-
-/// Tensor names of the critic in a model file start with this.
-pub const CRITIC_PREFIX: &str = "critic";
+pub use super::config::{CriticConfig, CRITIC_INPUT, CRITIC_PREFIX};
 
 /// A U-shaped network: a 3×3 layer at full resolution, stride-2 3×3 levels down, transposed
 /// convolutions up with each level's map added back, a 3×3 layer to one logit per pixel.

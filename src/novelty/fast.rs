@@ -10,7 +10,9 @@ use std::collections::HashMap;
 use candle_core::Tensor;
 use rayon::prelude::*;
 
-use super::model::{AeConfig, Family};
+use super::config::{AeConfig, Family};
+pub use super::gemm::channel_stats;
+use super::gemm::matmul;
 use super::NoveltyError;
 
 struct Conv {
@@ -252,7 +254,7 @@ impl FastCritic {
             }
             Ok(c)
         };
-        let first = conv("first", super::critic::CRITIC_INPUT, filters[0])?;
+        let first = conv("first", super::config::CRITIC_INPUT, filters[0])?;
         let out = conv("out", filters[0], 1)?;
         let mut down = Vec::new();
         let mut up = Vec::new();
@@ -279,7 +281,7 @@ impl FastCritic {
         let this = self;
         dispatch!(critic_avx2, this: FastCritic, (input: &[f32], width: usize, height: usize, s: &mut Scratch) -> Vec<f32>, {
             let (mut h, mut w) = (height, width);
-            assert_eq!(input.len(), super::critic::CRITIC_INPUT * h * w, "critic input size");
+            assert_eq!(input.len(), super::config::CRITIC_INPUT * h * w, "critic input size");
             assert!(this.down.is_empty() || (h % (1 << this.down.len()) == 0 && w % (1 << this.down.len()) == 0), "the critic's levels halve the picture");
             let mut first = vec![0.0f32; this.first.c_out * h * w];
             conv_s1(&this.first, input, h, w, &mut first, &mut s.cols, &mut s.a, true);
@@ -364,38 +366,6 @@ fn conv_s1(c: &Conv, x: &[f32], h: usize, w: usize, out: &mut [f32], cols: &mut 
     }
 }
 
-/// dst (m × n, row-major) = lhs (m × k) · rhs (k × n), strides as (column, row), single-threaded.
-#[allow(clippy::too_many_arguments)]
-#[inline(always)]
-pub(super) fn matmul(m: usize, n: usize, k: usize, dst: &mut [f32], lhs: &[f32], lhs_cs: isize, lhs_rs: isize, rhs: &[f32], rhs_cs: isize, rhs_rs: isize) {
-    assert!(dst.len() >= m * n);
-    assert!(m == 0 || k == 0 || lhs.len() as isize > (m as isize - 1) * lhs_rs + (k as isize - 1) * lhs_cs);
-    assert!(n == 0 || k == 0 || rhs.len() as isize > (k as isize - 1) * rhs_rs + (n as isize - 1) * rhs_cs);
-    // SAFETY: the assertions above bound every element the strides address.
-    unsafe {
-        gemm::gemm(
-            m,
-            n,
-            k,
-            dst.as_mut_ptr(),
-            1,
-            n as isize,
-            false,
-            lhs.as_ptr(),
-            lhs_cs,
-            lhs_rs,
-            rhs.as_ptr(),
-            rhs_cs,
-            rhs_rs,
-            0.0,
-            1.0,
-            false,
-            false,
-            false,
-            gemm::Parallelism::None,
-        );
-    }
-}
 
 /// 3×3 convolution, stride 2, padding 1, then bias and ReLU: (c_in, h, w) → (c_out, h/2, w/2),
 /// as im2col (every column element written: no clearing) and one gemm.
@@ -721,15 +691,3 @@ mod tests {
     }
 }
 
-/// Per-channel (mean, standard deviation floored at [`super::model::NORM_MIN_SD`]) of a planar
-/// 3-channel image: what a standardising model and the critic's input divide by.
-pub fn channel_stats(x: &[f32]) -> [(f32, f32); 3] {
-    let plane = x.len() / 3;
-    let mut st = [(0.0f32, 0.0f32); 3];
-    for (c, p) in x.chunks_exact(plane).enumerate() {
-        let mean = (p.iter().map(|&v| v as f64).sum::<f64>() / plane as f64) as f32;
-        let var = p.iter().map(|&v| ((v - mean) as f64).powi(2)).sum::<f64>() / plane as f64;
-        st[c] = (mean, (var.sqrt() as f32).max(super::model::NORM_MIN_SD));
-    }
-    st
-}

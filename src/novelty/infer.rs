@@ -7,7 +7,8 @@ use serde::{Deserialize, Serialize};
 
 use super::critic::critic_planes;
 use super::fast::{FastAe, FastCritic};
-use super::mask::{box_blur, detect, difference, median_map, residual, static_regions, Detection, Grey, Map, Mask, MaskParams};
+use super::mask::{box_blur, detect, difference, residual, static_regions, Detection, Grey, Map, Mask, MaskParams};
+use super::threshold::median_map;
 use super::rarity::ColourRarity;
 use super::model::{load_model, load_model_bytes, save_model, AeConfig, Autoencoder, ModelFile};
 use super::train::batch_tensor;
@@ -32,14 +33,39 @@ pub struct DetectorSettings {
     /// (none) in older model files.
     #[serde(default)]
     pub rarity: Option<f32>,
-    /// "dice-sweep" (ground-truth masks), "percentile" (the footage's own error distribution)
-    /// or "default".
-    pub threshold_rule: String,
+    /// How `mask.threshold` was chosen, and so whether a review sets it anew per input.
+    pub threshold_rule: ThresholdOrigin,
+}
+
+/// How a detector's mask threshold was chosen (kept in the model file as its kebab-case name).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum ThresholdOrigin {
+    /// The mask settings' default, chosen by nobody.
+    #[default]
+    Default,
+    /// Swept against ground-truth masks (`vip-lab eval-detector --sweep`): holds everywhere.
+    DiceSweep,
+    /// The percentile rule: each input (or stretch) gets its own from its own errors.
+    Percentile,
+    /// A learned difference's probability threshold.
+    Critic,
+}
+
+impl ThresholdOrigin {
+    pub fn as_str(self) -> &'static str {
+        match self {
+            ThresholdOrigin::Default => "default",
+            ThresholdOrigin::DiceSweep => "dice-sweep",
+            ThresholdOrigin::Percentile => "percentile",
+            ThresholdOrigin::Critic => "critic",
+        }
+    }
 }
 
 impl Default for DetectorSettings {
     fn default() -> Self {
-        DetectorSettings { mask: MaskParams::default(), smooth: 2, baseline: true, chroma: Some(DEFAULT_CHROMA), rarity: Some(super::rarity::DEFAULT_WEIGHT), threshold_rule: "default".into() }
+        DetectorSettings { mask: MaskParams::default(), smooth: 2, baseline: true, chroma: Some(DEFAULT_CHROMA), rarity: Some(super::rarity::DEFAULT_WEIGHT), threshold_rule: ThresholdOrigin::Default }
     }
 }
 

@@ -11,11 +11,13 @@ use candle_core::{DType, Device, Result, Tensor, D};
 use serde::{Deserialize, Serialize};
 
 /// Which loss to train with.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
 #[serde(rename_all = "kebab-case")]
 pub enum LossKind {
     Mse,
     Ssim,
+    /// SSIM and MSE, each divided by its value on the first batch.
+    #[value(name = "ssim+mse", alias = "ssim-mse", alias = "mse+ssim")]
     SsimMse,
 }
 

@@ -219,14 +219,6 @@ pub fn box_blur(m: &Map, r: usize) -> Map {
     Map { width: w, height: h, data }
 }
 
-/// Pixelwise median of maps of one size.
-pub fn median_map(maps: &[Map]) -> Option<Map> {
-    let first = maps.first()?;
-    // The middle value at each position (the upper one of an even count): the 0.5-quantile over
-    // time, whose rank round((n − 1) / 2) is n / 2.
-    Some(Map { width: first.width, height: first.height, data: super::threshold::quantile_over_time(maps, 0.5) })
-}
-
 /// What exceeds the usual error at each position: max(0, map − baseline).
 pub fn residual(map: &Map, baseline: &Map) -> Map {
     let data = map.data.iter().zip(&baseline.data).map(|(a, b)| (a - b).max(0.0)).collect();
@@ -542,12 +534,10 @@ mod tests {
         let mut c = Map::new(3, 3);
         c.data[0] = 4.0;
         assert!((box_blur(&c, 1).at(0, 0) - 1.0).abs() < 1e-6);
-        let base = median_map(&[c.clone(), Map::new(3, 3), Map::new(3, 3)]).unwrap();
-        assert_eq!(base.at(0, 0), 0.0);
-        assert_eq!(residual(&c, &base).at(0, 0), 4.0);
-        // Of an even count, the upper middle value (as sorting and taking n / 2 gave it).
-        let four: Vec<Map> = [4.0, 1.0, 3.0, 2.0].iter().map(|&v| Map { width: 2, height: 1, data: vec![v, -v] }).collect();
-        assert_eq!(median_map(&four).unwrap().data, vec![3.0, -2.0]);
+        let mut base = Map::new(3, 3);
+        base.data[0] = 1.5;
+        assert_eq!(residual(&c, &base).at(0, 0), 2.5);
+        assert_eq!(residual(&base, &c).at(0, 0), 0.0, "never below zero");
     }
 
     #[test]

@@ -1,10 +1,11 @@
 //! Novelty detection: an autoencoder learns what normal seabed and pipeline look like; what it
 //! cannot reconstruct is novel, and the difference image gives a mask and boxes.
 
+pub mod config;
 pub mod convop;
 pub mod critic;
-pub mod eval;
 pub mod fast;
+pub mod gemm;
 pub mod infer;
 pub mod loss;
 pub mod mask;

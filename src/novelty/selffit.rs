@@ -157,6 +157,6 @@ fn threshold_from_diffs(det: &mut Detector, diffs: &[super::mask::Map]) -> (f32,
         return (det.settings.mask.threshold, normal);
     }
     det.settings.mask.threshold = threshold;
-    det.settings.threshold_rule = "percentile".into();
+    det.settings.threshold_rule = super::infer::ThresholdOrigin::Percentile;
     (threshold, normal)
 }

@@ -76,9 +76,29 @@ pub fn unsupervised_threshold(maps: &[Map]) -> (f32, f32) {
     ((normal * MARGIN).clamp(5.0, 200.0), normal)
 }
 
+/// Pixelwise median of maps of one size.
+pub fn median_map(maps: &[Map]) -> Option<Map> {
+    let first = maps.first()?;
+    // The middle value at each position (the upper one of an even count): the 0.5-quantile over
+    // time, whose rank round((n − 1) / 2) is n / 2.
+    Some(Map { width: first.width, height: first.height, data: quantile_over_time(maps, 0.5) })
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_median_map_is_each_position_s_middle_value() {
+        let mut c = Map::new(3, 3);
+        c.data[0] = 4.0;
+        let base = median_map(&[c.clone(), Map::new(3, 3), Map::new(3, 3)]).unwrap();
+        assert_eq!(base.at(0, 0), 0.0);
+        // Of an even count, the upper middle value (as sorting and taking n / 2 gave it).
+        let four: Vec<Map> = [4.0, 1.0, 3.0, 2.0].iter().map(|&v| Map { width: 2, height: 1, data: vec![v, -v] }).collect();
+        assert_eq!(median_map(&four).unwrap().data, vec![3.0, -2.0]);
+        assert!(median_map(&[]).is_none());
+    }
 
     /// Normal error 0..19 at every position (position-dependent), so the normal level is 19.
     fn normal_frame() -> Map {

@@ -364,15 +364,7 @@ fn templates() -> Result<tera::Tera, tera::Error> {
 }
 
 fn template_error(path: &Path, e: tera::Error) -> ReportError {
-    // tera's errors nest their causes.
-    let mut reason = e.to_string();
-    let mut src = std::error::Error::source(&e);
-    while let Some(s) = src {
-        reason.push_str(": ");
-        reason.push_str(&s.to_string());
-        src = s.source();
-    }
-    ReportError::Template { path: path.to_owned(), reason }
+    ReportError::Template { path: path.to_owned(), cause: e }
 }
 
 /// index.html and every object's page (each page's details read from `store` as it is written).

@@ -7,6 +7,7 @@
 
 pub mod export;
 pub mod html;
+pub mod tables;
 
 use std::path::{Path, PathBuf};
 use std::thread::JoinHandle;
@@ -15,7 +16,7 @@ use crate::ingest::{self, Frame, IngestOptions, SourceInfo};
 use crate::judge::knowledge::Decision;
 use crate::nav::{Fix, NavLog};
 use crate::novelty::infer::ScoredFrame;
-use crate::review::{InputSummary, ReviewError, Sink};
+use crate::sink::{InputSummary, Sink, SinkError};
 use crate::store::{object_folder, CropRow, DetectionRow, FrameRow, NavRow, ObjectRow, ReportStore, StepRow, StoreError, VideoRow};
 use crate::timefmt::{format_timestamp, now_iso8601, parse_iso8601};
 use crate::track::{Track, CROP_SIZE};
@@ -27,10 +28,31 @@ pub const DB_NAME: &str = "report.sqlite";
 pub enum ReportError {
     #[error(transparent)]
     Store(#[from] StoreError),
-    #[error("{path}: cannot write: {reason}")]
-    Write { path: PathBuf, reason: String },
-    #[error("{path}: {reason}")]
-    Template { path: PathBuf, reason: String },
+    #[error("{path}: cannot write: {source}")]
+    Write { path: PathBuf, source: std::io::Error },
+    #[error("{path}: cannot write the image: {source}")]
+    Image { path: PathBuf, source: image::ImageError },
+    /// tera's own message is short; its causes (the template's line) are in the message too.
+    #[error("{path}: {}", causes(cause))]
+    Template { path: PathBuf, cause: tera::Error },
+}
+
+/// An error's message followed by its causes'.
+fn causes(e: &dyn std::error::Error) -> String {
+    let mut text = e.to_string();
+    let mut next = e.source();
+    while let Some(s) = next {
+        text.push_str(": ");
+        text.push_str(&s.to_string());
+        next = s.source();
+    }
+    text
+}
+
+impl From<ReportError> for SinkError {
+    fn from(e: ReportError) -> Self {
+        SinkError::new(e)
+    }
 }
 
 /// Where positions come from.
@@ -79,15 +101,8 @@ impl ReportSink {
         Ok(ReportSink { out: out.to_owned(), next_id: store.next_object_id()?, store, run, ingest, nav, inputs, seen: 0, with_scores, current: None })
     }
 
-    /// Records the end of the run (its status, the class library's names) and renders.
-    pub fn finish(&mut self, error: Option<&str>, classes: &[String]) -> Result<(), ReportError> {
-        self.store.set_classes(self.run, classes)?;
-        self.store.finish_run(self.run, &now_iso8601(), if error.is_some() { "failed" } else { "finished" }, error)?;
-        render(&self.out, &self.store)
-    }
-
     /// The pages after an input that is not the last (the last is rendered by `finish`).
-    fn render_between_inputs(&self) -> Result<(), ReviewError> {
+    fn render_between_inputs(&self) -> Result<(), SinkError> {
         if self.seen < self.inputs {
             render(&self.out, &self.store)?;
         }
@@ -112,41 +127,12 @@ fn start_of(info: &SourceInfo, given: Option<f64>, first: bool) -> Option<(f64, 
     }
 }
 
-fn write_err(path: &Path, e: impl std::fmt::Display) -> ReviewError {
-    ReviewError::Write { path: path.to_owned(), source: std::io::Error::other(e.to_string()) }
-}
-
-/// Size and SHA-256 (hex) of a file, read in 1 MiB pieces; None if it cannot be read.
-pub fn sha256_file(path: &Path) -> Option<(u64, String)> {
-    use sha2::Digest;
-    use std::io::Read;
-    let mut f = std::fs::File::open(path).ok()?;
-    let mut h = sha2::Sha256::new();
-    let mut buf = vec![0u8; 1 << 20];
-    let mut n = 0u64;
-    loop {
-        let k = f.read(&mut buf).ok()?;
-        if k == 0 {
-            break;
-        }
-        n += k as u64;
-        h.update(&buf[..k]);
-    }
-    Some((n, hex(&h.finalize())))
-}
-
-/// SHA-256 of bytes, hex.
-pub fn sha256_hex(bytes: &[u8]) -> String {
-    use sha2::Digest;
-    hex(&sha2::Sha256::digest(bytes))
-}
-
-fn hex(bytes: &[u8]) -> String {
-    bytes.iter().map(|b| format!("{b:02x}")).collect()
+fn image_err(path: &Path) -> impl FnOnce(image::ImageError) -> ReportError + '_ {
+    move |source| ReportError::Image { path: path.to_owned(), source }
 }
 
 impl Sink for ReportSink {
-    fn begin(&mut self, video: &Path, info: &SourceInfo) -> Result<(), ReviewError> {
+    fn begin(&mut self, video: &Path, info: &SourceInfo) -> Result<(), SinkError> {
         let mut start = start_of(info, self.nav.start_time, self.seen == 0);
         let nav = match self.nav_file() {
             None => Err("no navigation given (--nav)".to_string()),
@@ -158,7 +144,7 @@ impl Sink for ReportSink {
         }
         let hasher = if video.is_file() {
             let p = video.to_owned();
-            Some(std::thread::spawn(move || sha256_file(&p)))
+            Some(std::thread::spawn(move || crate::files::sha256_file(&p)))
         } else {
             None
         };
@@ -189,7 +175,7 @@ impl Sink for ReportSink {
         Ok(())
     }
 
-    fn frames(&mut self, _video: &Path, scored: &[ScoredFrame]) -> Result<(), ReviewError> {
+    fn frames(&mut self, _video: &Path, scored: &[ScoredFrame]) -> Result<(), SinkError> {
         let Some(cur) = &self.current else { return Ok(()) };
         let rows: Vec<FrameRow> = scored
             .iter()
@@ -199,24 +185,24 @@ impl Sink for ReportSink {
         Ok(())
     }
 
-    fn object(&mut self, _video: &Path, track: &Track, decision: Option<&Decision>) -> Result<(), ReviewError> {
+    fn object(&mut self, _video: &Path, track: &Track, decision: Option<&Decision>) -> Result<(), SinkError> {
         let Some(cur) = self.current.as_mut() else { return Ok(()) };
         let id = self.next_id;
         let folder_rel = object_folder(id);
         let folder = self.out.join(&folder_rel);
-        std::fs::create_dir_all(&folder).map_err(|source| ReviewError::Write { path: folder.clone(), source })?;
+        std::fs::create_dir_all(&folder).map_err(|source| ReportError::Write { path: folder.clone(), source })?;
         // The crops, the best view, and the crops side by side (the animated strip).
         let mut crops = Vec::with_capacity(track.crops.len());
         for (i, c) in track.crops.iter().enumerate() {
             let name = format!("crop-{i:02}.png");
             let p = folder.join(&name);
-            image::save_buffer(&p, &c.rgb, CROP_SIZE as u32, CROP_SIZE as u32, image::ColorType::Rgb8).map_err(|e| write_err(&p, e))?;
+            image::save_buffer(&p, &c.rgb, CROP_SIZE as u32, CROP_SIZE as u32, image::ColorType::Rgb8).map_err(image_err(&p))?;
             crops.push(CropRow { idx: i as i64, frame_index: c.frame_index as i64, time_s: c.time_s, partial: c.partial, file: format!("{folder_rel}/{name}") });
         }
         let best = decision.map(|d| d.best_view).filter(|&b| b < track.crops.len()).or((!track.crops.is_empty()).then(|| track.crops.len() / 2));
         if let Some(b) = best {
             let p = folder.join("best.png");
-            image::save_buffer(&p, &track.crops[b].rgb, CROP_SIZE as u32, CROP_SIZE as u32, image::ColorType::Rgb8).map_err(|e| write_err(&p, e))?;
+            image::save_buffer(&p, &track.crops[b].rgb, CROP_SIZE as u32, CROP_SIZE as u32, image::ColorType::Rgb8).map_err(image_err(&p))?;
         }
         if !track.crops.is_empty() {
             let n = track.crops.len();
@@ -226,7 +212,7 @@ impl Sink for ReportSink {
                 image::imageops::replace(&mut strip, &tile, (i * CROP_SIZE) as i64, 0);
             }
             let p = folder.join("strip.png");
-            strip.save(&p).map_err(|e| write_err(&p, e))?;
+            strip.save(&p).map_err(image_err(&p))?;
         }
         // Where and when the best view is: its crop's frame, else the track's strongest box.
         let strongest = track.boxes.iter().max_by(|a, b| a.score.total_cmp(&b.score)).expect("a track has a box");
@@ -288,7 +274,14 @@ impl Sink for ReportSink {
         Ok(())
     }
 
-    fn end(&mut self, summary: &InputSummary) -> Result<(), ReviewError> {
+    /// Records the end of the run (its status, the class library's names) and renders.
+    fn finish(&mut self, error: Option<&str>, classes: &[String]) -> Result<(), SinkError> {
+        self.store.set_classes(self.run, classes).map_err(ReportError::from)?;
+        self.store.finish_run(self.run, &now_iso8601(), if error.is_some() { "failed" } else { "finished" }, error).map_err(ReportError::from)?;
+        Ok(render(&self.out, &self.store)?)
+    }
+
+    fn end(&mut self, summary: &InputSummary) -> Result<(), SinkError> {
         let cur = match self.current.take() {
             Some(c) => c,
             None => {
@@ -319,14 +312,14 @@ impl Sink for ReportSink {
 }
 
 /// The full frame of each best view with its box drawn, as `frame.jpg` in the object's folder.
-fn write_full_frames(video: &Path, views: &[(PathBuf, u64, f64, [f64; 4])], opts: &IngestOptions) -> Result<(), ReviewError> {
+fn write_full_frames(video: &Path, views: &[(PathBuf, u64, f64, [f64; 4])], opts: &IngestOptions) -> Result<(), ReportError> {
     if views.is_empty() {
         return Ok(());
     }
     let wanted: Vec<(u64, f64)> = views.iter().map(|v| (v.1, v.2)).collect();
     // One frame at a time (a long video has hundreds of objects: holding all their frames at
     // once took 285 MB for 368 objects). The first write error stops the writing.
-    let mut failed: Option<ReviewError> = None;
+    let mut failed: Option<ReportError> = None;
     let mut write = |k: usize, f: Frame| {
         if failed.is_some() {
             return;
@@ -335,9 +328,9 @@ fn write_full_frames(video: &Path, views: &[(PathBuf, u64, f64, [f64; 4])], opts
         let Some(mut img) = image::RgbImage::from_raw(f.width, f.height, f.rgb) else { return };
         draw_box(&mut img, b);
         let p = folder.join("frame.jpg");
-        let written = std::fs::File::create(&p).map_err(|source| ReviewError::Write { path: p.clone(), source }).and_then(|file| {
+        let written = std::fs::File::create(&p).map_err(|source| ReportError::Write { path: p.clone(), source }).and_then(|file| {
             let mut enc = image::codecs::jpeg::JpegEncoder::new_with_quality(std::io::BufWriter::new(file), 88);
-            enc.encode_image(&img).map_err(|e| write_err(&p, e))
+            enc.encode_image(&img).map_err(image_err(&p))
         });
         failed = written.err();
     };
@@ -378,15 +371,9 @@ pub fn render(out: &Path, store: &ReportStore) -> Result<(), ReportError> {
     html::write_all(out, &data, store)
 }
 
-/// Writes `text` to `path` by way of a temporary file, so that a reader never sees half a file.
-pub fn write_atomic(path: &Path, text: &[u8]) -> Result<(), ReportError> {
-    let tmp = PathBuf::from(format!("{}.tmp", path.display()));
-    let werr = |e: std::io::Error| ReportError::Write { path: path.to_owned(), reason: e.to_string() };
-    if let Some(parent) = path.parent() {
-        std::fs::create_dir_all(parent).map_err(werr)?;
-    }
-    std::fs::write(&tmp, text).map_err(werr)?;
-    std::fs::rename(&tmp, path).map_err(werr)
+/// Writes `bytes` to `path` whole ([`crate::files::write_atomic`]).
+pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), ReportError> {
+    crate::files::write_atomic(path, bytes).map_err(|source| ReportError::Write { path: path.to_owned(), source })
 }
 
 #[cfg(test)]

@@ -10,7 +10,6 @@
 //! for more than `max_gap` analysed frames, or whose prediction left the picture, is closed;
 //! closed tracks shorter than `min_detections` are dropped (noise), the others are handed out.
 
-pub mod eval;
 pub mod motion;
 
 use std::collections::BTreeMap;
@@ -64,7 +63,7 @@ impl TrackBox {
         (self.x1 - self.x0).max(0.0) * (self.y1 - self.y0).max(0.0)
     }
 
-    fn iou(&self, o: &TrackBox) -> f64 {
+    pub fn iou(&self, o: &TrackBox) -> f64 {
         let iw = (self.x1.min(o.x1) - self.x0.max(o.x0)).max(0.0);
         let ih = (self.y1.min(o.y1) - self.y0.max(o.y0)).max(0.0);
         let inter = iw * ih;
@@ -76,7 +75,7 @@ impl TrackBox {
         }
     }
 
-    fn centre(&self) -> (f64, f64) {
+    pub fn centre(&self) -> (f64, f64) {
         ((self.x0 + self.x1) / 2.0, (self.y0 + self.y1) / 2.0)
     }
 

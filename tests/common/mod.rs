@@ -136,3 +136,8 @@ pub fn csv_records(text: &str) -> Vec<std::collections::HashMap<String, String>>
         })
         .collect()
 }
+
+/// Path of the built `vip-lab` binary (synth, training, evaluations).
+pub fn lab() -> PathBuf {
+    PathBuf::from(env!("CARGO_BIN_EXE_vip-lab"))
+}

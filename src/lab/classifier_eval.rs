@@ -9,12 +9,12 @@ use std::time::Instant;
 
 use serde::Serialize;
 
-use super::features::{features, features_with, object_feature_weights, object_features, Gradients};
-use super::svm::{Classifier, Sample, SvmError, SvmSettings};
+use crate::judge::features::{features, features_with, object_feature_weights, object_features, Gradients};
+use crate::judge::svm::{Classifier, Sample, SvmError, SvmSettings};
 use crate::ingest::{IngestError, IngestOptions, Sampling};
 use crate::rng::Rng;
 use crate::synth::truth::Truth;
-use crate::track::eval::visible_boxes_where;
+use super::objects_eval::visible_boxes_where;
 use crate::track::{box_size, crop, TrackBox, CROP_SIZE};
 
 /// Crops of one object.
@@ -50,7 +50,7 @@ pub enum EvalError {
 }
 
 /// How crops become vectors.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, clap::ValueEnum)]
 pub enum FeatureKind {
     /// [`features`] with a 4×4 grid of gradient-orientation cells (167; the review's features
     /// until the rotation-invariant ones measured better).
@@ -61,6 +61,13 @@ pub enum FeatureKind {
     Radial,
     /// [`object_features`], the review's: [`FeatureKind::Radial`] and the box's size (73).
     Sized,
+}
+
+impl std::fmt::Display for FeatureKind {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        use clap::ValueEnum;
+        f.write_str(self.to_possible_value().expect("no variant is skipped").get_name())
+    }
 }
 
 impl FeatureKind {
@@ -346,29 +353,5 @@ mod tests {
             assert_eq!(o.crops, before.crops);
         }
         assert_eq!(set.with_classes(10, 1).classes, set.classes);
-    }
-
-    /// Writes a mosaic of crops (one row per class) when VIP_CROP_MOSAIC names a file and
-    /// VIP_CROP_DIRS lists synth folders: a look at what the classifier sees.
-    #[test]
-    fn crop_mosaic_for_inspection() {
-        let (Some(out), Some(dirs)) = (std::env::var_os("VIP_CROP_MOSAIC"), std::env::var("VIP_CROP_DIRS").ok()) else { return };
-        let dirs: Vec<std::path::PathBuf> = dirs.split(',').map(Into::into).collect();
-        let set = super::CropSet::collect(&dirs, 5.0, 8).unwrap();
-        let n = super::CROP_SIZE;
-        let cols = 16;
-        let rows = set.classes.len();
-        let mut img = vec![0u8; rows * n * cols * n * 3];
-        for (r, _) in set.classes.iter().enumerate() {
-            let crops: Vec<&Vec<u8>> = set.objects.iter().filter(|o| o.class == r).flat_map(|o| o.crops.iter().step_by(3)).take(cols).collect();
-            for (c, crop) in crops.iter().enumerate() {
-                for y in 0..n {
-                    let dst = ((r * n + y) * cols * n + c * n) * 3;
-                    img[dst..dst + n * 3].copy_from_slice(&crop[y * n * 3..(y + 1) * n * 3]);
-                }
-            }
-        }
-        std::fs::write(&out, &img).unwrap();
-        eprintln!("{} x {} rgb24, classes {:?}", cols * n, rows * n, set.classes);
     }
 }

@@ -6,10 +6,11 @@ use std::time::Instant;
 
 use serde::Serialize;
 
-use super::env::{EnvError, Environment, Role, Trace};
-use super::eval::{CropSet, EvalError};
-use super::stop_rule::{self, decide, outcome, DenseBaseline, DrqnSettings, Outcome, StopRule, StopRuleError, ThresholdRule};
-use super::svm::SvmSettings;
+use super::episodes::{EnvError, Environment, Role};
+use crate::judge::stop_rule::Trace;
+use super::classifier_eval::{CropSet, EvalError};
+use crate::judge::stop_rule::{self, decide, outcome, DenseBaseline, DrqnSettings, Outcome, StopRule, StopRuleError, ThresholdRule};
+use crate::judge::svm::SvmSettings;
 
 #[derive(Debug, thiserror::Error)]
 pub enum StopEvalError {

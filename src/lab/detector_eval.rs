@@ -7,9 +7,11 @@ use std::path::PathBuf;
 
 use serde::Serialize;
 
-use super::infer::{overlay_exclusion, Detector, OVERLAY_SAMPLE_FRAMES};
-use super::mask::{box_blur, detect, dice, median_map, residual, Map, Mask, MaskParams};
-use super::{NoveltyError, TrainImage};
+use crate::novelty::infer::{overlay_exclusion, Detector, ThresholdOrigin, OVERLAY_SAMPLE_FRAMES};
+use crate::novelty::selffit::{fit_to_footage, FitBudget, FitReport};
+use crate::novelty::mask::{box_blur, detect, dice, residual, Map, Mask, MaskParams};
+use crate::novelty::threshold::median_map;
+use crate::novelty::{NoveltyError, TrainImage};
 use crate::ingest::{self, IngestOptions, Sampling};
 use crate::progress::Progress;
 use crate::synth::truth::{read_mask, Truth};
@@ -533,6 +535,36 @@ impl EvalSet {
     /// Frames listed by (dir, frame index), for reports.
     pub fn frame_ids(&self) -> Vec<(usize, u64)> {
         self.frames.iter().map(|f| (f.dir, f.frame)).collect()
+    }
+}
+
+/// Fits `det` to a synth folder's video as the review fits an input of its length (the same
+/// budget, frames spread over it, overlay exclusion, trimmed fine-tune, percentile threshold);
+/// returns what the fit did and the threshold it set.
+pub fn self_fit(det: &mut Detector, dir: &std::path::Path, exclude_overlay: bool, progress: &Progress) -> Result<(FitReport, f32), NoveltyError> {
+    let video = dir.join("video.mp4");
+    let truth = Truth::load(&dir.join("truth.json")).map_err(|e| NoveltyError::Data(format!("{}: {e}", dir.display())))?;
+    let duration = truth.frames as f64 / truth.fps;
+    let budget = FitBudget::measure(det, (duration * crate::review::DEFAULT_ANALYSIS_FPS).ceil() as u64)?;
+    let spread = ingest::spread_frames(&video, budget.frames_to_read(duration), &IngestOptions::default(), false)
+        .map_err(|e| NoveltyError::Data(e.to_string()))?;
+    if exclude_overlay {
+        det.learn_overlay(&spread);
+    }
+    let fit = fit_to_footage(det, &spread, &budget, progress)?;
+    Ok((fit, det.settings.mask.threshold))
+}
+
+/// The threshold rule a model file written by `eval-detector --write-model` keeps: with
+/// `--own-threshold` the percentile rule (a review with the file then sets each input's own),
+/// after `--sweep` the swept number, else whatever the model had.
+pub fn rule_written(current: ThresholdOrigin, own_threshold: bool, sweep: bool) -> ThresholdOrigin {
+    if own_threshold {
+        ThresholdOrigin::Percentile
+    } else if sweep {
+        ThresholdOrigin::DiceSweep
+    } else {
+        current
     }
 }
 

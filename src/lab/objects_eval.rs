@@ -13,12 +13,13 @@ use serde::Serialize;
 
 use std::path::{Path, PathBuf};
 
-use super::{Track, TrackBox, Tracker, TrackerParams};
+use crate::track::{Track, TrackBox, Tracker, TrackerParams};
 use crate::ingest::{IngestError, IngestOptions, Sampling};
-use crate::novelty::eval::{Showing, MIN_VISIBLE_PX};
+use super::detector_eval::{Showing, MIN_VISIBLE_PX};
 use crate::novelty::infer::ScoredFrame;
 use crate::novelty::mask::Detection;
-use crate::review::{review_with, DetectorChoice, ReviewConfig, ReviewError, Sink};
+use crate::review::{review_with, DetectorChoice, ReviewConfig, ReviewError};
+use crate::sink::{Sink, SinkError};
 use crate::synth::truth::{FrameBox, Truth};
 
 /// The figures of one dive (or of several, summed).
@@ -205,7 +206,7 @@ pub struct DiveObjects {
 /// video at `sampling` and scores the tracks against its truth. `work` holds each review's
 /// report files.
 /// With `min_contrast`, an object counts in a frame only where its contrast is at least that
-/// ([`crate::novelty::eval::EvalOptions::min_contrast`]; the scene is rebuilt from the truth).
+/// ([`super::detector_eval::EvalOptions::min_contrast`]; the scene is rebuilt from the truth).
 pub fn eval_objects(dirs: &[PathBuf], source: &BoxSource, sampling: Sampling, min_contrast: Option<f32>, work: &Path, quiet: bool) -> Result<Vec<DiveObjects>, EvalError> {
     let mut out = Vec::new();
     for dir in dirs {
@@ -215,7 +216,7 @@ pub fn eval_objects(dirs: &[PathBuf], source: &BoxSource, sampling: Sampling, mi
         let (analysed, tracks) = match source {
             BoxSource::Truth => truth_tracks(&truth, &video, &ingest)?,
             BoxSource::Review(choice) => {
-                let cfg = ReviewConfig { inputs: vec![video.clone()], out: work.join(dir.file_name().unwrap_or_default()), ingest, quiet, detector: choice.clone(), knowledge: crate::review::KnowledgeChoice::Off, nav: Default::default(), report: false, stretch_s: crate::review::DEFAULT_STRETCH_S };
+                let cfg = ReviewConfig { inputs: vec![video.clone()], out: work.join(dir.file_name().unwrap_or_default()), ingest, quiet, detector: choice.clone(), knowledge: crate::review::KnowledgeChoice::Off, stretch_s: crate::review::DEFAULT_STRETCH_S };
                 let mut c = Collect::default();
                 let summary = review_with(&cfg, &mut c)?;
                 if let Some(e) = summary.inputs.iter().find_map(|i| i.error.clone()) {
@@ -257,11 +258,11 @@ struct Collect {
 }
 
 impl Sink for Collect {
-    fn frames(&mut self, _: &Path, scored: &[ScoredFrame]) -> Result<(), ReviewError> {
+    fn frames(&mut self, _: &Path, scored: &[ScoredFrame]) -> Result<(), SinkError> {
         self.analysed.extend(scored.iter().map(|s| s.index));
         Ok(())
     }
-    fn object(&mut self, _: &Path, track: &Track, _: Option<&crate::judge::knowledge::Decision>) -> Result<(), ReviewError> {
+    fn object(&mut self, _: &Path, track: &Track, _: Option<&crate::judge::knowledge::Decision>) -> Result<(), SinkError> {
         self.tracks.push(track.clone());
         Ok(())
     }

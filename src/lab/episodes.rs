@@ -11,13 +11,11 @@
 use rayon::prelude::*;
 use serde::Serialize;
 
-use super::eval::CropSet;
-use super::features::{object_feature_weights, object_features};
-use super::svm::{Classifier, Judgement, Sample, SvmError, SvmSettings};
+use super::classifier_eval::CropSet;
+use crate::judge::features::{object_feature_weights, object_features};
+use crate::judge::stop_rule::{trace_of, Trace};
+use crate::judge::svm::{Classifier, Sample, SvmError, SvmSettings};
 use crate::rng::Rng;
-
-/// Inputs of the rule per crop: [confidence, Δconfidence, entropy, Δentropy, image number].
-pub const STATE_DIM: usize = 5;
 
 /// One object's crops as feature vectors, in the order the camera saw them.
 #[derive(Clone, Debug)]
@@ -38,50 +36,6 @@ pub enum Role {
     Test,
 }
 
-/// The state of step `i` (0-based) from the judgements of crops 0..=i.
-pub fn state(judgements: &[Judgement], i: usize) -> [f32; STATE_DIM] {
-    let j = &judgements[i];
-    let (conf, ent) = (j.confidence, normalised_entropy(j));
-    let (dc, de) = if i == 0 {
-        (0.0, 0.0)
-    } else {
-        let p = &judgements[i - 1];
-        (conf - p.confidence, ent - normalised_entropy(p))
-    };
-    [conf as f32, dc as f32, ent as f32, de as f32, (i + 1) as f32 / 10.0]
-}
-
-/// Entropy in units of ln(classes), so that it reads the same whatever the library's size
-/// (0: sure of one class, 1: no idea).
-pub fn normalised_entropy(j: &Judgement) -> f64 {
-    let k = j.probabilities.len().max(2) as f64;
-    j.entropy / k.ln()
-}
-
-/// One episode: the states of an object's crops under one classifier and the right answer.
-#[derive(Clone, Debug, Serialize)]
-pub struct Trace {
-    pub known: bool,
-    pub states: Vec<[f32; STATE_DIM]>,
-    /// Which classifier of the run judged it, and the object.
-    pub classifier: usize,
-    pub object: u64,
-}
-
-impl Trace {
-    pub fn len(&self) -> usize {
-        self.states.len()
-    }
-    pub fn is_empty(&self) -> bool {
-        self.states.is_empty()
-    }
-}
-
-/// Traces of `objects` judged by `clf`; `known(class)` says whether a class is in it.
-pub fn trace_of(clf: &Classifier, features: &[Vec<f64>], known: bool, classifier: usize, object: u64) -> Trace {
-    let judgements: Vec<Judgement> = features.iter().map(|x| clf.judge(x)).collect();
-    Trace { known, states: (0..judgements.len()).map(|i| state(&judgements, i)).collect(), classifier, object }
-}
 
 #[derive(Debug, thiserror::Error)]
 pub enum EnvError {
@@ -189,7 +143,9 @@ impl Environment {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::judge::eval::ObjectCrops;
+    use crate::lab::classifier_eval::ObjectCrops;
+    use crate::judge::stop_rule::state;
+    use crate::judge::svm::Judgement;
     use crate::track::CROP_SIZE;
 
     fn judgement(p: &[f64], confidence: f64) -> Judgement {

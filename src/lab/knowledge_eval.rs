@@ -13,9 +13,9 @@ use std::path::PathBuf;
 
 use serde::Serialize;
 
-use super::eval::{CropSet, EvalError};
-use super::knowledge::{Knowledge, KnowledgeError, KnowledgeSettings, Policy};
-use crate::novelty::eval::Showing;
+use super::classifier_eval::{CropSet, EvalError};
+use crate::judge::knowledge::{Knowledge, KnowledgeError, KnowledgeSettings, Policy};
+use super::detector_eval::Showing;
 use crate::track::{Crop, Track, TrackBox};
 
 #[derive(Debug, thiserror::Error)]
@@ -51,7 +51,7 @@ impl SeriesScore {
         self.crops_used as f64 / self.objects.max(1) as f64
     }
     pub fn ci95(&self) -> f64 {
-        super::stop_rule::ci95(self.correct, self.objects)
+        crate::judge::stop_rule::ci95(self.correct, self.objects)
     }
     pub fn add(&mut self, o: &SeriesScore) {
         self.objects += o.objects;

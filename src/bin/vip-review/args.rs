@@ -1,0 +1,135 @@
+//! The arguments of `vip-review`: the review itself and the user's subcommands.
+
+use std::path::PathBuf;
+
+use clap::{Args, Parser, Subcommand};
+
+use vip_review::ingest::parse_size;
+
+/// Reviews recorded ROV pipeline-inspection video: finds what is not seabed or pipe, follows
+/// it over time, says whether it is a known kind of object or a new one, and writes a report.
+///
+/// Main job:  vip-review footage.mp4 --out report/
+///
+/// Research tools (synthetic footage, training, evaluation) are in `vip-lab`.
+#[derive(Parser, Debug)]
+#[command(name = "vip-review", version, args_conflicts_with_subcommands = true, subcommand_negates_reqs = true)]
+pub struct Cli {
+    #[command(subcommand)]
+    pub command: Option<Command>,
+    #[command(flatten)]
+    pub review: ReviewArgs,
+    /// No progress bars (errors and the final summary are still printed).
+    #[arg(short, long, global = true)]
+    pub quiet: bool,
+}
+
+
+#[derive(Args, Debug)]
+pub struct ReviewArgs {
+    /// Videos (any container/codec FFmpeg reads), folders of still images, image files, or
+    /// .txt/.lst files listing images. Each is reviewed in turn.
+    #[arg(required = true, value_name = "INPUT")]
+    pub inputs: Vec<PathBuf>,
+    /// Folder the report is written to (created if missing).
+    #[arg(long, required = true, value_name = "DIR")]
+    pub out: Option<PathBuf>,
+    /// Analyse every Nth frame (by frame index) instead of a fixed rate.
+    #[arg(long, value_name = "N", conflicts_with = "fps")]
+    pub every: Option<u64>,
+    /// Analyse this many frames per second of video, chosen by timestamp (right for variable
+    /// frame rates too). Default 5; use --every 1 for every frame.
+    #[arg(long, value_name = "F")]
+    pub fps: Option<f64>,
+    /// Size frames are converted to for analysis, WIDTHxHEIGHT (default: the video's own).
+    #[arg(long, value_name = "WxH", value_parser = parse_size)]
+    pub size: Option<(u32, u32)>,
+    /// Decoder threads (default: one per core).
+    #[arg(long, value_name = "N", default_value_t = 0)]
+    pub threads: usize,
+    /// Seconds between two still images, for photo transects (sets their timestamps).
+    #[arg(long, value_name = "S", default_value_t = 1.0)]
+    pub stills_interval: f64,
+    /// Decode every frame of a video (by default the non-reference frames the sampling, --fps
+    /// or --every, does not take are left undecoded: the same frames are analysed, for less
+    /// decoding).
+    #[arg(long)]
+    pub decode_all: bool,
+    /// Novelty detector to use as it is (from train-detector / eval-detector). By default the
+    /// shipped weights are fitted to each input first (a bounded fine-tune, reported).
+    #[arg(long, value_name = "FILE", conflicts_with = "no_detector")]
+    pub model: Option<PathBuf>,
+    /// Decode and sample only: no novelty detection.
+    #[arg(long)]
+    pub no_detector: bool,
+    /// The class library (SQLite) objects are judged against and new classes go to, carried
+    /// from one inspection to the next. Default: $XDG_DATA_HOME/vip-review/knowledge.sqlite
+    /// (~/.local/share/vip-review/knowledge.sqlite).
+    #[arg(long, value_name = "FILE", conflicts_with = "no_knowledge")]
+    pub knowledge: Option<PathBuf>,
+    /// Judge objects against a library kept in memory for this run only (nothing read or kept).
+    #[arg(long)]
+    pub no_knowledge: bool,
+    /// ROV navigation log for positions: CSV (a time column, seconds from the video's start
+    /// such as time_s or wall-clock ISO 8601 such as timestamp; latitude, longitude, depth,
+    /// heading in common spellings), NMEA 0183 (GGA/RMC/ZDA/DPT/HDT) or an SRT telemetry
+    /// sidecar. Give one for all inputs or one per input, in order.
+    #[arg(long, value_name = "FILE")]
+    pub nav: Vec<PathBuf>,
+    /// Seconds within which a navigation sample is joined to a detection (interpolated between
+    /// samples on both sides, else the nearest); beyond, no position. VARS's window.
+    #[arg(long, value_name = "S", default_value_t = vip_review::nav::DEFAULT_TOLERANCE_S)]
+    pub nav_tolerance: f64,
+    /// A video longer than one and a half of these (seconds) is taken in stretches of about
+    /// this length, each with its own overlay, usual error and percentile threshold (learnt
+    /// from frames spread over the stretch): water, seabed and lights change over a dive.
+    #[arg(long, value_name = "S", default_value_t = vip_review::review::DEFAULT_STRETCH_S)]
+    pub stretch: f64,
+    /// Wall-clock time of the (first) video's first frame, ISO 8601 (e.g.
+    /// 2026-06-01T08:00:00Z), when its container has none or it is wrong.
+    #[arg(long, value_name = "TIME")]
+    pub start_time: Option<String>,
+}
+
+
+#[derive(Subcommand, Debug)]
+pub enum Command {
+    /// The class library, for the human in the loop: list classes, rename one (unknown-0007 →
+    /// a species name), merge two that are one kind, delete one made from a false detection.
+    Classes(ClassesArgs),
+    /// Render a report's pages and exports again from its database (report.sqlite), for
+    /// example after an interrupted run (the pages are otherwise written after each input).
+    Render(RenderArgs),
+}
+
+#[derive(Args, Debug)]
+pub struct RenderArgs {
+    /// The report folder (holding report.sqlite).
+    #[arg(value_name = "DIR")]
+    pub report: PathBuf,
+}
+
+
+#[derive(Args, Debug)]
+pub struct ClassesArgs {
+    /// The library (default: the review's default, $XDG_DATA_HOME/vip-review/knowledge.sqlite).
+    #[arg(long, value_name = "FILE")]
+    pub knowledge: Option<PathBuf>,
+    #[command(subcommand)]
+    pub action: Option<ClassAction>,
+}
+
+
+#[derive(Subcommand, Debug)]
+pub enum ClassAction {
+    /// List classes with their objects and crops (the default).
+    List,
+    /// Rename a class.
+    Rename { from: String, to: String },
+    /// Merge class FROM into class INTO (its crops and objects move; FROM is deleted).
+    Merge { from: String, into: String },
+    /// Delete a class and its crops (e.g. one made from a false detection of seabed); objects
+    /// like it will be new again.
+    Delete { name: String },
+}
+

@@ -1,0 +1,230 @@
+//! The `vip-review` command line: parses arguments, calls the library, prints, sets the exit
+//! code. Exit codes: 0 success, 1 failure, 2 usage error (clap), 3 some inputs unreadable.
+
+mod args;
+
+use std::process::ExitCode;
+
+use anyhow::{bail, Context, Result};
+use clap::Parser;
+
+use args::{ClassAction, ClassesArgs, Cli, Command, RenderArgs, ReviewArgs};
+use vip_review::ingest::{IngestOptions, Sampling};
+use vip_review::report::tables::CsvTables;
+use vip_review::report::{NavChoice, ReportSink};
+use vip_review::review::{default_knowledge_path, review_with, DetectorChoice, KnowledgeChoice, ReviewConfig};
+use vip_review::sink::Both;
+
+fn main() -> ExitCode {
+    vip_review::alloc::one_malloc_arena();
+    let cli = Cli::parse();
+    match run(cli) {
+        Ok(code) => code,
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            ExitCode::from(1)
+        }
+    }
+}
+
+fn run(cli: Cli) -> Result<ExitCode> {
+    match cli.command {
+        Some(Command::Classes(args)) => run_classes(args),
+        Some(Command::Render(args)) => run_render(args),
+        None => run_review(cli.review, cli.quiet),
+    }
+}
+
+fn run_review(args: ReviewArgs, quiet: bool) -> Result<ExitCode> {
+    let out = args.out.context("--out is required")?;
+    let sampling = match (args.every, args.fps) {
+        (Some(0), _) => bail!("--every must be at least 1"),
+        (Some(n), _) => Sampling::Every(n),
+        (None, Some(f)) if !(f > 0.0) => bail!("--fps must be positive"),
+        (None, Some(f)) => Sampling::Fps(f),
+        (None, None) => Sampling::Fps(vip_review::review::DEFAULT_ANALYSIS_FPS),
+    };
+    if !(args.stills_interval > 0.0) {
+        bail!("--stills-interval must be positive");
+    }
+    if !(args.nav_tolerance >= 0.0) {
+        bail!("--nav-tolerance must be zero or positive");
+    }
+    if !(args.stretch > 0.0) {
+        bail!("--stretch must be positive");
+    }
+    if args.nav.len() > 1 && args.nav.len() != args.inputs.len() {
+        bail!("--nav: give one navigation log for all inputs or one per input ({} logs for {} inputs)", args.nav.len(), args.inputs.len());
+    }
+    let start_time = match &args.start_time {
+        Some(t) => Some(vip_review::timefmt::parse_iso8601(t).map_err(|e| anyhow::anyhow!("--start-time '{t}': {e}"))?),
+        None => None,
+    };
+    // A log that cannot be read at all stops the run before hours of review (a log whose
+    // wall-clock times need a start the video lacks is reported per video instead).
+    for p in &args.nav {
+        if let Err(e) = vip_review::nav::NavLog::read(p, Some(start_time.unwrap_or(0.0)), args.nav_tolerance) {
+            bail!("{e}");
+        }
+    }
+    let cfg = ReviewConfig {
+        inputs: args.inputs,
+        out: out.clone(),
+        ingest: IngestOptions { sampling, size: args.size, threads: args.threads, stills_interval_s: args.stills_interval, decode_all: args.decode_all },
+        quiet,
+        detector: match (args.model, args.no_detector) {
+            (Some(p), _) => DetectorChoice::Model(p),
+            (None, true) => DetectorChoice::None,
+            (None, false) => DetectorChoice::SelfFit,
+        },
+        knowledge: match (args.knowledge, args.no_knowledge) {
+            (Some(p), _) => KnowledgeChoice::File(p),
+            (None, true) => KnowledgeChoice::InMemory,
+            (None, false) => KnowledgeChoice::File(default_knowledge_path(&out)),
+        },
+        stretch_s: args.stretch,
+    };
+    let nav = NavChoice { files: args.nav, tolerance_s: args.nav_tolerance, start_time };
+    // The report: the three tables appended as the review goes, and the database with the
+    // object folders, pages and exports.
+    std::fs::create_dir_all(&out).map_err(|e| anyhow::anyhow!("{}: cannot create the report folder: {e}", out.display()))?;
+    let with_scores = cfg.detector != DetectorChoice::None;
+    let mut tables = CsvTables::create(&out, with_scores)?;
+    let mut parameters = cfg.parameters();
+    parameters["nav"] = serde_json::json!(nav.files.iter().map(|p| p.display().to_string()).collect::<Vec<_>>());
+    parameters["nav_tolerance_s"] = serde_json::json!(nav.tolerance_s);
+    parameters["start_time"] = serde_json::json!(nav.start_time.map(|t| vip_review::timefmt::format_timestamp(t, 3)));
+    let mut report = ReportSink::create(&out, &parameters, &cfg.models(), cfg.ingest.clone(), nav, cfg.inputs.len(), with_scores)?;
+    let summary = review_with(&cfg, &mut Both(&mut tables, &mut report))?;
+    for input in &summary.inputs {
+        match &input.error {
+            Some(e) if input.frames_decoded == 0 => eprintln!("error: {e}"),
+            Some(e) => eprintln!("error after {} frames: {e}", input.frames_decoded),
+            None => {}
+        }
+        if let Some(fit) = &input.fit {
+            println!(
+                "{}: detector fitted to this footage: {} frames read, {} training steps in {:.1} s, {:.1} s in all (budget {:.1} s = max(12 % of the {:.1} s estimated for scoring {} frames, 8 s)); threshold {:.1} (normal error {:.1})",
+                input.path.display(),
+                fit.frames,
+                fit.steps,
+                fit.train_seconds,
+                fit.seconds,
+                fit.budget_s,
+                fit.estimated_scoring_s,
+                fit.frames_to_score,
+                fit.threshold,
+                fit.normal_error
+            );
+        }
+        if !input.stretches.is_empty() {
+            let t: Vec<f32> = input.stretches.iter().map(|c| c.threshold).collect();
+            let lo = t.iter().copied().fold(f32::INFINITY, f32::min);
+            let hi = t.iter().copied().fold(0.0f32, f32::max);
+            let overlays = input.stretches.iter().filter(|c| c.overlay_excluded > 0.0).count();
+            println!(
+                "{}: {} stretches of about {:.0} s, each with its own threshold ({:.1}–{:.1}); an overlay excluded in {} of them; learnt in {:.1} s",
+                input.path.display(),
+                input.stretches.len(),
+                input.stretches[0].to_s - input.stretches[0].from_s,
+                lo,
+                hi,
+                overlays,
+                input.stretches.iter().map(|c| c.seconds).sum::<f64>()
+            );
+        }
+        if let Some(info) = &input.info {
+            println!(
+                "{}: {} frames{}, {} analysed, {} anomalous, {} boxes, {} objects ({}x{} {}, {:.1} s) in {:.1} s ({:.0} frames/s); damage: {}",
+                input.path.display(),
+                input.frames_decoded,
+                match input.frames_skipped {
+                    0 => " decoded".to_string(),
+                    n => format!(" read ({n} not decoded: non-reference frames the sampling does not take)"),
+                },
+                input.frames_analysed,
+                input.frames_anomalous,
+                input.detections,
+                input.objects,
+                info.width,
+                info.height,
+                info.codec,
+                info.duration_s.unwrap_or(0.0),
+                input.seconds,
+                input.decode_fps,
+                input.damage.summary()
+            );
+            if input.objects > 0 && summary.knowledge.is_some() {
+                println!("{}: {} objects: {} known, {} new (now classes)", input.path.display(), input.objects, input.objects_known, input.objects_new);
+            }
+        }
+    }
+    if let Some(k) = &summary.knowledge {
+        println!(
+            "class library {}: {} classes ({} at start), {} full trainings, {} classes added incrementally, {:.1} s waited",
+            k.path.as_ref().map_or("(in memory)".to_string(), |p| p.display().to_string()),
+            k.classes.len(),
+            k.classes_at_start,
+            k.retrainings,
+            k.extensions,
+            k.wait_seconds
+        );
+    }
+    println!("report: {} (database {}, exports objects.csv, tracks.viame.csv, occurrences.csv; summary review.json)", cfg.out.join("index.html").display(), cfg.out.join(vip_review::report::DB_NAME).display());
+    Ok(if summary.failed_inputs() > 0 { ExitCode::from(3) } else { ExitCode::SUCCESS })
+}
+
+
+fn run_render(args: RenderArgs) -> Result<ExitCode> {
+    let db = args.report.join(vip_review::report::DB_NAME);
+    if !db.is_file() {
+        bail!("{}: no report database here (expected {})", args.report.display(), db.display());
+    }
+    let store = vip_review::store::ReportStore::open(&db)?;
+    vip_review::report::render(&args.report, &store)?;
+    let objects = store.objects()?.len();
+    println!("{}: rendered index.html, {objects} object pages and the exports from {}", args.report.display(), db.display());
+    Ok(ExitCode::SUCCESS)
+}
+
+
+fn run_classes(args: ClassesArgs) -> Result<ExitCode> {
+    use vip_review::store::KnowledgeStore;
+    let path = args.knowledge.unwrap_or_else(|| default_knowledge_path(std::path::Path::new(".")));
+    if !path.exists() {
+        bail!("{}: no class library here (a review creates it; --knowledge names another)", path.display());
+    }
+    let store = KnowledgeStore::open(&path)?;
+    match args.action.unwrap_or(ClassAction::List) {
+        ClassAction::List => {
+            let classes = store.classes()?;
+            println!("{}: {} classes", path.display(), classes.len());
+            println!("{:<24} {:>7} {:>6}  {:<20}  first seen", "class", "objects", "crops", "created");
+            for c in classes {
+                let first = match (&c.first_video, c.first_time_s) {
+                    (Some(v), Some(t)) => format!("{v} at {}", vip_review::timefmt::format_hms(t, 1)),
+                    (Some(v), None) => v.clone(),
+                    _ => String::new(),
+                };
+                println!("{:<24} {:>7} {:>6}  {:<20}  {first}", c.name, c.objects, c.crops.len(), c.created_at);
+            }
+        }
+        ClassAction::Rename { from, to } => {
+            if to.trim().is_empty() {
+                bail!("the new name is empty");
+            }
+            store.rename(&from, to.trim())?;
+            println!("{from} is now {}", to.trim());
+        }
+        ClassAction::Merge { from, into } => {
+            store.merge(&from, &into)?;
+            println!("{from} merged into {into}");
+        }
+        ClassAction::Delete { name } => {
+            let crops = store.delete(&name)?;
+            println!("{name} deleted ({crops} crops)");
+        }
+    }
+    Ok(ExitCode::SUCCESS)
+}
+

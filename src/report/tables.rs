@@ -1,0 +1,115 @@
+//! `frames.csv`, `detections.csv` and `tracks.csv`: every analysed frame's score and flag,
+//! every detector box and every tracked box, appended as the review goes (the objects
+//! themselves are in the report database and its exports).
+
+use std::fs::File;
+use std::io::BufWriter;
+use std::path::{Path, PathBuf};
+
+use super::ReportError;
+use crate::judge::knowledge::Decision;
+use crate::novelty::infer::ScoredFrame;
+use crate::sink::{Sink, SinkError};
+use crate::track::Track;
+
+/// The three tables, each flushed after every batch so that an interrupted run keeps them.
+pub struct CsvTables {
+    /// False without a detector: the score column stays empty.
+    with_scores: bool,
+    frames: Table,
+    detections: Table,
+    tracks: Table,
+}
+
+struct Table {
+    w: csv::Writer<BufWriter<File>>,
+    path: PathBuf,
+}
+
+impl Table {
+    fn create(dir: &Path, name: &str, header: &[&str]) -> Result<Self, ReportError> {
+        let path = dir.join(name);
+        let file = File::create(&path).map_err(|source| ReportError::Write { path: path.clone(), source })?;
+        let w = csv::WriterBuilder::new().terminator(csv::Terminator::Any(b'\n')).from_writer(BufWriter::new(file));
+        let mut t = Table { w, path };
+        t.row(header)?;
+        Ok(t)
+    }
+
+    fn row<I, T>(&mut self, fields: I) -> Result<(), ReportError>
+    where
+        I: IntoIterator<Item = T>,
+        T: AsRef<[u8]>,
+    {
+        self.w.write_record(fields).map_err(|e| self.error(e.into()))
+    }
+
+    fn flush(&mut self) -> Result<(), ReportError> {
+        self.w.flush().map_err(|e| self.error(e))
+    }
+
+    fn error(&self, source: std::io::Error) -> ReportError {
+        ReportError::Write { path: self.path.clone(), source }
+    }
+}
+
+impl CsvTables {
+    /// The three files in `dir`, replacing earlier ones.
+    pub fn create(dir: &Path, with_scores: bool) -> Result<Self, ReportError> {
+        Ok(CsvTables {
+            with_scores,
+            frames: Table::create(dir, "frames.csv", &["video", "frame_index", "time_s", "score", "anomalous", "boxes"])?,
+            detections: Table::create(dir, "detections.csv", &["video", "frame_index", "time_s", "x0", "y0", "x1", "y1", "max_error", "mean_error", "area_model_px"])?,
+            tracks: Table::create(dir, "tracks.csv", &["video", "object", "frame_index", "time_s", "x0", "y0", "x1", "y1", "score"])?,
+        })
+    }
+}
+
+impl Sink for CsvTables {
+    fn frames(&mut self, video: &Path, scored: &[ScoredFrame]) -> Result<(), SinkError> {
+        let v = video.display().to_string();
+        for s in scored {
+            let score = if self.with_scores { format!("{:.2}", s.score) } else { String::new() };
+            self.frames.row([v.clone(), s.index.to_string(), format!("{:.6}", s.time_s), score, (s.anomalous as u8).to_string(), s.boxes.len().to_string()])?;
+        }
+        self.frames.flush()?;
+        for s in scored {
+            for b in &s.boxes {
+                let (i, t) = (s.index.to_string(), format!("{:.6}", s.time_s));
+                let fields = [v.clone(), i, t, b.x0.to_string(), b.y0.to_string(), b.x1.to_string(), b.y1.to_string(), format!("{:.1}", b.max_error), format!("{:.1}", b.mean_error), b.area.to_string()];
+                self.detections.row(fields)?;
+            }
+        }
+        Ok(self.detections.flush()?)
+    }
+
+    fn object(&mut self, video: &Path, track: &Track, _: Option<&Decision>) -> Result<(), SinkError> {
+        let v = video.display().to_string();
+        for b in &track.boxes {
+            let fields = [v.clone(), track.id.to_string(), b.frame_index.to_string(), format!("{:.6}", b.time_s), format!("{:.0}", b.x0), format!("{:.0}", b.y0), format!("{:.0}", b.x1), format!("{:.0}", b.y1), format!("{:.1}", b.score)];
+            self.tracks.row(fields)?;
+        }
+        Ok(self.tracks.flush()?)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::novelty::mask::Detection;
+
+    /// The tables quote what needs quoting (a video named with a comma and a quote) and end
+    /// lines with `\n`, as spreadsheets and `csv` readers expect.
+    #[test]
+    fn frames_and_boxes_are_one_quoted_row_each() {
+        let dir = tempfile::tempdir().unwrap();
+        let mut t = CsvTables::create(dir.path(), true).unwrap();
+        let video = Path::new("dive \"7\", leg 2.mp4");
+        let boxes = vec![Detection { x0: 1, y0: 2, x1: 30, y1: 40, max_error: 91.26, mean_error: 40.04, area: 77 }];
+        t.frames(video, &[ScoredFrame { index: 5, time_s: 0.2, score: 12.344, anomalous: true, boxes }]).unwrap();
+        let frames = std::fs::read_to_string(dir.path().join("frames.csv")).unwrap();
+        assert_eq!(frames, "video,frame_index,time_s,score,anomalous,boxes\n\"dive \"\"7\"\", leg 2.mp4\",5,0.200000,12.34,1,1\n");
+        let det = std::fs::read_to_string(dir.path().join("detections.csv")).unwrap();
+        assert_eq!(det.lines().nth(1).unwrap(), "\"dive \"\"7\"\", leg 2.mp4\",5,0.200000,1,2,30,40,91.3,40.0,77");
+    }
+}

@@ -1,0 +1,165 @@
+//! Where the review's results go: the [`Sink`] interface and what it is handed.
+//!
+//! The review calls a sink as it goes (an input begins, batches of scored frames, each object
+//! whose track closed with its decision, the input ends, the run ends); the report
+//! (`crate::report`), the lab's evaluations and tests are sinks. The binary composes the sinks
+//! it wants with [`Both`]; the review knows none of them.
+
+use std::path::{Path, PathBuf};
+
+use serde::Serialize;
+
+use crate::ingest::{DamageReport, SourceInfo};
+use crate::judge::knowledge::Decision;
+use crate::novelty::infer::ScoredFrame;
+use crate::novelty::selffit::FitReport;
+use crate::novelty::infer::ThresholdOrigin;
+use crate::track::{Track, TrackerStats};
+
+/// A sink's failure, with its cause kept (its message is the cause's).
+#[derive(Debug)]
+pub struct SinkError(Box<dyn std::error::Error + Send + Sync + 'static>);
+
+impl SinkError {
+    pub fn new(e: impl std::error::Error + Send + Sync + 'static) -> Self {
+        SinkError(Box::new(e))
+    }
+    /// The error the sink failed with.
+    pub fn cause(&self) -> &(dyn std::error::Error + Send + Sync + 'static) {
+        self.0.as_ref()
+    }
+}
+
+impl std::fmt::Display for SinkError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        self.0.fmt(f)
+    }
+}
+
+impl std::error::Error for SinkError {
+    fn source(&self) -> Option<&(dyn std::error::Error + 'static)> {
+        self.0.source()
+    }
+}
+
+/// Where the review's results go, as they are computed (an interrupted run keeps what each
+/// sink already wrote).
+pub trait Sink {
+    /// A video (or set of stills) opened for review, before its first frame.
+    fn begin(&mut self, _video: &Path, _info: &SourceInfo) -> Result<(), SinkError> {
+        Ok(())
+    }
+    /// Scored frames of `video`, in order, a batch at a time.
+    fn frames(&mut self, video: &Path, scored: &[ScoredFrame]) -> Result<(), SinkError>;
+    /// An object of `video` whose track closed, and what the class library made of it (none
+    /// when the review runs without one).
+    fn object(&mut self, video: &Path, track: &Track, decision: Option<&Decision>) -> Result<(), SinkError>;
+    /// The input is done (or could not be read: `summary.error`).
+    fn end(&mut self, _summary: &InputSummary) -> Result<(), SinkError> {
+        Ok(())
+    }
+    /// The run is over: `error` says why it stopped early (none: every input was reviewed);
+    /// `classes` are the class library's names at the end.
+    fn finish(&mut self, _error: Option<&str>, _classes: &[String]) -> Result<(), SinkError> {
+        Ok(())
+    }
+}
+
+/// A sink that keeps nothing.
+pub struct NoSink;
+
+impl Sink for NoSink {
+    fn frames(&mut self, _: &Path, _: &[ScoredFrame]) -> Result<(), SinkError> {
+        Ok(())
+    }
+    fn object(&mut self, _: &Path, _: &Track, _: Option<&Decision>) -> Result<(), SinkError> {
+        Ok(())
+    }
+}
+
+/// Two sinks as one: each call goes to the first, then the second.
+pub struct Both<'a>(pub &'a mut dyn Sink, pub &'a mut dyn Sink);
+
+impl Sink for Both<'_> {
+    fn begin(&mut self, video: &Path, info: &SourceInfo) -> Result<(), SinkError> {
+        self.0.begin(video, info)?;
+        self.1.begin(video, info)
+    }
+    fn end(&mut self, summary: &InputSummary) -> Result<(), SinkError> {
+        self.0.end(summary)?;
+        self.1.end(summary)
+    }
+    fn frames(&mut self, video: &Path, scored: &[ScoredFrame]) -> Result<(), SinkError> {
+        self.0.frames(video, scored)?;
+        self.1.frames(video, scored)
+    }
+    fn object(&mut self, video: &Path, track: &Track, decision: Option<&Decision>) -> Result<(), SinkError> {
+        self.0.object(video, track, decision)?;
+        self.1.object(video, track, decision)
+    }
+    fn finish(&mut self, error: Option<&str>, classes: &[String]) -> Result<(), SinkError> {
+        // Both are told, even when the first fails.
+        let first = self.0.finish(error, classes);
+        self.1.finish(error, classes)?;
+        first
+    }
+}
+
+/// The outcome for one input.
+#[derive(Clone, Debug, Serialize)]
+pub struct InputSummary {
+    pub path: PathBuf,
+    pub info: Option<SourceInfo>,
+    /// Frames of the stream read (decoded, or left undecoded: `frames_skipped`).
+    pub frames_decoded: u64,
+    /// Non-reference frames the sampling (rate or every Nth) does not take, left undecoded.
+    pub frames_skipped: u64,
+    pub frames_analysed: u64,
+    /// Analysed frames the detector flagged.
+    pub frames_anomalous: u64,
+    pub detections: u64,
+    /// Objects (tracks kept) and what the tracker did.
+    pub objects: u64,
+    /// Of those, objects judged new (they became classes) and known.
+    pub objects_new: u64,
+    pub objects_known: u64,
+    pub tracker: Option<TrackerStats>,
+    /// Fraction of the picture excluded as a burned-in overlay.
+    pub overlay_excluded: f64,
+    /// What fitting the detector to this input did (self-fit only).
+    pub fit: Option<FitReport>,
+    /// The mask threshold used for this input and how it was chosen (with stretches: the first
+    /// stretch's, or after a self-fit the whole input's, which the stretches' replace).
+    pub threshold: Option<f32>,
+    pub threshold_rule: Option<ThresholdOrigin>,
+    /// Conditions learnt per stretch of a long video (empty: one set for the whole input).
+    pub stretches: Vec<StretchConditions>,
+    /// Presentation time of the first and last analysed frame.
+    pub first_time_s: Option<f64>,
+    pub last_time_s: Option<f64>,
+    pub damage: DamageReport,
+    /// Wall time before the main pass: frames spread over the input read by seeking, overlay
+    /// and baseline learnt, the detector fitted (self-fit).
+    pub prepare_seconds: f64,
+    pub seconds: f64,
+    /// Decoded frames per second of wall time.
+    pub decode_fps: f64,
+    /// Why the input could not be (fully) read, if so.
+    pub error: Option<String>,
+}
+
+/// What the detector learnt of one stretch of a video.
+#[derive(Clone, Debug, Serialize)]
+pub struct StretchConditions {
+    pub from_s: f64,
+    pub to_s: f64,
+    /// Frames it was learnt from.
+    pub frames: usize,
+    pub threshold: f32,
+    /// The usual error of the stretch's normal pixels the threshold comes from.
+    pub normal_error: f32,
+    pub overlay_excluded: f64,
+    /// Wall time spent learning them (reading the frames by seeking, scoring them).
+    pub seconds: f64,
+}
+
