@@ -64,7 +64,7 @@ fn main() {
 /// The critic of the default filters behind `fast`'s reconstructions of `xs`: candle's
 /// probabilities against the fast path's, same weights, same inputs.
 fn critic(cfg: &AeConfig, fast: &FastAe, xs: &[&[f32]], fast_only: bool) {
-    use vip_review::novelty::critic::{critic_planes, Critic, CriticConfig, CRITIC_PREFIX};
+    use vip_review::novelty::learned_difference::{critic_planes, Critic, CriticConfig, CRITIC_PREFIX};
     use vip_review::novelty::fast::FastCritic;
     let dev = Device::Cpu;
     let cc = CriticConfig::default();

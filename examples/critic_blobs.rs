@@ -4,7 +4,7 @@
 use std::io::Write;
 use std::path::Path;
 use vip_review::ingest::{self, IngestOptions};
-use vip_review::novelty::{critic::paste_blobs, TrainImage};
+use vip_review::novelty::{learned_difference::paste_blobs, TrainImage};
 
 fn main() {
     let a: Vec<String> = std::env::args().collect();

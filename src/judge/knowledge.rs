@@ -14,7 +14,7 @@ use std::time::Instant;
 use serde::Serialize;
 
 use super::features::{features, object_feature_weights, object_features, FEATURES, OBJECT_FEATURES};
-use super::stop_rule::{greedy, state, DenseBaseline, StopRule, ThresholdRule, KNOWN, LOOK};
+use super::stop_rule::{greedy, state, Action, DenseBaseline, StopRule, ThresholdRule};
 use super::svm::{Classifier, Judgement, Sample, SvmError, SvmSettings};
 use crate::store::{KnowledgeStore, StoreError, StoredCrop};
 use crate::track::{Track, CROP_SIZE};
@@ -132,9 +132,8 @@ pub struct Decision {
     /// Index into the track's crops of the clearest view: lowest entropy, then farthest from
     /// the hyperplane.
     pub best_view: usize,
-    /// How it was decided: "stop rule", "duplicate check", or "first classes" (fewer than two
-    /// classes: no classifier yet).
-    pub how: &'static str,
+    /// How it was decided.
+    pub how: DecidedBy,
     /// Seconds this object waited for a retraining classifier.
     pub waited_s: f64,
     /// What the classifier said of each crop looked at, and what the rule did then.
@@ -155,8 +154,47 @@ pub struct TraceStep {
     pub confidence: f64,
     /// Entropy in units of ln(number of classes) (0–1).
     pub entropy: f64,
-    /// "look", "new" or "known".
-    pub action: &'static str,
+    /// What the rule did after this crop.
+    pub action: Action,
+}
+
+/// How a known/new decision came about.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+pub enum DecidedBy {
+    /// The track had no crop to judge (it is new).
+    #[serde(rename = "no views")]
+    NoViews,
+    /// Fewer than two classes: no classifier yet, so the object is new.
+    #[serde(rename = "first classes")]
+    FirstClasses,
+    /// The stop rule said known or new.
+    #[serde(rename = "stop rule")]
+    StopRule,
+    /// The stop rule said new, but the crops are ones the library holds.
+    #[serde(rename = "seen before")]
+    SeenBefore,
+    /// The stop rule said new, but the object duplicates a class (the cosine of added features).
+    #[serde(rename = "duplicate check")]
+    DuplicateCheck,
+}
+
+impl DecidedBy {
+    /// The words the report and its exports show.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            DecidedBy::NoViews => "no views",
+            DecidedBy::FirstClasses => "first classes",
+            DecidedBy::StopRule => "stop rule",
+            DecidedBy::SeenBefore => "seen before",
+            DecidedBy::DuplicateCheck => "duplicate check",
+        }
+    }
+}
+
+impl std::fmt::Display for DecidedBy {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.as_str())
+    }
 }
 
 struct Pending {
@@ -179,7 +217,7 @@ struct Verdict {
     summary: Option<(f64, f64, f64)>,
     used: usize,
     best_view: usize,
-    how: &'static str,
+    how: DecidedBy,
     waited_s: f64,
     trace: Vec<TraceStep>,
     ranked: Vec<(String, f64)>,
@@ -468,11 +506,11 @@ impl Knowledge {
         let middle = views.get(views.len() / 2).copied().unwrap_or(0);
         if feats.is_empty() {
             // A track without crops (none is made so; kept safe): nothing to judge or learn.
-            return Ok(Verdict { summary: None, used: 0, best_view: 0, how: "no views", waited_s: waited, trace: Vec::new(), ranked: Vec::new() }.decision(String::new(), false));
+            return Ok(Verdict { summary: None, used: 0, best_view: 0, how: DecidedBy::NoViews, waited_s: waited, trace: Vec::new(), ranked: Vec::new() }.decision(String::new(), false));
         }
         let Some(clf) = clf else {
             // Fewer than two classes: no classifier yet, so the object is a class of its own.
-            return self.learn(lesson, Verdict { summary: None, used: views.len(), best_view: middle, how: "first classes", waited_s: waited, trace: Vec::new(), ranked: Vec::new() });
+            return self.learn(lesson, Verdict { summary: None, used: views.len(), best_view: middle, how: DecidedBy::FirstClasses, waited_s: waited, trace: Vec::new(), ranked: Vec::new() });
         };
         let mut judged: Vec<Judgement> = Vec::new();
         let mut states = Vec::new();
@@ -480,7 +518,7 @@ impl Knowledge {
             Policy::Drqn(rule) => Some(rule.begin()),
             _ => None,
         };
-        let mut action = super::stop_rule::NEW;
+        let mut action = Action::New;
         for (i, x) in feats.iter().enumerate() {
             judged.push(clf.judge(x));
             states.push(state(&judged, i));
@@ -489,16 +527,16 @@ impl Knowledge {
                 (Policy::Drqn(rule), Some(ep)) => greedy(&rule.step(ep, &states[i])?, last),
                 (Policy::Threshold(r), _) if i + 1 >= r.crops || last => {
                     let t = super::stop_rule::Trace { known: false, states: states.clone(), classifier: 0, object: 0 };
-                    if r.decide(&t).0 { KNOWN } else { super::stop_rule::NEW }
+                    if r.decide(&t).0 { Action::Known } else { Action::New }
                 }
                 (Policy::Dense(net, at), _) => match at {
-                    DenseAt::First => if net.is_known(&states[0])? { KNOWN } else { super::stop_rule::NEW },
-                    DenseAt::Last if last => if net.is_known(&states[i])? { KNOWN } else { super::stop_rule::NEW },
-                    DenseAt::Last => LOOK,
+                    DenseAt::First => if net.is_known(&states[0])? { Action::Known } else { Action::New },
+                    DenseAt::Last if last => if net.is_known(&states[i])? { Action::Known } else { Action::New },
+                    DenseAt::Last => Action::Look,
                 },
-                _ => LOOK,
+                _ => Action::Look,
             };
-            if action != LOOK {
+            if action != Action::Look {
                 break;
             }
         }
@@ -513,9 +551,9 @@ impl Knowledge {
                 confidence: j.confidence,
                 entropy: super::stop_rule::normalised_entropy(j),
                 action: match (i + 1 == used, action) {
-                    (false, _) => "look",
-                    (true, KNOWN) => "known",
-                    (true, _) => "new",
+                    (false, _) => Action::Look,
+                    (true, Action::Known) => Action::Known,
+                    (true, _) => Action::New,
                 },
             })
             .collect();
@@ -530,16 +568,16 @@ impl Knowledge {
         let mut order: Vec<usize> = (0..mean.len()).collect();
         order.sort_by(|&a, &b| mean[b].total_cmp(&mean[a]));
         let ranked = order.iter().take(3).filter_map(|&k| self.classes.get(k).map(|c| (c.name.clone(), mean[k]))).collect();
-        let verdict = Verdict { summary: Some((mean[top], last.confidence, super::stop_rule::normalised_entropy(last))), used, best_view, how: "stop rule", waited_s: waited, trace, ranked };
-        if action == KNOWN {
+        let verdict = Verdict { summary: Some((mean[top], last.confidence, super::stop_rule::normalised_entropy(last))), used, best_view, how: DecidedBy::StopRule, waited_s: waited, trace, ranked };
+        if action == Action::Known {
             // Classes are appended in order, so the classifier's index is the library's.
-            return self.known(top, lesson, Verdict { how: "stop rule", ..verdict });
+            return self.known(top, lesson, Verdict { how: DecidedBy::StopRule, ..verdict });
         }
         if let Some(i) = self.seen_before(&feats) {
-            return self.known(i, lesson, Verdict { how: "seen before", ..verdict });
+            return self.known(i, lesson, Verdict { how: DecidedBy::SeenBefore, ..verdict });
         }
         if let Some(i) = self.duplicate_of(&added) {
-            return self.known(i, lesson, Verdict { how: "duplicate check", ..verdict });
+            return self.known(i, lesson, Verdict { how: DecidedBy::DuplicateCheck, ..verdict });
         }
         self.learn(lesson, verdict)
     }
@@ -706,7 +744,7 @@ mod tests {
         {
             let mut k = knowledge(Some(&kb));
             let a = k.decide(video, &track(1, 8, 1, disc)).unwrap();
-            assert!(a.is_new && a.class == "unknown-0001" && a.how == "first classes", "{a:?}");
+            assert!(a.is_new && a.class == "unknown-0001" && a.how == DecidedBy::FirstClasses, "{a:?}");
             let b = k.decide(video, &track(2, 8, 2, stripes)).unwrap();
             assert!(b.is_new && b.class == "unknown-0002", "{b:?}");
             let c = k.decide(video, &track(3, 8, 3, ring)).unwrap();
@@ -769,7 +807,7 @@ mod tests {
         let mut t = track(1, 1, 1, disc);
         t.crops.clear();
         let d = k.decide(Path::new("dive.mp4"), &t).unwrap();
-        assert_eq!((d.how, d.crops_used, d.is_new), ("no views", 0, false));
+        assert_eq!((d.how, d.crops_used, d.is_new), (DecidedBy::NoViews, 0, false));
         assert!(k.class_names().is_empty());
     }
 
@@ -831,7 +869,7 @@ mod tests {
             // The same crops again (same seed), their boxes now with a size of their own.
             let d = k.decide(Path::new("old.mp4"), &track(i as u64 + 1, 6, i as u64, f)).unwrap();
             assert!(!d.is_new, "object {i}: {d:?}");
-            assert_eq!((d.class.as_str(), d.how), (names[i].as_str(), "seen before"), "object {i}");
+            assert_eq!((d.class.as_str(), d.how), (names[i].as_str(), DecidedBy::SeenBefore), "object {i}");
         }
     }
 

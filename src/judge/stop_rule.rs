@@ -68,9 +68,37 @@ pub fn trace_of(clf: &Classifier, features: &[Vec<f64>], known: bool, classifier
     let judgements: Vec<Judgement> = features.iter().map(|x| clf.judge(x)).collect();
     Trace { known, states: (0..judgements.len()).map(|i| state(&judgements, i)).collect(), classifier, object }
 }
-pub const LOOK: usize = 0;
-pub const NEW: usize = 1;
-pub const KNOWN: usize = 2;
+
+/// What the rule does after a crop: its network's three outputs are the Q values of these, in
+/// this order.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Action {
+    /// Look at another crop.
+    Look,
+    /// Stop: the object is of a kind not in the library.
+    New,
+    /// Stop: the object is of a known kind.
+    Known,
+}
+
+impl Action {
+    /// In the order of the network's outputs.
+    pub const ALL: [Action; 3] = [Action::Look, Action::New, Action::Known];
+
+    /// The network output that is this action's Q value.
+    pub fn index(self) -> usize {
+        self as usize
+    }
+
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Action::Look => "look",
+            Action::New => "new",
+            Action::Known => "known",
+        }
+    }
+}
 
 #[derive(Debug, thiserror::Error)]
 pub enum StopRuleError {
@@ -157,10 +185,10 @@ impl StopRule {
 pub static SHIPPED_STOP_RULE: &[u8] = include_bytes!("../../models/stop-rule.safetensors");
 
 /// The action a greedy rule takes given Q values; at the last crop it must stop.
-pub fn greedy(q: &[f32; 3], last: bool) -> usize {
-    let mut best = if last { NEW } else { LOOK };
-    for a in 0..3 {
-        if (a != LOOK || !last) && q[a] > q[best] {
+pub fn greedy(q: &[f32; 3], last: bool) -> Action {
+    let mut best = if last { Action::New } else { Action::Look };
+    for a in Action::ALL {
+        if (a != Action::Look || !last) && q[a.index()] > q[best.index()] {
             best = a;
         }
     }
@@ -253,12 +281,12 @@ pub fn train(traces: &[Trace], s: &DrqnSettings) -> Result<(StopRule, VarMap, Tr
             let last = i + 1 == tr.len();
             let q = online.step(&mut ep, st)?;
             seen = i + 1;
-            let a = if rng.chance(epsilon) { if last { 1 + rng.below(2) } else { rng.below(3) } } else { greedy(&q, last) };
-            if a == LOOK {
+            let a = if rng.chance(epsilon) { Action::ALL[if last { 1 + rng.below(2) } else { rng.below(3) }] } else { greedy(&q, last) };
+            if a == Action::Look {
                 reward += s.step_reward as f64;
                 continue;
             }
-            reward += if (a == KNOWN) == tr.known { 1.0 } else { -1.0 };
+            reward += if (a == Action::Known) == tr.known { 1.0 } else { -1.0 };
             break;
         }
         rewards.push(reward);
@@ -308,13 +336,14 @@ fn update(online: &StopRule, target: &StopRule, opt: &mut AdamW, traces: &[Trace
         let (r_new, r_known) = if tr.known { (-1.0, 1.0) } else { (1.0, -1.0) };
         for i in 0..seen {
             let o = (k * t + i) * 3;
-            y[o + NEW] = r_new;
-            y[o + KNOWN] = r_known;
-            m[o + NEW] = 1.0;
-            m[o + KNOWN] = 1.0;
+            let (new, known, look) = (o + Action::New.index(), o + Action::Known.index(), o + Action::Look.index());
+            y[new] = r_new;
+            y[known] = r_known;
+            m[new] = 1.0;
+            m[known] = 1.0;
             if i + 1 < seen {
-                y[o + LOOK] = s.step_reward + s.gamma * qt[k][i + 1];
-                m[o + LOOK] = 1.0;
+                y[look] = s.step_reward + s.gamma * qt[k][i + 1];
+                m[look] = 1.0;
             }
         }
     }
@@ -408,8 +437,8 @@ pub fn decide(rule: &StopRule, t: &Trace) -> candle_core::Result<(bool, usize)> 
         let last = i + 1 == t.len();
         let q = rule.step(&mut ep, s)?;
         match greedy(&q, last) {
-            LOOK => continue,
-            a => return Ok((a == KNOWN, i + 1)),
+            Action::Look => continue,
+            a => return Ok((a == Action::Known, i + 1)),
         }
     }
     Ok((false, t.len()))
@@ -521,9 +550,9 @@ mod tests {
 
     #[test]
     fn greedy_never_looks_past_the_last_crop() {
-        assert_eq!(greedy(&[5.0, 0.1, 0.2], false), LOOK);
-        assert_eq!(greedy(&[5.0, 0.1, 0.2], true), KNOWN);
-        assert_eq!(greedy(&[5.0, 0.3, 0.2], true), NEW);
+        assert_eq!(greedy(&[5.0, 0.1, 0.2], false), Action::Look);
+        assert_eq!(greedy(&[5.0, 0.1, 0.2], true), Action::Known);
+        assert_eq!(greedy(&[5.0, 0.3, 0.2], true), Action::New);
     }
 
     #[test]

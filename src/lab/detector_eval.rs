@@ -177,14 +177,14 @@ pub fn contrasts_of(truth: &Truth, dir: &std::path::Path, frames: &[u64]) -> Res
 
 /// Where the objects of a synth folder show at least a contrast (`--min-contrast`): their
 /// [`contrasts_of`] the frames asked for, held against it.
-pub struct Showing {
+pub struct ContrastFilter {
     contrast: HashMap<(u32, u64), f32>,
     min: f32,
 }
 
-impl Showing {
+impl ContrastFilter {
     pub fn of(truth: &Truth, dir: &std::path::Path, frames: &[u64], min: f32) -> Result<Self, NoveltyError> {
-        Ok(Showing { contrast: contrasts_of(truth, dir, frames)?, min })
+        Ok(ContrastFilter { contrast: contrasts_of(truth, dir, frames)?, min })
     }
 
     /// Whether object `id` shows at least the contrast in frame `frame` (one of those asked for).
@@ -258,7 +258,7 @@ impl EvalSet {
             let area: HashMap<(u32, u64), u32> = truth.objects.iter().flat_map(|o| o.boxes.iter().map(move |b| ((o.id, b.frame), b.area))).collect();
             let first_of_dir = frames.len();
             let scene = if opts.reference == Reference::CleanRender { Some(clean_scene(&truth, dir)?) } else { None };
-            let showing = opts.min_contrast.map(|min| Showing::of(&truth, dir, &truth.mask_frames().collect::<Vec<_>>(), min)).transpose()?;
+            let showing = opts.min_contrast.map(|min| ContrastFilter::of(&truth, dir, &truth.mask_frames().collect::<Vec<_>>(), min)).transpose()?;
             // Against renders, frames are decoded at full size and both scaled alike.
             let size = scene.is_none().then_some((cfg.width as u32, cfg.height as u32));
             let ingest_opts = IngestOptions { sampling: Sampling::Every(truth.mask_every), size, ..Default::default() };

@@ -15,7 +15,7 @@ use serde::Serialize;
 
 use super::classifier_eval::{CropSet, EvalError};
 use crate::judge::knowledge::{Knowledge, KnowledgeError, KnowledgeSettings, Policy};
-use super::detector_eval::Showing;
+use super::detector_eval::ContrastFilter;
 use crate::track::{Crop, Track, TrackBox};
 
 #[derive(Debug, thiserror::Error)]
@@ -78,7 +78,7 @@ pub fn truth_objects(dirs: &[PathBuf], fps: f64, max_crops: usize, min_contrast:
                 Some(min) => {
                     let truth = crate::synth::truth::Truth::load(&d.join("truth.json")).map_err(SeriesError::Data)?;
                     let frames: Vec<u64> = set.objects.iter().flat_map(|o| o.times.iter().map(|t| t.0)).collect();
-                    Some(Showing::of(&truth, d, &frames, min).map_err(|e| SeriesError::Data(e.to_string()))?)
+                    Some(ContrastFilter::of(&truth, d, &frames, min).map_err(|e| SeriesError::Data(e.to_string()))?)
                 }
             };
             let mut objs: Vec<(String, Track)> = set

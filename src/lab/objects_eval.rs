@@ -15,7 +15,7 @@ use std::path::{Path, PathBuf};
 
 use crate::track::{Track, TrackBox, Tracker, TrackerParams};
 use crate::ingest::{IngestError, IngestOptions, Sampling};
-use super::detector_eval::{Showing, MIN_VISIBLE_PX};
+use super::detector_eval::{ContrastFilter, MIN_VISIBLE_PX};
 use crate::novelty::infer::ScoredFrame;
 use crate::novelty::mask::Detection;
 use crate::review::{review_with, DetectorChoice, ReviewConfig, ReviewError};
@@ -229,7 +229,7 @@ pub fn eval_objects(dirs: &[PathBuf], source: &BoxSource, sampling: Sampling, mi
             None => score_tracks(&truth, &analysed, &tracks),
             Some(min) => {
                 let frames: Vec<u64> = analysed.iter().copied().collect();
-                let showing = Showing::of(&truth, dir, &frames, min).map_err(|e| EvalError::Truth(e.to_string()))?;
+                let showing = ContrastFilter::of(&truth, dir, &frames, min).map_err(|e| EvalError::Truth(e.to_string()))?;
                 score_tracks_where(&truth, &analysed, &tracks, |id, frame| showing.shows(id, frame))
             }
         };

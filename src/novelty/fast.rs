@@ -230,7 +230,7 @@ impl FastAe {
     }
 }
 
-/// The critic's weights laid out for the fast path ([`super::critic::Critic`]: a 3×3 layer at
+/// The critic's weights laid out for the fast path ([`super::learned_difference::Critic`]: a 3×3 layer at
 /// full resolution, stride-2 levels down, transposed convolutions up with each level added
 /// back, a 3×3 layer to one logit), giving the candle critic's probabilities (a test checks it).
 pub struct FastCritic {
@@ -271,7 +271,7 @@ impl FastCritic {
     }
 
     /// Each pixel's anomaly probability (0–1) for many images from their critic inputs
-    /// ([`super::critic::critic_planes`], `width`×`height`), images in parallel.
+    /// ([`super::learned_difference::critic_planes`], `width`×`height`), images in parallel.
     pub fn probabilities_batch(&self, inputs: &[Vec<f32>], width: usize, height: usize) -> Vec<Vec<f32>> {
         inputs.par_iter().map(|x| with_scratch(|s| self.probabilities(x, width, height, s))).collect()
     }

@@ -5,7 +5,7 @@ use std::path::Path;
 use candle_core::{Device, Tensor};
 use serde::{Deserialize, Serialize};
 
-use super::critic::critic_planes;
+use super::learned_difference::critic_planes;
 use super::fast::{FastAe, FastCritic};
 use super::mask::{box_blur, detect, difference, residual, static_regions, Detection, Grey, Map, Mask, MaskParams};
 use super::threshold::median_map;
@@ -91,10 +91,10 @@ pub struct Detector {
     pub exclude: Option<Mask>,
     /// The usual (smoothed) error at each position, when `settings.baseline`.
     pub baseline_map: Option<Map>,
-    /// The learned difference ([`super::critic`]) on the fast path, when the model file has
+    /// The learned difference ([`super::learned_difference`]) on the fast path, when the model file has
     /// one: the difference map is then its anomaly probability × 100 instead of the
     /// colour-weighted error. (Its candle model, for training and reference, is
-    /// [`super::critic::Critic::from_tensors`] of the file.)
+    /// [`super::learned_difference::Critic::from_tensors`] of the file.)
     pub critic: Option<FastCritic>,
     /// This footage's colour rarity, when `settings.rarity` and learnt ([`Detector::learn_rarity`]).
     pub rarity: Option<ColourRarity>,
@@ -120,7 +120,7 @@ impl Detector {
         let critic = match &file.critic {
             Some(cc) => Some(
                 cc.check_size(file.config.width, file.config.height)
-                    .and_then(|()| FastCritic::new(&cc.filters, &file.tensors, super::critic::CRITIC_PREFIX).map_err(|e| e.to_string()))
+                    .and_then(|()| FastCritic::new(&cc.filters, &file.tensors, super::learned_difference::CRITIC_PREFIX).map_err(|e| e.to_string()))
                     .map_err(|reason| NoveltyError::Model { path: path.to_owned(), reason: format!("critic: {reason}") })?,
             ),
             None => None,
@@ -141,7 +141,7 @@ impl Detector {
     pub fn replace_autoencoder(&mut self, tensors: std::collections::HashMap<String, Tensor>) -> Result<(), NoveltyError> {
         let mut all = tensors;
         for (k, v) in &self.file.tensors {
-            if k.starts_with(super::critic::CRITIC_PREFIX) {
+            if k.starts_with(super::learned_difference::CRITIC_PREFIX) {
                 all.insert(k.clone(), v.clone());
             }
         }

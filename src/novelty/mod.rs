@@ -3,7 +3,7 @@
 
 pub mod config;
 pub mod convop;
-pub mod critic;
+pub mod learned_difference;
 pub mod fast;
 pub mod gemm;
 pub mod infer;

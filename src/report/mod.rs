@@ -264,7 +264,7 @@ impl Sink for ReportSink {
                 d.trace
                     .iter()
                     .enumerate()
-                    .map(|(i, s)| StepRow { step: i as i64, crop: s.crop as i64, class: s.class.clone(), probability: s.probability, confidence: s.confidence, entropy: s.entropy, action: s.action.to_string() })
+                    .map(|(i, s)| StepRow { step: i as i64, crop: s.crop as i64, class: s.class.clone(), probability: s.probability, confidence: s.confidence, entropy: s.entropy, action: s.action.as_str().to_string() })
                     .collect()
             })
             .unwrap_or_default();

@@ -105,7 +105,7 @@ fn run_train(args: TrainArgs, quiet: bool) -> Result<ExitCode> {
 
 /// `train-detector --critic`: the learned difference behind a frozen autoencoder.
 fn run_train_critic(args: &TrainArgs, filters: &str, init: vip_review::novelty::model::ModelFile, images: &[vip_review::novelty::TrainImage], quiet: bool) -> Result<ExitCode> {
-    use vip_review::novelty::{critic::{train_critic, CriticConfig, CriticTrainConfig, CRITIC_PREFIX}, fast::FastAe, infer::{Detector, DetectorSettings}, mask::MaskParams};
+    use vip_review::novelty::{learned_difference::{train_critic, CriticConfig, CriticTrainConfig, CRITIC_PREFIX}, fast::FastAe, infer::{Detector, DetectorSettings}, mask::MaskParams};
     let filters: Vec<usize> = filters.split(',').map(|f| f.trim().parse()).collect::<Result<_, _>>().context("--critic: filters are numbers separated by commas")?;
     if filters.is_empty() || filters.contains(&0) {
         bail!("--critic: filters must be positive");
