@@ -64,13 +64,14 @@ fn main() {
 /// The critic of the default filters behind `fast`'s reconstructions of `xs`: candle's
 /// probabilities against the fast path's, same weights, same inputs.
 fn critic(cfg: &AeConfig, fast: &FastAe, xs: &[&[f32]], fast_only: bool) {
-    use vip_review::novelty::learned_difference::{critic_planes, Critic, CriticConfig, CRITIC_PREFIX};
     use vip_review::novelty::fast::FastCritic;
+    use vip_review::novelty::learned_difference::{critic_planes, Critic, CriticConfig, CRITIC_PREFIX};
     let dev = Device::Cpu;
     let cc = CriticConfig::default();
     let vm = VarMap::new();
     let critic = Critic::new(cc.clone(), VarBuilder::from_varmap(&vm, DType::F32, &dev)).unwrap();
-    let tensors: HashMap<String, Tensor> = vm.data().lock().unwrap().iter().map(|(k, v)| (format!("{CRITIC_PREFIX}.{k}"), v.as_tensor().clone())).collect();
+    let tensors: HashMap<String, Tensor> =
+        vm.data().lock().unwrap().iter().map(|(k, v)| (format!("{CRITIC_PREFIX}.{k}"), v.as_tensor().clone())).collect();
     let quick = FastCritic::new(&cc.filters, &tensors, CRITIC_PREFIX).unwrap();
     let ys = fast.forward_batch(xs);
     let yr: Vec<&[f32]> = ys.iter().map(|v| v.as_slice()).collect();
@@ -97,7 +98,11 @@ fn critic(cfg: &AeConfig, fast: &FastAe, xs: &[&[f32]], fast_only: bool) {
     }
     let ours = (rounds * 4 * xs.len()) as f64 / t.elapsed().as_secs_f64();
     match candle {
-        Some(c) => println!("critic {:?} at {w}x{h}: candle {c:.1} images/s, fast path {ours:.1} images/s (input included): {:.2}x", cc.filters, ours / c),
+        Some(c) => println!(
+            "critic {:?} at {w}x{h}: candle {c:.1} images/s, fast path {ours:.1} images/s (input included): {:.2}x",
+            cc.filters,
+            ours / c
+        ),
         None => println!("critic {:?} at {w}x{h}: fast path {ours:.1} images/s (input included)", cc.filters),
     }
 }

@@ -29,13 +29,19 @@ fn main() {
         t.elapsed().as_secs_f64()
     };
     let mut ffmpeg = || {
-        let ok = Command::new("ffmpeg").args(["-v", "error", "-nostdin", "-i"]).arg(&clip).args(["-f", "null", "-"]).status().unwrap().success();
+        let ok =
+            Command::new("ffmpeg").args(["-v", "error", "-nostdin", "-i"]).arg(&clip).args(["-f", "null", "-"]).status().unwrap().success();
         assert!(ok);
     };
     let bin = env!("CARGO_BIN_EXE_vip-review");
     let report = dir.path().join("report");
     let review = |extra: &[&str]| {
-        let out = Command::new(bin).arg(&clip).args(["--out", report.to_str().unwrap(), "--model", model.to_str().unwrap(), "--no-knowledge", "-q"]).args(extra).output().unwrap();
+        let out = Command::new(bin)
+            .arg(&clip)
+            .args(["--out", report.to_str().unwrap(), "--model", model.to_str().unwrap(), "--no-knowledge", "-q"])
+            .args(extra)
+            .output()
+            .unwrap();
         assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     };
     let ff = (0..3).map(|_| time(&mut ffmpeg)).fold(f64::INFINITY, f64::min);

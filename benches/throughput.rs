@@ -59,12 +59,7 @@ fn reset_peak_rss() -> bool {
 
 fn main() {
     let args: Vec<String> = std::env::args().collect();
-    let seconds = args
-        .iter()
-        .position(|a| a == "--seconds")
-        .and_then(|i| args.get(i + 1))
-        .and_then(|v| v.parse().ok())
-        .unwrap_or(60.0);
+    let seconds = args.iter().position(|a| a == "--seconds").and_then(|i| args.get(i + 1)).and_then(|v| v.parse().ok()).unwrap_or(60.0);
     let dir = tempfile::tempdir().expect("temp dir");
     let cfg = SynthConfig { seconds, seed: 3, objects: (seconds / 3.0) as usize, overlay: true, ..SynthConfig::default() };
     let summary = synth::run(&cfg, dir.path(), &Progress::hidden()).expect("synth");

@@ -76,7 +76,14 @@ fn main() -> anyhow::Result<()> {
         }
         let total = hist.iter().sum::<u64>() as f32;
         for (index, b) in frames {
-            let m = Map { width: w, height: h, data: b.iter().map(|&x| (-((hist[x as usize] as f32 + 1.0) / total).ln() * scale - 6.0 * scale).clamp(0.0, 255.0)).collect() };
+            let m = Map {
+                width: w,
+                height: h,
+                data: b
+                    .iter()
+                    .map(|&x| (-((hist[x as usize] as f32 + 1.0) / total).ln() * scale - 6.0 * scale).clamp(0.0, 255.0))
+                    .collect(),
+            };
             rarity.insert((k, index), box_blur(&m, smooth));
         }
     }
@@ -112,9 +119,26 @@ fn main() -> anyhow::Result<()> {
     let ts = set.set_own_thresholds(|maps| unsupervised_threshold(maps).0 * factor);
     let base = det.settings.mask.clone();
     let r = set.evaluate_own(&base);
-    println!("own thresholds {ts:?}: dice {:.3} ± {:.3}, FPR {:.1} %, FNR {:.1} %, recall {}/{}", r.dice_mean, r.dice_sd, 100.0 * r.false_positive_rate, 100.0 * r.false_negative_rate, r.objects_detected, r.objects);
+    println!(
+        "own thresholds {ts:?}: dice {:.3} ± {:.3}, FPR {:.1} %, FNR {:.1} %, recall {}/{}",
+        r.dice_mean,
+        r.dice_sd,
+        100.0 * r.false_positive_rate,
+        100.0 * r.false_negative_rate,
+        r.objects_detected,
+        r.objects
+    );
     for r in set.sweep(&base, SWEEP).iter().take(4) {
-        println!("swept {:>4.0}: dice {:.3} ± {:.3}, FPR {:.1} %, FNR {:.1} %, recall {}/{}", r.threshold, r.dice_mean, r.dice_sd, 100.0 * r.false_positive_rate, 100.0 * r.false_negative_rate, r.objects_detected, r.objects);
+        println!(
+            "swept {:>4.0}: dice {:.3} ± {:.3}, FPR {:.1} %, FNR {:.1} %, recall {}/{}",
+            r.threshold,
+            r.dice_mean,
+            r.dice_sd,
+            100.0 * r.false_positive_rate,
+            100.0 * r.false_negative_rate,
+            r.objects_detected,
+            r.objects
+        );
     }
     Ok(())
 }

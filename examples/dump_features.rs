@@ -1,8 +1,8 @@
 //! Development aid: the review's crop features of every truth object of some synth folders, as
 //! CSV on stdout (dive, object key, class, crop index, then the features), for looking at the
 //! feature space outside the tool. `cargo run --release --example dump_features -- DIRS…`
-use vip_review::lab::classifier_eval::CropSet;
 use vip_review::judge::features::features;
+use vip_review::lab::classifier_eval::CropSet;
 
 fn main() {
     let dirs: Vec<std::path::PathBuf> = std::env::args().skip(1).map(Into::into).collect();

@@ -23,7 +23,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         let name = dir.file_name().map(|n| n.to_string_lossy().to_string()).unwrap_or_default();
         for o in &truth.objects {
             // Frames where it shows at least MIN_VISIBLE_PX pixels, as the evaluations count them.
-            let mut v: Vec<f32> = o.boxes.iter().filter(|b| b.area >= MIN_VISIBLE_PX).filter_map(|b| contrast.get(&(o.id, b.frame)).copied()).collect();
+            let mut v: Vec<f32> =
+                o.boxes.iter().filter(|b| b.area >= MIN_VISIBLE_PX).filter_map(|b| contrast.get(&(o.id, b.frame)).copied()).collect();
             if v.is_empty() {
                 continue;
             }

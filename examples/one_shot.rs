@@ -16,8 +16,8 @@
 //! out, appearance alone).
 //!
 //! `cargo run --release --example one_shot -- [--k K] [--trials N] [--dims A..B,…] [--size W] DIRS…`
-use vip_review::lab::classifier_eval::CropSet;
 use vip_review::judge::features::{object_features, FEATURES, SIZE_WEIGHT};
+use vip_review::lab::classifier_eval::CropSet;
 use vip_review::rng::Rng;
 
 fn main() {
@@ -72,7 +72,8 @@ fn main() {
         }
         out
     };
-    let feats: Vec<Vec<Vec<f64>>> = set.objects.iter().map(|o| o.crops.iter().zip(&o.sizes).map(|(c, &size)| select(object_features(c, size))).collect()).collect();
+    let feats: Vec<Vec<Vec<f64>>> =
+        set.objects.iter().map(|o| o.crops.iter().zip(&o.sizes).map(|(c, &size)| select(object_features(c, size))).collect()).collect();
     let all: Vec<&Vec<f64>> = feats.iter().flatten().collect();
     let dims = all[0].len();
     let n = all.len() as f64;
@@ -84,7 +85,9 @@ fn main() {
             *s /= size_w;
         }
     }
-    let centre = |vs: &[Vec<f64>]| -> Vec<f64> { (0..dims).map(|d| vs.iter().map(|v| (v[d] - mean[d]) / sd[d]).sum::<f64>() / vs.len() as f64).collect() };
+    let centre = |vs: &[Vec<f64>]| -> Vec<f64> {
+        (0..dims).map(|d| vs.iter().map(|v| (v[d] - mean[d]) / sd[d]).sum::<f64>() / vs.len() as f64).collect()
+    };
     let objects: Vec<(u64, usize, Vec<f64>, Vec<f64>)> = set
         .objects
         .iter()
@@ -146,7 +149,11 @@ fn main() {
         best_bacc = best_bacc.max(0.5 * (below_neg / neg + (pos - below_pos) / pos));
     }
     let auroc = (rank_sum - pos * (pos + 1.0) / 2.0) / (pos * neg);
-    println!("{} objects of {kinds} kinds in {} folders; {trials} trials, libraries of {k} kinds, one individual each", objects.len(), dirs.len());
+    println!(
+        "{} objects of {kinds} kinds in {} folders; {trials} trials, libraries of {k} kinds, one individual each",
+        objects.len(),
+        dirs.len()
+    );
     println!("known/new AUROC of the nearest-individual distance: {auroc:.3}");
     println!("best balanced accuracy of a distance threshold: {:.1} %", 100.0 * best_bacc);
     println!("nearest individual of the right kind on known trials: {:.1} %", 100.0 * nearest_right as f64 / known_trials as f64);

@@ -25,6 +25,9 @@ fn main() {
         let t = Instant::now();
         vip_review::novelty::selffit::learn_baseline_and_threshold(&mut det, &spread).expect("threshold");
         let thr = t.elapsed().as_secs_f64();
-        println!("threads {threads}: {} frames read in {read:.3} s, overlay {overlay:.3} s, baseline and threshold {thr:.3} s", spread.len());
+        println!(
+            "threads {threads}: {} frames read in {read:.3} s, overlay {overlay:.3} s, baseline and threshold {thr:.3} s",
+            spread.len()
+        );
     }
 }

@@ -3,38 +3,20 @@
 //! second. `cargo run --release --example report_memory -- N [DIR]` prints the objects and the
 //! process's peak resident memory (VmHWM) before and after rendering.
 use vip_review::report::{render, DB_NAME};
-use vip_review::store::{
-    object_folder, CropRow, DetectionRow, FrameRow, ObjectRow, ReportStore, StepRow, VideoRow,
-};
+use vip_review::store::{object_folder, CropRow, DetectionRow, FrameRow, ObjectRow, ReportStore, StepRow, VideoRow};
 
 fn peak_kb() -> u64 {
     let status = std::fs::read_to_string("/proc/self/status").unwrap_or_default();
-    status
-        .lines()
-        .find(|l| l.starts_with("VmHWM:"))
-        .and_then(|l| l.split_whitespace().nth(1))
-        .and_then(|v| v.parse().ok())
-        .unwrap_or(0)
+    status.lines().find(|l| l.starts_with("VmHWM:")).and_then(|l| l.split_whitespace().nth(1)).and_then(|v| v.parse().ok()).unwrap_or(0)
 }
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
-    let n: i64 = std::env::args()
-        .nth(1)
-        .ok_or("usage: report_memory N [DIR]")?
-        .parse()?;
+    let n: i64 = std::env::args().nth(1).ok_or("usage: report_memory N [DIR]")?.parse()?;
     let tmp = tempfile::tempdir()?;
-    let dir = std::env::args()
-        .nth(2)
-        .map(std::path::PathBuf::from)
-        .unwrap_or_else(|| tmp.path().to_path_buf());
+    let dir = std::env::args().nth(2).map(std::path::PathBuf::from).unwrap_or_else(|| tmp.path().to_path_buf());
     std::fs::create_dir_all(&dir)?;
     let store = ReportStore::create(&dir.join(DB_NAME))?;
-    let run = store.begin_run(
-        "vip-review report_memory",
-        "2026-12-16T00:00:00Z",
-        "{}",
-        "[]",
-    )?;
+    let run = store.begin_run("vip-review report_memory", "2026-12-16T00:00:00Z", "{}", "[]")?;
     let duration = n as f64 * 10.0;
     let v = VideoRow {
         run_id: run,
@@ -105,11 +87,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                 probability: 0.6,
                 confidence: 1.2,
                 entropy: 0.5,
-                action: if k == 5 {
-                    "known".into()
-                } else {
-                    "continue".into()
-                },
+                action: if k == 5 { "known".into() } else { "continue".into() },
             })
             .collect();
         store.add_object(&o, &dets, &crops, &steps)?;

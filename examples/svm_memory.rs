@@ -22,8 +22,15 @@ fn main() {
     let names: Vec<String> = (0..classes).map(|k| format!("c{k}")).collect();
     let t = std::time::Instant::now();
     let clf = Classifier::train(&names, &samples, SvmSettings::default()).expect("training");
-    println!("{classes} classes, {} samples: trained in {:.1} s, {} support vectors ({} distinct)", samples.len(), t.elapsed().as_secs_f64(), clf.support_vectors(), clf.pooled_rows());
-    let hwm = std::fs::read_to_string("/proc/self/status").unwrap_or_default().lines().find(|l| l.starts_with("VmHWM")).unwrap_or("").to_string();
+    println!(
+        "{classes} classes, {} samples: trained in {:.1} s, {} support vectors ({} distinct)",
+        samples.len(),
+        t.elapsed().as_secs_f64(),
+        clf.support_vectors(),
+        clf.pooled_rows()
+    );
+    let hwm =
+        std::fs::read_to_string("/proc/self/status").unwrap_or_default().lines().find(|l| l.starts_with("VmHWM")).unwrap_or("").to_string();
     println!("after training: {hwm}");
     let t = std::time::Instant::now();
     let n = 200;

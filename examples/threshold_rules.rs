@@ -69,7 +69,8 @@ fn stats() -> Vec<(&'static str, Stat)> {
 
 /// For each folder, the truth's normal level and the ratio of it to each statistic.
 fn stats_table(set: &mut EvalSet, dirs: &[std::path::PathBuf]) {
-    let normal: Vec<f32> = set.normal_pixels(3).iter().map(|frames| quantile(&frames.iter().map(|v| quantile(v, 0.999)).collect::<Vec<_>>(), 0.5)).collect();
+    let normal: Vec<f32> =
+        set.normal_pixels(3).iter().map(|frames| quantile(&frames.iter().map(|v| quantile(v, 0.999)).collect::<Vec<_>>(), 0.5)).collect();
     let st = stats();
     let mut ratios = vec![Vec::new(); st.len()];
     print!("{:<28} {:>7}", "folder", "normal");
@@ -133,6 +134,16 @@ fn main() {
         let ts = set.set_own_thresholds(rule);
         let r = set.evaluate_own(&det.settings.mask);
         let ts: Vec<String> = ts.iter().map(|t| format!("{t:.1}")).collect();
-        println!("{:<36} {:>16} {:>8.3} ± {:.3} {:>6.1}% {:>6.1}% {:>4}/{}", name, ts.join(" "), r.dice_mean, r.dice_sd, 100.0 * r.false_positive_rate, 100.0 * r.false_negative_rate, r.objects_detected, r.objects);
+        println!(
+            "{:<36} {:>16} {:>8.3} ± {:.3} {:>6.1}% {:>6.1}% {:>4}/{}",
+            name,
+            ts.join(" "),
+            r.dice_mean,
+            r.dice_sd,
+            100.0 * r.false_positive_rate,
+            100.0 * r.false_negative_rate,
+            r.objects_detected,
+            r.objects
+        );
     }
 }

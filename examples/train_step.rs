@@ -30,6 +30,12 @@ fn main() {
         let t = Instant::now();
         let _ = loss.per_sample(&x, &y).unwrap();
         let lt = t.elapsed().as_secs_f64();
-        println!("{:?}: step {:.0} ms (forward {:.0} ms, loss forward {:.0} ms)", kind, 1000.0 * times[1..].iter().sum::<f64>() / 3.0, fwd * 1000.0, lt * 1000.0);
+        println!(
+            "{:?}: step {:.0} ms (forward {:.0} ms, loss forward {:.0} ms)",
+            kind,
+            1000.0 * times[1..].iter().sum::<f64>() / 3.0,
+            fwd * 1000.0,
+            lt * 1000.0
+        );
     }
 }

@@ -2,8 +2,8 @@
 
 use std::path::{Path, PathBuf};
 
-use ffmpeg_next as ff;
 use ff::format::Pixel;
+use ffmpeg_next as ff;
 
 use crate::ingest::{init_ffmpeg, Sws};
 
@@ -14,7 +14,6 @@ pub struct EncodeError {
     pub path: PathBuf,
     pub what: String,
 }
-
 
 /// Writes packed RGB frames of one size to an H.264 (yuv420p, BT.601 limited range) MP4 with
 /// the moov atom first (playable while it downloads, and readable after a cut at the tail).
@@ -36,7 +35,15 @@ pub struct H264Writer {
 impl H264Writer {
     /// `fps` as a rational (e.g. 25/1, 30000/1001); `crf` is x264's constant rate factor;
     /// `creation_time` (ISO 8601) is written to the container, as cameras do.
-    pub fn create(path: &Path, width: u32, height: u32, fps: ff::Rational, crf: u32, preset: &str, creation_time: Option<&str>) -> Result<Self, EncodeError> {
+    pub fn create(
+        path: &Path,
+        width: u32,
+        height: u32,
+        fps: ff::Rational,
+        crf: u32,
+        preset: &str,
+        creation_time: Option<&str>,
+    ) -> Result<Self, EncodeError> {
         init_ffmpeg();
         let err = |what: String| EncodeError { path: path.to_owned(), what };
         if width % 2 != 0 || height % 2 != 0 {
@@ -49,10 +56,7 @@ impl H264Writer {
         let global_header = octx.format().flags().contains(ff::format::Flags::GLOBAL_HEADER);
         let enc_tb = ff::Rational::new(fps.denominator(), fps.numerator());
         let mut ost = octx.add_stream(codec).map_err(|e| err(e.to_string()))?;
-        let mut enc = ff::codec::context::Context::new_with_codec(codec)
-            .encoder()
-            .video()
-            .map_err(|e| err(e.to_string()))?;
+        let mut enc = ff::codec::context::Context::new_with_codec(codec).encoder().video().map_err(|e| err(e.to_string()))?;
         enc.set_width(width);
         enc.set_height(height);
         enc.set_format(Pixel::YUV420P);

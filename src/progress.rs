@@ -16,15 +16,13 @@ impl Progress {
         let target = if quiet { ProgressDrawTarget::hidden() } else { ProgressDrawTarget::stderr() };
         let bar = ProgressBar::with_draw_target(len, target);
         let template = if len.is_some() {
-            format!("{{prefix:>12.bold}} [{{elapsed_precise}}] {{wide_bar:.cyan/blue}} {{pos}}/{{len}} {unit} {{per_sec}} ETA {{eta}} {{msg}}")
+            format!(
+                "{{prefix:>12.bold}} [{{elapsed_precise}}] {{wide_bar:.cyan/blue}} {{pos}}/{{len}} {unit} {{per_sec}} ETA {{eta}} {{msg}}"
+            )
         } else {
             format!("{{prefix:>12.bold}} [{{elapsed_precise}}] {{spinner}} {{pos}} {unit} {{per_sec}} {{msg}}")
         };
-        bar.set_style(
-            ProgressStyle::with_template(&template)
-                .unwrap_or_else(|_| ProgressStyle::default_bar())
-                .progress_chars("=> "),
-        );
+        bar.set_style(ProgressStyle::with_template(&template).unwrap_or_else(|_| ProgressStyle::default_bar()).progress_chars("=> "));
         bar.set_prefix(prefix.to_string());
         if !quiet {
             bar.enable_steady_tick(Duration::from_millis(250));

@@ -90,7 +90,9 @@ pub enum KnowledgeChoice {
 /// (`~/.local/share/vip-review/knowledge.sqlite` on Linux), or next to the report when there is
 /// no home directory.
 pub fn default_knowledge_path(out: &Path) -> PathBuf {
-    directories::ProjectDirs::from("", "", "vip-review").map(|d| d.data_dir().join("knowledge.sqlite")).unwrap_or_else(|| out.join("knowledge.sqlite"))
+    directories::ProjectDirs::from("", "", "vip-review")
+        .map(|d| d.data_dir().join("knowledge.sqlite"))
+        .unwrap_or_else(|| out.join("knowledge.sqlite"))
 }
 
 /// Where the review's detector comes from.
@@ -285,13 +287,25 @@ fn run_models(cfg: &ReviewConfig) -> serde_json::Value {
     serde_json::Value::Array(models)
 }
 
-fn review_input(path: &Path, cfg: &ReviewConfig, detector: Option<&mut Detector>, knowledge: Option<&mut Knowledge>, sink: &mut dyn Sink) -> Result<InputSummary, ReviewError> {
+fn review_input(
+    path: &Path,
+    cfg: &ReviewConfig,
+    detector: Option<&mut Detector>,
+    knowledge: Option<&mut Knowledge>,
+    sink: &mut dyn Sink,
+) -> Result<InputSummary, ReviewError> {
     let summary = review_input_frames(path, cfg, detector, knowledge, sink)?;
     sink.end(&summary)?;
     Ok(summary)
 }
 
-fn review_input_frames(path: &Path, cfg: &ReviewConfig, mut detector: Option<&mut Detector>, mut knowledge: Option<&mut Knowledge>, sink: &mut dyn Sink) -> Result<InputSummary, ReviewError> {
+fn review_input_frames(
+    path: &Path,
+    cfg: &ReviewConfig,
+    mut detector: Option<&mut Detector>,
+    mut knowledge: Option<&mut Knowledge>,
+    sink: &mut dyn Sink,
+) -> Result<InputSummary, ReviewError> {
     let started = Instant::now();
     let mut summary = InputSummary {
         path: path.to_owned(),
@@ -331,7 +345,10 @@ fn review_input_frames(path: &Path, cfg: &ReviewConfig, mut detector: Option<&mu
     // stretch's conditions here instead of the whole video's, which that stretch would replace
     // at once (the self-fit fits on the whole video first, and then its stretches take over).
     let mut first_stretch_learnt = false;
-    if let Some(det) = detector.as_deref_mut().filter(|d| cfg.detector != DetectorChoice::SelfFit && d.settings.threshold_rule == ThresholdOrigin::Percentile) {
+    if let Some(det) = detector
+        .as_deref_mut()
+        .filter(|d| cfg.detector != DetectorChoice::SelfFit && d.settings.threshold_rule == ThresholdOrigin::Percentile)
+    {
         let starts = stretch_starts(det, source.info(), cfg.stretch_s);
         if starts.len() > 1 {
             if let Some(c) = learn_stretch(det, path, (starts[0], starts[1]), &cfg.ingest) {
@@ -401,7 +418,12 @@ fn review_input_frames(path: &Path, cfg: &ReviewConfig, mut detector: Option<&mu
                 Err(e) => break Some(e),
             }
         };
-        let _ = tx.send(Msg::Done { decoded: source.frames_decoded(), skipped: source.frames_skipped(), damage: source.damage().clone(), error });
+        let _ = tx.send(Msg::Done {
+            decoded: source.frames_decoded(),
+            skipped: source.frames_skipped(),
+            damage: source.damage().clone(),
+            error,
+        });
     });
     let mut tracker = Tracker::new(TrackerParams::default());
     tracker.exclude(detector.as_deref().and_then(|d| d.exclude.clone()));
@@ -417,28 +439,38 @@ fn review_input_frames(path: &Path, cfg: &ReviewConfig, mut detector: Option<&mu
     let mut batch: Vec<Frame> = Vec::with_capacity(BATCH);
     let mut failure = None;
     // A closed track: judged against the library, then handed to the sinks.
-    let close = |t: &Track, summary: &mut InputSummary, knowledge: Option<&mut Knowledge>, sink: &mut dyn Sink| -> Result<(), ReviewError> {
-        let decision = match knowledge {
-            Some(k) => Some(k.decide(path, t)?),
-            None => None,
-        };
-        if let Some(d) = &decision {
-            if d.is_new {
-                summary.objects_new += 1;
-            } else {
-                summary.objects_known += 1;
+    let close =
+        |t: &Track, summary: &mut InputSummary, knowledge: Option<&mut Knowledge>, sink: &mut dyn Sink| -> Result<(), ReviewError> {
+            let decision = match knowledge {
+                Some(k) => Some(k.decide(path, t)?),
+                None => None,
+            };
+            if let Some(d) = &decision {
+                if d.is_new {
+                    summary.objects_new += 1;
+                } else {
+                    summary.objects_known += 1;
+                }
             }
-        }
-        Ok(sink.object(path, t, decision.as_ref())?)
-    };
-    let flush = |batch: &mut Vec<Frame>, detector: Option<&Detector>, summary: &mut InputSummary, tracker: &mut Tracker, knowledge: Option<&mut Knowledge>, sink: &mut dyn Sink| -> Result<(), ReviewError> {
+            Ok(sink.object(path, t, decision.as_ref())?)
+        };
+    let flush = |batch: &mut Vec<Frame>,
+                 detector: Option<&Detector>,
+                 summary: &mut InputSummary,
+                 tracker: &mut Tracker,
+                 knowledge: Option<&mut Knowledge>,
+                 sink: &mut dyn Sink|
+     -> Result<(), ReviewError> {
         let mut knowledge = knowledge;
         if batch.is_empty() {
             return Ok(());
         }
         let scored = match detector {
             Some(det) => det.score(batch)?,
-            None => batch.iter().map(|f| ScoredFrame { index: f.index, time_s: f.time_s, score: 0.0, anomalous: false, boxes: Vec::new() }).collect(),
+            None => batch
+                .iter()
+                .map(|f| ScoredFrame { index: f.index, time_s: f.time_s, score: 0.0, anomalous: false, boxes: Vec::new() })
+                .collect(),
         };
         for s in &scored {
             summary.frames_anomalous += s.anomalous as u64;
@@ -534,7 +566,10 @@ fn learn_stretch(det: &mut Detector, path: &Path, (from_s, to_s): (f64, f64), op
     // One decoding thread: a seek wants one frame, which frame threads only delay (each holds
     // frames of its own).
     let opts = &IngestOptions { threads: 1, ..opts.clone() };
-    let kept = ingest::spread_frames_within_map(path, Some((from_s, to_s)), STRETCH_FRAMES, opts, false, |f| (grey_of(&f), TrainImage::from_frame(&f, w, h))).ok()?;
+    let kept = ingest::spread_frames_within_map(path, Some((from_s, to_s)), STRETCH_FRAMES, opts, false, |f| {
+        (grey_of(&f), TrainImage::from_frame(&f, w, h))
+    })
+    .ok()?;
     let (greys, images): (Vec<Grey>, Vec<TrainImage>) = kept.into_iter().unzip();
     if images.len() < 8 {
         return None;
@@ -543,7 +578,15 @@ fn learn_stretch(det: &mut Detector, path: &Path, (from_s, to_s): (f64, f64), op
     let overlay_excluded = det.learn_overlay_from(&greys);
     drop(greys);
     match learn_baseline_and_threshold_images(det, &images) {
-        Ok((threshold, normal_error)) => Some(StretchConditions { from_s, to_s, frames: images.len(), threshold, normal_error, overlay_excluded, seconds: started.elapsed().as_secs_f64() }),
+        Ok((threshold, normal_error)) => Some(StretchConditions {
+            from_s,
+            to_s,
+            frames: images.len(),
+            threshold,
+            normal_error,
+            overlay_excluded,
+            seconds: started.elapsed().as_secs_f64(),
+        }),
         Err(_) => {
             (det.exclude, det.baseline_map, det.settings.mask.threshold, det.rarity) = before;
             None

@@ -36,7 +36,11 @@ impl Rng {
     }
 
     pub fn sign(&mut self) -> f64 {
-        if self.chance(0.5) { 1.0 } else { -1.0 }
+        if self.chance(0.5) {
+            1.0
+        } else {
+            -1.0
+        }
     }
 
     pub fn u32(&mut self) -> u32 {

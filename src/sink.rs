@@ -12,8 +12,8 @@ use serde::Serialize;
 use crate::ingest::{DamageReport, SourceInfo};
 use crate::judge::knowledge::Decision;
 use crate::novelty::infer::ScoredFrame;
-use crate::novelty::selffit::FitReport;
 use crate::novelty::infer::ThresholdOrigin;
+use crate::novelty::selffit::FitReport;
 use crate::track::{Track, TrackerStats};
 
 /// A sink's failure, with its cause kept (its message is the cause's).
@@ -162,4 +162,3 @@ pub struct StretchConditions {
     /// Wall time spent learning them (reading the frames by seeking, scoring them).
     pub seconds: f64,
 }
-

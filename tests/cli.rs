@@ -42,7 +42,16 @@ fn help_lists_only_the_user_s_commands_and_the_lab_has_the_rest() {
     let (code, out, _) = lab(&["--help"]);
     assert_eq!(code, 0);
     let lab_commands = commands_in_help(&out);
-    for c in ["synth", "train-detector", "eval-detector", "eval-objects", "eval-classifier", "train-stop-rule", "eval-stop-rule", "eval-knowledge"] {
+    for c in [
+        "synth",
+        "train-detector",
+        "eval-detector",
+        "eval-objects",
+        "eval-classifier",
+        "train-stop-rule",
+        "eval-stop-rule",
+        "eval-knowledge",
+    ] {
         assert!(lab_commands.iter().any(|l| l == c), "{c} missing from vip-lab --help: {out}");
     }
     let (code, out, _) = lab(&["synth", "--help"]);
@@ -56,7 +65,8 @@ fn help_lists_only_the_user_s_commands_and_the_lab_has_the_rest() {
 fn synth_then_review_records_frames_at_the_default_rate() {
     let dir = tempfile::tempdir().unwrap();
     let clip = dir.path().join("clip");
-    let (code, out, err) = lab(&["synth", "--out", clip.to_str().unwrap(), "--seconds", "2", "--size", "160x128", "--objects", "2", "--seed", "5", "-q"]);
+    let (code, out, err) =
+        lab(&["synth", "--out", clip.to_str().unwrap(), "--seconds", "2", "--size", "160x128", "--objects", "2", "--seed", "5", "-q"]);
     assert_eq!(code, 0, "{out}{err}");
     assert!(out.contains("50 frames"), "{out}");
     let report = dir.path().join("report");
@@ -82,10 +92,12 @@ fn synth_then_review_records_frames_at_the_default_rate() {
 fn eval_objects_maps_every_object_to_one_track_when_fed_the_truth_boxes() {
     let dir = tempfile::tempdir().unwrap();
     let clip = dir.path().join("clip");
-    let (code, out, err) = lab(&["synth", "--out", clip.to_str().unwrap(), "--seconds", "16", "--size", "320x240", "--objects", "3", "--seed", "11", "-q"]);
+    let (code, out, err) =
+        lab(&["synth", "--out", clip.to_str().unwrap(), "--seconds", "16", "--size", "320x240", "--objects", "3", "--seed", "11", "-q"]);
     assert_eq!(code, 0, "{out}{err}");
     let json = dir.path().join("objects.json");
-    let (code, out, err) = lab(&["eval-objects", "--truth", clip.to_str().unwrap(), "--truth-boxes", "--json", json.to_str().unwrap(), "-q"]);
+    let (code, out, err) =
+        lab(&["eval-objects", "--truth", clip.to_str().unwrap(), "--truth-boxes", "--json", json.to_str().unwrap(), "-q"]);
     assert_eq!(code, 0, "{out}{err}");
     assert!(out.contains("one track"), "{out}");
     let dives: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
@@ -103,7 +115,15 @@ fn unreadable_input_is_named_and_the_others_are_still_reviewed() {
     assert_eq!(code, 0);
     let report = dir.path().join("report");
     let missing = dir.path().join("lost-dive.mp4");
-    let (code, _, err) = run(&[missing.to_str().unwrap(), clip.join("video.mp4").to_str().unwrap(), "--out", report.to_str().unwrap(), "--every", "1", "-q"]);
+    let (code, _, err) = run(&[
+        missing.to_str().unwrap(),
+        clip.join("video.mp4").to_str().unwrap(),
+        "--out",
+        report.to_str().unwrap(),
+        "--every",
+        "1",
+        "-q",
+    ]);
     assert_eq!(code, 3, "some inputs unreadable");
     assert!(err.contains("lost-dive.mp4") && err.contains("no such file"), "{err}");
     let summary: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(report.join("review.json")).unwrap()).unwrap();
@@ -220,7 +240,8 @@ fn a_clean_render_with_a_self_fit_is_a_usage_error() {
 fn what_a_review_learns_is_known_in_the_next_review_and_classes_can_be_renamed() {
     let dir = tempfile::tempdir().unwrap();
     let clip = dir.path().join("clip");
-    let (code, out, err) = lab(&["synth", "--out", clip.to_str().unwrap(), "--seconds", "24", "--size", "320x240", "--objects", "6", "--seed", "11", "-q"]);
+    let (code, out, err) =
+        lab(&["synth", "--out", clip.to_str().unwrap(), "--seconds", "24", "--size", "320x240", "--objects", "6", "--seed", "11", "-q"]);
     assert_eq!(code, 0, "{out}{err}");
     let kb = dir.path().join("kb.sqlite");
     let video = clip.join("video.mp4");
@@ -228,7 +249,8 @@ fn what_a_review_learns_is_known_in_the_next_review_and_classes_can_be_renamed()
         let report = dir.path().join(name);
         // A fixed detector: the self-fit's time budget makes its boxes differ from run to run.
         let model = concat!(env!("CARGO_MANIFEST_DIR"), "/models/default.safetensors");
-        let (code, out, err) = run(&[video.to_str().unwrap(), "--out", report.to_str().unwrap(), "--knowledge", kb.to_str().unwrap(), "--model", model, "-q"]);
+        let (code, out, err) =
+            run(&[video.to_str().unwrap(), "--out", report.to_str().unwrap(), "--knowledge", kb.to_str().unwrap(), "--model", model, "-q"]);
         assert_eq!(code, 0, "{out}{err}");
         let summary: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(report.join("review.json")).unwrap()).unwrap();
         let objects = std::fs::read_to_string(report.join("objects.csv")).unwrap();
@@ -286,7 +308,22 @@ fn a_long_video_learns_each_stretch_s_overlay_and_threshold() {
     let dir = tempfile::tempdir().unwrap();
     let clip = |name: &str, water: &str, overlay: bool| {
         let out = dir.path().join(name);
-        let mut args = vec!["synth", "--out", out.to_str().unwrap(), "--seconds", "20", "--size", "320x240", "--objects", "3", "--seed", "21", "--water", water, "-q"];
+        let mut args = vec![
+            "synth",
+            "--out",
+            out.to_str().unwrap(),
+            "--seconds",
+            "20",
+            "--size",
+            "320x240",
+            "--objects",
+            "3",
+            "--seed",
+            "21",
+            "--water",
+            water,
+            "-q",
+        ];
         if overlay {
             args.push("--overlay");
         }
@@ -298,12 +335,20 @@ fn a_long_video_learns_each_stretch_s_overlay_and_threshold() {
     let list = dir.path().join("list.txt");
     std::fs::write(&list, format!("file '{}'\nfile '{}'\n", clear.display(), turbid.display())).unwrap();
     let both = dir.path().join("both.mp4");
-    let ok = Command::new("ffmpeg").args(["-v", "error", "-nostdin", "-y", "-f", "concat", "-safe", "0", "-i"]).arg(&list).args(["-c", "copy"]).arg(&both).status().unwrap().success();
+    let ok = Command::new("ffmpeg")
+        .args(["-v", "error", "-nostdin", "-y", "-f", "concat", "-safe", "0", "-i"])
+        .arg(&list)
+        .args(["-c", "copy"])
+        .arg(&both)
+        .status()
+        .unwrap()
+        .success();
     assert!(ok, "ffmpeg concatenates the two dives");
     let model = concat!(env!("CARGO_MANIFEST_DIR"), "/models/default.safetensors");
     let review = |video: &std::path::Path, out: &str, stretch: &str| -> serde_json::Value {
         let out = dir.path().join(out);
-        let (code, stdout, err) = run(&[video.to_str().unwrap(), "--out", out.to_str().unwrap(), "--model", model, "--no-knowledge", "--stretch", stretch, "-q"]);
+        let (code, stdout, err) =
+            run(&[video.to_str().unwrap(), "--out", out.to_str().unwrap(), "--model", model, "--no-knowledge", "--stretch", stretch, "-q"]);
         assert_eq!(code, 0, "{err}");
         let v: serde_json::Value = serde_json::from_slice(&std::fs::read(out.join("review.json")).unwrap()).unwrap();
         let input = v["inputs"][0].clone();
@@ -348,7 +393,8 @@ fn eval_objects_counts_only_objects_that_show_when_asked() {
     let dir = clip.path().to_str().unwrap();
     let json = clip.path().join("objects.json");
     let trackable = |min: &str| {
-        let (code, out, err) = lab(&["eval-objects", "--truth", dir, "--truth-boxes", "--min-contrast", min, "--json", json.to_str().unwrap(), "-q"]);
+        let (code, out, err) =
+            lab(&["eval-objects", "--truth", dir, "--truth-boxes", "--min-contrast", min, "--json", json.to_str().unwrap(), "-q"]);
         assert_eq!(code, 0, "{out}{err}");
         let dives: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
         let s = &dives[0]["scores"];

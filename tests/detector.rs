@@ -186,7 +186,10 @@ fn eval_detector_self_fit_gives_each_video_its_own_threshold() {
     assert!((r["threshold"].as_f64().unwrap() - (own[0] + own[1]) / 2.0).abs() < 0.1, "{r} vs {own:?}");
     assert_eq!(r["frames"].as_u64().unwrap(), 20, "both videos' masked frames");
     // A sweep is a choice made with ground truth: not mixed with the footage's own thresholds.
-    let out = Command::new(common::lab()).args(["eval-detector", "--self-fit", "--sweep", "--truth", a.path().to_str().unwrap()]).output().unwrap();
+    let out = Command::new(common::lab())
+        .args(["eval-detector", "--self-fit", "--sweep", "--truth", a.path().to_str().unwrap()])
+        .output()
+        .unwrap();
     assert!(!out.status.success());
     // --own-threshold: the model as it is, each video at the percentile rule's threshold of
     // its own maps.
@@ -205,7 +208,9 @@ fn burned_in_overlay_is_found_and_the_seabed_is_not_excluded() {
     let frames = spread_frames(&clip.path().join("video.mp4"), 40, &IngestOptions::default(), false).unwrap();
     let mask = overlay_exclusion(&frames, cfg.width as usize, cfg.height as usize).expect("overlay found");
     let (w, h) = (cfg.width as usize, cfg.height as usize);
-    let inside = |x: usize, y: usize| truth.overlay_regions.iter().any(|r| x >= r[0] as usize && x < r[2] as usize && y >= r[1] as usize && y < r[3] as usize);
+    let inside = |x: usize, y: usize| {
+        truth.overlay_regions.iter().any(|r| x >= r[0] as usize && x < r[2] as usize && y >= r[1] as usize && y < r[3] as usize)
+    };
     let (mut in_total, mut in_hit, mut out_total, mut out_hit) = (0, 0, 0, 0);
     for y in 0..h {
         for x in 0..w {
@@ -315,7 +320,9 @@ fn a_clean_render_in_place_of_the_reconstruction_finds_what_shows_and_contrast_l
     det.settings.rarity = None;
     let (clip, _) = common::synth_clip(4.0, 37, 4, (160, 128), true);
     let dirs = [clip.path().to_path_buf()];
-    let build = |det: &mut Detector, reference, min_contrast| EvalSet::build_with(det, &dirs, true, &EvalOptions { reference, min_contrast }, &Progress::hidden()).unwrap();
+    let build = |det: &mut Detector, reference, min_contrast| {
+        EvalSet::build_with(det, &dirs, true, &EvalOptions { reference, min_contrast }, &Progress::hidden()).unwrap()
+    };
     let mask = det.settings.mask.clone();
     let at = |set: &EvalSet, t: f32| set.evaluate(&MaskParams { threshold: t, ..mask.clone() });
     let model = build(&mut det, Reference::Model, None);
@@ -331,7 +338,10 @@ fn a_clean_render_in_place_of_the_reconstruction_finds_what_shows_and_contrast_l
     // No least contrast, or 0: the same frames and objects as before.
     let zero = at(&build(&mut det, Reference::Model, Some(0.0)), 10.0);
     let none = at(&model, 10.0);
-    assert_eq!((zero.frames_with_objects, zero.frames_left_out, zero.objects), (none.frames_with_objects, none.frames_left_out, none.objects));
+    assert_eq!(
+        (zero.frames_with_objects, zero.frames_left_out, zero.objects),
+        (none.frames_with_objects, none.frames_left_out, none.objects)
+    );
     assert_eq!(zero.dice_mean, none.dice_mean);
     // A contrast no object has: nothing left to find, every frame with objects left out.
     let none_show = at(&build(&mut det, Reference::Model, Some(256.0)), 10.0);
@@ -341,6 +351,15 @@ fn a_clean_render_in_place_of_the_reconstruction_finds_what_shows_and_contrast_l
     let truth_path = clip.path().join("truth.json");
     let text = std::fs::read_to_string(&truth_path).unwrap();
     std::fs::write(&truth_path, text.replacen("\"seed\": 37", "\"seed\": 38", 1)).unwrap();
-    let err = EvalSet::build_with(&mut det, &dirs, true, &EvalOptions { reference: Reference::CleanRender, min_contrast: None }, &Progress::hidden()).err().unwrap().to_string();
+    let err = EvalSet::build_with(
+        &mut det,
+        &dirs,
+        true,
+        &EvalOptions { reference: Reference::CleanRender, min_contrast: None },
+        &Progress::hidden(),
+    )
+    .err()
+    .unwrap()
+    .to_string();
     assert!(err.contains(&clip.path().display().to_string()) && err.contains("cannot be rebuilt"), "{err}");
 }

@@ -64,7 +64,8 @@ fn frames_found_by_seeking_are_the_frames_of_a_full_pass() {
     let stills = dir.path().join("stills");
     std::fs::create_dir(&stills).unwrap();
     for k in [0usize, 50, 100] {
-        image::save_buffer(stills.join(format!("img{k:03}.png")), &all[k].rgb, all[k].width, all[k].height, image::ColorType::Rgb8).unwrap();
+        image::save_buffer(stills.join(format!("img{k:03}.png")), &all[k].rgb, all[k].width, all[k].height, image::ColorType::Rgb8)
+            .unwrap();
     }
     let got = ingest::frames_at(&stills, &[(2, 2.0), (0, 0.0)], &opts(Sampling::All)).unwrap();
     assert!(got[0].as_ref().unwrap().rgb == all[100].rgb && got[1].as_ref().unwrap().rgb == all[0].rgb);
@@ -115,7 +116,8 @@ fn variable_frame_rate_video_keeps_its_own_timestamps() {
     let path = dir.path().join("vfr.mp4");
     // Millisecond time base; bursts at 25 fps and 50 fps with a pause between.
     let ms: Vec<i64> = (0..10).map(|i| i * 40).chain((0..20).map(|i| 1000 + i * 20)).chain([1700, 2300, 2310]).collect();
-    let mut w = vip_review::encode::H264Writer::create(&path, 64, 48, vip_review::encode::fps_rational(1000.0), 20, "veryfast", None).unwrap();
+    let mut w =
+        vip_review::encode::H264Writer::create(&path, 64, 48, vip_review::encode::fps_rational(1000.0), 20, "veryfast", None).unwrap();
     for (k, &t) in ms.iter().enumerate() {
         w.push_at(&vec![(k * 7 % 255) as u8; 64 * 48 * 3], t).unwrap();
     }
@@ -347,7 +349,10 @@ fn spread_frames_within_map_sees_the_frames_spread_frames_within_keeps() {
     let path = dir.path().join("video.mp4");
     for exact in [false, true] {
         let kept = ingest::spread_frames_within(&path, Some((1.0, 5.0)), 6, &opts(Sampling::All), exact).unwrap();
-        let seen = ingest::spread_frames_within_map(&path, Some((1.0, 5.0)), 6, &opts(Sampling::All), exact, |f| (f.index, f.time_s, f.rgb.iter().map(|&v| v as u64).sum::<u64>())).unwrap();
+        let seen = ingest::spread_frames_within_map(&path, Some((1.0, 5.0)), 6, &opts(Sampling::All), exact, |f| {
+            (f.index, f.time_s, f.rgb.iter().map(|&v| v as u64).sum::<u64>())
+        })
+        .unwrap();
         assert_eq!(seen.len(), 6, "exact {exact}: a frame for each target (the short clip has few keyframes: exact seeking)");
         assert!(seen.iter().all(|s| s.1 >= 1.0 - 0.02 && s.1 < 5.0), "{seen:?}");
         let want: Vec<(u64, f64, u64)> = kept.iter().map(|f| (f.index, f.time_s, f.rgb.iter().map(|&v| v as u64).sum::<u64>())).collect();
@@ -375,7 +380,15 @@ fn frames_left_undecoded_are_frames_the_sampling_does_not_take() {
         (frames, src.frames_decoded(), src.frames_skipped(), src.damage().clone())
     };
     for (file, whole) in [(&path, true), (&cut, false)] {
-        let samplings = [Sampling::Fps(5.0), Sampling::Fps(3.0), Sampling::Fps(7.0), Sampling::Fps(1.0), Sampling::Every(5), Sampling::Every(2), Sampling::Every(7)];
+        let samplings = [
+            Sampling::Fps(5.0),
+            Sampling::Fps(3.0),
+            Sampling::Fps(7.0),
+            Sampling::Fps(1.0),
+            Sampling::Every(5),
+            Sampling::Every(2),
+            Sampling::Every(7),
+        ];
         for sampling in samplings {
             let (skipping, read_s, skipped, damage_s) = read(file, sampling, false);
             let (all, read_a, none, damage_a) = read(file, sampling, true);
@@ -388,7 +401,11 @@ fn frames_left_undecoded_are_frames_the_sampling_does_not_take() {
                 assert!(a.rgb == b.rgb, "{what}: frame {} has other pixels", a.index);
             }
             assert_eq!(read_s, read_a, "{what}: frames read");
-            assert_eq!((damage_s.missing_frames, damage_s.truncated.is_some()), (damage_a.missing_frames, damage_a.truncated.is_some()), "{what}");
+            assert_eq!(
+                (damage_s.missing_frames, damage_s.truncated.is_some()),
+                (damage_a.missing_frames, damage_a.truncated.is_some()),
+                "{what}"
+            );
             if whole {
                 assert_eq!(read_s, cfg.frame_count(), "{what}");
                 assert!(damage_s.is_clean(), "{what}: {damage_s:?}");
@@ -413,12 +430,23 @@ fn frames_left_undecoded_are_frames_the_sampling_does_not_take() {
     assert!(skipped > 0);
     assert_eq!(skipping.len(), all.len());
     for (a, b) in skipping.iter().zip(&all) {
-        assert!((a.index, a.time_s) == (b.index, b.time_s) && a.rgb == b.rgb, "every 5 of the damaged clip: frame {} against {}", a.index, b.index);
+        assert!(
+            (a.index, a.time_s) == (b.index, b.time_s) && a.rgb == b.rgb,
+            "every 5 of the damaged clip: frame {} against {}",
+            a.index,
+            b.index
+        );
     }
     // Other codecs with B-frames, in other containers (their timestamps as those carry them).
     for (name, args) in [("b.avi", ["-c:v", "mpeg4", "-bf", "2"]), ("b.ts", ["-c:v", "mpeg2video", "-bf", "2"])] {
         let out = dir.path().join(name);
-        let status = std::process::Command::new("ffmpeg").args(["-v", "error", "-nostdin", "-y", "-i"]).arg(&path).args(args).arg(&out).status().expect("ffmpeg is installed by the setup script");
+        let status = std::process::Command::new("ffmpeg")
+            .args(["-v", "error", "-nostdin", "-y", "-i"])
+            .arg(&path)
+            .args(args)
+            .arg(&out)
+            .status()
+            .expect("ffmpeg is installed by the setup script");
         assert!(status.success());
         for sampling in [Sampling::Fps(5.0), Sampling::Every(5)] {
             let (skipping, read_s, skipped, damage) = read(&out, sampling, false);
@@ -426,7 +454,12 @@ fn frames_left_undecoded_are_frames_the_sampling_does_not_take() {
             assert!(skipped > 0 && damage.is_clean() && read_s == read_a, "{name} at {sampling:?}: {skipped} skipped, {damage:?}");
             assert_eq!(skipping.len(), all.len(), "{name} at {sampling:?}");
             for (a, b) in skipping.iter().zip(&all) {
-                assert!((a.index, a.time_s) == (b.index, b.time_s) && a.rgb == b.rgb, "{name} at {sampling:?}: frame {} against {}", a.index, b.index);
+                assert!(
+                    (a.index, a.time_s) == (b.index, b.time_s) && a.rgb == b.rgb,
+                    "{name} at {sampling:?}: frame {} against {}",
+                    a.index,
+                    b.index
+                );
             }
         }
     }

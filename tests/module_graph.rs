@@ -26,7 +26,10 @@ fn rust_files(dir: &Path, out: &mut Vec<PathBuf>) {
 /// The library's top-level modules, as `src/lib.rs` declares them.
 fn top_modules(src: &Path) -> BTreeSet<String> {
     let lib = std::fs::read_to_string(src.join("lib.rs")).unwrap();
-    lib.lines().filter_map(|l| l.trim().strip_prefix("pub mod ").or_else(|| l.trim().strip_prefix("mod "))).map(|l| l.trim_end_matches(';').trim().to_string()).collect()
+    lib.lines()
+        .filter_map(|l| l.trim().strip_prefix("pub mod ").or_else(|| l.trim().strip_prefix("mod ")))
+        .map(|l| l.trim_end_matches(';').trim().to_string())
+        .collect()
 }
 
 /// The code of a line without its `//` comment (string contents are kept: paths in strings
@@ -157,7 +160,8 @@ fn circles(nodes: &BTreeSet<String>, edges: &Edges) -> Vec<Vec<String>> {
     for (a, b) in edges.keys() {
         adj.entry(a.as_str()).or_default().push(b.as_str());
     }
-    let mut s = State { adj, index: BTreeMap::new(), low: BTreeMap::new(), stack: Vec::new(), on_stack: BTreeSet::new(), next: 0, out: Vec::new() };
+    let mut s =
+        State { adj, index: BTreeMap::new(), low: BTreeMap::new(), stack: Vec::new(), on_stack: BTreeSet::new(), next: 0, out: Vec::new() };
     for v in nodes {
         if !s.index.contains_key(v.as_str()) {
             visit(&mut s, v.as_str());
@@ -167,7 +171,12 @@ fn circles(nodes: &BTreeSet<String>, edges: &Edges) -> Vec<Vec<String>> {
 }
 
 fn describe(comp: &[String], edges: &Edges) -> String {
-    edges.iter().filter(|((a, b), _)| comp.contains(a) && comp.contains(b)).map(|((a, b), at)| format!("  {a} -> {b} ({at})")).collect::<Vec<_>>().join("\n")
+    edges
+        .iter()
+        .filter(|((a, b), _)| comp.contains(a) && comp.contains(b))
+        .map(|((a, b), at)| format!("  {a} -> {b} ({at})"))
+        .collect::<Vec<_>>()
+        .join("\n")
 }
 
 #[test]
@@ -191,14 +200,17 @@ fn without_tests(text: &str) -> &str {
 #[test]
 fn no_import_circle_between_the_files_of_a_stage() {
     let src = Path::new(env!("CARGO_MANIFEST_DIR")).join("src");
-    let mut dirs: Vec<PathBuf> = std::fs::read_dir(&src).unwrap().map(|e| e.unwrap().path()).filter(|p| p.is_dir() && p.join("mod.rs").is_file()).collect();
+    let mut dirs: Vec<PathBuf> =
+        std::fs::read_dir(&src).unwrap().map(|e| e.unwrap().path()).filter(|p| p.is_dir() && p.join("mod.rs").is_file()).collect();
     dirs.sort();
     let mut problems = Vec::new();
     for dir in dirs {
         let top = dir.file_name().unwrap().to_string_lossy().to_string();
-        let mut files: Vec<PathBuf> = std::fs::read_dir(&dir).unwrap().map(|e| e.unwrap().path()).filter(|p| p.extension().is_some_and(|e| e == "rs")).collect();
+        let mut files: Vec<PathBuf> =
+            std::fs::read_dir(&dir).unwrap().map(|e| e.unwrap().path()).filter(|p| p.extension().is_some_and(|e| e == "rs")).collect();
         files.sort();
-        let names: BTreeSet<String> = files.iter().map(|f| f.file_stem().unwrap().to_string_lossy().to_string()).filter(|n| n != "mod").collect();
+        let names: BTreeSet<String> =
+            files.iter().map(|f| f.file_stem().unwrap().to_string_lossy().to_string()).filter(|n| n != "mod").collect();
         let mut edges = Edges::new();
         for f in &files {
             let me = f.file_stem().unwrap().to_string_lossy().to_string();
@@ -211,7 +223,9 @@ fn no_import_circle_between_the_files_of_a_stage() {
                         rest = &rest[i + prefix.len()..];
                         let used: String = rest.chars().take_while(|c| c.is_alphanumeric() || *c == '_').collect();
                         if me != "mod" && used != me && names.contains(&used) {
-                            edges.entry((me.clone(), used)).or_insert_with(|| format!("{}:{}", f.strip_prefix(&src).unwrap().display(), k + 1));
+                            edges
+                                .entry((me.clone(), used))
+                                .or_insert_with(|| format!("{}:{}", f.strip_prefix(&src).unwrap().display(), k + 1));
                         }
                     }
                 }
@@ -235,7 +249,9 @@ fn nothing_in_the_library_uses_the_lab() {
 /// The check itself sees the three ways a module is named, and a circle made of them.
 #[test]
 fn the_check_finds_a_circle_named_in_a_use_group_a_path_and_a_use() {
-    let found = crate_paths("use crate::{alpha::X, beta::{self, Y}};\n// crate::gamma is a comment\nfn f() { crate::delta::g(); }\nuse crate::epsilon;\n");
+    let found = crate_paths(
+        "use crate::{alpha::X, beta::{self, Y}};\n// crate::gamma is a comment\nfn f() { crate::delta::g(); }\nuse crate::epsilon;\n",
+    );
     let names: Vec<&str> = found.iter().map(|(n, _)| n.as_str()).collect();
     assert_eq!(names, ["alpha", "beta", "delta", "epsilon"]);
     assert_eq!(found[2].1, 3, "the line a path is on");

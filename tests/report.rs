@@ -45,7 +45,9 @@ fn truth() -> serde_json::Value {
 fn nav_rows() -> Vec<[f64; 4]> {
     common::csv_records(&std::fs::read_to_string(format!("{SAMPLE}/nav.csv")).unwrap())
         .iter()
-        .map(|r| [r["time_s"].parse().unwrap(), r["latitude"].parse().unwrap(), r["longitude"].parse().unwrap(), r["depth_m"].parse().unwrap()])
+        .map(|r| {
+            [r["time_s"].parse().unwrap(), r["latitude"].parse().unwrap(), r["longitude"].parse().unwrap(), r["depth_m"].parse().unwrap()]
+        })
         .collect()
 }
 
@@ -91,7 +93,12 @@ fn positions_are_the_navigation_at_the_best_view_and_near_where_synth_put_the_ob
         // The position is the navigation interpolated at the best view's time.
         let t = o.best_view_time_s.unwrap();
         let [lat, lon, depth] = interpolate(&nav, t);
-        assert!((o.latitude.unwrap() - lat).abs() < 1e-9 && (o.longitude.unwrap() - lon).abs() < 1e-9, "object {}: {:?} vs {lat},{lon}", o.id, (o.latitude, o.longitude));
+        assert!(
+            (o.latitude.unwrap() - lat).abs() < 1e-9 && (o.longitude.unwrap() - lon).abs() < 1e-9,
+            "object {}: {:?} vs {lat},{lon}",
+            o.id,
+            (o.latitude, o.longitude)
+        );
         assert!((o.depth_m.unwrap() - depth).abs() < 1e-6);
         assert_eq!(o.position_method.as_deref(), Some("interpolated"));
         // Frame index, presentation time and wall-clock time agree in the database and exports.
@@ -107,12 +114,25 @@ fn positions_are_the_navigation_at_the_best_view_and_near_where_synth_put_the_ob
         let dets = store.detections(o.id).unwrap();
         let found = truth["objects"].as_array().unwrap().iter().find(|tobj| {
             let boxes = tobj["boxes"].as_array().unwrap();
-            dets.iter().filter(|d| {
-                boxes.iter().any(|b| {
-                    let f = b["frame"].as_i64().unwrap();
-                    (f - d.frame_index).abs() <= 5 && inside([d.x0, d.y0, d.x1, d.y1], [b["x0"].as_f64().unwrap(), b["y0"].as_f64().unwrap(), b["x1"].as_f64().unwrap(), b["y1"].as_f64().unwrap()]) > 0.5
+            dets.iter()
+                .filter(|d| {
+                    boxes.iter().any(|b| {
+                        let f = b["frame"].as_i64().unwrap();
+                        (f - d.frame_index).abs() <= 5
+                            && inside(
+                                [d.x0, d.y0, d.x1, d.y1],
+                                [
+                                    b["x0"].as_f64().unwrap(),
+                                    b["y0"].as_f64().unwrap(),
+                                    b["x1"].as_f64().unwrap(),
+                                    b["y1"].as_f64().unwrap(),
+                                ],
+                            ) > 0.5
+                    })
                 })
-            }).count() * 2 >= dets.len()
+                .count()
+                * 2
+                >= dets.len()
         });
         if let Some(tobj) = found {
             matched += 1;
@@ -122,7 +142,13 @@ fn positions_are_the_navigation_at_the_best_view_and_near_where_synth_put_the_ob
             worst = worst.max(d);
             let first = tobj["first_frame"].as_f64().unwrap() / fps;
             let last = tobj["last_frame"].as_f64().unwrap() / fps;
-            assert!(o.start_s >= first - 0.2 && o.end_s <= last + 0.2, "object {} seen {}–{} s, truth {first}–{last} s", o.id, o.start_s, o.end_s);
+            assert!(
+                o.start_s >= first - 0.2 && o.end_s <= last + 0.2,
+                "object {} seen {}–{} s, truth {first}–{last} s",
+                o.id,
+                o.start_s,
+                o.end_s
+            );
         }
     }
     eprintln!("{matched} of {} reported objects are synth objects, at most {worst:.2} m from where synth put them", objects.len());
@@ -133,7 +159,10 @@ fn positions_are_the_navigation_at_the_best_view_and_near_where_synth_put_the_ob
     for r in &occ {
         assert_eq!(r["basisOfRecord"], "MachineObservation");
         assert!(vip_review::timefmt::parse_iso8601(&r["eventDate"]).is_ok(), "{r:?}");
-        assert!(r["decimalLatitude"].parse::<f64>().is_ok() && r["minimumDepthInMeters"].parse::<f64>().unwrap() <= r["maximumDepthInMeters"].parse::<f64>().unwrap());
+        assert!(
+            r["decimalLatitude"].parse::<f64>().is_ok()
+                && r["minimumDepthInMeters"].parse::<f64>().unwrap() <= r["maximumDepthInMeters"].parse::<f64>().unwrap()
+        );
     }
 }
 
@@ -142,7 +171,13 @@ fn read_viame(text: &str) -> (f64, Vec<(i64, String, i64, [i64; 4], f64, Vec<(St
     let mut fps = None;
     let mut rows = Vec::new();
     let lines: Vec<&str> = text.lines().collect();
-    assert!(lines[0].starts_with("# 1: Detection or Track-id,2: Video or Image Identifier,3: Unique Frame Identifier,4-7: Img-bbox(TL_x,TL_y,BR_x,BR_y)"), "{}", lines[0]);
+    assert!(
+        lines[0].starts_with(
+            "# 1: Detection or Track-id,2: Video or Image Identifier,3: Unique Frame Identifier,4-7: Img-bbox(TL_x,TL_y,BR_x,BR_y)"
+        ),
+        "{}",
+        lines[0]
+    );
     for line in &lines {
         if let Some(meta) = line.strip_prefix("# metadata,") {
             for kv in meta.split(',') {
@@ -223,7 +258,10 @@ fn an_interrupted_run_leaves_a_readable_database_with_the_objects_committed() {
     let list = dir.path().join("list.txt");
     std::fs::write(&list, format!("file '{SAMPLE}/video.mp4'\n").repeat(7)).unwrap();
     let long = dir.path().join("long.mp4");
-    let st = Command::new("ffmpeg").args(["-v", "error", "-f", "concat", "-safe", "0", "-i", list.to_str().unwrap(), "-c", "copy", long.to_str().unwrap()]).status().unwrap();
+    let st = Command::new("ffmpeg")
+        .args(["-v", "error", "-f", "concat", "-safe", "0", "-i", list.to_str().unwrap(), "-c", "copy", long.to_str().unwrap()])
+        .status()
+        .unwrap();
     assert!(st.success());
     let report = dir.path().join("report");
     let mut child = Command::new(common::bin())
@@ -277,7 +315,8 @@ fn names_from_the_outside_world_are_escaped_in_the_pages() {
     let odd = dir.path().join("<script>alert(1)<script> & \"x\".mp4");
     std::fs::copy(format!("{SAMPLE}/video.mp4"), &odd).unwrap();
     let report = dir.path().join("report");
-    let (code, out, err) = run(&[odd.to_str().unwrap(), "--out", report.to_str().unwrap(), "--model", MODEL, "--no-knowledge", "-q"], dir.path());
+    let (code, out, err) =
+        run(&[odd.to_str().unwrap(), "--out", report.to_str().unwrap(), "--model", MODEL, "--no-knowledge", "-q"], dir.path());
     assert_eq!(code, 0, "{out}{err}");
     let index = std::fs::read_to_string(report.join("index.html")).unwrap();
     assert!(!index.contains("<script>alert"), "file name inserted as HTML");
@@ -417,11 +456,14 @@ fn base64(s: &str) -> Vec<u8> {
         _ => 63,
     };
     let bytes: Vec<u8> = s.bytes().filter(|c| c.is_ascii_alphanumeric() || *c == b'+' || *c == b'/').collect();
-    bytes.chunks(4).flat_map(|c| {
-        let n = c.iter().enumerate().fold(0u32, |a, (i, &b)| a | (val(b) as u32) << (18 - 6 * i));
-        let out = [(n >> 16) as u8, (n >> 8) as u8, n as u8];
-        out.into_iter().take(c.len() - 1)
-    }).collect()
+    bytes
+        .chunks(4)
+        .flat_map(|c| {
+            let n = c.iter().enumerate().fold(0u32, |a, (i, &b)| a | (val(b) as u32) << (18 - 6 * i));
+            let out = [(n >> 16) as u8, (n >> 8) as u8, n as u8];
+            out.into_iter().take(c.len() - 1)
+        })
+        .collect()
 }
 
 #[test]
@@ -461,7 +503,11 @@ fn the_pages_work_in_a_real_browser_from_file_urls_without_network() {
     d.js("const s = document.getElementById('filter-status'); s.value = ''; s.dispatchEvent(new Event('change'));");
     let class = objects[0].class.clone().unwrap();
     let of_class = objects.iter().filter(|o| o.class.as_deref() == Some(&class)).count();
-    let el = d.cmd("POST", "/element", Some(serde_json::json!({"using": "css selector", "value": format!("#filter-class option[value='{class}']")})));
+    let el = d.cmd(
+        "POST",
+        "/element",
+        Some(serde_json::json!({"using": "css selector", "value": format!("#filter-class option[value='{class}']")})),
+    );
     let id = el.as_object().unwrap().values().next().unwrap().as_str().unwrap().to_string();
     d.cmd("POST", &format!("/element/{id}/click"), Some(serde_json::json!({})));
     assert_eq!(d.js(visible), of_class, "class filter {class}");

@@ -85,11 +85,8 @@ fn truth_boxes_agree_with_mask_files_and_every_class_appears() {
         let (w, h, ids) = read_mask(&dir.path().join(Truth::mask_name(frame))).unwrap();
         assert_eq!((w, h), (cfg.width, cfg.height));
         let from_mask = boxes_of(&ids, w, h);
-        let from_truth: Vec<_> = truth
-            .objects
-            .iter()
-            .filter_map(|o| o.boxes.iter().find(|b| b.frame == frame).map(|b| (o.id, b)))
-            .collect();
+        let from_truth: Vec<_> =
+            truth.objects.iter().filter_map(|o| o.boxes.iter().find(|b| b.frame == frame).map(|b| (o.id, b))).collect();
         assert_eq!(from_mask.len(), from_truth.len(), "frame {frame}");
         for (m, (id, t)) in from_mask.iter().zip(&from_truth) {
             assert_eq!((m.id, m.x0, m.y0, m.x1, m.y1, m.area), (*id, t.x0, t.y0, t.x1, t.y1, t.area));
@@ -124,9 +121,8 @@ fn nav_log_follows_the_rov_and_passes_over_each_object() {
     let nav = std::fs::read_to_string(dir.path().join("nav.csv")).unwrap();
     let mut lines = nav.lines();
     assert_eq!(lines.next().unwrap(), "time_s,timestamp,latitude,longitude,depth_m,altitude_m,heading_deg,kp_km");
-    let rows: Vec<Vec<f64>> = lines
-        .map(|l| l.split(',').enumerate().filter(|(i, _)| *i != 1).map(|(_, v)| v.parse().unwrap()).collect())
-        .collect();
+    let rows: Vec<Vec<f64>> =
+        lines.map(|l| l.split(',').enumerate().filter(|(i, _)| *i != 1).map(|(_, v)| v.parse().unwrap()).collect()).collect();
     assert_eq!(rows.len(), (cfg.seconds * cfg.nav_rate_hz) as usize + 1);
     assert!(nav.lines().nth(1).unwrap().contains("2026-06-01T08:00:00.000Z"));
     // Consecutive fixes are 0.2 s apart and a plausible survey speed apart.
@@ -158,7 +154,17 @@ fn the_scene_rebuilt_from_truth_json_renders_the_clip_s_frames_again() {
     // With --classes too, which the truth does not record, and an overlay.
     let dir = tempfile::tempdir().unwrap();
     let classes = vec![objects_index("rope"), objects_index("crab"), objects_index("tyre")];
-    let cfg = SynthConfig { seconds: 3.0, seed: 21, width: 160, height: 128, objects: 4, classes, overlay: true, water: vip_review::synth::water::WaterType::by_name("3C").unwrap(), ..SynthConfig::default() };
+    let cfg = SynthConfig {
+        seconds: 3.0,
+        seed: 21,
+        width: 160,
+        height: 128,
+        objects: 4,
+        classes,
+        overlay: true,
+        water: vip_review::synth::water::WaterType::by_name("3C").unwrap(),
+        ..SynthConfig::default()
+    };
     vip_review::synth::run(&cfg, dir.path(), &Progress::hidden()).unwrap();
     let truth = Truth::load(&dir.path().join("truth.json")).unwrap();
     assert_eq!(truth.class_pool, ["rope", "crab", "tyre"], "--classes recorded in its order");

@@ -99,10 +99,7 @@ impl DamageReport {
     pub const MAX_EVENTS: usize = 200;
 
     pub fn is_clean(&self) -> bool {
-        self.bad_packets == 0
-            && self.corrupt_frames == 0
-            && self.missing_frames == 0
-            && self.truncated.is_none()
+        self.bad_packets == 0 && self.corrupt_frames == 0 && self.missing_frames == 0 && self.truncated.is_none()
     }
 
     pub(crate) fn record(&mut self, time_s: Option<f64>, byte_pos: Option<i64>, what: String) {
@@ -240,7 +237,12 @@ pub fn frames_at(path: &Path, wanted: &[(u64, f64)], opts: &IngestOptions) -> Re
 /// [`frames_at`] one frame at a time: `visit(k, frame)` for `wanted[k]`, in time order for
 /// video, as soon as it is read; memory holds one frame whatever the number asked for (a long
 /// video's report asks for one per object). What cannot be delivered is not visited.
-pub fn frames_at_each(path: &Path, wanted: &[(u64, f64)], opts: &IngestOptions, visit: &mut dyn FnMut(usize, Frame)) -> Result<(), IngestError> {
+pub fn frames_at_each(
+    path: &Path,
+    wanted: &[(u64, f64)],
+    opts: &IngestOptions,
+    visit: &mut dyn FnMut(usize, Frame),
+) -> Result<(), IngestError> {
     let meta = std::fs::metadata(path).map_err(|e| IngestError::Io { path: path.to_owned(), source: e })?;
     if meta.is_dir() || is_list_file(path) || is_image_file(path) {
         let mut src = StillsSource::new(path.to_owned(), collect_stills(path)?, opts)?;
@@ -265,17 +267,12 @@ fn is_list_file(path: &Path) -> bool {
 }
 
 fn has_extension(path: &Path, exts: &[&str]) -> bool {
-    path.extension()
-        .and_then(|e| e.to_str())
-        .map(|e| exts.iter().any(|x| x.eq_ignore_ascii_case(e)))
-        .unwrap_or(false)
+    path.extension().and_then(|e| e.to_str()).map(|e| exts.iter().any(|x| x.eq_ignore_ascii_case(e))).unwrap_or(false)
 }
 
 /// Parses "WxH" (e.g. "640x480").
 pub fn parse_size(s: &str) -> Result<(u32, u32), String> {
-    let (w, h) = s
-        .split_once(['x', 'X'])
-        .ok_or_else(|| format!("size '{s}' is not WIDTHxHEIGHT"))?;
+    let (w, h) = s.split_once(['x', 'X']).ok_or_else(|| format!("size '{s}' is not WIDTHxHEIGHT"))?;
     let w: u32 = w.trim().parse().map_err(|_| format!("width in '{s}' is not a number"))?;
     let h: u32 = h.trim().parse().map_err(|_| format!("height in '{s}' is not a number"))?;
     if w < 16 || h < 16 || w > 8192 || h > 8192 {

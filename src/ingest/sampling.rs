@@ -152,8 +152,7 @@ mod tests {
         let mut times: Vec<f64> = (0..10).map(|i| i as f64 * 0.1).collect();
         times.extend((0..50).map(|i| 1.0 + i as f64 * 0.02));
         let mut s = Sampler::new(Sampling::Fps(5.0));
-        let taken: Vec<f64> =
-            times.iter().enumerate().filter(|(i, &t)| s.take(*i as u64, t)).map(|(_, &t)| t).collect();
+        let taken: Vec<f64> = times.iter().enumerate().filter(|(i, &t)| s.take(*i as u64, t)).map(|(_, &t)| t).collect();
         assert_eq!(taken.len(), 10);
         for w in taken.windows(2) {
             assert!((w[1] - w[0] - 0.2).abs() < 0.021, "{taken:?}");

@@ -3,10 +3,7 @@
 use std::cmp::Ordering;
 use std::path::{Path, PathBuf};
 
-use super::{
-    is_image_file, DamageReport, Frame, FrameSource, IngestError, IngestOptions, Sampler,
-    SourceInfo, SourceKind,
-};
+use super::{is_image_file, DamageReport, Frame, FrameSource, IngestError, IngestOptions, Sampler, SourceInfo, SourceKind};
 
 /// File extensions read as still images.
 pub const IMAGE_EXTENSIONS: &[&str] = &["png", "jpg", "jpeg", "tif", "tiff", "bmp"];
@@ -29,11 +26,7 @@ pub fn collect_stills(path: &Path) -> Result<Vec<PathBuf>, IngestError> {
     } else {
         let text = std::fs::read_to_string(path).map_err(io)?;
         let base = path.parent().unwrap_or(Path::new("."));
-        text.lines()
-            .map(str::trim)
-            .filter(|l| !l.is_empty() && !l.starts_with('#'))
-            .map(|l| base.join(l))
-            .collect()
+        text.lines().map(str::trim).filter(|l| !l.is_empty() && !l.starts_with('#')).map(|l| base.join(l)).collect()
     };
     if images.is_empty() {
         return Err(IngestError::NoImages { path: path.to_owned() });
@@ -166,11 +159,8 @@ impl FrameSource for StillsSource {
             };
             self.decoded += 1;
             let (w, h) = (self.info.out_width, self.info.out_height);
-            let img = if img.dimensions() == (w, h) {
-                img
-            } else {
-                image::imageops::resize(&img, w, h, image::imageops::FilterType::Triangle)
-            };
+            let img =
+                if img.dimensions() == (w, h) { img } else { image::imageops::resize(&img, w, h, image::imageops::FilterType::Triangle) };
             return Ok(Some(Frame { index, time_s, width: w, height: h, rgb: img.into_raw() }));
         }
         if self.decoded == 0 {

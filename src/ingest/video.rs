@@ -6,14 +6,11 @@ use std::sync::mpsc::{sync_channel, Receiver};
 use std::sync::{Arc, Once};
 use std::thread::JoinHandle;
 
-use ffmpeg_next as ff;
 use ff::format::Pixel;
 use ff::media::Type as Media;
+use ffmpeg_next as ff;
 
-use super::{
-    default_threads, DamageReport, Frame, FrameSource, IngestError, IngestOptions, Sampler,
-    SourceInfo, SourceKind,
-};
+use super::{default_threads, DamageReport, Frame, FrameSource, IngestError, IngestOptions, Sampler, SourceInfo, SourceKind};
 
 static INIT: Once = Once::new();
 
@@ -22,11 +19,7 @@ static INIT: Once = Once::new();
 pub fn init_ffmpeg() {
     INIT.call_once(|| {
         let _ = ff::init();
-        let level = if std::env::var_os("VIP_FFMPEG_LOG").is_some() {
-            ff::util::log::Level::Warning
-        } else {
-            ff::util::log::Level::Quiet
-        };
+        let level = if std::env::var_os("VIP_FFMPEG_LOG").is_some() { ff::util::log::Level::Warning } else { ff::util::log::Level::Quiet };
         ff::util::log::set_level(level);
     });
 }
@@ -178,20 +171,13 @@ impl Converter {
         let (ow, oh) = (self.out.0, self.out.1);
         let key = (decoded.format(), decoded.width(), decoded.height());
         if self.scaler.as_ref().map(|s| s.key) != Some(key) {
-            let ctx = ff::software::scaling::Context::get(
-                key.0,
-                key.1,
-                key.2,
-                Pixel::RGB24,
-                ow,
-                oh,
-                ff::software::scaling::Flags::BILINEAR,
-            )
-            .map_err(|e| IngestError::Decoder {
-                path: self.path.clone(),
-                codec: self.codec.clone(),
-                reason: format!("cannot convert {:?} {}x{} to RGB: {e}", key.0, key.1, key.2),
-            })?;
+            let ctx =
+                ff::software::scaling::Context::get(key.0, key.1, key.2, Pixel::RGB24, ow, oh, ff::software::scaling::Flags::BILINEAR)
+                    .map_err(|e| IngestError::Decoder {
+                        path: self.path.clone(),
+                        codec: self.codec.clone(),
+                        reason: format!("cannot convert {:?} {}x{} to RGB: {e}", key.0, key.1, key.2),
+                    })?;
             self.scaler = Some(Scaler { ctx: Sws(ctx), key });
             self.converted = ff::frame::Video::empty();
         }
@@ -270,10 +256,7 @@ impl Decoder {
         if !path.exists() {
             return Err(IngestError::NotFound { path: p() });
         }
-        let input = ff::format::input(&path).map_err(|e| IngestError::NotMedia {
-            path: p(),
-            reason: describe_open_error(&e),
-        })?;
+        let input = ff::format::input(&path).map_err(|e| IngestError::NotMedia { path: p(), reason: describe_open_error(&e) })?;
         let stream = input
             .streams()
             .filter(|s| s.parameters().medium() == Media::Video)
@@ -304,8 +287,7 @@ impl Decoder {
             None
         };
         let frames_listed = (stream.frames() > 0).then(|| stream.frames() as u64);
-        let frames_expected =
-            frames_listed.or_else(|| Some((duration_s? * fps?).round() as u64).filter(|&n| n > 0));
+        let frames_expected = frames_listed.or_else(|| Some((duration_s? * fps?).round() as u64).filter(|&n| n > 0));
         // Gaps can only be told from variable timing when the rate is constant.
         let frame_ticks = match (avg, real) {
             (Some(a), Some(r)) if (a - r).abs() / r < 0.01 => Some(1.0 / (a * time_base)),
@@ -317,26 +299,21 @@ impl Decoder {
             .map(str::to_string)
             .or_else(|| stream.metadata().get("creation_time").map(str::to_string));
 
-        let mut ctx = ff::codec::context::Context::from_parameters(params).map_err(|e| {
-            IngestError::Decoder { path: p(), codec: codec_name.clone(), reason: e.to_string() }
+        let mut ctx = ff::codec::context::Context::from_parameters(params).map_err(|e| IngestError::Decoder {
+            path: p(),
+            codec: codec_name.clone(),
+            reason: e.to_string(),
         })?;
         ctx.set_threading(ff::threading::Config {
             kind: ff::threading::Type::Frame,
             count: default_threads(opts.threads),
             ..Default::default()
         });
-        let decoder = ctx.decoder().video().map_err(|e| IngestError::Decoder {
-            path: p(),
-            codec: codec_name.clone(),
-            reason: e.to_string(),
-        })?;
+        let decoder =
+            ctx.decoder().video().map_err(|e| IngestError::Decoder { path: p(), codec: codec_name.clone(), reason: e.to_string() })?;
         let (width, height) = (decoder.width(), decoder.height());
         if width == 0 || height == 0 {
-            return Err(IngestError::Decoder {
-                path: p(),
-                codec: codec_name,
-                reason: "the stream does not say its picture size".into(),
-            });
+            return Err(IngestError::Decoder { path: p(), codec: codec_name, reason: "the stream does not say its picture size".into() });
         }
         let (out_width, out_height) = opts.size.unwrap_or((width, height));
         let info = SourceInfo {
@@ -436,7 +413,11 @@ impl Decoder {
             if p <= last {
                 self.damage.corrupt_frames += 1;
                 let t = self.ticks_to_s(p);
-                self.damage.record(Some(t), None, format!("dropped a frame whose timestamp {t:.3} s does not follow {:.3} s", self.last_time_s));
+                self.damage.record(
+                    Some(t),
+                    None,
+                    format!("dropped a frame whose timestamp {t:.3} s does not follow {:.3} s", self.last_time_s),
+                );
                 return None;
             }
         }
@@ -488,11 +469,7 @@ impl Decoder {
         self.next_index += tail;
         self.count_skipped(tail);
         if self.frames_decoded.load(Ordering::Relaxed) == 0 {
-            let detail = if self.damage.is_clean() {
-                String::new()
-            } else {
-                format!(" ({})", self.damage.summary())
-            };
+            let detail = if self.damage.is_clean() { String::new() } else { format!(" ({})", self.damage.summary()) };
             return Err(IngestError::NoFrames { path: self.path(), detail });
         }
         if let Some(listed) = self.frames_listed {
@@ -662,14 +639,27 @@ pub fn spread_frames(path: &Path, count: usize, opts: &IngestOptions, exact: boo
 /// [`spread_frames`] over the stretch `from_s..to_s` of the video (`None`: the whole video):
 /// the targets are spread over the stretch, and no frame before it comes back (a keyframe
 /// before the stretch's start is decoded on from).
-pub fn spread_frames_within(path: &Path, within: Option<(f64, f64)>, count: usize, opts: &IngestOptions, exact: bool) -> Result<Vec<Frame>, IngestError> {
+pub fn spread_frames_within(
+    path: &Path,
+    within: Option<(f64, f64)>,
+    count: usize,
+    opts: &IngestOptions,
+    exact: bool,
+) -> Result<Vec<Frame>, IngestError> {
     spread_frames_within_map(path, within, count, opts, exact, |f| f)
 }
 
 /// [`spread_frames_within`] keeping of each frame only `keep(frame)`, made as soon as the frame
 /// is decoded (in time order): for callers that need less than whole frames (a long video's
 /// stretch learns from 40 of them while the review's own decoding goes on).
-pub fn spread_frames_within_map<T>(path: &Path, within: Option<(f64, f64)>, count: usize, opts: &IngestOptions, exact: bool, mut keep: impl FnMut(Frame) -> T) -> Result<Vec<T>, IngestError> {
+pub fn spread_frames_within_map<T>(
+    path: &Path,
+    within: Option<(f64, f64)>,
+    count: usize,
+    opts: &IngestOptions,
+    exact: bool,
+    mut keep: impl FnMut(Frame) -> T,
+) -> Result<Vec<T>, IngestError> {
     let mut out = Vec::new();
     visit_spread(path, within, count, opts, exact, &mut |f| out.push(keep(f)))?;
     if !exact && out.len() < count.min(16) {
@@ -681,7 +671,14 @@ pub fn spread_frames_within_map<T>(path: &Path, within: Option<(f64, f64)>, coun
 }
 
 /// Hands each frame [`spread_frames_within`] finds to `visit` (no fallback to exact seeking).
-fn visit_spread(path: &Path, within: Option<(f64, f64)>, count: usize, opts: &IngestOptions, exact: bool, visit: &mut dyn FnMut(Frame)) -> Result<(), IngestError> {
+fn visit_spread(
+    path: &Path,
+    within: Option<(f64, f64)>,
+    count: usize,
+    opts: &IngestOptions,
+    exact: bool,
+    visit: &mut dyn FnMut(Frame),
+) -> Result<(), IngestError> {
     let mut dec = Decoder::open(path, opts)?;
     let mut conv = Converter::new(&dec.info);
     let duration = dec.info.duration_s.unwrap_or(0.0);
@@ -731,7 +728,12 @@ fn visit_spread(path: &Path, within: Option<(f64, f64)>, count: usize, opts: &In
 /// review's frames have, in time order, as soon as it is decoded. Times close after the
 /// previous one are reached by decoding on, without a seek; times the video cannot deliver are
 /// not visited.
-pub fn frames_at_times_each(path: &Path, times: &[f64], opts: &IngestOptions, visit: &mut dyn FnMut(usize, Frame)) -> Result<(), IngestError> {
+pub fn frames_at_times_each(
+    path: &Path,
+    times: &[f64],
+    opts: &IngestOptions,
+    visit: &mut dyn FnMut(usize, Frame),
+) -> Result<(), IngestError> {
     let mut dec = Decoder::open(path, opts)?;
     let mut conv = Converter::new(&dec.info);
     let fps = dec.info.fps.unwrap_or(25.0);

@@ -301,7 +301,8 @@ mod tests {
     fn features_tell_a_red_disc_from_a_striped_grey_object_on_the_same_seabed() {
         let seabed = [40u8, 110, 100];
         let red = crop(|x, y| if (x as f64 - 32.0).hypot(y as f64 - 32.0) < 18.0 { [200, 60, 50] } else { seabed });
-        let stripes = crop(|x, y| if (16..48).contains(&x) && (16..48).contains(&y) && (x / 4) % 2 == 0 { [120, 120, 120] } else { seabed });
+        let stripes =
+            crop(|x, y| if (16..48).contains(&x) && (16..48).contains(&y) && (x / 4) % 2 == 0 { [120, 120, 120] } else { seabed });
         let (a, b) = (features(&red), features(&stripes));
         assert_eq!(a.len(), FEATURES);
         assert!(a.iter().chain(&b).all(|v| v.is_finite()));
@@ -368,7 +369,11 @@ mod tests {
             let big = i % 2 == 1;
             let (rgb, size) = view(big);
             let s = Sample { x: object_features(&rgb, size), class: big as usize, group: i };
-            if i < 30 { samples.push(s) } else { held.push(s) }
+            if i < 30 {
+                samples.push(s)
+            } else {
+                held.push(s)
+            }
         }
         assert_eq!(samples[0].x.len(), OBJECT_FEATURES);
         let names = ["soda-can".to_string(), "tyre".to_string()];

@@ -76,7 +76,14 @@ impl Default for KnowledgeSettings {
     /// known 144 of 217 → 168 of 214). Until 2026-12-16 it was 0.6, meant to be sure when it
     /// merges.
     fn default() -> Self {
-        KnowledgeSettings { svm: SvmSettings::default(), duplicate_cosine: 0.5, crops_per_class: 24, learn_known: true, refresh_after: 8, wait_for_refresh: false }
+        KnowledgeSettings {
+            svm: SvmSettings::default(),
+            duplicate_cosine: 0.5,
+            crops_per_class: 24,
+            learn_known: true,
+            refresh_after: 8,
+            wait_for_refresh: false,
+        }
     }
 }
 
@@ -347,7 +354,13 @@ impl Knowledge {
             for c in stored {
                 let feats: Vec<Vec<f64>> = c.crops.iter().map(|k| k.features.clone()).collect();
                 let added = c.crops.iter().zip(&feats).map(|(k, f)| added_features(&k.rgb, f)).collect();
-                classes.push(LibClass { id: c.id, name: c.name, groups: c.crops.iter().map(|k| group_of(&k.object_key)).collect(), features: feats, added });
+                classes.push(LibClass {
+                    id: c.id,
+                    name: c.name,
+                    groups: c.crops.iter().map(|k| group_of(&k.object_key)).collect(),
+                    features: feats,
+                    added,
+                });
             }
         }
         let mut k = Knowledge {
@@ -506,11 +519,31 @@ impl Knowledge {
         let middle = views.get(views.len() / 2).copied().unwrap_or(0);
         if feats.is_empty() {
             // A track without crops (none is made so; kept safe): nothing to judge or learn.
-            return Ok(Verdict { summary: None, used: 0, best_view: 0, how: DecidedBy::NoViews, waited_s: waited, trace: Vec::new(), ranked: Vec::new() }.decision(String::new(), false));
+            return Ok(Verdict {
+                summary: None,
+                used: 0,
+                best_view: 0,
+                how: DecidedBy::NoViews,
+                waited_s: waited,
+                trace: Vec::new(),
+                ranked: Vec::new(),
+            }
+            .decision(String::new(), false));
         }
         let Some(clf) = clf else {
             // Fewer than two classes: no classifier yet, so the object is a class of its own.
-            return self.learn(lesson, Verdict { summary: None, used: views.len(), best_view: middle, how: DecidedBy::FirstClasses, waited_s: waited, trace: Vec::new(), ranked: Vec::new() });
+            return self.learn(
+                lesson,
+                Verdict {
+                    summary: None,
+                    used: views.len(),
+                    best_view: middle,
+                    how: DecidedBy::FirstClasses,
+                    waited_s: waited,
+                    trace: Vec::new(),
+                    ranked: Vec::new(),
+                },
+            );
         };
         let mut judged: Vec<Judgement> = Vec::new();
         let mut states = Vec::new();
@@ -527,11 +560,27 @@ impl Knowledge {
                 (Policy::Drqn(rule), Some(ep)) => greedy(&rule.step(ep, &states[i])?, last),
                 (Policy::Threshold(r), _) if i + 1 >= r.crops || last => {
                     let t = super::stop_rule::Trace { known: false, states: states.clone(), classifier: 0, object: 0 };
-                    if r.decide(&t).0 { Action::Known } else { Action::New }
+                    if r.decide(&t).0 {
+                        Action::Known
+                    } else {
+                        Action::New
+                    }
                 }
                 (Policy::Dense(net, at), _) => match at {
-                    DenseAt::First => if net.is_known(&states[0])? { Action::Known } else { Action::New },
-                    DenseAt::Last if last => if net.is_known(&states[i])? { Action::Known } else { Action::New },
+                    DenseAt::First => {
+                        if net.is_known(&states[0])? {
+                            Action::Known
+                        } else {
+                            Action::New
+                        }
+                    }
+                    DenseAt::Last if last => {
+                        if net.is_known(&states[i])? {
+                            Action::Known
+                        } else {
+                            Action::New
+                        }
+                    }
                     DenseAt::Last => Action::Look,
                 },
                 _ => Action::Look,
@@ -568,7 +617,15 @@ impl Knowledge {
         let mut order: Vec<usize> = (0..mean.len()).collect();
         order.sort_by(|&a, &b| mean[b].total_cmp(&mean[a]));
         let ranked = order.iter().take(3).filter_map(|&k| self.classes.get(k).map(|c| (c.name.clone(), mean[k]))).collect();
-        let verdict = Verdict { summary: Some((mean[top], last.confidence, super::stop_rule::normalised_entropy(last))), used, best_view, how: DecidedBy::StopRule, waited_s: waited, trace, ranked };
+        let verdict = Verdict {
+            summary: Some((mean[top], last.confidence, super::stop_rule::normalised_entropy(last))),
+            used,
+            best_view,
+            how: DecidedBy::StopRule,
+            waited_s: waited,
+            trace,
+            ranked,
+        };
         if action == Action::Known {
             // Classes are appended in order, so the classifier's index is the library's.
             return self.known(top, lesson, Verdict { how: DecidedBy::StopRule, ..verdict });
@@ -624,7 +681,13 @@ impl Knowledge {
         let (id, name) = match &self.store {
             Some(s) => {
                 let video = lesson.video.display().to_string();
-                s.add_numbered_class("unknown", &crate::timefmt::now_iso8601(), Some(&video), Some(lesson.track.first().time_s), &stored_crops(&lesson))?
+                s.add_numbered_class(
+                    "unknown",
+                    &crate::timefmt::now_iso8601(),
+                    Some(&video),
+                    Some(lesson.track.first().time_s),
+                    &stored_crops(&lesson),
+                )?
             }
             None => loop {
                 let n = format!("unknown-{:04}", self.next_unknown);
@@ -678,7 +741,9 @@ impl Knowledge {
         let n = all.len() as f64;
         let mean: Vec<f64> = (0..dims).map(|d| all.iter().map(|v| v[d]).sum::<f64>() / n).collect();
         let sd: Vec<f64> = (0..dims).map(|d| (all.iter().map(|v| (v[d] - mean[d]).powi(2)).sum::<f64>() / n).sqrt().max(1e-6)).collect();
-        let centre = |vs: &[Vec<f64>]| -> Vec<f64> { (0..dims).map(|d| vs.iter().map(|v| (v[d] - mean[d]) / sd[d]).sum::<f64>() / vs.len() as f64).collect() };
+        let centre = |vs: &[Vec<f64>]| -> Vec<f64> {
+            (0..dims).map(|d| vs.iter().map(|v| (v[d] - mean[d]) / sd[d]).sum::<f64>() / vs.len() as f64).collect()
+        };
         let o = centre(added);
         let cos = |a: &[f64], b: &[f64]| {
             let dot: f64 = a.iter().zip(b).map(|(x, y)| x * y).sum();
@@ -722,14 +787,26 @@ mod tests {
 
     const SEABED: [u8; 3] = [40, 110, 100];
     fn disc(x: usize, y: usize) -> [u8; 3] {
-        if (x as f64 - 32.0).hypot(y as f64 - 32.0) < 18.0 { [200, 60, 50] } else { SEABED }
+        if (x as f64 - 32.0).hypot(y as f64 - 32.0) < 18.0 {
+            [200, 60, 50]
+        } else {
+            SEABED
+        }
     }
     fn stripes(x: usize, y: usize) -> [u8; 3] {
-        if (16..48).contains(&x) && (16..48).contains(&y) && (x / 4) % 2 == 0 { [120, 120, 120] } else { SEABED }
+        if (16..48).contains(&x) && (16..48).contains(&y) && (x / 4) % 2 == 0 {
+            [120, 120, 120]
+        } else {
+            SEABED
+        }
     }
     fn ring(x: usize, y: usize) -> [u8; 3] {
         let r = (x as f64 - 32.0).hypot(y as f64 - 32.0);
-        if (10.0..20.0).contains(&r) { [230, 220, 90] } else { SEABED }
+        if (10.0..20.0).contains(&r) {
+            [230, 220, 90]
+        } else {
+            SEABED
+        }
     }
 
     fn knowledge(path: Option<&Path>) -> Knowledge {
@@ -819,7 +896,8 @@ mod tests {
         let kb = dir.path().join("kb.sqlite");
         let video = Path::new("dive.mp4");
         // Look-alike seabed patches: the classifier cannot tell them apart with confidence.
-        let patch = |shade: u8| move |x: usize, y: usize| if (x / 8 + y / 8) % 2 == 0 { [40 + shade, 110, 100] } else { [44 + shade, 108, 102] };
+        let patch =
+            |shade: u8| move |x: usize, y: usize| if (x / 8 + y / 8) % 2 == 0 { [40 + shade, 110, 100] } else { [44 + shade, 108, 102] };
         let tracks: Vec<Track> = (0..6).map(|i| track(i + 1, 6, 40 + i, patch(i as u8))).collect();
         let first: Vec<String> = {
             let mut k = knowledge(Some(&kb));
@@ -857,7 +935,17 @@ mod tests {
                 let crops: Vec<StoredCrop> = t
                     .crops
                     .iter()
-                    .map(|c| StoredCrop { object_key: format!("old.mp4#{i}"), width: CROP_SIZE as u32, height: CROP_SIZE as u32, rgb: c.rgb.clone(), features: features(&c.rgb), video: None, frame_index: None, time_s: None, box_size: None })
+                    .map(|c| StoredCrop {
+                        object_key: format!("old.mp4#{i}"),
+                        width: CROP_SIZE as u32,
+                        height: CROP_SIZE as u32,
+                        rgb: c.rgb.clone(),
+                        features: features(&c.rgb),
+                        video: None,
+                        frame_index: None,
+                        time_s: None,
+                        box_size: None,
+                    })
                     .collect();
                 store.add_numbered_class("unknown", "2026-01-01T00:00:00Z", None, None, &crops).unwrap();
             }
@@ -891,7 +979,17 @@ mod tests {
                     let crops: Vec<StoredCrop> = t
                         .crops
                         .iter()
-                        .map(|c| StoredCrop { object_key: format!("old#{i}"), width: CROP_SIZE as u32, height: CROP_SIZE as u32, rgb: c.rgb.clone(), features: vec![0.5; 167], video: None, frame_index: None, time_s: None, box_size: None })
+                        .map(|c| StoredCrop {
+                            object_key: format!("old#{i}"),
+                            width: CROP_SIZE as u32,
+                            height: CROP_SIZE as u32,
+                            rgb: c.rgb.clone(),
+                            features: vec![0.5; 167],
+                            video: None,
+                            frame_index: None,
+                            time_s: None,
+                            box_size: None,
+                        })
                         .collect();
                     store.add_numbered_class("unknown", "2026-01-01T00:00:00Z", None, None, &crops).unwrap();
                 }
@@ -908,7 +1006,12 @@ mod tests {
             for c in store.classes().unwrap() {
                 for k in &c.crops {
                     // Crops stored before box sizes were recorded get the middling size.
-                    assert_eq!(k.features, object_features(&k.rgb, k.box_size.unwrap_or(UNRECORDED_BOX_SIZE)), "class {} (written as version {broken_version})", c.name);
+                    assert_eq!(
+                        k.features,
+                        object_features(&k.rgb, k.box_size.unwrap_or(UNRECORDED_BOX_SIZE)),
+                        "class {} (written as version {broken_version})",
+                        c.name
+                    );
                 }
             }
         }

@@ -169,7 +169,8 @@ impl StopRule {
     pub fn load(path: &Path) -> Result<Self, StopRuleError> {
         let file = |reason: String| StopRuleError::File { path: path.display().to_string(), reason };
         let bytes = std::fs::read(path).map_err(|e| file(e.to_string()))?;
-        let tensors = candle_core::safetensors::load_buffer(&bytes, &Device::Cpu).map_err(|e| file(format!("not a safetensors file ({e})")))?;
+        let tensors =
+            candle_core::safetensors::load_buffer(&bytes, &Device::Cpu).map_err(|e| file(format!("not a safetensors file ({e})")))?;
         let vb = VarBuilder::from_tensors(tensors, DType::F32, &Device::Cpu);
         StopRule::new(vb).map_err(|e| file(format!("not stop-rule weights ({e})")))
     }
@@ -215,7 +216,18 @@ pub struct DrqnSettings {
 
 impl Default for DrqnSettings {
     fn default() -> Self {
-        DrqnSettings { gamma: 0.99, step_reward: 0.0, episodes: 1200, random_episodes: 200, batch: 32, updates_per_episode: 4, target_every: 25, lr: 1e-3, final_epsilon: 0.05, seed: 1 }
+        DrqnSettings {
+            gamma: 0.99,
+            step_reward: 0.0,
+            episodes: 1200,
+            random_episodes: 200,
+            batch: 32,
+            updates_per_episode: 4,
+            target_every: 25,
+            lr: 1e-3,
+            final_epsilon: 0.05,
+            seed: 1,
+        }
     }
 }
 
@@ -324,7 +336,15 @@ fn copy_vars(from: &VarMap, to: &VarMap) -> candle_core::Result<()> {
     Ok(())
 }
 
-fn update(online: &StopRule, target: &StopRule, opt: &mut AdamW, traces: &[Trace], picks: &[(usize, usize)], s: &DrqnSettings, device: &Device) -> candle_core::Result<()> {
+fn update(
+    online: &StopRule,
+    target: &StopRule,
+    opt: &mut AdamW,
+    traces: &[Trace],
+    picks: &[(usize, usize)],
+    s: &DrqnSettings,
+    device: &Device,
+) -> candle_core::Result<()> {
     let batch: Vec<&Trace> = picks.iter().map(|&(i, _)| &traces[i]).collect();
     let (x, t) = batch_tensor(&batch, device)?;
     let q = online.q_seq(&x)?; // (B, T, 3)
@@ -358,7 +378,9 @@ fn update(online: &StopRule, target: &StopRule, opt: &mut AdamW, traces: &[Trace
 pub fn save(vars: &VarMap, report: &TrainReport, path: &Path) -> Result<(), StopRuleError> {
     let data = vars.data().lock().expect("varmap lock");
     let tensors: HashMap<String, Tensor> = data.iter().map(|(k, v)| (k.clone(), v.as_tensor().clone())).collect();
-    let meta: HashMap<String, String> = [("vip-review".to_string(), "stop-rule".to_string()), ("training".to_string(), serde_json::to_string(report).unwrap_or_default())].into();
+    let meta: HashMap<String, String> =
+        [("vip-review".to_string(), "stop-rule".to_string()), ("training".to_string(), serde_json::to_string(report).unwrap_or_default())]
+            .into();
     let file = |reason: String| StopRuleError::File { path: path.display().to_string(), reason };
     let views: Vec<(String, Tensor)> = tensors.into_iter().collect();
     safetensors::serialize_to_file(views.iter().map(|(k, t)| (k.clone(), TensorView(t))), Some(meta), path).map_err(|e| file(e.to_string()))
@@ -427,7 +449,13 @@ pub fn outcome(traces: &[Trace], mut decide: impl FnMut(&Trace) -> (bool, usize)
             nc += right as usize;
         }
     }
-    Outcome { episodes: traces.len(), correct, crops_used: crops, known_accuracy: kc as f64 / kn.max(1) as f64, new_accuracy: nc as f64 / nn.max(1) as f64 }
+    Outcome {
+        episodes: traces.len(),
+        correct,
+        crops_used: crops,
+        known_accuracy: kc as f64 / kn.max(1) as f64,
+        new_accuracy: nc as f64 / nn.max(1) as f64,
+    }
 }
 
 /// A rule's greedy decision on one trace.
@@ -454,7 +482,11 @@ pub struct DenseBaseline {
 
 impl DenseBaseline {
     fn new(vb: VarBuilder) -> candle_core::Result<Self> {
-        Ok(DenseBaseline { fc1: linear(STATE_DIM, 32, vb.pp("fc1"))?, fc2: linear(32, 16, vb.pp("fc2"))?, fc3: linear(16, 2, vb.pp("fc3"))? })
+        Ok(DenseBaseline {
+            fc1: linear(STATE_DIM, 32, vb.pp("fc1"))?,
+            fc2: linear(32, 16, vb.pp("fc2"))?,
+            fc3: linear(16, 2, vb.pp("fc3"))?,
+        })
     }
     fn forward(&self, x: &Tensor) -> candle_core::Result<Tensor> {
         self.fc3.forward(&self.fc2.forward(&self.fc1.forward(x)?.relu()?)?.relu()?)
@@ -580,7 +612,10 @@ mod tests {
         assert_eq!(weights(&a), weights(&b));
         for t in &traces {
             let s = t.states.last().unwrap();
-            assert_eq!(a.forward(&Tensor::from_slice(s, (1, STATE_DIM), &Device::Cpu).unwrap()).unwrap().to_vec2::<f32>().unwrap(), b.forward(&Tensor::from_slice(s, (1, STATE_DIM), &Device::Cpu).unwrap()).unwrap().to_vec2::<f32>().unwrap());
+            assert_eq!(
+                a.forward(&Tensor::from_slice(s, (1, STATE_DIM), &Device::Cpu).unwrap()).unwrap().to_vec2::<f32>().unwrap(),
+                b.forward(&Tensor::from_slice(s, (1, STATE_DIM), &Device::Cpu).unwrap()).unwrap().to_vec2::<f32>().unwrap()
+            );
         }
         let vars = VarMap::new();
         let _ = DenseBaseline::new(VarBuilder::from_varmap(&vars, DType::F32, &Device::Cpu)).unwrap();
@@ -609,7 +644,8 @@ mod tests {
 
     #[test]
     fn weights_round_trip_through_safetensors() {
-        let (rule, vars, report) = train(&toy(40, 3), &DrqnSettings { episodes: 40, random_episodes: 10, ..DrqnSettings::default() }).unwrap();
+        let (rule, vars, report) =
+            train(&toy(40, 3), &DrqnSettings { episodes: 40, random_episodes: 10, ..DrqnSettings::default() }).unwrap();
         let dir = tempfile::tempdir().unwrap();
         let p = dir.path().join("s.safetensors");
         save(&vars, &report, &p).unwrap();

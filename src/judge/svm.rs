@@ -6,10 +6,10 @@
 //! Parameters follow scikit-learn's convention (`gamma` in exp(−gamma·|x − y|²)); linfa's
 //! Gaussian kernel takes eps = 1/gamma.
 
-use linfa::prelude::*;
 use linfa::composing::platt_scaling::{platt_newton_method, platt_predict, PlattParams};
+use linfa::prelude::*;
 use linfa_kernel::{Kernel, KernelInner, KernelMethod};
-use linfa_svm::{Svm, SolverParams};
+use linfa_svm::{SolverParams, Svm};
 use ndarray::{Array1, Array2, ArrayView1};
 use std::sync::Arc;
 
@@ -194,7 +194,8 @@ impl Classifier {
         // Every class's model is fitted (twice) on nearly the same samples: their kernel
         // matrix is computed once.
         let gram = Gram::shared(&z, settings.gamma);
-        let fitted: Result<Vec<Fitted>, SvmError> = (0..classes.len()).into_par_iter().map(|k| fit_class(&gram, samples, &held, k, &classes[k], settings)).collect();
+        let fitted: Result<Vec<Fitted>, SvmError> =
+            (0..classes.len()).into_par_iter().map(|k| fit_class(&gram, samples, &held, k, &classes[k], settings)).collect();
         drop(gram);
         let mut pool = Pool::default();
         let models = fitted?.into_iter().map(|f| Arc::new(f.pooled(&z, &mut pool))).collect();
@@ -275,7 +276,8 @@ fn held_out(classes: usize, samples: &[Sample]) -> Vec<bool> {
         .iter()
         .map(|s| {
             let groups = &by_class[s.class];
-            groups.len() >= 3 && groups.binary_search(&s.group).map_or(false, |rank| rank % 5 == 4 || (groups.len() < 5 && rank == groups.len() - 1))
+            groups.len() >= 3
+                && groups.binary_search(&s.group).map_or(false, |rank| rank % 5 == 4 || (groups.len() < 5 && rank == groups.len() - 1))
         })
         .collect()
 }
@@ -283,10 +285,14 @@ fn held_out(classes: usize, samples: &[Sample]) -> Vec<bool> {
 /// Class `k`'s model: Platt's sigmoid from held-out decision values when both labels are
 /// there (else from the training values), the SVM refitted on everything.
 fn fit_class(gram: &Gram, samples: &[Sample], held: &[bool], k: usize, name: &str, settings: SvmSettings) -> Result<Fitted, SvmError> {
-    let fit = |idx: &[usize]| fit_binary(gram, samples, idx, k, settings).map_err(|reason| SvmError::Fit { class: name.to_string(), reason });
+    let fit =
+        |idx: &[usize]| fit_binary(gram, samples, idx, k, settings).map_err(|reason| SvmError::Fit { class: name.to_string(), reason });
     let fitted = |(svm, idx): (Svm<f64, f64>, Vec<usize>), (a, b): (f64, f64)| -> Result<Fitted, SvmError> {
         if svm.alpha.len() != idx.len() {
-            return Err(SvmError::Fit { class: name.to_string(), reason: format!("{} weights for {} samples", svm.alpha.len(), idx.len()) });
+            return Err(SvmError::Fit {
+                class: name.to_string(),
+                reason: format!("{} weights for {} samples", svm.alpha.len(), idx.len()),
+            });
         }
         Ok(Fitted { svm, idx, a, b })
     };
@@ -562,7 +568,11 @@ mod tests {
         for (k, c) in CENTRES.iter().enumerate() {
             for g in 0..10u64 {
                 for _ in 0..4 {
-                    samples.push(Sample { x: vec![c[0] + rng.range(-0.8, 0.8), c[1] + rng.range(-0.8, 0.8)], class: k, group: k as u64 * 100 + g });
+                    samples.push(Sample {
+                        x: vec![c[0] + rng.range(-0.8, 0.8), c[1] + rng.range(-0.8, 0.8)],
+                        class: k,
+                        group: k as u64 * 100 + g,
+                    });
                 }
             }
         }
@@ -687,7 +697,12 @@ mod tests {
                 assert!(j.probabilities.iter().all(|p| p.is_finite()));
             }
         }
-        assert!(clf.pooled_rows() < clf.support_vectors(), "{} pooled rows for {} support vectors", clf.pooled_rows(), clf.support_vectors());
+        assert!(
+            clf.pooled_rows() < clf.support_vectors(),
+            "{} pooled rows for {} support vectors",
+            clf.pooled_rows(),
+            clf.support_vectors()
+        );
     }
 
     #[test]
@@ -701,7 +716,8 @@ mod tests {
     /// represented in proportion.
     #[test]
     fn a_large_library_fits_each_model_on_at_most_max_negatives() {
-        let samples: Vec<Sample> = (0..40).flat_map(|k| (0..24).map(move |j| Sample { x: vec![k as f64, j as f64], class: k, group: k as u64 })).collect();
+        let samples: Vec<Sample> =
+            (0..40).flat_map(|k| (0..24).map(move |j| Sample { x: vec![k as f64, j as f64], class: k, group: k as u64 })).collect();
         let idx: Vec<usize> = (0..samples.len()).collect();
         let kept = thin_negatives(&idx, &samples, 7, 300);
         let of = |k: usize| kept.iter().filter(|&&i| samples[i].class == k).count();

@@ -9,12 +9,12 @@ use std::time::Instant;
 
 use serde::Serialize;
 
+use super::objects_eval::visible_boxes_where;
+use crate::ingest::{IngestError, IngestOptions, Sampling};
 use crate::judge::features::{features, features_with, object_feature_weights, object_features, Gradients};
 use crate::judge::svm::{Classifier, Sample, SvmError, SvmSettings};
-use crate::ingest::{IngestError, IngestOptions, Sampling};
 use crate::rng::Rng;
 use crate::synth::truth::Truth;
-use super::objects_eval::visible_boxes_where;
 use crate::track::{box_size, crop, TrackBox, CROP_SIZE};
 
 /// Crops of one object.
@@ -126,7 +126,15 @@ impl CropSet {
             let mut source = crate::ingest::open(&dir.join("video.mp4"), &ingest)?;
             while let Some(f) = source.next_frame()? {
                 for (id, b) in boxes.get(&f.index).into_iter().flatten() {
-                    let tb = TrackBox { frame_index: b.frame, time_s: f.time_s, x0: b.x0 as f64, y0: b.y0 as f64, x1: b.x1 as f64, y1: b.y1 as f64, score: 0.0 };
+                    let tb = TrackBox {
+                        frame_index: b.frame,
+                        time_s: f.time_s,
+                        x0: b.x0 as f64,
+                        y0: b.y0 as f64,
+                        x1: b.x1 as f64,
+                        y1: b.y1 as f64,
+                        score: 0.0,
+                    };
                     crops.entry(*id).or_default().push((crop(&f, &tb, (1.0, 1.0)), (f.index, f.time_s), box_size(&tb, truth.width as f64)));
                 }
             }
@@ -213,7 +221,11 @@ impl CropSet {
         pick.truncate(n);
         pick.sort_unstable();
         let classes = pick.iter().map(|&k| self.classes[k].clone()).collect();
-        let objects = self.objects.iter().filter_map(|o| pick.iter().position(|&k| k == o.class).map(|c| ObjectCrops { class: c, ..o.clone() })).collect();
+        let objects = self
+            .objects
+            .iter()
+            .filter_map(|o| pick.iter().position(|&k| k == o.class).map(|c| ObjectCrops { class: c, ..o.clone() }))
+            .collect();
         CropSet { classes, objects }
     }
 }
@@ -244,7 +256,14 @@ pub struct Accuracy {
     pub support_vectors: usize,
 }
 
-pub fn accuracy(set: &CropSet, train: &[&ObjectCrops], test: &[&ObjectCrops], classes: &[usize], kind: FeatureKind, s: SvmSettings) -> Result<Accuracy, EvalError> {
+pub fn accuracy(
+    set: &CropSet,
+    train: &[&ObjectCrops],
+    test: &[&ObjectCrops],
+    classes: &[usize],
+    kind: FeatureKind,
+    s: SvmSettings,
+) -> Result<Accuracy, EvalError> {
     let tr = samples(train, classes, kind);
     let names: Vec<String> = classes.iter().map(|&k| set.classes[k].clone()).collect();
     let t = Instant::now();
@@ -305,7 +324,16 @@ pub fn cross_validate(set: &CropSet, train: &[&ObjectCrops], kind: FeatureKind, 
 /// Accuracy against the number of classes: for each count of `counts` (those the set has), `reps`
 /// random class subsets.
 #[allow(clippy::too_many_arguments)]
-pub fn accuracy_by_classes(set: &CropSet, train: &[&ObjectCrops], test: &[&ObjectCrops], kind: FeatureKind, s: SvmSettings, counts: &[usize], reps: usize, seed: u64) -> Result<Vec<(usize, f64, f64)>, EvalError> {
+pub fn accuracy_by_classes(
+    set: &CropSet,
+    train: &[&ObjectCrops],
+    test: &[&ObjectCrops],
+    kind: FeatureKind,
+    s: SvmSettings,
+    counts: &[usize],
+    reps: usize,
+    seed: u64,
+) -> Result<Vec<(usize, f64, f64)>, EvalError> {
     let mut rng = Rng::new(seed);
     let mut out = Vec::new();
     for &k in counts.iter().filter(|&&k| (2..=set.classes.len()).contains(&k)) {
@@ -329,12 +357,22 @@ mod tests {
 
     #[test]
     fn individuals_make_each_object_a_class_with_its_crops_dealt_in_turn() {
-        let obj = |key: u64, class: usize, n: usize| ObjectCrops { key, class, crops: (0..n).map(|i| vec![i as u8; 3]).collect(), times: (0..n).map(|i| (i as u64, i as f64)).collect(), sizes: (0..n).map(|i| [i as f64, 0.0]).collect() };
-        let kinds = CropSet { classes: vec!["crab".into(), "tyre".into()], objects: vec![obj(7, 0, 5), obj(3, 1, 4), obj(9, 0, 1), obj(5, 0, 2)] };
+        let obj = |key: u64, class: usize, n: usize| ObjectCrops {
+            key,
+            class,
+            crops: (0..n).map(|i| vec![i as u8; 3]).collect(),
+            times: (0..n).map(|i| (i as u64, i as f64)).collect(),
+            sizes: (0..n).map(|i| [i as f64, 0.0]).collect(),
+        };
+        let kinds =
+            CropSet { classes: vec!["crab".into(), "tyre".into()], objects: vec![obj(7, 0, 5), obj(3, 1, 4), obj(9, 0, 1), obj(5, 0, 2)] };
         let (set, part) = kinds.individuals(2);
         // The one-crop object is left out; classes in key order, each with its two sequences.
         assert_eq!(set.classes, vec!["tyre#3", "crab#5", "crab#7"]);
-        assert_eq!(set.objects.iter().map(|o| (o.class, o.key)).collect::<Vec<_>>(), vec![(0, 30), (0, 31), (1, 50), (1, 51), (2, 70), (2, 71)]);
+        assert_eq!(
+            set.objects.iter().map(|o| (o.class, o.key)).collect::<Vec<_>>(),
+            vec![(0, 30), (0, 31), (1, 50), (1, 51), (2, 70), (2, 71)]
+        );
         assert_eq!(part, vec![0, 1, 0, 1, 0, 1]);
         // Object 7's five crops: 0, 2, 4 in the first sequence, 1, 3 in the second, with their times.
         assert_eq!(set.objects[4].crops, vec![vec![0u8; 3], vec![2; 3], vec![4; 3]]);

@@ -7,12 +7,12 @@ use std::path::PathBuf;
 
 use serde::Serialize;
 
+use crate::ingest::{self, IngestOptions, Sampling};
 use crate::novelty::infer::{overlay_exclusion, Detector, ThresholdOrigin, OVERLAY_SAMPLE_FRAMES};
-use crate::novelty::selffit::{fit_to_footage, FitBudget, FitReport};
 use crate::novelty::mask::{box_blur, detect, dice, residual, Map, Mask, MaskParams};
+use crate::novelty::selffit::{fit_to_footage, FitBudget, FitReport};
 use crate::novelty::threshold::median_map;
 use crate::novelty::{NoveltyError, TrainImage};
-use crate::ingest::{self, IngestOptions, Sampling};
 use crate::progress::Progress;
 use crate::synth::truth::{read_mask, Truth};
 
@@ -167,7 +167,8 @@ pub fn contrasts_of(truth: &Truth, dir: &std::path::Path, frames: &[u64]) -> Res
     let mut out = HashMap::new();
     for chunk in frames.chunks(64) {
         scene.forget_ground_before(scene.pose_at(chunk[0]).s - 4.0);
-        let each: Vec<(u64, HashMap<u32, f32>)> = chunk.par_iter().map(|&i| (i, object_contrast(&scene.render(i, true), &scene.render(i, false).rgb, &overlay))).collect();
+        let each: Vec<(u64, HashMap<u32, f32>)> =
+            chunk.par_iter().map(|&i| (i, object_contrast(&scene.render(i, true), &scene.render(i, false).rgb, &overlay))).collect();
         for (i, c) in each {
             out.extend(c.into_iter().map(|(id, v)| ((id, i), v)));
         }
@@ -216,7 +217,13 @@ impl EvalSet {
 
     /// [`EvalSet::build`] with the difference taken against `opts.reference`, counting the
     /// objects `opts.min_contrast` leaves.
-    pub fn build_with(det: &mut Detector, dirs: &[PathBuf], exclude_overlay: bool, opts: &EvalOptions, progress: &Progress) -> Result<Self, NoveltyError> {
+    pub fn build_with(
+        det: &mut Detector,
+        dirs: &[PathBuf],
+        exclude_overlay: bool,
+        opts: &EvalOptions,
+        progress: &Progress,
+    ) -> Result<Self, NoveltyError> {
         if let Some(c) = opts.min_contrast {
             if !(c >= 0.0) {
                 return Err(NoveltyError::Data(format!("the least contrast must be 0 or more, not {c}")));
@@ -228,7 +235,14 @@ impl EvalSet {
         out
     }
 
-    fn build_each(det: &mut Detector, learn_rarity: bool, dirs: &[PathBuf], exclude_overlay: bool, opts: &EvalOptions, progress: &Progress) -> Result<Self, NoveltyError> {
+    fn build_each(
+        det: &mut Detector,
+        learn_rarity: bool,
+        dirs: &[PathBuf],
+        exclude_overlay: bool,
+        opts: &EvalOptions,
+        progress: &Progress,
+    ) -> Result<Self, NoveltyError> {
         let cfg = det.config().clone();
         let mut frames = Vec::new();
         let mut excludes = Vec::new();
@@ -255,10 +269,12 @@ impl EvalSet {
             drop(spread);
             excludes.push(exclude);
             let class_of: HashMap<u32, String> = truth.objects.iter().map(|o| (o.id, o.class.clone())).collect();
-            let area: HashMap<(u32, u64), u32> = truth.objects.iter().flat_map(|o| o.boxes.iter().map(move |b| ((o.id, b.frame), b.area))).collect();
+            let area: HashMap<(u32, u64), u32> =
+                truth.objects.iter().flat_map(|o| o.boxes.iter().map(move |b| ((o.id, b.frame), b.area))).collect();
             let first_of_dir = frames.len();
             let scene = if opts.reference == Reference::CleanRender { Some(clean_scene(&truth, dir)?) } else { None };
-            let showing = opts.min_contrast.map(|min| ContrastFilter::of(&truth, dir, &truth.mask_frames().collect::<Vec<_>>(), min)).transpose()?;
+            let showing =
+                opts.min_contrast.map(|min| ContrastFilter::of(&truth, dir, &truth.mask_frames().collect::<Vec<_>>(), min)).transpose()?;
             // Against renders, frames are decoded at full size and both scaled alike.
             let size = scene.is_none().then_some((cfg.width as u32, cfg.height as u32));
             let ingest_opts = IngestOptions { sampling: Sampling::Every(truth.mask_every), size, ..Default::default() };
@@ -281,7 +297,13 @@ impl EvalSet {
                             let cleans: Vec<TrainImage> = batch
                                 .par_iter()
                                 .map(|f| {
-                                    let clean = crate::ingest::Frame { index: f.index, time_s: f.time_s, width: f.width, height: f.height, rgb: scene.render(f.index, false).rgb };
+                                    let clean = crate::ingest::Frame {
+                                        index: f.index,
+                                        time_s: f.time_s,
+                                        width: f.width,
+                                        height: f.height,
+                                        rgb: scene.render(f.index, false).rgb,
+                                    };
                                     TrainImage::from_frame(&clean, cfg.width, cfg.height)
                                 })
                                 .collect();
@@ -291,13 +313,22 @@ impl EvalSet {
                     for (f, diff) in batch.drain(..).zip(maps) {
                         let (tw, th, ids) = read_mask(&dir.join(Truth::mask_name(f.index))).map_err(data)?;
                         if (tw, th) != truth_size {
-                            return Err(data(format!("{}: mask size {tw}x{th}, truth says {}x{}", dir.display(), truth_size.0, truth_size.1)));
+                            return Err(data(format!(
+                                "{}: mask size {tw}x{th}, truth says {}x{}",
+                                dir.display(),
+                                truth_size.0,
+                                truth_size.1
+                            )));
                         }
                         let mut present: Vec<u32> = ids.iter().filter(|&&v| v != 0).map(|&v| v as u32).collect();
                         present.sort_unstable();
                         present.dedup();
                         let shows = |id: u32| showing.as_ref().is_none_or(|s| s.shows(id, f.index));
-                        let visible: Vec<u32> = present.iter().copied().filter(|&id| area.get(&(id, f.index)).copied().unwrap_or(0) >= MIN_VISIBLE_PX && shows(id)).collect();
+                        let visible: Vec<u32> = present
+                            .iter()
+                            .copied()
+                            .filter(|&id| area.get(&(id, f.index)).copied().unwrap_or(0) >= MIN_VISIBLE_PX && shows(id))
+                            .collect();
                         for &id in &visible {
                             objects.insert((k, id), class_of.get(&id).cloned().unwrap_or_default());
                         }
@@ -340,7 +371,14 @@ impl EvalSet {
 
     /// An empty set to [`EvalSet::append`] to.
     pub fn empty() -> Self {
-        EvalSet { frames: Vec::new(), truth_size: (0, 0), excludes: Vec::new(), objects: HashMap::new(), dirs: Vec::new(), own_thresholds: Vec::new() }
+        EvalSet {
+            frames: Vec::new(),
+            truth_size: (0, 0),
+            excludes: Vec::new(),
+            objects: HashMap::new(),
+            dirs: Vec::new(),
+            own_thresholds: Vec::new(),
+        }
     }
 
     /// Gives each folder its own threshold from `rule` applied to its thresholded maps (overlay
@@ -348,7 +386,8 @@ impl EvalSet {
     pub fn set_own_thresholds(&mut self, rule: impl Fn(&[Map]) -> f32) -> Vec<f32> {
         let mut out = Vec::with_capacity(self.dirs.len());
         for k in 0..self.dirs.len() {
-            let maps: Vec<Map> = self.frames.iter().filter(|f| f.dir == k).map(|f| f.diff.clone().without(self.excludes[k].as_ref())).collect();
+            let maps: Vec<Map> =
+                self.frames.iter().filter(|f| f.dir == k).map(|f| f.diff.clone().without(self.excludes[k].as_ref())).collect();
             let t = rule(&maps);
             self.own_thresholds[k] = Some(t);
             out.push(t);
@@ -371,16 +410,21 @@ impl EvalSet {
     }
 
     fn evaluate_with(&self, p: &MaskParams, own: bool) -> EvalReport {
-        let per_dir: Vec<MaskParams> = self.own_thresholds.iter().map(|t| match (own, t) {
-            (true, Some(t)) => MaskParams { threshold: *t, ..p.clone() },
-            _ => p.clone(),
-        }).collect();
+        let per_dir: Vec<MaskParams> = self
+            .own_thresholds
+            .iter()
+            .map(|t| match (own, t) {
+                (true, Some(t)) => MaskParams { threshold: *t, ..p.clone() },
+                _ => p.clone(),
+            })
+            .collect();
         let (tw, th) = self.truth_size;
         let mut dices = Vec::new();
         let mut dice_all = Vec::new();
         let (mut pos, mut neg, mut fp, mut fn_, mut left_out) = (0, 0, 0, 0, 0);
         let mut detected: std::collections::HashSet<(usize, u32)> = Default::default();
-        let mut by_size: Vec<SizeBucket> = SIZE_BUCKETS.iter().map(|&b| Some(b)).chain([None]).map(|up_to_px| SizeBucket { up_to_px, ..Default::default() }).collect();
+        let mut by_size: Vec<SizeBucket> =
+            SIZE_BUCKETS.iter().map(|&b| Some(b)).chain([None]).map(|up_to_px| SizeBucket { up_to_px, ..Default::default() }).collect();
         for f in &self.frames {
             let (mask, boxes) = detect(&f.diff, self.excludes[f.dir].as_ref(), &per_dir[f.dir], tw, th);
             let pred = mask.resize(tw as usize, th as usize);
@@ -425,7 +469,8 @@ impl EvalSet {
         }
         let mean = |v: &[f64]| if v.is_empty() { 0.0 } else { v.iter().sum::<f64>() / v.len() as f64 };
         let dm = mean(&dices);
-        let sd = if dices.len() > 1 { (dices.iter().map(|d| (d - dm).powi(2)).sum::<f64>() / (dices.len() - 1) as f64).sqrt() } else { 0.0 };
+        let sd =
+            if dices.len() > 1 { (dices.iter().map(|d| (d - dm).powi(2)).sum::<f64>() / (dices.len() - 1) as f64).sqrt() } else { 0.0 };
         let mut missed: Vec<String> = self.objects.iter().filter(|(k, _)| !detected.contains(k)).map(|(_, c)| c.clone()).collect();
         missed.sort();
         EvalReport {
@@ -541,7 +586,12 @@ impl EvalSet {
 /// Fits `det` to a synth folder's video as the review fits an input of its length (the same
 /// budget, frames spread over it, overlay exclusion, trimmed fine-tune, percentile threshold);
 /// returns what the fit did and the threshold it set.
-pub fn self_fit(det: &mut Detector, dir: &std::path::Path, exclude_overlay: bool, progress: &Progress) -> Result<(FitReport, f32), NoveltyError> {
+pub fn self_fit(
+    det: &mut Detector,
+    dir: &std::path::Path,
+    exclude_overlay: bool,
+    progress: &Progress,
+) -> Result<(FitReport, f32), NoveltyError> {
     let video = dir.join("video.mp4");
     let truth = Truth::load(&dir.join("truth.json")).map_err(|e| NoveltyError::Data(format!("{}: {e}", dir.display())))?;
     let duration = truth.frames as f64 / truth.fps;

@@ -36,7 +36,6 @@ pub enum Role {
     Test,
 }
 
-
 #[derive(Debug, thiserror::Error)]
 pub enum EnvError {
     #[error("the environment needs objects of at least 3 classes with 3 objects each; got {0}")]
@@ -63,7 +62,11 @@ impl Environment {
             .objects
             .par_iter()
             .filter(|o| o.crops.len() >= 2)
-            .map(|o| ObjectSequence { key: o.key, class: o.class, features: o.crops.iter().zip(&o.sizes).map(|(c, &size)| object_features(c, size)).collect() })
+            .map(|o| ObjectSequence {
+                key: o.key,
+                class: o.class,
+                features: o.crops.iter().zip(&o.sizes).map(|(c, &size)| object_features(c, size)).collect(),
+            })
             .collect();
         objects.sort_by_key(|o| (o.class, o.key));
         let mut roles = Vec::with_capacity(objects.len());
@@ -110,7 +113,14 @@ impl Environment {
     /// `classifiers` random classifiers, each judging `per_classifier` objects of `role`, the
     /// share `known_share` of them known and the rest new (as far as the role's objects allow;
     /// 0.5 alternates, known first), in a shuffled order.
-    pub fn traces(&self, role: Role, classifiers: usize, per_classifier: usize, known_share: f64, seed: u64) -> Result<Vec<Trace>, EnvError> {
+    pub fn traces(
+        &self,
+        role: Role,
+        classifiers: usize,
+        per_classifier: usize,
+        known_share: f64,
+        seed: u64,
+    ) -> Result<Vec<Trace>, EnvError> {
         let mut rng = Rng::new(seed);
         let plans: Vec<(u64, u64)> = (0..classifiers).map(|i| (rng.next_u64(), i as u64)).collect();
         let per: Result<Vec<Vec<Trace>>, EnvError> = plans
@@ -118,7 +128,8 @@ impl Environment {
             .map(|(s, ci)| {
                 let mut rng = Rng::new(s);
                 let (clf, known) = self.random_classifier(&mut rng)?;
-                let candidates: Vec<&ObjectSequence> = self.objects.iter().zip(&self.roles).filter(|(_, r)| **r == role).map(|(o, _)| o).collect();
+                let candidates: Vec<&ObjectSequence> =
+                    self.objects.iter().zip(&self.roles).filter(|(_, r)| **r == role).map(|(o, _)| o).collect();
                 let (kn, nw): (Vec<&ObjectSequence>, Vec<&ObjectSequence>) = candidates.into_iter().partition(|o| known.contains(&o.class));
                 let mut out = Vec::with_capacity(per_classifier);
                 for i in 0..per_classifier {
@@ -143,9 +154,9 @@ impl Environment {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::lab::classifier_eval::ObjectCrops;
     use crate::judge::stop_rule::state;
     use crate::judge::svm::Judgement;
+    use crate::lab::classifier_eval::ObjectCrops;
     use crate::track::CROP_SIZE;
 
     fn judgement(p: &[f64], confidence: f64) -> Judgement {
@@ -185,7 +196,13 @@ mod tests {
                         v
                     })
                     .collect();
-                objects.push(ObjectCrops { key: class as u64 * 100 + individual, class, crops, times: vec![(0, 0.0); 4], sizes: vec![[0.1, 0.1]; 4] });
+                objects.push(ObjectCrops {
+                    key: class as u64 * 100 + individual,
+                    class,
+                    crops,
+                    times: vec![(0, 0.0); 4],
+                    sizes: vec![[0.1, 0.1]; 4],
+                });
             }
         }
         CropSet { classes: ["red", "green", "blue", "yellow"].map(String::from).to_vec(), objects }

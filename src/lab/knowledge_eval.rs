@@ -14,8 +14,8 @@ use std::path::PathBuf;
 use serde::Serialize;
 
 use super::classifier_eval::{CropSet, EvalError};
-use crate::judge::knowledge::{Knowledge, KnowledgeError, KnowledgeSettings, Policy};
 use super::detector_eval::ContrastFilter;
+use crate::judge::knowledge::{Knowledge, KnowledgeError, KnowledgeSettings, Policy};
 use crate::track::{Crop, Track, TrackBox};
 
 #[derive(Debug, thiserror::Error)]
@@ -69,7 +69,12 @@ impl SeriesScore {
 /// Every object of each dive as a track of its own, in order of first appearance. With
 /// `min_contrast`, only its crops from frames where it shows that much contrast (see
 /// `eval-detector --min-contrast`), and only objects with two such crops.
-pub fn truth_objects(dirs: &[PathBuf], fps: f64, max_crops: usize, min_contrast: Option<f32>) -> Result<Vec<Vec<(String, Track)>>, SeriesError> {
+pub fn truth_objects(
+    dirs: &[PathBuf],
+    fps: f64,
+    max_crops: usize,
+    min_contrast: Option<f32>,
+) -> Result<Vec<Vec<(String, Track)>>, SeriesError> {
     dirs.iter()
         .map(|d| {
             let set = CropSet::collect(std::slice::from_ref(d), fps, max_crops)?;
@@ -94,7 +99,13 @@ pub fn truth_objects(dirs: &[PathBuf], fps: f64, max_crops: usize, min_contrast:
                         .zip(&o.times)
                         .zip(&o.sizes)
                         .filter(|((_, t), _)| keep(t.0))
-                        .map(|((rgb, &(frame_index, time_s)), &box_size)| Crop { frame_index, time_s, rgb: rgb.clone(), partial: false, box_size })
+                        .map(|((rgb, &(frame_index, time_s)), &box_size)| Crop {
+                            frame_index,
+                            time_s,
+                            rgb: rgb.clone(),
+                            partial: false,
+                            box_size,
+                        })
                         .collect();
                     let enough = if showing.is_some() { 2 } else { 1 };
                     if crops.len() < enough {
@@ -112,7 +123,12 @@ pub fn truth_objects(dirs: &[PathBuf], fps: f64, max_crops: usize, min_contrast:
 }
 
 /// Runs the series with `policy` and a library that starts empty (in memory).
-pub fn run_series(dirs: &[PathBuf], dives: &[Vec<(String, Track)>], policy: Policy, settings: KnowledgeSettings) -> Result<Vec<SeriesScore>, SeriesError> {
+pub fn run_series(
+    dirs: &[PathBuf],
+    dives: &[Vec<(String, Track)>],
+    policy: Policy,
+    settings: KnowledgeSettings,
+) -> Result<Vec<SeriesScore>, SeriesError> {
     // Each object waits for a background training in progress: the figures do not depend on
     // thread timing.
     let mut k = Knowledge::open(None, policy, KnowledgeSettings { wait_for_refresh: true, ..settings })?;

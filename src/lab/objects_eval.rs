@@ -13,14 +13,14 @@ use serde::Serialize;
 
 use std::path::{Path, PathBuf};
 
-use crate::track::{Track, TrackBox, Tracker, TrackerParams};
-use crate::ingest::{IngestError, IngestOptions, Sampling};
 use super::detector_eval::{ContrastFilter, MIN_VISIBLE_PX};
+use crate::ingest::{IngestError, IngestOptions, Sampling};
 use crate::novelty::infer::ScoredFrame;
 use crate::novelty::mask::Detection;
 use crate::review::{review_with, DetectorChoice, ReviewConfig, ReviewError};
 use crate::sink::{Sink, SinkError};
 use crate::synth::truth::{FrameBox, Truth};
+use crate::track::{Track, TrackBox, Tracker, TrackerParams};
 
 /// The figures of one dive (or of several, summed).
 #[derive(Clone, Debug, Default, Serialize, PartialEq)]
@@ -207,7 +207,14 @@ pub struct DiveObjects {
 /// report files.
 /// With `min_contrast`, an object counts in a frame only where its contrast is at least that
 /// ([`super::detector_eval::EvalOptions::min_contrast`]; the scene is rebuilt from the truth).
-pub fn eval_objects(dirs: &[PathBuf], source: &BoxSource, sampling: Sampling, min_contrast: Option<f32>, work: &Path, quiet: bool) -> Result<Vec<DiveObjects>, EvalError> {
+pub fn eval_objects(
+    dirs: &[PathBuf],
+    source: &BoxSource,
+    sampling: Sampling,
+    min_contrast: Option<f32>,
+    work: &Path,
+    quiet: bool,
+) -> Result<Vec<DiveObjects>, EvalError> {
     let mut out = Vec::new();
     for dir in dirs {
         let truth = Truth::load(&dir.join("truth.json")).map_err(EvalError::Truth)?;
@@ -216,7 +223,15 @@ pub fn eval_objects(dirs: &[PathBuf], source: &BoxSource, sampling: Sampling, mi
         let (analysed, tracks) = match source {
             BoxSource::Truth => truth_tracks(&truth, &video, &ingest)?,
             BoxSource::Review(choice) => {
-                let cfg = ReviewConfig { inputs: vec![video.clone()], out: work.join(dir.file_name().unwrap_or_default()), ingest, quiet, detector: choice.clone(), knowledge: crate::review::KnowledgeChoice::Off, stretch_s: crate::review::DEFAULT_STRETCH_S };
+                let cfg = ReviewConfig {
+                    inputs: vec![video.clone()],
+                    out: work.join(dir.file_name().unwrap_or_default()),
+                    ingest,
+                    quiet,
+                    detector: choice.clone(),
+                    knowledge: crate::review::KnowledgeChoice::Off,
+                    stretch_s: crate::review::DEFAULT_STRETCH_S,
+                };
                 let mut c = Collect::default();
                 let summary = review_with(&cfg, &mut c)?;
                 if let Some(e) = summary.inputs.iter().find_map(|i| i.error.clone()) {
@@ -344,7 +359,18 @@ mod tests {
     fn track(id: u64, boxes: &[(u64, f64, f64)]) -> Track {
         Track {
             id,
-            boxes: boxes.iter().map(|&(f, x, y)| TrackBox { frame_index: f, time_s: f as f64 / 25.0, x0: x, y0: y, x1: x + 20.0, y1: y + 20.0, score: 1.0 }).collect(),
+            boxes: boxes
+                .iter()
+                .map(|&(f, x, y)| TrackBox {
+                    frame_index: f,
+                    time_s: f as f64 / 25.0,
+                    x0: x,
+                    y0: y,
+                    x1: x + 20.0,
+                    y1: y + 20.0,
+                    score: 1.0,
+                })
+                .collect(),
             crops: vec![],
         }
     }
@@ -368,13 +394,22 @@ mod tests {
             track(4, &[(0, 300.0, 300.0), (5, 300.0, 320.0)]),
         ];
         let s = score_tracks(&t, &analysed, &tracks);
-        let expected = ObjectScores { trackable_objects: 3, one_track: 1, fragmented: 1, missed: 1, tracks: 4, false_tracks: 1, merged_tracks: 0, fragment_splits_overlapping: 0, fragment_splits_taken_over: 0, fragment_gaps: vec![0] };
+        let expected = ObjectScores {
+            trackable_objects: 3,
+            one_track: 1,
+            fragmented: 1,
+            missed: 1,
+            tracks: 4,
+            false_tracks: 1,
+            merged_tracks: 0,
+            fragment_splits_overlapping: 0,
+            fragment_splits_taken_over: 0,
+            fragment_gaps: vec![0],
+        };
         assert_eq!(s, expected, "object 2 lost after frame 0, found again at the next analysed frame");
         // Object 2 with a second box on it at frames 5 and 10, and lost over frame 5.
-        let split = vec![
-            track(2, &[(0, 200.0, 10.0), (5, 200.0, 30.0), (10, 200.0, 50.0)]),
-            track(3, &[(5, 205.0, 30.0), (10, 205.0, 50.0)]),
-        ];
+        let split =
+            vec![track(2, &[(0, 200.0, 10.0), (5, 200.0, 30.0), (10, 200.0, 50.0)]), track(3, &[(5, 205.0, 30.0), (10, 205.0, 50.0)])];
         let s = score_tracks(&t, &analysed, &split);
         assert_eq!((s.fragmented, s.fragment_splits_overlapping, s.fragment_splits_taken_over, s.fragment_gaps.len()), (1, 1, 0, 0));
         // Lost at frame 5 while still live, and picked up at 10 by a new track.

@@ -6,9 +6,9 @@ use std::time::Instant;
 
 use serde::Serialize;
 
+use super::classifier_eval::{CropSet, EvalError};
 use super::episodes::{EnvError, Environment, Role};
 use crate::judge::stop_rule::Trace;
-use super::classifier_eval::{CropSet, EvalError};
 use crate::judge::stop_rule::{self, decide, outcome, DenseBaseline, DrqnSettings, Outcome, StopRule, StopRuleError, ThresholdRule};
 use crate::judge::svm::SvmSettings;
 
@@ -51,7 +51,15 @@ impl Episodes {
     /// to three sequences of it (one trains the random classifiers, one the rule's episodes,
     /// one the test episodes), so that a known object is one its classifier has seen.
     #[allow(clippy::too_many_arguments)]
-    pub fn build(dirs: &[PathBuf], fps: f64, max_crops: usize, svm: SvmSettings, train: EpisodePlan, test: Option<EpisodePlan>, individuals: Option<usize>) -> Result<Self, StopEvalError> {
+    pub fn build(
+        dirs: &[PathBuf],
+        fps: f64,
+        max_crops: usize,
+        svm: SvmSettings,
+        train: EpisodePlan,
+        test: Option<EpisodePlan>,
+        individuals: Option<usize>,
+    ) -> Result<Self, StopEvalError> {
         let started = Instant::now();
         let mut set = CropSet::collect(dirs, fps, max_crops)?;
         if let Some(n) = individuals {
@@ -63,7 +71,13 @@ impl Episodes {
             Some(p) => env.traces(Role::Test, p.classifiers, p.per_classifier, p.known_share, p.seed)?,
             None => Vec::new(),
         };
-        Ok(Episodes { classes: set.classes.len(), objects: env.objects.len(), train: tr, test: te, seconds: started.elapsed().as_secs_f64() })
+        Ok(Episodes {
+            classes: set.classes.len(),
+            objects: env.objects.len(),
+            train: tr,
+            test: te,
+            seconds: started.elapsed().as_secs_f64(),
+        })
     }
 }
 
@@ -81,7 +95,14 @@ pub const VARIANTS: &[(f32, f32)] = &[(0.0, 0.0), (0.99, -0.1), (0.99, -0.05), (
 /// Trains every DRQN variant and baseline on `ep.train`, scores them on `ep.test`; `extra`
 /// (e.g. the shipped rule) is scored as it is. `repeats` trainings per variant (seeds 1…),
 /// test episodes pooled over them.
-pub fn table(ep: &Episodes, base: &DrqnSettings, repeats: usize, variants: &[(f32, f32)], extra: &[(String, &StopRule)], mut progress: impl FnMut(&str)) -> Result<Vec<Row>, StopEvalError> {
+pub fn table(
+    ep: &Episodes,
+    base: &DrqnSettings,
+    repeats: usize,
+    variants: &[(f32, f32)],
+    extra: &[(String, &StopRule)],
+    mut progress: impl FnMut(&str),
+) -> Result<Vec<Row>, StopEvalError> {
     let mut rows = Vec::new();
     let max_len = ep.train.iter().map(|t| t.len()).max().unwrap_or(1);
     let timed = |name: String, f: &mut dyn FnMut() -> Result<Outcome, StopEvalError>| -> Result<Row, StopEvalError> {
@@ -132,7 +153,11 @@ pub fn table(ep: &Episodes, base: &DrqnSettings, repeats: usize, variants: &[(f3
         })?);
     }
     for (name, rule) in extra {
-        rows.push(Row { name: name.clone(), outcome: outcome(&ep.test, |t| decide(rule, t).unwrap_or((false, t.len()))), train_seconds: 0.0 });
+        rows.push(Row {
+            name: name.clone(),
+            outcome: outcome(&ep.test, |t| decide(rule, t).unwrap_or((false, t.len()))),
+            train_seconds: 0.0,
+        });
     }
     Ok(rows)
 }

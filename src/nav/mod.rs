@@ -108,7 +108,11 @@ impl NavLog {
         let bytes = std::fs::read(path).map_err(|source| NavError::Io { path: path.to_owned(), source })?;
         let text = String::from_utf8_lossy(&bytes);
         let text = text.trim_start_matches('\u{feff}');
-        let first = text.lines().map(str::trim).find(|l| !l.is_empty()).ok_or_else(|| NavError::Format { path: path.to_owned(), reason: "the file is empty".into() })?;
+        let first = text
+            .lines()
+            .map(str::trim)
+            .find(|l| !l.is_empty())
+            .ok_or_else(|| NavError::Format { path: path.to_owned(), reason: "the file is empty".into() })?;
         let (format, raw) = if first.starts_with('$') || first.starts_with('!') {
             (NavFormat::Nmea, parse_nmea(path, text, video_start)?)
         } else if text.contains("-->") {
@@ -140,7 +144,13 @@ impl NavLog {
     pub fn at(&self, t: f64) -> Result<Fix, String> {
         let s = &self.samples;
         let i = s.partition_point(|x| x.t < t);
-        let fix = |a: &NavSample, method| Fix { latitude: a.latitude, longitude: a.longitude, depth_m: a.depth_m, heading_deg: a.heading_deg, method };
+        let fix = |a: &NavSample, method| Fix {
+            latitude: a.latitude,
+            longitude: a.longitude,
+            depth_m: a.depth_m,
+            heading_deg: a.heading_deg,
+            method,
+        };
         if i < s.len() && s[i].t == t {
             return Ok(fix(&s[i], Method::Interpolated));
         }
@@ -151,7 +161,13 @@ impl NavLog {
                 let lerp = |x: f64, y: f64| x + (y - x) * w;
                 let opt = |x: Option<f64>, y: Option<f64>| match (x, y) {
                     (Some(x), Some(y)) => Some(lerp(x, y)),
-                    (x, y) => if w < 0.5 { x.or(y) } else { y.or(x) },
+                    (x, y) => {
+                        if w < 0.5 {
+                            x.or(y)
+                        } else {
+                            y.or(x)
+                        }
+                    }
                 };
                 let heading = match (a.heading_deg, b.heading_deg) {
                     (Some(x), Some(y)) => {
@@ -160,10 +176,19 @@ impl NavLog {
                     }
                     (x, y) => x.or(y),
                 };
-                return Ok(Fix { latitude: lerp(a.latitude, b.latitude), longitude: lerp(a.longitude, b.longitude), depth_m: opt(a.depth_m, b.depth_m), heading_deg: heading, method: Method::Interpolated });
+                return Ok(Fix {
+                    latitude: lerp(a.latitude, b.latitude),
+                    longitude: lerp(a.longitude, b.longitude),
+                    depth_m: opt(a.depth_m, b.depth_m),
+                    heading_deg: heading,
+                    method: Method::Interpolated,
+                });
             }
         }
-        let nearest = [i.checked_sub(1), (i < s.len()).then_some(i)].into_iter().flatten().min_by(|&x, &y| (s[x].t - t).abs().total_cmp(&(s[y].t - t).abs()));
+        let nearest = [i.checked_sub(1), (i < s.len()).then_some(i)]
+            .into_iter()
+            .flatten()
+            .min_by(|&x, &y| (s[x].t - t).abs().total_cmp(&(s[y].t - t).abs()));
         match nearest {
             Some(k) if (s[k].t - t).abs() <= self.tolerance_s => Ok(fix(&s[k], Method::Nearest)),
             Some(k) => Err(format!("no navigation within {:.1} s (nearest sample {:.1} s away)", self.tolerance_s, (s[k].t - t).abs())),
@@ -204,8 +229,10 @@ fn column(headers: &[String], names: &[&str]) -> Option<usize> {
     names.iter().find_map(|n| hs.iter().position(|h| h == n))
 }
 
-const VIDEO_TIME: &[&str] = &["time_s", "video_time_s", "video_time", "elapsed_s", "elapsed", "seconds", "secs", "t", "offset_s", "time_from_start"];
-const WALL_TIME: &[&str] = &["timestamp", "datetime", "date_time", "utc", "time_utc", "utc_time", "iso_time", "recordedtimestamp", "recorded_timestamp", "time"];
+const VIDEO_TIME: &[&str] =
+    &["time_s", "video_time_s", "video_time", "elapsed_s", "elapsed", "seconds", "secs", "t", "offset_s", "time_from_start"];
+const WALL_TIME: &[&str] =
+    &["timestamp", "datetime", "date_time", "utc", "time_utc", "utc_time", "iso_time", "recordedtimestamp", "recorded_timestamp", "time"];
 const LATITUDE: &[&str] = &["latitude", "lat", "decimallatitude", "lat_deg", "latitude_deg", "rov_latitude", "rov_lat"];
 const LONGITUDE: &[&str] = &["longitude", "lon", "long", "lng", "decimallongitude", "lon_deg", "longitude_deg", "rov_longitude", "rov_lon"];
 const DEPTH: &[&str] = &["depth_m", "depth", "depth_meters", "rov_depth", "z"];
@@ -229,7 +256,11 @@ fn parse_csv(path: &Path, text: &str, prefer_wall: bool) -> Result<Raw, NavError
         (_, Some(_)) if prefer_wall => Clock::Wall,
         (Some(_), _) => Clock::Video,
         (None, Some(_)) => Clock::Wall,
-        (None, None) => return Err(fmt(format!("no time column (header: {header}); expected e.g. time_s (seconds from the video's start) or timestamp (ISO 8601)"))),
+        (None, None) => {
+            return Err(fmt(format!(
+                "no time column (header: {header}); expected e.g. time_s (seconds from the video's start) or timestamp (ISO 8601)"
+            )))
+        }
     };
     let mut samples = Vec::new();
     let mut offsets = Vec::new();
@@ -267,7 +298,13 @@ fn parse_csv(path: &Path, text: &str, prefer_wall: bool) -> Result<Raw, NavError
         if !(-90.0..=90.0).contains(&la) || !(-180.0..=180.0).contains(&lo) {
             return Err(bad(format!("position {la}, {lo} is not a latitude/longitude in degrees")));
         }
-        samples.push(NavSample { t, latitude: la, longitude: lo, depth_m: depth.map(num).transpose()?.flatten(), heading_deg: heading.map(num).transpose()?.flatten() });
+        samples.push(NavSample {
+            t,
+            latitude: la,
+            longitude: lo,
+            depth_m: depth.map(num).transpose()?.flatten(),
+            heading_deg: heading.map(num).transpose()?.flatten(),
+        });
     }
     offsets.sort_by(f64::total_cmp);
     Ok(Raw { clock, samples, implied_start: offsets.get(offsets.len() / 2).copied() })
@@ -309,7 +346,10 @@ fn parse_nmea(path: &Path, text: &str, video_start: Option<f64>) -> Result<Raw, 
                         date = Some(d);
                     }
                 }
-                let (Some(tod), Some(lat), Some(lon)) = (nmea_time(get(ti)), nmea_angle(get(la), get(ns)), nmea_angle(get(lo), get(ew))) else { continue };
+                let (Some(tod), Some(lat), Some(lon)) = (nmea_time(get(ti)), nmea_angle(get(la), get(ns)), nmea_angle(get(lo), get(ew)))
+                else {
+                    continue;
+                };
                 if !(-90.0..=90.0).contains(&lat) || !(-180.0..=180.0).contains(&lon) {
                     return Err(bad(format!("position {lat}, {lon} out of range")));
                 }
@@ -351,7 +391,10 @@ fn parse_nmea(path: &Path, text: &str, video_start: Option<f64>) -> Result<Raw, 
             samples.push(NavSample { t: d as f64 * 86_400.0 + tod, latitude: lat, longitude: lon, depth_m: None, heading_deg: None });
         }
     } else if !pending.is_empty() {
-        return Err(NavError::Format { path: path.to_owned(), reason: "GGA times have no date (no RMC or ZDA sentence) and the video's start time is unknown: pass --start-time".into() });
+        return Err(NavError::Format {
+            path: path.to_owned(),
+            reason: "GGA times have no date (no RMC or ZDA sentence) and the video's start time is unknown: pass --start-time".into(),
+        });
     }
     Ok(Raw { clock: Clock::Wall, samples, implied_start: None })
 }
@@ -396,7 +439,11 @@ fn parse_srt(path: &Path, text: &str) -> Result<Raw, NavError> {
     let mut lines = text.lines().enumerate().peekable();
     while let Some((n, line)) = lines.next() {
         let Some((a, _)) = line.split_once("-->") else { continue };
-        let t = srt_time(a.trim()).ok_or_else(|| NavError::Line { path: path.to_owned(), line: n + 1, reason: format!("'{}' is not an SRT time", a.trim()) })?;
+        let t = srt_time(a.trim()).ok_or_else(|| NavError::Line {
+            path: path.to_owned(),
+            line: n + 1,
+            reason: format!("'{}' is not an SRT time", a.trim()),
+        })?;
         let mut body = String::new();
         while let Some((_, l)) = lines.peek() {
             if l.trim().is_empty() {
@@ -416,7 +463,13 @@ fn parse_srt(path: &Path, text: &str) -> Result<Raw, NavError> {
             }
         }
         if let (Some(la), Some(lo)) = (lat, lon) {
-            samples.push(NavSample { t, latitude: la, longitude: lo, depth_m: value(&["depth"]), heading_deg: value(&["heading", "hdg", "yaw"]) });
+            samples.push(NavSample {
+                t,
+                latitude: la,
+                longitude: lo,
+                depth_m: value(&["depth"]),
+                heading_deg: value(&["heading", "hdg", "yaw"]),
+            });
         }
     }
     Ok(Raw { clock: Clock::Video, samples, implied_start: None })
@@ -467,7 +520,11 @@ mod tests {
     #[test]
     fn csv_with_video_seconds_interpolates_and_respects_the_tolerance() {
         let dir = tempfile::tempdir().unwrap();
-        let p = write(dir.path(), "nav.csv", "time_s,latitude,longitude,depth_m,heading_deg\n0,59.0,1.0,100,350\n2,59.0002,1.0004,102,10\n30,59.1,1.1,110,20\n");
+        let p = write(
+            dir.path(),
+            "nav.csv",
+            "time_s,latitude,longitude,depth_m,heading_deg\n0,59.0,1.0,100,350\n2,59.0002,1.0004,102,10\n30,59.1,1.1,110,20\n",
+        );
         let nav = NavLog::read(&p, None, DEFAULT_TOLERANCE_S).unwrap();
         let f = nav.at(1.0).unwrap();
         assert_eq!(f.method, Method::Interpolated);
@@ -486,7 +543,8 @@ mod tests {
     #[test]
     fn wall_clock_csv_needs_the_start_and_uses_it() {
         let dir = tempfile::tempdir().unwrap();
-        let p = write(dir.path(), "nav.csv", "Date Time;Lat;Lon;Depth (m)\n2026-06-01T08:00:10Z;10;20;5\n2026-06-01T08:00:12Z;10.002;20;7\n");
+        let p =
+            write(dir.path(), "nav.csv", "Date Time;Lat;Lon;Depth (m)\n2026-06-01T08:00:10Z;10;20;5\n2026-06-01T08:00:12Z;10.002;20;7\n");
         let e = NavLog::read(&p, None, 7.5).unwrap_err().to_string();
         assert!(e.contains("nav.csv") && e.contains("--start-time"), "{e}");
         let nav = NavLog::read(&p, Some(START), 7.5).unwrap();
@@ -551,7 +609,10 @@ mod tests {
         let nav = NavLog::read(&p, None, 7.5).unwrap();
         assert_eq!(nav.format, NavFormat::Srt);
         assert_eq!(nav.samples.len(), 2);
-        assert_eq!((nav.samples[0].latitude, nav.samples[0].longitude, nav.samples[0].depth_m, nav.samples[0].heading_deg), (59.1, 1.5, Some(101.2), Some(90.0)));
+        assert_eq!(
+            (nav.samples[0].latitude, nav.samples[0].longitude, nav.samples[0].depth_m, nav.samples[0].heading_deg),
+            (59.1, 1.5, Some(101.2), Some(90.0))
+        );
         assert_eq!((nav.samples[1].t, nav.samples[1].latitude, nav.samples[1].longitude), (1.0, 59.2, 1.6));
         let f = nav.at(0.5).unwrap();
         assert!((f.latitude - 59.15).abs() < 1e-9);

@@ -62,7 +62,9 @@ impl AeConfig {
             "dae2-512" => AeConfig { latent: 512, ..Self::dae_model2() },
             "dae1" => AeConfig { family: Family::Dense, filters: vec![32, 64, 64], latent: 256, width: 224, height: 224, normalise: false },
             "cae1" => Self::cae_model1(),
-            "cae2" => AeConfig { family: Family::Conv, filters: vec![16, 8, 8, 8, 8], latent: 0, width: 224, height: 224, normalise: false },
+            "cae2" => {
+                AeConfig { family: Family::Conv, filters: vec![16, 8, 8, 8, 8], latent: 0, width: 224, height: 224, normalise: false }
+            }
             other => return Err(format!("unknown model '{other}' (dae1, dae2, dae2-512, cae1, cae2, optionally +norm and @WxH)")),
         };
         cfg.normalise = normalise;
@@ -81,7 +83,12 @@ impl AeConfig {
         }
         let k = 1usize << self.filters.len();
         if self.width % k != 0 || self.height % k != 0 {
-            return Err(format!("input {}x{} must be divisible by {k} for {} stride-2 layers", self.width, self.height, self.filters.len()));
+            return Err(format!(
+                "input {}x{} must be divisible by {k} for {} stride-2 layers",
+                self.width,
+                self.height,
+                self.filters.len()
+            ));
         }
         if self.family == Family::Dense && self.latent == 0 {
             return Err("a dense autoencoder needs a latent size".into());
@@ -131,7 +138,6 @@ impl AeConfig {
     }
 }
 
-
 /// The critic's shape: channels of its full-resolution layer and of each stride-2 level.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct CriticConfig {
@@ -142,7 +148,10 @@ impl CriticConfig {
     /// Whether the critic's levels fit a `width`×`height` picture (each halves it).
     pub fn check_size(&self, width: usize, height: usize) -> Result<(), String> {
         let levels = self.filters.len().saturating_sub(1) as u32;
-        let step = 1usize.checked_shl(levels).filter(|&s| s <= width.min(height)).ok_or_else(|| format!("{levels} stride-2 levels do not fit {width}x{height}"))?;
+        let step = 1usize
+            .checked_shl(levels)
+            .filter(|&s| s <= width.min(height))
+            .ok_or_else(|| format!("{levels} stride-2 levels do not fit {width}x{height}"))?;
         if width % step != 0 || height % step != 0 {
             return Err(format!("{levels} stride-2 levels need a picture size divisible by {step}; the model's is {width}x{height}"));
         }

@@ -109,11 +109,21 @@ fn col2im(cols: &[f32], g: Geom, out: &mut [f32]) {
 }
 
 fn out_len(size: usize, k: usize, stride: usize, padding: usize) -> Result<usize> {
-    (size + 2 * padding).checked_sub(k).map(|v| v / stride + 1).ok_or_else(|| candle_core::Error::Msg(format!("convolution: kernel {k} larger than padded input {size}+2×{padding}")))
+    (size + 2 * padding)
+        .checked_sub(k)
+        .map(|v| v / stride + 1)
+        .ok_or_else(|| candle_core::Error::Msg(format!("convolution: kernel {k} larger than padded input {size}+2×{padding}")))
 }
 
 /// Forward convolution of contiguous data: x (n, c_in, h, w), w (c_out, c_in, k0, k1).
-fn conv_forward(x: &[f32], (n, c_in, h, w): (usize, usize, usize, usize), kern: &[f32], (c_out, k0, k1): (usize, usize, usize), stride: usize, padding: usize) -> Result<(Vec<f32>, Shape)> {
+fn conv_forward(
+    x: &[f32],
+    (n, c_in, h, w): (usize, usize, usize, usize),
+    kern: &[f32],
+    (c_out, k0, k1): (usize, usize, usize),
+    stride: usize,
+    padding: usize,
+) -> Result<(Vec<f32>, Shape)> {
     let g = Geom { c: c_in, h, w, k0, k1, stride, padding, oh: out_len(h, k0, stride, padding)?, ow: out_len(w, k1, stride, padding)? };
     let (hw, ohw, kk) = (h * w, g.oh * g.ow, c_in * k0 * k1);
     let mut out = vec![0.0f32; n * c_out * ohw];
@@ -128,8 +138,20 @@ fn conv_forward(x: &[f32], (n, c_in, h, w): (usize, usize, usize, usize), kern: 
 
 /// Transposed convolution of contiguous data: x (n, c_in, h, w), w (c_in, c_out, k0, k1).
 #[allow(clippy::too_many_arguments)]
-fn convt_forward(x: &[f32], (n, c_in, h, w): (usize, usize, usize, usize), kern: &[f32], (c_out, k0, k1): (usize, usize, usize), stride: usize, padding: usize, output_padding: usize) -> Result<(Vec<f32>, Shape)> {
-    let size = |i: usize, k: usize| ((i - 1) * stride + k + output_padding).checked_sub(2 * padding).ok_or_else(|| candle_core::Error::Msg("conv_transpose2d: padding too large".into()));
+fn convt_forward(
+    x: &[f32],
+    (n, c_in, h, w): (usize, usize, usize, usize),
+    kern: &[f32],
+    (c_out, k0, k1): (usize, usize, usize),
+    stride: usize,
+    padding: usize,
+    output_padding: usize,
+) -> Result<(Vec<f32>, Shape)> {
+    let size = |i: usize, k: usize| {
+        ((i - 1) * stride + k + output_padding)
+            .checked_sub(2 * padding)
+            .ok_or_else(|| candle_core::Error::Msg("conv_transpose2d: padding too large".into()))
+    };
     let (oh, ow) = (size(h, k0)?, size(w, k1)?);
     // The output is the input of the convolution this one transposes.
     let g = Geom { c: c_out, h: oh, w: ow, k0, k1, stride, padding, oh: h, ow: w };
@@ -158,12 +180,15 @@ fn kernel_grad(a: &[f32], m: usize, src: &[f32], g: Geom, n: usize) -> Vec<f32> 
         matmul(m, r, q, &mut acc, &a[b * m * q..(b + 1) * m * q], 1, q as isize, &cols, q as isize, 1);
         acc
     };
-    (0..n).into_par_iter().map(partial).reduce(|| vec![0.0f32; m * r], |mut x, y| {
-        for (a, b) in x.iter_mut().zip(&y) {
-            *a += b;
-        }
-        x
-    })
+    (0..n).into_par_iter().map(partial).reduce(
+        || vec![0.0f32; m * r],
+        |mut x, y| {
+            for (a, b) in x.iter_mut().zip(&y) {
+                *a += b;
+            }
+            x
+        },
+    )
 }
 
 struct ConvOp {
@@ -194,7 +219,8 @@ impl CustomOp2 for ConvOp {
         let out_size = (grad_h - 1) * self.stride + k0 - 2 * self.padding;
         let output_padding = arg.dim(2)? - out_size;
         let grad_arg = grad.apply_op2_no_bwd(kernel, &ConvTOp { padding: self.padding, output_padding, stride: self.stride })?;
-        let grad_kernel = grad.apply_op2_no_bwd(arg, &KernelGrad { padding: self.padding, stride: self.stride, k: (k0, kernel.dim(3)?) })?;
+        let grad_kernel =
+            grad.apply_op2_no_bwd(arg, &KernelGrad { padding: self.padding, stride: self.stride, k: (k0, kernel.dim(3)?) })?;
         Ok((Some(grad_arg), Some(grad_kernel)))
     }
 }
@@ -305,7 +331,9 @@ mod tests {
     #[test]
     fn the_convolution_ops_match_candles_forward_and_backward() {
         let dev = Device::Cpu;
-        for &(n, c_in, c_out, h, w, stride, padding) in &[(2usize, 3usize, 5usize, 12usize, 10usize, 2usize, 1usize), (1, 4, 3, 7, 9, 1, 1), (3, 2, 4, 8, 8, 2, 0)] {
+        for &(n, c_in, c_out, h, w, stride, padding) in
+            &[(2usize, 3usize, 5usize, 12usize, 10usize, 2usize, 1usize), (1, 4, 3, 7, 9, 1, 1), (3, 2, 4, 8, 8, 2, 0)]
+        {
             let x = Var::from_tensor(&Tensor::randn(0f32, 1.0, (n, c_in, h, w), &dev).unwrap()).unwrap();
             // conv2d
             let k = Var::from_tensor(&Tensor::randn(0f32, 1.0, (c_out, c_in, 3, 3), &dev).unwrap()).unwrap();

@@ -366,7 +366,6 @@ fn conv_s1(c: &Conv, x: &[f32], h: usize, w: usize, out: &mut [f32], cols: &mut 
     }
 }
 
-
 /// 3×3 convolution, stride 2, padding 1, then bias and ReLU: (c_in, h, w) → (c_out, h/2, w/2),
 /// as im2col (every column element written: no clearing) and one gemm.
 #[inline(always)]
@@ -499,9 +498,7 @@ fn dense_batch(d: &Dense, xs: &[&[f32]], relu: bool) -> Vec<Vec<f32>> {
     }
     let mut y = vec![0.0f32; bsz * d.n_out];
     matmul(bsz, d.n_out, d.n_in, &mut y, &x, 1, d.n_in as isize, &d.w, d.n_in as isize, 1);
-    y.chunks_exact(d.n_out)
-        .map(|row| row.iter().zip(&d.b).map(|(&v, &b)| if relu { (v + b).max(0.0) } else { v + b }).collect())
-        .collect()
+    y.chunks_exact(d.n_out).map(|row| row.iter().zip(&d.b).map(|(&v, &b)| if relu { (v + b).max(0.0) } else { v + b }).collect()).collect()
 }
 
 /// The output layer: 3×3 convolution, stride 1, padding 1, bias, then a sigmoid (or, with
@@ -608,7 +605,16 @@ fn conv3x3_out(c: &Conv, x: &[f32], h: usize, w: usize, out: &mut [f32], pad: &m
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma")]
 #[allow(clippy::too_many_arguments)]
-unsafe fn out_block_fma(pad: &[f32], wp: usize, c_in: usize, wk: &[f32], x0: usize, a0: &mut [f32; 16], a1: &mut [f32; 16], a2: &mut [f32; 16]) {
+unsafe fn out_block_fma(
+    pad: &[f32],
+    wp: usize,
+    c_in: usize,
+    wk: &[f32],
+    x0: usize,
+    a0: &mut [f32; 16],
+    a1: &mut [f32; 16],
+    a2: &mut [f32; 16],
+) {
     use std::arch::x86_64::*;
     assert!((c_in * 3 - 1) * wp + x0 + 18 <= pad.len() && wk.len() >= c_in * 27);
     let mut r00 = _mm256_loadu_ps(a0.as_ptr());
@@ -690,4 +696,3 @@ mod tests {
         check(AeConfig { width: 48, height: 32, normalise: true, ..AeConfig::cae_model1() });
     }
 }
-

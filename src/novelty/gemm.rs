@@ -4,7 +4,18 @@
 /// dst (m × n, row-major) = lhs (m × k) · rhs (k × n), strides as (column, row), single-threaded.
 #[allow(clippy::too_many_arguments)]
 #[inline(always)]
-pub fn matmul(m: usize, n: usize, k: usize, dst: &mut [f32], lhs: &[f32], lhs_cs: isize, lhs_rs: isize, rhs: &[f32], rhs_cs: isize, rhs_rs: isize) {
+pub fn matmul(
+    m: usize,
+    n: usize,
+    k: usize,
+    dst: &mut [f32],
+    lhs: &[f32],
+    lhs_cs: isize,
+    lhs_rs: isize,
+    rhs: &[f32],
+    rhs_cs: isize,
+    rhs_rs: isize,
+) {
     assert!(dst.len() >= m * n);
     assert!(m == 0 || k == 0 || lhs.len() as isize > (m as isize - 1) * lhs_rs + (k as isize - 1) * lhs_cs);
     assert!(n == 0 || k == 0 || rhs.len() as isize > (k as isize - 1) * rhs_rs + (n as isize - 1) * rhs_cs);

@@ -5,12 +5,12 @@ use std::path::Path;
 use candle_core::{Device, Tensor};
 use serde::{Deserialize, Serialize};
 
-use super::learned_difference::critic_planes;
 use super::fast::{FastAe, FastCritic};
+use super::learned_difference::critic_planes;
 use super::mask::{box_blur, detect, difference, residual, static_regions, Detection, Grey, Map, Mask, MaskParams};
-use super::threshold::median_map;
-use super::rarity::ColourRarity;
 use super::model::{load_model, load_model_bytes, save_model, AeConfig, Autoencoder, ModelFile};
+use super::rarity::ColourRarity;
+use super::threshold::median_map;
 use super::train::batch_tensor;
 use super::{NoveltyError, TrainImage};
 use crate::ingest::Frame;
@@ -65,7 +65,14 @@ impl ThresholdOrigin {
 
 impl Default for DetectorSettings {
     fn default() -> Self {
-        DetectorSettings { mask: MaskParams::default(), smooth: 2, baseline: true, chroma: Some(DEFAULT_CHROMA), rarity: Some(super::rarity::DEFAULT_WEIGHT), threshold_rule: ThresholdOrigin::Default }
+        DetectorSettings {
+            mask: MaskParams::default(),
+            smooth: 2,
+            baseline: true,
+            chroma: Some(DEFAULT_CHROMA),
+            rarity: Some(super::rarity::DEFAULT_WEIGHT),
+            threshold_rule: ThresholdOrigin::Default,
+        }
     }
 }
 
@@ -120,7 +127,9 @@ impl Detector {
         let critic = match &file.critic {
             Some(cc) => Some(
                 cc.check_size(file.config.width, file.config.height)
-                    .and_then(|()| FastCritic::new(&cc.filters, &file.tensors, super::learned_difference::CRITIC_PREFIX).map_err(|e| e.to_string()))
+                    .and_then(|()| {
+                        FastCritic::new(&cc.filters, &file.tensors, super::learned_difference::CRITIC_PREFIX).map_err(|e| e.to_string())
+                    })
                     .map_err(|reason| NoveltyError::Model { path: path.to_owned(), reason: format!("critic: {reason}") })?,
             ),
             None => None,
@@ -128,7 +137,11 @@ impl Detector {
         Ok(Detector { model, fast, file, settings, exclude: None, baseline_map: None, critic, rarity: None, device })
     }
 
-    pub fn from_tensors(config: AeConfig, tensors: std::collections::HashMap<String, Tensor>, settings: DetectorSettings) -> Result<Self, NoveltyError> {
+    pub fn from_tensors(
+        config: AeConfig,
+        tensors: std::collections::HashMap<String, Tensor>,
+        settings: DetectorSettings,
+    ) -> Result<Self, NoveltyError> {
         let device = Device::Cpu;
         let file = ModelFile { config, detector: None, critic: None, tensors };
         let model = file.build(&device)?;
@@ -161,7 +174,12 @@ impl Detector {
 
     pub fn save(&self, path: &Path, half: bool) -> Result<(), NoveltyError> {
         let settings = serde_json::to_string(&self.settings).expect("settings serialise");
-        let file = ModelFile { config: self.file.config.clone(), detector: Some(settings), critic: self.file.critic.clone(), tensors: self.file.tensors.clone() };
+        let file = ModelFile {
+            config: self.file.config.clone(),
+            detector: Some(settings),
+            critic: self.file.critic.clone(),
+            tensors: self.file.tensors.clone(),
+        };
         save_model(path, &file, half)
     }
 
@@ -229,7 +247,11 @@ impl Detector {
                 Some(critic) => {
                     let inputs: Vec<Vec<f32>> = xs.par_iter().zip(&ys).map(|(x, y)| critic_planes(x, y, cfg.width * cfg.height)).collect();
                     let ps = critic.probabilities_batch(&inputs, cfg.width, cfg.height);
-                    out.extend(ps.into_iter().map(|p| Map { width: cfg.width, height: cfg.height, data: p.into_iter().map(|v| v * 100.0).collect() }));
+                    out.extend(ps.into_iter().map(|p| Map {
+                        width: cfg.width,
+                        height: cfg.height,
+                        data: p.into_iter().map(|v| v * 100.0).collect(),
+                    }));
                 }
                 None => {
                     let maps: Vec<Map> = xs.par_iter().zip(&ys).zip(chunk).map(|((a, b), img)| self.difference_of(a, b, img)).collect();
@@ -258,7 +280,10 @@ impl Detector {
         let cfg = self.config();
         for (what, i) in [("image", image), ("reference", reference)] {
             if (i.width, i.height) != (cfg.width, cfg.height) {
-                return Err(NoveltyError::Data(format!("{what} is {}x{}, the model takes {}x{}", i.width, i.height, cfg.width, cfg.height)));
+                return Err(NoveltyError::Data(format!(
+                    "{what} is {}x{}, the model takes {}x{}",
+                    i.width, i.height, cfg.width, cfg.height
+                )));
             }
         }
         let x: Vec<f32> = image.to_unit().collect();
@@ -345,7 +370,11 @@ pub fn overlay_exclusion(frames: &[Frame], w: usize, h: usize) -> Option<Mask> {
 
 /// A frame's grey image (BT.601 luma, rounded), as the overlay search reads it.
 pub fn grey_of(f: &Frame) -> Grey {
-    Grey { width: f.width as usize, height: f.height as usize, data: f.rgb.chunks_exact(3).map(|p| (0.299 * p[0] as f32 + 0.587 * p[1] as f32 + 0.114 * p[2] as f32).round() as u8).collect() }
+    Grey {
+        width: f.width as usize,
+        height: f.height as usize,
+        data: f.rgb.chunks_exact(3).map(|p| (0.299 * p[0] as f32 + 0.587 * p[1] as f32 + 0.114 * p[2] as f32).round() as u8).collect(),
+    }
 }
 
 /// [`overlay_exclusion`] from grey images (those of the first one's size).
@@ -383,12 +412,7 @@ pub const OVERLAY_SAMPLE_FRAMES: usize = 40;
 
 /// The highest value of the map outside `exclude`.
 pub fn plain_max(map: &Map, exclude: Option<&Mask>) -> f32 {
-    map.data
-        .iter()
-        .enumerate()
-        .filter(|(i, _)| !exclude.is_some_and(|e| e.data[*i]))
-        .map(|(_, &v)| v)
-        .fold(0.0f32, f32::max)
+    map.data.iter().enumerate().filter(|(i, _)| !exclude.is_some_and(|e| e.data[*i])).map(|(_, &v)| v).fold(0.0f32, f32::max)
 }
 
 /// The highest 3×3 mean of the map outside `exclude` (a single hot pixel does not count).

@@ -79,7 +79,14 @@ impl Critic {
 
     /// The anomaly probability (0–1) of each pixel of each image (model size), from the images
     /// (planar, unit range) and their reconstructions.
-    pub fn probabilities(&self, xs: &[&[f32]], ys: &[&[f32]], width: usize, height: usize, device: &Device) -> candle_core::Result<Vec<Vec<f32>>> {
+    pub fn probabilities(
+        &self,
+        xs: &[&[f32]],
+        ys: &[&[f32]],
+        width: usize,
+        height: usize,
+        device: &Device,
+    ) -> candle_core::Result<Vec<Vec<f32>>> {
         let input = critic_input(xs, ys, width, height, device)?;
         let p = candle_nn::ops::sigmoid(&self.forward(&input)?)?;
         p.flatten_from(1)?.to_vec2::<f32>()
@@ -140,7 +147,16 @@ pub struct CriticTrainConfig {
 
 impl Default for CriticTrainConfig {
     fn default() -> Self {
-        CriticTrainConfig { lr: 5e-4, batch: 8, budget: Duration::from_secs(600), max_steps: None, clean_share: 0.2, augment: true, trim: 0.0, seed: 1 }
+        CriticTrainConfig {
+            lr: 5e-4,
+            batch: 8,
+            budget: Duration::from_secs(600),
+            max_steps: None,
+            clean_share: 0.2,
+            augment: true,
+            trim: 0.0,
+            seed: 1,
+        }
     }
 }
 
@@ -220,11 +236,8 @@ pub fn train_critic(
     }
     // Held-out check: the same kind of blobs on images the critic never trained on.
     let mut vrng = Rng::new(tc.seed ^ 0x9e37_79b9);
-    let held: Vec<(TrainImage, Vec<f32>)> = val_idx
-        .iter()
-        .enumerate()
-        .map(|(k, &i)| paste_blobs(&images[i], &images[val_idx[(k + 1) % val_idx.len()]], &mut vrng))
-        .collect();
+    let held: Vec<(TrainImage, Vec<f32>)> =
+        val_idx.iter().enumerate().map(|(k, &i)| paste_blobs(&images[i], &images[val_idx[(k + 1) % val_idx.len()]], &mut vrng)).collect();
     let (mut inter, mut total) = (0.0f64, 0.0f64);
     for chunk in held.chunks(16) {
         let xs: Vec<Vec<f32>> = chunk.iter().map(|(i, _)| i.to_unit().collect()).collect();
@@ -261,7 +274,15 @@ pub fn train_critic(
 /// few per cent of the pixels; the Dice term keeps small ones from being ignored). With `trim`
 /// > 0, that share of each image's pixels outside its blobs with the highest cross-entropy
 /// (where the critic sees something it was not given) counts in neither term.
-fn critic_loss(ae: &FastAe, critic: &Critic, batch: &[(TrainImage, Vec<f32>)], w: usize, h: usize, trim: f64, device: &Device) -> candle_core::Result<Tensor> {
+fn critic_loss(
+    ae: &FastAe,
+    critic: &Critic,
+    batch: &[(TrainImage, Vec<f32>)],
+    w: usize,
+    h: usize,
+    trim: f64,
+    device: &Device,
+) -> candle_core::Result<Tensor> {
     let xs: Vec<Vec<f32>> = batch.iter().map(|(i, _)| i.to_unit().collect()).collect();
     let xr: Vec<&[f32]> = xs.iter().map(|v| v.as_slice()).collect();
     let ys = ae.forward_batch(&xr);
@@ -275,7 +296,8 @@ fn critic_loss(ae: &FastAe, critic: &Critic, batch: &[(TrainImage, Vec<f32>)], w
     let p = candle_nn::ops::sigmoid(&z)?.flatten_from(1)?;
     let t = t.flatten_from(1)?;
     let (bce, p) = if trim > 0.0 {
-        let keep = Tensor::from_vec(trim_weights(&bce.flatten_all()?.to_vec1::<f32>()?, &target, w * h, trim), (batch.len(), w * h), device)?;
+        let keep =
+            Tensor::from_vec(trim_weights(&bce.flatten_all()?.to_vec1::<f32>()?, &target, w * h, trim), (batch.len(), w * h), device)?;
         let kept = keep.sum_all()?;
         ((bce.flatten_from(1)? * &keep)?.sum_all()?.div(&kept)?, (p * keep)?)
     } else {
@@ -293,7 +315,8 @@ fn critic_loss(ae: &FastAe, critic: &Critic, batch: &[(TrainImage, Vec<f32>)], w
 fn trim_weights(loss: &[f32], target: &[f32], per_image: usize, trim: f64) -> Vec<f32> {
     let mut keep = vec![1.0f32; loss.len()];
     for (k, (l, t)) in loss.chunks(per_image).zip(target.chunks(per_image)).enumerate() {
-        let mut outside: Vec<(f32, usize)> = l.iter().zip(t).enumerate().filter(|(_, (_, &t))| t < 0.5).map(|(i, (&l, _))| (l, i)).collect();
+        let mut outside: Vec<(f32, usize)> =
+            l.iter().zip(t).enumerate().filter(|(_, (_, &t))| t < 0.5).map(|(i, (&l, _))| (l, i)).collect();
         let n = ((outside.len() as f64 * trim) as usize).min(outside.len());
         if n == 0 {
             continue;
@@ -501,7 +524,8 @@ mod tests {
                     let i = y * w + x;
                     let changed = (0..3).any(|c| out.planar[c * w * h + i] != img.planar[c * w * h + i]);
                     if changed {
-                        let near = (y.saturating_sub(2)..(y + 3).min(h)).any(|yy| (x.saturating_sub(2)..(x + 3).min(w)).any(|xx| mask[yy * w + xx] > 0.0));
+                        let near = (y.saturating_sub(2)..(y + 3).min(h))
+                            .any(|yy| (x.saturating_sub(2)..(x + 3).min(w)).any(|xx| mask[yy * w + xx] > 0.0));
                         assert!(near, "seed {seed}: pixel ({x}, {y}) changed away from the mask");
                     }
                 }
@@ -548,7 +572,8 @@ mod tests {
         // A self-fit puts new autoencoder weights in place: the critic stays (it used to be
         // dropped with the rest of the file when the fitted detector was rebuilt).
         let mut det = det;
-        let ae_only: HashMap<String, Tensor> = det.file.tensors.iter().filter(|(k, _)| !k.starts_with(CRITIC_PREFIX)).map(|(k, v)| (k.clone(), (v * 0.5).unwrap())).collect();
+        let ae_only: HashMap<String, Tensor> =
+            det.file.tensors.iter().filter(|(k, _)| !k.starts_with(CRITIC_PREFIX)).map(|(k, v)| (k.clone(), (v * 0.5).unwrap())).collect();
         det.replace_autoencoder(ae_only).unwrap();
         assert!(det.critic.is_some());
         let kept = Critic::from_tensors(det.file.critic.as_ref().unwrap(), &det.file.tensors, &dev).unwrap();
@@ -560,7 +585,8 @@ mod tests {
         let deep = CriticConfig { filters: vec![4; 7] };
         let dvm = VarMap::new();
         Critic::new(deep.clone(), VarBuilder::from_varmap(&dvm, DType::F32, &dev)).unwrap();
-        let mut tensors: HashMap<String, Tensor> = det.file.tensors.iter().filter(|(k, _)| !k.starts_with(CRITIC_PREFIX)).map(|(k, v)| (k.clone(), v.clone())).collect();
+        let mut tensors: HashMap<String, Tensor> =
+            det.file.tensors.iter().filter(|(k, _)| !k.starts_with(CRITIC_PREFIX)).map(|(k, v)| (k.clone(), v.clone())).collect();
         tensors.extend(dvm.data().lock().unwrap().iter().map(|(k, v)| (format!("{CRITIC_PREFIX}.{k}"), v.as_tensor().clone())));
         let bad = dir.path().join("deep.safetensors");
         save_model(&bad, &ModelFile { config: det.file.config.clone(), detector: None, critic: Some(deep), tensors }, false).unwrap();
@@ -578,11 +604,13 @@ mod tests {
         let vm = VarMap::new();
         let critic = Critic::new(cc.clone(), VarBuilder::from_varmap(&vm, DType::F32, &dev)).unwrap();
         crate::rng::seed_vars(&vm, 5).unwrap();
-        let tensors: HashMap<String, Tensor> = vm.data().lock().unwrap().iter().map(|(k, v)| (format!("{CRITIC_PREFIX}.{k}"), v.as_tensor().clone())).collect();
+        let tensors: HashMap<String, Tensor> =
+            vm.data().lock().unwrap().iter().map(|(k, v)| (format!("{CRITIC_PREFIX}.{k}"), v.as_tensor().clone())).collect();
         let fast = crate::novelty::fast::FastCritic::new(&cc.filters, &tensors, CRITIC_PREFIX).unwrap();
         let mut rng = Rng::new(9);
         let xs: Vec<Vec<f32>> = (0..3).map(|_| (0..3 * w * h).map(|_| rng.f64() as f32).collect()).collect();
-        let ys: Vec<Vec<f32>> = xs.iter().map(|x| x.iter().map(|&v| (v + 0.2 * (rng.f64() as f32 - 0.5)).clamp(0.0, 1.0)).collect()).collect();
+        let ys: Vec<Vec<f32>> =
+            xs.iter().map(|x| x.iter().map(|&v| (v + 0.2 * (rng.f64() as f32 - 0.5)).clamp(0.0, 1.0)).collect()).collect();
         let xr: Vec<&[f32]> = xs.iter().map(|v| v.as_slice()).collect();
         let yr: Vec<&[f32]> = ys.iter().map(|v| v.as_slice()).collect();
         let reference = critic.probabilities(&xr, &yr, w, h, &dev).unwrap();
@@ -615,8 +643,10 @@ mod tests {
         let (ae, tensors) = tiny_autoencoder(&dev);
         let fast = FastAe::new(&ae, &tensors).unwrap();
         let images: Vec<TrainImage> = (0..16).map(|s| textured(32, 32, s)).collect();
-        let tc = CriticTrainConfig { lr: 3e-3, batch: 8, budget: Duration::from_secs(120), max_steps: Some(60), ..CriticTrainConfig::default() };
-        let run = || train_critic(&fast, &CriticConfig { filters: vec![6, 8, 8] }, &images, None, &tc, &dev, &Progress::hidden()).unwrap().1;
+        let tc =
+            CriticTrainConfig { lr: 3e-3, batch: 8, budget: Duration::from_secs(120), max_steps: Some(60), ..CriticTrainConfig::default() };
+        let run =
+            || train_critic(&fast, &CriticConfig { filters: vec![6, 8, 8] }, &images, None, &tc, &dev, &Progress::hidden()).unwrap().1;
         let report = run();
         assert_eq!(report.steps, 60);
         let (first, last) = (report.loss[0], *report.loss.last().unwrap());

@@ -3,10 +3,10 @@
 
 pub mod config;
 pub mod convop;
-pub mod learned_difference;
 pub mod fast;
 pub mod gemm;
 pub mod infer;
+pub mod learned_difference;
 pub mod loss;
 pub mod mask;
 pub mod model;

@@ -9,8 +9,8 @@
 use std::collections::HashMap;
 use std::path::Path;
 
-use candle_core::{DType, Device, Module, Tensor};
 use super::convop;
+use candle_core::{DType, Device, Module, Tensor};
 use candle_nn::{Conv2d, Conv2dConfig, ConvTranspose2d, ConvTranspose2dConfig, Linear, VarBuilder};
 
 use super::config::CriticConfig;
@@ -40,10 +40,7 @@ impl Autoencoder {
             Family::Dense => {
                 let (c, h, w) = config.bottleneck();
                 let flat = c * h * w;
-                Some((
-                    candle_nn::linear(flat, config.latent, vb.pp("latent"))?,
-                    candle_nn::linear(config.latent, flat, vb.pp("expand"))?,
-                ))
+                Some((candle_nn::linear(flat, config.latent, vb.pp("latent"))?, candle_nn::linear(config.latent, flat, vb.pp("expand"))?))
             }
             Family::Conv => None,
         };
@@ -175,8 +172,9 @@ pub fn load_model_bytes(bytes: &[u8], path: &Path, device: &Device) -> Result<Mo
     let err = |reason: String| NoveltyError::Model { path: path.to_owned(), reason };
     let (_, meta) = safetensors::SafeTensors::read_metadata(bytes).map_err(|e| err(format!("not a safetensors file: {e}")))?;
     let meta = meta.metadata().clone().unwrap_or_default();
-    let config: AeConfig = serde_json::from_str(meta.get(CONFIG_KEY).ok_or_else(|| err(format!("no '{CONFIG_KEY}' metadata: not a vip-review model")))?)
-        .map_err(|e| err(format!("bad model config: {e}")))?;
+    let config: AeConfig =
+        serde_json::from_str(meta.get(CONFIG_KEY).ok_or_else(|| err(format!("no '{CONFIG_KEY}' metadata: not a vip-review model")))?)
+            .map_err(|e| err(format!("bad model config: {e}")))?;
     config.validate().map_err(err)?;
     let tensors = candle_core::safetensors::load_buffer(bytes, device).map_err(|e| err(e.to_string()))?;
     let tensors = tensors
@@ -207,7 +205,9 @@ mod tests {
     #[test]
     fn shapes_round_trip_for_both_families() {
         let dev = Device::Cpu;
-        for cfg in [AeConfig { width: 64, height: 32, ..AeConfig::dae_model2() }, AeConfig { width: 32, height: 48, ..AeConfig::cae_model1() }] {
+        for cfg in
+            [AeConfig { width: 64, height: 32, ..AeConfig::dae_model2() }, AeConfig { width: 32, height: 48, ..AeConfig::cae_model1() }]
+        {
             let vm = VarMap::new();
             let ae = Autoencoder::new(cfg.clone(), VarBuilder::from_varmap(&vm, DType::F32, &dev)).unwrap();
             let x = Tensor::rand(0f32, 1f32, (2, 3, cfg.height, cfg.width), &dev).unwrap();
@@ -280,7 +280,14 @@ mod tests {
         assert!(diff < 1e-4, "reconstruction of the cast picture differs by {diff}");
         // Without the standardisation it does not.
         let plain = Autoencoder::new(AeConfig { normalise: false, ..cfg }, VarBuilder::from_varmap(&vm, DType::F32, &dev)).unwrap();
-        let diff = (cast(&plain.forward(&x).unwrap()) - plain.forward(&cast(&x)).unwrap()).unwrap().abs().unwrap().max_all().unwrap().to_scalar::<f32>().unwrap();
+        let diff = (cast(&plain.forward(&x).unwrap()) - plain.forward(&cast(&x)).unwrap())
+            .unwrap()
+            .abs()
+            .unwrap()
+            .max_all()
+            .unwrap()
+            .to_scalar::<f32>()
+            .unwrap();
         assert!(diff > 1e-3, "the plain model follows the cast too ({diff})");
     }
 }

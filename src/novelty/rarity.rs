@@ -104,18 +104,18 @@ impl ColourRarity {
                 }
                 h
             })
-            .reduce(|| vec![0u64; BINS * BINS * BINS], |mut a, b| {
-                a.iter_mut().zip(b).for_each(|(x, y)| *x += y);
-                a
-            });
+            .reduce(
+                || vec![0u64; BINS * BINS * BINS],
+                |mut a, b| {
+                    a.iter_mut().zip(b).for_each(|(x, y)| *x += y);
+                    a
+                },
+            );
         // Each bin's count shared with its neighbours (±1 bin on each axis): from a few dozen
         // frames, normal colours between the ones seen would otherwise read as rare.
         let hist = smooth_bins(&hist);
         let total = hist.iter().sum::<f64>();
-        let table = hist
-            .iter()
-            .map(|&n| ((-((n + 1.0) / total).ln()) as f32 - COMMON_NATS).max(0.0) * UNITS_PER_NAT)
-            .collect();
+        let table = hist.iter().map(|&n| ((-((n + 1.0) / total).ln()) as f32 - COMMON_NATS).max(0.0) * UNITS_PER_NAT).collect();
         Some(ColourRarity { table })
     }
 
@@ -171,7 +171,11 @@ mod tests {
         let m = r.map(&frames[5]);
         let at = |x: usize, y: usize| m.data[y * m.width + x];
         assert!(at(32, 22) > 30.0, "square {}", at(32, 22));
-        let seabed_max = (0..m.height).flat_map(|y| (0..m.width).map(move |x| (x, y))).filter(|&(x, y)| !(22..44).contains(&x) || !(12..34).contains(&y)).map(|(x, y)| at(x, y)).fold(0.0f32, f32::max);
+        let seabed_max = (0..m.height)
+            .flat_map(|y| (0..m.width).map(move |x| (x, y)))
+            .filter(|&(x, y)| !(22..44).contains(&x) || !(12..34).contains(&y))
+            .map(|(x, y)| at(x, y))
+            .fold(0.0f32, f32::max);
         assert_eq!(seabed_max, 0.0, "the seabed is common");
         // In a frame without it, nothing is rare; adding keeps the map's size and caps at 255.
         let mut d = Map { width: 64, height: 48, data: vec![250.0; 64 * 48] };

@@ -227,9 +227,18 @@ pub fn train(
 
 /// Validation loss, reconstructions from the fast path (the same outputs as the candle model,
 /// several times faster: validation would otherwise take a good part of a short fit's budget).
-fn validate(vm: &VarMap, config: &AeConfig, loss: &mut Loss, images: &[TrainImage], idx: &[usize], tc: &TrainConfig, device: &Device) -> Result<f64, NoveltyError> {
+fn validate(
+    vm: &VarMap,
+    config: &AeConfig,
+    loss: &mut Loss,
+    images: &[TrainImage],
+    idx: &[usize],
+    tc: &TrainConfig,
+    device: &Device,
+) -> Result<f64, NoveltyError> {
     let c = |e: candle_core::Error| NoveltyError::Candle(e.to_string());
-    let tensors: std::collections::HashMap<String, Tensor> = vm.data().lock().expect("varmap").iter().map(|(k, v)| (k.clone(), v.as_tensor().clone())).collect();
+    let tensors: std::collections::HashMap<String, Tensor> =
+        vm.data().lock().expect("varmap").iter().map(|(k, v)| (k.clone(), v.as_tensor().clone())).collect();
     let fast = FastAe::new(config, &tensors)?;
     let mut sum = 0.0;
     let mut n = 0;

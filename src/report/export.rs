@@ -170,7 +170,12 @@ pub fn occurrences_csv(data: &ReportData) -> String {
             csv_field(&class),
             csv_field(&format!("{remarks}{prob}")),
             csv_field(&format!("{}/best.png|{}/frame.jpg", r.folder, r.folder)),
-            csv_field(&format!("{} at {} (frame {})", o.video, format_hms(r.best_view_time_s.unwrap_or(r.start_s), 3), r.best_view_frame.unwrap_or(r.first_frame))),
+            csv_field(&format!(
+                "{} at {} (frame {})",
+                o.video,
+                format_hms(r.best_view_time_s.unwrap_or(r.start_s), 3),
+                r.best_view_frame.unwrap_or(r.first_frame)
+            )),
         );
     }
     s

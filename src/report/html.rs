@@ -161,7 +161,8 @@ impl ReportData {
     pub fn load(store: &ReportStore, out: &Path) -> Result<Self, ReportError> {
         let run = store.runs()?.pop().unwrap_or_default();
         let videos_rows = store.videos()?;
-        let starts: BTreeMap<i64, Option<f64>> = videos_rows.iter().map(|v| (v.id, v.start_utc.as_deref().and_then(|t| parse_iso8601(t).ok()))).collect();
+        let starts: BTreeMap<i64, Option<f64>> =
+            videos_rows.iter().map(|v| (v.id, v.start_utc.as_deref().and_then(|t| parse_iso8601(t).ok()))).collect();
         let paths: BTreeMap<i64, String> = videos_rows.iter().map(|v| (v.id, v.path.clone())).collect();
         let mut objects = Vec::new();
         for row in store.objects()? {
@@ -206,14 +207,22 @@ impl ReportData {
         }
         let classes = classes
             .into_iter()
-            .map(|(name, (objects, new, spans))| ClassCount { name, objects, new, max_n: spans.into_values().map(max_overlap).max().unwrap_or(0) })
+            .map(|(name, (objects, new, spans))| ClassCount {
+                name,
+                objects,
+                new,
+                max_n: spans.into_values().map(max_overlap).max().unwrap_or(0),
+            })
             .collect();
         let mut videos = Vec::new();
         for v in videos_rows {
             let frames = store.frames(v.id)?;
             let mine: Vec<&ObjectView> = objects.iter().filter(|o| o.row.video_id == v.id).collect();
             let stem = Path::new(&v.path).file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
-            let slug: String = format!("{}-{stem}", v.id).chars().map(|c| if c.is_ascii_alphanumeric() || c == '-' || c == '_' { c } else { '_' }).collect();
+            let slug: String = format!("{}-{stem}", v.id)
+                .chars()
+                .map(|c| if c.is_ascii_alphanumeric() || c == '-' || c == '_' { c } else { '_' })
+                .collect();
             videos.push(VideoView {
                 name: file_name(&v.path),
                 slug,
@@ -268,8 +277,16 @@ fn timeline(v: &VideoRow, frames: &[FrameRow], objects: &[&ObjectView]) -> Optio
             *b = Some(b.map_or(s, |v| v.max(s)));
         }
     }
-    let points = bins.iter().enumerate().filter_map(|(i, s)| s.map(|s| format!("{i},{:.1}", TL_PLOT - s / max * (TL_PLOT - 4.0)))).collect::<Vec<_>>().join(" ");
-    let step = [1.0, 2.0, 5.0, 10.0, 15.0, 30.0, 60.0, 120.0, 300.0, 600.0, 900.0, 1800.0, 3600.0, 7200.0, 14400.0].into_iter().find(|s| end / s <= 10.0).unwrap_or(28800.0);
+    let points = bins
+        .iter()
+        .enumerate()
+        .filter_map(|(i, s)| s.map(|s| format!("{i},{:.1}", TL_PLOT - s / max * (TL_PLOT - 4.0))))
+        .collect::<Vec<_>>()
+        .join(" ");
+    let step = [1.0, 2.0, 5.0, 10.0, 15.0, 30.0, 60.0, 120.0, 300.0, 600.0, 900.0, 1800.0, 3600.0, 7200.0, 14400.0]
+        .into_iter()
+        .find(|s| end / s <= 10.0)
+        .unwrap_or(28800.0);
     let ticks = (0..).map(|k| k as f64 * step).take_while(|t| *t <= end).map(|t| Tick { x: x(t), label: format_hms(t, 0) }).collect();
     // Object markers in lanes, so that overlapping objects stay clickable.
     let mut lanes: Vec<f64> = Vec::new();
@@ -288,7 +305,13 @@ fn timeline(v: &VideoRow, frames: &[FrameRow], objects: &[&ObjectView]) -> Optio
                 y: TL_PLOT + 6.0 + (lane % 4) as f64 * 8.0,
                 id: o.row.id,
                 href: format!("{}/index.html", o.row.folder),
-                title: format!("{} {} at {} (frame {})", o.label, o.row.class.as_deref().unwrap_or("unclassified"), o.start_hms, o.row.first_frame),
+                title: format!(
+                    "{} {} at {} (frame {})",
+                    o.label,
+                    o.row.class.as_deref().unwrap_or("unclassified"),
+                    o.start_hms,
+                    o.row.first_frame
+                ),
                 is_new: o.row.is_new == Some(true),
             }
         })
@@ -306,7 +329,11 @@ fn map(v: &VideoRow, nav: &[NavRow], objects: &[&ObjectView]) -> Option<MapView>
     if nav.len() < 2 && placed.is_empty() {
         return None;
     }
-    let pts: Vec<(f64, f64)> = nav.iter().map(|n| (n.latitude, n.longitude)).chain(placed.iter().map(|o| (o.row.latitude.unwrap(), o.row.longitude.unwrap()))).collect();
+    let pts: Vec<(f64, f64)> = nav
+        .iter()
+        .map(|n| (n.latitude, n.longitude))
+        .chain(placed.iter().map(|o| (o.row.latitude.unwrap(), o.row.longitude.unwrap())))
+        .collect();
     let lat0 = pts.iter().map(|p| p.0).sum::<f64>() / pts.len() as f64;
     let (mx, my) = (111_320.0 * lat0.to_radians().cos(), 110_540.0);
     let xs = pts.iter().map(|p| p.1 * mx);
@@ -321,7 +348,8 @@ fn map(v: &VideoRow, nav: &[NavRow], objects: &[&ObjectView]) -> Option<MapView>
     let (ox, oy) = ((MAP_WIDTH - span_x * scale) / 2.0, (height - span_y * scale) / 2.0);
     let at = |lat: f64, lon: f64| (ox + (lon * mx - x_min) * scale, oy + (-lat * my - y_min) * scale);
     let step = nav.len().div_ceil(2000).max(1);
-    let path = nav.iter().step_by(step).map(|n| at(n.latitude, n.longitude)).map(|(x, y)| format!("{x:.1},{y:.1}")).collect::<Vec<_>>().join(" ");
+    let path =
+        nav.iter().step_by(step).map(|n| at(n.latitude, n.longitude)).map(|(x, y)| format!("{x:.1},{y:.1}")).collect::<Vec<_>>().join(" ");
     let dots = placed
         .iter()
         .map(|o| {
@@ -337,9 +365,21 @@ fn map(v: &VideoRow, nav: &[NavRow], objects: &[&ObjectView]) -> Option<MapView>
             }
         })
         .collect();
-    let metres = [1.0, 2.0, 5.0, 10.0, 20.0, 50.0, 100.0, 200.0, 500.0, 1000.0, 2000.0, 5000.0, 10_000.0, 20_000.0, 50_000.0].into_iter().rev().find(|m| m * scale <= MAP_WIDTH / 4.0).unwrap_or(1.0);
+    let metres = [1.0, 2.0, 5.0, 10.0, 20.0, 50.0, 100.0, 200.0, 500.0, 1000.0, 2000.0, 5000.0, 10_000.0, 20_000.0, 50_000.0]
+        .into_iter()
+        .rev()
+        .find(|m| m * scale <= MAP_WIDTH / 4.0)
+        .unwrap_or(1.0);
     let label = |m: f64| if m >= 1000.0 { format!("{:.0} km", m / 1000.0) } else { format!("{m:.0} m") };
-    Some(MapView { width: MAP_WIDTH, height, path, dots, scale_px: metres * scale, scale_label: label(metres), span_label: format!("{} × {}", label(span_x.round()), label(span_y.round())) })
+    Some(MapView {
+        width: MAP_WIDTH,
+        height,
+        path,
+        dots,
+        scale_px: metres * scale,
+        scale_label: label(metres),
+        span_label: format!("{} × {}", label(span_x.round()), label(span_y.round())),
+    })
 }
 
 const INDEX: &str = include_str!("../../templates/index.html");

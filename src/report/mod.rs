@@ -95,10 +95,34 @@ pub struct ReportSink {
 
 impl ReportSink {
     /// A new report database in `out` (replacing a previous one) with this run's record.
-    pub fn create(out: &Path, parameters: &serde_json::Value, models: &serde_json::Value, ingest: IngestOptions, nav: NavChoice, inputs: usize, with_scores: bool) -> Result<Self, ReportError> {
+    pub fn create(
+        out: &Path,
+        parameters: &serde_json::Value,
+        models: &serde_json::Value,
+        ingest: IngestOptions,
+        nav: NavChoice,
+        inputs: usize,
+        with_scores: bool,
+    ) -> Result<Self, ReportError> {
         let store = ReportStore::create(&out.join(DB_NAME))?;
-        let run = store.begin_run(&format!("vip-review {}", env!("CARGO_PKG_VERSION")), &now_iso8601(), &parameters.to_string(), &models.to_string())?;
-        Ok(ReportSink { out: out.to_owned(), next_id: store.next_object_id()?, store, run, ingest, nav, inputs, seen: 0, with_scores, current: None })
+        let run = store.begin_run(
+            &format!("vip-review {}", env!("CARGO_PKG_VERSION")),
+            &now_iso8601(),
+            &parameters.to_string(),
+            &models.to_string(),
+        )?;
+        Ok(ReportSink {
+            out: out.to_owned(),
+            next_id: store.next_object_id()?,
+            store,
+            run,
+            ingest,
+            nav,
+            inputs,
+            seen: 0,
+            with_scores,
+            current: None,
+        })
     }
 
     /// The pages after an input that is not the last (the last is rendered by `finish`).
@@ -168,7 +192,17 @@ impl Sink for ReportSink {
         };
         row.id = self.store.add_video(&row).map_err(ReportError::from)?;
         if let Ok(n) = &nav {
-            let rows: Vec<NavRow> = n.samples.iter().map(|s| NavRow { time_s: s.t, latitude: s.latitude, longitude: s.longitude, depth_m: s.depth_m, heading_deg: s.heading_deg }).collect();
+            let rows: Vec<NavRow> = n
+                .samples
+                .iter()
+                .map(|s| NavRow {
+                    time_s: s.t,
+                    latitude: s.latitude,
+                    longitude: s.longitude,
+                    depth_m: s.depth_m,
+                    heading_deg: s.heading_deg,
+                })
+                .collect();
             self.store.add_navigation(row.id, &rows).map_err(ReportError::from)?;
         }
         self.current = Some(Current { row, path: video.to_owned(), nav, hasher, views: Vec::new() });
@@ -179,7 +213,13 @@ impl Sink for ReportSink {
         let Some(cur) = &self.current else { return Ok(()) };
         let rows: Vec<FrameRow> = scored
             .iter()
-            .map(|s| FrameRow { frame_index: s.index as i64, time_s: s.time_s, score: Some(s.score as f64).filter(|v| self.with_scores && v.is_finite()), anomalous: s.anomalous, boxes: s.boxes.len() as i64 })
+            .map(|s| FrameRow {
+                frame_index: s.index as i64,
+                time_s: s.time_s,
+                score: Some(s.score as f64).filter(|v| self.with_scores && v.is_finite()),
+                anomalous: s.anomalous,
+                boxes: s.boxes.len() as i64,
+            })
             .collect();
         self.store.add_frames(cur.row.id, &rows).map_err(ReportError::from)?;
         Ok(())
@@ -197,12 +237,20 @@ impl Sink for ReportSink {
             let name = format!("crop-{i:02}.png");
             let p = folder.join(&name);
             image::save_buffer(&p, &c.rgb, CROP_SIZE as u32, CROP_SIZE as u32, image::ColorType::Rgb8).map_err(image_err(&p))?;
-            crops.push(CropRow { idx: i as i64, frame_index: c.frame_index as i64, time_s: c.time_s, partial: c.partial, file: format!("{folder_rel}/{name}") });
+            crops.push(CropRow {
+                idx: i as i64,
+                frame_index: c.frame_index as i64,
+                time_s: c.time_s,
+                partial: c.partial,
+                file: format!("{folder_rel}/{name}"),
+            });
         }
-        let best = decision.map(|d| d.best_view).filter(|&b| b < track.crops.len()).or((!track.crops.is_empty()).then(|| track.crops.len() / 2));
+        let best =
+            decision.map(|d| d.best_view).filter(|&b| b < track.crops.len()).or((!track.crops.is_empty()).then(|| track.crops.len() / 2));
         if let Some(b) = best {
             let p = folder.join("best.png");
-            image::save_buffer(&p, &track.crops[b].rgb, CROP_SIZE as u32, CROP_SIZE as u32, image::ColorType::Rgb8).map_err(image_err(&p))?;
+            image::save_buffer(&p, &track.crops[b].rgb, CROP_SIZE as u32, CROP_SIZE as u32, image::ColorType::Rgb8)
+                .map_err(image_err(&p))?;
         }
         if !track.crops.is_empty() {
             let n = track.crops.len();
@@ -257,14 +305,33 @@ impl Sink for ReportSink {
             position_note: fix.as_ref().err().cloned(),
             folder: folder_rel,
         };
-        let detections: Vec<DetectionRow> =
-            track.boxes.iter().map(|b| DetectionRow { frame_index: b.frame_index as i64, time_s: b.time_s, x0: b.x0, y0: b.y0, x1: b.x1, y1: b.y1, score: b.score as f64 }).collect();
+        let detections: Vec<DetectionRow> = track
+            .boxes
+            .iter()
+            .map(|b| DetectionRow {
+                frame_index: b.frame_index as i64,
+                time_s: b.time_s,
+                x0: b.x0,
+                y0: b.y0,
+                x1: b.x1,
+                y1: b.y1,
+                score: b.score as f64,
+            })
+            .collect();
         let steps: Vec<StepRow> = decision
             .map(|d| {
                 d.trace
                     .iter()
                     .enumerate()
-                    .map(|(i, s)| StepRow { step: i as i64, crop: s.crop as i64, class: s.class.clone(), probability: s.probability, confidence: s.confidence, entropy: s.entropy, action: s.action.as_str().to_string() })
+                    .map(|(i, s)| StepRow {
+                        step: i as i64,
+                        crop: s.crop as i64,
+                        class: s.class.clone(),
+                        probability: s.probability,
+                        confidence: s.confidence,
+                        entropy: s.entropy,
+                        action: s.action.as_str().to_string(),
+                    })
                     .collect()
             })
             .unwrap_or_default();
@@ -277,7 +344,9 @@ impl Sink for ReportSink {
     /// Records the end of the run (its status, the class library's names) and renders.
     fn finish(&mut self, error: Option<&str>, classes: &[String]) -> Result<(), SinkError> {
         self.store.set_classes(self.run, classes).map_err(ReportError::from)?;
-        self.store.finish_run(self.run, &now_iso8601(), if error.is_some() { "failed" } else { "finished" }, error).map_err(ReportError::from)?;
+        self.store
+            .finish_run(self.run, &now_iso8601(), if error.is_some() { "failed" } else { "finished" }, error)
+            .map_err(ReportError::from)?;
         Ok(render(&self.out, &self.store)?)
     }
 
@@ -286,7 +355,13 @@ impl Sink for ReportSink {
             Some(c) => c,
             None => {
                 // The input could not be opened: recorded as a failed video.
-                let row = VideoRow { run_id: self.run, path: summary.path.display().to_string(), status: "failed".into(), error: summary.error.clone(), ..Default::default() };
+                let row = VideoRow {
+                    run_id: self.run,
+                    path: summary.path.display().to_string(),
+                    status: "failed".into(),
+                    error: summary.error.clone(),
+                    ..Default::default()
+                };
                 self.store.add_video(&row).map_err(ReportError::from)?;
                 self.seen += 1;
                 return self.render_between_inputs();
@@ -386,12 +461,43 @@ mod tests {
         let dir = tempfile::tempdir().unwrap();
         let store = ReportStore::create(&dir.path().join(DB_NAME)).unwrap();
         let run = store.begin_run("vip-review test", "2026-12-15T00:00:00Z", "{}", "[]").unwrap();
-        let v = VideoRow { run_id: run, path: "dive.mp4".into(), status: "done".into(), fps: Some(25.0), duration_s: Some(10.0), start_utc: Some("2026-06-01T08:00:00.000Z".into()), ..Default::default() };
+        let v = VideoRow {
+            run_id: run,
+            path: "dive.mp4".into(),
+            status: "done".into(),
+            fps: Some(25.0),
+            duration_s: Some(10.0),
+            start_utc: Some("2026-06-01T08:00:00.000Z".into()),
+            ..Default::default()
+        };
         let vid = store.add_video(&v).unwrap();
         let evil = "<img src=x onerror=alert(1)>, \"Asterias\"";
-        let o = ObjectRow { id: 1, video_id: vid, track: 1, first_frame: 25, last_frame: 50, start_s: 1.0, end_s: 2.0, class: Some(evil.into()), is_new: Some(false), probability: Some(0.8), best_view_frame: Some(30), best_view_time_s: Some(1.2), folder: object_folder(1), ..Default::default() };
-        let step = StepRow { step: 0, crop: 0, class: evil.into(), probability: 0.8, confidence: 1.0, entropy: 0.2, action: "known".into() };
-        store.add_object(&o, &[DetectionRow { frame_index: 30, time_s: 1.2, x0: 1.0, y0: 2.0, x1: 10.0, y1: 12.0, score: 80.0 }], &[], &[step]).unwrap();
+        let o = ObjectRow {
+            id: 1,
+            video_id: vid,
+            track: 1,
+            first_frame: 25,
+            last_frame: 50,
+            start_s: 1.0,
+            end_s: 2.0,
+            class: Some(evil.into()),
+            is_new: Some(false),
+            probability: Some(0.8),
+            best_view_frame: Some(30),
+            best_view_time_s: Some(1.2),
+            folder: object_folder(1),
+            ..Default::default()
+        };
+        let step =
+            StepRow { step: 0, crop: 0, class: evil.into(), probability: 0.8, confidence: 1.0, entropy: 0.2, action: "known".into() };
+        store
+            .add_object(
+                &o,
+                &[DetectionRow { frame_index: 30, time_s: 1.2, x0: 1.0, y0: 2.0, x1: 10.0, y1: 12.0, score: 80.0 }],
+                &[],
+                &[step],
+            )
+            .unwrap();
         store.set_classes(run, &[evil.into()]).unwrap();
         store.finish_run(run, "2026-12-15T00:01:00Z", "finished", None).unwrap();
         render(dir.path(), &store).unwrap();
@@ -415,11 +521,51 @@ mod tests {
         let dir = tempfile::tempdir().unwrap();
         let store = ReportStore::create(&dir.path().join(DB_NAME)).unwrap();
         let run = store.begin_run("vip-review test", "2026-12-16T00:00:00Z", "{}", "[]").unwrap();
-        let vid = store.add_video(&VideoRow { run_id: run, path: "dive.mp4".into(), status: "done".into(), fps: Some(25.0), duration_s: Some(60.0), ..Default::default() }).unwrap();
+        let vid = store
+            .add_video(&VideoRow {
+                run_id: run,
+                path: "dive.mp4".into(),
+                status: "done".into(),
+                fps: Some(25.0),
+                duration_s: Some(60.0),
+                ..Default::default()
+            })
+            .unwrap();
         for (id, boxes, action) in [(1i64, 3usize, "known"), (2, 7, "new")] {
-            let o = ObjectRow { id, video_id: vid, track: id, first_frame: 25 * id, last_frame: 25 * id + 50, start_s: id as f64, end_s: id as f64 + 2.0, class: Some(format!("kind-{id}")), is_new: Some(action == "new"), best_view_frame: Some(25 * id + 5), folder: object_folder(id), ..Default::default() };
-            let dets: Vec<DetectionRow> = (0..boxes).map(|k| DetectionRow { frame_index: 25 * id + 5 * k as i64, time_s: id as f64 + 0.2 * k as f64, x0: 10.0 * id as f64, y0: 2.0, x1: 40.0, y1: 30.0, score: 50.0 }).collect();
-            let step = StepRow { step: 0, crop: 0, class: format!("kind-{id}"), probability: 0.5, confidence: 1.0, entropy: 0.3, action: action.into() };
+            let o = ObjectRow {
+                id,
+                video_id: vid,
+                track: id,
+                first_frame: 25 * id,
+                last_frame: 25 * id + 50,
+                start_s: id as f64,
+                end_s: id as f64 + 2.0,
+                class: Some(format!("kind-{id}")),
+                is_new: Some(action == "new"),
+                best_view_frame: Some(25 * id + 5),
+                folder: object_folder(id),
+                ..Default::default()
+            };
+            let dets: Vec<DetectionRow> = (0..boxes)
+                .map(|k| DetectionRow {
+                    frame_index: 25 * id + 5 * k as i64,
+                    time_s: id as f64 + 0.2 * k as f64,
+                    x0: 10.0 * id as f64,
+                    y0: 2.0,
+                    x1: 40.0,
+                    y1: 30.0,
+                    score: 50.0,
+                })
+                .collect();
+            let step = StepRow {
+                step: 0,
+                crop: 0,
+                class: format!("kind-{id}"),
+                probability: 0.5,
+                confidence: 1.0,
+                entropy: 0.3,
+                action: action.into(),
+            };
             store.add_object(&o, &dets, &[], &[step]).unwrap();
         }
         store.finish_run(run, "2026-12-16T00:01:00Z", "finished", None).unwrap();

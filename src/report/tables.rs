@@ -59,7 +59,11 @@ impl CsvTables {
         Ok(CsvTables {
             with_scores,
             frames: Table::create(dir, "frames.csv", &["video", "frame_index", "time_s", "score", "anomalous", "boxes"])?,
-            detections: Table::create(dir, "detections.csv", &["video", "frame_index", "time_s", "x0", "y0", "x1", "y1", "max_error", "mean_error", "area_model_px"])?,
+            detections: Table::create(
+                dir,
+                "detections.csv",
+                &["video", "frame_index", "time_s", "x0", "y0", "x1", "y1", "max_error", "mean_error", "area_model_px"],
+            )?,
             tracks: Table::create(dir, "tracks.csv", &["video", "object", "frame_index", "time_s", "x0", "y0", "x1", "y1", "score"])?,
         })
     }
@@ -70,13 +74,31 @@ impl Sink for CsvTables {
         let v = video.display().to_string();
         for s in scored {
             let score = if self.with_scores { format!("{:.2}", s.score) } else { String::new() };
-            self.frames.row([v.clone(), s.index.to_string(), format!("{:.6}", s.time_s), score, (s.anomalous as u8).to_string(), s.boxes.len().to_string()])?;
+            self.frames.row([
+                v.clone(),
+                s.index.to_string(),
+                format!("{:.6}", s.time_s),
+                score,
+                (s.anomalous as u8).to_string(),
+                s.boxes.len().to_string(),
+            ])?;
         }
         self.frames.flush()?;
         for s in scored {
             for b in &s.boxes {
                 let (i, t) = (s.index.to_string(), format!("{:.6}", s.time_s));
-                let fields = [v.clone(), i, t, b.x0.to_string(), b.y0.to_string(), b.x1.to_string(), b.y1.to_string(), format!("{:.1}", b.max_error), format!("{:.1}", b.mean_error), b.area.to_string()];
+                let fields = [
+                    v.clone(),
+                    i,
+                    t,
+                    b.x0.to_string(),
+                    b.y0.to_string(),
+                    b.x1.to_string(),
+                    b.y1.to_string(),
+                    format!("{:.1}", b.max_error),
+                    format!("{:.1}", b.mean_error),
+                    b.area.to_string(),
+                ];
                 self.detections.row(fields)?;
             }
         }
@@ -86,7 +108,17 @@ impl Sink for CsvTables {
     fn object(&mut self, video: &Path, track: &Track, _: Option<&Decision>) -> Result<(), SinkError> {
         let v = video.display().to_string();
         for b in &track.boxes {
-            let fields = [v.clone(), track.id.to_string(), b.frame_index.to_string(), format!("{:.6}", b.time_s), format!("{:.0}", b.x0), format!("{:.0}", b.y0), format!("{:.0}", b.x1), format!("{:.0}", b.y1), format!("{:.1}", b.score)];
+            let fields = [
+                v.clone(),
+                track.id.to_string(),
+                b.frame_index.to_string(),
+                format!("{:.6}", b.time_s),
+                format!("{:.0}", b.x0),
+                format!("{:.0}", b.y0),
+                format!("{:.0}", b.x1),
+                format!("{:.0}", b.y1),
+                format!("{:.1}", b.score),
+            ];
             self.tracks.row(fields)?;
         }
         Ok(self.tracks.flush()?)

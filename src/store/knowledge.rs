@@ -69,7 +69,12 @@ impl KnowledgeStore {
 
     pub fn set_meta(&self, key: &str, value: &str) -> Result<(), StoreError> {
         self.rt
-            .block_on(sqlx::query("INSERT INTO meta(key, value) VALUES (?, ?) ON CONFLICT(key) DO UPDATE SET value = excluded.value").bind(key).bind(value).execute(&self.pool))
+            .block_on(
+                sqlx::query("INSERT INTO meta(key, value) VALUES (?, ?) ON CONFLICT(key) DO UPDATE SET value = excluded.value")
+                    .bind(key)
+                    .bind(value)
+                    .execute(&self.pool),
+            )
             .map(|_| ())
             .map_err(|e| self.err(e))
     }
@@ -125,7 +130,14 @@ impl KnowledgeStore {
     /// Adds a class named `{prefix}-NNNN` with the next free number, with its crops, in one
     /// write transaction (so that reviews sharing the library at the same time never take the
     /// same name); returns its id and name.
-    pub fn add_numbered_class(&self, prefix: &str, created_at: &str, first_video: Option<&str>, first_time_s: Option<f64>, crops: &[StoredCrop]) -> Result<(i64, String), StoreError> {
+    pub fn add_numbered_class(
+        &self,
+        prefix: &str,
+        created_at: &str,
+        first_video: Option<&str>,
+        first_time_s: Option<f64>,
+        crops: &[StoredCrop],
+    ) -> Result<(i64, String), StoreError> {
         self.rt.block_on(async {
             let mut tx = self.pool.begin_with("BEGIN IMMEDIATE").await.map_err(|e| self.err(e))?;
             let mut next: u64 = sqlx::query("SELECT value FROM meta WHERE key = 'next_number'")
@@ -137,20 +149,26 @@ impl KnowledgeStore {
             let name = loop {
                 let name = format!("{prefix}-{next:04}");
                 next += 1;
-                let taken = sqlx::query("SELECT 1 FROM classes WHERE name = ?").bind(&name).fetch_optional(&mut *tx).await.map_err(|e| self.err(e))?;
+                let taken = sqlx::query("SELECT 1 FROM classes WHERE name = ?")
+                    .bind(&name)
+                    .fetch_optional(&mut *tx)
+                    .await
+                    .map_err(|e| self.err(e))?;
                 if taken.is_none() {
                     break name;
                 }
             };
-            let id: i64 = sqlx::query("INSERT INTO classes(name, created_at, first_video, first_time_s, objects) VALUES (?, ?, ?, ?, 1) RETURNING id")
-                .bind(&name)
-                .bind(created_at)
-                .bind(first_video)
-                .bind(first_time_s)
-                .fetch_one(&mut *tx)
-                .await
-                .map_err(|e| self.err(e))?
-                .get(0);
+            let id: i64 = sqlx::query(
+                "INSERT INTO classes(name, created_at, first_video, first_time_s, objects) VALUES (?, ?, ?, ?, 1) RETURNING id",
+            )
+            .bind(&name)
+            .bind(created_at)
+            .bind(first_video)
+            .bind(first_time_s)
+            .fetch_one(&mut *tx)
+            .await
+            .map_err(|e| self.err(e))?
+            .get(0);
             for c in crops {
                 insert_crop(&mut tx, id, c).await.map_err(|e| self.err(e))?;
             }
@@ -168,7 +186,11 @@ impl KnowledgeStore {
     pub fn add_object(&self, class_id: i64, crops: &[StoredCrop]) -> Result<(), StoreError> {
         self.rt.block_on(async {
             let mut tx = self.pool.begin_with("BEGIN IMMEDIATE").await.map_err(|e| self.err(e))?;
-            sqlx::query("UPDATE classes SET objects = objects + 1 WHERE id = ?").bind(class_id).execute(&mut *tx).await.map_err(|e| self.err(e))?;
+            sqlx::query("UPDATE classes SET objects = objects + 1 WHERE id = ?")
+                .bind(class_id)
+                .execute(&mut *tx)
+                .await
+                .map_err(|e| self.err(e))?;
             for c in crops {
                 insert_crop(&mut tx, class_id, c).await.map_err(|e| self.err(e))?;
             }
@@ -182,7 +204,10 @@ impl KnowledgeStore {
         match done {
             Ok(r) if r.rows_affected() == 1 => Ok(()),
             Ok(_) => Err(StoreError::Invalid { path: self.path.clone(), reason: format!("no class named '{from}'") }),
-            Err(e) if e.to_string().contains("UNIQUE") => Err(StoreError::Invalid { path: self.path.clone(), reason: format!("a class named '{to}' exists already (merge them instead)") }),
+            Err(e) if e.to_string().contains("UNIQUE") => Err(StoreError::Invalid {
+                path: self.path.clone(),
+                reason: format!("a class named '{to}' exists already (merge them instead)"),
+            }),
             Err(e) => Err(self.err(e)),
         }
     }
@@ -198,12 +223,25 @@ impl KnowledgeStore {
             let a = id(from).fetch_optional(&mut *tx).await.map_err(|e| self.err(e))?;
             let b = id(into).fetch_optional(&mut *tx).await.map_err(|e| self.err(e))?;
             let (Some(a), Some(b)) = (a, b) else {
-                return Err(StoreError::Invalid { path: self.path.clone(), reason: format!("both classes must exist: '{from}', '{into}'") });
+                return Err(StoreError::Invalid {
+                    path: self.path.clone(),
+                    reason: format!("both classes must exist: '{from}', '{into}'"),
+                });
             };
             let (ida, objects_a): (i64, i64) = (a.get(0), a.get(1));
             let idb: i64 = b.get(0);
-            sqlx::query("UPDATE crops SET class_id = ? WHERE class_id = ?").bind(idb).bind(ida).execute(&mut *tx).await.map_err(|e| self.err(e))?;
-            sqlx::query("UPDATE classes SET objects = objects + ? WHERE id = ?").bind(objects_a).bind(idb).execute(&mut *tx).await.map_err(|e| self.err(e))?;
+            sqlx::query("UPDATE crops SET class_id = ? WHERE class_id = ?")
+                .bind(idb)
+                .bind(ida)
+                .execute(&mut *tx)
+                .await
+                .map_err(|e| self.err(e))?;
+            sqlx::query("UPDATE classes SET objects = objects + ? WHERE id = ?")
+                .bind(objects_a)
+                .bind(idb)
+                .execute(&mut *tx)
+                .await
+                .map_err(|e| self.err(e))?;
             sqlx::query("DELETE FROM classes WHERE id = ?").bind(ida).execute(&mut *tx).await.map_err(|e| self.err(e))?;
             tx.commit().await.map_err(|e| self.err(e))
         })
@@ -213,11 +251,20 @@ impl KnowledgeStore {
     pub fn delete(&self, name: &str) -> Result<u64, StoreError> {
         self.rt.block_on(async {
             let mut tx = self.pool.begin_with("BEGIN IMMEDIATE").await.map_err(|e| self.err(e))?;
-            let id: Option<i64> = sqlx::query_scalar("SELECT id FROM classes WHERE name = ?").bind(name).fetch_optional(&mut *tx).await.map_err(|e| self.err(e))?;
+            let id: Option<i64> = sqlx::query_scalar("SELECT id FROM classes WHERE name = ?")
+                .bind(name)
+                .fetch_optional(&mut *tx)
+                .await
+                .map_err(|e| self.err(e))?;
             let Some(id) = id else {
                 return Err(StoreError::Invalid { path: self.path.clone(), reason: format!("no class named '{name}'") });
             };
-            let crops = sqlx::query("DELETE FROM crops WHERE class_id = ?").bind(id).execute(&mut *tx).await.map_err(|e| self.err(e))?.rows_affected();
+            let crops = sqlx::query("DELETE FROM crops WHERE class_id = ?")
+                .bind(id)
+                .execute(&mut *tx)
+                .await
+                .map_err(|e| self.err(e))?
+                .rows_affected();
             sqlx::query("DELETE FROM classes WHERE id = ?").bind(id).execute(&mut *tx).await.map_err(|e| self.err(e))?;
             tx.commit().await.map_err(|e| self.err(e))?;
             Ok(crops)
@@ -235,13 +282,20 @@ impl KnowledgeStore {
                 let id: i64 = r.get(0);
                 let rgb: Vec<u8> = r.get(1);
                 let bytes: Vec<u8> = f(&rgb, box_size_at(r, 2)).iter().flat_map(|v| v.to_le_bytes()).collect();
-                sqlx::query("UPDATE crops SET features = ? WHERE id = ?").bind(bytes).bind(id).execute(&mut *tx).await.map_err(|e| self.err(e))?;
+                sqlx::query("UPDATE crops SET features = ? WHERE id = ?")
+                    .bind(bytes)
+                    .bind(id)
+                    .execute(&mut *tx)
+                    .await
+                    .map_err(|e| self.err(e))?;
             }
-            sqlx::query("INSERT INTO meta(key, value) VALUES ('features_version', ?) ON CONFLICT(key) DO UPDATE SET value = excluded.value")
-                .bind(version)
-                .execute(&mut *tx)
-                .await
-                .map_err(|e| self.err(e))?;
+            sqlx::query(
+                "INSERT INTO meta(key, value) VALUES ('features_version', ?) ON CONFLICT(key) DO UPDATE SET value = excluded.value",
+            )
+            .bind(version)
+            .execute(&mut *tx)
+            .await
+            .map_err(|e| self.err(e))?;
             tx.commit().await.map_err(|e| self.err(e))?;
             Ok(rows.len())
         })
@@ -286,7 +340,17 @@ mod tests {
     use super::*;
 
     fn crop(key: &str, v: u8) -> StoredCrop {
-        StoredCrop { object_key: key.into(), width: 2, height: 1, rgb: vec![v; 6], features: vec![v as f64, -1.5], video: Some("a.mp4".into()), frame_index: Some(3), time_s: Some(0.6), box_size: Some([0.1, 0.2]) }
+        StoredCrop {
+            object_key: key.into(),
+            width: 2,
+            height: 1,
+            rgb: vec![v; 6],
+            features: vec![v as f64, -1.5],
+            video: Some("a.mp4".into()),
+            frame_index: Some(3),
+            time_s: Some(0.6),
+            box_size: Some([0.1, 0.2]),
+        }
     }
 
     #[test]
@@ -295,7 +359,9 @@ mod tests {
         let p = dir.path().join("kb.sqlite");
         {
             let s = KnowledgeStore::open(&p).unwrap();
-            let (_, a) = s.add_numbered_class("unknown", "2026-12-15T00:00:00Z", Some("a.mp4"), Some(1.0), &[crop("a#1", 1), crop("a#1", 2)]).unwrap();
+            let (_, a) = s
+                .add_numbered_class("unknown", "2026-12-15T00:00:00Z", Some("a.mp4"), Some(1.0), &[crop("a#1", 1), crop("a#1", 2)])
+                .unwrap();
             let (b, name) = s.add_numbered_class("unknown", "2026-12-15T00:00:00Z", None, None, &[crop("a#2", 3)]).unwrap();
             assert_eq!((a.as_str(), name.as_str()), ("unknown-0001", "unknown-0002"));
             s.add_object(b, &[crop("a#3", 4)]).unwrap();
@@ -333,7 +399,9 @@ mod tests {
                     let p = p.clone();
                     sc.spawn(move || {
                         let s = KnowledgeStore::open(&p).unwrap();
-                        (0..5).map(|i| s.add_numbered_class("unknown", "now", None, None, &[crop(&format!("{t}#{i}"), i)]).unwrap().1).collect::<Vec<_>>()
+                        (0..5)
+                            .map(|i| s.add_numbered_class("unknown", "now", None, None, &[crop(&format!("{t}#{i}"), i)]).unwrap().1)
+                            .collect::<Vec<_>>()
                     })
                 })
                 .collect();

@@ -44,6 +44,7 @@ fn open_sqlite(path: &Path, migrations: &sqlx::migrate::Migrator, what: &str) ->
     let pool = rt
         .block_on(SqlitePoolOptions::new().max_connections(1).connect_with(opts))
         .map_err(|e| StoreError::Db { path: path.to_owned(), reason: format!("not an SQLite database we can open ({e})") })?;
-    rt.block_on(migrations.run(&pool)).map_err(|e| StoreError::Invalid { path: path.to_owned(), reason: format!("not {what}, or a newer one ({e})") })?;
+    rt.block_on(migrations.run(&pool))
+        .map_err(|e| StoreError::Invalid { path: path.to_owned(), reason: format!("not {what}, or a newer one ({e})") })?;
     Ok((rt, pool))
 }

@@ -177,19 +177,28 @@ impl ReportStore {
     pub fn begin_run(&self, tool: &str, started_at: &str, parameters: &str, models: &str) -> Result<i64, StoreError> {
         self.rt
             .block_on(
-                sqlx::query_scalar("INSERT INTO runs(tool, started_at, status, parameters, models) VALUES (?, ?, 'running', ?, ?) RETURNING id")
-                    .bind(tool)
-                    .bind(started_at)
-                    .bind(parameters)
-                    .bind(models)
-                    .fetch_one(&self.pool),
+                sqlx::query_scalar(
+                    "INSERT INTO runs(tool, started_at, status, parameters, models) VALUES (?, ?, 'running', ?, ?) RETURNING id",
+                )
+                .bind(tool)
+                .bind(started_at)
+                .bind(parameters)
+                .bind(models)
+                .fetch_one(&self.pool),
             )
             .map_err(|e| self.err(e))
     }
 
     pub fn finish_run(&self, run: i64, finished_at: &str, status: &str, error: Option<&str>) -> Result<(), StoreError> {
         self.rt
-            .block_on(sqlx::query("UPDATE runs SET finished_at = ?, status = ?, error = ? WHERE id = ?").bind(finished_at).bind(status).bind(error).bind(run).execute(&self.pool))
+            .block_on(
+                sqlx::query("UPDATE runs SET finished_at = ?, status = ?, error = ? WHERE id = ?")
+                    .bind(finished_at)
+                    .bind(status)
+                    .bind(error)
+                    .bind(run)
+                    .execute(&self.pool),
+            )
             .map(|_| ())
             .map_err(|e| self.err(e))
     }
@@ -227,16 +236,18 @@ impl ReportStore {
         self.rt.block_on(async {
             let mut tx = self.pool.begin().await.map_err(|e| self.err(e))?;
             for f in frames {
-                sqlx::query("INSERT OR REPLACE INTO frames(video_id, frame_index, time_s, score, anomalous, boxes) VALUES (?, ?, ?, ?, ?, ?)")
-                    .bind(video)
-                    .bind(f.frame_index)
-                    .bind(f.time_s)
-                    .bind(f.score)
-                    .bind(f.anomalous)
-                    .bind(f.boxes)
-                    .execute(&mut *tx)
-                    .await
-                    .map_err(|e| self.err(e))?;
+                sqlx::query(
+                    "INSERT OR REPLACE INTO frames(video_id, frame_index, time_s, score, anomalous, boxes) VALUES (?, ?, ?, ?, ?, ?)",
+                )
+                .bind(video)
+                .bind(f.frame_index)
+                .bind(f.time_s)
+                .bind(f.score)
+                .bind(f.anomalous)
+                .bind(f.boxes)
+                .execute(&mut *tx)
+                .await
+                .map_err(|e| self.err(e))?;
             }
             tx.commit().await.map_err(|e| self.err(e))
         })
@@ -337,16 +348,18 @@ impl ReportStore {
         self.rt.block_on(async {
             let mut tx = self.pool.begin().await.map_err(|e| self.err(e))?;
             for n in samples {
-                sqlx::query("INSERT INTO navigation(video_id, time_s, latitude, longitude, depth_m, heading_deg) VALUES (?, ?, ?, ?, ?, ?)")
-                    .bind(video)
-                    .bind(n.time_s)
-                    .bind(n.latitude)
-                    .bind(n.longitude)
-                    .bind(n.depth_m)
-                    .bind(n.heading_deg)
-                    .execute(&mut *tx)
-                    .await
-                    .map_err(|e| self.err(e))?;
+                sqlx::query(
+                    "INSERT INTO navigation(video_id, time_s, latitude, longitude, depth_m, heading_deg) VALUES (?, ?, ?, ?, ?, ?)",
+                )
+                .bind(video)
+                .bind(n.time_s)
+                .bind(n.latitude)
+                .bind(n.longitude)
+                .bind(n.depth_m)
+                .bind(n.heading_deg)
+                .execute(&mut *tx)
+                .await
+                .map_err(|e| self.err(e))?;
             }
             tx.commit().await.map_err(|e| self.err(e))
         })
@@ -354,7 +367,13 @@ impl ReportStore {
 
     pub fn navigation(&self, video: i64) -> Result<Vec<NavRow>, StoreError> {
         self.rt
-            .block_on(sqlx::query_as("SELECT time_s, latitude, longitude, depth_m, heading_deg FROM navigation WHERE video_id = ? ORDER BY time_s").bind(video).fetch_all(&self.pool))
+            .block_on(
+                sqlx::query_as(
+                    "SELECT time_s, latitude, longitude, depth_m, heading_deg FROM navigation WHERE video_id = ? ORDER BY time_s",
+                )
+                .bind(video)
+                .fetch_all(&self.pool),
+            )
             .map_err(|e| self.err(e))
     }
 
@@ -364,7 +383,12 @@ impl ReportStore {
             let mut tx = self.pool.begin().await.map_err(|e| self.err(e))?;
             sqlx::query("DELETE FROM classes WHERE run_id = ?").bind(run).execute(&mut *tx).await.map_err(|e| self.err(e))?;
             for n in names {
-                sqlx::query("INSERT OR IGNORE INTO classes(run_id, name) VALUES (?, ?)").bind(run).bind(n).execute(&mut *tx).await.map_err(|e| self.err(e))?;
+                sqlx::query("INSERT OR IGNORE INTO classes(run_id, name) VALUES (?, ?)")
+                    .bind(run)
+                    .bind(n)
+                    .execute(&mut *tx)
+                    .await
+                    .map_err(|e| self.err(e))?;
             }
             tx.commit().await.map_err(|e| self.err(e))
         })
@@ -380,7 +404,11 @@ impl ReportStore {
 
     pub fn frames(&self, video: i64) -> Result<Vec<FrameRow>, StoreError> {
         self.rt
-            .block_on(sqlx::query_as("SELECT frame_index, time_s, score, anomalous, boxes FROM frames WHERE video_id = ? ORDER BY frame_index").bind(video).fetch_all(&self.pool))
+            .block_on(
+                sqlx::query_as("SELECT frame_index, time_s, score, anomalous, boxes FROM frames WHERE video_id = ? ORDER BY frame_index")
+                    .bind(video)
+                    .fetch_all(&self.pool),
+            )
             .map_err(|e| self.err(e))
     }
 
@@ -390,24 +418,42 @@ impl ReportStore {
 
     pub fn detections(&self, object: i64) -> Result<Vec<DetectionRow>, StoreError> {
         self.rt
-            .block_on(sqlx::query_as("SELECT frame_index, time_s, x0, y0, x1, y1, score FROM detections WHERE object_id = ? ORDER BY frame_index, id").bind(object).fetch_all(&self.pool))
+            .block_on(
+                sqlx::query_as(
+                    "SELECT frame_index, time_s, x0, y0, x1, y1, score FROM detections WHERE object_id = ? ORDER BY frame_index, id",
+                )
+                .bind(object)
+                .fetch_all(&self.pool),
+            )
             .map_err(|e| self.err(e))
     }
 
     pub fn crops(&self, object: i64) -> Result<Vec<CropRow>, StoreError> {
         self.rt
-            .block_on(sqlx::query_as("SELECT idx, frame_index, time_s, partial, file FROM crops WHERE object_id = ? ORDER BY idx").bind(object).fetch_all(&self.pool))
+            .block_on(
+                sqlx::query_as("SELECT idx, frame_index, time_s, partial, file FROM crops WHERE object_id = ? ORDER BY idx")
+                    .bind(object)
+                    .fetch_all(&self.pool),
+            )
             .map_err(|e| self.err(e))
     }
 
     pub fn steps(&self, object: i64) -> Result<Vec<StepRow>, StoreError> {
         self.rt
-            .block_on(sqlx::query_as("SELECT step, crop, class, probability, confidence, entropy, action FROM steps WHERE object_id = ? ORDER BY step").bind(object).fetch_all(&self.pool))
+            .block_on(
+                sqlx::query_as(
+                    "SELECT step, crop, class, probability, confidence, entropy, action FROM steps WHERE object_id = ? ORDER BY step",
+                )
+                .bind(object)
+                .fetch_all(&self.pool),
+            )
             .map_err(|e| self.err(e))
     }
 
     pub fn classes(&self, run: i64) -> Result<Vec<ClassRow>, StoreError> {
-        self.rt.block_on(sqlx::query_as("SELECT name FROM classes WHERE run_id = ? ORDER BY name").bind(run).fetch_all(&self.pool)).map_err(|e| self.err(e))
+        self.rt
+            .block_on(sqlx::query_as("SELECT name FROM classes WHERE run_id = ? ORDER BY name").bind(run).fetch_all(&self.pool))
+            .map_err(|e| self.err(e))
     }
 }
 
@@ -448,12 +494,31 @@ mod tests {
         let p = dir.path().join("report.sqlite");
         let s = ReportStore::create(&p).unwrap();
         let run = s.begin_run("vip-review test", "2026-12-15T00:00:00Z", "{}", "[]").unwrap();
-        let mut v = VideoRow { run_id: run, path: "a, \"b\".mp4".into(), status: "reviewing".into(), fps: Some(25.0), ..Default::default() };
+        let mut v =
+            VideoRow { run_id: run, path: "a, \"b\".mp4".into(), status: "reviewing".into(), fps: Some(25.0), ..Default::default() };
         v.id = s.add_video(&v).unwrap();
-        s.add_frames(v.id, &[FrameRow { frame_index: 0, time_s: 0.0, score: Some(3.5), anomalous: false, boxes: 0 }, FrameRow { frame_index: 5, time_s: 0.2, score: None, anomalous: true, boxes: 2 }]).unwrap();
-        let o = ObjectRow { video_id: v.id, track: 7, first_frame: 5, last_frame: 10, start_s: 0.2, end_s: 0.4, class: Some("crab".into()), is_new: Some(true), ..Default::default() };
+        s.add_frames(
+            v.id,
+            &[
+                FrameRow { frame_index: 0, time_s: 0.0, score: Some(3.5), anomalous: false, boxes: 0 },
+                FrameRow { frame_index: 5, time_s: 0.2, score: None, anomalous: true, boxes: 2 },
+            ],
+        )
+        .unwrap();
+        let o = ObjectRow {
+            video_id: v.id,
+            track: 7,
+            first_frame: 5,
+            last_frame: 10,
+            start_s: 0.2,
+            end_s: 0.4,
+            class: Some("crab".into()),
+            is_new: Some(true),
+            ..Default::default()
+        };
         let d = DetectionRow { frame_index: 5, time_s: 0.2, x0: 1.0, y0: 2.0, x1: 30.0, y1: 40.0, score: 99.0 };
-        let step = StepRow { step: 0, crop: 0, class: "crab".into(), probability: 0.7, confidence: 1.5, entropy: 0.3, action: "new".into() };
+        let step =
+            StepRow { step: 0, crop: 0, class: "crab".into(), probability: 0.7, confidence: 1.5, entropy: 0.3, action: "new".into() };
         let id = s.next_object_id().unwrap();
         assert_eq!(id, 1);
         s.add_object(&ObjectRow { id, folder: object_folder(id), ..o.clone() }, &[d.clone()], &[], &[step.clone()]).unwrap();

@@ -22,9 +22,9 @@ use rayon::prelude::*;
 
 use crate::encode::{fps_rational, EncodeError, H264Writer};
 use crate::progress::Progress;
+use crate::timefmt::format_timestamp;
 use noise::Rng;
 use objects::{Instance, CLASSES};
-use crate::timefmt::format_timestamp;
 use render::{Camera, Scene};
 use route::{Route, Trajectory};
 use truth::{FrameBox, Position, Truth, TruthObject, TRUTH_FORMAT};
@@ -149,8 +149,10 @@ pub fn build_scene(cfg: &SynthConfig) -> Result<Scene, SynthError> {
 /// classes its objects have in list order; the rebuilt objects must be the truth's (id, class,
 /// pass time), or this is an error.
 pub fn scene_of_truth(truth: &Truth) -> Result<Scene, SynthError> {
-    let water = water::WaterType::by_name(&truth.water).ok_or_else(|| SynthError::Invalid(format!("unknown water type '{}'", truth.water)))?;
-    let start_unix_s = crate::timefmt::parse_iso8601(&truth.start_time).map_err(|e| SynthError::Invalid(format!("start_time '{}': {e}", truth.start_time)))?;
+    let water =
+        water::WaterType::by_name(&truth.water).ok_or_else(|| SynthError::Invalid(format!("unknown water type '{}'", truth.water)))?;
+    let start_unix_s = crate::timefmt::parse_iso8601(&truth.start_time)
+        .map_err(|e| SynthError::Invalid(format!("start_time '{}': {e}", truth.start_time)))?;
     let base = SynthConfig {
         seconds: truth.frames as f64 / truth.fps,
         seed: truth.seed,
@@ -167,7 +169,10 @@ pub fn scene_of_truth(truth: &Truth) -> Result<Scene, SynthError> {
         ..SynthConfig::default()
     };
     if base.frame_count() != truth.frames {
-        return Err(SynthError::Invalid(format!("{} frames at {} fps is not a whole number of the renderer's frames", truth.frames, truth.fps)));
+        return Err(SynthError::Invalid(format!(
+            "{} frames at {} fps is not a whole number of the renderer's frames",
+            truth.frames, truth.fps
+        )));
     }
     // The pool recorded, or for older truth files: all classes, then the classes present in
     // their list order (`--classes` given in that order).
@@ -182,7 +187,11 @@ pub fn scene_of_truth(truth: &Truth) -> Result<Scene, SynthError> {
     };
     let same = |scene: &Scene| {
         scene.objects.len() == truth.objects.len()
-            && scene.objects.iter().zip(&truth.objects).all(|(a, b)| a.id == b.id && a.spec().name == b.class && (a.t0 - b.pass_time_s).abs() < 1e-6)
+            && scene
+                .objects
+                .iter()
+                .zip(&truth.objects)
+                .all(|(a, b)| a.id == b.id && a.spec().name == b.class && (a.t0 - b.pass_time_s).abs() < 1e-6)
     };
     for classes in pools {
         let cfg = SynthConfig { classes, ..base.clone() };
@@ -245,7 +254,15 @@ pub fn run(cfg: &SynthConfig, dir: &Path, progress: &Progress) -> Result<SynthSu
 
     // Encode on its own thread while the next batch renders.
     let (tx, rx) = mpsc::sync_channel::<Vec<u8>>(48);
-    let mut writer = H264Writer::create(&video_path, cfg.width, cfg.height, fps_rational(cfg.fps), cfg.crf, "veryfast", Some(&format_timestamp(cfg.start_unix_s, 6)))?;
+    let mut writer = H264Writer::create(
+        &video_path,
+        cfg.width,
+        cfg.height,
+        fps_rational(cfg.fps),
+        cfg.crf,
+        "veryfast",
+        Some(&format_timestamp(cfg.start_unix_s, 6)),
+    )?;
     let encoder = std::thread::spawn(move || -> Result<u64, EncodeError> {
         for rgb in rx {
             writer.push(&rgb)?;
@@ -379,11 +396,7 @@ fn make_truth(cfg: &SynthConfig, scene: &Scene, mut boxes: Vec<Vec<FrameBox>>, f
             }
         })
         .collect();
-    let overlay_regions = if cfg.overlay {
-        render::overlay_regions(cfg.width, cfg.height)
-    } else {
-        Vec::new()
-    };
+    let overlay_regions = if cfg.overlay { render::overlay_regions(cfg.width, cfg.height) } else { Vec::new() };
     Truth {
         format: TRUTH_FORMAT.into(),
         generator: format!("vip-review {}", env!("CARGO_PKG_VERSION")),

@@ -4,9 +4,7 @@
 /// A well-mixed 32-bit hash of two integers and a seed.
 #[inline]
 pub fn hash2(x: i32, y: i32, seed: u32) -> u32 {
-    let mut h = (x as u32).wrapping_mul(0x8da6_b343)
-        ^ (y as u32).wrapping_mul(0xd816_3841)
-        ^ seed.wrapping_mul(0xcb1a_b31f).rotate_left(7);
+    let mut h = (x as u32).wrapping_mul(0x8da6_b343) ^ (y as u32).wrapping_mul(0xd816_3841) ^ seed.wrapping_mul(0xcb1a_b31f).rotate_left(7);
     h ^= h >> 15;
     h = h.wrapping_mul(0x2c1b_3c6d);
     h ^= h >> 12;
@@ -57,14 +55,22 @@ pub fn value2(x: f32, y: f32, seed: u32) -> f32 {
 #[inline]
 pub fn floor_i(x: f64) -> i64 {
     let i = x as i64;
-    if (i as f64) > x { i - 1 } else { i }
+    if (i as f64) > x {
+        i - 1
+    } else {
+        i
+    }
 }
 
 /// floor() of an f32 without a libm call.
 #[inline]
 pub fn floor_f(x: f32) -> f32 {
     let i = x as i32 as f32;
-    if i > x { i - 1.0 } else { i }
+    if i > x {
+        i - 1.0
+    } else {
+        i
+    }
 }
 
 /// sin(2π·p) to within 6 % by two parabolas; for texture only.
@@ -99,10 +105,7 @@ pub fn value2d_pair(x: f64, y: f64, seed: u32) -> (f32, f32) {
         let bottom = c + (d - c) * tx;
         top + (bottom - top) * ty
     };
-    (
-        lerp(unit(ha), unit(hb), unit(hc), unit(hd)),
-        lerp(unit_b(ha), unit_b(hb), unit_b(hc), unit_b(hd)),
-    )
+    (lerp(unit(ha), unit(hb), unit(hc), unit(hd)), lerp(unit_b(ha), unit_b(hb), unit_b(hc), unit_b(hd)))
 }
 
 /// [`value2`] for large coordinates (kilometres of seabed at centimetre scale): the lattice cell
@@ -179,5 +182,4 @@ mod tests {
         let b = angular(std::f32::consts::TAU - 0.001, 12, 3);
         assert!((a - b).abs() < 0.01, "angular noise must wrap around");
     }
-
 }

@@ -2,15 +2,14 @@
 //! water (attenuation, backscatter, light falloff), marine snow, blur, sensor noise and the
 //! telemetry overlay. A frame is a pure function of the scene and its index.
 
-
 use super::font::{draw_text, text_size};
 use super::noise::{cell2d, floor_i, hash2, hash3, sin_turns, unit, unit_b, value2d, value2d_pair, Rng};
 use super::objects::{Instance, Placed};
 use super::route::{Pose, Route, Trajectory};
 use super::water::{form, WaterType};
+use crate::timefmt::format_timestamp;
 use std::collections::HashMap;
 use std::sync::{Arc, Mutex};
-use crate::timefmt::format_timestamp;
 
 /// Parameters of the look of one dive (seabed, pipe, lights), drawn from the seed.
 #[derive(Clone, Debug)]
@@ -173,9 +172,7 @@ impl Scene {
         let lum = 0.3 * probe[0] + 0.55 * probe[1] + 0.15 * probe[2];
         let exposure = (0.30 / lum.max(1e-3)).clamp(0.8, 6.0);
         let murk = 1.0 - water.tau[1];
-        let gamma_lut = (0..LUT_SIZE)
-            .map(|i| ((i as f32 / (LUT_SIZE - 1) as f32).powf(1.0 / 2.2) * 255.0 + 0.5) as u8)
-            .collect();
+        let gamma_lut = (0..LUT_SIZE).map(|i| ((i as f32 / (LUT_SIZE - 1) as f32).powf(1.0 / 2.2) * 255.0 + 0.5) as u8).collect();
         let (w, h) = (camera.width as usize, camera.height as usize);
         let mut beam = Vec::with_capacity(w * h);
         for y in 0..h {
@@ -186,9 +183,7 @@ impl Scene {
             }
         }
         let ln_tau = water.ln_tau();
-        let trans = (0..=(TRANS_MAX_M / TRANS_STEP) as usize)
-            .map(|k| ln_tau.map(|l| (l * 2.0 * k as f32 * TRANS_STEP).exp()))
-            .collect();
+        let trans = (0..=(TRANS_MAX_M / TRANS_STEP) as usize).map(|k| ln_tau.map(|l| (l * 2.0 * k as f32 * TRANS_STEP).exp())).collect();
         // Texels a little finer than a pixel's footprint on the seabed at the nominal altitude.
         let texel = 0.8 * trajectory.pose(0.0).altitude / camera.focal as f64;
         let ground = GroundCache { texel, tiles: Mutex::new(HashMap::new()) };
@@ -637,7 +632,11 @@ impl Scene {
 }
 
 fn overlay_scale(width: u32) -> u32 {
-    if width >= 600 { 2 } else { 1 }
+    if width >= 600 {
+        2
+    } else {
+        1
+    }
 }
 
 fn overlay_lines(tel: &Telemetry) -> (String, String) {
@@ -664,10 +663,7 @@ pub fn overlay_regions(width: u32, height: u32) -> Vec<[u32; 4]> {
     let (w1, th) = text_size(&l1, scale);
     let (w2, _) = text_size(&l2, scale);
     let y2 = height.saturating_sub(8 + 7 * scale);
-    vec![
-        [7, 7, (9 + w1).min(width), (9 + th).min(height)],
-        [7, y2 - 1, (9 + w2).min(width), (y2 + th + 1).min(height)],
-    ]
+    vec![[7, 7, (9 + w1).min(width), (9 + th).min(height)], [7, y2 - 1, (9 + w2).min(width), (y2 + th + 1).min(height)]]
 }
 
 /// ROV navigation at one instant.

@@ -88,7 +88,14 @@ impl TrackBox {
     }
 
     fn union(&self, o: &TrackBox) -> TrackBox {
-        TrackBox { x0: self.x0.min(o.x0), y0: self.y0.min(o.y0), x1: self.x1.max(o.x1), y1: self.y1.max(o.y1), score: self.score.max(o.score), ..*self }
+        TrackBox {
+            x0: self.x0.min(o.x0),
+            y0: self.y0.min(o.y0),
+            x1: self.x1.max(o.x1),
+            y1: self.y1.max(o.y1),
+            score: self.score.max(o.score),
+            ..*self
+        }
     }
 
     /// This box enlarged by `f` of its size on every side, by at most `cap` pixels.
@@ -215,7 +222,18 @@ pub struct Tracker {
 
 impl Tracker {
     pub fn new(params: TrackerParams) -> Self {
-        Tracker { params, live: Vec::new(), prev: None, next_id: 1, size: (0.0, 0.0), exclude: None, thumb_exclusion: None, last_shift: Shift::default(), recent: Vec::new(), stats: TrackerStats::default() }
+        Tracker {
+            params,
+            live: Vec::new(),
+            prev: None,
+            next_id: 1,
+            size: (0.0, 0.0),
+            exclude: None,
+            thumb_exclusion: None,
+            last_shift: Shift::default(),
+            recent: Vec::new(),
+            stats: TrackerStats::default(),
+        }
     }
 
     /// Pixels (a mask of the picture at any size) to leave out of the camera-motion estimate:
@@ -295,7 +313,15 @@ impl Tracker {
         let boxes: Vec<TrackBox> = scored
             .boxes
             .iter()
-            .map(|b| TrackBox { frame_index: scored.index, time_s: scored.time_s, x0: b.x0 as f64, y0: b.y0 as f64, x1: b.x1 as f64, y1: b.y1 as f64, score: b.max_error })
+            .map(|b| TrackBox {
+                frame_index: scored.index,
+                time_s: scored.time_s,
+                x0: b.x0 as f64,
+                y0: b.y0 as f64,
+                x1: b.x1 as f64,
+                y1: b.y1 as f64,
+                score: b.max_error,
+            })
             .collect();
         // Greedy association by match quality.
         let mut pairs: Vec<(f64, usize, usize)> = Vec::new();
@@ -324,7 +350,9 @@ impl Tracker {
             }
             let live = &self.live;
             let on = |ti: usize, tb: &TrackBox| tb.near(b, side) || live[ti].predicted.iou(b) > 0.0;
-            if let Some(tb) = track_box.iter_mut().enumerate().find(|(ti, tb)| tb.is_some_and(|tb| on(*ti, &tb))).and_then(|(_, tb)| tb.as_mut()) {
+            if let Some(tb) =
+                track_box.iter_mut().enumerate().find(|(ti, tb)| tb.is_some_and(|tb| on(*ti, &tb))).and_then(|(_, tb)| tb.as_mut())
+            {
                 *tb = tb.union(b);
                 used[bi] = true;
                 self.stats.fragments_merged += 1;
@@ -590,7 +618,10 @@ mod tests {
             time_s: index as f64 / 25.0,
             score: 50.0,
             anomalous: !boxes.is_empty(),
-            boxes: boxes.iter().map(|&(x0, y0, x1, y1)| Detection { x0, y0, x1, y1, max_error: 50.0, mean_error: 30.0, area: 10 }).collect(),
+            boxes: boxes
+                .iter()
+                .map(|&(x0, y0, x1, y1)| Detection { x0, y0, x1, y1, max_error: 50.0, mean_error: 30.0, area: 10 })
+                .collect(),
         }
     }
 
@@ -720,7 +751,8 @@ mod tests {
         for k in 0..4u64 {
             let oy = 10 * k as i64;
             let y = oy as u32;
-            let _ = t.push(&frame(k * 5, 640, 480, oy), &scored(k * 5, &[(400, 100 + y, 520, 300 + y), (336, 150 + y, 360, 168 + y)]), None);
+            let _ =
+                t.push(&frame(k * 5, 640, 480, oy), &scored(k * 5, &[(400, 100 + y, 520, 300 + y), (336, 150 + y, 360, 168 + y)]), None);
         }
         let tracks = t.finish();
         assert_eq!(tracks.len(), 2);
@@ -741,7 +773,8 @@ mod tests {
         // became two tracks. The object moves on its own here (−8, +20 a step), so the camera's
         // shift (none) does not predict it either.
         let mut t = Tracker::new(TrackerParams::default());
-        let steps: [&[(u32, u32, u32, u32)]; 4] = [&[(182, 25, 206, 41), (228, 27, 252, 48)], &[(220, 47, 244, 68)], &[(212, 67, 236, 88)], &[(204, 87, 228, 108)]];
+        let steps: [&[(u32, u32, u32, u32)]; 4] =
+            [&[(182, 25, 206, 41), (228, 27, 252, 48)], &[(220, 47, 244, 68)], &[(212, 67, 236, 88)], &[(204, 87, 228, 108)]];
         for (k, boxes) in steps.iter().enumerate() {
             let i = 305 + 5 * k as u64;
             let _ = t.push(&frame(i, 640, 480, 0), &scored(i, boxes), None);

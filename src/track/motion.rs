@@ -240,7 +240,8 @@ impl Grey {
         if (n as f64) < MIN_OVERLAP * (self.w * self.h) as f64 {
             return None;
         }
-        let rows = |y: isize| ((y * w + x0) as usize..(y * w + x1) as usize, ((y + dy) * w + x0 + dx) as usize..((y + dy) * w + x1 + dx) as usize);
+        let rows =
+            |y: isize| ((y * w + x0) as usize..(y * w + x1) as usize, ((y + dy) * w + x0 + dx) as usize..((y + dy) * w + x1 + dx) as usize);
         match (&self.weight, &next.weight) {
             (Some(wa), Some(wb)) => {
                 let (mut s, mut n) = (0.0f32, 0.0f32);

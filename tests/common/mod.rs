@@ -9,15 +9,7 @@ use vip_review::synth::{self, SynthConfig};
 /// A small synthesized dive (video, truth, masks, nav) in a fresh temporary folder.
 pub fn synth_clip(seconds: f64, seed: u64, objects: usize, size: (u32, u32), overlay: bool) -> (tempfile::TempDir, SynthConfig) {
     let dir = tempfile::tempdir().expect("temp dir");
-    let cfg = SynthConfig {
-        seconds,
-        seed,
-        width: size.0,
-        height: size.1,
-        objects,
-        overlay,
-        ..SynthConfig::default()
-    };
+    let cfg = SynthConfig { seconds, seed, width: size.0, height: size.1, objects, overlay, ..SynthConfig::default() };
     synth::run(&cfg, dir.path(), &Progress::hidden()).expect("synth runs");
     (dir, cfg)
 }

@@ -96,7 +96,6 @@ pub struct EvalKnowledgeArgs {
     pub json: Option<PathBuf>,
 }
 
-
 #[derive(Args, Debug)]
 pub struct EpisodeArgs {
     /// Synth output folders with ground truth (objects of at least three classes).
@@ -136,7 +135,6 @@ pub struct EpisodeArgs {
     pub svm_gamma: Option<f64>,
 }
 
-
 #[derive(Args, Debug)]
 pub struct TrainStopArgs {
     #[command(flatten)]
@@ -150,7 +148,6 @@ pub struct TrainStopArgs {
     #[arg(long, required = true, value_name = "FILE")]
     pub out: PathBuf,
 }
-
 
 #[derive(Args, Debug)]
 pub struct EvalStopArgs {
@@ -174,7 +171,6 @@ pub struct EvalStopArgs {
     #[arg(long)]
     pub baselines_only: bool,
 }
-
 
 #[derive(Args, Debug)]
 pub struct EvalClassifierArgs {
@@ -212,7 +208,6 @@ pub struct EvalClassifierArgs {
     pub json: Option<PathBuf>,
 }
 
-
 #[derive(Args, Debug)]
 pub struct EvalObjectsArgs {
     /// Synth output folders with ground truth.
@@ -239,7 +234,6 @@ pub struct EvalObjectsArgs {
     #[arg(long, value_name = "FILE")]
     pub json: Option<PathBuf>,
 }
-
 
 #[derive(Args, Debug)]
 pub struct EvalArgs {
@@ -314,7 +308,6 @@ pub struct EvalArgs {
     pub half: bool,
 }
 
-
 #[derive(Args, Debug)]
 pub struct TrainArgs {
     /// Normal footage: videos, image folders, image lists.
@@ -372,7 +365,6 @@ pub struct TrainArgs {
     pub critic_trim: f64,
 }
 
-
 #[derive(Args, Debug)]
 pub struct SynthArgs {
     /// Output folder (created if missing).
@@ -422,14 +414,12 @@ pub struct SynthArgs {
     pub list_classes: bool,
 }
 
-
 pub fn parse_trim(s: &str) -> Result<f64, String> {
     match s.parse::<f64>() {
         Ok(v) if (0.0..1.0).contains(&v) => Ok(v),
         _ => Err(format!("{s:?} is not a share from 0 up to (not including) 1")),
     }
 }
-
 
 /// Objects as classes (`--individuals`): the environment needs three at least.
 pub fn parse_individuals(s: &str) -> Result<usize, String> {
@@ -439,7 +429,6 @@ pub fn parse_individuals(s: &str) -> Result<usize, String> {
     }
 }
 
-
 /// A share between 0 and 1 (`--known-share`).
 pub fn parse_share(s: &str) -> Result<f64, String> {
     match s.parse::<f64>() {
@@ -447,4 +436,3 @@ pub fn parse_share(s: &str) -> Result<f64, String> {
         _ => Err(format!("{s:?} is not a share between 0 and 1")),
     }
 }
-

@@ -9,8 +9,8 @@ use anyhow::{bail, Context, Result};
 use clap::Parser;
 
 use args::*;
-use vip_review::novelty::infer::ThresholdOrigin;
 use vip_review::ingest::Sampling;
+use vip_review::novelty::infer::ThresholdOrigin;
 use vip_review::progress::Progress;
 use vip_review::review::DetectorChoice;
 use vip_review::synth::objects::{class_index, CLASSES};
@@ -44,7 +44,13 @@ fn run(cli: Cli) -> Result<ExitCode> {
 }
 
 fn run_train(args: TrainArgs, quiet: bool) -> Result<ExitCode> {
-    use vip_review::novelty::{collect_images, infer::{Detector, DetectorSettings}, mask::MaskParams, model::{load_model, AeConfig}, train};
+    use vip_review::novelty::{
+        collect_images,
+        infer::{Detector, DetectorSettings},
+        mask::MaskParams,
+        model::{load_model, AeConfig},
+        train,
+    };
     let config = AeConfig::preset(&args.model).map_err(anyhow::Error::msg).context("--model")?;
     let loss = args.loss;
     if !(args.sample_fps > 0.0) {
@@ -83,7 +89,8 @@ fn run_train(args: TrainArgs, quiet: bool) -> Result<ExitCode> {
     let progress = Progress::new(Some(1), "train", "steps", quiet);
     let (tensors, report) = train::train(&config, &images, init.as_ref(), &tc, &device, &progress)?;
     progress.finish();
-    let settings = DetectorSettings { mask: MaskParams { threshold: args.threshold, ..MaskParams::default() }, ..DetectorSettings::default() };
+    let settings =
+        DetectorSettings { mask: MaskParams { threshold: args.threshold, ..MaskParams::default() }, ..DetectorSettings::default() };
     let det = Detector::from_tensors(config, tensors, settings)?;
     det.save(&args.out, false)?;
     let report_path = args.out.with_extension("train.json");
@@ -102,11 +109,25 @@ fn run_train(args: TrainArgs, quiet: bool) -> Result<ExitCode> {
     Ok(ExitCode::SUCCESS)
 }
 
-
 /// `train-detector --critic`: the learned difference behind a frozen autoencoder.
-fn run_train_critic(args: &TrainArgs, filters: &str, init: vip_review::novelty::model::ModelFile, images: &[vip_review::novelty::TrainImage], quiet: bool) -> Result<ExitCode> {
-    use vip_review::novelty::{learned_difference::{train_critic, CriticConfig, CriticTrainConfig, CRITIC_PREFIX}, fast::FastAe, infer::{Detector, DetectorSettings}, mask::MaskParams};
-    let filters: Vec<usize> = filters.split(',').map(|f| f.trim().parse()).collect::<Result<_, _>>().context("--critic: filters are numbers separated by commas")?;
+fn run_train_critic(
+    args: &TrainArgs,
+    filters: &str,
+    init: vip_review::novelty::model::ModelFile,
+    images: &[vip_review::novelty::TrainImage],
+    quiet: bool,
+) -> Result<ExitCode> {
+    use vip_review::novelty::{
+        fast::FastAe,
+        infer::{Detector, DetectorSettings},
+        learned_difference::{train_critic, CriticConfig, CriticTrainConfig, CRITIC_PREFIX},
+        mask::MaskParams,
+    };
+    let filters: Vec<usize> = filters
+        .split(',')
+        .map(|f| f.trim().parse())
+        .collect::<Result<_, _>>()
+        .context("--critic: filters are numbers separated by commas")?;
     if filters.is_empty() || filters.contains(&0) {
         bail!("--critic: filters must be positive");
     }
@@ -128,11 +149,23 @@ fn run_train_critic(args: &TrainArgs, filters: &str, init: vip_review::novelty::
     let prior = init.critic.as_ref().filter(|c| **c == cc).map(|_| &init.tensors);
     let (tensors, report) = train_critic(&fast, &cc, images, prior, &tc, &device, &progress)?;
     progress.finish();
-    let mut all: std::collections::HashMap<String, candle_core::Tensor> = init.tensors.iter().filter(|(k, _)| !k.starts_with(CRITIC_PREFIX)).map(|(k, v)| (k.clone(), v.clone())).collect();
+    let mut all: std::collections::HashMap<String, candle_core::Tensor> =
+        init.tensors.iter().filter(|(k, _)| !k.starts_with(CRITIC_PREFIX)).map(|(k, v)| (k.clone(), v.clone())).collect();
     all.extend(tensors);
     // The critic's map is a probability × 100: half is its own boundary, no baseline to remove.
-    let settings = DetectorSettings { mask: MaskParams { threshold: 50.0, ..MaskParams::default() }, smooth: 0, baseline: false, threshold_rule: ThresholdOrigin::Critic, ..DetectorSettings::default() };
-    let file = vip_review::novelty::model::ModelFile { config: init.config.clone(), detector: Some(serde_json::to_string(&settings)?), critic: Some(cc), tensors: all };
+    let settings = DetectorSettings {
+        mask: MaskParams { threshold: 50.0, ..MaskParams::default() },
+        smooth: 0,
+        baseline: false,
+        threshold_rule: ThresholdOrigin::Critic,
+        ..DetectorSettings::default()
+    };
+    let file = vip_review::novelty::model::ModelFile {
+        config: init.config.clone(),
+        detector: Some(serde_json::to_string(&settings)?),
+        critic: Some(cc),
+        tensors: all,
+    };
     vip_review::novelty::model::save_model(&args.out, &file, false)?;
     Detector::load(&args.out)?; // the file written loads as any model file does
     let report_path = args.out.with_extension("train.json");
@@ -148,7 +181,6 @@ fn run_train_critic(args: &TrainArgs, filters: &str, init: vip_review::novelty::
     );
     Ok(ExitCode::SUCCESS)
 }
-
 
 fn run_eval(args: EvalArgs, quiet: bool) -> Result<ExitCode> {
     use vip_review::lab::detector_eval::{EvalOptions, EvalSet, Reference, SWEEP};
@@ -191,7 +223,8 @@ fn run_eval(args: EvalArgs, quiet: bool) -> Result<ExitCode> {
         det.settings.mask.low = low;
     }
     let progress = Progress::new(None, "eval", "frames", quiet);
-    let own = args.own_threshold || (!args.self_fit && !args.sweep && args.threshold.is_none() && det.settings.threshold_rule == ThresholdOrigin::Percentile);
+    let own = args.own_threshold
+        || (!args.self_fit && !args.sweep && args.threshold.is_none() && det.settings.threshold_rule == ThresholdOrigin::Percentile);
     let set = if args.self_fit {
         let mut set = EvalSet::empty();
         for dir in &args.truth {
@@ -200,7 +233,14 @@ fn run_eval(args: EvalArgs, quiet: bool) -> Result<ExitCode> {
             let progress = Progress::new(None, "fit", "steps", quiet);
             let (fit, threshold) = vip_review::lab::detector_eval::self_fit(&mut fitted, dir, !args.no_overlay_exclusion, &progress)?;
             progress.finish();
-            println!("{}: fitted in {:.1} s ({} steps on {} frames), threshold {:.1} (percentile rule)", dir.display(), fit.seconds, fit.steps, fit.frames, threshold);
+            println!(
+                "{}: fitted in {:.1} s ({} steps on {} frames), threshold {:.1} (percentile rule)",
+                dir.display(),
+                fit.seconds,
+                fit.steps,
+                fit.frames,
+                threshold
+            );
             let opts = EvalOptions { min_contrast: args.min_contrast, ..EvalOptions::default() };
             let mut one = EvalSet::build_with(&mut fitted, std::slice::from_ref(dir), !args.no_overlay_exclusion, &opts, &progress)?;
             one.own_thresholds[0] = Some(threshold);
@@ -208,7 +248,10 @@ fn run_eval(args: EvalArgs, quiet: bool) -> Result<ExitCode> {
         }
         set
     } else {
-        let opts = EvalOptions { reference: if args.clean_render { Reference::CleanRender } else { Reference::Model }, min_contrast: args.min_contrast };
+        let opts = EvalOptions {
+            reference: if args.clean_render { Reference::CleanRender } else { Reference::Model },
+            min_contrast: args.min_contrast,
+        };
         let mut set = EvalSet::build_with(&mut det, &args.truth, !args.no_overlay_exclusion, &opts, &progress)?;
         if own {
             let ts = set.set_own_thresholds(|maps| vip_review::novelty::threshold::unsupervised_threshold(maps).0);
@@ -231,11 +274,20 @@ fn run_eval(args: EvalArgs, quiet: bool) -> Result<ExitCode> {
         (_, true) => ", each video at its own threshold (threshold column: the mean of theirs)",
         _ => "",
     };
-    let mut against = if args.clean_render { ", differences against each frame rendered without its objects (not the model's reconstruction)".to_string() } else { String::new() };
+    let mut against = if args.clean_render {
+        ", differences against each frame rendered without its objects (not the model's reconstruction)".to_string()
+    } else {
+        String::new()
+    };
     if let Some(c) = args.min_contrast {
         against += &format!(", objects counted where their contrast is at least {c}");
     }
-    println!("model {model_name} ({}){how}{against}, {} frames from {} folders", det.config().describe(), set.frame_count(), args.truth.len());
+    println!(
+        "model {model_name} ({}){how}{against}, {} frames from {} folders",
+        det.config().describe(),
+        set.frame_count(),
+        args.truth.len()
+    );
     println!("{:>9} {:>15} {:>10} {:>7} {:>7} {:>7} {:>8}", "threshold", "dice(objects)", "dice(all)", "FPR", "FNR", "AUROC", "recall");
     for r in &reports {
         println!(
@@ -264,11 +316,15 @@ fn run_eval(args: EvalArgs, quiet: bool) -> Result<ExitCode> {
         .iter()
         .filter(|b| b.frames > 0)
         .map(|b| {
-            let what = b.up_to_px.map_or_else(|| format!("> {} px", vip_review::lab::detector_eval::SIZE_BUCKETS[2]), |n| format!("≤ {n} px"));
+            let what =
+                b.up_to_px.map_or_else(|| format!("> {} px", vip_review::lab::detector_eval::SIZE_BUCKETS[2]), |n| format!("≤ {n} px"));
             format!("{what}: {} of {} missed ({:.1} %)", b.missed, b.frames, 100.0 * b.missed as f64 / b.frames as f64)
         })
         .collect();
-    println!("frames with objects by their largest object's visible area: {}", if sizes.is_empty() { "none".to_string() } else { sizes.join("; ") });
+    println!(
+        "frames with objects by their largest object's visible area: {}",
+        if sizes.is_empty() { "none".to_string() } else { sizes.join("; ") }
+    );
     if let Some(path) = &args.json {
         std::fs::write(path, serde_json::to_string_pretty(&reports)?).with_context(|| format!("{}", path.display()))?;
     }
@@ -283,7 +339,6 @@ fn run_eval(args: EvalArgs, quiet: bool) -> Result<ExitCode> {
     }
     Ok(ExitCode::SUCCESS)
 }
-
 
 fn run_eval_objects(args: EvalObjectsArgs, quiet: bool) -> Result<ExitCode> {
     use vip_review::lab::objects_eval::{eval_objects, BoxSource, ObjectScores};
@@ -309,7 +364,10 @@ fn run_eval_objects(args: EvalObjectsArgs, quiet: bool) -> Result<ExitCode> {
         BoxSource::Review(_) => "detector: shipped weights fitted to each video".to_string(),
     };
     println!("tracks from {what}, {} analysed frames/s", args.fps);
-    println!("{:<28} {:>7} {:>10} {:>10} {:>7} {:>7} {:>7} {:>7}", "dive", "objects", "one track", "fragment.", "missed", "tracks", "false", "merged");
+    println!(
+        "{:<28} {:>7} {:>10} {:>10} {:>7} {:>7} {:>7} {:>7}",
+        "dive", "objects", "one track", "fragment.", "missed", "tracks", "false", "merged"
+    );
     let mut total = ObjectScores::default();
     let row = |name: &str, s: &ObjectScores| {
         println!(
@@ -352,10 +410,9 @@ fn run_eval_objects(args: EvalObjectsArgs, quiet: bool) -> Result<ExitCode> {
     Ok(ExitCode::SUCCESS)
 }
 
-
 fn run_eval_classifier(args: EvalClassifierArgs) -> Result<ExitCode> {
-    use vip_review::lab::classifier_eval::{accuracy, accuracy_by_classes, cross_validate, CropSet, FeatureKind};
     use vip_review::judge::svm::SvmSettings;
+    use vip_review::lab::classifier_eval::{accuracy, accuracy_by_classes, cross_validate, CropSet, FeatureKind};
     if !(args.fps > 0.0) || args.max_crops == 0 {
         bail!("--fps and --max-crops must be positive");
     }
@@ -411,9 +468,22 @@ fn run_eval_classifier(args: EvalClassifierArgs) -> Result<ExitCode> {
     }
     println!("{:<34} {:>9} {:>9} {:>8} {:>10} {:>6}", "features (held-out objects)", "crops", "objects", "train s", "ms/crop", "SVs");
     let mut rows = Vec::new();
-    for (kind, name) in [(FeatureKind::Compact, "compact (167: colour, HOG, shape)"), (FeatureKind::Radial, "radial (71: colour, turn-free HOG, shape)"), (FeatureKind::Sized, "sized (73: radial and box size)"), (FeatureKind::Pixels16, "pixels 16x16 (768)")] {
+    for (kind, name) in [
+        (FeatureKind::Compact, "compact (167: colour, HOG, shape)"),
+        (FeatureKind::Radial, "radial (71: colour, turn-free HOG, shape)"),
+        (FeatureKind::Sized, "sized (73: radial and box size)"),
+        (FeatureKind::Pixels16, "pixels 16x16 (768)"),
+    ] {
         let a = accuracy(&set, &train, &test, &all, kind, settings)?;
-        println!("{:<34} {:>8.1}% {:>8.1}% {:>8.2} {:>10.3} {:>6}", name, 100.0 * a.crops, 100.0 * a.objects, a.train_s, a.predict_ms, a.support_vectors);
+        println!(
+            "{:<34} {:>8.1}% {:>8.1}% {:>8.2} {:>10.3} {:>6}",
+            name,
+            100.0 * a.crops,
+            100.0 * a.objects,
+            a.train_s,
+            a.predict_ms,
+            a.support_vectors
+        );
         rows.push(serde_json::json!({"features": format!("{kind:?}"), "accuracy": a}));
     }
     json.insert("settings".into(), serde_json::json!(settings));
@@ -421,7 +491,11 @@ fn run_eval_classifier(args: EvalClassifierArgs) -> Result<ExitCode> {
     if let Some(reps) = args.by_classes {
         println!("accuracy against the number of classes ({reps} random class subsets each, {} features):", args.features);
         // Every count up to the kinds synth has; for single objects the thesis's Figure 5.5 steps.
-        let mut counts: Vec<usize> = if args.individuals { [2, 3, 5, 10, 15, 20, 25, 30, 40, 50, 75, 100].into_iter().chain([set.classes.len()]).collect() } else { (2..=set.classes.len()).collect() };
+        let mut counts: Vec<usize> = if args.individuals {
+            [2, 3, 5, 10, 15, 20, 25, 30, 40, 50, 75, 100].into_iter().chain([set.classes.len()]).collect()
+        } else {
+            (2..=set.classes.len()).collect()
+        };
         counts.sort_unstable();
         counts.dedup();
         let curve = accuracy_by_classes(set, &train, &test, chosen, settings, &counts, reps.max(1), 7)?;
@@ -436,7 +510,6 @@ fn run_eval_classifier(args: EvalClassifierArgs) -> Result<ExitCode> {
     Ok(ExitCode::SUCCESS)
 }
 
-
 /// A share from 0 up to, not including, 1 (`--critic-trim`: all of a frame left out leaves
 /// nothing to learn from).
 /// `--min-contrast` of the evaluations: 0 or more.
@@ -446,7 +519,6 @@ fn check_min_contrast(c: Option<f32>) -> Result<()> {
     }
     Ok(())
 }
-
 
 fn episodes(a: &EpisodeArgs, test: Option<(usize, usize)>) -> Result<vip_review::lab::stop_rule_eval::Episodes> {
     use vip_review::lab::stop_rule_eval::{EpisodePlan, Episodes};
@@ -473,11 +545,14 @@ fn episodes(a: &EpisodeArgs, test: Option<(usize, usize)>) -> Result<vip_review:
     Ok(ep)
 }
 
-
 fn drqn_settings(a: &EpisodeArgs) -> vip_review::judge::stop_rule::DrqnSettings {
-    vip_review::judge::stop_rule::DrqnSettings { episodes: a.episodes, random_episodes: a.random_episodes, seed: a.seed, ..Default::default() }
+    vip_review::judge::stop_rule::DrqnSettings {
+        episodes: a.episodes,
+        random_episodes: a.random_episodes,
+        seed: a.seed,
+        ..Default::default()
+    }
 }
-
 
 fn run_train_stop(args: TrainStopArgs) -> Result<ExitCode> {
     use vip_review::judge::stop_rule::{decide, outcome, save, train, DrqnSettings};
@@ -499,19 +574,22 @@ fn run_train_stop(args: TrainStopArgs) -> Result<ExitCode> {
     Ok(ExitCode::SUCCESS)
 }
 
-
 fn run_eval_stop(args: EvalStopArgs) -> Result<ExitCode> {
-    use vip_review::lab::stop_rule_eval::table;
     use vip_review::judge::stop_rule::StopRule;
+    use vip_review::lab::stop_rule_eval::table;
     let ep = episodes(&args.episodes, Some((args.test_classifiers, args.test_per_classifier)))?;
     if ep.test.is_empty() {
         bail!("no test episodes: the folders hold too few objects");
     }
-    let models: Vec<(String, StopRule)> = args.model.iter().map(|p| Ok((p.display().to_string(), StopRule::load(p)?))).collect::<Result<_>>()?;
+    let models: Vec<(String, StopRule)> =
+        args.model.iter().map(|p| Ok((p.display().to_string(), StopRule::load(p)?))).collect::<Result<_>>()?;
     let extra: Vec<(String, &StopRule)> = models.iter().map(|(n, r)| (n.clone(), r)).collect();
     let variants: &[(f32, f32)] = if args.baselines_only { &[] } else { vip_review::lab::stop_rule_eval::VARIANTS };
     let rows = table(&ep, &drqn_settings(&args.episodes), args.repeats.max(1), variants, &extra, |name| eprintln!("training {name}"))?;
-    println!("{:<52} {:>10} {:>16} {:>8} {:>8} {:>9}", "rule (held-out episodes)", "mean crops", "accuracy ± CI", "known", "new", "train s");
+    println!(
+        "{:<52} {:>10} {:>16} {:>8} {:>8} {:>9}",
+        "rule (held-out episodes)", "mean crops", "accuracy ± CI", "known", "new", "train s"
+    );
     for r in &rows {
         let o = &r.outcome;
         println!(
@@ -531,12 +609,11 @@ fn run_eval_stop(args: EvalStopArgs) -> Result<ExitCode> {
     Ok(ExitCode::SUCCESS)
 }
 
-
 fn run_eval_knowledge(args: EvalKnowledgeArgs) -> Result<ExitCode> {
     use vip_review::judge::knowledge::{DenseAt, KnowledgeSettings, Policy};
+    use vip_review::judge::stop_rule::{DenseBaseline, StopRule, ThresholdRule};
     use vip_review::lab::knowledge_eval::{run_series, truth_objects, SeriesScore};
     use vip_review::lab::stop_rule_eval::{EpisodePlan, Episodes};
-    use vip_review::judge::stop_rule::{DenseBaseline, StopRule, ThresholdRule};
     if !(args.fps > 0.0) || args.max_crops < 2 {
         bail!("--fps must be positive and --max-crops at least 2");
     }
@@ -551,14 +628,28 @@ fn run_eval_knowledge(args: EvalKnowledgeArgs) -> Result<ExitCode> {
     check_min_contrast(args.min_contrast)?;
     let dives = truth_objects(&args.truth, args.fps, args.max_crops, args.min_contrast)?;
     println!("series: {} dives, {} objects", dives.len(), dives.iter().map(|d| d.len()).sum::<usize>());
-    let ep = Episodes::build(&args.train_truth, args.fps, args.max_crops, settings.svm, EpisodePlan { classifiers: 30, per_classifier: 40, known_share: args.known_share, seed: 1 }, None, None)?;
+    let ep = Episodes::build(
+        &args.train_truth,
+        args.fps,
+        args.max_crops,
+        settings.svm,
+        EpisodePlan { classifiers: 30, per_classifier: 40, known_share: args.known_share, seed: 1 },
+        None,
+        None,
+    )?;
     println!("baselines trained on {} episodes of {} classes ({:.0} % known)", ep.train.len(), ep.classes, 100.0 * args.known_share);
     let threshold = ThresholdRule::tune(&ep.train, 5);
     let mut policies: Vec<(String, Policy)> = vec![
         ("baseline: first crop".into(), Policy::Dense(DenseBaseline::train(&ep.train, |_| 0)?, DenseAt::First)),
         ("baseline: last crop".into(), Policy::Dense(DenseBaseline::train(&ep.train, |t| t.len() - 1)?, DenseAt::Last)),
-        (format!("threshold rule: {} crops, conf > {:.1}, entropy < {:.2}", threshold.crops, threshold.confidence, threshold.entropy), Policy::Threshold(threshold)),
-        ("reference: always known once there is a classifier".into(), Policy::Threshold(ThresholdRule { crops: 1, confidence: f32::MIN, entropy: f32::MAX })),
+        (
+            format!("threshold rule: {} crops, conf > {:.1}, entropy < {:.2}", threshold.crops, threshold.confidence, threshold.entropy),
+            Policy::Threshold(threshold),
+        ),
+        (
+            "reference: always known once there is a classifier".into(),
+            Policy::Threshold(ThresholdRule { crops: 1, confidence: f32::MIN, entropy: f32::MAX }),
+        ),
     ];
     if args.model.is_empty() {
         policies.push(("DRQN (shipped)".into(), Policy::Drqn(StopRule::shipped()?)));
@@ -566,7 +657,10 @@ fn run_eval_knowledge(args: EvalKnowledgeArgs) -> Result<ExitCode> {
     for p in &args.model {
         policies.push((format!("DRQN ({})", p.display()), Policy::Drqn(StopRule::load(p)?)));
     }
-    println!("{:<50} {:>6} {:>10} {:>15} {:>8} {:>8} {:>9} {:>8}", "rule (series, library carried)", "dive", "mean crops", "accuracy ± CI", "known", "new", "labelled", "classes");
+    println!(
+        "{:<50} {:>6} {:>10} {:>15} {:>8} {:>8} {:>9} {:>8}",
+        "rule (series, library carried)", "dive", "mean crops", "accuracy ± CI", "known", "new", "labelled", "classes"
+    );
     let mut json = Vec::new();
     for (name, policy) in policies {
         let t = std::time::Instant::now();
@@ -602,7 +696,6 @@ fn run_eval_knowledge(args: EvalKnowledgeArgs) -> Result<ExitCode> {
     }
     Ok(ExitCode::SUCCESS)
 }
-
 
 fn run_synth(args: SynthArgs, quiet: bool) -> Result<ExitCode> {
     if args.list_classes {
@@ -650,4 +743,3 @@ fn run_synth(args: SynthArgs, quiet: bool) -> Result<ExitCode> {
     );
     Ok(ExitCode::SUCCESS)
 }
-

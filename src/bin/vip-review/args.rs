@@ -24,7 +24,6 @@ pub struct Cli {
     pub quiet: bool,
 }
 
-
 #[derive(Args, Debug)]
 pub struct ReviewArgs {
     /// Videos (any container/codec FFmpeg reads), folders of still images, image files, or
@@ -91,7 +90,6 @@ pub struct ReviewArgs {
     pub start_time: Option<String>,
 }
 
-
 #[derive(Subcommand, Debug)]
 pub enum Command {
     /// The class library, for the human in the loop: list classes, rename one (unknown-0007 →
@@ -109,7 +107,6 @@ pub struct RenderArgs {
     pub report: PathBuf,
 }
 
-
 #[derive(Args, Debug)]
 pub struct ClassesArgs {
     /// The library (default: the review's default, $XDG_DATA_HOME/vip-review/knowledge.sqlite).
@@ -118,7 +115,6 @@ pub struct ClassesArgs {
     #[command(subcommand)]
     pub action: Option<ClassAction>,
 }
-
 
 #[derive(Subcommand, Debug)]
 pub enum ClassAction {
@@ -132,4 +128,3 @@ pub enum ClassAction {
     /// like it will be new again.
     Delete { name: String },
 }
-

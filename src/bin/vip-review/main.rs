@@ -70,7 +70,13 @@ fn run_review(args: ReviewArgs, quiet: bool) -> Result<ExitCode> {
     let cfg = ReviewConfig {
         inputs: args.inputs,
         out: out.clone(),
-        ingest: IngestOptions { sampling, size: args.size, threads: args.threads, stills_interval_s: args.stills_interval, decode_all: args.decode_all },
+        ingest: IngestOptions {
+            sampling,
+            size: args.size,
+            threads: args.threads,
+            stills_interval_s: args.stills_interval,
+            decode_all: args.decode_all,
+        },
         quiet,
         detector: match (args.model, args.no_detector) {
             (Some(p), _) => DetectorChoice::Model(p),
@@ -155,7 +161,13 @@ fn run_review(args: ReviewArgs, quiet: bool) -> Result<ExitCode> {
                 input.damage.summary()
             );
             if input.objects > 0 && summary.knowledge.is_some() {
-                println!("{}: {} objects: {} known, {} new (now classes)", input.path.display(), input.objects, input.objects_known, input.objects_new);
+                println!(
+                    "{}: {} objects: {} known, {} new (now classes)",
+                    input.path.display(),
+                    input.objects,
+                    input.objects_known,
+                    input.objects_new
+                );
             }
         }
     }
@@ -170,10 +182,13 @@ fn run_review(args: ReviewArgs, quiet: bool) -> Result<ExitCode> {
             k.wait_seconds
         );
     }
-    println!("report: {} (database {}, exports objects.csv, tracks.viame.csv, occurrences.csv; summary review.json)", cfg.out.join("index.html").display(), cfg.out.join(vip_review::report::DB_NAME).display());
+    println!(
+        "report: {} (database {}, exports objects.csv, tracks.viame.csv, occurrences.csv; summary review.json)",
+        cfg.out.join("index.html").display(),
+        cfg.out.join(vip_review::report::DB_NAME).display()
+    );
     Ok(if summary.failed_inputs() > 0 { ExitCode::from(3) } else { ExitCode::SUCCESS })
 }
-
 
 fn run_render(args: RenderArgs) -> Result<ExitCode> {
     let db = args.report.join(vip_review::report::DB_NAME);
@@ -186,7 +201,6 @@ fn run_render(args: RenderArgs) -> Result<ExitCode> {
     println!("{}: rendered index.html, {objects} object pages and the exports from {}", args.report.display(), db.display());
     Ok(ExitCode::SUCCESS)
 }
-
 
 fn run_classes(args: ClassesArgs) -> Result<ExitCode> {
     use vip_review::store::KnowledgeStore;
@@ -227,4 +241,3 @@ fn run_classes(args: ClassesArgs) -> Result<ExitCode> {
     }
     Ok(ExitCode::SUCCESS)
 }
-
