@@ -18,11 +18,11 @@ fn main() {
         let (w, h) = (img.width, img.height);
         let p = w * h;
         let mut f = std::fs::File::create(out.join(format!("{k}-blobs.ppm"))).unwrap();
-        write!(f, "P6 {w} {h} 255\n").unwrap();
+        writeln!(f, "P6 {w} {h} 255").unwrap();
         let buf: Vec<u8> = (0..p).flat_map(|i| (0..3).map(move |c| (c, i))).map(|(c, i)| img.planar[c * p + i]).collect();
         f.write_all(&buf).unwrap();
         let mut f = std::fs::File::create(out.join(format!("{k}-mask.pgm"))).unwrap();
-        write!(f, "P5 {w} {h} 255\n").unwrap();
+        writeln!(f, "P5 {w} {h} 255").unwrap();
         f.write_all(&mask.iter().map(|&m| (m * 255.0) as u8).collect::<Vec<_>>()).unwrap();
     }
 }

@@ -32,7 +32,7 @@ fn main() {
         let n = w * h;
         for (name, v) in [("in", &x), ("rec", &y)] {
             let mut file = std::fs::File::create(out.join(format!("{k}-{name}.ppm"))).unwrap();
-            write!(file, "P6 {w} {h} 255\n").unwrap();
+            writeln!(file, "P6 {w} {h} 255").unwrap();
             let mut buf = Vec::with_capacity(3 * n);
             for i in 0..n {
                 for c in 0..3 {
@@ -43,7 +43,7 @@ fn main() {
         }
         for (name, mm) in [("diff", &d), ("anom", &m)] {
             let mut file = std::fs::File::create(out.join(format!("{k}-{name}.pgm"))).unwrap();
-            write!(file, "P5 {w} {h} 255\n").unwrap();
+            writeln!(file, "P5 {w} {h} 255").unwrap();
             let buf: Vec<u8> = mm.data.iter().map(|&v| (v * 3.0).clamp(0.0, 255.0) as u8).collect();
             file.write_all(&buf).unwrap();
         }

@@ -46,7 +46,7 @@ impl H264Writer {
     ) -> Result<Self, EncodeError> {
         init_ffmpeg();
         let err = |what: String| EncodeError { path: path.to_owned(), what };
-        if width % 2 != 0 || height % 2 != 0 {
+        if !width.is_multiple_of(2) || !height.is_multiple_of(2) {
             return Err(err(format!("{width}x{height}: H.264 4:2:0 needs an even width and height")));
         }
         let codec = ff::encoder::find_by_name("libx264")

@@ -55,32 +55,6 @@ impl Rng {
     }
 }
 
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn rng_is_deterministic() {
-        let (mut a, mut b) = (Rng::new(5), Rng::new(5));
-        for _ in 0..10 {
-            assert_eq!(a.next_u64(), b.next_u64());
-        }
-        assert_ne!(Rng::new(5).next_u64(), Rng::new(6).next_u64());
-    }
-
-    #[test]
-    fn shuffle_is_a_seeded_permutation() {
-        let mut v: Vec<usize> = (0..50).collect();
-        Rng::new(3).shuffle(&mut v);
-        let mut w: Vec<usize> = (0..50).collect();
-        Rng::new(3).shuffle(&mut w);
-        assert_eq!(v, w);
-        assert_ne!(v, (0..50).collect::<Vec<_>>());
-        w.sort();
-        assert_eq!(w, (0..50).collect::<Vec<_>>());
-    }
-}
-
 /// Sets every variable of `vars` from `seed`, with the spread of candle's default
 /// initialisation: weights (out × in, or out × in × k × k for a convolution, in × out × k × k
 /// for a transposed one, as candle reckons fan-in from the second dimension and the kernel)
@@ -106,4 +80,30 @@ pub fn seed_vars(vars: &candle_nn::VarMap, seed: u64) -> candle_core::Result<()>
         var.set(&candle_core::Tensor::from_vec(values, var.shape(), var.device())?)?;
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn rng_is_deterministic() {
+        let (mut a, mut b) = (Rng::new(5), Rng::new(5));
+        for _ in 0..10 {
+            assert_eq!(a.next_u64(), b.next_u64());
+        }
+        assert_ne!(Rng::new(5).next_u64(), Rng::new(6).next_u64());
+    }
+
+    #[test]
+    fn shuffle_is_a_seeded_permutation() {
+        let mut v: Vec<usize> = (0..50).collect();
+        Rng::new(3).shuffle(&mut v);
+        let mut w: Vec<usize> = (0..50).collect();
+        Rng::new(3).shuffle(&mut w);
+        assert_eq!(v, w);
+        assert_ne!(v, (0..50).collect::<Vec<_>>());
+        w.sort();
+        assert_eq!(w, (0..50).collect::<Vec<_>>());
+    }
 }

@@ -130,8 +130,8 @@ mod tests {
     fn wall_clock_times_round_to_the_shown_precision() {
         // 1780300800 + 0.6 is 1780300800.5999999 in f64: it used to read .599.
         assert_eq!(format_timestamp(1_780_300_800.0 + 0.6, 3), "2026-06-01T08:00:00.600Z");
-        assert_eq!(format_timestamp(1_780_300_800.9996, 3), "2026-06-01T08:00:01.000Z");
-        assert_eq!(format_timestamp(1_780_300_859.9999, 0), "2026-06-01T08:01:00Z");
+        assert_eq!(format_timestamp(1_780_300_800.999_6, 3), "2026-06-01T08:00:01.000Z");
+        assert_eq!(format_timestamp(1_780_300_859.999_9, 0), "2026-06-01T08:01:00Z");
         assert_eq!(format_timestamp(-0.25, 2), "1969-12-31T23:59:59.75Z");
     }
 

@@ -197,7 +197,7 @@ fn video_with_zero_frames_is_an_error_not_an_empty_success() {
         while s.next_frame()?.is_some() {}
         Ok(())
     });
-    let err = result.err().expect("no frames must be an error");
+    let err = result.expect_err("no frames must be an error");
     assert!(matches!(err, IngestError::NoFrames { .. } | IngestError::NoVideoStream { .. }), "{err:?}");
     assert!(err.to_string().contains("empty.mp4"), "{err}");
 }
@@ -226,7 +226,7 @@ fn file_cut_inside_its_header_is_a_clear_error() {
         while s.next_frame()?.is_some() {}
         Ok(())
     });
-    let err = err.err().expect("a file without its index cannot be read");
+    let err = err.expect_err("a file without its index cannot be read");
     assert!(err.to_string().contains("stub.mp4"), "{err}");
 }
 

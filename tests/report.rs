@@ -166,8 +166,11 @@ fn positions_are_the_navigation_at_the_best_view_and_near_where_synth_put_the_ob
     }
 }
 
+/// One VIAME CSV row: track id, video time, frame, box, confidence, class/score pairs, attributes.
+type ViameRow = (i64, String, i64, [i64; 4], f64, Vec<(String, f64)>, HashMap<String, String>);
+
 /// A strict reader of VIAME CSV as DIVE imports it.
-fn read_viame(text: &str) -> (f64, Vec<(i64, String, i64, [i64; 4], f64, Vec<(String, f64)>, HashMap<String, String>)>) {
+fn read_viame(text: &str) -> (f64, Vec<ViameRow>) {
     let mut fps = None;
     let mut rows = Vec::new();
     let lines: Vec<&str> = text.lines().collect();

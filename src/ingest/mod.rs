@@ -278,7 +278,7 @@ pub fn parse_size(s: &str) -> Result<(u32, u32), String> {
     if w < 16 || h < 16 || w > 8192 || h > 8192 {
         return Err(format!("size '{s}' is out of range (16 to 8192 each)"));
     }
-    if w % 2 != 0 || h % 2 != 0 {
+    if !w.is_multiple_of(2) || !h.is_multiple_of(2) {
         return Err(format!("size '{s}' must have even width and height"));
     }
     Ok((w, h))

@@ -28,11 +28,11 @@ impl Sampler {
     pub fn take(&mut self, index: u64, time_s: f64) -> bool {
         match self.sampling {
             Sampling::All => true,
-            Sampling::Every(n) => index % n.max(1) == 0,
+            Sampling::Every(n) => index.is_multiple_of(n.max(1)),
             Sampling::Fps(fps) => {
                 let period = 1.0 / fps;
                 // Half a microsecond of slack absorbs rounding in rational time bases.
-                let due = self.next_time.map_or(true, |t| time_s >= t - 5e-7);
+                let due = self.next_time.is_none_or(|t| time_s >= t - 5e-7);
                 if due {
                     let mut next = self.next_time.unwrap_or(time_s) + period;
                     if next <= time_s {
@@ -78,7 +78,7 @@ impl Sampler {
     /// between index-based sampling's every Nth.
     pub fn may_take_index(&self, index: u64) -> bool {
         match self.sampling {
-            Sampling::Every(n) => index % n.max(1) == 0,
+            Sampling::Every(n) => index.is_multiple_of(n.max(1)),
             _ => true,
         }
     }

@@ -254,7 +254,7 @@ fn radial_hog(px: Pixel) -> Vec<f64> {
         global[bin8(o)] += mag;
         let (dx, dy) = (x as f64 - c, y as f64 - c);
         let r = dx.hypot(dy) / (n as f64 / 2.0);
-        if r >= 1.0 || r < 1e-9 {
+        if !(1e-9..1.0).contains(&r) {
             continue;
         }
         rings[((r * 3.0) as usize).min(2)][bin8((o - orientation(dx, dy)).rem_euclid(pi))] += mag;

@@ -482,7 +482,7 @@ impl Knowledge {
     fn classifier(&mut self) -> Result<(Option<Arc<Classifier>>, f64), KnowledgeError> {
         let t = Instant::now();
         loop {
-            let behind = self.classes.len() >= 2 && self.classifier.as_ref().map_or(true, |c| c.classes.len() < self.classes.len());
+            let behind = self.classes.len() >= 2 && self.classifier.as_ref().is_none_or(|c| c.classes.len() < self.classes.len());
             if (behind || self.settings.wait_for_refresh) && (self.pending.is_some() || self.dirty) {
                 self.collect(true)?;
             } else {
@@ -794,7 +794,7 @@ mod tests {
         }
     }
     fn stripes(x: usize, y: usize) -> [u8; 3] {
-        if (16..48).contains(&x) && (16..48).contains(&y) && (x / 4) % 2 == 0 {
+        if (16..48).contains(&x) && (16..48).contains(&y) && (x / 4).is_multiple_of(2) {
             [120, 120, 120]
         } else {
             SEABED
@@ -896,8 +896,9 @@ mod tests {
         let kb = dir.path().join("kb.sqlite");
         let video = Path::new("dive.mp4");
         // Look-alike seabed patches: the classifier cannot tell them apart with confidence.
-        let patch =
-            |shade: u8| move |x: usize, y: usize| if (x / 8 + y / 8) % 2 == 0 { [40 + shade, 110, 100] } else { [44 + shade, 108, 102] };
+        let patch = |shade: u8| {
+            move |x: usize, y: usize| if (x / 8 + y / 8).is_multiple_of(2) { [40 + shade, 110, 100] } else { [44 + shade, 108, 102] }
+        };
         let tracks: Vec<Track> = (0..6).map(|i| track(i + 1, 6, 40 + i, patch(i as u8))).collect();
         let first: Vec<String> = {
             let mut k = knowledge(Some(&kb));

@@ -639,7 +639,7 @@ mod tests {
             traces[0].states.iter().map(|st| rule.step(&mut ep, st).unwrap()).collect::<Vec<_>>()
         };
         assert_eq!(outputs(&s), outputs(&s));
-        assert_ne!(outputs(&s), outputs(&DrqnSettings { seed: s.seed + 1, ..s.clone() }));
+        assert_ne!(outputs(&s), outputs(&DrqnSettings { seed: s.seed + 1, ..s }));
     }
 
     #[test]

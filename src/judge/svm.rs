@@ -81,11 +81,7 @@ struct Pool {
 
 impl Pool {
     fn len(&self) -> usize {
-        if self.dims == 0 {
-            0
-        } else {
-            self.rows.len() / self.dims
-        }
+        self.rows.len().checked_div(self.dims).unwrap_or(0)
     }
 
     fn row(&self, r: u32) -> &[f64] {
@@ -277,7 +273,7 @@ fn held_out(classes: usize, samples: &[Sample]) -> Vec<bool> {
         .map(|s| {
             let groups = &by_class[s.class];
             groups.len() >= 3
-                && groups.binary_search(&s.group).map_or(false, |rank| rank % 5 == 4 || (groups.len() < 5 && rank == groups.len() - 1))
+                && groups.binary_search(&s.group).is_ok_and(|rank| rank % 5 == 4 || (groups.len() < 5 && rank == groups.len() - 1))
         })
         .collect()
 }

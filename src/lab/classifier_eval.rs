@@ -49,6 +49,9 @@ pub enum EvalError {
     Data(String),
 }
 
+/// A truth object's crop as it is gathered: RGB, (frame, time), box size.
+type TruthCrop = (Vec<u8>, (u64, f64), [f64; 2]);
+
 /// How crops become vectors.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, clap::ValueEnum)]
 pub enum FeatureKind {
@@ -121,7 +124,7 @@ impl CropSet {
                 let under = truth.overlay_regions.iter().any(|r| b.x0 < r[2] && r[0] < b.x1 && b.y0 < r[3] && r[1] < b.y1);
                 !cut && !under
             });
-            let mut crops: HashMap<u32, Vec<(Vec<u8>, (u64, f64), [f64; 2])>> = HashMap::new();
+            let mut crops: HashMap<u32, Vec<TruthCrop>> = HashMap::new();
             let ingest = IngestOptions { sampling: Sampling::Fps(fps), ..IngestOptions::default() };
             let mut source = crate::ingest::open(&dir.join("video.mp4"), &ingest)?;
             while let Some(f) = source.next_frame()? {

@@ -219,7 +219,7 @@ pub fn eval_objects(
     for dir in dirs {
         let truth = Truth::load(&dir.join("truth.json")).map_err(EvalError::Truth)?;
         let video = dir.join("video.mp4");
-        let ingest = IngestOptions { sampling: sampling.clone(), ..IngestOptions::default() };
+        let ingest = IngestOptions { sampling, ..IngestOptions::default() };
         let (analysed, tracks) = match source {
             BoxSource::Truth => truth_tracks(&truth, &video, &ingest)?,
             BoxSource::Review(choice) => {

@@ -496,7 +496,7 @@ fn number_after(text: &str, key: &str) -> Option<f64> {
         if !before_ok || !after_ok {
             continue;
         }
-        let rest = rest.trim_start_matches(|c: char| c == ':' || c == '=' || c == ' ' || c == '"');
+        let rest = rest.trim_start_matches([':', '=', ' ', '"']);
         let end = rest.find(|c: char| !(c.is_ascii_digit() || c == '.' || c == '-' || c == '+')).unwrap_or(rest.len());
         if let Ok(v) = rest[..end].parse() {
             return Some(v);

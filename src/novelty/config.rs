@@ -78,11 +78,11 @@ impl AeConfig {
     }
 
     pub fn validate(&self) -> Result<(), String> {
-        if self.filters.is_empty() || self.filters.iter().any(|&f| f == 0) {
+        if self.filters.is_empty() || self.filters.contains(&0) {
             return Err("the encoder needs at least one layer with filters > 0".into());
         }
         let k = 1usize << self.filters.len();
-        if self.width % k != 0 || self.height % k != 0 {
+        if !self.width.is_multiple_of(k) || !self.height.is_multiple_of(k) {
             return Err(format!(
                 "input {}x{} must be divisible by {k} for {} stride-2 layers",
                 self.width,
@@ -152,7 +152,7 @@ impl CriticConfig {
             .checked_shl(levels)
             .filter(|&s| s <= width.min(height))
             .ok_or_else(|| format!("{levels} stride-2 levels do not fit {width}x{height}"))?;
-        if width % step != 0 || height % step != 0 {
+        if !width.is_multiple_of(step) || !height.is_multiple_of(step) {
             return Err(format!("{levels} stride-2 levels need a picture size divisible by {step}; the model's is {width}x{height}"));
         }
         Ok(())

@@ -370,7 +370,7 @@ fn conv_s1(c: &Conv, x: &[f32], h: usize, w: usize, out: &mut [f32], cols: &mut 
 /// as im2col (every column element written: no clearing) and one gemm.
 #[inline(always)]
 fn conv_s2(c: &Conv, x: &[f32], h: usize, w: usize, out: &mut [f32], cols: &mut Vec<f32>) {
-    debug_assert!(h % 2 == 0 && w % 2 == 0);
+    debug_assert!(h.is_multiple_of(2) && w.is_multiple_of(2));
     let (ho, wo) = (h / 2, w / 2);
     let n = ho * wo;
     let k = c.c_in * 9;
@@ -615,37 +615,39 @@ unsafe fn out_block_fma(
     a1: &mut [f32; 16],
     a2: &mut [f32; 16],
 ) {
-    use std::arch::x86_64::*;
-    assert!((c_in * 3 - 1) * wp + x0 + 18 <= pad.len() && wk.len() >= c_in * 27);
-    let mut r00 = _mm256_loadu_ps(a0.as_ptr());
-    let mut r01 = _mm256_loadu_ps(a0.as_ptr().add(8));
-    let mut r10 = _mm256_loadu_ps(a1.as_ptr());
-    let mut r11 = _mm256_loadu_ps(a1.as_ptr().add(8));
-    let mut r20 = _mm256_loadu_ps(a2.as_ptr());
-    let mut r21 = _mm256_loadu_ps(a2.as_ptr().add(8));
-    for ci in 0..c_in {
-        for kh in 0..3 {
-            let row = pad.as_ptr().add((ci * 3 + kh) * wp + x0);
-            for kw in 0..3 {
-                let s0 = _mm256_loadu_ps(row.add(kw));
-                let s1 = _mm256_loadu_ps(row.add(kw + 8));
-                let wv = wk.as_ptr().add((ci * 9 + kh * 3 + kw) * 3);
-                let (w0, w1, w2) = (_mm256_set1_ps(*wv), _mm256_set1_ps(*wv.add(1)), _mm256_set1_ps(*wv.add(2)));
-                r00 = _mm256_fmadd_ps(w0, s0, r00);
-                r01 = _mm256_fmadd_ps(w0, s1, r01);
-                r10 = _mm256_fmadd_ps(w1, s0, r10);
-                r11 = _mm256_fmadd_ps(w1, s1, r11);
-                r20 = _mm256_fmadd_ps(w2, s0, r20);
-                r21 = _mm256_fmadd_ps(w2, s1, r21);
+    unsafe {
+        use std::arch::x86_64::*;
+        assert!((c_in * 3 - 1) * wp + x0 + 18 <= pad.len() && wk.len() >= c_in * 27);
+        let mut r00 = _mm256_loadu_ps(a0.as_ptr());
+        let mut r01 = _mm256_loadu_ps(a0.as_ptr().add(8));
+        let mut r10 = _mm256_loadu_ps(a1.as_ptr());
+        let mut r11 = _mm256_loadu_ps(a1.as_ptr().add(8));
+        let mut r20 = _mm256_loadu_ps(a2.as_ptr());
+        let mut r21 = _mm256_loadu_ps(a2.as_ptr().add(8));
+        for ci in 0..c_in {
+            for kh in 0..3 {
+                let row = pad.as_ptr().add((ci * 3 + kh) * wp + x0);
+                for kw in 0..3 {
+                    let s0 = _mm256_loadu_ps(row.add(kw));
+                    let s1 = _mm256_loadu_ps(row.add(kw + 8));
+                    let wv = wk.as_ptr().add((ci * 9 + kh * 3 + kw) * 3);
+                    let (w0, w1, w2) = (_mm256_set1_ps(*wv), _mm256_set1_ps(*wv.add(1)), _mm256_set1_ps(*wv.add(2)));
+                    r00 = _mm256_fmadd_ps(w0, s0, r00);
+                    r01 = _mm256_fmadd_ps(w0, s1, r01);
+                    r10 = _mm256_fmadd_ps(w1, s0, r10);
+                    r11 = _mm256_fmadd_ps(w1, s1, r11);
+                    r20 = _mm256_fmadd_ps(w2, s0, r20);
+                    r21 = _mm256_fmadd_ps(w2, s1, r21);
+                }
             }
         }
+        _mm256_storeu_ps(a0.as_mut_ptr(), r00);
+        _mm256_storeu_ps(a0.as_mut_ptr().add(8), r01);
+        _mm256_storeu_ps(a1.as_mut_ptr(), r10);
+        _mm256_storeu_ps(a1.as_mut_ptr().add(8), r11);
+        _mm256_storeu_ps(a2.as_mut_ptr(), r20);
+        _mm256_storeu_ps(a2.as_mut_ptr().add(8), r21);
     }
-    _mm256_storeu_ps(a0.as_mut_ptr(), r00);
-    _mm256_storeu_ps(a0.as_mut_ptr().add(8), r01);
-    _mm256_storeu_ps(a1.as_mut_ptr(), r10);
-    _mm256_storeu_ps(a1.as_mut_ptr().add(8), r11);
-    _mm256_storeu_ps(a2.as_mut_ptr(), r20);
-    _mm256_storeu_ps(a2.as_mut_ptr().add(8), r21);
 }
 
 #[cfg(test)]

@@ -273,7 +273,7 @@ pub fn train_critic(
 /// Mean per-pixel binary cross-entropy plus a soft Dice term per image with blobs (blobs are a
 /// few per cent of the pixels; the Dice term keeps small ones from being ignored). With `trim`
 /// > 0, that share of each image's pixels outside its blobs with the highest cross-entropy
-/// (where the critic sees something it was not given) counts in neither term.
+/// > (where the critic sees something it was not given) counts in neither term.
 fn critic_loss(
     ae: &FastAe,
     critic: &Critic,

@@ -197,17 +197,24 @@ impl ReportData {
                 row,
             });
         }
-        let mut classes: BTreeMap<String, (usize, usize, BTreeMap<i64, Vec<(f64, f64)>>)> = BTreeMap::new();
+        /// A class's objects, new objects, and per video the (start, end) of each object.
+        #[derive(Default)]
+        struct Tally {
+            objects: usize,
+            new: usize,
+            spans: BTreeMap<i64, Vec<(f64, f64)>>,
+        }
+        let mut classes: BTreeMap<String, Tally> = BTreeMap::new();
         for o in &objects {
             let name = o.row.class.clone().unwrap_or_else(|| "unclassified".into());
             let e = classes.entry(name).or_default();
-            e.0 += 1;
-            e.1 += o.row.is_new.unwrap_or(false) as usize;
-            e.2.entry(o.row.video_id).or_default().push((o.row.start_s, o.row.end_s));
+            e.objects += 1;
+            e.new += o.row.is_new.unwrap_or(false) as usize;
+            e.spans.entry(o.row.video_id).or_default().push((o.row.start_s, o.row.end_s));
         }
         let classes = classes
             .into_iter()
-            .map(|(name, (objects, new, spans))| ClassCount {
+            .map(|(name, Tally { objects, new, spans })| ClassCount {
                 name,
                 objects,
                 new,

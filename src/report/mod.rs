@@ -246,7 +246,7 @@ impl Sink for ReportSink {
             });
         }
         let best =
-            decision.map(|d| d.best_view).filter(|&b| b < track.crops.len()).or((!track.crops.is_empty()).then(|| track.crops.len() / 2));
+            decision.map(|d| d.best_view).filter(|&b| b < track.crops.len()).or((!track.crops.is_empty()).then_some(track.crops.len() / 2));
         if let Some(b) = best {
             let p = folder.join("best.png");
             image::save_buffer(&p, &track.crops[b].rgb, CROP_SIZE as u32, CROP_SIZE as u32, image::ColorType::Rgb8)

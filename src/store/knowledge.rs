@@ -97,7 +97,7 @@ impl KnowledgeStore {
                         let height: i64 = c.get(2);
                         let rgb: Vec<u8> = c.get(3);
                         let raw: Vec<u8> = c.get(4);
-                        if rgb.len() != (width * height * 3) as usize || raw.len() % 8 != 0 {
+                        if rgb.len() != (width * height * 3) as usize || !raw.len().is_multiple_of(8) {
                             return Err(StoreError::Invalid { path: self.path.clone(), reason: format!("class {id}: a crop's pixels or features have the wrong length") });
                         }
                         Ok(StoredCrop {

@@ -521,7 +521,8 @@ mod tests {
             StepRow { step: 0, crop: 0, class: "crab".into(), probability: 0.7, confidence: 1.5, entropy: 0.3, action: "new".into() };
         let id = s.next_object_id().unwrap();
         assert_eq!(id, 1);
-        s.add_object(&ObjectRow { id, folder: object_folder(id), ..o.clone() }, &[d.clone()], &[], &[step.clone()]).unwrap();
+        s.add_object(&ObjectRow { id, folder: object_folder(id), ..o.clone() }, std::slice::from_ref(&d), &[], std::slice::from_ref(&step))
+            .unwrap();
         assert_eq!(s.next_object_id().unwrap(), 2);
         s.add_object(&ObjectRow { id: 2, track: 8, folder: object_folder(2), ..o.clone() }, &[], &[], &[]).unwrap();
         // An object with a taken id is refused and leaves nothing behind.

@@ -56,6 +56,7 @@ pub fn text_size(text: &str, scale: u32) -> (u32, u32) {
 
 /// Draws `text` (upper case) into a packed RGB buffer, with a one-pixel dark outline so it reads
 /// over any background, as ROV overlays do.
+#[allow(clippy::too_many_arguments)] // a buffer, its size, a position, a scale, the text, a colour
 pub fn draw_text(rgb: &mut [u8], width: u32, height: u32, x0: u32, y0: u32, scale: u32, text: &str, colour: [u8; 3]) {
     let mut put = |x: i64, y: i64, c: [u8; 3]| {
         if x >= 0 && y >= 0 && (x as u32) < width && (y as u32) < height {

@@ -119,7 +119,7 @@ impl SynthConfig {
         if !(self.nav_rate_hz > 0.0) {
             return bad("--nav-rate must be positive".into());
         }
-        if self.width % 2 != 0 || self.height % 2 != 0 || self.width < 64 || self.height < 64 {
+        if !self.width.is_multiple_of(2) || !self.height.is_multiple_of(2) || self.width < 64 || self.height < 64 {
             return bad(format!("--size {}x{} must be even and at least 64x64", self.width, self.height));
         }
         if self.objects > u16::MAX as usize - 1 {

@@ -462,7 +462,7 @@ fn can(a: f32, b: f32, col: [f32; 3]) -> Option<([f32; 3], f32)> {
 
 fn bottle(a: f32, b: f32, col: [f32; 3]) -> Option<([f32; 3], f32)> {
     // Base at -a, neck toward +a.
-    let half = if a < -0.5 || a > 0.5 {
+    let half = if !(-0.5..=0.5).contains(&a) {
         return None;
     } else if a < 0.18 {
         0.16

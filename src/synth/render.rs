@@ -732,7 +732,7 @@ mod tests {
         let mut ids = vec![0u16; 10 * 8];
         ids[2 * 10 + 3] = 4;
         ids[5 * 10 + 7] = 4;
-        ids[1 * 10 + 1] = 2;
+        ids[10 + 1] = 2;
         let b = boxes_of(&ids, 10, 8);
         assert_eq!(b.len(), 2);
         assert_eq!(b[0], VisibleBox { id: 2, x0: 1, y0: 1, x1: 2, y1: 2, area: 1 });

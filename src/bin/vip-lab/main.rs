@@ -454,7 +454,7 @@ fn run_eval_classifier(args: EvalClassifierArgs) -> Result<ExitCode> {
         for c in [1.0, 10.0, 100.0] {
             for gamma in [0.001, 0.003, 0.01, 0.03, 0.1] {
                 let s = SvmSettings { c, gamma };
-                let a = cross_validate(&set, &train, chosen, s, 3)?;
+                let a = cross_validate(set, &train, chosen, s, 3)?;
                 println!("  C {c:>5} gamma {gamma:<6} {:.1}%", 100.0 * a);
                 grid_rows.push(serde_json::json!({"c": c, "gamma": gamma, "cv_accuracy": a}));
                 if a > best.0 {
@@ -474,7 +474,7 @@ fn run_eval_classifier(args: EvalClassifierArgs) -> Result<ExitCode> {
         (FeatureKind::Sized, "sized (73: radial and box size)"),
         (FeatureKind::Pixels16, "pixels 16x16 (768)"),
     ] {
-        let a = accuracy(&set, &train, &test, &all, kind, settings)?;
+        let a = accuracy(set, &train, &test, &all, kind, settings)?;
         println!(
             "{:<34} {:>8.1}% {:>8.1}% {:>8.2} {:>10.3} {:>6}",
             name,
