@@ -225,6 +225,42 @@ fn read_viame(text: &str) -> (f64, Vec<ViameRow>) {
     (fps.expect("# metadata,fps: line"), rows)
 }
 
+/// A biologist looks at `best.png`: it is the best view's square cut from the full frame at the
+/// frame's own resolution (up to 256 px), not the classifier's 64×64 crop scaled up.
+#[test]
+fn best_views_are_cut_from_the_full_frame_at_its_own_resolution() {
+    use vip_review::report::{view_size, VIEW_MAX};
+    use vip_review::track::{crop_sized, TrackBox, CROP_SIZE};
+    let report = sample_report();
+    let store = ReportStore::open(&report.join("report.sqlite")).unwrap();
+    let objects = store.objects().unwrap();
+    let video = PathBuf::from(format!("{SAMPLE}/video.mp4"));
+    let mut wanted = Vec::new();
+    let mut boxes = Vec::new();
+    for o in &objects {
+        let frame = o.best_view_frame.unwrap() as u64;
+        let d = store.detections(o.id).unwrap().into_iter().find(|d| d.frame_index as u64 == frame).expect("a box at the best view");
+        wanted.push((frame, o.best_view_time_s.unwrap()));
+        boxes.push(TrackBox { frame_index: frame, time_s: d.time_s, x0: d.x0, y0: d.y0, x1: d.x1, y1: d.y1, score: 0.0 });
+    }
+    let opts = vip_review::ingest::IngestOptions { sampling: vip_review::ingest::Sampling::All, ..Default::default() };
+    let mut larger = 0;
+    let mut checked = 0;
+    vip_review::ingest::frames_at_each(&video, &wanted, &opts, &mut |k, f| {
+        let o = &objects[k];
+        let img = image::open(report.join(&o.folder).join("best.png")).unwrap().to_rgb8();
+        let size = view_size(&boxes[k]);
+        assert!((CROP_SIZE..=VIEW_MAX).contains(&size));
+        assert_eq!((img.width() as usize, img.height() as usize), (size, size), "object {}", o.id);
+        assert_eq!(img.into_raw(), crop_sized(&f, &boxes[k], (1.0, 1.0), size), "object {}: the view's pixels are the frame's", o.id);
+        larger += (size > CROP_SIZE) as usize;
+        checked += 1;
+    })
+    .unwrap();
+    assert_eq!(checked, objects.len());
+    assert!(larger >= 1, "the sample has objects larger than the classifier's crop");
+}
+
 #[test]
 fn viame_csv_parses_strictly_and_its_boxes_are_the_databases_detections() {
     let report = sample_report();

@@ -19,7 +19,11 @@ use crate::novelty::infer::ScoredFrame;
 use crate::sink::{InputSummary, Sink, SinkError};
 use crate::store::{object_folder, CropRow, DetectionRow, FrameRow, NavRow, ObjectRow, ReportStore, StepRow, StoreError, VideoRow};
 use crate::timefmt::{format_timestamp, now_iso8601, parse_iso8601};
-use crate::track::{Track, CROP_SIZE};
+use crate::track::{crop_side, crop_sized, Track, TrackBox, CROP_SIZE};
+
+/// The largest side of a best view cut from the full frame (`best.png`); a smaller object's
+/// view keeps its own pixels (at least the classifier's crop size).
+pub const VIEW_MAX: usize = 256;
 
 /// The database's file name in the report folder.
 pub const DB_NAME: &str = "report.sqlite";
@@ -386,7 +390,15 @@ impl Sink for ReportSink {
     }
 }
 
-/// The full frame of each best view with its box drawn, as `frame.jpg` in the object's folder.
+/// The side of the best view of an object boxed by `b` (in the frame's pixels): the crop's
+/// square at the frame's own resolution, between the classifier's crop size and [`VIEW_MAX`].
+pub fn view_size(b: &TrackBox) -> usize {
+    (crop_side(b).round() as usize).clamp(CROP_SIZE, VIEW_MAX)
+}
+
+/// For each best view, from its full frame: the view cut at the frame's own resolution as
+/// `best.png` (in place of the classifier's 64×64 crop written when the object closed), and the
+/// frame with the box drawn as `frame.jpg`.
 fn write_full_frames(video: &Path, views: &[(PathBuf, u64, f64, [f64; 4])], opts: &IngestOptions) -> Result<(), ReportError> {
     if views.is_empty() {
         return Ok(());
@@ -400,6 +412,13 @@ fn write_full_frames(video: &Path, views: &[(PathBuf, u64, f64, [f64; 4])], opts
             return;
         }
         let (folder, b) = (&views[k].0, views[k].3);
+        let tb = TrackBox { frame_index: f.index, time_s: f.time_s, x0: b[0], y0: b[1], x1: b[2], y1: b[3], score: 0.0 };
+        let size = view_size(&tb);
+        let p = folder.join("best.png");
+        if let Err(e) = image::save_buffer(&p, &crop_sized(&f, &tb, (1.0, 1.0), size), size as u32, size as u32, image::ColorType::Rgb8) {
+            failed = Some(image_err(&p)(e));
+            return;
+        }
         let Some(mut img) = image::RgbImage::from_raw(f.width, f.height, f.rgb) else { return };
         draw_box(&mut img, b);
         let p = folder.join("frame.jpg");

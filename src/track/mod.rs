@@ -571,22 +571,33 @@ fn halve(crops: &mut Vec<Crop>) {
 /// A `CROP_SIZE`² RGB crop: the square around the box's centre with side 1.25 × its larger
 /// side (context around the object), bilinear, pixels outside the frame clamped to its edge.
 pub fn crop(frame: &Frame, b: &TrackBox, k: (f64, f64)) -> Vec<u8> {
+    crop_sized(frame, b, k, CROP_SIZE)
+}
+
+/// The side in the frame's pixels of the square [`crop`] cuts around box `b` (in the frame's
+/// pixels): the box's longer side enlarged by 1.25, at least 5 pixels.
+pub fn crop_side(b: &TrackBox) -> f64 {
+    (b.x1 - b.x0).max(b.y1 - b.y0).max(4.0) * 1.25
+}
+
+/// [`crop`] at `size`×`size` pixels.
+pub fn crop_sized(frame: &Frame, b: &TrackBox, k: (f64, f64), size: usize) -> Vec<u8> {
     let (cx, cy) = ((b.x0 + b.x1) / 2.0 / k.0, (b.y0 + b.y1) / 2.0 / k.1);
     let side = ((b.x1 - b.x0) / k.0).max((b.y1 - b.y0) / k.1).max(4.0) * 1.25;
     let (fw, fh) = (frame.width as usize, frame.height as usize);
-    let mut out = vec![0u8; CROP_SIZE * CROP_SIZE * 3];
-    for y in 0..CROP_SIZE {
-        let sy = (cy - side / 2.0 + (y as f64 + 0.5) * side / CROP_SIZE as f64 - 0.5).clamp(0.0, (fh - 1) as f64);
+    let mut out = vec![0u8; size * size * 3];
+    for y in 0..size {
+        let sy = (cy - side / 2.0 + (y as f64 + 0.5) * side / size as f64 - 0.5).clamp(0.0, (fh - 1) as f64);
         let (y0, ty) = (sy as usize, sy - sy.floor());
         let y1 = (y0 + 1).min(fh - 1);
-        for x in 0..CROP_SIZE {
-            let sx = (cx - side / 2.0 + (x as f64 + 0.5) * side / CROP_SIZE as f64 - 0.5).clamp(0.0, (fw - 1) as f64);
+        for x in 0..size {
+            let sx = (cx - side / 2.0 + (x as f64 + 0.5) * side / size as f64 - 0.5).clamp(0.0, (fw - 1) as f64);
             let (x0, tx) = (sx as usize, sx - sx.floor());
             let x1 = (x0 + 1).min(fw - 1);
             for c in 0..3 {
                 let p = |xx: usize, yy: usize| frame.rgb[(yy * fw + xx) * 3 + c] as f64;
                 let v = (p(x0, y0) * (1.0 - tx) + p(x1, y0) * tx) * (1.0 - ty) + (p(x0, y1) * (1.0 - tx) + p(x1, y1) * tx) * ty;
-                out[(y * CROP_SIZE + x) * 3 + c] = v.round().clamp(0.0, 255.0) as u8;
+                out[(y * size + x) * 3 + c] = v.round().clamp(0.0, 255.0) as u8;
             }
         }
     }
