@@ -6,96 +6,45 @@ pub fn format_timestamp(unix_s: f64, decimals: usize) -> String {
     let scale = 10i64.pow(decimals as u32);
     let ticks = (unix_s * scale as f64).round() as i64;
     let (secs, f) = (ticks.div_euclid(scale), ticks.rem_euclid(scale));
-    let (days, rem) = (secs.div_euclid(86_400), secs.rem_euclid(86_400));
-    let (y, m, d) = civil_from_days(days);
-    let (hh, mm, ss) = (rem / 3600, (rem % 3600) / 60, rem % 60);
+    let Ok(t) = jiff::Timestamp::from_second(secs) else {
+        return format!("{unix_s} s (outside the years -9999 to 9999)");
+    };
+    let t = t.to_zoned(jiff::tz::TimeZone::UTC).datetime();
+    let (y, m, d, hh, mm, ss) = (t.year(), t.month(), t.day(), t.hour(), t.minute(), t.second());
     if decimals == 0 {
         return format!("{y:04}-{m:02}-{d:02}T{hh:02}:{mm:02}:{ss:02}Z");
     }
     format!("{y:04}-{m:02}-{d:02}T{hh:02}:{mm:02}:{ss:02}.{f:0decimals$}Z")
 }
 
-/// Gregorian date of a count of days since 1970-01-01 (Howard Hinnant's algorithm).
-/// The current time as ISO 8601 UTC, whole seconds.
+/// The current time as ISO 8601 UTC, whole seconds (a record of when a run happened; nothing
+/// it decides depends on it).
 pub fn now_iso8601() -> String {
-    let now = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map(|d| d.as_secs_f64()).unwrap_or(0.0);
-    format_timestamp(now.floor(), 0)
+    format_timestamp(jiff::Timestamp::now().as_second() as f64, 0)
 }
 
-pub fn civil_from_days(z: i64) -> (i64, u32, u32) {
-    let z = z + 719_468;
-    let era = z.div_euclid(146_097);
-    let doe = z.rem_euclid(146_097);
-    let yoe = (doe - doe / 1460 + doe / 36_524 - doe / 146_096) / 365;
-    let y = yoe + era * 400;
-    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
-    let mp = (5 * doy + 2) / 153;
-    let d = (doy - (153 * mp + 2) / 5 + 1) as u32;
-    let m = if mp < 10 { mp + 3 } else { mp - 9 } as u32;
-    (if m <= 2 { y + 1 } else { y }, m, d)
-}
-
-/// Days since 1970-01-01 of a Gregorian date.
-pub fn days_from_civil(y: i64, m: u32, d: u32) -> i64 {
-    let y = if m <= 2 { y - 1 } else { y };
-    let era = y.div_euclid(400);
-    let yoe = y.rem_euclid(400);
-    let m = m as i64;
-    let doy = (153 * (if m > 2 { m - 3 } else { m + 9 }) + 2) / 5 + d as i64 - 1;
-    let doe = yoe * 365 + yoe / 4 - yoe / 100 + doy;
-    era * 146_097 + doe - 719_468
+/// Days since 1970-01-01 of a Gregorian date; `None` if there is no such date.
+pub fn days_from_civil(y: i64, m: u32, d: u32) -> Option<i64> {
+    let date = jiff::civil::Date::new(i16::try_from(y).ok()?, i8::try_from(m).ok()?, i8::try_from(d).ok()?).ok()?;
+    Some(date.to_zoned(jiff::tz::TimeZone::UTC).ok()?.timestamp().as_second().div_euclid(86_400))
 }
 
 /// Parses an ISO 8601 date-time (`2026-06-01T08:00:00Z`, `2026-06-01 08:00:00.25`,
-/// `2026-06-01T10:00:00+02:00`; no zone means UTC) to Unix seconds.
+/// `2026-06-01T10:00:00+02:00`, `2026-06-01`; no zone means UTC) to Unix seconds.
 pub fn parse_iso8601(text: &str) -> Result<f64, String> {
     let bad = || format!("'{text}' is not an ISO 8601 date-time (e.g. 2026-06-01T08:00:00Z)");
     let t = text.trim();
-    if t.len() < 10 {
-        return Err(bad());
+    let seconds = |ts: jiff::Timestamp| ts.as_second() as f64 + ts.subsec_nanosecond() as f64 * 1e-9;
+    // With a zone (Z or an offset) it is an instant; without, a civil time taken as UTC. (A
+    // civil parse would accept and drop an offset, so the instant is tried first.)
+    if let Ok(ts) = t.parse::<jiff::Timestamp>() {
+        return Ok(seconds(ts));
     }
-    let (date, rest) = t.split_at(10);
-    let mut d = date.split('-');
-    let (y, m, day) = (d.next(), d.next(), d.next());
-    let y: i64 = y.and_then(|v| v.parse().ok()).ok_or_else(bad)?;
-    let m: u32 = m.and_then(|v| v.parse().ok()).filter(|m| (1..=12).contains(m)).ok_or_else(bad)?;
-    let day: u32 = day.and_then(|v| v.parse().ok()).filter(|d| (1..=31).contains(d)).ok_or_else(bad)?;
-    let mut secs = days_from_civil(y, m, day) as f64 * 86_400.0;
-    let rest = rest.trim_start_matches(['T', 't', ' ']);
-    if rest.is_empty() {
-        return Ok(secs);
-    }
-    // Split off the zone.
-    let (clock, zone) = match rest.find(['Z', 'z', '+', '-']) {
-        Some(i) => rest.split_at(i),
-        None => (rest, ""),
-    };
-    let mut parts = clock.split(':');
-    let hh: f64 = parts.next().and_then(|v| v.parse().ok()).filter(|h| *h < 24.0).ok_or_else(bad)?;
-    let mm: f64 = parts.next().map_or(Some(0.0), |v| v.parse().ok()).filter(|m| *m < 60.0).ok_or_else(bad)?;
-    let ss: f64 = parts.next().map_or(Some(0.0), |v| v.parse().ok()).filter(|s| *s < 61.0).ok_or_else(bad)?;
-    if parts.next().is_some() {
-        return Err(bad());
-    }
-    secs += hh * 3600.0 + mm * 60.0 + ss;
-    match zone {
-        "" | "Z" | "z" => {}
-        z => {
-            let sign = if z.starts_with('-') { -1.0 } else { 1.0 };
-            let z = &z[1..];
-            let (zh, zm) = if let Some((h, m)) = z.split_once(':') {
-                (h, m)
-            } else if z.len() == 4 {
-                z.split_at(2)
-            } else {
-                (z, "0")
-            };
-            let zh: f64 = zh.parse().map_err(|_| bad())?;
-            let zm: f64 = zm.parse().map_err(|_| bad())?;
-            secs -= sign * (zh * 3600.0 + zm * 60.0);
-        }
-    }
-    Ok(secs)
+    let civil = t
+        .parse::<jiff::civil::DateTime>()
+        .or_else(|_| t.parse::<jiff::civil::Date>().map(|d| d.to_datetime(jiff::civil::Time::midnight())));
+    let utc = civil.ok().and_then(|c| c.to_zoned(jiff::tz::TimeZone::UTC).ok()).ok_or_else(bad)?;
+    Ok(seconds(utc.timestamp()))
 }
 
 /// A video time as HH:MM:SS.mmm (hours not wrapped).
@@ -120,10 +69,10 @@ mod tests {
     fn timestamps_are_iso_8601() {
         assert_eq!(format_timestamp(0.0, 0), "1970-01-01T00:00:00Z");
         assert_eq!(format_timestamp(1_780_300_800.5, 2), "2026-06-01T08:00:00.50Z");
-        for days in [-1000, 0, 365, 20_000, 20_605] {
-            let (y, m, d) = civil_from_days(days);
-            assert_eq!(days_from_civil(y, m, d), days);
-        }
+        assert_eq!(days_from_civil(1970, 1, 1), Some(0));
+        assert_eq!(days_from_civil(2026, 6, 1), Some(20_605));
+        assert_eq!(days_from_civil(1967, 4, 7), Some(-1000));
+        assert_eq!(days_from_civil(2026, 2, 30), None, "no such date");
     }
 
     #[test]
@@ -145,6 +94,8 @@ mod tests {
         assert!(parse_iso8601("yesterday").is_err());
         assert!(parse_iso8601("2026-13-01T00:00:00Z").is_err());
         assert!(parse_iso8601("2026-06-01T25:00:00Z").is_err());
+        assert!(parse_iso8601("").is_err());
+        assert_eq!(parse_iso8601(" 2026-06-01T08:00:00.250z "), Ok(1_780_300_800.25));
     }
 
     #[test]

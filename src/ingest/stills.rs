@@ -34,34 +34,11 @@ pub fn collect_stills(path: &Path) -> Result<Vec<PathBuf>, IngestError> {
     Ok(images)
 }
 
-/// Compares names so that runs of digits compare by value.
+/// Compares names so that runs of digits compare by value (`img2` before `img10`); names
+/// that compare alike so (`img2`, `img02`) fall back to their bytes, so that the order never
+/// depends on the order a folder lists them in.
 pub fn natural_cmp(a: &str, b: &str) -> Ordering {
-    let (mut a, mut b) = (a.as_bytes(), b.as_bytes());
-    while !a.is_empty() && !b.is_empty() {
-        if a[0].is_ascii_digit() && b[0].is_ascii_digit() {
-            let la = a.iter().take_while(|c| c.is_ascii_digit()).count();
-            let lb = b.iter().take_while(|c| c.is_ascii_digit()).count();
-            let (da, db) = (trim_zeros(&a[..la]), trim_zeros(&b[..lb]));
-            let ord = da.len().cmp(&db.len()).then_with(|| da.cmp(db)).then_with(|| la.cmp(&lb));
-            if ord != Ordering::Equal {
-                return ord;
-            }
-            a = &a[la..];
-            b = &b[lb..];
-        } else {
-            if a[0] != b[0] {
-                return a[0].cmp(&b[0]);
-            }
-            a = &a[1..];
-            b = &b[1..];
-        }
-    }
-    a.len().cmp(&b.len())
-}
-
-fn trim_zeros(d: &[u8]) -> &[u8] {
-    let n = d.iter().take_while(|&&c| c == b'0').count();
-    &d[n.min(d.len().saturating_sub(1))..]
+    alphanumeric_sort::compare_str(a, b).then_with(|| a.cmp(b))
 }
 
 /// A sequence of still images delivered as frames, one every `stills_interval_s` seconds.
@@ -187,5 +164,8 @@ mod tests {
         let mut v = vec!["img10.png", "img2.png", "img1.png", "img02.png", "a.png"];
         v.sort_by(|a, b| natural_cmp(a, b));
         assert_eq!(v, vec!["a.png", "img1.png", "img2.png", "img02.png", "img10.png"]);
+        let mut v = vec!["frame010.jpg", "frame9.jpg", "frame_b.jpg", "frame_a.jpg", "frame0100.jpg"];
+        v.sort_by(|a, b| natural_cmp(a, b));
+        assert_eq!(v, vec!["frame9.jpg", "frame010.jpg", "frame0100.jpg", "frame_a.jpg", "frame_b.jpg"]);
     }
 }

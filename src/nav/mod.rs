@@ -197,27 +197,6 @@ impl NavLog {
     }
 }
 
-/// Splits a CSV line (quotes allowed, comma or semicolon or tab separated).
-fn split_csv(line: &str, sep: char) -> Vec<String> {
-    let mut out = Vec::new();
-    let mut cur = String::new();
-    let mut quoted = false;
-    let mut chars = line.chars().peekable();
-    while let Some(c) = chars.next() {
-        match c {
-            '"' if quoted && chars.peek() == Some(&'"') => {
-                cur.push('"');
-                chars.next();
-            }
-            '"' => quoted = !quoted,
-            c if c == sep && !quoted => out.push(std::mem::take(&mut cur).trim().to_string()),
-            c => cur.push(c),
-        }
-    }
-    out.push(cur.trim().to_string());
-    out
-}
-
 /// Header spellings, compared lower-case with spaces, dashes and units in brackets removed.
 fn column(headers: &[String], names: &[&str]) -> Option<usize> {
     let norm = |h: &str| {
@@ -239,11 +218,23 @@ const DEPTH: &[&str] = &["depth_m", "depth", "depth_meters", "rov_depth", "z"];
 const HEADING: &[&str] = &["heading_deg", "heading", "hdg", "yaw", "rov_heading"];
 
 fn parse_csv(path: &Path, text: &str, prefer_wall: bool) -> Result<Raw, NavError> {
-    let mut lines = text.lines().enumerate().filter(|(_, l)| !l.trim().is_empty() && !l.trim_start().starts_with('#'));
-    let (_, header) = lines.next().ok_or_else(|| NavError::Format { path: path.to_owned(), reason: "no header line".into() })?;
-    let sep = [',', ';', '\t'].into_iter().max_by_key(|&c| header.matches(c).count()).unwrap_or(',');
-    let headers = split_csv(header, sep);
+    // The separator is the one of comma, semicolon and tab the header line has most of.
+    let header = text
+        .lines()
+        .find(|l| !l.trim().is_empty() && !l.trim_start().starts_with('#'))
+        .ok_or_else(|| NavError::Format { path: path.to_owned(), reason: "no header line".into() })?;
+    let sep = [b',', b';', b'\t'].into_iter().max_by_key(|&c| header.matches(c as char).count()).unwrap_or(b',');
+    let mut reader = csv::ReaderBuilder::new()
+        .delimiter(sep)
+        .comment(Some(b'#'))
+        .flexible(true)
+        .trim(csv::Trim::All)
+        .from_reader(text.trim_start_matches(|c: char| c.is_whitespace()).as_bytes());
     let fmt = |reason: String| NavError::Format { path: path.to_owned(), reason };
+    let headers: Vec<String> = reader.headers().map_err(|e| fmt(format!("header: {e}")))?.iter().map(str::to_string).collect();
+    // Lines are counted from the file's first line (leading blank lines were cut for the reader).
+    let skipped = text.len() - text.trim_start_matches(|c: char| c.is_whitespace()).len();
+    let first_line = text[..skipped].matches('\n').count();
     let lat = column(&headers, LATITUDE).ok_or_else(|| fmt(format!("no latitude column (header: {header})")))?;
     let lon = column(&headers, LONGITUDE).ok_or_else(|| fmt(format!("no longitude column (header: {header})")))?;
     let video = column(&headers, VIDEO_TIME);
@@ -264,8 +255,13 @@ fn parse_csv(path: &Path, text: &str, prefer_wall: bool) -> Result<Raw, NavError
     };
     let mut samples = Vec::new();
     let mut offsets = Vec::new();
-    for (n, line) in lines {
-        let f = split_csv(line, sep);
+    for record in reader.records() {
+        let record = record.map_err(|e| {
+            let line = e.position().map_or(0, |p| p.line() as usize + first_line);
+            NavError::Line { path: path.to_owned(), line, reason: e.to_string() }
+        })?;
+        let n = record.position().map_or(0, |p| p.line() as usize - 1 + first_line);
+        let f: Vec<String> = record.iter().map(str::to_string).collect();
         let bad = |reason: String| NavError::Line { path: path.to_owned(), line: n + 1, reason };
         let num = |i: usize| -> Result<Option<f64>, NavError> {
             match f.get(i).map(String::as_str) {
@@ -366,7 +362,7 @@ fn parse_nmea(path: &Path, text: &str, video_start: Option<f64>) -> Result<Raw, 
             }
             "ZDA" => {
                 if let (Ok(d), Ok(m), Ok(y)) = (get(2).parse::<u32>(), get(3).parse::<u32>(), get(4).parse::<i64>()) {
-                    date = Some(days_from_civil(y, m, d));
+                    date = days_from_civil(y, m, d).or(date);
                 }
             }
             "DPT" | "DBT" => {
@@ -416,7 +412,7 @@ fn nmea_date(s: &str) -> Option<i64> {
     let d: u32 = s.get(0..2)?.parse().ok()?;
     let m: u32 = s.get(2..4)?.parse().ok()?;
     let y: i64 = s.get(4..6)?.parse().ok()?;
-    Some(days_from_civil(if y < 80 { 2000 + y } else { 1900 + y }, m, d))
+    days_from_civil(if y < 80 { 2000 + y } else { 1900 + y }, m, d)
 }
 
 /// ddmm.mmmm / dddmm.mmmm with a hemisphere letter.
@@ -572,6 +568,22 @@ mod tests {
         assert!(e.contains("log.csv") && e.contains("line 3") && e.contains("north"), "{e}");
         let p = write(dir.path(), "nolat.csv", "time_s,x,y\n0,1,2\n");
         assert!(NavLog::read(&p, None, 7.5).unwrap_err().to_string().contains("latitude"));
+    }
+
+    /// European spreadsheets write semicolons (and decimal points here), quote fields, and logs
+    /// carry comment lines: the line numbers in messages are still the file's.
+    #[test]
+    fn semicolon_csv_with_comments_and_quotes_reads_and_counts_lines() {
+        let dir = tempfile::tempdir().unwrap();
+        let text = "\n# exported by the survey system\n\"time_s\"; Latitude ;\"Longitude\"; depth [m]\n0;59.5;1.5;100\n# pause\n2;\"59.6\";1.6;101\n4;59.7;x;102\n";
+        let p = write(dir.path(), "semi.csv", text);
+        let e = NavLog::read(&p, None, 7.5).unwrap_err().to_string();
+        assert!(e.contains("semi.csv") && e.contains("line 7") && e.contains("'x'"), "{e}");
+        let p = write(dir.path(), "semi-ok.csv", &text.replace(";x;", ";1.7;"));
+        let log = NavLog::read(&p, None, 7.5).unwrap();
+        let f = log.at(1.0).unwrap();
+        assert!((f.latitude - 59.55).abs() < 1e-9 && (f.longitude - 1.55).abs() < 1e-9, "{f:?}");
+        assert_eq!(f.depth_m, Some(100.5));
     }
 
     fn nmea(body: &str) -> String {

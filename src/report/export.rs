@@ -2,7 +2,6 @@
 //! object), VIAME CSV (`tracks.viame.csv`, loadable in DIVE) and Darwin Core occurrences
 //! (`occurrences.csv`, objects with a position).
 
-use std::fmt::Write as _;
 use std::path::Path;
 
 use super::html::{ObjectView, ReportData};
@@ -10,13 +9,19 @@ use super::{write_atomic, ReportError};
 use crate::store::ReportStore;
 use crate::timefmt::format_hms;
 
-/// A CSV field, quoted when it holds a comma, a quote or a line break.
-pub fn csv_field(s: &str) -> String {
-    if s.contains([',', '"', '\n', '\r']) {
-        format!("\"{}\"", s.replace('"', "\"\""))
-    } else {
-        s.to_string()
-    }
+/// A CSV table in memory: fields quoted where they hold a comma, a quote or a line break,
+/// lines ended by `\n`; rows may differ in length (VIAME's class/score pairs).
+fn table() -> csv::Writer<Vec<u8>> {
+    csv::WriterBuilder::new().terminator(csv::Terminator::Any(b'\n')).flexible(true).from_writer(Vec::new())
+}
+
+/// Appends one row (writing to memory cannot fail but for a bug).
+fn row<I: IntoIterator<Item = T>, T: AsRef<[u8]>>(w: &mut csv::Writer<Vec<u8>>, fields: I) {
+    w.write_record(fields).expect("a CSV row written to memory");
+}
+
+fn text(w: csv::Writer<Vec<u8>>) -> String {
+    String::from_utf8(w.into_inner().expect("a CSV table in memory")).expect("CSV of UTF-8 fields")
 }
 
 fn opt(x: Option<f64>, decimals: usize) -> String {
@@ -40,42 +45,46 @@ pub fn write_all(out: &Path, data: &ReportData, store: &ReportStore) -> Result<(
 
 /// One row per object.
 pub fn objects_csv(data: &ReportData) -> String {
-    let mut s = String::from(
-        "object_id,video,start_s,end_s,start_hms,end_hms,start_utc,end_utc,first_frame,last_frame,latitude,longitude,depth_m,position,folder,class,is_new,probability,confidence,entropy,crops_used,decided_by,best_view_frame,best_view_time_s,best_view_utc\n",
+    let mut w = table();
+    row(
+        &mut w,
+        "object_id,video,start_s,end_s,start_hms,end_hms,start_utc,end_utc,first_frame,last_frame,latitude,longitude,depth_m,position,folder,class,is_new,probability,confidence,entropy,crops_used,decided_by,best_view_frame,best_view_time_s,best_view_utc"
+            .split(','),
     );
     for o in &data.objects {
         let r = &o.row;
-        let _ = writeln!(
-            s,
-            "{},{},{:.6},{:.6},{},{},{},{},{},{},{},{},{},{},{}/,{},{},{},{},{},{},{},{},{},{}",
-            r.id,
-            csv_field(&o.video),
-            r.start_s,
-            r.end_s,
-            format_hms(r.start_s, 3),
-            format_hms(r.end_s, 3),
-            o.start_utc.as_deref().unwrap_or(""),
-            o.end_utc.as_deref().unwrap_or(""),
-            r.first_frame,
-            r.last_frame,
-            opt(r.latitude, 8),
-            opt(r.longitude, 8),
-            opt(r.depth_m, 2),
-            csv_field(&o.position_text),
-            r.folder,
-            csv_field(r.class.as_deref().unwrap_or("")),
-            r.is_new.map_or("", |n| if n { "true" } else { "false" }),
-            opt(r.probability, 4),
-            opt(r.confidence, 4),
-            opt(r.entropy, 4),
-            r.crops_used.map_or(String::new(), |n| n.to_string()),
-            csv_field(r.decided_by.as_deref().unwrap_or("")),
-            r.best_view_frame.map_or(String::new(), |n| n.to_string()),
-            opt(r.best_view_time_s, 6),
-            o.best_utc.as_deref().unwrap_or(""),
+        row(
+            &mut w,
+            [
+                r.id.to_string(),
+                o.video.clone(),
+                format!("{:.6}", r.start_s),
+                format!("{:.6}", r.end_s),
+                format_hms(r.start_s, 3),
+                format_hms(r.end_s, 3),
+                o.start_utc.clone().unwrap_or_default(),
+                o.end_utc.clone().unwrap_or_default(),
+                r.first_frame.to_string(),
+                r.last_frame.to_string(),
+                opt(r.latitude, 8),
+                opt(r.longitude, 8),
+                opt(r.depth_m, 2),
+                o.position_text.clone(),
+                format!("{}/", r.folder),
+                r.class.clone().unwrap_or_default(),
+                r.is_new.map_or("", |n| if n { "true" } else { "false" }).to_string(),
+                opt(r.probability, 4),
+                opt(r.confidence, 4),
+                opt(r.entropy, 4),
+                r.crops_used.map_or(String::new(), |n| n.to_string()),
+                r.decided_by.clone().unwrap_or_default(),
+                r.best_view_frame.map_or(String::new(), |n| n.to_string()),
+                opt(r.best_view_time_s, 6),
+                o.best_utc.clone().unwrap_or_default(),
+            ],
         );
     }
-    s
+    text(w)
 }
 
 /// The class/score pairs of an object, best first: a known object's most likely classes; a new
@@ -102,32 +111,33 @@ pub fn class_pairs(o: &ObjectView) -> Vec<(String, f64)> {
 pub fn viame_csv(data: &ReportData, store: &ReportStore, video: i64, fps: f64) -> Result<String, ReportError> {
     let mut s = String::new();
     s.push_str("# 1: Detection or Track-id,2: Video or Image Identifier,3: Unique Frame Identifier,4-7: Img-bbox(TL_x,TL_y,BR_x,BR_y),8: Detection or Length Confidence,9: Target Length (0 or -1 if invalid),10-11+: Repeated Species,Confidence Pairs or Attributes\n");
-    let _ = writeln!(s, "# metadata,fps: {},exported_by: vip-review {}", trim_float(fps), env!("CARGO_PKG_VERSION"));
+    s.push_str(&format!("# metadata,fps: {},exported_by: vip-review {}\n", trim_float(fps), env!("CARGO_PKG_VERSION")));
+    let mut w = table();
     for o in data.objects.iter().filter(|o| o.row.video_id == video) {
-        let pairs: String = class_pairs(o).iter().map(|(c, p)| format!(",{},{:.4}", csv_field(c), p)).collect();
+        let pairs: Vec<String> = class_pairs(o).into_iter().flat_map(|(c, p)| [c, format!("{p:.4}")]).collect();
         let is_new = match o.row.is_new {
-            Some(true) => ",(trk-atr) is_new true",
-            Some(false) => ",(trk-atr) is_new false",
-            None => "",
+            Some(true) => Some("(trk-atr) is_new true"),
+            Some(false) => Some("(trk-atr) is_new false"),
+            None => None,
         };
         for d in &store.detections(o.row.id)? {
             // Boxes in whole pixels (DIVE rounds them); x1/y1 are exclusive here, BR inclusive there.
-            let _ = writeln!(
-                s,
-                "{},{},{},{},{},{},{},{:.4},-1{}{}",
-                o.row.id,
+            let (x0, y0) = (d.x0.round() as i64, d.y0.round() as i64);
+            let fields = [
+                o.row.id.to_string(),
                 format_hms(d.time_s, 6),
-                d.frame_index,
-                d.x0.round() as i64,
-                d.y0.round() as i64,
-                (d.x1.round() as i64 - 1).max(d.x0.round() as i64),
-                (d.y1.round() as i64 - 1).max(d.y0.round() as i64),
-                (d.score / 255.0).clamp(0.0, 1.0),
-                pairs,
-                is_new
-            );
+                d.frame_index.to_string(),
+                x0.to_string(),
+                y0.to_string(),
+                (d.x1.round() as i64 - 1).max(x0).to_string(),
+                (d.y1.round() as i64 - 1).max(y0).to_string(),
+                format!("{:.4}", (d.score / 255.0).clamp(0.0, 1.0)),
+                "-1".to_string(),
+            ];
+            row(&mut w, fields.into_iter().chain(pairs.iter().cloned()).chain(is_new.map(str::to_string)));
         }
     }
+    s.push_str(&text(w));
     Ok(s)
 }
 
@@ -138,8 +148,11 @@ fn trim_float(x: f64) -> String {
 
 /// Darwin Core occurrences of the objects with a position (others have no place to record).
 pub fn occurrences_csv(data: &ReportData) -> String {
-    let mut s = String::from(
-        "occurrenceID,basisOfRecord,eventDate,eventTime,decimalLatitude,decimalLongitude,geodeticDatum,minimumDepthInMeters,maximumDepthInMeters,scientificName,verbatimIdentification,identificationRemarks,associatedMedia,occurrenceRemarks\n",
+    let mut w = table();
+    row(
+        &mut w,
+        "occurrenceID,basisOfRecord,eventDate,eventTime,decimalLatitude,decimalLongitude,geodeticDatum,minimumDepthInMeters,maximumDepthInMeters,scientificName,verbatimIdentification,identificationRemarks,associatedMedia,occurrenceRemarks"
+            .split(','),
     );
     for o in data.objects.iter().filter(|o| o.row.latitude.is_some() && o.row.longitude.is_some()) {
         let r = &o.row;
@@ -156,27 +169,30 @@ pub fn occurrences_csv(data: &ReportData) -> String {
         let event = o.best_utc.clone().or_else(|| o.start_utc.clone()).unwrap_or_default();
         let time = event.split_once('T').map_or(String::new(), |(_, t)| t.to_string());
         let depth = |x: Option<f64>| x.or(r.depth_m).map_or(String::new(), |d| format!("{d:.1}"));
-        let _ = writeln!(
-            s,
-            "{},MachineObservation,{},{},{:.8},{:.8},WGS84,{},{},{},{},{},{},{}",
-            csv_field(&format!("vip-review:{}:{}", data.run.started_at, r.id)),
-            event,
-            time,
-            r.latitude.unwrap_or_default(),
-            r.longitude.unwrap_or_default(),
-            depth(r.min_depth_m),
-            depth(r.max_depth_m),
-            csv_field(if named { &class } else { "" }),
-            csv_field(&class),
-            csv_field(&format!("{remarks}{prob}")),
-            csv_field(&format!("{}/best.png|{}/frame.jpg", r.folder, r.folder)),
-            csv_field(&format!(
-                "{} at {} (frame {})",
-                o.video,
-                format_hms(r.best_view_time_s.unwrap_or(r.start_s), 3),
-                r.best_view_frame.unwrap_or(r.first_frame)
-            )),
+        row(
+            &mut w,
+            [
+                format!("vip-review:{}:{}", data.run.started_at, r.id),
+                "MachineObservation".to_string(),
+                event.clone(),
+                time,
+                format!("{:.8}", r.latitude.unwrap_or_default()),
+                format!("{:.8}", r.longitude.unwrap_or_default()),
+                "WGS84".to_string(),
+                depth(r.min_depth_m),
+                depth(r.max_depth_m),
+                if named { class.clone() } else { String::new() },
+                class.clone(),
+                format!("{remarks}{prob}"),
+                format!("{}/best.png|{}/frame.jpg", r.folder, r.folder),
+                format!(
+                    "{} at {} (frame {})",
+                    o.video,
+                    format_hms(r.best_view_time_s.unwrap_or(r.start_s), 3),
+                    r.best_view_frame.unwrap_or(r.first_frame)
+                ),
+            ],
         );
     }
-    s
+    text(w)
 }
