@@ -13,9 +13,26 @@ use candle_nn::{VarBuilder, VarMap};
 use vip_review::novelty::fast::FastAe;
 use vip_review::novelty::model::{AeConfig, Autoencoder};
 
+/// The detector's forward passes: the fast path against candle's.
+#[derive(clap::Parser)]
+struct Args {
+    /// The architecture preset.
+    #[arg(long, default_value = "dae2")]
+    model: String,
+    /// Only the fast path.
+    #[arg(long)]
+    fast_only: bool,
+    /// The learned difference behind the autoencoder too.
+    #[arg(long)]
+    critic: bool,
+    /// Passed by `cargo bench`.
+    #[arg(long, hide = true)]
+    bench: bool,
+}
+
 fn main() {
-    let args: Vec<String> = std::env::args().collect();
-    let preset = args.iter().position(|a| a == "--model").and_then(|i| args.get(i + 1)).cloned().unwrap_or_else(|| "dae2".into());
+    let args = <Args as clap::Parser>::parse();
+    let preset = args.model;
     let cfg = AeConfig::preset(&preset).expect("model preset");
     let dev = Device::Cpu;
     let vm = VarMap::new();
@@ -26,8 +43,8 @@ fn main() {
     let x = Tensor::rand(0f32, 1f32, (batch, 3, cfg.height, cfg.width), &dev).unwrap();
     let xs = x.flatten_from(1).unwrap().to_vec2::<f32>().unwrap();
     let refs: Vec<&[f32]> = xs.iter().map(|v| v.as_slice()).collect();
-    let fast_only = args.iter().any(|a| a == "--fast-only");
-    if args.iter().any(|a| a == "--critic") {
+    let fast_only = args.fast_only;
+    if args.critic {
         critic(&cfg, &fast, &refs, fast_only);
     }
     // Warm up both.

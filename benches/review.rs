@@ -14,9 +14,19 @@ use vip_review::novelty::infer::Detector;
 use vip_review::progress::Progress;
 use vip_review::synth::{self, SynthConfig};
 
+/// The whole review against ffmpeg decode-only on a synthetic clip.
+#[derive(clap::Parser)]
+struct Args {
+    /// Length of the clip made for the run.
+    #[arg(long, default_value_t = 60.0)]
+    seconds: f64,
+    /// Passed by `cargo bench`.
+    #[arg(long, hide = true)]
+    bench: bool,
+}
+
 fn main() {
-    let args: Vec<String> = std::env::args().collect();
-    let seconds = args.iter().position(|a| a == "--seconds").and_then(|i| args.get(i + 1)).and_then(|v| v.parse().ok()).unwrap_or(60.0);
+    let seconds = <Args as clap::Parser>::parse().seconds;
     let dir = tempfile::tempdir().unwrap();
     let cfg = SynthConfig { seconds, seed: 5, objects: (seconds / 6.0) as usize, overlay: true, ..SynthConfig::default() };
     synth::run(&cfg, dir.path(), &Progress::hidden()).unwrap();

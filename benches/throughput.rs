@@ -57,9 +57,19 @@ fn reset_peak_rss() -> bool {
     std::fs::write("/proc/self/clear_refs", "5").is_ok()
 }
 
+/// Synth, ingest and their memory against ffmpeg decode-only.
+#[derive(clap::Parser)]
+struct Args {
+    /// Length of the clip made for the run.
+    #[arg(long, default_value_t = 60.0)]
+    seconds: f64,
+    /// Passed by `cargo bench`.
+    #[arg(long, hide = true)]
+    bench: bool,
+}
+
 fn main() {
-    let args: Vec<String> = std::env::args().collect();
-    let seconds = args.iter().position(|a| a == "--seconds").and_then(|i| args.get(i + 1)).and_then(|v| v.parse().ok()).unwrap_or(60.0);
+    let seconds = <Args as clap::Parser>::parse().seconds;
     let dir = tempfile::tempdir().expect("temp dir");
     let cfg = SynthConfig { seconds, seed: 3, objects: (seconds / 3.0) as usize, overlay: true, ..SynthConfig::default() };
     let summary = synth::run(&cfg, dir.path(), &Progress::hidden()).expect("synth");

@@ -46,10 +46,20 @@ fn bins_of(rgb: &[u8], w: usize, h: usize, radius: usize, light: f32) -> Vec<u32
         .collect()
 }
 
+/// How rare each pixel's colour is within its own video (settings by environment, see above).
+#[derive(clap::Parser)]
+struct Args {
+    /// The detector.
+    model: PathBuf,
+    /// Synth folders.
+    #[arg(required = true)]
+    dirs: Vec<PathBuf>,
+}
+
 fn main() -> anyhow::Result<()> {
-    let args: Vec<String> = std::env::args().skip(1).collect();
-    let mut det = Detector::load(std::path::Path::new(&args[0]))?;
-    let dirs: Vec<PathBuf> = args[1..].iter().map(PathBuf::from).collect();
+    let args = <Args as clap::Parser>::parse();
+    let mut det = Detector::load(&args.model)?;
+    let dirs = args.dirs;
     let (w, h) = (det.config().width, det.config().height);
     let radius = env("RADIUS", 12.0) as usize;
     let scale = env("SCALE", 12.0);

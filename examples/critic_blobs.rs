@@ -2,14 +2,23 @@
 //! masks, as PPM/PGM, to see what the critic is trained on.
 //! `cargo run --release --example critic_blobs -- VIDEO OUTDIR N`
 use std::io::Write;
-use std::path::Path;
 use vip_review::ingest::{self, IngestOptions};
 use vip_review::novelty::{learned_difference::paste_blobs, TrainImage};
 
+/// Normal frames with the learned difference's random blobs pasted in, and their masks.
+#[derive(clap::Parser)]
+struct Args {
+    video: std::path::PathBuf,
+    /// Folder the PPM/PGM files go to.
+    out: std::path::PathBuf,
+    /// How many frames.
+    #[arg(default_value_t = 6)]
+    n: usize,
+}
+
 fn main() {
-    let a: Vec<String> = std::env::args().collect();
-    let (video, out) = (Path::new(&a[1]), Path::new(&a[2]));
-    let n: usize = a.get(3).map_or(6, |s| s.parse().unwrap());
+    let args = <Args as clap::Parser>::parse();
+    let (video, out, n) = (args.video.as_path(), args.out.as_path(), args.n);
     let frames = ingest::spread_frames(video, n + 1, &IngestOptions::default(), false).unwrap();
     let imgs: Vec<TrainImage> = frames.iter().map(|f| TrainImage::from_frame(f, 224, 224)).collect();
     let mut rng = vip_review::rng::Rng::new(5);

@@ -5,17 +5,22 @@
 use vip_review::lab::classifier_eval::CropSet;
 use vip_review::track::CROP_SIZE;
 
+/// A PNG mosaic of object crops, one row per kind.
+#[derive(clap::Parser)]
+struct Args {
+    /// The PNG to write.
+    #[arg(long)]
+    out: std::path::PathBuf,
+    /// Objects a kind.
+    #[arg(long, default_value_t = 12)]
+    per: usize,
+    /// Synth folders.
+    #[arg(required = true)]
+    dirs: Vec<std::path::PathBuf>,
+}
+
 fn main() {
-    let mut args: Vec<String> = std::env::args().skip(1).collect();
-    let mut take = |flag: &str| -> Option<String> {
-        let i = args.iter().position(|a| a == flag)?;
-        let v = args[i + 1].clone();
-        args.drain(i..i + 2);
-        Some(v)
-    };
-    let out = take("--out").expect("--out FILE");
-    let per: usize = take("--per").map_or(12, |v| v.parse().expect("a number"));
-    let dirs: Vec<std::path::PathBuf> = args.iter().map(Into::into).collect();
+    let Args { out, per, dirs } = <Args as clap::Parser>::parse();
     let set = CropSet::collect(&dirs, 5.0, 20).expect("crops");
     let n = CROP_SIZE as u32;
     let mut img = image::RgbImage::new(n * per as u32, n * set.classes.len() as u32);

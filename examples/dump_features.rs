@@ -4,8 +4,16 @@
 use vip_review::judge::features::features;
 use vip_review::lab::classifier_eval::CropSet;
 
+/// The review's crop features of every truth object, as CSV on stdout.
+#[derive(clap::Parser)]
+struct Args {
+    /// Synth folders.
+    #[arg(required = true)]
+    dirs: Vec<std::path::PathBuf>,
+}
+
 fn main() {
-    let dirs: Vec<std::path::PathBuf> = std::env::args().skip(1).map(Into::into).collect();
+    let dirs = <Args as clap::Parser>::parse().dirs;
     let set = CropSet::collect(&dirs, 5.0, 20).expect("crops");
     for o in &set.objects {
         for (i, c) in o.crops.iter().enumerate() {

@@ -3,17 +3,26 @@
 //! overlay exclusion and baseline learnt as the review learns them.
 //! `cargo run --release --example dump_maps -- MODEL VIDEO OUTDIR T1 T2 ...`
 use std::io::Write;
-use std::path::Path;
 use vip_review::ingest::{self, IngestOptions};
 use vip_review::novelty::infer::Detector;
 use vip_review::novelty::TrainImage;
 
+/// Input, reconstruction, difference and anomaly map of frames at the given times.
+#[derive(clap::Parser)]
+struct Args {
+    model: std::path::PathBuf,
+    video: std::path::PathBuf,
+    /// Folder the PPM/PGM files go to.
+    out: std::path::PathBuf,
+    /// Times in seconds.
+    #[arg(required = true)]
+    times: Vec<f64>,
+}
+
 fn main() {
-    let a: Vec<String> = std::env::args().collect();
-    let mut det = Detector::load(Path::new(&a[1])).unwrap();
-    let video = Path::new(&a[2]);
-    let out = Path::new(&a[3]);
-    let times: Vec<f64> = a[4..].iter().map(|s| s.parse().unwrap()).collect();
+    let args = <Args as clap::Parser>::parse();
+    let mut det = Detector::load(&args.model).unwrap();
+    let (video, out, times) = (args.video.as_path(), args.out.as_path(), args.times);
     let opts = IngestOptions::default();
     let spread = ingest::spread_frames(video, 48, &opts, false).unwrap();
     det.learn_overlay(&spread);

@@ -4,8 +4,16 @@ use vip_review::judge::features::features;
 use vip_review::judge::knowledge::added_features;
 use vip_review::lab::classifier_eval::CropSet;
 
+/// How the duplicate check's cosine separates objects of one class from others.
+#[derive(clap::Parser)]
+struct Args {
+    /// Synth folders.
+    #[arg(required = true)]
+    dirs: Vec<std::path::PathBuf>,
+}
+
 fn main() {
-    let dirs: Vec<std::path::PathBuf> = std::env::args().skip(1).map(Into::into).collect();
+    let dirs = <Args as clap::Parser>::parse().dirs;
     let set = CropSet::collect(&dirs, 5.0, 20).expect("crops");
     let added: Vec<(usize, Vec<Vec<f64>>)> =
         set.objects.iter().map(|o| (o.class, o.crops.iter().map(|c| added_features(c, &features(c))).collect())).collect();

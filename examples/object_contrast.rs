@@ -9,11 +9,16 @@ use std::path::Path;
 use vip_review::lab::detector_eval::{contrasts_of, MIN_VISIBLE_PX};
 use vip_review::synth::truth::Truth;
 
+/// Each object's contrast in its masked frames, per synth folder.
+#[derive(clap::Parser)]
+struct Args {
+    /// Synth folders.
+    #[arg(required = true)]
+    dirs: Vec<String>,
+}
+
 fn main() -> Result<(), Box<dyn std::error::Error>> {
-    let dirs: Vec<String> = std::env::args().skip(1).collect();
-    if dirs.is_empty() {
-        return Err("usage: object_contrast DIR…".into());
-    }
+    let dirs = <Args as clap::Parser>::parse().dirs;
     println!("{:<16} {:>3} {:<13} {:>7} {:>8} {:>8} {:>9}", "dive", "id", "class", "frames", "median", "max", "≥8 frames");
     for dir in &dirs {
         let dir = Path::new(dir);

@@ -20,27 +20,28 @@ use vip_review::judge::features::{object_features, FEATURES, SIZE_WEIGHT};
 use vip_review::lab::classifier_eval::CropSet;
 use vip_review::rng::Rng;
 
+/// How much one crop of an individual tells of others of its kind.
+#[derive(clap::Parser)]
+struct Args {
+    /// Neighbours.
+    #[arg(long, default_value_t = 5)]
+    k: usize,
+    #[arg(long, default_value_t = 4000)]
+    trials: usize,
+    /// Only these features, `A..B,C..D` (to see which groups carry a kind).
+    #[arg(long)]
+    dims: Option<String>,
+    /// The weight of the box size's two numbers (0: left out).
+    #[arg(long, default_value_t = SIZE_WEIGHT)]
+    size: f64,
+    /// Synth folders.
+    #[arg(required = true)]
+    dirs: Vec<std::path::PathBuf>,
+}
+
 fn main() {
-    let mut args: Vec<String> = std::env::args().skip(1).collect();
-    let mut take = |flag: &str, default: usize| -> usize {
-        match args.iter().position(|a| a == flag) {
-            Some(i) => {
-                let v = args[i + 1].parse().expect("a number");
-                args.drain(i..i + 2);
-                v
-            }
-            None => default,
-        }
-    };
-    let k = take("--k", 5);
-    let trials = take("--trials", 4000);
-    // `--dims A..B,C..D`: only those features (to see which groups carry a kind).
-    let dims_arg = args.iter().position(|a| a == "--dims").map(|i| {
-        let v = args[i + 1].clone();
-        args.drain(i..i + 2);
-        v
-    });
-    let keep: Option<Vec<usize>> = dims_arg.map(|v| {
+    let Args { k, trials, dims, size: size_w, dirs } = <Args as clap::Parser>::parse();
+    let keep: Option<Vec<usize>> = dims.map(|v| {
         v.split(',')
             .flat_map(|r| {
                 let (a, b) = r.split_once("..").expect("ranges A..B");
@@ -48,16 +49,6 @@ fn main() {
             })
             .collect()
     });
-    // `--size W`: the weight of the box size's two numbers (0: left out).
-    let size_w: f64 = match args.iter().position(|a| a == "--size") {
-        Some(i) => {
-            let v = args[i + 1].parse().expect("a number");
-            args.drain(i..i + 2);
-            v
-        }
-        None => SIZE_WEIGHT,
-    };
-    let dirs: Vec<std::path::PathBuf> = args.iter().map(Into::into).collect();
     let set = CropSet::collect(&dirs, 5.0, 20).expect("crops");
 
     // Per object: its folder, kind and features (standardised over every crop of the set).

@@ -7,11 +7,18 @@ use std::time::Instant;
 use vip_review::ingest::{self, IngestOptions};
 use vip_review::novelty::infer::{Detector, OVERLAY_SAMPLE_FRAMES};
 
+/// Times the review's preparation of one input.
+#[derive(clap::Parser)]
+struct Args {
+    video: PathBuf,
+    /// A model that keeps the percentile rule (default: the shipped one).
+    model: Option<PathBuf>,
+}
+
 fn main() {
-    let args: Vec<String> = std::env::args().collect();
-    let video = PathBuf::from(&args[1]);
-    let mut det = match args.get(2) {
-        Some(m) => Detector::load(std::path::Path::new(m)).expect("model"),
+    let Args { video, model } = <Args as clap::Parser>::parse();
+    let mut det = match model {
+        Some(m) => Detector::load(&m).expect("model"),
         None => Detector::shipped().expect("shipped"),
     };
     for threads in [0usize, 1] {

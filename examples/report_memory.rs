@@ -10,10 +10,20 @@ fn peak_kb() -> u64 {
     status.lines().find(|l| l.starts_with("VmHWM:")).and_then(|l| l.split_whitespace().nth(1)).and_then(|v| v.parse().ok()).unwrap_or(0)
 }
 
+/// Peak memory of rendering a report of N objects.
+#[derive(clap::Parser)]
+struct Args {
+    /// Objects.
+    n: i64,
+    /// Where the report goes (default: a temporary folder).
+    dir: Option<std::path::PathBuf>,
+}
+
 fn main() -> Result<(), Box<dyn std::error::Error>> {
-    let n: i64 = std::env::args().nth(1).ok_or("usage: report_memory N [DIR]")?.parse()?;
+    let args = <Args as clap::Parser>::parse();
+    let n = args.n;
     let tmp = tempfile::tempdir()?;
-    let dir = std::env::args().nth(2).map(std::path::PathBuf::from).unwrap_or_else(|| tmp.path().to_path_buf());
+    let dir = args.dir.unwrap_or_else(|| tmp.path().to_path_buf());
     std::fs::create_dir_all(&dir)?;
     let store = ReportStore::create(&dir.join(DB_NAME))?;
     let run = store.begin_run("vip-review report_memory", "2026-12-16T00:00:00Z", "{}", "[]")?;

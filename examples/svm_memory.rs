@@ -6,8 +6,15 @@
 //! `cargo run --release --example svm_memory -- K`
 use vip_review::judge::svm::{Classifier, Sample, SvmSettings};
 
+/// Time and peak memory of a full training on K synthetic classes.
+#[derive(clap::Parser)]
+struct Args {
+    /// Classes (K).
+    classes: usize,
+}
+
 fn main() {
-    let classes: usize = std::env::args().nth(1).and_then(|v| v.parse().ok()).expect("the number of classes");
+    let classes = <Args as clap::Parser>::parse().classes;
     let mut rng = vip_review::rng::Rng::new(1);
     let mut samples = Vec::new();
     for k in 0..classes {

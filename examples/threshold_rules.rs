@@ -102,10 +102,19 @@ fn stats_table(set: &mut EvalSet, dirs: &[std::path::PathBuf]) {
     println!();
 }
 
+/// Unsupervised threshold rules compared on synth folders.
+#[derive(clap::Parser)]
+struct Args {
+    model: std::path::PathBuf,
+    /// Synth folders.
+    #[arg(required = true)]
+    dirs: Vec<std::path::PathBuf>,
+}
+
 fn main() {
-    let args: Vec<String> = std::env::args().skip(1).collect();
-    let mut det = Detector::load(std::path::Path::new(&args[0])).unwrap();
-    let dirs: Vec<std::path::PathBuf> = args[1..].iter().map(Into::into).collect();
+    let args = <Args as clap::Parser>::parse();
+    let mut det = Detector::load(&args.model).unwrap();
+    let dirs = args.dirs;
     let progress = Progress::new(None, "eval", "frames", true);
     let mut set = EvalSet::build(&mut det, &dirs, true, &progress).unwrap();
     if std::env::var("STATS").is_ok() {

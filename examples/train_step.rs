@@ -6,9 +6,17 @@ use candle_nn::{AdamW, Optimizer, ParamsAdamW, VarBuilder, VarMap};
 use vip_review::novelty::loss::{Loss, LossKind};
 use vip_review::novelty::model::{AeConfig, Autoencoder};
 
+/// Times one training step per loss.
+#[derive(clap::Parser)]
+struct Args {
+    /// The architecture preset.
+    #[arg(default_value = "dae2")]
+    preset: String,
+}
+
 fn main() {
     let dev = Device::Cpu;
-    let preset = std::env::args().nth(1).unwrap_or_else(|| "dae2".into());
+    let preset = <Args as clap::Parser>::parse().preset;
     let cfg = AeConfig::preset(&preset).unwrap();
     for kind in [LossKind::Mse, LossKind::Ssim, LossKind::SsimMse] {
         let vm = VarMap::new();
