@@ -5,7 +5,6 @@
 mod common;
 
 use std::collections::HashMap;
-use std::io::{Read, Write};
 use std::net::TcpStream;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
@@ -373,56 +372,19 @@ struct Driver {
     session: String,
 }
 
+/// One WebDriver call: JSON in, JSON out. WebDriver answers errors with a status and a JSON
+/// body too, so statuses are not errors here.
 fn http(port: u16, method: &str, path: &str, body: Option<&serde_json::Value>) -> serde_json::Value {
-    let mut s = TcpStream::connect(("127.0.0.1", port)).expect("chromedriver listens");
-    let body = body.map(|b| b.to_string()).unwrap_or_default();
-    write!(s, "{method} {path} HTTP/1.1\r\nHost: 127.0.0.1\r\nContent-Type: application/json\r\nContent-Length: {}\r\nConnection: close\r\n\r\n{body}", body.len()).unwrap();
-    // chromedriver keeps connections open: read the headers, then exactly the body.
-    let mut raw = Vec::new();
-    let mut buf = [0u8; 65536];
-    let head_end = loop {
-        if let Some(i) = raw.windows(4).position(|w| w == b"\r\n\r\n") {
-            break i + 4;
-        }
-        let n = s.read(&mut buf).unwrap();
-        assert!(n > 0, "{method} {path}: connection closed before the headers");
-        raw.extend_from_slice(&buf[..n]);
+    let agent: ureq::Agent = ureq::Agent::config_builder().http_status_as_error(false).build().into();
+    let url = format!("http://127.0.0.1:{port}{path}");
+    let sent = match method {
+        "POST" => agent.post(&url).header("Content-Type", "application/json").send(body.map(|b| b.to_string()).unwrap_or_default()),
+        "DELETE" => agent.delete(&url).call(),
+        _ => agent.get(&url).call(),
     };
-    let head = String::from_utf8_lossy(&raw[..head_end]).to_ascii_lowercase();
-    let length = head.lines().find_map(|l| l.strip_prefix("content-length:")).map(|v| v.trim().parse::<usize>().unwrap());
-    let body = match length {
-        Some(len) => {
-            while raw.len() < head_end + len {
-                let n = s.read(&mut buf).unwrap();
-                assert!(n > 0, "{method} {path}: body cut short");
-                raw.extend_from_slice(&buf[..n]);
-            }
-            String::from_utf8_lossy(&raw[head_end..head_end + len]).into_owned()
-        }
-        None => {
-            // Chunked: read to the terminating chunk.
-            while !raw.ends_with(b"0\r\n\r\n") {
-                let n = s.read(&mut buf).unwrap();
-                if n == 0 {
-                    break;
-                }
-                raw.extend_from_slice(&buf[..n]);
-            }
-            let mut out = String::new();
-            let text = String::from_utf8_lossy(&raw[head_end..]).into_owned();
-            let mut r = text.as_str();
-            while let Some((len, tail)) = r.split_once("\r\n") {
-                let n = usize::from_str_radix(len.trim(), 16).unwrap_or(0);
-                if n == 0 {
-                    break;
-                }
-                out.push_str(&tail[..n]);
-                r = &tail[n + 2..];
-            }
-            out
-        }
-    };
-    serde_json::from_str(&body).unwrap_or_else(|e| panic!("{method} {path}: {e}: {body}"))
+    let mut resp = sent.unwrap_or_else(|e| panic!("{method} {path}: {e}"));
+    let text = resp.body_mut().with_config().limit(64 << 20).read_to_string().unwrap_or_else(|e| panic!("{method} {path}: {e}"));
+    serde_json::from_str(&text).unwrap_or_else(|e| panic!("{method} {path}: {e}: {text}"))
 }
 
 impl Driver {
@@ -474,7 +436,8 @@ impl Driver {
 
     fn screenshot(&self, path: &Path) {
         let b64 = self.cmd("GET", "/screenshot", None);
-        std::fs::write(path, base64(b64.as_str().unwrap())).unwrap();
+        use base64::Engine as _;
+        std::fs::write(path, base64::engine::general_purpose::STANDARD.decode(b64.as_str().unwrap()).unwrap()).unwrap();
     }
 }
 
@@ -484,25 +447,6 @@ impl Drop for Driver {
         let _ = self.child.kill();
         let _ = self.child.wait();
     }
-}
-
-fn base64(s: &str) -> Vec<u8> {
-    let val = |c: u8| match c {
-        b'A'..=b'Z' => c - b'A',
-        b'a'..=b'z' => c - b'a' + 26,
-        b'0'..=b'9' => c - b'0' + 52,
-        b'+' => 62,
-        _ => 63,
-    };
-    let bytes: Vec<u8> = s.bytes().filter(|c| c.is_ascii_alphanumeric() || *c == b'+' || *c == b'/').collect();
-    bytes
-        .chunks(4)
-        .flat_map(|c| {
-            let n = c.iter().enumerate().fold(0u32, |a, (i, &b)| a | (val(b) as u32) << (18 - 6 * i));
-            let out = [(n >> 16) as u8, (n >> 8) as u8, n as u8];
-            out.into_iter().take(c.len() - 1)
-        })
-        .collect()
 }
 
 #[test]
