@@ -85,10 +85,10 @@ fn grow(v: &mut Vec<f32>, n: usize) -> &mut [f32] {
 
 fn take(t: &HashMap<String, Tensor>, name: &str) -> Result<Vec<f32>, NoveltyError> {
     t.get(name)
-        .ok_or_else(|| NoveltyError::Candle(format!("missing weight {name}")))?
+        .ok_or_else(|| NoveltyError::Weights(format!("missing weight {name}")))?
         .flatten_all()
         .and_then(|x| x.to_vec1::<f32>())
-        .map_err(|e| NoveltyError::Candle(e.to_string()))
+        .map_err(NoveltyError::Candle)
 }
 
 /// Runs `$body` compiled for AVX2+FMA when the CPU has them (detected once per call, cheap),
@@ -135,12 +135,12 @@ impl FastAe {
         let out = Conv { c_in: config.filters[0], c_out: 3, w: take(tensors, "out.weight")?, b: take(tensors, "out.bias")? };
         for c in enc.iter().chain(std::iter::once(&out)) {
             if c.w.len() != c.c_out * c.c_in * 9 || c.b.len() != c.c_out {
-                return Err(NoveltyError::Candle("convolution weights of the wrong size".into()));
+                return Err(NoveltyError::Weights("convolution weights of the wrong size".into()));
             }
         }
         for c in &dec {
             if c.w.len() != c.c_out * c.c_in * 9 || c.b.len() != c.c_out {
-                return Err(NoveltyError::Candle("transposed-convolution weights of the wrong size".into()));
+                return Err(NoveltyError::Weights("transposed-convolution weights of the wrong size".into()));
             }
         }
         Ok(FastAe { config: config.clone(), enc, dense, dec, out })
@@ -244,13 +244,13 @@ impl FastCritic {
     /// From a model file's tensors, named `{prefix}.first.weight` and so on.
     pub fn new(filters: &[usize], tensors: &HashMap<String, Tensor>, prefix: &str) -> Result<Self, NoveltyError> {
         if filters.is_empty() {
-            return Err(NoveltyError::Candle("a critic needs at least one layer".into()));
+            return Err(NoveltyError::Weights("a critic needs at least one layer".into()));
         }
         let named = |layer: &str, part: &str| take(tensors, &format!("{prefix}.{layer}.{part}"));
         let conv = |layer: &str, c_in: usize, c_out: usize| -> Result<Conv, NoveltyError> {
             let c = Conv { c_in, c_out, w: named(layer, "weight")?, b: named(layer, "bias")? };
             if c.w.len() != c_out * c_in * 9 || c.b.len() != c_out {
-                return Err(NoveltyError::Candle(format!("critic layer {layer}: weights of the wrong size")));
+                return Err(NoveltyError::Weights(format!("critic layer {layer}: weights of the wrong size")));
             }
             Ok(c)
         };
@@ -263,7 +263,7 @@ impl FastCritic {
             let layer = format!("up.{}", i - 1);
             let t = ConvT { c_in: filters[i], c_out: filters[i - 1], w: named(&layer, "weight")?, b: named(&layer, "bias")? };
             if t.w.len() != t.c_in * t.c_out * 9 || t.b.len() != t.c_out {
-                return Err(NoveltyError::Candle(format!("critic layer {layer}: weights of the wrong size")));
+                return Err(NoveltyError::Weights(format!("critic layer {layer}: weights of the wrong size")));
             }
             up.push(t);
         }

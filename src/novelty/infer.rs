@@ -264,7 +264,7 @@ impl Detector {
 
     /// The same through the candle model (reference; slower).
     pub fn difference_maps_candle(&self, images: &[&TrainImage]) -> Result<Vec<Map>, NoveltyError> {
-        let c = |e: candle_core::Error| NoveltyError::Candle(e.to_string());
+        let c = NoveltyError::Candle;
         let x = batch_tensor(images, &self.device).map_err(c)?;
         let y = self.model.forward(&x).map_err(c)?;
         let xs = x.flatten_from(1).map_err(c)?.to_vec2::<f32>().map_err(c)?;

@@ -183,7 +183,7 @@ pub fn train_critic(
     device: &Device,
     progress: &Progress,
 ) -> Result<(HashMap<String, Tensor>, CriticReport), NoveltyError> {
-    let c = |e: candle_core::Error| NoveltyError::Candle(e.to_string());
+    let c = NoveltyError::Candle;
     if images.len() < 8 {
         return Err(NoveltyError::Data(format!("{} training images; a critic needs at least 8", images.len())));
     }

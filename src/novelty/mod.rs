@@ -24,10 +24,20 @@ use crate::ingest::Frame;
 pub enum NoveltyError {
     #[error("{path}: {reason}")]
     Model { path: PathBuf, reason: String },
+    /// candle failed (its error kept; shown once, in this message).
     #[error("neural network: {0}")]
-    Candle(String),
+    Candle(candle_core::Error),
+    /// A model's weights are not what its architecture needs.
+    #[error("model weights: {0}")]
+    Weights(String),
     #[error("training data: {0}")]
     Data(String),
+}
+
+impl From<candle_core::Error> for NoveltyError {
+    fn from(e: candle_core::Error) -> Self {
+        NoveltyError::Candle(e)
+    }
 }
 
 /// An image at the model's input size, planar RGB bytes (R plane, G plane, B plane).

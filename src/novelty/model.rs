@@ -141,11 +141,8 @@ pub fn save_model(path: &Path, file: &ModelFile, half: bool) -> Result<(), Novel
         meta.insert(DETECTOR_KEY.to_string(), d.to_string());
     }
     let dtype = if half { DType::F16 } else { DType::F32 };
-    let mut items: Vec<(&String, Tensor)> = tensors
-        .iter()
-        .map(|(k, v)| Ok((k, v.to_dtype(dtype)?)))
-        .collect::<candle_core::Result<_>>()
-        .map_err(|e| NoveltyError::Candle(e.to_string()))?;
+    let mut items: Vec<(&String, Tensor)> =
+        tensors.iter().map(|(k, v)| Ok((k, v.to_dtype(dtype)?))).collect::<candle_core::Result<_>>().map_err(NoveltyError::Candle)?;
     items.sort_by(|a, b| a.0.cmp(b.0));
     safetensors::serialize_to_file(items, Some(meta), path)
         .map_err(|e| NoveltyError::Model { path: path.to_owned(), reason: e.to_string() })
@@ -193,7 +190,7 @@ impl ModelFile {
     /// The autoencoder with these weights.
     pub fn build(&self, device: &Device) -> Result<Autoencoder, NoveltyError> {
         let vb = VarBuilder::from_tensors(self.tensors.clone(), DType::F32, device);
-        Autoencoder::new(self.config.clone(), vb).map_err(|e| NoveltyError::Candle(e.to_string()))
+        Autoencoder::new(self.config.clone(), vb).map_err(NoveltyError::Candle)
     }
 }
 

@@ -110,7 +110,7 @@ pub fn train(
     device: &Device,
     progress: &Progress,
 ) -> Result<(std::collections::HashMap<String, Tensor>, TrainReport), NoveltyError> {
-    let c = |e: candle_core::Error| NoveltyError::Candle(e.to_string());
+    let c = NoveltyError::Candle;
     if images.len() < 2 {
         return Err(NoveltyError::Data(format!("{} training images; at least 2 are needed", images.len())));
     }
@@ -236,7 +236,7 @@ fn validate(
     tc: &TrainConfig,
     device: &Device,
 ) -> Result<f64, NoveltyError> {
-    let c = |e: candle_core::Error| NoveltyError::Candle(e.to_string());
+    let c = NoveltyError::Candle;
     let tensors: std::collections::HashMap<String, Tensor> =
         vm.data().lock().expect("varmap").iter().map(|(k, v)| (k.clone(), v.as_tensor().clone())).collect();
     let fast = FastAe::new(config, &tensors)?;

@@ -56,8 +56,8 @@ impl KnowledgeStore {
         &self.path
     }
 
-    fn err(&self, e: impl std::fmt::Display) -> StoreError {
-        StoreError::Db { path: self.path.clone(), reason: e.to_string() }
+    fn err(&self, e: impl std::error::Error + Send + Sync + 'static) -> StoreError {
+        StoreError::Db { path: self.path.clone(), cause: Box::new(e) }
     }
 
     pub fn meta(&self, key: &str) -> Result<Option<String>, StoreError> {
@@ -419,7 +419,15 @@ mod tests {
         let dir = tempfile::tempdir().unwrap();
         let p = dir.path().join("notes.sqlite");
         std::fs::write(&p, b"these are my notes, not a database").unwrap();
-        let e = KnowledgeStore::open(&p).err().expect("must fail").to_string();
-        assert!(e.contains("notes.sqlite"), "{e}");
+        let err = KnowledgeStore::open(&p).err().expect("must fail");
+        let e = err.to_string();
+        assert!(e.contains("notes.sqlite") && e.contains("not an SQLite database"), "{e}");
+        // SQLite's own error is kept (for a caller that wants it), and shown once: it is part of
+        // the message, not a source a chain would print again.
+        match &err {
+            StoreError::NotSqlite { cause, .. } => assert!(cause.downcast_ref::<sqlx::Error>().is_some(), "{cause:?}"),
+            other => panic!("{other:?}"),
+        }
+        assert!(std::error::Error::source(&err).is_none());
     }
 }

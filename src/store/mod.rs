@@ -16,10 +16,20 @@ use sqlx::sqlite::{SqliteConnectOptions, SqliteJournalMode, SqlitePool, SqlitePo
 pub use knowledge::{KnowledgeStore, StoredClass, StoredCrop};
 pub use report::{object_folder, ClassRow, CropRow, DetectionRow, FrameRow, NavRow, ObjectRow, ReportStore, RunRow, StepRow, VideoRow};
 
+/// The error a database operation failed with: SQLite's (through sqlx), the file system's, or
+/// the migrations'. Kept whole; its message is shown once, in the variant's.
+pub type Cause = Box<dyn std::error::Error + Send + Sync + 'static>;
+
 #[derive(Debug, thiserror::Error)]
 pub enum StoreError {
-    #[error("{path}: {reason}")]
-    Db { path: PathBuf, reason: String },
+    #[error("{path}: {cause}")]
+    Db { path: PathBuf, cause: Cause },
+    /// The file is not an SQLite database this tool can open.
+    #[error("{path}: not an SQLite database we can open ({cause})")]
+    NotSqlite { path: PathBuf, cause: Cause },
+    /// A previous report's file could not be removed.
+    #[error("{path}: cannot replace the previous report: {cause}")]
+    Replace { path: PathBuf, cause: std::io::Error },
     #[error("{path}: {reason}")]
     Invalid { path: PathBuf, reason: String },
 }
@@ -27,11 +37,11 @@ pub enum StoreError {
 /// Opens (creating if missing) the SQLite file at `path` in WAL mode and runs `migrations`;
 /// `what` names the kind of file in the error when it is something else.
 fn open_sqlite(path: &Path, migrations: &sqlx::migrate::Migrator, what: &str) -> Result<(tokio::runtime::Runtime, SqlitePool), StoreError> {
-    let db = |e: &dyn std::fmt::Display| StoreError::Db { path: path.to_owned(), reason: e.to_string() };
+    let db = |e: std::io::Error| StoreError::Db { path: path.to_owned(), cause: Box::new(e) };
     if let Some(parent) = path.parent().filter(|p| !p.as_os_str().is_empty()) {
-        std::fs::create_dir_all(parent).map_err(|e| db(&e))?;
+        std::fs::create_dir_all(parent).map_err(db)?;
     }
-    let rt = tokio::runtime::Builder::new_current_thread().enable_all().build().map_err(|e| db(&e))?;
+    let rt = tokio::runtime::Builder::new_current_thread().enable_all().build().map_err(db)?;
     let opts = SqliteConnectOptions::new()
         .filename(path)
         .create_if_missing(true)
@@ -43,7 +53,7 @@ fn open_sqlite(path: &Path, migrations: &sqlx::migrate::Migrator, what: &str) ->
         .busy_timeout(std::time::Duration::from_secs(60));
     let pool = rt
         .block_on(SqlitePoolOptions::new().max_connections(1).connect_with(opts))
-        .map_err(|e| StoreError::Db { path: path.to_owned(), reason: format!("not an SQLite database we can open ({e})") })?;
+        .map_err(|e| StoreError::NotSqlite { path: path.to_owned(), cause: Box::new(e) })?;
     rt.block_on(migrations.run(&pool))
         .map_err(|e| StoreError::Invalid { path: path.to_owned(), reason: format!("not {what}, or a newer one ({e})") })?;
     Ok((rt, pool))

@@ -154,7 +154,7 @@ impl ReportStore {
             match std::fs::remove_file(&p) {
                 Ok(()) => {}
                 Err(e) if e.kind() == std::io::ErrorKind::NotFound => {}
-                Err(e) => return Err(StoreError::Db { path: p, reason: format!("cannot replace the previous report: {e}") }),
+                Err(e) => return Err(StoreError::Replace { path: p, cause: e }),
             }
         }
         Self::open(path)
@@ -170,8 +170,8 @@ impl ReportStore {
         &self.path
     }
 
-    fn err(&self, e: impl std::fmt::Display) -> StoreError {
-        StoreError::Db { path: self.path.clone(), reason: e.to_string() }
+    fn err(&self, e: impl std::error::Error + Send + Sync + 'static) -> StoreError {
+        StoreError::Db { path: self.path.clone(), cause: Box::new(e) }
     }
 
     pub fn begin_run(&self, tool: &str, started_at: &str, parameters: &str, models: &str) -> Result<i64, StoreError> {
