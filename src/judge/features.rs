@@ -11,8 +11,8 @@
 //!   three rings about the crop's centre, each gradient's orientation relative to the radius
 //!   through it (8 bins a ring), and the whole crop's orientation histogram turned to start at
 //!   its strongest bin (8) — 32 in all. (A HOG over a 4×4 grid of cells, 128 numbers, is kept as
-//!   [`Gradients::Cells`] for comparison: objects lie any way round, and on 14 synth dives it
-//!   gave 74.1 % of held-out objects right against 85.3 %, `eval-classifier`);
+//!   [`Gradients::Cells`] for comparison: objects lie any way round, so a grid mostly tells how
+//!   an object happens to lie; `vip-lab eval-classifier` compares them);
 //! - shape of the object's silhouette (pixels whose colour is far from the seabed around):
 //!   log colour ratios object/seabed (3), filled fraction, elongation, compactness, and the
 //!   fraction of the silhouette in four rings around the centre (a tyre is a ring, a starfish
@@ -331,8 +331,8 @@ mod tests {
     }
 
     /// The same object on the same seabed seen through greener, dimmer water: its hue and
-    /// brightness histograms and its colour relative to the seabed stay (they shifted with the
-    /// water before 2026-12-15, when hue and brightness were read from the raw pixels).
+    /// brightness histograms and its colour relative to the seabed stay (read from the raw
+    /// pixels, they shifted with the water).
     #[test]
     fn a_colour_cast_on_object_and_seabed_leaves_hue_and_brightness_features() {
         let disc = |cast: [f64; 3]| {

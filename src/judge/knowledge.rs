@@ -51,10 +51,9 @@ pub struct KnowledgeSettings {
     pub duplicate_cosine: f64,
     /// Crops of a class used to train the classifier, at most (evenly spread).
     pub crops_per_class: usize,
-    /// Objects judged known add their crops to their class too (the class learns more
-    /// individuals of its kind; a wrong "known" teaches it wrong). On the three-dive series
-    /// a-b-c (`eval-knowledge`, `--no-learn-known` for the other side) it raised every rule:
-    /// the stop rule 50.0 % → 55.6 %, the last-crop baseline 58.9 % → 70.0 %.
+    /// Objects judged known add their crops to their class too: the class learns more
+    /// individuals of its kind (a wrong "known" teaches it wrong; measured worth it with
+    /// `vip-lab eval-knowledge --no-learn-known`, docs/method/judge.md).
     pub learn_known: bool,
     /// Library changes (classes added, known objects' crops) between two full trainings.
     pub refresh_after: u32,
@@ -64,17 +63,10 @@ pub struct KnowledgeSettings {
 }
 
 impl Default for KnowledgeSettings {
-    /// Duplicate cosine 0.5: on three synth dives (cls-1…3, 119 objects of 12 classes,
-    /// `cargo run --release --example duplicate_cosine`) 33.8 % of same-class pairs of objects
-    /// reach it and 2.31 % of different-class pairs (0.6: 22.8 % and 0.91 %; 0.7: 15.8 % and
-    /// 0.31 %). Chosen on the two three-dive series by known/new accuracy (`eval-knowledge
-    /// --duplicate-cosine C`, shipped stop rule: a-b-c 0.4 / 0.5 / 0.6 gave 75.6 / 84.4 / 70.0 %,
-    /// d-e-f 59.6 / 71.9 / 67.4 %) and confirmed on a third series made for it, g-h-i (0.5:
-    /// 71.6 %, 0.6: 64.8 %; every baseline rose too). The price: more new kinds merged into a
-    /// class they resemble (new objects called new over the three series 36 of 50 at 0.6, 35 of
-    /// 53 at 0.5), against far fewer known kinds made into duplicate classes (known called
-    /// known 144 of 217 → 168 of 214). Until 2026-12-16 it was 0.6, meant to be sure when it
-    /// merges.
+    /// Duplicate cosine 0.5: a lower bound merges more new kinds into a class they resemble, a
+    /// higher one makes more known kinds into duplicate classes; 0.5 was the best trade on the
+    /// three-dive series it was chosen on and on a third made to confirm it (`vip-lab
+    /// eval-knowledge --duplicate-cosine C`, `examples/duplicate_cosine`; docs/method/judge.md).
     fn default() -> Self {
         KnowledgeSettings {
             svm: SvmSettings::default(),
@@ -212,10 +204,9 @@ struct Pending {
 
 /// Objects decided between the start of a background retraining and the object that takes it
 /// up, waiting for it if it has not finished. The review's outcomes then do not depend on how
-/// fast the machine is or how busy: until 2026-12-17 a retraining was taken up by the first
-/// object after it finished, so the same video gave other known/new decisions when training
-/// got faster (a 10-minute clip: 59 new objects, then 54). Eight objects is `refresh_after`'s
-/// default, the changes between two full trainings.
+/// fast the machine is or how busy (taken up by the first object after it finished, the same
+/// video gave other known/new decisions when training got faster). Eight objects is
+/// `refresh_after`'s default, the changes between two full trainings.
 pub const ADOPT_AFTER: u64 = 8;
 
 /// How a decision came about, before the class is known.

@@ -493,8 +493,7 @@ impl DenseBaseline {
     }
 
     /// Trains on the state at `pick(trace)` of each trace: 300 epochs of full-batch Adam from
-    /// a seeded initialisation (until 2026-12-17 candle's unseeded one: the same evaluation
-    /// run twice gave the first-crop baseline 71.1 % and 61.1 % on a-b-c).
+    /// a seeded initialisation, so that the same evaluation run twice gives the same baseline.
     pub fn train(traces: &[Trace], pick: impl Fn(&Trace) -> usize) -> candle_core::Result<Self> {
         let device = Device::Cpu;
         let vars = VarMap::new();

@@ -24,10 +24,9 @@ pub struct SvmSettings {
 }
 
 impl Default for SvmSettings {
-    /// Chosen by `eval-classifier --grid` on 14 synth dives (3-fold cross-validation over 247
-    /// training objects of 12 classes, the review's 71 features): C = 1 with gamma = 0.01 gave
-    /// 72.2 %, the thesis's C = 10 with gamma = 0.001 72.0 %, gamma ≥ 0.03 at most 66.7 %.
-    /// (With the earlier 167 features the grid had chosen C = 1, gamma = 0.003.)
+    /// C = 1, gamma = 0.01: chosen by `vip-lab eval-classifier --grid` (3-fold cross-validation
+    /// over the training objects); the grid is flat around it and the thesis's C = 10,
+    /// gamma = 0.001 does as well (docs/method/judge.md).
     fn default() -> Self {
         SvmSettings { c: 1.0, gamma: 0.01 }
     }
@@ -104,8 +103,7 @@ impl Pool {
 
 /// A fitted model before its support vectors join a pool: linfa's model and the samples it was
 /// fitted on. (Pooled once all models are fitted: small allocations made between the parallel
-/// fits' n² kernel matrices kept the allocator from reusing their memory — 200 classes peaked
-/// at 143 MB instead of 88.)
+/// fits' n² kernel matrices kept the allocator from reusing their memory.)
 struct Fitted {
     svm: Svm<f64, f64>,
     idx: Vec<usize>,
@@ -455,8 +453,8 @@ fn fit_binary(gram: &Gram, samples: &[Sample], idx: &[usize], k: usize, s: SvmSe
 /// The kernel matrix of the samples `idx` as linfa-svm's solver reads it — a column at a time,
 /// through its permutation of the samples, signed by the targets, as its `PermutableKernel`
 /// gives them — straight from the training's shared triangle, instead of an m × m copy for
-/// each model: the fits running at the same time each held one (two of 20 MB for a library of
-/// 67 classes of 24 crops, the review's peak memory on an hour of footage).
+/// each model: the fits running at the same time each held one, which set the review's peak
+/// memory on long footage.
 struct SharedColumns<'g> {
     gram: &'g Gram<'g>,
     idx: &'g [usize],
@@ -510,11 +508,9 @@ impl linfa_svm::Permutable<f64> for SharedColumns<'_> {
 }
 
 /// Negatives one binary model is fitted on, at most. linfa-svm holds the whole kernel matrix
-/// (n² f64), so a library's memory and training time grew with the square of its size: a full
-/// training of 200 classes of 24 crops took 393 MB and 298 s, with this cap 88 MB and 63 s
-/// (80 classes, below the cap: 70 MB, 17 s; `examples/svm_memory`). Each class's model keeps
-/// all of its own samples and at most this many of the others', spread over them. (A library
-/// of up to 83 full classes, every figure in the README, is below it.)
+/// (n² f64), so a library's memory and training time grew with the square of its size (see
+/// `examples/svm_memory`). Each class's model keeps all of its own samples and at most this
+/// many of the others', spread over them; a library of up to 83 full classes is below it.
 pub const MAX_NEGATIVES: usize = 2000;
 
 /// `idx` with at most `max` of its samples of classes other than `k`, taken at an even stride

@@ -395,9 +395,9 @@ pub fn overlay_from_greys(greys: &[Grey], w: usize, h: usize) -> Option<Mask> {
     Some(full.shrink_any(w, h))
 }
 
-/// Colour weight of new detectors' difference: on the validation dives (val-1, val-2) mean
-/// Dice on frames with objects at the best swept threshold was 0.03 for the RGB mean, 0.24
-/// for k = 4 and 0.25 for k = 8 (pixel AUROC 0.88, 0.88, 0.83).
+/// Colour weight of new detectors' difference: objects differ from the seabed more in colour
+/// than in brightness; 4 was chosen against the plain RGB mean and other weights on the
+/// validation dives (docs/results/).
 pub const DEFAULT_CHROMA: f32 = 4.0;
 
 /// Images whose reconstructions [`Detector::difference_maps`] holds at once (the review's batch).

@@ -311,9 +311,9 @@ pub fn detect(diff: &Map, exclude: Option<&Mask>, p: &MaskParams, src_w: u32, sr
 pub const EDGE_SLIVER_PX: f32 = 4.0;
 
 /// Whether `d` (source pixels) touches the picture's edge and reaches at most
-/// [`EDGE_SLIVER_PX`] model pixels into it: the reconstruction's border artefacts (on val-1…4,
-/// test-1, test-2, 11 of the 50 tracks on no object were such slivers, mostly along the
-/// bottom), not objects. An object coming into the picture is found once it shows more.
+/// [`EDGE_SLIVER_PX`] model pixels into it: the reconstruction's border artefacts (a good share
+/// of the false tracks on the synth dives, mostly along the bottom), not objects. An object
+/// coming into the picture is found once it shows more.
 fn edge_sliver(d: &Detection, sx: f32, sy: f32, src_w: u32, src_h: u32) -> bool {
     let (dw, dh) = ((d.x1 - d.x0) as f32 / sx, (d.y1 - d.y0) as f32 / sy);
     ((d.x0 == 0 || d.x1 >= src_w) && dw <= EDGE_SLIVER_PX) || ((d.y0 == 0 || d.y1 >= src_h) && dh <= EDGE_SLIVER_PX)

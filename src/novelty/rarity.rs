@@ -11,7 +11,7 @@
 //! footage gives each bin's rarity, −ln p, which above the common colours' level
 //! ([`COMMON_NATS`]) becomes difference units ([`UNITS_PER_NAT`] a nat). The detector adds it,
 //! times the settings' weight, to the difference map before smoothing and the baseline. Chosen
-//! on val-1…4 and checked on test-1…4 (README, *Colour rarity*).
+//! on the validation dives and checked on the test dives (docs/method/novelty.md).
 
 use super::mask::{box_blur, Map};
 use super::TrainImage;
@@ -26,7 +26,7 @@ pub const RADIUS_FRACTION: f32 = 24.0 / 224.0;
 pub const COMMON_NATS: f32 = 6.0;
 /// Difference units (0–255 scale) per nat above the common level.
 pub const UNITS_PER_NAT: f32 = 12.0;
-/// The weight the shipped model's settings give the rarity map (chosen on val-1…4).
+/// The weight the shipped model's settings give the rarity map (chosen on the validation dives).
 pub const DEFAULT_WEIGHT: f32 = 0.3;
 
 /// ln(v + 4) for the channel values 0…255.

@@ -32,8 +32,8 @@ pub const TIME_QUANTILE: f64 = 0.9;
 pub const SPACE_QUANTILE: f64 = 0.999;
 /// Quantile of each frame's errors in the per-frame estimate.
 pub const FRAME_PERCENTILE: f64 = 0.999;
-/// Margin above the normal level (chosen on the validation dives val-1…4, where it keeps the
-/// frame false-positive rate near the first rule's; see the README).
+/// Margin above the normal level (chosen on the validation dives, where it keeps the frame
+/// false-positive rate near the first rule's; docs/method/novelty.md).
 pub const MARGIN: f32 = 1.75;
 
 /// The `q`-quantile of the values (0 ≤ q ≤ 1), by sorting a copy.

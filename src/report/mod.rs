@@ -533,8 +533,8 @@ mod tests {
 
     /// A long survey's report holds thousands of objects: the data every page shares (index,
     /// exports) carries no object's per-frame boxes, crops or steps — each object's page reads
-    /// its own from the database as it is written (rendering 4000 objects peaked at 264 MB
-    /// before, 60 MB after: `cargo run --release --example report_memory -- 4000`).
+    /// its own from the database as it is written, so rendering stays small however many
+    /// objects there are (`examples/report_memory` measures it).
     #[test]
     fn object_pages_read_their_own_details_and_the_shared_data_holds_none() {
         let dir = tempfile::tempdir().unwrap();

@@ -192,15 +192,10 @@ pub struct TrackerStats {
 /// picture's larger side, and the grown boxes overlap. The same rule joins a fragment to a
 /// track's box, groups the boxes of a new object, and joins two live tracks on one object.
 ///
-/// Measured with `eval-objects --model models/default.safetensors` on val-1…4 (32 objects; 22
-/// with contrast ≥ 8) and test-1…4 (96; 63), one track (all / contrast ≥ 8), missed, merged
-/// tracks; and with `--truth-boxes` on all eight (128 objects). The rule before (the fragment
-/// and new-object rules growing one box by 0.25, the join the older box by 0.5, no cap): val
-/// 46.9 / 63.6 %, test 40.6 / 58.7 %, missed 56.2 %, 1 merged, truth boxes 98.4 %. Growing
-/// fragments by 0.5 and joins by 1.0, no cap: val 56.2 / 77.3 %, but test 39.6 / 57.1 % (a
-/// rope's growing box took in a soda can: 2 merged). Both boxes grown, **1.0 capped at
-/// 0.025**: val 56.2 / 77.3 %, test 40.6 / 58.7 %, missed 55.2 %, none merged, truth boxes
-/// 99.2 %; cap 0.035: val 59.4 / 81.8 % but test 1 merged, missed 56.2 % again.
+/// Pieces of one object (a tyre's arcs, a rope's ends) lie a gap apart about the smaller
+/// piece's size, so each box is grown by its own size; the cap keeps a long object's growing
+/// box from taking in a small neighbour. The values were chosen with `vip-lab eval-objects` on
+/// the validation dives (docs/method/track.md, the sweep in docs/results/).
 const NEAR_GROW: f64 = 1.0;
 /// See [`NEAR_GROW`].
 const NEAR_CAP: f64 = 0.025;

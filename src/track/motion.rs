@@ -109,10 +109,8 @@ fn sad(a: &[f32], b: &[f32]) -> f32 {
     s.iter().sum::<f32>() + a[r..].iter().zip(&b[r..]).map(|(p, q)| (p - q).abs()).sum::<f32>()
 }
 
-/// Width of the coarsest level and of the finest. (The finest was 320 until 2026-12-16; at 160
-/// the review of a 60 s 640×480 clip takes about 10 % less CPU — 4.3–4.5 against 4.8–5.0 s —
-/// and the tracker's figures are unchanged: truth boxes of val-1…4 and test-1…4 98.4 % one
-/// track, the shipped detector's boxes on val-1…4, test-1, test-2 47.5 %.)
+/// Width of the coarsest level and of the finest: 160 pixels finds the shift as well as 320 did
+/// for a fraction of the CPU (docs/results/).
 const COARSE_W: usize = 40;
 const FINE_W: usize = 160;
 /// Radius (finest-level pixels) of the local mean taken away.
