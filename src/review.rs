@@ -19,7 +19,7 @@ use crate::judge::knowledge::{Knowledge, KnowledgeError, KnowledgeSettings, Poli
 use crate::judge::stop_rule::{StopRule, SHIPPED_STOP_RULE};
 use crate::novelty::infer::{grey_of, Detector, ScoredFrame, ThresholdOrigin, OVERLAY_SAMPLE_FRAMES};
 use crate::novelty::mask::Grey;
-use crate::novelty::selffit::{fit_to_footage, learn_baseline_and_threshold, learn_baseline_and_threshold_images, FitBudget};
+use crate::novelty::selffit::{fit_to_footage, learn_baseline_and_threshold, learn_baseline_and_threshold_images, FitPlan};
 use crate::novelty::{NoveltyError, TrainImage};
 use crate::progress::Progress;
 pub use crate::sink::{InputSummary, StretchConditions};
@@ -363,16 +363,16 @@ fn review_input_frames(
     if let Some(det) = detector.as_deref_mut().filter(|_| !first_stretch_learnt) {
         let self_fit = cfg.detector == DetectorChoice::SelfFit;
         let info = source.info().clone();
-        let budget = if self_fit { Some(FitBudget::measure(det, estimated_analysed(&info, &cfg.ingest.sampling))?) } else { None };
+        let plan = self_fit.then(|| FitPlan::for_footage(estimated_analysed(&info, &cfg.ingest.sampling)));
         // Frames spread over this input (seeking, not a pass): for the overlay and the fit.
-        let count = budget.as_ref().map_or(OVERLAY_SAMPLE_FRAMES, |b| b.frames_to_read(info.duration_s.unwrap_or(0.0)));
+        let count = plan.as_ref().map_or(OVERLAY_SAMPLE_FRAMES, |b| b.frames_to_read(info.duration_s.unwrap_or(0.0)));
         let spread = if info.kind == ingest::SourceKind::Video {
             ingest::spread_frames(path, count, &cfg.ingest, false).unwrap_or_default()
         } else {
             ingest::spread_stills(path, count, &cfg.ingest).unwrap_or_default()
         };
         summary.overlay_excluded = det.learn_overlay(&spread);
-        match &budget {
+        match &plan {
             // (The fit learns the baseline itself, after fitting.)
             // A model whose threshold is the percentile rule's gets this input's own.
             None if det.settings.threshold_rule == ThresholdOrigin::Percentile && !spread.is_empty() => {
@@ -382,9 +382,9 @@ fn review_input_frames(
                 }
             }
             None => det.learn_baseline(&spread)?,
-            Some(budget) => {
+            Some(plan) => {
                 let progress = Progress::new(None, "fit", "steps", cfg.quiet);
-                match fit_to_footage(det, &spread, budget, &progress) {
+                match fit_to_footage(det, &spread, plan, &progress) {
                     Ok(fit) => summary.fit = Some(fit),
                     Err(e) => {
                         progress.finish();

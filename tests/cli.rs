@@ -431,3 +431,48 @@ fn a_series_on_objects_that_show_keeps_their_crops_from_frames_where_they_show()
     let crops = |d: &Vec<Vec<(String, vip_review::track::Track)>>| d[0].iter().map(|(_, t)| t.crops.len()).sum::<usize>();
     assert!(crops(&some) <= crops(&shown));
 }
+
+/// Same input, same binary, same report, whatever the machine's load (issue 25): the default
+/// review fits the shipped detector to the footage for a number of steps chosen from the
+/// footage, not for a time budget (with the budget, a busy machine trained fewer steps and the
+/// detections differed). One run here competes with busy threads for the cores.
+#[test]
+fn the_default_review_gives_the_same_report_on_a_busy_machine() {
+    let dir = tempfile::tempdir().unwrap();
+    let video = concat!(env!("CARGO_MANIFEST_DIR"), "/samples/dive-0001/video.mp4");
+    let review = |name: &str| {
+        let report = dir.path().join(name);
+        let (code, out, err) = run(&[video, "--out", report.to_str().unwrap(), "--no-knowledge", "-q"]);
+        assert_eq!(code, 0, "{out}{err}");
+        let summary: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(report.join("review.json")).unwrap()).unwrap();
+        let fit = &summary["inputs"][0]["fit"];
+        assert!(fit["steps"].as_u64().unwrap() >= 1 && fit["planned_steps"].as_u64().unwrap() >= fit["steps"].as_u64().unwrap(), "{fit}");
+        report
+    };
+    let quiet = review("quiet");
+    let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+    let burners: Vec<_> = (0..2)
+        .map(|i| {
+            let stop = stop.clone();
+            std::thread::spawn(move || {
+                let mut x = i as u64 + 1;
+                while !stop.load(std::sync::atomic::Ordering::Relaxed) {
+                    for _ in 0..100_000 {
+                        x = x.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+                    }
+                }
+                x
+            })
+        })
+        .collect();
+    let busy = review("busy");
+    stop.store(true, std::sync::atomic::Ordering::Relaxed);
+    for b in burners {
+        b.join().unwrap();
+    }
+    for f in ["frames.csv", "detections.csv", "tracks.csv", "objects.csv"] {
+        let (a, b) = (std::fs::read_to_string(quiet.join(f)).unwrap(), std::fs::read_to_string(busy.join(f)).unwrap());
+        assert!(a.lines().count() > 1, "{f} is empty");
+        assert!(a == b, "{f} differs between a quiet and a busy machine");
+    }
+}

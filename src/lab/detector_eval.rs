@@ -10,7 +10,7 @@ use serde::Serialize;
 use crate::ingest::{self, IngestOptions, Sampling};
 use crate::novelty::infer::{overlay_exclusion, Detector, ThresholdOrigin, OVERLAY_SAMPLE_FRAMES};
 use crate::novelty::mask::{box_blur, detect, dice, residual, Map, Mask, MaskParams};
-use crate::novelty::selffit::{fit_to_footage, FitBudget, FitReport};
+use crate::novelty::selffit::{fit_to_footage, FitPlan, FitReport};
 use crate::novelty::threshold::median_map;
 use crate::novelty::{NoveltyError, TrainImage};
 use crate::progress::Progress;
@@ -595,14 +595,22 @@ pub fn self_fit(
     let video = dir.join("video.mp4");
     let truth = Truth::load(&dir.join("truth.json")).map_err(|e| NoveltyError::Data(format!("{}: {e}", dir.display())))?;
     let duration = truth.frames as f64 / truth.fps;
-    let budget = FitBudget::measure(det, (duration * crate::review::DEFAULT_ANALYSIS_FPS).ceil() as u64)?;
-    let spread = ingest::spread_frames(&video, budget.frames_to_read(duration), &IngestOptions::default(), false)
+    let plan = FitPlan::for_footage((duration * crate::review::DEFAULT_ANALYSIS_FPS).ceil() as u64);
+    let spread = ingest::spread_frames(&video, plan.frames_to_read(duration), &IngestOptions::default(), false)
         .map_err(|e| NoveltyError::Data(e.to_string()))?;
     if exclude_overlay {
         det.learn_overlay(&spread);
     }
-    let fit = fit_to_footage(det, &spread, &budget, progress)?;
+    let fit = fit_to_footage(det, &spread, &plan, progress)?;
     Ok((fit, det.settings.mask.threshold))
+}
+
+/// Whether an evaluation scores each video at its own percentile threshold: when asked
+/// (`--own-threshold`), or when the model keeps the percentile rule and nothing else sets the
+/// threshold (`fixed`: a self-fit, a sweep or a threshold given) — as a review with that model
+/// would.
+pub fn scores_own_threshold(rule: ThresholdOrigin, asked: bool, fixed: bool) -> bool {
+    asked || (!fixed && rule == ThresholdOrigin::Percentile)
 }
 
 /// The threshold rule a model file written by `eval-detector --write-model` keeps: with

@@ -3,9 +3,11 @@
 //! the shipped weights, a short fine-tune with a trimmed loss (the worst-reconstructed quarter
 //! of each batch left out, which is where objects are) adapts the model to this site's seabed,
 //! water and lights. The threshold then comes from the footage's own errors
-//! ([`super::threshold`]). The budget is a fraction of the estimated scoring time.
+//! ([`super::threshold`]). How much the fit trains is chosen from the footage — the frames the
+//! review will analyse — never from the clock, so the same input gives the same detector, and
+//! the same report, however busy the machine is.
 
-use std::time::{Duration, Instant};
+use std::time::Instant;
 
 use serde::Serialize;
 
@@ -17,86 +19,69 @@ use super::{NoveltyError, TrainImage};
 use crate::ingest::Frame;
 use crate::progress::Progress;
 
-/// Share of the estimated review time the fit may take.
-pub const BUDGET_FRACTION: f64 = 0.12;
-/// The fit always gets at least this long (short clips), and at most the maximum.
-pub const MIN_BUDGET_S: f64 = 8.0;
-pub const MAX_BUDGET_S: f64 = 600.0;
+/// Training steps of a fit: one per this many frames the review will analyse, between
+/// [`MIN_FIT_STEPS`] and [`MAX_FIT_STEPS`].
+pub const ANALYSED_FRAMES_PER_STEP: u64 = 250;
+/// The fewest steps a fit takes (a short clip), and the most (a long survey).
+pub const MIN_FIT_STEPS: usize = 12;
+pub const MAX_FIT_STEPS: usize = 400;
 
 /// What the fit did (printed and kept in the report).
 #[derive(Clone, Debug, Serialize)]
 pub struct FitReport {
     pub frames: usize,
+    /// Steps trained, of the plan's (early stopping may end it sooner).
     pub steps: usize,
+    pub planned_steps: usize,
     pub epochs: usize,
-    /// The whole fit: reading its frames, training, baseline and threshold.
+    /// The whole fit: reading its frames, training, baseline and threshold (reported, never
+    /// used to decide anything).
     pub seconds: f64,
     /// Of which training (and its validation).
     pub train_seconds: f64,
-    pub budget_s: f64,
-    /// Analysed frames expected, and the scoring time estimated for them.
+    /// Analysed frames expected, which the plan comes from.
     pub frames_to_score: u64,
-    pub estimated_scoring_s: f64,
     pub val_loss: f64,
     pub threshold: f32,
     pub normal_error: f32,
 }
 
-/// The fit's time budget for an input: the whole of it, from reading the frames to fit on to
-/// the threshold, is held to [`BUDGET_FRACTION`] of the time scoring is expected to take.
+/// How much a fit reads and trains for an input, from the input alone.
 #[derive(Clone, Debug)]
-pub struct FitBudget {
-    pub total_s: f64,
+pub struct FitPlan {
     pub frames_to_score: u64,
-    pub estimated_scoring_s: f64,
-    /// Seconds the detector takes per frame on this machine (measured).
-    pub per_frame_s: f64,
-    /// When the fit's work began (reading its frames counts).
+    pub steps: usize,
+    /// When the fit's work began (reading its frames counts): for the report's timing only.
     pub started: Instant,
 }
 
-impl FitBudget {
-    /// Measures how fast `det` scores here (a batch of blank frames) and sets the budget for
-    /// `frames_to_score` analysed frames.
-    pub fn measure(det: &Detector, frames_to_score: u64) -> Result<Self, NoveltyError> {
-        let started = Instant::now();
-        let cfg = det.config();
-        let blank = TrainImage { width: cfg.width, height: cfg.height, planar: vec![96; 3 * cfg.width * cfg.height] };
-        let batch: Vec<&TrainImage> = std::iter::repeat_n(&blank, 16).collect();
-        let _ = det.difference_maps(&batch)?; // warm up buffers and threads
-        let t = Instant::now();
-        let _ = det.difference_maps(&batch)?;
-        let per_frame_s = t.elapsed().as_secs_f64() / batch.len() as f64;
-        let estimated_scoring_s = per_frame_s * frames_to_score as f64;
-        let total_s = (BUDGET_FRACTION * estimated_scoring_s).clamp(MIN_BUDGET_S, MAX_BUDGET_S);
-        Ok(FitBudget { total_s, frames_to_score, estimated_scoring_s, per_frame_s, started })
+impl FitPlan {
+    /// The plan for an input whose review will analyse `frames_to_score` frames.
+    pub fn for_footage(frames_to_score: u64) -> Self {
+        let steps = (frames_to_score / ANALYSED_FRAMES_PER_STEP).clamp(MIN_FIT_STEPS as u64, MAX_FIT_STEPS as u64) as usize;
+        FitPlan { frames_to_score, steps, started: Instant::now() }
     }
 
     /// Frames worth reading for the fit: one every two seconds of footage, between 64 and 400,
-    /// and no more than the budget can use (reading one by seeking costs a few hundredths of a
-    /// second; a training step of 4 frames about a second here).
+    /// and no more than its steps can use (a step trains on a batch of 4; reading a frame by
+    /// seeking costs a few hundredths of a second).
     pub fn frames_to_read(&self, duration_s: f64) -> usize {
-        ((duration_s / 2.0) as usize).clamp(64, 400).min(((self.total_s * 8.0) as usize).max(64))
+        ((duration_s / 2.0) as usize).clamp(64, 400).min((4 * self.steps).max(64))
     }
 }
 
-/// Fits `det` to `frames` (spread over the footage) and sets its threshold, within `budget`.
-pub fn fit_to_footage(det: &mut Detector, frames: &[Frame], budget: &FitBudget, progress: &Progress) -> Result<FitReport, NoveltyError> {
+/// Fits `det` to `frames` (spread over the footage) as `plan` says, and sets its threshold.
+pub fn fit_to_footage(det: &mut Detector, frames: &[Frame], plan: &FitPlan, progress: &Progress) -> Result<FitReport, NoveltyError> {
     let cfg = det.config().clone();
     let images: Vec<TrainImage> = frames.iter().map(|f| TrainImage::from_frame(f, cfg.width, cfg.height)).collect();
     if images.len() < 8 {
         return Err(NoveltyError::Data(format!("{} frames to fit on; at least 8 are needed", images.len())));
     }
     let refs: Vec<&TrainImage> = images.iter().collect();
-    // Training gets what is left once reading the frames (spent) and the work after training
-    // (validation, baseline and threshold: about three passes over the fit frames) are paid
-    // for; never less than a quarter of the budget.
-    let after = 3.0 * budget.per_frame_s * images.len() as f64;
-    let train_s = (budget.total_s - budget.started.elapsed().as_secs_f64() - after).max(0.25 * budget.total_s);
     let tc = TrainConfig {
         loss: LossKind::SsimMse,
         trim: 0.25,
-        budget: Some(Duration::from_secs_f64(train_s)),
+        max_steps: Some(plan.steps),
         max_epochs: 1000,
         patience: 8,
         ..TrainConfig::default()
@@ -111,12 +96,11 @@ pub fn fit_to_footage(det: &mut Detector, frames: &[Frame], budget: &FitBudget, 
     Ok(FitReport {
         frames: images.len(),
         steps: report.steps,
+        planned_steps: plan.steps,
         epochs: report.epochs,
-        seconds: budget.started.elapsed().as_secs_f64(),
+        seconds: plan.started.elapsed().as_secs_f64(),
         train_seconds: started.elapsed().as_secs_f64(),
-        budget_s: budget.total_s,
-        frames_to_score: budget.frames_to_score,
-        estimated_scoring_s: budget.estimated_scoring_s,
+        frames_to_score: plan.frames_to_score,
         val_loss: report.best_val_loss,
         threshold,
         normal_error: normal,
@@ -159,4 +143,25 @@ fn threshold_from_diffs(det: &mut Detector, diffs: &[super::mask::Map]) -> (f32,
     det.settings.mask.threshold = threshold;
     det.settings.threshold_rule = super::infer::ThresholdOrigin::Percentile;
     (threshold, normal)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The plan depends on the footage alone: a short clip gets the fewest steps, a long survey
+    /// more, capped; the frames read follow the steps.
+    #[test]
+    fn the_fit_plan_comes_from_the_footage_alone() {
+        let clip = FitPlan::for_footage(100);
+        assert_eq!(clip.steps, MIN_FIT_STEPS);
+        assert_eq!(clip.frames_to_read(20.0), 64);
+        let hour = FitPlan::for_footage(18_000);
+        assert_eq!(hour.steps, 72);
+        assert_eq!(hour.frames_to_read(3600.0), 288);
+        let days = FitPlan::for_footage(864_000);
+        assert_eq!(days.steps, MAX_FIT_STEPS);
+        assert_eq!(days.frames_to_read(172_800.0), 400);
+        assert_eq!(FitPlan::for_footage(18_000).steps, hour.steps, "the same footage, the same plan");
+    }
 }

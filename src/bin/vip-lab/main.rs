@@ -223,8 +223,11 @@ fn run_eval(args: EvalArgs, quiet: bool) -> Result<ExitCode> {
         det.settings.mask.low = low;
     }
     let progress = Progress::new(None, "eval", "frames", quiet);
-    let own = args.own_threshold
-        || (!args.self_fit && !args.sweep && args.threshold.is_none() && det.settings.threshold_rule == ThresholdOrigin::Percentile);
+    let own = vip_review::lab::detector_eval::scores_own_threshold(
+        det.settings.threshold_rule,
+        args.own_threshold,
+        args.self_fit || args.sweep || args.threshold.is_some(),
+    );
     let set = if args.self_fit {
         let mut set = EvalSet::empty();
         for dir in &args.truth {

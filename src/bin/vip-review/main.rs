@@ -110,15 +110,17 @@ fn run_review(args: ReviewArgs, quiet: bool) -> Result<ExitCode> {
         }
         if let Some(fit) = &input.fit {
             println!(
-                "{}: detector fitted to this footage: {} frames read, {} training steps in {:.1} s, {:.1} s in all (budget {:.1} s = max(12 % of the {:.1} s estimated for scoring {} frames, 8 s)); threshold {:.1} (normal error {:.1})",
+                "{}: detector fitted to this footage: {} frames read, {} of {} training steps (one per {} of the {} frames to analyse, {}–{}) in {:.1} s, {:.1} s in all; threshold {:.1} (normal error {:.1})",
                 input.path.display(),
                 fit.frames,
                 fit.steps,
+                fit.planned_steps,
+                vip_review::novelty::selffit::ANALYSED_FRAMES_PER_STEP,
+                fit.frames_to_score,
+                vip_review::novelty::selffit::MIN_FIT_STEPS,
+                vip_review::novelty::selffit::MAX_FIT_STEPS,
                 fit.train_seconds,
                 fit.seconds,
-                fit.budget_s,
-                fit.estimated_scoring_s,
-                fit.frames_to_score,
                 fit.threshold,
                 fit.normal_error
             );
