@@ -363,3 +363,113 @@ fn a_clean_render_in_place_of_the_reconstruction_finds_what_shows_and_contrast_l
     .to_string();
     assert!(err.contains(&clip.path().display().to_string()) && err.contains("cannot be rebuilt"), "{err}");
 }
+
+/// Writes a synth clip's frames as JPEGs with VOC annotations (its truth boxes, and its overlay
+/// regions as `timestamp`), named as Trash-ICRA19's sequences are.
+fn synth_as_voc(dir: &std::path::Path, seconds: f64, seed: u64) -> usize {
+    let (clip, _) = common::synth_clip(seconds, seed, 4, (320, 240), true);
+    let truth = vip_review::synth::truth::Truth::load(&clip.path().join("truth.json")).unwrap();
+    std::fs::create_dir_all(dir.join("images")).unwrap();
+    let opts = vip_review::ingest::IngestOptions { sampling: Sampling::Every(5), ..Default::default() };
+    let mut source = vip_review::ingest::open(&clip.path().join("video.mp4"), &opts).unwrap();
+    let mut objects = 0;
+    while let Some(f) = source.next_frame().unwrap() {
+        let name = format!("synth{seed}_frame{:07}", f.index);
+        image::RgbImage::from_raw(f.width, f.height, f.rgb).unwrap().save(dir.join("images").join(format!("{name}.jpg"))).unwrap();
+        let mut xml = format!("<annotation><filename>{name}.jpg</filename>");
+        let mut add = |class: &str, b: [u32; 4]| {
+            xml += &format!(
+                "<object><name>{class}</name><bndbox><xmin>{}</xmin><ymin>{}</ymin><xmax>{}</xmax><ymax>{}</ymax></bndbox></object>",
+                b[0],
+                b[1],
+                b[2] - 1,
+                b[3] - 1
+            );
+        };
+        for o in &truth.objects {
+            for b in o.boxes.iter().filter(|b| b.frame == f.index && b.area >= 64) {
+                add(&o.class, [b.x0, b.y0, b.x1, b.y1]);
+                objects += 1;
+            }
+        }
+        for r in &truth.overlay_regions {
+            add("timestamp", *r);
+        }
+        std::fs::write(dir.join(format!("{name}.xml")), xml + "</annotation>").unwrap();
+    }
+    objects
+}
+
+/// `vip-lab eval-detector --voc DIR` reviews each sequence as an image list and scores its
+/// boxes: on synth frames written as a VOC folder it prints and writes consistent figures.
+#[test]
+fn eval_detector_scores_boxes_against_voc_annotations() {
+    let dir = tempfile::tempdir().unwrap();
+    let voc = dir.path().join("voc");
+    let objects = synth_as_voc(&voc, 8.0, 61);
+    assert!(objects > 0);
+    let json = dir.path().join("voc.json");
+    let out = Command::new(common::lab())
+        .args([
+            "eval-detector",
+            "--voc",
+            voc.to_str().unwrap(),
+            "--model",
+            concat!(env!("CARGO_MANIFEST_DIR"), "/models/default.safetensors"),
+        ])
+        .args(["--json", json.to_str().unwrap(), "-q"])
+        .output()
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(out.status.success(), "{stdout}{}", String::from_utf8_lossy(&out.stderr));
+    assert!(stdout.contains("box recall") && stdout.contains("synth61"), "{stdout}");
+    let r: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    let all = &r["all"];
+    assert_eq!(all["objects"].as_u64().unwrap() as usize, objects);
+    assert_eq!(all["frames"], 40, "8 s at 25 fps, every 5th frame");
+    assert_eq!(all["frames_with_overlay"], 40);
+    assert!(all["objects_found"].as_u64().unwrap() > 0, "the shipped detector finds some of synth's objects: {all}");
+    assert_eq!(all["sequences_failed"], 0);
+    // A folder without annotations is named.
+    let out = Command::new(common::lab()).args(["eval-detector", "--voc", dir.path().to_str().unwrap(), "--model", "m"]).output().unwrap();
+    assert!(!out.status.success() && String::from_utf8_lossy(&out.stderr).contains("no VOC .xml annotations"));
+}
+
+/// Trash-ICRA19's `val/` (real J-EDI frames; research use only, never in the repository) when
+/// `VIP_TRASH_ICRA19` names the folder holding it: the evaluation runs end to end on real
+/// frames. Skipped, saying so, where the data is absent (CI has none).
+#[test]
+fn eval_detector_runs_on_real_voc_frames_when_they_are_here() {
+    let Some(root) = std::env::var_os("VIP_TRASH_ICRA19").map(std::path::PathBuf::from) else {
+        eprintln!("skipped: set VIP_TRASH_ICRA19 to a folder holding Trash-ICRA19's val/ to run this test");
+        return;
+    };
+    let val = root.join("val");
+    let seqs = vip_review::lab::voc_eval::read_sequences(&val).unwrap();
+    let (name, frames) = seqs.iter().find(|(_, f)| f.len() >= 20).expect("a sequence of 20 frames");
+    // One sequence, copied into a folder of its own, with the shipped model as it is.
+    let dir = tempfile::tempdir().unwrap();
+    std::fs::create_dir(dir.path().join("images")).unwrap();
+    for f in frames {
+        let stem = f.image.file_stem().unwrap().to_string_lossy().into_owned();
+        std::fs::copy(&f.image, dir.path().join("images").join(f.image.file_name().unwrap())).unwrap();
+        std::fs::copy(val.join(format!("{stem}.xml")), dir.path().join(format!("{stem}.xml"))).unwrap();
+    }
+    let out = Command::new(common::lab())
+        .args([
+            "eval-detector",
+            "--voc",
+            dir.path().to_str().unwrap(),
+            "--model",
+            concat!(env!("CARGO_MANIFEST_DIR"), "/models/default.safetensors"),
+            "-q",
+        ])
+        .output()
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success() && stdout.contains(name.as_str()) && stdout.contains("box recall"),
+        "{stdout}{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+}

@@ -239,8 +239,15 @@ pub struct EvalObjectsArgs {
 pub struct EvalArgs {
     /// The detector (from train-detector); with --self-fit, the weights fitted (default: the
     /// shipped ones).
-    #[arg(long, value_name = "FILE", required_unless_present = "self_fit")]
+    #[arg(long, value_name = "FILE", required_unless_present_any = ["self_fit", "voc"])]
     pub model: Option<PathBuf>,
+    /// Score the review's boxes on real frames annotated with Pascal VOC boxes (e.g.
+    /// Trash-ICRA19's val/): each `<seq>_frame<n>` sequence is reviewed as an image list, with
+    /// --model or else the review's default fit; prints box recall of the objects, the share of
+    /// frames with a detection on the burned-in overlay (`timestamp` boxes) and false boxes per
+    /// frame.
+    #[arg(long, value_name = "DIR", conflicts_with_all = ["truth", "sweep", "threshold", "write_model", "clean_render", "own_threshold", "self_fit"])]
+    pub voc: Option<PathBuf>,
     /// Evaluate the review's default: the detector fitted to each video as the review fits it
     /// (same budget), its threshold from that video's own errors (the percentile rule).
     #[arg(long, conflicts_with_all = ["sweep", "threshold", "write_model"])]
@@ -265,7 +272,7 @@ pub struct EvalArgs {
     #[arg(long, value_name = "C")]
     pub min_contrast: Option<f32>,
     /// Synth output folders with ground truth.
-    #[arg(long, required = true, num_args = 1.., value_name = "DIR")]
+    #[arg(long, required_unless_present = "voc", num_args = 1.., value_name = "DIR")]
     pub truth: Vec<PathBuf>,
     /// Sweep the thesis's thresholds (0, 5, 10, 20, ..., 90) and keep the best by mean Dice.
     #[arg(long)]

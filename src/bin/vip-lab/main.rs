@@ -183,6 +183,9 @@ fn run_train_critic(
 }
 
 fn run_eval(args: EvalArgs, quiet: bool) -> Result<ExitCode> {
+    if let Some(dir) = &args.voc {
+        return run_eval_voc(dir, &args, quiet);
+    }
     use vip_review::lab::detector_eval::{EvalOptions, EvalSet, Reference, SWEEP};
     use vip_review::novelty::infer::Detector;
     let load = || -> Result<Detector> {
@@ -339,6 +342,54 @@ fn run_eval(args: EvalArgs, quiet: bool) -> Result<ExitCode> {
         det.settings.threshold_rule = vip_review::lab::detector_eval::rule_written(det.settings.threshold_rule, own, args.sweep);
         det.save(out, args.half)?;
         println!("wrote {} with threshold {}", out.display(), best.threshold);
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+/// `eval-detector --voc DIR`: the review's boxes against VOC boxes of real frames.
+fn run_eval_voc(dir: &std::path::Path, args: &EvalArgs, quiet: bool) -> Result<ExitCode> {
+    use vip_review::lab::voc_eval::eval_voc;
+    let detector = match &args.model {
+        Some(m) => DetectorChoice::Model(m.clone()),
+        None => DetectorChoice::SelfFit,
+    };
+    let work = tempfile::tempdir().context("a work folder")?;
+    let (per, all) = eval_voc(dir, &detector, work.path(), quiet)?;
+    let what = args
+        .model
+        .as_ref()
+        .map_or("the review's default (shipped weights fitted to each sequence)".to_string(), |m| m.display().to_string());
+    println!("{}: {} sequences, {} frames, detector {what}", dir.display(), all.sequences, all.frames);
+    println!("{:<16} {:>7} {:>8} {:>8} {:>10} {:>12}", "sequence", "frames", "objects", "recall", "on overlay", "false/frame");
+    for (name, s) in &per {
+        println!(
+            "{:<16} {:>7} {:>8} {:>7.1}% {:>9.1}% {:>12.2}",
+            name,
+            s.frames,
+            s.objects,
+            100.0 * s.recall(),
+            100.0 * s.overlay_detection_share(),
+            s.false_boxes_per_frame()
+        );
+    }
+    println!(
+        "all: box recall {:.1} % ({} of {} objects), frames with a detection on the overlay {:.1} % ({} of {}), false boxes {:.2} a frame",
+        100.0 * all.recall(),
+        all.objects_found,
+        all.objects,
+        100.0 * all.overlay_detection_share(),
+        all.frames_with_overlay_detection,
+        all.frames_with_overlay,
+        all.false_boxes_per_frame()
+    );
+    let classes: Vec<String> = all.by_class.iter().map(|(c, (n, f))| format!("{c} {f}/{n}")).collect();
+    println!("found by class: {}", classes.join(", "));
+    if all.sequences_failed > 0 || !all.errors.is_empty() {
+        println!("{} sequences not analysed; errors: {}", all.sequences_failed, all.errors.join("; "));
+    }
+    if let Some(path) = &args.json {
+        std::fs::write(path, serde_json::to_string_pretty(&serde_json::json!({ "all": all, "sequences": per }))?)
+            .with_context(|| format!("{}", path.display()))?;
     }
     Ok(ExitCode::SUCCESS)
 }
