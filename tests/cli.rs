@@ -57,8 +57,11 @@ fn help_lists_only_the_user_s_commands_and_the_lab_has_the_rest() {
     let (code, out, _) = lab(&["synth", "--help"]);
     assert_eq!(code, 0);
     assert!(out.contains("--normal-only") && out.contains("--water"), "{out}");
-    let (code, _, err) = run(&["synth", "--out", "x"]);
-    assert_ne!(code, 0, "synth is not a vip-review command: {err}");
+    // `synth` is no command of vip-review: it is taken as an input that does not exist.
+    let dir = tempfile::tempdir().unwrap();
+    let (code, _, err) = run(&["synth", "--out", dir.path().join("r").to_str().unwrap(), "-q"]);
+    assert_eq!(code, 3, "synth is not a vip-review command: {err}");
+    assert!(err.contains("synth"), "{err}");
 }
 
 #[test]
