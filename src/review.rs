@@ -17,12 +17,12 @@ use crate::files::{sha256_file, sha256_hex, write_atomic};
 use crate::ingest::{self, DamageReport, Frame, IngestError, IngestOptions, SourceInfo};
 use crate::judge::knowledge::{Knowledge, KnowledgeError, KnowledgeSettings, Policy};
 use crate::judge::stop_rule::{StopRule, SHIPPED_STOP_RULE};
-use crate::novelty::infer::{grey_of, Detector, ScoredFrame, ThresholdOrigin, OVERLAY_SAMPLE_FRAMES};
+use crate::novelty::infer::{grey_of, Detector, ScoredFrame, ThresholdOrigin, OVERLAY_SAMPLE_FRAMES, UNLIKE_TRAINING_RATIO};
 use crate::novelty::mask::Grey;
 use crate::novelty::selffit::{fit_to_footage, learn_baseline_and_threshold, learn_baseline_and_threshold_images, FitPlan};
 use crate::novelty::{NoveltyError, TrainImage};
 use crate::progress::Progress;
-pub use crate::sink::{InputSummary, StretchConditions};
+pub use crate::sink::{Health, HealthWarning, InputSummary, StretchConditions};
 use crate::sink::{NoSink, Sink, SinkError};
 use crate::track::{Track, Tracker, TrackerParams};
 
@@ -307,31 +307,7 @@ fn review_input_frames(
     sink: &mut dyn Sink,
 ) -> Result<InputSummary, ReviewError> {
     let started = Instant::now();
-    let mut summary = InputSummary {
-        path: path.to_owned(),
-        info: None,
-        frames_decoded: 0,
-        frames_skipped: 0,
-        frames_analysed: 0,
-        frames_anomalous: 0,
-        detections: 0,
-        objects: 0,
-        objects_new: 0,
-        objects_known: 0,
-        tracker: None,
-        overlay_excluded: 0.0,
-        fit: None,
-        threshold: None,
-        threshold_rule: None,
-        stretches: Vec::new(),
-        first_time_s: None,
-        last_time_s: None,
-        damage: DamageReport::default(),
-        prepare_seconds: 0.0,
-        seconds: 0.0,
-        decode_fps: 0.0,
-        error: None,
-    };
+    let mut summary = InputSummary::new(path);
     // Frames come at the video's size (or --size): the detector scales them to its input, and
     // object crops are cut from them.
     let mut source = match ingest::open(path, &cfg.ingest) {
@@ -354,6 +330,7 @@ fn review_input_frames(
             if let Some(c) = learn_stretch(det, path, (starts[0], starts[1]), &cfg.ingest) {
                 summary.overlay_excluded = c.overlay_excluded;
                 summary.threshold = Some(c.threshold);
+                summary.normal_error = Some(c.normal_error);
                 summary.threshold_rule = Some(det.settings.threshold_rule);
                 summary.stretches.push(c);
                 first_stretch_learnt = true;
@@ -376,16 +353,22 @@ fn review_input_frames(
             // (The fit learns the baseline itself, after fitting.)
             // A model whose threshold is the percentile rule's gets this input's own.
             None if det.settings.threshold_rule == ThresholdOrigin::Percentile && !spread.is_empty() => {
-                if let Err(e) = learn_baseline_and_threshold(det, &spread) {
-                    summary.error = Some(format!("{}: cannot set the detector's threshold: {e}", path.display()));
-                    return Ok(summary);
+                match learn_baseline_and_threshold(det, &spread) {
+                    Ok((_, normal)) => summary.normal_error = Some(normal),
+                    Err(e) => {
+                        summary.error = Some(format!("{}: cannot set the detector's threshold: {e}", path.display()));
+                        return Ok(summary);
+                    }
                 }
             }
             None => det.learn_baseline(&spread)?,
             Some(plan) => {
                 let progress = Progress::new(None, "fit", "steps", cfg.quiet);
                 match fit_to_footage(det, &spread, plan, &progress) {
-                    Ok(fit) => summary.fit = Some(fit),
+                    Ok(fit) => {
+                        summary.normal_error = Some(fit.normal_error);
+                        summary.fit = Some(fit);
+                    }
                     Err(e) => {
                         progress.finish();
                         summary.error = Some(format!("{}: cannot fit the detector: {e}", path.display()));
@@ -544,6 +527,9 @@ fn review_input_frames(
     }
     summary.objects = tracker.stats.tracks_kept;
     summary.tracker = Some(tracker.stats.clone());
+    if let Some(det) = detector.as_deref() {
+        summary.health = Some(health_of(&summary, det.settings.reference_normal_error));
+    }
     progress.finish();
     summary.seconds = started.elapsed().as_secs_f64();
     summary.decode_fps = summary.frames_decoded as f64 / summary.seconds.max(1e-9);
@@ -552,6 +538,34 @@ fn review_input_frames(
         None => Ok(summary),
     }
 }
+
+/// How far the detector can be trusted on an input: the footage's usual error against the
+/// model's reference ([`UNLIKE_TRAINING_RATIO`] above it is footage unlike its training), and
+/// whether anything was flagged at all (over at least [`NOTHING_FLAGGED_MIN`] analysed frames:
+/// a short clip may hold nothing).
+pub fn health_of(summary: &InputSummary, reference: Option<f32>) -> Health {
+    let ratio = summary.normal_error.zip(reference).filter(|&(_, r)| r > 0.0).map(|(n, r)| n / r);
+    let mut warnings = Vec::new();
+    if let (Some(n), Some(r), Some(k)) = (summary.normal_error, reference, ratio) {
+        if k > UNLIKE_TRAINING_RATIO {
+            warnings.push(HealthWarning::UnlikeTraining { normal_error: n, reference: r });
+        }
+    }
+    if summary.frames_analysed >= NOTHING_FLAGGED_MIN && summary.frames_anomalous == 0 {
+        warnings.push(HealthWarning::NothingFlagged { analysed: summary.frames_analysed });
+    }
+    Health {
+        normal_error: summary.normal_error,
+        reference_normal_error: reference,
+        error_ratio: ratio,
+        flagged_share: summary.frames_anomalous as f64 / summary.frames_analysed.max(1) as f64,
+        overlay_excluded: summary.overlay_excluded,
+        warnings,
+    }
+}
+
+/// Analysed frames below which "nothing flagged" is no warning.
+pub const NOTHING_FLAGGED_MIN: u64 = 20;
 
 /// Learns `det`'s overlay, usual error and threshold from frames spread over the stretch
 /// `from_s..to_s` of the video; `None` (the previous conditions stay) when fewer than 8 frames
@@ -618,6 +632,31 @@ fn write_json<T: Serialize>(path: &Path, value: &T) -> Result<(), ReviewError> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    fn summary(analysed: u64, anomalous: u64, normal: Option<f32>) -> InputSummary {
+        let mut s = InputSummary::new(Path::new("v.mp4"));
+        s.frames_analysed = analysed;
+        s.frames_anomalous = anomalous;
+        s.normal_error = normal;
+        s
+    }
+
+    /// The two warnings: a usual error far above the model's reference, and nothing flagged in
+    /// a clip long enough to expect something; neither for our own look, nor without a
+    /// reference, nor for a short clip.
+    #[test]
+    fn health_warns_of_footage_unlike_the_training_and_of_nothing_flagged() {
+        let h = health_of(&summary(100, 30, Some(20.0)), Some(28.3));
+        assert!(h.warnings.is_empty(), "{:?}", h.warnings);
+        assert!((h.flagged_share - 0.3).abs() < 1e-12);
+        let h = health_of(&summary(100, 30, Some(60.0)), Some(28.3));
+        assert_eq!(h.warnings, vec![HealthWarning::UnlikeTraining { normal_error: 60.0, reference: 28.3 }]);
+        assert!(h.warnings[0].to_string().contains("2.1×"), "{}", h.warnings[0]);
+        assert!(health_of(&summary(100, 30, Some(60.0)), None).warnings.is_empty(), "no reference, no ratio");
+        let h = health_of(&summary(NOTHING_FLAGGED_MIN, 0, Some(20.0)), Some(28.3));
+        assert_eq!(h.warnings, vec![HealthWarning::NothingFlagged { analysed: NOTHING_FLAGGED_MIN }]);
+        assert!(health_of(&summary(NOTHING_FLAGGED_MIN - 1, 0, Some(20.0)), Some(28.3)).warnings.is_empty());
+    }
 
     /// Stretches: the nearest whole number of `stretch_s` (one below one and a half of it),
     /// evenly spread; nothing odd for unknown or zero lengths.

@@ -132,6 +132,11 @@ pub struct InputSummary {
     /// stretch's, or after a self-fit the whole input's, which the stretches' replace).
     pub threshold: Option<f32>,
     pub threshold_rule: Option<ThresholdOrigin>,
+    /// The footage's usual error the percentile threshold came from (the first stretch's, or
+    /// the fit's): how well the model redraws this footage's normal seabed.
+    pub normal_error: Option<f32>,
+    /// How far the detector can be trusted here, and what the review warns of.
+    pub health: Option<Health>,
     /// Conditions learnt per stretch of a long video (empty: one set for the whole input).
     pub stretches: Vec<StretchConditions>,
     /// Presentation time of the first and last analysed frame.
@@ -148,6 +153,39 @@ pub struct InputSummary {
     pub error: Option<String>,
 }
 
+impl InputSummary {
+    /// An input before anything is known of it.
+    pub fn new(path: &Path) -> Self {
+        InputSummary {
+            path: path.to_owned(),
+            info: None,
+            frames_decoded: 0,
+            frames_skipped: 0,
+            frames_analysed: 0,
+            frames_anomalous: 0,
+            detections: 0,
+            objects: 0,
+            objects_new: 0,
+            objects_known: 0,
+            tracker: None,
+            overlay_excluded: 0.0,
+            fit: None,
+            threshold: None,
+            threshold_rule: None,
+            normal_error: None,
+            health: None,
+            stretches: Vec::new(),
+            first_time_s: None,
+            last_time_s: None,
+            damage: DamageReport::default(),
+            prepare_seconds: 0.0,
+            seconds: 0.0,
+            decode_fps: 0.0,
+            error: None,
+        }
+    }
+}
+
 /// What the detector learnt of one stretch of a video.
 #[derive(Clone, Debug, Serialize)]
 pub struct StretchConditions {
@@ -161,4 +199,46 @@ pub struct StretchConditions {
     pub overlay_excluded: f64,
     /// Wall time spent learning them (reading the frames by seeking, scoring them).
     pub seconds: f64,
+}
+
+/// How far the detector can be trusted on an input: figures and what the review warns of.
+#[derive(Clone, Debug, Serialize)]
+pub struct Health {
+    /// The footage's usual error ([`InputSummary::normal_error`]) and the largest the model had
+    /// on the footage it was validated on, and their ratio (none when the model records no
+    /// reference).
+    pub normal_error: Option<f32>,
+    pub reference_normal_error: Option<f32>,
+    pub error_ratio: Option<f32>,
+    /// Analysed frames flagged.
+    pub flagged_share: f64,
+    /// Share of the picture excluded as a burned-in overlay.
+    pub overlay_excluded: f64,
+    pub warnings: Vec<HealthWarning>,
+}
+
+/// What the review warns a biologist of.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+#[serde(tag = "kind", rename_all = "snake_case")]
+pub enum HealthWarning {
+    /// The model redraws this footage's normal seabed much worse than the footage it was
+    /// validated on: its threshold sits high, and objects are likely missed.
+    UnlikeTraining { normal_error: f32, reference: f32 },
+    /// Not one analysed frame was flagged.
+    NothingFlagged { analysed: u64 },
+}
+
+impl std::fmt::Display for HealthWarning {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            HealthWarning::UnlikeTraining { normal_error, reference } => write!(
+                f,
+                "footage unlike the detector's training: its usual error is {normal_error:.1}, {:.1}× the {reference:.1} of the footage it was validated on, so the threshold sits high and objects are likely missed (check the video by eye, or train a detector on this site's normal footage)",
+                normal_error / reference
+            ),
+            HealthWarning::NothingFlagged { analysed } => {
+                write!(f, "no frame flagged in {analysed} analysed: the footage may hold nothing, or the detector cannot see here")
+            }
+        }
+    }
 }

@@ -473,3 +473,57 @@ fn eval_detector_runs_on_real_voc_frames_when_they_are_here() {
         String::from_utf8_lossy(&out.stderr)
     );
 }
+
+/// Footage the detector is not fit for is said to be so (issue 25): synth frames seen through
+/// a foreign camera — a strong yellow-green cast and dense bright specks, as lamp-lit marine
+/// snow — give a usual error far above the shipped model's reference, and the review warns on
+/// stderr, in review.json and in a banner on index.html; the sample itself, our own look,
+/// gets no warning.
+#[test]
+fn footage_unlike_the_training_gets_a_warning_and_our_own_does_not() {
+    let dir = tempfile::tempdir().unwrap();
+    let (clip, _) = common::synth_clip(6.0, 71, 3, (320, 240), false);
+    let stills = dir.path().join("stills");
+    std::fs::create_dir(&stills).unwrap();
+    let opts = vip_review::ingest::IngestOptions { sampling: Sampling::Every(5), ..Default::default() };
+    let mut source = vip_review::ingest::open(&clip.path().join("video.mp4"), &opts).unwrap();
+    let mut rng = vip_review::rng::Rng::new(9);
+    while let Some(f) = source.next_frame().unwrap() {
+        let mut rgb = f.rgb.clone();
+        for p in rgb.chunks_exact_mut(3) {
+            let (r, g, b) = (p[0] as f64, p[1] as f64, p[2] as f64);
+            p[0] = (r * 1.6 + 60.0).min(255.0) as u8;
+            p[1] = (g * 1.5 + 50.0).min(255.0) as u8;
+            p[2] = (b * 0.4) as u8;
+            if rng.chance(0.02) {
+                p.copy_from_slice(&[255, 255, 235]);
+            }
+        }
+        image::RgbImage::from_raw(f.width, f.height, rgb).unwrap().save(stills.join(format!("f{:04}.png", f.index))).unwrap();
+    }
+    let model = concat!(env!("CARGO_MANIFEST_DIR"), "/models/default.safetensors");
+    let review = |input: &std::path::Path, name: &str| {
+        let report = dir.path().join(name);
+        let out = Command::new(common::bin())
+            .arg(input)
+            .args(["--out", report.to_str().unwrap(), "--model", model, "--no-knowledge", "-q"])
+            .env("XDG_DATA_HOME", dir.path().join("data"))
+            .output()
+            .unwrap();
+        assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+        let summary: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(report.join("review.json")).unwrap()).unwrap();
+        let index = std::fs::read_to_string(report.join("index.html")).unwrap();
+        (String::from_utf8_lossy(&out.stderr).into_owned(), summary["inputs"][0]["health"].clone(), index)
+    };
+    let (err, health, index) = review(&stills, "foreign");
+    let kinds: Vec<&str> = health["warnings"].as_array().unwrap().iter().map(|w| w["kind"].as_str().unwrap()).collect();
+    assert!(kinds.contains(&"unlike_training"), "{health}");
+    assert!(health["error_ratio"].as_f64().unwrap() > 1.4, "{health}");
+    assert!(err.contains("warning:") && err.contains("unlike the detector's training"), "{err}");
+    assert!(index.contains("class=\"banner\"") && index.contains("unlike the detector"), "no banner");
+    let sample = std::path::Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/samples/dive-0001/video.mp4"));
+    let (err, health, index) = review(sample, "ours");
+    assert!(health["warnings"].as_array().unwrap().is_empty() && !err.contains("warning:"), "{health} {err}");
+    assert!(health["error_ratio"].as_f64().unwrap() < 1.4, "{health}");
+    assert!(!index.contains("class=\"banner\""));
+}

@@ -35,6 +35,10 @@ pub struct DetectorSettings {
     pub rarity: Option<f32>,
     /// How `mask.threshold` was chosen, and so whether a review sets it anew per input.
     pub threshold_rule: ThresholdOrigin,
+    /// The largest usual error (the percentile rule's normal level) the model had on the
+    /// footage it was validated on: a review warns where the footage's is far above it.
+    #[serde(default)]
+    pub reference_normal_error: Option<f32>,
 }
 
 /// How a detector's mask threshold was chosen (kept in the model file as its kebab-case name).
@@ -72,6 +76,7 @@ impl Default for DetectorSettings {
             chroma: Some(DEFAULT_CHROMA),
             rarity: Some(super::rarity::DEFAULT_WEIGHT),
             threshold_rule: ThresholdOrigin::Default,
+            reference_normal_error: None,
         }
     }
 }
@@ -112,7 +117,13 @@ impl Detector {
     pub fn load(path: &Path) -> Result<Self, NoveltyError> {
         let device = Device::Cpu;
         let file = load_model(path, &device)?;
-        Self::from_file(file, path)
+        let mut det = Self::from_file(file, path)?;
+        // The shipped weights given as a file (`--model models/default.safetensors`) are the
+        // shipped model, with its reference.
+        if std::fs::read(path).is_ok_and(|bytes| bytes == SHIPPED) {
+            det.settings.reference_normal_error.get_or_insert(SHIPPED_REFERENCE_NORMAL_ERROR);
+        }
+        Ok(det)
     }
 
     fn from_file(file: ModelFile, path: &Path) -> Result<Self, NoveltyError> {
@@ -169,7 +180,9 @@ impl Detector {
     /// `models/README.md`).
     pub fn shipped() -> Result<Self, NoveltyError> {
         let label = Path::new(SHIPPED_NAME);
-        Self::from_file(load_model_bytes(SHIPPED, label, &Device::Cpu)?, label)
+        let mut det = Self::from_file(load_model_bytes(SHIPPED, label, &Device::Cpu)?, label)?;
+        det.settings.reference_normal_error.get_or_insert(SHIPPED_REFERENCE_NORMAL_ERROR);
+        Ok(det)
     }
 
     pub fn save(&self, path: &Path, half: bool) -> Result<(), NoveltyError> {
@@ -394,6 +407,16 @@ pub fn overlay_from_greys(greys: &[Grey], w: usize, h: usize) -> Option<Mask> {
     }
     Some(full.shrink_any(w, h))
 }
+
+/// The shipped model's [`DetectorSettings::reference_normal_error`]: the largest usual error
+/// it has on the validation dives val-1…4 (reviewed with `--model models/default.safetensors`,
+/// `review.json`'s `normal_error`; docs/results/2026-12-18-health.md).
+pub const SHIPPED_REFERENCE_NORMAL_ERROR: f32 = 28.3;
+
+/// A footage's usual error above this many times the model's reference is footage unlike its
+/// training (chosen between our validation dives, at most 1.0×, and the real J-EDI frames of
+/// Trash-ICRA19 val/, 1.5× and more).
+pub const UNLIKE_TRAINING_RATIO: f32 = 1.4;
 
 /// Colour weight of new detectors' difference: objects differ from the seabed more in colour
 /// than in brightness; 4 was chosen against the plain RGB mean and other weights on the

@@ -384,6 +384,8 @@ impl Sink for ReportSink {
         let errors: Vec<String> = row.error.take().into_iter().chain(summary.error.clone()).collect();
         row.error = (!errors.is_empty()).then(|| errors.join("; "));
         row.damage = (!summary.damage.is_clean()).then(|| summary.damage.summary());
+        let warnings: Vec<String> = summary.health.iter().flat_map(|h| h.warnings.iter().map(|w| w.to_string())).collect();
+        row.warnings = (!warnings.is_empty()).then(|| warnings.join("\n"));
         self.store.update_video(&row).map_err(ReportError::from)?;
         self.seen += 1;
         self.render_between_inputs()

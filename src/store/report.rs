@@ -47,6 +47,8 @@ pub struct VideoRow {
     pub seconds: Option<f64>,
     pub error: Option<String>,
     pub damage: Option<String>,
+    /// What the review warns of (one message a line).
+    pub warnings: Option<String>,
 }
 
 #[derive(Clone, Debug, Default, PartialEq, Serialize, sqlx::FromRow)]
@@ -208,8 +210,8 @@ impl ReportStore {
         self.rt
             .block_on(
                 bind_video(sqlx::query_scalar(
-                    "INSERT INTO videos(run_id, path, bytes, content_sha256, kind, codec, width, height, fps, duration_s, frames_expected, start_utc, start_utc_source, nav_file, nav_samples, status, frames_decoded, frames_analysed, seconds, error, damage)
-                     VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?) RETURNING id",
+                    "INSERT INTO videos(run_id, path, bytes, content_sha256, kind, codec, width, height, fps, duration_s, frames_expected, start_utc, start_utc_source, nav_file, nav_samples, status, frames_decoded, frames_analysed, seconds, error, damage, warnings)
+                     VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?) RETURNING id",
                 ), v)
                 .fetch_one(&self.pool),
             )
@@ -221,7 +223,7 @@ impl ReportStore {
         self.rt
             .block_on(
                 bind_video(sqlx::query_scalar::<_, i64>(
-                    "UPDATE videos SET run_id = ?, path = ?, bytes = ?, content_sha256 = ?, kind = ?, codec = ?, width = ?, height = ?, fps = ?, duration_s = ?, frames_expected = ?, start_utc = ?, start_utc_source = ?, nav_file = ?, nav_samples = ?, status = ?, frames_decoded = ?, frames_analysed = ?, seconds = ?, error = ?, damage = ?
+                    "UPDATE videos SET run_id = ?, path = ?, bytes = ?, content_sha256 = ?, kind = ?, codec = ?, width = ?, height = ?, fps = ?, duration_s = ?, frames_expected = ?, start_utc = ?, start_utc_source = ?, nav_file = ?, nav_samples = ?, status = ?, frames_decoded = ?, frames_analysed = ?, seconds = ?, error = ?, damage = ?, warnings = ?
                      WHERE id = ? RETURNING id",
                 ), v)
                 .bind(v.id)
@@ -482,6 +484,7 @@ fn bind_video<'q, O>(
         .bind(v.seconds)
         .bind(&v.error)
         .bind(&v.damage)
+        .bind(&v.warnings)
 }
 
 #[cfg(test)]

@@ -108,6 +108,9 @@ fn run_review(args: ReviewArgs, quiet: bool) -> Result<ExitCode> {
             Some(e) => eprintln!("error after {} frames: {e}", input.frames_decoded),
             None => {}
         }
+        for w in input.health.iter().flat_map(|h| &h.warnings) {
+            eprintln!("warning: {}: {w}", input.path.display());
+        }
         if let Some(fit) = &input.fit {
             println!(
                 "{}: detector fitted to this footage: {} frames read, {} of {} training steps (one per {} of the {} frames to analyse, {}–{}) in {:.1} s, {:.1} s in all; threshold {:.1} (normal error {:.1})",
