@@ -2,11 +2,12 @@
 //! truth. Exit codes: 0 success, 1 failure, 2 usage error (clap).
 
 mod args;
+#[path = "../shared/mod.rs"]
+mod shared;
 
 use std::process::ExitCode;
 
 use anyhow::{bail, Context, Result};
-use clap::Parser;
 
 use args::*;
 use vip_review::ingest::Sampling;
@@ -19,15 +20,7 @@ use vip_review::synth::{self, SynthConfig};
 use vip_review::timefmt::parse_iso8601;
 
 fn main() -> ExitCode {
-    vip_review::alloc::one_malloc_arena();
-    let cli = Cli::parse();
-    match run(cli) {
-        Ok(code) => code,
-        Err(e) => {
-            eprintln!("error: {e:#}");
-            ExitCode::from(1)
-        }
-    }
+    shared::start(run)
 }
 
 fn run(cli: Cli) -> Result<ExitCode> {

@@ -2,11 +2,12 @@
 //! code. Exit codes: 0 success, 1 failure, 2 usage error (clap), 3 some inputs unreadable.
 
 mod args;
+#[path = "../shared/mod.rs"]
+mod shared;
 
 use std::process::ExitCode;
 
 use anyhow::{bail, Context, Result};
-use clap::Parser;
 
 use args::{ClassAction, ClassesArgs, Cli, Command, RenderArgs, ReviewArgs};
 use vip_review::ingest::{IngestOptions, Sampling};
@@ -16,15 +17,7 @@ use vip_review::review::{default_knowledge_path, review_with, DetectorChoice, Kn
 use vip_review::sink::Both;
 
 fn main() -> ExitCode {
-    vip_review::alloc::one_malloc_arena();
-    let cli = Cli::parse();
-    match run(cli) {
-        Ok(code) => code,
-        Err(e) => {
-            eprintln!("error: {e:#}");
-            ExitCode::from(1)
-        }
-    }
+    shared::start(run)
 }
 
 fn run(cli: Cli) -> Result<ExitCode> {
