@@ -527,3 +527,48 @@ fn footage_unlike_the_training_gets_a_warning_and_our_own_does_not() {
     assert!(health["error_ratio"].as_f64().unwrap() < 1.4, "{health}");
     assert!(!index.contains("class=\"banner\""));
 }
+
+/// Heavy marine snow (`synth --particles heavy`) over objects that show: the review's default
+/// either finds them or warns that it cannot see (issue 25: never a silent failure).
+#[test]
+fn heavy_particle_footage_with_visible_objects_is_found_or_warned_of() {
+    let dir = tempfile::tempdir().unwrap();
+    let dive = dir.path().join("heavy");
+    let out = Command::new(common::lab())
+        .args(["synth", "--out", dive.to_str().unwrap(), "--seconds", "8", "--size", "320x240", "--objects", "4", "--seed", "2026"])
+        .args(["--water", "3C", "--particles", "heavy", "-q"])
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let truth: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(dive.join("truth.json")).unwrap()).unwrap();
+    assert_eq!(truth["particles"], "heavy", "the dive's truth records its conditions");
+    let json = dir.path().join("eval.json");
+    let out = Command::new(common::lab())
+        .args([
+            "eval-detector",
+            "--self-fit",
+            "--truth",
+            dive.to_str().unwrap(),
+            "--min-contrast",
+            "8",
+            "--json",
+            json.to_str().unwrap(),
+            "-q",
+        ])
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let r: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    let (found, shown) = (r[0]["objects_detected"].as_u64().unwrap(), r[0]["objects"].as_u64().unwrap());
+    let report = dir.path().join("report");
+    let out = Command::new(common::bin())
+        .arg(dive.join("video.mp4"))
+        .args(["--out", report.to_str().unwrap(), "--no-knowledge", "-q"])
+        .env("XDG_DATA_HOME", dir.path().join("data"))
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let warned = String::from_utf8_lossy(&out.stderr).contains("warning:");
+    assert!(shown > 0, "objects show in the dive");
+    assert!(2 * found >= shown || warned, "{found} of {shown} objects found and no warning");
+}

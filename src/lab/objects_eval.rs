@@ -323,6 +323,7 @@ mod tests {
             height: 480,
             frames: 100,
             water: "II".into(),
+            particles: Default::default(),
             overlay: false,
             normal_only: false,
             mask_every: 5,

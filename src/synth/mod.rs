@@ -39,6 +39,8 @@ pub struct SynthConfig {
     pub width: u32,
     pub height: u32,
     pub water: WaterType,
+    /// Particles suspended in the water.
+    pub particles: render::Particles,
     /// Number of objects; ignored with `normal_only`.
     pub objects: usize,
     /// Indices into [`CLASSES`] objects are drawn from (empty = all).
@@ -61,6 +63,7 @@ impl Default for SynthConfig {
             width: 640,
             height: 480,
             water: WaterType::by_name("II").expect("type II exists"),
+            particles: render::Particles::Natural,
             objects: 12,
             classes: Vec::new(),
             normal_only: false,
@@ -139,7 +142,8 @@ pub fn build_scene(cfg: &SynthConfig) -> Result<Scene, SynthError> {
     let route = Route::new(&mut rng, length);
     let objects = if cfg.normal_only { Vec::new() } else { place_objects(cfg, &trajectory, length, &mut layout)? };
     let camera = Camera::new(cfg.width, cfg.height);
-    Ok(Scene::new(&mut rng, route, trajectory, cfg.water, camera, cfg.fps, objects, cfg.overlay, cfg.start_unix_s))
+    Ok(Scene::new(&mut rng, route, trajectory, cfg.water, camera, cfg.fps, objects, cfg.overlay, cfg.start_unix_s)
+        .with_particles(cfg.particles))
 }
 
 /// The scene a synth folder's `truth.json` was rendered from, rebuilt from the settings it
@@ -160,6 +164,7 @@ pub fn scene_of_truth(truth: &Truth) -> Result<Scene, SynthError> {
         width: truth.width,
         height: truth.height,
         water,
+        particles: truth.particles,
         objects: truth.objects.len(),
         classes: Vec::new(),
         normal_only: truth.normal_only,
@@ -406,6 +411,7 @@ fn make_truth(cfg: &SynthConfig, scene: &Scene, mut boxes: Vec<Vec<FrameBox>>, f
         height: cfg.height,
         frames,
         water: cfg.water.name.into(),
+        particles: cfg.particles,
         overlay: cfg.overlay,
         normal_only: cfg.normal_only,
         mask_every: cfg.mask_every,

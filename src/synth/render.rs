@@ -77,6 +77,32 @@ impl Camera {
     }
 }
 
+/// How much is suspended in the water between the camera and the seabed (`synth --particles`).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "lowercase")]
+pub enum Particles {
+    /// As much as the water type makes (murkier water, more): the renderer's own.
+    #[default]
+    Natural,
+    /// None at all.
+    None,
+    /// Twice the water's own.
+    Light,
+    /// Forty times the water's own: dense marine snow, lit by the lamps, many near the camera.
+    Heavy,
+}
+
+impl Particles {
+    fn density_factor(self) -> f32 {
+        match self {
+            Particles::Natural => 1.0,
+            Particles::None => 0.0,
+            Particles::Light => 2.0,
+            Particles::Heavy => 40.0,
+        }
+    }
+}
+
 /// Everything a frame needs.
 #[derive(Debug)]
 pub struct Scene {
@@ -153,6 +179,12 @@ pub struct VisibleBox {
 const LUT_SIZE: usize = 4096;
 
 impl Scene {
+    /// The same scene with `p` particles in its water (nothing else drawn from the seed moves).
+    pub fn with_particles(mut self, p: Particles) -> Self {
+        self.snow_density *= p.density_factor();
+        self
+    }
+
     #[allow(clippy::too_many_arguments)]
     pub fn new(
         rng: &mut Rng,

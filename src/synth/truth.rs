@@ -20,6 +20,9 @@ pub struct Truth {
     /// Frames in `video.mp4`; frame i is shown at i / fps seconds.
     pub frames: u64,
     pub water: String,
+    /// Particles suspended in the water (older truth files: the renderer's own).
+    #[serde(default)]
+    pub particles: crate::synth::render::Particles,
     pub overlay: bool,
     pub normal_only: bool,
     /// A mask PNG is written for every frame whose index is a multiple of this.

@@ -7,6 +7,7 @@ use clap::{Args, Parser, Subcommand};
 use vip_review::ingest::parse_size;
 use vip_review::lab::classifier_eval::FeatureKind;
 use vip_review::novelty::loss::LossKind;
+use vip_review::synth::render::Particles;
 
 /// The lab of vip-review: synthetic footage with exact ground truth, training, and evaluations
 /// of each stage against that truth. The review itself is `vip-review`.
@@ -392,6 +393,10 @@ pub struct SynthArgs {
     /// Jerlov water type: I, IA, IB, II, III (oceanic) or 1C, 3C, 5C, 7C, 9C (coastal, murkier).
     #[arg(long, value_name = "TYPE", default_value = "II")]
     pub water: String,
+    /// Particles suspended in the water: natural (as much as the water type makes), none,
+    /// light (twice that) or heavy (ten times: dense marine snow lit by the lamps).
+    #[arg(long, value_enum, default_value_t = Particles::Natural)]
+    pub particles: Particles,
     /// Number of objects along the route.
     #[arg(long, value_name = "K", default_value_t = 12)]
     pub objects: usize,

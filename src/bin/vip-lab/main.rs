@@ -769,6 +769,7 @@ fn run_synth(args: SynthArgs, quiet: bool) -> Result<ExitCode> {
         width: args.size.0,
         height: args.size.1,
         water,
+        particles: args.particles,
         objects: args.objects,
         classes,
         normal_only: args.normal_only,
