@@ -19,7 +19,7 @@ use crate::judge::knowledge::{Knowledge, KnowledgeError, KnowledgeSettings, Poli
 use crate::judge::stop_rule::{StopRule, SHIPPED_STOP_RULE};
 use crate::novelty::infer::{grey_of, Detector, ScoredFrame, ThresholdOrigin, OVERLAY_SAMPLE_FRAMES, UNLIKE_TRAINING_RATIO};
 use crate::novelty::mask::Grey;
-use crate::novelty::selffit::{fit_to_footage, learn_baseline_and_threshold, learn_baseline_and_threshold_images, FitPlan};
+use crate::novelty::selffit::{fit_to_footage, learn_baseline_and_threshold, learn_baseline_and_threshold_images, FitPlan, MIN_FIT_FRAMES};
 use crate::novelty::{NoveltyError, TrainImage};
 use crate::progress::Progress;
 pub use crate::sink::{Health, HealthWarning, InputSummary, StretchConditions};
@@ -362,6 +362,18 @@ fn review_input_frames(
                 }
             }
             None => det.learn_baseline(&spread)?,
+            // Too short to fit on (a handful of stills, a clip of a few seconds): the shipped
+            // weights as they are, with this input's own threshold, and the review says so.
+            Some(_) if spread.len() < MIN_FIT_FRAMES => {
+                match learn_baseline_and_threshold(det, &spread) {
+                    Ok((_, normal)) => summary.normal_error = Some(normal),
+                    Err(e) => {
+                        summary.error = Some(format!("{}: cannot set the detector's threshold: {e}", path.display()));
+                        return Ok(summary);
+                    }
+                }
+                summary.not_fitted = Some(spread.len());
+            }
             Some(plan) => {
                 let progress = Progress::new(None, "fit", "steps", cfg.quiet);
                 match fit_to_footage(det, &spread, plan, &progress) {
@@ -550,6 +562,9 @@ pub fn health_of(summary: &InputSummary, reference: Option<f32>) -> Health {
         if k > UNLIKE_TRAINING_RATIO {
             warnings.push(HealthWarning::UnlikeTraining { normal_error: n, reference: r });
         }
+    }
+    if let Some(frames) = summary.not_fitted {
+        warnings.push(HealthWarning::NotFitted { frames });
     }
     if summary.frames_analysed >= NOTHING_FLAGGED_MIN && summary.frames_anomalous == 0 {
         warnings.push(HealthWarning::NothingFlagged { analysed: summary.frames_analysed });

@@ -128,6 +128,8 @@ pub struct InputSummary {
     pub overlay_excluded: f64,
     /// What fitting the detector to this input did (self-fit only).
     pub fit: Option<FitReport>,
+    /// The self-fit was left out: the input had only this many frames to fit on.
+    pub not_fitted: Option<usize>,
     /// The mask threshold used for this input and how it was chosen (with stretches: the first
     /// stretch's, or after a self-fit the whole input's, which the stretches' replace).
     pub threshold: Option<f32>,
@@ -170,6 +172,7 @@ impl InputSummary {
             tracker: None,
             overlay_excluded: 0.0,
             fit: None,
+            not_fitted: None,
             threshold: None,
             threshold_rule: None,
             normal_error: None,
@@ -226,6 +229,9 @@ pub enum HealthWarning {
     UnlikeTraining { normal_error: f32, reference: f32 },
     /// Not one analysed frame was flagged.
     NothingFlagged { analysed: u64 },
+    /// Too few frames to fit the detector to the footage: the shipped weights were used as they
+    /// are.
+    NotFitted { frames: usize },
 }
 
 impl std::fmt::Display for HealthWarning {
@@ -235,6 +241,11 @@ impl std::fmt::Display for HealthWarning {
                 f,
                 "footage unlike the detector's training: its usual error is {normal_error:.1}, {:.1}× the {reference:.1} of the footage it was validated on, so the threshold sits high and objects are likely missed (check the video by eye, or train a detector on this site's normal footage)",
                 normal_error / reference
+            ),
+            HealthWarning::NotFitted { frames } => write!(
+                f,
+                "only {frames} frames to fit the detector on ({} needed): the shipped weights were used as they are, not fitted to this footage",
+                crate::novelty::selffit::MIN_FIT_FRAMES
             ),
             HealthWarning::NothingFlagged { analysed } => {
                 write!(f, "no frame flagged in {analysed} analysed: the footage may hold nothing, or the detector cannot see here")

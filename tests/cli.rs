@@ -479,3 +479,33 @@ fn the_default_review_gives_the_same_report_on_a_busy_machine() {
         assert!(a == b, "{f} differs between a quiet and a busy machine");
     }
 }
+
+/// A short readable input — five stills, too few to fit the detector on — is reviewed with the
+/// shipped weights as they are and says so (issue 26, item 8: it was refused, "cannot fit the
+/// detector: 5 frames to fit on", nothing analysed).
+#[test]
+fn an_input_too_short_to_fit_on_is_reviewed_with_the_shipped_weights_and_says_so() {
+    let dir = tempfile::tempdir().unwrap();
+    let clip = dir.path().join("clip");
+    let (code, _, err) =
+        lab(&["synth", "--out", clip.to_str().unwrap(), "--seconds", "1", "--size", "160x128", "--objects", "1", "--seed", "8", "-q"]);
+    assert_eq!(code, 0, "{err}");
+    let stills = dir.path().join("stills");
+    std::fs::create_dir(&stills).unwrap();
+    let mut source = vip_review::ingest::open(&clip.join("video.mp4"), &vip_review::ingest::IngestOptions::default()).unwrap();
+    for k in 0..5 {
+        let f = source.next_frame().unwrap().unwrap();
+        image::RgbImage::from_raw(f.width, f.height, f.rgb).unwrap().save(stills.join(format!("p{k}.png"))).unwrap();
+    }
+    let report = dir.path().join("report");
+    let (code, out, err) = run(&[stills.to_str().unwrap(), "--out", report.to_str().unwrap(), "--no-knowledge", "-q"]);
+    assert_eq!(code, 0, "{out}{err}");
+    assert!(err.contains("only 5 frames to fit the detector on"), "{err}");
+    let summary: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(report.join("review.json")).unwrap()).unwrap();
+    let input = &summary["inputs"][0];
+    assert_eq!(input["frames_analysed"], 5);
+    assert!(input["error"].is_null() && input["fit"].is_null(), "{input}");
+    assert_eq!(input["not_fitted"], 5);
+    assert_eq!(input["threshold_rule"], "percentile", "the input's own threshold");
+    assert!(std::fs::read_to_string(report.join("index.html")).unwrap().contains("not fitted to this footage"));
+}

@@ -22,6 +22,8 @@ use crate::progress::Progress;
 /// Training steps of a fit: one per this many frames the review will analyse, between
 /// [`MIN_FIT_STEPS`] and [`MAX_FIT_STEPS`].
 pub const ANALYSED_FRAMES_PER_STEP: u64 = 250;
+/// The fewest frames a fit trains on: a shorter input is reviewed with the weights as they are.
+pub const MIN_FIT_FRAMES: usize = 8;
 /// The fewest steps a fit takes (a short clip), and the most (a long survey).
 pub const MIN_FIT_STEPS: usize = 12;
 pub const MAX_FIT_STEPS: usize = 400;
@@ -74,8 +76,8 @@ impl FitPlan {
 pub fn fit_to_footage(det: &mut Detector, frames: &[Frame], plan: &FitPlan, progress: &Progress) -> Result<FitReport, NoveltyError> {
     let cfg = det.config().clone();
     let images: Vec<TrainImage> = frames.iter().map(|f| TrainImage::from_frame(f, cfg.width, cfg.height)).collect();
-    if images.len() < 8 {
-        return Err(NoveltyError::Data(format!("{} frames to fit on; at least 8 are needed", images.len())));
+    if images.len() < MIN_FIT_FRAMES {
+        return Err(NoveltyError::Data(format!("{} frames to fit on; at least {MIN_FIT_FRAMES} are needed", images.len())));
     }
     let refs: Vec<&TrainImage> = images.iter().collect();
     let tc = TrainConfig {
