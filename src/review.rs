@@ -349,7 +349,14 @@ fn review_input_frames(
             ingest::spread_stills(path, count, &cfg.ingest).unwrap_or_default()
         };
         summary.overlay_excluded = det.learn_overlay(&spread);
-        match &plan {
+        // Too short to fit on (a handful of stills, a clip of a few seconds): the shipped weights
+        // as they are, with this input's own threshold as any percentile-rule model gets, and
+        // the review says so.
+        let fitting = plan.as_ref().filter(|_| spread.len() >= MIN_FIT_FRAMES);
+        if plan.is_some() && fitting.is_none() {
+            summary.not_fitted = Some(spread.len());
+        }
+        match fitting {
             // (The fit learns the baseline itself, after fitting.)
             // A model whose threshold is the percentile rule's gets this input's own.
             None if det.settings.threshold_rule == ThresholdOrigin::Percentile && !spread.is_empty() => {
@@ -362,18 +369,6 @@ fn review_input_frames(
                 }
             }
             None => det.learn_baseline(&spread)?,
-            // Too short to fit on (a handful of stills, a clip of a few seconds): the shipped
-            // weights as they are, with this input's own threshold, and the review says so.
-            Some(_) if spread.len() < MIN_FIT_FRAMES => {
-                match learn_baseline_and_threshold(det, &spread) {
-                    Ok((_, normal)) => summary.normal_error = Some(normal),
-                    Err(e) => {
-                        summary.error = Some(format!("{}: cannot set the detector's threshold: {e}", path.display()));
-                        return Ok(summary);
-                    }
-                }
-                summary.not_fitted = Some(spread.len());
-            }
             Some(plan) => {
                 let progress = Progress::new(None, "fit", "steps", cfg.quiet);
                 match fit_to_footage(det, &spread, plan, &progress) {
