@@ -8,7 +8,7 @@ use serde::{Deserialize, Serialize};
 use super::fast::{FastAe, FastCritic};
 use super::learned_difference::critic_planes;
 use super::mask::{box_blur, detect, difference, residual, static_regions, Detection, Grey, Map, Mask, MaskParams};
-use super::model::{load_model, load_model_bytes, save_model, AeConfig, Autoencoder, ModelFile};
+use super::model::{load_model_bytes, save_model, AeConfig, Autoencoder, ModelFile};
 use super::rarity::ColourRarity;
 use super::threshold::median_map;
 use super::train::batch_tensor;
@@ -115,12 +115,11 @@ pub struct Detector {
 
 impl Detector {
     pub fn load(path: &Path) -> Result<Self, NoveltyError> {
-        let device = Device::Cpu;
-        let file = load_model(path, &device)?;
-        let mut det = Self::from_file(file, path)?;
+        let bytes = std::fs::read(path).map_err(|e| NoveltyError::Model { path: path.to_owned(), reason: e.to_string() })?;
+        let mut det = Self::from_file(load_model_bytes(&bytes, path, &Device::Cpu)?, path)?;
         // The shipped weights given as a file (`--model models/default.safetensors`) are the
         // shipped model, with its reference.
-        if std::fs::read(path).is_ok_and(|bytes| bytes == SHIPPED) {
+        if bytes == SHIPPED {
             det.settings.reference_normal_error.get_or_insert(SHIPPED_REFERENCE_NORMAL_ERROR);
         }
         Ok(det)
