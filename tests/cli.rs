@@ -383,11 +383,34 @@ fn a_long_video_learns_each_stretch_s_overlay_and_threshold() {
     let clear_t = alone[0]["threshold"].as_f64().unwrap();
     assert!(tw > 1.2 * clear_t, "the whole file's one threshold {tw} is not the clear dive's {clear_t}");
     // And the objects: as many as in the two dives alone (one may be lost or joined at the
-    // cut); the whole file's one threshold (83 against 20 and 24 when written) misses most.
+    // cut).
     let objects = |v: &serde_json::Value| v["objects"].as_u64().unwrap();
     let apart = objects(&alone[0]) + objects(&alone[1]);
     assert!(objects(&split) + 1 >= apart, "{} objects in stretches, {apart} in the dives alone", objects(&split));
-    assert!(2 * objects(&whole) < objects(&split), "{} objects with one threshold, {} in stretches", objects(&whole), objects(&split));
+    // The whole file's one set of conditions leaves the turbid dive's overlay in: its text
+    // lines are detected frame after frame (when written, its one threshold, 83 against 20
+    // and 24, missed most objects instead; since the per-cell estimate of the normal level
+    // the threshold stays low and the text is what it finds), and in stretches they are not.
+    let truth: serde_json::Value = serde_json::from_slice(&std::fs::read(dir.path().join("turbid/truth.json")).unwrap()).unwrap();
+    let regions: Vec<Vec<f64>> = serde_json::from_value(truth["overlay_regions"].clone()).unwrap();
+    let on_overlay = |out: &str| {
+        let mut rd = csv::Reader::from_path(dir.path().join(out).join("detections.csv")).unwrap();
+        let head = rd.headers().unwrap().clone();
+        let col = |name: &str| head.iter().position(|h| h == name).unwrap();
+        let (t, x0, y0, x1, y1) = (col("time_s"), col("x0"), col("y0"), col("x1"), col("y1"));
+        rd.records()
+            .map(|r| r.unwrap())
+            .filter(|r| {
+                let v = |i: usize| r[i].parse::<f64>().unwrap();
+                v(t) >= 20.0 && regions.iter().any(|g| v(x0) < g[2] && g[0] < v(x1) && v(y0) < g[3] && g[1] < v(y1))
+            })
+            .count()
+    };
+    let (whole_text, split_text) = (on_overlay("r-whole"), on_overlay("r-split"));
+    assert!(
+        whole_text >= 100 && split_text * 10 < whole_text,
+        "detections on the overlay: {whole_text} with one set of conditions, {split_text} in stretches"
+    );
 }
 
 #[test]

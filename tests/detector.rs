@@ -474,6 +474,43 @@ fn eval_detector_runs_on_real_voc_frames_when_they_are_here() {
     );
 }
 
+/// A white bag held in view in all 76 frames of a J-EDI sequence (Trash-ICRA19 val/ obj1344,
+/// the ROV hovering over it) is boxed in most frames. Until the per-cell estimate of the normal
+/// level (2026-12-18) the bag's own error, at the same place in every frame, was taken for the
+/// normal level and the threshold put above it: 0 of 75 boxes found.
+#[test]
+fn a_bag_in_view_in_every_frame_of_real_footage_is_found() {
+    let Some(root) = std::env::var_os("VIP_TRASH_ICRA19").map(std::path::PathBuf::from) else {
+        eprintln!("skipped: set VIP_TRASH_ICRA19 to a folder holding Trash-ICRA19's val/ to run this test");
+        return;
+    };
+    let val = root.join("val");
+    let dir = tempfile::tempdir().unwrap();
+    std::fs::create_dir(dir.path().join("images")).unwrap();
+    let mut n = 0;
+    for e in std::fs::read_dir(val.join("images")).unwrap() {
+        let p = e.unwrap().path();
+        let stem = p.file_stem().unwrap().to_string_lossy().into_owned();
+        if stem.starts_with("obj1344_frame") {
+            std::fs::copy(&p, dir.path().join("images").join(p.file_name().unwrap())).unwrap();
+            std::fs::copy(val.join(format!("{stem}.xml")), dir.path().join(format!("{stem}.xml"))).unwrap();
+            n += 1;
+        }
+    }
+    assert_eq!(n, 76, "obj1344's frames in {}", val.display());
+    let json = dir.path().join("voc.json");
+    let out = Command::new(common::lab())
+        .args(["eval-detector", "--voc", dir.path().to_str().unwrap(), "--model"])
+        .arg(concat!(env!("CARGO_MANIFEST_DIR"), "/models/default.safetensors"))
+        .args(["--json", json.to_str().unwrap(), "-q"])
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&std::fs::read(&json).unwrap()).unwrap();
+    let (objects, found) = (v["all"]["objects"].as_u64().unwrap(), v["all"]["objects_found"].as_u64().unwrap());
+    assert!(found * 10 >= objects * 8, "{found} of {objects} boxes of the bag found");
+}
+
 /// Footage the detector is not fit for is said to be so (issue 25): synth frames seen through
 /// a foreign camera — a strong yellow-green cast and dense bright specks, as lamp-lit marine
 /// snow — give a usual error far above the shipped model's reference, and the review warns on

@@ -6,8 +6,13 @@
 //! - an object (any box but the overlay's `timestamp`) is found when a detection covers at
 //!   least [`COVER`] of it, or it covers at least [`COVER`] of a detection (a detection on part
 //!   of a large object counts: the tracker joins pieces);
-//! - a detection on the overlay is one lying mostly ([`ON_OVERLAY`]) inside a `timestamp` box;
-//! - a false box is a detection that touches no annotated box at all.
+//! - a detection on the overlay is one lying mostly ([`ON_OVERLAY`]) inside a `timestamp` box
+//!   that finds no object (the overlay's boxes span whole lines of text, and an object reaching
+//!   into one, a bag's corner under the clock, is a detection of the object);
+//! - a false box is a detection that touches no annotated box at all;
+//! - a found object's coverage is the share of its box inside the box spanning the detections
+//!   that found it (the pieces the tracker joins into one crop): how much of the object a crop
+//!   shows.
 
 use std::collections::{BTreeMap, HashMap};
 use std::path::{Path, PathBuf};
@@ -135,6 +140,9 @@ pub struct VocScores {
     pub sequences: usize,
     /// Sequences the review could not analyse (its error is in `errors`).
     pub sequences_failed: usize,
+    /// Sequences the review warned about (its health warnings: footage the detector may not
+    /// be fit for).
+    pub sequences_warned: usize,
     pub frames: usize,
     /// Annotated objects (not the overlay) and those found.
     pub objects: usize,
@@ -144,6 +152,8 @@ pub struct VocScores {
     pub frames_with_overlay_detection: usize,
     /// Detections touching no annotated box.
     pub false_boxes: usize,
+    /// Sum over found objects of their coverage (see the module's notes).
+    pub coverage_sum: f64,
     /// Per class: (objects, found).
     pub by_class: BTreeMap<String, (usize, usize)>,
     pub errors: Vec<String>,
@@ -159,16 +169,22 @@ impl VocScores {
     pub fn false_boxes_per_frame(&self) -> f64 {
         self.false_boxes as f64 / self.frames.max(1) as f64
     }
+    /// Mean coverage of the found objects (0 when none was found).
+    pub fn mean_coverage(&self) -> f64 {
+        self.coverage_sum / self.objects_found.max(1) as f64
+    }
 
     fn add(&mut self, o: &VocScores) {
         self.sequences += o.sequences;
         self.sequences_failed += o.sequences_failed;
+        self.sequences_warned += o.sequences_warned;
         self.frames += o.frames;
         self.objects += o.objects;
         self.objects_found += o.objects_found;
         self.frames_with_overlay += o.frames_with_overlay;
         self.frames_with_overlay_detection += o.frames_with_overlay_detection;
         self.false_boxes += o.false_boxes;
+        self.coverage_sum += o.coverage_sum;
         for (k, (n, f)) in &o.by_class {
             let e = self.by_class.entry(k.clone()).or_default();
             e.0 += n;
@@ -187,7 +203,18 @@ pub fn score_frame(truth: &[VocBox], detections: &[VocBox], s: &mut VocScores) {
         i >= COVER * a.area() || i >= COVER * d.area()
     };
     for o in &objects {
-        let found = detections.iter().any(|d| matches(o, d));
+        let found: Vec<&VocBox> = detections.iter().filter(|d| matches(o, d)).collect();
+        if let Some(first) = found.first() {
+            let span = found.iter().fold((*first).clone(), |a, d| VocBox {
+                class: a.class,
+                x0: a.x0.min(d.x0),
+                y0: a.y0.min(d.y0),
+                x1: a.x1.max(d.x1),
+                y1: a.y1.max(d.y1),
+            });
+            s.coverage_sum += o.intersection(&span) / o.area().max(f64::MIN_POSITIVE);
+        }
+        let found = !found.is_empty();
         s.objects += 1;
         s.objects_found += found as usize;
         let e = s.by_class.entry(o.class.clone()).or_default();
@@ -196,8 +223,10 @@ pub fn score_frame(truth: &[VocBox], detections: &[VocBox], s: &mut VocScores) {
     }
     if !overlay.is_empty() {
         s.frames_with_overlay += 1;
-        s.frames_with_overlay_detection +=
-            detections.iter().any(|d| overlay.iter().any(|o| o.intersection(d) >= ON_OVERLAY * d.area())) as usize;
+        s.frames_with_overlay_detection += detections
+            .iter()
+            .any(|d| !objects.iter().any(|o| matches(o, d)) && overlay.iter().any(|o| o.intersection(d) >= ON_OVERLAY * d.area()))
+            as usize;
     }
     s.false_boxes += detections.iter().filter(|d| truth.iter().all(|t| t.intersection(d) <= 0.0)).count();
 }
@@ -258,6 +287,7 @@ pub fn eval_voc(
             s.errors.push(format!("{name}: {e}"));
             s.sequences_failed += (summary.inputs[0].frames_analysed == 0) as usize;
         }
+        s.sequences_warned += summary.inputs.iter().any(|i| i.health.as_ref().is_some_and(|h| !h.warnings.is_empty())) as usize;
         for (i, f) in frames.iter().enumerate() {
             score_frame(&f.boxes, boxes.0.get(&(i as u64)).map_or(&[][..], Vec::as_slice), &mut s);
         }
@@ -289,6 +319,15 @@ mod tests {
         assert_eq!(s.by_class["bio"], (1, 0));
         assert_eq!((s.frames_with_overlay, s.frames_with_overlay_detection), (1, 1));
         assert_eq!(s.false_boxes, 1);
+        // A detection of the bag reaching into the overlay's box is the bag's.
+        let mut t = VocScores::default();
+        let reaching = [b("plastic", 100.0, 30.0, 180.0, 160.0), b(OVERLAY_CLASS, 30.0, 20.0, 430.0, 50.0)];
+        score_frame(&reaching, &[b("d", 120.0, 30.0, 160.0, 45.0)], &mut t);
+        assert_eq!((t.objects_found, t.frames_with_overlay_detection, t.false_boxes), (1, 0, 0));
+        // Two pieces of it: coverage of the box spanning both.
+        let mut u = VocScores::default();
+        score_frame(&reaching, &[b("d", 100.0, 30.0, 140.0, 95.0), b("d", 140.0, 95.0, 180.0, 160.0)], &mut u);
+        assert!((u.mean_coverage() - 1.0).abs() < 1e-12, "{}", u.mean_coverage());
         score_frame(&truth, &[], &mut s);
         assert_eq!(s.frames, 2);
         assert!((s.recall() - 0.25).abs() < 1e-12 && (s.overlay_detection_share() - 0.5).abs() < 1e-12);

@@ -240,15 +240,31 @@ pub struct MaskParams {
     /// pixel in it is above `threshold` (1 = a single threshold; absent in older model files).
     #[serde(default = "one")]
     pub low: f32,
+    /// A detection's box is grown over the connected pixels above `grow × threshold` around it
+    /// (pieces of one object joined into one box), so that its crop shows the whole object;
+    /// which detections there are, and the mask, stay as the threshold made them (1 = boxes
+    /// of the thresholded components; absent in older model files: [`DEFAULT_GROW`]).
+    #[serde(default = "default_grow")]
+    pub grow: f32,
 }
 
 fn one() -> f32 {
     1.0
 }
 
+/// The level boxes grow to, as a fraction of the threshold.
+pub const DEFAULT_GROW: f32 = 0.5;
+/// A box grows to at most this many times its thresholded area (past it, the low level is
+/// spreading over the seabed, not the object, and the box stays as it was).
+pub const MAX_GROWTH: u64 = 16;
+
+fn default_grow() -> f32 {
+    DEFAULT_GROW
+}
+
 impl Default for MaskParams {
     fn default() -> Self {
-        MaskParams { threshold: 40.0, open: true, dilate: 1, min_area: 6, low: 1.0 }
+        MaskParams { threshold: 40.0, open: true, dilate: 1, min_area: 6, low: 1.0, grow: DEFAULT_GROW }
     }
 }
 
@@ -304,7 +320,111 @@ pub fn detect(diff: &Map, exclude: Option<&Mask>, p: &MaskParams, src_w: u32, sr
             }
         }
     }
+    if p.grow < 1.0 && !boxes.is_empty() {
+        boxes = grown(boxes, diff, exclude, p, src_w, src_h);
+    }
     (kept, boxes)
+}
+
+/// [`MaskParams::grow`]: each detection's box (source pixels) grown to the boxes of the
+/// components above the grow level (model pixels) that it touches — by at most
+/// [`MAX_GROWTH`] times its area — and detections whose grown boxes overlap merged into one
+/// (the highest error and the areas combined).
+fn grown(boxes: Vec<Detection>, diff: &Map, exclude: Option<&Mask>, p: &MaskParams, src_w: u32, src_h: u32) -> Vec<Detection> {
+    let (w, h) = (diff.width, diff.height);
+    let level = p.threshold * p.grow.clamp(0.0, 1.0);
+    let mut low = Mask::new(w, h);
+    for i in 0..w * h {
+        low.data[i] = diff.data[i] > level && !exclude.is_some_and(|e| e.data[i]);
+    }
+    let (labels, spans) = labelled(&low);
+    let (sx, sy) = (src_w as f64 / w as f64, src_h as f64 / h as f64);
+    let area = |d: &Detection| (d.x1 - d.x0) as u64 * (d.y1 - d.y0) as u64;
+    let mut out: Vec<Detection> = boxes
+        .into_iter()
+        .map(|d| {
+            let (mx0, mx1) = ((d.x0 as f64 / sx) as usize, ((d.x1 as f64 / sx).ceil() as usize).min(w));
+            let (my0, my1) = ((d.y0 as f64 / sy) as usize, ((d.y1 as f64 / sy).ceil() as usize).min(h));
+            let mut g = d;
+            for y in my0..my1 {
+                for x in mx0..mx1 {
+                    let l = labels[y * w + x];
+                    // Only where the detection's own pixels are (its box holds seabed too).
+                    if l == 0 || diff.data[y * w + x] <= p.threshold {
+                        continue;
+                    }
+                    let (a, b, c, e) = spans[l as usize - 1];
+                    g.x0 = g.x0.min((a as f64 * sx).floor() as u32);
+                    g.y0 = g.y0.min((b as f64 * sy).floor() as u32);
+                    g.x1 = g.x1.max(((c as f64 * sx).ceil() as u32).min(src_w));
+                    g.y1 = g.y1.max(((e as f64 * sy).ceil() as u32).min(src_h));
+                }
+            }
+            if area(&g) > MAX_GROWTH * area(&d) {
+                d
+            } else {
+                g
+            }
+        })
+        .collect();
+    // Pieces of one object grown into overlapping boxes become one detection.
+    let overlap = |a: &Detection, b: &Detection| a.x0 < b.x1 && b.x0 < a.x1 && a.y0 < b.y1 && b.y0 < a.y1;
+    let mut merged = true;
+    while merged {
+        merged = false;
+        'outer: for i in 0..out.len() {
+            for j in i + 1..out.len() {
+                if overlap(&out[i], &out[j]) {
+                    let b = out.remove(j);
+                    let a = &mut out[i];
+                    let total = a.area + b.area;
+                    a.mean_error = (a.mean_error * a.area as f32 + b.mean_error * b.area as f32) / total.max(1) as f32;
+                    (a.x0, a.y0, a.x1, a.y1) = (a.x0.min(b.x0), a.y0.min(b.y0), a.x1.max(b.x1), a.y1.max(b.y1));
+                    a.max_error = a.max_error.max(b.max_error);
+                    a.area = total;
+                    merged = true;
+                    break 'outer;
+                }
+            }
+        }
+    }
+    out
+}
+
+/// A component's span in a mask's pixels: x0, y0, x1, y1 (exclusive ends).
+type Span = (usize, usize, usize, usize);
+
+/// 8-connected components of `m`: each pixel's label (0 = not set; 1-based) and each label's
+/// span.
+fn labelled(m: &Mask) -> (Vec<u32>, Vec<Span>) {
+    let (w, h) = (m.width, m.height);
+    let mut label = vec![0u32; w * h];
+    let mut spans = Vec::new();
+    let mut stack = Vec::new();
+    for start in 0..w * h {
+        if !m.data[start] || label[start] != 0 {
+            continue;
+        }
+        let id = spans.len() as u32 + 1;
+        label[start] = id;
+        stack.push(start);
+        let mut span = (usize::MAX, usize::MAX, 0, 0);
+        while let Some(i) = stack.pop() {
+            let (x, y) = (i % w, i / w);
+            span = (span.0.min(x), span.1.min(y), span.2.max(x + 1), span.3.max(y + 1));
+            for yy in y.saturating_sub(1)..(y + 2).min(h) {
+                for xx in x.saturating_sub(1)..(x + 2).min(w) {
+                    let j = yy * w + xx;
+                    if m.data[j] && label[j] == 0 {
+                        label[j] = id;
+                        stack.push(j);
+                    }
+                }
+            }
+        }
+        spans.push(span);
+    }
+    (label, spans)
 }
 
 /// Depth (model pixels) up to which a detection lying along the picture's edge is a sliver.
@@ -321,44 +441,23 @@ fn edge_sliver(d: &Detection, sx: f32, sy: f32, src_w: u32, src_h: u32) -> bool 
 
 /// 8-connected components of `m` with at least `min_area` pixels, as boxes in source pixels.
 fn components(m: &Mask, diff: &Map, min_area: usize, src_w: u32, src_h: u32) -> Vec<Detection> {
-    let (w, h) = (m.width, m.height);
-    let mut label = vec![0u32; w * h];
-    let mut out = Vec::new();
-    let mut stack = Vec::new();
-    let mut next = 1u32;
-    for start in 0..w * h {
-        if !m.data[start] || label[start] != 0 {
-            continue;
+    let (labels, spans) = labelled(m);
+    // Per component: area, sum and highest value of `diff` over its pixels (raster order).
+    let mut stats = vec![(0usize, 0.0f32, 0.0f32); spans.len()];
+    for (&l, &v) in labels.iter().zip(&diff.data) {
+        if l > 0 {
+            let s = &mut stats[l as usize - 1];
+            s.0 += 1;
+            s.1 += v;
+            s.2 = s.2.max(v);
         }
-        label[start] = next;
-        stack.push(start);
-        let (mut x0, mut y0, mut x1, mut y1) = (usize::MAX, usize::MAX, 0, 0);
-        let (mut area, mut sum, mut max) = (0usize, 0.0f32, 0.0f32);
-        while let Some(i) = stack.pop() {
-            let (x, y) = (i % w, i / w);
-            x0 = x0.min(x);
-            y0 = y0.min(y);
-            x1 = x1.max(x + 1);
-            y1 = y1.max(y + 1);
-            area += 1;
-            sum += diff.data[i];
-            max = max.max(diff.data[i]);
-            for yy in y.saturating_sub(1)..(y + 2).min(h) {
-                for xx in x.saturating_sub(1)..(x + 2).min(w) {
-                    let j = yy * w + xx;
-                    if m.data[j] && label[j] == 0 {
-                        label[j] = next;
-                        stack.push(j);
-                    }
-                }
-            }
-        }
-        next += 1;
-        if area < min_area {
-            continue;
-        }
-        let (sx, sy) = (src_w as f64 / w as f64, src_h as f64 / h as f64);
-        out.push(Detection {
+    }
+    let (sx, sy) = (src_w as f64 / m.width as f64, src_h as f64 / m.height as f64);
+    spans
+        .iter()
+        .zip(&stats)
+        .filter(|(_, s)| s.0 >= min_area)
+        .map(|(&(x0, y0, x1, y1), &(area, sum, max))| Detection {
             x0: (x0 as f64 * sx).floor() as u32,
             y0: (y0 as f64 * sy).floor() as u32,
             x1: ((x1 as f64 * sx).ceil() as u32).min(src_w),
@@ -366,9 +465,8 @@ fn components(m: &Mask, diff: &Map, min_area: usize, src_w: u32, src_h: u32) -> 
             max_error: max,
             mean_error: sum / area as f32,
             area: area as u32,
-        });
-    }
-    out
+        })
+        .collect()
 }
 
 /// Dice coefficient of two masks of one size (1 when both are empty).
@@ -386,8 +484,13 @@ pub fn dice(a: &Mask, b: &Mask) -> f64 {
     }
 }
 
+/// Grey levels within which a burned-in overlay's pixel stays over frames: analogue video and
+/// JPEG stills (JAMSTEC's J-EDI frames) add a few levels of noise even to fixed text.
+pub const STILL_TOLERANCE: u8 = 6;
+
 /// Finds burned-in overlays (telemetry text, logos): pixels that keep the same value over frames
-/// of a moving camera (at least 60 % of the frames within ±2 grey levels of the pixel's median)
+/// of a moving camera (at least 60 % of the frames within [`STILL_TOLERANCE`] grey levels of the
+/// pixel's median)
 /// *and* sit on a sharp edge of the median image (a 3×3 range of 40 grey levels or more: glyph
 /// strokes against their outline), grown along rows into whole text lines so that changing
 /// digits inside a line are covered too. The edge condition keeps out the far, veiled part of
@@ -412,7 +515,7 @@ pub fn static_regions(frames: &[Grey]) -> Option<Mask> {
             }
             let m = *v.select_nth_unstable(n / 2).1;
             mrow[x] = m as f32;
-            let near = v.iter().filter(|&&x| x.abs_diff(m) <= 2).count();
+            let near = v.iter().filter(|&&x| x.abs_diff(m) <= STILL_TOLERANCE).count();
             srow[x] = near * 10 >= n * 6;
         }
     });
@@ -569,6 +672,45 @@ mod tests {
     }
 
     #[test]
+    fn a_box_covers_the_whole_object_and_its_pieces_become_one_box() {
+        // An object whose error peaks in two places (a bag's two bright folds, each 4×4 at 60)
+        // over a body at 30 (12×8): at threshold 40 the thresholded boxes are the folds.
+        let mut d = Map::new(60, 40);
+        let mut fill = |x0: usize, y0: usize, x1: usize, y1: usize, v: f32| {
+            for y in y0..y1 {
+                for x in x0..x1 {
+                    d.data[y * 60 + x] = v;
+                }
+            }
+        };
+        fill(4, 4, 16, 12, 30.0);
+        fill(5, 6, 9, 10, 60.0);
+        fill(11, 6, 15, 10, 60.0);
+        // Seabed texture at 30 nearby but not touching: not part of the box.
+        fill(30, 4, 40, 12, 30.0);
+        let at = |grow: f32| detect(&d, None, &MaskParams { threshold: 40.0, dilate: 0, grow, ..MaskParams::default() }, 60, 40);
+        let (m1, b1) = at(1.0);
+        assert_eq!(b1.iter().map(|b| (b.x0, b.x1)).collect::<Vec<_>>(), vec![(5, 9), (11, 15)], "the folds alone");
+        let (m2, b2) = at(0.5);
+        assert_eq!(b2.len(), 1, "{b2:?}");
+        assert_eq!((b2[0].x0, b2[0].y0, b2[0].x1, b2[0].y1), (4, 4, 16, 12));
+        assert_eq!((b2[0].area, b2[0].max_error), (32, 60.0));
+        assert_eq!(m1, m2, "the mask is the thresholded one");
+        // A detection inside a plateau spread over the picture keeps its own box.
+        let mut flat = Map { width: 60, height: 40, data: vec![25.0; 2400] };
+        for y in 10..14 {
+            for x in 10..14 {
+                flat.data[y * 60 + x] = 60.0;
+            }
+        }
+        let (_, b3) = detect(&flat, None, &MaskParams { threshold: 40.0, dilate: 0, ..MaskParams::default() }, 60, 40);
+        assert_eq!(b3.iter().map(|b| (b.x0, b.y0, b.x1, b.y1)).collect::<Vec<_>>(), vec![(10, 10, 14, 14)]);
+        // Older model files have no `grow`: boxes grow as new ones do.
+        let old: MaskParams = serde_json::from_str(r#"{"threshold":40.0,"open":true,"dilate":0,"min_area":6,"low":1.0}"#).unwrap();
+        assert_eq!(old.grow, DEFAULT_GROW);
+    }
+
+    #[test]
     fn a_blob_becomes_one_box_in_source_pixels_and_specks_vanish() {
         let mut d = Map::new(40, 30);
         for y in 10..16 {
@@ -628,6 +770,33 @@ mod tests {
         b.data = vec![false, true, true, false];
         assert!((dice(&a, &b) - 0.5).abs() < 1e-12);
         assert_eq!(dice(&Mask::new(3, 3), &Mask::new(3, 3)), 1.0);
+    }
+
+    /// Burned-in text of analogue video or JPEG stills is not constant: a few grey levels of
+    /// noise each frame (J-EDI's clock and telemetry). With ±2 as the tolerance (until
+    /// 2026-12-18) most of such a line was not excluded.
+    #[test]
+    fn noisy_burned_in_text_is_found() {
+        let (w, h) = (160, 40);
+        let mut rng = crate::rng::Rng::new(3);
+        let frames: Vec<Grey> = (0..12)
+            .map(|k| {
+                let mut m = Grey { width: w, height: h, data: vec![0; w * h] };
+                for y in 0..h {
+                    for x in 0..w {
+                        m.data[y * w + x] = ((((x + 3 * k) * 37 + y * 91) % 97) * 2) as u8;
+                    }
+                }
+                for y in 2..7 {
+                    for x in (4..60).step_by(3) {
+                        m.data[y * w + x] = 245 + rng.below(11) as u8;
+                    }
+                }
+                m
+            })
+            .collect();
+        let s = static_regions(&frames).unwrap();
+        assert!((4..60).all(|x| s.data[4 * w + x]), "the whole line is excluded");
     }
 
     #[test]

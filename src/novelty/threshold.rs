@@ -12,10 +12,18 @@
 //!   in many frames, but fewer than half of them. The median over frames of each frame's
 //!   99.9th-percentile error.
 //!
-//! Both estimate how badly *normal* pixels are reconstructed where the seabed or pipe is
-//! hardest (on clean footage they agree: measured with the truth, their ratio to the normal
-//! pixels' level averages 0.96 and 1 by definition), and objects can only raise either, so the
-//! normal level is the lower of the two; the threshold is that times a margin.
+//! - *in most of the picture*: real footage often shows an object in every frame of a stretch,
+//!   large and at much the same place (a bag filling a third of the picture while the ROV
+//!   hovers over it, a field of cans), and then both estimates above are the object's own
+//!   error. Per frame, the picture is cut into a grid of cells and each cell's 99.9th
+//!   percentile taken; the upper quartile over the cells is a level reached in a quarter of
+//!   the picture, which objects covering fewer cells cannot set; scaled by a factor (the
+//!   hardest normal places are worse than a quarter of the picture), median over frames.
+//!
+//! All three estimate how badly *normal* pixels are reconstructed where the seabed or pipe is
+//! hardest (on clean footage the first two agree: measured with the truth, their ratio to the
+//! normal pixels' level averages 0.96 and 1 by definition), and objects can only raise each,
+//! so the normal level is the lowest; the threshold is that times a margin.
 //!
 //! (The first rule used only the per-frame estimate, ×1.5: it took the objects' own error for
 //! the normal level as soon as more than half the frames showed one — on the shipped sample it
@@ -32,6 +40,14 @@ pub const TIME_QUANTILE: f64 = 0.9;
 pub const SPACE_QUANTILE: f64 = 0.999;
 /// Quantile of each frame's errors in the per-frame estimate.
 pub const FRAME_PERCENTILE: f64 = 0.999;
+/// Cells per side of the grid in the per-cell estimate.
+pub const CELL_GRID: usize = 8;
+/// Quantile of each cell's errors, and the quantile over a frame's cells.
+pub const CELL_QUANTILE: f64 = 0.999;
+pub const OVER_CELLS: f64 = 0.75;
+/// From the per-cell level to the hardest normal places' (chosen on Trash-ICRA19's train/
+/// frames and the synth validation dives together: docs/results/2026-12-18-threshold-cells.md).
+pub const CELL_FACTOR: f32 = 2.0;
 /// Margin above the normal level (chosen on the validation dives, where it keeps the frame
 /// false-positive rate near the first rule's; docs/method/novelty.md).
 pub const MARGIN: f32 = 1.75;
@@ -72,8 +88,31 @@ pub fn unsupervised_threshold(maps: &[Map]) -> (f32, f32) {
     let by_place = quantile(&quantile_over_time(maps, TIME_QUANTILE), SPACE_QUANTILE);
     let per_frame: Vec<f32> = maps.par_iter().map(|m| quantile(&m.data, FRAME_PERCENTILE)).collect();
     let by_frame = quantile(&per_frame, 0.5);
-    let normal = by_place.min(by_frame);
+    let by_cells = CELL_FACTOR * quantile(&maps.par_iter().map(cell_level).collect::<Vec<_>>(), 0.5);
+    let normal = by_place.min(by_frame).min(by_cells);
     ((normal * MARGIN).clamp(5.0, 200.0), normal)
+}
+
+/// A frame's per-cell level: the [`OVER_CELLS`] quantile over a [`CELL_GRID`]² grid of each
+/// cell's [`CELL_QUANTILE`] (cells as even as the map's size allows; an empty one is skipped).
+pub fn cell_level(m: &Map) -> f32 {
+    let g = CELL_GRID;
+    let mut levels = Vec::with_capacity(g * g);
+    let mut cell = Vec::new();
+    for cy in 0..g {
+        let (y0, y1) = (cy * m.height / g, (cy + 1) * m.height / g);
+        for cx in 0..g {
+            let (x0, x1) = (cx * m.width / g, (cx + 1) * m.width / g);
+            cell.clear();
+            for y in y0..y1 {
+                cell.extend_from_slice(&m.data[y * m.width + x0..y * m.width + x1]);
+            }
+            if !cell.is_empty() {
+                levels.push(quantile(&cell, CELL_QUANTILE));
+            }
+        }
+    }
+    quantile(&levels, OVER_CELLS)
 }
 
 /// Pixelwise median of maps of one size.
@@ -172,6 +211,37 @@ mod tests {
         assert_eq!(normal, 19.0, "threshold {t}");
         let old: Vec<f32> = maps.iter().map(|m| quantile(&m.data, 0.999)).collect();
         assert_eq!(quantile(&old, 0.5), 150.0, "the case the first rule got wrong");
+    }
+
+    #[test]
+    fn a_large_object_held_in_every_frame_does_not_set_the_threshold() {
+        // A hovering ROV: a 24×24 object (6 % of the picture, 4 of the 64 cells) at one place
+        // in every frame. Per place and per frame it is the 99.9th percentile; per cell it is
+        // not, and the threshold stays below its error.
+        let maps: Vec<Map> = (0..20)
+            .map(|_| {
+                let mut m = normal_frame();
+                put_object(&mut m, 38, 38, 24);
+                m
+            })
+            .collect();
+        assert_eq!(quantile(&quantile_over_time(&maps, TIME_QUANTILE), SPACE_QUANTILE), 150.0);
+        assert_eq!(cell_level(&maps[0]), 19.0);
+        let (t, normal) = unsupervised_threshold(&maps);
+        assert_eq!(normal, CELL_FACTOR * 19.0);
+        assert!(t < 150.0, "threshold {t} above the object");
+    }
+
+    #[test]
+    fn cells_cover_a_map_whose_size_the_grid_does_not_divide() {
+        // 10×3: for a height under 8 some rows of the grid are empty (skipped); the cells that
+        // exist hold every pixel, and one hot pixel in one of 24 cells stays below the quartile.
+        let mut m = Map::new(10, 3);
+        m.data[29] = 99.0;
+        assert_eq!(cell_level(&m), 0.0);
+        let all_hot = Map { width: 10, height: 3, data: vec![7.0; 30] };
+        assert_eq!(cell_level(&all_hot), 7.0);
+        assert_eq!(cell_level(&Map::new(0, 0)), 0.0);
     }
 
     #[test]

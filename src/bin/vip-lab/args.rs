@@ -302,6 +302,11 @@ pub struct EvalArgs {
     /// 1 = one threshold; instead of the model's).
     #[arg(long, value_name = "FRACTION")]
     pub low: Option<f32>,
+    /// Grow each detection's box over the connected pixels above this fraction of the
+    /// threshold (0–1; 1 = the thresholded component's box; instead of the model's). Which
+    /// detections there are stays the same.
+    #[arg(long, value_name = "FRACTION")]
+    pub grow: Option<f32>,
     /// Write the model with the chosen threshold here.
     #[arg(long, value_name = "FILE")]
     pub write_model: Option<PathBuf>,
@@ -394,7 +399,7 @@ pub struct SynthArgs {
     #[arg(long, value_name = "TYPE", default_value = "II")]
     pub water: String,
     /// Particles suspended in the water: natural (as much as the water type makes), none,
-    /// light (twice that) or heavy (ten times: dense marine snow lit by the lamps).
+    /// light (twice that) or heavy (forty times: dense marine snow lit by the lamps).
     #[arg(long, value_enum, default_value_t = Particles::Natural)]
     pub particles: Particles,
     /// Number of objects along the route.

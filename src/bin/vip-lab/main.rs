@@ -218,6 +218,12 @@ fn run_eval(args: EvalArgs, quiet: bool) -> Result<ExitCode> {
         }
         det.settings.mask.low = low;
     }
+    if let Some(grow) = args.grow {
+        if !(0.0..=1.0).contains(&grow) {
+            bail!("--grow must be between 0 and 1");
+        }
+        det.settings.mask.grow = grow;
+    }
     let progress = Progress::new(None, "eval", "frames", quiet);
     let own = vip_review::lab::detector_eval::scores_own_threshold(
         det.settings.threshold_rule,
@@ -366,15 +372,17 @@ fn run_eval_voc(dir: &std::path::Path, args: &EvalArgs, quiet: bool) -> Result<E
         );
     }
     println!(
-        "all: box recall {:.1} % ({} of {} objects), frames with a detection on the overlay {:.1} % ({} of {}), false boxes {:.2} a frame",
+        "all: box recall {:.1} % ({} of {} objects; found ones {:.0} % covered), frames with a detection on the overlay {:.1} % ({} of {}), false boxes {:.2} a frame",
         100.0 * all.recall(),
         all.objects_found,
         all.objects,
+        100.0 * all.mean_coverage(),
         100.0 * all.overlay_detection_share(),
         all.frames_with_overlay_detection,
         all.frames_with_overlay,
         all.false_boxes_per_frame()
     );
+    println!("sequences with a health warning: {} of {}", all.sequences_warned, all.sequences);
     let classes: Vec<String> = all.by_class.iter().map(|(c, (n, f))| format!("{c} {f}/{n}")).collect();
     println!("found by class: {}", classes.join(", "));
     if all.sequences_failed > 0 || !all.errors.is_empty() {
