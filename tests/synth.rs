@@ -193,3 +193,61 @@ fn the_scene_rebuilt_from_truth_json_renders_the_clip_s_frames_again() {
 fn objects_index(name: &str) -> usize {
     vip_review::synth::objects::class_index(name).unwrap()
 }
+
+/// `synth --randomise` draws the dive's conditions from its seed (water, particles, overlay,
+/// size, CRF, altitude, tilt, exposure), records them in truth.json, gives the same dive for
+/// the same seed and other conditions for other seeds, and the scene rebuilt from the truth
+/// renders its frames again (what `eval-detector --clean-render` relies on).
+#[test]
+fn randomised_dives_record_their_conditions_and_render_again_from_the_truth() {
+    use vip_review::synth::{scene_of_truth, Conditions};
+    let dir = tempfile::tempdir().unwrap();
+    let draws: Vec<Truth> = [5u64, 5, 6, 7, 8]
+        .iter()
+        .enumerate()
+        .map(|(k, seed)| {
+            let out = dir.path().join(format!("d{k}"));
+            let out_dir = out.clone();
+            let o = Command::new(common::lab())
+                .args([
+                    "synth",
+                    "--out",
+                    out.to_str().unwrap(),
+                    "--seconds",
+                    "0.4",
+                    "--objects",
+                    "1",
+                    "--seed",
+                    &seed.to_string(),
+                    "--randomise",
+                    "--mask-every",
+                    "5",
+                    "-q",
+                ])
+                .output()
+                .unwrap();
+            assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+            Truth::load(&out_dir.join("truth.json")).unwrap()
+        })
+        .collect();
+    let c: Vec<Conditions> = draws.iter().map(|t| t.conditions.expect("conditions recorded")).collect();
+    assert!(c.iter().all(|c| c.randomised));
+    assert_eq!(c[0], c[1], "the same seed, the same draw");
+    let key = |t: &Truth| (t.water.clone(), t.particles, t.overlay, t.width, t.height, t.crf);
+    assert_eq!(key(&draws[0]), key(&draws[1]));
+    assert!(draws[2..].iter().any(|t| key(t) != key(&draws[0])), "other seeds, other conditions");
+    for (t, c) in draws.iter().zip(&c) {
+        let (a, tilt, crf) = (c.altitude_m.unwrap(), c.tilt_deg.unwrap(), t.crf.unwrap());
+        assert!((1.0..=4.0).contains(&a) && (5.0..=35.0).contains(&tilt) && (18..=35).contains(&crf), "{c:?} crf {crf}");
+        assert!((0.6..=1.6).contains(&c.exposure));
+        assert!(vip_review::synth::RANDOM_SIZES.contains(&(t.width, t.height)));
+    }
+    // The first dive's frames again from its truth, and a dive at another altitude differs.
+    let scene = scene_of_truth(&draws[0]).unwrap();
+    let (_, _, ids) = read_mask(&dir.path().join("d0").join(Truth::mask_name(5))).unwrap();
+    assert!(scene.render(5, true).ids == ids, "the mask again");
+    let mut cfg = SynthConfig { seconds: 0.4, seed: 5, width: 160, height: 128, objects: 0, ..SynthConfig::default() };
+    let low = build_scene(&cfg).unwrap().render(0, true).rgb;
+    cfg.conditions = Conditions { altitude_m: Some(1.2), tilt_deg: Some(30.0), exposure: 0.7, randomised: false };
+    assert!(build_scene(&cfg).unwrap().render(0, true).rgb != low);
+}

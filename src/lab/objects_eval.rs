@@ -325,6 +325,8 @@ mod tests {
             water: "II".into(),
             particles: Default::default(),
             overlay: false,
+            crf: None,
+            conditions: None,
             normal_only: false,
             mask_every: 5,
             mask_bits: 8,

@@ -52,6 +52,58 @@ pub struct SynthConfig {
     /// Unix time of frame 0.
     pub start_unix_s: f64,
     pub crf: u32,
+    /// Camera and exposure conditions beyond the water (what `--randomise` draws).
+    pub conditions: Conditions,
+}
+
+/// Conditions of a dive that vary as real footage does (recorded in `truth.json`; absent in
+/// older truth files: all as the renderer draws them).
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct Conditions {
+    /// Nominal altitude above the seabed (m; the route varies about it), or the renderer's
+    /// own draw (2.3–2.9 m).
+    pub altitude_m: Option<f64>,
+    /// Forward tilt of the camera from straight down (degrees), or the renderer's own (8–16°).
+    pub tilt_deg: Option<f64>,
+    /// Exposure against the automatic one (1 = as metered).
+    pub exposure: f32,
+    /// Whether `--randomise` drew the dive's conditions (water, particles, overlay, size, CRF
+    /// and the fields above) from its seed.
+    pub randomised: bool,
+}
+
+impl Default for Conditions {
+    fn default() -> Self {
+        Conditions { altitude_m: None, tilt_deg: None, exposure: 1.0, randomised: false }
+    }
+}
+
+/// Frame sizes `--randomise` draws from.
+pub const RANDOM_SIZES: [(u32, u32); 6] = [(480, 360), (640, 480), (720, 576), (960, 540), (1280, 720), (1920, 1080)];
+
+impl SynthConfig {
+    /// This config with its conditions drawn from its seed (domain randomisation): water type,
+    /// particles (none, natural, light, heavy), overlay or not, frame size ([`RANDOM_SIZES`]),
+    /// CRF 18–35, nominal altitude 1–4 m, camera tilt 5–35°, exposure 0.6–1.6 × the metered.
+    /// The draw uses a stream of its own, so the route, objects and seabed of a seed are those
+    /// of the same seed without it.
+    pub fn randomised(mut self) -> Self {
+        let mut r = Rng::new(self.seed ^ 0x7a11_d0e5_0c0d_1710);
+        let names = water::WaterType::names();
+        self.water = water::WaterType::by_name(names[r.below(names.len())]).expect("a listed water type");
+        self.particles =
+            [render::Particles::None, render::Particles::Natural, render::Particles::Light, render::Particles::Heavy][r.below(4)];
+        self.overlay = r.chance(0.5);
+        (self.width, self.height) = RANDOM_SIZES[r.below(RANDOM_SIZES.len())];
+        self.crf = 18 + r.below(18) as u32;
+        self.conditions = Conditions {
+            altitude_m: Some(r.range(1.0, 4.0)),
+            tilt_deg: Some(r.range(5.0, 35.0)),
+            exposure: r.range(0.6, 1.6) as f32,
+            randomised: true,
+        };
+        self
+    }
 }
 
 impl Default for SynthConfig {
@@ -73,6 +125,7 @@ impl Default for SynthConfig {
             // 2026-06-01T08:00:00Z
             start_unix_s: 1_780_300_800.0,
             crf: 23,
+            conditions: Conditions::default(),
         }
     }
 }
@@ -125,6 +178,19 @@ impl SynthConfig {
         if !self.width.is_multiple_of(2) || !self.height.is_multiple_of(2) || self.width < 64 || self.height < 64 {
             return bad(format!("--size {}x{} must be even and at least 64x64", self.width, self.height));
         }
+        let c = &self.conditions;
+        if let Some(a) = c.altitude_m.filter(|a| !(0.5..=10.0).contains(a)) {
+            return bad(format!("--altitude {a} must be between 0.5 and 10 m"));
+        }
+        if let Some(t) = c.tilt_deg.filter(|t| !(0.0..=60.0).contains(t)) {
+            return bad(format!("--tilt {t} must be between 0 and 60 degrees"));
+        }
+        if !(0.1..=10.0).contains(&c.exposure) {
+            return bad(format!("--exposure {} must be between 0.1 and 10", c.exposure));
+        }
+        if !(0..=51).contains(&self.crf) {
+            return bad(format!("--crf {} must be between 0 and 51", self.crf));
+        }
         if self.objects > u16::MAX as usize - 1 {
             return bad(format!("--objects {} is more than {}", self.objects, u16::MAX - 1));
         }
@@ -137,13 +203,14 @@ pub fn build_scene(cfg: &SynthConfig) -> Result<Scene, SynthError> {
     cfg.validate()?;
     let mut rng = Rng::new(cfg.seed);
     let mut layout = Rng::new(cfg.seed ^ 0xa5a5_0f0f);
-    let trajectory = Trajectory::new(&mut rng);
+    let trajectory = Trajectory::new(&mut rng).with_nominal(cfg.conditions.altitude_m, cfg.conditions.tilt_deg);
     let length = trajectory.s_at(cfg.seconds);
     let route = Route::new(&mut rng, length);
     let objects = if cfg.normal_only { Vec::new() } else { place_objects(cfg, &trajectory, length, &mut layout)? };
     let camera = Camera::new(cfg.width, cfg.height);
     Ok(Scene::new(&mut rng, route, trajectory, cfg.water, camera, cfg.fps, objects, cfg.overlay, cfg.start_unix_s)
-        .with_particles(cfg.particles))
+        .with_particles(cfg.particles)
+        .with_exposure(cfg.conditions.exposure))
 }
 
 /// The scene a synth folder's `truth.json` was rendered from, rebuilt from the settings it
@@ -171,6 +238,8 @@ pub fn scene_of_truth(truth: &Truth) -> Result<Scene, SynthError> {
         overlay: truth.overlay,
         mask_every: truth.mask_every.max(1),
         start_unix_s,
+        crf: truth.crf.unwrap_or(SynthConfig::default().crf),
+        conditions: truth.conditions.unwrap_or_default(),
         ..SynthConfig::default()
     };
     if base.frame_count() != truth.frames {
@@ -413,6 +482,8 @@ fn make_truth(cfg: &SynthConfig, scene: &Scene, mut boxes: Vec<Vec<FrameBox>>, f
         water: cfg.water.name.into(),
         particles: cfg.particles,
         overlay: cfg.overlay,
+        crf: Some(cfg.crf),
+        conditions: Some(cfg.conditions),
         normal_only: cfg.normal_only,
         mask_every: cfg.mask_every,
         mask_bits,

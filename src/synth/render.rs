@@ -185,6 +185,12 @@ impl Scene {
         self
     }
 
+    /// The same scene exposed `factor` times brighter (or darker) than its automatic exposure.
+    pub fn with_exposure(mut self, factor: f32) -> Self {
+        self.exposure *= factor;
+        self
+    }
+
     #[allow(clippy::too_many_arguments)]
     pub fn new(
         rng: &mut Rng,

@@ -192,6 +192,18 @@ impl Trajectory {
         }
     }
 
+    /// The same motion about another nominal altitude (m) and forward tilt of the camera
+    /// (degrees from straight down), each where given (nothing else drawn moves).
+    pub fn with_nominal(mut self, altitude_m: Option<f64>, tilt_deg: Option<f64>) -> Self {
+        if let Some(a) = altitude_m {
+            self.alt0 = a;
+        }
+        if let Some(t) = tilt_deg {
+            self.tilt0 = t.to_radians();
+        }
+        self
+    }
+
     /// Distance along the route at time t (the integral of the surging speed).
     pub fn s_at(&self, t: f64) -> f64 {
         let (a, w, p) = self.surge;

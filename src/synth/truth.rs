@@ -24,6 +24,12 @@ pub struct Truth {
     #[serde(default)]
     pub particles: crate::synth::render::Particles,
     pub overlay: bool,
+    /// The x264 CRF the video was encoded with (older truth files: not recorded).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub crf: Option<u32>,
+    /// Camera and exposure conditions (older truth files: the renderer's own draws).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub conditions: Option<crate::synth::Conditions>,
     pub normal_only: bool,
     /// A mask PNG is written for every frame whose index is a multiple of this.
     pub mask_every: u64,

@@ -426,6 +426,20 @@ pub struct SynthArgs {
     /// x264 constant rate factor (lower = better quality, bigger file).
     #[arg(long, value_name = "CRF", default_value_t = 23)]
     pub crf: u32,
+    /// Nominal altitude of the camera above the seabed in metres (default: drawn, 2.3–2.9).
+    #[arg(long, value_name = "M")]
+    pub altitude: Option<f64>,
+    /// Forward tilt of the camera from straight down in degrees (default: drawn, 8–16).
+    #[arg(long, value_name = "DEG")]
+    pub tilt: Option<f64>,
+    /// Exposure against the automatic one (1 = as metered; below 1 darker).
+    #[arg(long, value_name = "F", default_value_t = 1.0)]
+    pub exposure: f32,
+    /// Draw the dive's conditions from its seed instead of the flags above (domain
+    /// randomisation): water type, particles, overlay, size (480x360 to 1920x1080), CRF 18–35,
+    /// altitude 1–4 m, tilt 5–35°, exposure 0.6–1.6. truth.json records what was drawn.
+    #[arg(long)]
+    pub randomise: bool,
     /// Print the object classes and exit.
     #[arg(long)]
     pub list_classes: bool,
