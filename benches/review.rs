@@ -6,6 +6,9 @@
 //!
 //! Run: `cargo bench --bench review` (`-- --seconds 120` for a longer clip). Also prints the
 //! review with `--decode-all` (non-reference frames the sampling does not take decoded too).
+//! `-- --defaults --seconds 600` reviews with the defaults instead (the shipped weights fitted
+//! to the clip, as a user's first run does: issue 25's cost check on a 10-minute clip), and
+//! every run prints the reviews' peak resident memory (the largest child's, `getrusage`).
 
 use std::process::Command;
 use std::time::Instant;
@@ -20,13 +23,29 @@ struct Args {
     /// Length of the clip made for the run.
     #[arg(long, default_value_t = 60.0)]
     seconds: f64,
+    /// Review with the defaults (fit to the clip) instead of `--model`.
+    #[arg(long)]
+    defaults: bool,
     /// Passed by `cargo bench`.
     #[arg(long, hide = true)]
     bench: bool,
 }
 
+/// Peak resident memory of the largest child waited for so far, MiB.
+fn children_peak_mib() -> f64 {
+    // SAFETY: getrusage writes into the struct it is given and nothing else.
+    let mut u: libc::rusage = unsafe { std::mem::zeroed() };
+    let ok = unsafe { libc::getrusage(libc::RUSAGE_CHILDREN, &mut u) } == 0;
+    if ok {
+        u.ru_maxrss as f64 / 1024.0
+    } else {
+        f64::NAN
+    }
+}
+
 fn main() {
-    let seconds = <Args as clap::Parser>::parse().seconds;
+    let args = <Args as clap::Parser>::parse();
+    let seconds = args.seconds;
     let dir = tempfile::tempdir().unwrap();
     let cfg = SynthConfig { seconds, seed: 5, objects: (seconds / 6.0) as usize, overlay: true, ..SynthConfig::default() };
     synth::run(&cfg, dir.path(), &Progress::hidden()).unwrap();
@@ -45,16 +64,19 @@ fn main() {
     };
     let bin = env!("CARGO_BIN_EXE_vip-review");
     let report = dir.path().join("report");
+    let model_args: Vec<&str> = if args.defaults { vec![] } else { vec!["--model", model.to_str().unwrap()] };
     let review = |extra: &[&str]| {
         let out = Command::new(bin)
             .arg(&clip)
-            .args(["--out", report.to_str().unwrap(), "--model", model.to_str().unwrap(), "--no-knowledge", "-q"])
+            .args(["--out", report.to_str().unwrap(), "--no-knowledge", "-q"])
+            .args(&model_args)
             .args(extra)
             .output()
             .unwrap();
         assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     };
     let ff = (0..3).map(|_| time(&mut ffmpeg)).fold(f64::INFINITY, f64::min);
+    let ffmpeg_peak = children_peak_mib();
     // Alternating, so that a machine's drift falls on both.
     let (mut ours, mut all) = (f64::INFINITY, f64::INFINITY);
     for _ in 0..2 {
@@ -73,4 +95,10 @@ fn main() {
         if ratio >= 0.7 { "PASS" } else { "FAIL" }
     );
     println!("        decoding every frame (--decode-all): {:.0} video frames/s, ratio {:.2}", frames / all, ff / all);
+    println!(
+        "        detector: {}; peak resident memory of a review {:.0} MiB (ffmpeg's {:.0} MiB)",
+        if args.defaults { "the defaults (shipped weights fitted to the clip)" } else { "--model, the shipped weights as they are" },
+        children_peak_mib(),
+        ffmpeg_peak
+    );
 }

@@ -609,3 +609,20 @@ fn heavy_particle_footage_with_visible_objects_is_found_or_warned_of() {
     assert!(shown > 0, "objects show in the dive");
     assert!(2 * found >= shown || warned, "{found} of {shown} objects found and no warning");
 }
+
+/// Folders of different frame sizes are evaluated together (randomised dives differ in size):
+/// until 2026-12-18 the set kept one truth size, the last folder's, and indexed the others'
+/// masks with it — `index out of bounds` on eight `synth --randomise` dives.
+#[test]
+fn eval_detector_takes_folders_of_different_sizes() {
+    let (a, _) = common::synth_clip(2.0, 61, 2, (160, 128), false);
+    let (b, _) = common::synth_clip(2.0, 62, 2, (224, 160), false);
+    let out = Command::new(common::lab())
+        .args(["eval-detector", "--model", concat!(env!("CARGO_MANIFEST_DIR"), "/models/default.safetensors"), "--truth"])
+        .args([a.path(), b.path()])
+        .arg("-q")
+        .output()
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(out.status.success() && stdout.contains("AUROC"), "{stdout}{}", String::from_utf8_lossy(&out.stderr));
+}

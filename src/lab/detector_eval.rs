@@ -39,7 +39,8 @@ struct EvalFrame {
 /// Everything needed to score thresholds: difference maps of every masked frame.
 pub struct EvalSet {
     frames: Vec<EvalFrame>,
-    truth_size: (u32, u32),
+    /// Each folder's frame size (its truth's), by folder: folders may differ.
+    truth_sizes: Vec<(u32, u32)>,
     excludes: Vec<Option<Mask>>,
     /// (dir, object id) → class, for every object visible with MIN_VISIBLE_PX somewhere.
     objects: HashMap<(usize, u32), String>,
@@ -247,11 +248,12 @@ impl EvalSet {
         let mut frames = Vec::new();
         let mut excludes = Vec::new();
         let mut objects = HashMap::new();
-        let mut truth_size = (0, 0);
+        let mut truth_sizes = Vec::new();
         let data = |e: String| NoveltyError::Data(e);
         for (k, dir) in dirs.iter().enumerate() {
             let truth = Truth::load(&dir.join("truth.json")).map_err(data)?;
-            truth_size = (truth.width, truth.height);
+            let truth_size = (truth.width, truth.height);
+            truth_sizes.push(truth_size);
             let video = dir.join("video.mp4");
             // Frames spread over the video, as a review reads them: for the overlay and the
             // colour rarity.
@@ -350,17 +352,14 @@ impl EvalSet {
                 };
             }
         }
-        Ok(EvalSet { frames, truth_size, excludes, objects, dirs: dirs.to_vec(), own_thresholds: vec![None; dirs.len()] })
+        Ok(EvalSet { frames, truth_sizes, excludes, objects, dirs: dirs.to_vec(), own_thresholds: vec![None; dirs.len()] })
     }
 
     /// Adds the folders of `other` (evaluated with another detector, e.g. one fitted to each
     /// video) to this set.
     pub fn append(&mut self, other: EvalSet) -> Result<(), NoveltyError> {
-        if !self.dirs.is_empty() && other.truth_size != self.truth_size {
-            return Err(NoveltyError::Data(format!("truth size {:?} differs from {:?}", other.truth_size, self.truth_size)));
-        }
         let offset = self.dirs.len();
-        self.truth_size = other.truth_size;
+        self.truth_sizes.extend(other.truth_sizes);
         self.frames.extend(other.frames.into_iter().map(|f| EvalFrame { dir: f.dir + offset, ..f }));
         self.excludes.extend(other.excludes);
         self.objects.extend(other.objects.into_iter().map(|((d, id), c)| ((d + offset, id), c)));
@@ -373,7 +372,7 @@ impl EvalSet {
     pub fn empty() -> Self {
         EvalSet {
             frames: Vec::new(),
-            truth_size: (0, 0),
+            truth_sizes: Vec::new(),
             excludes: Vec::new(),
             objects: HashMap::new(),
             dirs: Vec::new(),
@@ -418,7 +417,6 @@ impl EvalSet {
                 _ => p.clone(),
             })
             .collect();
-        let (tw, th) = self.truth_size;
         let mut dices = Vec::new();
         let mut dice_all = Vec::new();
         let (mut pos, mut neg, mut fp, mut fn_, mut left_out) = (0, 0, 0, 0, 0);
@@ -426,6 +424,7 @@ impl EvalSet {
         let mut by_size: Vec<SizeBucket> =
             SIZE_BUCKETS.iter().map(|&b| Some(b)).chain([None]).map(|up_to_px| SizeBucket { up_to_px, ..Default::default() }).collect();
         for f in &self.frames {
+            let (tw, th) = self.truth_sizes[f.dir];
             let (mask, boxes) = detect(&f.diff, self.excludes[f.dir].as_ref(), &per_dir[f.dir], tw, th);
             let pred = mask.resize(tw as usize, th as usize);
             let mut gt = Mask::new(tw as usize, th as usize);
@@ -497,9 +496,9 @@ impl EvalSet {
     /// pixels at least `margin` map pixels away from any object of the truth (overlay pixels
     /// left out), i.e. what a rule that knew the truth would call the normal pixels.
     pub fn normal_pixels(&self, margin: usize) -> Vec<Vec<Vec<f32>>> {
-        let (tw, th) = (self.truth_size.0 as usize, self.truth_size.1 as usize);
         let mut out = vec![Vec::new(); self.dirs.len()];
         for f in &self.frames {
+            let (tw, th) = (self.truth_sizes[f.dir].0 as usize, self.truth_sizes[f.dir].1 as usize);
             let (w, h) = (f.diff.width, f.diff.height);
             let mut obj = vec![false; w * h];
             for y in 0..h {
@@ -526,8 +525,8 @@ impl EvalSet {
         let bins = 1024usize;
         let mut pos = vec![0u64; bins];
         let mut neg = vec![0u64; bins];
-        let (tw, th) = (self.truth_size.0 as usize, self.truth_size.1 as usize);
         for f in &self.frames {
+            let (tw, th) = (self.truth_sizes[f.dir].0 as usize, self.truth_sizes[f.dir].1 as usize);
             let (w, h) = (f.diff.width, f.diff.height);
             for y in 0..h {
                 let ty = y * th / h;
