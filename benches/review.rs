@@ -8,7 +8,7 @@
 //! review with `--decode-all` (non-reference frames the sampling does not take decoded too).
 //! `-- --defaults --seconds 600` reviews with the defaults instead (the shipped weights fitted
 //! to the clip, as a user's first run does: issue 25's cost check on a 10-minute clip), and
-//! every run prints the reviews' peak resident memory (the largest child's, `getrusage`).
+//! every run prints the reviews' peak resident memory (each review's own, `wait4`).
 
 use std::process::Command;
 use std::time::Instant;
@@ -31,16 +31,24 @@ struct Args {
     bench: bool,
 }
 
-/// Peak resident memory of the largest child waited for so far, MiB.
-fn children_peak_mib() -> f64 {
-    // SAFETY: getrusage writes into the struct it is given and nothing else.
-    let mut u: libc::rusage = unsafe { std::mem::zeroed() };
-    let ok = unsafe { libc::getrusage(libc::RUSAGE_CHILDREN, &mut u) } == 0;
-    if ok {
-        u.ru_maxrss as f64 / 1024.0
-    } else {
-        f64::NAN
+/// Runs `cmd` to its end; its exit success and its own peak resident memory (MiB, from
+/// `wait4`'s rusage).
+// (waited for with wait4, which Child::wait cannot replace: it gives no rusage)
+#[allow(clippy::zombie_processes)]
+fn run_measured(cmd: &mut Command) -> (bool, String, f64) {
+    let child = cmd.stdout(std::process::Stdio::null()).stderr(std::process::Stdio::piped()).spawn().unwrap();
+    let pid = child.id() as libc::pid_t;
+    let mut stderr = String::new();
+    if let Some(mut e) = child.stderr {
+        use std::io::Read;
+        let _ = e.read_to_string(&mut stderr);
     }
+    let mut status = 0;
+    // SAFETY: wait4 writes the status and the rusage into the locals it is given.
+    let mut u: libc::rusage = unsafe { std::mem::zeroed() };
+    let r = unsafe { libc::wait4(pid, &mut status, 0, &mut u) };
+    let ok = r == pid && libc::WIFEXITED(status) && libc::WEXITSTATUS(status) == 0;
+    (ok, stderr, u.ru_maxrss as f64 / 1024.0)
 }
 
 fn main() {
@@ -65,18 +73,15 @@ fn main() {
     let bin = env!("CARGO_BIN_EXE_vip-review");
     let report = dir.path().join("report");
     let model_args: Vec<&str> = if args.defaults { vec![] } else { vec!["--model", model.to_str().unwrap()] };
+    let peak = std::cell::Cell::new(0.0f64);
     let review = |extra: &[&str]| {
-        let out = Command::new(bin)
-            .arg(&clip)
-            .args(["--out", report.to_str().unwrap(), "--no-knowledge", "-q"])
-            .args(&model_args)
-            .args(extra)
-            .output()
-            .unwrap();
-        assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+        let (ok, err, mib) = run_measured(
+            Command::new(bin).arg(&clip).args(["--out", report.to_str().unwrap(), "--no-knowledge", "-q"]).args(&model_args).args(extra),
+        );
+        assert!(ok, "{err}");
+        peak.set(peak.get().max(mib));
     };
     let ff = (0..3).map(|_| time(&mut ffmpeg)).fold(f64::INFINITY, f64::min);
-    let ffmpeg_peak = children_peak_mib();
     // Alternating, so that a machine's drift falls on both.
     let (mut ours, mut all) = (f64::INFINITY, f64::INFINITY);
     for _ in 0..2 {
@@ -96,9 +101,8 @@ fn main() {
     );
     println!("        decoding every frame (--decode-all): {:.0} video frames/s, ratio {:.2}", frames / all, ff / all);
     println!(
-        "        detector: {}; peak resident memory of a review {:.0} MiB (ffmpeg's {:.0} MiB)",
+        "        detector: {}; peak resident memory of a review {:.0} MiB",
         if args.defaults { "the defaults (shipped weights fitted to the clip)" } else { "--model, the shipped weights as they are" },
-        children_peak_mib(),
-        ffmpeg_peak
+        peak.get()
     );
 }

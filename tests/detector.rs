@@ -435,16 +435,22 @@ fn eval_detector_scores_boxes_against_voc_annotations() {
     assert!(!out.status.success() && String::from_utf8_lossy(&out.stderr).contains("no VOC .xml annotations"));
 }
 
+/// Trash-ICRA19's `val/` folder when `VIP_TRASH_ICRA19` names the folder holding it; else
+/// none, saying the test is skipped.
+fn trash_icra19_val() -> Option<std::path::PathBuf> {
+    let root = std::env::var_os("VIP_TRASH_ICRA19").map(std::path::PathBuf::from);
+    if root.is_none() {
+        eprintln!("skipped: set VIP_TRASH_ICRA19 to a folder holding Trash-ICRA19's val/ to run this test");
+    }
+    root.map(|r| r.join("val"))
+}
+
 /// Trash-ICRA19's `val/` (real J-EDI frames; research use only, never in the repository) when
 /// `VIP_TRASH_ICRA19` names the folder holding it: the evaluation runs end to end on real
 /// frames. Skipped, saying so, where the data is absent (CI has none).
 #[test]
 fn eval_detector_runs_on_real_voc_frames_when_they_are_here() {
-    let Some(root) = std::env::var_os("VIP_TRASH_ICRA19").map(std::path::PathBuf::from) else {
-        eprintln!("skipped: set VIP_TRASH_ICRA19 to a folder holding Trash-ICRA19's val/ to run this test");
-        return;
-    };
-    let val = root.join("val");
+    let Some(val) = trash_icra19_val() else { return };
     let seqs = vip_review::lab::voc_eval::read_sequences(&val).unwrap();
     let (name, frames) = seqs.iter().find(|(_, f)| f.len() >= 20).expect("a sequence of 20 frames");
     // One sequence, copied into a folder of its own, with the shipped model as it is.
@@ -480,11 +486,7 @@ fn eval_detector_runs_on_real_voc_frames_when_they_are_here() {
 /// normal level and the threshold put above it: 0 of 75 boxes found.
 #[test]
 fn a_bag_in_view_in_every_frame_of_real_footage_is_found() {
-    let Some(root) = std::env::var_os("VIP_TRASH_ICRA19").map(std::path::PathBuf::from) else {
-        eprintln!("skipped: set VIP_TRASH_ICRA19 to a folder holding Trash-ICRA19's val/ to run this test");
-        return;
-    };
-    let val = root.join("val");
+    let Some(val) = trash_icra19_val() else { return };
     let dir = tempfile::tempdir().unwrap();
     std::fs::create_dir(dir.path().join("images")).unwrap();
     let mut n = 0;

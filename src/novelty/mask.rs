@@ -772,54 +772,44 @@ mod tests {
         assert_eq!(dice(&Mask::new(3, 3), &Mask::new(3, 3)), 1.0);
     }
 
-    /// Burned-in text of analogue video or JPEG stills is not constant: a few grey levels of
-    /// noise each frame (J-EDI's clock and telemetry). With ±2 as the tolerance (until
-    /// 2026-12-18) most of such a line was not excluded.
-    #[test]
-    fn noisy_burned_in_text_is_found() {
+    /// 12 frames of 160×40 moving texture with a line of "glyphs" (rows 2–6, every third
+    /// column of 4–59) of the value `glyph(frame, column)`.
+    fn text_over_texture(mut glyph: impl FnMut(usize, usize) -> u8) -> Vec<Grey> {
         let (w, h) = (160, 40);
-        let mut rng = crate::rng::Rng::new(3);
-        let frames: Vec<Grey> = (0..12)
+        (0..12)
             .map(|k| {
                 let mut m = Grey { width: w, height: h, data: vec![0; w * h] };
                 for y in 0..h {
                     for x in 0..w {
+                        // Moving texture.
                         m.data[y * w + x] = ((((x + 3 * k) * 37 + y * 91) % 97) * 2) as u8;
                     }
                 }
                 for y in 2..7 {
                     for x in (4..60).step_by(3) {
-                        m.data[y * w + x] = 245 + rng.below(11) as u8;
+                        m.data[y * w + x] = glyph(k, x);
                     }
                 }
                 m
             })
-            .collect();
-        let s = static_regions(&frames).unwrap();
-        assert!((4..60).all(|x| s.data[4 * w + x]), "the whole line is excluded");
+            .collect()
+    }
+
+    /// Burned-in text of analogue video or JPEG stills is not constant: a few grey levels of
+    /// noise each frame (J-EDI's clock and telemetry). With ±2 as the tolerance (until
+    /// 2026-12-18) most of such a line was not excluded.
+    #[test]
+    fn noisy_burned_in_text_is_found() {
+        let mut rng = crate::rng::Rng::new(3);
+        let s = static_regions(&text_over_texture(|_, _| 245 + rng.below(11) as u8)).unwrap();
+        assert!((4..60).all(|x| s.data[4 * 160 + x]), "the whole line is excluded");
     }
 
     #[test]
     fn static_text_lines_are_found_and_moving_texture_is_not() {
         let (w, h) = (160, 40);
-        let mut frames = Vec::new();
-        for k in 0..12 {
-            let mut m = Grey { width: w, height: h, data: vec![0; w * h] };
-            for y in 0..h {
-                for x in 0..w {
-                    // Moving texture.
-                    m.data[y * w + x] = ((((x + 3 * k) * 37 + y * 91) % 97) * 2) as u8;
-                }
-            }
-            // A line of "glyphs" at rows 2–6, with a changing digit at columns 30–34.
-            for y in 2..7 {
-                for x in (4..60).step_by(3) {
-                    let v = if (30..35).contains(&x) { (k * 40 % 255) as u8 } else { 250 };
-                    m.data[y * w + x] = v;
-                }
-            }
-            frames.push(m);
-        }
+        // A changing digit at columns 30–34.
+        let frames = text_over_texture(|k, x| if (30..35).contains(&x) { (k * 40 % 255) as u8 } else { 250 });
         let s = static_regions(&frames).unwrap();
         assert!(s.data[4 * w + 31], "the changing digit inside the line is covered");
         assert!(s.data[4 * w + 10]);
