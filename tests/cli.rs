@@ -394,15 +394,11 @@ fn a_long_video_learns_each_stretch_s_overlay_and_threshold() {
     let truth: serde_json::Value = serde_json::from_slice(&std::fs::read(dir.path().join("turbid/truth.json")).unwrap()).unwrap();
     let regions: Vec<Vec<f64>> = serde_json::from_value(truth["overlay_regions"].clone()).unwrap();
     let on_overlay = |out: &str| {
-        let mut rd = csv::Reader::from_path(dir.path().join(out).join("detections.csv")).unwrap();
-        let head = rd.headers().unwrap().clone();
-        let col = |name: &str| head.iter().position(|h| h == name).unwrap();
-        let (t, x0, y0, x1, y1) = (col("time_s"), col("x0"), col("y0"), col("x1"), col("y1"));
-        rd.records()
-            .map(|r| r.unwrap())
+        let rows = common::csv_records(&std::fs::read_to_string(dir.path().join(out).join("detections.csv")).unwrap());
+        rows.iter()
             .filter(|r| {
-                let v = |i: usize| r[i].parse::<f64>().unwrap();
-                v(t) >= 20.0 && regions.iter().any(|g| v(x0) < g[2] && g[0] < v(x1) && v(y0) < g[3] && g[1] < v(y1))
+                let v = |name: &str| r[name].parse::<f64>().unwrap();
+                v("time_s") >= 20.0 && regions.iter().any(|g| v("x0") < g[2] && g[0] < v("x1") && v("y0") < g[3] && g[1] < v("y1"))
             })
             .count()
     };

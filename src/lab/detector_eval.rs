@@ -368,6 +368,12 @@ impl EvalSet {
         Ok(())
     }
 
+    /// Folder `dir`'s frame size (its truth's), as (width, height).
+    fn truth_size(&self, dir: usize) -> (usize, usize) {
+        let (w, h) = self.truth_sizes[dir];
+        (w as usize, h as usize)
+    }
+
     /// An empty set to [`EvalSet::append`] to.
     pub fn empty() -> Self {
         EvalSet {
@@ -498,7 +504,7 @@ impl EvalSet {
     pub fn normal_pixels(&self, margin: usize) -> Vec<Vec<Vec<f32>>> {
         let mut out = vec![Vec::new(); self.dirs.len()];
         for f in &self.frames {
-            let (tw, th) = (self.truth_sizes[f.dir].0 as usize, self.truth_sizes[f.dir].1 as usize);
+            let (tw, th) = self.truth_size(f.dir);
             let (w, h) = (f.diff.width, f.diff.height);
             let mut obj = vec![false; w * h];
             for y in 0..h {
@@ -526,7 +532,7 @@ impl EvalSet {
         let mut pos = vec![0u64; bins];
         let mut neg = vec![0u64; bins];
         for f in &self.frames {
-            let (tw, th) = (self.truth_sizes[f.dir].0 as usize, self.truth_sizes[f.dir].1 as usize);
+            let (tw, th) = self.truth_size(f.dir);
             let (w, h) = (f.diff.width, f.diff.height);
             for y in 0..h {
                 let ty = y * th / h;

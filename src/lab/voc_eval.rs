@@ -203,9 +203,9 @@ pub fn score_frame(truth: &[VocBox], detections: &[VocBox], s: &mut VocScores) {
         i >= COVER * a.area() || i >= COVER * d.area()
     };
     for o in &objects {
-        let found: Vec<&VocBox> = detections.iter().filter(|d| matches(o, d)).collect();
-        if let Some(first) = found.first() {
-            let span = found.iter().fold((*first).clone(), |a, d| VocBox {
+        let finders: Vec<&VocBox> = detections.iter().filter(|d| matches(o, d)).collect();
+        if let Some(first) = finders.first() {
+            let span = finders.iter().fold((*first).clone(), |a, d| VocBox {
                 class: a.class,
                 x0: a.x0.min(d.x0),
                 y0: a.y0.min(d.y0),
@@ -214,7 +214,7 @@ pub fn score_frame(truth: &[VocBox], detections: &[VocBox], s: &mut VocScores) {
             });
             s.coverage_sum += o.intersection(&span) / o.area().max(f64::MIN_POSITIVE);
         }
-        let found = !found.is_empty();
+        let found = !finders.is_empty();
         s.objects += 1;
         s.objects_found += found as usize;
         let e = s.by_class.entry(o.class.clone()).or_default();

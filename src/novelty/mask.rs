@@ -41,6 +41,12 @@ impl Map {
     pub fn at(&self, x: usize, y: usize) -> f32 {
         self.data[y * self.width + x]
     }
+
+    /// The pixels above `level`, leaving out the `exclude`d (overlay) ones.
+    pub fn above(&self, level: f32, exclude: Option<&Mask>) -> Mask {
+        let data = self.data.iter().enumerate().map(|(i, &v)| v > level && !exclude.is_some_and(|e| e.data[i])).collect();
+        Mask { width: self.width, height: self.height, data }
+    }
 }
 
 /// A binary image.
@@ -269,8 +275,8 @@ impl Default for MaskParams {
 }
 
 impl MaskParams {
-    /// The level a pixel must pass to belong to a component.
-    pub fn grow_level(&self) -> f32 {
+    /// The level a pixel must pass to belong to a component (hysteresis's low level).
+    pub fn component_level(&self) -> f32 {
         self.threshold * self.low.clamp(0.0, 1.0)
     }
 }
@@ -293,10 +299,7 @@ pub struct Detection {
 /// to a `src_w`×`src_h` frame.
 pub fn detect(diff: &Map, exclude: Option<&Mask>, p: &MaskParams, src_w: u32, src_h: u32) -> (Mask, Vec<Detection>) {
     let (w, h) = (diff.width, diff.height);
-    let mut m = Mask::new(w, h);
-    for i in 0..w * h {
-        m.data[i] = diff.data[i] > p.grow_level() && !exclude.is_some_and(|e| e.data[i]);
-    }
+    let mut m = diff.above(p.component_level(), exclude);
     if p.open {
         m = m.erode().dilate();
     }
@@ -310,8 +313,7 @@ pub fn detect(diff: &Map, exclude: Option<&Mask>, p: &MaskParams, src_w: u32, sr
     // The mask keeps only the components that became detections.
     let mut kept = Mask::new(w, h);
     for d in &boxes {
-        let (x0, x1) = ((d.x0 as f32 / sx) as usize, ((d.x1 as f32 / sx).ceil() as usize).min(w));
-        let (y0, y1) = ((d.y0 as f32 / sy) as usize, ((d.y1 as f32 / sy).ceil() as usize).min(h));
+        let (x0, y0, x1, y1) = model_span(d, sx, sy, w, h);
         for y in y0..y1 {
             for x in x0..x1 {
                 if m.data[y * w + x] {
@@ -326,25 +328,38 @@ pub fn detect(diff: &Map, exclude: Option<&Mask>, p: &MaskParams, src_w: u32, sr
     (kept, boxes)
 }
 
+/// The model pixels (a `w`×`h` map, `sx`, `sy` source pixels each) that a detection's box
+/// covers.
+fn model_span(d: &Detection, sx: f32, sy: f32, w: usize, h: usize) -> Span {
+    let (x0, x1) = ((d.x0 as f32 / sx) as usize, ((d.x1 as f32 / sx).ceil() as usize).min(w));
+    let (y0, y1) = ((d.y0 as f32 / sy) as usize, ((d.y1 as f32 / sy).ceil() as usize).min(h));
+    (x0, y0, x1, y1)
+}
+
+/// A span of model pixels as a box in the pixels of a `src_w`×`src_h` source (`sx`, `sy` source
+/// pixels a model pixel): the box holding every source pixel the span's pixels cover.
+fn source_box((x0, y0, x1, y1): Span, sx: f64, sy: f64, src_w: u32, src_h: u32) -> (u32, u32, u32, u32) {
+    (
+        (x0 as f64 * sx).floor() as u32,
+        (y0 as f64 * sy).floor() as u32,
+        ((x1 as f64 * sx).ceil() as u32).min(src_w),
+        ((y1 as f64 * sy).ceil() as u32).min(src_h),
+    )
+}
+
 /// [`MaskParams::grow`]: each detection's box (source pixels) grown to the boxes of the
 /// components above the grow level (model pixels) that it touches — by at most
 /// [`MAX_GROWTH`] times its area — and detections whose grown boxes overlap merged into one
 /// (the highest error and the areas combined).
 fn grown(boxes: Vec<Detection>, diff: &Map, exclude: Option<&Mask>, p: &MaskParams, src_w: u32, src_h: u32) -> Vec<Detection> {
     let (w, h) = (diff.width, diff.height);
-    let level = p.threshold * p.grow.clamp(0.0, 1.0);
-    let mut low = Mask::new(w, h);
-    for i in 0..w * h {
-        low.data[i] = diff.data[i] > level && !exclude.is_some_and(|e| e.data[i]);
-    }
-    let (labels, spans) = labelled(&low);
+    let (labels, spans) = labelled(&diff.above(p.threshold * p.grow.clamp(0.0, 1.0), exclude));
     let (sx, sy) = (src_w as f64 / w as f64, src_h as f64 / h as f64);
     let area = |d: &Detection| (d.x1 - d.x0) as u64 * (d.y1 - d.y0) as u64;
     let mut out: Vec<Detection> = boxes
         .into_iter()
         .map(|d| {
-            let (mx0, mx1) = ((d.x0 as f64 / sx) as usize, ((d.x1 as f64 / sx).ceil() as usize).min(w));
-            let (my0, my1) = ((d.y0 as f64 / sy) as usize, ((d.y1 as f64 / sy).ceil() as usize).min(h));
+            let (mx0, my0, mx1, my1) = model_span(&d, sx as f32, sy as f32, w, h);
             let mut g = d;
             for y in my0..my1 {
                 for x in mx0..mx1 {
@@ -353,11 +368,8 @@ fn grown(boxes: Vec<Detection>, diff: &Map, exclude: Option<&Mask>, p: &MaskPara
                     if l == 0 || diff.data[y * w + x] <= p.threshold {
                         continue;
                     }
-                    let (a, b, c, e) = spans[l as usize - 1];
-                    g.x0 = g.x0.min((a as f64 * sx).floor() as u32);
-                    g.y0 = g.y0.min((b as f64 * sy).floor() as u32);
-                    g.x1 = g.x1.max(((c as f64 * sx).ceil() as u32).min(src_w));
-                    g.y1 = g.y1.max(((e as f64 * sy).ceil() as u32).min(src_h));
+                    let (x0, y0, x1, y1) = source_box(spans[l as usize - 1], sx, sy, src_w, src_h);
+                    (g.x0, g.y0, g.x1, g.y1) = (g.x0.min(x0), g.y0.min(y0), g.x1.max(x1), g.y1.max(y1));
                 }
             }
             if area(&g) > MAX_GROWTH * area(&d) {
@@ -457,14 +469,9 @@ fn components(m: &Mask, diff: &Map, min_area: usize, src_w: u32, src_h: u32) -> 
         .iter()
         .zip(&stats)
         .filter(|(_, s)| s.0 >= min_area)
-        .map(|(&(x0, y0, x1, y1), &(area, sum, max))| Detection {
-            x0: (x0 as f64 * sx).floor() as u32,
-            y0: (y0 as f64 * sy).floor() as u32,
-            x1: ((x1 as f64 * sx).ceil() as u32).min(src_w),
-            y1: ((y1 as f64 * sy).ceil() as u32).min(src_h),
-            max_error: max,
-            mean_error: sum / area as f32,
-            area: area as u32,
+        .map(|(&span, &(area, sum, max))| {
+            let (x0, y0, x1, y1) = source_box(span, sx, sy, src_w, src_h);
+            Detection { x0, y0, x1, y1, max_error: max, mean_error: sum / area as f32, area: area as u32 }
         })
         .collect()
 }

@@ -86,9 +86,11 @@ pub fn quantile_over_time(maps: &[Map], q: f64) -> Vec<f32> {
 /// normal level it was derived from.
 pub fn unsupervised_threshold(maps: &[Map]) -> (f32, f32) {
     let by_place = quantile(&quantile_over_time(maps, TIME_QUANTILE), SPACE_QUANTILE);
-    let per_frame: Vec<f32> = maps.par_iter().map(|m| quantile(&m.data, FRAME_PERCENTILE)).collect();
+    // Each frame's 99.9th percentile and its per-cell level, in one pass over the maps.
+    let (per_frame, per_cells): (Vec<f32>, Vec<f32>) =
+        maps.par_iter().map(|m| (quantile(&m.data, FRAME_PERCENTILE), cell_level(m))).unzip();
     let by_frame = quantile(&per_frame, 0.5);
-    let by_cells = CELL_FACTOR * quantile(&maps.par_iter().map(cell_level).collect::<Vec<_>>(), 0.5);
+    let by_cells = CELL_FACTOR * quantile(&per_cells, 0.5);
     let normal = by_place.min(by_frame).min(by_cells);
     ((normal * MARGIN).clamp(5.0, 200.0), normal)
 }
