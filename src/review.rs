@@ -19,6 +19,7 @@ use crate::judge::knowledge::{Knowledge, KnowledgeError, KnowledgeSettings, Poli
 use crate::judge::stop_rule::{StopRule, SHIPPED_STOP_RULE};
 use crate::novelty::infer::{grey_of, Detector, ScoredFrame, ThresholdOrigin, OVERLAY_SAMPLE_FRAMES, UNLIKE_TRAINING_RATIO};
 use crate::novelty::mask::Grey;
+use crate::novelty::particles::{ParticleEstimate, ParticleLevel};
 use crate::novelty::selffit::{fit_to_footage, learn_baseline_and_threshold, learn_baseline_and_threshold_images, FitPlan, MIN_FIT_FRAMES};
 use crate::novelty::{NoveltyError, TrainImage};
 use crate::progress::Progress;
@@ -329,6 +330,7 @@ fn review_input_frames(
         if starts.len() > 1 {
             if let Some(c) = learn_stretch(det, path, (starts[0], starts[1]), &cfg.ingest) {
                 summary.overlay_excluded = c.overlay_excluded;
+                summary.particles = c.particles;
                 summary.threshold = Some(c.threshold);
                 summary.normal_error = Some(c.normal_error);
                 summary.threshold_rule = Some(det.settings.threshold_rule);
@@ -349,6 +351,7 @@ fn review_input_frames(
             ingest::spread_stills(path, count, &cfg.ingest).unwrap_or_default()
         };
         summary.overlay_excluded = det.learn_overlay(&spread);
+        summary.particles = particles_of(&spread, det.exclude.as_ref());
         // Too short to fit on (a handful of stills, a clip of a few seconds): the shipped weights
         // as they are, with this input's own threshold as any percentile-rule model gets, and
         // the review says so.
@@ -459,12 +462,26 @@ fn review_input_frames(
             Some(det) => det.score(batch)?,
             None => batch
                 .iter()
-                .map(|f| ScoredFrame { index: f.index, time_s: f.time_s, score: 0.0, anomalous: false, boxes: Vec::new() })
+                .map(|f| ScoredFrame {
+                    index: f.index,
+                    time_s: f.time_s,
+                    score: 0.0,
+                    anomalous: false,
+                    boxes: Vec::new(),
+                    above_threshold: 0.0,
+                })
                 .collect(),
         };
         for s in &scored {
             summary.frames_anomalous += s.anomalous as u64;
             summary.detections += s.boxes.len() as u64;
+            // (sums here; means once the pass is over)
+            summary.above_threshold += s.above_threshold as f64;
+            if let Some(c) = summary.stretches.last_mut() {
+                c.analysed += 1;
+                c.flagged += s.anomalous as u64;
+                c.above_threshold += s.above_threshold as f64;
+            }
         }
         sink.frames(path, &scored)?;
         let motions = tracker.motions(batch);
@@ -534,6 +551,10 @@ fn review_input_frames(
     }
     summary.objects = tracker.stats.tracks_kept;
     summary.tracker = Some(tracker.stats.clone());
+    summary.above_threshold /= summary.frames_analysed.max(1) as f64;
+    for c in &mut summary.stretches {
+        c.above_threshold /= c.analysed.max(1) as f64;
+    }
     if let Some(det) = detector.as_deref() {
         summary.health = Some(health_of(&summary, det.settings.reference_normal_error));
     }
@@ -546,16 +567,24 @@ fn review_input_frames(
     }
 }
 
-/// How far the detector can be trusted on an input: the footage's usual error against the
-/// model's reference ([`UNLIKE_TRAINING_RATIO`] above it is footage unlike its training), and
-/// whether anything was flagged at all (over at least [`NOTHING_FLAGGED_MIN`] analysed frames:
-/// a short clip may hold nothing).
+/// How far the detector can be trusted on an input. Each set of conditions — the whole input,
+/// or each stretch of a long video — is checked on its own: its usual error against the model's
+/// reference ([`UNLIKE_TRAINING_RATIO`] above it is footage unlike its training), and bright
+/// specks all over the picture ([`ParticleLevel::Heavy`]) with at least [`MANY_FLAGGED`] of its
+/// frames flagged. Over the whole input: whether the fit was left out, and whether anything
+/// was flagged at all (over at least [`NOTHING_FLAGGED_MIN`] analysed frames: a short clip may
+/// hold nothing). A stretch's warnings are given as [`HealthWarning::InStretch`].
 pub fn health_of(summary: &InputSummary, reference: Option<f32>) -> Health {
     let ratio = summary.normal_error.zip(reference).filter(|&(_, r)| r > 0.0).map(|(n, r)| n / r);
+    let flagged_share = summary.frames_anomalous as f64 / summary.frames_analysed.max(1) as f64;
     let mut warnings = Vec::new();
-    if let (Some(n), Some(r), Some(k)) = (summary.normal_error, reference, ratio) {
-        if k > UNLIKE_TRAINING_RATIO {
-            warnings.push(HealthWarning::UnlikeTraining { normal_error: n, reference: r });
+    if summary.stretches.is_empty() {
+        warnings.extend(conditions_warnings(summary.normal_error, reference, summary.particles, flagged_share));
+    }
+    for c in &summary.stretches {
+        let share = c.flagged as f64 / c.analysed.max(1) as f64;
+        for w in conditions_warnings(Some(c.normal_error), reference, c.particles, share) {
+            warnings.push(HealthWarning::InStretch { from_s: c.from_s, to_s: c.to_s, warning: Box::new(w) });
         }
     }
     if let Some(frames) = summary.not_fitted {
@@ -568,11 +597,48 @@ pub fn health_of(summary: &InputSummary, reference: Option<f32>) -> Health {
         normal_error: summary.normal_error,
         reference_normal_error: reference,
         error_ratio: ratio,
-        flagged_share: summary.frames_anomalous as f64 / summary.frames_analysed.max(1) as f64,
+        flagged_share,
+        above_threshold: summary.above_threshold,
+        particles: summary.particles,
         overlay_excluded: summary.overlay_excluded,
         warnings,
     }
 }
+
+/// What one set of conditions (an input's, a stretch's) warns of.
+fn conditions_warnings(
+    normal_error: Option<f32>,
+    reference: Option<f32>,
+    particles: Option<ParticleEstimate>,
+    flagged_share: f64,
+) -> Vec<HealthWarning> {
+    let mut warnings = Vec::new();
+    if let (Some(n), Some(r)) = (normal_error, reference.filter(|&r| r > 0.0)) {
+        if n / r > UNLIKE_TRAINING_RATIO {
+            warnings.push(HealthWarning::UnlikeTraining { normal_error: n, reference: r });
+        }
+    }
+    if let Some(p) = particles.filter(|p| p.level == ParticleLevel::Heavy && flagged_share >= MANY_FLAGGED) {
+        warnings.push(HealthWarning::ManySpecks { specks_per_frame: p.specks_per_frame, flagged_share });
+    }
+    warnings
+}
+
+/// Share of analysed frames flagged which, with specks all over the picture, is a warning:
+/// objects are rare in inspection video, specks are not.
+pub const MANY_FLAGGED: f64 = 0.25;
+
+/// The particles of frames spread over an input (at most [`PARTICLE_SAMPLE_FRAMES`] of them,
+/// evenly chosen), overlay pixels left out.
+fn particles_of(frames: &[Frame], exclude: Option<&crate::novelty::mask::Mask>) -> Option<ParticleEstimate> {
+    use rayon::prelude::*;
+    let step = frames.len().div_ceil(PARTICLE_SAMPLE_FRAMES).max(1);
+    let greys: Vec<Grey> = frames.par_iter().step_by(step).map(grey_of).collect();
+    ParticleEstimate::of(&greys, exclude)
+}
+
+/// Frames the particle estimate of an input is taken from.
+pub const PARTICLE_SAMPLE_FRAMES: usize = 48;
 
 /// Analysed frames below which "nothing flagged" is no warning.
 pub const NOTHING_FLAGGED_MIN: u64 = 20;
@@ -600,6 +666,7 @@ fn learn_stretch(det: &mut Detector, path: &Path, (from_s, to_s): (f64, f64), op
     }
     let before = (det.exclude.clone(), det.baseline_map.clone(), det.settings.mask.threshold, det.rarity.clone());
     let overlay_excluded = det.learn_overlay_from(&greys);
+    let particles = ParticleEstimate::of(&greys, det.exclude.as_ref());
     drop(greys);
     match learn_baseline_and_threshold_images(det, &images) {
         Ok((threshold, normal_error)) => Some(StretchConditions {
@@ -609,6 +676,10 @@ fn learn_stretch(det: &mut Detector, path: &Path, (from_s, to_s): (f64, f64), op
             threshold,
             normal_error,
             overlay_excluded,
+            particles,
+            analysed: 0,
+            flagged: 0,
+            above_threshold: 0.0,
             seconds: started.elapsed().as_secs_f64(),
         }),
         Err(_) => {
@@ -666,6 +737,58 @@ mod tests {
         let h = health_of(&summary(NOTHING_FLAGGED_MIN, 0, Some(20.0)), Some(28.3));
         assert_eq!(h.warnings, vec![HealthWarning::NothingFlagged { analysed: NOTHING_FLAGGED_MIN }]);
         assert!(health_of(&summary(NOTHING_FLAGGED_MIN - 1, 0, Some(20.0)), Some(28.3)).warnings.is_empty());
+    }
+
+    /// Specks all over the picture are a warning only with many frames flagged (specks a
+    /// detector sees past are no matter); and a long video's stretches are judged each on its
+    /// own figures, a bad stretch named even when the first is fine.
+    #[test]
+    fn health_warns_of_specks_with_many_flags_and_of_each_bad_stretch() {
+        use crate::novelty::particles::{level_of, HEAVY_SPECKS};
+        let heavy = Some(ParticleEstimate { specks_per_frame: HEAVY_SPECKS + 10.0, level: level_of(HEAVY_SPECKS + 10.0) });
+        let mut s = summary(100, 40, Some(20.0));
+        s.particles = heavy;
+        let h = health_of(&s, Some(28.3));
+        assert_eq!(h.warnings, vec![HealthWarning::ManySpecks { specks_per_frame: HEAVY_SPECKS + 10.0, flagged_share: 0.4 }]);
+        assert!(h.warnings[0].to_string().contains("40 % of analysed frames flagged"), "{}", h.warnings[0]);
+        s.frames_anomalous = 10;
+        assert!(health_of(&s, Some(28.3)).warnings.is_empty(), "specks, few flags");
+        s.particles = Some(ParticleEstimate { specks_per_frame: HEAVY_SPECKS - 1.0, level: level_of(HEAVY_SPECKS - 1.0) });
+        s.frames_anomalous = 60;
+        assert!(health_of(&s, Some(28.3)).warnings.is_empty(), "many flags, few specks");
+
+        let stretch = |from_s: f64, normal_error: f32, flagged: u64, particles| StretchConditions {
+            from_s,
+            to_s: from_s + 600.0,
+            frames: 40,
+            threshold: 2.0 * normal_error,
+            normal_error,
+            overlay_excluded: 0.0,
+            particles,
+            analysed: 100,
+            flagged,
+            above_threshold: 0.001,
+            seconds: 1.0,
+        };
+        let mut s = summary(300, 45, Some(20.0));
+        s.stretches = vec![stretch(0.0, 20.0, 5, None), stretch(600.0, 90.0, 0, None), stretch(1200.0, 20.0, 40, heavy)];
+        let h = health_of(&s, Some(28.3));
+        assert_eq!(
+            h.warnings,
+            vec![
+                HealthWarning::InStretch {
+                    from_s: 600.0,
+                    to_s: 1200.0,
+                    warning: Box::new(HealthWarning::UnlikeTraining { normal_error: 90.0, reference: 28.3 })
+                },
+                HealthWarning::InStretch {
+                    from_s: 1200.0,
+                    to_s: 1800.0,
+                    warning: Box::new(HealthWarning::ManySpecks { specks_per_frame: HEAVY_SPECKS + 10.0, flagged_share: 0.4 })
+                },
+            ]
+        );
+        assert!(h.warnings[0].to_string().starts_with("from 00:10:00 to 00:20:00: footage unlike"), "{}", h.warnings[0]);
     }
 
     /// Stretches: the nearest whole number of `stretch_s` (one below one and a half of it),

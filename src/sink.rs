@@ -13,6 +13,7 @@ use crate::ingest::{DamageReport, SourceInfo};
 use crate::judge::knowledge::Decision;
 use crate::novelty::infer::ScoredFrame;
 use crate::novelty::infer::ThresholdOrigin;
+use crate::novelty::particles::ParticleEstimate;
 use crate::novelty::selffit::FitReport;
 use crate::track::{Track, TrackerStats};
 
@@ -139,6 +140,11 @@ pub struct InputSummary {
     pub normal_error: Option<f32>,
     /// How far the detector can be trusted here, and what the review warns of.
     pub health: Option<Health>,
+    /// Suspended particles in frames spread over the input (the first stretch's with
+    /// stretches).
+    pub particles: Option<ParticleEstimate>,
+    /// Mean over analysed frames of the share of the picture above the threshold.
+    pub above_threshold: f64,
     /// Conditions learnt per stretch of a long video (empty: one set for the whole input).
     pub stretches: Vec<StretchConditions>,
     /// Presentation time of the first and last analysed frame.
@@ -177,6 +183,8 @@ impl InputSummary {
             threshold_rule: None,
             normal_error: None,
             health: None,
+            particles: None,
+            above_threshold: 0.0,
             stretches: Vec::new(),
             first_time_s: None,
             last_time_s: None,
@@ -200,8 +208,22 @@ pub struct StretchConditions {
     /// The usual error of the stretch's normal pixels the threshold comes from.
     pub normal_error: f32,
     pub overlay_excluded: f64,
+    /// Suspended particles in the frames it was learnt from.
+    pub particles: Option<ParticleEstimate>,
+    /// Frames of the stretch analysed with these conditions, those flagged, and the mean share
+    /// of the picture above the threshold in them.
+    pub analysed: u64,
+    pub flagged: u64,
+    pub above_threshold: f64,
     /// Wall time spent learning them (reading the frames by seeking, scoring them).
     pub seconds: f64,
+}
+
+impl StretchConditions {
+    /// The stretch as `from–to` in hours, minutes and seconds.
+    pub fn span(&self) -> String {
+        format!("{}–{}", crate::timefmt::format_hms(self.from_s, 0), crate::timefmt::format_hms(self.to_s, 0))
+    }
 }
 
 /// How far the detector can be trusted on an input: figures and what the review warns of.
@@ -215,8 +237,14 @@ pub struct Health {
     pub error_ratio: Option<f32>,
     /// Analysed frames flagged.
     pub flagged_share: f64,
+    /// Mean share of the picture above the threshold ([`InputSummary::above_threshold`]).
+    pub above_threshold: f64,
+    /// Suspended particles ([`InputSummary::particles`]).
+    pub particles: Option<ParticleEstimate>,
     /// Share of the picture excluded as a burned-in overlay.
     pub overlay_excluded: f64,
+    /// What the review warns of: for the whole input, and for each stretch of a long video its
+    /// own ([`HealthWarning::InStretch`]).
     pub warnings: Vec<HealthWarning>,
 }
 
@@ -232,6 +260,12 @@ pub enum HealthWarning {
     /// Too few frames to fit the detector to the footage: the shipped weights were used as they
     /// are.
     NotFitted { frames: usize },
+    /// Bright specks fill the picture (suspended particles, or fine bright texture the count
+    /// cannot tell from them) and many frames are flagged: many detections are likely specks,
+    /// and small objects among them may be missed.
+    ManySpecks { specks_per_frame: f32, flagged_share: f64 },
+    /// A warning for one stretch of a long video (seconds from its start).
+    InStretch { from_s: f64, to_s: f64, warning: Box<HealthWarning> },
 }
 
 impl std::fmt::Display for HealthWarning {
@@ -250,6 +284,17 @@ impl std::fmt::Display for HealthWarning {
             HealthWarning::NothingFlagged { analysed } => {
                 write!(f, "no frame flagged in {analysed} analysed: the footage may hold nothing, or the detector cannot see here")
             }
+            HealthWarning::ManySpecks { specks_per_frame, flagged_share } => write!(
+                f,
+                "bright specks all over the picture ({specks_per_frame:.0} a frame: suspended particles or fine bright texture) and {:.0} % of analysed frames flagged: many detections are likely specks, not objects, and small objects among them may be missed",
+                100.0 * flagged_share
+            ),
+            HealthWarning::InStretch { from_s, to_s, warning } => write!(
+                f,
+                "from {} to {}: {warning}",
+                crate::timefmt::format_hms(*from_s, 0),
+                crate::timefmt::format_hms(*to_s, 0)
+            ),
         }
     }
 }

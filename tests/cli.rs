@@ -379,6 +379,19 @@ fn a_long_video_learns_each_stretch_s_overlay_and_threshold() {
     // (which it replaced at once when both were learnt): the summary reports the ones used.
     assert_eq!(split["threshold"].as_f64().unwrap(), stretches[0]["threshold"].as_f64().unwrap(), "{split}");
     assert_eq!(split["overlay_excluded"].as_f64().unwrap(), stretches[0]["overlay_excluded"].as_f64().unwrap());
+    // Each stretch's health: its own frames, flags and specks, in review.json and as a row of
+    // the report's health table.
+    let analysed: u64 = stretches.iter().map(|s| s["analysed"].as_u64().unwrap()).sum();
+    assert_eq!(analysed, split["frames_analysed"].as_u64().unwrap(), "{stretches:?}");
+    let flagged: u64 = stretches.iter().map(|s| s["flagged"].as_u64().unwrap()).sum();
+    assert_eq!(flagged, split["frames_anomalous"].as_u64().unwrap());
+    assert!(stretches.iter().all(|s| s["particles"]["specks_per_frame"].is_number() && s["above_threshold"].as_f64().unwrap() > 0.0));
+    let page = std::fs::read_to_string(dir.path().join("r-split/index.html")).unwrap();
+    let health = &page[page.find("Detector health").expect("a health table")..];
+    let health = &health[..health.find("</table>").unwrap()];
+    for span in ["00:00:00 – 00:00:20", "00:00:20 – 00:00:40"] {
+        assert!(health.contains(&format!("<tr><td>{span}</td>")), "{health}");
+    }
     let tw = whole["threshold"].as_f64().unwrap();
     let clear_t = alone[0]["threshold"].as_f64().unwrap();
     assert!(tw > 1.2 * clear_t, "the whole file's one threshold {tw} is not the clear dive's {clear_t}");

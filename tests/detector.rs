@@ -612,6 +612,46 @@ fn heavy_particle_footage_with_visible_objects_is_found_or_warned_of() {
     assert!(2 * found >= shown || warned, "{found} of {shown} objects found and no warning");
 }
 
+/// The review measures the particles and warns where specks fill the picture and much is
+/// flagged (murky water, heavy marine snow, no object at all: every frame flagged), in
+/// review.json, on stderr and in the report's banner and health table; clear water with no
+/// particles is measured as such and gets no such warning.
+#[test]
+fn footage_full_of_specks_where_much_is_flagged_is_warned_of() {
+    let dir = tempfile::tempdir().unwrap();
+    let review = |water: &str, particles: &str| {
+        let dive = dir.path().join(format!("{water}-{particles}"));
+        let out = Command::new(common::lab())
+            .args(["synth", "--out", dive.to_str().unwrap(), "--normal-only", "--seconds", "6", "--seed", "2027"])
+            .args(["--water", water, "--particles", particles, "-q"])
+            .output()
+            .unwrap();
+        assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+        let report = dive.join("report");
+        let out = Command::new(common::bin())
+            .arg(dive.join("video.mp4"))
+            .args(["--out", report.to_str().unwrap(), "--no-knowledge", "-q"])
+            .env("XDG_DATA_HOME", dir.path().join("data"))
+            .output()
+            .unwrap();
+        assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+        let v: serde_json::Value = serde_json::from_slice(&std::fs::read(report.join("review.json")).unwrap()).unwrap();
+        let page = std::fs::read_to_string(report.join("index.html")).unwrap();
+        (v["inputs"][0]["health"].clone(), String::from_utf8_lossy(&out.stderr).into_owned(), page)
+    };
+    let (health, stderr, page) = review("7C", "heavy");
+    assert_eq!(health["particles"]["level"], "heavy", "{health}");
+    let kinds: Vec<&str> = health["warnings"].as_array().unwrap().iter().map(|w| w["kind"].as_str().unwrap()).collect();
+    assert!(kinds.contains(&"many_specks"), "{health}");
+    assert!(stderr.contains("bright specks all over the picture"), "{stderr}");
+    let banner = &page[page.find("class=\"banner\"").expect("a banner")..];
+    assert!(banner[..banner.find("</section>").unwrap()].contains("bright specks all over the picture"));
+    assert!(page.contains("(heavy)</td>"), "the health table gives the particles");
+    let (health, stderr, _) = review("IB", "none");
+    assert_eq!(health["particles"]["level"], "none", "{health}");
+    assert!(!stderr.contains("bright specks"), "{stderr}");
+}
+
 /// Folders of different frame sizes are evaluated together (randomised dives differ in size):
 /// until 2026-12-18 the set kept one truth size, the last folder's, and indexed the others'
 /// masks with it — `index out of bounds` on eight `synth --randomise` dives.

@@ -301,7 +301,8 @@ fn truth_tracks(truth: &Truth, video: &Path, ingest: &IngestOptions) -> Result<(
             .flatten()
             .map(|(_, b)| Detection { x0: b.x0, y0: b.y0, x1: b.x1, y1: b.y1, max_error: 255.0, mean_error: 255.0, area: b.area })
             .collect::<Vec<_>>();
-        let scored = ScoredFrame { index: f.index, time_s: f.time_s, score: 0.0, anomalous: !boxes.is_empty(), boxes };
+        let scored =
+            ScoredFrame { index: f.index, time_s: f.time_s, score: 0.0, anomalous: !boxes.is_empty(), boxes, above_threshold: 0.0 };
         all.extend(tracker.push(&f, &scored, None));
     }
     all.extend(tracker.finish());

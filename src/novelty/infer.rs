@@ -90,6 +90,10 @@ pub struct ScoredFrame {
     pub score: f32,
     pub anomalous: bool,
     pub boxes: Vec<Detection>,
+    /// Share of the picture (outside excluded regions) whose anomaly is above the threshold,
+    /// before specks are cleaned away: how much of the footage the threshold lets through.
+    #[serde(default)]
+    pub above_threshold: f32,
 }
 
 /// A trained autoencoder with its mask settings. Inference runs on the fast path; the candle
@@ -365,7 +369,9 @@ impl Detector {
         let (_, boxes) = detect(&map, self.exclude.as_ref(), &self.settings.mask, src_w, src_h);
         // A smoothed map needs no further averaging against single hot pixels.
         let score = if self.settings.smooth > 0 { plain_max(&map, self.exclude.as_ref()) } else { robust_max(&map, self.exclude.as_ref()) };
-        ScoredFrame { index, time_s, score, anomalous: !boxes.is_empty(), boxes }
+        let open = (map.width * map.height - self.exclude.as_ref().map_or(0, Mask::count)).max(1);
+        let above_threshold = map.above(self.settings.mask.threshold, self.exclude.as_ref()).count() as f32 / open as f32;
+        ScoredFrame { index, time_s, score, anomalous: !boxes.is_empty(), boxes, above_threshold }
     }
 }
 

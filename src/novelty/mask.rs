@@ -408,7 +408,7 @@ type Span = (usize, usize, usize, usize);
 
 /// 8-connected components of `m`: each pixel's label (0 = not set; 1-based) and each label's
 /// span.
-fn labelled(m: &Mask) -> (Vec<u32>, Vec<Span>) {
+pub(crate) fn labelled(m: &Mask) -> (Vec<u32>, Vec<Span>) {
     let (w, h) = (m.width, m.height);
     let mut label = vec![0u32; w * h];
     let mut spans = Vec::new();

@@ -10,6 +10,7 @@ pub mod learned_difference;
 pub mod loss;
 pub mod mask;
 pub mod model;
+pub mod particles;
 pub mod rarity;
 pub mod selffit;
 pub mod threshold;

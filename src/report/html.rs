@@ -10,7 +10,7 @@ use std::path::Path;
 use serde::Serialize;
 
 use super::{write_atomic, ReportError};
-use crate::store::{CropRow, DetectionRow, FrameRow, NavRow, ObjectRow, ReportStore, RunRow, StepRow, VideoRow};
+use crate::store::{ConditionsRow, CropRow, DetectionRow, FrameRow, NavRow, ObjectRow, ReportStore, RunRow, StepRow, VideoRow};
 use crate::timefmt::{format_hms, format_timestamp, parse_iso8601};
 
 /// An object as the index, the timelines, maps and exports show it: what its row says, without
@@ -66,6 +66,38 @@ pub struct VideoView {
     pub frames_anomalous: usize,
     pub timeline: Option<Timeline>,
     pub map: Option<MapView>,
+    /// The detector's health figures, a row for the video or each of its stretches.
+    pub health: Vec<HealthView>,
+}
+
+/// One row of a video's health table, formatted.
+#[derive(Clone, Debug, Serialize)]
+pub struct HealthView {
+    pub span: String,
+    pub normal_error: String,
+    pub threshold: String,
+    pub flagged: String,
+    pub above_threshold: String,
+    pub specks: String,
+    pub overlay: String,
+}
+
+impl HealthView {
+    fn of(r: &ConditionsRow) -> Self {
+        let or_dash = |v: Option<String>| v.unwrap_or_else(|| "–".into());
+        HealthView {
+            span: format!("{} – {}", format_hms(r.from_s, 0), format_hms(r.to_s, 0)),
+            normal_error: or_dash(r.normal_error.map(|n| match r.error_ratio {
+                Some(k) => format!("{n:.1} ({k:.1}× training)"),
+                None => format!("{n:.1}"),
+            })),
+            threshold: or_dash(r.threshold.map(|t| format!("{t:.1}"))),
+            flagged: format!("{} of {} ({:.0} %)", r.flagged, r.analysed, 100.0 * r.flagged as f64 / r.analysed.max(1) as f64),
+            above_threshold: format!("{:.2} %", 100.0 * r.above_threshold),
+            specks: or_dash(r.specks_per_frame.map(|s| format!("{s:.0} ({})", r.particles.as_deref().unwrap_or("?")))),
+            overlay: format!("{:.1} %", 100.0 * r.overlay_excluded),
+        }
+    }
 }
 
 /// The ROV's track during a video and the objects on it, laid out for an inline SVG (north up,
@@ -238,6 +270,14 @@ impl ReportData {
                 frames_anomalous: frames.iter().filter(|f| f.anomalous).count(),
                 timeline: timeline(&v, &frames, &mine),
                 map: map(&v, &store.navigation(v.id)?, &mine),
+                health: v
+                    .health
+                    .as_deref()
+                    .and_then(|j| serde_json::from_str::<Vec<ConditionsRow>>(j).ok())
+                    .unwrap_or_default()
+                    .iter()
+                    .map(HealthView::of)
+                    .collect(),
                 row: v,
             });
         }

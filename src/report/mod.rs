@@ -16,8 +16,10 @@ use crate::ingest::{self, Frame, IngestOptions, SourceInfo};
 use crate::judge::knowledge::Decision;
 use crate::nav::{Fix, NavLog};
 use crate::novelty::infer::ScoredFrame;
-use crate::sink::{InputSummary, Sink, SinkError};
-use crate::store::{object_folder, CropRow, DetectionRow, FrameRow, NavRow, ObjectRow, ReportStore, StepRow, StoreError, VideoRow};
+use crate::sink::{Health, InputSummary, Sink, SinkError};
+use crate::store::{
+    object_folder, ConditionsRow, CropRow, DetectionRow, FrameRow, NavRow, ObjectRow, ReportStore, StepRow, StoreError, VideoRow,
+};
 use crate::timefmt::{format_timestamp, now_iso8601, parse_iso8601};
 use crate::track::{crop_side, crop_sized, Track, TrackBox, CROP_SIZE};
 
@@ -386,10 +388,49 @@ impl Sink for ReportSink {
         row.damage = (!summary.damage.is_clean()).then(|| summary.damage.summary());
         let warnings: Vec<String> = summary.health.iter().flat_map(|h| h.warnings.iter().map(|w| w.to_string())).collect();
         row.warnings = (!warnings.is_empty()).then(|| warnings.join("\n"));
+        row.health = summary.health.as_ref().map(|h| serde_json::to_string(&conditions_rows(summary, h)).unwrap_or_default());
         self.store.update_video(&row).map_err(ReportError::from)?;
         self.seen += 1;
         self.render_between_inputs()
     }
+}
+
+/// The health figures of an input as the report keeps them: one row for the whole input, or
+/// one per stretch of a long video.
+fn conditions_rows(summary: &InputSummary, h: &Health) -> Vec<ConditionsRow> {
+    let ratio = |n: f32| h.reference_normal_error.filter(|&r| r > 0.0).map(|r| n / r);
+    if summary.stretches.is_empty() {
+        return vec![ConditionsRow {
+            from_s: summary.first_time_s.unwrap_or(0.0),
+            to_s: summary.last_time_s.unwrap_or(0.0),
+            normal_error: h.normal_error,
+            error_ratio: h.error_ratio,
+            threshold: summary.threshold,
+            analysed: summary.frames_analysed,
+            flagged: summary.frames_anomalous,
+            above_threshold: h.above_threshold,
+            specks_per_frame: h.particles.map(|p| p.specks_per_frame),
+            particles: h.particles.map(|p| p.level.to_string()),
+            overlay_excluded: h.overlay_excluded,
+        }];
+    }
+    summary
+        .stretches
+        .iter()
+        .map(|c| ConditionsRow {
+            from_s: c.from_s,
+            to_s: c.to_s,
+            normal_error: Some(c.normal_error),
+            error_ratio: ratio(c.normal_error),
+            threshold: Some(c.threshold),
+            analysed: c.analysed,
+            flagged: c.flagged,
+            above_threshold: c.above_threshold,
+            specks_per_frame: c.particles.map(|p| p.specks_per_frame),
+            particles: c.particles.map(|p| p.level.to_string()),
+            overlay_excluded: c.overlay_excluded,
+        })
+        .collect()
 }
 
 /// The side of the best view of an object boxed by `b` (in the frame's pixels): the crop's

@@ -138,7 +138,7 @@ mod tests {
         let mut t = CsvTables::create(dir.path(), true).unwrap();
         let video = Path::new("dive \"7\", leg 2.mp4");
         let boxes = vec![Detection { x0: 1, y0: 2, x1: 30, y1: 40, max_error: 91.26, mean_error: 40.04, area: 77 }];
-        t.frames(video, &[ScoredFrame { index: 5, time_s: 0.2, score: 12.344, anomalous: true, boxes }]).unwrap();
+        t.frames(video, &[ScoredFrame { index: 5, time_s: 0.2, score: 12.344, anomalous: true, boxes, above_threshold: 0.0 }]).unwrap();
         let frames = std::fs::read_to_string(dir.path().join("frames.csv")).unwrap();
         assert_eq!(frames, "video,frame_index,time_s,score,anomalous,boxes\n\"dive \"\"7\"\", leg 2.mp4\",5,0.200000,12.34,1,1\n");
         let det = std::fs::read_to_string(dir.path().join("detections.csv")).unwrap();

@@ -14,7 +14,9 @@ use std::path::{Path, PathBuf};
 use sqlx::sqlite::{SqliteConnectOptions, SqliteJournalMode, SqlitePool, SqlitePoolOptions, SqliteSynchronous};
 
 pub use knowledge::{KnowledgeStore, StoredClass, StoredCrop};
-pub use report::{object_folder, ClassRow, CropRow, DetectionRow, FrameRow, NavRow, ObjectRow, ReportStore, RunRow, StepRow, VideoRow};
+pub use report::{
+    object_folder, ClassRow, ConditionsRow, CropRow, DetectionRow, FrameRow, NavRow, ObjectRow, ReportStore, RunRow, StepRow, VideoRow,
+};
 
 /// The error a database operation failed with: SQLite's (through sqlx), the file system's, or
 /// the migrations'. Kept whole; its message is shown once, in the variant's.

@@ -49,6 +49,30 @@ pub struct VideoRow {
     pub damage: Option<String>,
     /// What the review warns of (one message a line).
     pub warnings: Option<String>,
+    /// The detector's health figures: a JSON array of [`ConditionsRow`]s.
+    pub health: Option<String>,
+}
+
+/// The detector's health figures for the whole of a video, or for one stretch of a long one
+/// (kept as JSON in `videos.health`).
+#[derive(Clone, Debug, Default, PartialEq, Serialize, serde::Deserialize)]
+pub struct ConditionsRow {
+    /// Seconds from the video's start the figures hold for (the whole video: its first and
+    /// last analysed frame).
+    pub from_s: f64,
+    pub to_s: f64,
+    /// The usual error, and its ratio to the largest the model had on its validation footage.
+    pub normal_error: Option<f32>,
+    pub error_ratio: Option<f32>,
+    pub threshold: Option<f32>,
+    pub analysed: u64,
+    pub flagged: u64,
+    /// Mean share of the picture above the threshold.
+    pub above_threshold: f64,
+    /// Bright specks a frame and their level (none, light, heavy).
+    pub specks_per_frame: Option<f32>,
+    pub particles: Option<String>,
+    pub overlay_excluded: f64,
 }
 
 #[derive(Clone, Debug, Default, PartialEq, Serialize, sqlx::FromRow)]
@@ -210,8 +234,8 @@ impl ReportStore {
         self.rt
             .block_on(
                 bind_video(sqlx::query_scalar(
-                    "INSERT INTO videos(run_id, path, bytes, content_sha256, kind, codec, width, height, fps, duration_s, frames_expected, start_utc, start_utc_source, nav_file, nav_samples, status, frames_decoded, frames_analysed, seconds, error, damage, warnings)
-                     VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?) RETURNING id",
+                    "INSERT INTO videos(run_id, path, bytes, content_sha256, kind, codec, width, height, fps, duration_s, frames_expected, start_utc, start_utc_source, nav_file, nav_samples, status, frames_decoded, frames_analysed, seconds, error, damage, warnings, health)
+                     VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?) RETURNING id",
                 ), v)
                 .fetch_one(&self.pool),
             )
@@ -223,7 +247,7 @@ impl ReportStore {
         self.rt
             .block_on(
                 bind_video(sqlx::query_scalar::<_, i64>(
-                    "UPDATE videos SET run_id = ?, path = ?, bytes = ?, content_sha256 = ?, kind = ?, codec = ?, width = ?, height = ?, fps = ?, duration_s = ?, frames_expected = ?, start_utc = ?, start_utc_source = ?, nav_file = ?, nav_samples = ?, status = ?, frames_decoded = ?, frames_analysed = ?, seconds = ?, error = ?, damage = ?, warnings = ?
+                    "UPDATE videos SET run_id = ?, path = ?, bytes = ?, content_sha256 = ?, kind = ?, codec = ?, width = ?, height = ?, fps = ?, duration_s = ?, frames_expected = ?, start_utc = ?, start_utc_source = ?, nav_file = ?, nav_samples = ?, status = ?, frames_decoded = ?, frames_analysed = ?, seconds = ?, error = ?, damage = ?, warnings = ?, health = ?
                      WHERE id = ? RETURNING id",
                 ), v)
                 .bind(v.id)
@@ -485,6 +509,7 @@ fn bind_video<'q, O>(
         .bind(&v.error)
         .bind(&v.damage)
         .bind(&v.warnings)
+        .bind(&v.health)
 }
 
 #[cfg(test)]

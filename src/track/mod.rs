@@ -628,6 +628,7 @@ mod tests {
                 .iter()
                 .map(|&(x0, y0, x1, y1)| Detection { x0, y0, x1, y1, max_error: 50.0, mean_error: 30.0, area: 10 })
                 .collect(),
+            above_threshold: 0.0,
         }
     }
 
