@@ -599,17 +599,23 @@ fn heavy_particle_footage_with_visible_objects_is_found_or_warned_of() {
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     let r: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
     let (found, shown) = (r[0]["objects_detected"].as_u64().unwrap(), r[0]["objects"].as_u64().unwrap());
-    let report = dir.path().join("report");
+    let stderr = review_with_defaults(&dive.join("video.mp4"), &dir.path().join("report"), &dir.path().join("data"));
+    let warned = stderr.contains("warning:");
+    assert!(shown > 0, "objects show in the dive");
+    assert!(2 * found >= shown || warned, "{found} of {shown} objects found and no warning");
+}
+
+/// Reviews `video` into `report` with the defaults (no class library; XDG data in `data`) and
+/// returns its stderr, the review having succeeded.
+fn review_with_defaults(video: &std::path::Path, report: &std::path::Path, data: &std::path::Path) -> String {
     let out = Command::new(common::bin())
-        .arg(dive.join("video.mp4"))
+        .arg(video)
         .args(["--out", report.to_str().unwrap(), "--no-knowledge", "-q"])
-        .env("XDG_DATA_HOME", dir.path().join("data"))
+        .env("XDG_DATA_HOME", data)
         .output()
         .unwrap();
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
-    let warned = String::from_utf8_lossy(&out.stderr).contains("warning:");
-    assert!(shown > 0, "objects show in the dive");
-    assert!(2 * found >= shown || warned, "{found} of {shown} objects found and no warning");
+    String::from_utf8_lossy(&out.stderr).into_owned()
 }
 
 /// The review measures the particles and warns where specks fill the picture and much is
@@ -628,16 +634,10 @@ fn footage_full_of_specks_where_much_is_flagged_is_warned_of() {
             .unwrap();
         assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
         let report = dive.join("report");
-        let out = Command::new(common::bin())
-            .arg(dive.join("video.mp4"))
-            .args(["--out", report.to_str().unwrap(), "--no-knowledge", "-q"])
-            .env("XDG_DATA_HOME", dir.path().join("data"))
-            .output()
-            .unwrap();
-        assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+        let stderr = review_with_defaults(&dive.join("video.mp4"), &report, &dir.path().join("data"));
         let v: serde_json::Value = serde_json::from_slice(&std::fs::read(report.join("review.json")).unwrap()).unwrap();
         let page = std::fs::read_to_string(report.join("index.html")).unwrap();
-        (v["inputs"][0]["health"].clone(), String::from_utf8_lossy(&out.stderr).into_owned(), page)
+        (v["inputs"][0]["health"].clone(), stderr, page)
     };
     let (health, stderr, page) = review("7C", "heavy");
     assert_eq!(health["particles"]["level"], "heavy", "{health}");
