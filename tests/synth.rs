@@ -240,14 +240,41 @@ fn randomised_dives_record_their_conditions_and_render_again_from_the_truth() {
         let (a, tilt, crf) = (c.altitude_m.unwrap(), c.tilt_deg.unwrap(), t.crf.unwrap());
         assert!((1.0..=4.0).contains(&a) && (5.0..=35.0).contains(&tilt) && (18..=35).contains(&crf), "{c:?} crf {crf}");
         assert!((0.6..=1.6).contains(&c.exposure));
+        assert!(c.cast.iter().all(|g| (0.7..=1.3).contains(g)) && (c.cast.iter().sum::<f32>() / 3.0 - 1.0).abs() < 1e-4, "{c:?}");
+        assert!(c.focus_blur_px == 0.0 || (0.5..=2.5).contains(&c.focus_blur_px));
+        assert!(c.motion_blur_px == 0.0 || (1.0..=8.0).contains(&c.motion_blur_px));
         assert!(vip_review::synth::RANDOM_SIZES.contains(&(t.width, t.height)));
     }
     // The first dive's frames again from its truth, and a dive at another altitude differs.
     let scene = scene_of_truth(&draws[0]).unwrap();
     let (_, _, ids) = read_mask(&dir.path().join("d0").join(Truth::mask_name(5))).unwrap();
     assert!(scene.render(5, true).ids == ids, "the mask again");
+    // The frames again too: the truth's optics (cast, blur) are applied as the dive had them.
+    let cfg = SynthConfig { seconds: 0.4, objects: 1, seed: 5, mask_every: 5, ..SynthConfig::default() }.randomised();
+    assert!(scene.render(3, true).rgb == build_scene(&cfg).unwrap().render(3, true).rgb, "{:?}", c[0]);
+    let blurred: Vec<&Conditions> = c.iter().filter(|c| c.focus_blur_px > 0.0 || c.motion_blur_px > 0.0).collect();
+    assert!(!blurred.is_empty(), "some of these seeds draw a blur: {c:?}");
+    let mut sharp = draws.iter().zip(&c).find(|(_, c)| c.focus_blur_px > 0.0 || c.motion_blur_px > 0.0).unwrap().0.clone();
+    let with_blur = scene_of_truth(&sharp).unwrap().render(2, true).rgb;
+    sharp.conditions = sharp.conditions.map(|c| Conditions { focus_blur_px: 0.0, motion_blur_px: 0.0, ..c });
+    assert!(scene_of_truth(&sharp).unwrap().render(2, true).rgb != with_blur, "the blur is the truth's");
     let mut cfg = SynthConfig { seconds: 0.4, seed: 5, width: 160, height: 128, objects: 0, ..SynthConfig::default() };
     let low = build_scene(&cfg).unwrap().render(0, true).rgb;
-    cfg.conditions = Conditions { altitude_m: Some(1.2), tilt_deg: Some(30.0), exposure: 0.7, randomised: false };
+    cfg.conditions = Conditions { altitude_m: Some(1.2), tilt_deg: Some(30.0), exposure: 0.7, ..Conditions::default() };
     assert!(build_scene(&cfg).unwrap().render(0, true).rgb != low);
+}
+
+/// Optics out of range are refused with the flag named, not rendered black or forever.
+#[test]
+fn optics_out_of_range_are_refused_naming_the_flag() {
+    use vip_review::synth::Conditions;
+    let with = |c: Conditions| {
+        build_scene(&SynthConfig { seconds: 0.2, width: 96, height: 64, objects: 0, conditions: c, ..SynthConfig::default() })
+    };
+    let Err(e) = with(Conditions { cast: [0.0, 1.0, 1.0], ..Conditions::default() }) else { panic!("a cast of 0 is refused") };
+    assert!(e.to_string().contains("--cast"), "{e}");
+    let Err(e) = with(Conditions { focus_blur_px: 60.0, ..Conditions::default() }) else { panic!("a 60 px blur is refused") };
+    assert!(e.to_string().contains("--focus-blur"), "{e}");
+    let ok = with(Conditions { cast: [1.2, 1.0, 0.8], focus_blur_px: 2.0, motion_blur_px: 8.0, ..Conditions::default() });
+    assert!(ok.is_ok(), "{:?}", ok.err());
 }

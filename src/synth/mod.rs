@@ -67,6 +67,18 @@ pub struct Conditions {
     pub tilt_deg: Option<f64>,
     /// Exposure against the automatic one (1 = as metered).
     pub exposure: f32,
+    /// The camera's colour balance: gains on R, G, B (1, 1, 1 = neutral), a cast beyond what
+    /// the water gives (absent in older truth files: neutral).
+    #[serde(default = "neutral_cast")]
+    pub cast: [f32; 3],
+    /// Focus blur: a blur radius in pixels at 640 pixels wide, scaled with the frame's width (0 =
+    /// in focus).
+    #[serde(default)]
+    pub focus_blur_px: f32,
+    /// Motion blur: a smear along the picture's vertical, the way the seabed moves past a camera
+    /// going forward, in pixels at 480 pixels high, scaled with the frame's height (0 = none).
+    #[serde(default)]
+    pub motion_blur_px: f32,
     /// Whether `--randomise` drew the dive's conditions (water, particles, overlay, size, CRF
     /// and the fields above) from its seed.
     pub randomised: bool,
@@ -74,8 +86,20 @@ pub struct Conditions {
 
 impl Default for Conditions {
     fn default() -> Self {
-        Conditions { altitude_m: None, tilt_deg: None, exposure: 1.0, randomised: false }
+        Conditions {
+            altitude_m: None,
+            tilt_deg: None,
+            exposure: 1.0,
+            cast: neutral_cast(),
+            focus_blur_px: 0.0,
+            motion_blur_px: 0.0,
+            randomised: false,
+        }
     }
+}
+
+fn neutral_cast() -> [f32; 3] {
+    [1.0; 3]
 }
 
 /// Frame sizes `--randomise` draws from.
@@ -84,8 +108,9 @@ pub const RANDOM_SIZES: [(u32, u32); 6] = [(480, 360), (640, 480), (720, 576), (
 impl SynthConfig {
     /// This config with its conditions drawn from its seed (domain randomisation): water type,
     /// particles (none, natural, light, heavy), overlay or not, frame size ([`RANDOM_SIZES`]),
-    /// CRF 18–35, nominal altitude 1–4 m, camera tilt 5–35°, exposure 0.6–1.6 × the metered.
-    /// The draw uses a stream of its own, so the route, objects and seabed of a seed are those
+    /// CRF 18–35, nominal altitude 1–4 m, camera tilt 5–35°, exposure 0.6–1.6 × the metered,
+    /// a colour cast (each gain 0.8–1.25, their mean 1), and on half the dives each focus blur
+    /// (0.5–2.5 px) and motion blur (1–8 px). The draw uses a stream of its own, so the route, objects and seabed of a seed are those
     /// of the same seed without it.
     pub fn randomised(mut self) -> Self {
         let mut r = Rng::new(self.seed ^ 0x7a11_d0e5_0c0d_1710);
@@ -96,10 +121,18 @@ impl SynthConfig {
         self.overlay = r.chance(0.5);
         (self.width, self.height) = RANDOM_SIZES[r.below(RANDOM_SIZES.len())];
         self.crf = 18 + r.below(18) as u32;
+        let (altitude_m, tilt_deg, exposure) = (Some(r.range(1.0, 4.0)), Some(r.range(5.0, 35.0)), r.range(0.6, 1.6) as f32);
+        let gains = [r.range(0.8, 1.25), r.range(0.8, 1.25), r.range(0.8, 1.25)];
+        let mean = gains.iter().sum::<f64>() / 3.0;
+        let focus_blur_px = if r.chance(0.5) { r.range(0.5, 2.5) as f32 } else { 0.0 };
+        let motion_blur_px = if r.chance(0.5) { r.range(1.0, 8.0) as f32 } else { 0.0 };
         self.conditions = Conditions {
-            altitude_m: Some(r.range(1.0, 4.0)),
-            tilt_deg: Some(r.range(5.0, 35.0)),
-            exposure: r.range(0.6, 1.6) as f32,
+            altitude_m,
+            tilt_deg,
+            exposure,
+            cast: gains.map(|g| (g / mean) as f32),
+            focus_blur_px,
+            motion_blur_px,
             randomised: true,
         };
         self
@@ -188,6 +221,15 @@ impl SynthConfig {
         if !(0.1..=10.0).contains(&c.exposure) {
             return bad(format!("--exposure {} must be between 0.1 and 10", c.exposure));
         }
+        if !c.cast.iter().all(|g| (0.2..=5.0).contains(g)) {
+            return bad(format!("--cast {:?}: each gain must be between 0.2 and 5", c.cast));
+        }
+        if !(0.0..=50.0).contains(&c.focus_blur_px) || !(0.0..=100.0).contains(&c.motion_blur_px) {
+            return bad(format!(
+                "--focus-blur {} must be between 0 and 50 px, --motion-blur {} between 0 and 100 px",
+                c.focus_blur_px, c.motion_blur_px
+            ));
+        }
         if !(0..=51).contains(&self.crf) {
             return bad(format!("--crf {} must be between 0 and 51", self.crf));
         }
@@ -210,7 +252,8 @@ pub fn build_scene(cfg: &SynthConfig) -> Result<Scene, SynthError> {
     let camera = Camera::new(cfg.width, cfg.height);
     Ok(Scene::new(&mut rng, route, trajectory, cfg.water, camera, cfg.fps, objects, cfg.overlay, cfg.start_unix_s)
         .with_particles(cfg.particles)
-        .with_exposure(cfg.conditions.exposure))
+        .with_exposure(cfg.conditions.exposure)
+        .with_optics(cfg.conditions.cast, cfg.conditions.focus_blur_px, cfg.conditions.motion_blur_px))
 }
 
 /// The scene a synth folder's `truth.json` was rendered from, rebuilt from the settings it

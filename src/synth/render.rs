@@ -117,6 +117,10 @@ pub struct Scene {
     pub overlay: bool,
     pub start_unix_s: f64,
     exposure: f32,
+    /// Colour gains, and the focus and motion blur radii in this frame size's pixels.
+    cast: [f32; 3],
+    focus_radius: usize,
+    motion_radius: usize,
     snow_density: f32,
     noise_sigma: f32,
     seed: u32,
@@ -191,6 +195,16 @@ impl Scene {
         self
     }
 
+    /// The same scene through other optics: colour gains `cast` on R, G, B, a focus blur of
+    /// radius `focus_px` at 640 pixels wide and a vertical motion blur of `motion_px` at 480 high
+    /// (both scaled to the frame). The truth's masks stay the objects' own pixels.
+    pub fn with_optics(mut self, cast: [f32; 3], focus_px: f32, motion_px: f32) -> Self {
+        self.cast = cast;
+        self.focus_radius = (focus_px * self.camera.width as f32 / 640.0).round() as usize;
+        self.motion_radius = (0.5 * motion_px * self.camera.height as f32 / 480.0).round() as usize;
+        self
+    }
+
     #[allow(clippy::too_many_arguments)]
     pub fn new(
         rng: &mut Rng,
@@ -239,6 +253,9 @@ impl Scene {
             overlay,
             start_unix_s,
             exposure,
+            cast: [1.0; 3],
+            focus_radius: 0,
+            motion_radius: 0,
             snow_density: (0.6 + 6.0 * murk) * rng.range(0.6, 1.4) as f32,
             noise_sigma: rng.range(0.008, 0.02) as f32,
             seed: rng.u32(),
@@ -562,7 +579,21 @@ impl Scene {
             }
         }
         self.marine_snow(&mut lin, index, &pose, t);
+        if self.cast != [1.0; 3] {
+            for px in lin.chunks_exact_mut(3) {
+                for c in 0..3 {
+                    px[c] *= self.cast[c];
+                }
+            }
+        }
         blur3(&mut lin, w, h);
+        // Out of focus: two box passes (close to a Gaussian); moving: one vertical smear.
+        for _ in 0..2 * (self.focus_radius > 0) as usize {
+            box_blur_lin(&mut lin, w, h, self.focus_radius, self.focus_radius);
+        }
+        if self.motion_radius > 0 {
+            box_blur_lin(&mut lin, w, h, 0, self.motion_radius);
+        }
         let mut rgb = vec![0u8; w * h * 3];
         let sigma = self.noise_sigma;
         let top = (LUT_SIZE - 1) as f32;
@@ -738,6 +769,47 @@ pub fn boxes_of(ids: &[u16], w: u32, h: u32) -> Vec<VisibleBox> {
     map.into_values().collect()
 }
 
+/// Mean over a (2rx+1)×(2ry+1) window of a packed linear RGB image (the part inside the picture
+/// at its borders), by running sums.
+fn box_blur_lin(img: &mut [f32], w: usize, h: usize, rx: usize, ry: usize) {
+    let pass = |img: &mut [f32], len: usize, count: usize, stride: usize, step: usize, r: usize| {
+        if r == 0 {
+            return;
+        }
+        let mut line = vec![0.0f32; len * 3];
+        for k in 0..count {
+            let at = |i: usize| k * step + i * stride;
+            for i in 0..len {
+                line[i * 3..i * 3 + 3].copy_from_slice(&img[at(i) * 3..at(i) * 3 + 3]);
+            }
+            let mut sum = [0.0f32; 3];
+            for i in 0..r.min(len) {
+                for c in 0..3 {
+                    sum[c] += line[i * 3 + c];
+                }
+            }
+            for i in 0..len {
+                if i + r < len {
+                    for c in 0..3 {
+                        sum[c] += line[(i + r) * 3 + c];
+                    }
+                }
+                if i > r {
+                    for c in 0..3 {
+                        sum[c] -= line[(i - r - 1) * 3 + c];
+                    }
+                }
+                let n = ((i + r).min(len - 1) - i.saturating_sub(r) + 1) as f32;
+                for c in 0..3 {
+                    img[at(i) * 3 + c] = sum[c] / n;
+                }
+            }
+        }
+    };
+    pass(img, w, h, 1, w, rx);
+    pass(img, h, w, w, 1, ry);
+}
+
 /// 3×3 binomial blur of a packed linear RGB image (the optics' slight softness).
 fn blur3(img: &mut [f32], w: usize, h: usize) {
     let mut tmp = vec![0.0f32; img.len()];
@@ -764,6 +836,29 @@ fn blur3(img: &mut [f32], w: usize, h: usize) {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The optics' blurs: a flat picture stays flat, a bright point spreads over the window (its
+    /// light kept), and motion blur smears it along the vertical only.
+    #[test]
+    fn box_blur_spreads_a_point_over_its_window_and_motion_blur_only_vertically() {
+        let (w, h) = (21usize, 17usize);
+        let mut flat = vec![0.4f32; w * h * 3];
+        box_blur_lin(&mut flat, w, h, 3, 2);
+        assert!(flat.iter().all(|&v| (v - 0.4).abs() < 1e-6));
+        let point = |x: usize, y: usize| {
+            let mut img = vec![0.0f32; w * h * 3];
+            img[(y * w + x) * 3 + 1] = 1.0;
+            img
+        };
+        let mut img = point(10, 8);
+        box_blur_lin(&mut img, w, h, 2, 1);
+        let g = |img: &[f32], x: usize, y: usize| img[(y * w + x) * 3 + 1];
+        assert!((g(&img, 8, 7) - 1.0 / 15.0).abs() < 1e-6 && g(&img, 7, 8) == 0.0 && g(&img, 10, 10) == 0.0);
+        assert!((img.iter().sum::<f32>() - 1.0).abs() < 1e-5);
+        let mut img = point(10, 8);
+        box_blur_lin(&mut img, w, h, 0, 3);
+        assert!((g(&img, 10, 5) - 1.0 / 7.0).abs() < 1e-6 && g(&img, 10, 4) == 0.0 && g(&img, 9, 8) == 0.0 && g(&img, 11, 8) == 0.0);
+    }
 
     #[test]
     fn boxes_cover_each_id() {

@@ -435,9 +435,20 @@ pub struct SynthArgs {
     /// Exposure against the automatic one (1 = as metered; below 1 darker).
     #[arg(long, value_name = "F", default_value_t = 1.0)]
     pub exposure: f32,
+    /// The camera's colour balance, gains on red, green and blue (1,1,1 = neutral; 1.2,1,0.8
+    /// a warm cast).
+    #[arg(long, value_name = "R,G,B", value_parser = parse_cast, default_value = "1,1,1")]
+    pub cast: [f32; 3],
+    /// Out of focus: blur radius in pixels at 640 pixels wide (scaled with the size; 0 = sharp).
+    #[arg(long, value_name = "PX", default_value_t = 0.0)]
+    pub focus_blur: f32,
+    /// Motion blur: a vertical smear in pixels at 480 pixels high (scaled with the size).
+    #[arg(long, value_name = "PX", default_value_t = 0.0)]
+    pub motion_blur: f32,
     /// Draw the dive's conditions from its seed instead of the flags above (domain
     /// randomisation): water type, particles, overlay, size (480x360 to 1920x1080), CRF 18–35,
-    /// altitude 1–4 m, tilt 5–35°, exposure 0.6–1.6. truth.json records what was drawn.
+    /// altitude 1–4 m, tilt 5–35°, exposure 0.6–1.6, a colour cast, and on half the dives each
+    /// focus blur and motion blur. truth.json records what was drawn.
     #[arg(long)]
     pub randomise: bool,
     /// Print the object classes and exit.
@@ -466,4 +477,10 @@ pub fn parse_share(s: &str) -> Result<f64, String> {
         Ok(v) if (0.0..=1.0).contains(&v) => Ok(v),
         _ => Err(format!("{s:?} is not a share between 0 and 1")),
     }
+}
+
+/// `--cast R,G,B`: three gains.
+fn parse_cast(s: &str) -> Result<[f32; 3], String> {
+    let v: Vec<f32> = s.split(',').map(|p| p.trim().parse::<f32>().map_err(|e| format!("{p:?}: {e}"))).collect::<Result<_, _>>()?;
+    <[f32; 3]>::try_from(v).map_err(|v| format!("three gains (R,G,B) are needed, not {}", v.len()))
 }

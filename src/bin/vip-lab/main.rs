@@ -786,7 +786,15 @@ fn run_synth(args: SynthArgs, quiet: bool) -> Result<ExitCode> {
         nav_rate_hz: args.nav_rate,
         start_unix_s: parse_iso8601(&args.start_time).map_err(anyhow::Error::msg).context("--start-time")?,
         crf: args.crf,
-        conditions: synth::Conditions { altitude_m: args.altitude, tilt_deg: args.tilt, exposure: args.exposure, randomised: false },
+        conditions: synth::Conditions {
+            altitude_m: args.altitude,
+            tilt_deg: args.tilt,
+            exposure: args.exposure,
+            cast: args.cast,
+            focus_blur_px: args.focus_blur,
+            motion_blur_px: args.motion_blur,
+            randomised: false,
+        },
     };
     let cfg = if args.randomise { cfg.randomised() } else { cfg };
     let progress = Progress::new(Some(cfg.frame_count()), "synth", "frames", quiet);
