@@ -20,7 +20,7 @@ use crate::judge::stop_rule::{StopRule, SHIPPED_STOP_RULE};
 use crate::novelty::infer::{grey_of, Detector, ScoredFrame, ThresholdOrigin, OVERLAY_SAMPLE_FRAMES, UNLIKE_TRAINING_RATIO};
 use crate::novelty::mask::Grey;
 use crate::novelty::particles::{ParticleEstimate, ParticleLevel};
-use crate::novelty::selffit::{fit_to_footage, learn_baseline_and_threshold, learn_baseline_and_threshold_images, FitPlan, MIN_FIT_FRAMES};
+use crate::novelty::selffit::{fit_to_footage_images, learn_baseline_and_threshold_images, FitPlan, MIN_FIT_FRAMES};
 use crate::novelty::{NoveltyError, TrainImage};
 use crate::progress::Progress;
 pub use crate::sink::{Health, HealthWarning, InputSummary, StretchConditions};
@@ -343,15 +343,24 @@ fn review_input_frames(
         let self_fit = cfg.detector == DetectorChoice::SelfFit;
         let info = source.info().clone();
         let plan = self_fit.then(|| FitPlan::for_footage(estimated_analysed(&info, &cfg.ingest.sampling)));
-        // Frames spread over this input (seeking, not a pass): for the overlay and the fit.
+        // Frames spread over this input (seeking, not a pass): for the overlay and the fit. Each
+        // is kept only as the model's input (a sixth of a 640×480 frame, a 41st of a 1920×1080
+        // one) and, for up to SPREAD_GREYS of them, its grey image for the overlay and the
+        // particles: a fit reads up to 400 frames.
         let count = plan.as_ref().map_or(OVERLAY_SAMPLE_FRAMES, |b| b.frames_to_read(info.duration_s.unwrap_or(0.0)));
-        let spread = if info.kind == ingest::SourceKind::Video {
-            ingest::spread_frames(path, count, &cfg.ingest, false).unwrap_or_default()
+        let (w, h) = (det.config().width, det.config().height);
+        let grey_every = count.div_ceil(SPREAD_GREYS).max(1);
+        let keep = |k: usize, f: Frame| (k.is_multiple_of(grey_every).then(|| grey_of(&f)), TrainImage::from_frame(&f, w, h));
+        let kept = if info.kind == ingest::SourceKind::Video {
+            ingest::spread_frames_within_map(path, None, count, &cfg.ingest, false, keep).unwrap_or_default()
         } else {
-            ingest::spread_stills(path, count, &cfg.ingest).unwrap_or_default()
+            ingest::spread_stills_map(path, count, &cfg.ingest, keep).unwrap_or_default()
         };
-        summary.overlay_excluded = det.learn_overlay(&spread);
-        summary.particles = particles_of(&spread, det.exclude.as_ref());
+        let (greys, spread): (Vec<Option<Grey>>, Vec<TrainImage>) = kept.into_iter().unzip();
+        let greys: Vec<Grey> = greys.into_iter().flatten().collect();
+        summary.overlay_excluded = det.learn_overlay_from(&greys);
+        summary.particles = particles_of(&greys, det.exclude.as_ref());
+        drop(greys);
         // Too short to fit on (a handful of stills, a clip of a few seconds): the shipped weights
         // as they are, with this input's own threshold as any percentile-rule model gets, and
         // the review says so.
@@ -363,7 +372,7 @@ fn review_input_frames(
             // (The fit learns the baseline itself, after fitting.)
             // A model whose threshold is the percentile rule's gets this input's own.
             None if det.settings.threshold_rule == ThresholdOrigin::Percentile && !spread.is_empty() => {
-                match learn_baseline_and_threshold(det, &spread) {
+                match learn_baseline_and_threshold_images(det, &spread) {
                     Ok((_, normal)) => summary.normal_error = Some(normal),
                     Err(e) => {
                         summary.error = Some(format!("{}: cannot set the detector's threshold: {e}", path.display()));
@@ -371,10 +380,10 @@ fn review_input_frames(
                     }
                 }
             }
-            None => det.learn_baseline(&spread)?,
+            None => det.learn_baseline_images(&spread)?,
             Some(plan) => {
                 let progress = Progress::new(None, "fit", "steps", cfg.quiet);
-                match fit_to_footage(det, &spread, plan, &progress) {
+                match fit_to_footage_images(det, &spread, plan, &progress) {
                     Ok(fit) => {
                         summary.normal_error = Some(fit.normal_error);
                         summary.fit = Some(fit);
@@ -628,14 +637,17 @@ fn conditions_warnings(
 /// objects are rare in inspection video, specks are not.
 pub const MANY_FLAGGED: f64 = 0.25;
 
-/// The particles of frames spread over an input (at most [`PARTICLE_SAMPLE_FRAMES`] of them,
-/// evenly chosen), overlay pixels left out.
-fn particles_of(frames: &[Frame], exclude: Option<&crate::novelty::mask::Mask>) -> Option<ParticleEstimate> {
-    use rayon::prelude::*;
-    let step = frames.len().div_ceil(PARTICLE_SAMPLE_FRAMES).max(1);
-    let greys: Vec<Grey> = frames.par_iter().step_by(step).map(grey_of).collect();
-    ParticleEstimate::of(&greys, exclude)
+/// The particles of frames spread over an input (at most [`PARTICLE_SAMPLE_FRAMES`] of their
+/// grey images, evenly chosen), overlay pixels left out.
+fn particles_of(greys: &[Grey], exclude: Option<&crate::novelty::mask::Mask>) -> Option<ParticleEstimate> {
+    let step = greys.len().div_ceil(PARTICLE_SAMPLE_FRAMES).max(1);
+    let some: Vec<Grey> = greys.iter().step_by(step).cloned().collect();
+    ParticleEstimate::of(&some, exclude)
 }
+
+/// Grey images of frames spread over an input kept for its overlay and particles (of up to 400
+/// frames a fit reads; each is a third of a frame).
+pub const SPREAD_GREYS: usize = 64;
 
 /// Frames the particle estimate of an input is taken from.
 pub const PARTICLE_SAMPLE_FRAMES: usize = 48;
@@ -656,7 +668,7 @@ fn learn_stretch(det: &mut Detector, path: &Path, (from_s, to_s): (f64, f64), op
     // One decoding thread: a seek wants one frame, which frame threads only delay (each holds
     // frames of its own).
     let opts = &IngestOptions { threads: 1, ..opts.clone() };
-    let kept = ingest::spread_frames_within_map(path, Some((from_s, to_s)), STRETCH_FRAMES, opts, false, |f| {
+    let kept = ingest::spread_frames_within_map(path, Some((from_s, to_s)), STRETCH_FRAMES, opts, false, |_, f| {
         (grey_of(&f), TrainImage::from_frame(&f, w, h))
     })
     .ok()?;

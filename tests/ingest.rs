@@ -349,10 +349,15 @@ fn spread_frames_within_map_sees_the_frames_spread_frames_within_keeps() {
     let path = dir.path().join("video.mp4");
     for exact in [false, true] {
         let kept = ingest::spread_frames_within(&path, Some((1.0, 5.0)), 6, &opts(Sampling::All), exact).unwrap();
-        let seen = ingest::spread_frames_within_map(&path, Some((1.0, 5.0)), 6, &opts(Sampling::All), exact, |f| {
+        let mut places = Vec::new();
+        let seen = ingest::spread_frames_within_map(&path, Some((1.0, 5.0)), 6, &opts(Sampling::All), exact, |k, f| {
+            places.push(k);
             (f.index, f.time_s, f.rgb.iter().map(|&v| v as u64).sum::<u64>())
         })
         .unwrap();
+        // Each frame's place among those kept, from 0 (again from 0 when a keyframe seek found
+        // too few and exact seeking took over).
+        assert_eq!(places[places.len() - seen.len()..], (0..seen.len()).collect::<Vec<_>>()[..], "exact {exact}");
         assert_eq!(seen.len(), 6, "exact {exact}: a frame for each target (the short clip has few keyframes: exact seeking)");
         assert!(seen.iter().all(|s| s.1 >= 1.0 - 0.02 && s.1 < 5.0), "{seen:?}");
         let want: Vec<(u64, f64, u64)> = kept.iter().map(|f| (f.index, f.time_s, f.rgb.iter().map(|&v| v as u64).sum::<u64>())).collect();

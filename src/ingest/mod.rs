@@ -214,12 +214,22 @@ pub fn open(path: &Path, opts: &IngestOptions) -> Result<Box<dyn FrameSource>, I
 
 /// `count` images spread evenly over a still-image source (all of them when there are fewer).
 pub fn spread_stills(path: &Path, count: usize, opts: &IngestOptions) -> Result<Vec<Frame>, IngestError> {
+    spread_stills_map(path, count, opts, |_, f| f)
+}
+
+/// [`spread_stills`] keeping of each frame only `keep(k, frame)` (`k` its place among them).
+pub fn spread_stills_map<T>(
+    path: &Path,
+    count: usize,
+    opts: &IngestOptions,
+    mut keep: impl FnMut(usize, Frame) -> T,
+) -> Result<Vec<T>, IngestError> {
     let n = collect_stills(path)?.len();
     let every = (n / count.max(1)).max(1) as u64;
     let mut src = open(path, &IngestOptions { sampling: Sampling::Every(every), ..opts.clone() })?;
     let mut out = Vec::new();
     while let Some(f) = src.next_frame()? {
-        out.push(f);
+        out.push(keep(out.len(), f));
     }
     Ok(out)
 }

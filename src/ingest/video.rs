@@ -646,26 +646,27 @@ pub fn spread_frames_within(
     opts: &IngestOptions,
     exact: bool,
 ) -> Result<Vec<Frame>, IngestError> {
-    spread_frames_within_map(path, within, count, opts, exact, |f| f)
+    spread_frames_within_map(path, within, count, opts, exact, |_, f| f)
 }
 
-/// [`spread_frames_within`] keeping of each frame only `keep(frame)`, made as soon as the frame
-/// is decoded (in time order): for callers that need less than whole frames (a long video's
-/// stretch learns from 40 of them while the review's own decoding goes on).
+/// [`spread_frames_within`] keeping of each frame only `keep(k, frame)` (`k` its place among
+/// the frames kept, from 0), made as soon as the frame is decoded (in time order): for callers
+/// that need less than whole frames (a long video's stretch learns from 40 of them while the
+/// review's own decoding goes on; a fit reads up to 400, which at 1920×1080 would be 2.5 GB).
 pub fn spread_frames_within_map<T>(
     path: &Path,
     within: Option<(f64, f64)>,
     count: usize,
     opts: &IngestOptions,
     exact: bool,
-    mut keep: impl FnMut(Frame) -> T,
+    mut keep: impl FnMut(usize, Frame) -> T,
 ) -> Result<Vec<T>, IngestError> {
     let mut out = Vec::new();
-    visit_spread(path, within, count, opts, exact, &mut |f| out.push(keep(f)))?;
+    visit_spread(path, within, count, opts, exact, &mut |f| out.push(keep(out.len(), f)))?;
     if !exact && out.len() < count.min(16) {
         // Few keyframes (long GOPs): seek exactly instead.
         out.clear();
-        visit_spread(path, within, count, opts, true, &mut |f| out.push(keep(f)))?;
+        visit_spread(path, within, count, opts, true, &mut |f| out.push(keep(out.len(), f)))?;
     }
     Ok(out)
 }

@@ -227,8 +227,13 @@ impl Detector {
     pub fn learn_baseline(&mut self, frames: &[Frame]) -> Result<(), NoveltyError> {
         let cfg = self.config();
         let images: Vec<TrainImage> = frames.iter().map(|f| TrainImage::from_frame(f, cfg.width, cfg.height)).collect();
+        self.learn_baseline_images(&images)
+    }
+
+    /// [`Detector::learn_baseline`] from frames already at the model's input size.
+    pub fn learn_baseline_images(&mut self, images: &[TrainImage]) -> Result<(), NoveltyError> {
         self.learn_rarity(&images.iter().collect::<Vec<_>>());
-        if !self.settings.baseline || frames.len() < 8 {
+        if !self.settings.baseline || images.len() < 8 {
             return Ok(());
         }
         let refs: Vec<&TrainImage> = images.iter().collect();

@@ -76,6 +76,17 @@ impl FitPlan {
 pub fn fit_to_footage(det: &mut Detector, frames: &[Frame], plan: &FitPlan, progress: &Progress) -> Result<FitReport, NoveltyError> {
     let cfg = det.config().clone();
     let images: Vec<TrainImage> = frames.iter().map(|f| TrainImage::from_frame(f, cfg.width, cfg.height)).collect();
+    fit_to_footage_images(det, &images, plan, progress)
+}
+
+/// [`fit_to_footage`] from the frames already at the model's input size.
+pub fn fit_to_footage_images(
+    det: &mut Detector,
+    images: &[TrainImage],
+    plan: &FitPlan,
+    progress: &Progress,
+) -> Result<FitReport, NoveltyError> {
+    let cfg = det.config().clone();
     if images.len() < MIN_FIT_FRAMES {
         return Err(NoveltyError::Data(format!("{} frames to fit on; at least {MIN_FIT_FRAMES} are needed", images.len())));
     }
@@ -89,7 +100,7 @@ pub fn fit_to_footage(det: &mut Detector, frames: &[Frame], plan: &FitPlan, prog
         ..TrainConfig::default()
     };
     let started = Instant::now();
-    let (tensors, report) = train(&cfg, &images, Some(&det.file), &tc, &det.device, progress)?;
+    let (tensors, report) = train(&cfg, images, Some(&det.file), &tc, &det.device, progress)?;
     det.replace_autoencoder(tensors)?;
     det.learn_rarity(&refs);
     let diffs = det.difference_maps(&refs)?;
