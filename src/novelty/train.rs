@@ -100,6 +100,88 @@ fn trimmed_mean(per_sample: &Tensor, trim: f64) -> candle_core::Result<Tensor> {
     per_sample.index_select(&keep, 0)?.mean_all()
 }
 
+/// One optimiser step on a batch, one image at a time: the images the trimmed loss keeps are
+/// found from the current weights without a graph (the fast path, as validation does), then
+/// each kept image's share of the loss is taken forward and back alone and the gradients are
+/// summed. The same step as the whole batch's trimmed mean at once (up to the order of float
+/// sums), with a quarter of the graph alive at a time: a batch of four at 224×224 held 320 MB
+/// of activations and gradients, most of a review's peak memory. Returns the batch's loss.
+#[allow(clippy::too_many_arguments)]
+fn sample_by_sample_step(
+    model: &Autoencoder,
+    varmap: &VarMap,
+    config: &AeConfig,
+    loss: &mut Loss,
+    opt: &mut AdamW,
+    imgs: &[&TrainImage],
+    trim: f64,
+    device: &Device,
+) -> Result<f64, NoveltyError> {
+    let c = NoveltyError::Candle;
+    let keep: Vec<usize> = if trimmed_count(imgs.len(), trim) < imgs.len() {
+        let tensors: std::collections::HashMap<String, Tensor> =
+            varmap.data().lock().expect("varmap").iter().map(|(k, v)| (k.clone(), v.as_tensor().detach())).collect();
+        let fast = FastAe::new(config, &tensors)?;
+        let xs: Vec<Vec<f32>> = imgs.iter().map(|i| i.to_unit().collect()).collect();
+        let refs: Vec<&[f32]> = xs.iter().map(|v| v.as_slice()).collect();
+        let x = batch_tensor(imgs, device).map_err(c)?;
+        let y = Tensor::from_vec(fast.forward_batch(&refs).concat(), x.shape(), device).map_err(c)?;
+        let per = loss.per_sample(&x, &y).map_err(c)?.to_dtype(DType::F32).map_err(c)?.to_vec1::<f32>().map_err(c)?;
+        kept_indices(&per, trim)
+    } else {
+        (0..imgs.len()).collect()
+    };
+    let share = 1.0 / keep.len() as f64;
+    let vars = varmap.all_vars();
+    let mut total: Option<candle_core::backprop::GradStore> = None;
+    let mut sum = 0.0;
+    for &i in &keep {
+        let x = batch_tensor(&imgs[i..=i], device).map_err(c)?;
+        let y = model.forward(&x).map_err(c)?;
+        let l = loss.per_sample(&x, &y).map_err(c)?.mean_all().map_err(c)?.affine(share, 0.0).map_err(c)?;
+        sum += l.to_dtype(DType::F64).map_err(c)?.to_scalar::<f64>().map_err(c)?;
+        let grads = l.backward().map_err(c)?;
+        match total.as_mut() {
+            None => total = Some(grads),
+            Some(t) => {
+                for v in &vars {
+                    if let Some(g) = grads.get(v.as_tensor()) {
+                        let acc = match t.get(v.as_tensor()) {
+                            Some(prev) => (prev + g).map_err(c)?,
+                            None => g.clone(),
+                        };
+                        t.insert(v.as_tensor(), acc);
+                    }
+                }
+            }
+        }
+    }
+    if let Some(t) = total {
+        opt.step(&t).map_err(c)?;
+    }
+    Ok(sum)
+}
+
+/// How many of `n` samples the trimmed loss keeps.
+fn trimmed_count(n: usize, trim: f64) -> usize {
+    let drop = ((n as f64) * trim).floor() as usize;
+    if drop == 0 || drop >= n {
+        n
+    } else {
+        n - drop
+    }
+}
+
+/// The samples [`trimmed_mean`] keeps, in their order: all but the worst `trim` of them.
+fn kept_indices(per_sample: &[f32], trim: f64) -> Vec<usize> {
+    let n = per_sample.len();
+    let mut idx: Vec<usize> = (0..n).collect();
+    idx.sort_by(|&a, &b| per_sample[a].total_cmp(&per_sample[b]));
+    idx.truncate(trimmed_count(n, trim));
+    idx.sort_unstable();
+    idx
+}
+
 /// Trains `config` on `images` (all of the model's input size), starting from `init` when
 /// given. Returns the best weights (lowest validation loss) and a report.
 pub fn train(
@@ -173,11 +255,7 @@ pub fn train(
         let mut count = 0;
         for chunk in train_idx.chunks(tc.batch) {
             let imgs: Vec<&TrainImage> = chunk.iter().map(|&i| &images[i]).collect();
-            let x = batch_tensor(&imgs, device).map_err(c)?;
-            let y = model.forward(&x).map_err(c)?;
-            let l = trimmed_mean(&loss.per_sample(&x, &y).map_err(c)?, tc.trim).map_err(c)?;
-            opt.backward_step(&l).map_err(c)?;
-            sum += l.to_dtype(DType::F64).map_err(c)?.to_scalar::<f64>().map_err(c)?;
+            sum += sample_by_sample_step(&model, &varmap, config, &mut loss, &mut opt, &imgs, tc.trim, device)?;
             count += 1;
             report.steps += 1;
             progress.inc(1);
@@ -255,4 +333,47 @@ fn validate(
         n += chunk.len();
     }
     Ok(sum / n.max(1) as f64)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Training image by image takes the same step as the whole batch's trimmed mean at once
+    /// (up to float rounding), leaving out the same worst image; it only holds less at a time.
+    #[test]
+    fn a_step_image_by_image_is_the_batch_s_trimmed_step() {
+        let config = AeConfig { width: 32, height: 32, normalise: true, ..AeConfig::cae_model1() };
+        let device = Device::Cpu;
+        let images: Vec<TrainImage> = (0..4u32)
+            .map(|k| {
+                let planar =
+                    (0..3 * 32 * 32u32).map(|i| (((i * (7 + k)) % 97) as u8).wrapping_add(if k == 3 { 120 } else { 40 })).collect();
+                TrainImage { width: 32, height: 32, planar }
+            })
+            .collect();
+        let refs: Vec<&TrainImage> = images.iter().collect();
+        let start = |seed: u64| {
+            let varmap = VarMap::new();
+            let vb = VarBuilder::from_varmap(&varmap, DType::F32, &device);
+            let model = Autoencoder::new(config.clone(), vb).unwrap();
+            crate::rng::seed_vars(&varmap, seed).unwrap();
+            let params = ParamsAdamW { lr: 1e-3, beta1: 0.9, beta2: 0.999, eps: 1e-7, weight_decay: 0.0 };
+            let opt = AdamW::new(varmap.all_vars(), params).unwrap();
+            (varmap, model, opt)
+        };
+        let mut loss = Loss::new(LossKind::SsimMse, &device).unwrap();
+        let (vm_a, model_a, mut opt_a) = start(3);
+        let x = batch_tensor(&refs, &device).unwrap();
+        let l = trimmed_mean(&loss.per_sample(&x, &model_a.forward(&x).unwrap()).unwrap(), 0.25).unwrap();
+        opt_a.backward_step(&l).unwrap();
+        let (vm_b, model_b, mut opt_b) = start(3);
+        let lb = sample_by_sample_step(&model_b, &vm_b, &config, &mut loss, &mut opt_b, &refs, 0.25, &device).unwrap();
+        assert!((lb - l.to_scalar::<f32>().unwrap() as f64).abs() < 1e-5, "{lb} against {l}");
+        let (a, b) = (vm_a.data().lock().unwrap(), vm_b.data().lock().unwrap());
+        for (name, va) in a.iter() {
+            let d = (va.as_tensor() - b[name].as_tensor()).unwrap().abs().unwrap().max_all().unwrap().to_scalar::<f32>().unwrap();
+            assert!(d < 1e-5, "{name}: {d}");
+        }
+    }
 }
