@@ -112,10 +112,24 @@ pub fn specks_in(grey: &Grey, exclude: Option<&Mask>) -> f32 {
             counts[cell((x0 + x1) / 2, (y0 + y1) / 2)] += 1;
         }
     }
+    // Pixels of each cell outside the overlay (row by row: a cell's columns are runs).
     let mut open = vec![0usize; GRID * GRID];
-    for i in 0..w * h {
-        if !is_excluded(i) {
-            open[cell(i % w, i / w)] += 1;
+    let col_of: Vec<usize> = (0..w).map(|x| x * GRID / w).collect();
+    let mut widths = [0usize; GRID];
+    col_of.iter().for_each(|&k| widths[k] += 1);
+    for y in 0..h {
+        let row = (y * GRID / h) * GRID;
+        match &excluded {
+            None => {
+                for c in 0..GRID {
+                    open[row + c] += widths[c];
+                }
+            }
+            Some(m) => {
+                for (x, &k) in col_of.iter().enumerate() {
+                    open[row + k] += !m.data[y * w + x] as usize;
+                }
+            }
         }
     }
     let per_cell = (w * h) / (GRID * GRID);
@@ -150,6 +164,9 @@ fn median(v: &mut [f32]) -> f32 {
 /// [`WORK_WIDTH`] without going below it by more than half (block means).
 fn reduced(grey: &Grey) -> Map {
     let k = ((grey.width as f32 / WORK_WIDTH as f32).round() as usize).max(1);
+    if k == 1 {
+        return Map { width: grey.width, height: grey.height, data: grey.data.iter().map(|&v| v as f32).collect() };
+    }
     let (w, h) = ((grey.width / k).max(1), (grey.height / k).max(1));
     let mut m = Map::new(w, h);
     let norm = 1.0 / (k * k) as f32;
