@@ -30,6 +30,16 @@ use crate::track::{Track, Tracker, TrackerParams};
 /// Frames scored together.
 const BATCH: usize = 16;
 
+/// Decoded frames the decoder may be ahead of the detector: as many as fill [`QUEUE_BYTES`],
+/// between 4 and 32 (32 at 640×480; at 1920×1080, 32 frames were 200 MB of a review's peak).
+fn queue_len(width: u32, height: u32) -> usize {
+    let frame = (3 * width as usize * height as usize).max(1);
+    (QUEUE_BYTES / frame).clamp(4, 32)
+}
+
+/// Bytes of decoded frames the queue holds at most (beyond its 4-frame floor).
+const QUEUE_BYTES: usize = 32 * 3 * 640 * 480;
+
 /// What to review and how.
 #[derive(Clone, Debug)]
 pub struct ReviewConfig {
@@ -405,9 +415,10 @@ fn review_input_frames(
     sink.begin(path, &info)?;
     let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
     let progress = Progress::new(info.frames_expected, &name, "frames", cfg.quiet);
+    let queue = queue_len(info.out_width, info.out_height);
     summary.info = Some(info);
 
-    let (tx, rx) = mpsc::sync_channel::<Msg>(32);
+    let (tx, rx) = mpsc::sync_channel::<Msg>(queue);
     let decoder = std::thread::spawn(move || {
         let error = loop {
             match source.next_frame() {
@@ -801,6 +812,17 @@ mod tests {
             ]
         );
         assert!(h.warnings[0].to_string().starts_with("from 00:10:00 to 00:20:00: footage unlike"), "{}", h.warnings[0]);
+    }
+
+    /// The decoder's queue holds about the same bytes whatever the frame size.
+    #[test]
+    fn the_decoders_queue_is_bounded_in_bytes() {
+        assert_eq!(queue_len(640, 480), 32);
+        assert_eq!(queue_len(320, 240), 32);
+        assert_eq!(queue_len(1280, 720), 10);
+        assert_eq!(queue_len(1920, 1080), 4);
+        assert_eq!(queue_len(8192, 8192), 4);
+        assert_eq!(queue_len(0, 0), 32);
     }
 
     /// Stretches: the nearest whole number of `stretch_s` (one below one and a half of it),
