@@ -23,6 +23,7 @@ use crate::novelty::particles::{ParticleEstimate, ParticleLevel};
 use crate::novelty::selffit::{fit_to_footage_images, learn_baseline_and_threshold_images, FitPlan, MIN_FIT_FRAMES};
 use crate::novelty::{NoveltyError, TrainImage};
 use crate::progress::Progress;
+use crate::sink::error_ratio;
 pub use crate::sink::{Health, HealthWarning, InputSummary, StretchConditions};
 use crate::sink::{NoSink, Sink, SinkError};
 use crate::track::{Track, Tracker, TrackerParams};
@@ -369,7 +370,7 @@ fn review_input_frames(
         let (greys, spread): (Vec<Option<Grey>>, Vec<TrainImage>) = kept.into_iter().unzip();
         let greys: Vec<Grey> = greys.into_iter().flatten().collect();
         summary.overlay_excluded = det.learn_overlay_from(&greys);
-        summary.particles = particles_of(&greys, det.exclude.as_ref());
+        summary.particles = ParticleEstimate::of(&greys, det.exclude.as_ref());
         drop(greys);
         // Too short to fit on (a handful of stills, a clip of a few seconds): the shipped weights
         // as they are, with this input's own threshold as any percentile-rule model gets, and
@@ -595,7 +596,7 @@ fn review_input_frames(
 /// was flagged at all (over at least [`NOTHING_FLAGGED_MIN`] analysed frames: a short clip may
 /// hold nothing). A stretch's warnings are given as [`HealthWarning::InStretch`].
 pub fn health_of(summary: &InputSummary, reference: Option<f32>) -> Health {
-    let ratio = summary.normal_error.zip(reference).filter(|&(_, r)| r > 0.0).map(|(n, r)| n / r);
+    let ratio = error_ratio(summary.normal_error, reference);
     let flagged_share = summary.frames_anomalous as f64 / summary.frames_analysed.max(1) as f64;
     let mut warnings = Vec::new();
     if summary.stretches.is_empty() {
@@ -633,8 +634,8 @@ fn conditions_warnings(
     flagged_share: f64,
 ) -> Vec<HealthWarning> {
     let mut warnings = Vec::new();
-    if let (Some(n), Some(r)) = (normal_error, reference.filter(|&r| r > 0.0)) {
-        if n / r > UNLIKE_TRAINING_RATIO {
+    if let (Some(n), Some(r), Some(k)) = (normal_error, reference, error_ratio(normal_error, reference)) {
+        if k > UNLIKE_TRAINING_RATIO {
             warnings.push(HealthWarning::UnlikeTraining { normal_error: n, reference: r });
         }
     }
@@ -648,20 +649,9 @@ fn conditions_warnings(
 /// objects are rare in inspection video, specks are not.
 pub const MANY_FLAGGED: f64 = 0.25;
 
-/// The particles of frames spread over an input (at most [`PARTICLE_SAMPLE_FRAMES`] of their
-/// grey images, evenly chosen), overlay pixels left out.
-fn particles_of(greys: &[Grey], exclude: Option<&crate::novelty::mask::Mask>) -> Option<ParticleEstimate> {
-    let step = greys.len().div_ceil(PARTICLE_SAMPLE_FRAMES).max(1);
-    let some: Vec<Grey> = greys.iter().step_by(step).cloned().collect();
-    ParticleEstimate::of(&some, exclude)
-}
-
 /// Grey images of frames spread over an input kept for its overlay and particles (of up to 400
 /// frames a fit reads; each is a third of a frame).
 pub const SPREAD_GREYS: usize = 64;
-
-/// Frames the particle estimate of an input is taken from.
-pub const PARTICLE_SAMPLE_FRAMES: usize = 48;
 
 /// Analysed frames below which "nothing flagged" is no warning.
 pub const NOTHING_FLAGGED_MIN: u64 = 20;

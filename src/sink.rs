@@ -219,13 +219,6 @@ pub struct StretchConditions {
     pub seconds: f64,
 }
 
-impl StretchConditions {
-    /// The stretch as `from–to` in hours, minutes and seconds.
-    pub fn span(&self) -> String {
-        format!("{}–{}", crate::timefmt::format_hms(self.from_s, 0), crate::timefmt::format_hms(self.to_s, 0))
-    }
-}
-
 /// How far the detector can be trusted on an input: figures and what the review warns of.
 #[derive(Clone, Debug, Serialize)]
 pub struct Health {
@@ -246,6 +239,12 @@ pub struct Health {
     /// What the review warns of: for the whole input, and for each stretch of a long video its
     /// own ([`HealthWarning::InStretch`]).
     pub warnings: Vec<HealthWarning>,
+}
+
+/// A usual error's ratio to the model's reference (none without either, or with a reference
+/// that is not positive).
+pub fn error_ratio(normal_error: Option<f32>, reference: Option<f32>) -> Option<f32> {
+    normal_error.zip(reference).filter(|&(_, r)| r > 0.0).map(|(n, r)| n / r)
 }
 
 /// What the review warns a biologist of.

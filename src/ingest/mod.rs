@@ -212,12 +212,8 @@ pub fn open(path: &Path, opts: &IngestOptions) -> Result<Box<dyn FrameSource>, I
     Ok(Box::new(VideoSource::open(path, opts)?))
 }
 
-/// `count` images spread evenly over a still-image source (all of them when there are fewer).
-pub fn spread_stills(path: &Path, count: usize, opts: &IngestOptions) -> Result<Vec<Frame>, IngestError> {
-    spread_stills_map(path, count, opts, |_, f| f)
-}
-
-/// [`spread_stills`] keeping of each frame only `keep(k, frame)` (`k` its place among them).
+/// `count` images spread evenly over a still-image source (all of them when there are fewer),
+/// keeping of each only `keep(k, frame)` (`k` its place among them).
 pub fn spread_stills_map<T>(
     path: &Path,
     count: usize,

@@ -23,6 +23,8 @@ pub const SPECK_CONTRAST: f32 = 12.0;
 pub const SPECK_MAX_AREA: usize = 36;
 /// Largest side of a speck's box, pixels (at the working size).
 pub const SPECK_MAX_SIDE: usize = 9;
+/// Frames an estimate counts the specks of, at most.
+pub const SAMPLE_FRAMES: usize = 48;
 /// Cells a side of the grid specks are counted in.
 pub const GRID: usize = 6;
 
@@ -58,11 +60,13 @@ pub struct ParticleEstimate {
 }
 
 impl ParticleEstimate {
-    /// The estimate from frames' grey images (any sizes), overlay pixels (`exclude`, at any
-    /// size: it is scaled to each frame) left out; `None` without frames.
+    /// The estimate from frames' grey images (any sizes; at most [`SAMPLE_FRAMES`] of them,
+    /// evenly chosen, are counted), overlay pixels (`exclude`, at any size: it is scaled to each
+    /// frame) left out; `None` without frames.
     pub fn of(greys: &[Grey], exclude: Option<&Mask>) -> Option<Self> {
         use rayon::prelude::*;
-        let mut counts: Vec<f32> = greys.par_iter().map(|g| specks_in(g, exclude)).collect();
+        let step = greys.len().div_ceil(SAMPLE_FRAMES).max(1);
+        let mut counts: Vec<f32> = greys.par_iter().step_by(step).map(|g| specks_in(g, exclude)).collect();
         if counts.is_empty() {
             return None;
         }

@@ -88,15 +88,13 @@ pub fn batch_tensor(images: &[&TrainImage], device: &Device) -> candle_core::Res
 
 fn trimmed_mean(per_sample: &Tensor, trim: f64) -> candle_core::Result<Tensor> {
     let n = per_sample.dim(0)?;
-    let drop = ((n as f64) * trim).floor() as usize;
-    if drop == 0 || drop >= n {
+    if trimmed_count(n, trim) == n {
         return per_sample.mean_all();
     }
     let values = per_sample.to_dtype(DType::F32)?.to_vec1::<f32>()?;
-    let mut idx: Vec<u32> = (0..n as u32).collect();
-    idx.sort_by(|&a, &b| values[a as usize].total_cmp(&values[b as usize]));
-    idx.truncate(n - drop);
-    let keep = Tensor::from_vec(idx, n - drop, per_sample.device())?;
+    let idx: Vec<u32> = best_first(&values, trim).into_iter().map(|i| i as u32).collect();
+    let len = idx.len();
+    let keep = Tensor::from_vec(idx, len, per_sample.device())?;
     per_sample.index_select(&keep, 0)?.mean_all()
 }
 
@@ -172,12 +170,17 @@ fn trimmed_count(n: usize, trim: f64) -> usize {
     }
 }
 
-/// The samples [`trimmed_mean`] keeps, in their order: all but the worst `trim` of them.
-fn kept_indices(per_sample: &[f32], trim: f64) -> Vec<usize> {
-    let n = per_sample.len();
-    let mut idx: Vec<usize> = (0..n).collect();
+/// The samples [`trimmed_mean`] keeps, best first: all but the worst `trim` of them.
+fn best_first(per_sample: &[f32], trim: f64) -> Vec<usize> {
+    let mut idx: Vec<usize> = (0..per_sample.len()).collect();
     idx.sort_by(|&a, &b| per_sample[a].total_cmp(&per_sample[b]));
-    idx.truncate(trimmed_count(n, trim));
+    idx.truncate(trimmed_count(per_sample.len(), trim));
+    idx
+}
+
+/// The same samples in their own order.
+fn kept_indices(per_sample: &[f32], trim: f64) -> Vec<usize> {
+    let mut idx = best_first(per_sample, trim);
     idx.sort_unstable();
     idx
 }

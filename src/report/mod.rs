@@ -16,7 +16,7 @@ use crate::ingest::{self, Frame, IngestOptions, SourceInfo};
 use crate::judge::knowledge::Decision;
 use crate::nav::{Fix, NavLog};
 use crate::novelty::infer::ScoredFrame;
-use crate::sink::{Health, InputSummary, Sink, SinkError};
+use crate::sink::{error_ratio, Health, InputSummary, Sink, SinkError};
 use crate::store::{
     object_folder, ConditionsRow, CropRow, DetectionRow, FrameRow, NavRow, ObjectRow, ReportStore, StepRow, StoreError, VideoRow,
 };
@@ -398,7 +398,6 @@ impl Sink for ReportSink {
 /// The health figures of an input as the report keeps them: one row for the whole input, or
 /// one per stretch of a long video.
 fn conditions_rows(summary: &InputSummary, h: &Health) -> Vec<ConditionsRow> {
-    let ratio = |n: f32| h.reference_normal_error.filter(|&r| r > 0.0).map(|r| n / r);
     if summary.stretches.is_empty() {
         return vec![ConditionsRow {
             from_s: summary.first_time_s.unwrap_or(0.0),
@@ -421,7 +420,7 @@ fn conditions_rows(summary: &InputSummary, h: &Health) -> Vec<ConditionsRow> {
             from_s: c.from_s,
             to_s: c.to_s,
             normal_error: Some(c.normal_error),
-            error_ratio: ratio(c.normal_error),
+            error_ratio: error_ratio(Some(c.normal_error), h.reference_normal_error),
             threshold: Some(c.threshold),
             analysed: c.analysed,
             flagged: c.flagged,
