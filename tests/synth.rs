@@ -244,6 +244,9 @@ fn randomised_dives_record_their_conditions_and_render_again_from_the_truth() {
         assert!(c.focus_blur_px == 0.0 || (0.5..=2.5).contains(&c.focus_blur_px));
         assert!(c.motion_blur_px == 0.0 || (1.0..=8.0).contains(&c.motion_blur_px));
         assert!(vip_review::synth::RANDOM_SIZES.contains(&(t.width, t.height)));
+        assert!(c.haze == 1.0 || (1.5..=4.0).contains(&c.haze));
+        assert!(c.hotspot == 0.0 || (0.3..=1.5).contains(&c.hotspot));
+        assert!(c.defocus_near_m == 0.0 || (0.3..=0.8).contains(&c.defocus_near_m));
     }
     // The first dive's frames again from its truth, and a dive at another altitude differs.
     let scene = scene_of_truth(&draws[0]).unwrap();
@@ -262,6 +265,67 @@ fn randomised_dives_record_their_conditions_and_render_again_from_the_truth() {
     let low = build_scene(&cfg).unwrap().render(0, true).rgb;
     cfg.conditions = Conditions { altitude_m: Some(1.2), tilt_deg: Some(30.0), exposure: 0.7, ..Conditions::default() };
     assert!(build_scene(&cfg).unwrap().render(0, true).rgb != low);
+}
+
+/// Each pipe look and clutter level renders a ground of its own, lighting changes the frame, and
+/// the defaults leave a seed's frame exactly as it was before these conditions existed (older
+/// truth files render again unchanged).
+#[test]
+fn pipe_looks_clutter_and_lighting_each_change_the_frame_and_the_defaults_change_nothing() {
+    use vip_review::synth::render::{Clutter, PipeLook};
+    use vip_review::synth::Conditions;
+    let frame = |c: Conditions| {
+        let cfg = SynthConfig { seconds: 0.4, seed: 5, width: 160, height: 128, objects: 0, conditions: c, ..SynthConfig::default() };
+        build_scene(&cfg).unwrap().render(0, true).rgb
+    };
+    let base = frame(Conditions::default());
+    let drawn = Conditions {
+        pipe: PipeLook::Drawn,
+        clutter: Clutter::Drawn,
+        haze: 1.0,
+        hotspot: 0.0,
+        defocus_near_m: 0.0,
+        ..Conditions::default()
+    };
+    assert!(frame(drawn) == base, "the defaults are the renderer's own look");
+    let looks = [PipeLook::Bare, PipeLook::Coated, PipeLook::Fouled, PipeLook::Buried]
+        .map(|pipe| frame(Conditions { pipe, ..Conditions::default() }));
+    for (i, a) in looks.iter().enumerate() {
+        assert!(*a != base, "look {i} changes the pipe");
+        for b in &looks[i + 1..] {
+            assert!(a != b, "each look its own");
+        }
+    }
+    let none = frame(Conditions { clutter: Clutter::None, ..Conditions::default() });
+    let dense = frame(Conditions { clutter: Clutter::Dense, ..Conditions::default() });
+    assert!(none != base && dense != base && none != dense);
+    let mean = |f: &[u8]| f.iter().map(|&v| v as f64).sum::<f64>() / f.len() as f64;
+    let hazy = frame(Conditions { haze: 4.0, ..Conditions::default() });
+    assert!(mean(&hazy) > mean(&base) + 2.0, "haze adds veiling light: {} vs {}", mean(&hazy), mean(&base));
+    assert!(frame(Conditions { hotspot: 1.0, ..Conditions::default() }) != base);
+    let snow = |d: f32| {
+        let cfg = SynthConfig {
+            seconds: 0.4,
+            seed: 5,
+            width: 160,
+            height: 128,
+            objects: 0,
+            particles: vip_review::synth::render::Particles::Heavy,
+            conditions: Conditions { defocus_near_m: d, ..Conditions::default() },
+            ..SynthConfig::default()
+        };
+        build_scene(&cfg).unwrap().render(0, true).rgb
+    };
+    assert!(snow(0.8) != snow(0.0), "near particles drawn out of focus");
+    let Err(e) = build_scene(&SynthConfig {
+        seconds: 0.2,
+        objects: 0,
+        conditions: Conditions { haze: 30.0, ..Conditions::default() },
+        ..SynthConfig::default()
+    }) else {
+        panic!("a haze of 30 is refused")
+    };
+    assert!(e.to_string().contains("--haze"), "{e}");
 }
 
 /// Optics out of range are refused with the flag named, not rendered black or forever.

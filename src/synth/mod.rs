@@ -79,6 +79,23 @@ pub struct Conditions {
     /// going forward, in pixels at 480 pixels high, scaled with the frame's height (0 = none).
     #[serde(default)]
     pub motion_blur_px: f32,
+    /// The pipeline's look (absent in older truth files: as drawn).
+    #[serde(default)]
+    pub pipe: render::PipeLook,
+    /// Boulders, rocks and shells on the seabed (absent: as drawn).
+    #[serde(default)]
+    pub clutter: render::Clutter,
+    /// Backscatter (veiling light) as a multiple of the water type's own (absent: 1).
+    #[serde(default = "one")]
+    pub haze: f32,
+    /// Strength of a lamp hotspot off the picture's centre, relative to the beam's peak (0 =
+    /// none); the beam falls off faster towards the edges with it.
+    #[serde(default)]
+    pub hotspot: f32,
+    /// Particles nearer the camera than this many metres are out of focus: faint discs (0 =
+    /// none).
+    #[serde(default)]
+    pub defocus_near_m: f32,
     /// Whether `--randomise` drew the dive's conditions (water, particles, overlay, size, CRF
     /// and the fields above) from its seed.
     pub randomised: bool,
@@ -93,6 +110,11 @@ impl Default for Conditions {
             cast: neutral_cast(),
             focus_blur_px: 0.0,
             motion_blur_px: 0.0,
+            pipe: render::PipeLook::Drawn,
+            clutter: render::Clutter::Drawn,
+            haze: 1.0,
+            hotspot: 0.0,
+            defocus_near_m: 0.0,
             randomised: false,
         }
     }
@@ -102,6 +124,10 @@ fn neutral_cast() -> [f32; 3] {
     [1.0; 3]
 }
 
+fn one() -> f32 {
+    1.0
+}
+
 /// Frame sizes `--randomise` draws from.
 pub const RANDOM_SIZES: [(u32, u32); 6] = [(480, 360), (640, 480), (720, 576), (960, 540), (1280, 720), (1920, 1080)];
 
@@ -109,9 +135,13 @@ impl SynthConfig {
     /// This config with its conditions drawn from its seed (domain randomisation): water type,
     /// particles (none, natural, light, heavy), overlay or not, frame size ([`RANDOM_SIZES`]),
     /// CRF 18–35, nominal altitude 1–4 m, camera tilt 5–35°, exposure 0.6–1.6 × the metered,
-    /// a colour cast (each gain 0.8–1.25, their mean 1), and on half the dives each focus blur
-    /// (0.5–2.5 px) and motion blur (1–8 px). The draw uses a stream of its own, so the route, objects and seabed of a seed are those
-    /// of the same seed without it.
+    /// a colour cast (each gain 0.8–1.25, their mean 1), on half the dives each focus blur
+    /// (0.5–2.5 px) and motion blur (1–8 px), a pipe look and seabed clutter (each of
+    /// [`render::PipeLook`] and [`render::Clutter`] alike likely), and on half the dives each
+    /// haze (1.5–4 × the water's backscatter), a lamp hotspot (0.3–1.5) and out-of-focus
+    /// particles nearer than 0.3–0.8 m. The draw uses a stream of its own, so the route, objects
+    /// and seabed of a seed are those of the same seed without it; each new condition is drawn
+    /// after the older ones, so a seed's older conditions do not move.
     pub fn randomised(mut self) -> Self {
         let mut r = Rng::new(self.seed ^ 0x7a11_d0e5_0c0d_1710);
         let names = water::WaterType::names();
@@ -126,6 +156,12 @@ impl SynthConfig {
         let mean = gains.iter().sum::<f64>() / 3.0;
         let focus_blur_px = if r.chance(0.5) { r.range(0.5, 2.5) as f32 } else { 0.0 };
         let motion_blur_px = if r.chance(0.5) { r.range(1.0, 8.0) as f32 } else { 0.0 };
+        use render::{Clutter, PipeLook};
+        let pipe = [PipeLook::Drawn, PipeLook::Bare, PipeLook::Coated, PipeLook::Fouled, PipeLook::Buried][r.below(5)];
+        let clutter = [Clutter::Drawn, Clutter::None, Clutter::Dense][r.below(3)];
+        let haze = if r.chance(0.5) { r.range(1.5, 4.0) as f32 } else { 1.0 };
+        let hotspot = if r.chance(0.5) { r.range(0.3, 1.5) as f32 } else { 0.0 };
+        let defocus_near_m = if r.chance(0.5) { r.range(0.3, 0.8) as f32 } else { 0.0 };
         self.conditions = Conditions {
             altitude_m,
             tilt_deg,
@@ -133,6 +169,11 @@ impl SynthConfig {
             cast: gains.map(|g| (g / mean) as f32),
             focus_blur_px,
             motion_blur_px,
+            pipe,
+            clutter,
+            haze,
+            hotspot,
+            defocus_near_m,
             randomised: true,
         };
         self
@@ -230,6 +271,12 @@ impl SynthConfig {
                 c.focus_blur_px, c.motion_blur_px
             ));
         }
+        if !(0.0..=20.0).contains(&c.haze) || !(0.0..=10.0).contains(&c.hotspot) || !(0.0..=5.0).contains(&c.defocus_near_m) {
+            return bad(format!(
+                "--haze {} must be between 0 and 20, --hotspot {} between 0 and 10, --defocus-near {} between 0 and 5 m",
+                c.haze, c.hotspot, c.defocus_near_m
+            ));
+        }
         if !(0..=51).contains(&self.crf) {
             return bad(format!("--crf {} must be between 0 and 51", self.crf));
         }
@@ -253,7 +300,9 @@ pub fn build_scene(cfg: &SynthConfig) -> Result<Scene, SynthError> {
     Ok(Scene::new(&mut rng, route, trajectory, cfg.water, camera, cfg.fps, objects, cfg.overlay, cfg.start_unix_s)
         .with_particles(cfg.particles)
         .with_exposure(cfg.conditions.exposure)
-        .with_optics(cfg.conditions.cast, cfg.conditions.focus_blur_px, cfg.conditions.motion_blur_px))
+        .with_optics(cfg.conditions.cast, cfg.conditions.focus_blur_px, cfg.conditions.motion_blur_px)
+        .with_ground(cfg.conditions.pipe, cfg.conditions.clutter)
+        .with_lighting(cfg.conditions.haze, cfg.conditions.hotspot, cfg.conditions.defocus_near_m))
 }
 
 /// The scene a synth folder's `truth.json` was rendered from, rebuilt from the settings it

@@ -26,9 +26,15 @@ pub struct Look {
     pipe_colour: [f32; 3],
     growth_colour: [f32; 3],
     growth_level: f32,
+    /// Growth above which hydroids and small anemones show as pale dots.
+    hydroid_level: f32,
+    /// A concrete weight coat: rougher, blotchier texture.
+    coated: bool,
     pub joint_spacing: f32,
     joint_offset: f32,
     burial: f32,
+    /// Sand over the pipe that is always there (in pipe radii; 0 = none), for half-buried pipe.
+    burial_floor: f32,
     /// The side of the pipe (sign of n) its shadow falls on, opposite the lamps.
     shadow_side: f32,
     seed: u32,
@@ -53,9 +59,12 @@ impl Look {
             pipe_colour: v(rng, [0.40, 0.40, 0.38], 0.08),
             growth_colour: v(rng, [0.30, 0.22, 0.14], 0.2),
             growth_level: rng.range(0.35, 0.75) as f32,
+            hydroid_level: 0.86,
+            coated: false,
             joint_spacing: 12.2,
             joint_offset: rng.range(0.0, 12.2) as f32,
             burial: rng.range(0.0, 0.9) as f32,
+            burial_floor: 0.0,
             shadow_side: -rng.sign() as f32,
             seed: rng.u32(),
         }
@@ -103,6 +112,36 @@ impl Particles {
     }
 }
 
+/// How the pipeline looks (`synth --pipe`).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "lowercase")]
+pub enum PipeLook {
+    /// As the seed draws it: some growth, some burial (the renderer's own).
+    #[default]
+    Drawn,
+    /// Clean steel grey: no growth, nowhere buried.
+    Bare,
+    /// Concrete weight coat: pale, rough, a little growth.
+    Coated,
+    /// Heavily fouled: covered in growth, hydroids and anemones all over.
+    Fouled,
+    /// Half-buried: sand over the pipe all along, only its crown showing in places.
+    Buried,
+}
+
+/// Boulders, rocks, pebbles and shells on the seabed: normal clutter (`synth --clutter`).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "lowercase")]
+pub enum Clutter {
+    /// As many as the seed draws (the renderer's own).
+    #[default]
+    Drawn,
+    /// Bare sand.
+    None,
+    /// A boulder field with a shell bed: many large rocks, pebbles and shells everywhere.
+    Dense,
+}
+
 /// Everything a frame needs.
 #[derive(Debug)]
 pub struct Scene {
@@ -122,6 +161,11 @@ pub struct Scene {
     focus_radius: usize,
     motion_radius: usize,
     snow_density: f32,
+    /// Particles nearer the camera than this (m) are drawn out of focus, as large faint discs
+    /// (0 = all in focus).
+    defocus_near_m: f32,
+    /// Backscatter (veiling light) as a multiple of the water's own.
+    haze: f32,
     noise_sigma: f32,
     seed: u32,
     gamma_lut: Vec<u8>,
@@ -205,6 +249,70 @@ impl Scene {
         self
     }
 
+    /// The same scene with another pipe look and seabed clutter (the route, objects and the
+    /// rest of the seabed stay the seed's).
+    pub fn with_ground(mut self, pipe: PipeLook, clutter: Clutter) -> Self {
+        let lk = &mut self.look;
+        match pipe {
+            PipeLook::Drawn => {}
+            PipeLook::Bare => {
+                lk.growth_level = 2.0;
+                lk.burial = 0.0;
+                lk.pipe_colour = [0.46, 0.47, 0.47];
+            }
+            PipeLook::Coated => {
+                lk.growth_level = lk.growth_level.max(0.8);
+                lk.pipe_colour = [0.62, 0.60, 0.55];
+                lk.coated = true;
+            }
+            PipeLook::Fouled => {
+                lk.growth_level = 0.12;
+                lk.hydroid_level = 0.72;
+            }
+            PipeLook::Buried => {
+                lk.burial = 0.5;
+                lk.burial_floor = 1.0;
+            }
+        }
+        match clutter {
+            Clutter::Drawn => {}
+            Clutter::None => {
+                lk.pebble_density = 0.0;
+                lk.rock_density = 0.0;
+            }
+            Clutter::Dense => {
+                lk.pebble_density = 0.6;
+                lk.rock_density = 0.8;
+            }
+        }
+        self.ground.tiles.lock().unwrap_or_else(|e| e.into_inner()).clear();
+        self
+    }
+
+    /// The same scene under other lighting: backscatter `haze` times the water's own, a lamp
+    /// hotspot of relative strength `hotspot` off the picture's centre (0 = none; the beam's
+    /// falloff towards the edges steepens with it), and particles nearer than `defocus_near_m`
+    /// drawn out of focus.
+    pub fn with_lighting(mut self, haze: f32, hotspot: f32, defocus_near_m: f32) -> Self {
+        self.haze = haze;
+        self.defocus_near_m = defocus_near_m;
+        if hotspot > 0.0 {
+            let (w, h) = (self.camera.width as usize, self.camera.height as usize);
+            let f = self.camera.focal;
+            for y in 0..h {
+                for x in 0..w {
+                    let u = (x as f32 + 0.5 - w as f32 / 2.0) / f;
+                    let v = (y as f32 + 0.5 - h as f32 / 2.0) / f;
+                    let (du, dv) = (u - 0.12, v + 0.06);
+                    let spot = hotspot * (-(du * du + dv * dv) / 0.025).exp();
+                    let edge = (-(u * u + v * v) * hotspot / 0.6).exp();
+                    self.beam[y * w + x] = self.beam[y * w + x] * edge + spot;
+                }
+            }
+        }
+        self
+    }
+
     #[allow(clippy::too_many_arguments)]
     pub fn new(
         rng: &mut Rng,
@@ -257,6 +365,8 @@ impl Scene {
             focus_radius: 0,
             motion_radius: 0,
             snow_density: (0.6 + 6.0 * murk) * rng.range(0.6, 1.4) as f32,
+            defocus_near_m: 0.0,
+            haze: 1.0,
             noise_sigma: rng.range(0.008, 0.02) as f32,
             seed: rng.u32(),
             gamma_lut,
@@ -403,7 +513,7 @@ impl Scene {
         // Position around the circumference (texture coordinate; q ≈ asin q is close enough).
         let phi = (q * (1.0 + 0.17 * q * q)) as f64;
         let (tex, coarse) = value2d_pair(s * 0.8, phi * 1.5, lk.seed ^ 10);
-        let tex = 0.85 + 0.3 * tex;
+        let tex = if lk.coated { 0.8 + 0.25 * tex + 0.2 * (value2d(s * 12.0, phi * 10.0, lk.seed ^ 11) - 0.5) } else { 0.85 + 0.3 * tex };
         let mut c = lk.pipe_colour.map(|x| x * tex);
         let g = 0.65 * coarse + 0.35 * value2d(s * 4.0, phi * 6.0, lk.seed ^ 12);
         if g > lk.growth_level {
@@ -413,7 +523,7 @@ impl Scene {
                 c[1] + (lk.growth_colour[1] - c[1]) * amt,
                 c[2] + (lk.growth_colour[2] - c[2]) * amt,
             ];
-            if amt > 0.6 && value2d(s * 45.0, phi * 45.0, lk.seed ^ 13) > 0.86 {
+            if amt > 0.6 && value2d(s * 45.0, phi * 45.0, lk.seed ^ 13) > lk.hydroid_level {
                 c = [0.82, 0.80, 0.74]; // hydroids, small anemones
             }
         }
@@ -431,7 +541,7 @@ impl Scene {
     fn pipe_half(&self, s: f64) -> f32 {
         let lk = &self.look;
         let r = lk.pipe_radius;
-        let sand = lk.burial * value2d(s / 15.0, 3.5, lk.seed ^ 14) * 1.9 * r;
+        let sand = (lk.burial_floor + lk.burial * value2d(s / 15.0, 3.5, lk.seed ^ 14) * 1.9) * r;
         if sand <= r {
             r
         } else {
@@ -490,7 +600,7 @@ impl Scene {
         let bounds = self.footprint(&pose, kappa);
         let objects = if with_objects { self.visible_objects(t, bounds) } else { Vec::new() };
         let (cyaw, syaw) = (pose.yaw.cos() as f32, pose.yaw.sin() as f32);
-        let back = self.water.backscatter;
+        let back = self.water.backscatter.map(|b| b * self.haze);
         let alt0 = self.trajectory.pose(0.0).altitude as f32;
         // The ground tiles this frame needs, as a small grid.
         let texel = self.ground.texel;
@@ -646,9 +756,15 @@ impl Scene {
                 }
                 let px = w as f32 / 2.0 + f * xc / zc;
                 let py = h as f32 / 2.0 + f * yc / zc;
-                let size = (f * (0.002 + 0.004 * unit_b(hq)) / zc).clamp(0.6, 6.0);
-                let bright = (0.25 + 0.6 * unit(hq ^ 0x77)) * self.exposure * (1.2 / zc).min(1.5);
-                let r = (size * 2.0).ceil() as i32;
+                let near = zc < self.defocus_near_m;
+                let size = if near {
+                    // Out of focus: a faint disc much wider than the particle.
+                    (f * 0.012 / zc).clamp(3.0, 40.0)
+                } else {
+                    (f * (0.002 + 0.004 * unit_b(hq)) / zc).clamp(0.6, 6.0)
+                };
+                let bright = (0.25 + 0.6 * unit(hq ^ 0x77)) * self.exposure * (1.2 / zc).min(1.5) * if near { 0.12 } else { 1.0 };
+                let r = if near { size.ceil() as i32 } else { (size * 2.0).ceil() as i32 };
                 let (ix, iy) = (px as i32, py as i32);
                 if ix + r < 0 || iy + r < 0 || ix - r >= w || iy - r >= h {
                     continue;
@@ -656,10 +772,17 @@ impl Scene {
                 for yy in (iy - r).max(0)..(iy + r + 1).min(h) {
                     for xx in (ix - r).max(0)..(ix + r + 1).min(w) {
                         let d2 = ((xx as f32 - px).powi(2) + (yy as f32 - py).powi(2)) / (size * size);
-                        if d2 > 4.0 {
-                            continue;
-                        }
-                        let a = bright * (-d2).exp();
+                        let a = if near {
+                            if d2 > 1.0 {
+                                continue;
+                            }
+                            bright * (1.0 - d2 * d2)
+                        } else {
+                            if d2 > 4.0 {
+                                continue;
+                            }
+                            bright * (-d2).exp()
+                        };
                         let i = (yy as usize * w as usize + xx as usize) * 3;
                         lin[i] += a * 0.85;
                         lin[i + 1] += a * 0.95;

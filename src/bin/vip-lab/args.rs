@@ -7,7 +7,7 @@ use clap::{Args, Parser, Subcommand};
 use vip_review::ingest::parse_size;
 use vip_review::lab::classifier_eval::FeatureKind;
 use vip_review::novelty::loss::LossKind;
-use vip_review::synth::render::Particles;
+use vip_review::synth::render::{Clutter, Particles, PipeLook};
 
 /// The lab of vip-review: synthetic footage with exact ground truth, training, and evaluations
 /// of each stage against that truth. The review itself is `vip-review`.
@@ -445,10 +445,29 @@ pub struct SynthArgs {
     /// Motion blur: a vertical smear in pixels at 480 pixels high (scaled with the size).
     #[arg(long, value_name = "PX", default_value_t = 0.0)]
     pub motion_blur: f32,
+    /// The pipeline's look: drawn (from the seed), bare, coated (concrete), fouled (covered in
+    /// growth) or buried (half-buried in sand).
+    #[arg(long, value_enum, default_value_t = PipeLook::Drawn)]
+    pub pipe: PipeLook,
+    /// Boulders, rocks and shells on the seabed: drawn (from the seed), none, or dense (a
+    /// boulder field with a shell bed).
+    #[arg(long, value_enum, default_value_t = Clutter::Drawn)]
+    pub clutter: Clutter,
+    /// Backscatter haze as a multiple of the water type's own (1 = as the water makes it).
+    #[arg(long, value_name = "F", default_value_t = 1.0)]
+    pub haze: f32,
+    /// A lamp hotspot off the picture's centre, its strength against the beam's peak (0 = none;
+    /// 1 a bright hotspot with darker edges).
+    #[arg(long, value_name = "F", default_value_t = 0.0)]
+    pub hotspot: f32,
+    /// Particles nearer the camera than M metres are out of focus: faint wide discs (0 = none).
+    #[arg(long, value_name = "M", default_value_t = 0.0)]
+    pub defocus_near: f32,
     /// Draw the dive's conditions from its seed instead of the flags above (domain
     /// randomisation): water type, particles, overlay, size (480x360 to 1920x1080), CRF 18–35,
-    /// altitude 1–4 m, tilt 5–35°, exposure 0.6–1.6, a colour cast, and on half the dives each
-    /// focus blur and motion blur. truth.json records what was drawn.
+    /// altitude 1–4 m, tilt 5–35°, exposure 0.6–1.6, a colour cast, a pipe look, clutter, and
+    /// on half the dives each focus blur, motion blur, haze, a lamp hotspot and out-of-focus
+    /// particles near the camera. truth.json records what was drawn.
     #[arg(long)]
     pub randomise: bool,
     /// Print the object classes and exit.

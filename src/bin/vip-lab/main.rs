@@ -793,6 +793,11 @@ fn run_synth(args: SynthArgs, quiet: bool) -> Result<ExitCode> {
             cast: args.cast,
             focus_blur_px: args.focus_blur,
             motion_blur_px: args.motion_blur,
+            pipe: args.pipe,
+            clutter: args.clutter,
+            haze: args.haze,
+            hotspot: args.hotspot,
+            defocus_near_m: args.defocus_near,
             randomised: false,
         },
     };
