@@ -52,6 +52,10 @@ impl H264Writer {
         let codec = ff::encoder::find_by_name("libx264")
             .or_else(|| ff::encoder::find(ff::codec::Id::H264))
             .ok_or_else(|| err("this FFmpeg has no H.264 encoder (install libavcodec with libx264)".into()))?;
+        // (ffmpeg-next's `format::output` panics on a name that is not UTF-8.)
+        if path.to_str().is_none() {
+            return Err(err("cannot create: the name is not UTF-8, which this writer needs".into()));
+        }
         let mut octx = ff::format::output(&path).map_err(|e| err(format!("cannot create: {e}")))?;
         let global_header = octx.format().flags().contains(ff::format::Flags::GLOBAL_HEADER);
         let enc_tb = ff::Rational::new(fps.denominator(), fps.numerator());

@@ -70,3 +70,9 @@ mod tests {
         assert_eq!(names, vec![std::ffi::OsString::from("out.json")], "no temporary file left");
     }
 }
+
+/// Serialises a path as text, bytes that are not UTF-8 replaced by U+FFFD: a file name need not
+/// be UTF-8, and serde's own `Path` serialisation refuses one that is not.
+pub fn lossy_path<S: serde::Serializer>(path: &std::path::Path, s: S) -> Result<S::Ok, S::Error> {
+    s.serialize_str(&path.to_string_lossy())
+}

@@ -109,6 +109,7 @@ impl Sink for Both<'_> {
 /// The outcome for one input.
 #[derive(Clone, Debug, Serialize)]
 pub struct InputSummary {
+    #[serde(serialize_with = "crate::files::lossy_path")]
     pub path: PathBuf,
     pub info: Option<SourceInfo>,
     /// Frames of the stream read (decoded, or left undecoded: `frames_skipped`).

@@ -541,3 +541,40 @@ fn an_input_too_short_to_fit_on_is_reviewed_with_the_shipped_weights_and_says_so
     assert_eq!(input["threshold_rule"], "percentile", "the input's own threshold");
     assert!(std::fs::read_to_string(report.join("index.html")).unwrap().contains("not fitted to this footage"));
 }
+
+/// Issue 26 item 1: a file name that is not UTF-8, or that FFmpeg would read as a protocol
+/// (`concat:`), reaches FFmpeg as the file it names — reviewed, not a panic inside ffmpeg-next's
+/// `format::input`, and the inputs after it are reviewed too.
+#[test]
+fn a_file_name_that_is_not_utf8_or_looks_like_a_protocol_is_reviewed_as_a_file() {
+    use std::ffi::OsStr;
+    use std::os::unix::ffi::OsStrExt;
+    let dir = tempfile::tempdir().unwrap();
+    let clip = dir.path().join("clip");
+    let (code, ..) = lab(&["synth", "--out", clip.to_str().unwrap(), "--seconds", "1", "--size", "96x64", "--objects", "1", "-q"]);
+    assert_eq!(code, 0);
+    let odd = dir.path().join(OsStr::from_bytes(b"bad-\xff\xfe.mp4"));
+    std::fs::copy(clip.join("video.mp4"), &odd).unwrap();
+    let proto = dir.path().join("concat:x.mp4");
+    std::fs::copy(clip.join("video.mp4"), &proto).unwrap();
+    let report = dir.path().join("report");
+    let data = tempfile::tempdir().unwrap();
+    let out = Command::new(common::bin())
+        .arg(&odd)
+        .arg(&proto)
+        .arg(clip.join("video.mp4"))
+        .args(["--out".as_ref(), report.as_os_str(), "--every".as_ref(), "1".as_ref(), "-q".as_ref()] as [&OsStr; 5])
+        .env("XDG_DATA_HOME", data.path())
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(0), "{err}");
+    let summary: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(report.join("review.json")).unwrap()).unwrap();
+    let inputs = summary["inputs"].as_array().unwrap();
+    assert_eq!(inputs.len(), 3, "{summary}");
+    for i in inputs {
+        assert_eq!(i["frames_analysed"], 25, "{i}");
+        assert!(i["error"].is_null(), "{i}");
+    }
+    assert!(inputs[0]["path"].as_str().unwrap().contains("bad-"), "the odd name is kept, lossily: {}", inputs[0]["path"]);
+}

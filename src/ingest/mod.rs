@@ -49,6 +49,7 @@ pub enum SourceKind {
 /// What is known about a source before decoding it.
 #[derive(Clone, Debug, Serialize)]
 pub struct SourceInfo {
+    #[serde(serialize_with = "crate::files::lossy_path")]
     pub path: PathBuf,
     pub kind: SourceKind,
     /// Native size of the pictures (of the first image, for stills).

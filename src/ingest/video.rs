@@ -256,7 +256,7 @@ impl Decoder {
         if !path.exists() {
             return Err(IngestError::NotFound { path: p() });
         }
-        let input = ff::format::input(&path).map_err(|e| IngestError::NotMedia { path: p(), reason: describe_open_error(&e) })?;
+        let input = open_input(path).map_err(|e| IngestError::NotMedia { path: p(), reason: describe_open_error(&e) })?;
         let stream = input
             .streams()
             .filter(|s| s.parameters().medium() == Media::Video)
@@ -771,6 +771,33 @@ pub fn frames_at_times_each(
         }
     }
     Ok(())
+}
+
+/// Opens `path` with FFmpeg as the file it names: its bytes as they are (a name need not be
+/// UTF-8 — ffmpeg-next's own `format::input` panics on one that is not), behind `file:` so that
+/// a name FFmpeg would read as a protocol or a URL (`concat:a|b`, `http:x`, `pipe:`) is still
+/// only a file.
+fn open_input(path: &Path) -> Result<ff::format::context::Input, ff::Error> {
+    use std::os::unix::ffi::OsStrExt;
+    let mut name = b"file:".to_vec();
+    name.extend_from_slice(path.as_os_str().as_bytes());
+    // (A Unix path holds no NUL byte; should one ever, it is an invalid argument, not a panic.)
+    let name = std::ffi::CString::new(name).map_err(|_| ff::Error::Other { errno: libc::EINVAL })?;
+    let mut ps = std::ptr::null_mut();
+    // SAFETY: as ffmpeg-next's `format::input`: `ps` is null or the context FFmpeg allocated,
+    // freed by `avformat_close_input` on failure and owned by the `Input` on success.
+    unsafe {
+        match ff::ffi::avformat_open_input(&mut ps, name.as_ptr(), std::ptr::null_mut(), std::ptr::null_mut()) {
+            0 => match ff::ffi::avformat_find_stream_info(ps, std::ptr::null_mut()) {
+                r if r >= 0 => Ok(ff::format::context::Input::wrap(ps)),
+                e => {
+                    ff::ffi::avformat_close_input(&mut ps);
+                    Err(ff::Error::from(e))
+                }
+            },
+            e => Err(ff::Error::from(e)),
+        }
+    }
 }
 
 fn describe_open_error(e: &ff::Error) -> String {
