@@ -76,3 +76,55 @@ mod tests {
 pub fn lossy_path<S: serde::Serializer>(path: &std::path::Path, s: S) -> Result<S::Ok, S::Error> {
     s.serialize_str(&path.to_string_lossy())
 }
+
+/// The lock file in a report folder (its content: the holder's process id).
+pub const LOCK_FILE: &str = ".vip-review.lock";
+
+/// An exclusive advisory lock on a report folder, held while a run writes it (released when
+/// dropped, and by the system when the process ends, however it ends): a second run into the
+/// same folder fails at once instead of mixing its files with the first's.
+#[derive(Debug)]
+pub struct FolderLock {
+    _file: std::fs::File,
+}
+
+/// Why a report folder could not be locked.
+#[derive(Debug, thiserror::Error)]
+pub enum LockError {
+    #[error("{}: another vip-review run{} is writing this report folder; wait for it to finish or give another --out", .dir.display(), .holder.map(|p| format!(" (pid {p})")).unwrap_or_default())]
+    Held { dir: std::path::PathBuf, holder: Option<u32> },
+    #[error("{}: cannot lock the report folder: {source}", .path.display())]
+    Io { path: std::path::PathBuf, source: std::io::Error },
+}
+
+impl FolderLock {
+    /// Locks `dir` (which must exist) for this process, or says which process holds it. The lock
+    /// file is opened without following a symlink planted in its place.
+    pub fn acquire(dir: &Path) -> Result<Self, LockError> {
+        use std::os::unix::fs::OpenOptionsExt;
+        let path = dir.join(LOCK_FILE);
+        let io = |source| LockError::Io { path: path.clone(), source };
+        let mut file = std::fs::OpenOptions::new()
+            .read(true)
+            .write(true)
+            .create(true)
+            .truncate(false)
+            .custom_flags(libc::O_NOFOLLOW)
+            .open(&path)
+            .map_err(io)?;
+        match file.try_lock() {
+            Ok(()) => {
+                file.set_len(0).map_err(io)?;
+                write!(file, "{}", std::process::id()).map_err(io)?;
+                file.flush().map_err(io)?;
+                Ok(FolderLock { _file: file })
+            }
+            Err(std::fs::TryLockError::WouldBlock) => {
+                let mut text = String::new();
+                let _ = file.read_to_string(&mut text);
+                Err(LockError::Held { dir: dir.to_owned(), holder: text.trim().parse().ok() })
+            }
+            Err(std::fs::TryLockError::Error(e)) => Err(io(e)),
+        }
+    }
+}

@@ -578,3 +578,33 @@ fn a_file_name_that_is_not_utf8_or_looks_like_a_protocol_is_reviewed_as_a_file()
     }
     assert!(inputs[0]["path"].as_str().unwrap().contains("bad-"), "the odd name is kept, lossily: {}", inputs[0]["path"]);
 }
+
+/// Issue 26 item 3: a second run into a report folder another run is writing fails at once,
+/// naming the other run's pid, instead of mixing its files with the first's; once the first
+/// ends (however it ends: the lock is the system's), the folder is free again.
+#[test]
+fn a_second_run_into_a_report_folder_in_use_fails_at_once_naming_the_other_run() {
+    let dir = tempfile::tempdir().unwrap();
+    let clip = dir.path().join("clip");
+    let (code, ..) = lab(&["synth", "--out", clip.to_str().unwrap(), "--seconds", "1", "--size", "96x64", "--objects", "1", "-q"]);
+    assert_eq!(code, 0);
+    let report = dir.path().join("report");
+    std::fs::create_dir_all(&report).unwrap();
+    let video = clip.join("video.mp4");
+    let review = || run(&[video.to_str().unwrap(), "--out", report.to_str().unwrap(), "--every", "1", "-q"]);
+    // This test process stands for the first run.
+    let held = vip_review::files::FolderLock::acquire(&report).unwrap();
+    let (code, _, err) = review();
+    assert_eq!(code, 1, "{err}");
+    assert!(err.contains("another vip-review run") && err.contains(&format!("pid {}", std::process::id())), "{err}");
+    assert!(!report.join("review.json").exists() && !report.join("frames.csv").exists(), "nothing written by the refused run");
+    drop(held);
+    let (code, _, err) = review();
+    assert_eq!(code, 0, "{err}");
+    let held = vip_review::files::FolderLock::acquire(&report).unwrap();
+    let (code, _, err) = run(&["render", report.to_str().unwrap()]);
+    assert_eq!(code, 1, "render waits its turn too: {err}");
+    drop(held);
+    let (code, _, err) = run(&["render", report.to_str().unwrap()]);
+    assert_eq!(code, 0, "{err}");
+}

@@ -87,6 +87,8 @@ fn run_review(args: ReviewArgs, quiet: bool) -> Result<ExitCode> {
     // The report: the three tables appended as the review goes, and the database with the
     // object folders, pages and exports.
     std::fs::create_dir_all(&out).map_err(|e| anyhow::anyhow!("{}: cannot create the report folder: {e}", out.display()))?;
+    // One run writes a report folder at a time (held to the end of the run).
+    let _lock = vip_review::files::FolderLock::acquire(&out)?;
     let with_scores = cfg.detector != DetectorChoice::None;
     let mut tables = CsvTables::create(&out, with_scores)?;
     let mut parameters = cfg.parameters();
@@ -193,6 +195,7 @@ fn run_render(args: RenderArgs) -> Result<ExitCode> {
     if !db.is_file() {
         bail!("{}: no report database here (expected {})", args.report.display(), db.display());
     }
+    let _lock = vip_review::files::FolderLock::acquire(&args.report)?;
     let store = vip_review::store::ReportStore::open(&db)?;
     vip_review::report::render(&args.report, &store)?;
     let objects = store.objects()?.len();
