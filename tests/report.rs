@@ -539,3 +539,49 @@ fn the_pages_work_in_a_real_browser_from_file_urls_without_network() {
     assert!(d.js("return document.getElementById('position').textContent").as_str().unwrap().contains("° N"));
     d.screenshot(&out.join("report-object.png"));
 }
+
+/// Issue 26 item 4: names a user or a file controls (a class renamed to a formula, a video
+/// called `=1+1.mp4`) reach objects.csv, tracks.viame.csv and occurrences.csv with a leading
+/// `'`, so a spreadsheet shows them as text instead of running them; numbers (VIAME's `-1`,
+/// coordinates west or south) stay numbers, and the VIAME file still parses row by row.
+#[test]
+fn formulas_in_class_and_file_names_are_neutralised_in_every_export() {
+    let dir = tempfile::tempdir().unwrap();
+    let video = dir.path().join("=1+1.mp4");
+    std::fs::copy(format!("{SAMPLE}/video.mp4"), &video).unwrap();
+    let (nav, kb) = (format!("{SAMPLE}/nav.csv"), dir.path().join("kb.sqlite"));
+    let model = concat!(env!("CARGO_MANIFEST_DIR"), "/models/default.safetensors");
+    let review = |name: &str| {
+        let report = dir.path().join(name);
+        // The video named as a user in its folder would: `=1+1.mp4`.
+        let args =
+            ["=1+1.mp4", "--out", report.to_str().unwrap(), "--knowledge", kb.to_str().unwrap(), "--nav", &nav, "--model", model, "-q"];
+        let out = Command::new(common::bin()).args(args).current_dir(dir.path()).env("XDG_DATA_HOME", dir.path()).output().unwrap();
+        assert_eq!(out.status.code(), Some(0), "{}", String::from_utf8_lossy(&out.stderr));
+        report
+    };
+    review("r1");
+    let hostile = "=HYPERLINK(\"http://evil.example\",\"x\")";
+    let (code, _, err) = run(&["classes", "--knowledge", kb.to_str().unwrap(), "rename", "unknown-0001", hostile], dir.path());
+    assert_eq!(code, 0, "{err}");
+    let report = review("r2");
+    let mut seen_hostile = 0;
+    for name in ["objects.csv", "tracks.viame.csv", "occurrences.csv"] {
+        let text = std::fs::read_to_string(report.join(name)).unwrap();
+        let rows = csv::ReaderBuilder::new().has_headers(false).flexible(true).comment(Some(b'#')).from_reader(text.as_bytes());
+        for r in rows.into_records() {
+            let r = r.unwrap_or_else(|e| panic!("{name} parses: {e}"));
+            for cell in r.iter() {
+                let first = cell.bytes().next();
+                let numeric = cell.parse::<f64>().is_ok();
+                assert!(!matches!(first, Some(b'=' | b'+' | b'@' | b'\t' | b'\r')) && (first != Some(b'-') || numeric), "{name}: {cell:?}");
+                seen_hostile += cell.starts_with("'=HYPERLINK") as usize;
+            }
+            if name == "tracks.viame.csv" {
+                assert_eq!(&r[8], "-1", "the length column stays the number -1");
+            }
+        }
+        assert!(text.contains("'=1+1.mp4") || name == "tracks.viame.csv", "{name} names the video as text");
+    }
+    assert!(seen_hostile >= 3, "the renamed class is in all three files, neutralised: {seen_hostile}");
+}

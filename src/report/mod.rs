@@ -508,12 +508,42 @@ pub fn render(out: &Path, store: &ReportStore) -> Result<(), ReportError> {
 }
 
 /// Writes `bytes` to `path` whole ([`crate::files::write_atomic`]).
+/// A CSV cell as a spreadsheet may safely open it: text starting with `=`, `+`, `-`, `@`, a tab
+/// or a carriage return (what Excel, LibreOffice and Sheets read as a formula) gets a leading
+/// `'` (OWASP's advice against CSV injection: a class renamed `=HYPERLINK(…)`, a video called
+/// `-2+3+cmd|…`); numbers such as `-1` or `-12.5e-3` stay numbers.
+pub fn spreadsheet_safe(cell: &[u8]) -> std::borrow::Cow<'_, [u8]> {
+    let risky = matches!(cell.first(), Some(b'=' | b'+' | b'-' | b'@' | b'\t' | b'\r'));
+    let number = || {
+        cell.iter().all(|b| b.is_ascii_digit() || b"+-.eE".contains(b)) && std::str::from_utf8(cell).is_ok_and(|t| t.parse::<f64>().is_ok())
+    };
+    if risky && !number() {
+        let mut v = Vec::with_capacity(cell.len() + 1);
+        v.push(b'\'');
+        v.extend_from_slice(cell);
+        std::borrow::Cow::Owned(v)
+    } else {
+        std::borrow::Cow::Borrowed(cell)
+    }
+}
+
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), ReportError> {
     crate::files::write_atomic(path, bytes).map_err(|source| ReportError::Write { path: path.to_owned(), source })
 }
 
 #[cfg(test)]
 mod tests {
+    #[test]
+    fn formulas_are_neutralised_and_numbers_stay_numbers() {
+        let safe = |c: &str| String::from_utf8(super::spreadsheet_safe(c.as_bytes()).into_owned()).unwrap();
+        for bad in ["=1+1", "=HYPERLINK(\"http://x\",\"y\")", "@SUM(A1)", "+A1", "-2+3+cmd|' /C calc'!A0", "\tx", "\rx", "-inf", "-"] {
+            assert_eq!(safe(bad), format!("'{bad}"));
+        }
+        for ok in ["-1", "-12.5e-3", "+3", "0.25", "crab", "", "2026-06-01T08:00:00Z", "00:00:01.000", "a=b"] {
+            assert_eq!(safe(ok), ok);
+        }
+    }
+
     use super::*;
     use crate::store::{StepRow, VideoRow};
 
