@@ -22,6 +22,50 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
     Ok(())
 }
 
+/// Writes `bytes` to `path` by a new file renamed over it, without waiting for the disk: never
+/// through a symlink at `path` (the rename replaces the link), and never half a file under the
+/// name. For the many small files of a report (crops, views) where [`write_atomic`]'s flush to
+/// disk of each would cost more than the file.
+pub fn write_replacing(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
+    let dir = match path.parent() {
+        Some(p) if !p.as_os_str().is_empty() => p,
+        _ => Path::new("."),
+    };
+    let mut tmp = tempfile::NamedTempFile::new_in(dir)?;
+    tmp.write_all(bytes)?;
+    tmp.persist(path).map_err(|e| e.error)?;
+    Ok(())
+}
+
+/// Creates (or truncates) the file at `path` for writing without ever writing through a
+/// symlink: a symlink planted there is removed (the link, not what it points to) and the file
+/// is opened with `O_NOFOLLOW`, so a link put back in between is an error, not a write into
+/// someone else's file. For files appended as a run goes; whole files use [`write_atomic`]
+/// (a rename replaces a link too).
+pub fn create_file_nofollow(path: &Path) -> std::io::Result<std::fs::File> {
+    use std::os::unix::fs::OpenOptionsExt;
+    unlink_if_symlink(path)?;
+    std::fs::OpenOptions::new().write(true).create(true).truncate(true).custom_flags(libc::O_NOFOLLOW).open(path)
+}
+
+/// Makes `dir` a real folder: a symlink in its place is removed first (so nothing the tool
+/// writes under it lands where the link pointed), then the folder is created if missing. Its
+/// parent must already be one the tool trusts (the report folder, or one made by this).
+pub fn create_dir_nofollow(dir: &Path) -> std::io::Result<()> {
+    unlink_if_symlink(dir)?;
+    match std::fs::create_dir(dir) {
+        Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists && std::fs::symlink_metadata(dir)?.is_dir() => Ok(()),
+        other => other,
+    }
+}
+
+fn unlink_if_symlink(path: &Path) -> std::io::Result<()> {
+    match std::fs::symlink_metadata(path) {
+        Ok(m) if m.file_type().is_symlink() => std::fs::remove_file(path),
+        _ => Ok(()),
+    }
+}
+
 /// Size and SHA-256 (hex) of a file, read in 1 MiB pieces; None if it cannot be read.
 pub fn sha256_file(path: &Path) -> Option<(u64, String)> {
     let mut f = std::fs::File::open(path).ok()?;

@@ -608,3 +608,46 @@ fn a_second_run_into_a_report_folder_in_use_fails_at_once_naming_the_other_run()
     let (code, _, err) = run(&["render", report.to_str().unwrap()]);
     assert_eq!(code, 0, "{err}");
 }
+
+/// Issue 26 item 5: symlinks planted in a report folder (to someone else's files and folder)
+/// are replaced, never written through: the victims keep their bytes, the report its own files.
+#[test]
+fn symlinks_in_the_report_folder_are_replaced_never_written_through() {
+    use std::os::unix::fs::symlink;
+    let dir = tempfile::tempdir().unwrap();
+    let clip = dir.path().join("clip");
+    let (code, ..) = lab(&["synth", "--out", clip.to_str().unwrap(), "--seconds", "4", "--size", "160x128", "--objects", "2", "-q"]);
+    assert_eq!(code, 0);
+    let victim = dir.path().join("victim");
+    std::fs::create_dir_all(victim.join("folder")).unwrap();
+    let report = dir.path().join("report");
+    std::fs::create_dir_all(&report).unwrap();
+    let names = ["frames.csv", "detections.csv", "tracks.csv", "review.json", "objects.csv", "index.html", "report.sqlite"];
+    for n in names {
+        std::fs::write(victim.join(n), b"precious").unwrap();
+        symlink(victim.join(n), report.join(n)).unwrap();
+    }
+    symlink(victim.join("folder"), report.join("objects")).unwrap();
+    let model = concat!(env!("CARGO_MANIFEST_DIR"), "/models/default.safetensors");
+    let (code, _, err) = run(&[
+        clip.join("video.mp4").to_str().unwrap(),
+        "--out",
+        report.to_str().unwrap(),
+        "--every",
+        "1",
+        "--model",
+        model,
+        "--no-knowledge",
+        "-q",
+    ]);
+    assert_eq!(code, 0, "{err}");
+    for n in names {
+        assert_eq!(std::fs::read(victim.join(n)).unwrap(), b"precious", "{n} written through its link");
+        let m = std::fs::symlink_metadata(report.join(n)).unwrap();
+        assert!(m.is_file(), "{n} is the report's own file now");
+    }
+    assert_eq!(std::fs::read_dir(victim.join("folder")).unwrap().count(), 0, "nothing written into the linked folder");
+    assert!(std::fs::symlink_metadata(report.join("objects")).unwrap().is_dir());
+    let summary: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(report.join("review.json")).unwrap()).unwrap();
+    assert!(summary["inputs"][0]["objects"].as_u64().unwrap() > 0, "objects written, into the report's own objects/: {summary}");
+}

@@ -157,6 +157,17 @@ fn start_of(info: &SourceInfo, given: Option<f64>, first: bool) -> Option<(f64, 
     }
 }
 
+/// An RGB image as a PNG file at `path` ([`crate::files::write_replacing`]: never through a
+/// symlink).
+fn save_png(path: &Path, rgb: &[u8], width: u32, height: u32) -> Result<(), ReportError> {
+    use image::ImageEncoder;
+    let mut png = Vec::new();
+    image::codecs::png::PngEncoder::new(&mut png)
+        .write_image(rgb, width, height, image::ExtendedColorType::Rgb8)
+        .map_err(image_err(path))?;
+    crate::files::write_replacing(path, &png).map_err(|source| ReportError::Write { path: path.to_owned(), source })
+}
+
 fn image_err(path: &Path) -> impl FnOnce(image::ImageError) -> ReportError + '_ {
     move |source| ReportError::Image { path: path.to_owned(), source }
 }
@@ -236,13 +247,16 @@ impl Sink for ReportSink {
         let id = self.next_id;
         let folder_rel = object_folder(id);
         let folder = self.out.join(&folder_rel);
-        std::fs::create_dir_all(&folder).map_err(|source| ReportError::Write { path: folder.clone(), source })?;
+        // Real folders, never a symlink planted in the report (objects/ or objects/NNNNN).
+        for dir in [self.out.join("objects"), folder.clone()] {
+            crate::files::create_dir_nofollow(&dir).map_err(|source| ReportError::Write { path: dir, source })?;
+        }
         // The crops, the best view, and the crops side by side (the animated strip).
         let mut crops = Vec::with_capacity(track.crops.len());
         for (i, c) in track.crops.iter().enumerate() {
             let name = format!("crop-{i:02}.png");
             let p = folder.join(&name);
-            image::save_buffer(&p, &c.rgb, CROP_SIZE as u32, CROP_SIZE as u32, image::ColorType::Rgb8).map_err(image_err(&p))?;
+            save_png(&p, &c.rgb, CROP_SIZE as u32, CROP_SIZE as u32)?;
             crops.push(CropRow {
                 idx: i as i64,
                 frame_index: c.frame_index as i64,
@@ -255,8 +269,7 @@ impl Sink for ReportSink {
             decision.map(|d| d.best_view).filter(|&b| b < track.crops.len()).or((!track.crops.is_empty()).then_some(track.crops.len() / 2));
         if let Some(b) = best {
             let p = folder.join("best.png");
-            image::save_buffer(&p, &track.crops[b].rgb, CROP_SIZE as u32, CROP_SIZE as u32, image::ColorType::Rgb8)
-                .map_err(image_err(&p))?;
+            save_png(&p, &track.crops[b].rgb, CROP_SIZE as u32, CROP_SIZE as u32)?;
         }
         if !track.crops.is_empty() {
             let n = track.crops.len();
@@ -266,7 +279,7 @@ impl Sink for ReportSink {
                 image::imageops::replace(&mut strip, &tile, (i * CROP_SIZE) as i64, 0);
             }
             let p = folder.join("strip.png");
-            strip.save(&p).map_err(image_err(&p))?;
+            save_png(&p, strip.as_raw(), strip.width(), strip.height())?;
         }
         // Where and when the best view is: its crop's frame, else the track's strongest box.
         let strongest = track.boxes.iter().max_by(|a, b| a.score.total_cmp(&b.score)).expect("a track has a box");
@@ -457,17 +470,18 @@ fn write_full_frames(video: &Path, views: &[(PathBuf, u64, f64, [f64; 4])], opts
         let tb = TrackBox { frame_index: f.index, time_s: f.time_s, x0: b[0], y0: b[1], x1: b[2], y1: b[3], score: 0.0 };
         let size = view_size(&tb);
         let p = folder.join("best.png");
-        if let Err(e) = image::save_buffer(&p, &crop_sized(&f, &tb, (1.0, 1.0), size), size as u32, size as u32, image::ColorType::Rgb8) {
-            failed = Some(image_err(&p)(e));
+        if let Err(e) = save_png(&p, &crop_sized(&f, &tb, (1.0, 1.0), size), size as u32, size as u32) {
+            failed = Some(e);
             return;
         }
         let Some(mut img) = image::RgbImage::from_raw(f.width, f.height, f.rgb) else { return };
         draw_box(&mut img, b);
         let p = folder.join("frame.jpg");
-        let written = std::fs::File::create(&p).map_err(|source| ReportError::Write { path: p.clone(), source }).and_then(|file| {
-            let mut enc = image::codecs::jpeg::JpegEncoder::new_with_quality(std::io::BufWriter::new(file), 88);
-            enc.encode_image(&img).map_err(image_err(&p))
-        });
+        let mut jpeg = Vec::new();
+        let written = image::codecs::jpeg::JpegEncoder::new_with_quality(&mut jpeg, 88)
+            .encode_image(&img)
+            .map_err(image_err(&p))
+            .and_then(|()| crate::files::write_replacing(&p, &jpeg).map_err(|source| ReportError::Write { path: p.clone(), source }));
         failed = written.err();
     };
     // A video that cannot be read again leaves the pages without full frames, not the review.
@@ -507,7 +521,6 @@ pub fn render(out: &Path, store: &ReportStore) -> Result<(), ReportError> {
     html::write_all(out, &data, store)
 }
 
-/// Writes `bytes` to `path` whole ([`crate::files::write_atomic`]).
 /// A CSV cell as a spreadsheet may safely open it: text starting with `=`, `+`, `-`, `@`, a tab
 /// or a carriage return (what Excel, LibreOffice and Sheets read as a formula) gets a leading
 /// `'` (OWASP's advice against CSV injection: a class renamed `=HYPERLINK(…)`, a video called
@@ -527,6 +540,7 @@ pub fn spreadsheet_safe(cell: &[u8]) -> std::borrow::Cow<'_, [u8]> {
     }
 }
 
+/// Writes `bytes` to `path` whole ([`crate::files::write_atomic`]).
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), ReportError> {
     crate::files::write_atomic(path, bytes).map_err(|source| ReportError::Write { path: path.to_owned(), source })
 }

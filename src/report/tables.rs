@@ -29,7 +29,7 @@ struct Table {
 impl Table {
     fn create(dir: &Path, name: &str, header: &[&str]) -> Result<Self, ReportError> {
         let path = dir.join(name);
-        let file = File::create(&path).map_err(|source| ReportError::Write { path: path.clone(), source })?;
+        let file = crate::files::create_file_nofollow(&path).map_err(|source| ReportError::Write { path: path.clone(), source })?;
         let w = csv::WriterBuilder::new().terminator(csv::Terminator::Any(b'\n')).from_writer(BufWriter::new(file));
         let mut t = Table { w, path };
         t.row(header)?;

@@ -176,7 +176,9 @@ impl ReportStore {
     /// A new, empty database at `path` (a previous report's file there is replaced).
     pub fn create(path: &Path) -> Result<Self, StoreError> {
         for suffix in ["", "-wal", "-shm"] {
-            let p = PathBuf::from(format!("{}{suffix}", path.display()));
+            let mut p = path.as_os_str().to_owned();
+            p.push(suffix);
+            let p = PathBuf::from(p);
             match std::fs::remove_file(&p) {
                 Ok(()) => {}
                 Err(e) if e.kind() == std::io::ErrorKind::NotFound => {}
