@@ -585,3 +585,24 @@ fn formulas_in_class_and_file_names_are_neutralised_in_every_export() {
     }
     assert!(seen_hostile >= 3, "the renamed class is in all three files, neutralised: {seen_hostile}");
 }
+
+/// Issue 26 item 6: after a run, report.sqlite holds the whole report on its own — a copy of
+/// the main file alone (no `-wal` beside it) has every object — and no write-ahead log is left.
+/// (Before, dropping the pool without closing it left small databases wholly in `-wal`.)
+#[test]
+fn the_database_file_is_complete_on_its_own_after_a_run() {
+    let dir = tempfile::tempdir().unwrap();
+    let report = dir.path().join("report");
+    let video = format!("{SAMPLE}/video.mp4");
+    let (code, out, err) = run(&[&video, "--out", report.to_str().unwrap(), "--model", MODEL, "--no-knowledge", "-q"], dir.path());
+    assert_eq!(code, 0, "{out}{err}");
+    let wal = report.join("report.sqlite-wal");
+    assert!(!wal.exists() || std::fs::metadata(&wal).unwrap().len() == 0, "a write-ahead log left behind");
+    let alone = dir.path().join("copy");
+    std::fs::create_dir_all(&alone).unwrap();
+    std::fs::copy(report.join("report.sqlite"), alone.join("report.sqlite")).unwrap();
+    let summary: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(report.join("review.json")).unwrap()).unwrap();
+    let objects = ReportStore::open(&alone.join("report.sqlite")).unwrap().objects().unwrap().len() as u64;
+    assert!(objects > 0);
+    assert_eq!(objects, summary["inputs"][0]["objects"].as_u64().unwrap(), "every object in the main file");
+}

@@ -45,6 +45,12 @@ pub struct KnowledgeStore {
 
 static KNOWLEDGE_MIGRATIONS: sqlx::migrate::Migrator = sqlx::migrate!("./migrations/knowledge");
 
+impl Drop for KnowledgeStore {
+    fn drop(&mut self) {
+        super::close_sqlite(&self.rt, &self.pool);
+    }
+}
+
 impl KnowledgeStore {
     /// Opens (creating if missing) the library at `path` and brings its schema up to date.
     pub fn open(path: &Path) -> Result<Self, StoreError> {

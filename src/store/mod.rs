@@ -38,6 +38,18 @@ pub enum StoreError {
 
 /// Opens (creating if missing) the SQLite file at `path` in WAL mode and runs `migrations`;
 /// `what` names the kind of file in the error when it is something else.
+/// Closes a database at the end of its use (a run's end, an error, a panic unwinding): a passive
+/// checkpoint copies what the write-ahead log holds into the database file (without waiting
+/// for another process reading it), then the connection closes, which also removes the log when
+/// no one else has the file open. Without this, dropping the pool left a small database wholly
+/// in `-wal`, the main file alone an empty shell.
+fn close_sqlite(rt: &tokio::runtime::Runtime, pool: &SqlitePool) {
+    rt.block_on(async {
+        let _ = sqlx::query("PRAGMA wal_checkpoint(PASSIVE)").execute(pool).await;
+        pool.close().await;
+    });
+}
+
 fn open_sqlite(path: &Path, migrations: &sqlx::migrate::Migrator, what: &str) -> Result<(tokio::runtime::Runtime, SqlitePool), StoreError> {
     let db = |e: std::io::Error| StoreError::Db { path: path.to_owned(), cause: Box::new(e) };
     if let Some(parent) = path.parent().filter(|p| !p.as_os_str().is_empty()) {

@@ -172,6 +172,12 @@ pub fn object_folder(id: i64) -> String {
     format!("objects/{id:05}")
 }
 
+impl Drop for ReportStore {
+    fn drop(&mut self) {
+        super::close_sqlite(&self.rt, &self.pool);
+    }
+}
+
 impl ReportStore {
     /// A new, empty database at `path` (a previous report's file there is replaced).
     pub fn create(path: &Path) -> Result<Self, StoreError> {
