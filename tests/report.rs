@@ -339,12 +339,25 @@ fn an_interrupted_run_leaves_a_readable_database_with_the_objects_committed() {
     assert!(frames.len() as i64 > objects.last().unwrap().last_frame, "frames up to the last object are committed");
     drop(store);
     // The pages and exports can be made from what was kept.
+    // ... and say the run was interrupted, not still running (issue 26 item 7).
     let (code, out, err) = run(&["render", report.to_str().unwrap()], dir.path());
     assert_eq!(code, 0, "{out}{err}");
+    assert!(err.contains("was interrupted"), "{err}");
     let index = std::fs::read_to_string(report.join("index.html")).unwrap();
     assert_eq!(index.matches("class=\"card\"").count(), objects.len());
-    assert!(index.contains("id=\"run-status\">running<"));
+    assert!(index.contains("id=\"run-status\">failed<") && index.contains("interrupted: the process ended"), "the page says so");
     assert_eq!(common::csv_records(&std::fs::read_to_string(report.join("objects.csv")).unwrap()).len(), objects.len());
+    let store = ReportStore::open(&db).unwrap();
+    let (dead, video) = (&store.runs().unwrap()[0], &store.videos().unwrap()[0]);
+    assert!(dead.status == "failed" && dead.error.as_deref().unwrap().starts_with("interrupted"), "{:?}", dead.error);
+    assert!(video.status == "failed" && video.error.as_deref().unwrap().starts_with("interrupted"), "{:?}", video.error);
+    drop(store);
+    // A new run into the folder says what it replaces.
+    let (code, out, err) =
+        run(&[&format!("{SAMPLE}/video.mp4"), "--out", report.to_str().unwrap(), "--model", MODEL, "--no-knowledge", "-q"], dir.path());
+    assert_eq!(code, 0, "{out}{err}");
+    assert!(!err.contains("was interrupted"), "render recorded it already: {err}");
+    assert_eq!(ReportStore::open(&db).unwrap().runs().unwrap()[0].status, "finished");
 }
 
 #[test]

@@ -97,6 +97,35 @@ pub struct ReportSink {
     with_scores: bool,
     next_id: i64,
     current: Option<Current>,
+    /// Whether [`Sink::finish`] recorded the run's end; if not when dropped (a panic, an early
+    /// return), the run is recorded as failed rather than left `running`.
+    finished: bool,
+}
+
+impl Drop for ReportSink {
+    fn drop(&mut self) {
+        if !self.finished {
+            let why = if std::thread::panicking() {
+                "the run stopped before its end: an internal error (a panic; its message is on stderr)"
+            } else {
+                "the run stopped before its end"
+            };
+            let _ = self.store.finish_run(self.run, &now_iso8601(), "failed", Some(why));
+            let _ = self.store.fail_videos_reviewing(self.run, why);
+        }
+    }
+}
+
+/// The runs of the report in `out` that died before their end (still `running` in its
+/// database while the caller holds the folder's lock), now recorded as failed, "interrupted";
+/// none if there
+/// is no report there or it cannot be read.
+pub fn interrupted_runs(out: &Path) -> Vec<crate::store::RunRow> {
+    let db = out.join(DB_NAME);
+    if !db.is_file() {
+        return Vec::new();
+    }
+    ReportStore::open(&db).and_then(|s| s.mark_interrupted()).unwrap_or_default()
 }
 
 impl ReportSink {
@@ -128,6 +157,7 @@ impl ReportSink {
             seen: 0,
             with_scores,
             current: None,
+            finished: false,
         })
     }
 
@@ -362,10 +392,14 @@ impl Sink for ReportSink {
 
     /// Records the end of the run (its status, the class library's names) and renders.
     fn finish(&mut self, error: Option<&str>, classes: &[String]) -> Result<(), SinkError> {
-        self.store.set_classes(self.run, classes).map_err(ReportError::from)?;
-        self.store
-            .finish_run(self.run, &now_iso8601(), if error.is_some() { "failed" } else { "finished" }, error)
-            .map_err(ReportError::from)?;
+        // The end is recorded first (a class list that cannot be written leaves it failed).
+        let status = if error.is_some() { "failed" } else { "finished" };
+        self.store.finish_run(self.run, &now_iso8601(), status, error).map_err(ReportError::from)?;
+        self.finished = true;
+        if let Err(e) = self.store.set_classes(self.run, classes) {
+            let _ = self.store.finish_run(self.run, &now_iso8601(), "failed", Some(&e.to_string()));
+            return Err(ReportError::from(e).into());
+        }
         Ok(render(&self.out, &self.store)?)
     }
 
@@ -547,6 +581,33 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), ReportError> {
 
 #[cfg(test)]
 mod tests {
+    /// Issue 26 item 7: a run that ends without its end recorded — an early return, a panic
+    /// unwinding — is left `failed` with the reason, never `running`.
+    #[test]
+    fn a_run_dropped_before_its_end_or_by_a_panic_is_recorded_failed() {
+        let open = |dir: &std::path::Path| {
+            let nav = super::NavChoice { files: Vec::new(), tolerance_s: 1.0, start_time: None };
+            super::ReportSink::create(dir, &serde_json::json!({}), &serde_json::json!([]), Default::default(), nav, 1, true).unwrap()
+        };
+        let status = |dir: &std::path::Path| {
+            let r = crate::store::ReportStore::open(&dir.join(super::DB_NAME)).unwrap().runs().unwrap().remove(0);
+            (r.status, r.error.unwrap_or_default())
+        };
+        let a = tempfile::tempdir().unwrap();
+        drop(open(a.path()));
+        let (s, e) = status(a.path());
+        assert!(s == "failed" && e.contains("stopped before its end") && !e.contains("panic"), "{s} {e}");
+        let b = tempfile::tempdir().unwrap();
+        let path = b.path().to_owned();
+        let caught = std::panic::catch_unwind(move || {
+            let _sink = open(&path);
+            panic!("a bug half-way through a run");
+        });
+        assert!(caught.is_err());
+        let (s, e) = status(b.path());
+        assert!(s == "failed" && e.contains("panic"), "{s} {e}");
+    }
+
     #[test]
     fn formulas_are_neutralised_and_numbers_stay_numbers() {
         let safe = |c: &str| String::from_utf8(super::spreadsheet_safe(c.as_bytes()).into_owned()).unwrap();

@@ -237,6 +237,47 @@ impl ReportStore {
             .map_err(|e| self.err(e))
     }
 
+    /// Records every run still `running` (and its videos still `reviewing`) as failed with the
+    /// error "interrupted: …", returning those runs. Called by whoever holds the report folder's lock, so no run can
+    /// still be writing: a `running` run found then died (killed, or the machine stopped).
+    pub fn mark_interrupted(&self) -> Result<Vec<RunRow>, StoreError> {
+        const WHY: &str = "interrupted: the process ended before the run finished (killed, or the machine stopped)";
+        let dead = self
+            .rt
+            .block_on(sqlx::query_as::<_, RunRow>("SELECT * FROM runs WHERE status = 'running' ORDER BY id").fetch_all(&self.pool))
+            .map_err(|e| self.err(e))?;
+        for r in &dead {
+            self.rt
+                .block_on(async {
+                    sqlx::query("UPDATE runs SET status = 'failed', error = COALESCE(error, ?) WHERE id = ?")
+                        .bind(WHY)
+                        .bind(r.id)
+                        .execute(&self.pool)
+                        .await?;
+                    sqlx::query("UPDATE videos SET status = 'failed', error = COALESCE(error, ?) WHERE run_id = ? AND status = 'reviewing'")
+                        .bind(WHY)
+                        .bind(r.id)
+                        .execute(&self.pool)
+                        .await
+                })
+                .map_err(|e| self.err(e))?;
+        }
+        Ok(dead)
+    }
+
+    /// Marks this run's videos still `reviewing` as failed with `why` (a run that stopped early).
+    pub fn fail_videos_reviewing(&self, run: i64, why: &str) -> Result<(), StoreError> {
+        self.rt
+            .block_on(
+                sqlx::query("UPDATE videos SET status = 'failed', error = COALESCE(error, ?) WHERE run_id = ? AND status = 'reviewing'")
+                    .bind(why)
+                    .bind(run)
+                    .execute(&self.pool),
+            )
+            .map(|_| ())
+            .map_err(|e| self.err(e))
+    }
+
     /// Inserts a video (its `id` is ignored) and returns its id.
     pub fn add_video(&self, v: &VideoRow) -> Result<i64, StoreError> {
         self.rt

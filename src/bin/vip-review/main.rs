@@ -89,6 +89,13 @@ fn run_review(args: ReviewArgs, quiet: bool) -> Result<ExitCode> {
     std::fs::create_dir_all(&out).map_err(|e| anyhow::anyhow!("{}: cannot create the report folder: {e}", out.display()))?;
     // One run writes a report folder at a time (held to the end of the run).
     let _lock = vip_review::files::FolderLock::acquire(&out)?;
+    for r in vip_review::report::interrupted_runs(&out) {
+        eprintln!(
+            "note: {}: the previous run into this folder (started {}) was interrupted; this run replaces its report",
+            out.display(),
+            r.started_at
+        );
+    }
     let with_scores = cfg.detector != DetectorChoice::None;
     let mut tables = CsvTables::create(&out, with_scores)?;
     let mut parameters = cfg.parameters();
@@ -197,6 +204,14 @@ fn run_render(args: RenderArgs) -> Result<ExitCode> {
     }
     let _lock = vip_review::files::FolderLock::acquire(&args.report)?;
     let store = vip_review::store::ReportStore::open(&db)?;
+    for r in store.mark_interrupted()? {
+        eprintln!(
+            "note: {}: run {} (started {}) was interrupted; the report shows what it committed",
+            args.report.display(),
+            r.id,
+            r.started_at
+        );
+    }
     vip_review::report::render(&args.report, &store)?;
     let objects = store.objects()?.len();
     println!("{}: rendered index.html, {objects} object pages and the exports from {}", args.report.display(), db.display());
