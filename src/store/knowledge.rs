@@ -36,6 +36,9 @@ pub struct StoredClass {
     pub crops: Vec<StoredCrop>,
 }
 
+/// Class libraries: stamped 'VIPK'.
+const KNOWLEDGE_KIND: super::Kind = super::Kind { app_id: 0x5649_504b, table: "classes", what: "a vip-review class library" };
+
 /// The class library's database.
 pub struct KnowledgeStore {
     path: PathBuf,
@@ -54,7 +57,7 @@ impl Drop for KnowledgeStore {
 impl KnowledgeStore {
     /// Opens (creating if missing) the library at `path` and brings its schema up to date.
     pub fn open(path: &Path) -> Result<Self, StoreError> {
-        let (rt, pool) = open_sqlite(path, &KNOWLEDGE_MIGRATIONS, "a vip-review class library")?;
+        let (rt, pool) = open_sqlite(path, &KNOWLEDGE_MIGRATIONS, &KNOWLEDGE_KIND)?;
         Ok(KnowledgeStore { path: path.to_owned(), rt, pool })
     }
 

@@ -160,6 +160,9 @@ pub struct ClassRow {
     pub name: String,
 }
 
+/// Report databases: stamped 'VIPR'.
+const REPORT_KIND: super::Kind = super::Kind { app_id: 0x5649_5052, table: "runs", what: "a vip-review report database" };
+
 /// The report database.
 pub struct ReportStore {
     path: PathBuf,
@@ -179,8 +182,16 @@ impl Drop for ReportStore {
 }
 
 impl ReportStore {
-    /// A new, empty database at `path` (a previous report's file there is replaced).
+    /// A new, empty database at `path` (a previous report's file there is replaced; a file
+    /// that is not one of ours is refused, not removed).
     pub fn create(path: &Path) -> Result<Self, StoreError> {
+        if std::fs::metadata(path).is_ok_and(|m| m.len() > 0) {
+            let rt = tokio::runtime::Builder::new_current_thread()
+                .enable_all()
+                .build()
+                .map_err(|e| StoreError::Db { path: path.to_owned(), cause: Box::new(e) })?;
+            rt.block_on(super::check_kind(path, &REPORT_KIND))?;
+        }
         for suffix in ["", "-wal", "-shm"] {
             let mut p = path.as_os_str().to_owned();
             p.push(suffix);
@@ -196,7 +207,7 @@ impl ReportStore {
 
     /// Opens an existing report database (or creates one).
     pub fn open(path: &Path) -> Result<Self, StoreError> {
-        let (rt, pool) = open_sqlite(path, &REPORT_MIGRATIONS, "a vip-review report database")?;
+        let (rt, pool) = open_sqlite(path, &REPORT_MIGRATIONS, &REPORT_KIND)?;
         Ok(ReportStore { path: path.to_owned(), rt, pool })
     }
 
