@@ -651,3 +651,35 @@ fn symlinks_in_the_report_folder_are_replaced_never_written_through() {
     let summary: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(report.join("review.json")).unwrap()).unwrap();
     assert!(summary["inputs"][0]["objects"].as_u64().unwrap() > 0, "objects written, into the report's own objects/: {summary}");
 }
+
+/// Issue 26 item 12: bad settings exit 1 however they are written, a thousandfold thread count
+/// is refused instead of exhausting memory, text from input files reaches the terminal with its
+/// control characters escaped, and an OS error is printed once.
+#[test]
+fn messages_are_safe_for_a_terminal_and_bad_settings_exit_1() {
+    let dir = tempfile::tempdir().unwrap();
+    let video = concat!(env!("CARGO_MANIFEST_DIR"), "/samples/dive-0001/video.mp4");
+    let out = dir.path().join("r");
+    let o = out.to_str().unwrap();
+    for args in [&["--threads", "100000"][..], &["--fps", "-1"], &["--fps=-1"], &["--stretch", "-5"]] {
+        let (code, _, err) = run(&[&[video, "--out", o, "-q"][..], args].concat());
+        assert_eq!(code, 1, "{args:?}: {err}");
+        assert!(err.starts_with("error: --"), "{args:?}: {err}");
+    }
+    let nav = dir.path().join("nav.csv");
+    std::fs::write(&nav, "time_s,lat,lon,depth\n0,\u{1b}[31mred,1,2\n").unwrap();
+    let (code, _, err) = run(&[video, "--out", o, "--nav", nav.to_str().unwrap(), "-q"]);
+    assert_eq!(code, 1, "{err}");
+    assert!(!err.contains('\u{1b}') && err.contains("\\u{1b}[31mred"), "escaped, not sent to the terminal: {err:?}");
+    let junk = dir.path().join("junk.csv");
+    std::fs::write(&junk, format!("time_s,lat,lon,depth\n0,{},1,2\n", "x".repeat(50_000))).unwrap();
+    let (code, _, err) = run(&[video, "--out", o, "--nav", junk.to_str().unwrap(), "-q"]);
+    assert_eq!(code, 1);
+    assert!(err.len() < 3000 && err.contains("more characters)"), "long junk cut: {} bytes", err.len());
+    let busy = dir.path().join("busy");
+    std::fs::create_dir_all(busy.join("objects.csv").join("x")).unwrap();
+    let model = concat!(env!("CARGO_MANIFEST_DIR"), "/models/default.safetensors");
+    let (code, _, err) = run(&[video, "--out", busy.to_str().unwrap(), "--model", model, "--no-knowledge", "-q"]);
+    assert_eq!(code, 1, "{err}");
+    assert_eq!(err.matches("os error 21").count(), 1, "the OS error once: {err}");
+}

@@ -38,7 +38,7 @@ pub struct ReviewArgs {
     pub every: Option<u64>,
     /// Analyse this many frames per second of video, chosen by timestamp (right for variable
     /// frame rates too). Default 5; use --every 1 for every frame.
-    #[arg(long, value_name = "F")]
+    #[arg(long, value_name = "F", allow_negative_numbers = true)]
     pub fps: Option<f64>,
     /// Size frames are converted to for analysis, WIDTHxHEIGHT (default: the video's own).
     #[arg(long, value_name = "WxH", value_parser = parse_size)]
@@ -47,7 +47,7 @@ pub struct ReviewArgs {
     #[arg(long, value_name = "N", default_value_t = 0)]
     pub threads: usize,
     /// Seconds between two still images, for photo transects (sets their timestamps).
-    #[arg(long, value_name = "S", default_value_t = 1.0)]
+    #[arg(long, value_name = "S", default_value_t = 1.0, allow_negative_numbers = true)]
     pub stills_interval: f64,
     /// Decode every frame of a video (by default the non-reference frames the sampling, --fps
     /// or --every, does not take are left undecoded: the same frames are analysed, for less
@@ -77,12 +77,12 @@ pub struct ReviewArgs {
     pub nav: Vec<PathBuf>,
     /// Seconds within which a navigation sample is joined to a detection (interpolated between
     /// samples on both sides, else the nearest); beyond, no position. VARS's window.
-    #[arg(long, value_name = "S", default_value_t = vip_review::nav::DEFAULT_TOLERANCE_S)]
+    #[arg(long, value_name = "S", default_value_t = vip_review::nav::DEFAULT_TOLERANCE_S, allow_negative_numbers = true)]
     pub nav_tolerance: f64,
     /// A video longer than one and a half of these (seconds) is taken in stretches of about
     /// this length, each with its own overlay, usual error and percentile threshold (learnt
     /// from frames spread over the stretch): water, seabed and lights change over a dive.
-    #[arg(long, value_name = "S", default_value_t = vip_review::review::DEFAULT_STRETCH_S)]
+    #[arg(long, value_name = "S", default_value_t = vip_review::review::DEFAULT_STRETCH_S, allow_negative_numbers = true)]
     pub stretch: f64,
     /// Wall-clock time of the (first) video's first frame, ISO 8601 (e.g.
     /// 2026-06-01T08:00:00Z), when its container has none or it is wrong.

@@ -28,6 +28,9 @@ fn run(cli: Cli) -> Result<ExitCode> {
     }
 }
 
+/// The most decoder threads asked for (each holds frames: a hundred thousand exhausted memory).
+const MAX_THREADS: usize = 256;
+
 fn run_review(args: ReviewArgs, quiet: bool) -> Result<ExitCode> {
     let out = args.out.context("--out is required")?;
     let sampling = match (args.every, args.fps) {
@@ -37,6 +40,9 @@ fn run_review(args: ReviewArgs, quiet: bool) -> Result<ExitCode> {
         (None, Some(f)) => Sampling::Fps(f),
         (None, None) => Sampling::Fps(vip_review::review::DEFAULT_ANALYSIS_FPS),
     };
+    if args.threads > MAX_THREADS {
+        bail!("--threads {}: at most {MAX_THREADS}", args.threads);
+    }
     if !(args.stills_interval > 0.0) {
         bail!("--stills-interval must be positive");
     }
@@ -106,12 +112,12 @@ fn run_review(args: ReviewArgs, quiet: bool) -> Result<ExitCode> {
     let summary = review_with(&cfg, &mut Both(&mut tables, &mut report))?;
     for input in &summary.inputs {
         match &input.error {
-            Some(e) if input.frames_decoded == 0 => eprintln!("error: {e}"),
-            Some(e) => eprintln!("error after {} frames: {e}", input.frames_decoded),
+            Some(e) if input.frames_decoded == 0 => eprintln!("error: {}", shared::printable(e)),
+            Some(e) => eprintln!("error after {} frames: {}", input.frames_decoded, shared::printable(e)),
             None => {}
         }
         for w in input.health.iter().flat_map(|h| &h.warnings) {
-            eprintln!("warning: {}: {w}", input.path.display());
+            eprintln!("warning: {}", shared::printable(&format!("{}: {w}", input.path.display())));
         }
         if let Some(fit) = &input.fit {
             println!(
