@@ -683,3 +683,22 @@ fn messages_are_safe_for_a_terminal_and_bad_settings_exit_1() {
     assert_eq!(code, 1, "{err}");
     assert_eq!(err.matches("os error 21").count(), 1, "the OS error once: {err}");
 }
+
+/// Issue 26 item 10: frame sizes that would need gigabytes are refused with the figure — asked
+/// for (`--size 4096x4096`, which peaked at 4.4 GB) or an input's own (a 4000×2200 still) —
+/// the input named, instead of running out of memory.
+#[test]
+fn frames_too_large_for_memory_are_refused_with_the_figure() {
+    let dir = tempfile::tempdir().unwrap();
+    let video = concat!(env!("CARGO_MANIFEST_DIR"), "/samples/dive-0001/video.mp4");
+    let out = dir.path().join("r");
+    let (code, _, err) = run(&[video, "--out", out.to_str().unwrap(), "--size", "4096x4096", "-q"]);
+    assert_eq!(code, 2, "{err}");
+    assert!(err.contains("16.8 million pixels") && err.contains("GB"), "{err}");
+    let stills = dir.path().join("stills");
+    std::fs::create_dir_all(&stills).unwrap();
+    image::RgbImage::new(4000, 2200).save(stills.join("big-000.png")).unwrap();
+    let (code, _, err) = run(&[stills.to_str().unwrap(), "--out", out.to_str().unwrap(), "--no-knowledge", "-q"]);
+    assert_eq!(code, 3, "{err}");
+    assert!(err.contains("stills") && err.contains("8.8 million pixels") && err.contains("--size"), "{err}");
+}

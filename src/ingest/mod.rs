@@ -278,6 +278,25 @@ fn has_extension(path: &Path, exts: &[&str]) -> bool {
 }
 
 /// Parses "WxH" (e.g. "640x480").
+/// The most pixels a frame is analysed at: 3840×2160 (4K UHD). A review holds a few dozen
+/// frames at their analysis size at once (the decoder's queue, a batch, the views it cuts):
+/// about 260 bytes a pixel at the peak, 4.4 GB at 4096×4096, so larger frames are refused with
+/// the figure rather than let run out of memory.
+pub const MAX_PIXELS: u64 = 3840 * 2160;
+
+/// Why frames of `w`×`h` are too large to analyse, if they are.
+pub fn too_large(w: u32, h: u32) -> Option<String> {
+    let px = w as u64 * h as u64;
+    (px > MAX_PIXELS).then(|| {
+        format!(
+            "{w}x{h} is {:.1} million pixels a frame, which would need about {:.1} GB of memory; at most {:.1} million (3840x2160): give a smaller --size",
+            px as f64 / 1e6,
+            px as f64 * 260.0 / 1e9,
+            MAX_PIXELS as f64 / 1e6
+        )
+    })
+}
+
 pub fn parse_size(s: &str) -> Result<(u32, u32), String> {
     let (w, h) = s.split_once(['x', 'X']).ok_or_else(|| format!("size '{s}' is not WIDTHxHEIGHT"))?;
     let w: u32 = w.trim().parse().map_err(|_| format!("width in '{s}' is not a number"))?;
@@ -287,6 +306,9 @@ pub fn parse_size(s: &str) -> Result<(u32, u32), String> {
     }
     if !w.is_multiple_of(2) || !h.is_multiple_of(2) {
         return Err(format!("size '{s}' must have even width and height"));
+    }
+    if let Some(why) = too_large(w, h) {
+        return Err(format!("size '{s}': {why}"));
     }
     Ok((w, h))
 }
@@ -311,6 +333,9 @@ mod tests {
         assert!(parse_size("641x480").is_err());
         assert!(parse_size("axb").is_err());
         assert!(parse_size("8x8").is_err());
+        assert_eq!(parse_size("3840x2160"), Ok((3840, 2160)));
+        let e = parse_size("4096x4096").unwrap_err();
+        assert!(e.contains("16.8 million pixels") && e.contains("GB"), "{e}");
     }
 
     #[test]

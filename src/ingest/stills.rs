@@ -74,6 +74,9 @@ impl StillsSource {
             return Err(first_err.unwrap_or(IngestError::NoImages { path: label }));
         };
         let (out_width, out_height) = opts.size.unwrap_or((width, height));
+        if let Some(why) = super::too_large(out_width, out_height) {
+            return Err(IngestError::Invalid { path: label, reason: why });
+        }
         let n = images.len() as u64;
         let info = SourceInfo {
             path: label,

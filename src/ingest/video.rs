@@ -316,6 +316,9 @@ impl Decoder {
             return Err(IngestError::Decoder { path: p(), codec: codec_name, reason: "the stream does not say its picture size".into() });
         }
         let (out_width, out_height) = opts.size.unwrap_or((width, height));
+        if let Some(why) = super::too_large(out_width, out_height) {
+            return Err(IngestError::Invalid { path: p(), reason: why });
+        }
         let info = SourceInfo {
             path: p(),
             kind: SourceKind::Video,
