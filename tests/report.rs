@@ -619,3 +619,44 @@ fn the_database_file_is_complete_on_its_own_after_a_run() {
     assert!(objects > 0);
     assert_eq!(objects, summary["inputs"][0]["objects"].as_u64().unwrap(), "every object in the main file");
 }
+
+/// Issue 26 item 11: a review over an older report removes what that report wrote and this one
+/// does not (object folders past its own, crops past an object's own), and nothing else: a
+/// user's file in an old object folder stays, with its folder.
+#[test]
+fn a_review_over_an_older_report_leaves_none_of_its_files_but_the_user_s() {
+    let dir = tempfile::tempdir().unwrap();
+    let report = dir.path().join("report");
+    let review = |video: &str| {
+        let (code, out, err) = run(&[video, "--out", report.to_str().unwrap(), "--model", MODEL, "--no-knowledge", "-q"], dir.path());
+        assert_eq!(code, 0, "{out}{err}");
+    };
+    review(&format!("{SAMPLE}/video.mp4"));
+    let before = ReportStore::open(&report.join("report.sqlite")).unwrap().objects().unwrap().len();
+    assert!(before >= 4, "{before}");
+    let note = report.join("objects").join(format!("{before:05}")).join("notes.txt");
+    std::fs::write(&note, "a biologist's note").unwrap();
+    // A shorter clip: fewer objects.
+    let clip = dir.path().join("clip");
+    let st = Command::new(common::lab())
+        .args(["synth", "--out", clip.to_str().unwrap(), "--seconds", "4", "--objects", "1", "--seed", "3", "-q"])
+        .status()
+        .unwrap();
+    assert!(st.success());
+    review(clip.join("video.mp4").to_str().unwrap());
+    let store = ReportStore::open(&report.join("report.sqlite")).unwrap();
+    let objects = store.objects().unwrap();
+    assert!(objects.len() < before, "{} objects now, {before} before", objects.len());
+    for entry in std::fs::read_dir(report.join("objects")).unwrap().flatten() {
+        let id: i64 = entry.file_name().to_str().unwrap().parse().unwrap();
+        let files: Vec<String> = std::fs::read_dir(entry.path()).unwrap().flatten().map(|f| f.file_name().into_string().unwrap()).collect();
+        match objects.iter().find(|o| o.id == id) {
+            Some(o) => {
+                let crops = files.iter().filter(|f| f.starts_with("crop-")).count();
+                assert_eq!(crops, store.crops(o.id).unwrap().len(), "object {id}: {files:?}");
+            }
+            None => assert_eq!(files, ["notes.txt"], "only the user's file is left in old folder {id}"),
+        }
+    }
+    assert_eq!(std::fs::read_to_string(&note).unwrap(), "a biologist's note");
+}

@@ -116,6 +116,50 @@ impl Drop for ReportSink {
     }
 }
 
+/// Removes what an earlier report in `out` wrote that this run would not overwrite: each
+/// object folder's files (`objects/NNNNN/` crops, views, strip, page) and the VIAME files, by
+/// their names. Anything else stays — a file of the user's in an object folder keeps it, and
+/// that folder, in place; a symlink is removed as a link, never followed.
+fn remove_previous_output(out: &Path) -> Result<(), ReportError> {
+    let err = |path: &Path| {
+        let path = path.to_owned();
+        move |source| ReportError::Write { path, source }
+    };
+    let ours_in_folder = |name: &str| {
+        matches!(name, "best.png" | "strip.png" | "frame.jpg" | "index.html")
+            || name
+                .strip_prefix("crop-")
+                .and_then(|r| r.strip_suffix(".png"))
+                .is_some_and(|n| n.len() == 2 && n.bytes().all(|b| b.is_ascii_digit()))
+    };
+    let real_dir = |p: &Path| std::fs::symlink_metadata(p).is_ok_and(|m| m.is_dir());
+    let objects = out.join("objects");
+    if real_dir(&objects) {
+        for entry in std::fs::read_dir(&objects).map_err(err(&objects))?.flatten() {
+            let name = entry.file_name();
+            let folder = entry.path();
+            let numbered = name.to_str().is_some_and(|n| n.len() == 5 && n.bytes().all(|b| b.is_ascii_digit()));
+            if !numbered || !real_dir(&folder) {
+                continue;
+            }
+            for f in std::fs::read_dir(&folder).map_err(err(&folder))?.flatten() {
+                if f.file_name().to_str().is_some_and(ours_in_folder) && !f.file_type().is_ok_and(|t| t.is_dir()) {
+                    std::fs::remove_file(f.path()).map_err(err(&f.path()))?;
+                }
+            }
+            let _ = std::fs::remove_dir(&folder); // only if nothing else is left in it
+        }
+    }
+    for entry in std::fs::read_dir(out).map_err(err(out))?.flatten() {
+        let name = entry.file_name();
+        let viame = name.to_str().is_some_and(|n| n == "tracks.viame.csv" || (n.starts_with("tracks-") && n.ends_with(".viame.csv")));
+        if viame && !entry.file_type().is_ok_and(|t| t.is_dir()) {
+            std::fs::remove_file(entry.path()).map_err(err(&entry.path()))?;
+        }
+    }
+    Ok(())
+}
+
 /// The runs of the report in `out` that died before their end (still `running` in its
 /// database while the caller holds the folder's lock), now recorded as failed, "interrupted";
 /// none if there
@@ -139,7 +183,13 @@ impl ReportSink {
         inputs: usize,
         with_scores: bool,
     ) -> Result<Self, ReportError> {
-        let store = ReportStore::create(&out.join(DB_NAME))?;
+        let db = out.join(DB_NAME);
+        let had_report = db.is_file();
+        // (Refuses a report.sqlite that is not ours before anything is removed.)
+        let store = ReportStore::create(&db)?;
+        if had_report {
+            remove_previous_output(out)?;
+        }
         let run = store.begin_run(
             &format!("vip-review {}", env!("CARGO_PKG_VERSION")),
             &now_iso8601(),
