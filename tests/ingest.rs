@@ -493,3 +493,54 @@ fn keyframes_found_by_seeking_are_the_frames_of_a_full_pass() {
         }
     }
 }
+
+/// The number of frames ffprobe reads from `path` (its own count, to check ours against).
+fn ffprobe_frames(path: &Path) -> u64 {
+    let o = std::process::Command::new("ffprobe")
+        .args(["-v", "error", "-count_frames", "-select_streams", "v:0", "-show_entries", "stream=nb_read_frames", "-of", "csv=p=0"])
+        .arg(path)
+        .output()
+        .unwrap();
+    // (A transport stream may list its program's stream twice: the first count.)
+    let text = String::from_utf8_lossy(&o.stdout);
+    text.lines().find(|l| !l.trim().is_empty()).and_then(|l| l.trim().parse().ok()).unwrap_or_else(|| panic!("ffprobe: {text:?}"))
+}
+
+/// Issue 26 item 2: a Matroska or WebM file cut short says so — its header states the duration,
+/// which survives the cut — with the frames lost within a few of what ffprobe finds; a
+/// transport stream cut part-way through a packet is reported cut (its duration is measured
+/// from what is left, so the frames lost after the cut cannot be told). Before, all three said
+/// "no damage".
+#[test]
+fn matroska_webm_and_transport_streams_cut_short_report_the_loss() {
+    let (dir, cfg) = common::synth_clip(6.0, 12, 2, (320, 240), false);
+    let total = cfg.frame_count();
+    let src = dir.path().join("video.mp4");
+    for (ext, codec) in [
+        ("mkv", &["-c", "copy"][..]),
+        ("webm", &["-c:v", "libvpx", "-b:v", "400k", "-deadline", "realtime", "-cpu-used", "8"]),
+        ("ts", &["-c", "copy"]),
+    ] {
+        let whole = dir.path().join(format!("whole.{ext}"));
+        let st = std::process::Command::new("ffmpeg").args(["-v", "error", "-y", "-i"]).arg(&src).args(codec).arg(&whole).status().unwrap();
+        assert!(st.success(), "{ext}");
+        // The whole file is clean.
+        let mut s = ingest::open(&whole, &opts(Sampling::All)).unwrap();
+        drain(s.as_mut());
+        assert!(s.damage().is_clean(), "{ext}: {:?}", s.damage());
+        // Cut at half its size (and, for TS, not on a packet's boundary).
+        let cut = dir.path().join(format!("cut.{ext}"));
+        let bytes = std::fs::read(&whole).unwrap();
+        std::fs::write(&cut, &bytes[..bytes.len() / 2 + 7]).unwrap();
+        let mut s = ingest::open(&cut, &opts(Sampling::All)).unwrap();
+        let frames = drain(s.as_mut()).len() as u64;
+        let d = s.damage();
+        assert!(d.truncated.is_some(), "{ext}: {d:?}");
+        assert!(frames.abs_diff(ffprobe_frames(&cut)) <= 2, "{ext}: {frames} decoded, ffprobe {}", ffprobe_frames(&cut));
+        if ext != "ts" {
+            assert!((frames + d.missing_frames).abs_diff(total) <= 3, "{ext}: {frames} + {} missing of {total}", d.missing_frames);
+        } else {
+            assert!(d.truncated.as_deref().unwrap().contains("cut"), "{d:?}");
+        }
+    }
+}

@@ -77,6 +77,13 @@ struct Decoder {
     frame_ticks: Option<f64>,
     /// Frame count the container lists (not an estimate), for truncation detection.
     frames_listed: Option<u64>,
+    /// Without a listed count: the frames the container's stated duration holds (Matroska and
+    /// WebM say it in their header, which survives a cut), for the same; `None` when the
+    /// duration is only an estimate from the bitrate.
+    frames_by_duration: Option<u64>,
+    /// Why the file looks cut, known before decoding (a transport stream whose size is not a
+    /// whole number of its packets).
+    cut: Option<String>,
     decoded: ff::frame::Video,
     sampler: Sampler,
     damage: DamageReport,
@@ -287,6 +294,15 @@ impl Decoder {
             None
         };
         let frames_listed = (stream.frames() > 0).then(|| stream.frames() as u64);
+        // SAFETY: a plain field read of the open format context.
+        let from_bitrate =
+            unsafe { (*input.as_ptr()).duration_estimation_method } == ff::ffi::AVDurationEstimationMethod::AVFMT_DURATION_FROM_BITRATE;
+        // A transport stream is a sequence of 188-byte packets (192 in M2TS): a size that is
+        // neither a multiple of 188 nor of 192 ends part-way through one.
+        let cut = (input.format().name() == "mpegts")
+            .then(|| std::fs::metadata(path).map(|m| m.len()).unwrap_or(0))
+            .filter(|&n| n % 188 != 0 && n % 192 != 0)
+            .map(|n| format!("the file ends part-way through a transport-stream packet ({n} bytes): it was cut"));
         let frames_expected = frames_listed.or_else(|| Some((duration_s? * fps?).round() as u64).filter(|&n| n > 0));
         // Gaps can only be told from variable timing when the rate is constant.
         let frame_ticks = match (avg, real) {
@@ -342,6 +358,8 @@ impl Decoder {
             start_pts,
             frame_ticks,
             frames_listed,
+            frames_by_duration: if frames_listed.is_none() && !from_bitrate { frames_expected } else { None },
+            cut,
             decoded: ff::frame::Video::empty(),
             sampler: Sampler::new(opts.sampling),
             damage: DamageReport::default(),
@@ -488,6 +506,28 @@ impl Decoder {
                     format!("the container lists {listed} frames, {} decoded", self.frames_decoded.load(Ordering::Relaxed))
                 });
             }
+        } else if let Some(expected) = self.frames_by_duration {
+            // A stated duration is only as exact as its frame rate: a few frames short is not a cut.
+            if expected > self.next_index + 2 {
+                let lost = expected - self.next_index;
+                let duration = self.info.duration_s.unwrap_or(0.0);
+                self.damage.missing_frames += lost;
+                self.damage.record(
+                    Some(self.last_time_s),
+                    None,
+                    format!(
+                        "stream ended after {:.3} s of the {duration:.3} s the container states: about {lost} frames never arrived",
+                        self.last_time_s
+                    ),
+                );
+                self.damage.truncated.get_or_insert_with(|| {
+                    format!("the container states {duration:.3} s; the stream ended after {:.3} s", self.last_time_s)
+                });
+            }
+        }
+        if let Some(cut) = self.cut.take() {
+            self.damage.record(Some(self.last_time_s), None, cut.clone());
+            self.damage.truncated.get_or_insert(cut);
         }
         Ok(())
     }
