@@ -107,6 +107,10 @@ struct Decoder {
     state: State,
 }
 
+/// How far past the duration the container states a timestamp may be before it is taken for
+/// damage (durations are rounded, and some files run a little past theirs).
+const PAST_END_S: f64 = 5.0;
+
 fn rational(r: ff::Rational) -> Option<f64> {
     (r.numerator() > 0 && r.denominator() > 0).then(|| r.numerator() as f64 / r.denominator() as f64)
 }
@@ -426,9 +430,24 @@ impl Decoder {
     /// a frame that cannot be placed in time (a timestamp that does not move forward, which
     /// decoders emit around damage).
     fn account(&mut self) -> Option<(u64, f64)> {
-        let pts = self.decoded.timestamp().or(self.decoded.pts());
+        let mut pts = self.decoded.timestamp().or(self.decoded.pts());
         if self.start_pts.is_none() {
             self.start_pts = pts;
+        }
+        // A timestamp far past the stream's stated end is itself damage (a flipped byte in a
+        // packet header), not hours of lost frames: the frame is placed after the one before,
+        // and the frames after it are judged against that one, not against it.
+        if let (Some(p), Some(d)) = (pts, self.info.duration_s) {
+            let t = self.ticks_to_s(p);
+            if t > d + PAST_END_S {
+                self.damage.corrupt_frames += 1;
+                self.damage.record(
+                    Some(self.last_time_s),
+                    None,
+                    format!("a frame stamped {t:.3} s, past the stream's {d:.3} s: placed after the one before"),
+                );
+                pts = None;
+            }
         }
         if let (Some(p), Some(last)) = (pts, self.last_pts) {
             if p <= last {

@@ -184,7 +184,7 @@ impl ReportSink {
         with_scores: bool,
     ) -> Result<Self, ReportError> {
         let db = out.join(DB_NAME);
-        let had_report = db.is_file();
+        let had_report = std::fs::symlink_metadata(&db).is_ok_and(|m| m.is_file());
         // (Refuses a report.sqlite that is not ours before anything is removed.)
         let store = ReportStore::create(&db)?;
         if had_report {

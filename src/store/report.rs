@@ -185,7 +185,8 @@ impl ReportStore {
     /// A new, empty database at `path` (a previous report's file there is replaced; a file
     /// that is not one of ours is refused, not removed).
     pub fn create(path: &Path) -> Result<Self, StoreError> {
-        if std::fs::metadata(path).is_ok_and(|m| m.len() > 0) {
+        // (A symlink in its place is removed below as a link: what it points to is not looked at.)
+        if std::fs::symlink_metadata(path).is_ok_and(|m| m.is_file() && m.len() > 0) {
             let rt = tokio::runtime::Builder::new_current_thread()
                 .enable_all()
                 .build()
@@ -478,6 +479,13 @@ impl ReportStore {
             }
             tx.commit().await.map_err(|e| self.err(e))
         })
+    }
+
+    /// SQLite's `PRAGMA integrity_check`: "ok", or what is wrong.
+    pub fn integrity_check(&self) -> Result<String, StoreError> {
+        let rows: Vec<String> =
+            self.rt.block_on(sqlx::query_scalar("PRAGMA integrity_check").fetch_all(&self.pool)).map_err(|e| self.err(e))?;
+        Ok(rows.join("; "))
     }
 
     pub fn runs(&self) -> Result<Vec<RunRow>, StoreError> {
