@@ -133,36 +133,12 @@ fn sample_by_sample_step(
     let vars = varmap.all_vars();
     let mut total: Option<candle_core::backprop::GradStore> = None;
     let mut sum = 0.0;
-    // One image's share of the loss and its gradients.
-    let one = |i: usize, loss: &mut Loss| -> candle_core::Result<(f64, candle_core::backprop::GradStore)> {
-        let x = batch_tensor(&imgs[i..=i], device)?;
-        let y = model.forward(&x)?;
-        let l = loss.per_sample(&x, &y)?.mean_all()?.affine(share, 0.0)?;
-        Ok((l.to_dtype(DType::F64)?.to_scalar::<f64>()?, l.backward()?))
-    };
-    // Two images at a time, each graph on its own (candle's kernels use the cores poorly on one
-    // small image); their gradients are summed in the images' order, as one at a time would.
-    // (A loss that has not yet set its normalisation sets it from the first image, alone.)
-    let mut results = Vec::with_capacity(keep.len());
-    let mut rest = &keep[..];
-    if loss.scales().is_none() && !rest.is_empty() {
-        results.push(one(rest[0], loss).map_err(c)?);
-        rest = &rest[1..];
-    }
-    for pair in rest.chunks(2) {
-        match *pair {
-            [a, b] => {
-                let mut other = loss.clone();
-                let (ra, rb) = rayon::join(|| one(a, loss), || one(b, &mut other));
-                results.push(ra.map_err(c)?);
-                results.push(rb.map_err(c)?);
-            }
-            [a] => results.push(one(a, loss).map_err(c)?),
-            _ => unreachable!("chunks of two"),
-        }
-    }
-    for (l, grads) in results {
-        sum += l;
+    for &i in &keep {
+        let x = batch_tensor(&imgs[i..=i], device).map_err(c)?;
+        let y = model.forward(&x).map_err(c)?;
+        let l = loss.per_sample(&x, &y).map_err(c)?.mean_all().map_err(c)?.affine(share, 0.0).map_err(c)?;
+        sum += l.to_dtype(DType::F64).map_err(c)?.to_scalar::<f64>().map_err(c)?;
+        let grads = l.backward().map_err(c)?;
         match total.as_mut() {
             None => total = Some(grads),
             Some(t) => {
