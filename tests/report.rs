@@ -660,3 +660,64 @@ fn a_review_over_an_older_report_leaves_none_of_its_files_but_the_user_s() {
     }
     assert_eq!(std::fs::read_to_string(&note).unwrap(), "a biologist's note");
 }
+
+/// Issue 26: kill -9 at two more moments — as soon as the run's record exists (before any frame
+/// is committed), and after the first of two inputs is done while the second is being reviewed
+/// — leaves a whole database (`integrity_check` ok) with what was committed, and `render` then
+/// records the run as interrupted. (Mid-run with objects committed: the test above.)
+#[test]
+fn kill_9_at_the_start_and_between_inputs_keeps_a_whole_database() {
+    let dir = tempfile::tempdir().unwrap();
+    let sample = format!("{SAMPLE}/video.mp4");
+    // The moment: the database says so.
+    let kill_when = |name: &str, inputs: &[&str], ready: &dyn Fn(&ReportStore) -> bool| {
+        let report = dir.path().join(name);
+        let mut child = Command::new(common::bin())
+            .args(inputs)
+            .args(["--out", report.to_str().unwrap(), "--model", MODEL, "--no-knowledge", "--every", "1", "-q"])
+            .env("XDG_DATA_HOME", dir.path())
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .spawn()
+            .unwrap();
+        let db = report.join("report.sqlite");
+        let t0 = Instant::now();
+        loop {
+            assert!(t0.elapsed() < Duration::from_secs(300), "{name}: the moment never came");
+            assert!(child.try_wait().unwrap().is_none(), "{name}: the run ended before it could be killed");
+            if db.is_file() && ReportStore::open(&db).is_ok_and(|s| ready(&s)) {
+                break;
+            }
+            std::thread::sleep(Duration::from_millis(20));
+        }
+        child.kill().unwrap();
+        child.wait().unwrap();
+        let store = ReportStore::open(&db).unwrap();
+        assert_eq!(store.integrity_check().unwrap(), "ok", "{name}");
+        let videos = store.videos().unwrap();
+        drop(store);
+        let (code, out, err) = run(&["render", report.to_str().unwrap()], dir.path());
+        assert_eq!(code, 0, "{name}: {out}{err}");
+        let store = ReportStore::open(&db).unwrap();
+        let r = &store.runs().unwrap()[0];
+        assert!(r.status == "failed" && r.error.as_deref().unwrap_or("").starts_with("interrupted"), "{name}: {r:?}");
+        assert!(report.join("index.html").is_file());
+        videos
+    };
+    // At the start: the run's record, nothing analysed yet.
+    kill_when("start", &[&sample], &|s| !s.runs().unwrap_or_default().is_empty());
+    // Between inputs: the first done, the second (a long one) under way.
+    let list = dir.path().join("list.txt");
+    std::fs::write(&list, format!("file '{SAMPLE}/video.mp4'\n").repeat(7)).unwrap();
+    let long = dir.path().join("long.mp4");
+    let st = Command::new("ffmpeg")
+        .args(["-v", "error", "-f", "concat", "-safe", "0", "-i", list.to_str().unwrap(), "-c", "copy", long.to_str().unwrap()])
+        .status()
+        .unwrap();
+    assert!(st.success());
+    let videos = kill_when("between", &[&sample, long.to_str().unwrap()], &|s| {
+        s.videos().unwrap_or_default().iter().any(|v| v.status == "done") && s.videos().unwrap_or_default().len() == 2
+    });
+    assert_eq!(videos[0].status, "done", "the first input's review is whole: {:?}", videos[0]);
+    assert!(videos[0].frames_analysed.unwrap_or(0) == 500, "{:?}", videos[0].frames_analysed);
+}
