@@ -10,16 +10,8 @@ use sha2::Digest;
 /// one: a temporary file in the same folder, flushed to disk, then renamed over `path`. The
 /// folder is created if missing.
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
-    let dir = match path.parent() {
-        Some(p) if !p.as_os_str().is_empty() => p,
-        _ => Path::new("."),
-    };
-    std::fs::create_dir_all(dir)?;
-    let mut tmp = tempfile::NamedTempFile::new_in(dir)?;
-    tmp.write_all(bytes)?;
-    tmp.as_file().sync_all()?;
-    tmp.persist(path).map_err(|e| e.error)?;
-    Ok(())
+    std::fs::create_dir_all(folder_of(path))?;
+    rename_over(path, bytes, true)
 }
 
 /// Writes `bytes` to `path` by a new file renamed over it, without waiting for the disk: never
@@ -27,12 +19,24 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
 /// name. For the many small files of a report (crops, views) where [`write_atomic`]'s flush to
 /// disk of each would cost more than the file.
 pub fn write_replacing(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
-    let dir = match path.parent() {
+    rename_over(path, bytes, false)
+}
+
+/// The folder a file at `path` is in (`.` for a bare name).
+fn folder_of(path: &Path) -> &Path {
+    match path.parent() {
         Some(p) if !p.as_os_str().is_empty() => p,
         _ => Path::new("."),
-    };
-    let mut tmp = tempfile::NamedTempFile::new_in(dir)?;
+    }
+}
+
+/// A temporary file beside `path` with `bytes`, flushed to disk if `sync`, renamed over `path`.
+fn rename_over(path: &Path, bytes: &[u8], sync: bool) -> std::io::Result<()> {
+    let mut tmp = tempfile::NamedTempFile::new_in(folder_of(path))?;
     tmp.write_all(bytes)?;
+    if sync {
+        tmp.as_file().sync_all()?;
+    }
     tmp.persist(path).map_err(|e| e.error)?;
     Ok(())
 }

@@ -549,10 +549,8 @@ fn an_input_too_short_to_fit_on_is_reviewed_with_the_shipped_weights_and_says_so
 fn a_file_name_that_is_not_utf8_or_looks_like_a_protocol_is_reviewed_as_a_file() {
     use std::ffi::OsStr;
     use std::os::unix::ffi::OsStrExt;
-    let dir = tempfile::tempdir().unwrap();
-    let clip = dir.path().join("clip");
-    let (code, ..) = lab(&["synth", "--out", clip.to_str().unwrap(), "--seconds", "1", "--size", "96x64", "--objects", "1", "-q"]);
-    assert_eq!(code, 0);
+    let (dir, _) = common::synth_clip(1.0, 1, 1, (96, 64), false);
+    let clip = dir.path().to_path_buf();
     let odd = dir.path().join(OsStr::from_bytes(b"bad-\xff\xfe.mp4"));
     std::fs::copy(clip.join("video.mp4"), &odd).unwrap();
     let proto = dir.path().join("concat:x.mp4");
@@ -584,10 +582,8 @@ fn a_file_name_that_is_not_utf8_or_looks_like_a_protocol_is_reviewed_as_a_file()
 /// ends (however it ends: the lock is the system's), the folder is free again.
 #[test]
 fn a_second_run_into_a_report_folder_in_use_fails_at_once_naming_the_other_run() {
-    let dir = tempfile::tempdir().unwrap();
-    let clip = dir.path().join("clip");
-    let (code, ..) = lab(&["synth", "--out", clip.to_str().unwrap(), "--seconds", "1", "--size", "96x64", "--objects", "1", "-q"]);
-    assert_eq!(code, 0);
+    let (dir, _) = common::synth_clip(1.0, 1, 1, (96, 64), false);
+    let clip = dir.path().to_path_buf();
     let report = dir.path().join("report");
     std::fs::create_dir_all(&report).unwrap();
     let video = clip.join("video.mp4");
@@ -614,10 +610,8 @@ fn a_second_run_into_a_report_folder_in_use_fails_at_once_naming_the_other_run()
 #[test]
 fn symlinks_in_the_report_folder_are_replaced_never_written_through() {
     use std::os::unix::fs::symlink;
-    let dir = tempfile::tempdir().unwrap();
-    let clip = dir.path().join("clip");
-    let (code, ..) = lab(&["synth", "--out", clip.to_str().unwrap(), "--seconds", "4", "--size", "160x128", "--objects", "2", "-q"]);
-    assert_eq!(code, 0);
+    let (dir, _) = common::synth_clip(4.0, 1, 2, (160, 128), false);
+    let clip = dir.path().to_path_buf();
     let victim = dir.path().join("victim");
     std::fs::create_dir_all(victim.join("folder")).unwrap();
     let report = dir.path().join("report");

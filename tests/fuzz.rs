@@ -8,21 +8,11 @@ mod common;
 
 use std::ffi::OsString;
 use std::os::unix::ffi::OsStringExt;
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::process::Command;
 use std::time::{Duration, Instant};
 
 use vip_review::store::ReportStore;
-
-/// ffprobe's count of the video frames it reads from `path` (None: it reads none).
-fn ffprobe_frames(path: &Path) -> Option<u64> {
-    let o = Command::new("ffprobe")
-        .args(["-v", "quiet", "-count_frames", "-select_streams", "v:0", "-show_entries", "stream=nb_read_frames", "-of", "csv=p=0"])
-        .arg(path)
-        .output()
-        .ok()?;
-    String::from_utf8_lossy(&o.stdout).lines().find_map(|l| l.trim().parse().ok()).filter(|&n| n > 0)
-}
 
 /// A deterministic byte position generator (no wall clock, no OS randomness).
 fn positions(seed: u64, n: usize, len: usize) -> Vec<usize> {
@@ -130,7 +120,7 @@ fn a_corpus_of_damaged_and_odd_inputs_is_reviewed_without_a_panic_or_a_hang() {
     for (input, r) in inputs.iter().zip(reviewed) {
         let name = input.file_name().unwrap().to_string_lossy().into_owned();
         let decoded = r["frames_decoded"].as_u64().unwrap();
-        match (&r["error"], ffprobe_frames(input)) {
+        match (&r["error"], common::ffprobe_frames(input)) {
             (serde_json::Value::String(e), _) if decoded == 0 => {
                 unreadable += 1;
                 assert!(err.contains(&name) || err.contains(e.as_str()), "{name}: its error is printed: {e}");

@@ -494,18 +494,6 @@ fn keyframes_found_by_seeking_are_the_frames_of_a_full_pass() {
     }
 }
 
-/// The number of frames ffprobe reads from `path` (its own count, to check ours against).
-fn ffprobe_frames(path: &Path) -> u64 {
-    let o = std::process::Command::new("ffprobe")
-        .args(["-v", "error", "-count_frames", "-select_streams", "v:0", "-show_entries", "stream=nb_read_frames", "-of", "csv=p=0"])
-        .arg(path)
-        .output()
-        .unwrap();
-    // (A transport stream may list its program's stream twice: the first count.)
-    let text = String::from_utf8_lossy(&o.stdout);
-    text.lines().find(|l| !l.trim().is_empty()).and_then(|l| l.trim().parse().ok()).unwrap_or_else(|| panic!("ffprobe: {text:?}"))
-}
-
 /// Issue 26 item 2: a Matroska or WebM file cut short says so — its header states the duration,
 /// which survives the cut — with the frames lost within a few of what ffprobe finds; a
 /// transport stream cut part-way through a packet is reported cut (its duration is measured
@@ -536,7 +524,8 @@ fn matroska_webm_and_transport_streams_cut_short_report_the_loss() {
         let frames = drain(s.as_mut()).len() as u64;
         let d = s.damage();
         assert!(d.truncated.is_some(), "{ext}: {d:?}");
-        assert!(frames.abs_diff(ffprobe_frames(&cut)) <= 2, "{ext}: {frames} decoded, ffprobe {}", ffprobe_frames(&cut));
+        let probe = common::ffprobe_frames(&cut).expect("ffprobe reads the cut file");
+        assert!(frames.abs_diff(probe) <= 2, "{ext}: {frames} decoded, ffprobe {probe}");
         if ext != "ts" {
             assert!((frames + d.missing_frames).abs_diff(total) <= 3, "{ext}: {frames} + {} missing of {total}", d.missing_frames);
         } else {

@@ -293,14 +293,7 @@ fn an_interrupted_run_leaves_a_readable_database_with_the_objects_committed() {
     // eight: the 40 frames the threshold is set from are spread 4 s apart over 160 s, which in a
     // 20 s loop is the same 5 frames eight times, each showing objects at the same places, so
     // the threshold took them for normal and nothing was found; over 140 s they are 40 frames.
-    let list = dir.path().join("list.txt");
-    std::fs::write(&list, format!("file '{SAMPLE}/video.mp4'\n").repeat(7)).unwrap();
-    let long = dir.path().join("long.mp4");
-    let st = Command::new("ffmpeg")
-        .args(["-v", "error", "-f", "concat", "-safe", "0", "-i", list.to_str().unwrap(), "-c", "copy", long.to_str().unwrap()])
-        .status()
-        .unwrap();
-    assert!(st.success());
+    let long = common::sample_repeated(dir.path(), 7);
     let report = dir.path().join("report");
     let mut child = Command::new(common::bin())
         .args([long.to_str().unwrap(), "--out", report.to_str().unwrap(), "--model", MODEL, "--no-knowledge", "--every", "1", "-q"])
@@ -707,14 +700,7 @@ fn kill_9_at_the_start_and_between_inputs_keeps_a_whole_database() {
     // At the start: the run's record, nothing analysed yet.
     kill_when("start", &[&sample], &|s| !s.runs().unwrap_or_default().is_empty());
     // Between inputs: the first done, the second (a long one) under way.
-    let list = dir.path().join("list.txt");
-    std::fs::write(&list, format!("file '{SAMPLE}/video.mp4'\n").repeat(7)).unwrap();
-    let long = dir.path().join("long.mp4");
-    let st = Command::new("ffmpeg")
-        .args(["-v", "error", "-f", "concat", "-safe", "0", "-i", list.to_str().unwrap(), "-c", "copy", long.to_str().unwrap()])
-        .status()
-        .unwrap();
-    assert!(st.success());
+    let long = common::sample_repeated(dir.path(), 7);
     let videos = kill_when("between", &[&sample, long.to_str().unwrap()], &|s| {
         s.videos().unwrap_or_default().iter().any(|v| v.status == "done") && s.videos().unwrap_or_default().len() == 2
     });

@@ -18,8 +18,7 @@ fn table() -> csv::Writer<Vec<u8>> {
 /// Appends one row, each cell [`super::spreadsheet_safe`] (writing to memory cannot fail but for
 /// a bug).
 fn row<I: IntoIterator<Item = T>, T: AsRef<[u8]>>(w: &mut csv::Writer<Vec<u8>>, fields: I) {
-    let cells: Vec<Vec<u8>> = fields.into_iter().map(|f| super::spreadsheet_safe(f.as_ref()).into_owned()).collect();
-    w.write_record(&cells).expect("a CSV row written to memory");
+    super::write_safe_record(w, fields).expect("a CSV row written to memory");
 }
 
 fn text(w: csv::Writer<Vec<u8>>) -> String {

@@ -41,8 +41,7 @@ impl Table {
         I: IntoIterator<Item = T>,
         T: AsRef<[u8]>,
     {
-        let cells: Vec<Vec<u8>> = fields.into_iter().map(|f| super::spreadsheet_safe(f.as_ref()).into_owned()).collect();
-        self.w.write_record(&cells).map_err(|e| self.error(e.into()))
+        super::write_safe_record(&mut self.w, fields).map_err(|e| self.error(e.into()))
     }
 
     fn flush(&mut self) -> Result<(), ReportError> {

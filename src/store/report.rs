@@ -259,20 +259,16 @@ impl ReportStore {
             .block_on(sqlx::query_as::<_, RunRow>("SELECT * FROM runs WHERE status = 'running' ORDER BY id").fetch_all(&self.pool))
             .map_err(|e| self.err(e))?;
         for r in &dead {
+            // (No finished_at: when it died is not known.)
             self.rt
-                .block_on(async {
+                .block_on(
                     sqlx::query("UPDATE runs SET status = 'failed', error = COALESCE(error, ?) WHERE id = ?")
                         .bind(WHY)
                         .bind(r.id)
-                        .execute(&self.pool)
-                        .await?;
-                    sqlx::query("UPDATE videos SET status = 'failed', error = COALESCE(error, ?) WHERE run_id = ? AND status = 'reviewing'")
-                        .bind(WHY)
-                        .bind(r.id)
-                        .execute(&self.pool)
-                        .await
-                })
+                        .execute(&self.pool),
+                )
                 .map_err(|e| self.err(e))?;
+            self.fail_videos_reviewing(r.id, WHY)?;
         }
         Ok(dead)
     }

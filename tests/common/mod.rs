@@ -19,6 +19,32 @@ pub fn bin() -> PathBuf {
     PathBuf::from(env!("CARGO_BIN_EXE_vip-review"))
 }
 
+/// The shipped sample dive played `times` over in one file (`long.mp4` in `dir`), by FFmpeg's
+/// concat demuxer without re-encoding: a long review to interrupt.
+pub fn sample_repeated(dir: &Path, times: usize) -> PathBuf {
+    let sample = concat!(env!("CARGO_MANIFEST_DIR"), "/samples/dive-0001/video.mp4");
+    let list = dir.join("list.txt");
+    std::fs::write(&list, format!("file '{sample}'\n").repeat(times)).unwrap();
+    let long = dir.join("long.mp4");
+    let st = std::process::Command::new("ffmpeg")
+        .args(["-v", "error", "-f", "concat", "-safe", "0", "-i", list.to_str().unwrap(), "-c", "copy", long.to_str().unwrap()])
+        .status()
+        .unwrap();
+    assert!(st.success(), "ffmpeg concat");
+    long
+}
+
+/// ffprobe's own count of the video frames it reads from `path` (None: it reads none), to
+/// check ours against. (A transport stream may list its program's stream twice: the first.)
+pub fn ffprobe_frames(path: &Path) -> Option<u64> {
+    let o = std::process::Command::new("ffprobe")
+        .args(["-v", "quiet", "-count_frames", "-select_streams", "v:0", "-show_entries", "stream=nb_read_frames", "-of", "csv=p=0"])
+        .arg(path)
+        .output()
+        .ok()?;
+    String::from_utf8_lossy(&o.stdout).lines().find_map(|l| l.trim().parse().ok()).filter(|&n| n > 0)
+}
+
 /// Copies `src` to `dst` keeping only the first `fraction` of its bytes.
 pub fn truncate_copy(src: &Path, dst: &Path, fraction: f64) {
     let bytes = std::fs::read(src).unwrap();
