@@ -16,7 +16,7 @@ use serde::Serialize;
 use super::features::{features, object_feature_weights, object_features, FEATURES, OBJECT_FEATURES};
 use super::stop_rule::{greedy, state, Action, DenseBaseline, StopRule, ThresholdRule};
 use super::svm::{Classifier, Judgement, Sample, SvmError, SvmSettings};
-use crate::store::{KnowledgeStore, StoreError, StoredCrop};
+use crate::store::{KnowledgeStore, StoreError, StoredClass, StoredCrop};
 use crate::track::{Track, CROP_SIZE};
 
 /// Bumped when [`features`] changes: stored features of another version are recomputed.
@@ -319,6 +319,23 @@ pub struct Knowledge {
     pub retrain_seconds: f64,
 }
 
+/// Refuses a library whose crops are not the size crops are taken at, or whose features are
+/// not finite numbers (a damaged or hand-edited file): what is read from it is computed on.
+fn check_crops(path: &Path, classes: &[StoredClass]) -> Result<(), KnowledgeError> {
+    let bad = |reason: String| KnowledgeError::Store(StoreError::Invalid { path: path.to_owned(), reason });
+    for c in classes {
+        for k in &c.crops {
+            if (k.width as usize, k.height as usize) != (CROP_SIZE, CROP_SIZE) {
+                return Err(bad(format!("class '{}': a crop is {}×{}, not {CROP_SIZE}×{CROP_SIZE}", c.name, k.width, k.height)));
+            }
+            if !k.features.iter().all(|v| v.is_finite()) || k.box_size.is_some_and(|b| !b.iter().all(|v| v.is_finite())) {
+                return Err(bad(format!("class '{}': a crop's features are not finite numbers", c.name)));
+            }
+        }
+    }
+    Ok(())
+}
+
 fn group_of(key: &str) -> u64 {
     // FNV-1a: stable over runs (std's hasher is seeded per process).
     key.bytes().fold(0xcbf2_9ce4_8422_2325u64, |h, b| (h ^ b as u64).wrapping_mul(0x100_0000_01b3))
@@ -334,11 +351,13 @@ impl Knowledge {
             // the version was set but the stored vectors were not) are computed again and
             // written back, so that the file never mixes two kinds.
             let mut stored = s.classes()?;
+            check_crops(s.path(), &stored)?;
             let stale = s.meta("features_version")?.as_deref() != Some(FEATURES_VERSION)
                 || stored.iter().flat_map(|c| &c.crops).any(|k| k.features.len() != OBJECT_FEATURES);
             if stale && stored.iter().any(|c| !c.crops.is_empty()) {
                 s.recompute_features(|rgb, size| object_features(rgb, size.unwrap_or(UNRECORDED_BOX_SIZE)), FEATURES_VERSION)?;
                 stored = s.classes()?;
+                check_crops(s.path(), &stored)?;
             } else {
                 s.set_meta("features_version", FEATURES_VERSION)?;
             }

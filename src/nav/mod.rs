@@ -266,7 +266,7 @@ fn parse_csv(path: &Path, text: &str, prefer_wall: bool) -> Result<Raw, NavError
         let num = |i: usize| -> Result<Option<f64>, NavError> {
             match f.get(i).map(String::as_str) {
                 None | Some("") => Ok(None),
-                Some(v) => v.parse::<f64>().map(Some).map_err(|_| bad(format!("'{}' in column {} is not a number", v, headers[i]))),
+                Some(v) => finite(v).map(Some).ok_or_else(|| bad(format!("'{}' in column {} is not a number", v, headers[i]))),
             }
         };
         let wall_t = match wall.and_then(|i| f.get(i)).map(String::as_str) {
@@ -366,7 +366,7 @@ fn parse_nmea(path: &Path, text: &str, video_start: Option<f64>) -> Result<Raw, 
                 }
             }
             "DPT" | "DBT" => {
-                let v = if kind == "DPT" { get(1).parse::<f64>().ok() } else { get(3).parse::<f64>().ok() };
+                let v = finite(get(if kind == "DPT" { 1 } else { 3 }));
                 if v.is_some() {
                     depth = v;
                     if let Some(s) = samples.last_mut().filter(|s| s.depth_m.is_none()) {
@@ -375,7 +375,7 @@ fn parse_nmea(path: &Path, text: &str, video_start: Option<f64>) -> Result<Raw, 
                 }
             }
             "HDT" | "HDG" => {
-                if let Ok(h) = get(1).parse::<f64>() {
+                if let Some(h) = finite(get(1)) {
                     heading = Some(h);
                 }
             }
@@ -399,10 +399,15 @@ fn nmea_time(s: &str) -> Option<f64> {
     if s.len() < 6 {
         return None;
     }
-    let h: f64 = s.get(0..2)?.parse().ok()?;
-    let m: f64 = s.get(2..4)?.parse().ok()?;
-    let sec: f64 = s.get(4..)?.parse().ok()?;
+    let h: f64 = finite(s.get(0..2)?)?;
+    let m: f64 = finite(s.get(2..4)?)?;
+    let sec: f64 = finite(s.get(4..)?)?;
     Some(h * 3600.0 + m * 60.0 + sec)
+}
+
+/// `s` as a finite number: Rust also reads `inf`, `NaN` and `1e999`, which no log means.
+fn finite(s: &str) -> Option<f64> {
+    s.parse::<f64>().ok().filter(|v| v.is_finite())
 }
 
 fn nmea_date(s: &str) -> Option<i64> {
@@ -417,7 +422,7 @@ fn nmea_date(s: &str) -> Option<i64> {
 
 /// ddmm.mmmm / dddmm.mmmm with a hemisphere letter.
 fn nmea_angle(v: &str, hemi: &str) -> Option<f64> {
-    let x: f64 = v.parse().ok()?;
+    let x: f64 = finite(v)?;
     let deg = (x / 100.0).trunc();
     let a = deg + (x - deg * 100.0) / 60.0;
     match hemi {
@@ -453,7 +458,7 @@ fn parse_srt(path: &Path, text: &str) -> Result<Raw, NavError> {
         let value = |keys: &[&str]| keys.iter().find_map(|k| number_after(&lower, k));
         let (mut lat, mut lon) = (value(&["latitude", "lat"]), value(&["longitude", "lon", "long", "lng"]));
         if let Some(i) = lower.find("gps(") {
-            let nums: Vec<f64> = lower[i + 4..].split(')').next().unwrap_or("").split(',').filter_map(|x| x.trim().parse().ok()).collect();
+            let nums: Vec<f64> = lower[i + 4..].split(')').next().unwrap_or("").split(',').filter_map(|x| finite(x.trim())).collect();
             if nums.len() >= 2 {
                 (lon, lat) = (Some(nums[0]), Some(nums[1]));
             }
@@ -474,9 +479,9 @@ fn parse_srt(path: &Path, text: &str) -> Result<Raw, NavError> {
 fn srt_time(s: &str) -> Option<f64> {
     let s = s.replace(',', ".");
     let mut parts = s.split(':');
-    let h: f64 = parts.next()?.trim().parse().ok()?;
-    let m: f64 = parts.next()?.trim().parse().ok()?;
-    let sec: f64 = parts.next()?.trim().parse().ok()?;
+    let h: f64 = finite(parts.next()?.trim())?;
+    let m: f64 = finite(parts.next()?.trim())?;
+    let sec: f64 = finite(parts.next()?.trim())?;
     Some(h * 3600.0 + m * 60.0 + sec)
 }
 
@@ -494,7 +499,7 @@ fn number_after(text: &str, key: &str) -> Option<f64> {
         }
         let rest = rest.trim_start_matches([':', '=', ' ', '"']);
         let end = rest.find(|c: char| !(c.is_ascii_digit() || c == '.' || c == '-' || c == '+')).unwrap_or(rest.len());
-        if let Ok(v) = rest[..end].parse() {
+        if let Some(v) = finite(&rest[..end]) {
             return Some(v);
         }
     }
@@ -568,6 +573,33 @@ mod tests {
         assert!(e.contains("log.csv") && e.contains("line 3") && e.contains("north"), "{e}");
         let p = write(dir.path(), "nolat.csv", "time_s,x,y\n0,1,2\n");
         assert!(NavLog::read(&p, None, 7.5).unwrap_err().to_string().contains("latitude"));
+    }
+
+    /// Rust reads `inf`, `NaN` and `1e999` as numbers: in a log they are damage, refused with
+    /// the file and line (CSV) or skipped as a damaged field (NMEA, SRT), never a sample at an
+    /// infinite time.
+    #[test]
+    fn infinite_and_nan_numbers_are_not_times_or_positions() {
+        let dir = tempfile::tempdir().unwrap();
+        for bad in ["inf", "NaN", "1e999", "-infinity"] {
+            let p = write(dir.path(), "log.csv", &format!("time_s,lat,lon,depth\n0,1,2,3\n{bad},1,2,3\n"));
+            let e = NavLog::read(&p, None, 7.5).unwrap_err().to_string();
+            assert!(e.contains("log.csv") && e.contains("line 3") && e.contains("not a number"), "{bad}: {e}");
+            let p = write(dir.path(), "depth.csv", &format!("time_s,lat,lon,depth\n0,1,2,{bad}\n"));
+            assert!(NavLog::read(&p, None, 7.5).is_err(), "{bad} as a depth");
+            let p = write(dir.path(), "log.srt", &format!("1\n00:00:{bad} --> 00:00:01,000\nlat: 1 lon: 2\n\n"));
+            assert!(NavLog::read(&p, None, 7.5).unwrap_err().to_string().contains("not an SRT time"), "{bad} as an SRT time");
+            let p = write(dir.path(), "pos.srt", &format!("1\n00:00:00,000 --> 00:00:01,000\nlat: 1 lon: 2 depth: {bad}\n\n"));
+            let log = NavLog::read(&p, None, 7.5).unwrap();
+            assert!(log.samples[0].depth_m.is_none_or(f64::is_finite), "{bad} as an SRT depth");
+        }
+        let p = write(
+            dir.path(),
+            "log.nmea",
+            &format!("{}\n{}\n", nmea("GPGGA,0800inf,5706.000,N,00230.000,W,1,08,0.9,0.0,M,,,,"), nmea("GPZDA,080000.00,01,06,2026,00,00")),
+        );
+        let e = NavLog::read(&p, Some(1_780_300_800.0), 7.5).unwrap_err().to_string();
+        assert!(e.contains("no navigation sample"), "{e}");
     }
 
     /// European spreadsheets write semicolons (and decimal points here), quote fields, and logs

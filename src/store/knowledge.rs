@@ -3,7 +3,7 @@
 
 use std::path::{Path, PathBuf};
 
-use sqlx::sqlite::SqlitePool;
+use sqlx::sqlite::{SqlitePool, SqliteRow};
 use sqlx::Row;
 
 use super::{open_sqlite, StoreError};
@@ -72,8 +72,9 @@ impl KnowledgeStore {
     pub fn meta(&self, key: &str) -> Result<Option<String>, StoreError> {
         self.rt
             .block_on(sqlx::query("SELECT value FROM meta WHERE key = ?").bind(key).fetch_optional(&self.pool))
-            .map(|r| r.map(|r| r.get::<String, _>(0)))
-            .map_err(|e| self.err(e))
+            .map_err(|e| self.err(e))?
+            .map(|r| self.field(&r, 0, &format!("meta {key}")))
+            .transpose()
     }
 
     pub fn set_meta(&self, key: &str, value: &str) -> Result<(), StoreError> {
@@ -88,13 +89,16 @@ impl KnowledgeStore {
             .map_err(|e| self.err(e))
     }
 
-    /// Every class with its crops, by id.
+    /// Every class with its crops, by id. A damaged or hand-edited file can hold any type in
+    /// any column (SQLite keeps what it is given): every value is checked, and one that does
+    /// not fit is an error naming the file, the class and the column.
     pub fn classes(&self) -> Result<Vec<StoredClass>, StoreError> {
         self.rt.block_on(async {
             let rows = sqlx::query("SELECT id, name, created_at, first_video, first_time_s, objects FROM classes ORDER BY id").fetch_all(&self.pool).await.map_err(|e| self.err(e))?;
             let mut out = Vec::with_capacity(rows.len());
             for r in rows {
-                let id: i64 = r.get(0);
+                let id: i64 = self.field(&r, 0, "a class's id")?;
+                let what = |column: &str| format!("class {id}: {column}");
                 let crops = sqlx::query("SELECT object_key, width, height, rgb, features, video, frame_index, time_s, box_size, box_long FROM crops WHERE class_id = ? ORDER BY id")
                     .bind(id)
                     .fetch_all(&self.pool)
@@ -102,37 +106,57 @@ impl KnowledgeStore {
                     .map_err(|e| self.err(e))?
                     .into_iter()
                     .map(|c| {
-                        let width: i64 = c.get(1);
-                        let height: i64 = c.get(2);
-                        let rgb: Vec<u8> = c.get(3);
-                        let raw: Vec<u8> = c.get(4);
-                        if rgb.len() != (width * height * 3) as usize || !raw.len().is_multiple_of(8) {
+                        let width: i64 = self.field(&c, 1, &what("a crop's width"))?;
+                        let height: i64 = self.field(&c, 2, &what("a crop's height"))?;
+                        let rgb: Vec<u8> = self.field(&c, 3, &what("a crop's pixels"))?;
+                        let raw: Vec<u8> = self.field(&c, 4, &what("a crop's features"))?;
+                        let size = crop_bytes(width, height);
+                        if size != Some(rgb.len()) || !raw.len().is_multiple_of(8) {
                             return Err(StoreError::Invalid { path: self.path.clone(), reason: format!("class {id}: a crop's pixels or features have the wrong length") });
                         }
+                        let frame_index: Option<i64> = self.field(&c, 6, &what("a crop's frame"))?;
                         Ok(StoredCrop {
-                            object_key: c.get(0),
+                            object_key: self.field(&c, 0, &what("a crop's object"))?,
                             width: width as u32,
                             height: height as u32,
                             rgb,
                             features: raw.chunks_exact(8).map(|b| f64::from_le_bytes(b.try_into().expect("8 bytes"))).collect(),
-                            video: c.get(5),
-                            frame_index: c.get::<Option<i64>, _>(6).map(|v| v as u64),
-                            time_s: c.get(7),
-                            box_size: box_size_at(&c, 8),
+                            video: self.field(&c, 5, &what("a crop's video"))?,
+                            frame_index: frame_index.and_then(|v| u64::try_from(v).ok()),
+                            time_s: self.field(&c, 7, &what("a crop's time"))?,
+                            box_size: self.box_size_at(&c, 8, &what("a crop's box size"))?,
                         })
                     })
                     .collect::<Result<Vec<_>, _>>()?;
+                let objects: i64 = self.field(&r, 5, &what("objects"))?;
                 out.push(StoredClass {
                     id,
-                    name: r.get(1),
-                    created_at: r.get(2),
-                    first_video: r.get(3),
-                    first_time_s: r.get(4),
-                    objects: r.get::<i64, _>(5) as u32,
+                    name: self.field(&r, 1, &what("name"))?,
+                    created_at: self.field(&r, 2, &what("created_at"))?,
+                    first_video: self.field(&r, 3, &what("first_video"))?,
+                    first_time_s: self.field(&r, 4, &what("first_time_s"))?,
+                    objects: u32::try_from(objects).unwrap_or(0),
                     crops,
                 });
             }
             Ok(out)
+        })
+    }
+
+    /// Column `i` of `row` as a `T`, or an error naming the file and `what` the column holds.
+    fn field<'r, T>(&self, row: &'r SqliteRow, i: usize, what: &str) -> Result<T, StoreError>
+    where
+        T: sqlx::Decode<'r, sqlx::Sqlite> + sqlx::Type<sqlx::Sqlite>,
+    {
+        row.try_get(i).map_err(|e| StoreError::Invalid { path: self.path.clone(), reason: format!("{what}: {e}") })
+    }
+
+    /// A crop's box size from its `box_size` and `box_long` columns, selected at `first` and
+    /// the one after it (`None` for crops stored before they were recorded).
+    fn box_size_at(&self, row: &SqliteRow, first: usize, what: &str) -> Result<Option<[f64; 2]>, StoreError> {
+        Ok(match (self.field::<Option<f64>>(row, first, what)?, self.field::<Option<f64>>(row, first + 1, what)?) {
+            (Some(a), Some(b)) => Some([a, b]),
+            _ => None,
         })
     }
 
@@ -153,7 +177,7 @@ impl KnowledgeStore {
                 .fetch_optional(&mut *tx)
                 .await
                 .map_err(|e| self.err(e))?
-                .and_then(|r| r.get::<String, _>(0).parse().ok())
+                .and_then(|r| r.try_get::<String, _>(0).ok()?.parse().ok())
                 .unwrap_or(1);
             let name = loop {
                 let name = format!("{prefix}-{next:04}");
@@ -237,8 +261,8 @@ impl KnowledgeStore {
                     reason: format!("both classes must exist: '{from}', '{into}'"),
                 });
             };
-            let (ida, objects_a): (i64, i64) = (a.get(0), a.get(1));
-            let idb: i64 = b.get(0);
+            let (ida, objects_a): (i64, i64) = (self.field(&a, 0, from)?, self.field(&a, 1, from)?);
+            let idb: i64 = self.field(&b, 0, into)?;
             sqlx::query("UPDATE crops SET class_id = ? WHERE class_id = ?")
                 .bind(idb)
                 .bind(ida)
@@ -286,11 +310,22 @@ impl KnowledgeStore {
     pub fn recompute_features(&self, f: impl Fn(&[u8], Option<[f64; 2]>) -> Vec<f64>, version: &str) -> Result<usize, StoreError> {
         self.rt.block_on(async {
             let mut tx = self.pool.begin_with("BEGIN IMMEDIATE").await.map_err(|e| self.err(e))?;
-            let rows = sqlx::query("SELECT id, rgb, box_size, box_long FROM crops").fetch_all(&mut *tx).await.map_err(|e| self.err(e))?;
+            let rows = sqlx::query("SELECT id, rgb, box_size, box_long, width, height FROM crops")
+                .fetch_all(&mut *tx)
+                .await
+                .map_err(|e| self.err(e))?;
             for r in &rows {
-                let id: i64 = r.get(0);
-                let rgb: Vec<u8> = r.get(1);
-                let bytes: Vec<u8> = f(&rgb, box_size_at(r, 2)).iter().flat_map(|v| v.to_le_bytes()).collect();
+                let id: i64 = self.field(r, 0, "a crop's id")?;
+                let what = format!("crop {id}");
+                let rgb: Vec<u8> = self.field(r, 1, &what)?;
+                let (width, height): (i64, i64) = (self.field(r, 4, &what)?, self.field(r, 5, &what)?);
+                if crop_bytes(width, height) != Some(rgb.len()) {
+                    return Err(StoreError::Invalid {
+                        path: self.path.clone(),
+                        reason: format!("{what}: its pixels have the wrong length"),
+                    });
+                }
+                let bytes: Vec<u8> = f(&rgb, self.box_size_at(r, 2, &what)?).iter().flat_map(|v| v.to_le_bytes()).collect();
                 sqlx::query("UPDATE crops SET features = ? WHERE id = ?")
                     .bind(bytes)
                     .bind(id)
@@ -316,13 +351,10 @@ impl KnowledgeStore {
     }
 }
 
-/// A crop's box size from its `box_size` and `box_long` columns, selected at `first` and the
-/// one after it (`None` for crops stored before they were recorded).
-fn box_size_at(row: &sqlx::sqlite::SqliteRow, first: usize) -> Option<[f64; 2]> {
-    match (row.get::<Option<f64>, _>(first), row.get::<Option<f64>, _>(first + 1)) {
-        (Some(a), Some(b)) => Some([a, b]),
-        _ => None,
-    }
+/// The bytes of a `width` × `height` RGB crop, if those are sizes a crop can have.
+fn crop_bytes(width: i64, height: i64) -> Option<usize> {
+    let (w, h) = (u32::try_from(width).ok()?, u32::try_from(height).ok()?);
+    usize::try_from(w).ok()?.checked_mul(usize::try_from(h).ok()?)?.checked_mul(3)
 }
 
 async fn insert_crop(tx: &mut sqlx::Transaction<'_, sqlx::Sqlite>, class_id: i64, c: &StoredCrop) -> Result<(), sqlx::Error> {
