@@ -696,3 +696,52 @@ fn frames_too_large_for_memory_are_refused_with_the_figure() {
     assert_eq!(code, 3, "{err}");
     assert!(err.contains("stills") && err.contains("8.8 million pixels") && err.contains("--size"), "{err}");
 }
+
+/// Issue 27 item 1 (its first part): a folder of inspection videos stands for its videos at any
+/// depth, in natural order (dive2 before dive10), hidden folders and images beside them left out
+/// and said so; a manifest stands for the videos it lists; a file named twice is reviewed once.
+#[test]
+fn a_folder_of_videos_and_a_manifest_are_reviewed_video_by_video() {
+    let (clip, _) = common::synth_clip(1.0, 21, 1, (96, 64), false);
+    let dir = tempfile::tempdir().unwrap();
+    let archive = dir.path().join("archive");
+    let place = |rel: &str| {
+        let p = archive.join(rel);
+        std::fs::create_dir_all(p.parent().unwrap()).unwrap();
+        std::fs::copy(clip.path().join("video.mp4"), &p).unwrap();
+        p
+    };
+    let dive10 = place("2019/dive10/video.mp4");
+    let dive2 = place("2019/dive2/video.mp4");
+    let d2020 = place("2020/a.MP4");
+    place(".cache/old.mp4");
+    std::fs::create_dir_all(archive.join("2020/grabs")).unwrap();
+    image::RgbImage::new(8, 8).save(archive.join("2020/grabs/g1.png")).unwrap();
+    let report = dir.path().join("report");
+    let (code, out, err) = run(&[
+        archive.to_str().unwrap(),
+        dive2.to_str().unwrap(),
+        "--out",
+        report.to_str().unwrap(),
+        "--every",
+        "5",
+        "--no-knowledge",
+        "-q",
+    ]);
+    assert_eq!(code, 0, "{out}{err}");
+    let summary: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(report.join("review.json")).unwrap()).unwrap();
+    let paths: Vec<&str> = summary["inputs"].as_array().unwrap().iter().map(|i| i["path"].as_str().unwrap()).collect();
+    assert_eq!(paths, [dive2.to_str().unwrap(), dive10.to_str().unwrap(), d2020.to_str().unwrap()]);
+    assert!(summary["inputs"].as_array().unwrap().iter().all(|i| i["frames_analysed"] == 5 && i["error"].is_null()), "{summary}");
+    assert!(err.contains("1 images in 1 folders") && err.contains("grabs"), "{err}");
+    assert!(err.contains("1 hidden") && err.contains("reviewed once"), "{err}");
+
+    // A manifest, relative to its own folder; an image list stays an image list.
+    let manifest = archive.join("survey.txt");
+    std::fs::write(&manifest, "# 2019 survey\n2020/a.MP4\n2019/dive10/video.mp4\n").unwrap();
+    let (code, out, err) = run(&[manifest.to_str().unwrap(), "--out", report.to_str().unwrap(), "--every", "5", "--no-knowledge", "-q"]);
+    assert_eq!(code, 0, "{out}{err}");
+    let summary: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(report.join("review.json")).unwrap()).unwrap();
+    let paths: Vec<String> = summary["inputs"].as_array().unwrap().iter().map(|i| i["path"].as_str().unwrap().to_string()).collect();
+    assert_eq!(paths, [archive.join("2020/a.MP4").display().to_string(), archive.join("2019/dive10/video.mp4").display().to_string()]);
+}

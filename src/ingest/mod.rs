@@ -5,6 +5,7 @@
 //! the way (bad packets, corrupt or missing frames, a truncated file) does not stop decoding;
 //! it is counted in a [`DamageReport`] that the source keeps and the report shows.
 
+pub mod archive;
 mod sampling;
 mod stills;
 mod video;

@@ -26,8 +26,10 @@ pub struct Cli {
 
 #[derive(Args, Debug)]
 pub struct ReviewArgs {
-    /// Videos (any container/codec FFmpeg reads), folders of still images, image files, or
-    /// .txt/.lst files listing images. Each is reviewed in turn.
+    /// Videos (any container/codec FFmpeg reads), folders of inspection videos (walked to any
+    /// depth for their videos), manifests (.txt/.lst files listing videos, one a line), folders
+    /// of still images, image files, or .txt/.lst files listing images. Each is reviewed in
+    /// turn; a file named twice, once.
     #[arg(required = true, value_name = "INPUT")]
     pub inputs: Vec<PathBuf>,
     /// Folder the report is written to (created if missing).

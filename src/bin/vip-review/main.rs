@@ -52,8 +52,17 @@ fn run_review(args: ReviewArgs, quiet: bool) -> Result<ExitCode> {
     if !(args.stretch > 0.0) {
         bail!("--stretch must be positive");
     }
-    if args.nav.len() > 1 && args.nav.len() != args.inputs.len() {
-        bail!("--nav: give one navigation log for all inputs or one per input ({} logs for {} inputs)", args.nav.len(), args.inputs.len());
+    // Folders of videos and manifests stand for the videos in them.
+    let expanded = vip_review::ingest::archive::expand(&args.inputs);
+    for n in &expanded.notes {
+        eprintln!("note: {}", shared::printable(n));
+    }
+    for e in &expanded.errors {
+        eprintln!("error: {}", shared::printable(&e.to_string()));
+    }
+    let inputs = expanded.inputs;
+    if args.nav.len() > 1 && args.nav.len() != inputs.len() {
+        bail!("--nav: give one navigation log for all inputs or one per input ({} logs for {} inputs)", args.nav.len(), inputs.len());
     }
     let start_time = match &args.start_time {
         Some(t) => Some(vip_review::timefmt::parse_iso8601(t).map_err(|e| anyhow::anyhow!("--start-time '{t}': {e}"))?),
@@ -67,7 +76,7 @@ fn run_review(args: ReviewArgs, quiet: bool) -> Result<ExitCode> {
         }
     }
     let cfg = ReviewConfig {
-        inputs: args.inputs,
+        inputs,
         out: out.clone(),
         ingest: IngestOptions {
             sampling,
@@ -200,7 +209,7 @@ fn run_review(args: ReviewArgs, quiet: bool) -> Result<ExitCode> {
         cfg.out.join("index.html").display(),
         cfg.out.join(vip_review::report::DB_NAME).display()
     );
-    Ok(if summary.failed_inputs() > 0 { ExitCode::from(3) } else { ExitCode::SUCCESS })
+    Ok(if summary.failed_inputs() > 0 || !expanded.errors.is_empty() { ExitCode::from(3) } else { ExitCode::SUCCESS })
 }
 
 fn run_render(args: RenderArgs) -> Result<ExitCode> {
