@@ -100,6 +100,17 @@ fn main() {
         if ratio >= 0.7 { "PASS" } else { "FAIL" }
     );
     println!("        decoding every frame (--decode-all): {:.0} video frames/s, ratio {:.2}", frames / all, ff / all);
+    // The content key's cost (issue 27: the SHA-256 an archive keys each video by), the file
+    // read from the page cache as the review just left it: the hash against the review.
+    let hashed = (0..3).map(|_| time(&mut || assert!(vip_review::files::sha256_file(&clip).is_some()))).fold(f64::INFINITY, f64::min);
+    let bytes = std::fs::metadata(&clip).map(|m| m.len()).unwrap_or(0) as f64;
+    println!(
+        "        SHA-256 of the file ({:.1} MB): {:.3} s, {:.0} MB/s, {:.2} % of the review's time",
+        bytes / 1e6,
+        hashed,
+        bytes / 1e6 / hashed,
+        100.0 * hashed / ours
+    );
     println!(
         "        detector: {}; peak resident memory of a review {:.0} MiB",
         if args.defaults { "the defaults (shipped weights fitted to the clip)" } else { "--model, the shipped weights as they are" },
