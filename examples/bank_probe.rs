@@ -14,7 +14,9 @@ use vip_review::rng::Rng;
 const SIDE: usize = 224;
 const CELL: usize = 8;
 const G: usize = SIDE / CELL;
-const DIMS: usize = 11;
+
+/// A cell's descriptor: the hand-made one, or the encoder's levels pooled over the cell.
+type Desc = Vec<f32>;
 
 #[derive(clap::Parser)]
 struct Args {
@@ -35,9 +37,57 @@ struct Args {
     ae: Option<std::path::PathBuf>,
     #[arg(long, default_value_t = 0.0)]
     gate: f32,
+    /// Describe cells by this autoencoder's encoder instead (each stride-2 level's map averaged
+    /// over the cell, then over its 3×3 neighbourhood of cells, as PatchCore aggregates).
+    #[arg(long)]
+    encoder: Option<std::path::PathBuf>,
 }
 
-fn descriptors(rgb: &[u8]) -> Vec<[f32; DIMS]> {
+/// Each level's channels averaged over each 8×8-pixel cell (a level coarser than the cells
+/// gives each cell the value of the position it falls in), then over the 3×3 neighbourhood.
+fn encoder_descriptors(ae: &vip_review::novelty::fast::FastAe, rgb: &[u8]) -> Vec<Desc> {
+    let x: Vec<f32> = (0..3).flat_map(|c| (0..SIDE * SIDE).map(move |i| (c, i))).map(|(c, i)| rgb[i * 3 + c] as f32 / 255.0).collect();
+    let levels = ae.encoder_levels(&x);
+    let dims: usize = levels.iter().map(|l| l.0).sum();
+    let mut cells = vec![vec![0f32; dims]; G * G];
+    let mut off = 0;
+    for (c, h, w, data) in &levels {
+        for cy in 0..G {
+            for cx in 0..G {
+                let (y0, y1) = (cy * h / G, ((cy + 1) * h / G).max(cy * h / G + 1));
+                let (x0, x1) = (cx * w / G, ((cx + 1) * w / G).max(cx * w / G + 1));
+                let n = ((y1 - y0) * (x1 - x0)) as f32;
+                for k in 0..*c {
+                    let mut sum = 0f32;
+                    for y in y0..y1 {
+                        for xx in x0..x1 {
+                            sum += data[(k * h + y) * w + xx];
+                        }
+                    }
+                    cells[cy * G + cx][off + k] = sum / n;
+                }
+            }
+        }
+        off += c;
+    }
+    let mut out = Vec::with_capacity(G * G);
+    for cy in 0..G {
+        for cx in 0..G {
+            let mut nb = vec![0f32; dims];
+            let mut cnt = 0.0;
+            for yy in cy.saturating_sub(1)..(cy + 2).min(G) {
+                for xx in cx.saturating_sub(1)..(cx + 2).min(G) {
+                    nb.iter_mut().zip(&cells[yy * G + xx]).for_each(|(a, b)| *a += b);
+                    cnt += 1.0;
+                }
+            }
+            out.push(nb.into_iter().map(|v| v / cnt).collect());
+        }
+    }
+    out
+}
+
+fn descriptors(rgb: &[u8]) -> Vec<Desc> {
     let px = |x: usize, y: usize, c: usize| rgb[(y * SIDE + x) * 3 + c] as f32;
     let grey = |x: usize, y: usize| 0.299 * px(x, y, 0) + 0.587 * px(x, y, 1) + 0.114 * px(x, y, 2);
     // Per cell: mean RGB, grey mean, grey mean of squares, mean |dx|, |dy|.
@@ -82,7 +132,7 @@ fn descriptors(rgb: &[u8]) -> Vec<[f32; DIMS]> {
             let nb = nb.map(|v| v / cnt);
             let sd = (c[4] - c[3] * c[3]).max(0.0).sqrt();
             let nsd = (nb[4] - nb[3] * nb[3]).max(0.0).sqrt();
-            out.push([c[0], c[1], c[2], nb[0], nb[1], nb[2], sd, nsd, c[5], c[6], cy as f32]);
+            out.push(vec![c[0], c[1], c[2], nb[0], nb[1], nb[2], sd, nsd, c[5], c[6], cy as f32]);
         }
     }
     out
@@ -90,6 +140,10 @@ fn descriptors(rgb: &[u8]) -> Vec<[f32; DIMS]> {
 
 fn main() {
     let args = <Args as clap::Parser>::parse();
+    let encoder = args.encoder.as_ref().map(|p| {
+        let file = vip_review::novelty::model::load_model(p, &candle_core::Device::Cpu).unwrap();
+        vip_review::novelty::fast::FastAe::new(&file.config, &file.tensors).unwrap()
+    });
     let (mut neg, mut fp, mut pos, mut tp, mut objs, mut found) = (0, 0, 0, 0, 0, 0);
     for dive in &args.dives {
         let truth: serde_json::Value = serde_json::from_slice(&std::fs::read(dive.join("truth.json")).unwrap()).unwrap();
@@ -111,7 +165,11 @@ fn main() {
         let mut src = ingest::open(&dive.join("video.mp4"), &opts).unwrap();
         let mut frames = Vec::new();
         while let Some(f) = src.next_frame().unwrap() {
-            frames.push((f.index, f.time_s, descriptors(&f.rgb)));
+            let d = match &encoder {
+                Some(ae) => encoder_descriptors(ae, &f.rgb),
+                None => descriptors(&f.rgb),
+            };
+            frames.push((f.index, f.time_s, d));
         }
         // The autoencoder's boxes per analysed frame, as a review with --model makes them.
         let ae_boxes: Option<HashMap<u64, Vec<vip_review::novelty::mask::Detection>>> = args.ae.as_ref().map(|model| {
@@ -140,27 +198,22 @@ fn main() {
             out
         });
         // Normalise each dimension by its spread over the dive.
+        let dims = frames[0].2[0].len();
         let n = (frames.len() * G * G) as f32;
-        let mut mean = [0f32; DIMS];
-        let mut sq = [0f32; DIMS];
+        let mut mean = vec![0f32; dims];
+        let mut sq = vec![0f32; dims];
         for (_, _, d) in &frames {
             for v in d {
-                for k in 0..DIMS {
+                for k in 0..dims {
                     mean[k] += v[k];
                     sq[k] += v[k] * v[k];
                 }
             }
         }
-        let sd: Vec<f32> = (0..DIMS).map(|k| ((sq[k] / n - (mean[k] / n).powi(2)).max(1e-6)).sqrt()).collect();
-        let norm = |v: &[f32; DIMS]| -> [f32; DIMS] {
-            let mut o = [0f32; DIMS];
-            for k in 0..DIMS {
-                o[k] = v[k] / sd[k];
-            }
-            o
-        };
+        let sd: Vec<f32> = (0..dims).map(|k| ((sq[k] / n - (mean[k] / n).powi(2)).max(1e-6)).sqrt()).collect();
+        let norm = |v: &Desc| -> Desc { v.iter().zip(&sd).map(|(a, s)| a / s).collect() };
         let mut rng = Rng::new(7);
-        let mut bank: Vec<(f64, [f32; DIMS])> = Vec::new();
+        let mut bank: Vec<(f64, Desc)> = Vec::new();
         let keep = (args.bank as f64 / n as f64).min(1.0);
         for (_, t, d) in &frames {
             for v in d {
@@ -181,10 +234,7 @@ fn main() {
                         if (bt - t).abs() <= args.exclude_s {
                             continue;
                         }
-                        let mut s = 0f32;
-                        for k in 0..DIMS {
-                            s += (q[k] - b[k]) * (q[k] - b[k]);
-                        }
+                        let s: f32 = q.iter().zip(b).map(|(x, y)| (x - y) * (x - y)).sum();
                         best = best.min(s);
                     }
                     m.data[i] = best.sqrt() * args.scale;

@@ -178,6 +178,31 @@ impl FastAe {
         codes.par_iter().zip(&stats).map(|(z, st)| with_scratch(|s| self.decode(z, st.as_ref(), s))).collect()
     }
 
+    /// The maps of each of the encoder's stride-2 levels for one image, as (channels, height,
+    /// width, planar values): local descriptors of the footage as the model sees it (a
+    /// development probe's memory bank, `examples/bank_probe`).
+    pub fn encoder_levels(&self, x: &[f32]) -> Vec<(usize, usize, usize, Vec<f32>)> {
+        let (mut h, mut w) = (self.config.height, self.config.width);
+        assert_eq!(x.len(), 3 * h * w, "input size");
+        let mut a = x.to_vec();
+        if let Some(st) = self.stats(x) {
+            for (p, &(mean, sd)) in a.chunks_exact_mut(h * w).zip(&st) {
+                p.iter_mut().for_each(|v| *v = (*v - mean) / sd);
+            }
+        }
+        let mut levels = Vec::new();
+        let mut cols = Vec::new();
+        for conv in &self.enc {
+            let mut b = vec![0.0f32; conv.c_out * (h / 2) * (w / 2)];
+            conv_s2(conv, &a, h, w, &mut b, &mut cols);
+            h /= 2;
+            w /= 2;
+            levels.push((conv.c_out, h, w, b.clone()));
+            a = b;
+        }
+        levels
+    }
+
     /// The encoder's output (the last stride-2 convolution's map, planar).
     fn encode(&self, x: &[f32], stats: Option<&[(f32, f32); 3]>, s: &mut Scratch) -> Vec<f32> {
         let this = self;
@@ -690,6 +715,33 @@ mod tests {
     #[test]
     fn fast_path_matches_candle_for_the_convolutional_autoencoder() {
         check(AeConfig { width: 48, height: 32, ..AeConfig::cae_model1() });
+    }
+
+    /// The probe's per-level maps are the encoder's: the last level is the bottleneck the
+    /// decoder reconstructs from, each level halves the size, standardising models included.
+    #[test]
+    fn encoder_levels_end_at_the_encoders_output() {
+        for cfg in [
+            AeConfig { width: 48, height: 32, ..AeConfig::cae_model1() },
+            AeConfig { width: 48, height: 32, normalise: true, ..AeConfig::cae_model1() },
+        ] {
+            let vm = VarMap::new();
+            Autoencoder::new(cfg.clone(), VarBuilder::from_varmap(&vm, DType::F32, &Device::Cpu)).unwrap();
+            let tensors: HashMap<String, Tensor> =
+                vm.data().lock().unwrap().iter().map(|(k, v)| (k.clone(), v.as_tensor().clone())).collect();
+            let fast = FastAe::new(&cfg, &tensors).unwrap();
+            let x: Vec<f32> = (0..3 * 48 * 32).map(|i| ((i * 37) % 101) as f32 / 100.0).collect();
+            let levels = fast.encoder_levels(&x);
+            assert_eq!(levels.len(), fast.enc.len());
+            for (k, (c, h, w, data)) in levels.iter().enumerate() {
+                assert_eq!((*h, *w), (32 >> (k + 1), 48 >> (k + 1)));
+                assert_eq!(data.len(), c * h * w);
+            }
+            let code = with_scratch(|s| fast.encode(&x, fast.stats(&x).as_ref(), s));
+            let last = &levels.last().unwrap().3;
+            let max = last.iter().zip(&code).map(|(a, b)| (a - b).abs()).fold(0.0f32, f32::max);
+            assert!(max < 1e-5, "max difference {max}");
+        }
     }
 
     #[test]
