@@ -130,7 +130,7 @@ impl FrameSource for StillsSource {
                 continue;
             }
             let img = match image::open(&path) {
-                Ok(img) => img.to_rgb8(),
+                Ok(img) => img.into_rgb8(), // (no copy when it is RGB already)
                 Err(e) => {
                     self.damage.missing_frames += 1;
                     self.damage.record(Some(time_s), None, format!("{}: not a readable image: {e}", path.display()));
