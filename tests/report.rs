@@ -307,11 +307,9 @@ fn an_interrupted_run_leaves_a_readable_database_with_the_objects_committed() {
     let committed = loop {
         assert!(t0.elapsed() < Duration::from_secs(300), "no object committed in 5 minutes");
         assert!(child.try_wait().unwrap().is_none(), "the run ended before it could be interrupted");
-        if db.is_file() {
-            if let Ok(n) = ReportStore::open(&db).and_then(|s| s.objects()).map(|o| o.len()) {
-                if n >= 2 {
-                    break n;
-                }
+        if let Some(n) = peek(&db, "SELECT count(*) FROM objects") {
+            if n >= 2 {
+                break n as usize;
             }
         }
         std::thread::sleep(Duration::from_millis(50));
@@ -654,6 +652,25 @@ fn a_review_over_an_older_report_leaves_none_of_its_files_but_the_user_s() {
     assert_eq!(std::fs::read_to_string(&note).unwrap(), "a biologist's note");
 }
 
+/// A count the database at `db` gives now, read as a reader does: a read-only connection,
+/// which in WAL mode neither waits for the review's write transactions nor writes (opening it
+/// as a `ReportStore` runs the migrations, a write that waits behind the review's: a poll that
+/// waited so missed the moment it looked for, and the run ended first). `None` while there is no
+/// such database yet.
+fn peek(db: &Path, sql: &str) -> Option<i64> {
+    use sqlx::ConnectOptions;
+    if !db.is_file() {
+        return None;
+    }
+    let rt = tokio::runtime::Builder::new_current_thread().enable_all().build().unwrap();
+    rt.block_on(async {
+        let mut c = sqlx::sqlite::SqliteConnectOptions::new().filename(db).read_only(true).connect().await.ok()?;
+        let n = sqlx::query_scalar::<_, i64>(sqlx::AssertSqlSafe(sql.to_string())).fetch_one(&mut c).await.ok();
+        let _ = sqlx::Connection::close(c).await;
+        n
+    })
+}
+
 /// Issue 26: kill -9 at two more moments — as soon as the run's record exists (before any frame
 /// is committed), and after the first of two inputs is done while the second is being reviewed
 /// — leaves a whole database (`integrity_check` ok) with what was committed, and `render` then
@@ -663,7 +680,7 @@ fn kill_9_at_the_start_and_between_inputs_keeps_a_whole_database() {
     let dir = tempfile::tempdir().unwrap();
     let sample = format!("{SAMPLE}/video.mp4");
     // The moment: the database says so.
-    let kill_when = |name: &str, inputs: &[&str], ready: &dyn Fn(&ReportStore) -> bool| {
+    let kill_when = |name: &str, inputs: &[&str], ready: &dyn Fn(&Path) -> bool| {
         let report = dir.path().join(name);
         let mut child = Command::new(common::bin())
             .args(inputs)
@@ -678,7 +695,7 @@ fn kill_9_at_the_start_and_between_inputs_keeps_a_whole_database() {
         loop {
             assert!(t0.elapsed() < Duration::from_secs(300), "{name}: the moment never came");
             assert!(child.try_wait().unwrap().is_none(), "{name}: the run ended before it could be killed");
-            if db.is_file() && ReportStore::open(&db).is_ok_and(|s| ready(&s)) {
+            if ready(&db) {
                 break;
             }
             std::thread::sleep(Duration::from_millis(20));
@@ -698,11 +715,12 @@ fn kill_9_at_the_start_and_between_inputs_keeps_a_whole_database() {
         videos
     };
     // At the start: the run's record, nothing analysed yet.
-    kill_when("start", &[&sample], &|s| !s.runs().unwrap_or_default().is_empty());
+    kill_when("start", &[&sample], &|db| peek(db, "SELECT count(*) FROM runs").is_some_and(|n| n > 0));
     // Between inputs: the first done, the second (a long one) under way.
-    let long = common::sample_repeated(dir.path(), 7);
-    let videos = kill_when("between", &[&sample, long.to_str().unwrap()], &|s| {
-        s.videos().unwrap_or_default().iter().any(|v| v.status == "done") && s.videos().unwrap_or_default().len() == 2
+    let long = common::sample_repeated(dir.path(), 20);
+    let videos = kill_when("between", &[&sample, long.to_str().unwrap()], &|db| {
+        peek(db, "SELECT count(*) FROM videos").is_some_and(|n| n == 2)
+            && peek(db, "SELECT count(*) FROM videos WHERE status = 'done'").is_some_and(|n| n >= 1)
     });
     assert_eq!(videos[0].status, "done", "the first input's review is whole: {:?}", videos[0]);
     assert!(videos[0].frames_analysed.unwrap_or(0) == 500, "{:?}", videos[0].frames_analysed);
