@@ -609,13 +609,6 @@ pub fn render(out: &Path, store: &ReportStore) -> Result<(), ReportError> {
 /// or a carriage return (what Excel, LibreOffice and Sheets read as a formula) gets a leading
 /// `'` (OWASP's advice against CSV injection: a class renamed `=HYPERLINK(…)`, a video called
 /// `-2+3+cmd|…`); numbers such as `-1` or `-12.5e-3` stay numbers.
-/// Writes one CSV record with each cell [`spreadsheet_safe`] (cells that need no `'` are not
-/// copied).
-fn write_safe_record<W: std::io::Write, I: IntoIterator<Item = T>, T: AsRef<[u8]>>(w: &mut csv::Writer<W>, fields: I) -> csv::Result<()> {
-    let fields: Vec<T> = fields.into_iter().collect();
-    w.write_record(fields.iter().map(|f| spreadsheet_safe(f.as_ref())))
-}
-
 pub fn spreadsheet_safe(cell: &[u8]) -> std::borrow::Cow<'_, [u8]> {
     let risky = matches!(cell.first(), Some(b'=' | b'+' | b'-' | b'@' | b'\t' | b'\r'));
     let number = || {
@@ -629,6 +622,13 @@ pub fn spreadsheet_safe(cell: &[u8]) -> std::borrow::Cow<'_, [u8]> {
     } else {
         std::borrow::Cow::Borrowed(cell)
     }
+}
+
+/// Writes one CSV record with each cell [`spreadsheet_safe`] (cells that need no `'` are not
+/// copied).
+fn write_safe_record<W: std::io::Write, I: IntoIterator<Item = T>, T: AsRef<[u8]>>(w: &mut csv::Writer<W>, fields: I) -> csv::Result<()> {
+    let fields: Vec<T> = fields.into_iter().collect();
+    w.write_record(fields.iter().map(|f| spreadsheet_safe(f.as_ref())))
 }
 
 /// Writes `bytes` to `path` whole ([`crate::files::write_atomic`]).
