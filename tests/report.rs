@@ -295,27 +295,10 @@ fn an_interrupted_run_leaves_a_readable_database_with_the_objects_committed() {
     // the threshold took them for normal and nothing was found; over 140 s they are 40 frames.
     let long = common::sample_repeated(dir.path(), 7);
     let report = dir.path().join("report");
-    let mut child = Command::new(common::bin())
-        .args([long.to_str().unwrap(), "--out", report.to_str().unwrap(), "--model", MODEL, "--no-knowledge", "--every", "1", "-q"])
-        .env("XDG_DATA_HOME", dir.path())
-        .stdout(Stdio::null())
-        .stderr(Stdio::null())
-        .spawn()
-        .unwrap();
     let db = report.join("report.sqlite");
-    let t0 = Instant::now();
-    let committed = loop {
-        assert!(t0.elapsed() < Duration::from_secs(300), "no object committed in 5 minutes");
-        assert!(child.try_wait().unwrap().is_none(), "the run ended before it could be interrupted");
-        if let Some(n) = peek(&db, "SELECT count(*) FROM objects") {
-            if n >= 2 {
-                break n as usize;
-            }
-        }
-        std::thread::sleep(Duration::from_millis(50));
-    };
-    child.kill().unwrap(); // SIGKILL: no chance to tidy up
-    child.wait().unwrap();
+    let committed = killed_when("two objects committed", &[long.to_str().unwrap()], &report, dir.path(), &|db| {
+        peek(db, "SELECT count(*) FROM objects").filter(|&n| n >= 2)
+    }) as usize;
     let store = ReportStore::open(&db).unwrap();
     assert_eq!(store.runs().unwrap()[0].status, "running", "the run never finished");
     let objects = store.objects().unwrap();
@@ -671,6 +654,34 @@ fn peek(db: &Path, sql: &str) -> Option<i64> {
     })
 }
 
+/// Reviews `inputs` into `report` (every frame, `--model`, no library; `home` as the data
+/// folder) and kills it with SIGKILL (no chance to tidy up) as soon as `ready` gives a value for
+/// its database, which it returns. Fails if the run ends first or the moment (`what`) does not
+/// come in 5 minutes.
+fn killed_when(what: &str, inputs: &[&str], report: &Path, home: &Path, ready: &dyn Fn(&Path) -> Option<i64>) -> i64 {
+    let mut child = Command::new(common::bin())
+        .args(inputs)
+        .args(["--out", report.to_str().unwrap(), "--model", MODEL, "--no-knowledge", "--every", "1", "-q"])
+        .env("XDG_DATA_HOME", home)
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    let db = report.join("report.sqlite");
+    let t0 = Instant::now();
+    let value = loop {
+        assert!(t0.elapsed() < Duration::from_secs(300), "{what}: the moment never came in 5 minutes");
+        assert!(child.try_wait().unwrap().is_none(), "{what}: the run ended before it could be killed");
+        if let Some(v) = ready(&db) {
+            break v;
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    };
+    child.kill().unwrap();
+    child.wait().unwrap();
+    value
+}
+
 /// Issue 26: kill -9 at two more moments — as soon as the run's record exists (before any frame
 /// is committed), and after the first of two inputs is done while the second is being reviewed
 /// — leaves a whole database (`integrity_check` ok) with what was committed, and `render` then
@@ -682,26 +693,8 @@ fn kill_9_at_the_start_and_between_inputs_keeps_a_whole_database() {
     // The moment: the database says so.
     let kill_when = |name: &str, inputs: &[&str], ready: &dyn Fn(&Path) -> bool| {
         let report = dir.path().join(name);
-        let mut child = Command::new(common::bin())
-            .args(inputs)
-            .args(["--out", report.to_str().unwrap(), "--model", MODEL, "--no-knowledge", "--every", "1", "-q"])
-            .env("XDG_DATA_HOME", dir.path())
-            .stdout(Stdio::null())
-            .stderr(Stdio::null())
-            .spawn()
-            .unwrap();
+        killed_when(name, inputs, &report, dir.path(), &|db| ready(db).then_some(0));
         let db = report.join("report.sqlite");
-        let t0 = Instant::now();
-        loop {
-            assert!(t0.elapsed() < Duration::from_secs(300), "{name}: the moment never came");
-            assert!(child.try_wait().unwrap().is_none(), "{name}: the run ended before it could be killed");
-            if ready(&db) {
-                break;
-            }
-            std::thread::sleep(Duration::from_millis(20));
-        }
-        child.kill().unwrap();
-        child.wait().unwrap();
         let store = ReportStore::open(&db).unwrap();
         assert_eq!(store.integrity_check().unwrap(), "ok", "{name}");
         let videos = store.videos().unwrap();

@@ -35,14 +35,15 @@ pub struct Expanded {
 /// review to report with the others.
 pub fn expand(named: &[PathBuf]) -> Expanded {
     let mut out = Expanded::default();
-    let mut seen: Vec<(PathBuf, PathBuf)> = Vec::new(); // (canonical, as named)
+    // Canonical path → the path it was first named by (an archive can hold thousands).
+    let mut seen: std::collections::HashMap<PathBuf, PathBuf> = std::collections::HashMap::new();
     let mut push = |out: &mut Expanded, p: PathBuf| {
         let canonical = std::fs::canonicalize(&p).unwrap_or_else(|_| p.clone());
-        if let Some((_, first)) = seen.iter().find(|(c, _)| *c == canonical) {
+        if let Some(first) = seen.get(&canonical) {
             out.notes.push(format!("{} is {} again: reviewed once", p.display(), first.display()));
             return;
         }
-        seen.push((canonical, p.clone()));
+        seen.insert(canonical, p.clone());
         out.inputs.push(p);
     };
     for p in named {

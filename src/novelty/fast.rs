@@ -190,15 +190,16 @@ impl FastAe {
                 p.iter_mut().for_each(|v| *v = (*v - mean) / sd);
             }
         }
-        let mut levels = Vec::new();
+        let mut levels: Vec<(usize, usize, usize, Vec<f32>)> = Vec::new();
         let mut cols = Vec::new();
         for conv in &self.enc {
+            // Each level's input is the level before (the image, for the first).
+            let input = levels.last().map_or(a.as_slice(), |l| l.3.as_slice());
             let mut b = vec![0.0f32; conv.c_out * (h / 2) * (w / 2)];
-            conv_s2(conv, &a, h, w, &mut b, &mut cols);
+            conv_s2(conv, input, h, w, &mut b, &mut cols);
             h /= 2;
             w /= 2;
-            levels.push((conv.c_out, h, w, b.clone()));
-            a = b;
+            levels.push((conv.c_out, h, w, b));
         }
         levels
     }
