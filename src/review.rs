@@ -242,6 +242,11 @@ pub fn review_with(cfg: &ReviewConfig, sink: &mut dyn Sink) -> Result<ReviewSumm
         // Written after every input, so that an interrupted batch keeps what was done.
         write_json(&summary_path, &summary)?;
     }
+    if cfg.inputs.is_empty() {
+        // A run with nothing to review (an archive already done) says so too.
+        summary.seconds = started.elapsed().as_secs_f64();
+        write_json(&summary_path, &summary)?;
+    }
     let classes = knowledge.as_ref().map(|k| k.class_names()).unwrap_or_default();
     sink.finish(None, &classes)?;
     Ok(summary)

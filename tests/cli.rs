@@ -551,10 +551,13 @@ fn a_file_name_that_is_not_utf8_or_looks_like_a_protocol_is_reviewed_as_a_file()
     use std::os::unix::ffi::OsStrExt;
     let (dir, _) = common::synth_clip(1.0, 1, 1, (96, 64), false);
     let clip = dir.path().to_path_buf();
+    // Three videos of different content (one content is reviewed once, whatever its names).
+    let (a, _) = common::synth_clip(1.0, 2, 1, (96, 64), false);
+    let (b, _) = common::synth_clip(1.0, 3, 1, (96, 64), false);
     let odd = dir.path().join(OsStr::from_bytes(b"bad-\xff\xfe.mp4"));
-    std::fs::copy(clip.join("video.mp4"), &odd).unwrap();
+    std::fs::copy(a.path().join("video.mp4"), &odd).unwrap();
     let proto = dir.path().join("concat:x.mp4");
-    std::fs::copy(clip.join("video.mp4"), &proto).unwrap();
+    std::fs::copy(b.path().join("video.mp4"), &proto).unwrap();
     let report = dir.path().join("report");
     let data = tempfile::tempdir().unwrap();
     let out = Command::new(common::bin())
@@ -702,19 +705,20 @@ fn frames_too_large_for_memory_are_refused_with_the_figure() {
 /// and said so; a manifest stands for the videos it lists; a file named twice is reviewed once.
 #[test]
 fn a_folder_of_videos_and_a_manifest_are_reviewed_video_by_video() {
-    let (clip, _) = common::synth_clip(1.0, 21, 1, (96, 64), false);
     let dir = tempfile::tempdir().unwrap();
     let archive = dir.path().join("archive");
-    let place = |rel: &str| {
+    // Videos of different content (one content is reviewed once, whatever its paths).
+    let place = |rel: &str, seed: u64| {
+        let (clip, _) = common::synth_clip(1.0, seed, 1, (96, 64), false);
         let p = archive.join(rel);
         std::fs::create_dir_all(p.parent().unwrap()).unwrap();
         std::fs::copy(clip.path().join("video.mp4"), &p).unwrap();
         p
     };
-    let dive10 = place("2019/dive10/video.mp4");
-    let dive2 = place("2019/dive2/video.mp4");
-    let d2020 = place("2020/a.MP4");
-    place(".cache/old.mp4");
+    let dive10 = place("2019/dive10/video.mp4", 21);
+    let dive2 = place("2019/dive2/video.mp4", 22);
+    let d2020 = place("2020/a.MP4", 23);
+    place(".cache/old.mp4", 24);
     std::fs::create_dir_all(archive.join("2020/grabs")).unwrap();
     image::RgbImage::new(8, 8).save(archive.join("2020/grabs/g1.png")).unwrap();
     let report = dir.path().join("report");
@@ -739,9 +743,88 @@ fn a_folder_of_videos_and_a_manifest_are_reviewed_video_by_video() {
     // A manifest, relative to its own folder; an image list stays an image list.
     let manifest = archive.join("survey.txt");
     std::fs::write(&manifest, "# 2019 survey\n2020/a.MP4\n2019/dive10/video.mp4\n").unwrap();
-    let (code, out, err) = run(&[manifest.to_str().unwrap(), "--out", report.to_str().unwrap(), "--every", "5", "--no-knowledge", "-q"]);
+    let (code, out, err) =
+        run(&[manifest.to_str().unwrap(), "--out", report.to_str().unwrap(), "--every", "5", "--no-knowledge", "-q", "--force"]);
     assert_eq!(code, 0, "{out}{err}");
     let summary: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(report.join("review.json")).unwrap()).unwrap();
     let paths: Vec<String> = summary["inputs"].as_array().unwrap().iter().map(|i| i["path"].as_str().unwrap().to_string()).collect();
     assert_eq!(paths, [archive.join("2020/a.MP4").display().to_string(), archive.join("2019/dive10/video.mp4").display().to_string()]);
+}
+
+/// Issue 27 item 1: a run over an archive already in the report skips each video done with the
+/// same settings (known by its content, whatever its path), reviews what changed, what failed
+/// (keeping the earlier error) and, with other settings or `--force`, everything again — each
+/// new result replacing the old, never beside it.
+#[test]
+fn a_re_run_skips_what_is_done_and_reviews_what_changed_failed_or_has_other_settings() {
+    let dir = tempfile::tempdir().unwrap();
+    let archive = dir.path().join("archive");
+    let place = |rel: &str, seed: u64| {
+        let (clip, _) = common::synth_clip(1.0, seed, 1, (96, 64), false);
+        let p = archive.join(rel);
+        std::fs::create_dir_all(p.parent().unwrap()).unwrap();
+        std::fs::copy(clip.path().join("video.mp4"), &p).unwrap();
+        p
+    };
+    let dive1 = place("a/dive1.mp4", 31);
+    let dive2 = place("a/dive2.mp4", 32);
+    let broken = archive.join("b/broken.mp4");
+    std::fs::create_dir_all(broken.parent().unwrap()).unwrap();
+    common::truncate_copy(&dive1, &broken, 0.2);
+    let report = dir.path().join("report");
+    let review = |inputs: &[&std::path::Path], more: &[&str]| {
+        let mut args: Vec<&str> = inputs.iter().map(|p| p.to_str().unwrap()).collect();
+        args.extend(["--out", report.to_str().unwrap(), "--no-knowledge"]);
+        if !more.contains(&"--every") {
+            args.extend(["--every", "5"]);
+        }
+        args.extend_from_slice(more);
+        run(&args)
+    };
+    let videos = || vip_review::store::ReportStore::open(&report.join("report.sqlite")).unwrap().videos().unwrap();
+    let (code, out, err) = review(&[&archive], &["-q"]);
+    assert_eq!(code, 3, "the broken video is named: {out}{err}");
+    assert!(err.contains("broken.mp4"), "{err}");
+    let first = videos();
+    assert_eq!(first.iter().map(|v| v.status.as_str()).collect::<Vec<_>>(), ["done", "done", "failed"], "{first:?}");
+    // Again: the two done are skipped, the broken one tried again, its first error kept.
+    let (code, out, err) = review(&[&archive], &["-q"]);
+    assert_eq!(code, 3, "{out}{err}");
+    assert!(out.contains("2 of 3 inputs already reviewed with these settings, skipped"), "{out}");
+    let second = videos();
+    assert_eq!(second.len(), 3, "{second:?}");
+    assert_eq!(second[..2], first[..2], "the done videos are untouched");
+    let retried = &second[2];
+    assert!(retried.status == "failed" && retried.attempts == 2, "{retried:?}");
+    assert_eq!(retried.earlier_errors, first[2].error, "the first attempt's error is kept");
+    // The same content under another path: skipped, and said where it was reviewed.
+    let copy = archive.join("c/copy.mp4");
+    std::fs::create_dir_all(copy.parent().unwrap()).unwrap();
+    std::fs::copy(&dive1, &copy).unwrap();
+    let (code, out, err) = review(&[&copy], &[]);
+    assert_eq!(code, 0, "{out}{err}");
+    assert!(out.contains("1 of 1 inputs already reviewed") && err.contains(dive1.to_str().unwrap()), "{out}{err}");
+    // A video whose file changed is reviewed again; the others are not.
+    std::fs::remove_file(&dive2).unwrap();
+    let (other, _) = common::synth_clip(1.0, 33, 1, (96, 64), false);
+    std::fs::copy(other.path().join("video.mp4"), &dive2).unwrap();
+    std::fs::remove_file(&broken).unwrap();
+    let (code, out, err) = review(&[&dive1, &dive2, &copy], &["-q"]);
+    assert_eq!(code, 0, "{out}{err}");
+    assert!(out.contains("1 of 3 inputs already reviewed"), "{out}");
+    assert!(err.contains("the same content as"), "the copy named beside its original: {err}");
+    let third = videos();
+    assert_eq!(third.len(), 3, "dive1, the new dive2, and the broken one's record: {third:?}");
+    assert_eq!(third[0], first[0]);
+    assert!(third.iter().any(|v| v.path == dive2.display().to_string() && v.id != first[1].id), "{third:?}");
+    // Other settings, or --force: reviewed again, each result replacing its earlier one.
+    for more in [&["-q", "--every", "4"][..], &["-q", "--every", "4", "--force"][..]] {
+        let before = videos();
+        let (code, out, err) = review(&[&dive1, &dive2], more);
+        assert_eq!(code, 0, "{out}{err}");
+        assert!(!out.contains("already reviewed"), "{more:?}: {out}");
+        let after = videos();
+        assert_eq!(after.len(), before.len(), "{more:?}: one result a video: {after:?}");
+        assert!(after.iter().filter(|v| v.status == "done").all(|v| !before.iter().any(|b| b.id == v.id)), "{more:?}: new results");
+    }
 }

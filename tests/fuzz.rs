@@ -115,6 +115,11 @@ fn a_corpus_of_damaged_and_odd_inputs_is_reviewed_without_a_panic_or_a_hang() {
     assert_eq!(status.code(), Some(3), "some inputs are unreadable: exit 3\n{err}");
     let summary: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(report.join("review.json")).unwrap()).unwrap();
     let reviewed = summary["inputs"].as_array().unwrap();
+    // One content is reviewed once (issue 27): a copy under another name is said on stderr.
+    let mut seen = std::collections::HashSet::new();
+    let inputs: Vec<PathBuf> =
+        inputs.into_iter().filter(|p| vip_review::files::sha256_file(p).is_none_or(|(_, h)| seen.insert(h))).collect();
+    assert!(err.contains("the same content as"), "{err}");
     assert_eq!(reviewed.len(), inputs.len(), "every input has its entry");
     let (mut readable, mut unreadable) = (0, 0);
     for (input, r) in inputs.iter().zip(reviewed) {

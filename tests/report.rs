@@ -326,12 +326,13 @@ fn an_interrupted_run_leaves_a_readable_database_with_the_objects_committed() {
     assert!(dead.status == "failed" && dead.error.as_deref().unwrap().starts_with("interrupted"), "{:?}", dead.error);
     assert!(video.status == "failed" && video.error.as_deref().unwrap().starts_with("interrupted"), "{:?}", video.error);
     drop(store);
-    // A new run into the folder says what it replaces.
+    // A new run into the folder adds its own record; the interrupted one stays as it was.
     let (code, out, err) =
         run(&[&format!("{SAMPLE}/video.mp4"), "--out", report.to_str().unwrap(), "--model", MODEL, "--no-knowledge", "-q"], dir.path());
     assert_eq!(code, 0, "{out}{err}");
     assert!(!err.contains("was interrupted"), "render recorded it already: {err}");
-    assert_eq!(ReportStore::open(&db).unwrap().runs().unwrap()[0].status, "finished");
+    let runs = ReportStore::open(&db).unwrap().runs().unwrap();
+    assert_eq!(runs.iter().map(|r| r.status.as_str()).collect::<Vec<_>>(), ["failed", "finished"]);
 }
 
 #[test]
@@ -594,33 +595,49 @@ fn the_database_file_is_complete_on_its_own_after_a_run() {
     assert_eq!(objects, summary["inputs"][0]["objects"].as_u64().unwrap(), "every object in the main file");
 }
 
-/// Issue 26 item 11: a review over an older report removes what that report wrote and this one
-/// does not (object folders past its own, crops past an object's own), and nothing else: a
-/// user's file in an old object folder stays, with its folder.
+/// Issue 26 item 11, as archive use keeps it (issue 27): a report folder is added to, and a
+/// video reviewed again (`--force`) leaves none of its earlier result's files but the user's —
+/// a user's file in an old object folder stays, with its folder — while another video's result
+/// stays whole.
 #[test]
-fn a_review_over_an_older_report_leaves_none_of_its_files_but_the_user_s() {
+fn a_video_reviewed_again_leaves_none_of_its_earlier_files_but_the_user_s() {
     let dir = tempfile::tempdir().unwrap();
     let report = dir.path().join("report");
-    let review = |video: &str| {
-        let (code, out, err) = run(&[video, "--out", report.to_str().unwrap(), "--model", MODEL, "--no-knowledge", "-q"], dir.path());
+    let review = |video: &str, more: &[&str]| {
+        let mut args = vec![video, "--out", report.to_str().unwrap(), "--model", MODEL, "--no-knowledge", "-q"];
+        args.extend_from_slice(more);
+        let (code, out, err) = run(&args, dir.path());
         assert_eq!(code, 0, "{out}{err}");
+        out
     };
-    review(&format!("{SAMPLE}/video.mp4"));
-    let before = ReportStore::open(&report.join("report.sqlite")).unwrap().objects().unwrap().len();
-    assert!(before >= 4, "{before}");
-    let note = report.join("objects").join(format!("{before:05}")).join("notes.txt");
+    let sample = format!("{SAMPLE}/video.mp4");
+    review(&sample, &[]);
+    let before = ReportStore::open(&report.join("report.sqlite")).unwrap().objects().unwrap();
+    assert!(before.len() >= 4, "{}", before.len());
+    let note = report.join(&before.last().unwrap().folder).join("notes.txt");
     std::fs::write(&note, "a biologist's note").unwrap();
-    // A shorter clip: fewer objects.
+    // Another video: added beside the first.
     let clip = dir.path().join("clip");
     let st = Command::new(common::lab())
         .args(["synth", "--out", clip.to_str().unwrap(), "--seconds", "4", "--objects", "1", "--seed", "3", "-q"])
         .status()
         .unwrap();
     assert!(st.success());
-    review(clip.join("video.mp4").to_str().unwrap());
+    review(clip.join("video.mp4").to_str().unwrap(), &[]);
     let store = ReportStore::open(&report.join("report.sqlite")).unwrap();
+    assert_eq!(store.videos().unwrap().len(), 2, "the report holds both videos");
+    let clip_objects: Vec<i64> = store.objects().unwrap().iter().filter(|o| !before.iter().any(|b| b.id == o.id)).map(|o| o.id).collect();
+    drop(store);
+    // The first again: its new result replaces its old one; the clip's stays.
+    let out = review(&sample, &["--force"]);
+    assert!(!out.contains("skipped"), "{out}");
+    let store = ReportStore::open(&report.join("report.sqlite")).unwrap();
+    let videos = store.videos().unwrap();
+    assert_eq!(videos.len(), 2, "one result a video: {videos:?}");
     let objects = store.objects().unwrap();
-    assert!(objects.len() < before, "{} objects now, {before} before", objects.len());
+    assert_eq!(objects.len(), before.len() + clip_objects.len(), "the same objects, once each");
+    assert!(objects.iter().all(|o| !before.iter().any(|b| b.id == o.id)), "the sample's objects are new ones");
+    assert!(clip_objects.iter().all(|id| objects.iter().any(|o| o.id == *id)), "the clip's objects are kept");
     for entry in std::fs::read_dir(report.join("objects")).unwrap().flatten() {
         let id: i64 = entry.file_name().to_str().unwrap().parse().unwrap();
         let files: Vec<String> = std::fs::read_dir(entry.path()).unwrap().flatten().map(|f| f.file_name().into_string().unwrap()).collect();
@@ -633,6 +650,14 @@ fn a_review_over_an_older_report_leaves_none_of_its_files_but_the_user_s() {
         }
     }
     assert_eq!(std::fs::read_to_string(&note).unwrap(), "a biologist's note");
+    // Each video's tables, once, in the report's.
+    let mut ids: Vec<i64> =
+        std::fs::read_dir(report.join("videos")).unwrap().flatten().map(|e| e.file_name().to_str().unwrap().parse().unwrap()).collect();
+    ids.sort();
+    assert_eq!(ids, videos.iter().map(|v| v.id).collect::<Vec<_>>(), "video folders");
+    let frames = common::csv_records(&std::fs::read_to_string(report.join("frames.csv")).unwrap());
+    let in_db: usize = videos.iter().map(|v| store.frames(v.id).unwrap().len()).sum();
+    assert_eq!(frames.len(), in_db, "frames.csv holds every video's frames once");
 }
 
 /// A count the database at `db` gives now, read as a reader does: a read-only connection,
@@ -717,4 +742,104 @@ fn kill_9_at_the_start_and_between_inputs_keeps_a_whole_database() {
     });
     assert_eq!(videos[0].status, "done", "the first input's review is whole: {:?}", videos[0]);
     assert!(videos[0].frames_analysed.unwrap_or(0) == 500, "{:?}", videos[0].frames_analysed);
+}
+
+/// Reviews `inputs` into `report` to its end with the kill tests' settings; returns stdout.
+fn finished_run(inputs: &[&str], report: &Path, home: &Path) -> String {
+    let out = Command::new(common::bin())
+        .args(inputs)
+        .args(["--out", report.to_str().unwrap(), "--model", MODEL, "--no-knowledge", "--every", "1", "-q"])
+        .env("XDG_DATA_HOME", home)
+        .output()
+        .unwrap();
+    let (stdout, stderr) = (String::from_utf8_lossy(&out.stdout), String::from_utf8_lossy(&out.stderr));
+    assert!(out.status.success(), "{stdout}{stderr}");
+    stdout.into_owned()
+}
+
+/// A video's status, frames, and its objects' (track, first frame, last frame, detections).
+type Holding = (String, usize, Vec<(i64, i64, i64, usize)>);
+
+/// What a report holds, per video (by content): its status, frames, and each object's track,
+/// first and last frame and detections; with the checks that nothing is held twice.
+fn holdings(report: &Path) -> std::collections::BTreeMap<String, Holding> {
+    let store = ReportStore::open(&report.join("report.sqlite")).unwrap();
+    assert_eq!(store.integrity_check().unwrap(), "ok");
+    let mut held = std::collections::BTreeMap::new();
+    let objects = store.objects().unwrap();
+    for v in store.videos().unwrap() {
+        let key = v.content_sha256.clone().expect("a content key");
+        let mut mine: Vec<(i64, i64, i64, usize)> = objects
+            .iter()
+            .filter(|o| o.video_id == v.id)
+            .map(|o| (o.track, o.first_frame, o.last_frame, store.detections(o.id).unwrap().len()))
+            .collect();
+        mine.sort();
+        let frames = store.frames(v.id).unwrap().len();
+        assert!(held.insert(key, (v.status.clone(), frames, mine)).is_none(), "a second result for {}", v.path);
+    }
+    // The files are the database's: an object folder per object, each video's tables once.
+    let mut folders: Vec<String> = std::fs::read_dir(report.join("objects"))
+        .map(|d| d.flatten().map(|e| format!("objects/{}", e.file_name().to_str().unwrap())).collect())
+        .unwrap_or_default();
+    folders.sort();
+    assert_eq!(folders, objects.iter().map(|o| o.folder.clone()).collect::<Vec<_>>(), "object folders");
+    let frames = common::csv_records(&std::fs::read_to_string(report.join("frames.csv")).unwrap()).len();
+    assert_eq!(frames, held.values().map(|h| h.1).sum::<usize>(), "frames.csv");
+    held
+}
+
+/// Issue 27: an archive reviewed with kill -9 at three moments — as the run starts, in the
+/// middle of a video with objects committed, and between two videos — then run to its end,
+/// holds exactly what an uninterrupted review of it holds: every video once, done, with the
+/// same frames and objects, nothing duplicated, no file left of a lost attempt. A run over the
+/// finished archive again skips every video.
+#[test]
+fn an_archive_killed_three_times_then_finished_holds_each_video_once_as_an_uninterrupted_run() {
+    let dir = tempfile::tempdir().unwrap();
+    let archive = dir.path().join("archive");
+    std::fs::create_dir_all(archive.join("2019")).unwrap();
+    // The long video first (objects are committed while it is reviewed), then a shorter one.
+    let (a, b) = (dir.path().join("a"), dir.path().join("b"));
+    std::fs::create_dir_all(&a).unwrap();
+    std::fs::create_dir_all(&b).unwrap();
+    std::fs::rename(common::sample_repeated(&a, 7), archive.join("2019/dive1.mp4")).unwrap();
+    std::fs::rename(common::sample_repeated(&b, 2), archive.join("2019/dive2.mp4")).unwrap();
+    let inputs = [archive.to_str().unwrap()];
+    let reference = holdings(&{
+        let r = dir.path().join("reference");
+        finished_run(&inputs, &r, dir.path());
+        r
+    });
+    assert_eq!(reference.len(), 2);
+    assert!(reference.values().all(|h| h.0 == "done" && !h.2.is_empty()), "{reference:?}");
+    let report = dir.path().join("report");
+    // 1. As the run starts.
+    killed_when("start", &inputs, &report, dir.path(), &|db| peek(db, "SELECT count(*) FROM runs").filter(|&n| n > 0));
+    // 2. In the first video, objects committed.
+    killed_when("mid-video", &inputs, &report, dir.path(), &|db| {
+        peek(db, "SELECT count(*) FROM objects o JOIN videos v ON v.id = o.video_id WHERE v.status = 'reviewing'").filter(|&n| n >= 2)
+    });
+    // 3. Between the videos: the first done, the second under way.
+    killed_when("between", &inputs, &report, dir.path(), &|db| {
+        peek(db, "SELECT count(*) FROM videos WHERE status = 'done'")
+            .filter(|&n| n >= 1)
+            .and(peek(db, "SELECT count(*) FROM videos WHERE status = 'reviewing'").filter(|&n| n >= 1))
+    });
+    let out = finished_run(&inputs, &report, dir.path());
+    assert!(out.contains("1 of 2 inputs already reviewed"), "the first video is not reviewed a third time: {out}");
+    assert_eq!(holdings(&report), reference, "the killed and finished archive against the uninterrupted one");
+    let store = ReportStore::open(&report.join("report.sqlite")).unwrap();
+    let videos = store.videos().unwrap();
+    assert!(
+        videos.iter().all(|v| v.earlier_errors.as_deref().is_some_and(|e| e.contains("interrupted"))),
+        "each kept the error of its lost attempt: {videos:?}"
+    );
+    drop(store);
+    // Once more: nothing to do.
+    let t0 = Instant::now();
+    let out = finished_run(&inputs, &report, dir.path());
+    assert!(out.contains("2 of 2 inputs already reviewed with these settings, skipped"), "{out}");
+    eprintln!("re-run of the finished archive: {:.2} s", t0.elapsed().as_secs_f64());
+    assert_eq!(holdings(&report), reference);
 }

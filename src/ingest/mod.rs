@@ -270,7 +270,8 @@ pub fn is_image_file(path: &Path) -> bool {
     has_extension(path, IMAGE_EXTENSIONS)
 }
 
-fn is_list_file(path: &Path) -> bool {
+/// A `.txt`/`.lst` file: a list of images (or, named as an input, possibly a manifest of videos).
+pub fn is_list_file(path: &Path) -> bool {
     has_extension(path, &["txt", "lst"])
 }
 

@@ -33,13 +33,25 @@ pub fn write_all(out: &Path, data: &ReportData, store: &ReportStore) -> Result<(
     write_atomic(&out.join("objects.csv"), objects_csv(data).as_bytes())?;
     write_atomic(&out.join("occurrences.csv"), occurrences_csv(data).as_bytes())?;
     let videos: Vec<i64> = data.videos.iter().filter(|v| v.row.status != "failed").map(|v| v.row.id).collect();
+    let mut written = Vec::new();
     for v in &data.videos {
         if v.row.status == "failed" {
             continue;
         }
         // One VIAME file a video (DIVE loads one a video): tracks.viame.csv when there is one.
         let name = if videos.len() == 1 { "tracks.viame.csv".to_string() } else { format!("tracks-{}.viame.csv", v.slug) };
-        write_atomic(&out.join(name), viame_csv(data, store, v.row.id, v.row.fps.unwrap_or(25.0))?.as_bytes())?;
+        write_atomic(&out.join(&name), viame_csv(data, store, v.row.id, v.row.fps.unwrap_or(25.0))?.as_bytes())?;
+        written.push(name);
+    }
+    // Those of videos the report no longer holds (redone, or a batch's files when there is one
+    // video now) go.
+    let listing = std::fs::read_dir(out).map_err(|source| ReportError::Write { path: out.to_owned(), source })?;
+    for entry in listing.flatten() {
+        let Some(name) = entry.file_name().to_str().map(str::to_string) else { continue };
+        let viame = name == "tracks.viame.csv" || (name.starts_with("tracks-") && name.ends_with(".viame.csv"));
+        if viame && !written.contains(&name) && !entry.file_type().is_ok_and(|t| t.is_dir()) {
+            std::fs::remove_file(entry.path()).map_err(|source| ReportError::Write { path: entry.path(), source })?;
+        }
     }
     Ok(())
 }

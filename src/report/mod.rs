@@ -5,12 +5,13 @@
 //! Darwin Core occurrences). `vip-review render report/` renders them again from the database,
 //! for example after an interrupted run.
 
+pub mod archive;
 pub mod export;
 pub mod html;
 pub mod tables;
 
+use std::collections::HashMap;
 use std::path::{Path, PathBuf};
-use std::thread::JoinHandle;
 
 use crate::ingest::{self, Frame, IngestOptions, SourceInfo};
 use crate::judge::knowledge::Decision;
@@ -18,10 +19,12 @@ use crate::nav::{Fix, NavLog};
 use crate::novelty::infer::ScoredFrame;
 use crate::sink::{error_ratio, Health, InputSummary, Sink, SinkError};
 use crate::store::{
-    object_folder, ConditionsRow, CropRow, DetectionRow, FrameRow, NavRow, ObjectRow, ReportStore, StepRow, StoreError, VideoRow,
+    object_folder, ConditionsRow, CropRow, DetectionRow, FrameRow, NavRow, ObjectRow, ReportStore, ResultKey, StepRow, StoreError, VideoRow,
 };
 use crate::timefmt::{format_timestamp, now_iso8601, parse_iso8601};
 use crate::track::{crop_side, crop_sized, Track, TrackBox, CROP_SIZE};
+use archive::{Action, Planned};
+use tables::CsvTables;
 
 /// The largest side of a best view cut from the full frame (`best.png`); a smaller object's
 /// view keeps its own pixels (at least the classifier's crop size).
@@ -76,20 +79,67 @@ struct Current {
     row: VideoRow,
     path: PathBuf,
     nav: Result<NavLog, String>,
-    hasher: Option<JoinHandle<Option<(u64, String)>>>,
+    /// Its frames, boxes and tracks, in `videos/<id>/`.
+    tables: CsvTables,
     /// Best views whose full frame is written at the end of the input: (folder, frame, time,
     /// box).
     views: Vec<(PathBuf, u64, f64, [f64; 4])>,
 }
 
-/// The review's sink for the report database, the object folders and (after each input) the
-/// pages and exports.
+/// A report folder opened for a run: its database, with what an interrupted run left settled
+/// (see [`ReportFolder::open`]).
+pub struct ReportFolder {
+    out: PathBuf,
+    store: ReportStore,
+    /// Runs found interrupted when it was opened.
+    pub interrupted: Vec<crate::store::RunRow>,
+}
+
+impl ReportFolder {
+    /// The report in `out` (a new one if there is none), ready for a run: runs that died are
+    /// recorded as interrupted, each content left with one result (an interrupted video's
+    /// partial one goes once a whole one exists; see [`ReportStore::settle`]), and the files
+    /// of objects and videos the database no longer holds are removed (only the tool's own
+    /// files: a user's file in an object folder stays, with its folder). Call with the folder's
+    /// lock held.
+    pub fn open(out: &Path) -> Result<Self, ReportError> {
+        // A symlink planted in the database's place (or its journal's) is removed as a link,
+        // never followed: the report's database is its own file.
+        for suffix in ["", "-wal", "-shm"] {
+            let p = out.join(format!("{DB_NAME}{suffix}"));
+            if std::fs::symlink_metadata(&p).is_ok_and(|m| m.file_type().is_symlink()) {
+                std::fs::remove_file(&p).map_err(|source| ReportError::Write { path: p, source })?;
+            }
+        }
+        let store = ReportStore::open(&out.join(DB_NAME))?;
+        let interrupted = store.mark_interrupted()?;
+        for key in store.unsettled_keys()? {
+            store.settle(&key)?;
+        }
+        sweep(out, &store)?;
+        Ok(ReportFolder { out: out.to_owned(), store, interrupted })
+    }
+
+    /// What a run with these inputs does with each ([`archive::plan`]).
+    pub fn plan(&self, inputs: &[PathBuf], settings: &dyn Fn(usize) -> String, force: bool) -> Result<Vec<Planned>, ReportError> {
+        Ok(archive::plan(&self.store, inputs, settings, force)?)
+    }
+
+    pub fn store(&self) -> &ReportStore {
+        &self.store
+    }
+}
+
+/// The review's sink for the report database, the object folders, each video's tables and
+/// (after each input) the pages and exports.
 pub struct ReportSink {
     out: PathBuf,
     store: ReportStore,
     run: i64,
     ingest: IngestOptions,
     nav: NavChoice,
+    /// The inputs the run reviews, with their keys.
+    planned: HashMap<PathBuf, Planned>,
     /// Inputs in the run, and inputs done.
     inputs: usize,
     seen: usize,
@@ -116,80 +166,94 @@ impl Drop for ReportSink {
     }
 }
 
-/// Removes what an earlier report in `out` wrote that this run would not overwrite: each
-/// object folder's files (`objects/NNNNN/` crops, views, strip, page) and the VIAME files, by
-/// their names. Anything else stays — a file of the user's in an object folder keeps it, and
-/// that folder, in place; a symlink is removed as a link, never followed.
-fn remove_previous_output(out: &Path) -> Result<(), ReportError> {
+/// Whether `name` is one of the files the report writes in an object folder.
+fn ours_in_object_folder(name: &str) -> bool {
+    matches!(name, "best.png" | "strip.png" | "frame.jpg" | "index.html")
+        || name
+            .strip_prefix("crop-")
+            .and_then(|r| r.strip_suffix(".png"))
+            .is_some_and(|n| n.len() == 2 && n.bytes().all(|b| b.is_ascii_digit()))
+}
+
+/// Whether `name` is one of the files the report writes in a video's folder.
+fn ours_in_video_folder(name: &str) -> bool {
+    tables::TABLES.iter().any(|(t, _)| *t == name)
+}
+
+fn real_dir(p: &Path) -> bool {
+    std::fs::symlink_metadata(p).is_ok_and(|m| m.is_dir())
+}
+
+/// Removes the report's own files from `folder` (a symlink as a link, never followed), and the
+/// folder if nothing else is left in it.
+fn remove_ours(folder: &Path, ours: fn(&str) -> bool) -> Result<(), ReportError> {
+    if !real_dir(folder) {
+        return Ok(());
+    }
     let err = |path: &Path| {
         let path = path.to_owned();
         move |source| ReportError::Write { path, source }
     };
-    let ours_in_folder = |name: &str| {
-        matches!(name, "best.png" | "strip.png" | "frame.jpg" | "index.html")
-            || name
-                .strip_prefix("crop-")
-                .and_then(|r| r.strip_suffix(".png"))
-                .is_some_and(|n| n.len() == 2 && n.bytes().all(|b| b.is_ascii_digit()))
-    };
-    let real_dir = |p: &Path| std::fs::symlink_metadata(p).is_ok_and(|m| m.is_dir());
-    let objects = out.join("objects");
-    if real_dir(&objects) {
-        for entry in std::fs::read_dir(&objects).map_err(err(&objects))?.flatten() {
-            let name = entry.file_name();
-            let folder = entry.path();
-            let numbered = name.to_str().is_some_and(|n| n.len() == 5 && n.bytes().all(|b| b.is_ascii_digit()));
-            if !numbered || !real_dir(&folder) {
-                continue;
-            }
-            for f in std::fs::read_dir(&folder).map_err(err(&folder))?.flatten() {
-                if f.file_name().to_str().is_some_and(ours_in_folder) && !f.file_type().is_ok_and(|t| t.is_dir()) {
-                    std::fs::remove_file(f.path()).map_err(err(&f.path()))?;
-                }
-            }
-            let _ = std::fs::remove_dir(&folder); // only if nothing else is left in it
+    for f in std::fs::read_dir(folder).map_err(err(folder))?.flatten() {
+        if f.file_name().to_str().is_some_and(ours) && !f.file_type().is_ok_and(|t| t.is_dir()) {
+            std::fs::remove_file(f.path()).map_err(err(&f.path()))?;
         }
     }
-    for entry in std::fs::read_dir(out).map_err(err(out))?.flatten() {
-        let name = entry.file_name();
-        let viame = name.to_str().is_some_and(|n| n == "tracks.viame.csv" || (n.starts_with("tracks-") && n.ends_with(".viame.csv")));
-        if viame && !entry.file_type().is_ok_and(|t| t.is_dir()) {
-            std::fs::remove_file(entry.path()).map_err(err(&entry.path()))?;
+    let _ = std::fs::remove_dir(folder); // only if nothing else is left in it
+    Ok(())
+}
+
+/// The numbered folders (`NNNNN`) in `dir`, by number.
+fn numbered_folders(dir: &Path) -> Result<Vec<(i64, PathBuf)>, ReportError> {
+    if !real_dir(dir) {
+        return Ok(Vec::new());
+    }
+    let rd = std::fs::read_dir(dir).map_err(|source| ReportError::Write { path: dir.to_owned(), source })?;
+    Ok(rd
+        .flatten()
+        .filter_map(|e| {
+            let n = e.file_name().to_str().filter(|n| n.len() == 5 && n.bytes().all(|b| b.is_ascii_digit()))?.parse().ok()?;
+            Some((n, e.path()))
+        })
+        .collect())
+}
+
+/// Removes the files of objects and videos that `store` does not hold: left by an earlier
+/// report's results since replaced, or by a run killed between writing an object's files and
+/// committing it.
+fn sweep(out: &Path, store: &ReportStore) -> Result<(), ReportError> {
+    let objects: std::collections::HashSet<i64> = store.object_ids()?.into_iter().collect();
+    for (id, folder) in numbered_folders(&out.join("objects"))? {
+        if !objects.contains(&id) {
+            remove_ours(&folder, ours_in_object_folder)?;
+        }
+    }
+    let videos: std::collections::HashSet<i64> = store.videos()?.into_iter().map(|v| v.id).collect();
+    for (id, folder) in numbered_folders(&out.join("videos"))? {
+        if !videos.contains(&id) {
+            remove_ours(&folder, ours_in_video_folder)?;
         }
     }
     Ok(())
 }
 
-/// The runs of the report in `out` that died before their end (still `running` in its
-/// database while the caller holds the folder's lock), now recorded as failed, "interrupted";
-/// none if there
-/// is no report there or it cannot be read.
-pub fn interrupted_runs(out: &Path) -> Vec<crate::store::RunRow> {
-    let db = out.join(DB_NAME);
-    if !db.is_file() {
-        return Vec::new();
-    }
-    ReportStore::open(&db).and_then(|s| s.mark_interrupted()).unwrap_or_default()
+/// A video's folder in the report (its tables), relative to the report.
+pub fn video_folder(id: i64) -> String {
+    format!("videos/{id:05}")
 }
 
 impl ReportSink {
-    /// A new report database in `out` (replacing a previous one) with this run's record.
-    pub fn create(
-        out: &Path,
+    /// This run's record in the report `folder`, which will review `planned` (in order).
+    pub fn start(
+        folder: ReportFolder,
         parameters: &serde_json::Value,
         models: &serde_json::Value,
         ingest: IngestOptions,
         nav: NavChoice,
-        inputs: usize,
+        planned: &[Planned],
         with_scores: bool,
     ) -> Result<Self, ReportError> {
-        let db = out.join(DB_NAME);
-        let had_report = std::fs::symlink_metadata(&db).is_ok_and(|m| m.is_file());
-        // (Refuses a report.sqlite that is not ours before anything is removed.)
-        let store = ReportStore::create(&db)?;
-        if had_report {
-            remove_previous_output(out)?;
-        }
+        let ReportFolder { out, store, .. } = folder;
         let run = store.begin_run(
             &format!("vip-review {}", env!("CARGO_PKG_VERSION")),
             &now_iso8601(),
@@ -197,13 +261,14 @@ impl ReportSink {
             &models.to_string(),
         )?;
         Ok(ReportSink {
-            out: out.to_owned(),
             next_id: store.next_object_id()?,
+            out,
             store,
             run,
             ingest,
             nav,
-            inputs,
+            inputs: planned.len(),
+            planned: planned.iter().map(|p| (p.path.clone(), p.clone())).collect(),
             seen: 0,
             with_scores,
             current: None,
@@ -225,6 +290,38 @@ impl ReportSink {
             1 => Some(&self.nav.files[0]),
             _ => self.nav.files.get(self.seen).map(PathBuf::as_path),
         }
+    }
+
+    /// The keys and attempt count of the input at `path`.
+    fn keys_of(&self, path: &Path) -> (Option<String>, Option<String>, i64) {
+        match self.planned.get(path) {
+            Some(p) => {
+                let attempt = match p.action {
+                    Action::Review { attempt } => attempt,
+                    _ => 1,
+                };
+                (p.content.clone(), Some(p.settings.clone()), attempt)
+            }
+            None => (None, None, 1),
+        }
+    }
+
+    /// After a video's result is recorded: the earlier results for its content, and those for
+    /// what was at its path before, deleted with their files.
+    fn settle(&self, row: &VideoRow) -> Result<(), ReportError> {
+        let key = match &row.content_sha256 {
+            Some(c) => ResultKey::Content(c.clone()),
+            None => ResultKey::Path(row.path.clone()),
+        };
+        for gone in [self.store.settle(&key)?, self.store.replace_at_path(row)?] {
+            for f in &gone.object_folders {
+                remove_ours(&self.out.join(f), ours_in_object_folder)?;
+            }
+            for &v in &gone.videos {
+                remove_ours(&self.out.join(video_folder(v)), ours_in_video_folder)?;
+            }
+        }
+        Ok(())
     }
 }
 
@@ -263,15 +360,14 @@ impl Sink for ReportSink {
         if start.is_none() {
             start = nav.as_ref().ok().and_then(|n| n.implied_start).map(|t| (t, "navigation log"));
         }
-        let hasher = if video.is_file() {
-            let p = video.to_owned();
-            Some(std::thread::spawn(move || crate::files::sha256_file(&p)))
-        } else {
-            None
-        };
+        let (content_sha256, settings_key, attempts) = self.keys_of(video);
         let mut row = VideoRow {
             run_id: self.run,
             path: video.display().to_string(),
+            bytes: std::fs::metadata(video).ok().filter(|m| m.is_file()).map(|m| m.len() as i64),
+            content_sha256,
+            settings_key,
+            attempts,
             kind: Some(format!("{:?}", info.kind).to_lowercase()),
             codec: Some(info.codec.clone()),
             width: Some(info.out_width as i64),
@@ -302,12 +398,18 @@ impl Sink for ReportSink {
                 .collect();
             self.store.add_navigation(row.id, &rows).map_err(ReportError::from)?;
         }
-        self.current = Some(Current { row, path: video.to_owned(), nav, hasher, views: Vec::new() });
+        let dir = self.out.join(video_folder(row.id));
+        for d in [self.out.join("videos"), dir.clone()] {
+            crate::files::create_dir_nofollow(&d).map_err(|source| ReportError::Write { path: d, source })?;
+        }
+        let tables = CsvTables::create(&dir, self.with_scores)?;
+        self.current = Some(Current { row, path: video.to_owned(), nav, tables, views: Vec::new() });
         Ok(())
     }
 
-    fn frames(&mut self, _video: &Path, scored: &[ScoredFrame]) -> Result<(), SinkError> {
-        let Some(cur) = &self.current else { return Ok(()) };
+    fn frames(&mut self, video: &Path, scored: &[ScoredFrame]) -> Result<(), SinkError> {
+        let Some(cur) = self.current.as_mut() else { return Ok(()) };
+        cur.tables.frames(video, scored)?;
         let rows: Vec<FrameRow> = scored
             .iter()
             .map(|s| FrameRow {
@@ -322,8 +424,9 @@ impl Sink for ReportSink {
         Ok(())
     }
 
-    fn object(&mut self, _video: &Path, track: &Track, decision: Option<&Decision>) -> Result<(), SinkError> {
+    fn object(&mut self, video: &Path, track: &Track, decision: Option<&Decision>) -> Result<(), SinkError> {
         let Some(cur) = self.current.as_mut() else { return Ok(()) };
+        cur.tables.object(video, track, decision)?;
         let id = self.next_id;
         let folder_rel = object_folder(id);
         let folder = self.out.join(&folder_rel);
@@ -458,24 +561,29 @@ impl Sink for ReportSink {
             Some(c) => c,
             None => {
                 // The input could not be opened: recorded as a failed video.
+                let (content_sha256, settings_key, attempts) = self.keys_of(&summary.path);
+                let path = match &content_sha256 {
+                    Some(_) => summary.path.display().to_string(),
+                    None => archive::path_text(&summary.path),
+                };
                 let row = VideoRow {
                     run_id: self.run,
-                    path: summary.path.display().to_string(),
+                    path,
+                    content_sha256,
+                    settings_key,
+                    attempts,
                     status: "failed".into(),
                     error: summary.error.clone(),
                     ..Default::default()
                 };
                 self.store.add_video(&row).map_err(ReportError::from)?;
+                self.settle(&row)?;
                 self.seen += 1;
                 return self.render_between_inputs();
             }
         };
         write_full_frames(&cur.path, &cur.views, &self.ingest)?;
         let mut row = cur.row;
-        if let Some((bytes, hash)) = cur.hasher.and_then(|h| h.join().ok()).flatten() {
-            row.bytes = Some(bytes as i64);
-            row.content_sha256 = Some(hash);
-        }
         row.frames_decoded = Some(summary.frames_decoded as i64);
         row.frames_analysed = Some(summary.frames_analysed as i64);
         row.seconds = Some(summary.seconds);
@@ -487,6 +595,7 @@ impl Sink for ReportSink {
         row.warnings = (!warnings.is_empty()).then(|| warnings.join("\n"));
         row.health = summary.health.as_ref().map(|h| serde_json::to_string(&conditions_rows(summary, h)).unwrap_or_default());
         self.store.update_video(&row).map_err(ReportError::from)?;
+        self.settle(&row)?;
         self.seen += 1;
         self.render_between_inputs()
     }
@@ -601,6 +710,8 @@ fn draw_box(img: &mut image::RgbImage, b: [f64; 4]) {
 /// Renders the pages and exports from the report database in `out`.
 pub fn render(out: &Path, store: &ReportStore) -> Result<(), ReportError> {
     let data = html::ReportData::load(store, out)?;
+    let parts: Vec<PathBuf> = data.videos.iter().map(|v| out.join(video_folder(v.row.id))).collect();
+    tables::join(out, &parts)?;
     export::write_all(out, &data, store)?;
     html::write_all(out, &data, store)
 }
@@ -644,7 +755,8 @@ mod tests {
     fn a_run_dropped_before_its_end_or_by_a_panic_is_recorded_failed() {
         let open = |dir: &std::path::Path| {
             let nav = super::NavChoice { files: Vec::new(), tolerance_s: 1.0, start_time: None };
-            super::ReportSink::create(dir, &serde_json::json!({}), &serde_json::json!([]), Default::default(), nav, 1, true).unwrap()
+            let folder = super::ReportFolder::open(dir).unwrap();
+            super::ReportSink::start(folder, &serde_json::json!({}), &serde_json::json!([]), Default::default(), nav, &[], true).unwrap()
         };
         let status = |dir: &std::path::Path| {
             let r = crate::store::ReportStore::open(&dir.join(super::DB_NAME)).unwrap().runs().unwrap().remove(0);

@@ -1,6 +1,8 @@
 //! `frames.csv`, `detections.csv` and `tracks.csv`: every analysed frame's score and flag,
-//! every detector box and every tracked box, appended as the review goes (the objects
-//! themselves are in the report database and its exports).
+//! every detector box and every tracked box (the objects themselves are in the report database
+//! and its exports). Each video's are appended as it is reviewed to its own folder,
+//! `videos/<id>/`, so an interrupted run keeps them; the report's tables are those of all its
+//! videos joined ([`join`]), written when the pages are.
 
 use std::fs::File;
 use std::io::BufWriter;
@@ -53,20 +55,54 @@ impl Table {
     }
 }
 
+/// The tables' file names and headers.
+pub const TABLES: [(&str, &[&str]); 3] = [
+    ("frames.csv", &["video", "frame_index", "time_s", "score", "anomalous", "boxes"]),
+    ("detections.csv", &["video", "frame_index", "time_s", "x0", "y0", "x1", "y1", "max_error", "mean_error", "area_model_px"]),
+    ("tracks.csv", &["video", "object", "frame_index", "time_s", "x0", "y0", "x1", "y1", "score"]),
+];
+
 impl CsvTables {
     /// The three files in `dir`, replacing earlier ones.
     pub fn create(dir: &Path, with_scores: bool) -> Result<Self, ReportError> {
+        let [f, d, t] = TABLES;
         Ok(CsvTables {
             with_scores,
-            frames: Table::create(dir, "frames.csv", &["video", "frame_index", "time_s", "score", "anomalous", "boxes"])?,
-            detections: Table::create(
-                dir,
-                "detections.csv",
-                &["video", "frame_index", "time_s", "x0", "y0", "x1", "y1", "max_error", "mean_error", "area_model_px"],
-            )?,
-            tracks: Table::create(dir, "tracks.csv", &["video", "object", "frame_index", "time_s", "x0", "y0", "x1", "y1", "score"])?,
+            frames: Table::create(dir, f.0, f.1)?,
+            detections: Table::create(dir, d.0, d.1)?,
+            tracks: Table::create(dir, t.0, t.1)?,
         })
     }
+}
+
+/// Writes each table into `out` as the tables in `parts` (folders, in order) joined: one
+/// header, then every part's rows. A part missing a table adds nothing; each file is replaced
+/// whole (written beside it, then renamed), so a reader never sees half of one.
+pub fn join(out: &Path, parts: &[PathBuf]) -> Result<(), ReportError> {
+    use std::io::{BufRead, Write};
+    for (name, header) in TABLES {
+        let path = out.join(name);
+        let tmp = out.join(format!(".{name}.tmp"));
+        let err = |p: &Path| {
+            let p = p.to_owned();
+            move |source| ReportError::Write { path: p, source }
+        };
+        let _ = std::fs::remove_file(&tmp);
+        let file = crate::files::create_file_nofollow(&tmp).map_err(err(&tmp))?;
+        let mut w = std::io::BufWriter::new(file);
+        w.write_all(header.join(",").as_bytes()).and_then(|()| w.write_all(b"\n")).map_err(err(&tmp))?;
+        for dir in parts {
+            let part = dir.join(name);
+            let Ok(f) = std::fs::File::open(&part) else { continue };
+            let mut r = std::io::BufReader::new(f);
+            let mut first = Vec::new();
+            r.read_until(b'\n', &mut first).map_err(err(&part))?;
+            std::io::copy(&mut r, &mut w).map_err(err(&part))?;
+        }
+        w.into_inner().map_err(|e| e.into_error()).and_then(|f| f.sync_all()).map_err(err(&tmp))?;
+        std::fs::rename(&tmp, &path).map_err(err(&path))?;
+    }
+    Ok(())
 }
 
 impl Sink for CsvTables {

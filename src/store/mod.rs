@@ -15,7 +15,8 @@ use sqlx::sqlite::{SqliteConnectOptions, SqliteJournalMode, SqlitePool, SqlitePo
 
 pub use knowledge::{KnowledgeStore, StoredClass, StoredCrop};
 pub use report::{
-    object_folder, ClassRow, ConditionsRow, CropRow, DetectionRow, FrameRow, NavRow, ObjectRow, ReportStore, RunRow, StepRow, VideoRow,
+    object_folder, ClassRow, ConditionsRow, CropRow, DetectionRow, FileStat, FrameRow, NavRow, ObjectRow, ReportStore, ResultKey, RunRow,
+    Settled, StepRow, VideoRow,
 };
 
 /// The error a database operation failed with: SQLite's (through sqlx), the file system's, or

@@ -51,6 +51,13 @@ pub struct VideoRow {
     pub warnings: Option<String>,
     /// The detector's health figures: a JSON array of [`ConditionsRow`]s.
     pub health: Option<String>,
+    /// SHA-256 of the settings that change results (see `report::archive`): with
+    /// `content_sha256`, what a re-run compares to skip a video already done.
+    pub settings_key: Option<String>,
+    /// Reviews of this content under these settings, this one included.
+    pub attempts: i64,
+    /// Why the earlier attempts failed, one a line.
+    pub earlier_errors: Option<String>,
 }
 
 /// The detector's health figures for the whole of a video, or for one stretch of a long one
@@ -158,6 +165,30 @@ pub struct NavRow {
 #[derive(Clone, Debug, Default, PartialEq, Serialize, sqlx::FromRow)]
 pub struct ClassRow {
     pub name: String,
+}
+
+/// What a file's cached content key was computed from.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct FileStat {
+    pub device: i64,
+    pub inode: i64,
+    pub bytes: i64,
+    pub mtime_ns: i64,
+}
+
+/// What a video's result is filed under: its content key, or, for an input that could not be
+/// read, its path.
+#[derive(Clone, Debug, PartialEq, Eq, Hash)]
+pub enum ResultKey {
+    Content(String),
+    Path(String),
+}
+
+/// What [`ReportStore::settle`] deleted: videos (by id) and the folders of their objects.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Settled {
+    pub videos: Vec<i64>,
+    pub object_folders: Vec<String>,
 }
 
 /// Report databases: stamped 'VIPR'.
@@ -291,8 +322,8 @@ impl ReportStore {
         self.rt
             .block_on(
                 bind_video(sqlx::query_scalar(
-                    "INSERT INTO videos(run_id, path, bytes, content_sha256, kind, codec, width, height, fps, duration_s, frames_expected, start_utc, start_utc_source, nav_file, nav_samples, status, frames_decoded, frames_analysed, seconds, error, damage, warnings, health)
-                     VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?) RETURNING id",
+                    "INSERT INTO videos(run_id, path, bytes, content_sha256, kind, codec, width, height, fps, duration_s, frames_expected, start_utc, start_utc_source, nav_file, nav_samples, status, frames_decoded, frames_analysed, seconds, error, damage, warnings, health, settings_key, attempts, earlier_errors)
+                     VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?) RETURNING id",
                 ), v)
                 .fetch_one(&self.pool),
             )
@@ -304,7 +335,7 @@ impl ReportStore {
         self.rt
             .block_on(
                 bind_video(sqlx::query_scalar::<_, i64>(
-                    "UPDATE videos SET run_id = ?, path = ?, bytes = ?, content_sha256 = ?, kind = ?, codec = ?, width = ?, height = ?, fps = ?, duration_s = ?, frames_expected = ?, start_utc = ?, start_utc_source = ?, nav_file = ?, nav_samples = ?, status = ?, frames_decoded = ?, frames_analysed = ?, seconds = ?, error = ?, damage = ?, warnings = ?, health = ?
+                    "UPDATE videos SET run_id = ?, path = ?, bytes = ?, content_sha256 = ?, kind = ?, codec = ?, width = ?, height = ?, fps = ?, duration_s = ?, frames_expected = ?, start_utc = ?, start_utc_source = ?, nav_file = ?, nav_samples = ?, status = ?, frames_decoded = ?, frames_analysed = ?, seconds = ?, error = ?, damage = ?, warnings = ?, health = ?, settings_key = ?, attempts = ?, earlier_errors = ?
                      WHERE id = ? RETURNING id",
                 ), v)
                 .bind(v.id)
@@ -477,6 +508,166 @@ impl ReportStore {
         })
     }
 
+    /// The content key cached for the file at `path` (canonical path's bytes), if it was
+    /// computed from this very file: same device, inode, size and modification time.
+    pub fn file_key(&self, path: &[u8], stat: &FileStat) -> Result<Option<String>, StoreError> {
+        self.rt
+            .block_on(
+                sqlx::query_scalar(
+                    "SELECT sha256 FROM file_keys WHERE path = ? AND device = ? AND inode = ? AND bytes = ? AND mtime_ns = ?",
+                )
+                .bind(path)
+                .bind(stat.device)
+                .bind(stat.inode)
+                .bind(stat.bytes)
+                .bind(stat.mtime_ns)
+                .fetch_optional(&self.pool),
+            )
+            .map_err(|e| self.err(e))
+    }
+
+    /// Caches the content key of the file at `path` as computed from `stat`.
+    pub fn put_file_key(&self, path: &[u8], stat: &FileStat, sha256: &str) -> Result<(), StoreError> {
+        self.rt
+            .block_on(
+                sqlx::query("INSERT OR REPLACE INTO file_keys(path, device, inode, bytes, mtime_ns, sha256) VALUES (?, ?, ?, ?, ?, ?)")
+                    .bind(path)
+                    .bind(stat.device)
+                    .bind(stat.inode)
+                    .bind(stat.bytes)
+                    .bind(stat.mtime_ns)
+                    .bind(sha256)
+                    .execute(&self.pool),
+            )
+            .map(|_| ())
+            .map_err(|e| self.err(e))
+    }
+
+    /// The videos holding a result for `key`: those with this content key, or, for an input
+    /// that had none (it could not be read), those recorded under this path without one.
+    pub fn videos_keyed(&self, key: &ResultKey) -> Result<Vec<VideoRow>, StoreError> {
+        let q = match key {
+            ResultKey::Content(c) => sqlx::query_as("SELECT * FROM videos WHERE content_sha256 = ? ORDER BY id").bind(c.as_str()),
+            ResultKey::Path(p) => {
+                sqlx::query_as("SELECT * FROM videos WHERE content_sha256 IS NULL AND path = ? ORDER BY id").bind(p.as_str())
+            }
+        };
+        self.rt.block_on(q.fetch_all(&self.pool)).map_err(|e| self.err(e))
+    }
+
+    /// Leaves one result for `key`, in one transaction: the latest video `done` (else the
+    /// latest attempt) stays, every other video of the key is deleted with its frames, objects
+    /// and navigation, their errors kept in its `earlier_errors`. Returns what was deleted, for
+    /// the caller to remove their files. Called with the report folder's lock held and no
+    /// video of `key` under review.
+    pub fn settle(&self, key: &ResultKey) -> Result<Settled, StoreError> {
+        let rows = self.videos_keyed(key)?;
+        let Some(keep) = rows.iter().rev().find(|v| v.status == "done").or(rows.last()).cloned() else {
+            return Ok(Settled::default());
+        };
+        let gone: Vec<&VideoRow> = rows.iter().filter(|v| v.id != keep.id).collect();
+        if gone.is_empty() {
+            return Ok(Settled::default());
+        }
+        let mut errors: Vec<String> = Vec::new();
+        for v in &gone {
+            errors.extend(v.earlier_errors.iter().flat_map(|e| e.lines().map(str::to_string)));
+            if let (Some(e), true) = (&v.error, v.status != "done") {
+                errors.push(e.lines().collect::<Vec<_>>().join(" "));
+            }
+        }
+        errors.extend(keep.earlier_errors.iter().flat_map(|e| e.lines().map(str::to_string)));
+        errors.dedup();
+        self.delete_videos(&gone, Some((keep.id, &errors)))
+    }
+
+    /// After the video `keep` (reviewed at `path`) is recorded: results recorded at the same
+    /// path for other content — the file there has changed since — are deleted (returned as
+    /// by [`ReportStore::settle`]).
+    pub fn replace_at_path(&self, keep: &VideoRow) -> Result<Settled, StoreError> {
+        let rows: Vec<VideoRow> = self
+            .rt
+            .block_on(
+                sqlx::query_as("SELECT * FROM videos WHERE path = ? AND id != ? AND content_sha256 IS NOT ? ORDER BY id")
+                    .bind(&keep.path)
+                    .bind(keep.id)
+                    .bind(&keep.content_sha256)
+                    .fetch_all(&self.pool),
+            )
+            .map_err(|e| self.err(e))?;
+        self.delete_videos(&rows.iter().collect::<Vec<_>>(), None)
+    }
+
+    /// Deletes `gone` with their frames, objects and navigation in one transaction, and sets
+    /// `earlier_errors` of the video kept (`keep`: its id and the errors).
+    fn delete_videos(&self, gone: &[&VideoRow], keep: Option<(i64, &[String])>) -> Result<Settled, StoreError> {
+        if gone.is_empty() {
+            return Ok(Settled::default());
+        }
+        let mut settled = Settled { videos: gone.iter().map(|v| v.id).collect(), object_folders: Vec::new() };
+        self.rt.block_on(async {
+            let mut tx = self.pool.begin().await.map_err(|e| self.err(e))?;
+            for v in gone {
+                let folders: Vec<String> = sqlx::query_scalar("SELECT folder FROM objects WHERE video_id = ? ORDER BY id")
+                    .bind(v.id)
+                    .fetch_all(&mut *tx)
+                    .await
+                    .map_err(|e| self.err(e))?;
+                settled.object_folders.extend(folders);
+                for sql in [
+                    "DELETE FROM detections WHERE object_id IN (SELECT id FROM objects WHERE video_id = ?)",
+                    "DELETE FROM crops WHERE object_id IN (SELECT id FROM objects WHERE video_id = ?)",
+                    "DELETE FROM steps WHERE object_id IN (SELECT id FROM objects WHERE video_id = ?)",
+                    "DELETE FROM objects WHERE video_id = ?",
+                    "DELETE FROM frames WHERE video_id = ?",
+                    "DELETE FROM navigation WHERE video_id = ?",
+                    "DELETE FROM videos WHERE id = ?",
+                ] {
+                    sqlx::query(sql).bind(v.id).execute(&mut *tx).await.map_err(|e| self.err(e))?;
+                }
+            }
+            if let Some((id, errors)) = keep {
+                sqlx::query("UPDATE videos SET earlier_errors = ? WHERE id = ?")
+                    .bind((!errors.is_empty()).then(|| errors.join("\n")))
+                    .bind(id)
+                    .execute(&mut *tx)
+                    .await
+                    .map_err(|e| self.err(e))?;
+            }
+            tx.commit().await.map_err(|e| self.err(e))
+        })?;
+        Ok(settled)
+    }
+
+    /// The result keys that more than one video holds a result for (see
+    /// [`ReportStore::settle`]).
+    pub fn unsettled_keys(&self) -> Result<Vec<ResultKey>, StoreError> {
+        let content: Vec<String> = self
+            .rt
+            .block_on(
+                sqlx::query_scalar(
+                    "SELECT content_sha256 FROM videos WHERE content_sha256 IS NOT NULL GROUP BY content_sha256 HAVING count(*) > 1 ORDER BY min(id)",
+                )
+                .fetch_all(&self.pool),
+            )
+            .map_err(|e| self.err(e))?;
+        let paths: Vec<String> = self
+            .rt
+            .block_on(
+                sqlx::query_scalar(
+                    "SELECT path FROM videos WHERE content_sha256 IS NULL GROUP BY path HAVING count(*) > 1 ORDER BY min(id)",
+                )
+                .fetch_all(&self.pool),
+            )
+            .map_err(|e| self.err(e))?;
+        Ok(content.into_iter().map(ResultKey::Content).chain(paths.into_iter().map(ResultKey::Path)).collect())
+    }
+
+    /// The object ids in the database (for removing files of objects it no longer holds).
+    pub fn object_ids(&self) -> Result<Vec<i64>, StoreError> {
+        self.rt.block_on(sqlx::query_scalar("SELECT id FROM objects ORDER BY id").fetch_all(&self.pool)).map_err(|e| self.err(e))
+    }
+
     /// SQLite's `PRAGMA integrity_check`: "ok", or what is wrong.
     pub fn integrity_check(&self) -> Result<String, StoreError> {
         let rows: Vec<String> =
@@ -574,6 +765,9 @@ fn bind_video<'q, O>(
         .bind(&v.damage)
         .bind(&v.warnings)
         .bind(&v.health)
+        .bind(&v.settings_key)
+        .bind(v.attempts)
+        .bind(&v.earlier_errors)
 }
 
 #[cfg(test)]

@@ -32,9 +32,16 @@ pub struct ReviewArgs {
     /// turn; a file named twice, once.
     #[arg(required = true, value_name = "INPUT")]
     pub inputs: Vec<PathBuf>,
-    /// Folder the report is written to (created if missing).
+    /// Folder the report is written to (created if missing). A report already there is added
+    /// to: inputs it holds a whole result for, reviewed with the same settings, are skipped
+    /// (known by their content, whatever their path); others are reviewed, and replace their
+    /// earlier result.
     #[arg(long, required = true, value_name = "DIR")]
     pub out: Option<PathBuf>,
+    /// Review every input again, even those the report holds a result for with the same
+    /// settings (each new result replaces the earlier one).
+    #[arg(long)]
+    pub force: bool,
     /// Analyse every Nth frame (by frame index) instead of a fixed rate.
     #[arg(long, value_name = "N", conflicts_with = "fps")]
     pub every: Option<u64>,

@@ -11,10 +11,9 @@ use anyhow::{bail, Context, Result};
 
 use args::{ClassAction, ClassesArgs, Cli, Command, RenderArgs, ReviewArgs};
 use vip_review::ingest::{IngestOptions, Sampling};
-use vip_review::report::tables::CsvTables;
-use vip_review::report::{NavChoice, ReportSink};
+use vip_review::report::archive::{settings_key_of, Action, Planned};
+use vip_review::report::{NavChoice, ReportFolder, ReportSink};
 use vip_review::review::{default_knowledge_path, review_with, DetectorChoice, KnowledgeChoice, ReviewConfig};
-use vip_review::sink::Both;
 
 fn main() -> ExitCode {
     shared::start(run)
@@ -75,7 +74,7 @@ fn run_review(args: ReviewArgs, quiet: bool) -> Result<ExitCode> {
             bail!("{e}");
         }
     }
-    let cfg = ReviewConfig {
+    let mut cfg = ReviewConfig {
         inputs,
         out: out.clone(),
         ingest: IngestOptions {
@@ -98,27 +97,80 @@ fn run_review(args: ReviewArgs, quiet: bool) -> Result<ExitCode> {
         },
         stretch_s: args.stretch,
     };
-    let nav = NavChoice { files: args.nav, tolerance_s: args.nav_tolerance, start_time };
-    // The report: the three tables appended as the review goes, and the database with the
-    // object folders, pages and exports.
+    let mut nav = NavChoice { files: args.nav, tolerance_s: args.nav_tolerance, start_time };
     std::fs::create_dir_all(&out).map_err(|e| anyhow::anyhow!("{}: cannot create the report folder: {e}", out.display()))?;
     // One run writes a report folder at a time (held to the end of the run).
     let _lock = vip_review::files::FolderLock::acquire(&out)?;
-    for r in vip_review::report::interrupted_runs(&out) {
+    let folder = ReportFolder::open(&out)?;
+    for r in &folder.interrupted {
         eprintln!(
-            "note: {}: the previous run into this folder (started {}) was interrupted; this run replaces its report",
+            "note: {}: the run into this folder started {} was interrupted; what it had not finished is reviewed again",
             out.display(),
             r.started_at
         );
     }
+    // What each input's result is keyed by, and which are done already.
+    let planning = std::time::Instant::now();
+    let models = cfg.models();
+    let nav_of = |i: usize| match nav.files.len() {
+        0 => None,
+        1 => Some(nav.files[0].as_path()),
+        _ => nav.files.get(i).map(|p| p.as_path()),
+    };
+    let planned = folder.plan(&cfg.inputs, &|i| settings_key_of(&cfg, &models, &nav, nav_of(i)), args.force)?;
+    let mut skipped = Vec::new();
+    for p in &planned {
+        match &p.action {
+            Action::Skip { path, .. } => {
+                let same = if *path == p.path.display().to_string() { String::new() } else { format!(" (as {path})") };
+                skipped.push(serde_json::json!({ "input": p.path.display().to_string(), "reviewed_as": path }));
+                if !quiet {
+                    eprintln!(
+                        "skipped: {}: already in the report with these settings{}",
+                        shared::printable(&p.path.display().to_string()),
+                        shared::printable(&same)
+                    );
+                }
+            }
+            Action::Repeat { of } => {
+                eprintln!(
+                    "note: {}: the same content as {}, reviewed once",
+                    shared::printable(&p.path.display().to_string()),
+                    shared::printable(&of.display().to_string())
+                );
+            }
+            Action::Review { .. } => {}
+        }
+    }
+    let to_review: Vec<Planned> = planned.iter().filter(|p| matches!(p.action, Action::Review { .. })).cloned().collect();
+    if !skipped.is_empty() {
+        println!(
+            "{}: {} of {} inputs already reviewed with these settings, skipped ({:.2} s to check); {} to review",
+            out.display(),
+            skipped.len(),
+            planned.len(),
+            planning.elapsed().as_secs_f64(),
+            to_review.len()
+        );
+    }
+    // The per-input logs and the first input's start go with the inputs that are reviewed.
+    if nav.files.len() > 1 {
+        nav.files =
+            planned.iter().zip(&nav.files).filter(|(p, _)| matches!(p.action, Action::Review { .. })).map(|(_, f)| f.clone()).collect();
+    }
+    if planned.first().is_some_and(|p| !matches!(p.action, Action::Review { .. })) {
+        nav.start_time = None;
+    }
+    cfg.inputs = to_review.iter().map(|p| p.path.clone()).collect();
     let with_scores = cfg.detector != DetectorChoice::None;
-    let mut tables = CsvTables::create(&out, with_scores)?;
     let mut parameters = cfg.parameters();
     parameters["nav"] = serde_json::json!(nav.files.iter().map(|p| p.display().to_string()).collect::<Vec<_>>());
     parameters["nav_tolerance_s"] = serde_json::json!(nav.tolerance_s);
     parameters["start_time"] = serde_json::json!(nav.start_time.map(|t| vip_review::timefmt::format_timestamp(t, 3)));
-    let mut report = ReportSink::create(&out, &parameters, &cfg.models(), cfg.ingest.clone(), nav, cfg.inputs.len(), with_scores)?;
-    let summary = review_with(&cfg, &mut Both(&mut tables, &mut report))?;
+    parameters["force"] = serde_json::json!(args.force);
+    parameters["skipped"] = serde_json::json!(skipped);
+    let mut report = ReportSink::start(folder, &parameters, &models, cfg.ingest.clone(), nav, &to_review, with_scores)?;
+    let summary = review_with(&cfg, &mut report)?;
     for input in &summary.inputs {
         match &input.error {
             Some(e) if input.frames_decoded == 0 => eprintln!("error: {}", shared::printable(e)),
