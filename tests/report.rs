@@ -843,3 +843,59 @@ fn an_archive_killed_three_times_then_finished_holds_each_video_once_as_an_unint
     eprintln!("re-run of the finished archive: {:.2} s", t0.elapsed().as_secs_f64());
     assert_eq!(holdings(&report), reference);
 }
+
+/// Issue 27 item 2: the report over an archive — an index with every video (status, objects
+/// new and known, time taken, a link to its page), the failures named, classes counted across
+/// videos; a page per video with its health, timeline and objects; object pages linking back to
+/// their video's.
+#[test]
+fn an_archive_report_has_an_index_over_all_videos_and_a_page_for_each() {
+    let dir = tempfile::tempdir().unwrap();
+    let archive = dir.path().join("archive");
+    for (k, seed) in [(1, 41u64), (2, 42), (3, 43)] {
+        let (clip, _) = common::synth_clip(3.0, seed, 2, (160, 128), false);
+        let p = archive.join(format!("dive{k}/video.mp4"));
+        std::fs::create_dir_all(p.parent().unwrap()).unwrap();
+        std::fs::copy(clip.path().join("video.mp4"), &p).unwrap();
+    }
+    let broken = archive.join("dive4/video.mp4");
+    std::fs::create_dir_all(broken.parent().unwrap()).unwrap();
+    std::fs::write(&broken, b"not a video").unwrap();
+    let report = dir.path().join("report");
+    let (code, out, err) =
+        run(&[archive.to_str().unwrap(), "--out", report.to_str().unwrap(), "--model", MODEL, "--no-knowledge", "-q"], dir.path());
+    assert_eq!(code, 3, "{out}{err}");
+    let store = ReportStore::open(&report.join("report.sqlite")).unwrap();
+    let videos = store.videos().unwrap();
+    let objects = store.objects().unwrap();
+    assert_eq!(videos.len(), 4);
+    let index = std::fs::read_to_string(report.join("index.html")).unwrap();
+    assert_eq!(index.matches("class=\"video-row\"").count(), 4, "a row a video");
+    assert!(index.contains("id=\"count-videos\">4<") && index.contains("id=\"count-failed\" class=\"warn\">1<"), "totals");
+    assert!(index.contains("id=\"failures\"") && index.contains("dive4&#x2F;video.mp4"), "the failure named");
+    assert!(!index.contains("<h2>Timeline"), "the index of an archive leaves timelines to the video pages");
+    assert_eq!(index.matches("class=\"card\"").count(), objects.len(), "a small archive's index keeps the gallery");
+    for v in &videos {
+        let page = report.join(format!("videos/{:05}/index.html", v.id));
+        assert!(index.contains(&format!("href=\"videos/{:05}/index.html\"", v.id)), "a link to {}", v.path);
+        let html = std::fs::read_to_string(&page).unwrap_or_else(|e| panic!("{}: {e}", page.display()));
+        let mine: Vec<_> = objects.iter().filter(|o| o.video_id == v.id).collect();
+        assert_eq!(html.matches("class=\"card\"").count(), mine.len(), "{}", v.path);
+        assert!(html.contains("href=\"../../index.html\""), "back to the whole report");
+        if v.status == "done" {
+            assert!(html.contains("<h2>Timeline") && html.contains("Detector health"), "{}", v.path);
+        }
+        for o in mine {
+            let p = std::fs::read_to_string(report.join(&o.folder).join("index.html")).unwrap();
+            assert!(p.contains(&format!("href=\"../../videos/{:05}/index.html\"", v.id)), "object {} links its video", o.id);
+        }
+    }
+    // Re-rendered from the database, the same pages.
+    let before = std::fs::read_to_string(report.join(format!("videos/{:05}/index.html", videos[0].id))).unwrap();
+    drop(store);
+    let (code, out, err) = run(&["render", report.to_str().unwrap()], dir.path());
+    assert_eq!(code, 0, "{out}{err}");
+    let after = std::fs::read_to_string(report.join(format!("videos/{:05}/index.html", videos[0].id))).unwrap();
+    let strip = |s: &str| s.lines().filter(|l| !l.contains("Generated")).collect::<Vec<_>>().join("\n");
+    assert_eq!(strip(&after), strip(&before));
+}

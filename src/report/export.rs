@@ -29,7 +29,9 @@ fn opt(x: Option<f64>, decimals: usize) -> String {
     x.map_or(String::new(), |v| format!("{v:.decimals$}"))
 }
 
-pub fn write_all(out: &Path, data: &ReportData, store: &ReportStore) -> Result<(), ReportError> {
+/// objects.csv and occurrences.csv over all videos, and the VIAME file of each video `which`
+/// names or whose file is missing (the others' are as written when they were reviewed).
+pub fn write_all(out: &Path, data: &ReportData, store: &ReportStore, which: &super::html::Pages) -> Result<(), ReportError> {
     write_atomic(&out.join("objects.csv"), objects_csv(data).as_bytes())?;
     write_atomic(&out.join("occurrences.csv"), occurrences_csv(data).as_bytes())?;
     let videos: Vec<i64> = data.videos.iter().filter(|v| v.row.status != "failed").map(|v| v.row.id).collect();
@@ -40,7 +42,13 @@ pub fn write_all(out: &Path, data: &ReportData, store: &ReportStore) -> Result<(
         }
         // One VIAME file a video (DIVE loads one a video): tracks.viame.csv when there is one.
         let name = if videos.len() == 1 { "tracks.viame.csv".to_string() } else { format!("tracks-{}.viame.csv", v.slug) };
-        write_atomic(&out.join(&name), viame_csv(data, store, v.row.id, v.row.fps.unwrap_or(25.0))?.as_bytes())?;
+        let wanted = match which {
+            super::html::Pages::All => true,
+            super::html::Pages::Of(ids) => ids.contains(&v.row.id),
+        };
+        if wanted || !out.join(&name).is_file() {
+            write_atomic(&out.join(&name), viame_csv(data, store, v.row.id, v.row.fps.unwrap_or(25.0))?.as_bytes())?;
+        }
         written.push(name);
     }
     // Those of videos the report no longer holds (redone, or a batch's files when there is one

@@ -68,6 +68,12 @@ pub struct VideoView {
     pub map: Option<MapView>,
     /// The detector's health figures, a row for the video or each of its stretches.
     pub health: Vec<HealthView>,
+    pub objects_new: usize,
+    pub objects_known: usize,
+    /// Wall time its review took.
+    pub seconds_hms: String,
+    /// Its own page, relative to the report.
+    pub page: String,
 }
 
 /// One row of a video's health table, formatted.
@@ -149,14 +155,59 @@ pub struct ClassCount {
     pub new: usize,
     /// Max-N: the most objects of the class seen at the same time in one video.
     pub max_n: usize,
+    /// Videos it was seen in.
+    pub videos: usize,
+}
+
+/// Objects of the main classes in each video over the archive, for an inline SVG: a line per
+/// class, a point per video in order of its start (wall clock where known, else review order).
+#[derive(Clone, Debug, Serialize)]
+pub struct ClassPlot {
+    pub width: f64,
+    pub height: f64,
+    pub max: usize,
+    pub series: Vec<Series>,
+    pub ticks: Vec<Tick>,
+}
+
+#[derive(Clone, Debug, Serialize)]
+pub struct Series {
+    pub name: String,
+    pub points: String,
+    pub colour: usize,
+}
+
+/// Totals over the report's videos.
+#[derive(Clone, Debug, Default, Serialize)]
+pub struct Totals {
+    pub videos: usize,
+    pub done: usize,
+    pub failed: usize,
+    pub with_warnings: usize,
+    pub video_hms: String,
 }
 
 /// Everything in a report database, ready for the pages and exports.
 #[derive(Clone, Debug, Serialize)]
 pub struct ReportData {
+    /// "index" (the whole report) or "video" (one video's page, `videos/<id>/index.html`).
+    pub page: String,
+    /// What links from the page start with to reach the report's folder ("" or "../../").
+    pub base: String,
+    /// Whether the page shows each video's health, timeline and map (a video's page, or an
+    /// index of one video), and its gallery of objects (not on an index of more than
+    /// [`GALLERY_MAX`] objects: each video's page has its own).
+    pub detail: bool,
+    pub gallery: bool,
+    pub totals: Totals,
+    pub class_plot: Option<ClassPlot>,
     pub run: RunRow,
     pub videos: Vec<VideoView>,
+    /// The objects (given to the page's template only when it shows the gallery: thousands
+    /// of them are the bulk of an archive's report).
+    #[serde(skip)]
     pub objects: Vec<ObjectView>,
+    pub objects_total: usize,
     pub classes: Vec<ClassCount>,
     pub library: Vec<String>,
     pub objects_new: usize,
@@ -188,8 +239,17 @@ fn max_overlap(mut spans: Vec<(f64, f64)>) -> usize {
     best as usize
 }
 
+/// The most objects the index's gallery shows; beyond, each video's page has its own.
+pub const GALLERY_MAX: usize = 1000;
+
+/// The page of video `id`, relative to the report.
+pub fn video_page(id: i64) -> String {
+    format!("{}/index.html", super::video_folder(id))
+}
+
 impl ReportData {
-    /// Everything in `store`, a report written into `out`.
+    /// The whole report in `store`, written into `out`, for its index (with the details of
+    /// its video when it has one).
     pub fn load(store: &ReportStore, out: &Path) -> Result<Self, ReportError> {
         let run = store.runs()?.pop().unwrap_or_default();
         let videos_rows = store.videos()?;
@@ -229,33 +289,10 @@ impl ReportData {
                 row,
             });
         }
-        /// A class's objects, new objects, and per video the (start, end) of each object.
-        #[derive(Default)]
-        struct Tally {
-            objects: usize,
-            new: usize,
-            spans: BTreeMap<i64, Vec<(f64, f64)>>,
-        }
-        let mut classes: BTreeMap<String, Tally> = BTreeMap::new();
-        for o in &objects {
-            let name = o.row.class.clone().unwrap_or_else(|| "unclassified".into());
-            let e = classes.entry(name).or_default();
-            e.objects += 1;
-            e.new += o.row.is_new.unwrap_or(false) as usize;
-            e.spans.entry(o.row.video_id).or_default().push((o.row.start_s, o.row.end_s));
-        }
-        let classes = classes
-            .into_iter()
-            .map(|(name, Tally { objects, new, spans })| ClassCount {
-                name,
-                objects,
-                new,
-                max_n: spans.into_values().map(max_overlap).max().unwrap_or(0),
-            })
-            .collect();
+        let anomalous = store.anomalous_frames()?;
+        let names = display_names(&videos_rows);
         let mut videos = Vec::new();
-        for v in videos_rows {
-            let frames = store.frames(v.id)?;
+        for (v, name) in videos_rows.into_iter().zip(names) {
             let mine: Vec<&ObjectView> = objects.iter().filter(|o| o.row.video_id == v.id).collect();
             let stem = Path::new(&v.path).file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
             let slug: String = format!("{}-{stem}", v.id)
@@ -263,13 +300,15 @@ impl ReportData {
                 .map(|c| if c.is_ascii_alphanumeric() || c == '-' || c == '_' { c } else { '_' })
                 .collect();
             videos.push(VideoView {
-                name: file_name(&v.path),
+                name,
                 slug,
                 duration_hms: v.duration_s.map_or("unknown".into(), |d| format_hms(d, 3)),
                 objects: mine.len(),
-                frames_anomalous: frames.iter().filter(|f| f.anomalous).count(),
-                timeline: timeline(&v, &frames, &mine),
-                map: map(&v, &store.navigation(v.id)?, &mine),
+                objects_new: mine.iter().filter(|o| o.row.is_new == Some(true)).count(),
+                objects_known: mine.iter().filter(|o| o.row.is_new == Some(false)).count(),
+                frames_anomalous: anomalous.get(&v.id).copied().unwrap_or(0) as usize,
+                timeline: None,
+                map: None,
                 health: v
                     .health
                     .as_deref()
@@ -278,11 +317,26 @@ impl ReportData {
                     .iter()
                     .map(HealthView::of)
                     .collect(),
+                seconds_hms: v.seconds.map_or("–".into(), |s| format_hms(s, 1)),
+                page: video_page(v.id),
                 row: v,
             });
         }
         let secs: f64 = videos.iter().filter_map(|v| v.row.seconds).sum();
-        Ok(ReportData {
+        let totals = Totals {
+            videos: videos.len(),
+            done: videos.iter().filter(|v| v.row.status == "done").count(),
+            failed: videos.iter().filter(|v| v.row.status == "failed").count(),
+            with_warnings: videos.iter().filter(|v| v.row.warnings.is_some()).count(),
+            video_hms: format_hms(videos.iter().filter_map(|v| v.row.duration_s).sum(), 0),
+        };
+        let mut data = ReportData {
+            page: "index".into(),
+            base: String::new(),
+            detail: false,
+            gallery: objects.len() <= GALLERY_MAX,
+            class_plot: class_plot(&videos, &objects, &starts),
+            totals,
             objects_new: objects.iter().filter(|o| o.row.is_new == Some(true)).count(),
             objects_known: objects.iter().filter(|o| o.row.is_new == Some(false)).count(),
             frames_analysed: videos.iter().filter_map(|v| v.row.frames_analysed).sum(),
@@ -290,12 +344,170 @@ impl ReportData {
             library: store.classes(run.id)?.into_iter().map(|c| c.name).collect(),
             generated_at: crate::timefmt::now_iso8601(),
             tool: run.tool.clone(),
+            classes: class_counts(&objects),
+            objects_total: objects.len(),
             run,
             videos,
             objects,
-            classes,
-        })
+        };
+        if data.videos.len() == 1 {
+            data.detail = true;
+            data.gallery = true;
+            let id = data.videos[0].row.id;
+            add_details(&mut data.videos[0], &data.objects.iter().filter(|o| o.row.video_id == id).collect::<Vec<_>>(), store, "")?;
+        }
+        Ok(data)
     }
+
+    /// The page of video `id` of the report `all` ([`ReportData::load`]): its details, its
+    /// objects, its classes; links lead back up to the report's folder.
+    pub fn for_video(all: &ReportData, store: &ReportStore, id: i64) -> Result<Option<Self>, ReportError> {
+        let Some(video) = all.videos.iter().find(|v| v.row.id == id) else { return Ok(None) };
+        let objects: Vec<ObjectView> = all.objects.iter().filter(|o| o.row.video_id == id).cloned().collect();
+        let mut video = video.clone();
+        let base = "../../";
+        add_details(&mut video, &objects.iter().collect::<Vec<_>>(), store, base)?;
+        Ok(Some(ReportData {
+            page: "video".into(),
+            base: base.into(),
+            detail: true,
+            gallery: true,
+            totals: Totals::default(),
+            class_plot: None,
+            run: all.run.clone(),
+            objects_new: video.objects_new,
+            objects_known: video.objects_known,
+            frames_analysed: video.row.frames_analysed.unwrap_or(0),
+            processing_hms: video.seconds_hms.clone(),
+            classes: class_counts(&objects),
+            library: all.library.clone(),
+            generated_at: all.generated_at.clone(),
+            tool: all.tool.clone(),
+            videos: vec![video],
+            objects_total: objects.len(),
+            objects,
+        }))
+    }
+}
+
+/// The names videos are shown by: their file names, or where two share one (`2019/dive1/video.mp4`
+/// and `2019/dive2/video.mp4`), as many of their last path components as tell them apart.
+fn display_names(videos: &[VideoRow]) -> Vec<String> {
+    let parts: Vec<Vec<String>> = videos
+        .iter()
+        .map(|v| Path::new(&v.path).components().rev().map(|c| c.as_os_str().to_string_lossy().into_owned()).collect())
+        .collect();
+    let tail = |p: &[String], k: usize| p.iter().take(k).rev().cloned().collect::<Vec<_>>().join("/");
+    (0..videos.len())
+        .map(|i| {
+            let p = &parts[i];
+            let k = (1..=p.len().max(1))
+                .find(|&k| parts.iter().enumerate().all(|(j, q)| j == i || tail(q, k) != tail(p, k)))
+                .unwrap_or(p.len());
+            if p.is_empty() {
+                videos[i].path.clone()
+            } else {
+                tail(p, k)
+            }
+        })
+        .collect()
+}
+
+/// A video's timeline and map, from its frames and navigation (read for it alone).
+fn add_details(v: &mut VideoView, objects: &[&ObjectView], store: &ReportStore, base: &str) -> Result<(), ReportError> {
+    let frames = store.frames(v.row.id)?;
+    v.timeline = timeline(&v.row, &frames, objects, base);
+    v.map = map(&v.row, &store.navigation(v.row.id)?, objects, base);
+    Ok(())
+}
+
+/// Each class's objects, new objects, Max-N and videos.
+fn class_counts(objects: &[ObjectView]) -> Vec<ClassCount> {
+    /// A class's objects, new objects, and per video the (start, end) of each object.
+    #[derive(Default)]
+    struct Tally {
+        objects: usize,
+        new: usize,
+        spans: BTreeMap<i64, Vec<(f64, f64)>>,
+    }
+    let mut classes: BTreeMap<String, Tally> = BTreeMap::new();
+    for o in objects {
+        let name = o.row.class.clone().unwrap_or_else(|| "unclassified".into());
+        let e = classes.entry(name).or_default();
+        e.objects += 1;
+        e.new += o.row.is_new.unwrap_or(false) as usize;
+        e.spans.entry(o.row.video_id).or_default().push((o.row.start_s, o.row.end_s));
+    }
+    classes
+        .into_iter()
+        .map(|(name, Tally { objects, new, spans })| ClassCount {
+            name,
+            objects,
+            new,
+            videos: spans.len(),
+            max_n: spans.into_values().map(max_overlap).max().unwrap_or(0),
+        })
+        .collect()
+}
+
+const PLOT_WIDTH: f64 = 1000.0;
+const PLOT_HEIGHT: f64 = 160.0;
+/// Classes drawn in the plot (the most frequent).
+const PLOT_CLASSES: usize = 6;
+
+/// Objects of the main classes per video over the archive (two videos or more).
+fn class_plot(videos: &[VideoView], objects: &[ObjectView], starts: &BTreeMap<i64, Option<f64>>) -> Option<ClassPlot> {
+    let mut order: Vec<&VideoView> = videos.iter().filter(|v| v.row.status == "done").collect();
+    if order.len() < 2 || objects.is_empty() {
+        return None;
+    }
+    let start = |v: &VideoView| starts.get(&v.row.id).copied().flatten();
+    let all_dated = order.iter().all(|v| start(v).is_some());
+    if all_dated {
+        order.sort_by(|a, b| start(a).unwrap().total_cmp(&start(b).unwrap()).then(a.row.id.cmp(&b.row.id)));
+    }
+    let mut counts = class_counts(objects);
+    counts.sort_by(|a, b| b.objects.cmp(&a.objects).then(a.name.cmp(&b.name)));
+    counts.truncate(PLOT_CLASSES);
+    let per: BTreeMap<(i64, String), usize> = objects.iter().fold(BTreeMap::new(), |mut m, o| {
+        *m.entry((o.row.video_id, o.row.class.clone().unwrap_or_else(|| "unclassified".into()))).or_default() += 1;
+        m
+    });
+    let max = counts
+        .iter()
+        .flat_map(|c| order.iter().map(|v| per.get(&(v.row.id, c.name.clone())).copied().unwrap_or(0)))
+        .max()
+        .unwrap_or(1)
+        .max(1);
+    let n = order.len();
+    let x = |i: usize| 20.0 + (PLOT_WIDTH - 40.0) * i as f64 / (n - 1) as f64;
+    let y = |k: usize| PLOT_HEIGHT - 4.0 - (PLOT_HEIGHT - 16.0) * k as f64 / max as f64;
+    let series = counts
+        .iter()
+        .enumerate()
+        .map(|(c, cls)| Series {
+            name: cls.name.clone(),
+            colour: c,
+            points: order
+                .iter()
+                .enumerate()
+                .map(|(i, v)| format!("{:.1},{:.1}", x(i), y(per.get(&(v.row.id, cls.name.clone())).copied().unwrap_or(0))))
+                .collect::<Vec<_>>()
+                .join(" "),
+        })
+        .collect();
+    let every = n.div_ceil(8).max(1);
+    let ticks = (0..n)
+        .step_by(every)
+        .map(|i| Tick {
+            x: x(i),
+            label: match start(order[i]) {
+                Some(t) if all_dated => format_timestamp(t, 0).chars().take(10).collect(),
+                _ => order[i].name.chars().take(16).collect(),
+            },
+        })
+        .collect();
+    Some(ClassPlot { width: PLOT_WIDTH, height: PLOT_HEIGHT, max, series, ticks })
 }
 
 const TL_WIDTH: f64 = 1000.0;
@@ -303,7 +515,7 @@ const TL_HEIGHT: f64 = 120.0;
 /// Height of the score plot; the object lanes are below it.
 const TL_PLOT: f64 = 80.0;
 
-fn timeline(v: &VideoRow, frames: &[FrameRow], objects: &[&ObjectView]) -> Option<Timeline> {
+fn timeline(v: &VideoRow, frames: &[FrameRow], objects: &[&ObjectView], base: &str) -> Option<Timeline> {
     let end = v
         .duration_s
         .filter(|d| *d > 0.0)
@@ -351,7 +563,7 @@ fn timeline(v: &VideoRow, frames: &[FrameRow], objects: &[&ObjectView]) -> Optio
                 w: b - a,
                 y: TL_PLOT + 6.0 + (lane % 4) as f64 * 8.0,
                 id: o.row.id,
-                href: format!("{}/index.html", o.row.folder),
+                href: format!("{base}{}/index.html", o.row.folder),
                 title: format!(
                     "{} {} at {} (frame {})",
                     o.label,
@@ -368,7 +580,7 @@ fn timeline(v: &VideoRow, frames: &[FrameRow], objects: &[&ObjectView]) -> Optio
 
 const MAP_WIDTH: f64 = 1000.0;
 
-fn map(v: &VideoRow, nav: &[NavRow], objects: &[&ObjectView]) -> Option<MapView> {
+fn map(v: &VideoRow, nav: &[NavRow], objects: &[&ObjectView], base: &str) -> Option<MapView> {
     // The part of the log the video covers.
     let end = v.duration_s.unwrap_or(f64::INFINITY);
     let nav: Vec<&NavRow> = nav.iter().filter(|n| n.time_s >= -1.0 && n.time_s <= end + 1.0).collect();
@@ -406,7 +618,7 @@ fn map(v: &VideoRow, nav: &[NavRow], objects: &[&ObjectView]) -> Option<MapView>
                 w: 0.0,
                 y,
                 id: o.row.id,
-                href: format!("{}/index.html", o.row.folder),
+                href: format!("{base}{}/index.html", o.row.folder),
                 title: format!("{} {} at {}, {}", o.label, o.row.class.as_deref().unwrap_or("unclassified"), o.start_hms, o.position_text),
                 is_new: o.row.is_new == Some(true),
             }
@@ -455,29 +667,72 @@ fn template_error(path: &Path, e: tera::Error) -> ReportError {
 }
 
 /// index.html and every object's page (each page's details read from `store` as it is written).
-pub fn write_all(out: &Path, data: &ReportData, store: &ReportStore) -> Result<(), ReportError> {
+/// index.html, and the pages of the videos `which` names (all, or some: those a run has just
+/// reviewed) with their objects' pages (each page's details read from `store` as it is written).
+pub fn write_all(out: &Path, data: &ReportData, store: &ReportStore, which: Pages) -> Result<(), ReportError> {
     let tera = templates().map_err(|e| template_error(Path::new("templates"), e))?;
-    let ctx = tera::Context::from_serialize(data).map_err(|e| template_error(out, e))?;
+    let ctx = context(data).map_err(|e| template_error(out, e))?;
     let index = out.join("index.html");
     let html = tera.render("index.html", &ctx).map_err(|e| template_error(&index, e))?;
     write_atomic(&index, html.as_bytes())?;
-    for (i, o) in data.objects.iter().enumerate() {
-        let page = out.join(&o.row.folder).join("index.html");
-        // Each page gets its object only (the whole report per page would be quadratic).
-        let mut ctx = tera::Context::new();
-        ctx.insert("tool", &data.tool);
-        ctx.insert("o", &ObjectPage::load(store, o)?);
-        ctx.insert("prev", &i.checked_sub(1).map(|k| data.objects[k].label.clone()));
-        ctx.insert("next", &data.objects.get(i + 1).map(|n| n.label.clone()));
-        let html = tera.render("object.html", &ctx).map_err(|e| template_error(&page, e))?;
+    for v in &data.videos {
+        if let Pages::Of(ids) = &which {
+            if !ids.contains(&v.row.id) {
+                continue;
+            }
+        }
+        let Some(page_data) = ReportData::for_video(data, store, v.row.id)? else { continue };
+        let dir = out.join(super::video_folder(v.row.id));
+        for d in [out.join("videos"), dir.clone()] {
+            crate::files::create_dir_nofollow(&d).map_err(|source| ReportError::Write { path: d, source })?;
+        }
+        let page = dir.join("index.html");
+        let ctx = context(&page_data).map_err(|e| template_error(&page, e))?;
+        let html = tera.render("index.html", &ctx).map_err(|e| template_error(&page, e))?;
         write_atomic(&page, html.as_bytes())?;
+        // Each object's page gets its object only (the whole report per page would be
+        // quadratic); previous and next are within its video.
+        let objects = &page_data.objects;
+        for (i, o) in objects.iter().enumerate() {
+            let page = out.join(&o.row.folder).join("index.html");
+            let mut ctx = tera::Context::new();
+            ctx.insert("tool", &data.tool);
+            ctx.insert("o", &ObjectPage::load(store, o)?);
+            ctx.insert("video_page", &v.page);
+            ctx.insert("prev", &i.checked_sub(1).map(|k| objects[k].label.clone()));
+            ctx.insert("next", &objects.get(i + 1).map(|n| n.label.clone()));
+            let html = tera.render("object.html", &ctx).map_err(|e| template_error(&page, e))?;
+            write_atomic(&page, html.as_bytes())?;
+        }
     }
     Ok(())
+}
+
+/// The template's context for a page of `data`: its objects only when it shows them.
+fn context(data: &ReportData) -> Result<tera::Context, tera::Error> {
+    let mut ctx = tera::Context::from_serialize(data)?;
+    let none: &[ObjectView] = &[];
+    ctx.insert("objects", if data.gallery { data.objects.as_slice() } else { none });
+    Ok(ctx)
+}
+
+/// Which videos' pages (with their objects') a render writes.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Pages {
+    All,
+    Of(Vec<i64>),
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn videos_sharing_a_file_name_are_told_apart_by_their_folders() {
+        let v = |p: &str| VideoRow { path: p.into(), ..Default::default() };
+        let rows = [v("/a/2019/dive1/video.mp4"), v("/a/2019/dive2/video.mp4"), v("/a/other.mp4"), v("/b/2020/dive1/video.mp4")];
+        assert_eq!(display_names(&rows), ["2019/dive1/video.mp4", "dive2/video.mp4", "other.mp4", "2020/dive1/video.mp4"]);
+    }
 
     #[test]
     fn max_n_counts_objects_seen_at_once() {

@@ -143,6 +143,8 @@ pub struct ReportSink {
     /// Inputs in the run, and inputs done.
     inputs: usize,
     seen: usize,
+    /// The videos this run recorded, whose pages it writes.
+    recorded: Vec<i64>,
     /// False without a detector: frames have no score.
     with_scores: bool,
     next_id: i64,
@@ -177,7 +179,7 @@ fn ours_in_object_folder(name: &str) -> bool {
 
 /// Whether `name` is one of the files the report writes in a video's folder.
 fn ours_in_video_folder(name: &str) -> bool {
-    tables::TABLES.iter().any(|(t, _)| *t == name)
+    name == "index.html" || tables::TABLES.iter().any(|(t, _)| *t == name)
 }
 
 fn real_dir(p: &Path) -> bool {
@@ -270,6 +272,7 @@ impl ReportSink {
             inputs: planned.len(),
             planned: planned.iter().map(|p| (p.path.clone(), p.clone())).collect(),
             seen: 0,
+            recorded: Vec::new(),
             with_scores,
             current: None,
             finished: false,
@@ -279,7 +282,8 @@ impl ReportSink {
     /// The pages after an input that is not the last (the last is rendered by `finish`).
     fn render_between_inputs(&self) -> Result<(), SinkError> {
         if self.seen < self.inputs {
-            render(&self.out, &self.store)?;
+            let last = self.recorded.last().map(|&id| vec![id]).unwrap_or_default();
+            render_pages(&self.out, &self.store, html::Pages::Of(last))?;
         }
         Ok(())
     }
@@ -553,7 +557,10 @@ impl Sink for ReportSink {
             let _ = self.store.finish_run(self.run, &now_iso8601(), "failed", Some(&e.to_string()));
             return Err(ReportError::from(e).into());
         }
-        Ok(render(&self.out, &self.store)?)
+        // The videos recorded, the one under way when the run stopped too.
+        let mut ids = self.recorded.clone();
+        ids.extend(self.current.as_ref().map(|c| c.row.id));
+        Ok(render_pages(&self.out, &self.store, html::Pages::Of(ids))?)
     }
 
     fn end(&mut self, summary: &InputSummary) -> Result<(), SinkError> {
@@ -576,8 +583,9 @@ impl Sink for ReportSink {
                     error: summary.error.clone(),
                     ..Default::default()
                 };
-                self.store.add_video(&row).map_err(ReportError::from)?;
-                self.settle(&row)?;
+                let id = self.store.add_video(&row).map_err(ReportError::from)?;
+                self.settle(&VideoRow { id, ..row })?;
+                self.recorded.push(id);
                 self.seen += 1;
                 return self.render_between_inputs();
             }
@@ -596,6 +604,7 @@ impl Sink for ReportSink {
         row.health = summary.health.as_ref().map(|h| serde_json::to_string(&conditions_rows(summary, h)).unwrap_or_default());
         self.store.update_video(&row).map_err(ReportError::from)?;
         self.settle(&row)?;
+        self.recorded.push(row.id);
         self.seen += 1;
         self.render_between_inputs()
     }
@@ -709,11 +718,17 @@ fn draw_box(img: &mut image::RgbImage, b: [f64; 4]) {
 
 /// Renders the pages and exports from the report database in `out`.
 pub fn render(out: &Path, store: &ReportStore) -> Result<(), ReportError> {
+    render_pages(out, store, html::Pages::All)
+}
+
+/// Renders the index, the tables and exports over all videos, and the pages of the videos
+/// `which` names with their objects' (the others' are those written when they were reviewed).
+pub fn render_pages(out: &Path, store: &ReportStore, which: html::Pages) -> Result<(), ReportError> {
     let data = html::ReportData::load(store, out)?;
     let parts: Vec<PathBuf> = data.videos.iter().map(|v| out.join(video_folder(v.row.id))).collect();
     tables::join(out, &parts)?;
-    export::write_all(out, &data, store)?;
-    html::write_all(out, &data, store)
+    export::write_all(out, &data, store, &which)?;
+    html::write_all(out, &data, store, which)
 }
 
 /// A CSV cell as a spreadsheet may safely open it: text starting with `=`, `+`, `-`, `@`, a tab
@@ -918,5 +933,62 @@ mod tests {
         }
         let viame = std::fs::read_to_string(dir.path().join("tracks.viame.csv")).unwrap();
         assert_eq!(viame.lines().filter(|l| !l.starts_with('#')).count(), 10, "{viame}");
+    }
+
+    /// Issue 27 item 2: an archive's index stays light — past `GALLERY_MAX` objects it shows no
+    /// gallery (each video's page has its own) and the objects are not in its page at all —
+    /// while the counts, the video table and the class plot cover every video.
+    #[test]
+    fn an_index_over_more_objects_than_a_gallery_holds_leaves_them_to_the_video_pages() {
+        use crate::store::{ObjectRow, ReportStore, VideoRow};
+        let dir = tempfile::tempdir().unwrap();
+        let store = ReportStore::open(&dir.path().join(super::DB_NAME)).unwrap();
+        let run = store.begin_run("vip-review test", "2026-12-19T00:00:00Z", "{}", "[]").unwrap();
+        let per_video = html::GALLERY_MAX / 2 + 1;
+        let mut id = 0;
+        for k in 0..3 {
+            let start = format!("2026-06-0{}T08:00:00.000Z", k + 1);
+            let v = VideoRow {
+                run_id: run,
+                path: format!("/archive/dive{k}/video.mp4"),
+                status: "done".into(),
+                duration_s: Some(600.0),
+                start_utc: Some(start),
+                attempts: 1,
+                ..Default::default()
+            };
+            let vid = store.add_video(&v).unwrap();
+            for t in 0..per_video {
+                id += 1;
+                let o = ObjectRow {
+                    id,
+                    video_id: vid,
+                    track: t as i64,
+                    start_s: t as f64,
+                    end_s: t as f64 + 0.5,
+                    class: Some(if t % 3 == 0 { "crab".into() } else { "fish".into() }),
+                    is_new: Some(false),
+                    folder: object_folder(id),
+                    ..Default::default()
+                };
+                store.add_object(&o, &[], &[], &[]).unwrap();
+            }
+        }
+        store.finish_run(run, "2026-12-19T00:01:00Z", "finished", None).unwrap();
+        render(dir.path(), &store).unwrap();
+        let index = std::fs::read_to_string(dir.path().join("index.html")).unwrap();
+        assert_eq!(index.matches("class=\"card\"").count(), 0, "no gallery on the index");
+        assert!(index.contains("id=\"no-gallery\""), "and it says where the objects are");
+        assert!(index.contains(&format!("id=\"count-objects\">{}<", 3 * per_video)), "the count covers every video");
+        assert!(!index.contains("best.png"), "no object is in the index's page");
+        assert_eq!(index.matches("class=\"video-row\"").count(), 3);
+        for v in store.videos().unwrap() {
+            assert!(index.contains(&format!("href=\"{}\"", html::video_page(v.id))), "a link to video {}'s page", v.id);
+            let page = std::fs::read_to_string(dir.path().join(html::video_page(v.id))).unwrap();
+            assert_eq!(page.matches("class=\"card\"").count(), per_video, "video {}'s page has its objects", v.id);
+            assert!(page.contains("href=\"../../objects"), "links lead up to the report's folder");
+        }
+        assert!(index.contains("id=\"class-plot\"") && index.contains("2026-06-03"), "the plot over the archive");
+        assert!(index.contains("dive0&#x2F;video.mp4") && index.contains("dive2&#x2F;video.mp4"), "videos told apart by their folders");
     }
 }

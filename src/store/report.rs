@@ -663,6 +663,15 @@ impl ReportStore {
         Ok(content.into_iter().map(ResultKey::Content).chain(paths.into_iter().map(ResultKey::Path)).collect())
     }
 
+    /// Each video's count of frames flagged anomalous (videos without any left out).
+    pub fn anomalous_frames(&self) -> Result<std::collections::BTreeMap<i64, i64>, StoreError> {
+        let rows: Vec<(i64, i64)> = self
+            .rt
+            .block_on(sqlx::query_as("SELECT video_id, count(*) FROM frames WHERE anomalous GROUP BY video_id").fetch_all(&self.pool))
+            .map_err(|e| self.err(e))?;
+        Ok(rows.into_iter().collect())
+    }
+
     /// The object ids in the database (for removing files of objects it no longer holds).
     pub fn object_ids(&self) -> Result<Vec<i64>, StoreError> {
         self.rt.block_on(sqlx::query_scalar("SELECT id FROM objects ORDER BY id").fetch_all(&self.pool)).map_err(|e| self.err(e))
