@@ -15,7 +15,7 @@ use serde::Serialize;
 
 use crate::files::{sha256_file, sha256_hex, write_atomic};
 use crate::ingest::{self, DamageReport, Frame, IngestError, IngestOptions, SourceInfo};
-use crate::judge::knowledge::{Knowledge, KnowledgeError, KnowledgeSettings, Policy};
+use crate::judge::knowledge::{Decision, Knowledge, KnowledgeError, KnowledgeSettings, Policy};
 use crate::judge::stop_rule::{StopRule, SHIPPED_STOP_RULE};
 use crate::novelty::infer::{grey_of, Detector, ScoredFrame, ThresholdOrigin, OVERLAY_SAMPLE_FRAMES, UNLIKE_TRAINING_RATIO};
 use crate::novelty::mask::Grey;
@@ -54,6 +54,22 @@ pub struct ReviewConfig {
     /// Seconds of video after which the detector's view of the footage (overlay, usual error,
     /// threshold) is learnt anew: see [`stretches`].
     pub stretch_s: f64,
+    /// Inputs reviewed at once (at least 1). Each job decodes, fits, scores and tracks its own
+    /// input; objects are judged against the class library on one thread, in input order, so
+    /// the results are those of one job.
+    pub jobs: usize,
+}
+
+/// Memory a job takes at most ([`ReviewConfig::jobs`]): a review's peak is 222 MiB at
+/// 640×480 and 292 MiB at 1920×1080 (see docs/results/2026-12-18-spread-memory.md).
+pub const JOB_MEMORY_BYTES: u64 = 300 << 20;
+
+/// The most jobs the machine's available memory (`MemAvailable` of /proc/meminfo) holds at
+/// [`JOB_MEMORY_BYTES`] each, at least 1; `None` where that is not known.
+pub fn jobs_memory_allows() -> Option<usize> {
+    let text = std::fs::read_to_string("/proc/meminfo").ok()?;
+    let kib: u64 = text.lines().find_map(|l| l.strip_prefix("MemAvailable:"))?.trim().trim_end_matches("kB").trim().parse().ok()?;
+    Some(((kib * 1024) / JOB_MEMORY_BYTES).max(1) as usize)
 }
 
 /// The default of [`ReviewConfig::stretch_s`]: ten minutes.
@@ -131,6 +147,8 @@ pub enum ReviewError {
     Knowledge(#[from] KnowledgeError),
     #[error(transparent)]
     Sink(#[from] SinkError),
+    #[error("{path}: the job reviewing it stopped without its result (an internal error; its message is on stderr)")]
+    Job { path: PathBuf },
 }
 
 /// The outcome of a review.
@@ -208,6 +226,23 @@ pub fn review_with(cfg: &ReviewConfig, sink: &mut dyn Sink) -> Result<ReviewSumm
         },
         knowledge: None,
     };
+    if cfg.jobs > 1 && cfg.inputs.len() > 1 {
+        let mut done = |input: InputSummary, knowledge: Option<&Knowledge>| -> Result<(), ReviewError> {
+            summary.inputs.push(input);
+            summary.seconds = started.elapsed().as_secs_f64();
+            summary.knowledge = knowledge.map(|k| knowledge_summary(k, classes_at_start));
+            write_json(&summary_path, &summary)
+        };
+        let outcome = review_in_jobs(cfg, knowledge.as_mut(), sink, &mut done);
+        if let Err(e) = outcome {
+            let classes = knowledge.as_ref().map(|k| k.class_names()).unwrap_or_default();
+            let _ = sink.finish(Some(&e.to_string()), &classes);
+            return Err(e);
+        }
+        let classes = knowledge.as_ref().map(|k| k.class_names()).unwrap_or_default();
+        sink.finish(None, &classes)?;
+        return Ok(summary);
+    }
     for path in &cfg.inputs {
         // Each input is fitted afresh from the shipped weights: the first takes the copy loaded
         // above, later ones load their own.
@@ -231,14 +266,7 @@ pub fn review_with(cfg: &ReviewConfig, sink: &mut dyn Sink) -> Result<ReviewSumm
         };
         summary.inputs.push(input);
         summary.seconds = started.elapsed().as_secs_f64();
-        summary.knowledge = knowledge.as_ref().map(|k| KnowledgeSummary {
-            path: k.path().map(Path::to_owned),
-            classes_at_start,
-            classes: k.class_names(),
-            retrainings: k.retrainings,
-            extensions: k.extensions,
-            wait_seconds: k.retrain_seconds,
-        });
+        summary.knowledge = knowledge.as_ref().map(|k| knowledge_summary(k, classes_at_start));
         // Written after every input, so that an interrupted batch keeps what was done.
         write_json(&summary_path, &summary)?;
     }
@@ -250,6 +278,123 @@ pub fn review_with(cfg: &ReviewConfig, sink: &mut dyn Sink) -> Result<ReviewSumm
     let classes = knowledge.as_ref().map(|k| k.class_names()).unwrap_or_default();
     sink.finish(None, &classes)?;
     Ok(summary)
+}
+
+fn knowledge_summary(k: &Knowledge, classes_at_start: usize) -> KnowledgeSummary {
+    KnowledgeSummary {
+        path: k.path().map(Path::to_owned),
+        classes_at_start,
+        classes: k.class_names(),
+        retrainings: k.retrainings,
+        extensions: k.extensions,
+        wait_seconds: k.retrain_seconds,
+    }
+}
+
+/// What [`review_in_jobs`] does with each input once it is recorded (given the library as it
+/// then stands).
+type InputDone<'a> = dyn FnMut(InputSummary, Option<&Knowledge>) -> Result<(), ReviewError> + 'a;
+
+/// What a job hands on of its input, in order.
+enum JobEvent {
+    Begin(SourceInfo),
+    Frames(Vec<ScoredFrame>),
+    Object(Track),
+    End(Box<Result<InputSummary, ReviewError>>),
+}
+
+/// The sink of a job: every call becomes an event for the thread that judges and records.
+struct JobSink(mpsc::Sender<JobEvent>);
+
+impl Sink for JobSink {
+    fn begin(&mut self, _: &Path, info: &SourceInfo) -> Result<(), SinkError> {
+        let _ = self.0.send(JobEvent::Begin(info.clone()));
+        Ok(())
+    }
+    fn frames(&mut self, _: &Path, scored: &[ScoredFrame]) -> Result<(), SinkError> {
+        let _ = self.0.send(JobEvent::Frames(scored.to_vec()));
+        Ok(())
+    }
+    fn object(&mut self, _: &Path, track: &Track, _: Option<&Decision>) -> Result<(), SinkError> {
+        let _ = self.0.send(JobEvent::Object(track.clone()));
+        Ok(())
+    }
+}
+
+/// [`review_with`] with `cfg.jobs` inputs under review at once: each job reviews its input
+/// without the class library, into a channel; this thread takes the inputs in order, judges
+/// each object as it comes and hands everything to `sink`, then `done`. A job starts when
+/// fewer than `cfg.jobs` inputs are between their start and the end of their recording, so at
+/// most that many inputs' results wait in memory.
+fn review_in_jobs(
+    cfg: &ReviewConfig,
+    mut knowledge: Option<&mut Knowledge>,
+    sink: &mut dyn Sink,
+    done: &mut InputDone,
+) -> Result<(), ReviewError> {
+    let job_cfg = ReviewConfig { quiet: true, ..cfg.clone() };
+    std::thread::scope(|scope| {
+        let start = |path: &Path| {
+            let (tx, rx) = mpsc::channel();
+            let (path, cfg) = (path.to_owned(), &job_cfg);
+            scope.spawn(move || {
+                let mut det = match &cfg.detector {
+                    DetectorChoice::Model(p) => Detector::load(p).map(Some),
+                    DetectorChoice::SelfFit => Detector::shipped().map(Some),
+                    DetectorChoice::None => Ok(None),
+                };
+                let result = match &mut det {
+                    Ok(d) => review_input(&path, cfg, d.as_mut(), None, &mut JobSink(tx.clone())),
+                    Err(_) => Err(ReviewError::Detector(det.err().expect("an error"))),
+                };
+                let _ = tx.send(JobEvent::End(Box::new(result)));
+            });
+            rx
+        };
+        let mut waiting = std::collections::VecDeque::new();
+        let mut next = 0;
+        while next < cfg.inputs.len() && waiting.len() < cfg.jobs {
+            waiting.push_back(start(&cfg.inputs[next]));
+            next += 1;
+        }
+        for path in &cfg.inputs {
+            let rx = waiting.pop_front().expect("a job for every input");
+            let (mut new, mut known) = (0, 0);
+            let mut ended = None;
+            for event in rx {
+                match event {
+                    JobEvent::Begin(info) => sink.begin(path, &info)?,
+                    JobEvent::Frames(scored) => sink.frames(path, &scored)?,
+                    JobEvent::Object(t) => {
+                        let decision = match knowledge.as_deref_mut() {
+                            Some(k) => Some(k.decide(path, &t)?),
+                            None => None,
+                        };
+                        match &decision {
+                            Some(d) if d.is_new => new += 1,
+                            Some(_) => known += 1,
+                            None => {}
+                        }
+                        sink.object(path, &t, decision.as_ref())?;
+                    }
+                    JobEvent::End(result) => {
+                        ended = Some(*result);
+                        break;
+                    }
+                }
+            }
+            let mut input = ended.unwrap_or_else(|| Err(ReviewError::Job { path: path.clone() }))?;
+            input.objects_new = new;
+            input.objects_known = known;
+            sink.end(&input)?;
+            if next < cfg.inputs.len() {
+                waiting.push_back(start(&cfg.inputs[next]));
+                next += 1;
+            }
+            done(input, knowledge.as_deref())?;
+        }
+        Ok(())
+    })
 }
 
 impl ReviewConfig {

@@ -828,3 +828,43 @@ fn a_re_run_skips_what_is_done_and_reviews_what_changed_failed_or_has_other_sett
         assert!(after.iter().filter(|v| v.status == "done").all(|v| !before.iter().any(|b| b.id == v.id)), "{more:?}: new results");
     }
 }
+
+/// Issue 27 item 1: `--jobs N` reviews N inputs at once and gives the report one job gives —
+/// the same frames, boxes, tracks and objects, judged against the class library in input
+/// order (each run with a library of its own, new at the start) — and `--jobs 0` is refused.
+#[test]
+fn several_jobs_give_the_report_of_one() {
+    let dir = tempfile::tempdir().unwrap();
+    let archive = dir.path().join("archive");
+    for (k, seed) in [(1, 51u64), (2, 52), (3, 53)] {
+        let (clip, _) = common::synth_clip(2.0, seed, 2, (160, 128), false);
+        let p = archive.join(format!("dive{k}.mp4"));
+        std::fs::create_dir_all(p.parent().unwrap()).unwrap();
+        std::fs::copy(clip.path().join("video.mp4"), &p).unwrap();
+    }
+    let review = |name: &str, jobs: &str| {
+        let report = dir.path().join(name);
+        let library = dir.path().join(format!("{name}.sqlite"));
+        let (code, out, err) = run(&[
+            archive.to_str().unwrap(),
+            "--out",
+            report.to_str().unwrap(),
+            "--knowledge",
+            library.to_str().unwrap(),
+            "--jobs",
+            jobs,
+            "-q",
+        ]);
+        assert_eq!(code, 0, "{out}{err}");
+        report
+    };
+    let (one, three) = (review("one", "1"), review("three", "3"));
+    for f in ["frames.csv", "detections.csv", "tracks.csv", "objects.csv"] {
+        let (a, b) = (std::fs::read_to_string(one.join(f)).unwrap(), std::fs::read_to_string(three.join(f)).unwrap());
+        assert!(a.lines().count() > 1, "{f} has rows");
+        assert_eq!(a, b, "{f}");
+    }
+    let (code, _, err) = run(&[archive.to_str().unwrap(), "--out", dir.path().join("zero").to_str().unwrap(), "--jobs", "0"]);
+    assert_eq!(code, 1, "{err}");
+    assert!(err.contains("--jobs must be at least 1"), "{err}");
+}

@@ -231,6 +231,7 @@ pub fn eval_objects(
                     detector: choice.clone(),
                     knowledge: crate::review::KnowledgeChoice::Off,
                     stretch_s: crate::review::DEFAULT_STRETCH_S,
+                    jobs: 1,
                 };
                 let mut c = Collect::default();
                 let summary = review_with(&cfg, &mut c)?;

@@ -279,6 +279,7 @@ pub fn eval_voc(
             detector: detector.clone(),
             knowledge: KnowledgeChoice::Off,
             stretch_s: DEFAULT_STRETCH_S,
+            jobs: 1,
         };
         let mut boxes = Boxes::default();
         let summary = review_with(&cfg, &mut boxes)?;

@@ -38,6 +38,10 @@ pub struct ReviewArgs {
     /// earlier result.
     #[arg(long, required = true, value_name = "DIR")]
     pub out: Option<PathBuf>,
+    /// Review this many inputs at once (default 1). Each job takes up to 300 MiB, so the
+    /// number is capped by the memory available; the results are those of one job.
+    #[arg(long, value_name = "N", default_value_t = 1)]
+    pub jobs: usize,
     /// Review every input again, even those the report holds a result for with the same
     /// settings (each new result replaces the earlier one).
     #[arg(long)]

@@ -51,6 +51,14 @@ fn run_review(args: ReviewArgs, quiet: bool) -> Result<ExitCode> {
     if !(args.stretch > 0.0) {
         bail!("--stretch must be positive");
     }
+    if args.jobs == 0 {
+        bail!("--jobs must be at least 1");
+    }
+    let mut jobs = args.jobs;
+    if let Some(most) = vip_review::review::jobs_memory_allows().filter(|&m| m < jobs) {
+        eprintln!("note: --jobs {jobs}: the memory available holds {most} (up to 300 MiB a job); reviewing {most} at once");
+        jobs = most;
+    }
     // Folders of videos and manifests stand for the videos in them.
     let expanded = vip_review::ingest::archive::expand(&args.inputs);
     for n in &expanded.notes {
@@ -96,6 +104,7 @@ fn run_review(args: ReviewArgs, quiet: bool) -> Result<ExitCode> {
             (None, false) => KnowledgeChoice::File(default_knowledge_path(&out)),
         },
         stretch_s: args.stretch,
+        jobs,
     };
     let mut nav = NavChoice { files: args.nav, tolerance_s: args.nav_tolerance, start_time };
     std::fs::create_dir_all(&out).map_err(|e| anyhow::anyhow!("{}: cannot create the report folder: {e}", out.display()))?;
