@@ -899,3 +899,34 @@ fn an_archive_report_has_an_index_over_all_videos_and_a_page_for_each() {
     let strip = |s: &str| s.lines().filter(|l| !l.contains("Generated")).collect::<Vec<_>>().join("\n");
     assert_eq!(strip(&after), strip(&before));
 }
+
+/// Issue 27 (regression): a report written before each video had its own tables kept their rows
+/// in the top-level tables only; a run adding a video to such a report keeps the earlier
+/// video's rows in every table, instead of joining only the folders that exist.
+#[test]
+fn a_report_from_before_per_video_tables_keeps_its_rows_when_a_video_is_added() {
+    let dir = tempfile::tempdir().unwrap();
+    let report = dir.path().join("report");
+    let review = |video: &str| {
+        let (code, out, err) = run(&[video, "--out", report.to_str().unwrap(), "--model", MODEL, "--no-knowledge", "-q"], dir.path());
+        assert_eq!(code, 0, "{out}{err}");
+    };
+    review(&format!("{SAMPLE}/video.mp4"));
+    let count = |name: &str| common::csv_records(&std::fs::read_to_string(report.join(name)).unwrap()).len();
+    let before: Vec<usize> = ["frames.csv", "detections.csv", "tracks.csv"].iter().map(|n| count(n)).collect();
+    assert!(before.iter().all(|&n| n > 0), "{before:?}");
+    // As such a report was: the tables at the top only.
+    std::fs::remove_dir_all(report.join("videos")).unwrap();
+    let (clip, _) = common::synth_clip(2.0, 61, 1, (160, 128), false);
+    review(clip.path().join("video.mp4").to_str().unwrap());
+    let store = ReportStore::open(&report.join("report.sqlite")).unwrap();
+    let videos = store.videos().unwrap();
+    assert_eq!(videos.len(), 2);
+    let frames: usize = videos.iter().map(|v| store.frames(v.id).unwrap().len()).sum();
+    assert_eq!(count("frames.csv"), frames, "every video's frames");
+    for (name, n) in ["frames.csv", "detections.csv", "tracks.csv"].iter().zip(before) {
+        let rows = common::csv_records(&std::fs::read_to_string(report.join(name)).unwrap());
+        let sample = rows.iter().filter(|r| r["video"].ends_with("dive-0001/video.mp4")).count();
+        assert_eq!(sample, n, "{name}: the first video's rows kept");
+    }
+}

@@ -113,6 +113,10 @@ impl ReportFolder {
         }
         let store = ReportStore::open(&out.join(DB_NAME))?;
         let interrupted = store.mark_interrupted()?;
+        // (Before anything is settled: a report from before videos had their own tables holds
+        // its rows in the top-level tables only.)
+        let recorded: Vec<(i64, String)> = store.videos()?.into_iter().map(|v| (v.id, v.path)).collect();
+        tables::split_legacy(out, &recorded)?;
         for key in store.unsettled_keys()? {
             store.settle(&key)?;
         }

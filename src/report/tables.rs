@@ -75,6 +75,49 @@ impl CsvTables {
     }
 }
 
+/// A report written before videos had their own tables (one run's, in `out`'s top-level
+/// tables only): each video of `videos` (id and path as recorded) that has no folder of tables
+/// gets its rows of each top-level table, matched by the `video` column, so that joining the
+/// parts loses none of them. A video already with its folder, or a table missing, is left.
+pub fn split_legacy(out: &Path, videos: &[(i64, String)]) -> Result<(), ReportError> {
+    let missing: Vec<&(i64, String)> = videos.iter().filter(|(id, _)| !out.join(super::video_folder(*id)).is_dir()).collect();
+    if missing.is_empty() {
+        return Ok(());
+    }
+    let err = |p: &Path| {
+        let p = p.to_owned();
+        move |e: csv::Error| ReportError::Write { path: p, source: std::io::Error::other(e) }
+    };
+    for (name, _) in TABLES {
+        let path = out.join(name);
+        let Ok(file) = std::fs::File::open(&path) else { continue };
+        let mut r = csv::ReaderBuilder::new().has_headers(false).flexible(true).from_reader(std::io::BufReader::new(file));
+        let mut rows = r.byte_records();
+        let Some(header) = rows.next().transpose().map_err(err(&path))? else { continue };
+        let mut writers: std::collections::HashMap<&str, csv::Writer<BufWriter<File>>> = std::collections::HashMap::new();
+        for (id, video) in &missing {
+            let dir = out.join(super::video_folder(*id));
+            for d in [out.join("videos"), dir.clone()] {
+                crate::files::create_dir_nofollow(&d).map_err(|source| ReportError::Write { path: d, source })?;
+            }
+            let part = dir.join(name);
+            let f = crate::files::create_file_nofollow(&part).map_err(|source| ReportError::Write { path: part.clone(), source })?;
+            let mut w = csv::WriterBuilder::new().terminator(csv::Terminator::Any(b'\n')).from_writer(BufWriter::new(f));
+            w.write_byte_record(&header).map_err(err(&part))?;
+            writers.insert(video.as_str(), w);
+        }
+        for row in rows {
+            let row = row.map_err(err(&path))?;
+            let Some(w) = row.get(0).and_then(|v| std::str::from_utf8(v).ok()).and_then(|v| writers.get_mut(v)) else { continue };
+            w.write_byte_record(&row).map_err(err(&path))?;
+        }
+        for (_, mut w) in writers {
+            w.flush().map_err(|source| ReportError::Write { path: path.clone(), source })?;
+        }
+    }
+    Ok(())
+}
+
 /// Writes each table into `out` as the tables in `parts` (folders, in order) joined: one
 /// header, then every part's rows. A part missing a table adds nothing; each file is replaced
 /// whole (written beside it, then renamed), so a reader never sees half of one.
