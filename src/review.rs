@@ -280,6 +280,31 @@ pub fn review_with(cfg: &ReviewConfig, sink: &mut dyn Sink) -> Result<ReviewSumm
     Ok(summary)
 }
 
+/// The settings of a review that change its results, in a fixed order (the key is the SHA-256
+/// of their JSON). Paths are left out — of the report, the models (their SHA-256 counts), the
+/// class library (whose contents change as an archive is reviewed) — and so are decoder
+/// threads, which change no result.
+#[derive(Serialize)]
+pub struct ResultSettings<'a> {
+    /// The tool's version: another version may find other objects.
+    pub tool: &'a str,
+    pub sampling: String,
+    pub size: Option<(u32, u32)>,
+    pub stills_interval_s: f64,
+    pub decode_all: bool,
+    /// self-fit, model or none, and the SHA-256 of each model file used.
+    pub detector: &'a str,
+    pub models: Vec<String>,
+    /// file, in memory or off.
+    pub knowledge: &'a str,
+    pub stretch_s: f64,
+    /// The navigation log for the input (SHA-256 of its bytes), the join's tolerance and the
+    /// wall-clock start given on the command line.
+    pub nav_sha256: Option<String>,
+    pub nav_tolerance_s: f64,
+    pub start_time: Option<f64>,
+}
+
 fn knowledge_summary(k: &Knowledge, classes_at_start: usize) -> KnowledgeSummary {
     KnowledgeSummary {
         path: k.path().map(Path::to_owned),
@@ -401,6 +426,44 @@ impl ReviewConfig {
     /// The run's parameters as a report records them.
     pub fn parameters(&self) -> serde_json::Value {
         run_parameters(self)
+    }
+
+    /// The settings key of a review by these settings, with `models` its model files (as
+    /// [`ReviewConfig::models`] lists them), of an input with `nav_file` as its navigation
+    /// joined within `nav_tolerance_s`, and `start_time` given on the command line: the SHA-256
+    /// of the JSON of its [`ResultSettings`]. With the input's content key, what a report files
+    /// its result under (`report::archive`).
+    pub fn settings_key(
+        &self,
+        models: &serde_json::Value,
+        nav_file: Option<&Path>,
+        nav_tolerance_s: f64,
+        start_time: Option<f64>,
+    ) -> String {
+        let hashes = models.as_array().into_iter().flatten().map(|m| m["sha256"].as_str().unwrap_or("unreadable").to_string()).collect();
+        let settings = ResultSettings {
+            tool: env!("CARGO_PKG_VERSION"),
+            sampling: format!("{:?}", self.ingest.sampling),
+            size: self.ingest.size,
+            stills_interval_s: self.ingest.stills_interval_s,
+            decode_all: self.ingest.decode_all,
+            detector: match self.detector {
+                DetectorChoice::SelfFit => "self-fit",
+                DetectorChoice::Model(_) => "model",
+                DetectorChoice::None => "none",
+            },
+            models: hashes,
+            knowledge: match self.knowledge {
+                KnowledgeChoice::File(_) => "file",
+                KnowledgeChoice::InMemory => "in memory",
+                KnowledgeChoice::Off => "off",
+            },
+            stretch_s: self.stretch_s,
+            nav_sha256: nav_file.map(|p| crate::files::sha256_file(p).map_or_else(|| "unreadable".into(), |(_, h)| h)),
+            nav_tolerance_s,
+            start_time,
+        };
+        sha256_hex(serde_json::to_string(&settings).expect("settings serialise").as_bytes())
     }
 
     /// The model files the run uses, with their SHA-256.

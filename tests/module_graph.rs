@@ -246,6 +246,20 @@ fn nothing_in_the_library_uses_the_lab() {
     assert!(users.is_empty(), "the lab is used by: {}", users.join(", "));
 }
 
+/// ARCHITECTURE.md's rule for the sinks and the stages: the report (and the stages) know
+/// nothing of the review that calls them (a report that needs a review setting is handed it).
+#[test]
+fn the_report_and_the_stages_do_not_use_the_review() {
+    let src = Path::new(env!("CARGO_MANIFEST_DIR")).join("src");
+    let (_, edges) = edges(&src);
+    let users: Vec<String> = edges
+        .iter()
+        .filter(|((a, b), _)| b == "review" && ["report", "store", "ingest", "novelty", "track", "judge", "sink"].contains(&a.as_str()))
+        .map(|((a, _), at)| format!("{a} ({at})"))
+        .collect();
+    assert!(users.is_empty(), "the review is used by: {}", users.join(", "));
+}
+
 /// The check itself sees the three ways a module is named, and a circle made of them.
 #[test]
 fn the_check_finds_a_circle_named_in_a_use_group_a_path_and_a_use() {

@@ -4,17 +4,14 @@
 //!
 //! A result is keyed by the input's content (SHA-256 of the file; for a set of stills, of its
 //! images' names and hashes in order) and by the settings that change results
-//! ([`settings_key`]). Content keys are cached in the report database with the file's device,
+//! (`ReviewConfig::settings_key`). Content keys are cached in the report database with the file's device,
 //! inode, size and modification time, so a re-run over an archive reads no file it has hashed
 //! before: it skips in the time it takes to `stat` the files.
 
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 
-use serde::Serialize;
-
 use crate::files::sha256_hex;
-use crate::review::{DetectorChoice, KnowledgeChoice, ReviewConfig};
 use crate::store::{FileStat, ReportStore, ResultKey, StoreError};
 
 /// What a run does with one input.
@@ -55,64 +52,6 @@ impl Planned {
 /// has one, else as given.
 pub fn path_text(path: &Path) -> String {
     std::fs::canonicalize(path).unwrap_or_else(|_| path.to_owned()).display().to_string()
-}
-
-/// The settings of a review that change its results, in a fixed order (the key is the SHA-256
-/// of their JSON). Paths are left out — of the report, the models (their SHA-256 counts), the
-/// class library (whose contents change as an archive is reviewed) — and so are decoder
-/// threads, which change no result.
-#[derive(Serialize)]
-pub struct ResultSettings<'a> {
-    /// The tool's version: another version may find other objects.
-    pub tool: &'a str,
-    pub sampling: String,
-    pub size: Option<(u32, u32)>,
-    pub stills_interval_s: f64,
-    pub decode_all: bool,
-    /// self-fit, model or none, and the SHA-256 of each model file used.
-    pub detector: &'a str,
-    pub models: Vec<String>,
-    /// file, in memory or off.
-    pub knowledge: &'a str,
-    pub stretch_s: f64,
-    /// The navigation log for the input (SHA-256 of its bytes), the join's tolerance and the
-    /// wall-clock start given on the command line.
-    pub nav_sha256: Option<String>,
-    pub nav_tolerance_s: f64,
-    pub start_time: Option<f64>,
-}
-
-/// The settings key: SHA-256 of the settings' JSON.
-pub fn settings_key(s: &ResultSettings) -> String {
-    sha256_hex(serde_json::to_string(s).expect("settings serialise").as_bytes())
-}
-
-/// The settings key of a review by `cfg` whose models are `models` (as
-/// [`ReviewConfig::models`] lists them) of an input with `nav_file` as its navigation.
-pub fn settings_key_of(cfg: &ReviewConfig, models: &serde_json::Value, nav: &super::NavChoice, nav_file: Option<&Path>) -> String {
-    let hashes = models.as_array().into_iter().flatten().map(|m| m["sha256"].as_str().unwrap_or("unreadable").to_string()).collect();
-    settings_key(&ResultSettings {
-        tool: env!("CARGO_PKG_VERSION"),
-        sampling: format!("{:?}", cfg.ingest.sampling),
-        size: cfg.ingest.size,
-        stills_interval_s: cfg.ingest.stills_interval_s,
-        decode_all: cfg.ingest.decode_all,
-        detector: match cfg.detector {
-            DetectorChoice::SelfFit => "self-fit",
-            DetectorChoice::Model(_) => "model",
-            DetectorChoice::None => "none",
-        },
-        models: hashes,
-        knowledge: match cfg.knowledge {
-            KnowledgeChoice::File(_) => "file",
-            KnowledgeChoice::InMemory => "in memory",
-            KnowledgeChoice::Off => "off",
-        },
-        stretch_s: cfg.stretch_s,
-        nav_sha256: nav_file.map(|p| crate::files::sha256_file(p).map_or_else(|| "unreadable".into(), |(_, h)| h)),
-        nav_tolerance_s: nav.tolerance_s,
-        start_time: nav.start_time,
-    })
 }
 
 /// The content key of `path`: of a video file, its SHA-256; of a folder of stills, a list of

@@ -11,7 +11,7 @@ use anyhow::{bail, Context, Result};
 
 use args::{ClassAction, ClassesArgs, Cli, Command, RenderArgs, ReviewArgs};
 use vip_review::ingest::{IngestOptions, Sampling};
-use vip_review::report::archive::{settings_key_of, Action, Planned};
+use vip_review::report::archive::{Action, Planned};
 use vip_review::report::{NavChoice, ReportFolder, ReportSink};
 use vip_review::review::{default_knowledge_path, review_with, DetectorChoice, KnowledgeChoice, ReviewConfig};
 
@@ -126,7 +126,7 @@ fn run_review(args: ReviewArgs, quiet: bool) -> Result<ExitCode> {
         1 => Some(nav.files[0].as_path()),
         _ => nav.files.get(i).map(|p| p.as_path()),
     };
-    let planned = folder.plan(&cfg.inputs, &|i| settings_key_of(&cfg, &models, &nav, nav_of(i)), args.force)?;
+    let planned = folder.plan(&cfg.inputs, &|i| cfg.settings_key(&models, nav_of(i), nav.tolerance_s, nav.start_time), args.force)?;
     let mut skipped = Vec::new();
     for p in &planned {
         match &p.action {
