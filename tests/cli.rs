@@ -708,13 +708,7 @@ fn a_folder_of_videos_and_a_manifest_are_reviewed_video_by_video() {
     let dir = tempfile::tempdir().unwrap();
     let archive = dir.path().join("archive");
     // Videos of different content (one content is reviewed once, whatever its paths).
-    let place = |rel: &str, seed: u64| {
-        let (clip, _) = common::synth_clip(1.0, seed, 1, (96, 64), false);
-        let p = archive.join(rel);
-        std::fs::create_dir_all(p.parent().unwrap()).unwrap();
-        std::fs::copy(clip.path().join("video.mp4"), &p).unwrap();
-        p
-    };
+    let place = |rel: &str, seed: u64| common::synth_video_at(&archive.join(rel), 1.0, seed, 1, (96, 64));
     let dive10 = place("2019/dive10/video.mp4", 21);
     let dive2 = place("2019/dive2/video.mp4", 22);
     let d2020 = place("2020/a.MP4", 23);
@@ -759,13 +753,7 @@ fn a_folder_of_videos_and_a_manifest_are_reviewed_video_by_video() {
 fn a_re_run_skips_what_is_done_and_reviews_what_changed_failed_or_has_other_settings() {
     let dir = tempfile::tempdir().unwrap();
     let archive = dir.path().join("archive");
-    let place = |rel: &str, seed: u64| {
-        let (clip, _) = common::synth_clip(1.0, seed, 1, (96, 64), false);
-        let p = archive.join(rel);
-        std::fs::create_dir_all(p.parent().unwrap()).unwrap();
-        std::fs::copy(clip.path().join("video.mp4"), &p).unwrap();
-        p
-    };
+    let place = |rel: &str, seed: u64| common::synth_video_at(&archive.join(rel), 1.0, seed, 1, (96, 64));
     let dive1 = place("a/dive1.mp4", 31);
     let dive2 = place("a/dive2.mp4", 32);
     let broken = archive.join("b/broken.mp4");
@@ -837,10 +825,7 @@ fn several_jobs_give_the_report_of_one() {
     let dir = tempfile::tempdir().unwrap();
     let archive = dir.path().join("archive");
     for (k, seed) in [(1, 51u64), (2, 52), (3, 53)] {
-        let (clip, _) = common::synth_clip(2.0, seed, 2, (160, 128), false);
-        let p = archive.join(format!("dive{k}.mp4"));
-        std::fs::create_dir_all(p.parent().unwrap()).unwrap();
-        std::fs::copy(clip.path().join("video.mp4"), &p).unwrap();
+        common::synth_video_at(&archive.join(format!("dive{k}.mp4")), 2.0, seed, 2, (160, 128));
     }
     let review = |name: &str, jobs: &str| {
         let report = dir.path().join(name);

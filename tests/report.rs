@@ -853,10 +853,7 @@ fn an_archive_report_has_an_index_over_all_videos_and_a_page_for_each() {
     let dir = tempfile::tempdir().unwrap();
     let archive = dir.path().join("archive");
     for (k, seed) in [(1, 41u64), (2, 42), (3, 43)] {
-        let (clip, _) = common::synth_clip(3.0, seed, 2, (160, 128), false);
-        let p = archive.join(format!("dive{k}/video.mp4"));
-        std::fs::create_dir_all(p.parent().unwrap()).unwrap();
-        std::fs::copy(clip.path().join("video.mp4"), &p).unwrap();
+        common::synth_video_at(&archive.join(format!("dive{k}/video.mp4")), 3.0, seed, 2, (160, 128));
     }
     let broken = archive.join("dive4/video.mp4");
     std::fs::create_dir_all(broken.parent().unwrap()).unwrap();

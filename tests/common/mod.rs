@@ -14,6 +14,15 @@ pub fn synth_clip(seconds: f64, seed: u64, objects: usize, size: (u32, u32), ove
     (dir, cfg)
 }
 
+/// A synthetic clip (no overlay) made and copied to `dst` (its folders created), which it
+/// returns: archives of videos of different content for the archive tests.
+pub fn synth_video_at(dst: &Path, seconds: f64, seed: u64, objects: usize, size: (u32, u32)) -> PathBuf {
+    let (clip, _) = synth_clip(seconds, seed, objects, size, false);
+    std::fs::create_dir_all(dst.parent().expect("a file in a folder")).unwrap();
+    std::fs::copy(clip.path().join("video.mp4"), dst).unwrap();
+    dst.to_owned()
+}
+
 /// Path of the built `vip-review` binary.
 pub fn bin() -> PathBuf {
     PathBuf::from(env!("CARGO_BIN_EXE_vip-review"))
