@@ -22,3 +22,4 @@ pub mod store;
 pub mod synth;
 pub mod timefmt;
 pub mod track;
+pub mod worker;

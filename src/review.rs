@@ -203,16 +203,7 @@ pub fn review_with(cfg: &ReviewConfig, sink: &mut dyn Sink) -> Result<ReviewSumm
         DetectorChoice::SelfFit => Some(Detector::shipped()?),
         DetectorChoice::None => None,
     };
-    let mut knowledge = match (&cfg.knowledge, &cfg.detector) {
-        (_, DetectorChoice::None) | (KnowledgeChoice::Off, _) => None,
-        (choice, _) => {
-            let path = match choice {
-                KnowledgeChoice::File(p) => Some(p.as_path()),
-                _ => None,
-            };
-            Some(Knowledge::open(path, Policy::Drqn(StopRule::shipped().map_err(KnowledgeError::from)?), KnowledgeSettings::default())?)
-        }
-    };
+    let mut knowledge = open_knowledge(cfg)?;
     let classes_at_start = knowledge.as_ref().map_or(0, |k| k.class_names().len());
     let mut summary = ReviewSummary {
         tool: format!("vip-review {}", env!("CARGO_PKG_VERSION")),
@@ -362,18 +353,7 @@ fn review_in_jobs(
         let start = |path: &Path| {
             let (tx, rx) = mpsc::channel();
             let (path, cfg) = (path.to_owned(), &job_cfg);
-            scope.spawn(move || {
-                let mut det = match &cfg.detector {
-                    DetectorChoice::Model(p) => Detector::load(p).map(Some),
-                    DetectorChoice::SelfFit => Detector::shipped().map(Some),
-                    DetectorChoice::None => Ok(None),
-                };
-                let result = match &mut det {
-                    Ok(d) => review_input(&path, cfg, d.as_mut(), None, &mut JobSink(tx.clone())),
-                    Err(_) => Err(ReviewError::Detector(det.err().expect("an error"))),
-                };
-                let _ = tx.send(JobEvent::End(Box::new(result)));
-            });
+            scope.spawn(move || review_unjudged_into(&path, cfg, tx));
             rx
         };
         let mut waiting = std::collections::VecDeque::new();
@@ -384,34 +364,7 @@ fn review_in_jobs(
         }
         for path in &cfg.inputs {
             let rx = waiting.pop_front().expect("a job for every input");
-            let (mut new, mut known) = (0, 0);
-            let mut ended = None;
-            for event in rx {
-                match event {
-                    JobEvent::Begin(info) => sink.begin(path, &info)?,
-                    JobEvent::Frames(scored) => sink.frames(path, &scored)?,
-                    JobEvent::Object(t) => {
-                        let decision = match knowledge.as_deref_mut() {
-                            Some(k) => Some(k.decide(path, &t)?),
-                            None => None,
-                        };
-                        match &decision {
-                            Some(d) if d.is_new => new += 1,
-                            Some(_) => known += 1,
-                            None => {}
-                        }
-                        sink.object(path, &t, decision.as_ref())?;
-                    }
-                    JobEvent::End(result) => {
-                        ended = Some(*result);
-                        break;
-                    }
-                }
-            }
-            let mut input = ended.unwrap_or_else(|| Err(ReviewError::Job { path: path.clone() }))?;
-            input.objects_new = new;
-            input.objects_known = known;
-            sink.end(&input)?;
+            let input = judge(path, rx, knowledge.as_deref_mut(), sink)?;
             if next < cfg.inputs.len() {
                 waiting.push_back(start(&cfg.inputs[next]));
                 next += 1;
@@ -420,6 +373,121 @@ fn review_in_jobs(
         }
         Ok(())
     })
+}
+
+/// Reviews the input at `path` without the class library, sending what the review finds
+/// down `tx`, its end last.
+fn review_unjudged_into(path: &Path, cfg: &ReviewConfig, tx: mpsc::Sender<JobEvent>) {
+    let mut det = match &cfg.detector {
+        DetectorChoice::Model(p) => Detector::load(p).map(Some),
+        DetectorChoice::SelfFit => Detector::shipped().map(Some),
+        DetectorChoice::None => Ok(None),
+    };
+    let result = match &mut det {
+        Ok(d) => review_input(path, cfg, d.as_mut(), None, &mut JobSink(tx.clone())),
+        Err(_) => Err(ReviewError::Detector(det.err().expect("an error"))),
+    };
+    let _ = tx.send(JobEvent::End(Box::new(result)));
+}
+
+/// An input reviewed without the class library ([`review_unjudged`]): what it found, in
+/// order, waiting to be judged ([`judge_unjudged`]).
+pub struct Unjudged {
+    events: Vec<JobEvent>,
+}
+
+impl Unjudged {
+    /// The input's summary if it could not be reviewed (opened, or read to one analysed frame).
+    pub fn failed(&self) -> Option<&InputSummary> {
+        match self.events.last() {
+            Some(JobEvent::End(r)) => match r.as_ref() {
+                Ok(s) if s.error.is_some() && s.frames_analysed == 0 => Some(s),
+                _ => None,
+            },
+            _ => None,
+        }
+    }
+
+    /// The review's own error (a detector or sink that failed, not the input), if any.
+    pub fn error(&self) -> Option<&ReviewError> {
+        match self.events.last() {
+            Some(JobEvent::End(r)) => r.as_ref().as_ref().err(),
+            _ => None,
+        }
+    }
+}
+
+/// Reviews one input (`path`) with `cfg`'s detector and ingest options but no class library:
+/// the expensive part of a review, which can run apart from the judging.
+pub fn review_unjudged(path: &Path, cfg: &ReviewConfig) -> Unjudged {
+    let (tx, rx) = mpsc::channel();
+    review_unjudged_into(path, &ReviewConfig { quiet: true, ..cfg.clone() }, tx);
+    Unjudged { events: rx.into_iter().collect() }
+}
+
+/// Judges each object of `reviewed` against `knowledge` and hands everything to `sink`, as
+/// [`review_with`] would have; then the run's end (`finish`) with the library's classes.
+pub fn judge_unjudged(path: &Path, reviewed: Unjudged, mut knowledge: Option<&mut Knowledge>, sink: &mut dyn Sink) -> Result<InputSummary, ReviewError> {
+    let input = judge(path, reviewed.events, knowledge.as_deref_mut(), sink);
+    let classes = knowledge.as_ref().map(|k| k.class_names()).unwrap_or_default();
+    match input {
+        Ok(i) => {
+            sink.finish(None, &classes)?;
+            Ok(i)
+        }
+        Err(e) => {
+            let _ = sink.finish(Some(&e.to_string()), &classes);
+            Err(e)
+        }
+    }
+}
+
+/// Opens the class library `cfg` asks for (none without a detector or with the library off).
+pub fn open_knowledge(cfg: &ReviewConfig) -> Result<Option<Knowledge>, ReviewError> {
+    Ok(match (&cfg.knowledge, &cfg.detector) {
+        (_, DetectorChoice::None) | (KnowledgeChoice::Off, _) => None,
+        (choice, _) => {
+            let path = match choice {
+                KnowledgeChoice::File(p) => Some(p.as_path()),
+                _ => None,
+            };
+            Some(Knowledge::open(path, Policy::Drqn(StopRule::shipped().map_err(KnowledgeError::from)?), KnowledgeSettings::default())?)
+        }
+    })
+}
+
+/// Takes one input's events in order, judges each object as it comes and hands everything to
+/// `sink`, ending with the input's end.
+fn judge(path: &Path, events: impl IntoIterator<Item = JobEvent>, mut knowledge: Option<&mut Knowledge>, sink: &mut dyn Sink) -> Result<InputSummary, ReviewError> {
+    let (mut new, mut known) = (0, 0);
+    let mut ended = None;
+    for event in events {
+        match event {
+            JobEvent::Begin(info) => sink.begin(path, &info)?,
+            JobEvent::Frames(scored) => sink.frames(path, &scored)?,
+            JobEvent::Object(t) => {
+                let decision = match knowledge.as_deref_mut() {
+                    Some(k) => Some(k.decide(path, &t)?),
+                    None => None,
+                };
+                match &decision {
+                    Some(d) if d.is_new => new += 1,
+                    Some(_) => known += 1,
+                    None => {}
+                }
+                sink.object(path, &t, decision.as_ref())?;
+            }
+            JobEvent::End(result) => {
+                ended = Some(*result);
+                break;
+            }
+        }
+    }
+    let mut input = ended.unwrap_or_else(|| Err(ReviewError::Job { path: path.to_owned() }))?;
+    input.objects_new = new;
+    input.objects_known = known;
+    sink.end(&input)?;
+    Ok(input)
 }
 
 impl ReviewConfig {

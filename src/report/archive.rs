@@ -72,6 +72,29 @@ pub fn content_key(store: &ReportStore, path: &Path) -> Result<Option<String>, S
     Ok(Some(sha256_hex(text.as_bytes())))
 }
 
+/// Content keys outside a report (`enqueue`), cached like a report's in a database of their
+/// own: `$XDG_CACHE_HOME/vip-review/file-keys.sqlite` (~/.cache/…), so that queueing an archive
+/// again reads no file it hashed before.
+pub struct KeyCache {
+    store: ReportStore,
+}
+
+impl KeyCache {
+    pub fn open_default() -> Result<Self, StoreError> {
+        let base = std::env::var_os("XDG_CACHE_HOME")
+            .filter(|v| !v.is_empty())
+            .map(std::path::PathBuf::from)
+            .or_else(|| std::env::var_os("HOME").map(|h| std::path::PathBuf::from(h).join(".cache")))
+            .unwrap_or_else(std::env::temp_dir);
+        Ok(KeyCache { store: ReportStore::open(&base.join("vip-review").join("file-keys.sqlite"))? })
+    }
+
+    /// [`content_key`], with this cache.
+    pub fn content_key(&self, path: &Path) -> Result<Option<String>, StoreError> {
+        content_key(&self.store, path)
+    }
+}
+
 /// A file's SHA-256, from the cache when the file is the one it was computed from.
 fn file_key(store: &ReportStore, path: &Path) -> Result<Option<String>, StoreError> {
     use std::os::unix::ffi::OsStrExt;

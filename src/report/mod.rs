@@ -156,6 +156,9 @@ pub struct ReportSink {
     /// Whether [`Sink::finish`] recorded the run's end; if not when dropped (a panic, an early
     /// return), the run is recorded as failed rather than left `running`.
     finished: bool,
+    /// False: no pages or joined tables are written (a worker's scratch report, whose rows and
+    /// files go to the shared database; `render --db` writes the pages).
+    pages: bool,
 }
 
 impl Drop for ReportSink {
@@ -280,12 +283,19 @@ impl ReportSink {
             with_scores,
             current: None,
             finished: false,
+            pages: true,
         })
+    }
+
+    /// The same sink writing no pages (see `pages`).
+    pub fn without_pages(mut self) -> Self {
+        self.pages = false;
+        self
     }
 
     /// The pages after an input that is not the last (the last is rendered by `finish`).
     fn render_between_inputs(&self) -> Result<(), SinkError> {
-        if self.seen < self.inputs {
+        if self.seen < self.inputs && self.pages {
             let last = self.recorded.last().map(|&id| vec![id]).unwrap_or_default();
             render_pages(&self.out, &self.store, html::Pages::Of(last))?;
         }
@@ -562,6 +572,9 @@ impl Sink for ReportSink {
             return Err(ReportError::from(e).into());
         }
         // The videos recorded, the one under way when the run stopped too.
+        if !self.pages {
+            return Ok(());
+        }
         let mut ids = self.recorded.clone();
         ids.extend(self.current.as_ref().map(|c| c.row.id));
         Ok(render_pages(&self.out, &self.store, html::Pages::Of(ids))?)
@@ -718,6 +731,43 @@ fn draw_box(img: &mut image::RgbImage, b: [f64; 4]) {
             put(x1 + e, y, c);
         }
     }
+}
+
+/// The file that marks a report folder written by [`render_from_db`] (whose report.sqlite may
+/// be replaced by the next).
+pub const FROM_DB_MARKER: &str = ".vip-review-from-db";
+
+/// What [`render_from_db`] wrote.
+pub struct Written {
+    pub videos: usize,
+    pub objects: usize,
+}
+
+/// The report of an archive reviewed by workers, from the shared database: `out`'s
+/// report.sqlite replaced by the database's rows, each result's files written, files of
+/// objects and videos no longer there removed, every page rendered.
+pub fn render_from_db(db: &crate::store::pg::PgStore, out: &Path) -> Result<Written, ReportError> {
+    let path = out.join(DB_NAME);
+    // A report a review wrote here is not replaced: its results are in no other database.
+    let marker = out.join(FROM_DB_MARKER);
+    if std::fs::symlink_metadata(&path).is_ok() && !marker.is_file() {
+        return Err(ReportError::Store(crate::store::StoreError::Invalid {
+            path,
+            reason: "a review's report is here (not one written from a shared database); give render --db another --out".into(),
+        }));
+    }
+    for suffix in ["", "-wal", "-shm"] {
+        let p = out.join(format!("{DB_NAME}{suffix}"));
+        if std::fs::symlink_metadata(&p).is_ok_and(|m| m.file_type().is_symlink()) {
+            std::fs::remove_file(&p).map_err(|source| ReportError::Write { path: p, source })?;
+        }
+    }
+    write_atomic(&marker, format!("written from {}\n", db.shown()).as_bytes())?;
+    let store = ReportStore::create(&path)?;
+    db.export_to(&store, out)?;
+    sweep(out, &store)?;
+    render(out, &store)?;
+    Ok(Written { videos: store.videos()?.len(), objects: store.objects()?.len() })
 }
 
 /// Renders the pages and exports from the report database in `out`.

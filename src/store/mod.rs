@@ -6,7 +6,9 @@
 //! Queries are checked at run time (no `DATABASE_URL` at build time); the schemas are sqlx
 //! migrations embedded from `migrations/` (build.rs reruns the build when they change).
 
+mod copy;
 mod knowledge;
+pub mod pg;
 mod report;
 
 use std::path::{Path, PathBuf};
@@ -35,6 +37,9 @@ pub enum StoreError {
     Replace { path: PathBuf, cause: std::io::Error },
     #[error("{path}: {reason}")]
     Invalid { path: PathBuf, reason: String },
+    /// The shared PostgreSQL database (`db`: its URL without the password).
+    #[error("{db}: {cause}")]
+    Pg { db: String, cause: Cause },
 }
 
 /// Closes a database at the end of its use (a run's end, an error, a panic unwinding): a passive

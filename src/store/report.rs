@@ -7,6 +7,7 @@ use std::path::{Path, PathBuf};
 use serde::Serialize;
 use sqlx::sqlite::SqlitePool;
 
+use super::copy::{self, Cell, Column, ColumnType};
 use super::{open_sqlite, StoreError};
 
 static REPORT_MIGRATIONS: sqlx::migrate::Migrator = sqlx::migrate!("./migrations/report");
@@ -777,6 +778,73 @@ fn bind_video<'q, O>(
         .bind(&v.settings_key)
         .bind(v.attempts)
         .bind(&v.earlier_errors)
+}
+
+/// Rows moved to and from the shared database (`super::pg`), column by column.
+impl ReportStore {
+    /// The columns of `table` as this database declares them.
+    pub(super) fn columns(&self, table: &str) -> Result<Vec<Column>, StoreError> {
+        let rows: Vec<(String, String)> = self
+            .rt
+            .block_on(sqlx::query_as(sqlx::AssertSqlSafe(format!("SELECT name, type FROM pragma_table_info('{table}') ORDER BY cid"))).fetch_all(&self.pool))
+            .map_err(|e| self.err(e))?;
+        rows.into_iter()
+            .map(|(name, declared)| match ColumnType::of_declared(&declared) {
+                Some(ty) => Ok(Column { name, ty }),
+                None => Err(StoreError::Invalid { path: self.path.clone(), reason: format!("{table}.{name}: a column of type {declared}") }),
+            })
+            .collect()
+    }
+
+    /// The rows of `table` whose `column` is above `floor`.
+    pub(super) fn rows_above(&self, table: &str, cols: &[Column], column: &str, floor: i64) -> Result<Vec<Vec<Cell>>, StoreError> {
+        let sql = format!("SELECT {} FROM {table} WHERE {column} > ? ORDER BY {column}", copy::column_list(cols));
+        let rows = self.rt.block_on(sqlx::query(sqlx::AssertSqlSafe(sql)).bind(floor).fetch_all(&self.pool)).map_err(|e| self.err(e))?;
+        rows.iter().map(|r| copy::read_row(r, cols).map_err(|e| self.err(e))).collect()
+    }
+
+    /// Inserts every part's rows, in one transaction.
+    pub(super) fn insert_rows(&self, parts: &[(&str, Vec<Column>, Vec<Vec<Cell>>)]) -> Result<(), StoreError> {
+        self.rt
+            .block_on(async {
+                let mut tx = self.pool.begin().await?;
+                for (table, cols, rows) in parts {
+                    for mut q in copy::inserts::<sqlx::Sqlite>(table, cols, rows) {
+                        q.build().execute(&mut *tx).await?;
+                    }
+                }
+                tx.commit().await
+            })
+            .map_err(|e| self.err(e))
+    }
+
+    /// Makes the ids this database gives next follow `run`, `video` and `object` (those of a
+    /// shared database, so that a worker's result keeps its ids there): a placeholder row at
+    /// each (SQLite numbers a row one above the highest), left out when the result is copied.
+    pub fn seed_ids(&self, run: i64, video: i64, object: i64) -> Result<(), StoreError> {
+        self.rt
+            .block_on(async {
+                let mut tx = self.pool.begin().await?;
+                if run > 0 {
+                    sqlx::query("INSERT INTO runs(id, tool, started_at, status, parameters, models) VALUES (?, 'id floor', '', 'finished', '{}', '{}')")
+                        .bind(run)
+                        .execute(&mut *tx)
+                        .await?;
+                }
+                if video > 0 {
+                    sqlx::query("INSERT INTO videos(id, run_id, path, status) VALUES (?, ?, '', 'failed')").bind(video).bind(run).execute(&mut *tx).await?;
+                }
+                if object > 0 {
+                    sqlx::query("INSERT INTO objects(id, video_id, track, first_frame, last_frame, start_s, end_s, folder) VALUES (?, ?, 0, 0, 0, 0, 0, '')")
+                        .bind(object)
+                        .bind(video)
+                        .execute(&mut *tx)
+                        .await?;
+                }
+                tx.commit().await
+            })
+            .map_err(|e| self.err(e))
+    }
 }
 
 #[cfg(test)]

@@ -46,6 +46,31 @@ pub struct ReviewArgs {
     /// settings (each new result replaces the earlier one).
     #[arg(long)]
     pub force: bool,
+    /// The class library (SQLite) objects are judged against and new classes go to, carried
+    /// from one inspection to the next. Default: $XDG_DATA_HOME/vip-review/knowledge.sqlite
+    /// (~/.local/share/vip-review/knowledge.sqlite).
+    #[arg(long, value_name = "FILE", conflicts_with = "no_knowledge")]
+    pub knowledge: Option<PathBuf>,
+    /// Judge objects against a library kept in memory for this run only (nothing read or kept).
+    #[arg(long)]
+    pub no_knowledge: bool,
+    /// ROV navigation log for positions: CSV (a time column, seconds from the video's start
+    /// such as time_s or wall-clock ISO 8601 such as timestamp; latitude, longitude, depth,
+    /// heading in common spellings), NMEA 0183 (GGA/RMC/ZDA/DPT/HDT) or an SRT telemetry
+    /// sidecar. Give one for all inputs or one per input, in order.
+    #[arg(long, value_name = "FILE")]
+    pub nav: Vec<PathBuf>,
+    #[command(flatten)]
+    pub opts: ReviewOptions,
+    /// Wall-clock time of the (first) video's first frame, ISO 8601 (e.g.
+    /// 2026-06-01T08:00:00Z), when its container has none or it is wrong.
+    #[arg(long, value_name = "TIME")]
+    pub start_time: Option<String>,
+}
+
+/// The settings of a review that a worker takes too.
+#[derive(Args, Debug, Clone)]
+pub struct ReviewOptions {
     /// Analyse every Nth frame (by frame index) instead of a fixed rate.
     #[arg(long, value_name = "N", conflicts_with = "fps")]
     pub every: Option<u64>,
@@ -74,20 +99,6 @@ pub struct ReviewArgs {
     /// Decode and sample only: no novelty detection.
     #[arg(long)]
     pub no_detector: bool,
-    /// The class library (SQLite) objects are judged against and new classes go to, carried
-    /// from one inspection to the next. Default: $XDG_DATA_HOME/vip-review/knowledge.sqlite
-    /// (~/.local/share/vip-review/knowledge.sqlite).
-    #[arg(long, value_name = "FILE", conflicts_with = "no_knowledge")]
-    pub knowledge: Option<PathBuf>,
-    /// Judge objects against a library kept in memory for this run only (nothing read or kept).
-    #[arg(long)]
-    pub no_knowledge: bool,
-    /// ROV navigation log for positions: CSV (a time column, seconds from the video's start
-    /// such as time_s or wall-clock ISO 8601 such as timestamp; latitude, longitude, depth,
-    /// heading in common spellings), NMEA 0183 (GGA/RMC/ZDA/DPT/HDT) or an SRT telemetry
-    /// sidecar. Give one for all inputs or one per input, in order.
-    #[arg(long, value_name = "FILE")]
-    pub nav: Vec<PathBuf>,
     /// Seconds within which a navigation sample is joined to a detection (interpolated between
     /// samples on both sides, else the nearest); beyond, no position. VARS's window.
     #[arg(long, value_name = "S", default_value_t = vip_review::nav::DEFAULT_TOLERANCE_S, allow_negative_numbers = true)]
@@ -97,10 +108,6 @@ pub struct ReviewArgs {
     /// from frames spread over the stretch): water, seabed and lights change over a dive.
     #[arg(long, value_name = "S", default_value_t = vip_review::review::DEFAULT_STRETCH_S, allow_negative_numbers = true)]
     pub stretch: f64,
-    /// Wall-clock time of the (first) video's first frame, ISO 8601 (e.g.
-    /// 2026-06-01T08:00:00Z), when its container has none or it is wrong.
-    #[arg(long, value_name = "TIME")]
-    pub start_time: Option<String>,
 }
 
 #[derive(Subcommand, Debug)]
@@ -109,15 +116,70 @@ pub enum Command {
     /// a species name), merge two that are one kind, delete one made from a false detection.
     Classes(ClassesArgs),
     /// Render a report's pages and exports again from its database (report.sqlite), for
-    /// example after an interrupted run (the pages are otherwise written after each input).
+    /// example after an interrupted run (the pages are otherwise written after each input); or,
+    /// with --db, write the report of an archive reviewed by workers from the shared database.
     Render(RenderArgs),
+    /// Add videos (files, folders of videos, manifests) to the work queue of a shared
+    /// PostgreSQL database, for `vip-review worker` on any number of machines. A video already
+    /// queued, under review or done (known by its content) is left as it is.
+    Enqueue(EnqueueArgs),
+    /// Review videos from the work queue of a shared PostgreSQL database until none is left,
+    /// each claimed with a lease renewed while it is reviewed; its result goes to the database
+    /// whole, or not at all. Run as many as you like, on as many machines (each must see the
+    /// videos at their enqueued paths).
+    Worker(WorkerArgs),
 }
 
 #[derive(Args, Debug)]
 pub struct RenderArgs {
     /// The report folder (holding report.sqlite).
-    #[arg(value_name = "DIR")]
-    pub report: PathBuf,
+    #[arg(value_name = "DIR", required_unless_present = "db", conflicts_with = "db")]
+    pub report: Option<PathBuf>,
+    /// The shared database (postgres://user@host/db; ?host=/dir for a local socket).
+    #[arg(long, value_name = "URL", requires = "out")]
+    pub db: Option<String>,
+    /// With --db: the report folder to write (its earlier report.sqlite is replaced).
+    #[arg(long, value_name = "DIR")]
+    pub out: Option<PathBuf>,
+}
+
+#[derive(Args, Debug)]
+pub struct EnqueueArgs {
+    /// Videos, folders of videos, manifests (as for a review), at paths every worker sees.
+    #[arg(required = true, value_name = "INPUT")]
+    pub inputs: Vec<PathBuf>,
+    /// The shared database (postgres://user@host/db; ?host=/dir for a local socket).
+    #[arg(long, value_name = "URL")]
+    pub db: String,
+    /// Navigation logs: one for all inputs or one per input, in order (as for a review).
+    #[arg(long, value_name = "FILE")]
+    pub nav: Vec<PathBuf>,
+    /// Queue again videos that are done or failed (their new result replaces the old).
+    #[arg(long)]
+    pub force: bool,
+}
+
+#[derive(Args, Debug)]
+pub struct WorkerArgs {
+    /// The shared database (postgres://user@host/db; ?host=/dir for a local socket).
+    #[arg(long, value_name = "URL")]
+    pub db: String,
+    /// Review this many videos at once in this process (each up to 300 MiB).
+    #[arg(long, value_name = "N", default_value_t = 1)]
+    pub jobs: usize,
+    /// Seconds a claim lasts unless renewed (renewed every third of it): how long a video of
+    /// a worker that died waits before another worker takes it.
+    #[arg(long, value_name = "S", default_value_t = 60.0)]
+    pub lease: f64,
+    /// Folder where each video's result is put together before it goes to the database
+    /// (default: a new folder in the system's temporary folder, removed at the end).
+    #[arg(long, value_name = "DIR")]
+    pub scratch: Option<PathBuf>,
+    /// Judge no objects (no class library): objects are recorded unjudged.
+    #[arg(long)]
+    pub no_knowledge: bool,
+    #[command(flatten)]
+    pub opts: ReviewOptions,
 }
 
 #[derive(Args, Debug)]

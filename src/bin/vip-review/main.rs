@@ -9,7 +9,7 @@ use std::process::ExitCode;
 
 use anyhow::{bail, Context, Result};
 
-use args::{ClassAction, ClassesArgs, Cli, Command, RenderArgs, ReviewArgs};
+use args::{ClassAction, ClassesArgs, Cli, Command, EnqueueArgs, RenderArgs, ReviewArgs, ReviewOptions, WorkerArgs};
 use vip_review::ingest::{IngestOptions, Sampling};
 use vip_review::report::archive::{Action, Planned};
 use vip_review::report::{NavChoice, ReportFolder, ReportSink};
@@ -23,6 +23,8 @@ fn run(cli: Cli) -> Result<ExitCode> {
     match cli.command {
         Some(Command::Classes(args)) => run_classes(args),
         Some(Command::Render(args)) => run_render(args),
+        Some(Command::Enqueue(args)) => run_enqueue(args),
+        Some(Command::Worker(args)) => run_worker(args, cli.quiet),
         None => run_review(cli.review, cli.quiet),
     }
 }
@@ -30,27 +32,45 @@ fn run(cli: Cli) -> Result<ExitCode> {
 /// The most decoder threads asked for (each holds frames: a hundred thousand exhausted memory).
 const MAX_THREADS: usize = 256;
 
-fn run_review(args: ReviewArgs, quiet: bool) -> Result<ExitCode> {
-    let out = args.out.context("--out is required")?;
-    let sampling = match (args.every, args.fps) {
+/// The ingest options and detector the review options ask for, checked.
+fn review_options(opts: &ReviewOptions) -> Result<(IngestOptions, DetectorChoice)> {
+    let sampling = match (opts.every, opts.fps) {
         (Some(0), _) => bail!("--every must be at least 1"),
         (Some(n), _) => Sampling::Every(n),
         (None, Some(f)) if !(f > 0.0) => bail!("--fps must be positive"),
         (None, Some(f)) => Sampling::Fps(f),
         (None, None) => Sampling::Fps(vip_review::review::DEFAULT_ANALYSIS_FPS),
     };
-    if args.threads > MAX_THREADS {
-        bail!("--threads {}: at most {MAX_THREADS}", args.threads);
+    if opts.threads > MAX_THREADS {
+        bail!("--threads {}: at most {MAX_THREADS}", opts.threads);
     }
-    if !(args.stills_interval > 0.0) {
+    if !(opts.stills_interval > 0.0) {
         bail!("--stills-interval must be positive");
     }
-    if !(args.nav_tolerance >= 0.0) {
+    if !(opts.nav_tolerance >= 0.0) {
         bail!("--nav-tolerance must be zero or positive");
     }
-    if !(args.stretch > 0.0) {
+    if !(opts.stretch > 0.0) {
         bail!("--stretch must be positive");
     }
+    let ingest = IngestOptions {
+        sampling,
+        size: opts.size,
+        threads: opts.threads,
+        stills_interval_s: opts.stills_interval,
+        decode_all: opts.decode_all,
+    };
+    let detector = match (&opts.model, opts.no_detector) {
+        (Some(p), _) => DetectorChoice::Model(p.clone()),
+        (None, true) => DetectorChoice::None,
+        (None, false) => DetectorChoice::SelfFit,
+    };
+    Ok((ingest, detector))
+}
+
+fn run_review(args: ReviewArgs, quiet: bool) -> Result<ExitCode> {
+    let out = args.out.context("--out is required")?;
+    let (ingest, detector) = review_options(&args.opts)?;
     if args.jobs == 0 {
         bail!("--jobs must be at least 1");
     }
@@ -68,6 +88,7 @@ fn run_review(args: ReviewArgs, quiet: bool) -> Result<ExitCode> {
         eprintln!("error: {}", shared::printable(&e.to_string()));
     }
     let inputs = expanded.inputs;
+    let nav_tolerance = args.opts.nav_tolerance;
     if args.nav.len() > 1 && args.nav.len() != inputs.len() {
         bail!("--nav: give one navigation log for all inputs or one per input ({} logs for {} inputs)", args.nav.len(), inputs.len());
     }
@@ -78,35 +99,25 @@ fn run_review(args: ReviewArgs, quiet: bool) -> Result<ExitCode> {
     // A log that cannot be read at all stops the run before hours of review (a log whose
     // wall-clock times need a start the video lacks is reported per video instead).
     for p in &args.nav {
-        if let Err(e) = vip_review::nav::NavLog::read(p, Some(start_time.unwrap_or(0.0)), args.nav_tolerance) {
+        if let Err(e) = vip_review::nav::NavLog::read(p, Some(start_time.unwrap_or(0.0)), nav_tolerance) {
             bail!("{e}");
         }
     }
     let mut cfg = ReviewConfig {
         inputs,
         out: out.clone(),
-        ingest: IngestOptions {
-            sampling,
-            size: args.size,
-            threads: args.threads,
-            stills_interval_s: args.stills_interval,
-            decode_all: args.decode_all,
-        },
+        ingest,
         quiet,
-        detector: match (args.model, args.no_detector) {
-            (Some(p), _) => DetectorChoice::Model(p),
-            (None, true) => DetectorChoice::None,
-            (None, false) => DetectorChoice::SelfFit,
-        },
         knowledge: match (args.knowledge, args.no_knowledge) {
             (Some(p), _) => KnowledgeChoice::File(p),
             (None, true) => KnowledgeChoice::InMemory,
             (None, false) => KnowledgeChoice::File(default_knowledge_path(&out)),
         },
-        stretch_s: args.stretch,
+        detector,
+        stretch_s: args.opts.stretch,
         jobs,
     };
-    let mut nav = NavChoice { files: args.nav, tolerance_s: args.nav_tolerance, start_time };
+    let mut nav = NavChoice { files: args.nav, tolerance_s: nav_tolerance, start_time };
     std::fs::create_dir_all(&out).map_err(|e| anyhow::anyhow!("{}: cannot create the report folder: {e}", out.display()))?;
     // One run writes a report folder at a time (held to the end of the run).
     let _lock = vip_review::files::FolderLock::acquire(&out)?;
@@ -274,24 +285,206 @@ fn run_review(args: ReviewArgs, quiet: bool) -> Result<ExitCode> {
 }
 
 fn run_render(args: RenderArgs) -> Result<ExitCode> {
-    let db = args.report.join(vip_review::report::DB_NAME);
-    if !db.is_file() {
-        bail!("{}: no report database here (expected {})", args.report.display(), db.display());
+    if let (Some(db), Some(out)) = (&args.db, &args.out) {
+        return run_render_db(db, out);
     }
-    let _lock = vip_review::files::FolderLock::acquire(&args.report)?;
+    let report = args.report.context("give the report folder, or --db and --out")?;
+    let db = report.join(vip_review::report::DB_NAME);
+    if !db.is_file() {
+        bail!("{}: no report database here (expected {})", report.display(), db.display());
+    }
+    let _lock = vip_review::files::FolderLock::acquire(&report)?;
     let store = vip_review::store::ReportStore::open(&db)?;
     for r in store.mark_interrupted()? {
-        eprintln!(
-            "note: {}: run {} (started {}) was interrupted; the report shows what it committed",
-            args.report.display(),
-            r.id,
-            r.started_at
-        );
+        eprintln!("note: {}: run {} (started {}) was interrupted; the report shows what it committed", report.display(), r.id, r.started_at);
     }
-    vip_review::report::render(&args.report, &store)?;
+    vip_review::report::render(&report, &store)?;
     let objects = store.objects()?.len();
-    println!("{}: rendered index.html, {objects} object pages and the exports from {}", args.report.display(), db.display());
+    println!("{}: rendered index.html, {objects} object pages and the exports from {}", report.display(), db.display());
     Ok(ExitCode::SUCCESS)
+}
+
+/// `render --db URL --out DIR`: the archive's report from the shared database.
+fn run_render_db(url: &str, out: &std::path::Path) -> Result<ExitCode> {
+    let started = std::time::Instant::now();
+    let pg = vip_review::store::pg::PgStore::connect(url)?;
+    std::fs::create_dir_all(out).map_err(|e| anyhow::anyhow!("{}: cannot create the report folder: {e}", out.display()))?;
+    let _lock = vip_review::files::FolderLock::acquire(out)?;
+    let written = vip_review::report::render_from_db(&pg, out)?;
+    let counts = pg.counts()?;
+    println!(
+        "{}: the report of {} ({} videos: {} done, {} failed; {} objects) in {:.1} s",
+        out.join("index.html").display(),
+        pg.shown(),
+        written.videos,
+        counts.done,
+        counts.failed,
+        written.objects,
+        started.elapsed().as_secs_f64()
+    );
+    if counts.queued + counts.leased > 0 {
+        println!("note: {} videos are still waiting or under review; render again when the workers are done", counts.queued + counts.leased);
+    }
+    Ok(if counts.failed > 0 { ExitCode::from(3) } else { ExitCode::SUCCESS })
+}
+
+fn run_enqueue(args: EnqueueArgs) -> Result<ExitCode> {
+    let started = std::time::Instant::now();
+    let expanded = vip_review::ingest::archive::expand(&args.inputs);
+    for n in &expanded.notes {
+        eprintln!("note: {}", shared::printable(n));
+    }
+    for e in &expanded.errors {
+        eprintln!("error: {}", shared::printable(&e.to_string()));
+    }
+    if args.nav.len() > 1 && args.nav.len() != expanded.inputs.len() {
+        bail!("--nav: give one navigation log for all inputs or one per input ({} logs for {} inputs)", args.nav.len(), expanded.inputs.len());
+    }
+    let pg = vip_review::store::pg::PgStore::connect(&args.db)?;
+    let keys = vip_review::report::archive::KeyCache::open_default()?;
+    let mut items = Vec::new();
+    let mut unreadable = expanded.errors.len();
+    for (i, input) in expanded.inputs.iter().enumerate() {
+        let Some(content) = keys.content_key(input)? else {
+            eprintln!("error: {}: cannot be read; not queued", shared::printable(&input.display().to_string()));
+            unreadable += 1;
+            continue;
+        };
+        // Workers find the video at this path: absolute, as they may start elsewhere.
+        let path = std::path::absolute(input).unwrap_or_else(|_| input.clone());
+        let nav = match args.nav.len() {
+            0 => None,
+            1 => Some(&args.nav[0]),
+            _ => args.nav.get(i),
+        };
+        let nav = nav.map(|p| std::path::absolute(p).unwrap_or_else(|_| p.clone()).display().to_string());
+        items.push((path.display().to_string(), content, nav));
+    }
+    let done = pg.enqueue(&items, args.force)?;
+    let counts = pg.counts()?;
+    println!(
+        "{}: {} videos queued, {} already there (waiting, under review, done or failed){}; the queue: {} waiting, {} under review, {} done, {} failed ({:.2} s)",
+        pg.shown(),
+        done.added,
+        done.present,
+        if done.requeued > 0 { format!(", {} queued again", done.requeued) } else { String::new() },
+        counts.queued,
+        counts.leased,
+        counts.done,
+        counts.failed,
+        started.elapsed().as_secs_f64()
+    );
+    Ok(if unreadable > 0 { ExitCode::from(3) } else { ExitCode::SUCCESS })
+}
+
+fn run_worker(args: WorkerArgs, quiet: bool) -> Result<ExitCode> {
+    use vip_review::worker::{WorkerConfig, WorkerEvent};
+    let (ingest, detector) = review_options(&args.opts)?;
+    if args.jobs == 0 {
+        bail!("--jobs must be at least 1");
+    }
+    if !(args.lease >= 1.0) {
+        bail!("--lease must be at least 1 second");
+    }
+    let mut jobs = args.jobs;
+    if let Some(most) = vip_review::review::jobs_memory_allows().filter(|&m| m < jobs) {
+        eprintln!("note: --jobs {jobs}: the memory available holds {most} (up to 300 MiB a job); reviewing {most} at once");
+        jobs = most;
+    }
+    let _temp;
+    let scratch = match &args.scratch {
+        Some(d) => {
+            std::fs::create_dir_all(d).map_err(|e| anyhow::anyhow!("{}: cannot create the scratch folder: {e}", d.display()))?;
+            d.clone()
+        }
+        None => {
+            _temp = tempfile::Builder::new().prefix("vip-worker-").tempdir().context("cannot create a scratch folder")?;
+            _temp.path().to_owned()
+        }
+    };
+    let owner = vip_review::worker::process_owner();
+    let configs: Vec<WorkerConfig> = (0..jobs)
+        .map(|j| {
+            let name = if jobs > 1 { format!("{owner}/{j}") } else { owner.clone() };
+            let out = scratch.join(format!("job-{j}"));
+            WorkerConfig {
+                db: args.db.clone(),
+                review: ReviewConfig {
+                    inputs: Vec::new(),
+                    out,
+                    ingest: ingest.clone(),
+                    quiet: true,
+                    detector: detector.clone(),
+                    knowledge: if args.no_knowledge { KnowledgeChoice::Off } else { KnowledgeChoice::InMemory },
+                    stretch_s: args.opts.stretch,
+                    jobs: 1,
+                },
+                lease_s: args.lease,
+                nav_tolerance_s: args.opts.nav_tolerance,
+                owner: name,
+            }
+        })
+        .collect();
+    for c in &configs {
+        std::fs::create_dir_all(&c.review.out).map_err(|e| anyhow::anyhow!("{}: {e}", c.review.out.display()))?;
+    }
+    let started = std::time::Instant::now();
+    let results: Vec<_> = std::thread::scope(|s| {
+        let handles: Vec<_> = configs
+            .iter()
+            .map(|c| {
+                s.spawn(move || {
+                    vip_review::worker::run_worker(c, &mut |e| match e {
+                        WorkerEvent::Claimed(j) if !quiet => eprintln!("{}: reviewing {} (attempt {})", c.owner, shared::printable(&j.path), j.attempt),
+                        WorkerEvent::Claimed(_) => {}
+                        WorkerEvent::Finished { job, video, outcome, objects, review_s, queue_s } => println!(
+                            "{}: {} {:?}: video {video}, {objects} objects; {review_s:.1} s reviewing, {queue_s:.2} s claiming and handing over",
+                            c.owner,
+                            shared::printable(&job.path),
+                            outcome
+                        ),
+                        WorkerEvent::Retry { job, why } => {
+                            eprintln!("{}: {} failed (attempt {}), given back: {}", c.owner, shared::printable(&job.path), job.attempt, shared::printable(why))
+                        }
+                        WorkerEvent::Lost(job) => {
+                            eprintln!("{}: {}: the lease ran out before the result was handed over; the video is another worker's now", c.owner, shared::printable(&job.path))
+                        }
+                    })
+                })
+            })
+            .collect();
+        handles.into_iter().map(|h| h.join().expect("a worker thread panicked")).collect()
+    });
+    let mut total = vip_review::worker::WorkerSummary::default();
+    let mut failed_workers = 0;
+    for r in results {
+        match r {
+            Ok(s) => {
+                total.done += s.done;
+                total.failed += s.failed;
+                total.retried += s.retried;
+                total.lost += s.lost;
+                total.review_s += s.review_s;
+                total.queue_s += s.queue_s;
+            }
+            Err(e) => {
+                eprintln!("error: {}", shared::printable(&e.to_string()));
+                failed_workers += 1;
+            }
+        }
+    }
+    println!(
+        "worker {owner}: {} videos done, {} failed for good, {} attempts given back, {} leases lost, in {:.1} s; queue overhead {:.2} s against {:.1} s reviewing ({:.2} %)",
+        total.done,
+        total.failed,
+        total.retried,
+        total.lost,
+        started.elapsed().as_secs_f64(),
+        total.queue_s,
+        total.review_s,
+        if total.review_s > 0.0 { 100.0 * total.queue_s / total.review_s } else { 0.0 }
+    );
+    Ok(if failed_workers > 0 { ExitCode::FAILURE } else if total.failed > 0 { ExitCode::from(3) } else { ExitCode::SUCCESS })
 }
 
 fn run_classes(args: ClassesArgs) -> Result<ExitCode> {
