@@ -2,7 +2,8 @@
 # Installs what vip-review needs to build and test on Debian 12 / Ubuntu, if it is missing:
 # FFmpeg's development libraries (ffmpeg-next links against them), clang for bindgen,
 # pkg-config, a C toolchain, and the ffmpeg/ffprobe commands the tests compare against.
-# With --test, also Debian's chromium and chromedriver for the report's browser test.
+# With --test, also Debian's chromium and chromedriver for the report's browser test, and
+# PostgreSQL's server (the many-machine tests start a throwaway cluster of their own).
 # Idempotent: installs nothing when everything is there. As root it uses apt-get; otherwise it
 # names the missing packages and the command to install them.
 set -euo pipefail
@@ -14,7 +15,7 @@ packages=(
   ffmpeg
 )
 if [ "${1:-}" = "--test" ]; then
-  packages+=(chromium chromium-driver)
+  packages+=(chromium chromium-driver postgresql)
 fi
 
 missing=()

@@ -427,7 +427,12 @@ pub fn review_unjudged(path: &Path, cfg: &ReviewConfig) -> Unjudged {
 
 /// Judges each object of `reviewed` against `knowledge` and hands everything to `sink`, as
 /// [`review_with`] would have; then the run's end (`finish`) with the library's classes.
-pub fn judge_unjudged(path: &Path, reviewed: Unjudged, mut knowledge: Option<&mut Knowledge>, sink: &mut dyn Sink) -> Result<InputSummary, ReviewError> {
+pub fn judge_unjudged(
+    path: &Path,
+    reviewed: Unjudged,
+    mut knowledge: Option<&mut Knowledge>,
+    sink: &mut dyn Sink,
+) -> Result<InputSummary, ReviewError> {
     let input = judge(path, reviewed.events, knowledge.as_deref_mut(), sink);
     let classes = knowledge.as_ref().map(|k| k.class_names()).unwrap_or_default();
     match input {
@@ -458,7 +463,12 @@ pub fn open_knowledge(cfg: &ReviewConfig) -> Result<Option<Knowledge>, ReviewErr
 
 /// Takes one input's events in order, judges each object as it comes and hands everything to
 /// `sink`, ending with the input's end.
-fn judge(path: &Path, events: impl IntoIterator<Item = JobEvent>, mut knowledge: Option<&mut Knowledge>, sink: &mut dyn Sink) -> Result<InputSummary, ReviewError> {
+fn judge(
+    path: &Path,
+    events: impl IntoIterator<Item = JobEvent>,
+    mut knowledge: Option<&mut Knowledge>,
+    sink: &mut dyn Sink,
+) -> Result<InputSummary, ReviewError> {
     let (mut new, mut known) = (0, 0);
     let mut ended = None;
     for event in events {

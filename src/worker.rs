@@ -57,9 +57,19 @@ pub enum WorkerEvent<'a> {
     /// Handed over (done, or failed on its last attempt); `review_s` reviewing it (judging and
     /// writing its result included), `queue_s` what the queue adds: claiming, waiting for the
     /// lock, bringing the class library up to date, copying the result, committing.
-    Finished { job: &'a QueueJob, video: i64, outcome: Outcome, objects: u64, review_s: f64, queue_s: f64 },
+    Finished {
+        job: &'a QueueJob,
+        video: i64,
+        outcome: Outcome,
+        objects: u64,
+        review_s: f64,
+        queue_s: f64,
+    },
     /// Failed, given back for another attempt.
-    Retry { job: &'a QueueJob, why: &'a str },
+    Retry {
+        job: &'a QueueJob,
+        why: &'a str,
+    },
     /// The lease was lost (it ran out): the video is another worker's now, this result dropped.
     Lost(&'a QueueJob),
 }
@@ -193,7 +203,8 @@ fn work_on(db: &PgStore, job: &QueueJob, cfg: &WorkerConfig, library: &mut Libra
         }
         if db_version > 0 {
             let data = commit.library_data()?;
-            crate::files::write_atomic(&library.path, &data).map_err(|source| WorkerError::Scratch { path: library.path.clone(), source })?;
+            crate::files::write_atomic(&library.path, &data)
+                .map_err(|source| WorkerError::Scratch { path: library.path.clone(), source })?;
         }
         library.version = db_version;
     }

@@ -148,6 +148,7 @@ CREATE TABLE queue (
     attempts        INTEGER NOT NULL DEFAULT 0,  -- claims so far
     lease_owner     TEXT,                        -- host/pid/thread of the worker holding it
     lease_until     TIMESTAMPTZ,
+    claimed_at      TIMESTAMPTZ,                 -- when the current or last attempt began
     errors          TEXT,                        -- why earlier attempts failed, one a line
     video_id        BIGINT,                      -- its result in videos (done, or failed for good)
     enqueued_at     TIMESTAMPTZ NOT NULL DEFAULT now(),

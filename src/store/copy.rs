@@ -39,6 +39,9 @@ pub enum Cell {
     Text(Option<String>),
 }
 
+/// Rows of one table: its name, the columns, the rows' values.
+pub type TableRows = (&'static str, Vec<Column>, Vec<Vec<Cell>>);
+
 /// The report's tables in an order rows can be inserted in (each after the tables it refers
 /// to), with the column that places a row under a video's result and what that column is.
 pub const TABLES: [(&str, Under); 9] = [

@@ -11,7 +11,7 @@ use std::path::{Component, Path};
 use sqlx::postgres::{PgConnectOptions, PgPool, PgPoolOptions};
 use sqlx::{Postgres, Row, Transaction};
 
-use super::copy::{self, Cell, Column, ColumnType, Under, TABLES};
+use super::copy::{self, Cell, Column, ColumnType, TableRows, Under, TABLES};
 use super::{ReportStore, StoreError};
 
 static PG_MIGRATIONS: sqlx::migrate::Migrator = sqlx::migrate!("./migrations/postgres");
@@ -180,7 +180,7 @@ impl PgStore {
                 .execute(&self.pool)
                 .await?;
                 let row = sqlx::query(
-                    "UPDATE queue SET state = 'leased', attempts = attempts + 1, lease_owner = $1, \
+                    "UPDATE queue SET state = 'leased', attempts = attempts + 1, lease_owner = $1, claimed_at = now(), \
                      lease_until = now() + make_interval(secs => $2) \
                      WHERE id = (SELECT id FROM queue WHERE state = 'queued' ORDER BY id FOR UPDATE SKIP LOCKED LIMIT 1) \
                      RETURNING id, path, content_sha256, nav_file, attempts, errors",
@@ -268,14 +268,13 @@ impl PgStore {
             .block_on(async {
                 let mut tx = self.pool.begin().await?;
                 sqlx::query("SELECT pg_advisory_xact_lock($1)").bind(ARCHIVE_LOCK).execute(&mut *tx).await?;
-                let held = sqlx::query(
-                    "SELECT 1 FROM queue WHERE id = $1 AND lease_owner = $2 AND attempts = $3 AND state = 'leased' FOR UPDATE",
-                )
-                .bind(job.id)
-                .bind(owner)
-                .bind(job.attempt)
-                .fetch_optional(&mut *tx)
-                .await?;
+                let held =
+                    sqlx::query("SELECT 1 FROM queue WHERE id = $1 AND lease_owner = $2 AND attempts = $3 AND state = 'leased' FOR UPDATE")
+                        .bind(job.id)
+                        .bind(owner)
+                        .bind(job.attempt)
+                        .fetch_optional(&mut *tx)
+                        .await?;
                 if held.is_none() {
                     return Ok(None);
                 }
@@ -306,7 +305,10 @@ impl PgStore {
         rows.into_iter()
             .map(|(name, declared)| match ColumnType::of_declared(&declared) {
                 Some(ty) => Ok(Column { name, ty }),
-                None => Err(StoreError::Invalid { path: self.shown.clone().into(), reason: format!("{table}.{name}: a column of type {declared}") }),
+                None => Err(StoreError::Invalid {
+                    path: self.shown.clone().into(),
+                    reason: format!("{table}.{name}: a column of type {declared}"),
+                }),
             })
             .collect()
     }
@@ -336,7 +338,7 @@ impl PgStore {
             });
         }
         let cols = |t: &str| store.columns(t);
-        let all = |t: &'static str| -> Result<(&'static str, Vec<Column>, Vec<Vec<Cell>>), StoreError> {
+        let all = |t: &'static str| -> Result<TableRows, StoreError> {
             let c = cols(t)?;
             let rows = self.rows_where(t, &c, None)?;
             Ok((t, c, rows))
@@ -361,12 +363,17 @@ impl PgStore {
             store.insert_rows(&parts)?;
             let files: Vec<(String, Vec<u8>)> = self
                 .rt
-                .block_on(sqlx::query_as("SELECT path, data FROM files WHERE video_id = $1 ORDER BY path").bind(video).fetch_all(&self.pool))
+                .block_on(
+                    sqlx::query_as("SELECT path, data FROM files WHERE video_id = $1 ORDER BY path").bind(video).fetch_all(&self.pool),
+                )
                 .map_err(|e| self.err(e))?;
             for (path, data) in files {
                 let safe = Path::new(&path).components().all(|c| matches!(c, Component::Normal(_)));
                 if !safe {
-                    return Err(StoreError::Invalid { path: self.shown.clone().into(), reason: format!("a file named {path:?}, outside a report folder") });
+                    return Err(StoreError::Invalid {
+                        path: self.shown.clone().into(),
+                        reason: format!("a file named {path:?}, outside a report folder"),
+                    });
                 }
                 let to = out.join(&path);
                 let io = |e: std::io::Error| StoreError::Db { path: to.clone(), cause: Box::new(e) };
@@ -381,8 +388,10 @@ impl PgStore {
         let lost: Vec<(String, String, i32, Option<String>)> = self
             .rt
             .block_on(
-                sqlx::query_as("SELECT path, content_sha256, attempts, errors FROM queue WHERE state = 'failed' AND video_id IS NULL ORDER BY id")
-                    .fetch_all(&self.pool),
+                sqlx::query_as(
+                    "SELECT path, content_sha256, attempts, errors FROM queue WHERE state = 'failed' AND video_id IS NULL ORDER BY id",
+                )
+                .fetch_all(&self.pool),
             )
             .map_err(|e| self.err(e))?;
         if !lost.is_empty() {
@@ -411,7 +420,9 @@ impl PgStore {
         let rows = match filter {
             None => self.rt.block_on(sqlx::query(sqlx::AssertSqlSafe(format!("SELECT {list} FROM {table}"))).fetch_all(&self.pool)),
             Some((column, test, id)) => self.rt.block_on(
-                sqlx::query(sqlx::AssertSqlSafe(format!("SELECT {list} FROM {table} WHERE {column} {test}"))).bind(id).fetch_all(&self.pool),
+                sqlx::query(sqlx::AssertSqlSafe(format!("SELECT {list} FROM {table} WHERE {column} {test}")))
+                    .bind(id)
+                    .fetch_all(&self.pool),
             ),
         }
         .map_err(|e| self.err(e))?;
@@ -506,7 +517,12 @@ impl Commit<'_> {
                 .execute(&mut **tx)
                 .await?;
             for (path, data) in files {
-                sqlx::query("INSERT INTO files(path, video_id, data) VALUES ($1, $2, $3)").bind(path).bind(video).bind(data).execute(&mut **tx).await?;
+                sqlx::query("INSERT INTO files(path, video_id, data) VALUES ($1, $2, $3)")
+                    .bind(path)
+                    .bind(video)
+                    .bind(data)
+                    .execute(&mut **tx)
+                    .await?;
             }
             sqlx::query(
                 "UPDATE queue SET state = $2, video_id = $3, finished_at = now(), lease_owner = NULL, lease_until = NULL, \
@@ -549,7 +565,10 @@ async fn delete_videos(tx: &mut Transaction<'static, Postgres>, ids: &[i64]) -> 
     ] {
         sqlx::query(sql).bind(ids).execute(&mut **tx).await?;
     }
-    for sql in ["DELETE FROM classes WHERE run_id NOT IN (SELECT run_id FROM videos)", "DELETE FROM runs WHERE id NOT IN (SELECT run_id FROM videos)"] {
+    for sql in [
+        "DELETE FROM classes WHERE run_id NOT IN (SELECT run_id FROM videos)",
+        "DELETE FROM runs WHERE id NOT IN (SELECT run_id FROM videos)",
+    ] {
         sqlx::query(sql).execute(&mut **tx).await?;
     }
     Ok(())

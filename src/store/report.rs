@@ -786,12 +786,17 @@ impl ReportStore {
     pub(super) fn columns(&self, table: &str) -> Result<Vec<Column>, StoreError> {
         let rows: Vec<(String, String)> = self
             .rt
-            .block_on(sqlx::query_as(sqlx::AssertSqlSafe(format!("SELECT name, type FROM pragma_table_info('{table}') ORDER BY cid"))).fetch_all(&self.pool))
+            .block_on(
+                sqlx::query_as(sqlx::AssertSqlSafe(format!("SELECT name, type FROM pragma_table_info('{table}') ORDER BY cid")))
+                    .fetch_all(&self.pool),
+            )
             .map_err(|e| self.err(e))?;
         rows.into_iter()
             .map(|(name, declared)| match ColumnType::of_declared(&declared) {
                 Some(ty) => Ok(Column { name, ty }),
-                None => Err(StoreError::Invalid { path: self.path.clone(), reason: format!("{table}.{name}: a column of type {declared}") }),
+                None => {
+                    Err(StoreError::Invalid { path: self.path.clone(), reason: format!("{table}.{name}: a column of type {declared}") })
+                }
             })
             .collect()
     }
@@ -804,7 +809,7 @@ impl ReportStore {
     }
 
     /// Inserts every part's rows, in one transaction.
-    pub(super) fn insert_rows(&self, parts: &[(&str, Vec<Column>, Vec<Vec<Cell>>)]) -> Result<(), StoreError> {
+    pub(super) fn insert_rows(&self, parts: &[copy::TableRows]) -> Result<(), StoreError> {
         self.rt
             .block_on(async {
                 let mut tx = self.pool.begin().await?;

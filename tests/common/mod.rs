@@ -168,3 +168,90 @@ pub fn csv_records(text: &str) -> Vec<std::collections::HashMap<String, String>>
 pub fn lab() -> PathBuf {
     PathBuf::from(env!("CARGO_BIN_EXE_vip-lab"))
 }
+
+/// A throwaway PostgreSQL cluster from Debian's `postgresql` package (initdb, pg_ctl), on a
+/// Unix socket in its own temporary folder, stopped and removed when dropped. As root (CI) the
+/// server runs as the `postgres` user the package creates: PostgreSQL refuses to run as root.
+pub struct PgCluster {
+    dir: tempfile::TempDir,
+    bin: PathBuf,
+    as_postgres: bool,
+}
+
+impl PgCluster {
+    /// Starts one; panics with the package to install when PostgreSQL's server is missing.
+    pub fn start() -> Self {
+        let bin = postgres_bin().expect(
+            "PostgreSQL's server binaries (initdb, pg_ctl) not found: install Debian's postgresql package (scripts/setup.sh --test does)",
+        );
+        let dir = tempfile::Builder::new().prefix("vip-pg-").tempdir_in("/tmp").unwrap();
+        let as_postgres = unsafe { libc::geteuid() } == 0;
+        if as_postgres {
+            let st = std::process::Command::new("chown").args(["-R", "postgres"]).arg(dir.path()).status().unwrap();
+            assert!(st.success(), "chown the cluster's folder to postgres");
+        }
+        let c = PgCluster { dir, bin, as_postgres };
+        let data = c.dir.path().join("data");
+        c.run("initdb", &["-D", data.to_str().unwrap(), "-A", "trust", "-U", "vip", "-E", "UTF8", "--no-sync"]);
+        let opts = format!("-k {} -c listen_addresses='' -c fsync=off -c max_connections=50", c.dir.path().display());
+        let log = c.dir.path().join("log");
+        c.run("pg_ctl", &["-D", data.to_str().unwrap(), "-o", &opts, "-l", log.to_str().unwrap(), "-w", "start"]);
+        c
+    }
+
+    fn run(&self, tool: &str, args: &[&str]) {
+        let exe = self.bin.join(tool);
+        let mut cmd = if self.as_postgres {
+            let mut c = std::process::Command::new("runuser");
+            c.args(["-u", "postgres", "--"]).arg(&exe);
+            c
+        } else {
+            std::process::Command::new(&exe)
+        };
+        let out = cmd.args(args).output().unwrap_or_else(|e| panic!("{}: {e}", exe.display()));
+        assert!(out.status.success(), "{tool} {args:?}: {}{}", String::from_utf8_lossy(&out.stdout), String::from_utf8_lossy(&out.stderr));
+    }
+
+    /// The URL of its `postgres` database.
+    pub fn url(&self) -> String {
+        format!("postgres://vip@localhost/postgres?host={}", self.dir.path().display())
+    }
+
+    /// Runs `sql` with psql and returns its unaligned output, one row a line.
+    pub fn psql(&self, sql: &str) -> String {
+        let out =
+            std::process::Command::new("psql").args(["-X", "-At", "-v", "ON_ERROR_STOP=1", "-d", &self.url(), "-c", sql]).output().unwrap();
+        assert!(out.status.success(), "psql {sql}: {}", String::from_utf8_lossy(&out.stderr));
+        String::from_utf8(out.stdout).unwrap()
+    }
+}
+
+impl Drop for PgCluster {
+    fn drop(&mut self) {
+        let data = self.dir.path().join("data");
+        let exe = self.bin.join("pg_ctl");
+        let args = ["-D", data.to_str().unwrap(), "-m", "immediate", "-w", "stop"];
+        let _ = if self.as_postgres {
+            std::process::Command::new("runuser").args(["-u", "postgres", "--"]).arg(&exe).args(args).output()
+        } else {
+            std::process::Command::new(&exe).args(args).output()
+        };
+    }
+}
+
+/// The folder of PostgreSQL's server binaries: Debian's newest /usr/lib/postgresql/N/bin, or
+/// where `initdb` is on the PATH.
+fn postgres_bin() -> Option<PathBuf> {
+    let mut versions: Vec<(u32, PathBuf)> = std::fs::read_dir("/usr/lib/postgresql")
+        .into_iter()
+        .flatten()
+        .flatten()
+        .filter_map(|e| Some((e.file_name().to_str()?.parse().ok()?, e.path().join("bin"))))
+        .filter(|(_, b): &(u32, PathBuf)| b.join("initdb").is_file())
+        .collect();
+    versions.sort();
+    if let Some((_, b)) = versions.pop() {
+        return Some(b);
+    }
+    std::env::var_os("PATH")?.to_str()?.split(':').map(PathBuf::from).find(|d| d.join("initdb").is_file() && d.join("pg_ctl").is_file())
+}

@@ -296,7 +296,12 @@ fn run_render(args: RenderArgs) -> Result<ExitCode> {
     let _lock = vip_review::files::FolderLock::acquire(&report)?;
     let store = vip_review::store::ReportStore::open(&db)?;
     for r in store.mark_interrupted()? {
-        eprintln!("note: {}: run {} (started {}) was interrupted; the report shows what it committed", report.display(), r.id, r.started_at);
+        eprintln!(
+            "note: {}: run {} (started {}) was interrupted; the report shows what it committed",
+            report.display(),
+            r.id,
+            r.started_at
+        );
     }
     vip_review::report::render(&report, &store)?;
     let objects = store.objects()?.len();
@@ -323,7 +328,10 @@ fn run_render_db(url: &str, out: &std::path::Path) -> Result<ExitCode> {
         started.elapsed().as_secs_f64()
     );
     if counts.queued + counts.leased > 0 {
-        println!("note: {} videos are still waiting or under review; render again when the workers are done", counts.queued + counts.leased);
+        println!(
+            "note: {} videos are still waiting or under review; render again when the workers are done",
+            counts.queued + counts.leased
+        );
     }
     Ok(if counts.failed > 0 { ExitCode::from(3) } else { ExitCode::SUCCESS })
 }
@@ -338,7 +346,11 @@ fn run_enqueue(args: EnqueueArgs) -> Result<ExitCode> {
         eprintln!("error: {}", shared::printable(&e.to_string()));
     }
     if args.nav.len() > 1 && args.nav.len() != expanded.inputs.len() {
-        bail!("--nav: give one navigation log for all inputs or one per input ({} logs for {} inputs)", args.nav.len(), expanded.inputs.len());
+        bail!(
+            "--nav: give one navigation log for all inputs or one per input ({} logs for {} inputs)",
+            args.nav.len(),
+            expanded.inputs.len()
+        );
     }
     let pg = vip_review::store::pg::PgStore::connect(&args.db)?;
     let keys = vip_review::report::archive::KeyCache::open_default()?;
@@ -484,7 +496,13 @@ fn run_worker(args: WorkerArgs, quiet: bool) -> Result<ExitCode> {
         total.review_s,
         if total.review_s > 0.0 { 100.0 * total.queue_s / total.review_s } else { 0.0 }
     );
-    Ok(if failed_workers > 0 { ExitCode::FAILURE } else if total.failed > 0 { ExitCode::from(3) } else { ExitCode::SUCCESS })
+    Ok(if failed_workers > 0 {
+        ExitCode::FAILURE
+    } else if total.failed > 0 {
+        ExitCode::from(3)
+    } else {
+        ExitCode::SUCCESS
+    })
 }
 
 fn run_classes(args: ClassesArgs) -> Result<ExitCode> {
