@@ -16,7 +16,7 @@ use std::time::{Duration, Instant};
 use crate::report::{NavChoice, ReportError, ReportFolder, ReportSink, DB_NAME};
 use crate::review::{self, KnowledgeChoice, ReviewConfig, ReviewError};
 use crate::store::pg::{Claim, Outcome, PgStore, QueueJob, MOST_ATTEMPTS};
-use crate::store::{ReportStore, StoreError};
+use crate::store::{KnowledgeStore, ReportStore, StoreError};
 
 #[derive(Debug, thiserror::Error)]
 pub enum WorkerError {
@@ -96,8 +96,11 @@ pub fn process_owner() -> String {
 pub fn run_worker(cfg: &WorkerConfig, on: &mut dyn FnMut(WorkerEvent)) -> Result<WorkerSummary, WorkerError> {
     let db = PgStore::connect(&cfg.db)?;
     let beat = PgStore::connect(&cfg.db)?;
-    let mut library = Library { version: 0, path: cfg.review.out.join(format!("library-{}.sqlite", sanitize(&cfg.owner))) };
-    let _ = std::fs::remove_file(&library.path);
+    let mut library =
+        Library { version: -1, path: cfg.review.out.join(format!("library-{}.sqlite", sanitize(&cfg.owner))), knowledge: None };
+    for suffix in ["", "-wal", "-shm"] {
+        let _ = std::fs::remove_file(format!("{}{suffix}", library.path.display()));
+    }
     let mut summary = WorkerSummary::default();
     let poll = Duration::from_secs_f64((cfg.lease_s / 4.0).clamp(0.2, 5.0));
     loop {
@@ -141,11 +144,13 @@ pub fn run_worker(cfg: &WorkerConfig, on: &mut dyn FnMut(WorkerEvent)) -> Result
     }
 }
 
-/// The worker's copy of the class library and the database's version it holds (-1: changed
-/// here by a result that was not handed over, so read again).
+/// The worker's copy of the class library: the database's version it holds (-1: changed here
+/// by a result not handed over, or unknown: copied afresh), and the library open on it, kept
+/// between videos while no other worker changes it.
 struct Library {
     version: i64,
     path: PathBuf,
+    knowledge: Option<crate::judge::knowledge::Knowledge>,
 }
 
 enum Worked {
@@ -194,21 +199,27 @@ fn work_on(db: &PgStore, job: &QueueJob, cfg: &WorkerConfig, library: &mut Libra
     }
     let handing = Instant::now();
     let Some(mut commit) = db.begin_commit(job, &cfg.owner)? else { return Ok(Worked::Lost) };
-    // The class library as the database has it now.
+    // The class library as the database has it now (read only when it changed).
     let judged_with_library = cfg.review.knowledge != KnowledgeChoice::Off;
-    let db_version = if judged_with_library { commit.library_version()? } else { 0 };
-    if judged_with_library && db_version != library.version {
-        for suffix in ["", "-wal", "-shm"] {
-            let _ = std::fs::remove_file(format!("{}{suffix}", library.path.display()));
+    let mut mark = None;
+    if judged_with_library {
+        let db_version = commit.library_version()?;
+        if db_version != library.version || library.knowledge.is_none() {
+            library.knowledge = None;
+            let local = KnowledgeStore::open(&library.path)?;
+            if db_version != library.version {
+                commit.pull_library(&local, library.version >= 0)?;
+            }
+            drop(local);
+            library.version = db_version;
+            let choice = ReviewConfig { knowledge: KnowledgeChoice::File(library.path.clone()), ..cfg.review.clone() };
+            library.knowledge = review::open_knowledge(&choice)?;
         }
-        if db_version > 0 {
-            let data = commit.library_data()?;
-            crate::files::write_atomic(&library.path, &data)
-                .map_err(|source| WorkerError::Scratch { path: library.path.clone(), source })?;
-        }
-        library.version = db_version;
+        let local = KnowledgeStore::open(&library.path)?;
+        mark = Some((commit.library_mark(&local)?, local));
+        // (Changed here until handed over: copied afresh if the hand-over does not happen.)
+        library.version = -1;
     }
-    let before = std::fs::read(&library.path).ok();
     // The result, put together in a scratch report whose ids follow the database's: the
     // judging and the report's writing, which a review on one machine does too.
     let judging = Instant::now();
@@ -238,25 +249,33 @@ fn work_on(db: &PgStore, job: &QueueJob, cfg: &WorkerConfig, library: &mut Libra
     let with_scores = review_cfg.detector != review::DetectorChoice::None;
     let sink = ReportSink::start(folder, &parameters, &models, review_cfg.ingest.clone(), nav, &planned, with_scores)?;
     let mut sink = sink.without_pages();
-    let mut knowledge = review::open_knowledge(&review_cfg)?;
-    // (Changed here until handed over: read again if the hand-over does not happen.)
-    library.version = -1;
-    let input = review::judge_unjudged(&path, reviewed, knowledge.as_mut(), &mut sink)?;
+    let knowledge = if judged_with_library { library.knowledge.as_mut() } else { None };
+    let judged = review::judge_unjudged(&path, reviewed, knowledge, &mut sink);
+    if judged.is_err() {
+        library.knowledge = None;
+    }
+    let input = judged?;
+    if let Some(k) = library.knowledge.as_mut() {
+        k.settle().map_err(ReviewError::from)?;
+    }
     drop(sink);
-    drop(knowledge);
     let judge_s = judging.elapsed().as_secs_f64();
-    let after = std::fs::read(&library.path).ok();
     let scratch = ReportStore::open(&dir.join(DB_NAME))?;
     let files = result_files(&dir).map_err(scratch_err)?;
-    let new_version = match &after {
-        Some(data) if judged_with_library && after != before => Some(commit.put_library(data)?),
-        _ => None,
+    let new_version = match &mark {
+        Some((mark, local)) => Some(match commit.push_library(local, mark)? {
+            Some(v) => v,
+            None => commit.library_version()?,
+        }),
+        None => None,
     };
     let outcome = if failed.is_some() { Outcome::Failed } else { Outcome::Done };
     let video = commit.add_result(&scratch, &files, job, outcome, failed.as_deref())?;
     commit.commit()?;
     drop(scratch);
-    library.version = new_version.unwrap_or(db_version);
+    if let Some(v) = new_version {
+        library.version = v;
+    }
     let _ = std::fs::remove_dir_all(&dir);
     Ok(Worked::Finished {
         video,

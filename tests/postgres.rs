@@ -170,3 +170,31 @@ fn three_workers_one_killed_mid_video_leave_every_video_done_once() {
     let text = String::from_utf8_lossy(&out.stdout);
     assert!(out.status.success() && text.contains("0 videos done"), "{text}");
 }
+
+/// A worker asked to stop (SIGTERM: a scheduler's pre-emption or time limit) gives its video
+/// back at once, the attempt not counted, and exits 143; the next worker reviews it.
+#[test]
+fn a_worker_stopped_by_sigterm_gives_its_video_back_uncounted() {
+    let pg = PgCluster::start();
+    let url = pg.url();
+    let dir = tempfile::tempdir().unwrap();
+    let clip = synth_video_at(&dir.path().join("archive/clip.mp4"), 2.0, 900, 2, (320, 240));
+    let out =
+        Command::new(bin()).args(["enqueue", "--db", &url]).arg(&clip).env("XDG_CACHE_HOME", dir.path().join("cache")).output().unwrap();
+    assert!(out.status.success());
+    let w = worker(&url, &dir.path().join("scratch"), "60");
+    let t0 = Instant::now();
+    while pg.psql("SELECT count(*) FROM queue WHERE state = 'leased'").trim() != "1" {
+        assert!(t0.elapsed() < Duration::from_secs(60), "never claimed");
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    unsafe { libc::kill(w.id() as i32, libc::SIGTERM) };
+    let out = w.wait_with_output().unwrap();
+    assert_eq!(out.status.code(), Some(143), "{}", String::from_utf8_lossy(&out.stderr));
+    // Back in the queue at once (not after its 60-s lease), with no attempt counted.
+    let row = pg.psql("SELECT state, attempts, errors FROM queue");
+    assert!(row.starts_with("queued|0|attempt 1 (not counted): its worker ") && row.contains("signal 15"), "{row}");
+    let out = worker(&url, &dir.path().join("scratch2"), "60").wait_with_output().unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert_eq!(pg.psql("SELECT state, attempts FROM queue"), "done|1\n");
+}

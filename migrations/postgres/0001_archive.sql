@@ -165,10 +165,40 @@ CREATE TABLE files (
 );
 CREATE INDEX files_by_video ON files(video_id);
 
--- The class library shared by the workers: the SQLite file a one-machine review keeps, whole,
--- with a version counted up by each change (a worker holding the version it has skips the copy).
+-- The class library shared by the workers: the tables of the SQLite library a one-machine
+-- review keeps (migrations/knowledge), column for column, and a version counted up by each
+-- change, so that a worker holding that version reads nothing and one behind reads only what
+-- was added since (workers only add crops and classes and count objects).
+CREATE TABLE library_classes (
+    id            BIGINT PRIMARY KEY,
+    name          TEXT NOT NULL UNIQUE,
+    created_at    TEXT NOT NULL,
+    first_video   TEXT,
+    first_time_s  DOUBLE PRECISION,
+    objects       BIGINT NOT NULL DEFAULT 1
+);
+
+CREATE TABLE library_crops (
+    id           BIGINT PRIMARY KEY,
+    class_id     BIGINT NOT NULL REFERENCES library_classes(id) ON DELETE CASCADE,
+    object_key   TEXT NOT NULL,
+    width        BIGINT NOT NULL,
+    height       BIGINT NOT NULL,
+    rgb          BYTEA NOT NULL,
+    features     BYTEA NOT NULL,
+    video        TEXT,
+    frame_index  BIGINT,
+    time_s       DOUBLE PRECISION,
+    box_size     DOUBLE PRECISION,
+    box_long     DOUBLE PRECISION
+);
+
+CREATE TABLE library_meta (
+    key    TEXT PRIMARY KEY,
+    value  TEXT NOT NULL
+);
+
 CREATE TABLE library (
     id       INTEGER PRIMARY KEY CHECK (id = 1),
-    version  BIGINT NOT NULL,
-    data     BYTEA NOT NULL
+    version  BIGINT NOT NULL
 );

@@ -3,15 +3,21 @@
 //! `migrations/postgres/0001_archive.sql` and the test that compares them). One statement text
 //! serves both dialects: only the placeholders differ, and sqlx's query builder writes them.
 
+use std::path::Path;
+
+use sqlx::sqlite::SqlitePool;
 use sqlx::{Database, QueryBuilder, Row};
 
-/// A column's type as report.sqlite declares it (INTEGER, REAL, TEXT), which is also how its
-/// values are bound in PostgreSQL (BIGINT, DOUBLE PRECISION, TEXT).
+use super::StoreError;
+
+/// A column's type as the SQLite file declares it (INTEGER, REAL, TEXT, BLOB), which is also
+/// how its values are bound in PostgreSQL (BIGINT, DOUBLE PRECISION, TEXT, BYTEA).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum ColumnType {
     Integer,
     Real,
     Text,
+    Blob,
 }
 
 impl ColumnType {
@@ -20,6 +26,7 @@ impl ColumnType {
             "INTEGER" | "BIGINT" => Some(ColumnType::Integer),
             "REAL" | "DOUBLE PRECISION" => Some(ColumnType::Real),
             "TEXT" => Some(ColumnType::Text),
+            "BLOB" | "BYTEA" => Some(ColumnType::Blob),
             _ => None,
         }
     }
@@ -37,6 +44,7 @@ pub enum Cell {
     Integer(Option<i64>),
     Real(Option<f64>),
     Text(Option<String>),
+    Blob(Option<Vec<u8>>),
 }
 
 /// Rows of one table: its name, the columns, the rows' values.
@@ -88,6 +96,7 @@ where
     Option<i64>: sqlx::Decode<'r, R::Database> + sqlx::Type<R::Database>,
     Option<f64>: sqlx::Decode<'r, R::Database> + sqlx::Type<R::Database>,
     Option<String>: sqlx::Decode<'r, R::Database> + sqlx::Type<R::Database>,
+    Option<Vec<u8>>: sqlx::Decode<'r, R::Database> + sqlx::Type<R::Database>,
 {
     cols.iter()
         .enumerate()
@@ -96,6 +105,7 @@ where
                 ColumnType::Integer => Cell::Integer(row.try_get(i)?),
                 ColumnType::Real => Cell::Real(row.try_get(i)?),
                 ColumnType::Text => Cell::Text(row.try_get(i)?),
+                ColumnType::Blob => Cell::Blob(row.try_get(i)?),
             })
         })
         .collect()
@@ -104,13 +114,16 @@ where
 /// The most values bound in one statement (SQLite allows 32 766, PostgreSQL 65 535).
 const MOST_BINDS: usize = 30_000;
 
-/// INSERT statements for `rows` of `table`, as many rows in each as the bind limit allows.
-pub fn inserts<DB: Database>(table: &str, cols: &[Column], rows: &[Vec<Cell>]) -> Vec<QueryBuilder<DB>>
+/// INSERT statements for `rows` of `table`, as many rows in each as the bind limit allows; with
+/// `upsert_on`, a row whose key column holds an existing value updates that row instead (the
+/// same `ON CONFLICT … DO UPDATE` text in SQLite and PostgreSQL).
+pub fn inserts<DB: Database>(table: &str, cols: &[Column], rows: &[Vec<Cell>], upsert_on: Option<&str>) -> Vec<QueryBuilder<DB>>
 where
     <DB as Database>::Arguments: Default,
     for<'t> Option<i64>: sqlx::Encode<'t, DB> + sqlx::Type<DB>,
     for<'t> Option<f64>: sqlx::Encode<'t, DB> + sqlx::Type<DB>,
     for<'t> Option<String>: sqlx::Encode<'t, DB> + sqlx::Type<DB>,
+    for<'t> Option<Vec<u8>>: sqlx::Encode<'t, DB> + sqlx::Type<DB>,
 {
     let per = (MOST_BINDS / cols.len().max(1)).max(1);
     rows.chunks(per)
@@ -122,10 +135,69 @@ where
                         Cell::Integer(v) => b.push_bind(*v),
                         Cell::Real(v) => b.push_bind(*v),
                         Cell::Text(v) => b.push_bind(v.clone()),
+                        Cell::Blob(v) => b.push_bind(v.clone()),
                     };
                 }
             });
+            if let Some(key) = upsert_on {
+                let set: Vec<String> = cols.iter().filter(|c| c.name != key).map(|c| format!("{0} = excluded.{0}", c.name)).collect();
+                q.push(format!(" ON CONFLICT ({key}) DO UPDATE SET {}", set.join(", ")));
+            }
             q
         })
         .collect()
+}
+
+fn sqlite_err(path: &Path) -> impl Fn(sqlx::Error) -> StoreError + '_ {
+    move |e| StoreError::Db { path: path.to_owned(), cause: Box::new(e) }
+}
+
+/// The columns of `table` as the SQLite file at `path` (`pool`) declares them.
+pub fn sqlite_columns(rt: &tokio::runtime::Runtime, pool: &SqlitePool, path: &Path, table: &str) -> Result<Vec<Column>, StoreError> {
+    let rows: Vec<(String, String)> = rt
+        .block_on(
+            sqlx::query_as(sqlx::AssertSqlSafe(format!("SELECT name, type FROM pragma_table_info('{table}') ORDER BY cid")))
+                .fetch_all(pool),
+        )
+        .map_err(sqlite_err(path))?;
+    rows.into_iter()
+        .map(|(name, declared)| match ColumnType::of_declared(&declared) {
+            Some(ty) => Ok(Column { name, ty }),
+            None => Err(StoreError::Invalid { path: path.to_owned(), reason: format!("{table}.{name}: a column of type {declared}") }),
+        })
+        .collect()
+}
+
+/// The rows of `table` whose `column` is above `floor`.
+pub fn sqlite_rows_above(
+    rt: &tokio::runtime::Runtime,
+    pool: &SqlitePool,
+    path: &Path,
+    (table, cols): (&str, &[Column]),
+    column: &str,
+    floor: i64,
+) -> Result<Vec<Vec<Cell>>, StoreError> {
+    let sql = format!("SELECT {} FROM {table} WHERE {column} > ? ORDER BY {column}", column_list(cols));
+    let rows = rt.block_on(sqlx::query(sqlx::AssertSqlSafe(sql)).bind(floor).fetch_all(pool)).map_err(sqlite_err(path))?;
+    rows.iter().map(|r| read_row(r, cols).map_err(sqlite_err(path))).collect()
+}
+
+/// Inserts (or, with a key, upserts) every part's rows, in one transaction.
+pub fn sqlite_insert(
+    rt: &tokio::runtime::Runtime,
+    pool: &SqlitePool,
+    path: &Path,
+    parts: &[TableRows],
+    upsert_on: &dyn Fn(&str) -> Option<&'static str>,
+) -> Result<(), StoreError> {
+    rt.block_on(async {
+        let mut tx = pool.begin().await?;
+        for (table, cols, rows) in parts {
+            for mut q in inserts::<sqlx::Sqlite>(table, cols, rows, upsert_on(table)) {
+                q.build().execute(&mut *tx).await?;
+            }
+        }
+        tx.commit().await
+    })
+    .map_err(sqlite_err(path))
 }

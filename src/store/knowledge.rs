@@ -41,9 +41,9 @@ const KNOWLEDGE_KIND: super::Kind = super::Kind { app_id: 0x5649_504b, table: "c
 
 /// The class library's database.
 pub struct KnowledgeStore {
-    path: PathBuf,
-    rt: tokio::runtime::Runtime,
-    pool: SqlitePool,
+    pub(super) path: PathBuf,
+    pub(super) rt: tokio::runtime::Runtime,
+    pub(super) pool: SqlitePool,
 }
 
 static KNOWLEDGE_MIGRATIONS: sqlx::migrate::Migrator = sqlx::migrate!("./migrations/knowledge");

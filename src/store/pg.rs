@@ -12,7 +12,7 @@ use sqlx::postgres::{PgConnectOptions, PgPool, PgPoolOptions};
 use sqlx::{Postgres, Row, Transaction};
 
 use super::copy::{self, Cell, Column, ColumnType, TableRows, Under, TABLES};
-use super::{ReportStore, StoreError};
+use super::{KnowledgeStore, ReportStore, StoreError};
 
 static PG_MIGRATIONS: sqlx::migrate::Migrator = sqlx::migrate!("./migrations/postgres");
 
@@ -243,6 +243,27 @@ impl PgStore {
             .map_err(|e| self.err(e))
     }
 
+    /// Gives `job` back without counting the attempt: its worker was asked to stop (a
+    /// scheduler's pre-emption or time limit, Ctrl-C), which says nothing of the video. False
+    /// when the lease was no longer `owner`'s (its result was handed over, or it ran out).
+    pub fn release(&self, job: &QueueJob, owner: &str, why: &str) -> Result<bool, StoreError> {
+        self.rt
+            .block_on(
+                sqlx::query(
+                    "UPDATE queue SET state = 'queued', attempts = attempts - 1, errors = concat_ws(E'\\n', errors, $4), \
+                     lease_owner = NULL, lease_until = NULL \
+                     WHERE id = $1 AND lease_owner = $2 AND attempts = $3 AND state = 'leased'",
+                )
+                .bind(job.id)
+                .bind(owner)
+                .bind(job.attempt)
+                .bind(format!("attempt {} (not counted): {why}", job.attempt))
+                .execute(&self.pool),
+            )
+            .map(|r| r.rows_affected() == 1)
+            .map_err(|e| self.err(e))
+    }
+
     pub fn counts(&self) -> Result<QueueCounts, StoreError> {
         let rows: Vec<(String, i64)> = self
             .rt
@@ -430,6 +451,24 @@ impl PgStore {
     }
 }
 
+/// The class library's tables: in the SQLite library, in the shared database, and the key
+/// rows are matched by.
+const LIBRARY_TABLES: [(&str, &str, &str); 3] =
+    [("classes", "library_classes", "id"), ("crops", "library_crops", "id"), ("meta", "library_meta", "key")];
+
+/// A library as it stood before a review (see [`Commit::library_mark`]).
+pub struct LibraryMark {
+    crops: i64,
+    classes: Vec<Vec<Cell>>,
+}
+
+fn local_max_crop(local: &KnowledgeStore) -> Result<i64, StoreError> {
+    local
+        .rt
+        .block_on(sqlx::query_scalar("SELECT COALESCE(max(id), 0) FROM crops").fetch_one(&local.pool))
+        .map_err(|e| StoreError::Db { path: local.path.clone(), cause: Box::new(e) })
+}
+
 /// A result being handed over (see [`PgStore::begin_commit`]): nothing of it is seen by others
 /// until [`Commit::commit`]; dropped, it is rolled back.
 pub struct Commit<'s> {
@@ -451,21 +490,106 @@ impl Commit<'_> {
         self.run(async |tx| sqlx::query_scalar("SELECT COALESCE(max(version), 0) FROM library").fetch_one(&mut **tx).await)
     }
 
-    /// The class library's SQLite file.
-    pub fn library_data(&mut self) -> Result<Vec<u8>, StoreError> {
-        self.run(async |tx| sqlx::query_scalar("SELECT data FROM library WHERE id = 1").fetch_one(&mut **tx).await)
+    /// Brings the SQLite library `local` to the database's: when `mirrors` (it held an
+    /// earlier version, unchanged since), the crops added since appended and the classes and
+    /// meta rows upserted — what workers change; else, or if the counts then differ (the
+    /// library was edited otherwise), emptied and copied whole.
+    pub fn pull_library(&mut self, local: &KnowledgeStore, mirrors: bool) -> Result<(), StoreError> {
+        if mirrors && self.pull_library_rows(local, true)? {
+            return Ok(());
+        }
+        local
+            .rt
+            .block_on(async {
+                let mut tx = local.pool.begin().await?;
+                for (sqlite, _, _) in LIBRARY_TABLES.iter().rev() {
+                    sqlx::query(sqlx::AssertSqlSafe(format!("DELETE FROM {sqlite}"))).execute(&mut *tx).await?;
+                }
+                tx.commit().await
+            })
+            .map_err(|e| StoreError::Db { path: local.path.clone(), cause: Box::new(e) })?;
+        if self.pull_library_rows(local, false)? {
+            Ok(())
+        } else {
+            Err(StoreError::Invalid {
+                path: local.path.clone(),
+                reason: "the class library copied from the shared database differs from it".into(),
+            })
+        }
     }
 
-    /// Stores the class library's file as its next version, returned.
-    pub fn put_library(&mut self, data: &[u8]) -> Result<i64, StoreError> {
+    /// Copies the database's library rows into `local` (only crops above its highest when
+    /// `appending`); whether the two then hold as many classes and crops.
+    fn pull_library_rows(&mut self, local: &KnowledgeStore, appending: bool) -> Result<bool, StoreError> {
+        let floor = if appending { local_max_crop(local)? } else { 0 };
+        let mut parts = Vec::new();
+        for (sqlite, pg, _) in LIBRARY_TABLES {
+            let cols = copy::sqlite_columns(&local.rt, &local.pool, &local.path, sqlite)?;
+            let list = copy::column_list(&cols);
+            let sql = if sqlite == "crops" {
+                format!("SELECT {list} FROM {pg} WHERE id > $1 ORDER BY id")
+            } else {
+                format!("SELECT {list} FROM {pg} WHERE $1 = $1")
+            };
+            let rows = self.run(async |tx| sqlx::query(sqlx::AssertSqlSafe(sql)).bind(floor).fetch_all(&mut **tx).await)?;
+            let rows = rows.iter().map(|r| copy::read_row(r, &cols)).collect::<Result<Vec<_>, _>>().map_err(|e| self.store.err(e))?;
+            parts.push((sqlite, cols, rows));
+        }
+        copy::sqlite_insert(&local.rt, &local.pool, &local.path, &parts, &|t| {
+            LIBRARY_TABLES.iter().find(|(s, _, _)| *s == t).map(|(_, _, k)| *k)
+        })?;
+        for (sqlite, pg, _) in [LIBRARY_TABLES[0], LIBRARY_TABLES[1]] {
+            let theirs: i64 = self
+                .run(async |tx| sqlx::query_scalar(sqlx::AssertSqlSafe(format!("SELECT count(*) FROM {pg}"))).fetch_one(&mut **tx).await)?;
+            let ours: i64 = local
+                .rt
+                .block_on(sqlx::query_scalar(sqlx::AssertSqlSafe(format!("SELECT count(*) FROM {sqlite}"))).fetch_one(&local.pool))
+                .map_err(|e| StoreError::Db { path: local.path.clone(), cause: Box::new(e) })?;
+            if theirs != ours {
+                return Ok(false);
+            }
+        }
+        Ok(true)
+    }
+
+    /// What in `local` a review may change: its highest crop id and its classes' rows.
+    pub fn library_mark(&mut self, local: &KnowledgeStore) -> Result<LibraryMark, StoreError> {
+        let cols = copy::sqlite_columns(&local.rt, &local.pool, &local.path, "classes")?;
+        Ok(LibraryMark {
+            crops: local_max_crop(local)?,
+            classes: copy::sqlite_rows_above(&local.rt, &local.pool, &local.path, ("classes", &cols), "id", i64::MIN)?,
+        })
+    }
+
+    /// Stores what a review added to `local` since `mark` (crops above it; classes and meta
+    /// whole, being small) as the library's next version, returned; none if nothing changed.
+    pub fn push_library(&mut self, local: &KnowledgeStore, mark: &LibraryMark) -> Result<Option<i64>, StoreError> {
+        let now = self.library_mark(local)?;
+        if now.crops == mark.crops && now.classes == mark.classes {
+            return Ok(None);
+        }
+        let mut parts = Vec::new();
+        for (sqlite, pg, key) in LIBRARY_TABLES {
+            let cols = copy::sqlite_columns(&local.rt, &local.pool, &local.path, sqlite)?;
+            let (column, floor) = if sqlite == "crops" { ("id", mark.crops) } else { (key, i64::MIN) };
+            // (meta's key is text: its rows are taken by rowid.)
+            let column = if sqlite == "meta" { "rowid" } else { column };
+            let rows = copy::sqlite_rows_above(&local.rt, &local.pool, &local.path, (sqlite, &cols), column, floor)?;
+            parts.push((pg, key, cols, rows));
+        }
         self.run(async |tx| {
+            for (pg, key, cols, rows) in &parts {
+                let upsert = if *pg == "library_crops" { None } else { Some(*key) };
+                for mut q in copy::inserts::<Postgres>(pg, cols, rows, upsert) {
+                    q.build().execute(&mut **tx).await?;
+                }
+            }
             sqlx::query_scalar(
-                "INSERT INTO library(id, version, data) VALUES (1, 1, $1) \
-                 ON CONFLICT (id) DO UPDATE SET version = library.version + 1, data = EXCLUDED.data RETURNING version",
+                "INSERT INTO library(id, version) VALUES (1, 1) ON CONFLICT (id) DO UPDATE SET version = library.version + 1 RETURNING version",
             )
-            .bind(data)
             .fetch_one(&mut **tx)
             .await
+            .map(Some)
         })
     }
 
@@ -506,7 +630,7 @@ impl Commit<'_> {
                 .await?;
             delete_videos(tx, &earlier).await?;
             for (table, cols, rows) in &parts {
-                for mut q in copy::inserts::<Postgres>(table, cols, rows) {
+                for mut q in copy::inserts::<Postgres>(table, cols, rows, None) {
                     q.build().execute(&mut **tx).await?;
                 }
             }

@@ -7,7 +7,7 @@ use std::path::{Path, PathBuf};
 use serde::Serialize;
 use sqlx::sqlite::SqlitePool;
 
-use super::copy::{self, Cell, Column, ColumnType};
+use super::copy::{self, Cell, Column};
 use super::{open_sqlite, StoreError};
 
 static REPORT_MIGRATIONS: sqlx::migrate::Migrator = sqlx::migrate!("./migrations/report");
@@ -784,43 +784,17 @@ fn bind_video<'q, O>(
 impl ReportStore {
     /// The columns of `table` as this database declares them.
     pub(super) fn columns(&self, table: &str) -> Result<Vec<Column>, StoreError> {
-        let rows: Vec<(String, String)> = self
-            .rt
-            .block_on(
-                sqlx::query_as(sqlx::AssertSqlSafe(format!("SELECT name, type FROM pragma_table_info('{table}') ORDER BY cid")))
-                    .fetch_all(&self.pool),
-            )
-            .map_err(|e| self.err(e))?;
-        rows.into_iter()
-            .map(|(name, declared)| match ColumnType::of_declared(&declared) {
-                Some(ty) => Ok(Column { name, ty }),
-                None => {
-                    Err(StoreError::Invalid { path: self.path.clone(), reason: format!("{table}.{name}: a column of type {declared}") })
-                }
-            })
-            .collect()
+        copy::sqlite_columns(&self.rt, &self.pool, &self.path, table)
     }
 
     /// The rows of `table` whose `column` is above `floor`.
     pub(super) fn rows_above(&self, table: &str, cols: &[Column], column: &str, floor: i64) -> Result<Vec<Vec<Cell>>, StoreError> {
-        let sql = format!("SELECT {} FROM {table} WHERE {column} > ? ORDER BY {column}", copy::column_list(cols));
-        let rows = self.rt.block_on(sqlx::query(sqlx::AssertSqlSafe(sql)).bind(floor).fetch_all(&self.pool)).map_err(|e| self.err(e))?;
-        rows.iter().map(|r| copy::read_row(r, cols).map_err(|e| self.err(e))).collect()
+        copy::sqlite_rows_above(&self.rt, &self.pool, &self.path, (table, cols), column, floor)
     }
 
     /// Inserts every part's rows, in one transaction.
     pub(super) fn insert_rows(&self, parts: &[copy::TableRows]) -> Result<(), StoreError> {
-        self.rt
-            .block_on(async {
-                let mut tx = self.pool.begin().await?;
-                for (table, cols, rows) in parts {
-                    for mut q in copy::inserts::<sqlx::Sqlite>(table, cols, rows) {
-                        q.build().execute(&mut *tx).await?;
-                    }
-                }
-                tx.commit().await
-            })
-            .map_err(|e| self.err(e))
+        copy::sqlite_insert(&self.rt, &self.pool, &self.path, parts, &|_| None)
     }
 
     /// Makes the ids this database gives next follow `run`, `video` and `object` (those of a

@@ -389,6 +389,9 @@ fn run_enqueue(args: EnqueueArgs) -> Result<ExitCode> {
     Ok(if unreadable > 0 { ExitCode::from(3) } else { ExitCode::SUCCESS })
 }
 
+/// The video each worker thread holds a lease on, with the lease's owner.
+type Held = std::sync::Arc<std::sync::Mutex<Vec<Option<(vip_review::store::pg::QueueJob, String)>>>>;
+
 fn run_worker(args: WorkerArgs, quiet: bool) -> Result<ExitCode> {
     use vip_review::worker::{WorkerConfig, WorkerEvent};
     let (ingest, detector) = review_options(&args.opts)?;
@@ -440,25 +443,65 @@ fn run_worker(args: WorkerArgs, quiet: bool) -> Result<ExitCode> {
     for c in &configs {
         std::fs::create_dir_all(&c.review.out).map_err(|e| anyhow::anyhow!("{}: {e}", c.review.out.display()))?;
     }
+    // Asked to stop (SIGTERM from a scheduler's pre-emption or time limit, Ctrl-C): the videos
+    // under review go back to the queue without counting the attempt, then the process exits.
+    let held: Held = std::sync::Arc::new(std::sync::Mutex::new(vec![None; jobs]));
+    {
+        let (held, url, owner) = (held.clone(), args.db.clone(), owner.clone());
+        let mut signals = signal_hook::iterator::Signals::new([signal_hook::consts::SIGTERM, signal_hook::consts::SIGINT])?;
+        std::thread::spawn(move || {
+            if let Some(sig) = signals.forever().next() {
+                let jobs: Vec<_> = held.lock().map(|h| h.iter().flatten().cloned().collect()).unwrap_or_default();
+                if !jobs.is_empty() {
+                    eprintln!("{owner}: stopped by signal {sig}; giving back {} videos under review", jobs.len());
+                    match vip_review::store::pg::PgStore::connect(&url) {
+                        Ok(db) => {
+                            for (job, who) in jobs {
+                                let _ = db.release(&job, &who, &format!("its worker {who} was stopped (signal {sig})"));
+                            }
+                        }
+                        Err(e) => eprintln!("error: {e}: the videos come back when their leases run out"),
+                    }
+                }
+                std::process::exit(128 + sig);
+            }
+        });
+    }
     let started = std::time::Instant::now();
     let results: Vec<_> = std::thread::scope(|s| {
         let handles: Vec<_> = configs
             .iter()
-            .map(|c| {
+            .enumerate()
+            .map(|(slot, c)| {
+                let held = held.clone();
+                let hold = move |job: Option<&vip_review::store::pg::QueueJob>| {
+                    if let Ok(mut h) = held.lock() {
+                        h[slot] = job.map(|j| (j.clone(), c.owner.clone()));
+                    }
+                };
                 s.spawn(move || {
                     vip_review::worker::run_worker(c, &mut |e| match e {
-                        WorkerEvent::Claimed(j) if !quiet => eprintln!("{}: reviewing {} (attempt {})", c.owner, shared::printable(&j.path), j.attempt),
-                        WorkerEvent::Claimed(_) => {}
-                        WorkerEvent::Finished { job, video, outcome, objects, review_s, queue_s } => println!(
-                            "{}: {} {:?}: video {video}, {objects} objects; {review_s:.1} s reviewing, {queue_s:.2} s claiming and handing over",
-                            c.owner,
-                            shared::printable(&job.path),
-                            outcome
-                        ),
+                        WorkerEvent::Claimed(j) => {
+                            hold(Some(j));
+                            if !quiet {
+                                eprintln!("{}: reviewing {} (attempt {})", c.owner, shared::printable(&j.path), j.attempt)
+                            }
+                        }
+                        WorkerEvent::Finished { job, video, outcome, objects, review_s, queue_s } => {
+                            hold(None);
+                            println!(
+                                "{}: {} {:?}: video {video}, {objects} objects; {review_s:.1} s reviewing, {queue_s:.2} s claiming and handing over",
+                                c.owner,
+                                shared::printable(&job.path),
+                                outcome
+                            )
+                        }
                         WorkerEvent::Retry { job, why } => {
+                            hold(None);
                             eprintln!("{}: {} failed (attempt {}), given back: {}", c.owner, shared::printable(&job.path), job.attempt, shared::printable(why))
                         }
                         WorkerEvent::Lost(job) => {
+                            hold(None);
                             eprintln!("{}: {}: the lease ran out before the result was handed over; the video is another worker's now", c.owner, shared::printable(&job.path))
                         }
                     })
