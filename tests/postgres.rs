@@ -198,3 +198,34 @@ fn a_worker_stopped_by_sigterm_gives_its_video_back_uncounted() {
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     assert_eq!(pg.psql("SELECT state, attempts FROM queue"), "done|1\n");
 }
+
+/// `classes --db`: the workers' library listed, renamed and merged under the archive's lock.
+/// Regression: listing (which ends its transaction unfinished) panicked in the transaction's
+/// destructor ("this functionality requires a Tokio context") and aborted.
+#[test]
+fn the_shared_class_library_is_listed_renamed_and_merged() {
+    let pg = PgCluster::start();
+    let url = pg.url();
+    let dir = tempfile::tempdir().unwrap();
+    let clip = synth_video_at(&dir.path().join("archive/clip.mp4"), 3.0, 901, 3, (320, 240));
+    let run = |args: &[&str]| {
+        let out = Command::new(bin()).args(args).env("XDG_CACHE_HOME", dir.path().join("cache")).output().unwrap();
+        assert!(out.status.success(), "{args:?}: {}", String::from_utf8_lossy(&out.stderr));
+        String::from_utf8(out.stdout).unwrap()
+    };
+    run(&["enqueue", "--db", &url, clip.to_str().unwrap()]);
+    run(&["worker", "--db", &url, "--scratch", dir.path().join("s").to_str().unwrap()]);
+    let classes: usize = pg.psql("SELECT count(*) FROM library_classes").trim().parse().unwrap();
+    assert!(classes >= 2, "the clip's objects made classes");
+    let listed = run(&["classes", "--db", &url]);
+    assert!(listed.contains(&format!("{classes} classes")) && listed.contains("unknown-0001"), "{listed}");
+    let version = pg.psql("SELECT version FROM library");
+    run(&["classes", "--db", &url, "rename", "unknown-0001", "crab"]);
+    run(&["classes", "--db", &url, "merge", "unknown-0002", "crab"]);
+    assert_eq!(pg.psql("SELECT count(*) FROM library_classes WHERE name = 'crab'"), "1\n");
+    assert_eq!(pg.psql("SELECT count(*) FROM library_classes").trim(), (classes - 1).to_string());
+    let after: i64 = pg.psql("SELECT version FROM library").trim().parse().unwrap();
+    assert_eq!(after, version.trim().parse::<i64>().unwrap() + 2, "each change a version");
+    let listed = run(&["classes", "--db", &url]);
+    assert!(listed.contains("crab") && !listed.contains("unknown-0002"), "{listed}");
+}

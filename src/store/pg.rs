@@ -305,7 +305,19 @@ impl PgStore {
                         .fetch_one(&mut *tx)
                         .await?;
                 }
-                Ok(Some(Commit { store: self, tx, floors }))
+                Ok(Some(Commit { store: self, tx: Some(tx), floors }))
+            })
+            .map_err(|e: sqlx::Error| self.err(e))
+    }
+
+    /// Starts a change of the class library by hand (`classes --db`): the archive's lock is
+    /// held until the [`Commit`] is committed, so no worker judges meanwhile.
+    pub fn begin_library_edit(&self) -> Result<Commit<'_>, StoreError> {
+        self.rt
+            .block_on(async {
+                let mut tx = self.pool.begin().await?;
+                sqlx::query("SELECT pg_advisory_xact_lock($1)").bind(ARCHIVE_LOCK).execute(&mut *tx).await?;
+                Ok(Commit { store: self, tx: Some(tx), floors: [0; 3] })
             })
             .map_err(|e: sqlx::Error| self.err(e))
     }
@@ -473,7 +485,8 @@ fn local_max_crop(local: &KnowledgeStore) -> Result<i64, StoreError> {
 /// until [`Commit::commit`]; dropped, it is rolled back.
 pub struct Commit<'s> {
     store: &'s PgStore,
-    tx: Transaction<'static, Postgres>,
+    /// (Taken by `commit`; a transaction dropped unfinished rolls back in [`Drop`].)
+    tx: Option<Transaction<'static, Postgres>>,
     /// The highest run, video and object ids the database holds: the result's ids follow
     /// them ([`ReportStore::seed_ids`]).
     pub floors: [i64; 3],
@@ -482,7 +495,8 @@ pub struct Commit<'s> {
 impl Commit<'_> {
     fn run<T>(&mut self, f: impl AsyncFnOnce(&mut Transaction<'static, Postgres>) -> Result<T, sqlx::Error>) -> Result<T, StoreError> {
         let store = self.store;
-        store.rt.block_on(f(&mut self.tx)).map_err(|e| store.err(e))
+        let tx = self.tx.as_mut().expect("a transaction until committed");
+        store.rt.block_on(f(tx)).map_err(|e| store.err(e))
     }
 
     /// The class library's version (0: there is none yet).
@@ -495,7 +509,9 @@ impl Commit<'_> {
     /// meta rows upserted — what workers change; else, or if the counts then differ (the
     /// library was edited otherwise), emptied and copied whole.
     pub fn pull_library(&mut self, local: &KnowledgeStore, mirrors: bool) -> Result<(), StoreError> {
-        if mirrors && self.pull_library_rows(local, true)? {
+        // (An edit by hand can make the appending copy fail, e.g. two classes' names swapped:
+        // then it is copied whole.)
+        if mirrors && matches!(self.pull_library_rows(local, true), Ok(true)) {
             return Ok(());
         }
         local
@@ -593,6 +609,33 @@ impl Commit<'_> {
         })
     }
 
+    /// Replaces the database's library with `local` whole (after an edit by hand: renamed,
+    /// merged or deleted classes), as its next version, returned. Workers holding an earlier
+    /// version find the counts changed and copy it whole.
+    pub fn replace_library(&mut self, local: &KnowledgeStore) -> Result<i64, StoreError> {
+        let mut parts = Vec::new();
+        for (sqlite, pg, _) in LIBRARY_TABLES {
+            let cols = copy::sqlite_columns(&local.rt, &local.pool, &local.path, sqlite)?;
+            let rows = copy::sqlite_rows_above(&local.rt, &local.pool, &local.path, (sqlite, &cols), "rowid", i64::MIN)?;
+            parts.push((pg, cols, rows));
+        }
+        self.run(async |tx| {
+            for (_, pg, _) in LIBRARY_TABLES.iter().rev() {
+                sqlx::query(sqlx::AssertSqlSafe(format!("DELETE FROM {pg}"))).execute(&mut **tx).await?;
+            }
+            for (pg, cols, rows) in &parts {
+                for mut q in copy::inserts::<Postgres>(pg, cols, rows, None) {
+                    q.build().execute(&mut **tx).await?;
+                }
+            }
+            sqlx::query_scalar(
+                "INSERT INTO library(id, version) VALUES (1, 1) ON CONFLICT (id) DO UPDATE SET version = library.version + 1 RETURNING version",
+            )
+            .fetch_one(&mut **tx)
+            .await
+        })
+    }
+
     /// Copies the result in `scratch` (its rows above the floors: the placeholders at the
     /// floors are not copied) with its `files` (path in the report folder, bytes), removes the
     /// earlier results of the same content, and closes `job`'s queue row. Returns the video id.
@@ -665,9 +708,20 @@ impl Commit<'_> {
         })
     }
 
-    pub fn commit(self) -> Result<(), StoreError> {
+    pub fn commit(mut self) -> Result<(), StoreError> {
         let store = self.store;
-        store.rt.block_on(self.tx.commit()).map_err(|e| store.err(e))
+        let tx = self.tx.take().expect("a transaction until committed");
+        store.rt.block_on(tx.commit()).map_err(|e| store.err(e))
+    }
+}
+
+impl Drop for Commit<'_> {
+    /// Rolls back on the store's runtime (sqlx's own rollback on drop needs one running, and
+    /// the callers are synchronous: without this, an early return panicked in the destructor).
+    fn drop(&mut self) {
+        if let Some(tx) = self.tx.take() {
+            let _ = self.store.rt.block_on(tx.rollback());
+        }
     }
 }
 

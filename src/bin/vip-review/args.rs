@@ -185,8 +185,11 @@ pub struct WorkerArgs {
 #[derive(Args, Debug)]
 pub struct ClassesArgs {
     /// The library (default: the review's default, $XDG_DATA_HOME/vip-review/knowledge.sqlite).
-    #[arg(long, value_name = "FILE")]
+    #[arg(long, value_name = "FILE", conflicts_with = "db")]
     pub knowledge: Option<PathBuf>,
+    /// The class library of a shared database (the workers'), changed while no worker judges.
+    #[arg(long, value_name = "URL")]
+    pub db: Option<String>,
     #[command(subcommand)]
     pub action: Option<ClassAction>,
 }

@@ -550,15 +550,39 @@ fn run_worker(args: WorkerArgs, quiet: bool) -> Result<ExitCode> {
 
 fn run_classes(args: ClassesArgs) -> Result<ExitCode> {
     use vip_review::store::KnowledgeStore;
+    let action = args.action.unwrap_or(ClassAction::List);
+    if let Some(url) = &args.db {
+        // The shared library, copied into a file of its own under the archive's lock, changed
+        // there and stored back whole.
+        let pg = vip_review::store::pg::PgStore::connect(url)?;
+        let temp = tempfile::tempdir().context("cannot create a temporary folder")?;
+        let store = KnowledgeStore::open(&temp.path().join("library.sqlite"))?;
+        let mut edit = pg.begin_library_edit()?;
+        edit.pull_library(&store, false)?;
+        let changed = class_action(&store, pg.shown(), action)?;
+        if changed {
+            let version = edit.replace_library(&store)?;
+            edit.commit()?;
+            println!("{}: the class library is now version {version}", pg.shown());
+        }
+        return Ok(ExitCode::SUCCESS);
+    }
     let path = args.knowledge.unwrap_or_else(|| default_knowledge_path(std::path::Path::new(".")));
     if !path.exists() {
         bail!("{}: no class library here (a review creates it; --knowledge names another)", path.display());
     }
     let store = KnowledgeStore::open(&path)?;
-    match args.action.unwrap_or(ClassAction::List) {
+    class_action(&store, &path.display().to_string(), action)?;
+    Ok(ExitCode::SUCCESS)
+}
+
+/// Carries out `action` on the library `store` (named `name` in what is printed); whether it
+/// changed the library.
+fn class_action(store: &vip_review::store::KnowledgeStore, name: &str, action: ClassAction) -> Result<bool> {
+    match action {
         ClassAction::List => {
             let classes = store.classes()?;
-            println!("{}: {} classes", path.display(), classes.len());
+            println!("{name}: {} classes", classes.len());
             println!("{:<24} {:>7} {:>6}  {:<20}  first seen", "class", "objects", "crops", "created");
             for c in classes {
                 let first = match (&c.first_video, c.first_time_s) {
@@ -568,6 +592,7 @@ fn run_classes(args: ClassesArgs) -> Result<ExitCode> {
                 };
                 println!("{:<24} {:>7} {:>6}  {:<20}  {first}", c.name, c.objects, c.crops.len(), c.created_at);
             }
+            return Ok(false);
         }
         ClassAction::Rename { from, to } => {
             if to.trim().is_empty() {
@@ -585,5 +610,5 @@ fn run_classes(args: ClassesArgs) -> Result<ExitCode> {
             println!("{name} deleted ({crops} crops)");
         }
     }
-    Ok(ExitCode::SUCCESS)
+    Ok(true)
 }
