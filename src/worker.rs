@@ -205,15 +205,27 @@ fn work_on(db: &PgStore, job: &QueueJob, cfg: &WorkerConfig, library: &mut Libra
     if judged_with_library {
         let db_version = commit.library_version()?;
         if db_version != library.version || library.knowledge.is_none() {
-            library.knowledge = None;
+            // A copy that mirrors an earlier version gets what was added since, and the
+            // library open on it takes that in; any other is copied afresh and opened again.
+            let mirrors = library.version >= 0;
+            if !mirrors {
+                library.knowledge = None;
+            }
             let local = KnowledgeStore::open(&library.path)?;
             if db_version != library.version {
-                commit.pull_library(&local, library.version >= 0)?;
+                commit.pull_library(&local, mirrors)?;
             }
             drop(local);
             library.version = db_version;
-            let choice = ReviewConfig { knowledge: KnowledgeChoice::File(library.path.clone()), ..cfg.review.clone() };
-            library.knowledge = review::open_knowledge(&choice)?;
+            let absorbed = match library.knowledge.as_mut() {
+                Some(k) => k.absorb().map_err(ReviewError::from)?,
+                None => false,
+            };
+            if !absorbed {
+                library.knowledge = None;
+                let choice = ReviewConfig { knowledge: KnowledgeChoice::File(library.path.clone()), ..cfg.review.clone() };
+                library.knowledge = review::open_knowledge(&choice)?;
+            }
         }
         let local = KnowledgeStore::open(&library.path)?;
         mark = Some((commit.library_mark(&local)?, local));

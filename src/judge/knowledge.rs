@@ -93,6 +93,15 @@ struct LibClass {
     groups: Vec<u64>,
 }
 
+impl LibClass {
+    /// A class as the library's file holds it.
+    fn from_stored(c: StoredClass) -> Self {
+        let features: Vec<Vec<f64>> = c.crops.iter().map(|k| k.features.clone()).collect();
+        let added = c.crops.iter().zip(&features).map(|(k, f)| added_features(&k.rgb, f)).collect();
+        LibClass { id: c.id, name: c.name, groups: c.crops.iter().map(|k| group_of(&k.object_key)).collect(), features, added }
+    }
+}
+
 /// A crop's features less those of a plain crop the mean colour of its outer ring: what the
 /// object adds to the seabed around it, comparable between objects seen on different ground.
 /// Appearance only: of [`object_features`] the first [`FEATURES`] (the box's
@@ -361,17 +370,7 @@ impl Knowledge {
             } else {
                 s.set_meta("features_version", FEATURES_VERSION)?;
             }
-            for c in stored {
-                let feats: Vec<Vec<f64>> = c.crops.iter().map(|k| k.features.clone()).collect();
-                let added = c.crops.iter().zip(&feats).map(|(k, f)| added_features(&k.rgb, f)).collect();
-                classes.push(LibClass {
-                    id: c.id,
-                    name: c.name,
-                    groups: c.crops.iter().map(|k| group_of(&k.object_key)).collect(),
-                    features: feats,
-                    added,
-                });
-            }
+            classes.extend(stored.into_iter().map(LibClass::from_stored));
         }
         let mut k = Knowledge {
             store,
@@ -392,6 +391,55 @@ impl Knowledge {
         };
         k.retrain();
         Ok(k)
+    }
+
+    /// Takes in what other reviews added to the library's file since it was opened here — new
+    /// classes, and crops added to classes it knows, which is all a review adds — as if this
+    /// review had added them: crops appended, new classes by the incremental step, the
+    /// classifier retrained as after its own changes; no full reading and training of the
+    /// whole library, which reopening costs. False (nothing changed here) when the file holds
+    /// something else — a class gone, renamed or with fewer crops: an edit by hand; then open
+    /// it again.
+    pub fn absorb(&mut self) -> Result<bool, KnowledgeError> {
+        self.settle()?;
+        let Some(store) = &self.store else { return Ok(false) };
+        let stored = store.classes()?;
+        check_crops(store.path(), &stored)?;
+        let same = stored.len() >= self.classes.len()
+            && self
+                .classes
+                .iter()
+                .zip(&stored)
+                .all(|(mine, theirs)| mine.id == theirs.id && mine.name == theirs.name && theirs.crops.len() >= mine.features.len())
+            && stored.iter().flat_map(|c| &c.crops).all(|k| k.features.len() == OBJECT_FEATURES);
+        if !same {
+            return Ok(false);
+        }
+        let known = self.classes.len();
+        let mut grown = false;
+        for (c, theirs) in self.classes.iter_mut().zip(&stored) {
+            for k in &theirs.crops[c.features.len()..] {
+                c.added.push(added_features(&k.rgb, &k.features));
+                c.features.push(k.features.clone());
+                c.groups.push(group_of(&k.object_key));
+                grown = true;
+            }
+        }
+        self.classes.extend(stored.into_iter().skip(known).map(LibClass::from_stored));
+        if self.classes.len() > known {
+            match self.classifier.clone() {
+                Some(clf) if clf.classes.len() == known => {
+                    let t = Instant::now();
+                    self.classifier = Some(Arc::new(self.extended(&clf)?));
+                    self.retrain_seconds += t.elapsed().as_secs_f64();
+                    self.retrain();
+                }
+                _ => self.retrain(),
+            }
+        } else if grown {
+            self.retrain();
+        }
+        Ok(true)
     }
 
     pub fn class_names(&self) -> Vec<String> {
@@ -886,6 +934,37 @@ mod tests {
         for (i, (f, s)) in fast.iter().zip(&slow).enumerate() {
             assert_eq!(f, s, "object {i}");
         }
+    }
+
+    /// Two reviews on one library file (workers of an archive): what one adds, the other takes
+    /// in without opening the file again, and then knows; an edit by hand makes it decline.
+    #[test]
+    fn a_library_takes_in_what_another_review_added_to_its_file() {
+        let dir = tempfile::tempdir().unwrap();
+        let kb = dir.path().join("kb.sqlite");
+        let video = Path::new("dive.mp4");
+        let mut a = knowledge(Some(&kb));
+        let mut b = knowledge(Some(&kb));
+        assert!(a.decide(video, &track(1, 8, 1, disc)).unwrap().is_new);
+        assert!(a.decide(video, &track(2, 8, 2, stripes)).unwrap().is_new);
+        let known = a.decide(video, &track(3, 8, 3, disc)).unwrap();
+        assert!(!known.is_new, "{known:?}");
+        a.settle().unwrap();
+        assert!(b.absorb().unwrap());
+        assert_eq!(b.class_names(), a.class_names());
+        assert_eq!(b.classes[0].features.len(), a.classes[0].features.len(), "the known object's crops too");
+        let d = b.decide(video, &track(4, 8, 4, stripes)).unwrap();
+        assert!(!d.is_new && d.class == "unknown-0002", "{d:?}");
+        // A third kind learnt by b, taken in by a (by the incremental step).
+        assert!(b.decide(video, &track(5, 8, 5, ring)).unwrap().is_new);
+        b.settle().unwrap();
+        assert!(a.absorb().unwrap());
+        let e = a.decide(video, &track(6, 8, 6, ring)).unwrap();
+        assert!(!e.is_new && e.class == "unknown-0003", "{e:?}");
+        // Renamed by hand: declined, the library here unchanged.
+        KnowledgeStore::open(&kb).unwrap().rename("unknown-0001", "crab").unwrap();
+        assert!(!a.absorb().unwrap());
+        assert_eq!(a.class_names()[0], "unknown-0001");
     }
 
     #[test]
