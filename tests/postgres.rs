@@ -229,3 +229,49 @@ fn the_shared_class_library_is_listed_renamed_and_merged() {
     let listed = run(&["classes", "--db", &url]);
     assert!(listed.contains("crab") && !listed.contains("unknown-0002"), "{listed}");
 }
+
+/// `render --db` writes the archive report into a folder of its own and again over its own
+/// earlier render, but never over a one-machine review's report (whose results are in no
+/// other database); `enqueue` names an input it cannot read and exits 3, queueing the rest.
+#[test]
+fn render_from_the_database_never_replaces_a_review_s_report_and_enqueue_names_what_it_cannot_read() {
+    let pg = PgCluster::start();
+    let url = pg.url();
+    let dir = tempfile::tempdir().unwrap();
+    let clip = synth_video_at(&dir.path().join("archive/clip.mp4"), 2.0, 902, 1, (320, 240));
+    let missing = dir.path().join("archive/gone.mp4");
+    let out = Command::new(bin())
+        .args(["enqueue", "--db", &url])
+        .arg(&clip)
+        .arg(&missing)
+        .env("XDG_CACHE_HOME", dir.path().join("cache"))
+        .output()
+        .unwrap();
+    let text = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(3), "{text}");
+    assert!(text.contains("gone.mp4"), "{text}");
+    assert_eq!(pg.psql("SELECT count(*) FROM queue"), "1\n");
+    let w = Command::new(bin()).args(["worker", "--db", &url, "-q", "--no-knowledge"]).output().unwrap();
+    assert!(w.status.success(), "{}", String::from_utf8_lossy(&w.stderr));
+    let render = |to: &Path| Command::new(bin()).args(["render", "--db", &url, "--out"]).arg(to).output().unwrap();
+    let report = dir.path().join("report");
+    for _ in 0..2 {
+        let r = render(&report);
+        assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    }
+    assert_eq!(sqlite(&report.join("report.sqlite"), "SELECT count(*) FROM videos"), ["1"]);
+    // A review's own report is left alone.
+    let own = dir.path().join("own");
+    let st = Command::new(bin())
+        .arg(&clip)
+        .args(["--out", own.to_str().unwrap(), "-q", "--no-knowledge"])
+        .stdout(Stdio::null())
+        .status()
+        .unwrap();
+    assert!(st.success());
+    let before = std::fs::read(own.join("report.sqlite")).unwrap();
+    let r = render(&own);
+    let text = String::from_utf8_lossy(&r.stderr);
+    assert!(!r.status.success() && text.contains("a review's report is here"), "{text}");
+    assert_eq!(std::fs::read(own.join("report.sqlite")).unwrap(), before);
+}
