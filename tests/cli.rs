@@ -38,7 +38,7 @@ fn help_lists_only_the_user_s_commands_and_the_lab_has_the_rest() {
     let (code, out, _) = run(&["--help"]);
     assert_eq!(code, 0);
     assert!(out.contains("--out") && out.contains("--every") && out.contains("--fps"), "{out}");
-    assert_eq!(commands_in_help(&out), ["classes", "render", "help"], "{out}");
+    assert_eq!(commands_in_help(&out), ["classes", "render", "enqueue", "worker", "help"], "{out}");
     let (code, out, _) = lab(&["--help"]);
     assert_eq!(code, 0);
     let lab_commands = commands_in_help(&out);
