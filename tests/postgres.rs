@@ -71,36 +71,41 @@ fn three_workers_one_killed_mid_video_leave_every_video_done_once() {
     assert!(said.contains("12 videos queued"), "{said}");
 
     let scratch: Vec<PathBuf> = (0..3).map(|i| dir.path().join(format!("scratch{i}"))).collect();
-    let mut victim = worker(&url, &scratch[0], "3");
-    // Killed once it has done a video and has held a lease on another for a second (a review
-    // takes several) without beginning to hand it over (its scratch folder has no result
-    // folder yet). Whatever it holds after the kill it
-    // had not committed (a committed video's row is no longer leased): that video was cut off.
-    let pid = victim.id();
-    let t0 = Instant::now();
-    loop {
-        assert!(t0.elapsed() < Duration::from_secs(300), "the first worker never got to a second video");
-        let held = pg.psql(&format!(
-            "SELECT id FROM queue WHERE state = 'leased' AND lease_owner LIKE '%/{pid}' AND claimed_at < now() - interval '1 second'"
-        ));
-        let done = pg.psql("SELECT count(*) FROM queue WHERE state = 'done'");
-        let handing = std::fs::read_dir(scratch[0].join("job-0"))
-            .map(|d| d.flatten().any(|e| e.file_name().to_string_lossy().starts_with("video-")))
-            .unwrap_or(false);
-        if !held.trim().is_empty() && done.trim() != "0" && !handing {
+    // A worker is killed once it has held a lease for one to two seconds (a review of these
+    // clips takes several) without beginning to hand the video over (its scratch folder has no
+    // result folder yet), with a video done already. A video it still holds after the kill
+    // was cut off (a committed one is no longer leased). Should the kill have fallen between
+    // videos all the same, another worker is started and killed the same way.
+    let mut killed = None;
+    for attempt in 0..3 {
+        let mut victim = worker(&url, &scratch[0], "3");
+        let pid = victim.id();
+        let t0 = Instant::now();
+        loop {
+            assert!(t0.elapsed() < Duration::from_secs(300), "the worker never got to a second video");
+            let held = pg.psql(&format!(
+                "SELECT id FROM queue WHERE state = 'leased' AND lease_owner LIKE '%/{pid}' \
+                 AND claimed_at BETWEEN now() - interval '2 seconds' AND now() - interval '1 second' \
+                 AND EXISTS (SELECT 1 FROM queue WHERE state = 'done')"
+            ));
+            let handing = std::fs::read_dir(scratch[0].join("job-0"))
+                .map(|d| d.flatten().any(|e| e.file_name().to_string_lossy().starts_with("video-")))
+                .unwrap_or(false);
+            if !held.trim().is_empty() && !handing {
+                break;
+            }
+            std::thread::sleep(Duration::from_millis(100));
+        }
+        victim.kill().unwrap();
+        victim.wait().unwrap();
+        let held = pg.psql(&format!("SELECT id FROM queue WHERE state = 'leased' AND lease_owner LIKE '%/{pid}'"));
+        if let Ok(id) = held.trim().parse::<i64>() {
+            killed = Some((id, pid));
             break;
         }
-        std::thread::sleep(Duration::from_millis(100));
+        eprintln!("kill {attempt} fell between videos; again");
     }
-    victim.kill().unwrap();
-    victim.wait().unwrap();
-    let held = pg.psql(&format!("SELECT id FROM queue WHERE state = 'leased' AND lease_owner LIKE '%/{pid}'"));
-    let killed_video: i64 = held.trim().parse().unwrap_or_else(|_| {
-        panic!(
-            "the worker was killed holding a video: {held:?}; the queue: {}",
-            pg.psql("SELECT id, state, attempts, lease_owner FROM queue ORDER BY id")
-        )
-    });
+    let (killed_video, pid) = killed.expect("a worker killed holding a video within three tries");
     let others: Vec<Child> = scratch[1..].iter().map(|s| worker(&url, s, "3")).collect();
     for w in others {
         let out = w.wait_with_output().unwrap();
