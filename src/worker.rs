@@ -211,11 +211,9 @@ fn work_on(db: &PgStore, job: &QueueJob, cfg: &WorkerConfig, library: &mut Libra
             if !mirrors {
                 library.knowledge = None;
             }
-            let local = KnowledgeStore::open(&library.path)?;
             if db_version != library.version {
-                commit.pull_library(&local, mirrors)?;
+                commit.pull_library(&KnowledgeStore::open(&library.path)?, mirrors)?;
             }
-            drop(local);
             library.version = db_version;
             let absorbed = match library.knowledge.as_mut() {
                 Some(k) => k.absorb().map_err(ReviewError::from)?,
@@ -228,7 +226,7 @@ fn work_on(db: &PgStore, job: &QueueJob, cfg: &WorkerConfig, library: &mut Libra
             }
         }
         let local = KnowledgeStore::open(&library.path)?;
-        mark = Some((commit.library_mark(&local)?, local));
+        mark = Some((commit.library_mark(&local)?, local, db_version));
         // (Changed here until handed over: copied afresh if the hand-over does not happen.)
         library.version = -1;
     }
@@ -275,10 +273,7 @@ fn work_on(db: &PgStore, job: &QueueJob, cfg: &WorkerConfig, library: &mut Libra
     let scratch = ReportStore::open(&dir.join(DB_NAME))?;
     let files = result_files(&dir).map_err(scratch_err)?;
     let new_version = match &mark {
-        Some((mark, local)) => Some(match commit.push_library(local, mark)? {
-            Some(v) => v,
-            None => commit.library_version()?,
-        }),
+        Some((mark, local, db_version)) => Some(commit.push_library(local, mark)?.unwrap_or(*db_version)),
         None => None,
     };
     let outcome = if failed.is_some() { Outcome::Failed } else { Outcome::Done };

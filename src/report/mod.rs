@@ -74,6 +74,15 @@ pub struct NavChoice {
     pub start_time: Option<f64>,
 }
 
+/// The navigation log of input `i` given `files`: none, one for all inputs, or one per input.
+pub fn nav_for(files: &[PathBuf], i: usize) -> Option<&Path> {
+    match files.len() {
+        0 => None,
+        1 => Some(&files[0]),
+        _ => files.get(i).map(PathBuf::as_path),
+    }
+}
+
 /// The video being reviewed.
 struct Current {
     row: VideoRow,
@@ -303,11 +312,7 @@ impl ReportSink {
     }
 
     fn nav_file(&self) -> Option<&Path> {
-        match self.nav.files.len() {
-            0 => None,
-            1 => Some(&self.nav.files[0]),
-            _ => self.nav.files.get(self.seen).map(PathBuf::as_path),
-        }
+        nav_for(&self.nav.files, self.seen)
     }
 
     /// The keys and attempt count of the input at `path`.

@@ -160,6 +160,11 @@ pub fn sqlite_columns(rt: &tokio::runtime::Runtime, pool: &SqlitePool, path: &Pa
                 .fetch_all(pool),
         )
         .map_err(sqlite_err(path))?;
+    columns_of(path, table, rows)
+}
+
+/// Columns from (name, declared type) rows of `table` in the database `path` names.
+pub fn columns_of(path: &Path, table: &str, rows: Vec<(String, String)>) -> Result<Vec<Column>, StoreError> {
     rows.into_iter()
         .map(|(name, declared)| match ColumnType::of_declared(&declared) {
             Some(ty) => Ok(Column { name, ty }),

@@ -11,13 +11,21 @@ use std::path::{Component, Path};
 use sqlx::postgres::{PgConnectOptions, PgPool, PgPoolOptions};
 use sqlx::{Postgres, Row, Transaction};
 
-use super::copy::{self, Cell, Column, ColumnType, TableRows, Under, TABLES};
+use super::copy::{self, Cell, Column, TableRows, Under, TABLES};
 use super::{KnowledgeStore, ReportStore, StoreError};
 
 static PG_MIGRATIONS: sqlx::migrate::Migrator = sqlx::migrate!("./migrations/postgres");
 
 /// The advisory lock under which results are committed and the class library changes.
 const ARCHIVE_LOCK: i64 = 0x5649_5052_4556;
+
+/// The queue row of a claim (`$1` its id, `$2` the owner, `$3` the attempt) while its lease
+/// is still that owner's.
+const HELD: &str = "id = $1 AND lease_owner = $2 AND attempts = $3 AND state = 'leased'";
+
+/// Bumps the class library's version (the first is 1) and returns it.
+const NEXT_LIBRARY_VERSION: &str =
+    "INSERT INTO library(id, version) VALUES (1, 1) ON CONFLICT (id) DO UPDATE SET version = library.version + 1 RETURNING version";
 
 /// Claims of one video before it is marked failed for good.
 pub const MOST_ATTEMPTS: i32 = 3;
@@ -208,58 +216,43 @@ impl PgStore {
 
     /// Renews `job`'s lease; false when it is no longer `owner`'s.
     pub fn heartbeat(&self, job: &QueueJob, owner: &str, lease_s: f64) -> Result<bool, StoreError> {
-        self.rt
-            .block_on(
-                sqlx::query(
-                    "UPDATE queue SET lease_until = now() + make_interval(secs => $4) \
-                     WHERE id = $1 AND lease_owner = $2 AND attempts = $3 AND state = 'leased'",
-                )
-                .bind(job.id)
-                .bind(owner)
-                .bind(job.attempt)
-                .bind(lease_s)
-                .execute(&self.pool),
-            )
-            .map(|r| r.rows_affected() == 1)
-            .map_err(|e| self.err(e))
+        self.update_held(job, owner, "lease_until = now() + make_interval(secs => $4)", lease_s)
     }
 
     /// Gives `job` back to the queue after a failed attempt that was not its last, with `why`
     /// added to its errors; false when the lease was no longer `owner`'s.
     pub fn retry_later(&self, job: &QueueJob, owner: &str, why: &str) -> Result<bool, StoreError> {
-        self.rt
-            .block_on(
-                sqlx::query(
-                    "UPDATE queue SET state = 'queued', errors = concat_ws(E'\\n', errors, $4), lease_owner = NULL, lease_until = NULL \
-                     WHERE id = $1 AND lease_owner = $2 AND attempts = $3 AND state = 'leased'",
-                )
-                .bind(job.id)
-                .bind(owner)
-                .bind(job.attempt)
-                .bind(format!("attempt {}: {why}", job.attempt))
-                .execute(&self.pool),
-            )
-            .map(|r| r.rows_affected() == 1)
-            .map_err(|e| self.err(e))
+        let line = format!("attempt {}: {why}", job.attempt);
+        self.update_held(
+            job,
+            owner,
+            "state = 'queued', errors = concat_ws(E'\\n', errors, $4), lease_owner = NULL, lease_until = NULL",
+            line,
+        )
     }
 
     /// Gives `job` back without counting the attempt: its worker was asked to stop (a
     /// scheduler's pre-emption or time limit, Ctrl-C), which says nothing of the video. False
     /// when the lease was no longer `owner`'s (its result was handed over, or it ran out).
     pub fn release(&self, job: &QueueJob, owner: &str, why: &str) -> Result<bool, StoreError> {
+        let line = format!("attempt {} (not counted): {why}", job.attempt);
+        self.update_held(
+            job,
+            owner,
+            "state = 'queued', attempts = attempts - 1, errors = concat_ws(E'\\n', errors, $4), lease_owner = NULL, lease_until = NULL",
+            line,
+        )
+    }
+
+    /// `UPDATE queue SET {set}` on `job`'s row if its lease is still `owner`'s, with `value`
+    /// bound as `$4`; whether it was.
+    fn update_held<T>(&self, job: &QueueJob, owner: &str, set: &str, value: T) -> Result<bool, StoreError>
+    where
+        T: for<'q> sqlx::Encode<'q, Postgres> + sqlx::Type<Postgres> + Send + 'static,
+    {
+        let sql = format!("UPDATE queue SET {set} WHERE {HELD}");
         self.rt
-            .block_on(
-                sqlx::query(
-                    "UPDATE queue SET state = 'queued', attempts = attempts - 1, errors = concat_ws(E'\\n', errors, $4), \
-                     lease_owner = NULL, lease_until = NULL \
-                     WHERE id = $1 AND lease_owner = $2 AND attempts = $3 AND state = 'leased'",
-                )
-                .bind(job.id)
-                .bind(owner)
-                .bind(job.attempt)
-                .bind(format!("attempt {} (not counted): {why}", job.attempt))
-                .execute(&self.pool),
-            )
+            .block_on(sqlx::query(sqlx::AssertSqlSafe(sql)).bind(job.id).bind(owner).bind(job.attempt).bind(value).execute(&self.pool))
             .map(|r| r.rows_affected() == 1)
             .map_err(|e| self.err(e))
     }
@@ -335,15 +328,7 @@ impl PgStore {
                 .fetch_all(&self.pool),
             )
             .map_err(|e| self.err(e))?;
-        rows.into_iter()
-            .map(|(name, declared)| match ColumnType::of_declared(&declared) {
-                Some(ty) => Ok(Column { name, ty }),
-                None => Err(StoreError::Invalid {
-                    path: self.shown.clone().into(),
-                    reason: format!("{table}.{name}: a column of type {declared}"),
-                }),
-            })
-            .collect()
+        copy::columns_of(Path::new(&self.shown), table, rows)
     }
 
     /// Where the report's tables here differ from `sqlite`'s (none: rows copy either way).
@@ -600,12 +585,7 @@ impl Commit<'_> {
                     q.build().execute(&mut **tx).await?;
                 }
             }
-            sqlx::query_scalar(
-                "INSERT INTO library(id, version) VALUES (1, 1) ON CONFLICT (id) DO UPDATE SET version = library.version + 1 RETURNING version",
-            )
-            .fetch_one(&mut **tx)
-            .await
-            .map(Some)
+            sqlx::query_scalar(NEXT_LIBRARY_VERSION).fetch_one(&mut **tx).await.map(Some)
         })
     }
 
@@ -628,11 +608,7 @@ impl Commit<'_> {
                     q.build().execute(&mut **tx).await?;
                 }
             }
-            sqlx::query_scalar(
-                "INSERT INTO library(id, version) VALUES (1, 1) ON CONFLICT (id) DO UPDATE SET version = library.version + 1 RETURNING version",
-            )
-            .fetch_one(&mut **tx)
-            .await
+            sqlx::query_scalar(NEXT_LIBRARY_VERSION).fetch_one(&mut **tx).await
         })
     }
 

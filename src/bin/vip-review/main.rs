@@ -132,11 +132,7 @@ fn run_review(args: ReviewArgs, quiet: bool) -> Result<ExitCode> {
     // What each input's result is keyed by, and which are done already.
     let planning = std::time::Instant::now();
     let models = cfg.models();
-    let nav_of = |i: usize| match nav.files.len() {
-        0 => None,
-        1 => Some(nav.files[0].as_path()),
-        _ => nav.files.get(i).map(|p| p.as_path()),
-    };
+    let nav_of = |i: usize| vip_review::report::nav_for(&nav.files, i);
     let planned = folder.plan(&cfg.inputs, &|i| cfg.settings_key(&models, nav_of(i), nav.tolerance_s, nav.start_time), args.force)?;
     let mut skipped = Vec::new();
     for p in &planned {
@@ -364,12 +360,8 @@ fn run_enqueue(args: EnqueueArgs) -> Result<ExitCode> {
         };
         // Workers find the video at this path: absolute, as they may start elsewhere.
         let path = std::path::absolute(input).unwrap_or_else(|_| input.clone());
-        let nav = match args.nav.len() {
-            0 => None,
-            1 => Some(&args.nav[0]),
-            _ => args.nav.get(i),
-        };
-        let nav = nav.map(|p| std::path::absolute(p).unwrap_or_else(|_| p.clone()).display().to_string());
+        let nav = vip_review::report::nav_for(&args.nav, i)
+            .map(|p| std::path::absolute(p).unwrap_or_else(|_| p.to_path_buf()).display().to_string());
         items.push((path.display().to_string(), content, nav));
     }
     let done = pg.enqueue(&items, args.force)?;
