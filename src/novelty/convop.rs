@@ -34,16 +34,16 @@ pub fn conv_transpose2d(x: &Tensor, w: &Tensor, padding: usize, output_padding: 
 /// Geometry of one convolution: input (c, h, w), kernel k0×k1, stride, padding, and the grid of
 /// output positions (oh, ow).
 #[derive(Clone, Copy, Debug)]
-struct Geom {
-    c: usize,
-    h: usize,
-    w: usize,
-    k0: usize,
-    k1: usize,
-    stride: usize,
-    padding: usize,
-    oh: usize,
-    ow: usize,
+pub(super) struct Geom {
+    pub(super) c: usize,
+    pub(super) h: usize,
+    pub(super) w: usize,
+    pub(super) k0: usize,
+    pub(super) k1: usize,
+    pub(super) stride: usize,
+    pub(super) padding: usize,
+    pub(super) oh: usize,
+    pub(super) ow: usize,
 }
 
 /// im2col: row (ci, kh, kw), column (oy, ox) holds x[ci, oy·s + kh − p, ox·s + kw − p] (0 outside).
@@ -116,7 +116,7 @@ fn out_len(size: usize, k: usize, stride: usize, padding: usize) -> Result<usize
 }
 
 /// Forward convolution of contiguous data: x (n, c_in, h, w), w (c_out, c_in, k0, k1).
-fn conv_forward(
+pub(super) fn conv_forward(
     x: &[f32],
     (n, c_in, h, w): (usize, usize, usize, usize),
     kern: &[f32],
@@ -138,7 +138,7 @@ fn conv_forward(
 
 /// Transposed convolution of contiguous data: x (n, c_in, h, w), w (c_in, c_out, k0, k1).
 #[allow(clippy::too_many_arguments)]
-fn convt_forward(
+pub(super) fn convt_forward(
     x: &[f32],
     (n, c_in, h, w): (usize, usize, usize, usize),
     kern: &[f32],
@@ -169,7 +169,7 @@ fn convt_forward(
 /// Kernel gradient summed over the batch: Σ_b a_b (m × q) · im2col(src_b)ᵀ (q × r), where the
 /// im2col of `src` runs over the positions of `a`. For a convolution a = the output gradient,
 /// src = the input; for a transposed convolution a = the input, src = the output gradient.
-fn kernel_grad(a: &[f32], m: usize, src: &[f32], g: Geom, n: usize) -> Vec<f32> {
+pub(super) fn kernel_grad(a: &[f32], m: usize, src: &[f32], g: Geom, n: usize) -> Vec<f32> {
     let q = g.oh * g.ow;
     let r = g.c * g.k0 * g.k1;
     let src_len = g.c * g.h * g.w;

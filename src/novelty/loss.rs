@@ -42,8 +42,8 @@ impl LossKind {
 
 const WINDOW: usize = 11;
 const SIGMA: f64 = 1.5;
-const C1: f64 = 0.01 * 0.01;
-const C2: f64 = 0.03 * 0.03;
+pub const C1: f64 = 0.01 * 0.01;
+pub const C2: f64 = 0.03 * 0.03;
 
 /// The depthwise Gaussian window, shape (channels, 1, 11, 11).
 pub fn gaussian_window(channels: usize, device: &Device) -> Result<Tensor> {
@@ -61,25 +61,27 @@ pub fn gaussian_window(channels: usize, device: &Device) -> Result<Tensor> {
     Tensor::from_vec(w, (channels, 1, WINDOW, WINDOW), device)
 }
 
+/// For each of `n` positions, the first position and the weights of the 1-D Gaussian centred
+/// on it, renormalised where it is cut by the border: the rows of [`gaussian_band`].
+pub fn band_taps(n: usize) -> Vec<(usize, Vec<f32>)> {
+    let half = (WINDOW / 2) as isize;
+    let g: Vec<f64> = (0..WINDOW).map(|i| (-(((i as isize - half) as f64).powi(2)) / (2.0 * SIGMA * SIGMA)).exp()).collect();
+    (0..n as isize)
+        .map(|i| {
+            let lo = (i - half).max(0);
+            let hi = (i + half).min(n as isize - 1);
+            let sum: f64 = (lo..=hi).map(|j| g[(j - i + half) as usize]).sum();
+            (lo as usize, (lo..=hi).map(|j| (g[(j - i + half) as usize] / sum) as f32).collect())
+        })
+        .collect()
+}
+
 /// A banded n×n matrix whose row i holds the 1-D Gaussian centred on i (renormalised where it
 /// is cut by the border).
 pub fn gaussian_band(n: usize, device: &Device) -> Result<Tensor> {
-    let half = (WINDOW / 2) as isize;
-    let g: Vec<f64> = (0..WINDOW).map(|i| (-(((i as isize - half) as f64).powi(2)) / (2.0 * SIGMA * SIGMA)).exp()).collect();
     let mut m = vec![0f32; n * n];
-    for i in 0..n as isize {
-        let mut row = vec![0f64; n];
-        let mut sum = 0.0;
-        for (k, gk) in g.iter().enumerate() {
-            let j = i + k as isize - half;
-            if j >= 0 && j < n as isize {
-                row[j as usize] = *gk;
-                sum += gk;
-            }
-        }
-        for j in 0..n {
-            m[i as usize * n + j] = (row[j] / sum) as f32;
-        }
+    for (i, (lo, w)) in band_taps(n).into_iter().enumerate() {
+        m[i * n + lo..i * n + lo + w.len()].copy_from_slice(&w);
     }
     Tensor::from_vec(m, (n, n), device)
 }
@@ -146,6 +148,13 @@ impl Loss {
     /// The normalisation scales (1 − SSIM, MSE) in use, once fixed.
     pub fn scales(&self) -> Option<(f64, f64)> {
         self.scale
+    }
+
+    /// Fixes the normalisation scales (1 − SSIM, MSE) from a first batch's means, unless they
+    /// are fixed already (as [`Loss::per_sample`] does on the first batch it sees). Returns the
+    /// scales in use.
+    pub fn fix_scales(&mut self, dssim_mean: f64, mse_mean: f64) -> (f64, f64) {
+        *self.scale.get_or_insert((dssim_mean.max(1e-6), mse_mean.max(1e-8)))
     }
 
     pub fn with_scales(mut self, scales: (f64, f64)) -> Self {

@@ -1,10 +1,12 @@
 //! Novelty detection: an autoencoder learns what normal seabed and pipeline look like; what it
 //! cannot reconstruct is novel, and the difference image gives a mask and boxes.
 
+pub mod backprop;
 pub mod config;
 pub mod convop;
 pub mod fast;
 pub mod gemm;
+pub mod head;
 pub mod infer;
 pub mod learned_difference;
 pub mod loss;

@@ -86,7 +86,7 @@ pub fn batch_tensor(images: &[&TrainImage], device: &Device) -> candle_core::Res
     Tensor::from_vec(data, (images.len(), 3, h, w), device)
 }
 
-fn trimmed_mean(per_sample: &Tensor, trim: f64) -> candle_core::Result<Tensor> {
+pub(super) fn trimmed_mean(per_sample: &Tensor, trim: f64) -> candle_core::Result<Tensor> {
     let n = per_sample.dim(0)?;
     if trimmed_count(n, trim) == n {
         return per_sample.mean_all();
@@ -179,7 +179,7 @@ fn best_first(per_sample: &[f32], trim: f64) -> Vec<usize> {
 }
 
 /// The same samples in their own order.
-fn kept_indices(per_sample: &[f32], trim: f64) -> Vec<usize> {
+pub(super) fn kept_indices(per_sample: &[f32], trim: f64) -> Vec<usize> {
     let mut idx = best_first(per_sample, trim);
     idx.sort_unstable();
     idx
@@ -258,7 +258,11 @@ pub fn train(
         let mut count = 0;
         for chunk in train_idx.chunks(tc.batch) {
             let imgs: Vec<&TrainImage> = chunk.iter().map(|&i| &images[i]).collect();
-            sum += sample_by_sample_step(&model, &varmap, config, &mut loss, &mut opt, &imgs, tc.trim, device)?;
+            sum += if super::backprop::supports(config) && std::env::var_os("VIP_CANDLE_STEP").is_none() {
+                super::backprop::step(config, &varmap, &mut loss, &mut opt, &imgs, tc.trim, device)?
+            } else {
+                sample_by_sample_step(&model, &varmap, config, &mut loss, &mut opt, &imgs, tc.trim, device)?
+            };
             count += 1;
             report.steps += 1;
             progress.inc(1);
