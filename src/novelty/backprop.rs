@@ -53,8 +53,18 @@ impl Net {
         let layer = |name: String, c_in: usize, c_out: usize| -> Result<Layer, NoveltyError> {
             Ok(Layer { w: read(vm, &format!("{name}.weight"))?, b: read(vm, &format!("{name}.bias"))?, c_in, c_out })
         };
-        let enc = config.encoder_channels().into_iter().enumerate().map(|(i, (a, b))| layer(format!("enc.{i}"), a, b)).collect::<Result<_, _>>()?;
-        let dec = config.decoder_channels().into_iter().enumerate().map(|(i, (a, b))| layer(format!("dec.{i}"), a, b)).collect::<Result<_, _>>()?;
+        let enc = config
+            .encoder_channels()
+            .into_iter()
+            .enumerate()
+            .map(|(i, (a, b))| layer(format!("enc.{i}"), a, b))
+            .collect::<Result<_, _>>()?;
+        let dec = config
+            .decoder_channels()
+            .into_iter()
+            .enumerate()
+            .map(|(i, (a, b))| layer(format!("dec.{i}"), a, b))
+            .collect::<Result<_, _>>()?;
         let out = layer("out".into(), config.filters[0], 3)?;
         Ok(Net { enc, dec, out, normalise: config.normalise })
     }
@@ -429,7 +439,7 @@ pub fn step(
 }
 
 /// The step's gradients by variable name, and the kept images' mean loss.
-fn gradients(
+pub(super) fn gradients(
     config: &AeConfig,
     varmap: &VarMap,
     loss: &mut Loss,
@@ -443,11 +453,13 @@ fn gradients(
     let passes: Vec<Pass> = imgs.par_iter().map(|img| forward(&net, img)).collect();
     let n = passes.len() as f64;
     let scales = match loss.kind {
-        LossKind::SsimMse => loss.fix_scales(passes.iter().map(|p| p.dssim).sum::<f64>() / n, passes.iter().map(|p| p.mse).sum::<f64>() / n),
+        LossKind::SsimMse => {
+            loss.fix_scales(passes.iter().map(|p| p.dssim).sum::<f64>() / n, passes.iter().map(|p| p.mse).sum::<f64>() / n)
+        }
         _ => (1.0, 1.0),
     };
     let per: Vec<f32> = passes.iter().map(|p| loss_of(loss.kind, p, scales) as f32).collect();
-    let keep = super::train::kept_indices(&per, trim);
+    let keep = super::loss::kept_indices(&per, trim);
     let share = 1.0 / keep.len() as f64;
     let kind = loss.kind;
     let parts: Vec<HashMap<String, Vec<f32>>> = keep.par_iter().map(|&i| backward(&net, &passes[i], kind, scales, share)).collect();
@@ -468,57 +480,6 @@ fn gradients(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use candle_core::DType;
-    use candle_nn::VarBuilder;
-
-    use super::super::model::Autoencoder;
-    use super::super::train::{batch_tensor, trimmed_mean};
-
-    fn images(n: u32, size: usize) -> Vec<TrainImage> {
-        (0..n)
-            .map(|k| {
-                let planar = (0..3 * size * size)
-                    .map(|i| ((((i as u32) * (7 + k) + (i as u32 / 37) * 13) % 97) as u8).wrapping_add(if k == 3 { 120 } else { 40 }))
-                    .collect();
-                TrainImage { width: size, height: size, planar }
-            })
-            .collect()
-    }
-
-    /// The gradients worked out by hand are candle's autograd's for the same trimmed batch loss,
-    /// for each loss, with and without per-frame standardisation, and the same images are left out.
-    #[test]
-    fn hand_gradients_are_candle_s_for_every_loss_and_output() {
-        let device = Device::Cpu;
-        let imgs = images(4, 32);
-        let refs: Vec<&TrainImage> = imgs.iter().collect();
-        for normalise in [true, false] {
-            for kind in [LossKind::SsimMse, LossKind::Ssim, LossKind::Mse] {
-                let config = AeConfig { width: 32, height: 32, normalise, ..AeConfig::cae_model1() };
-                let varmap = VarMap::new();
-                let vb = VarBuilder::from_varmap(&varmap, DType::F32, &device);
-                let model = Autoencoder::new(config.clone(), vb).unwrap();
-                crate::rng::seed_vars(&varmap, 5).unwrap();
-                let mut theirs_loss = Loss::new(kind, &device).unwrap();
-                let x = batch_tensor(&refs, &device).unwrap();
-                let l = trimmed_mean(&theirs_loss.per_sample(&x, &model.forward(&x).unwrap()).unwrap(), 0.25).unwrap();
-                let theirs = l.backward().unwrap();
-                let mut ours_loss = Loss::new(kind, &device).unwrap();
-                let (ours, value) = gradients(&config, &varmap, &mut ours_loss, &refs, 0.25).unwrap();
-                let want = l.to_scalar::<f32>().unwrap() as f64;
-                assert!((value - want).abs() < 1e-4 * want.abs().max(1.0), "{kind:?} {normalise}: loss {value} against {want}");
-                let data = varmap.data().lock().unwrap();
-                assert_eq!(ours.len(), data.len(), "every variable has a gradient");
-                for (name, var) in data.iter() {
-                    let t: Vec<f32> = theirs.get(var.as_tensor()).unwrap().flatten_all().unwrap().to_vec1().unwrap();
-                    let o = &ours[name];
-                    let scale = t.iter().fold(0f32, |m, v| m.max(v.abs())).max(1e-8);
-                    let worst = o.iter().zip(&t).map(|(a, b)| (a - b).abs()).fold(0f32, f32::max);
-                    assert!(worst <= 2e-3 * scale, "{kind:?} normalise {normalise}, {name}: largest difference {worst} of {scale}");
-                }
-            }
-        }
-    }
 
     /// The blur's adjoint is its transpose: ⟨B u, v⟩ = ⟨u, Bᵀ v⟩.
     #[test]

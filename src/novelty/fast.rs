@@ -178,39 +178,6 @@ impl FastAe {
         codes.par_iter().zip(&stats).map(|(z, st)| with_scratch(|s| self.decode(z, st.as_ref(), s))).collect()
     }
 
-    /// The output layer's input for one image — the last transposed convolution's map
-    /// (`filters[0]` × height × width, planar, after its ReLU) — and the image's statistics when
-    /// the model standardises: what [`super::head`] refits the output layer on.
-    pub fn head_inputs(&self, x: &[f32]) -> (Vec<f32>, Option<[(f32, f32); 3]>) {
-        let stats = self.stats(x);
-        let features = with_scratch(|s| {
-            let mut code = self.encode(x, stats.as_ref(), s);
-            if let Some((down, up)) = &self.dense {
-                let z = dense_batch(down, &[code.as_slice()], false);
-                code = dense_batch(up, &[z[0].as_slice()], true).pop().expect("one code");
-            }
-            let (_, mut h, mut w) = self.config.bottleneck();
-            let mut len = code.len();
-            grow(&mut s.a, len).copy_from_slice(&code);
-            for conv in &self.dec {
-                let n_out = conv.c_out * 4 * h * w;
-                convt_s2(conv, &s.a[..len], h, w, grow(&mut s.b, n_out), &mut s.cols, &mut s.zeros);
-                std::mem::swap(&mut s.a, &mut s.b);
-                len = n_out;
-                h *= 2;
-                w *= 2;
-            }
-            s.a[..len].to_vec()
-        });
-        (features, stats)
-    }
-
-    /// The output layer's weights ((3, `filters[0]`·9) row-major, as candle's (3, c, 3, 3)) and
-    /// biases.
-    pub fn head(&self) -> (&[f32], &[f32]) {
-        (&self.out.w, &self.out.b)
-    }
-
     /// The maps of each of the encoder's stride-2 levels for one image, as (channels, height,
     /// width, planar values): local descriptors of the footage as the model sees it (a
     /// development probe's memory bank, `examples/bank_probe`).

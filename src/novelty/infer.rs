@@ -179,21 +179,6 @@ impl Detector {
         Ok(())
     }
 
-    /// Refits the autoencoder's output layer to images spread over the footage
-    /// ([`super::head`]); `None` when it could not be solved (the layer is then unchanged).
-    /// A learnt baseline is dropped: it was the old layer's.
-    pub fn refit_head(&mut self, images: &[&TrainImage]) -> Result<Option<super::head::HeadFit>, NoveltyError> {
-        let Some((w, b, fit)) = super::head::refit(&self.fast, images) else {
-            return Ok(None);
-        };
-        let c_in = self.config().filters[0];
-        let mut tensors = self.file.tensors.clone();
-        tensors.insert("out.weight".into(), Tensor::from_vec(w, (3, c_in, 3, 3), &self.device)?);
-        tensors.insert("out.bias".into(), Tensor::from_vec(b, 3, &self.device)?);
-        self.replace_autoencoder(tensors)?;
-        Ok(Some(fit))
-    }
-
     /// The weights shipped inside the binary (trained on `synth --normal-only` footage; see
     /// `models/README.md`).
     pub fn shipped() -> Result<Self, NoveltyError> {

@@ -191,6 +191,31 @@ impl Loss {
     }
 }
 
+/// How many of `n` samples the trimmed loss keeps.
+pub(super) fn trimmed_count(n: usize, trim: f64) -> usize {
+    let drop = ((n as f64) * trim).floor() as usize;
+    if drop == 0 || drop >= n {
+        n
+    } else {
+        n - drop
+    }
+}
+
+/// The samples a trimmed loss keeps, best first: all but the worst `trim` of them.
+pub(super) fn best_first(per_sample: &[f32], trim: f64) -> Vec<usize> {
+    let mut idx: Vec<usize> = (0..per_sample.len()).collect();
+    idx.sort_by(|&a, &b| per_sample[a].total_cmp(&per_sample[b]));
+    idx.truncate(trimmed_count(per_sample.len(), trim));
+    idx
+}
+
+/// The same samples in their own order.
+pub(super) fn kept_indices(per_sample: &[f32], trim: f64) -> Vec<usize> {
+    let mut idx = best_first(per_sample, trim);
+    idx.sort_unstable();
+    idx
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -6,7 +6,6 @@ pub mod config;
 pub mod convop;
 pub mod fast;
 pub mod gemm;
-pub mod head;
 pub mod infer;
 pub mod learned_difference;
 pub mod loss;

@@ -60,10 +60,7 @@ pub struct FitPlan {
 impl FitPlan {
     /// The plan for an input whose review will analyse `frames_to_score` frames.
     pub fn for_footage(frames_to_score: u64) -> Self {
-        let mut steps = (frames_to_score / ANALYSED_FRAMES_PER_STEP).clamp(MIN_FIT_STEPS as u64, MAX_FIT_STEPS as u64) as usize;
-        if let Some(v) = std::env::var("VIP_FIT_STEPS").ok().and_then(|v| v.parse().ok()) {
-            steps = v;
-        }
+        let steps = (frames_to_score / ANALYSED_FRAMES_PER_STEP).clamp(MIN_FIT_STEPS as u64, MAX_FIT_STEPS as u64) as usize;
         FitPlan { frames_to_score, steps, started: Instant::now() }
     }
 
@@ -105,10 +102,6 @@ pub fn fit_to_footage_images(
     let started = Instant::now();
     let (tensors, report) = train(&cfg, images, Some(&det.file), &tc, &det.device, progress)?;
     det.replace_autoencoder(tensors)?;
-    if std::env::var_os("VIP_HEAD").is_some() {
-        let f = det.refit_head(&refs)?;
-        eprintln!("head: {f:?}");
-    }
     det.learn_rarity(&refs);
     let diffs = det.difference_maps(&refs)?;
     det.learn_baseline_from(&diffs);
@@ -144,10 +137,6 @@ pub fn learn_baseline_and_threshold_images(det: &mut Detector, images: &[TrainIm
         return Err(NoveltyError::Data("no frames to set the threshold from".into()));
     }
     let refs: Vec<&TrainImage> = images.iter().collect();
-    if std::env::var_os("VIP_HEAD").is_some() {
-        let f = det.refit_head(&refs)?;
-        eprintln!("head: {f:?}");
-    }
     det.learn_rarity(&refs);
     let diffs = det.difference_maps(&refs)?;
     det.learn_baseline_from(&diffs);

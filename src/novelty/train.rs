@@ -9,7 +9,7 @@ use candle_nn::{AdamW, Optimizer, ParamsAdamW, VarBuilder, VarMap};
 use serde::Serialize;
 
 use super::fast::FastAe;
-use super::loss::{Loss, LossKind};
+use super::loss::{best_first, kept_indices, trimmed_count, Loss, LossKind};
 use super::model::{AeConfig, Autoencoder, ModelFile};
 use super::{NoveltyError, TrainImage};
 use crate::progress::Progress;
@@ -86,7 +86,7 @@ pub fn batch_tensor(images: &[&TrainImage], device: &Device) -> candle_core::Res
     Tensor::from_vec(data, (images.len(), 3, h, w), device)
 }
 
-pub(super) fn trimmed_mean(per_sample: &Tensor, trim: f64) -> candle_core::Result<Tensor> {
+fn trimmed_mean(per_sample: &Tensor, trim: f64) -> candle_core::Result<Tensor> {
     let n = per_sample.dim(0)?;
     if trimmed_count(n, trim) == n {
         return per_sample.mean_all();
@@ -98,7 +98,9 @@ pub(super) fn trimmed_mean(per_sample: &Tensor, trim: f64) -> candle_core::Resul
     per_sample.index_select(&keep, 0)?.mean_all()
 }
 
-/// One optimiser step on a batch, one image at a time: the images the trimmed loss keeps are
+/// One optimiser step on a batch through candle's graph (the dense models; the convolutional
+/// ones take [`super::backprop::step`], the same step without a graph), one image at a time:
+/// the images the trimmed loss keeps are
 /// found from the current weights without a graph (the fast path, as validation does), then
 /// each kept image's share of the loss is taken forward and back alone and the gradients are
 /// summed. The same step as the whole batch's trimmed mean at once (up to the order of float
@@ -158,31 +160,6 @@ fn sample_by_sample_step(
         opt.step(&t).map_err(c)?;
     }
     Ok(sum)
-}
-
-/// How many of `n` samples the trimmed loss keeps.
-fn trimmed_count(n: usize, trim: f64) -> usize {
-    let drop = ((n as f64) * trim).floor() as usize;
-    if drop == 0 || drop >= n {
-        n
-    } else {
-        n - drop
-    }
-}
-
-/// The samples [`trimmed_mean`] keeps, best first: all but the worst `trim` of them.
-fn best_first(per_sample: &[f32], trim: f64) -> Vec<usize> {
-    let mut idx: Vec<usize> = (0..per_sample.len()).collect();
-    idx.sort_by(|&a, &b| per_sample[a].total_cmp(&per_sample[b]));
-    idx.truncate(trimmed_count(per_sample.len(), trim));
-    idx
-}
-
-/// The same samples in their own order.
-pub(super) fn kept_indices(per_sample: &[f32], trim: f64) -> Vec<usize> {
-    let mut idx = best_first(per_sample, trim);
-    idx.sort_unstable();
-    idx
 }
 
 /// Trains `config` on `images` (all of the model's input size), starting from `init` when
@@ -258,7 +235,7 @@ pub fn train(
         let mut count = 0;
         for chunk in train_idx.chunks(tc.batch) {
             let imgs: Vec<&TrainImage> = chunk.iter().map(|&i| &images[i]).collect();
-            sum += if super::backprop::supports(config) && std::env::var_os("VIP_CANDLE_STEP").is_none() {
+            sum += if super::backprop::supports(config) {
                 super::backprop::step(config, &varmap, &mut loss, &mut opt, &imgs, tc.trim, device)?
             } else {
                 sample_by_sample_step(&model, &varmap, config, &mut loss, &mut opt, &imgs, tc.trim, device)?
@@ -345,6 +322,52 @@ fn validate(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    fn images(n: u32, size: usize) -> Vec<TrainImage> {
+        (0..n)
+            .map(|k| {
+                let planar = (0..3 * size * size)
+                    .map(|i| ((((i as u32) * (7 + k) + (i as u32 / 37) * 13) % 97) as u8).wrapping_add(if k == 3 { 120 } else { 40 }))
+                    .collect();
+                TrainImage { width: size, height: size, planar }
+            })
+            .collect()
+    }
+
+    /// The gradients worked out by hand are candle's autograd's for the same trimmed batch loss,
+    /// for each loss, with and without per-frame standardisation, and the same images are left out.
+    #[test]
+    fn hand_gradients_are_candle_s_for_every_loss_and_output() {
+        let device = Device::Cpu;
+        let imgs = images(4, 32);
+        let refs: Vec<&TrainImage> = imgs.iter().collect();
+        for normalise in [true, false] {
+            for kind in [LossKind::SsimMse, LossKind::Ssim, LossKind::Mse] {
+                let config = AeConfig { width: 32, height: 32, normalise, ..AeConfig::cae_model1() };
+                let varmap = VarMap::new();
+                let vb = VarBuilder::from_varmap(&varmap, DType::F32, &device);
+                let model = Autoencoder::new(config.clone(), vb).unwrap();
+                crate::rng::seed_vars(&varmap, 5).unwrap();
+                let mut theirs_loss = Loss::new(kind, &device).unwrap();
+                let x = batch_tensor(&refs, &device).unwrap();
+                let l = trimmed_mean(&theirs_loss.per_sample(&x, &model.forward(&x).unwrap()).unwrap(), 0.25).unwrap();
+                let theirs = l.backward().unwrap();
+                let mut ours_loss = Loss::new(kind, &device).unwrap();
+                let (ours, value) = crate::novelty::backprop::gradients(&config, &varmap, &mut ours_loss, &refs, 0.25).unwrap();
+                let want = l.to_scalar::<f32>().unwrap() as f64;
+                assert!((value - want).abs() < 1e-4 * want.abs().max(1.0), "{kind:?} {normalise}: loss {value} against {want}");
+                let data = varmap.data().lock().unwrap();
+                assert_eq!(ours.len(), data.len(), "every variable has a gradient");
+                for (name, var) in data.iter() {
+                    let t: Vec<f32> = theirs.get(var.as_tensor()).unwrap().flatten_all().unwrap().to_vec1().unwrap();
+                    let o = &ours[name];
+                    let scale = t.iter().fold(0f32, |m, v| m.max(v.abs())).max(1e-8);
+                    let worst = o.iter().zip(&t).map(|(a, b)| (a - b).abs()).fold(0f32, f32::max);
+                    assert!(worst <= 2e-3 * scale, "{kind:?} normalise {normalise}, {name}: largest difference {worst} of {scale}");
+                }
+            }
+        }
+    }
 
     /// Training image by image takes the same step as the whole batch's trimmed mean at once
     /// (up to float rounding), leaving out the same worst image; it only holds less at a time.
