@@ -225,7 +225,8 @@ fn read_viame(text: &str) -> (f64, Vec<ViameRow>) {
 }
 
 /// A biologist looks at `best.png`: it is the best view's square cut from the full frame at the
-/// frame's own resolution (up to 256 px), not the classifier's 64×64 crop scaled up.
+/// frame's own resolution (up to 256 px), not the classifier's 64×64 crop scaled up; and
+/// `frame.jpg` is the whole frame (both written while the next frame is sought).
 #[test]
 fn best_views_are_cut_from_the_full_frame_at_its_own_resolution() {
     use vip_review::report::{view_size, VIEW_MAX};
@@ -252,6 +253,8 @@ fn best_views_are_cut_from_the_full_frame_at_its_own_resolution() {
         assert!((CROP_SIZE..=VIEW_MAX).contains(&size));
         assert_eq!((img.width() as usize, img.height() as usize), (size, size), "object {}", o.id);
         assert_eq!(img.into_raw(), crop_sized(&f, &boxes[k], (1.0, 1.0), size), "object {}: the view's pixels are the frame's", o.id);
+        let whole = image::open(report.join(&o.folder).join("frame.jpg")).unwrap();
+        assert_eq!((whole.width(), whole.height()), (f.width, f.height), "object {}: frame.jpg is the whole frame", o.id);
         larger += (size > CROP_SIZE) as usize;
         checked += 1;
     })

@@ -677,43 +677,51 @@ pub fn view_size(b: &TrackBox) -> usize {
 
 /// For each best view, from its full frame: the view cut at the frame's own resolution as
 /// `best.png` (in place of the classifier's 64×64 crop written when the object closed), and the
-/// frame with the box drawn as `frame.jpg`.
+/// frame with the box drawn as `frame.jpg`. The frames are decoded again (seeking) on this
+/// thread and encoded on another, so that seeking and encoding overlap; at most three frames
+/// are alive at once (a long video has hundreds of objects: holding all their frames took
+/// 285 MB for 368 objects). The first write error stops the writing.
 fn write_full_frames(video: &Path, views: &[(PathBuf, u64, f64, [f64; 4])], opts: &IngestOptions) -> Result<(), ReportError> {
     if views.is_empty() {
         return Ok(());
     }
     let wanted: Vec<(u64, f64)> = views.iter().map(|v| (v.1, v.2)).collect();
-    // One frame at a time (a long video has hundreds of objects: holding all their frames at
-    // once took 285 MB for 368 objects). The first write error stops the writing.
-    let mut failed: Option<ReportError> = None;
-    let mut write = |k: usize, f: Frame| {
-        if failed.is_some() {
-            return;
-        }
-        let (folder, b) = (&views[k].0, views[k].3);
-        let tb = TrackBox { frame_index: f.index, time_s: f.time_s, x0: b[0], y0: b[1], x1: b[2], y1: b[3], score: 0.0 };
-        let size = view_size(&tb);
-        let p = folder.join("best.png");
-        if let Err(e) = save_png(&p, &crop_sized(&f, &tb, (1.0, 1.0), size), size as u32, size as u32) {
-            failed = Some(e);
-            return;
-        }
-        let Some(mut img) = image::RgbImage::from_raw(f.width, f.height, f.rgb) else { return };
-        draw_box(&mut img, b);
-        let p = folder.join("frame.jpg");
-        let mut jpeg = Vec::new();
-        let written = image::codecs::jpeg::JpegEncoder::new_with_quality(&mut jpeg, 88)
-            .encode_image(&img)
-            .map_err(image_err(&p))
-            .and_then(|()| crate::files::write_replacing(&p, &jpeg).map_err(|source| ReportError::Write { path: p.clone(), source }));
-        failed = written.err();
-    };
-    // A video that cannot be read again leaves the pages without full frames, not the review.
-    let _ = ingest::frames_at_each(video, &wanted, &IngestOptions { sampling: ingest::Sampling::All, ..opts.clone() }, &mut write);
-    match failed {
-        Some(e) => Err(e),
-        None => Ok(()),
-    }
+    let failed = std::sync::atomic::AtomicBool::new(false);
+    std::thread::scope(|scope| {
+        let (tx, rx) = std::sync::mpsc::sync_channel::<(usize, Frame)>(1);
+        let writer = scope.spawn(|| {
+            for (k, f) in rx {
+                if let Err(e) = write_view(&views[k].0, views[k].3, f) {
+                    failed.store(true, std::sync::atomic::Ordering::Relaxed);
+                    return Err(e);
+                }
+            }
+            Ok(())
+        });
+        let mut send = |k: usize, f: Frame| {
+            if !failed.load(std::sync::atomic::Ordering::Relaxed) {
+                // (A writer that stopped has dropped its end: nothing more is sent.)
+                let _ = tx.send((k, f));
+            }
+        };
+        // A video that cannot be read again leaves the pages without full frames, not the review.
+        let _ = ingest::frames_at_each(video, &wanted, &IngestOptions { sampling: ingest::Sampling::All, ..opts.clone() }, &mut send);
+        drop(tx);
+        writer.join().unwrap_or_else(|panic| std::panic::resume_unwind(panic))
+    })
+}
+
+/// One best view's files from its full frame: `best.png` and `frame.jpg` in `folder`.
+fn write_view(folder: &Path, b: [f64; 4], f: Frame) -> Result<(), ReportError> {
+    let tb = TrackBox { frame_index: f.index, time_s: f.time_s, x0: b[0], y0: b[1], x1: b[2], y1: b[3], score: 0.0 };
+    let size = view_size(&tb);
+    save_png(&folder.join("best.png"), &crop_sized(&f, &tb, (1.0, 1.0), size), size as u32, size as u32)?;
+    let Some(mut img) = image::RgbImage::from_raw(f.width, f.height, f.rgb) else { return Ok(()) };
+    draw_box(&mut img, b);
+    let p = folder.join("frame.jpg");
+    let mut jpeg = Vec::new();
+    image::codecs::jpeg::JpegEncoder::new_with_quality(&mut jpeg, 88).encode_image(&img).map_err(image_err(&p))?;
+    crate::files::write_replacing(&p, &jpeg).map_err(|source| ReportError::Write { path: p.clone(), source })
 }
 
 /// A 2-pixel yellow box just outside the object's box, edged in black so that it shows on any
@@ -864,6 +872,23 @@ mod tests {
 
     use super::*;
     use crate::store::{StepRow, VideoRow};
+
+    /// A best view that cannot be written stops the writing with an error naming its file; the
+    /// frames still being sought are dropped, not left waiting for the writer.
+    #[test]
+    fn a_best_view_that_cannot_be_written_is_an_error_naming_its_file() {
+        let video = Path::new(env!("CARGO_MANIFEST_DIR")).join("samples/dive-0001/video.mp4");
+        let dir = tempfile::tempdir().unwrap();
+        let missing = dir.path().join("no-such-folder");
+        let views: Vec<_> = (0..6u64).map(|i| (missing.clone(), i * 25, i as f64, [10.0, 10.0, 60.0, 60.0])).collect();
+        let err = write_full_frames(&video, &views, &IngestOptions::default()).unwrap_err();
+        assert!(err.to_string().contains("no-such-folder"), "{err}");
+        let ok = dir.path().join("there");
+        std::fs::create_dir(&ok).unwrap();
+        let views: Vec<_> = (0..3u64).map(|i| (ok.clone(), i * 25, i as f64, [10.0, 10.0, 60.0, 60.0])).collect();
+        write_full_frames(&video, &views, &IngestOptions::default()).unwrap();
+        assert!(ok.join("best.png").is_file() && ok.join("frame.jpg").is_file());
+    }
 
     #[test]
     fn class_names_a_user_typed_are_escaped_in_every_page_and_quoted_in_the_csv() {

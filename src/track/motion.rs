@@ -161,13 +161,27 @@ impl Grey {
     fn from_rgb(rgb: &[u8], fw: usize, fh: usize, w: usize, h: usize) -> Self {
         let mut data = vec![0.0f32; w * h];
         let mut count = vec![0u32; w * h];
-        let xmap: Vec<usize> = (0..fw).map(|x| (x * w / fw.max(1)).min(w - 1)).collect();
+        // The source columns of each thumbnail column: a run, as x·w/fw does not decrease.
+        let mut runs: Vec<(usize, usize)> = vec![(0, 0); w];
+        for x in 0..fw {
+            let tx = (x * w / fw.max(1)).min(w - 1);
+            if runs[tx].1 == runs[tx].0 {
+                runs[tx].0 = x;
+            }
+            runs[tx].1 = x + 1;
+        }
         for y in 0..fh {
             let ty = (y * h / fh.max(1)).min(h - 1);
             let (row, counts) = (&mut data[ty * w..(ty + 1) * w], &mut count[ty * w..(ty + 1) * w]);
-            for (p, &tx) in rgb[y * fw * 3..(y + 1) * fw * 3].chunks_exact(3).zip(&xmap) {
-                row[tx] += 0.299 * p[0] as f32 + 0.587 * p[1] as f32 + 0.114 * p[2] as f32;
-                counts[tx] += 1;
+            let src = &rgb[y * fw * 3..(y + 1) * fw * 3];
+            // Each run's pixels added in order onto the cell, as pixel by pixel (the same sums).
+            for ((cell, n), &(a, b)) in row.iter_mut().zip(counts.iter_mut()).zip(&runs) {
+                let mut s = *cell;
+                for p in src[a * 3..b * 3].chunks_exact(3) {
+                    s += 0.299 * p[0] as f32 + 0.587 * p[1] as f32 + 0.114 * p[2] as f32;
+                }
+                *cell = s;
+                *n += (b - a) as u32;
             }
         }
         for (d, &c) in data.iter_mut().zip(&count) {
@@ -315,6 +329,31 @@ pub fn estimate_shift(prev: &Thumb, next: &Thumb) -> Option<Shift> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The thumbnail's cells, summed a run of source columns at a time, hold exactly the sums
+    /// pixel by pixel gave (the tracker's shifts, and so every track, depend on them).
+    #[test]
+    fn thumbnails_add_each_run_of_columns_as_pixel_by_pixel() {
+        let reference = |rgb: &[u8], fw: usize, fh: usize, w: usize, h: usize| -> Vec<f32> {
+            let mut data = vec![0.0f32; w * h];
+            let mut count = vec![0u32; w * h];
+            let xmap: Vec<usize> = (0..fw).map(|x| (x * w / fw.max(1)).min(w - 1)).collect();
+            for y in 0..fh {
+                let ty = (y * h / fh.max(1)).min(h - 1);
+                for (p, &tx) in rgb[y * fw * 3..(y + 1) * fw * 3].chunks_exact(3).zip(&xmap) {
+                    data[ty * w + tx] += 0.299 * p[0] as f32 + 0.587 * p[1] as f32 + 0.114 * p[2] as f32;
+                    count[ty * w + tx] += 1;
+                }
+            }
+            data.iter().zip(&count).map(|(d, &c)| d / c.max(1) as f32).collect()
+        };
+        for (fw, fh) in [(640usize, 480usize), (643, 481), (1920, 1080), (161, 7)] {
+            let rgb: Vec<u8> = (0..fw * fh * 3).map(|i| (i.wrapping_mul(2_654_435_761) >> 7) as u8).collect();
+            let (w, h) = fine_size(fw, fh);
+            let ours = Grey::from_rgb(&rgb, fw, fh, w, h);
+            assert_eq!(ours.data, reference(&rgb, fw, fh, w, h), "{fw}x{fh}");
+        }
+    }
 
     /// Value noise: a hash of the integer lattice, interpolated bilinearly (seabed-like texture).
     fn noise(u: f64, v: f64) -> f64 {
