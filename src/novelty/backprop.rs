@@ -53,18 +53,11 @@ impl Net {
         let layer = |name: String, c_in: usize, c_out: usize| -> Result<Layer, NoveltyError> {
             Ok(Layer { w: read(vm, &format!("{name}.weight"))?, b: read(vm, &format!("{name}.bias"))?, c_in, c_out })
         };
-        let enc = config
-            .encoder_channels()
-            .into_iter()
-            .enumerate()
-            .map(|(i, (a, b))| layer(format!("enc.{i}"), a, b))
-            .collect::<Result<_, _>>()?;
-        let dec = config
-            .decoder_channels()
-            .into_iter()
-            .enumerate()
-            .map(|(i, (a, b))| layer(format!("dec.{i}"), a, b))
-            .collect::<Result<_, _>>()?;
+        let stack = |prefix: &str, channels: Vec<(usize, usize)>| -> Result<Vec<Layer>, NoveltyError> {
+            channels.into_iter().enumerate().map(|(i, (a, b))| layer(format!("{prefix}.{i}"), a, b)).collect()
+        };
+        let enc = stack("enc", config.encoder_channels())?;
+        let dec = stack("dec", config.decoder_channels())?;
         let out = layer("out".into(), config.filters[0], 3)?;
         Ok(Net { enc, dec, out, normalise: config.normalise })
     }
@@ -82,6 +75,9 @@ struct Pass {
     /// Per-channel (mean, sd) when the model standardises.
     stats: Option<[(f32, f32); 3]>,
     y: Vec<f32>,
+    /// SSIM's local statistics of x and y, when the loss has an SSIM term (its value here and
+    /// its gradient in the backward pass both come from them).
+    ssim: Option<Ssim>,
     dssim: f64,
     mse: f64,
 }
@@ -97,7 +93,7 @@ fn add_bias(v: &mut [f32], b: &[f32], relu: bool) {
     }
 }
 
-fn forward(net: &Net, img: &TrainImage) -> Pass {
+fn forward(net: &Net, img: &TrainImage, kind: LossKind) -> Pass {
     let (h, w) = (img.height, img.width);
     let x: Vec<f32> = img.to_unit().collect();
     let stats = net.normalise.then(|| channel_stats(&x));
@@ -136,8 +132,9 @@ fn forward(net: &Net, img: &TrainImage) -> Pass {
         None => y.iter_mut().for_each(|v| *v = 1.0 / (1.0 + (-*v).exp())),
     }
     let mse = x.iter().zip(&y).map(|(a, b)| ((a - b) as f64).powi(2)).sum::<f64>() / x.len() as f64;
-    let dssim = 1.0 - Ssim::new(&x, &y, h, w).mean();
-    Pass { h, w, x, input, acts, stats, y, dssim, mse }
+    let ssim = (kind != LossKind::Mse).then(|| Ssim::new(&x, &y, h, w));
+    let dssim = ssim.as_ref().map_or(0.0, |s| 1.0 - s.mean());
+    Pass { h, w, x, input, acts, stats, y, ssim, dssim, mse }
 }
 
 /// For a 3×3 tap (kh, kw) at padding 1 on an h×w plane: each output row y whose input row
@@ -348,8 +345,8 @@ fn backward(net: &Net, p: &Pass, kind: LossKind, scales: (f64, f64), share: f64)
     };
     // dL/dy.
     let mut dy: Vec<f32> = p.x.iter().zip(&p.y).map(|(a, b)| (wm * 2.0 / n as f64) as f32 * (b - a)).collect();
-    if ws != 0.0 {
-        let g = Ssim::new(&p.x, &p.y, h, w).grad_y(&p.x, &p.y);
+    if let Some(ssim) = p.ssim.as_ref().filter(|_| ws != 0.0) {
+        let g = ssim.grad_y(&p.x, &p.y);
         dy.iter_mut().zip(&g).for_each(|(d, &v)| *d -= ws as f32 * v);
     }
     // Through the output mapping to the output layer's linear result.
@@ -450,7 +447,7 @@ pub(super) fn gradients(
         return Err(NoveltyError::Data(format!("the hand-written step trains convolutional autoencoders, not a {}", config.describe())));
     }
     let net = Net::from_varmap(config, varmap)?;
-    let passes: Vec<Pass> = imgs.par_iter().map(|img| forward(&net, img)).collect();
+    let passes: Vec<Pass> = imgs.par_iter().map(|img| forward(&net, img, loss.kind)).collect();
     let n = passes.len() as f64;
     let scales = match loss.kind {
         LossKind::SsimMse => {
