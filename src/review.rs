@@ -128,10 +128,35 @@ pub fn default_knowledge_path(out: &Path) -> PathBuf {
 pub enum DetectorChoice {
     /// The shipped weights fitted to each input (the default).
     SelfFit,
+    /// The shipped weights fitted to each input, their difference added to a memory bank's
+    /// distances (EfficientNet-Lite0 descriptors of frames spread over the input: see
+    /// [`crate::novelty::bank`]).
+    SelfFitWithBank,
     /// A trained model file, used as it is.
     Model(PathBuf),
     /// No detector: decode and sample only.
     None,
+}
+
+impl DetectorChoice {
+    /// The detector a review starts an input from (none without a detector).
+    pub fn load(&self) -> Result<Option<Detector>, crate::novelty::NoveltyError> {
+        Ok(match self {
+            DetectorChoice::Model(p) => Some(Detector::load(p)?),
+            DetectorChoice::SelfFit => Some(Detector::shipped()?),
+            DetectorChoice::SelfFitWithBank => {
+                let mut d = Detector::shipped()?;
+                d.normal = crate::novelty::infer::NormalModel::shipped_bank(true)?;
+                Some(d)
+            }
+            DetectorChoice::None => None,
+        })
+    }
+
+    /// Whether each input gets a detector fitted to it afresh.
+    pub fn fits_each_input(&self) -> bool {
+        matches!(self, DetectorChoice::SelfFit | DetectorChoice::SelfFitWithBank)
+    }
 }
 
 /// Errors that stop a review as a whole (an unreadable input does not: it is recorded).
@@ -198,11 +223,7 @@ pub fn review_with(cfg: &ReviewConfig, sink: &mut dyn Sink) -> Result<ReviewSumm
     std::fs::create_dir_all(&cfg.out).map_err(|source| ReviewError::OutDir { path: cfg.out.clone(), source })?;
     let started = Instant::now();
     let summary_path = cfg.out.join("review.json");
-    let mut detector = match &cfg.detector {
-        DetectorChoice::Model(p) => Some(Detector::load(p)?),
-        DetectorChoice::SelfFit => Some(Detector::shipped()?),
-        DetectorChoice::None => None,
-    };
+    let mut detector = cfg.detector.load()?;
     let mut knowledge = open_knowledge(cfg)?;
     let classes_at_start = knowledge.as_ref().map_or(0, |k| k.class_names().len());
     let mut summary = ReviewSummary {
@@ -213,6 +234,12 @@ pub fn review_with(cfg: &ReviewConfig, sink: &mut dyn Sink) -> Result<ReviewSumm
         detector: match (&cfg.detector, &detector) {
             (DetectorChoice::Model(p), Some(d)) => format!("{} ({})", p.display(), d.config().describe()),
             (DetectorChoice::SelfFit, Some(d)) => format!("shipped weights fitted to each input ({})", d.config().describe()),
+            (DetectorChoice::SelfFitWithBank, Some(d)) => {
+                format!(
+                    "shipped weights fitted to each input ({}) with a memory bank of its EfficientNet-Lite0 descriptors",
+                    d.config().describe()
+                )
+            }
             _ => "none".into(),
         },
         knowledge: None,
@@ -237,12 +264,13 @@ pub fn review_with(cfg: &ReviewConfig, sink: &mut dyn Sink) -> Result<ReviewSumm
     for path in &cfg.inputs {
         // Each input is fitted afresh from the shipped weights: the first takes the copy loaded
         // above, later ones load their own.
-        let mut fitted = match cfg.detector {
-            DetectorChoice::SelfFit => Some(match detector.take() {
-                Some(d) => d,
-                None => Detector::shipped()?,
-            }),
-            _ => None,
+        let mut fitted = match (cfg.detector.fits_each_input(), detector.take()) {
+            (true, Some(d)) => Some(d),
+            (true, None) => cfg.detector.load()?,
+            (false, d) => {
+                detector = d;
+                None
+            }
         };
         let det = if fitted.is_some() { fitted.as_mut() } else { detector.as_mut() };
         let done = review_input(path, cfg, det, knowledge.as_mut(), sink);
@@ -378,11 +406,7 @@ fn review_in_jobs(
 /// Reviews the input at `path` without the class library, sending what the review finds
 /// down `tx`, its end last.
 fn review_unjudged_into(path: &Path, cfg: &ReviewConfig, tx: mpsc::Sender<JobEvent>) {
-    let mut det = match &cfg.detector {
-        DetectorChoice::Model(p) => Detector::load(p).map(Some),
-        DetectorChoice::SelfFit => Detector::shipped().map(Some),
-        DetectorChoice::None => Ok(None),
-    };
+    let mut det = cfg.detector.load();
     let result = match &mut det {
         Ok(d) => review_input(path, cfg, d.as_mut(), None, &mut JobSink(tx.clone())),
         Err(_) => Err(ReviewError::Detector(det.err().expect("an error"))),
@@ -527,6 +551,7 @@ impl ReviewConfig {
             decode_all: self.ingest.decode_all,
             detector: match self.detector {
                 DetectorChoice::SelfFit => "self-fit",
+                DetectorChoice::SelfFitWithBank => "self-fit with bank",
                 DetectorChoice::Model(_) => "model",
                 DetectorChoice::None => "none",
             },
@@ -558,6 +583,7 @@ fn run_parameters(cfg: &ReviewConfig) -> serde_json::Value {
         "size": cfg.ingest.size,
         "detector": match &cfg.detector {
             DetectorChoice::SelfFit => "self-fit".to_string(),
+            DetectorChoice::SelfFitWithBank => "self-fit with bank".to_string(),
             DetectorChoice::Model(p) => p.display().to_string(),
             DetectorChoice::None => "none".to_string(),
         },
@@ -577,12 +603,19 @@ fn run_models(cfg: &ReviewConfig) -> serde_json::Value {
             "path": p.display().to_string(),
             "sha256": sha256_file(p).map(|(_, h)| h),
         })),
-        DetectorChoice::SelfFit => models.push(serde_json::json!({
+        DetectorChoice::SelfFit | DetectorChoice::SelfFitWithBank => models.push(serde_json::json!({
             "role": "detector (shipped, fitted to each input)",
             "path": crate::novelty::infer::SHIPPED_NAME,
             "sha256": sha256_hex(crate::novelty::infer::SHIPPED),
         })),
         DetectorChoice::None => {}
+    }
+    if cfg.detector == DetectorChoice::SelfFitWithBank {
+        models.push(serde_json::json!({
+            "role": "descriptors of the memory bank (shipped, ImageNet-trained)",
+            "path": "models/efficientnet-lite0-b10.safetensors",
+            "sha256": sha256_hex(crate::novelty::effnet::SHIPPED),
+        }));
     }
     if cfg.knowledge != KnowledgeChoice::Off && cfg.detector != DetectorChoice::None {
         models.push(serde_json::json!({ "role": "stop rule (shipped)", "path": "models/stop-rule.safetensors", "sha256": sha256_hex(SHIPPED_STOP_RULE) }));
@@ -624,9 +657,8 @@ fn review_input_frames(
     // stretch's conditions here instead of the whole video's, which that stretch would replace
     // at once (the self-fit fits on the whole video first, and then its stretches take over).
     let mut first_stretch_learnt = false;
-    if let Some(det) = detector
-        .as_deref_mut()
-        .filter(|d| cfg.detector != DetectorChoice::SelfFit && d.settings.threshold_rule == ThresholdOrigin::Percentile)
+    if let Some(det) =
+        detector.as_deref_mut().filter(|d| !cfg.detector.fits_each_input() && d.settings.threshold_rule == ThresholdOrigin::Percentile)
     {
         let starts = stretch_starts(det, source.info(), cfg.stretch_s);
         if starts.len() > 1 {
@@ -642,7 +674,7 @@ fn review_input_frames(
         }
     }
     if let Some(det) = detector.as_deref_mut().filter(|_| !first_stretch_learnt) {
-        let self_fit = cfg.detector == DetectorChoice::SelfFit;
+        let self_fit = cfg.detector.fits_each_input();
         let info = source.info().clone();
         let plan = self_fit.then(|| FitPlan::for_footage(estimated_analysed(&info, &cfg.ingest.sampling)));
         // Frames spread over this input (seeking, not a pass): for the overlay and the fit. Each

@@ -512,6 +512,39 @@ fn the_default_review_gives_the_same_report_on_a_busy_machine() {
     }
 }
 
+/// `--with-bank` (issue 25): the fitted autoencoder's difference with the memory bank's
+/// distances added. The review says so, the bank changes what is flagged, and the same input gives the same report again.
+#[test]
+fn a_review_with_the_memory_bank_says_so_and_gives_the_same_report_twice() {
+    let dir = tempfile::tempdir().unwrap();
+    let video = concat!(env!("CARGO_MANIFEST_DIR"), "/samples/dive-0001/video.mp4");
+    let review = |name: &str, extra: &[&str]| {
+        let report = dir.path().join(name);
+        let mut a = vec![video, "--out", report.to_str().unwrap(), "--no-knowledge", "-q"];
+        a.extend_from_slice(extra);
+        let (code, out, err) = run(&a);
+        assert_eq!(code, 0, "{out}{err}");
+        report
+    };
+    let plain = review("plain", &[]);
+    let bank = review("bank", &["--with-bank"]);
+    let again = review("again", &["--with-bank"]);
+    let summary: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(bank.join("review.json")).unwrap()).unwrap();
+    assert!(summary["detector"].as_str().unwrap().contains("memory bank"), "{}", summary["detector"]);
+    for f in ["frames.csv", "detections.csv", "tracks.csv", "objects.csv"] {
+        let (a, b) = (std::fs::read_to_string(bank.join(f)).unwrap(), std::fs::read_to_string(again.join(f)).unwrap());
+        assert!(a.lines().count() > 1, "{f} is empty");
+        assert!(a == b, "{f} differs between two reviews with the bank");
+    }
+    assert_ne!(
+        std::fs::read_to_string(plain.join("frames.csv")).unwrap(),
+        std::fs::read_to_string(bank.join("frames.csv")).unwrap(),
+        "the bank changes the frames' scores"
+    );
+    let (code, _, err) = run(&[video, "--out", dir.path().join("x").to_str().unwrap(), "--with-bank", "--no-detector"]);
+    assert_eq!(code, 2, "{err}");
+}
+
 /// A short readable input — five stills, too few to fit the detector on — is reviewed with the
 /// shipped weights as they are and says so (issue 26, item 8: it was refused, "cannot fit the
 /// detector: 5 frames to fit on", nothing analysed).

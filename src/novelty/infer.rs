@@ -5,12 +5,15 @@ use std::path::Path;
 use candle_core::{Device, Tensor};
 use serde::{Deserialize, Serialize};
 
+use super::bank::{describe, upsample, MemoryBank};
+use super::effnet::EfficientNetLite0;
 use super::fast::{FastAe, FastCritic};
 use super::learned_difference::critic_planes;
 use super::mask::{box_blur, detect, difference, residual, static_regions, Detection, Grey, Map, Mask, MaskParams};
 use super::model::{load_model_bytes, save_model, AeConfig, Autoencoder, ModelFile};
 use super::rarity::ColourRarity;
 use super::threshold::median_map;
+use super::threshold::unsupervised_threshold;
 use super::train::batch_tensor;
 use super::{NoveltyError, TrainImage};
 use crate::ingest::Frame;
@@ -114,7 +117,38 @@ pub struct Detector {
     pub critic: Option<FastCritic>,
     /// This footage's colour rarity, when `settings.rarity` and learnt ([`Detector::learn_rarity`]).
     pub rarity: Option<ColourRarity>,
+    /// What normal looks like: the autoencoder's reconstruction, or a memory bank of the
+    /// footage's own descriptors ([`NormalModel::Bank`]).
+    pub normal: NormalModel,
     pub device: Device,
+}
+
+/// The detector's normal model.
+pub enum NormalModel {
+    /// The difference between a frame and the autoencoder's reconstruction of it.
+    Autoencoder,
+    /// Each cell's distance to the nearest cell of this footage seen at another time
+    /// ([`super::bank`]); the bank is learnt from frames spread over each input
+    /// ([`Detector::learn_bank`]).
+    /// With `with_autoencoder`, the mean of the autoencoder's difference and the bank's
+    /// distance weighted to the same normal level on the footage (`weight`, learnt with the
+    /// bank).
+    Bank { net: std::sync::Arc<EfficientNetLite0>, memory: Option<MemoryBank>, with_autoencoder: bool, weight: f32 },
+}
+
+impl NormalModel {
+    /// The memory bank with the shipped descriptor network, nothing learnt yet.
+    pub fn shipped_bank(with_autoencoder: bool) -> Result<Self, NoveltyError> {
+        Ok(NormalModel::Bank { net: std::sync::Arc::new(EfficientNetLite0::shipped()?), memory: None, with_autoencoder, weight: 1.0 })
+    }
+
+    pub fn as_str(&self) -> &'static str {
+        match self {
+            NormalModel::Autoencoder => "autoencoder",
+            NormalModel::Bank { with_autoencoder: false, .. } => "bank",
+            NormalModel::Bank { with_autoencoder: true, .. } => "autoencoder+bank",
+        }
+    }
 }
 
 impl Detector {
@@ -148,7 +182,18 @@ impl Detector {
             ),
             None => None,
         };
-        Ok(Detector { model, fast, file, settings, exclude: None, baseline_map: None, critic, rarity: None, device })
+        Ok(Detector {
+            model,
+            fast,
+            file,
+            settings,
+            exclude: None,
+            baseline_map: None,
+            critic,
+            rarity: None,
+            normal: NormalModel::Autoencoder,
+            device,
+        })
     }
 
     pub fn from_tensors(
@@ -160,7 +205,18 @@ impl Detector {
         let file = ModelFile { config, detector: None, critic: None, tensors };
         let model = file.build(&device)?;
         let fast = FastAe::new(&file.config, &file.tensors)?;
-        Ok(Detector { model, fast, file, settings, exclude: None, baseline_map: None, critic: None, rarity: None, device })
+        Ok(Detector {
+            model,
+            fast,
+            file,
+            settings,
+            exclude: None,
+            baseline_map: None,
+            critic: None,
+            rarity: None,
+            normal: NormalModel::Autoencoder,
+            device,
+        })
     }
 
     /// Puts fitted autoencoder weights in place of the current ones, keeping the settings, the
@@ -222,6 +278,27 @@ impl Detector {
         }
     }
 
+    /// Learns the memory bank from images spread over the footage (model size, each with its
+    /// time), when the normal model is the bank; before anything learnt on difference maps.
+    pub fn learn_bank(&mut self, images: &[&TrainImage]) -> Result<(), NoveltyError> {
+        let NormalModel::Bank { net, memory, with_autoencoder, weight } = &mut self.normal else {
+            return Ok(());
+        };
+        *memory = MemoryBank::learn(net, images);
+        *weight = 1.0;
+        self.baseline_map = None;
+        if *with_autoencoder {
+            let ae = self.autoencoder_maps(images)?;
+            let bank = self.bank_maps(images, false)?;
+            let (_, ae_normal) = unsupervised_threshold(&ae);
+            let (_, bank_normal) = unsupervised_threshold(&bank);
+            if let NormalModel::Bank { weight, .. } = &mut self.normal {
+                *weight = if bank_normal > 0.0 { ae_normal / bank_normal } else { 1.0 };
+            }
+        }
+        Ok(())
+    }
+
     /// Learns the colour rarity ([`Detector::learn_rarity`]) and the baseline from frames
     /// spread over the footage (nearly all normal).
     pub fn learn_baseline(&mut self, frames: &[Frame]) -> Result<(), NoveltyError> {
@@ -233,6 +310,7 @@ impl Detector {
     /// [`Detector::learn_baseline`] from frames already at the model's input size.
     pub fn learn_baseline_images(&mut self, images: &[TrainImage]) -> Result<(), NoveltyError> {
         self.learn_rarity(&images.iter().collect::<Vec<_>>());
+        self.learn_bank(&images.iter().collect::<Vec<_>>())?;
         if !self.settings.baseline || images.len() < 8 {
             return Ok(());
         }
@@ -257,6 +335,46 @@ impl Detector {
     /// Taken 16 at a time: an input and its reconstruction as f32 are 8 times the image, and
     /// the 40–48 frames spread over a stretch or a video at once were the review's peak memory.
     pub fn difference_maps(&self, images: &[&TrainImage]) -> Result<Vec<Map>, NoveltyError> {
+        match &self.normal {
+            NormalModel::Autoencoder => self.autoencoder_maps(images),
+            NormalModel::Bank { with_autoencoder: false, .. } => self.bank_maps(images, true),
+            NormalModel::Bank { with_autoencoder: true, weight, .. } => {
+                let mut ae = self.autoencoder_maps(images)?;
+                let bank = self.bank_maps(images, false)?;
+                // The mean of the two at one normal level: the fused map keeps the
+                // autoencoder's scale, which the health figures compare with the shipped
+                // model's reference.
+                for (a, b) in ae.iter_mut().zip(&bank) {
+                    a.data.iter_mut().zip(&b.data).for_each(|(x, y)| *x = 0.5 * (*x + weight * y));
+                }
+                Ok(ae)
+            }
+        }
+    }
+
+    /// The memory bank's distance maps at the model's size, with the colour rarity when asked.
+    fn bank_maps(&self, images: &[&TrainImage], rarity: bool) -> Result<Vec<Map>, NoveltyError> {
+        use rayon::prelude::*;
+        let cfg = self.config();
+        let NormalModel::Bank { net, memory, .. } = &self.normal else {
+            return Err(NoveltyError::Data("no memory bank".into()));
+        };
+        let memory = memory.as_ref().ok_or_else(|| NoveltyError::Data("the memory bank has not been learnt from the footage".into()))?;
+        Ok(images
+            .par_iter()
+            .map(|img| {
+                let cells = memory.distances(&describe(net, img), img.time_s);
+                let mut d = upsample(&cells, cfg.width, cfg.height);
+                if let (true, Some(r), Some(w)) = (rarity, &self.rarity, self.settings.rarity) {
+                    r.add_to(&mut d, img, w);
+                }
+                d
+            })
+            .collect())
+    }
+
+    /// The autoencoder's difference maps (or its critic's probabilities).
+    fn autoencoder_maps(&self, images: &[&TrainImage]) -> Result<Vec<Map>, NoveltyError> {
         use rayon::prelude::*;
         let cfg = self.config();
         let mut out = Vec::with_capacity(images.len());
@@ -467,4 +585,39 @@ pub fn robust_max(map: &Map, exclude: Option<&Mask>) -> f32 {
         }
     }
     best
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The fused map stays on the autoencoder's scale: its normal level on the footage is the
+    /// autoencoder's own, so the health check's comparison with the shipped model's reference
+    /// holds. (Summed, it was twice that, and a review with the bank warned "footage unlike the
+    /// detector's training" on 36 of 42 J-EDI sequences against 24 without it.)
+    #[test]
+    fn the_autoencoder_with_the_bank_keeps_the_autoencoder_s_normal_level() {
+        let mut det = Detector::shipped().unwrap();
+        let (w, h) = (det.config().width, det.config().height);
+        let images: Vec<TrainImage> = (0..12)
+            .map(|t| {
+                let mut planar = vec![0u8; 3 * w * h];
+                for y in 0..h {
+                    for x in 0..w {
+                        let v = 90.0 + 30.0 * (((x + 5 * t) as f32 * 0.3).sin() * (y as f32 * 0.2).cos());
+                        for (c, k) in [0.6f32, 0.9, 0.8].iter().enumerate() {
+                            planar[c * w * h + y * w + x] = (v * k) as u8;
+                        }
+                    }
+                }
+                TrainImage { width: w, height: h, planar, time_s: Some(t as f64) }
+            })
+            .collect();
+        let refs: Vec<&TrainImage> = images.iter().collect();
+        let ae = unsupervised_threshold(&det.difference_maps(&refs).unwrap()).1;
+        det.normal = NormalModel::shipped_bank(true).unwrap();
+        det.learn_bank(&refs).unwrap();
+        let fused = unsupervised_threshold(&det.difference_maps(&refs).unwrap()).1;
+        assert!((fused - ae).abs() <= 0.25 * ae, "autoencoder {ae}, fused {fused}");
+    }
 }

@@ -487,7 +487,7 @@ mod tests {
     fn textured(w: usize, h: usize, seed: u64) -> TrainImage {
         let mut rng = Rng::new(seed);
         let planar = (0..3 * w * h).map(|i| (60.0 + 40.0 * ((i % w) as f64 * 0.7).sin() + rng.range(0.0, 20.0)) as u8).collect();
-        TrainImage { width: w, height: h, planar }
+        TrainImage { width: w, height: h, planar, time_s: None }
     }
 
     #[test]

@@ -2,8 +2,10 @@
 //! cannot reconstruct is novel, and the difference image gives a mask and boxes.
 
 pub mod backprop;
+pub mod bank;
 pub mod config;
 pub mod convop;
+pub mod effnet;
 pub mod fast;
 pub mod gemm;
 pub mod infer;
@@ -48,6 +50,9 @@ pub struct TrainImage {
     pub width: usize,
     pub height: usize,
     pub planar: Vec<u8>,
+    /// When in its footage the image was seen (seconds), for a video's frames; None for stills
+    /// and made-up images.
+    pub time_s: Option<f64>,
 }
 
 impl TrainImage {
@@ -70,7 +75,7 @@ impl TrainImage {
                     planar[c * plane + i] = frame.rgb[i * 3 + c];
                 }
             }
-            return TrainImage { width, height, planar };
+            return TrainImage { width, height, planar, time_s: Some(frame.time_s) };
         }
         let xs = tent_weights(fw, width);
         let ys = tent_weights(fh, height);
@@ -103,7 +108,7 @@ impl TrainImage {
                 }
             }
         }
-        TrainImage { width, height, planar }
+        TrainImage { width, height, planar, time_s: Some(frame.time_s) }
     }
 }
 

@@ -157,7 +157,7 @@ mod tests {
                 }
             }
         }
-        TrainImage { width: w, height: h, planar }
+        TrainImage { width: w, height: h, planar, time_s: None }
     }
 
     #[test]

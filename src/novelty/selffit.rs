@@ -11,7 +11,7 @@ use std::time::Instant;
 
 use serde::Serialize;
 
-use super::infer::Detector;
+use super::infer::{Detector, NormalModel};
 use super::loss::LossKind;
 use super::threshold::unsupervised_threshold;
 use super::train::{train, TrainConfig};
@@ -100,21 +100,29 @@ pub fn fit_to_footage_images(
         ..TrainConfig::default()
     };
     let started = Instant::now();
-    let (tensors, report) = train(&cfg, images, Some(&det.file), &tc, &det.device, progress)?;
-    det.replace_autoencoder(tensors)?;
+    // A memory bank needs no training: it is learnt from the frames as they are.
+    let (steps, epochs, val_loss) = match det.normal {
+        NormalModel::Autoencoder | NormalModel::Bank { with_autoencoder: true, .. } => {
+            let (tensors, report) = train(&cfg, images, Some(&det.file), &tc, &det.device, progress)?;
+            det.replace_autoencoder(tensors)?;
+            (report.steps, report.epochs, report.best_val_loss)
+        }
+        NormalModel::Bank { with_autoencoder: false, .. } => (0, 0, f64::NAN),
+    };
     det.learn_rarity(&refs);
+    det.learn_bank(&refs)?;
     let diffs = det.difference_maps(&refs)?;
     det.learn_baseline_from(&diffs);
     let (threshold, normal) = threshold_from_diffs(det, &diffs);
     Ok(FitReport {
         frames: images.len(),
-        steps: report.steps,
+        steps,
         planned_steps: plan.steps,
-        epochs: report.epochs,
+        epochs,
         seconds: plan.started.elapsed().as_secs_f64(),
         train_seconds: started.elapsed().as_secs_f64(),
         frames_to_score: plan.frames_to_score,
-        val_loss: report.best_val_loss,
+        val_loss,
         threshold,
         normal_error: normal,
     })
@@ -138,6 +146,7 @@ pub fn learn_baseline_and_threshold_images(det: &mut Detector, images: &[TrainIm
     }
     let refs: Vec<&TrainImage> = images.iter().collect();
     det.learn_rarity(&refs);
+    det.learn_bank(&refs)?;
     let diffs = det.difference_maps(&refs)?;
     det.learn_baseline_from(&diffs);
     Ok(threshold_from_diffs(det, &diffs))

@@ -329,7 +329,7 @@ mod tests {
                 let planar = (0..3 * size * size)
                     .map(|i| ((((i as u32) * (7 + k) + (i as u32 / 37) * 13) % 97) as u8).wrapping_add(if k == 3 { 120 } else { 40 }))
                     .collect();
-                TrainImage { width: size, height: size, planar }
+                TrainImage { width: size, height: size, planar, time_s: None }
             })
             .collect()
     }
@@ -379,7 +379,7 @@ mod tests {
             .map(|k| {
                 let planar =
                     (0..3 * 32 * 32u32).map(|i| (((i * (7 + k)) % 97) as u8).wrapping_add(if k == 3 { 120 } else { 40 })).collect();
-                TrainImage { width: 32, height: 32, planar }
+                TrainImage { width: 32, height: 32, planar, time_s: None }
             })
             .collect();
         let refs: Vec<&TrainImage> = images.iter().collect();

@@ -272,6 +272,15 @@ pub struct EvalArgs {
     /// the water has faded out, or wholly under the overlay's text, are left out like slivers.
     #[arg(long, value_name = "C")]
     pub min_contrast: Option<f32>,
+    /// What normal looks like: the autoencoder's reconstruction, or a memory bank of each
+    /// video's own EfficientNet descriptors (with --self-fit: learnt from the frames the fit reads).
+    #[arg(long, value_enum, default_value = "autoencoder")]
+    pub normal: Normal,
+    /// With --self-fit or each video's own threshold: also score at each video's threshold
+    /// times each of these factors (a row each), to see the percentile rule's margin against
+    /// the trade-off it sits on; tune on validation dives only.
+    #[arg(long, value_delimiter = ',', value_name = "K,K,...")]
+    pub threshold_scales: Vec<f32>,
     /// Synth output folders with ground truth.
     #[arg(long, required_unless_present = "voc", num_args = 1.., value_name = "DIR")]
     pub truth: Vec<PathBuf>,
@@ -502,4 +511,13 @@ pub fn parse_share(s: &str) -> Result<f64, String> {
 fn parse_cast(s: &str) -> Result<[f32; 3], String> {
     let v: Vec<f32> = s.split(',').map(|p| p.trim().parse::<f32>().map_err(|e| format!("{p:?}: {e}"))).collect::<Result<_, _>>()?;
     <[f32; 3]>::try_from(v).map_err(|v| format!("three gains (R,G,B) are needed, not {}", v.len()))
+}
+
+/// The detector's normal model (`--normal`).
+#[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Normal {
+    Autoencoder,
+    Bank,
+    /// The autoencoder's difference plus the bank's distance, weighted to one normal level.
+    Fused,
 }

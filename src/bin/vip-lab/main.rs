@@ -235,6 +235,9 @@ fn run_eval(args: EvalArgs, quiet: bool) -> Result<ExitCode> {
         for dir in &args.truth {
             let mut fitted = load()?;
             fitted.settings = det.settings.clone();
+            if args.normal != Normal::Autoencoder {
+                fitted.normal = vip_review::novelty::infer::NormalModel::shipped_bank(args.normal == Normal::Fused)?;
+            }
             let progress = Progress::new(None, "fit", "steps", quiet);
             let (fit, threshold) = vip_review::lab::detector_eval::self_fit(&mut fitted, dir, !args.no_overlay_exclusion, &progress)?;
             progress.finish();
@@ -267,8 +270,21 @@ fn run_eval(args: EvalArgs, quiet: bool) -> Result<ExitCode> {
         set
     };
     progress.finish();
+    let mut set = set;
     let reports = if args.sweep {
         set.sweep(&det.settings.mask, SWEEP)
+    } else if (args.self_fit || own) && !args.threshold_scales.is_empty() {
+        let own_thresholds = set.own_thresholds.clone();
+        let mut rows = vec![set.evaluate_own(&det.settings.mask)];
+        for &k in &args.threshold_scales {
+            if !(k > 0.0) {
+                bail!("--threshold-scales: each factor must be above 0, not {k}");
+            }
+            set.own_thresholds = own_thresholds.iter().map(|t| t.map(|t| t * k)).collect();
+            rows.push(set.evaluate_own(&det.settings.mask));
+        }
+        set.own_thresholds = own_thresholds;
+        rows
     } else if args.self_fit || own {
         vec![set.evaluate_own(&det.settings.mask)]
     } else {
@@ -348,9 +364,11 @@ fn run_eval(args: EvalArgs, quiet: bool) -> Result<ExitCode> {
 /// `eval-detector --voc DIR`: the review's boxes against VOC boxes of real frames.
 fn run_eval_voc(dir: &std::path::Path, args: &EvalArgs, quiet: bool) -> Result<ExitCode> {
     use vip_review::lab::voc_eval::eval_voc;
-    let detector = match &args.model {
-        Some(m) => DetectorChoice::Model(m.clone()),
-        None => DetectorChoice::SelfFit,
+    let detector = match (&args.model, args.normal) {
+        (Some(m), _) => DetectorChoice::Model(m.clone()),
+        (None, Normal::Autoencoder) => DetectorChoice::SelfFit,
+        (None, Normal::Fused) => DetectorChoice::SelfFitWithBank,
+        (None, Normal::Bank) => bail!("--voc reviews with the autoencoder, alone or --normal fused"),
     };
     let work = tempfile::tempdir().context("a work folder")?;
     let (per, all) = eval_voc(dir, &detector, work.path(), quiet)?;

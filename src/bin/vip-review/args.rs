@@ -99,6 +99,12 @@ pub struct ReviewOptions {
     /// Decode and sample only: no novelty detection.
     #[arg(long)]
     pub no_detector: bool,
+    /// Add to the fitted autoencoder's difference a memory bank of the input's own
+    /// ImageNet-trained descriptors (EfficientNet-Lite0): each place's distance to the nearest
+    /// place seen more than 3 s away. Finds more of the objects, at about two and a half times
+    /// the review's time (see the README's limits).
+    #[arg(long, conflicts_with_all = ["model", "no_detector"])]
+    pub with_bank: bool,
     /// Seconds within which a navigation sample is joined to a detection (interpolated between
     /// samples on both sides, else the nearest); beyond, no position. VARS's window.
     #[arg(long, value_name = "S", default_value_t = vip_review::nav::DEFAULT_TOLERANCE_S, allow_negative_numbers = true)]

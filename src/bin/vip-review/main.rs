@@ -60,10 +60,11 @@ fn review_options(opts: &ReviewOptions) -> Result<(IngestOptions, DetectorChoice
         stills_interval_s: opts.stills_interval,
         decode_all: opts.decode_all,
     };
-    let detector = match (&opts.model, opts.no_detector) {
-        (Some(p), _) => DetectorChoice::Model(p.clone()),
-        (None, true) => DetectorChoice::None,
-        (None, false) => DetectorChoice::SelfFit,
+    let detector = match (&opts.model, opts.no_detector, opts.with_bank) {
+        (Some(p), _, _) => DetectorChoice::Model(p.clone()),
+        (None, true, _) => DetectorChoice::None,
+        (None, false, true) => DetectorChoice::SelfFitWithBank,
+        (None, false, false) => DetectorChoice::SelfFit,
     };
     Ok((ingest, detector))
 }

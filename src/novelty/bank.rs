@@ -1,0 +1,351 @@
+//! A memory bank of the footage's own local descriptors (PatchCore, Roth et al. 2022, built per
+//! input): each 8×8-pixel cell of the model's input is described by ImageNet-trained
+//! EfficientNet-Lite0's stride-8 and stride-16 maps ([`super::effnet`]), averaged over the
+//! cell and then over its 3×3 neighbourhood of cells; the bank keeps cells of frames spread
+//! over the footage, and a cell's novelty is its distance to the nearest bank cell seen more
+//! than [`EXCLUDE_S`] away in time. What recurs along a survey (pipe, joints, fouling, sand,
+//! boulders, particles) has near neighbours at other times; an object is seen during one pass
+//! only, so its cells have none.
+
+use super::effnet::{EfficientNetLite0, Level};
+use super::gemm::matmul;
+use super::mask::Map;
+use super::TrainImage;
+
+/// Pixels (of the model's input) on a cell's side.
+pub const CELL: usize = 8;
+
+/// Bank cells within this many seconds of a frame are not its neighbours: the same object seen
+/// a moment earlier or later must not make it normal.
+pub const EXCLUDE_S: f64 = 3.0;
+
+/// Cells a bank keeps at most (a fixed-seed sample of the spread frames' cells when they are
+/// more).
+pub const CAPACITY: usize = 4096;
+
+/// Scale from a descriptor distance (dimensions in units of their spread over the bank) to the
+/// map's values, so that the map lies in the range the thresholding and health figures expect
+/// of a difference map (tens).
+pub const MAP_SCALE: f32 = 10.0;
+
+/// The cells of one image: `cols`×`rows` cells of `dims` values each, row-major.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Cells {
+    pub cols: usize,
+    pub rows: usize,
+    pub dims: usize,
+    pub data: Vec<f32>,
+}
+
+/// Describes `image`'s cells by `net`'s levels, each averaged over each cell (a level coarser
+/// than the cells gives a cell the value of the position it falls in), then over the 3×3
+/// neighbourhood of cells (fewer at the picture's edge).
+pub fn describe(net: &EfficientNetLite0, image: &TrainImage) -> Cells {
+    let x: Vec<f32> = image.to_unit().collect();
+    pool(&net.levels(&x, image.width, image.height), image.width / CELL, image.height / CELL)
+}
+
+fn pool(levels: &[Level], cols: usize, rows: usize) -> Cells {
+    let dims: usize = levels.iter().map(|l| l.channels).sum();
+    let mut cells = vec![0f32; cols * rows * dims];
+    let mut off = 0;
+    for l in levels {
+        for cy in 0..rows {
+            let (y0, y1) = (cy * l.height / rows, ((cy + 1) * l.height / rows).max(cy * l.height / rows + 1));
+            for cx in 0..cols {
+                let (x0, x1) = (cx * l.width / cols, ((cx + 1) * l.width / cols).max(cx * l.width / cols + 1));
+                let n = ((y1 - y0) * (x1 - x0)) as f32;
+                let cell = &mut cells[(cy * cols + cx) * dims + off..][..l.channels];
+                for (k, v) in cell.iter_mut().enumerate() {
+                    let plane = &l.data[k * l.height * l.width..];
+                    let mut sum = 0f32;
+                    for y in y0..y1 {
+                        sum += plane[y * l.width + x0..y * l.width + x1].iter().sum::<f32>();
+                    }
+                    *v = sum / n;
+                }
+            }
+        }
+        off += l.channels;
+    }
+    let mut data = vec![0f32; cols * rows * dims];
+    for cy in 0..rows {
+        for cx in 0..cols {
+            let dst = &mut data[(cy * cols + cx) * dims..][..dims];
+            let mut count = 0.0f32;
+            for y in cy.saturating_sub(1)..(cy + 2).min(rows) {
+                for x in cx.saturating_sub(1)..(cx + 2).min(cols) {
+                    dst.iter_mut().zip(&cells[(y * cols + x) * dims..][..dims]).for_each(|(a, b)| *a += b);
+                    count += 1.0;
+                }
+            }
+            dst.iter_mut().for_each(|v| *v /= count);
+        }
+    }
+    Cells { cols, rows, dims, data }
+}
+
+/// The bank: cells of frames spread over one input, each dimension divided by its spread over
+/// them, ordered by the time their frame was seen.
+#[derive(Clone, Debug)]
+pub struct MemoryBank {
+    dims: usize,
+    inv_sd: Vec<f32>,
+    times: Vec<f64>,
+    /// `times.len()` × `dims`, scaled.
+    entries: Vec<f32>,
+    sq_norms: Vec<f32>,
+}
+
+impl MemoryBank {
+    /// A bank of the cells of `frames` (each with the time its frame was seen): all of them when
+    /// they are at most [`CAPACITY`], else a fixed-seed sample of that many. None without cells.
+    pub fn build(frames: &[(f64, &Cells)]) -> Option<Self> {
+        let first = frames.first()?.1;
+        let mut b = BankBuilder::new(frames.iter().map(|(_, c)| c.cols * c.rows).sum(), first.dims);
+        for (t, c) in frames {
+            b.add(*t, c);
+        }
+        b.finish()
+    }
+
+    /// The bank of `images` (the model's input size, each with its time) described by `net`, a
+    /// few at a time in parallel: the cells of hundreds of frames are not all held at once.
+    pub fn learn(net: &EfficientNetLite0, images: &[&TrainImage]) -> Option<Self> {
+        use rayon::prelude::*;
+        let first = images.first()?;
+        let per = (first.width / CELL) * (first.height / CELL);
+        let dims = super::effnet::LEVEL_CHANNELS.iter().sum();
+        let mut b = BankBuilder::new(per * images.len(), dims);
+        for chunk in images.chunks(16) {
+            let cells: Vec<Cells> = chunk.par_iter().map(|i| describe(net, i)).collect();
+            for (i, c) in chunk.iter().zip(&cells) {
+                b.add(i.time_s.unwrap_or(0.0), c);
+            }
+        }
+        b.finish()
+    }
+
+    pub fn len(&self) -> usize {
+        self.times.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.times.is_empty()
+    }
+
+    /// Each cell's distance to its nearest bank cell seen more than [`EXCLUDE_S`] from `time_s`
+    /// (any bank cell when `time_s` is None: a still), × [`MAP_SCALE`], as a cols×rows map. With
+    /// every bank cell excluded (footage shorter than the window) the map is zero.
+    pub fn distances(&self, cells: &Cells, time_s: Option<f64>) -> Map {
+        assert_eq!(cells.dims, self.dims, "descriptor size");
+        let q: Vec<f32> = cells.data.chunks_exact(self.dims).flat_map(|c| c.iter().zip(&self.inv_sd).map(|(v, s)| v * s)).collect();
+        let m = cells.cols * cells.rows;
+        let q_norms: Vec<f32> = q.chunks_exact(self.dims).map(|e| e.iter().map(|v| v * v).sum()).collect();
+        // Bank cells allowed: those before and after the window around the frame's time.
+        let (lo, hi) = match time_s {
+            Some(t) => (self.times.partition_point(|&b| b < t - EXCLUDE_S), self.times.partition_point(|&b| b <= t + EXCLUDE_S)),
+            None => (0, 0),
+        };
+        let mut best = vec![f32::INFINITY; m];
+        const BLOCK: usize = 512;
+        let mut dots = vec![0f32; m * BLOCK];
+        for range in [0..lo, hi..self.len()] {
+            let mut start = range.start;
+            while start < range.end {
+                let n = BLOCK.min(range.end - start);
+                // dots (m × n) = q (m × dims) · bankᵀ (dims × n)
+                let bank = &self.entries[start * self.dims..(start + n) * self.dims];
+                matmul(m, n, self.dims, &mut dots, &q, 1, self.dims as isize, bank, self.dims as isize, 1);
+                for (i, b) in best.iter_mut().enumerate() {
+                    let row = &dots[i * n..(i + 1) * n];
+                    for (j, &d) in row.iter().enumerate() {
+                        let s = q_norms[i] + self.sq_norms[start + j] - 2.0 * d;
+                        if s < *b {
+                            *b = s;
+                        }
+                    }
+                }
+                start += n;
+            }
+        }
+        let data = best.into_iter().map(|s| if s.is_finite() { s.max(0.0).sqrt() * MAP_SCALE } else { 0.0 }).collect();
+        Map { width: cells.cols, height: cells.rows, data }
+    }
+}
+
+/// A bank filled a frame at a time: the spread of every dimension over all cells offered, and
+/// the cells of a fixed-seed sample of their positions (all when they fit).
+struct BankBuilder {
+    dims: usize,
+    total: usize,
+    keep: Vec<bool>,
+    next: usize,
+    sum: Vec<f64>,
+    sq: Vec<f64>,
+    kept: Vec<(f64, Vec<f32>)>,
+}
+
+impl BankBuilder {
+    fn new(total: usize, dims: usize) -> Self {
+        let keep = if total <= CAPACITY {
+            vec![true; total]
+        } else {
+            let mut order: Vec<usize> = (0..total).collect();
+            crate::rng::Rng::new(0xBA4C).shuffle(&mut order);
+            let mut keep = vec![false; total];
+            order[..CAPACITY].iter().for_each(|&i| keep[i] = true);
+            keep
+        };
+        BankBuilder { dims, total, keep, next: 0, sum: vec![0.0; dims], sq: vec![0.0; dims], kept: Vec::new() }
+    }
+
+    fn add(&mut self, time_s: f64, cells: &Cells) {
+        if cells.dims != self.dims {
+            return;
+        }
+        for cell in cells.data.chunks_exact(self.dims) {
+            if self.next >= self.total {
+                return;
+            }
+            for (k, &v) in cell.iter().enumerate() {
+                self.sum[k] += v as f64;
+                self.sq[k] += (v as f64) * (v as f64);
+            }
+            if self.keep[self.next] {
+                self.kept.push((time_s, cell.to_vec()));
+            }
+            self.next += 1;
+        }
+    }
+
+    fn finish(mut self) -> Option<MemoryBank> {
+        if self.next == 0 {
+            return None;
+        }
+        let n = self.next as f64;
+        let inv_sd: Vec<f32> =
+            (0..self.dims).map(|k| 1.0 / ((self.sq[k] / n - (self.sum[k] / n).powi(2)).max(1e-6).sqrt() as f32)).collect();
+        // Stable: cells of one time keep the order they came in.
+        self.kept.sort_by(|a, b| a.0.total_cmp(&b.0));
+        let times = self.kept.iter().map(|c| c.0).collect();
+        let entries: Vec<f32> = self.kept.iter().flat_map(|(_, cell)| cell.iter().zip(&inv_sd).map(|(v, s)| v * s)).collect();
+        let sq_norms = entries.chunks_exact(self.dims).map(|e| e.iter().map(|v| v * v).sum()).collect();
+        Some(MemoryBank { dims: self.dims, inv_sd, times, entries, sq_norms })
+    }
+}
+
+/// A cell map brought to `width`×`height` pixels by bilinear interpolation between cell centres
+/// (clamped at the edges).
+pub fn upsample(cells: &Map, width: usize, height: usize) -> Map {
+    let coord = |i: usize, out: usize, n: usize| -> (usize, usize, f32) {
+        let f = ((i as f32 + 0.5) * n as f32 / out as f32 - 0.5).clamp(0.0, (n - 1) as f32);
+        let a = f.floor() as usize;
+        (a, (a + 1).min(n - 1), f - a as f32)
+    };
+    let xs: Vec<_> = (0..width).map(|x| coord(x, width, cells.width)).collect();
+    let mut data = Vec::with_capacity(width * height);
+    for y in 0..height {
+        let (y0, y1, fy) = coord(y, height, cells.height);
+        for &(x0, x1, fx) in &xs {
+            let top = cells.at(x0, y0) * (1.0 - fx) + cells.at(x1, y0) * fx;
+            let bottom = cells.at(x0, y1) * (1.0 - fx) + cells.at(x1, y1) * fx;
+            data.push(top * (1.0 - fy) + bottom * fy);
+        }
+    }
+    Map { width, height, data }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn cells(values: &[[f32; 2]]) -> Cells {
+        Cells { cols: values.len(), rows: 1, dims: 2, data: values.iter().flatten().copied().collect() }
+    }
+
+    /// A cell's distance is to the nearest bank cell outside the frame's time window, found by
+    /// brute force the same way.
+    #[test]
+    fn a_cell_s_novelty_is_its_distance_to_the_nearest_cell_seen_at_another_time() {
+        let a = cells(&[[0.0, 0.0], [1.0, 0.0]]);
+        let b = cells(&[[5.0, 5.0], [1.0, 1.0]]);
+        let bank = MemoryBank::build(&[(0.0, &a), (10.0, &b)]).unwrap();
+        assert_eq!(bank.len(), 4);
+        let q = cells(&[[5.0, 5.0], [0.0, 0.0]]);
+        // At t = 10, b's cells are excluded: [5,5] is far from a's cells, [0,0] is one of them.
+        let near_b = bank.distances(&q, Some(10.0));
+        let inv: Vec<f32> = bank.inv_sd.clone();
+        let d = |p: [f32; 2], r: [f32; 2]| (((p[0] - r[0]) * inv[0]).powi(2) + ((p[1] - r[1]) * inv[1]).powi(2)).sqrt() * MAP_SCALE;
+        assert!((near_b.data[0] - d([5.0, 5.0], [1.0, 0.0])).abs() < 1e-3, "{:?}", near_b.data);
+        assert!(near_b.data[1].abs() < 1e-3);
+        // At t = 0, a's are excluded: [5,5] is in b, [0,0] nearest b's [1,1].
+        let near_a = bank.distances(&q, Some(0.0));
+        assert!(near_a.data[0].abs() < 1e-3);
+        assert!((near_a.data[1] - d([0.0, 0.0], [1.0, 1.0])).abs() < 1e-3, "{:?}", near_a.data);
+        // A still has every cell as a neighbour; a window covering the whole bank gives zeros.
+        assert!(bank.distances(&q, None).data.iter().all(|v| v.abs() < 1e-3));
+        let short = MemoryBank::build(&[(0.0, &a), (1.0, &b)]).unwrap();
+        assert_eq!(short.distances(&q, Some(0.5)).data, vec![0.0, 0.0]);
+    }
+
+    /// More cells than the capacity: the same sample every time.
+    #[test]
+    fn a_full_bank_keeps_the_same_cells_every_time() {
+        let many: Vec<Cells> = (0..10)
+            .map(|k| Cells { cols: 30, rows: 20, dims: 2, data: (0..1200).map(|i| ((i * 7 + k * 13) % 97) as f32).collect() })
+            .collect();
+        let frames: Vec<(f64, &Cells)> = many.iter().enumerate().map(|(k, c)| (k as f64 * 4.0, c)).collect();
+        let a = MemoryBank::build(&frames).unwrap();
+        let b = MemoryBank::build(&frames).unwrap();
+        assert_eq!(a.len(), CAPACITY);
+        assert_eq!((a.times.clone(), a.entries.clone()), (b.times, b.entries));
+    }
+
+    #[test]
+    fn upsampling_keeps_a_flat_map_flat_and_puts_cells_where_they_were() {
+        let m = Map { width: 2, height: 1, data: vec![0.0, 8.0] };
+        let u = upsample(&m, 8, 4);
+        assert_eq!((u.width, u.height), (8, 4));
+        assert_eq!(u.at(0, 0), 0.0);
+        assert_eq!(u.at(7, 3), 8.0);
+        assert!(u.at(3, 0) < u.at(4, 0));
+        let flat = upsample(&Map { width: 3, height: 3, data: vec![2.0; 9] }, 24, 24);
+        assert!(flat.data.iter().all(|&v| (v - 2.0).abs() < 1e-6));
+    }
+
+    /// Seabed that drifts past the camera, and in one frame a can-red disc: its cells are far
+    /// from everything seen at other times, the seabed's are not.
+    #[test]
+    fn what_is_seen_at_one_time_only_stands_out_and_what_recurs_does_not() {
+        let net = EfficientNetLite0::shipped().unwrap();
+        let (w, h) = (64usize, 64usize);
+        let frame = |t: usize, disc: bool| -> TrainImage {
+            let mut planar = vec![0u8; 3 * w * h];
+            for y in 0..h {
+                for x in 0..w {
+                    let sx = x + 3 * t;
+                    let sand = 90.0 + 25.0 * ((sx as f32 * 0.7).sin() * (y as f32 * 0.5).cos());
+                    let mut px = [sand * 0.8, sand, sand * 0.7];
+                    if disc && (x as f32 - 40.0).powi(2) + (y as f32 - 24.0).powi(2) < 64.0 {
+                        px = [200.0, 30.0, 30.0];
+                    }
+                    for c in 0..3 {
+                        planar[c * w * h + y * w + x] = px[c].clamp(0.0, 255.0) as u8;
+                    }
+                }
+            }
+            TrainImage { width: w, height: h, planar, time_s: Some(t as f64) }
+        };
+        let spread: Vec<TrainImage> = (0..20).map(|t| frame(t, false)).collect();
+        let refs: Vec<&TrainImage> = spread.iter().collect();
+        let bank = MemoryBank::learn(&net, &refs).unwrap();
+        assert_eq!(bank.len(), 20 * 8 * 8);
+        let with = bank.distances(&describe(&net, &frame(10, true)), Some(10.0));
+        let without = bank.distances(&describe(&net, &frame(10, false)), Some(10.0));
+        // The disc's cell (x 40, y 24 → cell 5, 3) against the same frame's far corner and the
+        // same place without the disc.
+        let (disc, corner) = (with.at(5, 3), with.at(0, 7));
+        assert!(disc > 2.0 * corner && disc > 2.0 * without.at(5, 3), "disc {disc}, corner {corner}, no disc {}", without.at(5, 3));
+    }
+}
