@@ -8,7 +8,8 @@
 //! review with `--decode-all` (non-reference frames the sampling does not take decoded too).
 //! `-- --defaults --seconds 600` reviews with the defaults instead (the shipped weights fitted
 //! to the clip, as a user's first run does: issue 25's cost check on a 10-minute clip), and
-//! every run prints the reviews' peak resident memory (each review's own, `wait4`).
+//! every run prints the reviews' peak resident memory (each review's own, `wait4`);
+//! `-- --defaults --with-bank` adds the memory bank.
 
 use std::process::Command;
 use std::time::Instant;
@@ -26,6 +27,9 @@ struct Args {
     /// Review with the defaults (fit to the clip) instead of `--model`.
     #[arg(long)]
     defaults: bool,
+    /// With the defaults, add the memory bank (`--with-bank`).
+    #[arg(long, requires = "defaults")]
+    with_bank: bool,
     /// Passed by `cargo bench`.
     #[arg(long, hide = true)]
     bench: bool,
@@ -72,7 +76,11 @@ fn main() {
     };
     let bin = env!("CARGO_BIN_EXE_vip-review");
     let report = dir.path().join("report");
-    let model_args: Vec<&str> = if args.defaults { vec![] } else { vec!["--model", model.to_str().unwrap()] };
+    let model_args: Vec<&str> = match (args.defaults, args.with_bank) {
+        (true, true) => vec!["--with-bank"],
+        (true, false) => vec![],
+        (false, _) => vec!["--model", model.to_str().unwrap()],
+    };
     let peak = std::cell::Cell::new(0.0f64);
     let review = |extra: &[&str]| {
         let (ok, err, mib) = run_measured(
@@ -113,7 +121,11 @@ fn main() {
     );
     println!(
         "        detector: {}; peak resident memory of a review {:.0} MiB",
-        if args.defaults { "the defaults (shipped weights fitted to the clip)" } else { "--model, the shipped weights as they are" },
+        match (args.defaults, args.with_bank) {
+            (true, true) => "the defaults with --with-bank (the fitted weights and the memory bank)",
+            (true, false) => "the defaults (shipped weights fitted to the clip)",
+            (false, _) => "--model, the shipped weights as they are",
+        },
         peak.get()
     );
 }
