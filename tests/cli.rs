@@ -545,6 +545,25 @@ fn a_review_with_the_memory_bank_says_so_and_gives_the_same_report_twice() {
     assert_eq!(code, 2, "{err}");
 }
 
+/// The lab's bank options say what they need instead of being ignored: the bank is learnt from
+/// each video by the fit, and the threshold factors scale each video's own threshold.
+#[test]
+fn eval_detector_refuses_bank_options_it_would_ignore() {
+    let truth = concat!(env!("CARGO_MANIFEST_DIR"), "/samples/dive-0001");
+    let (code, _, err) = lab(&["eval-detector", "--model", "models/default.safetensors", "--truth", truth, "--normal", "fused"]);
+    assert_eq!(code, 1, "{err}");
+    assert!(err.contains("--normal bank|fused"), "{err}");
+    let model = concat!(env!("CARGO_MANIFEST_DIR"), "/models/default.safetensors");
+    let dir = tempfile::tempdir().unwrap();
+    let swept = dir.path().join("swept.safetensors");
+    let mut det = vip_review::novelty::infer::Detector::load(std::path::Path::new(model)).unwrap();
+    det.settings.threshold_rule = vip_review::novelty::infer::ThresholdOrigin::DiceSweep;
+    det.save(&swept, true).unwrap();
+    let (code, _, err) = lab(&["eval-detector", "--model", swept.to_str().unwrap(), "--truth", truth, "--threshold-scales", "2"]);
+    assert_eq!(code, 1, "{err}");
+    assert!(err.contains("--threshold-scales"), "{err}");
+}
+
 /// A short readable input — five stills, too few to fit the detector on — is reviewed with the
 /// shipped weights as they are and says so (issue 26, item 8: it was refused, "cannot fit the
 /// detector: 5 frames to fit on", nothing analysed).

@@ -176,6 +176,9 @@ fn run_train_critic(
 }
 
 fn run_eval(args: EvalArgs, quiet: bool) -> Result<ExitCode> {
+    if args.normal != Normal::Autoencoder && (args.model.is_some() || (!args.self_fit && args.voc.is_none())) {
+        bail!("--normal bank|fused is learnt from each video by the fit: it needs --self-fit or --voc, and no --model");
+    }
     if let Some(dir) = &args.voc {
         return run_eval_voc(dir, &args, quiet);
     }
@@ -230,6 +233,9 @@ fn run_eval(args: EvalArgs, quiet: bool) -> Result<ExitCode> {
         args.own_threshold,
         args.self_fit || args.sweep || args.threshold.is_some(),
     );
+    if !(args.threshold_scales.is_empty() || args.self_fit || own) {
+        bail!("--threshold-scales scales each video's own threshold: it needs --self-fit or --own-threshold");
+    }
     let set = if args.self_fit {
         let mut set = EvalSet::empty();
         for dir in &args.truth {
