@@ -146,7 +146,7 @@ impl DetectorChoice {
             DetectorChoice::SelfFit => Some(Detector::shipped()?),
             DetectorChoice::SelfFitWithBank => {
                 let mut d = Detector::shipped()?;
-                d.normal = crate::novelty::infer::NormalModel::shipped_bank(true)?;
+                d.normal = crate::novelty::infer::NormalModel::shipped_bank(crate::novelty::infer::Fusion::Mean)?;
                 Some(d)
             }
             DetectorChoice::None => None,

@@ -130,23 +130,35 @@ pub enum NormalModel {
     /// Each cell's distance to the nearest cell of this footage seen at another time
     /// ([`super::bank`]); the bank is learnt from frames spread over each input
     /// ([`Detector::learn_bank`]).
-    /// With `with_autoencoder`, the mean of the autoencoder's difference and the bank's
-    /// distance weighted to the same normal level on the footage (`weight`, learnt with the
-    /// bank).
-    Bank { net: std::sync::Arc<EfficientNetLite0>, memory: Option<MemoryBank>, with_autoencoder: bool, weight: f32 },
+    /// With the autoencoder (`fusion`), its difference and the bank's distance weighted to the
+    /// same normal level on the footage (`weight`, learnt with the bank) are combined.
+    Bank { net: std::sync::Arc<EfficientNetLite0>, memory: Option<MemoryBank>, fusion: Fusion, weight: f32 },
+}
+
+/// How the memory bank's distance enters the map thresholded.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Fusion {
+    /// The bank's distance alone (with the colour rarity).
+    BankAlone,
+    /// The mean of the autoencoder's difference and the weighted distance: the autoencoder's
+    /// scale, which the health check's reference is on.
+    Mean,
+    /// The larger of the two at each pixel: what either finds stays found.
+    Max,
 }
 
 impl NormalModel {
     /// The memory bank with the shipped descriptor network, nothing learnt yet.
-    pub fn shipped_bank(with_autoencoder: bool) -> Result<Self, NoveltyError> {
-        Ok(NormalModel::Bank { net: std::sync::Arc::new(EfficientNetLite0::shipped()?), memory: None, with_autoencoder, weight: 1.0 })
+    pub fn shipped_bank(fusion: Fusion) -> Result<Self, NoveltyError> {
+        Ok(NormalModel::Bank { net: std::sync::Arc::new(EfficientNetLite0::shipped()?), memory: None, fusion, weight: 1.0 })
     }
 
     pub fn as_str(&self) -> &'static str {
         match self {
             NormalModel::Autoencoder => "autoencoder",
-            NormalModel::Bank { with_autoencoder: false, .. } => "bank",
-            NormalModel::Bank { with_autoencoder: true, .. } => "autoencoder+bank",
+            NormalModel::Bank { fusion: Fusion::BankAlone, .. } => "bank",
+            NormalModel::Bank { fusion: Fusion::Mean, .. } => "autoencoder+bank",
+            NormalModel::Bank { fusion: Fusion::Max, .. } => "max(autoencoder, bank)",
         }
     }
 }
@@ -281,13 +293,13 @@ impl Detector {
     /// Learns the memory bank from images spread over the footage (model size, each with its
     /// time), when the normal model is the bank; before anything learnt on difference maps.
     pub fn learn_bank(&mut self, images: &[&TrainImage]) -> Result<(), NoveltyError> {
-        let NormalModel::Bank { net, memory, with_autoencoder, weight } = &mut self.normal else {
+        let NormalModel::Bank { net, memory, fusion, weight } = &mut self.normal else {
             return Ok(());
         };
         *memory = MemoryBank::learn(net, images);
         *weight = 1.0;
         self.baseline_map = None;
-        if *with_autoencoder {
+        if *fusion != Fusion::BankAlone {
             let ae = self.autoencoder_maps(images)?;
             let bank = self.bank_maps(images, false)?;
             let (_, ae_normal) = unsupervised_threshold(&ae);
@@ -337,15 +349,15 @@ impl Detector {
     pub fn difference_maps(&self, images: &[&TrainImage]) -> Result<Vec<Map>, NoveltyError> {
         match &self.normal {
             NormalModel::Autoencoder => self.autoencoder_maps(images),
-            NormalModel::Bank { with_autoencoder: false, .. } => self.bank_maps(images, true),
-            NormalModel::Bank { with_autoencoder: true, weight, .. } => {
+            NormalModel::Bank { fusion: Fusion::BankAlone, .. } => self.bank_maps(images, true),
+            NormalModel::Bank { fusion, weight, .. } => {
                 let mut ae = self.autoencoder_maps(images)?;
                 let bank = self.bank_maps(images, false)?;
-                // The mean of the two at one normal level: the fused map keeps the
-                // autoencoder's scale, which the health figures compare with the shipped
-                // model's reference.
                 for (a, b) in ae.iter_mut().zip(&bank) {
-                    a.data.iter_mut().zip(&b.data).for_each(|(x, y)| *x = 0.5 * (*x + weight * y));
+                    match fusion {
+                        Fusion::Max => a.data.iter_mut().zip(&b.data).for_each(|(x, y)| *x = x.max(weight * y)),
+                        _ => a.data.iter_mut().zip(&b.data).for_each(|(x, y)| *x = 0.5 * (*x + weight * y)),
+                    }
                 }
                 Ok(ae)
             }
@@ -615,7 +627,7 @@ mod tests {
             .collect();
         let refs: Vec<&TrainImage> = images.iter().collect();
         let ae = unsupervised_threshold(&det.difference_maps(&refs).unwrap()).1;
-        det.normal = NormalModel::shipped_bank(true).unwrap();
+        det.normal = NormalModel::shipped_bank(Fusion::Mean).unwrap();
         det.learn_bank(&refs).unwrap();
         let fused = unsupervised_threshold(&det.difference_maps(&refs).unwrap()).1;
         assert!((fused - ae).abs() <= 0.25 * ae, "autoencoder {ae}, fused {fused}");

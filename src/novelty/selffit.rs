@@ -11,7 +11,7 @@ use std::time::Instant;
 
 use serde::Serialize;
 
-use super::infer::{Detector, NormalModel};
+use super::infer::{Detector, Fusion, NormalModel};
 use super::loss::LossKind;
 use super::threshold::unsupervised_threshold;
 use super::train::{train, TrainConfig};
@@ -102,12 +102,12 @@ pub fn fit_to_footage_images(
     let started = Instant::now();
     // A memory bank needs no training: it is learnt from the frames as they are.
     let (steps, epochs, val_loss) = match det.normal {
-        NormalModel::Autoencoder | NormalModel::Bank { with_autoencoder: true, .. } => {
+        NormalModel::Autoencoder | NormalModel::Bank { fusion: Fusion::Mean | Fusion::Max, .. } => {
             let (tensors, report) = train(&cfg, images, Some(&det.file), &tc, &det.device, progress)?;
             det.replace_autoencoder(tensors)?;
             (report.steps, report.epochs, report.best_val_loss)
         }
-        NormalModel::Bank { with_autoencoder: false, .. } => (0, 0, f64::NAN),
+        NormalModel::Bank { fusion: Fusion::BankAlone, .. } => (0, 0, f64::NAN),
     };
     det.learn_rarity(&refs);
     det.learn_bank(&refs)?;

@@ -518,6 +518,9 @@ fn parse_cast(s: &str) -> Result<[f32; 3], String> {
 pub enum Normal {
     Autoencoder,
     Bank,
-    /// The autoencoder's difference plus the bank's distance, weighted to one normal level.
+    /// The mean of the autoencoder's difference and the bank's distance, weighted to one
+    /// normal level (the review's `--with-bank`).
     Fused,
+    /// The larger of the two at each pixel, weighted as `fused`.
+    FusedMax,
 }

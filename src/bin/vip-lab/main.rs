@@ -242,7 +242,13 @@ fn run_eval(args: EvalArgs, quiet: bool) -> Result<ExitCode> {
             let mut fitted = load()?;
             fitted.settings = det.settings.clone();
             if args.normal != Normal::Autoencoder {
-                fitted.normal = vip_review::novelty::infer::NormalModel::shipped_bank(args.normal == Normal::Fused)?;
+                use vip_review::novelty::infer::Fusion;
+                let fusion = match args.normal {
+                    Normal::Fused => Fusion::Mean,
+                    Normal::FusedMax => Fusion::Max,
+                    _ => Fusion::BankAlone,
+                };
+                fitted.normal = vip_review::novelty::infer::NormalModel::shipped_bank(fusion)?;
             }
             let progress = Progress::new(None, "fit", "steps", quiet);
             let (fit, threshold) = vip_review::lab::detector_eval::self_fit(&mut fitted, dir, !args.no_overlay_exclusion, &progress)?;
@@ -374,7 +380,7 @@ fn run_eval_voc(dir: &std::path::Path, args: &EvalArgs, quiet: bool) -> Result<E
         (Some(m), _) => DetectorChoice::Model(m.clone()),
         (None, Normal::Autoencoder) => DetectorChoice::SelfFit,
         (None, Normal::Fused) => DetectorChoice::SelfFitWithBank,
-        (None, Normal::Bank) => bail!("--voc reviews with the autoencoder, alone or --normal fused"),
+        (None, _) => bail!("--voc reviews with the autoencoder, alone or --normal fused"),
     };
     let work = tempfile::tempdir().context("a work folder")?;
     let (per, all) = eval_voc(dir, &detector, work.path(), quiet)?;
