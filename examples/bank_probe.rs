@@ -7,6 +7,7 @@
 use std::collections::{HashMap, HashSet};
 
 use vip_review::ingest::{self, IngestOptions, Sampling};
+use vip_review::novelty::effnet::Level;
 use vip_review::novelty::mask::{detect, Map, MaskParams};
 use vip_review::novelty::threshold::unsupervised_threshold;
 use vip_review::rng::Rng;
@@ -51,55 +52,22 @@ struct Args {
 /// The library's EfficientNet-Lite0 levels of an interleaved RGB frame at SIDE×SIDE.
 fn effnet_descriptors(net: &vip_review::novelty::effnet::EfficientNetLite0, rgb: &[u8]) -> Vec<Desc> {
     let x: Vec<f32> = (0..3).flat_map(|c| (0..SIDE * SIDE).map(move |i| (c, i))).map(|(c, i)| rgb[i * 3 + c] as f32 / 255.0).collect();
-    pooled(net.levels(&x, SIDE, SIDE).into_iter().map(|l| (l.channels, l.height, l.width, l.data)).collect())
+    pooled(&net.levels(&x, SIDE, SIDE))
 }
 
 /// Each level's channels averaged over each 8×8-pixel cell (a level coarser than the cells
 /// gives each cell the value of the position it falls in), then over the 3×3 neighbourhood.
 fn encoder_descriptors(ae: &vip_review::novelty::fast::FastAe, rgb: &[u8]) -> Vec<Desc> {
     let x: Vec<f32> = (0..3).flat_map(|c| (0..SIDE * SIDE).map(move |i| (c, i))).map(|(c, i)| rgb[i * 3 + c] as f32 / 255.0).collect();
-    pooled(ae.encoder_levels(&x))
+    let levels: Vec<Level> =
+        ae.encoder_levels(&x).into_iter().map(|(channels, height, width, data)| Level { channels, height, width, data }).collect();
+    pooled(&levels)
 }
 
 /// Each level's channels averaged over each cell, then over the cell's 3×3 neighbourhood.
-fn pooled(levels: Vec<(usize, usize, usize, Vec<f32>)>) -> Vec<Desc> {
-    let dims: usize = levels.iter().map(|l| l.0).sum();
-    let mut cells = vec![vec![0f32; dims]; G * G];
-    let mut off = 0;
-    for (c, h, w, data) in &levels {
-        for cy in 0..G {
-            for cx in 0..G {
-                let (y0, y1) = (cy * h / G, ((cy + 1) * h / G).max(cy * h / G + 1));
-                let (x0, x1) = (cx * w / G, ((cx + 1) * w / G).max(cx * w / G + 1));
-                let n = ((y1 - y0) * (x1 - x0)) as f32;
-                for k in 0..*c {
-                    let mut sum = 0f32;
-                    for y in y0..y1 {
-                        for xx in x0..x1 {
-                            sum += data[(k * h + y) * w + xx];
-                        }
-                    }
-                    cells[cy * G + cx][off + k] = sum / n;
-                }
-            }
-        }
-        off += c;
-    }
-    let mut out = Vec::with_capacity(G * G);
-    for cy in 0..G {
-        for cx in 0..G {
-            let mut nb = vec![0f32; dims];
-            let mut cnt = 0.0;
-            for yy in cy.saturating_sub(1)..(cy + 2).min(G) {
-                for xx in cx.saturating_sub(1)..(cx + 2).min(G) {
-                    nb.iter_mut().zip(&cells[yy * G + xx]).for_each(|(a, b)| *a += b);
-                    cnt += 1.0;
-                }
-            }
-            out.push(nb.into_iter().map(|v| v / cnt).collect());
-        }
-    }
-    out
+fn pooled(levels: &[Level]) -> Vec<Desc> {
+    let cells = vip_review::novelty::bank::pool(levels, G, G);
+    cells.data.chunks_exact(cells.dims).map(|c| c.to_vec()).collect()
 }
 
 fn descriptors(rgb: &[u8]) -> Vec<Desc> {

@@ -264,13 +264,13 @@ pub fn review_with(cfg: &ReviewConfig, sink: &mut dyn Sink) -> Result<ReviewSumm
     for path in &cfg.inputs {
         // Each input is fitted afresh from the shipped weights: the first takes the copy loaded
         // above, later ones load their own.
-        let mut fitted = match (cfg.detector.fits_each_input(), detector.take()) {
-            (true, Some(d)) => Some(d),
-            (true, None) => cfg.detector.load()?,
-            (false, d) => {
-                detector = d;
-                None
+        let mut fitted = if cfg.detector.fits_each_input() {
+            match detector.take() {
+                Some(d) => Some(d),
+                None => cfg.detector.load()?,
             }
+        } else {
+            None
         };
         let det = if fitted.is_some() { fitted.as_mut() } else { detector.as_mut() };
         let done = review_input(path, cfg, det, knowledge.as_mut(), sink);

@@ -45,7 +45,8 @@ pub fn describe(net: &EfficientNetLite0, image: &TrainImage) -> Cells {
     pool(&net.levels(&x, image.width, image.height), image.width / CELL, image.height / CELL)
 }
 
-fn pool(levels: &[Level], cols: usize, rows: usize) -> Cells {
+/// `levels` pooled onto `cols`×`rows` cells as [`describe`] pools them.
+pub fn pool(levels: &[Level], cols: usize, rows: usize) -> Cells {
     let dims: usize = levels.iter().map(|l| l.channels).sum();
     let mut cells = vec![0f32; cols * rows * dims];
     let mut off = 0;

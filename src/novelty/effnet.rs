@@ -129,11 +129,9 @@ impl EfficientNetLite0 {
         h = relu6(dense(&h, &self.stem));
         let mut out = Vec::with_capacity(LEVEL_BLOCKS.len());
         for (i, block) in self.blocks.iter().enumerate() {
-            let mut y = match &block.expand {
-                Some(e) => relu6(pointwise(&h, e)),
-                None => h.clone(),
-            };
-            y = relu6(depthwise(&y, &block.depthwise));
+            // (Without an expansion the depthwise convolution reads the block's input itself.)
+            let expanded = block.expand.as_ref().map(|e| relu6(pointwise(&h, e)));
+            let mut y = relu6(depthwise(expanded.as_ref().unwrap_or(&h), &block.depthwise));
             y = pointwise(&y, &block.project);
             if block.skip {
                 y.data.iter_mut().zip(&h.data).for_each(|(a, b)| *a += b);

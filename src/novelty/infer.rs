@@ -12,8 +12,7 @@ use super::learned_difference::critic_planes;
 use super::mask::{box_blur, detect, difference, residual, static_regions, Detection, Grey, Map, Mask, MaskParams};
 use super::model::{load_model_bytes, save_model, AeConfig, Autoencoder, ModelFile};
 use super::rarity::ColourRarity;
-use super::threshold::median_map;
-use super::threshold::unsupervised_threshold;
+use super::threshold::{median_map, unsupervised_threshold};
 use super::train::batch_tensor;
 use super::{NoveltyError, TrainImage};
 use crate::ingest::Frame;
@@ -152,15 +151,6 @@ impl NormalModel {
     pub fn shipped_bank(fusion: Fusion) -> Result<Self, NoveltyError> {
         Ok(NormalModel::Bank { net: std::sync::Arc::new(EfficientNetLite0::shipped()?), memory: None, fusion, weight: 1.0 })
     }
-
-    pub fn as_str(&self) -> &'static str {
-        match self {
-            NormalModel::Autoencoder => "autoencoder",
-            NormalModel::Bank { fusion: Fusion::BankAlone, .. } => "bank",
-            NormalModel::Bank { fusion: Fusion::Mean, .. } => "autoencoder+bank",
-            NormalModel::Bank { fusion: Fusion::Max, .. } => "max(autoencoder, bank)",
-        }
-    }
 }
 
 impl Detector {
@@ -176,14 +166,11 @@ impl Detector {
     }
 
     fn from_file(file: ModelFile, path: &Path) -> Result<Self, NoveltyError> {
-        let device = Device::Cpu;
         let settings = match &file.detector {
             Some(json) => serde_json::from_str(json)
                 .map_err(|e| NoveltyError::Model { path: path.to_owned(), reason: format!("bad detector settings: {e}") })?,
             None => DetectorSettings::default(),
         };
-        let model = file.build(&device)?;
-        let fast = FastAe::new(&file.config, &file.tensors)?;
         let critic = match &file.critic {
             Some(cc) => Some(
                 cc.check_size(file.config.width, file.config.height)
@@ -194,6 +181,15 @@ impl Detector {
             ),
             None => None,
         };
+        Self::assemble(file, settings, critic)
+    }
+
+    /// The detector of a model file's networks and these settings: nothing learnt of any
+    /// footage yet, the autoencoder as the normal model.
+    fn assemble(file: ModelFile, settings: DetectorSettings, critic: Option<FastCritic>) -> Result<Self, NoveltyError> {
+        let device = Device::Cpu;
+        let model = file.build(&device)?;
+        let fast = FastAe::new(&file.config, &file.tensors)?;
         Ok(Detector {
             model,
             fast,
@@ -213,22 +209,7 @@ impl Detector {
         tensors: std::collections::HashMap<String, Tensor>,
         settings: DetectorSettings,
     ) -> Result<Self, NoveltyError> {
-        let device = Device::Cpu;
-        let file = ModelFile { config, detector: None, critic: None, tensors };
-        let model = file.build(&device)?;
-        let fast = FastAe::new(&file.config, &file.tensors)?;
-        Ok(Detector {
-            model,
-            fast,
-            file,
-            settings,
-            exclude: None,
-            baseline_map: None,
-            critic: None,
-            rarity: None,
-            normal: NormalModel::Autoencoder,
-            device,
-        })
+        Self::assemble(ModelFile { config, detector: None, critic: None, tensors }, settings, None)
     }
 
     /// Puts fitted autoencoder weights in place of the current ones, keeping the settings, the
@@ -292,23 +273,28 @@ impl Detector {
 
     /// Learns the memory bank from images spread over the footage (model size, each with its
     /// time), when the normal model is the bank; before anything learnt on difference maps.
-    pub fn learn_bank(&mut self, images: &[&TrainImage]) -> Result<(), NoveltyError> {
+    /// Returns those images' difference maps with the bank learnt (None without a bank): the
+    /// maps its weight is learnt from, which the caller's baseline and threshold need next.
+    pub fn learn_bank(&mut self, images: &[&TrainImage]) -> Result<Option<Vec<Map>>, NoveltyError> {
         let NormalModel::Bank { net, memory, fusion, weight } = &mut self.normal else {
-            return Ok(());
+            return Ok(None);
         };
         *memory = MemoryBank::learn(net, images);
         *weight = 1.0;
+        let fusion = *fusion;
         self.baseline_map = None;
-        if *fusion != Fusion::BankAlone {
-            let ae = self.autoencoder_maps(images)?;
-            let bank = self.bank_maps(images, false)?;
-            let (_, ae_normal) = unsupervised_threshold(&ae);
-            let (_, bank_normal) = unsupervised_threshold(&bank);
-            if let NormalModel::Bank { weight, .. } = &mut self.normal {
-                *weight = if bank_normal > 0.0 { ae_normal / bank_normal } else { 1.0 };
-            }
+        if fusion == Fusion::BankAlone {
+            return self.bank_maps(images, true).map(Some);
         }
-        Ok(())
+        let ae = self.autoencoder_maps(images)?;
+        let bank = self.bank_maps(images, false)?;
+        let (_, ae_normal) = unsupervised_threshold(&ae);
+        let (_, bank_normal) = unsupervised_threshold(&bank);
+        let w = if bank_normal > 0.0 { ae_normal / bank_normal } else { 1.0 };
+        if let NormalModel::Bank { weight, .. } = &mut self.normal {
+            *weight = w;
+        }
+        Ok(Some(fuse(ae, &bank, fusion, w)))
     }
 
     /// Learns the colour rarity ([`Detector::learn_rarity`]) and the baseline from frames
@@ -321,13 +307,16 @@ impl Detector {
 
     /// [`Detector::learn_baseline`] from frames already at the model's input size.
     pub fn learn_baseline_images(&mut self, images: &[TrainImage]) -> Result<(), NoveltyError> {
-        self.learn_rarity(&images.iter().collect::<Vec<_>>());
-        self.learn_bank(&images.iter().collect::<Vec<_>>())?;
+        let refs: Vec<&TrainImage> = images.iter().collect();
+        self.learn_rarity(&refs);
+        let learnt = self.learn_bank(&refs)?;
         if !self.settings.baseline || images.len() < 8 {
             return Ok(());
         }
-        let refs: Vec<&TrainImage> = images.iter().collect();
-        let diffs = self.difference_maps(&refs)?;
+        let diffs = match learnt {
+            Some(d) => d,
+            None => self.difference_maps(&refs)?,
+        };
         self.learn_baseline_from(&diffs);
         Ok(())
     }
@@ -351,15 +340,7 @@ impl Detector {
             NormalModel::Autoencoder => self.autoencoder_maps(images),
             NormalModel::Bank { fusion: Fusion::BankAlone, .. } => self.bank_maps(images, true),
             NormalModel::Bank { fusion, weight, .. } => {
-                let mut ae = self.autoencoder_maps(images)?;
-                let bank = self.bank_maps(images, false)?;
-                for (a, b) in ae.iter_mut().zip(&bank) {
-                    match fusion {
-                        Fusion::Max => a.data.iter_mut().zip(&b.data).for_each(|(x, y)| *x = x.max(weight * y)),
-                        _ => a.data.iter_mut().zip(&b.data).for_each(|(x, y)| *x = 0.5 * (*x + weight * y)),
-                    }
-                }
-                Ok(ae)
+                Ok(fuse(self.autoencoder_maps(images)?, &self.bank_maps(images, false)?, *fusion, *weight))
             }
         }
     }
@@ -510,6 +491,19 @@ impl Detector {
     }
 }
 
+/// The autoencoder's maps combined with the bank's distances × `weight` as `fusion` says (with
+/// the bank alone, the bank's maps as they are).
+fn fuse(mut ae: Vec<Map>, bank: &[Map], fusion: Fusion, weight: f32) -> Vec<Map> {
+    for (a, b) in ae.iter_mut().zip(bank) {
+        match fusion {
+            Fusion::Max => a.data.iter_mut().zip(&b.data).for_each(|(x, y)| *x = x.max(weight * y)),
+            Fusion::Mean => a.data.iter_mut().zip(&b.data).for_each(|(x, y)| *x = 0.5 * (*x + weight * y)),
+            Fusion::BankAlone => a.data.copy_from_slice(&b.data),
+        }
+    }
+    ae
+}
+
 /// Burned-in overlays (text, logos) as a mask at `w`×`h`, from frames spread over the footage:
 /// the static regions of their grey images, found at the frames' own resolution (thin glyph
 /// strokes blur into the moving seabed once downscaled) and then reduced to `w`×`h`, a model
@@ -628,8 +622,10 @@ mod tests {
         let refs: Vec<&TrainImage> = images.iter().collect();
         let ae = unsupervised_threshold(&det.difference_maps(&refs).unwrap()).1;
         det.normal = NormalModel::shipped_bank(Fusion::Mean).unwrap();
-        det.learn_bank(&refs).unwrap();
-        let fused = unsupervised_threshold(&det.difference_maps(&refs).unwrap()).1;
+        let learnt = det.learn_bank(&refs).unwrap().expect("maps with the bank");
+        let maps = det.difference_maps(&refs).unwrap();
+        assert_eq!(learnt, maps, "the maps learning returns are the ones scoring gives");
+        let fused = unsupervised_threshold(&maps).1;
         assert!((fused - ae).abs() <= 0.25 * ae, "autoencoder {ae}, fused {fused}");
     }
 }

@@ -110,8 +110,10 @@ pub fn fit_to_footage_images(
         NormalModel::Bank { fusion: Fusion::BankAlone, .. } => (0, 0, f64::NAN),
     };
     det.learn_rarity(&refs);
-    det.learn_bank(&refs)?;
-    let diffs = det.difference_maps(&refs)?;
+    let diffs = match det.learn_bank(&refs)? {
+        Some(d) => d,
+        None => det.difference_maps(&refs)?,
+    };
     det.learn_baseline_from(&diffs);
     let (threshold, normal) = threshold_from_diffs(det, &diffs);
     Ok(FitReport {
@@ -146,8 +148,10 @@ pub fn learn_baseline_and_threshold_images(det: &mut Detector, images: &[TrainIm
     }
     let refs: Vec<&TrainImage> = images.iter().collect();
     det.learn_rarity(&refs);
-    det.learn_bank(&refs)?;
-    let diffs = det.difference_maps(&refs)?;
+    let diffs = match det.learn_bank(&refs)? {
+        Some(d) => d,
+        None => det.difference_maps(&refs)?,
+    };
     det.learn_baseline_from(&diffs);
     Ok(threshold_from_diffs(det, &diffs))
 }

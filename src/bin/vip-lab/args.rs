@@ -524,3 +524,16 @@ pub enum Normal {
     /// The larger of the two at each pixel, weighted as `fused`.
     FusedMax,
 }
+
+impl Normal {
+    /// How the bank enters the map, for the bank's choices (None: the autoencoder alone).
+    pub fn fusion(self) -> Option<vip_review::novelty::infer::Fusion> {
+        use vip_review::novelty::infer::Fusion;
+        match self {
+            Normal::Autoencoder => None,
+            Normal::Bank => Some(Fusion::BankAlone),
+            Normal::Fused => Some(Fusion::Mean),
+            Normal::FusedMax => Some(Fusion::Max),
+        }
+    }
+}

@@ -176,7 +176,7 @@ fn run_train_critic(
 }
 
 fn run_eval(args: EvalArgs, quiet: bool) -> Result<ExitCode> {
-    if args.normal != Normal::Autoencoder && (args.model.is_some() || (!args.self_fit && args.voc.is_none())) {
+    if args.normal.fusion().is_some() && (args.model.is_some() || (!args.self_fit && args.voc.is_none())) {
         bail!("--normal bank|fused is learnt from each video by the fit: it needs --self-fit or --voc, and no --model");
     }
     if let Some(dir) = &args.voc {
@@ -236,18 +236,15 @@ fn run_eval(args: EvalArgs, quiet: bool) -> Result<ExitCode> {
     if !(args.threshold_scales.is_empty() || args.self_fit || own) {
         bail!("--threshold-scales scales each video's own threshold: it needs --self-fit or --own-threshold");
     }
-    let set = if args.self_fit {
+    if let Some(k) = args.threshold_scales.iter().find(|k| !(**k > 0.0)) {
+        bail!("--threshold-scales: each factor must be above 0, not {k}");
+    }
+    let mut set = if args.self_fit {
         let mut set = EvalSet::empty();
         for dir in &args.truth {
             let mut fitted = load()?;
             fitted.settings = det.settings.clone();
-            if args.normal != Normal::Autoencoder {
-                use vip_review::novelty::infer::Fusion;
-                let fusion = match args.normal {
-                    Normal::Fused => Fusion::Mean,
-                    Normal::FusedMax => Fusion::Max,
-                    _ => Fusion::BankAlone,
-                };
+            if let Some(fusion) = args.normal.fusion() {
                 fitted.normal = vip_review::novelty::infer::NormalModel::shipped_bank(fusion)?;
             }
             let progress = Progress::new(None, "fit", "steps", quiet);
@@ -282,23 +279,18 @@ fn run_eval(args: EvalArgs, quiet: bool) -> Result<ExitCode> {
         set
     };
     progress.finish();
-    let mut set = set;
     let reports = if args.sweep {
         set.sweep(&det.settings.mask, SWEEP)
-    } else if (args.self_fit || own) && !args.threshold_scales.is_empty() {
+    } else if args.self_fit || own {
+        // Each video's own threshold, then that threshold × each factor asked for.
         let own_thresholds = set.own_thresholds.clone();
         let mut rows = vec![set.evaluate_own(&det.settings.mask)];
         for &k in &args.threshold_scales {
-            if !(k > 0.0) {
-                bail!("--threshold-scales: each factor must be above 0, not {k}");
-            }
             set.own_thresholds = own_thresholds.iter().map(|t| t.map(|t| t * k)).collect();
             rows.push(set.evaluate_own(&det.settings.mask));
         }
         set.own_thresholds = own_thresholds;
         rows
-    } else if args.self_fit || own {
-        vec![set.evaluate_own(&det.settings.mask)]
     } else {
         vec![set.evaluate(&det.settings.mask)]
     };
