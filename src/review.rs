@@ -28,8 +28,39 @@ pub use crate::sink::{Health, HealthWarning, InputSummary, StretchConditions};
 use crate::sink::{NoSink, Sink, SinkError};
 use crate::track::{Track, Tracker, TrackerParams};
 
-/// Frames scored together.
+/// Frames scored together at 640×480 and below: [`batch_len`].
 const BATCH: usize = 16;
+
+/// Frames scored together: [`BATCH`] frames' worth of 640×480 pixels, at least 4 (two batches
+/// are in hand at once: one scored, one tracked).
+fn batch_len((width, height): (u32, u32)) -> usize {
+    let frame = (3 * width as usize * height as usize).max(1);
+    (BATCH * 3 * 640 * 480 / frame).clamp(4, BATCH)
+}
+
+/// A batch of frames and their scores.
+struct Scored {
+    frames: Vec<Frame>,
+    scored: Vec<ScoredFrame>,
+}
+
+/// The batch's scores, or nothing found in it without a detector.
+fn score_batch(detector: Option<&Detector>, batch: &[Frame]) -> Result<Vec<ScoredFrame>, NoveltyError> {
+    match detector {
+        Some(det) => det.score(batch),
+        None => Ok(batch
+            .iter()
+            .map(|f| ScoredFrame {
+                index: f.index,
+                time_s: f.time_s,
+                score: 0.0,
+                anomalous: false,
+                boxes: Vec::new(),
+                above_threshold: 0.0,
+            })
+            .collect()),
+    }
+}
 
 /// Decoded frames the decoder may be ahead of the detector: as many as fill [`QUEUE_BYTES`],
 /// between 4 and 32 (32 at 640×480; at 1920×1080, 32 frames were 200 MB of a review's peak).
@@ -773,7 +804,12 @@ fn review_input_frames(
     // With one stretch the conditions learnt before the pass hold throughout (and the first of
     // several may have been learnt before it).
     let mut next_stretch = if starts.len() > 1 { first_stretch_learnt as usize } else { starts.len() };
-    let mut batch: Vec<Frame> = Vec::with_capacity(BATCH);
+    let batch_len = batch_len(summary.info.as_ref().map_or((0, 0), |i| (i.out_width, i.out_height)));
+    let mut batch: Vec<Frame> = Vec::with_capacity(batch_len);
+    // The batch scored last, waiting for the tracker and the sinks: they take it while the next
+    // batch is scored, so the detector's threads are not idle while objects are judged and
+    // written (each part keeps its order, so the report is the one a batch at a time gives).
+    let mut pending: Option<Scored> = None;
     let mut failure = None;
     // A closed track: judged against the library, then handed to the sinks.
     let close =
@@ -791,31 +827,15 @@ fn review_input_frames(
             }
             Ok(sink.object(path, t, decision.as_ref())?)
         };
-    let flush = |batch: &mut Vec<Frame>,
-                 detector: Option<&Detector>,
-                 summary: &mut InputSummary,
-                 tracker: &mut Tracker,
-                 knowledge: Option<&mut Knowledge>,
-                 sink: &mut dyn Sink|
+    // A scored batch counted, handed to the sinks and tracked.
+    let consume = |done: Scored,
+                   summary: &mut InputSummary,
+                   tracker: &mut Tracker,
+                   knowledge: Option<&mut Knowledge>,
+                   sink: &mut dyn Sink|
      -> Result<(), ReviewError> {
         let mut knowledge = knowledge;
-        if batch.is_empty() {
-            return Ok(());
-        }
-        let scored = match detector {
-            Some(det) => det.score(batch)?,
-            None => batch
-                .iter()
-                .map(|f| ScoredFrame {
-                    index: f.index,
-                    time_s: f.time_s,
-                    score: 0.0,
-                    anomalous: false,
-                    boxes: Vec::new(),
-                    above_threshold: 0.0,
-                })
-                .collect(),
-        };
+        let Scored { frames, scored } = done;
         for s in &scored {
             summary.frames_anomalous += s.anomalous as u64;
             summary.detections += s.boxes.len() as u64;
@@ -828,13 +848,38 @@ fn review_input_frames(
             }
         }
         sink.frames(path, &scored)?;
-        let motions = tracker.motions(batch);
-        for ((f, s), m) in batch.iter().zip(&scored).zip(motions) {
+        let motions = tracker.motions(&frames);
+        for ((f, s), m) in frames.iter().zip(&scored).zip(motions) {
             for t in tracker.push_moved(f, s, None, m) {
                 close(&t, summary, knowledge.as_deref_mut(), sink)?;
             }
         }
-        batch.clear();
+        Ok(())
+    };
+    // Scores `batch` while the tracker and the sinks take the batch before it; the scored batch
+    // is then the one pending. With `batch` empty, only what is pending is taken (before the
+    // detector changes, and at the end).
+    let flush = |batch: &mut Vec<Frame>,
+                 pending: &mut Option<Scored>,
+                 detector: Option<&Detector>,
+                 summary: &mut InputSummary,
+                 tracker: &mut Tracker,
+                 knowledge: Option<&mut Knowledge>,
+                 sink: &mut dyn Sink|
+     -> Result<(), ReviewError> {
+        let frames = std::mem::take(batch);
+        let before = pending.take();
+        let (scored, taken) = std::thread::scope(|scope| {
+            let scoring = (!frames.is_empty()).then(|| scope.spawn(|| score_batch(detector, &frames)));
+            let taken = before.map_or(Ok(()), |b| consume(b, summary, tracker, knowledge, sink));
+            let scored = scoring.map(|h| h.join().unwrap_or_else(|panic| std::panic::resume_unwind(panic)));
+            (scored, taken)
+        });
+        taken?;
+        if let Some(scored) = scored {
+            *pending = Some(Scored { frames, scored: scored? });
+        }
+        batch.reserve(batch_len);
         Ok(())
     };
     for msg in rx {
@@ -843,8 +888,21 @@ fn review_input_frames(
                 // Entering a stretch: the frames before it are scored with the last one's
                 // conditions, then this one's are learnt.
                 if next_stretch < starts.len() && f.time_s + 1e-6 >= starts[next_stretch] && failure.is_none() {
-                    if let Err(e) = flush(&mut batch, detector.as_deref(), &mut summary, &mut tracker, knowledge.as_deref_mut(), sink) {
-                        failure = Some(e);
+                    // Everything before the stretch scored and taken before its conditions are learnt.
+                    for _ in 0..2 {
+                        if failure.is_none() {
+                            if let Err(e) = flush(
+                                &mut batch,
+                                &mut pending,
+                                detector.as_deref(),
+                                &mut summary,
+                                &mut tracker,
+                                knowledge.as_deref_mut(),
+                                sink,
+                            ) {
+                                failure = Some(e);
+                            }
+                        }
                     }
                     while next_stretch + 1 < starts.len() && f.time_s + 1e-6 >= starts[next_stretch + 1] {
                         next_stretch += 1;
@@ -865,8 +923,10 @@ fn review_input_frames(
                 let elapsed = started.elapsed().as_secs_f64().max(1e-3);
                 progress.set_message(format!("{:.1}× real time", f.time_s / elapsed));
                 batch.push(f);
-                if batch.len() == BATCH && failure.is_none() {
-                    if let Err(e) = flush(&mut batch, detector.as_deref(), &mut summary, &mut tracker, knowledge.as_deref_mut(), sink) {
+                if batch.len() == batch_len && failure.is_none() {
+                    if let Err(e) =
+                        flush(&mut batch, &mut pending, detector.as_deref(), &mut summary, &mut tracker, knowledge.as_deref_mut(), sink)
+                    {
                         failure = Some(e);
                     }
                 }
@@ -880,9 +940,12 @@ fn review_input_frames(
         }
     }
     let _ = decoder.join();
-    if failure.is_none() {
-        if let Err(e) = flush(&mut batch, detector.as_deref(), &mut summary, &mut tracker, knowledge.as_deref_mut(), sink) {
-            failure = Some(e);
+    for _ in 0..2 {
+        if failure.is_none() {
+            if let Err(e) = flush(&mut batch, &mut pending, detector.as_deref(), &mut summary, &mut tracker, knowledge.as_deref_mut(), sink)
+            {
+                failure = Some(e);
+            }
         }
     }
     if failure.is_none() {

@@ -386,6 +386,20 @@ fn a_long_video_learns_each_stretch_s_overlay_and_threshold() {
     let flagged: u64 = stretches.iter().map(|s| s["flagged"].as_u64().unwrap()).sum();
     assert_eq!(flagged, split["frames_anomalous"].as_u64().unwrap());
     assert!(stretches.iter().all(|s| s["particles"]["specks_per_frame"].is_number() && s["above_threshold"].as_f64().unwrap() > 0.0));
+    // Every analysed frame reaches frames.csv once, in order, and each with its own stretch's
+    // conditions: a batch is scored while the one before it is tracked, and the batches before
+    // a stretch are scored and taken before its conditions are learnt (a flagged frame has
+    // pixels above its threshold, so a score above it).
+    let rows = common::csv_records(&std::fs::read_to_string(dir.path().join("r-split/frames.csv")).unwrap());
+    assert_eq!(rows.len() as u64, split["frames_analysed"].as_u64().unwrap());
+    let index = |r: &std::collections::HashMap<String, String>| r["frame_index"].parse::<u64>().unwrap();
+    assert!(rows.windows(2).all(|w| index(&w[0]) < index(&w[1])), "frames.csv in frame order");
+    for r in rows.iter().filter(|r| r["anomalous"] == "1") {
+        let t = r["time_s"].parse::<f64>().unwrap();
+        let s = stretches.iter().rev().find(|s| s["from_s"].as_f64().unwrap() <= t + 1e-6).expect("a stretch");
+        let (score, threshold) = (r["score"].parse::<f64>().unwrap(), s["threshold"].as_f64().unwrap());
+        assert!(score > threshold - 0.01, "a frame at {t} s flagged with score {score}, its stretch's threshold {threshold}");
+    }
     let page = std::fs::read_to_string(dir.path().join("r-split/index.html")).unwrap();
     let health = &page[page.find("Detector health").expect("a health table")..];
     let health = &health[..health.find("</table>").unwrap()];

@@ -529,8 +529,8 @@ fn dense_batch(d: &Dense, xs: &[&[f32]], relu: bool) -> Vec<Vec<f32>> {
 
 /// The output layer: 3×3 convolution, stride 1, padding 1, bias, then a sigmoid (or, with
 /// `affine`, each channel's value × sd + mean), to three channels,
-/// one output row at a time: the three input rows each channel needs are copied, zero-padded,
-/// into a small buffer (in L1), and blocks of 16 output pixels × 3 channels accumulate in
+/// one output row at a time: the three input rows each channel needs are kept, zero-padded,
+/// in a small buffer (in L1), and blocks of 16 output pixels × 3 channels accumulate in
 /// registers over all taps before being stored once.
 #[inline(always)]
 fn conv3x3_out(c: &Conv, x: &[f32], h: usize, w: usize, out: &mut [f32], pad: &mut Vec<f32>, affine: Option<&[(f32, f32); 3]>) {
@@ -561,9 +561,12 @@ fn conv3x3_out(c: &Conv, x: &[f32], h: usize, w: usize, out: &mut [f32], pad: &m
                 }
             }
         };
+        // The buffer holds three padded rows of each channel as a ring: input row iy in slot
+        // (iy + 1) mod 3. Each row after the first output row's three comes in once.
+        let slots = [y % 3, (y + 1) % 3, (y + 2) % 3];
         for ci in 0..c.c_in {
-            for kh in 0..3 {
-                let dst = &mut pad[(ci * 3 + kh) * wp..][..wp];
+            for kh in (if y == 0 { 0 } else { 2 })..3 {
+                let dst = &mut pad[(ci * 3 + slots[kh]) * wp..][..wp];
                 let iy = y as isize + kh as isize - 1;
                 if iy < 0 || iy >= h as isize {
                     dst.fill(0.0);
@@ -584,14 +587,14 @@ fn conv3x3_out(c: &Conv, x: &[f32], h: usize, w: usize, out: &mut [f32], pad: &m
                 if fma {
                     // SAFETY: the CPU has AVX2 and FMA (checked above); the block lies inside
                     // the padded rows (x0 + B + 2 <= wp) and the weights hold c_in·27 values.
-                    unsafe { out_block_fma(pad, wp, c.c_in, &wk, x0, &mut a0, &mut a1, &mut a2) };
+                    unsafe { out_block_fma(pad, wp, slots, c.c_in, &wk, x0, &mut a0, &mut a1, &mut a2) };
                     store(&a0, &a1, &a2, x0, len, out);
                     x0 += len;
                     continue;
                 }
                 for ci in 0..c.c_in {
                     for kh in 0..3 {
-                        let row = &pad[(ci * 3 + kh) * wp..][..wp];
+                        let row = &pad[(ci * 3 + slots[kh]) * wp..][..wp];
                         for kw in 0..3 {
                             let s: &[f32; B] = row[x0 + kw..x0 + kw + B].try_into().expect("block");
                             let wv = &wk[((ci * 9) + kh * 3 + kw) * 3..][..3];
@@ -607,7 +610,7 @@ fn conv3x3_out(c: &Conv, x: &[f32], h: usize, w: usize, out: &mut [f32], pad: &m
             } else {
                 for ci in 0..c.c_in {
                     for kh in 0..3 {
-                        let row = &pad[(ci * 3 + kh) * wp..][..wp];
+                        let row = &pad[(ci * 3 + slots[kh]) * wp..][..wp];
                         for kw in 0..3 {
                             let wv = &wk[((ci * 9) + kh * 3 + kw) * 3..][..3];
                             for i in 0..len {
@@ -634,6 +637,7 @@ fn conv3x3_out(c: &Conv, x: &[f32], h: usize, w: usize, out: &mut [f32], pad: &m
 unsafe fn out_block_fma(
     pad: &[f32],
     wp: usize,
+    slots: [usize; 3],
     c_in: usize,
     wk: &[f32],
     x0: usize,
@@ -643,7 +647,7 @@ unsafe fn out_block_fma(
 ) {
     unsafe {
         use std::arch::x86_64::*;
-        assert!((c_in * 3 - 1) * wp + x0 + 18 <= pad.len() && wk.len() >= c_in * 27);
+        assert!((c_in * 3 - 1) * wp + x0 + 18 <= pad.len() && wk.len() >= c_in * 27 && slots.iter().all(|&s| s < 3));
         let mut r00 = _mm256_loadu_ps(a0.as_ptr());
         let mut r01 = _mm256_loadu_ps(a0.as_ptr().add(8));
         let mut r10 = _mm256_loadu_ps(a1.as_ptr());
@@ -652,7 +656,7 @@ unsafe fn out_block_fma(
         let mut r21 = _mm256_loadu_ps(a2.as_ptr().add(8));
         for ci in 0..c_in {
             for kh in 0..3 {
-                let row = pad.as_ptr().add((ci * 3 + kh) * wp + x0);
+                let row = pad.as_ptr().add((ci * 3 + slots[kh]) * wp + x0);
                 for kw in 0..3 {
                     let s0 = _mm256_loadu_ps(row.add(kw));
                     let s1 = _mm256_loadu_ps(row.add(kw + 8));

@@ -165,8 +165,52 @@ pub fn difference(input: &[f32], recon: &[f32], width: usize, height: usize, chr
     m
 }
 
-/// One pass of [`box_blur`] along `count` lines of `len` values (`stride` apart, lines `step`
-/// apart): each value the mean of the values within `r` of it on its line.
+/// The horizontal pass of [`box_blur`]: each value the mean of the values within `r` of it on
+/// its row. Eight rows go along together, each with its own running sum (the operations of one
+/// row walked alone, in its order), so that the sums' chains of additions overlap.
+fn row_means(src: &[f32], r: usize, w: usize, h: usize) -> Vec<f32> {
+    const LANES: usize = 8;
+    let mut out = vec![0.0f32; src.len()];
+    let mut y0 = 0;
+    while y0 < h {
+        let lanes = LANES.min(h - y0);
+        let rows = &src[y0 * w..(y0 + lanes) * w];
+        let dst = &mut out[y0 * w..(y0 + lanes) * w];
+        let mut acc = [0.0f32; LANES];
+        let mut n = 0usize;
+        for k in 0..r.min(w) {
+            for (l, a) in acc[..lanes].iter_mut().enumerate() {
+                *a += rows[l * w + k];
+            }
+            n += 1;
+        }
+        for i in 0..w {
+            if i + r < w {
+                for (l, a) in acc[..lanes].iter_mut().enumerate() {
+                    *a += rows[l * w + i + r];
+                }
+                n += 1;
+            }
+            if i > r {
+                for (l, a) in acc[..lanes].iter_mut().enumerate() {
+                    *a -= rows[l * w + i - r - 1];
+                }
+                n -= 1;
+            }
+            let nf = n as f32;
+            for (l, a) in acc[..lanes].iter().enumerate() {
+                dst[l * w + i] = a / nf;
+            }
+        }
+        y0 += lanes;
+    }
+    out
+}
+
+/// One pass of a box blur along `count` lines of `len` values (`stride` apart, lines `step`
+/// apart): each value the mean of the values within `r` of it on its line (the reference the
+/// passes [`box_blur`] makes are tested against).
+#[cfg(test)]
 fn window_means(src: &[f32], r: usize, len: usize, stride: usize, count: usize, step: usize) -> Vec<f32> {
     let mut out = vec![0.0f32; src.len()];
     for line in 0..count {
@@ -199,7 +243,7 @@ pub fn box_blur(m: &Map, r: usize) -> Map {
         return m.clone();
     }
     let (w, h) = (m.width, m.height);
-    let rows = window_means(&m.data, r, w, 1, h, w);
+    let rows = row_means(&m.data, r, w, h);
     // The vertical pass a whole row at a time: each column's sums are the same operations in
     // the same order as walking down it (so the same values), on contiguous memory.
     let mut data = vec![0.0f32; rows.len()];

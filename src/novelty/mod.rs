@@ -81,16 +81,52 @@ impl TrainImage {
         let ys = tent_weights(fh, height);
         // Horizontal pass into f32 rows (source rows × output width × 3), then vertical, whole
         // rows at a time (each tap's row added in tap order: the same sums as pixel by pixel).
-        let mut tmp = vec![0.0f32; fh * width * 3];
-        for (src, dst) in frame.rgb.chunks_exact(fw * 3).zip(tmp.chunks_exact_mut(width * 3)) {
-            for ((start, w), out) in xs.iter().zip(dst.chunks_exact_mut(3)) {
-                let mut acc = [0.0f32; 3];
-                for (p, &wt) in src[start * 3..(start + w.len()) * 3].chunks_exact(3).zip(w) {
-                    acc[0] += wt * p[0] as f32;
-                    acc[1] += wt * p[1] as f32;
-                    acc[2] += wt * p[2] as f32;
+        // A source row is taken as floats once, with room after its end, so that each tap
+        // reads its pixel as four lanes (the fourth, the next pixel's red, is left unused).
+        // Every output pixel gets the same number of taps, the ones past its own weighted zero
+        // (adding 0 changes no sum: weights and pixels are not negative), so four output pixels
+        // can go along together, their sums' chains of additions overlapping.
+        let taps = xs.iter().map(|(_, w)| w.len()).max().unwrap_or(1);
+        let mut weights = vec![0.0f32; width * taps];
+        for ((_, w), dst) in xs.iter().zip(weights.chunks_exact_mut(taps)) {
+            dst[..w.len()].copy_from_slice(w);
+        }
+        let starts: Vec<usize> = xs.iter().map(|(start, _)| 3 * start).collect();
+        // (tmp has one float more: each output pixel is stored as its four lanes, the fourth
+        // overwritten by the next pixel's red, the last row's by nothing.)
+        let mut tmp = vec![0.0f32; fh * width * 3 + 1];
+        let mut row = vec![0.0f32; (fw + taps) * 3 + 1];
+        let lanes = |row: &[f32], at: usize| -> [f32; 4] { row[at..at + 4].try_into().expect("four lanes") };
+        for (y, src) in frame.rgb.chunks_exact(fw * 3).enumerate() {
+            for (r, &p) in row.iter_mut().zip(src) {
+                *r = p as f32;
+            }
+            let dst = &mut tmp[y * width * 3..(y + 1) * width * 3 + 1];
+            let blocks = weights.chunks_exact(4 * taps).zip(starts.chunks_exact(4));
+            for (b, (w, at)) in blocks.enumerate() {
+                let mut acc = [[0.0f32; 4]; 4];
+                for k in 0..taps {
+                    for (j, a) in acc.iter_mut().enumerate() {
+                        let (wt, p) = (w[j * taps + k], lanes(&row, at[j] + 3 * k));
+                        for (a, v) in a.iter_mut().zip(p) {
+                            *a += wt * v;
+                        }
+                    }
                 }
-                out.copy_from_slice(&acc);
+                for (j, a) in acc.iter().enumerate() {
+                    dst[(4 * b + j) * 3..(4 * b + j) * 3 + 4].copy_from_slice(a);
+                }
+            }
+            // The last outputs (fewer than four) one at a time.
+            for x in width / 4 * 4..width {
+                let mut acc = [0.0f32; 4];
+                for k in 0..taps {
+                    let (wt, p) = (weights[x * taps + k], lanes(&row, starts[x] + 3 * k));
+                    for (a, v) in acc.iter_mut().zip(p) {
+                        *a += wt * v;
+                    }
+                }
+                dst[x * 3..x * 3 + 4].copy_from_slice(&acc);
             }
         }
         let mut acc = vec![0.0f32; width * 3];
