@@ -1,8 +1,8 @@
 //! End-to-end review speed with a given model (`--model`, no fitting; objects judged against a
 //! fresh in-memory class library, `--no-knowledge`): a 640×480 25 fps
 //! synthetic dive analysed at the default 5 frames/s, against `ffmpeg -i clip -f null -`
-//! decoding the same file in the same run (target: the review consumes video at ≥ 70 % of
-//! ffmpeg's rate). (Where the time goes: `perf record` of the same command; see the README.)
+//! decoding the same file in the same run, before and after each review (target: the review
+//! consumes video at ≥ 70 % of ffmpeg's rate). (Where the time goes: `perf record` of the same command; see the README.)
 //!
 //! Run: `cargo bench --bench review` (`-- --seconds 120` for a longer clip). Also prints the
 //! review with `--decode-all` (non-reference frames the sampling does not take decoded too).
@@ -89,13 +89,18 @@ fn main() {
         assert!(ok, "{err}");
         peak.set(peak.get().max(mib));
     };
-    let ff = (0..3).map(|_| time(&mut ffmpeg)).fold(f64::INFINITY, f64::min);
-    // Alternating, so that a machine's drift falls on both.
+    // ffmpeg before and after each review, so that a shared machine's drift over the minutes
+    // the reviews take falls on both sides of the ratio: each side its fastest run.
+    let mut ffs = vec![time(&mut ffmpeg)];
     let (mut ours, mut all) = (f64::INFINITY, f64::INFINITY);
     for _ in 0..2 {
         ours = ours.min(time(&mut || review(&[])));
+        ffs.push(time(&mut ffmpeg));
         all = all.min(time(&mut || review(&["--decode-all"])));
+        ffs.push(time(&mut ffmpeg));
     }
+    let ff = ffs.iter().copied().fold(f64::INFINITY, f64::min);
+    let slowest = ffs.iter().copied().fold(0.0, f64::max);
     let frames = cfg.frame_count() as f64;
     let ratio = ff / ours;
     println!(
@@ -108,6 +113,7 @@ fn main() {
         if ratio >= 0.7 { "PASS" } else { "FAIL" }
     );
     println!("        decoding every frame (--decode-all): {:.0} video frames/s, ratio {:.2}", frames / all, ff / all);
+    println!("        ffmpeg's {} runs, between the reviews: {:.0}–{:.0} frames/s", ffs.len(), frames / slowest, frames / ff);
     // The content key's cost (issue 27: the SHA-256 an archive keys each video by), the file
     // read from the page cache as the review just left it: the hash against the review.
     let hashed = (0..3).map(|_| time(&mut || assert!(vip_review::files::sha256_file(&clip).is_some()))).fold(f64::INFINITY, f64::min);
