@@ -882,27 +882,28 @@ fn review_input_frames(
         batch.reserve(batch_len);
         Ok(())
     };
+    // Everything in hand scored and taken: before a stretch's conditions are learnt, and at the end.
+    let drain = |batch: &mut Vec<Frame>,
+                 pending: &mut Option<Scored>,
+                 detector: Option<&Detector>,
+                 summary: &mut InputSummary,
+                 tracker: &mut Tracker,
+                 mut knowledge: Option<&mut Knowledge>,
+                 sink: &mut dyn Sink|
+     -> Result<(), ReviewError> {
+        flush(batch, pending, detector, summary, tracker, knowledge.as_deref_mut(), sink)?;
+        flush(batch, pending, detector, summary, tracker, knowledge, sink)
+    };
     for msg in rx {
         match msg {
             Msg::Frame(f) => {
                 // Entering a stretch: the frames before it are scored with the last one's
                 // conditions, then this one's are learnt.
                 if next_stretch < starts.len() && f.time_s + 1e-6 >= starts[next_stretch] && failure.is_none() {
-                    // Everything before the stretch scored and taken before its conditions are learnt.
-                    for _ in 0..2 {
-                        if failure.is_none() {
-                            if let Err(e) = flush(
-                                &mut batch,
-                                &mut pending,
-                                detector.as_deref(),
-                                &mut summary,
-                                &mut tracker,
-                                knowledge.as_deref_mut(),
-                                sink,
-                            ) {
-                                failure = Some(e);
-                            }
-                        }
+                    if let Err(e) =
+                        drain(&mut batch, &mut pending, detector.as_deref(), &mut summary, &mut tracker, knowledge.as_deref_mut(), sink)
+                    {
+                        failure = Some(e);
                     }
                     while next_stretch + 1 < starts.len() && f.time_s + 1e-6 >= starts[next_stretch + 1] {
                         next_stretch += 1;
@@ -940,12 +941,9 @@ fn review_input_frames(
         }
     }
     let _ = decoder.join();
-    for _ in 0..2 {
-        if failure.is_none() {
-            if let Err(e) = flush(&mut batch, &mut pending, detector.as_deref(), &mut summary, &mut tracker, knowledge.as_deref_mut(), sink)
-            {
-                failure = Some(e);
-            }
+    if failure.is_none() {
+        if let Err(e) = drain(&mut batch, &mut pending, detector.as_deref(), &mut summary, &mut tracker, knowledge.as_deref_mut(), sink) {
+            failure = Some(e);
         }
     }
     if failure.is_none() {
