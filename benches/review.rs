@@ -2,7 +2,8 @@
 //! fresh in-memory class library, `--no-knowledge`): a 640×480 25 fps
 //! synthetic dive analysed at the default 5 frames/s, against `ffmpeg -i clip -f null -`
 //! decoding the same file in the same run, before and after each review (target: the review
-//! consumes video at ≥ 70 % of ffmpeg's rate). (Where the time goes: `perf record` of the same command; see the README.)
+//! consumes video at ≥ 70 % of ffmpeg's rate). (Where the time goes: `perf record` of the same
+//! command; see the README.)
 //!
 //! Run: `cargo bench --bench review` (`-- --seconds 120` for a longer clip). Also prints the
 //! review with `--decode-all` (non-reference frames the sampling does not take decoded too).
