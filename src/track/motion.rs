@@ -7,9 +7,7 @@
 //! does not pull the estimate to zero; what is left is the texture of the seabed.
 
 use crate::ingest::Frame;
-use crate::novelty::bank::{Ground, View};
 use crate::novelty::mask::Mask;
-use crate::novelty::TrainImage;
 
 /// A high-passed grey image of a frame, at several scales (finest first).
 #[derive(Clone, Debug)]
@@ -123,13 +121,6 @@ const SEARCH_FRACTION: f64 = 0.25;
 /// The best coarse shift must beat the mean over the search window by this fraction, or the
 /// picture has too little texture to tell (turbid water, bare sand) and there is no estimate.
 const MIN_CONTRAST: f32 = 0.08;
-/// A shift between frames spread over the footage (seconds apart, where the bank asks whether
-/// two saw the same ground) counts only when the best coarse shift beats the window's mean by
-/// this fraction, the picture has this much texture (the window's mean difference, grey
-/// levels: murky water's thumbnails are nearly flat and every shift matches), and the shift is
-/// inside the search window; otherwise the frames are taken to show different ground.
-const GROUND_MIN_CONTRAST: f32 = 0.3;
-const GROUND_MIN_TEXTURE: f32 = 1.0;
 /// At least this fraction of the thumbnail must overlap for a shift to count.
 const MIN_OVERLAP: f64 = 0.4;
 
@@ -288,9 +279,9 @@ impl Grey {
         }
     }
 
-    /// The best shift within the window, its residual, how much better it is than the
-    /// window's mean (0: a flat surface, nothing to go by; 1: a sharp minimum), and that mean.
-    fn best_shift(&self, next: &Grey, cx: isize, cy: isize, rx: isize, ry: isize) -> Option<(isize, isize, f32, f32, f32)> {
+    /// The best shift within the window, its residual, and how much better it is than the
+    /// window's mean (0: a flat surface, nothing to go by; 1: a sharp minimum).
+    fn best_shift(&self, next: &Grey, cx: isize, cy: isize, rx: isize, ry: isize) -> Option<(isize, isize, f32, f32)> {
         let mut best: Option<(isize, isize, f32)> = None;
         let (mut sum, mut n) = (0.0f64, 0usize);
         for dy in cy - ry..=cy + ry {
@@ -311,29 +302,13 @@ impl Grey {
         }
         let (x, y, v) = best?;
         let mean = (sum / n as f64) as f32;
-        Some((x, y, v, if mean > 0.0 { (mean - v) / mean } else { 0.0 }, mean))
+        Some((x, y, v, if mean > 0.0 { (mean - v) / mean } else { 0.0 }))
     }
 }
 
 /// The global shift from `prev` to `next` (thumbnails of frames of the same size), or None
 /// when no shift leaves enough of the picture to compare or the picture is too flat to tell.
 pub fn estimate_shift(prev: &Thumb, next: &Thumb) -> Option<Shift> {
-    best_match(prev, next).filter(|m| m.contrast >= MIN_CONTRAST).map(|m| m.shift)
-}
-
-/// The best shift between two thumbnails and how far it can be trusted.
-#[derive(Clone, Copy, Debug)]
-struct Match {
-    shift: Shift,
-    /// How far the best coarse shift's difference lies below the mean over the search window.
-    contrast: f32,
-    /// That mean (grey levels): what the picture's texture makes of a wrong shift.
-    window_mean: f32,
-    /// The best coarse shift lies on the search window's border: the true one may lie beyond.
-    at_border: bool,
-}
-
-fn best_match(prev: &Thumb, next: &Thumb) -> Option<Match> {
     if prev.levels.len() != next.levels.len() || prev.levels[0].w != next.levels[0].w || prev.levels[0].h != next.levels[0].h {
         return None;
     }
@@ -341,56 +316,14 @@ fn best_match(prev: &Thumb, next: &Thumb) -> Option<Match> {
     let c = &prev.levels[coarsest];
     let rx = ((c.w as f64 * SEARCH_FRACTION) as isize).max(1);
     let ry = ((c.h as f64 * SEARCH_FRACTION) as isize).max(1);
-    let (mut x, mut y, mut residual, contrast, window_mean) = c.best_shift(&next.levels[coarsest], 0, 0, rx, ry)?;
-    let at_border = x.abs() == rx || y.abs() == ry;
-    // (Below the tracker's contrast the finer levels are not searched: no estimate anyway.)
-    if contrast >= MIN_CONTRAST {
-        for l in (0..coarsest).rev() {
-            (x, y, residual, _, _) = prev.levels[l].best_shift(&next.levels[l], 2 * x, 2 * y, 2, 2)?;
-        }
+    let (mut x, mut y, mut residual, contrast) = c.best_shift(&next.levels[coarsest], 0, 0, rx, ry)?;
+    if contrast < MIN_CONTRAST {
+        return None;
     }
-    Some(Match { shift: Shift { dx: x as f64 * prev.scale.0, dy: y as f64 * prev.scale.1, residual }, contrast, window_mean, at_border })
-}
-
-/// Where each of `images` (frames spread over the footage, of one size, in time order) looked,
-/// for the memory bank ([`crate::novelty::bank`]): the camera motion between consecutive ones
-/// measured as between analysed frames (`exclude`, the overlay, left out), a run broken where
-/// it cannot be measured (too far apart, too flat to tell).
-pub fn ground_of(images: &[&TrainImage], exclude: Option<&Mask>) -> Ground {
-    let Some(first) = images.first() else {
-        return Ground { width: 0.0, height: 0.0, views: Vec::new() };
-    };
-    let (w, h) = (first.width, first.height);
-    let thumbs: Vec<Option<Thumb>> = {
-        use rayon::prelude::*;
-        let skip = exclude.and_then(|m| ThumbExclusion::new(m, w as u32, h as u32));
-        images
-            .par_iter()
-            .map(|img| {
-                ((img.width, img.height) == (w, h)).then(|| {
-                    let plane = w * h;
-                    let rgb = (0..plane).flat_map(|i| [img.planar[i], img.planar[plane + i], img.planar[2 * plane + i]]).collect();
-                    let f = Frame { index: 0, time_s: img.time_s.unwrap_or(0.0), width: w as u32, height: h as u32, rgb };
-                    Thumb::from_frame_excluding(&f, skip.as_ref())
-                })
-            })
-            .collect()
-    };
-    let mut views = Vec::with_capacity(images.len());
-    let (mut run, mut x, mut y) = (0usize, 0.0f64, 0.0f64);
-    for (k, img) in images.iter().enumerate() {
-        if k > 0 {
-            let link = thumbs[k - 1].as_ref().zip(thumbs[k].as_ref()).and_then(|(a, b)| best_match(a, b));
-            match link.filter(|m| m.contrast >= GROUND_MIN_CONTRAST && m.window_mean >= GROUND_MIN_TEXTURE && !m.at_border).map(|m| m.shift)
-            {
-                // Content moved by the shift: the camera the other way.
-                Some(s) => (x, y) = (x - s.dx, y - s.dy),
-                None => (run, x, y) = (run + 1, 0.0, 0.0),
-            }
-        }
-        views.push(View { time_s: img.time_s.unwrap_or(k as f64), run, x, y });
+    for l in (0..coarsest).rev() {
+        (x, y, residual, _) = prev.levels[l].best_shift(&next.levels[l], 2 * x, 2 * y, 2, 2)?;
     }
-    Ground { width: w as f64, height: h as f64, views }
+    Some(Shift { dx: x as f64 * prev.scale.0, dy: y as f64 * prev.scale.1, residual })
 }
 
 #[cfg(test)]
@@ -450,34 +383,6 @@ mod tests {
             }
         }
         Frame { index: 0, time_s: 0.0, width: w, height: h, rgb }
-    }
-
-    /// The model-size image of a frame, at a time.
-    fn image(f: &Frame, time_s: f64) -> TrainImage {
-        TrainImage { time_s: Some(time_s), ..TrainImage::from_frame(f, f.width as usize, f.height as usize) }
-    }
-
-    /// Spread frames of a camera moving steadily are one run placed by their shifts; a jump
-    /// beyond the search and a frame with nothing to go by (flat, murky water: every shift
-    /// matches) break the run, so the frames either side count as other ground.
-    #[test]
-    fn the_ground_of_spread_frames_follows_the_camera_and_breaks_where_it_cannot() {
-        let moving: Vec<TrainImage> = (0..5).map(|k| image(&textured(224, 224, 0, 12 * k), k as f64)).collect();
-        let refs: Vec<&TrainImage> = moving.iter().collect();
-        let g = ground_of(&refs, None);
-        assert_eq!((g.width, g.height, g.views.len()), (224.0, 224.0, 5));
-        assert!(g.views.iter().all(|v| v.run == 0), "{:?}", g.views);
-        for (k, v) in g.views.iter().enumerate() {
-            // Content moved down: the camera up.
-            assert!(v.x.abs() <= 2.0 && (v.y + 12.0 * k as f64).abs() <= 2.0 * k as f64 + 2.0, "{k}: {v:?}");
-            assert_eq!(v.time_s, k as f64);
-        }
-        let flat = TrainImage { width: 224, height: 224, planar: vec![90; 3 * 224 * 224], time_s: Some(5.0) };
-        let far = image(&textured(224, 224, 200, 48), 6.0);
-        let mut broken: Vec<&TrainImage> = refs.clone();
-        broken.extend([&far, &flat]);
-        let runs: Vec<usize> = ground_of(&broken, None).views.iter().map(|v| v.run).collect();
-        assert_eq!(runs, vec![0, 0, 0, 0, 0, 1, 2]);
     }
 
     #[test]
