@@ -3,13 +3,9 @@
 //! EfficientNet-Lite0's stride-8 and stride-16 maps ([`super::effnet`]), averaged over the
 //! cell and then over its 3×3 neighbourhood of cells; the bank keeps cells of frames spread
 //! over the footage, and a cell's novelty is its distance to the nearest bank cell seen more
-//! than [`EXCLUDE_S`] away in time and, where the camera's motion between the spread frames
-//! was measured ([`Ground`]), from a frame whose view does not overlap the frame's own. What
-//! recurs along a survey (pipe, joints, fouling, sand, boulders, particles) has near neighbours
-//! elsewhere; an object is seen during one pass only, so its cells have none. Footage that
-//! dwells on one place (a debris field filmed for a whole clip) leaves no frame elsewhere to
-//! compare with, and the bank then gives no distance rather than calling what is in view
-//! normal.
+//! than [`EXCLUDE_S`] away in time. What recurs along a survey (pipe, joints, fouling, sand,
+//! boulders, particles) has near neighbours at other times; an object is seen during one pass
+//! only, so its cells have none.
 
 use super::effnet::{EfficientNetLite0, Level};
 use super::gemm::matmul;
@@ -90,51 +86,6 @@ pub fn pool(levels: &[Level], cols: usize, rows: usize) -> Cells {
     Cells { cols, rows, dims, data }
 }
 
-/// Where each of the frames spread over the footage looked, as far as the camera's motion
-/// between consecutive ones could be measured: frames linked by measured shifts form a run,
-/// placed in it by the sum of the shifts (in the pixels of the pictures compared, `width` ×
-/// `height`). Frames of different runs are taken to show different ground.
-#[derive(Clone, Debug, PartialEq)]
-pub struct Ground {
-    pub width: f64,
-    pub height: f64,
-    /// One per spread frame, in time order.
-    pub views: Vec<View>,
-}
-
-/// One spread frame's view: its time, its run and its place in the run.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct View {
-    pub time_s: f64,
-    pub run: usize,
-    pub x: f64,
-    pub y: f64,
-}
-
-impl Ground {
-    /// Whether views `a` and `b` share any ground.
-    fn overlap(&self, a: usize, b: usize) -> bool {
-        let (a, b) = (&self.views[a], &self.views[b]);
-        a.run == b.run && (a.x - b.x).abs() < self.width && (a.y - b.y).abs() < self.height
-    }
-
-    /// The views before and after time `t` (the first or last twice outside their span).
-    fn around(&self, t: f64) -> (usize, usize) {
-        let n = self.views.len();
-        let after = self.views.partition_point(|v| v.time_s <= t);
-        (after.saturating_sub(1), after.min(n - 1))
-    }
-
-    /// Share of the views that share ground with every other view: footage that dwells.
-    pub fn dwelling(&self) -> f64 {
-        let n = self.views.len();
-        if n == 0 {
-            return 0.0;
-        }
-        (0..n).filter(|&a| (0..n).all(|b| self.overlap(a, b))).count() as f64 / n as f64
-    }
-}
-
 /// The bank: cells of frames spread over one input, each dimension divided by its spread over
 /// them, ordered by the time their frame was seen.
 #[derive(Clone, Debug)]
@@ -142,10 +93,6 @@ pub struct MemoryBank {
     dims: usize,
     inv_sd: Vec<f32>,
     times: Vec<f64>,
-    /// The spread frame (its index in the frames the bank was built from) of each cell.
-    frames: Vec<usize>,
-    /// Those frames' views, when known (one per frame).
-    ground: Option<Ground>,
     /// `times.len()` × `dims`, scaled.
     entries: Vec<f32>,
     sq_norms: Vec<f32>,
@@ -154,19 +101,18 @@ pub struct MemoryBank {
 impl MemoryBank {
     /// A bank of the cells of `frames` (each with the time its frame was seen): all of them when
     /// they are at most [`CAPACITY`], else a fixed-seed sample of that many. None without cells.
-    pub fn build(frames: &[(f64, &Cells)], ground: Option<Ground>) -> Option<Self> {
+    pub fn build(frames: &[(f64, &Cells)]) -> Option<Self> {
         let first = frames.first()?.1;
         let mut b = BankBuilder::new(frames.iter().map(|(_, c)| c.cols * c.rows).sum(), first.dims);
         for (t, c) in frames {
             b.add(*t, c);
         }
-        b.finish(ground)
+        b.finish()
     }
 
     /// The bank of `images` (the model's input size, each with its time) described by `net`, a
     /// few at a time in parallel: the cells of hundreds of frames are not all held at once.
-    /// `ground`, the images' views (one per image, in their order), is used when it fits them.
-    pub fn learn(net: &EfficientNetLite0, images: &[&TrainImage], ground: Option<Ground>) -> Option<Self> {
+    pub fn learn(net: &EfficientNetLite0, images: &[&TrainImage]) -> Option<Self> {
         use rayon::prelude::*;
         let first = images.first()?;
         let per = (first.width / CELL) * (first.height / CELL);
@@ -178,7 +124,7 @@ impl MemoryBank {
                 b.add(i.time_s.unwrap_or(0.0), c);
             }
         }
-        b.finish(ground)
+        b.finish()
     }
 
     pub fn len(&self) -> usize {
@@ -190,11 +136,9 @@ impl MemoryBank {
     }
 
     /// Each cell's distance to its nearest bank cell seen more than [`EXCLUDE_S`] from `time_s`
-    /// (any bank cell when `time_s` is None: a still), × [`MAP_SCALE`], as a cols×rows map.
-    /// With the views known, cells of frames whose view shares ground with the views either
-    /// side of `time_s` are left out too. None when every bank cell is left out (footage
-    /// shorter than the window, or dwelling on one place): there is nothing to compare with.
-    pub fn distances(&self, cells: &Cells, time_s: Option<f64>) -> Option<Map> {
+    /// (any bank cell when `time_s` is None: a still), × [`MAP_SCALE`], as a cols×rows map. With
+    /// every bank cell excluded (footage shorter than the window) the map is zero.
+    pub fn distances(&self, cells: &Cells, time_s: Option<f64>) -> Map {
         assert_eq!(cells.dims, self.dims, "descriptor size");
         let q: Vec<f32> = cells.data.chunks_exact(self.dims).flat_map(|c| c.iter().zip(&self.inv_sd).map(|(v, s)| v * s)).collect();
         let m = cells.cols * cells.rows;
@@ -204,18 +148,6 @@ impl MemoryBank {
             Some(t) => (self.times.partition_point(|&b| b < t - EXCLUDE_S), self.times.partition_point(|&b| b <= t + EXCLUDE_S)),
             None => (0, 0),
         };
-        // Cells of frames that saw this frame's ground: never the nearest (an infinite norm).
-        let norms: std::borrow::Cow<[f32]> = match (&self.ground, time_s) {
-            (Some(g), Some(t)) => {
-                let (a, b) = g.around(t);
-                let apart: Vec<bool> = (0..g.views.len()).map(|f| !g.overlap(a, f) && !g.overlap(b, f)).collect();
-                self.sq_norms.iter().zip(&self.frames).map(|(&n, &f)| if apart[f] { n } else { f32::INFINITY }).collect()
-            }
-            _ => std::borrow::Cow::Borrowed(&self.sq_norms),
-        };
-        if !norms[..lo].iter().chain(&norms[hi..]).any(|n| n.is_finite()) {
-            return None;
-        }
         let mut best = vec![f32::INFINITY; m];
         const BLOCK: usize = 512;
         let mut dots = vec![0f32; m * BLOCK];
@@ -229,7 +161,7 @@ impl MemoryBank {
                 for (i, b) in best.iter_mut().enumerate() {
                     let row = &dots[i * n..(i + 1) * n];
                     for (j, &d) in row.iter().enumerate() {
-                        let s = q_norms[i] + norms[start + j] - 2.0 * d;
+                        let s = q_norms[i] + self.sq_norms[start + j] - 2.0 * d;
                         if s < *b {
                             *b = s;
                         }
@@ -239,7 +171,7 @@ impl MemoryBank {
             }
         }
         let data = best.into_iter().map(|s| if s.is_finite() { s.max(0.0).sqrt() * MAP_SCALE } else { 0.0 }).collect();
-        Some(Map { width: cells.cols, height: cells.rows, data })
+        Map { width: cells.cols, height: cells.rows, data }
     }
 }
 
@@ -252,9 +184,7 @@ struct BankBuilder {
     next: usize,
     sum: Vec<f64>,
     sq: Vec<f64>,
-    /// (time, frame, cell)
-    kept: Vec<(f64, usize, Vec<f32>)>,
-    frames: usize,
+    kept: Vec<(f64, Vec<f32>)>,
 }
 
 impl BankBuilder {
@@ -268,12 +198,10 @@ impl BankBuilder {
             order[..CAPACITY].iter().for_each(|&i| keep[i] = true);
             keep
         };
-        BankBuilder { dims, total, keep, next: 0, sum: vec![0.0; dims], sq: vec![0.0; dims], kept: Vec::new(), frames: 0 }
+        BankBuilder { dims, total, keep, next: 0, sum: vec![0.0; dims], sq: vec![0.0; dims], kept: Vec::new() }
     }
 
     fn add(&mut self, time_s: f64, cells: &Cells) {
-        let frame = self.frames;
-        self.frames += 1;
         if cells.dims != self.dims {
             return;
         }
@@ -286,13 +214,13 @@ impl BankBuilder {
                 self.sq[k] += (v as f64) * (v as f64);
             }
             if self.keep[self.next] {
-                self.kept.push((time_s, frame, cell.to_vec()));
+                self.kept.push((time_s, cell.to_vec()));
             }
             self.next += 1;
         }
     }
 
-    fn finish(mut self, ground: Option<Ground>) -> Option<MemoryBank> {
+    fn finish(mut self) -> Option<MemoryBank> {
         if self.next == 0 {
             return None;
         }
@@ -302,13 +230,9 @@ impl BankBuilder {
         // Stable: cells of one time keep the order they came in.
         self.kept.sort_by(|a, b| a.0.total_cmp(&b.0));
         let times = self.kept.iter().map(|c| c.0).collect();
-        let frames = self.kept.iter().map(|c| c.1).collect();
-        let entries: Vec<f32> = self.kept.iter().flat_map(|(_, _, cell)| cell.iter().zip(&inv_sd).map(|(v, s)| v * s)).collect();
+        let entries: Vec<f32> = self.kept.iter().flat_map(|(_, cell)| cell.iter().zip(&inv_sd).map(|(v, s)| v * s)).collect();
         let sq_norms = entries.chunks_exact(self.dims).map(|e| e.iter().map(|v| v * v).sum()).collect();
-        let ground = ground.filter(|g| {
-            g.views.len() == self.frames && g.width > 0.0 && g.height > 0.0 && g.views.windows(2).all(|w| w[0].time_s <= w[1].time_s)
-        });
-        Some(MemoryBank { dims: self.dims, inv_sd, times, frames, ground, entries, sq_norms })
+        Some(MemoryBank { dims: self.dims, inv_sd, times, entries, sq_norms })
     }
 }
 
@@ -347,58 +271,23 @@ mod tests {
     fn a_cell_s_novelty_is_its_distance_to_the_nearest_cell_seen_at_another_time() {
         let a = cells(&[[0.0, 0.0], [1.0, 0.0]]);
         let b = cells(&[[5.0, 5.0], [1.0, 1.0]]);
-        let bank = MemoryBank::build(&[(0.0, &a), (10.0, &b)], None).unwrap();
+        let bank = MemoryBank::build(&[(0.0, &a), (10.0, &b)]).unwrap();
         assert_eq!(bank.len(), 4);
         let q = cells(&[[5.0, 5.0], [0.0, 0.0]]);
         // At t = 10, b's cells are excluded: [5,5] is far from a's cells, [0,0] is one of them.
-        let near_b = bank.distances(&q, Some(10.0)).unwrap();
+        let near_b = bank.distances(&q, Some(10.0));
         let inv: Vec<f32> = bank.inv_sd.clone();
         let d = |p: [f32; 2], r: [f32; 2]| (((p[0] - r[0]) * inv[0]).powi(2) + ((p[1] - r[1]) * inv[1]).powi(2)).sqrt() * MAP_SCALE;
         assert!((near_b.data[0] - d([5.0, 5.0], [1.0, 0.0])).abs() < 1e-3, "{:?}", near_b.data);
         assert!(near_b.data[1].abs() < 1e-3);
         // At t = 0, a's are excluded: [5,5] is in b, [0,0] nearest b's [1,1].
-        let near_a = bank.distances(&q, Some(0.0)).unwrap();
+        let near_a = bank.distances(&q, Some(0.0));
         assert!(near_a.data[0].abs() < 1e-3);
         assert!((near_a.data[1] - d([0.0, 0.0], [1.0, 1.0])).abs() < 1e-3, "{:?}", near_a.data);
-        // A still has every cell as a neighbour; a window covering the whole bank leaves nothing
-        // to compare with.
-        assert!(bank.distances(&q, None).unwrap().data.iter().all(|v| v.abs() < 1e-3));
-        let short = MemoryBank::build(&[(0.0, &a), (1.0, &b)], None).unwrap();
-        assert_eq!(short.distances(&q, Some(0.5)), None);
-    }
-
-    /// With the views known, a frame is compared only with frames that saw other ground: a
-    /// frame 10 s away that looked at the same place (one run, within a picture) is left out as
-    /// the time window's frames are, and with nothing left there is no distance at all.
-    #[test]
-    fn a_frame_is_not_compared_with_frames_that_saw_its_ground() {
-        let a = cells(&[[0.0, 0.0], [1.0, 0.0]]);
-        let b = cells(&[[5.0, 5.0], [1.0, 1.0]]);
-        let c = cells(&[[9.0, 0.0], [0.0, 9.0]]);
-        let frames = [(0.0, &a), (10.0, &b), (20.0, &c)];
-        let view = |time_s: f64, run: usize, y: f64| View { time_s, run, x: 0.0, y };
-        let q = cells(&[[5.0, 5.0], [0.0, 0.0]]);
-        let by_time = MemoryBank::build(&frames, None).unwrap().distances(&q, Some(20.0)).unwrap();
-        // Frames 0 and 20 s on the same ground (the camera came back), 10 s elsewhere.
-        let ground = Ground { width: 100.0, height: 100.0, views: vec![view(0.0, 0, 0.0), view(10.0, 0, 300.0), view(20.0, 0, 50.0)] };
-        let bank = MemoryBank::build(&frames, Some(ground.clone())).unwrap();
-        let by_ground = bank.distances(&q, Some(20.0)).unwrap();
-        // [0,0] is one of frame 0's cells: normal by time alone, not once frame 0 is left out.
-        assert!(by_time.data[1].abs() < 1e-3);
-        assert!(by_ground.data[1] > 1.0, "{:?}", by_ground.data);
-        // [5,5] is frame 10 s's: normal either way.
-        assert!(by_ground.data[0].abs() < 1e-3);
-        // Every frame on one ground: nothing to compare with.
-        let dwelling = Ground { views: vec![view(0.0, 0, 0.0), view(10.0, 0, 40.0), view(20.0, 0, 80.0)], ..ground.clone() };
-        assert_eq!(MemoryBank::build(&frames, Some(dwelling.clone())).unwrap().distances(&q, Some(20.0)), None);
-        assert_eq!(dwelling.dwelling(), 1.0);
-        // A run broken (no measured motion between them): other ground.
-        let broken = Ground { views: vec![view(0.0, 0, 0.0), view(10.0, 1, 0.0), view(20.0, 2, 0.0)], ..ground };
-        assert_eq!(broken.dwelling(), 0.0);
-        assert_eq!(MemoryBank::build(&frames, Some(broken)).unwrap().distances(&q, Some(20.0)).unwrap(), by_time);
-        // Views that do not fit the frames (another count) are not used.
-        let short = Ground { width: 100.0, height: 100.0, views: vec![view(0.0, 0, 0.0)] };
-        assert_eq!(MemoryBank::build(&frames, Some(short)).unwrap().distances(&q, Some(20.0)).unwrap(), by_time);
+        // A still has every cell as a neighbour; a window covering the whole bank gives zeros.
+        assert!(bank.distances(&q, None).data.iter().all(|v| v.abs() < 1e-3));
+        let short = MemoryBank::build(&[(0.0, &a), (1.0, &b)]).unwrap();
+        assert_eq!(short.distances(&q, Some(0.5)).data, vec![0.0, 0.0]);
     }
 
     /// More cells than the capacity: the same sample every time.
@@ -408,8 +297,8 @@ mod tests {
             .map(|k| Cells { cols: 30, rows: 20, dims: 2, data: (0..1200).map(|i| ((i * 7 + k * 13) % 97) as f32).collect() })
             .collect();
         let frames: Vec<(f64, &Cells)> = many.iter().enumerate().map(|(k, c)| (k as f64 * 4.0, c)).collect();
-        let a = MemoryBank::build(&frames, None).unwrap();
-        let b = MemoryBank::build(&frames, None).unwrap();
+        let a = MemoryBank::build(&frames).unwrap();
+        let b = MemoryBank::build(&frames).unwrap();
         assert_eq!(a.len(), CAPACITY);
         assert_eq!((a.times.clone(), a.entries.clone()), (b.times, b.entries));
     }
@@ -451,10 +340,10 @@ mod tests {
         };
         let spread: Vec<TrainImage> = (0..20).map(|t| frame(t, false)).collect();
         let refs: Vec<&TrainImage> = spread.iter().collect();
-        let bank = MemoryBank::learn(&net, &refs, None).unwrap();
+        let bank = MemoryBank::learn(&net, &refs).unwrap();
         assert_eq!(bank.len(), 20 * 8 * 8);
-        let with = bank.distances(&describe(&net, &frame(10, true)), Some(10.0)).unwrap();
-        let without = bank.distances(&describe(&net, &frame(10, false)), Some(10.0)).unwrap();
+        let with = bank.distances(&describe(&net, &frame(10, true)), Some(10.0));
+        let without = bank.distances(&describe(&net, &frame(10, false)), Some(10.0));
         // The disc's cell (x 40, y 24 → cell 5, 3) against the same frame's far corner and the
         // same place without the disc.
         let (disc, corner) = (with.at(5, 3), with.at(0, 7));

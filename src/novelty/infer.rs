@@ -5,7 +5,7 @@ use std::path::Path;
 use candle_core::{Device, Tensor};
 use serde::{Deserialize, Serialize};
 
-use super::bank::{describe, upsample, Ground, MemoryBank};
+use super::bank::{describe, upsample, MemoryBank};
 use super::effnet::EfficientNetLite0;
 use super::fast::{FastAe, FastCritic};
 use super::learned_difference::critic_planes;
@@ -119,8 +119,6 @@ pub struct Detector {
     /// What normal looks like: the autoencoder's reconstruction, or a memory bank of the
     /// footage's own descriptors ([`NormalModel::Bank`]).
     pub normal: NormalModel,
-    /// The views of the frames the next bank is learnt from ([`Detector::learn_ground`]).
-    ground: Option<Ground>,
     pub device: Device,
 }
 
@@ -202,7 +200,6 @@ impl Detector {
             critic,
             rarity: None,
             normal: NormalModel::Autoencoder,
-            ground: None,
             device,
         })
     }
@@ -274,18 +271,6 @@ impl Detector {
         }
     }
 
-    /// Where the frames the next memory bank is learnt from looked (one view per frame, in their
-    /// order): the bank then compares a frame only with frames that saw other ground. Used by
-    /// the next [`Detector::learn_bank`] alone; a bank learnt without it excludes by time only.
-    pub fn learn_ground(&mut self, ground: Ground) {
-        self.ground = Some(ground);
-    }
-
-    /// Whether the normal model is a memory bank (which wants [`Detector::learn_ground`]).
-    pub fn uses_bank(&self) -> bool {
-        matches!(self.normal, NormalModel::Bank { .. })
-    }
-
     /// Learns the memory bank from images spread over the footage (model size, each with its
     /// time), when the normal model is the bank; before anything learnt on difference maps.
     /// Returns those images' difference maps with the bank learnt (None without a bank): the
@@ -294,28 +279,22 @@ impl Detector {
         let NormalModel::Bank { net, memory, fusion, weight } = &mut self.normal else {
             return Ok(None);
         };
-        *memory = MemoryBank::learn(net, images, self.ground.take());
+        *memory = MemoryBank::learn(net, images);
         *weight = 1.0;
         let fusion = *fusion;
         self.baseline_map = None;
         if fusion == Fusion::BankAlone {
-            return Ok(Some(bank_alone(self.bank_maps(images, true)?, self.config())));
+            return self.bank_maps(images, true).map(Some);
         }
         let ae = self.autoencoder_maps(images)?;
         let bank = self.bank_maps(images, false)?;
-        // The weight from the frames the bank had something to compare with (moved out and
-        // back: hundreds of maps are not copied).
-        let has: Vec<bool> = bank.iter().map(Option::is_some).collect();
-        let present: Vec<Map> = bank.into_iter().flatten().collect();
         let (_, ae_normal) = unsupervised_threshold(&ae);
-        let bank_normal = if present.is_empty() { 0.0 } else { unsupervised_threshold(&present).1 };
+        let (_, bank_normal) = unsupervised_threshold(&bank);
         let w = if bank_normal > 0.0 { ae_normal / bank_normal } else { 1.0 };
         if let NormalModel::Bank { weight, .. } = &mut self.normal {
             *weight = w;
         }
-        let mut present = present.into_iter();
-        let bank: Vec<Option<Map>> = has.into_iter().map(|h| if h { present.next() } else { None }).collect();
-        Ok(Some(fuse(ae, bank, fusion, w)))
+        Ok(Some(fuse(ae, &bank, fusion, w)))
     }
 
     /// Learns the colour rarity ([`Detector::learn_rarity`]) and the baseline from frames
@@ -359,16 +338,15 @@ impl Detector {
     pub fn difference_maps(&self, images: &[&TrainImage]) -> Result<Vec<Map>, NoveltyError> {
         match &self.normal {
             NormalModel::Autoencoder => self.autoencoder_maps(images),
-            NormalModel::Bank { fusion: Fusion::BankAlone, .. } => Ok(bank_alone(self.bank_maps(images, true)?, self.config())),
+            NormalModel::Bank { fusion: Fusion::BankAlone, .. } => self.bank_maps(images, true),
             NormalModel::Bank { fusion, weight, .. } => {
-                Ok(fuse(self.autoencoder_maps(images)?, self.bank_maps(images, false)?, *fusion, *weight))
+                Ok(fuse(self.autoencoder_maps(images)?, &self.bank_maps(images, false)?, *fusion, *weight))
             }
         }
     }
 
-    /// The memory bank's distance maps at the model's size, with the colour rarity when asked;
-    /// None for a frame the bank has nothing to compare with ([`MemoryBank::distances`]).
-    fn bank_maps(&self, images: &[&TrainImage], rarity: bool) -> Result<Vec<Option<Map>>, NoveltyError> {
+    /// The memory bank's distance maps at the model's size, with the colour rarity when asked.
+    fn bank_maps(&self, images: &[&TrainImage], rarity: bool) -> Result<Vec<Map>, NoveltyError> {
         use rayon::prelude::*;
         let cfg = self.config();
         let NormalModel::Bank { net, memory, .. } = &self.normal else {
@@ -378,12 +356,12 @@ impl Detector {
         Ok(images
             .par_iter()
             .map(|img| {
-                let cells = memory.distances(&describe(net, img), img.time_s)?;
+                let cells = memory.distances(&describe(net, img), img.time_s);
                 let mut d = upsample(&cells, cfg.width, cfg.height);
                 if let (true, Some(r), Some(w)) = (rarity, &self.rarity, self.settings.rarity) {
                     r.add_to(&mut d, img, w);
                 }
-                Some(d)
+                d
             })
             .collect())
     }
@@ -513,25 +491,17 @@ impl Detector {
     }
 }
 
-/// The autoencoder's maps combined with the bank's distances × `weight` as `fusion` says (the
-/// mean or the larger); a frame without a distance (nothing to compare with) keeps the
-/// autoencoder's map.
-fn fuse(mut ae: Vec<Map>, bank: Vec<Option<Map>>, fusion: Fusion, weight: f32) -> Vec<Map> {
-    for (a, b) in ae.iter_mut().zip(&bank) {
-        let Some(b) = b else { continue };
+/// The autoencoder's maps combined with the bank's distances × `weight` as `fusion` says (with
+/// the bank alone, the bank's maps as they are).
+fn fuse(mut ae: Vec<Map>, bank: &[Map], fusion: Fusion, weight: f32) -> Vec<Map> {
+    for (a, b) in ae.iter_mut().zip(bank) {
         match fusion {
             Fusion::Max => a.data.iter_mut().zip(&b.data).for_each(|(x, y)| *x = x.max(weight * y)),
-            Fusion::Mean | Fusion::BankAlone => a.data.iter_mut().zip(&b.data).for_each(|(x, y)| *x = 0.5 * (*x + weight * y)),
+            Fusion::Mean => a.data.iter_mut().zip(&b.data).for_each(|(x, y)| *x = 0.5 * (*x + weight * y)),
+            Fusion::BankAlone => a.data.copy_from_slice(&b.data),
         }
     }
     ae
-}
-
-/// The bank's maps alone, a frame without a distance a zero map.
-fn bank_alone(bank: Vec<Option<Map>>, cfg: &AeConfig) -> Vec<Map> {
-    bank.into_iter()
-        .map(|b| b.unwrap_or_else(|| Map { width: cfg.width, height: cfg.height, data: vec![0.0; cfg.width * cfg.height] }))
-        .collect()
 }
 
 /// Burned-in overlays (text, logos) as a mask at `w`×`h`, from frames spread over the footage:
@@ -657,44 +627,5 @@ mod tests {
         assert_eq!(learnt, maps, "the maps learning returns are the ones scoring gives");
         let fused = unsupervised_threshold(&maps).1;
         assert!((fused - ae).abs() <= 0.25 * ae, "autoencoder {ae}, fused {fused}");
-    }
-
-    /// Footage whose spread frames all saw one ground (a camera hovering over a debris field)
-    /// leaves the bank nothing to compare with: the maps are the autoencoder's own, not half of
-    /// them nor a bank that holds what is in view as normal; frames on other ground get the mean.
-    #[test]
-    fn footage_that_dwells_gets_the_autoencoder_s_maps_with_the_bank() {
-        use super::super::bank::View;
-        let mut det = Detector::shipped().unwrap();
-        let (w, h) = (det.config().width, det.config().height);
-        let images: Vec<TrainImage> = (0..12)
-            .map(|t| {
-                let mut planar = vec![0u8; 3 * w * h];
-                for y in 0..h {
-                    for x in 0..w {
-                        let v = 90.0 + 30.0 * (((x + 5 * t) as f32 * 0.3).sin() * (y as f32 * 0.2).cos());
-                        for (c, k) in [0.6f32, 0.9, 0.8].iter().enumerate() {
-                            planar[c * w * h + y * w + x] = (v * k) as u8;
-                        }
-                    }
-                }
-                TrainImage { width: w, height: h, planar, time_s: Some(t as f64) }
-            })
-            .collect();
-        let refs: Vec<&TrainImage> = images.iter().collect();
-        let ae = det.difference_maps(&refs).unwrap();
-        det.normal = NormalModel::shipped_bank(Fusion::Mean).unwrap();
-        let view = |t: usize, y: f64| View { time_s: t as f64, run: 0, x: 0.0, y };
-        let (fw, fh) = (w as f64, h as f64);
-        det.learn_ground(Ground { width: fw, height: fh, views: (0..12).map(|t| view(t, t as f64)).collect() });
-        assert_eq!(det.learn_bank(&refs).unwrap().expect("maps"), ae);
-        assert_eq!(det.difference_maps(&refs).unwrap(), ae);
-        // The same frames seen as passing over new ground every 2 s: the bank's distance counts.
-        det.learn_ground(Ground { width: fw, height: fh, views: (0..12).map(|t| view(t, (t / 2) as f64 * 2.0 * fh)).collect() });
-        let passing = det.learn_bank(&refs).unwrap().expect("maps");
-        assert!(passing.iter().zip(&ae).all(|(p, a)| p != a));
-        // The views are used by one bank only: the next is learnt by time alone.
-        let by_time = det.learn_bank(&refs).unwrap().expect("maps");
-        assert!(by_time.iter().zip(&ae).all(|(p, a)| p != a));
     }
 }
