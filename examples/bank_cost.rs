@@ -23,7 +23,7 @@ fn main() {
     let per = t.elapsed().as_secs_f64() / images.len() as f64;
     println!("describe: {:.1} ms an image", per * 1e3);
     let timed: Vec<(f64, &Cells)> = images.iter().zip(&cells).map(|(i, c)| (i.time_s.unwrap() * 10.0, c)).collect();
-    let bank = MemoryBank::build(&timed).unwrap();
+    let bank = MemoryBank::build(&timed, None).unwrap();
     let t = Instant::now();
     for (i, c) in cells.iter().enumerate() {
         std::hint::black_box(bank.distances(c, Some(i as f64 * 10.0)));

@@ -729,6 +729,7 @@ fn review_input_frames(
         // Too short to fit on (a handful of stills, a clip of a few seconds): the shipped weights
         // as they are, with this input's own threshold as any percentile-rule model gets, and
         // the review says so.
+        summary.bank_dwelling = learn_ground(det, &spread);
         let fitting = plan.as_ref().filter(|_| spread.len() >= MIN_FIT_FRAMES);
         if plan.is_some() && fitting.is_none() {
             summary.not_fitted = Some(spread.len());
@@ -1065,6 +1066,7 @@ fn learn_stretch(det: &mut Detector, path: &Path, (from_s, to_s): (f64, f64), op
     let overlay_excluded = det.learn_overlay_from(&greys);
     let particles = ParticleEstimate::of(&greys, det.exclude.as_ref());
     drop(greys);
+    learn_ground(det, &images);
     match learn_baseline_and_threshold_images(det, &images) {
         Ok((threshold, normal_error)) => Some(StretchConditions {
             from_s,
@@ -1084,6 +1086,20 @@ fn learn_stretch(det: &mut Detector, path: &Path, (from_s, to_s): (f64, f64), op
             None
         }
     }
+}
+
+/// Hands a detector whose normal model is a memory bank the views of `images` (frames spread
+/// over the footage, in time order; after the overlay is learnt, which the camera-motion
+/// estimate leaves out), for the bank it learns from them next. Returns the share of them that
+/// dwelt ([`crate::novelty::bank::Ground::dwelling`]); None without a bank.
+pub fn learn_ground(det: &mut Detector, images: &[TrainImage]) -> Option<f64> {
+    det.uses_bank().then(|| {
+        let refs: Vec<&TrainImage> = images.iter().collect();
+        let ground = crate::track::motion::ground_of(&refs, det.exclude.as_ref());
+        let dwelling = ground.dwelling();
+        det.learn_ground(ground);
+        dwelling
+    })
 }
 
 /// How many frames the sampling will analyse.

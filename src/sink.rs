@@ -144,6 +144,10 @@ pub struct InputSummary {
     /// Suspended particles in frames spread over the input (the first stretch's with
     /// stretches).
     pub particles: Option<ParticleEstimate>,
+    /// With the memory bank (`--with-bank`): the share of the frames spread over the input
+    /// whose view shared ground with every other's (the camera dwelt on one place), where the
+    /// bank compares each place only with other places of the same ground.
+    pub bank_dwelling: Option<f64>,
     /// Mean over analysed frames of the share of the picture above the threshold.
     pub above_threshold: f64,
     /// Conditions learnt per stretch of a long video (empty: one set for the whole input).
@@ -185,6 +189,7 @@ impl InputSummary {
             normal_error: None,
             health: None,
             particles: None,
+            bank_dwelling: None,
             above_threshold: 0.0,
             stretches: Vec::new(),
             first_time_s: None,

@@ -10,7 +10,7 @@ use serde::Serialize;
 use crate::ingest::{self, IngestOptions, Sampling};
 use crate::novelty::infer::{overlay_exclusion, Detector, ThresholdOrigin, OVERLAY_SAMPLE_FRAMES};
 use crate::novelty::mask::{box_blur, detect, dice, residual, Map, Mask, MaskParams};
-use crate::novelty::selffit::{fit_to_footage, FitPlan, FitReport};
+use crate::novelty::selffit::{fit_to_footage_images, FitPlan, FitReport};
 use crate::novelty::threshold::median_map;
 use crate::novelty::{NoveltyError, TrainImage};
 use crate::progress::Progress;
@@ -606,7 +606,10 @@ pub fn self_fit(
     if exclude_overlay {
         det.learn_overlay(&spread);
     }
-    let fit = fit_to_footage(det, &spread, &plan, progress)?;
+    let (w, h) = (det.config().width, det.config().height);
+    let images: Vec<crate::novelty::TrainImage> = spread.iter().map(|f| crate::novelty::TrainImage::from_frame(f, w, h)).collect();
+    crate::review::learn_ground(det, &images);
+    let fit = fit_to_footage_images(det, &images, &plan, progress)?;
     Ok((fit, det.settings.mask.threshold))
 }
 

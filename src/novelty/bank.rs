@@ -3,9 +3,13 @@
 //! EfficientNet-Lite0's stride-8 and stride-16 maps ([`super::effnet`]), averaged over the
 //! cell and then over its 3×3 neighbourhood of cells; the bank keeps cells of frames spread
 //! over the footage, and a cell's novelty is its distance to the nearest bank cell seen more
-//! than [`EXCLUDE_S`] away in time. What recurs along a survey (pipe, joints, fouling, sand,
-//! boulders, particles) has near neighbours at other times; an object is seen during one pass
-//! only, so its cells have none.
+//! than [`EXCLUDE_S`] away in time and, where the camera's motion between the spread frames
+//! was measured ([`Ground`]), not showing the cell's own ground (within [`SAME_GROUND_PX`] of
+//! where that motion puts it). What recurs along a survey (pipe, joints, fouling, sand,
+//! boulders, particles) has near neighbours elsewhere; an object is seen during one pass only,
+//! so its cells have none. Footage that dwells on one place (a debris field filmed for a whole
+//! clip) shows the same can in every frame: by time alone it would be its own neighbour, by
+//! ground it is compared with the seabed around it.
 
 use super::effnet::{EfficientNetLite0, Level};
 use super::gemm::matmul;
@@ -18,6 +22,12 @@ pub const CELL: usize = 8;
 /// Bank cells within this many seconds of a frame are not its neighbours: the same object seen
 /// a moment earlier or later must not make it normal.
 pub const EXCLUDE_S: f64 = 3.0;
+
+/// Bank cells whose ground lies within this many pixels (of the model's input, in x and in y)
+/// of a cell's own place, by the measured camera motion, are not its neighbours: an object's
+/// other parts and the same part seen again at another time (a cell's descriptor pools its
+/// 3×3 neighbours, 24 pixels; the rest is room for the motion estimate's error).
+pub const SAME_GROUND_PX: f32 = 32.0;
 
 /// Cells a bank keeps at most (a fixed-seed sample of the spread frames' cells when they are
 /// more).
@@ -86,6 +96,51 @@ pub fn pool(levels: &[Level], cols: usize, rows: usize) -> Cells {
     Cells { cols, rows, dims, data }
 }
 
+/// Where each of the frames spread over the footage looked, as far as the camera's motion
+/// between consecutive ones could be measured: frames linked by measured shifts form a run,
+/// placed in it by the sum of the shifts (in the pixels of the pictures compared, `width` ×
+/// `height`). Frames of different runs are taken to show different ground.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Ground {
+    pub width: f64,
+    pub height: f64,
+    /// One per spread frame, in time order.
+    pub views: Vec<View>,
+}
+
+/// One spread frame's view: its time, its run and its place in the run.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct View {
+    pub time_s: f64,
+    pub run: usize,
+    pub x: f64,
+    pub y: f64,
+}
+
+impl Ground {
+    /// Whether views `a` and `b` share any ground.
+    fn overlap(&self, a: usize, b: usize) -> bool {
+        let (a, b) = (&self.views[a], &self.views[b]);
+        a.run == b.run && (a.x - b.x).abs() < self.width && (a.y - b.y).abs() < self.height
+    }
+
+    /// The views before and after time `t` (the first or last twice outside their span).
+    fn around(&self, t: f64) -> (usize, usize) {
+        let n = self.views.len();
+        let after = self.views.partition_point(|v| v.time_s <= t);
+        (after.saturating_sub(1), after.min(n - 1))
+    }
+
+    /// Share of the views that share ground with every other view: footage that dwells.
+    pub fn dwelling(&self) -> f64 {
+        let n = self.views.len();
+        if n == 0 {
+            return 0.0;
+        }
+        (0..n).filter(|&a| (0..n).all(|b| self.overlap(a, b))).count() as f64 / n as f64
+    }
+}
+
 /// The bank: cells of frames spread over one input, each dimension divided by its spread over
 /// them, ordered by the time their frame was seen.
 #[derive(Clone, Debug)]
@@ -93,6 +148,12 @@ pub struct MemoryBank {
     dims: usize,
     inv_sd: Vec<f32>,
     times: Vec<f64>,
+    /// The spread frame (its index in the frames the bank was built from) of each cell.
+    frames: Vec<usize>,
+    /// The centre of each cell in its frame (pixels of the model's input).
+    places: Vec<(f32, f32)>,
+    /// Those frames' views, when known (one per frame).
+    ground: Option<Ground>,
     /// `times.len()` × `dims`, scaled.
     entries: Vec<f32>,
     sq_norms: Vec<f32>,
@@ -101,18 +162,19 @@ pub struct MemoryBank {
 impl MemoryBank {
     /// A bank of the cells of `frames` (each with the time its frame was seen): all of them when
     /// they are at most [`CAPACITY`], else a fixed-seed sample of that many. None without cells.
-    pub fn build(frames: &[(f64, &Cells)]) -> Option<Self> {
+    pub fn build(frames: &[(f64, &Cells)], ground: Option<Ground>) -> Option<Self> {
         let first = frames.first()?.1;
         let mut b = BankBuilder::new(frames.iter().map(|(_, c)| c.cols * c.rows).sum(), first.dims);
         for (t, c) in frames {
             b.add(*t, c);
         }
-        b.finish()
+        b.finish(ground)
     }
 
     /// The bank of `images` (the model's input size, each with its time) described by `net`, a
     /// few at a time in parallel: the cells of hundreds of frames are not all held at once.
-    pub fn learn(net: &EfficientNetLite0, images: &[&TrainImage]) -> Option<Self> {
+    /// `ground`, the images' views (one per image, in their order), is used when it fits them.
+    pub fn learn(net: &EfficientNetLite0, images: &[&TrainImage], ground: Option<Ground>) -> Option<Self> {
         use rayon::prelude::*;
         let first = images.first()?;
         let per = (first.width / CELL) * (first.height / CELL);
@@ -124,7 +186,7 @@ impl MemoryBank {
                 b.add(i.time_s.unwrap_or(0.0), c);
             }
         }
-        b.finish()
+        b.finish(ground)
     }
 
     pub fn len(&self) -> usize {
@@ -136,9 +198,11 @@ impl MemoryBank {
     }
 
     /// Each cell's distance to its nearest bank cell seen more than [`EXCLUDE_S`] from `time_s`
-    /// (any bank cell when `time_s` is None: a still), × [`MAP_SCALE`], as a cols×rows map. With
-    /// every bank cell excluded (footage shorter than the window) the map is zero.
-    pub fn distances(&self, cells: &Cells, time_s: Option<f64>) -> Map {
+    /// (any bank cell when `time_s` is None: a still), × [`MAP_SCALE`], as a cols×rows map.
+    /// With the views known, a cell does not count bank cells whose ground lies within
+    /// [`SAME_GROUND_PX`] of its own, by the views either side of `time_s`. None when a cell
+    /// has nothing left to compare with (footage shorter than the window).
+    pub fn distances(&self, cells: &Cells, time_s: Option<f64>) -> Option<Map> {
         assert_eq!(cells.dims, self.dims, "descriptor size");
         let q: Vec<f32> = cells.data.chunks_exact(self.dims).flat_map(|c| c.iter().zip(&self.inv_sd).map(|(v, s)| v * s)).collect();
         let m = cells.cols * cells.rows;
@@ -148,6 +212,30 @@ impl MemoryBank {
             Some(t) => (self.times.partition_point(|&b| b < t - EXCLUDE_S), self.times.partition_point(|&b| b <= t + EXCLUDE_S)),
             None => (0, 0),
         };
+        // Where each bank cell's ground lies in this frame's picture, by the views either side
+        // of its time (None: other ground, or views unknown): a bank cell within
+        // [`SAME_GROUND_PX`] of a cell's own place there shows that cell's ground and is never
+        // its neighbour, the rest of its frame still is.
+        let seen: Vec<[Option<(f32, f32)>; 2]> = match (&self.ground, time_s) {
+            (Some(g), Some(t)) => {
+                let (a, b) = g.around(t);
+                let at = |v: usize, f: usize, (px, py): (f32, f32)| {
+                    let (here, there) = (&g.views[v], &g.views[f]);
+                    (here.run == there.run).then_some((px + (there.x - here.x) as f32, py + (there.y - here.y) as f32))
+                };
+                self.frames.iter().zip(&self.places).map(|(&f, &p)| [at(a, f, p), at(b, f, p)]).collect()
+            }
+            _ => Vec::new(),
+        };
+        let own = |i: usize, j: usize| -> bool {
+            let Some(places) = seen.get(j) else { return false };
+            let (cx, cy) = (((i % cells.cols) as f32 + 0.5) * CELL as f32, ((i / cells.cols) as f32 + 0.5) * CELL as f32);
+            places.iter().flatten().any(|&(x, y)| (x - cx).abs() < SAME_GROUND_PX && (y - cy).abs() < SAME_GROUND_PX)
+        };
+        let norms = &self.sq_norms;
+        if lo == 0 && hi == self.len() {
+            return None;
+        }
         let mut best = vec![f32::INFINITY; m];
         const BLOCK: usize = 512;
         let mut dots = vec![0f32; m * BLOCK];
@@ -161,8 +249,8 @@ impl MemoryBank {
                 for (i, b) in best.iter_mut().enumerate() {
                     let row = &dots[i * n..(i + 1) * n];
                     for (j, &d) in row.iter().enumerate() {
-                        let s = q_norms[i] + self.sq_norms[start + j] - 2.0 * d;
-                        if s < *b {
+                        let s = q_norms[i] + norms[start + j] - 2.0 * d;
+                        if s < *b && !own(i, start + j) {
                             *b = s;
                         }
                     }
@@ -170,10 +258,18 @@ impl MemoryBank {
                 start += n;
             }
         }
-        let data = best.into_iter().map(|s| if s.is_finite() { s.max(0.0).sqrt() * MAP_SCALE } else { 0.0 }).collect();
-        Map { width: cells.cols, height: cells.rows, data }
+        // A cell with nothing left to compare with: no distance for the frame.
+        if best.iter().any(|s| !s.is_finite()) {
+            return None;
+        }
+        let data = best.into_iter().map(|s| s.max(0.0).sqrt() * MAP_SCALE).collect();
+        Some(Map { width: cells.cols, height: cells.rows, data })
     }
 }
+
+/// A cell kept for the bank: its frame's time, the frame, the cell's centre in it (pixels), the
+/// cell.
+type Kept = (f64, usize, (f32, f32), Vec<f32>);
 
 /// A bank filled a frame at a time: the spread of every dimension over all cells offered, and
 /// the cells of a fixed-seed sample of their positions (all when they fit).
@@ -184,7 +280,8 @@ struct BankBuilder {
     next: usize,
     sum: Vec<f64>,
     sq: Vec<f64>,
-    kept: Vec<(f64, Vec<f32>)>,
+    kept: Vec<Kept>,
+    frames: usize,
 }
 
 impl BankBuilder {
@@ -198,14 +295,16 @@ impl BankBuilder {
             order[..CAPACITY].iter().for_each(|&i| keep[i] = true);
             keep
         };
-        BankBuilder { dims, total, keep, next: 0, sum: vec![0.0; dims], sq: vec![0.0; dims], kept: Vec::new() }
+        BankBuilder { dims, total, keep, next: 0, sum: vec![0.0; dims], sq: vec![0.0; dims], kept: Vec::new(), frames: 0 }
     }
 
     fn add(&mut self, time_s: f64, cells: &Cells) {
+        let frame = self.frames;
+        self.frames += 1;
         if cells.dims != self.dims {
             return;
         }
-        for cell in cells.data.chunks_exact(self.dims) {
+        for (k, cell) in cells.data.chunks_exact(self.dims).enumerate() {
             if self.next >= self.total {
                 return;
             }
@@ -214,13 +313,14 @@ impl BankBuilder {
                 self.sq[k] += (v as f64) * (v as f64);
             }
             if self.keep[self.next] {
-                self.kept.push((time_s, cell.to_vec()));
+                let place = (((k % cells.cols) as f32 + 0.5) * CELL as f32, ((k / cells.cols) as f32 + 0.5) * CELL as f32);
+                self.kept.push((time_s, frame, place, cell.to_vec()));
             }
             self.next += 1;
         }
     }
 
-    fn finish(mut self) -> Option<MemoryBank> {
+    fn finish(mut self, ground: Option<Ground>) -> Option<MemoryBank> {
         if self.next == 0 {
             return None;
         }
@@ -230,9 +330,14 @@ impl BankBuilder {
         // Stable: cells of one time keep the order they came in.
         self.kept.sort_by(|a, b| a.0.total_cmp(&b.0));
         let times = self.kept.iter().map(|c| c.0).collect();
-        let entries: Vec<f32> = self.kept.iter().flat_map(|(_, cell)| cell.iter().zip(&inv_sd).map(|(v, s)| v * s)).collect();
+        let frames = self.kept.iter().map(|c| c.1).collect();
+        let places = self.kept.iter().map(|c| c.2).collect();
+        let entries: Vec<f32> = self.kept.iter().flat_map(|(_, _, _, cell)| cell.iter().zip(&inv_sd).map(|(v, s)| v * s)).collect();
         let sq_norms = entries.chunks_exact(self.dims).map(|e| e.iter().map(|v| v * v).sum()).collect();
-        Some(MemoryBank { dims: self.dims, inv_sd, times, entries, sq_norms })
+        let ground = ground.filter(|g| {
+            g.views.len() == self.frames && g.width > 0.0 && g.height > 0.0 && g.views.windows(2).all(|w| w[0].time_s <= w[1].time_s)
+        });
+        Some(MemoryBank { dims: self.dims, inv_sd, times, frames, places, ground, entries, sq_norms })
     }
 }
 
@@ -271,23 +376,60 @@ mod tests {
     fn a_cell_s_novelty_is_its_distance_to_the_nearest_cell_seen_at_another_time() {
         let a = cells(&[[0.0, 0.0], [1.0, 0.0]]);
         let b = cells(&[[5.0, 5.0], [1.0, 1.0]]);
-        let bank = MemoryBank::build(&[(0.0, &a), (10.0, &b)]).unwrap();
+        let bank = MemoryBank::build(&[(0.0, &a), (10.0, &b)], None).unwrap();
         assert_eq!(bank.len(), 4);
         let q = cells(&[[5.0, 5.0], [0.0, 0.0]]);
         // At t = 10, b's cells are excluded: [5,5] is far from a's cells, [0,0] is one of them.
-        let near_b = bank.distances(&q, Some(10.0));
+        let near_b = bank.distances(&q, Some(10.0)).unwrap();
         let inv: Vec<f32> = bank.inv_sd.clone();
         let d = |p: [f32; 2], r: [f32; 2]| (((p[0] - r[0]) * inv[0]).powi(2) + ((p[1] - r[1]) * inv[1]).powi(2)).sqrt() * MAP_SCALE;
         assert!((near_b.data[0] - d([5.0, 5.0], [1.0, 0.0])).abs() < 1e-3, "{:?}", near_b.data);
         assert!(near_b.data[1].abs() < 1e-3);
         // At t = 0, a's are excluded: [5,5] is in b, [0,0] nearest b's [1,1].
-        let near_a = bank.distances(&q, Some(0.0));
+        let near_a = bank.distances(&q, Some(0.0)).unwrap();
         assert!(near_a.data[0].abs() < 1e-3);
         assert!((near_a.data[1] - d([0.0, 0.0], [1.0, 1.0])).abs() < 1e-3, "{:?}", near_a.data);
-        // A still has every cell as a neighbour; a window covering the whole bank gives zeros.
-        assert!(bank.distances(&q, None).data.iter().all(|v| v.abs() < 1e-3));
-        let short = MemoryBank::build(&[(0.0, &a), (1.0, &b)]).unwrap();
-        assert_eq!(short.distances(&q, Some(0.5)).data, vec![0.0, 0.0]);
+        // A still has every cell as a neighbour; a window covering the whole bank leaves nothing
+        // to compare with.
+        assert!(bank.distances(&q, None).unwrap().data.iter().all(|v| v.abs() < 1e-3));
+        let short = MemoryBank::build(&[(0.0, &a), (1.0, &b)], None).unwrap();
+        assert_eq!(short.distances(&q, Some(0.5)), None);
+    }
+
+    /// With the views known, a cell is not compared with the bank cells that showed its own
+    /// ground: an object the camera passed 20 s before, seen again at the place the motion
+    /// puts it, stays novel, while the seabed around it still has the rest of that frame to be
+    /// normal by; with every cell's ground seen only there, there is no distance at all.
+    #[test]
+    fn a_cell_is_not_compared_with_bank_cells_that_showed_its_ground() {
+        // 20 cells in a row (160 px): seabed [1, 1] with the object [9, 9] at column 10 in the
+        // frame at 0 s, at column 2 in the frame at 20 s: the camera moved 64 px on.
+        let row =
+            |object: usize| -> Cells { cells(&(0..20).map(|c| if c == object { [9.0, 9.0] } else { [1.0, 1.0] }).collect::<Vec<_>>()) };
+        let (then, elsewhere, now) = (row(10), cells(&[[4.0, 0.0]; 20]), row(2));
+        let frames = [(0.0, &then), (10.0, &elsewhere), (20.0, &now)];
+        let view = |time_s: f64, run: usize, x: f64| View { time_s, run, x, y: 0.0 };
+        let by_time = MemoryBank::build(&frames, None).unwrap().distances(&now, Some(20.0)).unwrap();
+        assert!(by_time.data.iter().all(|d| d.abs() < 1e-3), "by time alone the object is its own neighbour");
+        // Content moved 64 px left from 0 s to 20 s: the camera 64 px right; 10 s far away.
+        let ground = Ground { width: 160.0, height: 8.0, views: vec![view(0.0, 0, 0.0), view(10.0, 0, 1000.0), view(20.0, 0, 64.0)] };
+        let by_ground = MemoryBank::build(&frames, Some(ground.clone())).unwrap().distances(&now, Some(20.0)).unwrap();
+        assert!(by_ground.data[2] > 1.0, "{:?}", by_ground.data);
+        for c in (0..20).filter(|&c| c != 2) {
+            assert!(by_ground.data[c].abs() < 1e-3, "seabed cell {c}: {:?}", by_ground.data);
+        }
+        // A run broken (no measured motion between them): other ground, as by time.
+        let broken = Ground { views: vec![view(0.0, 0, 0.0), view(10.0, 1, 0.0), view(20.0, 2, 0.0)], ..ground.clone() };
+        assert_eq!(MemoryBank::build(&frames, Some(broken)).unwrap().distances(&now, Some(20.0)).unwrap(), by_time);
+        // Every frame on one ground, two cells each: no cell has anything to compare with.
+        let (a, b, q) = (cells(&[[0.0, 0.0], [1.0, 0.0]]), cells(&[[5.0, 5.0], [1.0, 1.0]]), cells(&[[5.0, 5.0], [0.0, 0.0]]));
+        let small = [(0.0, &a), (10.0, &b), (20.0, &q)];
+        let dwelling = Ground { width: 16.0, height: 8.0, views: vec![view(0.0, 0, 0.0), view(10.0, 0, 4.0), view(20.0, 0, 8.0)] };
+        assert_eq!(MemoryBank::build(&small, Some(dwelling.clone())).unwrap().distances(&q, Some(20.0)), None);
+        assert_eq!(dwelling.dwelling(), 1.0);
+        // Views that do not fit the frames (another count) are not used.
+        let short = Ground { width: 160.0, height: 8.0, views: vec![view(0.0, 0, 0.0)] };
+        assert_eq!(MemoryBank::build(&frames, Some(short)).unwrap().distances(&now, Some(20.0)).unwrap(), by_time);
     }
 
     /// More cells than the capacity: the same sample every time.
@@ -297,8 +439,8 @@ mod tests {
             .map(|k| Cells { cols: 30, rows: 20, dims: 2, data: (0..1200).map(|i| ((i * 7 + k * 13) % 97) as f32).collect() })
             .collect();
         let frames: Vec<(f64, &Cells)> = many.iter().enumerate().map(|(k, c)| (k as f64 * 4.0, c)).collect();
-        let a = MemoryBank::build(&frames).unwrap();
-        let b = MemoryBank::build(&frames).unwrap();
+        let a = MemoryBank::build(&frames, None).unwrap();
+        let b = MemoryBank::build(&frames, None).unwrap();
         assert_eq!(a.len(), CAPACITY);
         assert_eq!((a.times.clone(), a.entries.clone()), (b.times, b.entries));
     }
@@ -340,10 +482,10 @@ mod tests {
         };
         let spread: Vec<TrainImage> = (0..20).map(|t| frame(t, false)).collect();
         let refs: Vec<&TrainImage> = spread.iter().collect();
-        let bank = MemoryBank::learn(&net, &refs).unwrap();
+        let bank = MemoryBank::learn(&net, &refs, None).unwrap();
         assert_eq!(bank.len(), 20 * 8 * 8);
-        let with = bank.distances(&describe(&net, &frame(10, true)), Some(10.0));
-        let without = bank.distances(&describe(&net, &frame(10, false)), Some(10.0));
+        let with = bank.distances(&describe(&net, &frame(10, true)), Some(10.0)).unwrap();
+        let without = bank.distances(&describe(&net, &frame(10, false)), Some(10.0)).unwrap();
         // The disc's cell (x 40, y 24 → cell 5, 3) against the same frame's far corner and the
         // same place without the disc.
         let (disc, corner) = (with.at(5, 3), with.at(0, 7));

@@ -5,7 +5,7 @@ use std::path::Path;
 use candle_core::{Device, Tensor};
 use serde::{Deserialize, Serialize};
 
-use super::bank::{describe, upsample, MemoryBank};
+use super::bank::{describe, upsample, Ground, MemoryBank};
 use super::effnet::EfficientNetLite0;
 use super::fast::{FastAe, FastCritic};
 use super::learned_difference::critic_planes;
@@ -119,6 +119,8 @@ pub struct Detector {
     /// What normal looks like: the autoencoder's reconstruction, or a memory bank of the
     /// footage's own descriptors ([`NormalModel::Bank`]).
     pub normal: NormalModel,
+    /// The views of the frames the next bank is learnt from ([`Detector::learn_ground`]).
+    ground: Option<Ground>,
     pub device: Device,
 }
 
@@ -131,7 +133,7 @@ pub enum NormalModel {
     /// ([`Detector::learn_bank`]).
     /// With the autoencoder (`fusion`), its difference and the bank's distance weighted to the
     /// same normal level on the footage (`weight`, learnt with the bank) are combined.
-    Bank { net: std::sync::Arc<EfficientNetLite0>, memory: Option<MemoryBank>, fusion: Fusion, weight: f32 },
+    Bank { net: std::sync::Arc<EfficientNetLite0>, memory: Option<Box<MemoryBank>>, fusion: Fusion, weight: f32 },
 }
 
 /// How the memory bank's distance enters the map thresholded.
@@ -200,6 +202,7 @@ impl Detector {
             critic,
             rarity: None,
             normal: NormalModel::Autoencoder,
+            ground: None,
             device,
         })
     }
@@ -271,6 +274,18 @@ impl Detector {
         }
     }
 
+    /// Where the frames the next memory bank is learnt from looked (one view per frame, in their
+    /// order): the bank then compares a frame only with frames that saw other ground. Used by
+    /// the next [`Detector::learn_bank`] alone; a bank learnt without it excludes by time only.
+    pub fn learn_ground(&mut self, ground: Ground) {
+        self.ground = Some(ground);
+    }
+
+    /// Whether the normal model is a memory bank (which wants [`Detector::learn_ground`]).
+    pub fn uses_bank(&self) -> bool {
+        matches!(self.normal, NormalModel::Bank { .. })
+    }
+
     /// Learns the memory bank from images spread over the footage (model size, each with its
     /// time), when the normal model is the bank; before anything learnt on difference maps.
     /// Returns those images' difference maps with the bank learnt (None without a bank): the
@@ -279,22 +294,28 @@ impl Detector {
         let NormalModel::Bank { net, memory, fusion, weight } = &mut self.normal else {
             return Ok(None);
         };
-        *memory = MemoryBank::learn(net, images);
+        *memory = MemoryBank::learn(net, images, self.ground.take()).map(Box::new);
         *weight = 1.0;
         let fusion = *fusion;
         self.baseline_map = None;
         if fusion == Fusion::BankAlone {
-            return self.bank_maps(images, true).map(Some);
+            return Ok(Some(bank_alone(self.bank_maps(images, true)?, self.config())));
         }
         let ae = self.autoencoder_maps(images)?;
         let bank = self.bank_maps(images, false)?;
+        // The weight from the frames the bank had something to compare with (moved out and
+        // back: hundreds of maps are not copied).
+        let has: Vec<bool> = bank.iter().map(Option::is_some).collect();
+        let present: Vec<Map> = bank.into_iter().flatten().collect();
         let (_, ae_normal) = unsupervised_threshold(&ae);
-        let (_, bank_normal) = unsupervised_threshold(&bank);
+        let bank_normal = if present.is_empty() { 0.0 } else { unsupervised_threshold(&present).1 };
         let w = if bank_normal > 0.0 { ae_normal / bank_normal } else { 1.0 };
         if let NormalModel::Bank { weight, .. } = &mut self.normal {
             *weight = w;
         }
-        Ok(Some(fuse(ae, &bank, fusion, w)))
+        let mut present = present.into_iter();
+        let bank: Vec<Option<Map>> = has.into_iter().map(|h| if h { present.next() } else { None }).collect();
+        Ok(Some(fuse(ae, bank, fusion, w)))
     }
 
     /// Learns the colour rarity ([`Detector::learn_rarity`]) and the baseline from frames
@@ -338,15 +359,16 @@ impl Detector {
     pub fn difference_maps(&self, images: &[&TrainImage]) -> Result<Vec<Map>, NoveltyError> {
         match &self.normal {
             NormalModel::Autoencoder => self.autoencoder_maps(images),
-            NormalModel::Bank { fusion: Fusion::BankAlone, .. } => self.bank_maps(images, true),
+            NormalModel::Bank { fusion: Fusion::BankAlone, .. } => Ok(bank_alone(self.bank_maps(images, true)?, self.config())),
             NormalModel::Bank { fusion, weight, .. } => {
-                Ok(fuse(self.autoencoder_maps(images)?, &self.bank_maps(images, false)?, *fusion, *weight))
+                Ok(fuse(self.autoencoder_maps(images)?, self.bank_maps(images, false)?, *fusion, *weight))
             }
         }
     }
 
-    /// The memory bank's distance maps at the model's size, with the colour rarity when asked.
-    fn bank_maps(&self, images: &[&TrainImage], rarity: bool) -> Result<Vec<Map>, NoveltyError> {
+    /// The memory bank's distance maps at the model's size, with the colour rarity when asked;
+    /// None for a frame the bank has nothing to compare with ([`MemoryBank::distances`]).
+    fn bank_maps(&self, images: &[&TrainImage], rarity: bool) -> Result<Vec<Option<Map>>, NoveltyError> {
         use rayon::prelude::*;
         let cfg = self.config();
         let NormalModel::Bank { net, memory, .. } = &self.normal else {
@@ -356,12 +378,12 @@ impl Detector {
         Ok(images
             .par_iter()
             .map(|img| {
-                let cells = memory.distances(&describe(net, img), img.time_s);
+                let cells = memory.distances(&describe(net, img), img.time_s)?;
                 let mut d = upsample(&cells, cfg.width, cfg.height);
                 if let (true, Some(r), Some(w)) = (rarity, &self.rarity, self.settings.rarity) {
                     r.add_to(&mut d, img, w);
                 }
-                d
+                Some(d)
             })
             .collect())
     }
@@ -491,17 +513,25 @@ impl Detector {
     }
 }
 
-/// The autoencoder's maps combined with the bank's distances × `weight` as `fusion` says (with
-/// the bank alone, the bank's maps as they are).
-fn fuse(mut ae: Vec<Map>, bank: &[Map], fusion: Fusion, weight: f32) -> Vec<Map> {
-    for (a, b) in ae.iter_mut().zip(bank) {
+/// The autoencoder's maps combined with the bank's distances × `weight` as `fusion` says (the
+/// mean or the larger); a frame without a distance (nothing to compare with) keeps the
+/// autoencoder's map.
+fn fuse(mut ae: Vec<Map>, bank: Vec<Option<Map>>, fusion: Fusion, weight: f32) -> Vec<Map> {
+    for (a, b) in ae.iter_mut().zip(&bank) {
+        let Some(b) = b else { continue };
         match fusion {
             Fusion::Max => a.data.iter_mut().zip(&b.data).for_each(|(x, y)| *x = x.max(weight * y)),
-            Fusion::Mean => a.data.iter_mut().zip(&b.data).for_each(|(x, y)| *x = 0.5 * (*x + weight * y)),
-            Fusion::BankAlone => a.data.copy_from_slice(&b.data),
+            Fusion::Mean | Fusion::BankAlone => a.data.iter_mut().zip(&b.data).for_each(|(x, y)| *x = 0.5 * (*x + weight * y)),
         }
     }
     ae
+}
+
+/// The bank's maps alone, a frame without a distance a zero map.
+fn bank_alone(bank: Vec<Option<Map>>, cfg: &AeConfig) -> Vec<Map> {
+    bank.into_iter()
+        .map(|b| b.unwrap_or_else(|| Map { width: cfg.width, height: cfg.height, data: vec![0.0; cfg.width * cfg.height] }))
+        .collect()
 }
 
 /// Burned-in overlays (text, logos) as a mask at `w`×`h`, from frames spread over the footage:
@@ -627,5 +657,71 @@ mod tests {
         assert_eq!(learnt, maps, "the maps learning returns are the ones scoring gives");
         let fused = unsupervised_threshold(&maps).1;
         assert!((fused - ae).abs() <= 0.25 * ae, "autoencoder {ae}, fused {fused}");
+    }
+
+    /// Footage whose spread frames all saw one ground (a camera hovering over a debris field):
+    /// by time alone the object in view is its own neighbour in every frame seen more than 3 s
+    /// away and scores as the seabed does; with the views known, its own ground is left out and
+    /// the seabed around it (other places of the same frames) is what it is compared with.
+    #[test]
+    fn an_object_a_hovering_camera_keeps_in_view_is_not_its_own_neighbour() {
+        use super::super::bank::View;
+        let mut det = Detector::shipped().unwrap();
+        let (w, h) = (det.config().width, det.config().height);
+        let inside = |x: usize, y: usize| (96..128).contains(&x) && (96..128).contains(&y);
+        // Five frames 2 s apart: every cell fits in the bank (no sample left out).
+        let images: Vec<TrainImage> = (0..5)
+            .map(|t| {
+                let mut planar = vec![0u8; 3 * w * h];
+                for y in 0..h {
+                    for x in 0..w {
+                        let v = 90.0 + 30.0 * ((x as f32 * 0.3).sin() * (y as f32 * 0.2).cos());
+                        // The object: a fine checker in the seabed's own colours (not rare by colour).
+                        let v = if inside(x, y) {
+                            if (x / 2 + y / 2) % 2 == 0 {
+                                60.0
+                            } else {
+                                120.0
+                            }
+                        } else {
+                            v
+                        };
+                        for (c, k) in [0.6f32, 0.9, 0.8].iter().enumerate() {
+                            planar[c * w * h + y * w + x] = (v * k) as u8;
+                        }
+                    }
+                }
+                TrainImage { width: w, height: h, planar, time_s: Some(2.0 * t as f64) }
+            })
+            .collect();
+        let refs: Vec<&TrainImage> = images.iter().collect();
+        det.normal = NormalModel::shipped_bank(Fusion::BankAlone).unwrap();
+        // The bank's distances alone (no colour rarity on them).
+        det.settings.rarity = None;
+        let contrast = |maps: &[Map]| {
+            let m = &maps[4];
+            let (mut o, mut no, mut b, mut nb) = (0.0f64, 0usize, 0.0f64, 0usize);
+            for y in 0..h {
+                for x in 0..w {
+                    if inside(x, y) {
+                        (o, no) = (o + m.data[y * w + x] as f64, no + 1);
+                    } else if !(64..160).contains(&x) || !(64..160).contains(&y) {
+                        (b, nb) = (b + m.data[y * w + x] as f64, nb + 1);
+                    }
+                }
+            }
+            (o / no as f64, b / nb as f64)
+        };
+        let maps = det.learn_bank(&refs).unwrap().expect("maps");
+        let (object, seabed) = contrast(&maps);
+        assert!(object < 2.0 * seabed + 1.0, "by time alone: object {object}, seabed {seabed}");
+        // The camera stayed: one ground.
+        let view = |t: usize| View { time_s: 2.0 * t as f64, run: 0, x: 0.0, y: 0.0 };
+        det.learn_ground(Ground { width: w as f64, height: h as f64, views: (0..5).map(view).collect() });
+        let (object, seabed) = contrast(&det.learn_bank(&refs).unwrap().expect("maps"));
+        assert!(object > 3.0 * seabed + 1.0, "by ground: object {object}, seabed {seabed}");
+        // The views are used by one bank only: the next is learnt by time alone.
+        let (object, seabed) = contrast(&det.learn_bank(&refs).unwrap().expect("maps"));
+        assert!(object < 2.0 * seabed + 1.0, "by time alone again: object {object}, seabed {seabed}");
     }
 }

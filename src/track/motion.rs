@@ -7,7 +7,9 @@
 //! does not pull the estimate to zero; what is left is the texture of the seabed.
 
 use crate::ingest::Frame;
+use crate::novelty::bank::{Ground, View};
 use crate::novelty::mask::Mask;
+use crate::novelty::TrainImage;
 
 /// A high-passed grey image of a frame, at several scales (finest first).
 #[derive(Clone, Debug)]
@@ -121,6 +123,18 @@ const SEARCH_FRACTION: f64 = 0.25;
 /// The best coarse shift must beat the mean over the search window by this fraction, or the
 /// picture has too little texture to tell (turbid water, bare sand) and there is no estimate.
 const MIN_CONTRAST: f32 = 0.08;
+/// A shift between frames spread over the footage (seconds apart, where the bank asks whether
+/// two saw the same ground) counts only when the best coarse shift beats the window's mean by
+/// this fraction, the picture has this much texture (the window's mean difference, grey
+/// levels: murky water's thumbnails are nearly flat and every shift matches), and the shift is
+/// inside the search window; otherwise the frames are taken to show different ground.
+const GROUND_MIN_CONTRAST: f32 = 0.3;
+const GROUND_MIN_TEXTURE: f32 = 1.0;
+/// Spread frames either side of a pair whose mean is taken as what stays in the picture.
+const PATTERN_REACH: usize = 8;
+/// Frames whose difference once the picture they share is taken away is below this share of
+/// their own are taken to show the same ground from the same place.
+const STILL_SHARE: f32 = 0.45;
 /// At least this fraction of the thumbnail must overlap for a shift to count.
 const MIN_OVERLAP: f64 = 0.4;
 
@@ -153,6 +167,20 @@ impl Thumb {
             levels.push(next);
         }
         Thumb { levels, scale: (fw as f64 / fine_w as f64, fh as f64 / fine_h as f64) }
+    }
+}
+
+impl Thumb {
+    /// The thumbnail less `pattern` (a finest-level image of its size), levels rebuilt.
+    fn less(&self, pattern: &[f32]) -> Thumb {
+        let fine = &self.levels[0];
+        let data = fine.data.iter().zip(pattern).map(|(v, p)| v - p).collect();
+        let mut levels = vec![Grey { data, ..fine.clone() }];
+        while levels.len() < self.levels.len() {
+            let next = levels.last().expect("a level").half();
+            levels.push(next);
+        }
+        Thumb { levels, scale: self.scale }
     }
 }
 
@@ -279,9 +307,9 @@ impl Grey {
         }
     }
 
-    /// The best shift within the window, its residual, and how much better it is than the
-    /// window's mean (0: a flat surface, nothing to go by; 1: a sharp minimum).
-    fn best_shift(&self, next: &Grey, cx: isize, cy: isize, rx: isize, ry: isize) -> Option<(isize, isize, f32, f32)> {
+    /// The best shift within the window, its residual, how much better it is than the
+    /// window's mean (0: a flat surface, nothing to go by; 1: a sharp minimum), and that mean.
+    fn best_shift(&self, next: &Grey, cx: isize, cy: isize, rx: isize, ry: isize) -> Option<(isize, isize, f32, f32, f32)> {
         let mut best: Option<(isize, isize, f32)> = None;
         let (mut sum, mut n) = (0.0f64, 0usize);
         for dy in cy - ry..=cy + ry {
@@ -302,13 +330,29 @@ impl Grey {
         }
         let (x, y, v) = best?;
         let mean = (sum / n as f64) as f32;
-        Some((x, y, v, if mean > 0.0 { (mean - v) / mean } else { 0.0 }))
+        Some((x, y, v, if mean > 0.0 { (mean - v) / mean } else { 0.0 }, mean))
     }
 }
 
 /// The global shift from `prev` to `next` (thumbnails of frames of the same size), or None
 /// when no shift leaves enough of the picture to compare or the picture is too flat to tell.
 pub fn estimate_shift(prev: &Thumb, next: &Thumb) -> Option<Shift> {
+    best_match(prev, next).filter(|m| m.contrast >= MIN_CONTRAST).map(|m| m.shift)
+}
+
+/// The best shift between two thumbnails and how far it can be trusted.
+#[derive(Clone, Copy, Debug)]
+struct Match {
+    shift: Shift,
+    /// How far the best coarse shift's difference lies below the mean over the search window.
+    contrast: f32,
+    /// That mean (grey levels): what the picture's texture makes of a wrong shift.
+    window_mean: f32,
+    /// The best coarse shift lies on the search window's border: the true one may lie beyond.
+    at_border: bool,
+}
+
+fn best_match(prev: &Thumb, next: &Thumb) -> Option<Match> {
     if prev.levels.len() != next.levels.len() || prev.levels[0].w != next.levels[0].w || prev.levels[0].h != next.levels[0].h {
         return None;
     }
@@ -316,14 +360,103 @@ pub fn estimate_shift(prev: &Thumb, next: &Thumb) -> Option<Shift> {
     let c = &prev.levels[coarsest];
     let rx = ((c.w as f64 * SEARCH_FRACTION) as isize).max(1);
     let ry = ((c.h as f64 * SEARCH_FRACTION) as isize).max(1);
-    let (mut x, mut y, mut residual, contrast) = c.best_shift(&next.levels[coarsest], 0, 0, rx, ry)?;
-    if contrast < MIN_CONTRAST {
-        return None;
+    let (mut x, mut y, mut residual, contrast, window_mean) = c.best_shift(&next.levels[coarsest], 0, 0, rx, ry)?;
+    let at_border = x.abs() == rx || y.abs() == ry;
+    // (Below the tracker's contrast the finer levels are not searched: no estimate anyway.)
+    if contrast >= MIN_CONTRAST {
+        for l in (0..coarsest).rev() {
+            (x, y, residual, _, _) = prev.levels[l].best_shift(&next.levels[l], 2 * x, 2 * y, 2, 2)?;
+        }
     }
-    for l in (0..coarsest).rev() {
-        (x, y, residual, _) = prev.levels[l].best_shift(&next.levels[l], 2 * x, 2 * y, 2, 2)?;
+    Some(Match { shift: Shift { dx: x as f64 * prev.scale.0, dy: y as f64 * prev.scale.1, residual }, contrast, window_mean, at_border })
+}
+
+/// For each pair of consecutive `thumbs`, the mean of the finest levels of the frames within
+/// [`PATTERN_REACH`] of it (those present, all of one size), or None where fewer than three
+/// are: with two, taking it away leaves each frame half of the other.
+fn fixed_patterns(thumbs: &[Option<Thumb>]) -> Vec<Option<Vec<f32>>> {
+    let size = thumbs.iter().flatten().map(|t| (t.levels[0].w, t.levels[0].h)).next();
+    let Some((w, h)) = size else {
+        return vec![None; thumbs.len().saturating_sub(1)];
+    };
+    (1..thumbs.len())
+        .map(|k| {
+            let around: Vec<&Grey> = thumbs[k.saturating_sub(PATTERN_REACH + 1)..(k + PATTERN_REACH + 1).min(thumbs.len())]
+                .iter()
+                .filter_map(|t| t.as_ref().map(|t| &t.levels[0]).filter(|g| (g.w, g.h) == (w, h)))
+                .collect();
+            if around.len() < 3 {
+                return None;
+            }
+            let mut mean = vec![0.0f32; w * h];
+            for g in &around {
+                for (m, v) in mean.iter_mut().zip(&g.data) {
+                    *m += v;
+                }
+            }
+            let n = around.len() as f32;
+            mean.iter_mut().for_each(|m| *m /= n);
+            Some(mean)
+        })
+        .collect()
+}
+
+/// Where each of `images` (frames spread over the footage, of one size, in time order) looked,
+/// for the memory bank ([`crate::novelty::bank`]): the camera motion between consecutive ones
+/// measured as between analysed frames (`exclude`, the overlay, left out), a run broken where
+/// it cannot be measured (too far apart, too flat to tell).
+pub fn ground_of(images: &[&TrainImage], exclude: Option<&Mask>) -> Ground {
+    let Some(first) = images.first() else {
+        return Ground { width: 0.0, height: 0.0, views: Vec::new() };
+    };
+    let (w, h) = (first.width, first.height);
+    let thumbs: Vec<Option<Thumb>> = {
+        use rayon::prelude::*;
+        let skip = exclude.and_then(|m| ThumbExclusion::new(m, w as u32, h as u32));
+        images
+            .par_iter()
+            .map(|img| {
+                ((img.width, img.height) == (w, h)).then(|| {
+                    let plane = w * h;
+                    let rgb = (0..plane).flat_map(|i| [img.planar[i], img.planar[plane + i], img.planar[2 * plane + i]]).collect();
+                    let f = Frame { index: 0, time_s: img.time_s.unwrap_or(0.0), width: w as u32, height: h as u32, rgb };
+                    Thumb::from_frame_excluding(&f, skip.as_ref())
+                })
+            })
+            .collect()
+    };
+    // What stays at one place in the picture (the lamps' hotspot and falloff, haze, lit
+    // particles near the lens, a pipe followed along its length) beats a faint seabed at zero
+    // shift. It is in the mean of the high-passed thumbnails around each pair, where the
+    // seabed is blurred if the camera moved; matched less that mean, a passing camera's seabed
+    // is what is left, and a still camera's frames leave little (noise, fauna moving).
+    let patterns = fixed_patterns(&thumbs);
+    let gated = |m: &Match| m.contrast >= GROUND_MIN_CONTRAST && m.window_mean >= GROUND_MIN_TEXTURE && !m.at_border;
+    let mut views = Vec::with_capacity(images.len());
+    let (mut run, mut x, mut y) = (0usize, 0.0f64, 0.0f64);
+    for (k, img) in images.iter().enumerate() {
+        if k > 0 {
+            let pair = thumbs[k - 1].as_ref().zip(thumbs[k].as_ref());
+            let raw = pair.and_then(|(a, b)| best_match(a, b));
+            let less = pair.zip(patterns[k - 1].as_ref()).and_then(|((a, b), p)| best_match(&a.less(p), &b.less(p)));
+            let shift = match (raw, less) {
+                // Little left once the picture the frames share is taken away: the camera
+                // stayed (what is left to match is fauna moving, noise), as the frames say.
+                (Some(r), Some(l)) if gated(&r) && l.window_mean < STILL_SHARE * r.window_mean => Some(r.shift),
+                (_, Some(l)) if gated(&l) => Some(l.shift),
+                // Nothing to go by once it is taken away: the frames as they are.
+                (Some(r), _) if gated(&r) => Some(r.shift),
+                _ => None,
+            };
+            match shift {
+                // Content moved by the shift: the camera the other way.
+                Some(s) => (x, y) = (x - s.dx, y - s.dy),
+                None => (run, x, y) = (run + 1, 0.0, 0.0),
+            }
+        }
+        views.push(View { time_s: img.time_s.unwrap_or(k as f64), run, x, y });
     }
-    Some(Shift { dx: x as f64 * prev.scale.0, dy: y as f64 * prev.scale.1, residual })
+    Ground { width: w as f64, height: h as f64, views }
 }
 
 #[cfg(test)]
@@ -383,6 +516,77 @@ mod tests {
             }
         }
         Frame { index: 0, time_s: 0.0, width: w, height: h, rgb }
+    }
+
+    /// The model-size image of a frame, at a time.
+    fn image(f: &Frame, time_s: f64) -> TrainImage {
+        TrainImage { time_s: Some(time_s), ..TrainImage::from_frame(f, f.width as usize, f.height as usize) }
+    }
+
+    /// Spread frames of a camera moving steadily are one run placed by their shifts; a jump
+    /// beyond the search and a frame with nothing to go by (flat, murky water: every shift
+    /// matches) break the run, so the frames either side count as other ground.
+    #[test]
+    fn the_ground_of_spread_frames_follows_the_camera_and_breaks_where_it_cannot() {
+        let moving: Vec<TrainImage> = (0..5).map(|k| image(&textured(224, 224, 0, 12 * k), k as f64)).collect();
+        let refs: Vec<&TrainImage> = moving.iter().collect();
+        let g = ground_of(&refs, None);
+        assert_eq!((g.width, g.height, g.views.len()), (224.0, 224.0, 5));
+        assert!(g.views.iter().all(|v| v.run == 0), "{:?}", g.views);
+        for (k, v) in g.views.iter().enumerate() {
+            // Content moved down: the camera up.
+            assert!(v.x.abs() <= 2.0 && (v.y + 12.0 * k as f64).abs() <= 2.0 * k as f64 + 2.0, "{k}: {v:?}");
+            assert_eq!(v.time_s, k as f64);
+        }
+        let flat = TrainImage { width: 224, height: 224, planar: vec![90; 3 * 224 * 224], time_s: Some(5.0) };
+        let far = image(&textured(224, 224, 200, 48), 6.0);
+        let mut broken: Vec<&TrainImage> = refs.clone();
+        broken.extend([&far, &flat]);
+        let runs: Vec<usize> = ground_of(&broken, None).views.iter().map(|v| v.run).collect();
+        assert_eq!(runs, vec![0, 0, 0, 0, 0, 1, 2]);
+    }
+
+    /// A faint seabed offset by (ox, oy) under a strong texture that stays in the picture (lit
+    /// particles near the lens, a pipe along the track), with the camera's noise (`seed`), plus
+    /// `blob` (a bright square that moves on its own, at its top-left corner) when given.
+    fn under_fixed_texture(ox: i64, oy: i64, blob: Option<(i64, i64)>, seed: u64) -> Frame {
+        let mut rng = crate::rng::Rng::new(seed);
+        let (w, h) = (224i64, 224i64);
+        let mut rgb = vec![0u8; (w * h * 3) as usize];
+        for y in 0..h {
+            for x in 0..w {
+                let seabed = 25.0 * noise((x - ox) as f64 / 7.0, (y - oy) as f64 / 7.0);
+                let fixed = 40.0 * noise(x as f64 / 3.0 + 1000.0, y as f64 / 3.0 + 1000.0);
+                let inside = blob.is_some_and(|(bx, by)| (bx..bx + 20).contains(&x) && (by..by + 12).contains(&y));
+                let g = if inside { 230.0 } else { 80.0 + seabed + fixed } + rng.range(-6.0, 6.0);
+                let i = ((y * w + x) * 3) as usize;
+                rgb[i..i + 3].fill(g.clamp(0.0, 255.0) as u8);
+            }
+        }
+        Frame { index: 0, time_s: 0.0, width: w as u32, height: h as u32, rgb }
+    }
+
+    /// A texture that stays in the picture while the seabed passes beneath it wins the frames'
+    /// match at zero shift; the ground is measured on what is left once the picture the frames
+    /// share is taken away, so the passing camera does not look as if it dwelt. A still camera
+    /// with an animal crossing stays still (the animal is what the difference holds then).
+    #[test]
+    fn a_texture_that_stays_in_the_picture_does_not_make_a_passing_camera_dwell() {
+        let frames: Vec<Frame> = (0..12).map(|k| under_fixed_texture(0, 24 * k, None, k as u64)).collect();
+        let raw = estimate_shift(&Thumb::from_frame(&frames[0]), &Thumb::from_frame(&frames[1])).expect("a shift");
+        assert_eq!((raw.dx, raw.dy), (0.0, 0.0), "the fixed texture should win the plain match: {raw:?}");
+        let images: Vec<TrainImage> = frames.iter().enumerate().map(|(k, f)| image(f, k as f64)).collect();
+        let g = ground_of(&images.iter().collect::<Vec<_>>(), None);
+        assert!(g.views.iter().all(|v| v.run == 0), "{:?}", g.views);
+        let last = g.views.last().expect("views");
+        assert!(last.x.abs() <= 4.0 && (last.y + 264.0).abs() <= 12.0, "the camera moved 264 px up, measured {last:?}");
+        assert!(g.dwelling() < 1.0, "the first and last views share no ground");
+
+        let still: Vec<TrainImage> =
+            (0..12).map(|k| image(&under_fixed_texture(0, 0, Some((20 + 12 * k, 100)), 100 + k as u64), k as f64)).collect();
+        let g = ground_of(&still.iter().collect::<Vec<_>>(), None);
+        assert_eq!(g.dwelling(), 1.0, "{:?}", g.views);
+        assert!(g.views.iter().all(|v| v.x.abs() <= 2.0 && v.y.abs() <= 2.0), "{:?}", g.views);
     }
 
     #[test]
