@@ -665,7 +665,7 @@ mod tests {
     /// the seabed around it (other places of the same frames) is what it is compared with.
     #[test]
     fn an_object_a_hovering_camera_keeps_in_view_is_not_its_own_neighbour() {
-        use super::super::bank::View;
+        use crate::novelty::bank::View;
         let mut det = Detector::shipped().unwrap();
         let (w, h) = (det.config().width, det.config().height);
         let inside = |x: usize, y: usize| (96..128).contains(&x) && (96..128).contains(&y);
