@@ -1,10 +1,9 @@
 //! Development aid: where the frames spread over an input looked ([`vip_review::track::motion::ground_of`],
 //! what the memory bank compares by): runs, the share of views that share ground with every
 //! other, and how many of the other views a view may be compared with, for videos (64 frames
-//! spread over each) and Trash-ICRA19-style image folders (one line per `<seq>_frame<n>`
-//! sequence, sorted by name). `cargo run --release --example ground_probe -- PATH...`
-use std::collections::BTreeMap;
-use vip_review::ingest::{self, Frame, IngestOptions};
+//! spread over each) and Trash-ICRA19-style VOC folders (one line per `<seq>_frame<n>`
+//! sequence, as `eval-detector --voc` reads them). `cargo run --release --example ground_probe -- PATH...`
+use vip_review::ingest::{self, Frame, FrameSource, IngestOptions, StillsSource};
 use vip_review::novelty::bank::Ground;
 use vip_review::novelty::TrainImage;
 
@@ -16,17 +15,7 @@ fn report(label: &str, frames: &[Frame]) {
     let g: Ground = vip_review::track::motion::ground_of(&refs, overlay.as_ref());
     let n = g.views.len();
     let runs = g.views.last().map_or(0, |v| v.run + 1);
-    let apart: usize = (0..n)
-        .map(|a| {
-            (0..n)
-                .filter(|&b| {
-                    g.views[a].run != g.views[b].run
-                        || (g.views[a].x - g.views[b].x).abs() >= g.width
-                        || (g.views[a].y - g.views[b].y).abs() >= g.height
-                })
-                .count()
-        })
-        .sum();
+    let apart: usize = (0..n).map(|a| (0..n).filter(|&b| !g.overlap(a, b)).count()).sum();
     let span = |f: fn(&vip_review::novelty::bank::View) -> f64| {
         g.views.iter().map(f).fold(f64::NEG_INFINITY, f64::max) - g.views.iter().map(f).fold(f64::INFINITY, f64::min)
     };
@@ -43,25 +32,10 @@ fn main() {
     for arg in std::env::args().skip(1) {
         let path = std::path::PathBuf::from(&arg);
         if path.is_dir() {
-            let mut seqs: BTreeMap<String, Vec<std::path::PathBuf>> = BTreeMap::new();
-            for e in std::fs::read_dir(&path).unwrap().flatten() {
-                let p = e.path();
-                let name = p.file_name().unwrap().to_string_lossy().into_owned();
-                if let (Some(seq), true) = (name.split("_frame").next(), name.ends_with(".jpg")) {
-                    seqs.entry(seq.to_owned()).or_default().push(p);
-                }
-            }
-            for (seq, mut files) in seqs {
-                files.sort();
-                let frames: Vec<Frame> = files
-                    .iter()
-                    .filter_map(|p| image::open(p).ok())
-                    .enumerate()
-                    .map(|(k, i)| {
-                        let rgb = i.to_rgb8();
-                        Frame { index: k as u64, time_s: k as f64, width: rgb.width(), height: rgb.height(), rgb: rgb.into_raw() }
-                    })
-                    .collect();
+            for (seq, frames) in vip_review::lab::voc_eval::read_sequences(&path).unwrap() {
+                let images = frames.into_iter().map(|f| f.image).collect();
+                let mut src = StillsSource::new(seq.clone().into(), images, &IngestOptions::default()).unwrap();
+                let frames: Vec<Frame> = std::iter::from_fn(|| src.next_frame().unwrap()).collect();
                 report(&seq, &frames);
             }
         } else {

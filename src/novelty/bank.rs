@@ -119,7 +119,7 @@ pub struct View {
 
 impl Ground {
     /// Whether views `a` and `b` share any ground.
-    fn overlap(&self, a: usize, b: usize) -> bool {
+    pub fn overlap(&self, a: usize, b: usize) -> bool {
         let (a, b) = (&self.views[a], &self.views[b]);
         a.run == b.run && (a.x - b.x).abs() < self.width && (a.y - b.y).abs() < self.height
     }

@@ -275,8 +275,9 @@ impl Detector {
     }
 
     /// Where the frames the next memory bank is learnt from looked (one view per frame, in their
-    /// order): the bank then compares a frame only with frames that saw other ground. Used by
-    /// the next [`Detector::learn_bank`] alone; a bank learnt without it excludes by time only.
+    /// order): the bank then leaves out of a cell's neighbours the bank cells on its own ground.
+    /// Used by the next [`Detector::learn_bank`] alone; a bank learnt without it excludes by
+    /// time only.
     pub fn learn_ground(&mut self, ground: Ground) {
         self.ground = Some(ground);
     }

@@ -168,9 +168,7 @@ impl Thumb {
         }
         Thumb { levels, scale: (fw as f64 / fine_w as f64, fh as f64 / fine_h as f64) }
     }
-}
 
-impl Thumb {
     /// The thumbnail less `pattern` (a finest-level image of its size), levels rebuilt.
     fn less(&self, pattern: &[f32]) -> Thumb {
         let fine = &self.levels[0];
