@@ -765,6 +765,7 @@ fn review_input_frames(
         }
         summary.threshold = Some(det.settings.mask.threshold);
         summary.threshold_rule = Some(det.settings.threshold_rule);
+        summary.bank_left_out = det.bank_left_out();
     }
     summary.prepare_seconds = started.elapsed().as_secs_f64();
     let info = source.info().clone();

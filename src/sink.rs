@@ -148,6 +148,10 @@ pub struct InputSummary {
     /// whose view shared ground with every other's (the camera dwelt on one place), where the
     /// bank compares each place only with other places of the same ground.
     pub bank_dwelling: Option<f64>,
+    /// With the memory bank: the share of those frames' cells left out of it as what the
+    /// autoencoder already finds there (a large share: the two disagree about most of the
+    /// picture, and the bank has little of the footage to compare with).
+    pub bank_left_out: Option<f64>,
     /// Mean over analysed frames of the share of the picture above the threshold.
     pub above_threshold: f64,
     /// Conditions learnt per stretch of a long video (empty: one set for the whole input).
@@ -190,6 +194,7 @@ impl InputSummary {
             health: None,
             particles: None,
             bank_dwelling: None,
+            bank_left_out: None,
             above_threshold: 0.0,
             stretches: Vec::new(),
             first_time_s: None,

@@ -157,6 +157,8 @@ pub struct MemoryBank {
     /// `times.len()` × `dims`, scaled.
     entries: Vec<f32>,
     sq_norms: Vec<f32>,
+    /// Share of the cells offered that were left out (see [`MemoryBank::learn`]).
+    left_out: f64,
 }
 
 impl MemoryBank {
@@ -166,7 +168,7 @@ impl MemoryBank {
         let first = frames.first()?.1;
         let mut b = BankBuilder::new(frames.iter().map(|(_, c)| c.cols * c.rows).sum(), first.dims);
         for (t, c) in frames {
-            b.add(*t, c);
+            b.add(*t, c, None);
         }
         b.finish(ground)
     }
@@ -174,16 +176,18 @@ impl MemoryBank {
     /// The bank of `images` (the model's input size, each with its time) described by `net`, a
     /// few at a time in parallel: the cells of hundreds of frames are not all held at once.
     /// `ground`, the images' views (one per image, in their order), is used when it fits them.
-    pub fn learn(net: &EfficientNetLite0, images: &[&TrainImage], ground: Option<Ground>) -> Option<Self> {
+    /// `leave_out`, when given, has one flag per cell of each image (row-major): a flagged cell
+    /// still counts for each dimension's spread but is not kept ([`cells_above`]).
+    pub fn learn(net: &EfficientNetLite0, images: &[&TrainImage], ground: Option<Ground>, leave_out: Option<&[Vec<bool>]>) -> Option<Self> {
         use rayon::prelude::*;
         let first = images.first()?;
         let per = (first.width / CELL) * (first.height / CELL);
         let dims = super::effnet::LEVEL_CHANNELS.iter().sum();
         let mut b = BankBuilder::new(per * images.len(), dims);
-        for chunk in images.chunks(16) {
+        for (k, chunk) in images.chunks(16).enumerate() {
             let cells: Vec<Cells> = chunk.par_iter().map(|i| describe(net, i)).collect();
-            for (i, c) in chunk.iter().zip(&cells) {
-                b.add(i.time_s.unwrap_or(0.0), c);
+            for (j, (i, c)) in chunk.iter().zip(&cells).enumerate() {
+                b.add(i.time_s.unwrap_or(0.0), c, leave_out.and_then(|l| l.get(k * 16 + j)).map(Vec::as_slice));
             }
         }
         b.finish(ground)
@@ -195,6 +199,11 @@ impl MemoryBank {
 
     pub fn is_empty(&self) -> bool {
         self.times.is_empty()
+    }
+
+    /// Share of the cells offered to the bank that were left out by the flags it was learnt with.
+    pub fn left_out(&self) -> f64 {
+        self.left_out
     }
 
     /// Each cell's distance to its nearest bank cell seen more than [`EXCLUDE_S`] from `time_s`
@@ -282,6 +291,7 @@ struct BankBuilder {
     sq: Vec<f64>,
     kept: Vec<Kept>,
     frames: usize,
+    left_out: usize,
 }
 
 impl BankBuilder {
@@ -295,10 +305,10 @@ impl BankBuilder {
             order[..CAPACITY].iter().for_each(|&i| keep[i] = true);
             keep
         };
-        BankBuilder { dims, total, keep, next: 0, sum: vec![0.0; dims], sq: vec![0.0; dims], kept: Vec::new(), frames: 0 }
+        BankBuilder { dims, total, keep, next: 0, sum: vec![0.0; dims], sq: vec![0.0; dims], kept: Vec::new(), frames: 0, left_out: 0 }
     }
 
-    fn add(&mut self, time_s: f64, cells: &Cells) {
+    fn add(&mut self, time_s: f64, cells: &Cells, leave_out: Option<&[bool]>) {
         let frame = self.frames;
         self.frames += 1;
         if cells.dims != self.dims {
@@ -312,7 +322,9 @@ impl BankBuilder {
                 self.sum[k] += v as f64;
                 self.sq[k] += (v as f64) * (v as f64);
             }
-            if self.keep[self.next] {
+            let out = leave_out.is_some_and(|l| l.get(k).copied().unwrap_or(false));
+            self.left_out += out as usize;
+            if self.keep[self.next] && !out {
                 let place = (((k % cells.cols) as f32 + 0.5) * CELL as f32, ((k / cells.cols) as f32 + 0.5) * CELL as f32);
                 self.kept.push((time_s, frame, place, cell.to_vec()));
             }
@@ -337,8 +349,31 @@ impl BankBuilder {
         let ground = ground.filter(|g| {
             g.views.len() == self.frames && g.width > 0.0 && g.height > 0.0 && g.views.windows(2).all(|w| w[0].time_s <= w[1].time_s)
         });
-        Some(MemoryBank { dims: self.dims, inv_sd, times, frames, places, ground, entries, sq_norms })
+        let left_out = self.left_out as f64 / n;
+        Some(MemoryBank { dims: self.dims, inv_sd, times, frames, places, ground, entries, sq_norms, left_out })
     }
+}
+
+/// Which [`CELL`]-pixel cells of `map` (at the model's input size) hold a value of at least
+/// `level`, with the 8 cells around each (a cell's descriptor pools its neighbours): one flag
+/// per cell, row-major.
+pub fn cells_above(map: &Map, level: f32) -> Vec<bool> {
+    let (cols, rows) = (map.width / CELL, map.height / CELL);
+    let mut hot = vec![false; cols * rows];
+    for cy in 0..rows {
+        for cx in 0..cols {
+            hot[cy * cols + cx] = (cy * CELL..(cy + 1) * CELL)
+                .any(|y| map.data[y * map.width + cx * CELL..y * map.width + (cx + 1) * CELL].iter().any(|&v| v >= level));
+        }
+    }
+    let mut out = vec![false; cols * rows];
+    for cy in 0..rows {
+        for cx in 0..cols {
+            out[cy * cols + cx] =
+                (cy.saturating_sub(1)..(cy + 2).min(rows)).any(|y| (cx.saturating_sub(1)..(cx + 2).min(cols)).any(|x| hot[y * cols + x]));
+        }
+    }
+    out
 }
 
 /// A cell map brought to `width`×`height` pixels by bilinear interpolation between cell centres
@@ -445,6 +480,46 @@ mod tests {
         assert_eq!((a.times.clone(), a.entries.clone()), (b.times, b.entries));
     }
 
+    /// A cell is flagged when any of its pixels reaches the level, and so are the cells around
+    /// it; a map below the level everywhere flags nothing.
+    #[test]
+    fn the_cells_above_a_level_are_found_with_the_cells_around_them() {
+        let mut m = Map { width: 5 * CELL, height: 4 * CELL, data: vec![1.0; 5 * CELL * 4 * CELL] };
+        assert!(cells_above(&m, 2.0).iter().all(|&f| !f));
+        // One pixel in cell (3, 2).
+        m.data[(2 * CELL + 5) * m.width + 3 * CELL + 7] = 2.0;
+        let flags = cells_above(&m, 2.0);
+        for cy in 0..4 {
+            for cx in 0..5 {
+                let near = (2..=4).contains(&cx) && (1..=3).contains(&cy);
+                assert_eq!(flags[cy * 5 + cx], near, "cell ({cx}, {cy})");
+            }
+        }
+    }
+
+    /// Cells left out of a bank are never a query's neighbours, though they count for the
+    /// dimensions' spread: an object seen in two frames far apart is its own neighbour in a bank
+    /// that keeps both, not in one that leaves its cells out.
+    #[test]
+    fn a_cell_left_out_of_the_bank_is_nobody_s_neighbour() {
+        let frame =
+            |object: bool| cells(&(0..6).map(|c| if object && c == 2 { [9.0, 9.0] } else { [1.0, c as f32 * 0.1] }).collect::<Vec<_>>());
+        let (then, now) = (frame(true), frame(true));
+        let frames = [(0.0, &then), (20.0, &now)];
+        let kept = MemoryBank::build(&frames, None).unwrap();
+        assert!(kept.distances(&now, Some(20.0)).unwrap().data[2].abs() < 1e-3, "the object's twin 20 s before");
+        let mut b = BankBuilder::new(12, 2);
+        b.add(0.0, &then, Some(&[false, false, true, false, false, false]));
+        b.add(20.0, &now, None);
+        let left_out = b.finish(None).unwrap();
+        assert_eq!(left_out.len(), 11);
+        assert!((left_out.left_out() - 1.0 / 12.0).abs() < 1e-9);
+        assert_eq!(left_out.inv_sd, kept.inv_sd, "the spread is over every cell offered");
+        let d = left_out.distances(&now, Some(20.0)).unwrap();
+        assert!(d.data[2] > 10.0, "{:?}", d.data);
+        assert!(d.data.iter().enumerate().filter(|&(c, _)| c != 2).all(|(_, v)| v.abs() < 1e-3), "{:?}", d.data);
+    }
+
     #[test]
     fn upsampling_keeps_a_flat_map_flat_and_puts_cells_where_they_were() {
         let m = Map { width: 2, height: 1, data: vec![0.0, 8.0] };
@@ -482,7 +557,7 @@ mod tests {
         };
         let spread: Vec<TrainImage> = (0..20).map(|t| frame(t, false)).collect();
         let refs: Vec<&TrainImage> = spread.iter().collect();
-        let bank = MemoryBank::learn(&net, &refs, None).unwrap();
+        let bank = MemoryBank::learn(&net, &refs, None, None).unwrap();
         assert_eq!(bank.len(), 20 * 8 * 8);
         let with = bank.distances(&describe(&net, &frame(10, true)), Some(10.0)).unwrap();
         let without = bank.distances(&describe(&net, &frame(10, false)), Some(10.0)).unwrap();

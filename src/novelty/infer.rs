@@ -5,7 +5,7 @@ use std::path::Path;
 use candle_core::{Device, Tensor};
 use serde::{Deserialize, Serialize};
 
-use super::bank::{describe, upsample, Ground, MemoryBank};
+use super::bank::{cells_above, describe, upsample, Ground, MemoryBank};
 use super::effnet::EfficientNetLite0;
 use super::fast::{FastAe, FastCritic};
 use super::learned_difference::critic_planes;
@@ -282,6 +282,15 @@ impl Detector {
         self.ground = Some(ground);
     }
 
+    /// Share of the spread frames' cells the memory bank learnt last left out as what the
+    /// autoencoder already finds ([`BANK_LEAVE_OUT`]); None without a bank learnt.
+    pub fn bank_left_out(&self) -> Option<f64> {
+        match &self.normal {
+            NormalModel::Bank { memory: Some(m), .. } => Some(m.left_out()),
+            _ => None,
+        }
+    }
+
     /// Whether the normal model is a memory bank (which wants [`Detector::learn_ground`]).
     pub fn uses_bank(&self) -> bool {
         matches!(self.normal, NormalModel::Bank { .. })
@@ -292,23 +301,30 @@ impl Detector {
     /// Returns those images' difference maps with the bank learnt (None without a bank): the
     /// maps its weight is learnt from, which the caller's baseline and threshold need next.
     pub fn learn_bank(&mut self, images: &[&TrainImage]) -> Result<Option<Vec<Map>>, NoveltyError> {
-        let NormalModel::Bank { net, memory, fusion, weight } = &mut self.normal else {
+        let NormalModel::Bank { fusion, weight, .. } = &mut self.normal else {
             return Ok(None);
         };
-        *memory = MemoryBank::learn(net, images, self.ground.take()).map(Box::new);
         *weight = 1.0;
         let fusion = *fusion;
         self.baseline_map = None;
         if fusion == Fusion::BankAlone {
+            let NormalModel::Bank { net, memory, .. } = &mut self.normal else { unreachable!() };
+            *memory = MemoryBank::learn(net, images, self.ground.take(), None).map(Box::new);
             return Ok(Some(bank_alone(self.bank_maps(images, true)?, self.config())));
         }
         let ae = self.autoencoder_maps(images)?;
+        // What the autoencoder already finds is left out of the bank: cans of one debris field
+        // would otherwise be one another's neighbours.
+        let (ae_threshold, ae_normal) = unsupervised_threshold(&ae);
+        let leave_out: Vec<Vec<bool>> = ae.iter().map(|m| cells_above(m, BANK_LEAVE_OUT * ae_threshold)).collect();
+        let ground = self.ground.take();
+        let NormalModel::Bank { net, memory, .. } = &mut self.normal else { unreachable!() };
+        *memory = MemoryBank::learn(net, images, ground, Some(&leave_out)).map(Box::new);
         let bank = self.bank_maps(images, false)?;
         // The weight from the frames the bank had something to compare with (moved out and
         // back: hundreds of maps are not copied).
         let has: Vec<bool> = bank.iter().map(Option::is_some).collect();
         let present: Vec<Map> = bank.into_iter().flatten().collect();
-        let (_, ae_normal) = unsupervised_threshold(&ae);
         let bank_normal = if present.is_empty() { 0.0 } else { unsupervised_threshold(&present).1 };
         let w = if bank_normal > 0.0 { ae_normal / bank_normal } else { 1.0 };
         if let NormalModel::Bank { weight, .. } = &mut self.normal {
@@ -595,6 +611,14 @@ pub const DIFFERENCE_CHUNK: usize = 16;
 pub const SHIPPED_NAME: &str = "models/default.safetensors";
 pub static SHIPPED: &[u8] = include_bytes!("../../models/default.safetensors");
 
+/// Cells of the frames a memory bank is learnt from are left out of it (with the cells around
+/// them) where the autoencoder's difference reaches this share of its own threshold on those
+/// frames: what the autoencoder already finds there (an object, or a debris field's cans seen
+/// again and again) must not become the neighbour that makes the same kind of object normal.
+/// Below the threshold, to take in the object's fainter parts; not far below, where the
+/// seabed's own texture starts to go.
+pub const BANK_LEAVE_OUT: f32 = 0.75;
+
 /// Frames to look for overlays in.
 pub const OVERLAY_SAMPLE_FRAMES: usize = 40;
 
@@ -658,6 +682,58 @@ mod tests {
         assert_eq!(learnt, maps, "the maps learning returns are the ones scoring gives");
         let fused = unsupervised_threshold(&maps).1;
         assert!((fused - ae).abs() <= 0.25 * ae, "autoencoder {ae}, fused {fused}");
+    }
+
+    /// A can seen twice 18 s apart (a debris field): a bank that keeps both makes each the
+    /// other's nearest neighbour; the cells the autoencoder already finds are left out of the
+    /// bank, and the can stays as far from everything as a can seen once.
+    #[test]
+    fn an_object_the_autoencoder_finds_is_not_made_normal_by_its_twin_in_the_bank() {
+        let mut det = Detector::shipped().unwrap();
+        let (w, h) = (det.config().width, det.config().height);
+        let disc = |t: usize, x: usize, y: usize| match t {
+            1 | 10 => (x as f32 - 152.0).powi(2) + (y as f32 - 128.0).powi(2) < 400.0,
+            _ => false,
+        };
+        let images: Vec<TrainImage> = (0..12)
+            .map(|t| {
+                let mut planar = vec![0u8; 3 * w * h];
+                for y in 0..h {
+                    for x in 0..w {
+                        let v = 90.0 + 30.0 * (((x + 7 * t) as f32 * 0.3).sin() * (y as f32 * 0.2).cos());
+                        let px = if disc(t, x, y) { [200.0, 40.0, 30.0] } else { [v * 0.6, v * 0.9, v * 0.8] };
+                        for (c, v) in px.iter().enumerate() {
+                            planar[c * w * h + y * w + x] = *v as u8;
+                        }
+                    }
+                }
+                TrainImage { width: w, height: h, planar, time_s: Some(2.0 * t as f64) }
+            })
+            .collect();
+        let refs: Vec<&TrainImage> = images.iter().collect();
+        det.learn_rarity(&refs);
+        det.normal = NormalModel::shipped_bank(Fusion::Mean).unwrap();
+        let contrast = |m: &Map| {
+            let (mut o, mut no, mut b, mut nb) = (0.0f64, 0usize, 0.0f64, 0usize);
+            for y in 0..h {
+                for x in 0..w {
+                    if disc(10, x, y) {
+                        (o, no) = (o + m.data[y * w + x] as f64, no + 1);
+                    } else if (x as f32 - 152.0).abs() > 40.0 || (y as f32 - 128.0).abs() > 40.0 {
+                        (b, nb) = (b + m.data[y * w + x] as f64, nb + 1);
+                    }
+                }
+            }
+            (o / no as f64, b / nb as f64)
+        };
+        det.learn_bank(&refs).unwrap().expect("maps");
+        let (object, seabed) = contrast(det.bank_maps(&refs[10..11], false).unwrap()[0].as_ref().expect("a distance"));
+        assert!(object > 8.0 * seabed, "twin left out: object {object}, seabed {seabed}");
+        // The same bank keeping every cell: the twin is far nearer than anything else was.
+        let NormalModel::Bank { net, memory, .. } = &mut det.normal else { unreachable!() };
+        *memory = MemoryBank::learn(net, &refs, None, None).map(Box::new);
+        let (kept, _) = contrast(det.bank_maps(&refs[10..11], false).unwrap()[0].as_ref().expect("a distance"));
+        assert!(object > 2.5 * kept, "twin left out: object {object}; kept: {kept}");
     }
 
     /// Footage whose spread frames all saw one ground (a camera hovering over a debris field):
