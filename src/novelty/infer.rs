@@ -332,12 +332,6 @@ impl Detector {
         }
         let mut present = present.into_iter();
         let bank: Vec<Option<Map>> = has.into_iter().map(|h| if h { present.next() } else { None }).collect();
-        if std::env::var("VIP_UNION").is_ok() {
-            UNION_K.store(0f32.to_bits(), std::sync::atomic::Ordering::SeqCst);
-            let fused = fuse(ae.clone(), bank.clone(), fusion, w);
-            let t_f = unsupervised_threshold(&fused).0;
-            UNION_K.store((t_f / ae_threshold).to_bits(), std::sync::atomic::Ordering::SeqCst);
-        }
         Ok(Some(fuse(ae, bank, fusion, w)))
     }
 
@@ -544,16 +538,11 @@ fn fuse(mut ae: Vec<Map>, bank: Vec<Option<Map>>, fusion: Fusion, weight: f32) -
         let Some(b) = b else { continue };
         match fusion {
             Fusion::Max => a.data.iter_mut().zip(&b.data).for_each(|(x, y)| *x = x.max(weight * y)),
-            Fusion::Mean | Fusion::BankAlone => {
-                let k = f32::from_bits(UNION_K.load(std::sync::atomic::Ordering::SeqCst));
-                a.data.iter_mut().zip(&b.data).for_each(|(x, y)| *x = (0.5 * (*x + weight * y)).max(k * *x))
-            }
+            Fusion::Mean | Fusion::BankAlone => a.data.iter_mut().zip(&b.data).for_each(|(x, y)| *x = 0.5 * (*x + weight * y)),
         }
     }
     ae
 }
-
-static UNION_K: std::sync::atomic::AtomicU32 = std::sync::atomic::AtomicU32::new(0);
 
 /// The bank's maps alone, a frame without a distance a zero map.
 fn bank_alone(bank: Vec<Option<Map>>, cfg: &AeConfig) -> Vec<Map> {
