@@ -184,10 +184,11 @@ impl MemoryBank {
         let per = (first.width / CELL) * (first.height / CELL);
         let dims = super::effnet::LEVEL_CHANNELS.iter().sum();
         let mut b = BankBuilder::new(per * images.len(), dims);
-        for (k, chunk) in images.chunks(16).enumerate() {
+        const AT_ONCE: usize = 16;
+        for (k, chunk) in images.chunks(AT_ONCE).enumerate() {
             let cells: Vec<Cells> = chunk.par_iter().map(|i| describe(net, i)).collect();
             for (j, (i, c)) in chunk.iter().zip(&cells).enumerate() {
-                b.add(i.time_s.unwrap_or(0.0), c, leave_out.and_then(|l| l.get(k * 16 + j)).map(Vec::as_slice));
+                b.add(i.time_s.unwrap_or(0.0), c, leave_out.and_then(|l| l.get(k * AT_ONCE + j)).map(Vec::as_slice));
             }
         }
         b.finish(ground)

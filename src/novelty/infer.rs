@@ -301,25 +301,24 @@ impl Detector {
     /// Returns those images' difference maps with the bank learnt (None without a bank): the
     /// maps its weight is learnt from, which the caller's baseline and threshold need next.
     pub fn learn_bank(&mut self, images: &[&TrainImage]) -> Result<Option<Vec<Map>>, NoveltyError> {
-        let NormalModel::Bank { fusion, weight, .. } = &mut self.normal else {
+        let NormalModel::Bank { fusion, .. } = &self.normal else {
             return Ok(None);
         };
-        *weight = 1.0;
         let fusion = *fusion;
         self.baseline_map = None;
-        if fusion == Fusion::BankAlone {
-            let NormalModel::Bank { net, memory, .. } = &mut self.normal else { unreachable!() };
-            *memory = MemoryBank::learn(net, images, self.ground.take(), None).map(Box::new);
-            return Ok(Some(bank_alone(self.bank_maps(images, true)?, self.config())));
-        }
-        let ae = self.autoencoder_maps(images)?;
         // What the autoencoder already finds is left out of the bank: cans of one debris field
-        // would otherwise be one another's neighbours.
-        let (ae_threshold, ae_normal) = unsupervised_threshold(&ae);
-        let leave_out: Vec<Vec<bool>> = ae.iter().map(|m| cells_above(m, BANK_LEAVE_OUT * ae_threshold)).collect();
+        // would otherwise be one another's neighbours. (The bank alone has no autoencoder maps.)
+        let ae = if fusion == Fusion::BankAlone { None } else { Some(self.autoencoder_maps(images)?) };
+        let ae_levels = ae.as_deref().map(unsupervised_threshold);
+        let leave_out: Option<Vec<Vec<bool>>> =
+            ae.as_ref().zip(ae_levels).map(|(ae, (threshold, _))| ae.iter().map(|m| cells_above(m, BANK_LEAVE_OUT * threshold)).collect());
         let ground = self.ground.take();
-        let NormalModel::Bank { net, memory, .. } = &mut self.normal else { unreachable!() };
-        *memory = MemoryBank::learn(net, images, ground, Some(&leave_out)).map(Box::new);
+        let NormalModel::Bank { net, memory, weight, .. } = &mut self.normal else { unreachable!() };
+        *weight = 1.0;
+        *memory = MemoryBank::learn(net, images, ground, leave_out.as_deref()).map(Box::new);
+        let (Some(ae), Some((_, ae_normal))) = (ae, ae_levels) else {
+            return Ok(Some(bank_alone(self.bank_maps(images, true)?, self.config())));
+        };
         let bank = self.bank_maps(images, false)?;
         // The weight from the frames the bank had something to compare with (moved out and
         // back: hundreds of maps are not copied).
@@ -652,6 +651,19 @@ pub fn robust_max(map: &Map, exclude: Option<&Mask>) -> f32 {
 mod tests {
     use super::*;
 
+    /// A `w`×`h` picture seen at `time_s`, each pixel's RGB from `px(x, y)`.
+    fn picture(w: usize, h: usize, time_s: f64, px: impl Fn(usize, usize) -> [f32; 3]) -> TrainImage {
+        let mut planar = vec![0u8; 3 * w * h];
+        for y in 0..h {
+            for x in 0..w {
+                for (c, v) in px(x, y).iter().enumerate() {
+                    planar[c * w * h + y * w + x] = *v as u8;
+                }
+            }
+        }
+        TrainImage { width: w, height: h, planar, time_s: Some(time_s) }
+    }
+
     /// The fused map stays on the autoencoder's scale: its normal level on the footage is the
     /// autoencoder's own, so the health check's comparison with the shipped model's reference
     /// holds. (Summed, it was twice that, and a review with the bank warned "footage unlike the
@@ -662,16 +674,10 @@ mod tests {
         let (w, h) = (det.config().width, det.config().height);
         let images: Vec<TrainImage> = (0..12)
             .map(|t| {
-                let mut planar = vec![0u8; 3 * w * h];
-                for y in 0..h {
-                    for x in 0..w {
-                        let v = 90.0 + 30.0 * (((x + 5 * t) as f32 * 0.3).sin() * (y as f32 * 0.2).cos());
-                        for (c, k) in [0.6f32, 0.9, 0.8].iter().enumerate() {
-                            planar[c * w * h + y * w + x] = (v * k) as u8;
-                        }
-                    }
-                }
-                TrainImage { width: w, height: h, planar, time_s: Some(t as f64) }
+                picture(w, h, t as f64, |x, y| {
+                    let v = 90.0 + 30.0 * (((x + 5 * t) as f32 * 0.3).sin() * (y as f32 * 0.2).cos());
+                    [v * 0.6, v * 0.9, v * 0.8]
+                })
             })
             .collect();
         let refs: Vec<&TrainImage> = images.iter().collect();
@@ -697,17 +703,14 @@ mod tests {
         };
         let images: Vec<TrainImage> = (0..12)
             .map(|t| {
-                let mut planar = vec![0u8; 3 * w * h];
-                for y in 0..h {
-                    for x in 0..w {
-                        let v = 90.0 + 30.0 * (((x + 7 * t) as f32 * 0.3).sin() * (y as f32 * 0.2).cos());
-                        let px = if disc(t, x, y) { [200.0, 40.0, 30.0] } else { [v * 0.6, v * 0.9, v * 0.8] };
-                        for (c, v) in px.iter().enumerate() {
-                            planar[c * w * h + y * w + x] = *v as u8;
-                        }
+                picture(w, h, 2.0 * t as f64, |x, y| {
+                    let v = 90.0 + 30.0 * (((x + 7 * t) as f32 * 0.3).sin() * (y as f32 * 0.2).cos());
+                    if disc(t, x, y) {
+                        [200.0, 40.0, 30.0]
+                    } else {
+                        [v * 0.6, v * 0.9, v * 0.8]
                     }
-                }
-                TrainImage { width: w, height: h, planar, time_s: Some(2.0 * t as f64) }
+                })
             })
             .collect();
         let refs: Vec<&TrainImage> = images.iter().collect();
@@ -749,26 +752,20 @@ mod tests {
         // Five frames 2 s apart: every cell fits in the bank (no sample left out).
         let images: Vec<TrainImage> = (0..5)
             .map(|t| {
-                let mut planar = vec![0u8; 3 * w * h];
-                for y in 0..h {
-                    for x in 0..w {
-                        let v = 90.0 + 30.0 * ((x as f32 * 0.3).sin() * (y as f32 * 0.2).cos());
-                        // The object: a fine checker in the seabed's own colours (not rare by colour).
-                        let v = if inside(x, y) {
-                            if (x / 2 + y / 2) % 2 == 0 {
-                                60.0
-                            } else {
-                                120.0
-                            }
+                picture(w, h, 2.0 * t as f64, |x, y| {
+                    let v = 90.0 + 30.0 * ((x as f32 * 0.3).sin() * (y as f32 * 0.2).cos());
+                    // The object: a fine checker in the seabed's own colours (not rare by colour).
+                    let v = if inside(x, y) {
+                        if (x / 2 + y / 2) % 2 == 0 {
+                            60.0
                         } else {
-                            v
-                        };
-                        for (c, k) in [0.6f32, 0.9, 0.8].iter().enumerate() {
-                            planar[c * w * h + y * w + x] = (v * k) as u8;
+                            120.0
                         }
-                    }
-                }
-                TrainImage { width: w, height: h, planar, time_s: Some(2.0 * t as f64) }
+                    } else {
+                        v
+                    };
+                    [v * 0.6, v * 0.9, v * 0.8]
+                })
             })
             .collect();
         let refs: Vec<&TrainImage> = images.iter().collect();
