@@ -159,9 +159,9 @@ pub fn default_knowledge_path(out: &Path) -> PathBuf {
 pub enum DetectorChoice {
     /// The shipped weights fitted to each input (the default).
     SelfFit,
-    /// The shipped weights fitted to each input, their difference added to a memory bank's
+    /// The shipped weights fitted to each input, their difference joined with a memory bank's
     /// distances (EfficientNet-Lite0 descriptors of frames spread over the input: see
-    /// [`crate::novelty::bank`]).
+    /// [`crate::novelty::bank`]) as [`crate::novelty::infer::Fusion::Union`] joins them.
     SelfFitWithBank,
     /// A trained model file, used as it is.
     Model(PathBuf),
@@ -177,7 +177,7 @@ impl DetectorChoice {
             DetectorChoice::SelfFit => Some(Detector::shipped()?),
             DetectorChoice::SelfFitWithBank => {
                 let mut d = Detector::shipped()?;
-                d.normal = crate::novelty::infer::NormalModel::shipped_bank(crate::novelty::infer::Fusion::Mean)?;
+                d.normal = crate::novelty::infer::NormalModel::shipped_bank(crate::novelty::infer::Fusion::Union)?;
                 Some(d)
             }
             DetectorChoice::None => None,

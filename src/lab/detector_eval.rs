@@ -342,7 +342,12 @@ impl EvalSet {
                     break;
                 }
             }
-            // The map the detector thresholds: smoothed, less this dive's usual error.
+            // The map the detector thresholds: smoothed, less this dive's usual error. (The
+            // union's maps are that already, each part less its own usual error learnt from the
+            // spread frames: processed again, the union is no longer one.)
+            if det.union_threshold().is_some() {
+                continue;
+            }
             let smoothed: Vec<Map> = frames[first_of_dir..].iter().map(|f| box_blur(&f.diff, det.settings.smooth)).collect();
             let baseline = if det.settings.baseline { median_map(&smoothed) } else { None };
             for (f, s) in frames[first_of_dir..].iter_mut().zip(smoothed) {

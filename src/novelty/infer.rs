@@ -133,7 +133,30 @@ pub enum NormalModel {
     /// ([`Detector::learn_bank`]).
     /// With the autoencoder (`fusion`), its difference and the bank's distance weighted to the
     /// same normal level on the footage (`weight`, learnt with the bank) are combined.
-    Bank { net: std::sync::Arc<EfficientNetLite0>, memory: Option<Box<MemoryBank>>, fusion: Fusion, weight: f32 },
+    /// With [`Fusion::Union`], `parts` is what the union learnt with the bank.
+    Bank {
+        net: std::sync::Arc<EfficientNetLite0>,
+        memory: Option<Box<MemoryBank>>,
+        fusion: Fusion,
+        weight: f32,
+        parts: Option<Box<UnionParts>>,
+    },
+}
+
+/// What the union ([`Fusion::Union`]) learns with the bank: each map's own usual error and
+/// threshold, learnt on its maps alone as the percentile rule learns them, so that a pixel is
+/// above the union's threshold exactly where either map is above its own.
+#[derive(Clone, Debug)]
+pub struct UnionParts {
+    /// The autoencoder's usual (smoothed) error at each position (None without a baseline).
+    ae_baseline: Option<Map>,
+    /// The mean map's.
+    mean_baseline: Option<Map>,
+    /// The mean's threshold over the autoencoder's: the autoencoder's map is scaled by it.
+    scale: f32,
+    /// The mean's threshold and normal level: the union's.
+    threshold: f32,
+    normal: f32,
 }
 
 /// How the memory bank's distance enters the map thresholded.
@@ -146,12 +169,18 @@ pub enum Fusion {
     Mean,
     /// The larger of the two at each pixel: what either finds stays found.
     Max,
+    /// Where either the mean ([`Fusion::Mean`]) or the autoencoder's difference alone is above
+    /// its own threshold: the mean, smoothed and less its usual error, or the autoencoder's so
+    /// processed and scaled to the mean's threshold, whichever is larger; thresholded at the
+    /// mean's. (A union thresholded once on the larger of the raw maps would learn a higher
+    /// threshold than either map's and keep less than either alone.)
+    Union,
 }
 
 impl NormalModel {
     /// The memory bank with the shipped descriptor network, nothing learnt yet.
     pub fn shipped_bank(fusion: Fusion) -> Result<Self, NoveltyError> {
-        Ok(NormalModel::Bank { net: std::sync::Arc::new(EfficientNetLite0::shipped()?), memory: None, fusion, weight: 1.0 })
+        Ok(NormalModel::Bank { net: std::sync::Arc::new(EfficientNetLite0::shipped()?), memory: None, fusion, weight: 1.0, parts: None })
     }
 }
 
@@ -257,12 +286,35 @@ impl Detector {
 
     /// The map thresholding works on: the difference smoothed (`settings.smooth`) and, with a
     /// baseline, less the usual error at each position.
+    /// The union's map ([`Fusion::Union`]) is that already, each part processed so.
     pub fn anomaly_map(&self, diff: &Map) -> Map {
+        if self.union_parts().is_some() {
+            return diff.clone();
+        }
+        self.smoothed_less(diff, self.baseline_map.as_ref())
+    }
+
+    /// `diff` smoothed and, with a baseline, less `baseline`.
+    fn smoothed_less(&self, diff: &Map, baseline: Option<&Map>) -> Map {
         let s = box_blur(diff, self.settings.smooth);
-        match (&self.baseline_map, self.settings.baseline) {
+        match (baseline, self.settings.baseline) {
             (Some(b), true) => residual(&s, b),
             _ => s,
         }
+    }
+
+    /// What the union learnt with the bank, once learnt.
+    fn union_parts(&self) -> Option<&UnionParts> {
+        match &self.normal {
+            NormalModel::Bank { fusion: Fusion::Union, parts: Some(p), .. } => Some(p),
+            _ => None,
+        }
+    }
+
+    /// The union's threshold and normal level ([`Fusion::Union`]), once learnt: what the
+    /// percentile rule sets for it, in place of a threshold learnt on its own maps.
+    pub fn union_threshold(&self) -> Option<(f32, f32)> {
+        self.union_parts().map(|p| (p.threshold, p.normal))
     }
 
     /// Learns the footage's colour rarity from images spread over it (model size), when the
@@ -313,8 +365,9 @@ impl Detector {
         let leave_out: Option<Vec<Vec<bool>>> =
             ae.as_ref().zip(ae_levels).map(|(ae, (threshold, _))| ae.iter().map(|m| cells_above(m, BANK_LEAVE_OUT * threshold)).collect());
         let ground = self.ground.take();
-        let NormalModel::Bank { net, memory, weight, .. } = &mut self.normal else { unreachable!() };
+        let NormalModel::Bank { net, memory, weight, parts, .. } = &mut self.normal else { unreachable!() };
         *weight = 1.0;
+        *parts = None;
         *memory = MemoryBank::learn(net, images, ground, leave_out.as_deref()).map(Box::new);
         let (Some(ae), Some((_, ae_normal))) = (ae, ae_levels) else {
             return Ok(Some(bank_alone(self.bank_maps(images, true)?, self.config())));
@@ -331,7 +384,48 @@ impl Detector {
         }
         let mut present = present.into_iter();
         let bank: Vec<Option<Map>> = has.into_iter().map(|h| if h { present.next() } else { None }).collect();
-        Ok(Some(fuse(ae, bank, fusion, w)))
+        if fusion != Fusion::Union {
+            return Ok(Some(fuse(ae, bank, fusion, w)));
+        }
+        let mean = fuse(ae.clone(), bank, Fusion::Mean, w);
+        let learnt = self.learn_union(&ae, &mean);
+        let maps = self.union_of(ae, mean, &learnt);
+        if let NormalModel::Bank { parts, .. } = &mut self.normal {
+            *parts = Some(Box::new(learnt));
+        }
+        Ok(Some(maps))
+    }
+
+    /// Each of the union's maps' baseline and threshold, learnt from the spread frames' maps as
+    /// [`Detector::learn_baseline_from`] and the percentile rule learn them (overlay pixels
+    /// zeroed); a critic's probabilities keep the model's own threshold for both.
+    fn learn_union(&self, ae: &[Map], mean: &[Map]) -> UnionParts {
+        use rayon::prelude::*;
+        let learn = |maps: &[Map]| {
+            let baseline = self.baseline_of(maps);
+            let anomaly: Vec<Map> =
+                maps.par_iter().map(|m| self.smoothed_less(m, baseline.as_ref()).without(self.exclude.as_ref())).collect();
+            let (threshold, normal) = unsupervised_threshold(&anomaly);
+            let threshold = if self.critic.is_some() { self.settings.mask.threshold } else { threshold };
+            (baseline, threshold, normal)
+        };
+        let (ae_baseline, ae_threshold, _) = learn(ae);
+        let (mean_baseline, threshold, normal) = learn(mean);
+        UnionParts { ae_baseline, mean_baseline, scale: threshold / ae_threshold.max(f32::EPSILON), threshold, normal }
+    }
+
+    /// The union's maps of the autoencoder's maps and their means with the bank's distances.
+    fn union_of(&self, ae: Vec<Map>, mean: Vec<Map>, parts: &UnionParts) -> Vec<Map> {
+        use rayon::prelude::*;
+        ae.into_par_iter()
+            .zip(mean)
+            .map(|(a, m)| {
+                let a = self.smoothed_less(&a, parts.ae_baseline.as_ref());
+                let mut u = self.smoothed_less(&m, parts.mean_baseline.as_ref());
+                u.data.iter_mut().zip(&a.data).for_each(|(x, y)| *x = x.max(parts.scale * y));
+                u
+            })
+            .collect()
     }
 
     /// Learns the colour rarity ([`Detector::learn_rarity`]) and the baseline from frames
@@ -359,13 +453,25 @@ impl Detector {
     }
 
     /// The same from the difference maps of such frames (already computed for other uses).
+    /// (The union's maps are less their parts' own baselines already.)
     pub fn learn_baseline_from(&mut self, diffs: &[Map]) {
-        if !self.settings.baseline || diffs.len() < 8 {
+        if self.union_parts().is_some() {
             return;
+        }
+        if let Some(b) = self.baseline_of(diffs) {
+            self.baseline_map = Some(b);
+        }
+    }
+
+    /// The baseline of such maps: each position's median smoothed difference (None without a
+    /// baseline in the settings or from fewer than 8 maps).
+    fn baseline_of(&self, diffs: &[Map]) -> Option<Map> {
+        if !self.settings.baseline || diffs.len() < 8 {
+            return None;
         }
         use rayon::prelude::*;
         let maps: Vec<Map> = diffs.par_iter().map(|d| box_blur(d, self.settings.smooth)).collect();
-        self.baseline_map = median_map(&maps);
+        median_map(&maps)
     }
 
     /// Difference maps (model size, 0–255) of a batch of images at the model's input size,
@@ -376,6 +482,12 @@ impl Detector {
         match &self.normal {
             NormalModel::Autoencoder => self.autoencoder_maps(images),
             NormalModel::Bank { fusion: Fusion::BankAlone, .. } => Ok(bank_alone(self.bank_maps(images, true)?, self.config())),
+            NormalModel::Bank { fusion: Fusion::Union, weight, parts, .. } => {
+                let parts = parts.as_ref().ok_or_else(|| NoveltyError::Data("the union has not been learnt from the footage".into()))?;
+                let ae = self.autoencoder_maps(images)?;
+                let mean = fuse(ae.clone(), self.bank_maps(images, false)?, Fusion::Mean, *weight);
+                Ok(self.union_of(ae, mean, parts))
+            }
             NormalModel::Bank { fusion, weight, .. } => {
                 Ok(fuse(self.autoencoder_maps(images)?, self.bank_maps(images, false)?, *fusion, *weight))
             }
@@ -530,14 +642,16 @@ impl Detector {
 }
 
 /// The autoencoder's maps combined with the bank's distances × `weight` as `fusion` says (the
-/// mean or the larger); a frame without a distance (nothing to compare with) keeps the
-/// autoencoder's map.
+/// mean or the larger; the union's is its mean part); a frame without a distance (nothing to
+/// compare with) keeps the autoencoder's map.
 fn fuse(mut ae: Vec<Map>, bank: Vec<Option<Map>>, fusion: Fusion, weight: f32) -> Vec<Map> {
     for (a, b) in ae.iter_mut().zip(&bank) {
         let Some(b) = b else { continue };
         match fusion {
             Fusion::Max => a.data.iter_mut().zip(&b.data).for_each(|(x, y)| *x = x.max(weight * y)),
-            Fusion::Mean | Fusion::BankAlone => a.data.iter_mut().zip(&b.data).for_each(|(x, y)| *x = 0.5 * (*x + weight * y)),
+            Fusion::Mean | Fusion::BankAlone | Fusion::Union => {
+                a.data.iter_mut().zip(&b.data).for_each(|(x, y)| *x = 0.5 * (*x + weight * y))
+            }
         }
     }
     ae

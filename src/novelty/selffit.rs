@@ -102,7 +102,7 @@ pub fn fit_to_footage_images(
     let started = Instant::now();
     // A memory bank needs no training: it is learnt from the frames as they are.
     let (steps, epochs, val_loss) = match det.normal {
-        NormalModel::Autoencoder | NormalModel::Bank { fusion: Fusion::Mean | Fusion::Max, .. } => {
+        NormalModel::Autoencoder | NormalModel::Bank { fusion: Fusion::Mean | Fusion::Max | Fusion::Union, .. } => {
             let (tensors, report) = train(&cfg, images, Some(&det.file), &tc, &det.device, progress)?;
             det.replace_autoencoder(tensors)?;
             (report.steps, report.epochs, report.best_val_loss)
@@ -158,6 +158,12 @@ pub fn learn_baseline_and_threshold_images(det: &mut Detector, images: &[TrainIm
 
 fn threshold_from_diffs(det: &mut Detector, diffs: &[super::mask::Map]) -> (f32, f32) {
     // (overlay pixels zeroed, so they do not set the threshold)
+    if let Some((threshold, normal)) = det.union_threshold() {
+        // The union's threshold is its parts' (learnt with the bank), not one learnt on its maps.
+        det.settings.mask.threshold = threshold;
+        det.settings.threshold_rule = super::infer::ThresholdOrigin::Percentile;
+        return (threshold, normal);
+    }
     use rayon::prelude::*;
     let d: &Detector = det;
     let maps: Vec<super::mask::Map> = diffs.par_iter().map(|m| d.anomaly_map(m).without(d.exclude.as_ref())).collect();
@@ -174,6 +180,67 @@ fn threshold_from_diffs(det: &mut Detector, diffs: &[super::mask::Map]) -> (f32,
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The union keeps a pixel exactly where the mean with the bank or the autoencoder alone,
+    /// each learnt on the footage as it would be alone, is above its own threshold; its
+    /// threshold is the mean's (a threshold learnt again on the union's larger maps was higher
+    /// than either's and kept less than the autoencoder alone).
+    #[test]
+    fn the_union_keeps_what_either_map_keeps_at_its_own_threshold() {
+        let shipped = Detector::shipped().unwrap();
+        let (w, h) = (shipped.config().width, shipped.config().height);
+        // A textured seabed drifting by, a red disc in two frames and a pale patch in two others.
+        let images: Vec<TrainImage> = (0..12)
+            .map(|t| {
+                let mut planar = vec![0u8; 3 * w * h];
+                for y in 0..h {
+                    for x in 0..w {
+                        let v = 90.0 + 30.0 * (((x + 7 * t) as f32 * 0.3).sin() * (y as f32 * 0.2).cos());
+                        let disc = matches!(t, 1 | 10) && (x as f32 - 152.0).powi(2) + (y as f32 - 128.0).powi(2) < 400.0;
+                        let patch = matches!(t, 4 | 7) && (40..70).contains(&x) && (60..90).contains(&y);
+                        let px = if disc {
+                            [200.0, 40.0, 30.0]
+                        } else if patch {
+                            [v * 0.6 + 40.0, v * 0.9 + 40.0, v * 0.8 + 40.0]
+                        } else {
+                            [v * 0.6, v * 0.9, v * 0.8]
+                        };
+                        for (c, p) in px.iter().enumerate() {
+                            planar[c * w * h + y * w + x] = *p as u8;
+                        }
+                    }
+                }
+                TrainImage { width: w, height: h, planar, time_s: Some(2.0 * t as f64) }
+            })
+            .collect();
+        let refs: Vec<&TrainImage> = images.iter().collect();
+        let learnt = |normal: Option<Fusion>| {
+            let mut det = Detector::shipped().unwrap();
+            if let Some(f) = normal {
+                det.normal = NormalModel::shipped_bank(f).unwrap();
+            }
+            let (threshold, _) = learn_baseline_and_threshold_images(&mut det, &images).unwrap();
+            let kept: Vec<Vec<bool>> =
+                det.difference_maps(&refs).unwrap().iter().map(|d| det.anomaly_map(d).above(threshold, None).data).collect();
+            (threshold, kept)
+        };
+        let (ae_threshold, ae) = learnt(None);
+        let (mean_threshold, mean) = learnt(Some(Fusion::Mean));
+        let (union_threshold, union) = learnt(Some(Fusion::Union));
+        assert_eq!(union_threshold, mean_threshold, "the union is thresholded at the mean's threshold");
+        assert_ne!(ae_threshold, mean_threshold, "the two maps' thresholds differ (else the test shows nothing)");
+        let (mut either, mut differ, mut only_ae) = (0, 0, 0);
+        for ((u, m), a) in union.iter().zip(&mean).zip(&ae) {
+            for ((&u, &m), &a) in u.iter().zip(m).zip(a) {
+                either += usize::from(m || a);
+                differ += usize::from(u != (m || a));
+                only_ae += usize::from(a && !m);
+            }
+        }
+        assert!(only_ae > 0, "the autoencoder keeps pixels the mean does not (else the test shows nothing)");
+        // (Exact but for a value on the threshold, rounded once more by the scaling.)
+        assert!(differ * 1000 <= either, "{differ} of {either} pixels kept by either differ from the union");
+    }
 
     /// The plan depends on the footage alone: a short clip gets the fewest steps, a long survey
     /// more, capped; the frames read follow the steps.

@@ -518,10 +518,13 @@ fn parse_cast(s: &str) -> Result<[f32; 3], String> {
 pub enum Normal {
     Autoencoder,
     Bank,
-    /// The mean of the autoencoder's difference and the bank's distance, weighted to one
-    /// normal level (the review's `--with-bank`).
+    /// The review's `--with-bank`: where either `fused-mean` or the autoencoder alone is above
+    /// its own threshold.
     Fused,
-    /// The larger of the two at each pixel, weighted as `fused`.
+    /// The mean of the autoencoder's difference and the bank's distance, weighted to one
+    /// normal level (the review's `--with-bank` until 2026-12-24).
+    FusedMean,
+    /// The larger of the two at each pixel, weighted as `fused-mean`.
     FusedMax,
 }
 
@@ -532,7 +535,8 @@ impl Normal {
         match self {
             Normal::Autoencoder => None,
             Normal::Bank => Some(Fusion::BankAlone),
-            Normal::Fused => Some(Fusion::Mean),
+            Normal::Fused => Some(Fusion::Union),
+            Normal::FusedMean => Some(Fusion::Mean),
             Normal::FusedMax => Some(Fusion::Max),
         }
     }
