@@ -1,7 +1,6 @@
 //! Development aid: the particle estimate ([`vip_review::novelty::particles`]) of videos and of
-//! Trash-ICRA19-style image folders (one line per `<seq>_frame<n>` sequence), for choosing its
+//! Trash-ICRA19-style VOC folders (one line per `<seq>_frame<n>` sequence, its frames in order), for choosing its
 //! levels. `cargo run --release --example particle_probe -- PATH...`
-use std::collections::BTreeMap;
 use vip_review::ingest::{self, IngestOptions};
 use vip_review::novelty::infer::grey_of;
 use vip_review::novelty::particles::ParticleEstimate;
@@ -10,18 +9,19 @@ fn main() {
     for arg in std::env::args().skip(1) {
         let path = std::path::PathBuf::from(&arg);
         if path.is_dir() {
-            let mut seqs: BTreeMap<String, Vec<std::path::PathBuf>> = BTreeMap::new();
-            for e in std::fs::read_dir(&path).unwrap().flatten() {
-                let p = e.path();
-                let name = p.file_name().unwrap().to_string_lossy().into_owned();
-                if let (Some(seq), true) = (name.split("_frame").next(), name.ends_with(".jpg")) {
-                    seqs.entry(seq.to_owned()).or_default().push(p);
+            // Each sequence's frames in their order (the estimate compares frames with their
+            // neighbours), as the VOC evaluation reads them.
+            let seqs = match vip_review::lab::voc_eval::read_sequences(&path) {
+                Ok(s) => s,
+                Err(e) => {
+                    eprintln!("{arg}: {e}");
+                    continue;
                 }
-            }
-            for (seq, files) in seqs {
-                let greys: Vec<_> = files
+            };
+            for (seq, frames) in seqs {
+                let greys: Vec<_> = frames
                     .iter()
-                    .filter_map(|p| image::open(p).ok())
+                    .filter_map(|f| image::open(&f.image).ok())
                     .map(|i| {
                         let rgb = i.to_rgb8();
                         let f = ingest::Frame { index: 0, time_s: 0.0, width: rgb.width(), height: rgb.height(), rgb: rgb.into_raw() };
