@@ -540,21 +540,14 @@ mod tests {
         let net = EfficientNetLite0::shipped().unwrap();
         let (w, h) = (64usize, 64usize);
         let frame = |t: usize, disc: bool| -> TrainImage {
-            let mut planar = vec![0u8; 3 * w * h];
-            for y in 0..h {
-                for x in 0..w {
-                    let sx = x + 3 * t;
-                    let sand = 90.0 + 25.0 * ((sx as f32 * 0.7).sin() * (y as f32 * 0.5).cos());
-                    let mut px = [sand * 0.8, sand, sand * 0.7];
-                    if disc && (x as f32 - 40.0).powi(2) + (y as f32 - 24.0).powi(2) < 64.0 {
-                        px = [200.0, 30.0, 30.0];
-                    }
-                    for c in 0..3 {
-                        planar[c * w * h + y * w + x] = px[c].clamp(0.0, 255.0) as u8;
-                    }
+            TrainImage::painted(w, h, t as f64, |x, y| {
+                let sand = 90.0 + 25.0 * (((x + 3 * t) as f32 * 0.7).sin() * (y as f32 * 0.5).cos());
+                if disc && (x as f32 - 40.0).powi(2) + (y as f32 - 24.0).powi(2) < 64.0 {
+                    [200.0, 30.0, 30.0]
+                } else {
+                    [sand * 0.8, sand, sand * 0.7]
                 }
-            }
-            TrainImage { width: w, height: h, planar, time_s: Some(t as f64) }
+            })
         };
         let spread: Vec<TrainImage> = (0..20).map(|t| frame(t, false)).collect();
         let refs: Vec<&TrainImage> = spread.iter().collect();

@@ -397,21 +397,27 @@ impl Detector {
     }
 
     /// Each of the union's maps' baseline and threshold, learnt from the spread frames' maps as
-    /// [`Detector::learn_baseline_from`] and the percentile rule learn them (overlay pixels
-    /// zeroed); a critic's probabilities keep the model's own threshold for both.
+    /// [`Detector::learn_baseline_from`] and the percentile rule learn them.
     fn learn_union(&self, ae: &[Map], mean: &[Map]) -> UnionParts {
-        use rayon::prelude::*;
         let learn = |maps: &[Map]| {
             let baseline = self.baseline_of(maps);
-            let anomaly: Vec<Map> =
-                maps.par_iter().map(|m| self.smoothed_less(m, baseline.as_ref()).without(self.exclude.as_ref())).collect();
-            let (threshold, normal) = unsupervised_threshold(&anomaly);
-            let threshold = if self.critic.is_some() { self.settings.mask.threshold } else { threshold };
+            let (threshold, normal) = self.percentile_levels(maps, baseline.as_ref());
             (baseline, threshold, normal)
         };
         let (ae_baseline, ae_threshold, _) = learn(ae);
         let (mean_baseline, threshold, normal) = learn(mean);
         UnionParts { ae_baseline, mean_baseline, scale: threshold / ae_threshold.max(f32::EPSILON), threshold, normal }
+    }
+
+    /// The percentile rule's threshold and normal level ([`unsupervised_threshold`]) on
+    /// difference maps smoothed less `baseline` as scoring processes them, overlay pixels zeroed
+    /// (so they do not set it); a critic's map is a probability, and its threshold stays the
+    /// model's own.
+    pub fn percentile_levels(&self, diffs: &[Map], baseline: Option<&Map>) -> (f32, f32) {
+        use rayon::prelude::*;
+        let maps: Vec<Map> = diffs.par_iter().map(|m| self.smoothed_less(m, baseline).without(self.exclude.as_ref())).collect();
+        let (threshold, normal) = unsupervised_threshold(&maps);
+        (if self.critic.is_some() { self.settings.mask.threshold } else { threshold }, normal)
     }
 
     /// The union's maps of the autoencoder's maps and their means with the bank's distances.
@@ -765,19 +771,6 @@ pub fn robust_max(map: &Map, exclude: Option<&Mask>) -> f32 {
 mod tests {
     use super::*;
 
-    /// A `w`×`h` picture seen at `time_s`, each pixel's RGB from `px(x, y)`.
-    fn picture(w: usize, h: usize, time_s: f64, px: impl Fn(usize, usize) -> [f32; 3]) -> TrainImage {
-        let mut planar = vec![0u8; 3 * w * h];
-        for y in 0..h {
-            for x in 0..w {
-                for (c, v) in px(x, y).iter().enumerate() {
-                    planar[c * w * h + y * w + x] = *v as u8;
-                }
-            }
-        }
-        TrainImage { width: w, height: h, planar, time_s: Some(time_s) }
-    }
-
     /// The fused map stays on the autoencoder's scale: its normal level on the footage is the
     /// autoencoder's own, so the health check's comparison with the shipped model's reference
     /// holds. (Summed, it was twice that, and a review with the bank warned "footage unlike the
@@ -788,7 +781,7 @@ mod tests {
         let (w, h) = (det.config().width, det.config().height);
         let images: Vec<TrainImage> = (0..12)
             .map(|t| {
-                picture(w, h, t as f64, |x, y| {
+                TrainImage::painted(w, h, t as f64, |x, y| {
                     let v = 90.0 + 30.0 * (((x + 5 * t) as f32 * 0.3).sin() * (y as f32 * 0.2).cos());
                     [v * 0.6, v * 0.9, v * 0.8]
                 })
@@ -817,7 +810,7 @@ mod tests {
         };
         let images: Vec<TrainImage> = (0..12)
             .map(|t| {
-                picture(w, h, 2.0 * t as f64, |x, y| {
+                TrainImage::painted(w, h, 2.0 * t as f64, |x, y| {
                     let v = 90.0 + 30.0 * (((x + 7 * t) as f32 * 0.3).sin() * (y as f32 * 0.2).cos());
                     if disc(t, x, y) {
                         [200.0, 40.0, 30.0]
@@ -866,7 +859,7 @@ mod tests {
         // Five frames 2 s apart: every cell fits in the bank (no sample left out).
         let images: Vec<TrainImage> = (0..5)
             .map(|t| {
-                picture(w, h, 2.0 * t as f64, |x, y| {
+                TrainImage::painted(w, h, 2.0 * t as f64, |x, y| {
                     let v = 90.0 + 30.0 * ((x as f32 * 0.3).sin() * (y as f32 * 0.2).cos());
                     // The object: a fine checker in the seabed's own colours (not rare by colour).
                     let v = if inside(x, y) {

@@ -56,6 +56,20 @@ pub struct TrainImage {
 }
 
 impl TrainImage {
+    /// A `w`×`h` picture seen at `time_s`, each pixel's RGB from `px(x, y)` (for tests).
+    #[cfg(test)]
+    pub(crate) fn painted(w: usize, h: usize, time_s: f64, px: impl Fn(usize, usize) -> [f32; 3]) -> Self {
+        let mut planar = vec![0u8; 3 * w * h];
+        for y in 0..h {
+            for x in 0..w {
+                for (c, v) in px(x, y).iter().enumerate() {
+                    planar[c * w * h + y * w + x] = *v as u8;
+                }
+            }
+        }
+        TrainImage { width: w, height: h, planar, time_s: Some(time_s) }
+    }
+
     /// The pixels as the model sees them: planar f32 in [0, 1].
     pub fn to_unit(&self) -> impl Iterator<Item = f32> + '_ {
         self.planar.iter().map(|&v| v as f32 * (1.0 / 255.0))

@@ -13,7 +13,6 @@ use serde::Serialize;
 
 use super::infer::{Detector, Fusion, NormalModel};
 use super::loss::LossKind;
-use super::threshold::unsupervised_threshold;
 use super::train::{train, TrainConfig};
 use super::{NoveltyError, TrainImage};
 use crate::ingest::Frame;
@@ -157,20 +156,14 @@ pub fn learn_baseline_and_threshold_images(det: &mut Detector, images: &[TrainIm
 }
 
 fn threshold_from_diffs(det: &mut Detector, diffs: &[super::mask::Map]) -> (f32, f32) {
-    // (overlay pixels zeroed, so they do not set the threshold)
-    if let Some((threshold, normal)) = det.union_threshold() {
-        // The union's threshold is its parts' (learnt with the bank), not one learnt on its maps.
-        det.settings.mask.threshold = threshold;
-        det.settings.threshold_rule = super::infer::ThresholdOrigin::Percentile;
-        return (threshold, normal);
-    }
-    use rayon::prelude::*;
-    let d: &Detector = det;
-    let maps: Vec<super::mask::Map> = diffs.par_iter().map(|m| d.anomaly_map(m).without(d.exclude.as_ref())).collect();
-    let (threshold, normal) = unsupervised_threshold(&maps);
+    // The union's threshold is its parts' (learnt with the bank), not one learnt on its maps.
+    let (threshold, normal) = match det.union_threshold() {
+        Some(levels) => levels,
+        None => det.percentile_levels(diffs, det.baseline_map.as_ref()),
+    };
     if det.critic.is_some() {
-        // A critic's map is a probability: its threshold stays the model's own.
-        return (det.settings.mask.threshold, normal);
+        // (the model's own threshold)
+        return (threshold, normal);
     }
     det.settings.mask.threshold = threshold;
     det.settings.threshold_rule = super::infer::ThresholdOrigin::Percentile;
@@ -192,25 +185,18 @@ mod tests {
         // A textured seabed drifting by, a red disc in two frames and a pale patch in two others.
         let images: Vec<TrainImage> = (0..12)
             .map(|t| {
-                let mut planar = vec![0u8; 3 * w * h];
-                for y in 0..h {
-                    for x in 0..w {
-                        let v = 90.0 + 30.0 * (((x + 7 * t) as f32 * 0.3).sin() * (y as f32 * 0.2).cos());
-                        let disc = matches!(t, 1 | 10) && (x as f32 - 152.0).powi(2) + (y as f32 - 128.0).powi(2) < 400.0;
-                        let patch = matches!(t, 4 | 7) && (40..70).contains(&x) && (60..90).contains(&y);
-                        let px = if disc {
-                            [200.0, 40.0, 30.0]
-                        } else if patch {
-                            [v * 0.6 + 40.0, v * 0.9 + 40.0, v * 0.8 + 40.0]
-                        } else {
-                            [v * 0.6, v * 0.9, v * 0.8]
-                        };
-                        for (c, p) in px.iter().enumerate() {
-                            planar[c * w * h + y * w + x] = *p as u8;
-                        }
+                TrainImage::painted(w, h, 2.0 * t as f64, |x, y| {
+                    let v = 90.0 + 30.0 * (((x + 7 * t) as f32 * 0.3).sin() * (y as f32 * 0.2).cos());
+                    let disc = matches!(t, 1 | 10) && (x as f32 - 152.0).powi(2) + (y as f32 - 128.0).powi(2) < 400.0;
+                    let patch = matches!(t, 4 | 7) && (40..70).contains(&x) && (60..90).contains(&y);
+                    if disc {
+                        [200.0, 40.0, 30.0]
+                    } else if patch {
+                        [v * 0.6 + 40.0, v * 0.9 + 40.0, v * 0.8 + 40.0]
+                    } else {
+                        [v * 0.6, v * 0.9, v * 0.8]
                     }
-                }
-                TrainImage { width: w, height: h, planar, time_s: Some(2.0 * t as f64) }
+                })
             })
             .collect();
         let refs: Vec<&TrainImage> = images.iter().collect();
