@@ -155,7 +155,7 @@ fn eval_detector_reports_every_figure() {
 }
 
 /// Runs `eval-detector MODE --model M --truth DIRS… --json J`; returns the per-video thresholds
-/// it printed ("(percentile rule)" lines) and the first report.
+/// it printed ("(percentile rule" lines) and the first report.
 fn eval_own(mode: &str, model: &std::path::Path, dirs: &[&std::path::Path], json: &std::path::Path) -> (Vec<f64>, serde_json::Value) {
     let out = Command::new(common::lab())
         .args(["eval-detector", mode, "--model", model.to_str().unwrap(), "--truth"])
@@ -167,7 +167,7 @@ fn eval_own(mode: &str, model: &std::path::Path, dirs: &[&std::path::Path], json
     let stdout = String::from_utf8_lossy(&out.stdout);
     let own: Vec<f64> = stdout
         .lines()
-        .filter(|l| l.contains("(percentile rule)"))
+        .filter(|l| l.contains("(percentile rule"))
         .map(|l| l.split("threshold ").nth(1).unwrap().split(' ').next().unwrap().parse().unwrap())
         .collect();
     assert_eq!(own.len(), dirs.len(), "one threshold a video: {stdout}");
@@ -321,7 +321,8 @@ fn a_clean_render_in_place_of_the_reconstruction_finds_what_shows_and_contrast_l
     let (clip, _) = common::synth_clip(4.0, 37, 4, (160, 128), true);
     let dirs = [clip.path().to_path_buf()];
     let build = |det: &mut Detector, reference, min_contrast| {
-        EvalSet::build_with(det, &dirs, true, &EvalOptions { reference, min_contrast }, &Progress::hidden()).unwrap()
+        EvalSet::build_with(det, &dirs, true, &EvalOptions { reference, min_contrast, ..EvalOptions::default() }, &Progress::hidden())
+            .unwrap()
     };
     let mask = det.settings.mask.clone();
     let at = |set: &EvalSet, t: f32| set.evaluate(&MaskParams { threshold: t, ..mask.clone() });
@@ -355,7 +356,7 @@ fn a_clean_render_in_place_of_the_reconstruction_finds_what_shows_and_contrast_l
         &mut det,
         &dirs,
         true,
-        &EvalOptions { reference: Reference::CleanRender, min_contrast: None },
+        &EvalOptions { reference: Reference::CleanRender, min_contrast: None, ..EvalOptions::default() },
         &Progress::hidden(),
     )
     .err()
@@ -667,4 +668,55 @@ fn eval_detector_takes_folders_of_different_sizes() {
         .unwrap();
     let stdout = String::from_utf8_lossy(&out.stdout);
     assert!(out.status.success() && stdout.contains("AUROC"), "{stdout}{}", String::from_utf8_lossy(&out.stderr));
+}
+
+/// The evaluation scores the maps a review thresholds: each frame it counts as flagged is one
+/// the detector's own scoring flags, for the review's default (fitted to the video: its
+/// baseline, overlay and threshold are the fit's) and for a model as it is (its baseline and
+/// threshold learnt from the frames spread over the video, as a review with `--model` learns
+/// them). The evaluation used to take off a baseline of its own, the median over all the frames
+/// it scored, objects and all.
+#[test]
+fn eval_detector_flags_the_frames_the_review_s_scoring_flags() {
+    use vip_review::ingest::{self, IngestOptions};
+    use vip_review::lab::detector_eval::{self_fit, BaselineFrom, EvalOptions, EvalSet};
+    use vip_review::novelty::selffit::learn_baseline_and_threshold;
+    let (clip, _) = common::synth_clip(8.0, 41, 4, (320, 240), true);
+    let dir = clip.path().to_path_buf();
+    let hidden = Progress::hidden();
+    let scored = |det: &Detector| -> Vec<bool> {
+        let (w, h) = (det.config().width as u32, det.config().height as u32);
+        let opts = IngestOptions { sampling: Sampling::Every(5), size: Some((w, h)), ..Default::default() };
+        let mut src = ingest::open(&dir.join("video.mp4"), &opts).unwrap();
+        let mut frames = Vec::new();
+        while let Some(f) = src.next_frame().unwrap() {
+            frames.push(f);
+        }
+        det.score(&frames).unwrap().iter().map(|s| s.anomalous).collect()
+    };
+    let check = |eval: Vec<bool>, review: Vec<bool>, what: &str| {
+        assert_eq!(eval.len(), review.len(), "{what}: one flag a masked frame");
+        let flagged = review.iter().filter(|&&a| a).count();
+        assert!(flagged > 0 && flagged < review.len(), "{what}: some frames flagged, not all ({flagged} of {})", review.len());
+        assert_eq!(eval, review, "{what}: the evaluation's flags against the scoring's");
+    };
+
+    // The review's default.
+    let mut det = Detector::shipped().unwrap();
+    let (_, threshold) = self_fit(&mut det, &dir, true, &hidden).unwrap();
+    let opts = EvalOptions { baseline: BaselineFrom::Detector, ..EvalOptions::default() };
+    let mut set = EvalSet::build_with(&mut det, std::slice::from_ref(&dir), true, &opts, &hidden).unwrap();
+    set.own_thresholds[0] = Some(threshold);
+    check(set.flagged_own(&det.settings.mask), scored(&det), "fitted");
+
+    // The shipped weights as they are, with the percentile rule.
+    let mut det = Detector::shipped().unwrap();
+    let set = EvalSet::build_with(&mut det, std::slice::from_ref(&dir), true, &EvalOptions::default(), &hidden).unwrap();
+    let spread =
+        ingest::spread_frames(&dir.join("video.mp4"), vip_review::novelty::infer::OVERLAY_SAMPLE_FRAMES, &IngestOptions::default(), false)
+            .unwrap();
+    det.learn_overlay(&spread);
+    let (t, _) = learn_baseline_and_threshold(&mut det, &spread).unwrap();
+    assert!((set.own_thresholds[0].unwrap() - t).abs() < 1e-4, "the threshold a review sets: {t} against {:?}", set.own_thresholds[0]);
+    check(set.flagged_own(&det.settings.mask), scored(&det), "as it is");
 }

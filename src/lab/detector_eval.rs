@@ -45,8 +45,9 @@ pub struct EvalSet {
     /// (dir, object id) → class, for every object visible with MIN_VISIBLE_PX somewhere.
     objects: HashMap<(usize, u32), String>,
     pub dirs: Vec<PathBuf>,
-    /// A threshold of each folder's own (a detector fitted to that video), used by
-    /// [`EvalSet::evaluate_own`].
+    /// A threshold of each folder's own, used by [`EvalSet::evaluate_own`]: the percentile
+    /// rule's on the maps of the frames spread over its video, as a review with a model as it
+    /// is sets one (with [`BaselineFrom::SpreadFrames`]), or the fit's (set by the caller).
     pub own_thresholds: Vec<Option<f32>>,
 }
 
@@ -115,12 +116,28 @@ pub struct EvalOptions {
     /// left out like a sliver (its frame counts neither as a miss nor as a false alarm). Needs
     /// the scene rebuilt from `truth.json`.
     pub min_contrast: Option<f32>,
+    /// Where the usual error at each position, taken off before thresholding, comes from.
+    pub baseline: BaselineFrom,
 }
 
 impl Default for EvalOptions {
     fn default() -> Self {
-        EvalOptions { reference: Reference::Model, min_contrast: None }
+        EvalOptions { reference: Reference::Model, min_contrast: None, baseline: BaselineFrom::SpreadFrames }
     }
+}
+
+/// Where an evaluation's usual error at each position comes from, with the model's
+/// reconstruction as the reference: as a review gets it, so that the maps scored are the ones
+/// a review thresholds ([`Detector::anomaly_map`]). (Against clean renders, each folder's
+/// median over all its frames: the detector's baseline is of its reconstructions.)
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum BaselineFrom {
+    /// Learnt from the frames spread over each video, as a review with a model as it is
+    /// (`--model`) learns it.
+    SpreadFrames,
+    /// The detector's own as it stands, and its overlay: one fitted to the (single) video
+    /// learnt them from the frames its fit read, as the review's default does.
+    Detector,
 }
 
 /// The pixels (row-major, at the truth's size) inside the truth's overlay regions.
@@ -230,9 +247,9 @@ impl EvalSet {
                 return Err(NoveltyError::Data(format!("the least contrast must be 0 or more, not {c}")));
             }
         }
-        let given = det.rarity.clone();
-        let out = Self::build_each(det, given.is_none(), dirs, exclude_overlay, opts, progress);
-        det.rarity = given;
+        let given = (det.rarity.clone(), det.baseline_map.clone(), det.exclude.clone());
+        let out = Self::build_each(det, given.0.is_none(), dirs, exclude_overlay, opts, progress);
+        (det.rarity, det.baseline_map, det.exclude) = given;
         out
     }
 
@@ -249,26 +266,47 @@ impl EvalSet {
         let mut excludes = Vec::new();
         let mut objects = HashMap::new();
         let mut truth_sizes = Vec::new();
+        let mut own_thresholds = Vec::new();
         let data = |e: String| NoveltyError::Data(e);
         for (k, dir) in dirs.iter().enumerate() {
             let truth = Truth::load(&dir.join("truth.json")).map_err(data)?;
             let truth_size = (truth.width, truth.height);
             truth_sizes.push(truth_size);
             let video = dir.join("video.mp4");
-            // Frames spread over the video, as a review reads them: for the overlay and the
-            // colour rarity.
+            // Frames spread over the video, as a review reads them: for the overlay, the colour
+            // rarity and the baseline.
             let rarity = learn_rarity && det.settings.rarity.is_some();
-            let spread = if exclude_overlay || rarity {
+            let learn_baseline = opts.reference == Reference::Model && opts.baseline == BaselineFrom::SpreadFrames && !det.uses_bank();
+            let spread = if exclude_overlay || rarity || learn_baseline {
                 ingest::spread_frames(&video, OVERLAY_SAMPLE_FRAMES, &IngestOptions::default(), false).map_err(|e| data(e.to_string()))?
             } else {
                 Vec::new()
             };
+            let images: Vec<TrainImage> = spread.iter().map(|f| TrainImage::from_frame(f, cfg.width, cfg.height)).collect();
+            let refs: Vec<&TrainImage> = images.iter().collect();
             if rarity {
-                let images: Vec<TrainImage> = spread.iter().map(|f| TrainImage::from_frame(f, cfg.width, cfg.height)).collect();
-                det.learn_rarity(&images.iter().collect::<Vec<_>>());
+                det.learn_rarity(&refs);
             }
-            let exclude = if exclude_overlay { overlay_exclusion(&spread, cfg.width, cfg.height) } else { None };
+            let exclude = match (exclude_overlay, opts.baseline) {
+                (false, _) => None,
+                // (the fit learnt it from the frames it read)
+                (true, BaselineFrom::Detector) => det.exclude.clone(),
+                (true, BaselineFrom::SpreadFrames) => overlay_exclusion(&spread, cfg.width, cfg.height),
+            };
             drop(spread);
+            // As a review with a model as it is: the baseline, and the percentile rule's
+            // threshold, from the maps of the frames spread over the video, overlay left out.
+            // (The previous folder's baseline is not this one's, whether or not one is learnt.)
+            own_thresholds.push(None);
+            if learn_baseline {
+                det.baseline_map = None;
+                det.exclude = exclude.clone();
+                let diffs = det.difference_maps(&refs)?;
+                det.learn_baseline_from(&diffs);
+                own_thresholds[k] = (!diffs.is_empty()).then(|| det.percentile_levels(&diffs, det.baseline_map.as_ref()).0);
+            }
+            drop(refs);
+            drop(images);
             excludes.push(exclude);
             let class_of: HashMap<u32, String> = truth.objects.iter().map(|o| (o.id, o.class.clone())).collect();
             let area: HashMap<(u32, u64), u32> =
@@ -342,22 +380,23 @@ impl EvalSet {
                     break;
                 }
             }
-            // The map the detector thresholds: smoothed, less this dive's usual error. (The
-            // union's maps are that already, each part less its own usual error learnt from the
-            // spread frames: processed again, the union is no longer one.)
-            if det.union_threshold().is_some() {
-                continue;
-            }
-            let smoothed: Vec<Map> = frames[first_of_dir..].iter().map(|f| box_blur(&f.diff, det.settings.smooth)).collect();
-            let baseline = if det.settings.baseline { median_map(&smoothed) } else { None };
-            for (f, s) in frames[first_of_dir..].iter_mut().zip(smoothed) {
-                f.diff = match &baseline {
-                    Some(b) => residual(&s, b),
-                    None => s,
-                };
+            // The map the detector thresholds.
+            let maps = &mut frames[first_of_dir..];
+            match opts.reference {
+                Reference::Model => maps.iter_mut().for_each(|f| f.diff = det.anomaly_map(&f.diff)),
+                Reference::CleanRender => {
+                    let smoothed: Vec<Map> = maps.iter().map(|f| box_blur(&f.diff, det.settings.smooth)).collect();
+                    let baseline = if det.settings.baseline { median_map(&smoothed) } else { None };
+                    for (f, s) in maps.iter_mut().zip(smoothed) {
+                        f.diff = match &baseline {
+                            Some(b) => residual(&s, b),
+                            None => s,
+                        };
+                    }
+                }
             }
         }
-        Ok(EvalSet { frames, truth_sizes, excludes, objects, dirs: dirs.to_vec(), own_thresholds: vec![None; dirs.len()] })
+        Ok(EvalSet { frames, truth_sizes, excludes, objects, dirs: dirs.to_vec(), own_thresholds })
     }
 
     /// Adds the folders of `other` (evaluated with another detector, e.g. one fitted to each
@@ -391,8 +430,8 @@ impl EvalSet {
         }
     }
 
-    /// Gives each folder its own threshold from `rule` applied to its thresholded maps (overlay
-    /// pixels zeroed), as the review picks one without ground truth; returns them.
+    /// Development aid (other threshold rules): gives each folder its own threshold from `rule`
+    /// applied to all its evaluated maps (overlay pixels zeroed); returns them.
     pub fn set_own_thresholds(&mut self, rule: impl Fn(&[Map]) -> f32) -> Vec<f32> {
         let mut out = Vec::with_capacity(self.dirs.len());
         for k in 0..self.dirs.len() {
@@ -419,15 +458,33 @@ impl EvalSet {
         r
     }
 
-    fn evaluate_with(&self, p: &MaskParams, own: bool) -> EvalReport {
-        let per_dir: Vec<MaskParams> = self
-            .own_thresholds
+    /// Each folder's mask parameters: `p`, with the folder's own threshold when `own` and it
+    /// has one.
+    fn params_of(&self, p: &MaskParams, own: bool) -> Vec<MaskParams> {
+        self.own_thresholds
             .iter()
             .map(|t| match (own, t) {
                 (true, Some(t)) => MaskParams { threshold: *t, ..p.clone() },
                 _ => p.clone(),
             })
-            .collect();
+            .collect()
+    }
+
+    /// Whether each frame (in [`EvalSet::frame_ids`]' order) gets a box, at its folder's own
+    /// threshold where it has one (`p`'s elsewhere): the frames a review flags.
+    pub fn flagged_own(&self, p: &MaskParams) -> Vec<bool> {
+        let per_dir = self.params_of(p, true);
+        self.frames
+            .iter()
+            .map(|f| {
+                let (tw, th) = self.truth_sizes[f.dir];
+                !detect(&f.diff, self.excludes[f.dir].as_ref(), &per_dir[f.dir], tw, th).1.is_empty()
+            })
+            .collect()
+    }
+
+    fn evaluate_with(&self, p: &MaskParams, own: bool) -> EvalReport {
+        let per_dir = self.params_of(p, own);
         let mut dices = Vec::new();
         let mut dice_all = Vec::new();
         let (mut pos, mut neg, mut fp, mut fn_, mut left_out) = (0, 0, 0, 0, 0);

@@ -293,7 +293,8 @@ pub struct EvalArgs {
     /// Box-blur radius applied to the difference map (instead of the model's).
     #[arg(long)]
     pub smooth: Option<usize>,
-    /// Subtract each dive's usual error at each position (median over its frames).
+    /// Subtract each dive's usual error at each position (median over the frames spread over it, as
+    /// a review learns it; with --clean-render, over all its frames).
     #[arg(long)]
     pub baseline: bool,
     /// Weight of colour against brightness in the difference (0 = brightness only; instead of

@@ -182,7 +182,7 @@ fn run_eval(args: EvalArgs, quiet: bool) -> Result<ExitCode> {
     if let Some(dir) = &args.voc {
         return run_eval_voc(dir, &args, quiet);
     }
-    use vip_review::lab::detector_eval::{EvalOptions, EvalSet, Reference, SWEEP};
+    use vip_review::lab::detector_eval::{BaselineFrom, EvalOptions, EvalSet, Reference, SWEEP};
     use vip_review::novelty::infer::Detector;
     let load = || -> Result<Detector> {
         Ok(match &args.model {
@@ -258,7 +258,7 @@ fn run_eval(args: EvalArgs, quiet: bool) -> Result<ExitCode> {
                 fit.frames,
                 threshold
             );
-            let opts = EvalOptions { min_contrast: args.min_contrast, ..EvalOptions::default() };
+            let opts = EvalOptions { min_contrast: args.min_contrast, baseline: BaselineFrom::Detector, ..EvalOptions::default() };
             let mut one = EvalSet::build_with(&mut fitted, std::slice::from_ref(dir), !args.no_overlay_exclusion, &opts, &progress)?;
             one.own_thresholds[0] = Some(threshold);
             set.append(one)?;
@@ -268,12 +268,23 @@ fn run_eval(args: EvalArgs, quiet: bool) -> Result<ExitCode> {
         let opts = EvalOptions {
             reference: if args.clean_render { Reference::CleanRender } else { Reference::Model },
             min_contrast: args.min_contrast,
+            ..EvalOptions::default()
         };
         let mut set = EvalSet::build_with(&mut det, &args.truth, !args.no_overlay_exclusion, &opts, &progress)?;
         if own {
-            let ts = set.set_own_thresholds(|maps| vip_review::novelty::threshold::unsupervised_threshold(maps).0);
+            // With the model's reconstruction, each video's threshold is learnt as a review
+            // learns it; clean renders of the spread frames are not made, so against them it
+            // is the rule's on all the frames evaluated.
+            let (ts, on) = if args.clean_render {
+                (set.set_own_thresholds(|maps| vip_review::novelty::threshold::unsupervised_threshold(maps).0), "all its frames")
+            } else {
+                (
+                    set.own_thresholds.iter().map(|t| t.context("no threshold of its own")).collect::<Result<Vec<f32>>>()?,
+                    "the frames spread over it",
+                )
+            };
             for (dir, t) in args.truth.iter().zip(ts) {
-                println!("{}: threshold {t:.1} (percentile rule)", dir.display());
+                println!("{}: threshold {t:.1} (percentile rule, on {on})", dir.display());
             }
         }
         set
