@@ -208,17 +208,23 @@ fn burned_in_overlay_is_found_and_the_seabed_is_not_excluded() {
     let frames = spread_frames(&clip.path().join("video.mp4"), 40, &IngestOptions::default(), false).unwrap();
     let mask = overlay_exclusion(&frames, cfg.width as usize, cfg.height as usize).expect("overlay found");
     let (w, h) = (cfg.width as usize, cfg.height as usize);
-    let inside = |x: usize, y: usize| {
-        truth.overlay_regions.iter().any(|r| x >= r[0] as usize && x < r[2] as usize && y >= r[1] as usize && y < r[3] as usize)
+    // Within `grow` pixels of the text's regions.
+    let inside = |x: usize, y: usize, grow: usize| {
+        truth
+            .overlay_regions
+            .iter()
+            .any(|r| x + grow >= r[0] as usize && x < r[2] as usize + grow && y + grow >= r[1] as usize && y < r[3] as usize + grow)
     };
+    // The margin around the text (and the mask's own two pixels) is excluded on purpose.
+    let margin = vip_review::novelty::infer::OVERLAY_MARGIN + 2;
     let (mut in_total, mut in_hit, mut out_total, mut out_hit) = (0, 0, 0, 0);
     for y in 0..h {
         for x in 0..w {
             let m = mask.data[y * w + x];
-            if inside(x, y) {
+            if inside(x, y, 0) {
                 in_total += 1;
                 in_hit += m as usize;
-            } else {
+            } else if !inside(x, y, margin) {
                 out_total += 1;
                 out_hit += m as usize;
             }

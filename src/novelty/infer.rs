@@ -673,8 +673,9 @@ fn bank_alone(bank: Vec<Option<Map>>, cfg: &AeConfig) -> Vec<Map> {
 /// Burned-in overlays (text, logos) as a mask at `w`×`h`, from frames spread over the footage:
 /// the static regions of their grey images, found at the frames' own resolution (thin glyph
 /// strokes blur into the moving seabed once downscaled) and then reduced to `w`×`h`, a model
-/// pixel excluded when any of its source pixels is. More than a quarter of the picture found
-/// static is not trusted (a camera that did not move makes everything look static).
+/// pixel excluded when any of its source pixels is, and grown by [`OVERLAY_MARGIN`]. More
+/// than a quarter of the picture found static is not trusted (a camera that did not move makes
+/// everything look static).
 pub fn overlay_exclusion(frames: &[Frame], w: usize, h: usize) -> Option<Mask> {
     use rayon::prelude::*;
     let greys: Vec<Grey> = frames.par_iter().map(grey_of).collect();
@@ -705,8 +706,18 @@ pub fn overlay_from_greys(greys: &[Grey], w: usize, h: usize) -> Option<Mask> {
     if frac == 0.0 || frac > 0.25 {
         return None;
     }
-    Some(full.shrink_any(w, h))
+    let mut m = full.shrink_any(w, h);
+    for _ in 0..OVERLAY_MARGIN {
+        m = m.dilate();
+    }
+    Some(m)
 }
+
+/// Pixels (at the size the overlay is wanted, the model's) around burned-in text also left
+/// out: the autoencoder smears a glyph's error over the rows between and under the text lines
+/// (its bottleneck is a cell of 8 model pixels), where it was boxed as anomalous and, being
+/// the largest error in the frame, raised the footage's percentile threshold.
+pub const OVERLAY_MARGIN: usize = 8;
 
 /// The shipped model's [`DetectorSettings::reference_normal_error`]: the largest usual error
 /// it has on the validation dives val-1…4 (reviewed with `--model models/default.safetensors`,
@@ -904,5 +915,37 @@ mod tests {
         // The views are used by one bank only: the next is learnt by time alone.
         let (object, seabed) = contrast(&det.learn_bank(&refs).unwrap().expect("maps"));
         assert!(object < 2.0 * seabed + 1.0, "by time alone again: object {object}, seabed {seabed}");
+    }
+
+    /// The rows just under and over a line of burned-in text are left out with it: the
+    /// autoencoder smears the glyphs' error there, and on J-EDI's telemetry those rows were
+    /// boxed as anomalous and raised the footage's threshold.
+    #[test]
+    fn the_rows_around_burned_in_text_are_left_out_with_it() {
+        let (w, h) = (224, 64);
+        let greys: Vec<Grey> = (0..12)
+            .map(|k| {
+                let mut g = Grey { width: w, height: h, data: vec![0; w * h] };
+                for y in 0..h {
+                    for x in 0..w {
+                        g.data[y * w + x] = ((((x + 3 * k) * 37 + y * 91) % 97) * 2) as u8;
+                    }
+                }
+                for y in 10..15 {
+                    for x in (20..120).step_by(3) {
+                        g.data[y * w + x] = 250;
+                    }
+                }
+                g
+            })
+            .collect();
+        let m = overlay_from_greys(&greys, w, h).expect("the line is found");
+        let at = |y: usize| m.data[y * w + 60];
+        assert!((10..15).all(at), "the line");
+        // The line's own mask reaches 2 rows past it; the margin takes OVERLAY_MARGIN more.
+        let reach = 2 + OVERLAY_MARGIN;
+        assert!((15..15 + reach).all(at) && (10 - reach..10).all(at), "the rows around it");
+        assert!(!at(15 + reach + 1) && !at(10 - reach - 1), "not further");
+        assert!(!m.data[30 * w + 180], "nor the seabed away from it");
     }
 }

@@ -98,7 +98,7 @@ impl Mask {
         self.morph(true)
     }
 
-    fn dilate(&self) -> Mask {
+    pub(crate) fn dilate(&self) -> Mask {
         self.morph(false)
     }
 
