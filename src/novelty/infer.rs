@@ -942,10 +942,10 @@ mod tests {
         let m = overlay_from_greys(&greys, w, h).expect("the line is found");
         let at = |y: usize| m.data[y * w + 60];
         assert!((10..15).all(at), "the line");
-        // The line's own mask reaches 2 rows past it; the margin takes OVERLAY_MARGIN more.
-        let reach = 2 + OVERLAY_MARGIN;
-        assert!((15..15 + reach).all(at) && (10 - reach..10).all(at), "the rows around it");
-        assert!(!at(15 + reach + 1) && !at(10 - reach - 1), "not further");
+        // The line's own mask reaches 2 rows past it; the margin takes 8 more (the shipped
+        // autoencoder's bottleneck cell).
+        assert!((15..25).all(at) && (0..10).all(at), "the rows around it");
+        assert!((26..h).all(|y| !at(y)), "not further");
         assert!(!m.data[30 * w + 180], "nor the seabed away from it");
     }
 }
