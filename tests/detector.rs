@@ -687,7 +687,7 @@ fn eval_detector_flags_the_frames_the_review_s_scoring_flags() {
     use vip_review::ingest::{self, IngestOptions};
     use vip_review::lab::detector_eval::{self_fit, BaselineFrom, EvalOptions, EvalSet};
     use vip_review::novelty::selffit::learn_baseline_and_threshold;
-    let (clip, _) = common::synth_clip(8.0, 41, 4, (320, 240), true);
+    let (clip, _) = common::synth_clip(8.0, 41, 2, (320, 240), true);
     let dir = clip.path().to_path_buf();
     let hidden = Progress::hidden();
     let scored = |det: &Detector| -> Vec<bool> {
