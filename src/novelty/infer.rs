@@ -925,12 +925,7 @@ mod tests {
         let (w, h) = (224, 64);
         let greys: Vec<Grey> = (0..12)
             .map(|k| {
-                let mut g = Grey { width: w, height: h, data: vec![0; w * h] };
-                for y in 0..h {
-                    for x in 0..w {
-                        g.data[y * w + x] = ((((x + 3 * k) * 37 + y * 91) % 97) * 2) as u8;
-                    }
-                }
+                let mut g = crate::novelty::mask::moving_texture(w, h, k);
                 for y in 10..15 {
                     for x in (20..120).step_by(3) {
                         g.data[y * w + x] = 250;

@@ -269,6 +269,18 @@ pub fn box_blur(m: &Map, r: usize) -> Map {
     Map { width: w, height: h, data }
 }
 
+/// Frame `k` of a texture drifting 3 pixels a frame (`w`×`h`), for tests of what stays still.
+#[cfg(test)]
+pub(crate) fn moving_texture(w: usize, h: usize, k: usize) -> Grey {
+    let mut g = Grey { width: w, height: h, data: vec![0; w * h] };
+    for y in 0..h {
+        for x in 0..w {
+            g.data[y * w + x] = ((((x + 3 * k) * 37 + y * 91) % 97) * 2) as u8;
+        }
+    }
+    g
+}
+
 /// What exceeds the usual error at each position: max(0, map − baseline).
 pub fn residual(map: &Map, baseline: &Map) -> Map {
     let data = map.data.iter().zip(&baseline.data).map(|(a, b)| (a - b).max(0.0)).collect();
@@ -829,13 +841,7 @@ mod tests {
         let (w, h) = (160, 40);
         (0..12)
             .map(|k| {
-                let mut m = Grey { width: w, height: h, data: vec![0; w * h] };
-                for y in 0..h {
-                    for x in 0..w {
-                        // Moving texture.
-                        m.data[y * w + x] = ((((x + 3 * k) * 37 + y * 91) % 97) * 2) as u8;
-                    }
-                }
+                let mut m = moving_texture(w, h, k);
                 for y in 2..7 {
                     for x in (4..60).step_by(3) {
                         m.data[y * w + x] = glyph(k, x);
