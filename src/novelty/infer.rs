@@ -673,7 +673,8 @@ fn bank_alone(bank: Vec<Option<Map>>, cfg: &AeConfig) -> Vec<Map> {
 /// Burned-in overlays (text, logos) as a mask at `w`×`h`, from frames spread over the footage:
 /// the static regions of their grey images, found at the frames' own resolution (thin glyph
 /// strokes blur into the moving seabed once downscaled) and then reduced to `w`×`h`, a model
-/// pixel excluded when any of its source pixels is, and grown by [`OVERLAY_MARGIN`]. More
+/// pixel excluded when any of its source pixels is, grown by [`OVERLAY_MARGIN`] and taken to
+/// the picture's edge where it comes within [`OVERLAY_EDGE_SLIVER`] of it. More
 /// than a quarter of the picture found static is not trusted (a camera that did not move makes
 /// everything look static).
 pub fn overlay_exclusion(frames: &[Frame], w: usize, h: usize) -> Option<Mask> {
@@ -710,7 +711,7 @@ pub fn overlay_from_greys(greys: &[Grey], w: usize, h: usize) -> Option<Mask> {
     for _ in 0..OVERLAY_MARGIN {
         m = m.dilate();
     }
-    Some(m)
+    Some(m.to_edges_within(OVERLAY_EDGE_SLIVER))
 }
 
 /// Pixels (at the size the overlay is wanted, the model's) around burned-in text also left
@@ -718,6 +719,14 @@ pub fn overlay_from_greys(greys: &[Grey], w: usize, h: usize) -> Option<Mask> {
 /// (its bottleneck is a cell of 8 model pixels), where it was boxed as anomalous and, being
 /// the largest error in the frame, raised the footage's percentile threshold.
 pub const OVERLAY_MARGIN: usize = 8;
+
+/// A sliver of picture at most this wide (model pixels) between the grown overlay mask and the
+/// picture's edge is left out too: under text burned in near an edge the glyphs' smear and the
+/// autoencoder's error at the edge meet, and the strip was boxed as anomalous (J-EDI frames:
+/// the rows under the last line of text); a strip that narrow holds no object worth a box
+/// that is not cut by the edge anyway. Two bottleneck cells (chosen against 12 and 24 on
+/// J-EDI's train/ frames: docs/results/2026-12-24-overlay-edge.md).
+pub const OVERLAY_EDGE_SLIVER: usize = 2 * OVERLAY_MARGIN;
 
 /// The shipped model's [`DetectorSettings::reference_normal_error`]: the largest usual error
 /// it has on the validation dives val-1…4 (reviewed with `--model models/default.safetensors`,
@@ -942,5 +951,35 @@ mod tests {
         assert!((15..25).all(at) && (0..10).all(at), "the rows around it");
         assert!((26..h).all(|y| !at(y)), "not further");
         assert!(!m.data[30 * w + 180], "nor the seabed away from it");
+    }
+
+    /// Under text burned in near the picture's bottom edge, the rows between the margin and the
+    /// edge were boxed as anomalous (J-EDI frames: the autoencoder's error at the edge and the
+    /// glyphs' smear meet there); a sliver that narrow is left out with the text, one wider is not.
+    #[test]
+    fn the_sliver_between_burned_in_text_and_the_picture_s_edge_is_left_out_with_it() {
+        let (w, h) = (224, 96);
+        let greys: Vec<Grey> = (0..12)
+            .map(|k| {
+                let mut g = crate::novelty::mask::moving_texture(w, h, k);
+                for y in (h - 24)..(h - 19) {
+                    for x in (20..100).step_by(3) {
+                        g.data[y * w + x] = 250;
+                    }
+                }
+                for y in 40..45 {
+                    for x in (130..200).step_by(3) {
+                        g.data[y * w + x] = 250;
+                    }
+                }
+                g
+            })
+            .collect();
+        let m = overlay_from_greys(&greys, w, h).expect("the lines are found");
+        let at = |x: usize, y: usize| m.data[y * w + x];
+        // The low line's mask and margin end 9 rows above the edge (rows 87…95 are the sliver).
+        assert!(((h - 24)..h).all(|y| at(60, y)), "the low line, its margin and the sliver to the edge");
+        assert!(!at(60, h - 36) && !at(150, h - 1), "not above the low line's margin, nor under the other line");
+        assert!((32..55).all(|y| at(160, y)) && (56..h).all(|y| !at(160, y)), "the line in the middle keeps its margin alone");
     }
 }

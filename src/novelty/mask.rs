@@ -102,6 +102,33 @@ impl Mask {
         self.morph(false)
     }
 
+    /// The mask with each sliver between it and the picture's edge no wider than `gap` taken in:
+    /// in each column, from its lowest pixel within `gap` rows of the bottom edge down to the
+    /// edge (and from its highest within `gap` of the top up to it); in each row, the same
+    /// towards the left and right edges.
+    pub(crate) fn to_edges_within(&self, gap: usize) -> Mask {
+        let (w, h) = (self.width, self.height);
+        let mut out = self.clone();
+        let at = |x: usize, y: usize| self.data[y * w + x];
+        for x in 0..w {
+            if let Some(y) = (0..gap.min(h)).find(|&y| at(x, y)) {
+                (0..y).for_each(|y| out.data[y * w + x] = true);
+            }
+            if let Some(y) = (h.saturating_sub(gap)..h).rev().find(|&y| at(x, y)) {
+                (y..h).for_each(|y| out.data[y * w + x] = true);
+            }
+        }
+        for y in 0..h {
+            if let Some(x) = (0..gap.min(w)).find(|&x| at(x, y)) {
+                (0..x).for_each(|x| out.data[y * w + x] = true);
+            }
+            if let Some(x) = (w.saturating_sub(gap)..w).rev().find(|&x| at(x, y)) {
+                (x..w).for_each(|x| out.data[y * w + x] = true);
+            }
+        }
+        out
+    }
+
     /// 3×3 erosion (`all`) or dilation (any) over the neighbours inside the picture, as a
     /// horizontal then a vertical 3-tap pass over shifted rows.
     fn morph(&self, all: bool) -> Mask {
@@ -656,6 +683,27 @@ mod tests {
         assert!(difference(&object, &seabed, 1, 1, Some(0.0)).data[0] < 1e-3, "brightness only: no difference");
         let k4 = difference(&object, &seabed, 1, 1, Some(4.0)).data[0];
         assert!(k4 > 2.0 * plain, "colour weighted {k4} vs plain {plain}");
+    }
+
+    #[test]
+    fn a_sliver_between_a_mask_and_the_picture_s_edge_is_taken_in_only_when_narrow() {
+        let (w, h) = (40, 30);
+        let mut m = Mask::new(w, h);
+        // A line 3 rows above the bottom edge over columns 5..15, one 10 rows above it over
+        // 20..30; a column 2 from the right edge over rows 5..10, a pixel in the middle.
+        (5..15).for_each(|x| m.data[(h - 4) * w + x] = true);
+        (20..30).for_each(|x| m.data[(h - 11) * w + x] = true);
+        (5..10).for_each(|y| m.data[y * w + w - 3] = true);
+        m.data[15 * w + 20] = true;
+        let f = m.to_edges_within(5);
+        let at = |x: usize, y: usize| f.data[y * w + x];
+        assert!((5..15).all(|x| (h - 4..h).all(|y| at(x, y))), "the narrow sliver under the first line");
+        assert!((20..30).all(|x| (h - 10..h).all(|y| !at(x, y))), "not under the line further up");
+        assert!((5..10).all(|y| at(w - 2, y) && at(w - 1, y)), "the narrow sliver right of the column");
+        assert!(!at(4, h - 1) && !at(15, h - 1) && !at(w - 1, 4) && !at(w - 1, 10), "only beside the mask");
+        assert!(at(20, 15) && !at(20, 16) && !at(21, 15), "the middle untouched");
+        assert_eq!(f.count(), m.count() + 10 * 3 + 5 * 2, "nothing else");
+        assert_eq!(Mask::new(w, h).to_edges_within(5).count(), 0);
     }
 
     #[test]
