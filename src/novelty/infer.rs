@@ -932,17 +932,7 @@ mod tests {
     #[test]
     fn the_rows_around_burned_in_text_are_left_out_with_it() {
         let (w, h) = (224, 64);
-        let greys: Vec<Grey> = (0..12)
-            .map(|k| {
-                let mut g = crate::novelty::mask::moving_texture(w, h, k);
-                for y in 10..15 {
-                    for x in (20..120).step_by(3) {
-                        g.data[y * w + x] = 250;
-                    }
-                }
-                g
-            })
-            .collect();
+        let greys = crate::novelty::mask::lines_over_texture(w, h, &[(10..15, 20..120)], |_, _| 250);
         let m = overlay_from_greys(&greys, w, h).expect("the line is found");
         let at = |y: usize| m.data[y * w + 60];
         assert!((10..15).all(at), "the line");
@@ -959,22 +949,7 @@ mod tests {
     #[test]
     fn the_sliver_between_burned_in_text_and_the_picture_s_edge_is_left_out_with_it() {
         let (w, h) = (224, 96);
-        let greys: Vec<Grey> = (0..12)
-            .map(|k| {
-                let mut g = crate::novelty::mask::moving_texture(w, h, k);
-                for y in (h - 24)..(h - 19) {
-                    for x in (20..100).step_by(3) {
-                        g.data[y * w + x] = 250;
-                    }
-                }
-                for y in 40..45 {
-                    for x in (130..200).step_by(3) {
-                        g.data[y * w + x] = 250;
-                    }
-                }
-                g
-            })
-            .collect();
+        let greys = crate::novelty::mask::lines_over_texture(w, h, &[((h - 24)..(h - 19), 20..100), (40..45, 130..200)], |_, _| 250);
         let m = overlay_from_greys(&greys, w, h).expect("the lines are found");
         let at = |x: usize, y: usize| m.data[y * w + x];
         // The low line's mask and margin end 9 rows above the edge (rows 87…95 are the sliver).

@@ -298,7 +298,7 @@ pub fn box_blur(m: &Map, r: usize) -> Map {
 
 /// Frame `k` of a texture drifting 3 pixels a frame (`w`×`h`), for tests of what stays still.
 #[cfg(test)]
-pub(crate) fn moving_texture(w: usize, h: usize, k: usize) -> Grey {
+fn moving_texture(w: usize, h: usize, k: usize) -> Grey {
     let mut g = Grey { width: w, height: h, data: vec![0; w * h] };
     for y in 0..h {
         for x in 0..w {
@@ -306,6 +306,30 @@ pub(crate) fn moving_texture(w: usize, h: usize, k: usize) -> Grey {
         }
     }
     g
+}
+
+/// Twelve frames of [`moving_texture`] with static text burned in: in each `(rows, columns)`
+/// line a glyph stroke every third column, of grey `glyph(frame, column)`.
+#[cfg(test)]
+pub(crate) fn lines_over_texture(
+    w: usize,
+    h: usize,
+    lines: &[(std::ops::Range<usize>, std::ops::Range<usize>)],
+    mut glyph: impl FnMut(usize, usize) -> u8,
+) -> Vec<Grey> {
+    (0..12)
+        .map(|k| {
+            let mut g = moving_texture(w, h, k);
+            for (rows, cols) in lines {
+                for y in rows.clone() {
+                    for x in cols.clone().step_by(3) {
+                        g.data[y * w + x] = glyph(k, x);
+                    }
+                }
+            }
+            g
+        })
+        .collect()
 }
 
 /// What exceeds the usual error at each position: max(0, map − baseline).
@@ -885,19 +909,8 @@ mod tests {
 
     /// 12 frames of 160×40 moving texture with a line of "glyphs" (rows 2–6, every third
     /// column of 4–59) of the value `glyph(frame, column)`.
-    fn text_over_texture(mut glyph: impl FnMut(usize, usize) -> u8) -> Vec<Grey> {
-        let (w, h) = (160, 40);
-        (0..12)
-            .map(|k| {
-                let mut m = moving_texture(w, h, k);
-                for y in 2..7 {
-                    for x in (4..60).step_by(3) {
-                        m.data[y * w + x] = glyph(k, x);
-                    }
-                }
-                m
-            })
-            .collect()
+    fn text_over_texture(glyph: impl FnMut(usize, usize) -> u8) -> Vec<Grey> {
+        lines_over_texture(160, 40, &[(2..7, 4..60)], glyph)
     }
 
     /// Burned-in text of analogue video or JPEG stills is not constant: a few grey levels of
