@@ -203,6 +203,46 @@ fn a_critic_needs_an_autoencoder_to_train_behind() {
     assert!(err.contains("--critic") && err.contains("--init"), "{err}");
 }
 
+/// `train-detector --inpaint` writes a model that says it inpaints, and a review with it
+/// scores each frame by inpainting (its description names it); a split into one part is refused
+/// as a usage error naming the flag.
+#[test]
+fn an_inpainting_model_trains_and_reviews_as_one() {
+    let dir = tempfile::tempdir().unwrap();
+    let clip = dir.path().join("clip");
+    let (code, out, err) =
+        lab(&["synth", "--out", clip.to_str().unwrap(), "--seconds", "2", "--size", "160x128", "--normal-only", "--seed", "9", "-q"]);
+    assert_eq!(code, 0, "{out}{err}");
+    let video = clip.join("video.mp4");
+    let model = dir.path().join("inpaint.safetensors");
+    let train = |inpaint: &str| {
+        lab(&[
+            "train-detector",
+            "--normal",
+            video.to_str().unwrap(),
+            "--out",
+            model.to_str().unwrap(),
+            "--model",
+            "cae1+norm@160x128",
+            "--inpaint",
+            inpaint,
+            "--epochs",
+            "1",
+            "-q",
+        ])
+    };
+    let (code, _, err) = train("16,1");
+    assert_eq!(code, 2, "{err}");
+    assert!(err.contains("--inpaint") && err.contains("2 to 8 parts"), "{err}");
+    let (code, out, err) = train("16,3");
+    assert_eq!(code, 0, "{out}{err}");
+    let report = dir.path().join("report");
+    let (code, out, err) = run(&[video.to_str().unwrap(), "--model", model.to_str().unwrap(), "--out", report.to_str().unwrap(), "-q"]);
+    assert_eq!(code, 0, "{out}{err}");
+    let summary = std::fs::read_to_string(report.join("review.json")).unwrap();
+    assert!(summary.contains("inpainting 16-pixel blocks in 3 parts"), "{summary}");
+}
+
 #[test]
 fn a_critic_trim_of_one_is_a_usage_error() {
     let dir = tempfile::tempdir().unwrap();

@@ -40,6 +40,7 @@ struct Net {
     dec: Vec<Layer>,
     out: Layer,
     normalise: bool,
+    inpaint: Option<super::config::Inpaint>,
 }
 
 fn read(vm: &VarMap, name: &str) -> Result<Vec<f32>, NoveltyError> {
@@ -59,7 +60,7 @@ impl Net {
         let enc = stack("enc", config.encoder_channels())?;
         let dec = stack("dec", config.decoder_channels())?;
         let out = layer("out".into(), config.filters[0], 3)?;
-        Ok(Net { enc, dec, out, normalise: config.normalise })
+        Ok(Net { enc, dec, out, normalise: config.normalise, inpaint: config.inpaint })
     }
 }
 
@@ -93,11 +94,19 @@ fn add_bias(v: &mut [f32], b: &[f32], relu: bool) {
     }
 }
 
-fn forward(net: &Net, img: &TrainImage, kind: LossKind) -> Pass {
+fn forward(net: &Net, img: &TrainImage, kind: LossKind, mask: (u64, usize)) -> Pass {
     let (h, w) = (img.height, img.width);
     let x: Vec<f32> = img.to_unit().collect();
     let stats = net.normalise.then(|| channel_stats(&x));
-    let mut input = x.clone();
+    // An inpainting model learns to predict each hidden block from the rest of the picture:
+    // the input has one part of a fresh split hidden, the loss is against the whole frame.
+    let mut input = match &net.inpaint {
+        Some(inp) => {
+            let (seed, part) = super::inpaint::training_mask(inp, mask.0, mask.1);
+            super::inpaint::hide(&x, &super::inpaint::parts_of(inp, h, w, seed), part, super::inpaint::fill_of(&x))
+        }
+        None => x.clone(),
+    };
     if let Some(st) = &stats {
         for (p, &(mean, sd)) in input.chunks_exact_mut(h * w).zip(st) {
             p.iter_mut().for_each(|v| *v = (*v - mean) / sd);
@@ -410,8 +419,10 @@ fn backward(net: &Net, p: &Pass, kind: LossKind, scales: (f64, f64), share: f64)
 
 /// One optimiser step on a batch as [`super::train`]'s image-by-image step takes it: the
 /// batch's losses from the current weights, the worst `trim` of the images left out, the kept
-/// images' gradients (each weighing 1 / kept) summed and handed to `opt`. Returns the kept
-/// images' mean loss.
+/// images' gradients (each weighing 1 / kept) summed and handed to `opt`. `step` is the step's
+/// number in its training, counted from 1: an inpainting model hides other blocks at each step.
+/// Returns the kept images' mean loss.
+#[allow(clippy::too_many_arguments)]
 pub fn step(
     config: &AeConfig,
     varmap: &VarMap,
@@ -419,9 +430,10 @@ pub fn step(
     opt: &mut AdamW,
     imgs: &[&TrainImage],
     trim: f64,
+    step: u64,
     device: &Device,
 ) -> Result<f64, NoveltyError> {
-    let (mut grads, value) = gradients(config, varmap, loss, imgs, trim)?;
+    let (mut grads, value) = gradients(config, varmap, loss, imgs, trim, step)?;
     let mut store = GradStore::default();
     let data = varmap.data().lock().expect("varmap");
     for (name, var) in data.iter() {
@@ -442,12 +454,13 @@ pub(super) fn gradients(
     loss: &mut Loss,
     imgs: &[&TrainImage],
     trim: f64,
+    step: u64,
 ) -> Result<(HashMap<String, Vec<f32>>, f64), NoveltyError> {
     if !supports(config) {
         return Err(NoveltyError::Data(format!("the hand-written step trains convolutional autoencoders, not a {}", config.describe())));
     }
     let net = Net::from_varmap(config, varmap)?;
-    let passes: Vec<Pass> = imgs.par_iter().map(|img| forward(&net, img, loss.kind)).collect();
+    let passes: Vec<Pass> = imgs.par_iter().enumerate().map(|(i, img)| forward(&net, img, loss.kind, (step, i))).collect();
     let n = passes.len() as f64;
     let scales = match loss.kind {
         LossKind::SsimMse => {

@@ -148,6 +148,9 @@ impl FastAe {
 
     /// Reconstruction of one planar RGB image in [0, 1] (3 × height × width).
     pub fn forward(&self, x: &[f32], s: &mut Scratch) -> Vec<f32> {
+        if let Some(inp) = &self.config.inpaint {
+            return self.inpaint_batch(inp, &[x]).remove(0);
+        }
         let stats = self.stats(x);
         let mut code = self.encode(x, stats.as_ref(), s);
         if let Some((down, up)) = &self.dense {
@@ -167,6 +170,9 @@ impl FastAe {
     /// parallel, the dense bottleneck as one matrix product for the whole batch (per frame it
     /// would stream its weights from memory once per frame).
     pub fn forward_batch(&self, xs: &[&[f32]]) -> Vec<Vec<f32>> {
+        if let Some(inp) = &self.config.inpaint {
+            return self.inpaint_batch(inp, xs);
+        }
         let stats: Vec<Option<[(f32, f32); 3]>> = xs.par_iter().map(|x| self.stats(x)).collect();
         let mut codes: Vec<Vec<f32>> = xs.par_iter().zip(&stats).map(|(x, st)| with_scratch(|s| self.encode(x, st.as_ref(), s))).collect();
         if let Some((down, up)) = &self.dense {
@@ -176,6 +182,28 @@ impl FastAe {
             codes = dense_batch(up, &zr, true);
         }
         codes.par_iter().zip(&stats).map(|(z, st)| with_scratch(|s| self.decode(z, st.as_ref(), s))).collect()
+    }
+
+    /// Reconstructions by inpainting ([`super::inpaint`]): per frame one pass per part of the
+    /// blocks, that part hidden, each pixel from the pass that hid it.
+    fn inpaint_batch(&self, inp: &super::config::Inpaint, xs: &[&[f32]]) -> Vec<Vec<f32>> {
+        use super::inpaint::{compose, fill_of, hide, parts_of, SCORING_SEED};
+        let parts = parts_of(inp, self.config.height, self.config.width, SCORING_SEED);
+        xs.par_iter()
+            .map(|x| {
+                let (fill, stats) = (fill_of(x), self.stats(x));
+                let passes: Vec<Vec<f32>> = (0..inp.parts as u8)
+                    .map(|p| {
+                        let hidden = hide(x, &parts, p, fill);
+                        with_scratch(|s| {
+                            let code = self.encode(&hidden, stats.as_ref(), s);
+                            self.decode(&code, stats.as_ref(), s)
+                        })
+                    })
+                    .collect();
+                compose(&passes, &parts)
+            })
+            .collect()
     }
 
     /// The maps of each of the encoder's stride-2 levels for one image, as (channels, height,
@@ -753,5 +781,44 @@ mod tests {
     fn fast_path_matches_candle_for_models_that_standardise_each_frame() {
         check(AeConfig { width: 64, height: 96, normalise: true, ..AeConfig::dae_model2() });
         check(AeConfig { width: 48, height: 32, normalise: true, ..AeConfig::cae_model1() });
+    }
+
+    /// An inpainting model predicts each block from the rest of the frame: shuffling the pixels
+    /// inside one block (which keeps the frame's channel statistics) leaves that block's
+    /// reconstruction as it was, where a model that copies its input redraws the shuffle.
+    #[test]
+    fn an_inpainting_model_does_not_see_the_block_it_reconstructs() {
+        use crate::novelty::config::Inpaint;
+        // The shipped weights (a trained model that copies well; fully convolutional, so they
+        // fit a small frame).
+        let shipped = crate::novelty::model::load_model_bytes(
+            include_bytes!("../../models/default.safetensors"),
+            std::path::Path::new("models/default.safetensors"),
+            &Device::Cpu,
+        )
+        .unwrap();
+        let copy = AeConfig { width: 48, height: 32, ..shipped.config.clone() };
+        let inpainting = AeConfig { inpaint: Some(Inpaint { block: 8, parts: 3 }), ..copy.clone() };
+        inpainting.validate().unwrap();
+        let tensors = shipped.tensors;
+        let (w, plane) = (48, 48 * 32);
+        let x: Vec<f32> = (0..3 * plane).map(|i| ((i * 37) % 101) as f32 / 100.0).collect();
+        // The block of rows 8..16, columns 16..24: its pixels reversed, in every channel.
+        let block: Vec<usize> = (8..16).flat_map(|y| (16..24).map(move |c| y * w + c)).collect();
+        let mut shuffled = x.clone();
+        for ch in 0..3 {
+            for (a, b) in block.iter().zip(block.iter().rev()) {
+                shuffled[ch * plane + a] = x[ch * plane + b];
+            }
+        }
+        let change = |cfg: &AeConfig| {
+            let fast = FastAe::new(cfg, &tensors).unwrap();
+            let ys = fast.forward_batch(&[&x, &shuffled]);
+            let single = with_scratch(|s| fast.forward(&x, s));
+            assert_eq!(single, ys[0], "{}: one frame as in a batch", cfg.describe());
+            (0..3).flat_map(|ch| block.iter().map(move |&i| ch * plane + i)).map(|i| (ys[0][i] - ys[1][i]).abs()).fold(0.0f32, f32::max)
+        };
+        assert!(change(&copy) > 1e-3, "the copying model redraws the shuffle: {}", change(&copy));
+        assert!(change(&inpainting) < 1e-5, "the inpainting model's block: {}", change(&inpainting));
     }
 }

@@ -552,6 +552,9 @@ impl Detector {
 
     /// The same through the candle model (reference; slower).
     pub fn difference_maps_candle(&self, images: &[&TrainImage]) -> Result<Vec<Map>, NoveltyError> {
+        if self.config().inpaint.is_some() {
+            return Err(NoveltyError::Data("the candle reference does not inpaint: use difference_maps".into()));
+        }
         let c = NoveltyError::Candle;
         let x = batch_tensor(images, &self.device).map_err(c)?;
         let y = self.model.forward(&x).map_err(c)?;

@@ -9,6 +9,7 @@ pub mod effnet;
 pub mod fast;
 pub mod gemm;
 pub mod infer;
+pub mod inpaint;
 pub mod learned_difference;
 pub mod loss;
 pub mod mask;

@@ -236,7 +236,7 @@ pub fn train(
         for chunk in train_idx.chunks(tc.batch) {
             let imgs: Vec<&TrainImage> = chunk.iter().map(|&i| &images[i]).collect();
             sum += if super::backprop::supports(config) {
-                super::backprop::step(config, &varmap, &mut loss, &mut opt, &imgs, tc.trim, device)?
+                super::backprop::step(config, &varmap, &mut loss, &mut opt, &imgs, tc.trim, report.steps as u64 + 1, device)?
             } else {
                 sample_by_sample_step(&model, &varmap, config, &mut loss, &mut opt, &imgs, tc.trim, device)?
             };
@@ -353,7 +353,7 @@ mod tests {
                 let l = trimmed_mean(&theirs_loss.per_sample(&x, &model.forward(&x).unwrap()).unwrap(), 0.25).unwrap();
                 let theirs = l.backward().unwrap();
                 let mut ours_loss = Loss::new(kind, &device).unwrap();
-                let (ours, value) = crate::novelty::backprop::gradients(&config, &varmap, &mut ours_loss, &refs, 0.25).unwrap();
+                let (ours, value) = crate::novelty::backprop::gradients(&config, &varmap, &mut ours_loss, &refs, 0.25, 1).unwrap();
                 let want = l.to_scalar::<f32>().unwrap() as f64;
                 assert!((value - want).abs() < 1e-4 * want.abs().max(1.0), "{kind:?} {normalise}: loss {value} against {want}");
                 let data = varmap.data().lock().unwrap();
@@ -366,6 +366,50 @@ mod tests {
                     assert!(worst <= 2e-3 * scale, "{kind:?} normalise {normalise}, {name}: largest difference {worst} of {scale}");
                 }
             }
+        }
+    }
+
+    /// An inpainting model's step: the input has one part of a fresh split of blocks hidden,
+    /// the loss is against the whole frame; the hand-worked gradients are candle's autograd's for
+    /// that (without standardisation, whose statistics candle's model would take of the hidden
+    /// input, where the fast path and the step take the whole frame's).
+    #[test]
+    fn an_inpainting_step_learns_each_hidden_block_from_the_whole_frame() {
+        use crate::novelty::inpaint::{fill_of, hide, parts_of, training_mask};
+        let device = Device::Cpu;
+        let imgs = images(4, 32);
+        let refs: Vec<&TrainImage> = imgs.iter().collect();
+        let inp = crate::novelty::config::Inpaint { block: 8, parts: 3 };
+        let config = AeConfig { width: 32, height: 32, inpaint: Some(inp), ..AeConfig::cae_model1() };
+        let varmap = VarMap::new();
+        let model = Autoencoder::new(config.clone(), VarBuilder::from_varmap(&varmap, DType::F32, &device)).unwrap();
+        crate::rng::seed_vars(&varmap, 5).unwrap();
+        let step = 7;
+        let hidden: Vec<f32> = refs
+            .iter()
+            .enumerate()
+            .flat_map(|(i, img)| {
+                let x: Vec<f32> = img.to_unit().collect();
+                let (seed, part) = training_mask(&inp, step, i);
+                hide(&x, &parts_of(&inp, 32, 32, seed), part, fill_of(&x))
+            })
+            .collect();
+        let x = batch_tensor(&refs, &device).unwrap();
+        let xh = Tensor::from_vec(hidden, x.shape(), &device).unwrap();
+        assert!((&x - &xh).unwrap().abs().unwrap().sum_all().unwrap().to_scalar::<f32>().unwrap() > 1.0, "something is hidden");
+        let mut theirs_loss = Loss::new(LossKind::SsimMse, &device).unwrap();
+        let l = trimmed_mean(&theirs_loss.per_sample(&x, &model.forward(&xh).unwrap()).unwrap(), 0.25).unwrap();
+        let theirs = l.backward().unwrap();
+        let mut ours_loss = Loss::new(LossKind::SsimMse, &device).unwrap();
+        let (ours, value) = crate::novelty::backprop::gradients(&config, &varmap, &mut ours_loss, &refs, 0.25, step).unwrap();
+        let want = l.to_scalar::<f32>().unwrap() as f64;
+        assert!((value - want).abs() < 1e-4 * want.abs().max(1.0), "loss {value} against {want}");
+        let data = varmap.data().lock().unwrap();
+        for (name, var) in data.iter() {
+            let t: Vec<f32> = theirs.get(var.as_tensor()).unwrap().flatten_all().unwrap().to_vec1().unwrap();
+            let scale = t.iter().fold(0f32, |m, v| m.max(v.abs())).max(1e-8);
+            let worst = ours[name].iter().zip(&t).map(|(a, b)| (a - b).abs()).fold(0f32, f32::max);
+            assert!(worst <= 2e-3 * scale, "{name}: largest difference {worst} of {scale}");
         }
     }
 

@@ -343,6 +343,11 @@ pub struct TrainArgs {
     /// per channel; the shipped model is cae1+norm) and @WxH (e.g. cae1+norm@320x256).
     #[arg(long, default_value = "cae1+norm")]
     pub model: String,
+    /// Train the model to inpaint (RIAD): blocks of BLOCK model pixels, split into PARTS sets,
+    /// each hidden in turn and predicted from the rest of the frame (PARTS passes a frame when
+    /// scoring). For the convolutional models. E.g. 16,3.
+    #[arg(long, value_name = "BLOCK,PARTS")]
+    pub inpaint: Option<vip_review::novelty::config::Inpaint>,
     /// The training loss.
     #[arg(long, value_enum, default_value_t = LossKind::SsimMse)]
     pub loss: LossKind,

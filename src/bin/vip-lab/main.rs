@@ -44,7 +44,9 @@ fn run_train(args: TrainArgs, quiet: bool) -> Result<ExitCode> {
         model::{load_model, AeConfig},
         train,
     };
-    let config = AeConfig::preset(&args.model).map_err(anyhow::Error::msg).context("--model")?;
+    let mut config = AeConfig::preset(&args.model).map_err(anyhow::Error::msg).context("--model")?;
+    config.inpaint = args.inpaint;
+    config.validate().map_err(anyhow::Error::msg).context("--inpaint")?;
     let loss = args.loss;
     if !(args.sample_fps > 0.0) {
         bail!("--sample-fps must be positive");
@@ -55,6 +57,7 @@ fn run_train(args: TrainArgs, quiet: bool) -> Result<ExitCode> {
         None => None,
     };
     let config = match (&args.critic, &init) {
+        (Some(_), Some(_)) if args.inpaint.is_some() => bail!("--critic trains behind the autoencoder of --init as it is: no --inpaint"),
         (Some(_), Some(init)) => init.config.clone(),
         (Some(_), None) => bail!("--critic trains behind an autoencoder: give it with --init"),
         _ => config,
