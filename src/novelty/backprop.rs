@@ -103,7 +103,8 @@ fn forward(net: &Net, img: &TrainImage, kind: LossKind, mask: (u64, usize)) -> P
     let mut input = match &net.inpaint {
         Some(inp) => {
             let (seed, part) = super::inpaint::training_mask(inp, mask.0, mask.1);
-            super::inpaint::hide(&x, &super::inpaint::parts_of(inp, h, w, seed), part, super::inpaint::fill_of(&x))
+            let fill = super::inpaint::fill_of(&stats.unwrap_or_else(|| channel_stats(&x)));
+            super::inpaint::hide(&x, &super::inpaint::parts_of(inp, h, w, seed), part, fill)
         }
         None => x.clone(),
     };

@@ -184,9 +184,9 @@ impl AeConfig {
     }
 
     /// Whether weights trained for `other` fit this model: the same architecture (inpainting or
-    /// not: the layers are the same), and for the dAE the same input size (its dense layers depend on it). A fully convolutional model's
-    /// weights fit any input size, so a model for 640×480 footage (e.g. `cae1+norm@320x256`)
-    /// can start from the 224×224 one.
+    /// not: the layers are the same), and for the dAE the same input size (its dense layers
+    /// depend on it). A fully convolutional model's weights fit any input size, so a model for
+    /// 640×480 footage (e.g. `cae1+norm@320x256`) can start from the 224×224 one.
     pub fn takes_weights_of(&self, other: &AeConfig) -> bool {
         let same_size = self.width == other.width && self.height == other.height;
         self.family == other.family

@@ -191,7 +191,8 @@ impl FastAe {
         let parts = parts_of(inp, self.config.height, self.config.width, SCORING_SEED);
         xs.par_iter()
             .map(|x| {
-                let (fill, stats) = (fill_of(x), self.stats(x));
+                let stats = self.stats(x);
+                let fill = fill_of(&stats.unwrap_or_else(|| channel_stats(x)));
                 let passes: Vec<Vec<f32>> = (0..inp.parts as u8)
                     .map(|p| {
                         let hidden = hide(x, &parts, p, fill);

@@ -69,10 +69,10 @@ pub fn compose(passes: &[Vec<f32>], parts: &[u8]) -> Vec<f32> {
 }
 
 /// The fill of hidden pixels: the frame's mean per channel (after the model's standardisation,
-/// zero).
-pub fn fill_of(x: &[f32]) -> [f32; 3] {
-    let st = super::gemm::channel_stats(x);
-    [st[0].0, st[1].0, st[2].0]
+/// zero), from its channel statistics ([`super::gemm::channel_stats`], which a standardising
+/// model has already taken).
+pub fn fill_of(stats: &[(f32, f32); 3]) -> [f32; 3] {
+    [stats[0].0, stats[1].0, stats[2].0]
 }
 
 #[cfg(test)]

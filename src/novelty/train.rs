@@ -334,6 +334,27 @@ mod tests {
             .collect()
     }
 
+    /// The hand-worked step's loss and gradients (`ours`: by variable name, and the loss) are
+    /// candle's autograd's (`l` and its `theirs`), every variable having one.
+    fn assert_autograd_s(
+        varmap: &VarMap,
+        l: &Tensor,
+        theirs: &candle_core::backprop::GradStore,
+        (ours, value): (&std::collections::HashMap<String, Vec<f32>>, f64),
+        what: &str,
+    ) {
+        let want = l.to_scalar::<f32>().unwrap() as f64;
+        assert!((value - want).abs() < 1e-4 * want.abs().max(1.0), "{what}: loss {value} against {want}");
+        let data = varmap.data().lock().unwrap();
+        assert_eq!(ours.len(), data.len(), "{what}: every variable has a gradient");
+        for (name, var) in data.iter() {
+            let t: Vec<f32> = theirs.get(var.as_tensor()).unwrap().flatten_all().unwrap().to_vec1().unwrap();
+            let scale = t.iter().fold(0f32, |m, v| m.max(v.abs())).max(1e-8);
+            let worst = ours[name].iter().zip(&t).map(|(a, b)| (a - b).abs()).fold(0f32, f32::max);
+            assert!(worst <= 2e-3 * scale, "{what}, {name}: largest difference {worst} of {scale}");
+        }
+    }
+
     /// The gradients worked out by hand are candle's autograd's for the same trimmed batch loss,
     /// for each loss, with and without per-frame standardisation, and the same images are left out.
     #[test]
@@ -354,17 +375,7 @@ mod tests {
                 let theirs = l.backward().unwrap();
                 let mut ours_loss = Loss::new(kind, &device).unwrap();
                 let (ours, value) = crate::novelty::backprop::gradients(&config, &varmap, &mut ours_loss, &refs, 0.25, 1).unwrap();
-                let want = l.to_scalar::<f32>().unwrap() as f64;
-                assert!((value - want).abs() < 1e-4 * want.abs().max(1.0), "{kind:?} {normalise}: loss {value} against {want}");
-                let data = varmap.data().lock().unwrap();
-                assert_eq!(ours.len(), data.len(), "every variable has a gradient");
-                for (name, var) in data.iter() {
-                    let t: Vec<f32> = theirs.get(var.as_tensor()).unwrap().flatten_all().unwrap().to_vec1().unwrap();
-                    let o = &ours[name];
-                    let scale = t.iter().fold(0f32, |m, v| m.max(v.abs())).max(1e-8);
-                    let worst = o.iter().zip(&t).map(|(a, b)| (a - b).abs()).fold(0f32, f32::max);
-                    assert!(worst <= 2e-3 * scale, "{kind:?} normalise {normalise}, {name}: largest difference {worst} of {scale}");
-                }
+                assert_autograd_s(&varmap, &l, &theirs, (&ours, value), &format!("{kind:?} normalise {normalise}"));
             }
         }
     }
@@ -391,7 +402,7 @@ mod tests {
             .flat_map(|(i, img)| {
                 let x: Vec<f32> = img.to_unit().collect();
                 let (seed, part) = training_mask(&inp, step, i);
-                hide(&x, &parts_of(&inp, 32, 32, seed), part, fill_of(&x))
+                hide(&x, &parts_of(&inp, 32, 32, seed), part, fill_of(&crate::novelty::gemm::channel_stats(&x)))
             })
             .collect();
         let x = batch_tensor(&refs, &device).unwrap();
@@ -402,15 +413,7 @@ mod tests {
         let theirs = l.backward().unwrap();
         let mut ours_loss = Loss::new(LossKind::SsimMse, &device).unwrap();
         let (ours, value) = crate::novelty::backprop::gradients(&config, &varmap, &mut ours_loss, &refs, 0.25, step).unwrap();
-        let want = l.to_scalar::<f32>().unwrap() as f64;
-        assert!((value - want).abs() < 1e-4 * want.abs().max(1.0), "loss {value} against {want}");
-        let data = varmap.data().lock().unwrap();
-        for (name, var) in data.iter() {
-            let t: Vec<f32> = theirs.get(var.as_tensor()).unwrap().flatten_all().unwrap().to_vec1().unwrap();
-            let scale = t.iter().fold(0f32, |m, v| m.max(v.abs())).max(1e-8);
-            let worst = ours[name].iter().zip(&t).map(|(a, b)| (a - b).abs()).fold(0f32, f32::max);
-            assert!(worst <= 2e-3 * scale, "{name}: largest difference {worst} of {scale}");
-        }
+        assert_autograd_s(&varmap, &l, &theirs, (&ours, value), "inpainting");
     }
 
     /// Training image by image takes the same step as the whole batch's trimmed mean at once
