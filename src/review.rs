@@ -89,6 +89,9 @@ pub struct ReviewConfig {
     /// input; objects are judged against the class library on one thread, in input order, so
     /// the results are those of one job.
     pub jobs: usize,
+    /// Each threshold the percentile rule learns, times this ([`Detector::threshold_scale`]):
+    /// 1 in a review; evaluations sweep it (`eval-detector --voc --threshold-scales`).
+    pub threshold_scale: f32,
 }
 
 /// Memory a job takes at most ([`ReviewConfig::jobs`]): a review's peak is 222 MiB at
@@ -254,7 +257,7 @@ pub fn review_with(cfg: &ReviewConfig, sink: &mut dyn Sink) -> Result<ReviewSumm
     std::fs::create_dir_all(&cfg.out).map_err(|source| ReviewError::OutDir { path: cfg.out.clone(), source })?;
     let started = Instant::now();
     let summary_path = cfg.out.join("review.json");
-    let mut detector = cfg.detector.load()?;
+    let mut detector = cfg.load_detector()?;
     let mut knowledge = open_knowledge(cfg)?;
     let classes_at_start = knowledge.as_ref().map_or(0, |k| k.class_names().len());
     let mut summary = ReviewSummary {
@@ -298,7 +301,7 @@ pub fn review_with(cfg: &ReviewConfig, sink: &mut dyn Sink) -> Result<ReviewSumm
         let mut fitted = if cfg.detector.fits_each_input() {
             match detector.take() {
                 Some(d) => Some(d),
-                None => cfg.detector.load()?,
+                None => cfg.load_detector()?,
             }
         } else {
             None
@@ -353,6 +356,10 @@ pub struct ResultSettings<'a> {
     pub nav_sha256: Option<String>,
     pub nav_tolerance_s: f64,
     pub start_time: Option<f64>,
+    /// [`ReviewConfig::threshold_scale`] where it is not 1 (absent in a review's key, so keys
+    /// of results filed before it stay as they were).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub threshold_scale: Option<f32>,
 }
 
 fn knowledge_summary(k: &Knowledge, classes_at_start: usize) -> KnowledgeSummary {
@@ -437,7 +444,7 @@ fn review_in_jobs(
 /// Reviews the input at `path` without the class library, sending what the review finds
 /// down `tx`, its end last.
 fn review_unjudged_into(path: &Path, cfg: &ReviewConfig, tx: mpsc::Sender<JobEvent>) {
-    let mut det = cfg.detector.load();
+    let mut det = cfg.load_detector();
     let result = match &mut det {
         Ok(d) => review_input(path, cfg, d.as_mut(), None, &mut JobSink(tx.clone())),
         Err(_) => Err(ReviewError::Detector(det.err().expect("an error"))),
@@ -556,6 +563,15 @@ fn judge(
 }
 
 impl ReviewConfig {
+    /// The detector an input is reviewed with ([`DetectorChoice::load`]), its percentile rule's
+    /// thresholds scaled by [`ReviewConfig::threshold_scale`].
+    fn load_detector(&self) -> Result<Option<Detector>, crate::novelty::NoveltyError> {
+        Ok(self.detector.load()?.map(|mut d| {
+            d.threshold_scale = self.threshold_scale;
+            d
+        }))
+    }
+
     /// The run's parameters as a report records them.
     pub fn parameters(&self) -> serde_json::Value {
         run_parameters(self)
@@ -596,6 +612,7 @@ impl ReviewConfig {
             nav_sha256: nav_file.map(|p| crate::files::sha256_file(p).map_or_else(|| "unreadable".into(), |(_, h)| h)),
             nav_tolerance_s,
             start_time,
+            threshold_scale: (self.threshold_scale != 1.0).then_some(self.threshold_scale),
         };
         sha256_hex(serde_json::to_string(&settings).expect("settings serialise").as_bytes())
     }
@@ -607,7 +624,7 @@ impl ReviewConfig {
 }
 
 fn run_parameters(cfg: &ReviewConfig) -> serde_json::Value {
-    serde_json::json!({
+    let mut params = serde_json::json!({
         "inputs": cfg.inputs.iter().map(|p| p.display().to_string()).collect::<Vec<_>>(),
         "out": cfg.out.display().to_string(),
         "sampling": format!("{:?}", cfg.ingest.sampling),
@@ -623,7 +640,11 @@ fn run_parameters(cfg: &ReviewConfig) -> serde_json::Value {
             KnowledgeChoice::InMemory => "in memory".to_string(),
             KnowledgeChoice::Off => "off".to_string(),
         },
-    })
+    });
+    if cfg.threshold_scale != 1.0 {
+        params["threshold_scale"] = serde_json::json!(cfg.threshold_scale);
+    }
+    params
 }
 
 fn run_models(cfg: &ReviewConfig) -> serde_json::Value {

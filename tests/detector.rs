@@ -442,6 +442,40 @@ fn eval_detector_scores_boxes_against_voc_annotations() {
     assert!(!out.status.success() && String::from_utf8_lossy(&out.stderr).contains("no VOC .xml annotations"));
 }
 
+/// `eval-detector --voc DIR --threshold-scales` reviews the sequences again with each learnt
+/// threshold times each factor: a lower threshold gives more boxes, the row at 1 is the
+/// review's own, and the oracle row finds at least what it finds; a factor of 0 is refused.
+#[test]
+fn a_voc_threshold_sweep_reviews_the_sequences_again_at_each_factor() {
+    let dir = tempfile::tempdir().unwrap();
+    let voc = dir.path().join("voc");
+    assert!(synth_as_voc(&voc, 6.0, 62) > 0);
+    let json = dir.path().join("voc.json");
+    let out = Command::new(common::lab())
+        .args(["eval-detector", "--voc", voc.to_str().unwrap(), "--model"])
+        .arg(concat!(env!("CARGO_MANIFEST_DIR"), "/models/default.safetensors"))
+        .args(["--threshold-scales", "0.5,2", "--json", json.to_str().unwrap(), "-q"])
+        .output()
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(out.status.success(), "{stdout}{}", String::from_utf8_lossy(&out.stderr));
+    assert!(stdout.contains("oracle"), "{stdout}");
+    let r: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    let rows = r["scaled"].as_array().unwrap();
+    let factors: Vec<String> = rows.iter().map(|row| row["factor"].to_string()).collect();
+    assert_eq!(factors, ["1.0", "0.5", "2.0", "\"oracle\""]);
+    assert_eq!(rows[0]["all"], r["all"], "the row at 1 is the review's own");
+    let n = |i: usize, key: &str| rows[i]["all"][key].as_u64().unwrap();
+    let boxes = |i: usize| n(i, "objects_found") + n(i, "false_boxes");
+    assert!(boxes(1) > boxes(2), "half the threshold gives more boxes than twice it: {rows:?}");
+    let best = (0..3).map(|i| n(i, "objects_found")).max().unwrap();
+    assert!((n(0, "objects_found")..=best).contains(&n(3, "objects_found")), "the oracle keeps the review's own or better: {rows:?}");
+    let out =
+        Command::new(common::lab()).args(["eval-detector", "--voc", voc.to_str().unwrap(), "--threshold-scales", "1,0"]).output().unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success() && err.contains("each factor must be above 0, not 0"), "{err}");
+}
+
 /// Trash-ICRA19's `val/` folder when `VIP_TRASH_ICRA19` names the folder holding it; else
 /// none, saying the test is skipped.
 fn trash_icra19_val() -> Option<std::path::PathBuf> {

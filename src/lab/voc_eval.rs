@@ -194,6 +194,32 @@ impl VocScores {
     }
 }
 
+/// The most detections on the overlay, as a share of its frames, an oracle run may make
+/// ([`best_per_sequence`]): the bound for the review.
+pub const ORACLE_OVERLAY_SHARE: f64 = 0.02;
+
+/// Over all sequences, each sequence's scores from the run that found most of its objects
+/// among the review's own (`runs[0]`) and those (the same sequences reviewed at other
+/// thresholds) that made at most `false_per_frame` false boxes a frame and detections on the
+/// overlay in at most [`ORACLE_OVERLAY_SHARE`] of its frames; of those that tie, the one with
+/// fewer false boxes, then the first. What a threshold chosen per footage by someone who knew
+/// the boxes would find without more false boxes: the ceiling of any rule choosing among
+/// those thresholds.
+pub fn best_per_sequence(runs: &[BTreeMap<String, VocScores>], false_per_frame: f64) -> VocScores {
+    let mut all = VocScores::default();
+    let Some(first) = runs.first() else { return all };
+    for (name, own) in first {
+        let allowed = runs[1..]
+            .iter()
+            .filter_map(|r| r.get(name))
+            .filter(|s| s.false_boxes_per_frame() <= false_per_frame && s.overlay_detection_share() <= ORACLE_OVERLAY_SHARE);
+        let key = |s: &VocScores| (s.objects_found, std::cmp::Reverse(s.false_boxes));
+        let best = allowed.fold(own, |a, b| if key(b) > key(a) { b } else { a });
+        all.add(best);
+    }
+    all
+}
+
 /// Scores one frame's detections against its annotation.
 pub fn score_frame(truth: &[VocBox], detections: &[VocBox], s: &mut VocScores) {
     s.frames += 1;
@@ -254,11 +280,13 @@ impl Sink for Boxes {
     }
 }
 
-/// Reviews every sequence of `dir` with `detector` (work files under `work`) and scores it;
+/// Reviews every sequence of `dir` with `detector` (work files under `work`), each threshold
+/// its percentile rule learns times `threshold_scale` (1: as a review), and scores it;
 /// returns the scores per sequence and over all.
 pub fn eval_voc(
     dir: &Path,
     detector: &DetectorChoice,
+    threshold_scale: f32,
     work: &Path,
     quiet: bool,
 ) -> Result<(BTreeMap<String, VocScores>, VocScores), VocError> {
@@ -280,6 +308,7 @@ pub fn eval_voc(
             knowledge: KnowledgeChoice::Off,
             stretch_s: DEFAULT_STRETCH_S,
             jobs: 1,
+            threshold_scale,
         };
         let mut boxes = Boxes::default();
         let summary = review_with(&cfg, &mut boxes)?;
@@ -304,6 +333,33 @@ mod tests {
 
     fn b(class: &str, x0: f64, y0: f64, x1: f64, y1: f64) -> VocBox {
         VocBox { class: class.into(), x0, y0, x1, y1 }
+    }
+
+    /// The oracle takes each sequence's best run on its own within the budget: a sequence
+    /// found best at a low threshold and another at a high one both count their best, a run
+    /// over the false-box or overlay budget is passed over (the review's own stays allowed),
+    /// and fewer false boxes break a tie.
+    #[test]
+    fn the_oracle_takes_each_sequences_best_run_within_the_budget() {
+        let s = |found: usize, false_boxes: usize, on_overlay: usize| VocScores {
+            sequences: 1,
+            frames: 10,
+            objects: 4,
+            objects_found: found,
+            false_boxes,
+            frames_with_overlay: 10,
+            frames_with_overlay_detection: on_overlay,
+            ..VocScores::default()
+        };
+        let run = |a: VocScores, b: VocScores| BTreeMap::from([("a".to_string(), a), ("b".to_string(), b)]);
+        // a: its own 1; 4 at 5 false boxes (over a budget of 0.3 a frame); 2 within it.
+        // b: its own 3 with 2 false boxes; 3 with 1 (a tie, fewer false); 4 on the overlay.
+        let runs = [run(s(1, 0, 0), s(3, 2, 0)), run(s(4, 5, 0), s(3, 1, 0)), run(s(2, 0, 0), s(4, 0, 1))];
+        let best = best_per_sequence(&runs, 0.3);
+        assert_eq!((best.sequences, best.objects, best.objects_found, best.false_boxes), (2, 8, 5, 1));
+        // With no false-box budget to speak of, a takes its 4; b's 4 stays over the overlay's.
+        assert_eq!(best_per_sequence(&runs, 1.0).objects_found, 7);
+        assert_eq!(best_per_sequence(&[], 1.0).sequences, 0);
     }
 
     #[test]

@@ -121,6 +121,10 @@ pub struct Detector {
     pub normal: NormalModel,
     /// The views of the frames the next bank is learnt from ([`Detector::learn_ground`]).
     ground: Option<Ground>,
+    /// Each threshold the percentile rule learns is this times the rule's (1; an evaluation
+    /// sweeps it to see the trade-off the rule sits on: `eval-detector --voc
+    /// --threshold-scales`). Not kept in the model file.
+    pub threshold_scale: f32,
     pub device: Device,
 }
 
@@ -232,6 +236,7 @@ impl Detector {
             rarity: None,
             normal: NormalModel::Autoencoder,
             ground: None,
+            threshold_scale: 1.0,
             device,
         })
     }

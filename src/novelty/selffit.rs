@@ -165,6 +165,7 @@ fn threshold_from_diffs(det: &mut Detector, diffs: &[super::mask::Map]) -> (f32,
         // (the model's own threshold)
         return (threshold, normal);
     }
+    let threshold = threshold * det.threshold_scale;
     det.settings.mask.threshold = threshold;
     det.settings.threshold_rule = super::infer::ThresholdOrigin::Percentile;
     (threshold, normal)

@@ -278,7 +278,9 @@ pub struct EvalArgs {
     pub normal: Normal,
     /// With --self-fit or each video's own threshold: also score at each video's threshold
     /// times each of these factors (a row each), to see the percentile rule's margin against
-    /// the trade-off it sits on; tune on validation dives only.
+    /// the trade-off it sits on; tune on validation dives only. With --voc: each sequence is
+    /// reviewed again at each factor, with a row each and the best factor per sequence (an
+    /// oracle knowing the boxes).
     #[arg(long, value_delimiter = ',', value_name = "K,K,...")]
     pub threshold_scales: Vec<f32>,
     /// Synth output folders with ground truth.

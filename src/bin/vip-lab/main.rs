@@ -182,6 +182,9 @@ fn run_eval(args: EvalArgs, quiet: bool) -> Result<ExitCode> {
     if args.normal.fusion().is_some() && (args.model.is_some() || (!args.self_fit && args.voc.is_none())) {
         bail!("--normal bank|fused is learnt from each video by the fit: it needs --self-fit or --voc, and no --model");
     }
+    if let Some(k) = args.threshold_scales.iter().find(|k| !(**k > 0.0)) {
+        bail!("--threshold-scales: each factor must be above 0, not {k}");
+    }
     if let Some(dir) = &args.voc {
         return run_eval_voc(dir, &args, quiet);
     }
@@ -238,9 +241,6 @@ fn run_eval(args: EvalArgs, quiet: bool) -> Result<ExitCode> {
     );
     if !(args.threshold_scales.is_empty() || args.self_fit || own) {
         bail!("--threshold-scales scales each video's own threshold: it needs --self-fit or --own-threshold");
-    }
-    if let Some(k) = args.threshold_scales.iter().find(|k| !(**k > 0.0)) {
-        bail!("--threshold-scales: each factor must be above 0, not {k}");
     }
     let mut set = if args.self_fit {
         let mut set = EvalSet::empty();
@@ -388,8 +388,24 @@ fn run_eval_voc(dir: &std::path::Path, args: &EvalArgs, quiet: bool) -> Result<E
         (None, Normal::Fused) => DetectorChoice::SelfFitWithBank,
         (None, _) => bail!("--voc reviews with the autoencoder, alone or --normal fused"),
     };
+    if let (DetectorChoice::Model(m), false) = (&detector, args.threshold_scales.is_empty()) {
+        let rule = vip_review::novelty::infer::Detector::load(m)?.settings.threshold_rule;
+        if rule != vip_review::novelty::infer::ThresholdOrigin::Percentile {
+            bail!(
+                "--threshold-scales scales the thresholds the percentile rule learns for each sequence; {} keeps its own ({})",
+                m.display(),
+                rule.as_str()
+            );
+        }
+    }
     let work = tempfile::tempdir().context("a work folder")?;
-    let (per, all) = eval_voc(dir, &detector, work.path(), quiet)?;
+    let (per, all) = eval_voc(dir, &detector, 1.0, work.path(), quiet)?;
+    // The same sequences at each threshold scale asked for, after the review's own.
+    let mut runs = vec![(1.0, per.clone(), all.clone())];
+    for &k in &args.threshold_scales {
+        let (p, a) = eval_voc(dir, &detector, k, work.path(), quiet)?;
+        runs.push((k, p, a));
+    }
     let what = args
         .model
         .as_ref()
@@ -424,9 +440,39 @@ fn run_eval_voc(dir: &std::path::Path, args: &EvalArgs, quiet: bool) -> Result<E
     if all.sequences_failed > 0 || !all.errors.is_empty() {
         println!("{} sequences not analysed; errors: {}", all.sequences_failed, all.errors.join("; "));
     }
+    let mut scaled = Vec::new();
+    if runs.len() > 1 {
+        println!("each sequence's threshold times a factor (the table above is 1):");
+        println!("{:>6} {:>8} {:>9} {:>11} {:>12} {:>7}", "factor", "recall", "covered", "on overlay", "false/frame", "warned");
+        let row = |name: &str, a: &vip_review::lab::voc_eval::VocScores| {
+            println!(
+                "{:>6} {:>7.1}% {:>8.0}% {:>10.1}% {:>12.2} {:>7}",
+                name,
+                100.0 * a.recall(),
+                100.0 * a.mean_coverage(),
+                100.0 * a.overlay_detection_share(),
+                a.false_boxes_per_frame(),
+                a.sequences_warned
+            );
+        };
+        for (k, _, a) in &runs {
+            row(&format!("{k}"), a);
+            scaled.push(serde_json::json!({ "factor": k, "all": a }));
+        }
+        let per_runs: Vec<_> = runs.iter().map(|(_, p, _)| p.clone()).collect();
+        let budget = all.false_boxes_per_frame();
+        let best = vip_review::lab::voc_eval::best_per_sequence(&per_runs, budget);
+        row("oracle", &best);
+        println!(
+            "(oracle: each sequence at the factor that found most of its objects, chosen knowing the boxes, of those with at most {budget:.2} false boxes a frame, the review's, and detections on the overlay in at most {:.0} % of frames)",
+            100.0 * vip_review::lab::voc_eval::ORACLE_OVERLAY_SHARE
+        );
+        scaled.push(serde_json::json!({ "factor": "oracle", "all": best }));
+    }
     if let Some(path) = &args.json {
-        std::fs::write(path, serde_json::to_string_pretty(&serde_json::json!({ "all": all, "sequences": per }))?)
-            .with_context(|| format!("{}", path.display()))?;
+        let sequences_by_factor: Vec<_> = runs.iter().map(|(k, p, _)| serde_json::json!({ "factor": k, "sequences": p })).collect();
+        let json = serde_json::json!({ "all": all, "sequences": per, "scaled": scaled, "sequences_by_factor": sequences_by_factor });
+        std::fs::write(path, serde_json::to_string_pretty(&json)?).with_context(|| format!("{}", path.display()))?;
     }
     Ok(ExitCode::SUCCESS)
 }
