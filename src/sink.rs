@@ -263,7 +263,9 @@ pub fn error_ratio(normal_error: Option<f32>, reference: Option<f32>) -> Option<
 #[serde(tag = "kind", rename_all = "snake_case")]
 pub enum HealthWarning {
     /// The model redraws this footage's normal seabed much worse than the footage it was
-    /// validated on: its threshold sits high, and objects are likely missed.
+    /// validated on: its errors are large everywhere, so objects are likely missed, and where
+    /// the threshold is held at [`crate::novelty::infer::THRESHOLD_CAP_REFERENCES`] times the
+    /// reference some detections may be seabed.
     UnlikeTraining { normal_error: f32, reference: f32 },
     /// Not one analysed frame was flagged.
     NothingFlagged { analysed: u64 },
@@ -283,7 +285,7 @@ impl std::fmt::Display for HealthWarning {
         match self {
             HealthWarning::UnlikeTraining { normal_error, reference } => write!(
                 f,
-                "footage unlike the detector's training: its usual error is {normal_error:.1}, {:.1}× the {reference:.1} of the footage it was validated on, so the threshold sits high and objects are likely missed (check the video by eye, or train a detector on this site's normal footage)",
+                "footage unlike the detector's training: its usual error is {normal_error:.1}, {:.1}× the {reference:.1} of the footage it was validated on, so objects are likely missed and some detections may be seabed (check the video by eye, or train a detector on this site's normal footage)",
                 normal_error / reference
             ),
             HealthWarning::NotFitted { frames } => write!(

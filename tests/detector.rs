@@ -554,6 +554,43 @@ fn a_bag_in_view_in_every_frame_of_real_footage_is_found() {
     assert!(found * 10 >= objects * 8, "{found} of {objects} boxes of the bag found");
 }
 
+/// Animals all over a seabed the model redraws badly (Trash-ICRA19 `train/` bio0000, a J-EDI
+/// camera; 181 boxes in 132 frames, the model's usual error there over four times its
+/// reference) are found in most frames, with few false boxes. Until the percentile rule's
+/// threshold was held at a few times the model's reference (2026-12-24) it sat at the rule's
+/// ceiling, 200, above animals standing out plainly in the map: 6 of 181 found.
+#[test]
+fn animals_on_a_seabed_unlike_the_training_are_found() {
+    let Some(val) = trash_icra19_val() else { return };
+    let train = val.with_file_name("train");
+    let dir = tempfile::tempdir().unwrap();
+    std::fs::create_dir(dir.path().join("images")).unwrap();
+    let mut n = 0;
+    for e in std::fs::read_dir(train.join("images")).unwrap() {
+        let p = e.unwrap().path();
+        let stem = p.file_stem().unwrap().to_string_lossy().into_owned();
+        if stem.starts_with("bio0000_frame") {
+            std::fs::copy(&p, dir.path().join("images").join(p.file_name().unwrap())).unwrap();
+            std::fs::copy(train.join(format!("{stem}.xml")), dir.path().join(format!("{stem}.xml"))).unwrap();
+            n += 1;
+        }
+    }
+    assert_eq!(n, 132, "bio0000's frames in {}", train.display());
+    let json = dir.path().join("voc.json");
+    let out = Command::new(common::lab())
+        .args(["eval-detector", "--voc", dir.path().to_str().unwrap(), "--json", json.to_str().unwrap(), "-q"])
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&std::fs::read(&json).unwrap()).unwrap();
+    let all = &v["all"];
+    let (objects, found) = (all["objects"].as_u64().unwrap(), all["objects_found"].as_u64().unwrap());
+    assert_eq!(objects, 181);
+    assert!(found * 4 >= objects * 3, "{found} of {objects} animals found");
+    assert!(all["false_boxes"].as_u64().unwrap() * 5 <= all["frames"].as_u64().unwrap(), "at most a false box in five frames: {all}");
+    assert_eq!(all["sequences_warned"], 1, "the footage is still said to be unlike the training");
+}
+
 /// Footage the detector is not fit for is said to be so (issue 25): synth frames seen through
 /// a foreign camera — a strong yellow-green cast and dense bright specks, as lamp-lit marine
 /// snow — give a usual error far above the shipped model's reference, and the review warns on

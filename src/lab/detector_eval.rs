@@ -295,15 +295,17 @@ impl EvalSet {
             };
             drop(spread);
             // As a review with a model as it is: the baseline, and the percentile rule's
-            // threshold, from the maps of the frames spread over the video, overlay left out.
-            // (The previous folder's baseline is not this one's, whether or not one is learnt.)
+            // threshold (held at the model's cap), from the maps of the frames spread over the
+            // video, overlay left out. (The previous folder's baseline is not this one's, whether
+            // or not one is learnt.)
             own_thresholds.push(None);
             if learn_baseline {
                 det.baseline_map = None;
                 det.exclude = exclude.clone();
                 let diffs = det.difference_maps(&refs)?;
                 det.learn_baseline_from(&diffs);
-                own_thresholds[k] = (!diffs.is_empty()).then(|| det.percentile_levels(&diffs, det.baseline_map.as_ref()).0);
+                own_thresholds[k] = (!diffs.is_empty())
+                    .then(|| det.capped_threshold(det.percentile_levels(&diffs, det.baseline_map.as_ref()).0, diffs.len()));
             }
             drop(refs);
             drop(images);

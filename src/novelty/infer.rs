@@ -316,6 +316,21 @@ impl Detector {
         }
     }
 
+    /// The percentile rule's `threshold`, learnt from `frames` frames, held at most
+    /// [`THRESHOLD_CAP_REFERENCES`] times the model's reference usual error; as it is where
+    /// the model has no reference, for a memory bank's maps (the bank's distances, alone or with
+    /// the autoencoder's, not measured with a cap), and where it was learnt from fewer frames
+    /// than a fit needs ([`super::selffit::MIN_FIT_FRAMES`]): from a handful of frames no
+    /// overlay is learnt (its text is told from the scene by staying put while the scene
+    /// moves), and a held threshold let the text's error through.
+    pub fn capped_threshold(&self, threshold: f32, frames: usize) -> f32 {
+        let applies = frames >= super::selffit::MIN_FIT_FRAMES && !self.uses_bank();
+        match self.settings.reference_normal_error.filter(|r| *r > 0.0 && applies) {
+            Some(r) => threshold.min(THRESHOLD_CAP_REFERENCES * r),
+            None => threshold,
+        }
+    }
+
     /// The union's threshold and normal level ([`Fusion::Union`]), once learnt: what the
     /// percentile rule sets for it, in place of a threshold learnt on its own maps.
     pub fn union_threshold(&self) -> Option<(f32, f32)> {
@@ -740,6 +755,17 @@ pub const OVERLAY_EDGE_SLIVER: usize = 2 * OVERLAY_MARGIN;
 /// it has on the validation dives val-1…4 (reviewed with `--model models/default.safetensors`,
 /// `review.json`'s `normal_error`; docs/results/2026-12-18-health.md).
 pub const SHIPPED_REFERENCE_NORMAL_ERROR: f32 = 28.3;
+
+/// The percentile rule's threshold is held at most this many times the model's reference
+/// usual error ([`Detector::capped_threshold`]). Where the model redraws the seabed badly (real
+/// cameras, other water, fine bright texture) the rule's percentiles are set by specks and
+/// texture all over the picture, which the mask's opening removes anyway, and its margin over
+/// them put the threshold above objects standing out plainly in the map; an error this far
+/// above the worst usual error of footage the model fits is nothing it knows as seabed.
+/// Footage the model fits keeps the rule's own threshold, well below it. For the autoencoder's
+/// difference (not the memory bank's maps, not measured with a cap). Chosen on J-EDI's `train/`
+/// frames against 2.5, 3.5 and 4 (docs/results/2026-12-24-threshold-cap.md).
+pub const THRESHOLD_CAP_REFERENCES: f32 = 3.0;
 
 /// A footage's usual error above this many times the model's reference is footage unlike its
 /// training (chosen between our validation dives, at most 1.0×, and the real J-EDI frames of

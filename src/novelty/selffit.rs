@@ -165,7 +165,7 @@ fn threshold_from_diffs(det: &mut Detector, diffs: &[super::mask::Map]) -> (f32,
         // (the model's own threshold)
         return (threshold, normal);
     }
-    let threshold = threshold * det.threshold_scale;
+    let threshold = det.capped_threshold(threshold, diffs.len()) * det.threshold_scale;
     det.settings.mask.threshold = threshold;
     det.settings.threshold_rule = super::infer::ThresholdOrigin::Percentile;
     (threshold, normal)
@@ -227,6 +227,50 @@ mod tests {
         assert!(only_ae > 0, "the autoencoder keeps pixels the mean does not (else the test shows nothing)");
         // (Exact but for a value on the threshold, rounded once more by the scaling.)
         assert!(differ * 1000 <= either, "{differ} of {either} pixels kept by either differ from the union");
+    }
+
+    /// Footage the model redraws badly everywhere (here a coarse bright texture it never saw)
+    /// gets the percentile rule's threshold held at THRESHOLD_CAP_REFERENCES times the model's
+    /// reference usual error, not the rule's margin above its own large errors; footage whose
+    /// rule stays below that keeps it, and so do a model without a reference, a threshold
+    /// learnt from fewer frames than a fit needs and a memory bank's. Until the cap
+    /// (2026-12-24) J-EDI sequences such as bio0000 got the rule's ceiling, 200, above the
+    /// animals that stood out plainly in the map: 6 of 181 boxes found.
+    #[test]
+    fn a_threshold_far_above_the_models_reference_is_held_at_a_few_times_it() {
+        use crate::novelty::infer::THRESHOLD_CAP_REFERENCES;
+        let shipped = Detector::shipped().unwrap();
+        let (w, h) = (shipped.config().width, shipped.config().height);
+        let images: Vec<TrainImage> = (0..10)
+            .map(|t| {
+                TrainImage::painted(w, h, t as f64, |x, y| {
+                    let bright = ((x / 3 + y / 3 + t) * 2_654_435_761usize).is_multiple_of(3);
+                    if bright {
+                        [250.0, 240.0, 200.0]
+                    } else {
+                        [20.0, 60.0, 50.0]
+                    }
+                })
+            })
+            .collect();
+        let threshold_with = |reference: Option<f32>| {
+            let mut det = Detector::shipped().unwrap();
+            det.settings.reference_normal_error = reference;
+            learn_baseline_and_threshold_images(&mut det, &images).unwrap()
+        };
+        let (own, normal) = threshold_with(None);
+        assert!(own > 20.0, "the texture's own threshold is high (else the test shows nothing): {own}");
+        let low = own / (2.0 * THRESHOLD_CAP_REFERENCES);
+        let (capped, normal_capped) = threshold_with(Some(low));
+        assert!((capped - THRESHOLD_CAP_REFERENCES * low).abs() < 1e-3, "{capped} against {}", THRESHOLD_CAP_REFERENCES * low);
+        assert_eq!(normal_capped, normal, "the usual error the health figures report is the footage's own");
+        assert_eq!(threshold_with(Some(own)).0, own, "a rule below the cap keeps its threshold");
+        let mut det = Detector::shipped().unwrap();
+        det.settings.reference_normal_error = Some(low);
+        let few = learn_baseline_and_threshold_images(&mut det, &images[..MIN_FIT_FRAMES - 1]).unwrap().0;
+        assert!(few > THRESHOLD_CAP_REFERENCES * low, "too few frames to learn the footage from keep the rule's own: {few}");
+        det.normal = NormalModel::shipped_bank(Fusion::Union).unwrap();
+        assert_eq!(det.capped_threshold(own, images.len()), own, "a memory bank's threshold is its own");
     }
 
     /// The plan depends on the footage alone: a short clip gets the fewest steps, a long survey
