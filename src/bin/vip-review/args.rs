@@ -101,9 +101,10 @@ pub struct ReviewOptions {
     pub no_detector: bool,
     /// Add to the fitted autoencoder's difference a memory bank of the input's own
     /// ImageNet-trained descriptors (EfficientNet-Lite0): each place's distance to the nearest
-    /// place seen more than 3 s away. Keeps what the autoencoder alone finds and finds more of
-    /// the objects, with more false frames, at about three and a half times the review's time
-    /// (see the README's limits).
+    /// place seen more than 3 s away. On our synthetic dives it finds more of the objects than
+    /// the default, with more false frames; on real J-EDI frames fewer (its threshold is not
+    /// held at the default's cap); at about three and a half times the review's time (see the
+    /// README's limits).
     #[arg(long, conflicts_with_all = ["model", "no_detector"])]
     pub with_bank: bool,
     /// Seconds within which a navigation sample is joined to a detection (interpolated between
