@@ -319,12 +319,10 @@ impl Detector {
     /// The percentile rule's `threshold`, learnt from `frames` frames, held at most
     /// [`THRESHOLD_CAP_REFERENCES`] times the model's reference usual error; as it is where
     /// the model has no reference, for a memory bank's maps (the bank's distances, alone or with
-    /// the autoencoder's, not measured with a cap), and where it was learnt from fewer frames
-    /// than a fit needs ([`super::selffit::MIN_FIT_FRAMES`]): from a handful of frames no
-    /// overlay is learnt (its text is told from the scene by staying put while the scene
-    /// moves), and a held threshold let the text's error through.
+    /// the autoencoder's, not measured with a cap), and where it was learnt from fewer than
+    /// [`THRESHOLD_CAP_MIN_FRAMES`] frames.
     pub fn capped_threshold(&self, threshold: f32, frames: usize) -> f32 {
-        let applies = frames >= super::selffit::MIN_FIT_FRAMES && !self.uses_bank();
+        let applies = frames >= THRESHOLD_CAP_MIN_FRAMES && !self.uses_bank();
         match self.settings.reference_normal_error.filter(|r| *r > 0.0 && applies) {
             Some(r) => threshold.min(THRESHOLD_CAP_REFERENCES * r),
             None => threshold,
@@ -766,6 +764,12 @@ pub const SHIPPED_REFERENCE_NORMAL_ERROR: f32 = 28.3;
 /// difference (not the memory bank's maps, not measured with a cap). Chosen on J-EDI's `train/`
 /// frames against 2.5, 3.5 and 4 (docs/results/2026-12-24-threshold-cap.md).
 pub const THRESHOLD_CAP_REFERENCES: f32 = 3.0;
+
+/// The fewest frames a threshold is held at the cap from ([`Detector::capped_threshold`]): as
+/// many as a fit needs (`selffit::MIN_FIT_FRAMES`). From a handful of frames no overlay is
+/// learnt (its text is told from the scene by staying put while the scene moves), the input is
+/// not fitted, and a held threshold let the text's error through.
+pub const THRESHOLD_CAP_MIN_FRAMES: usize = 8;
 
 /// A footage's usual error above this many times the model's reference is footage unlike its
 /// training (chosen between our validation dives, at most 1.0×, and the real J-EDI frames of

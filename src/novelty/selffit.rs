@@ -267,6 +267,7 @@ mod tests {
         assert_eq!(threshold_with(Some(own)).0, own, "a rule below the cap keeps its threshold");
         let mut det = Detector::shipped().unwrap();
         det.settings.reference_normal_error = Some(low);
+        assert_eq!(crate::novelty::infer::THRESHOLD_CAP_MIN_FRAMES, MIN_FIT_FRAMES, "the cap waits for as many frames as a fit");
         let few = learn_baseline_and_threshold_images(&mut det, &images[..MIN_FIT_FRAMES - 1]).unwrap().0;
         assert!(few > THRESHOLD_CAP_REFERENCES * low, "too few frames to learn the footage from keep the rule's own: {few}");
         det.normal = NormalModel::shipped_bank(Fusion::Union).unwrap();
