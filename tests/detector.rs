@@ -521,6 +521,24 @@ fn eval_detector_runs_on_real_voc_frames_when_they_are_here() {
     );
 }
 
+/// Copies the frames of one sequence of a Trash-ICRA19 folder (`images/<seq>_frame*.jpg` and
+/// their `.xml` beside `images/`) into `to`, laid out the same; returns how many.
+fn copy_voc_sequence(from: &std::path::Path, seq: &str, to: &std::path::Path) -> usize {
+    std::fs::create_dir_all(to.join("images")).unwrap();
+    let prefix = format!("{seq}_frame");
+    let mut n = 0;
+    for e in std::fs::read_dir(from.join("images")).unwrap() {
+        let p = e.unwrap().path();
+        let stem = p.file_stem().unwrap().to_string_lossy().into_owned();
+        if stem.starts_with(&prefix) {
+            std::fs::copy(&p, to.join("images").join(p.file_name().unwrap())).unwrap();
+            std::fs::copy(from.join(format!("{stem}.xml")), to.join(format!("{stem}.xml"))).unwrap();
+            n += 1;
+        }
+    }
+    n
+}
+
 /// A white bag held in view in all 76 frames of a J-EDI sequence (Trash-ICRA19 val/ obj1344,
 /// the ROV hovering over it) is boxed in most frames. Until the per-cell estimate of the normal
 /// level (2026-12-18) the bag's own error, at the same place in every frame, was taken for the
@@ -529,18 +547,7 @@ fn eval_detector_runs_on_real_voc_frames_when_they_are_here() {
 fn a_bag_in_view_in_every_frame_of_real_footage_is_found() {
     let Some(val) = trash_icra19_val() else { return };
     let dir = tempfile::tempdir().unwrap();
-    std::fs::create_dir(dir.path().join("images")).unwrap();
-    let mut n = 0;
-    for e in std::fs::read_dir(val.join("images")).unwrap() {
-        let p = e.unwrap().path();
-        let stem = p.file_stem().unwrap().to_string_lossy().into_owned();
-        if stem.starts_with("obj1344_frame") {
-            std::fs::copy(&p, dir.path().join("images").join(p.file_name().unwrap())).unwrap();
-            std::fs::copy(val.join(format!("{stem}.xml")), dir.path().join(format!("{stem}.xml"))).unwrap();
-            n += 1;
-        }
-    }
-    assert_eq!(n, 76, "obj1344's frames in {}", val.display());
+    assert_eq!(copy_voc_sequence(&val, "obj1344", dir.path()), 76, "obj1344's frames in {}", val.display());
     let json = dir.path().join("voc.json");
     let out = Command::new(common::lab())
         .args(["eval-detector", "--voc", dir.path().to_str().unwrap(), "--model"])
@@ -564,18 +571,7 @@ fn animals_on_a_seabed_unlike_the_training_are_found() {
     let Some(val) = trash_icra19_val() else { return };
     let train = val.with_file_name("train");
     let dir = tempfile::tempdir().unwrap();
-    std::fs::create_dir(dir.path().join("images")).unwrap();
-    let mut n = 0;
-    for e in std::fs::read_dir(train.join("images")).unwrap() {
-        let p = e.unwrap().path();
-        let stem = p.file_stem().unwrap().to_string_lossy().into_owned();
-        if stem.starts_with("bio0000_frame") {
-            std::fs::copy(&p, dir.path().join("images").join(p.file_name().unwrap())).unwrap();
-            std::fs::copy(train.join(format!("{stem}.xml")), dir.path().join(format!("{stem}.xml"))).unwrap();
-            n += 1;
-        }
-    }
-    assert_eq!(n, 132, "bio0000's frames in {}", train.display());
+    assert_eq!(copy_voc_sequence(&train, "bio0000", dir.path()), 132, "bio0000's frames in {}", train.display());
     let json = dir.path().join("voc.json");
     let out = Command::new(common::lab())
         .args(["eval-detector", "--voc", dir.path().to_str().unwrap(), "--json", json.to_str().unwrap(), "-q"])

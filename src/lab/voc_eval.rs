@@ -205,10 +205,10 @@ pub const ORACLE_OVERLAY_SHARE: f64 = 0.02;
 /// fewer false boxes, then the first. What a threshold chosen per footage by someone who knew
 /// the boxes would find without more false boxes: the ceiling of any rule choosing among
 /// those thresholds.
-pub fn best_per_sequence(runs: &[BTreeMap<String, VocScores>], false_per_frame: f64) -> VocScores {
+pub fn best_per_sequence(runs: &[&BTreeMap<String, VocScores>], false_per_frame: f64) -> VocScores {
     let mut all = VocScores::default();
     let Some(first) = runs.first() else { return all };
-    for (name, own) in first {
+    for (name, own) in *first {
         let allowed = runs[1..]
             .iter()
             .filter_map(|r| r.get(name))
@@ -354,7 +354,8 @@ mod tests {
         let run = |a: VocScores, b: VocScores| BTreeMap::from([("a".to_string(), a), ("b".to_string(), b)]);
         // a: its own 1; 4 at 5 false boxes (over a budget of 0.3 a frame); 2 within it.
         // b: its own 3 with 2 false boxes; 3 with 1 (a tie, fewer false); 4 on the overlay.
-        let runs = [run(s(1, 0, 0), s(3, 2, 0)), run(s(4, 5, 0), s(3, 1, 0)), run(s(2, 0, 0), s(4, 0, 1))];
+        let owned = [run(s(1, 0, 0), s(3, 2, 0)), run(s(4, 5, 0), s(3, 1, 0)), run(s(2, 0, 0), s(4, 0, 1))];
+        let runs: Vec<_> = owned.iter().collect();
         let best = best_per_sequence(&runs, 0.3);
         assert_eq!((best.sequences, best.objects, best.objects_found, best.false_boxes), (2, 8, 5, 1));
         // With no false-box budget to speak of, a takes its 4; b's 4 stays over the overlay's.

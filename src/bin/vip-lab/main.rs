@@ -399,20 +399,19 @@ fn run_eval_voc(dir: &std::path::Path, args: &EvalArgs, quiet: bool) -> Result<E
         }
     }
     let work = tempfile::tempdir().context("a work folder")?;
-    let (per, all) = eval_voc(dir, &detector, 1.0, work.path(), quiet)?;
-    // The same sequences at each threshold scale asked for, after the review's own.
-    let mut runs = vec![(1.0, per.clone(), all.clone())];
-    for &k in &args.threshold_scales {
-        let (p, a) = eval_voc(dir, &detector, k, work.path(), quiet)?;
-        runs.push((k, p, a));
-    }
+    // The review's own (factor 1), then the same sequences at each factor asked for.
+    let runs = std::iter::once(1.0)
+        .chain(args.threshold_scales.iter().copied())
+        .map(|k| eval_voc(dir, &detector, k, work.path(), quiet).map(|(p, a)| (k, p, a)))
+        .collect::<Result<Vec<_>, _>>()?;
+    let (_, per, all) = &runs[0];
     let what = args
         .model
         .as_ref()
         .map_or("the review's default (shipped weights fitted to each sequence)".to_string(), |m| m.display().to_string());
     println!("{}: {} sequences, {} frames, detector {what}", dir.display(), all.sequences, all.frames);
     println!("{:<16} {:>7} {:>8} {:>8} {:>10} {:>12}", "sequence", "frames", "objects", "recall", "on overlay", "false/frame");
-    for (name, s) in &per {
+    for (name, s) in per {
         println!(
             "{:<16} {:>7} {:>8} {:>7.1}% {:>9.1}% {:>12.2}",
             name,
@@ -459,7 +458,7 @@ fn run_eval_voc(dir: &std::path::Path, args: &EvalArgs, quiet: bool) -> Result<E
             row(&format!("{k}"), a);
             scaled.push(serde_json::json!({ "factor": k, "all": a }));
         }
-        let per_runs: Vec<_> = runs.iter().map(|(_, p, _)| p.clone()).collect();
+        let per_runs: Vec<_> = runs.iter().map(|(_, p, _)| p).collect();
         let budget = all.false_boxes_per_frame();
         let best = vip_review::lab::voc_eval::best_per_sequence(&per_runs, budget);
         row("oracle", &best);
