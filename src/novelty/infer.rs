@@ -148,8 +148,9 @@ pub enum NormalModel {
 }
 
 /// What the union ([`Fusion::Union`]) learns with the bank: each map's own usual error and
-/// threshold, learnt on its maps alone as the percentile rule learns them, so that a pixel is
-/// above the union's threshold exactly where either map is above its own.
+/// threshold, learnt on its maps alone as the percentile rule learns them (the autoencoder's
+/// held at its cap, [`THRESHOLD_CAP_REFERENCES`], as for the autoencoder alone), so that a pixel
+/// is above the union's threshold exactly where either map is above its own.
 #[derive(Clone, Debug)]
 pub struct UnionParts {
     /// The autoencoder's usual (smoothed) error at each position (None without a baseline).
@@ -319,11 +320,20 @@ impl Detector {
     /// The percentile rule's `threshold`, learnt from `frames` frames, held at most
     /// [`THRESHOLD_CAP_REFERENCES`] times the model's reference usual error; as it is where
     /// the model has no reference, for a memory bank's maps (the bank's distances, alone or with
-    /// the autoencoder's, not measured with a cap), and where it was learnt from fewer than
+    /// the autoencoder's, which no reference holds: the union's autoencoder part is held when
+    /// the union is learnt), and where it was learnt from fewer than
     /// [`THRESHOLD_CAP_MIN_FRAMES`] frames.
     pub fn capped_threshold(&self, threshold: f32, frames: usize) -> f32 {
-        let applies = frames >= THRESHOLD_CAP_MIN_FRAMES && !self.uses_bank();
-        match self.settings.reference_normal_error.filter(|r| *r > 0.0 && applies) {
+        if self.uses_bank() {
+            return threshold;
+        }
+        self.autoencoder_capped(threshold, frames)
+    }
+
+    /// The cap of [`Detector::capped_threshold`] on a threshold learnt on the autoencoder's own
+    /// difference maps, whatever the normal model (the union's autoencoder part).
+    fn autoencoder_capped(&self, threshold: f32, frames: usize) -> f32 {
+        match self.settings.reference_normal_error.filter(|r| *r > 0.0 && frames >= THRESHOLD_CAP_MIN_FRAMES) {
             Some(r) => threshold.min(THRESHOLD_CAP_REFERENCES * r),
             None => threshold,
         }
@@ -423,6 +433,8 @@ impl Detector {
             (baseline, threshold, normal)
         };
         let (ae_baseline, ae_threshold, _) = learn(ae);
+        // The autoencoder's part held as the autoencoder alone is: the union keeps what it keeps.
+        let ae_threshold = self.autoencoder_capped(ae_threshold, ae.len());
         let (mean_baseline, threshold, normal) = learn(mean);
         UnionParts { ae_baseline, mean_baseline, scale: threshold / ae_threshold.max(f32::EPSILON), threshold, normal }
     }
@@ -761,7 +773,8 @@ pub const SHIPPED_REFERENCE_NORMAL_ERROR: f32 = 28.3;
 /// them put the threshold above objects standing out plainly in the map; an error this far
 /// above the worst usual error of footage the model fits is nothing it knows as seabed.
 /// Footage the model fits keeps the rule's own threshold, well below it. For the autoencoder's
-/// difference (not the memory bank's maps, not measured with a cap). Chosen on J-EDI's `train/`
+/// difference, alone or as the union's part (not the memory bank's distances, which have no
+/// reference; their mean with the difference keeps its own threshold). Chosen on J-EDI's `train/`
 /// frames against 2.5, 3.5 and 4 (docs/results/2026-12-24-threshold-cap.md).
 pub const THRESHOLD_CAP_REFERENCES: f32 = 3.0;
 

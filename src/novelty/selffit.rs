@@ -239,20 +239,7 @@ mod tests {
     #[test]
     fn a_threshold_far_above_the_models_reference_is_held_at_a_few_times_it() {
         use crate::novelty::infer::THRESHOLD_CAP_REFERENCES;
-        let shipped = Detector::shipped().unwrap();
-        let (w, h) = (shipped.config().width, shipped.config().height);
-        let images: Vec<TrainImage> = (0..10)
-            .map(|t| {
-                TrainImage::painted(w, h, t as f64, |x, y| {
-                    let bright = ((x / 3 + y / 3 + t) * 2_654_435_761usize).is_multiple_of(3);
-                    if bright {
-                        [250.0, 240.0, 200.0]
-                    } else {
-                        [20.0, 60.0, 50.0]
-                    }
-                })
-            })
-            .collect();
+        let images = coarse_bright_texture(10);
         let threshold_with = |reference: Option<f32>| {
             let mut det = Detector::shipped().unwrap();
             det.settings.reference_normal_error = reference;
@@ -272,6 +259,69 @@ mod tests {
         assert!(few > THRESHOLD_CAP_REFERENCES * low, "too few frames to learn the footage from keep the rule's own: {few}");
         det.normal = NormalModel::shipped_bank(Fusion::Union).unwrap();
         assert_eq!(det.capped_threshold(own, images.len()), own, "a memory bank's threshold is its own");
+    }
+
+    /// A coarse bright texture the shipped model never saw, drifting over `n` frames: footage
+    /// it redraws badly everywhere.
+    fn coarse_bright_texture(n: usize) -> Vec<TrainImage> {
+        let shipped = Detector::shipped().unwrap();
+        let (w, h) = (shipped.config().width, shipped.config().height);
+        (0..n)
+            .map(|t| {
+                TrainImage::painted(w, h, t as f64, |x, y| {
+                    let bright = ((x / 3 + y / 3 + t) * 2_654_435_761usize).is_multiple_of(3);
+                    if bright {
+                        [250.0, 240.0, 200.0]
+                    } else {
+                        [20.0, 60.0, 50.0]
+                    }
+                })
+            })
+            .collect()
+    }
+
+    /// The union (`--with-bank`) keeps what the autoencoder alone keeps at its capped threshold:
+    /// its autoencoder part is held at the same cap, while the mean with the bank keeps its own
+    /// threshold (the bank's distances have no reference to hold them to). Before, the union's
+    /// autoencoder part kept the rule's own threshold, and on J-EDI footage the model redraws
+    /// badly `--with-bank` found fewer boxes than the default.
+    #[test]
+    fn the_unions_autoencoder_part_is_held_at_the_cap_as_the_autoencoder_alone() {
+        use crate::novelty::infer::THRESHOLD_CAP_REFERENCES;
+        let images = coarse_bright_texture(10);
+        let refs: Vec<&TrainImage> = images.iter().collect();
+        let own = learn_baseline_and_threshold_images(&mut Detector::shipped().unwrap(), &images).unwrap().0;
+        let low = own / (2.0 * THRESHOLD_CAP_REFERENCES);
+        let kept_with = |normal: Option<Fusion>, reference: Option<f32>| {
+            let mut det = Detector::shipped().unwrap();
+            if let Some(f) = normal {
+                det.normal = NormalModel::shipped_bank(f).unwrap();
+            }
+            det.settings.reference_normal_error = reference;
+            let (threshold, _) = learn_baseline_and_threshold_images(&mut det, &images).unwrap();
+            let kept: Vec<Vec<bool>> =
+                det.difference_maps(&refs).unwrap().iter().map(|d| det.anomaly_map(d).above(threshold, None).data).collect();
+            (threshold, kept)
+        };
+        let count = |kept: &[Vec<bool>]| kept.iter().flatten().filter(|k| **k).count();
+        let (ae_threshold, ae) = kept_with(None, Some(low));
+        assert!((ae_threshold - THRESHOLD_CAP_REFERENCES * low).abs() < 1e-3, "the autoencoder alone is held at the cap");
+        let (union_own_threshold, union_own) = kept_with(Some(Fusion::Union), None);
+        let (union_threshold, union) = kept_with(Some(Fusion::Union), Some(low));
+        assert_eq!(union_threshold, union_own_threshold, "the union's threshold is the mean's, which no reference holds");
+        let missed = |of: &[Vec<bool>]| ae.iter().flatten().zip(of.iter().flatten()).filter(|(a, u)| **a && !**u).count();
+        assert!(
+            missed(&union_own) * 10 > count(&ae),
+            "uncapped, the union misses much of what the capped autoencoder keeps (else the test shows nothing)"
+        );
+        // (Exact but for a value on the threshold, rounded once more by the scaling.)
+        assert!(
+            missed(&union) * 1000 <= count(&ae),
+            "{} of the {} pixels the capped autoencoder keeps are lost by the union",
+            missed(&union),
+            count(&ae)
+        );
+        assert!(count(&union) >= count(&ae));
     }
 
     /// The plan depends on the footage alone: a short clip gets the fewest steps, a long survey

@@ -101,9 +101,9 @@ pub struct ReviewOptions {
     pub no_detector: bool,
     /// Add to the fitted autoencoder's difference a memory bank of the input's own
     /// ImageNet-trained descriptors (EfficientNet-Lite0): each place's distance to the nearest
-    /// place seen more than 3 s away. On our synthetic dives it finds more of the objects than
-    /// the default, with more false frames; on real J-EDI frames fewer (its threshold is not
-    /// held at the default's cap); at about three and a half times the review's time (see the
+    /// place seen more than 3 s away. Keeps what the default keeps (its autoencoder part is
+    /// thresholded as the default, cap included) and finds more objects, with more frames
+    /// flagged that show none; at about three and a half times the review's time (see the
     /// README's limits).
     #[arg(long, conflicts_with_all = ["model", "no_detector"])]
     pub with_bank: bool,
