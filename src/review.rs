@@ -187,6 +187,18 @@ impl DetectorChoice {
         })
     }
 
+    /// The choice in words, for the evaluation tools' headers.
+    pub fn describe(&self) -> String {
+        match self {
+            DetectorChoice::SelfFit => "the review's default (shipped weights fitted to each input)".to_string(),
+            DetectorChoice::SelfFitWithBank => {
+                "the review's --with-bank (shipped weights fitted to each input, with the memory bank)".to_string()
+            }
+            DetectorChoice::Model(p) => p.display().to_string(),
+            DetectorChoice::None => "none".to_string(),
+        }
+    }
+
     /// Whether each input gets a detector fitted to it afresh.
     pub fn fits_each_input(&self) -> bool {
         matches!(self, DetectorChoice::SelfFit | DetectorChoice::SelfFitWithBank)
@@ -1160,6 +1172,20 @@ mod tests {
     /// The two warnings: a usual error far above the model's reference, and nothing flagged in
     /// a clip long enough to expect something; neither for our own look, nor without a
     /// reference, nor for a short clip.
+    /// Each detector choice is named as itself: `eval-detector --voc --normal fused` printed
+    /// "the review's default" over the memory bank's figures.
+    #[test]
+    fn each_detector_choice_is_described_as_itself() {
+        let all =
+            [DetectorChoice::SelfFit, DetectorChoice::SelfFitWithBank, DetectorChoice::Model("m.safetensors".into()), DetectorChoice::None];
+        let words: Vec<String> = all.iter().map(DetectorChoice::describe).collect();
+        assert!(words[0].contains("default") && !words[0].contains("bank"), "{}", words[0]);
+        assert!(words[1].contains("--with-bank") && !words[1].contains("default"), "{}", words[1]);
+        assert_eq!(words[2], "m.safetensors");
+        let distinct: std::collections::BTreeSet<&String> = words.iter().collect();
+        assert_eq!(distinct.len(), all.len());
+    }
+
     #[test]
     fn health_warns_of_footage_unlike_the_training_and_of_nothing_flagged() {
         let h = health_of(&summary(100, 30, Some(20.0)), Some(28.3));

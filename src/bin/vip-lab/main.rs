@@ -405,11 +405,7 @@ fn run_eval_voc(dir: &std::path::Path, args: &EvalArgs, quiet: bool) -> Result<E
         .map(|k| eval_voc(dir, &detector, k, work.path(), quiet).map(|(p, a)| (k, p, a)))
         .collect::<Result<Vec<_>, _>>()?;
     let (_, per, all) = &runs[0];
-    let what = args
-        .model
-        .as_ref()
-        .map_or("the review's default (shipped weights fitted to each sequence)".to_string(), |m| m.display().to_string());
-    println!("{}: {} sequences, {} frames, detector {what}", dir.display(), all.sequences, all.frames);
+    println!("{}: {} sequences, {} frames, detector {}", dir.display(), all.sequences, all.frames, detector.describe());
     println!("{:<16} {:>7} {:>8} {:>8} {:>10} {:>12}", "sequence", "frames", "objects", "recall", "on overlay", "false/frame");
     for (name, s) in per {
         println!(
