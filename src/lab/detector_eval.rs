@@ -304,8 +304,7 @@ impl EvalSet {
                 det.exclude = exclude.clone();
                 let diffs = det.difference_maps(&refs)?;
                 det.learn_baseline_from(&diffs);
-                own_thresholds[k] = (!diffs.is_empty())
-                    .then(|| det.capped_threshold(det.percentile_levels(&diffs, det.baseline_map.as_ref()).0, diffs.len()));
+                own_thresholds[k] = (!diffs.is_empty()).then(|| det.held_percentile_levels(&diffs, det.baseline_map.as_ref()).0);
             }
             drop(refs);
             drop(images);

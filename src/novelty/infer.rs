@@ -12,7 +12,7 @@ use super::learned_difference::critic_planes;
 use super::mask::{box_blur, detect, difference, residual, static_regions, Detection, Grey, Map, Mask, MaskParams};
 use super::model::{load_model_bytes, save_model, AeConfig, Autoencoder, ModelFile};
 use super::rarity::ColourRarity;
-use super::threshold::{median_map, unsupervised_threshold};
+use super::threshold::{median_cell_level, median_map, threshold_of, unsupervised_threshold};
 use super::train::batch_tensor;
 use super::{NoveltyError, TrainImage};
 use crate::ingest::Frame;
@@ -145,6 +145,14 @@ pub enum NormalModel {
         weight: f32,
         parts: Option<Box<UnionParts>>,
     },
+}
+
+/// The percentile rule's threshold and normal level on a footage's maps, and the median cell's
+/// normal level (None from too few maps).
+struct RuleLevels {
+    threshold: f32,
+    normal: f32,
+    median_cell: Option<f32>,
 }
 
 /// What the union ([`Fusion::Union`]) learns with the bank: each map's own usual error and
@@ -429,13 +437,13 @@ impl Detector {
     fn learn_union(&self, ae: &[Map], mean: &[Map]) -> UnionParts {
         let learn = |maps: &[Map]| {
             let baseline = self.baseline_of(maps);
-            let (threshold, normal) = self.percentile_levels(maps, baseline.as_ref());
-            (baseline, threshold, normal)
+            let levels = self.rule_levels(maps, baseline.as_ref());
+            (baseline, levels)
         };
-        let (ae_baseline, ae_threshold, _) = learn(ae);
+        let (ae_baseline, ae_levels) = learn(ae);
         // The autoencoder's part held as the autoencoder alone is: the union keeps what it keeps.
-        let ae_threshold = self.autoencoder_capped(ae_threshold, ae.len());
-        let (mean_baseline, threshold, normal) = learn(mean);
+        let ae_threshold = self.autoencoder_held(&ae_levels, ae.len());
+        let (mean_baseline, RuleLevels { threshold, normal, .. }) = learn(mean);
         UnionParts { ae_baseline, mean_baseline, scale: threshold / ae_threshold.max(f32::EPSILON), threshold, normal }
     }
 
@@ -444,10 +452,47 @@ impl Detector {
     /// (so they do not set it); a critic's map is a probability, and its threshold stays the
     /// model's own.
     pub fn percentile_levels(&self, diffs: &[Map], baseline: Option<&Map>) -> (f32, f32) {
+        let levels = self.rule_levels(diffs, baseline);
+        (levels.threshold, levels.normal)
+    }
+
+    /// [`Detector::percentile_levels`] for the autoencoder's own maps, the threshold held where
+    /// the footage is unlike the training and at the cap ([`Detector::autoencoder_held`]); as it
+    /// is for a memory bank's maps and a critic's.
+    pub fn held_percentile_levels(&self, diffs: &[Map], baseline: Option<&Map>) -> (f32, f32) {
+        let levels = self.rule_levels(diffs, baseline);
+        if self.uses_bank() || self.critic.is_some() {
+            return (levels.threshold, levels.normal);
+        }
+        (self.autoencoder_held(&levels, diffs.len()), levels.normal)
+    }
+
+    /// The percentile rule's levels, and the median cell's ([`median_cell_level`]), on the maps
+    /// as [`Detector::percentile_levels`] takes them.
+    fn rule_levels(&self, diffs: &[Map], baseline: Option<&Map>) -> RuleLevels {
         use rayon::prelude::*;
         let maps: Vec<Map> = diffs.par_iter().map(|m| self.smoothed_less(m, baseline).without(self.exclude.as_ref())).collect();
         let (threshold, normal) = unsupervised_threshold(&maps);
-        (if self.critic.is_some() { self.settings.mask.threshold } else { threshold }, normal)
+        let threshold = if self.critic.is_some() { self.settings.mask.threshold } else { threshold };
+        RuleLevels { threshold, normal, median_cell: median_cell_level(&maps) }
+    }
+
+    /// The threshold the percentile rule learnt on the autoencoder's maps (`levels`, from
+    /// `frames` frames), held where the model has a reference and the frames are enough
+    /// ([`THRESHOLD_CAP_MIN_FRAMES`]): on footage unlike the training (usual error above
+    /// [`UNLIKE_TRAINING_RATIO`] × the reference) at most the median cell's threshold, and
+    /// everywhere at most the cap ([`THRESHOLD_CAP_REFERENCES`] × the reference). Where the
+    /// model fits the footage its maps, less their baseline, are near zero in most cells, and
+    /// the median cell says nothing of the seabed; where it redraws the footage badly every
+    /// cell carries the seabed's error, and a frame whose objects fill more than a quarter of
+    /// the cells (a debris field) set the rule's per-cell estimate with their own error.
+    fn autoencoder_held(&self, levels: &RuleLevels, frames: usize) -> f32 {
+        let reference = self.settings.reference_normal_error.filter(|r| *r > 0.0 && frames >= THRESHOLD_CAP_MIN_FRAMES);
+        let threshold = match (reference, levels.median_cell) {
+            (Some(r), Some(m)) if levels.normal > UNLIKE_TRAINING_RATIO * r => levels.threshold.min(threshold_of(m)),
+            _ => levels.threshold,
+        };
+        self.autoencoder_capped(threshold, frames)
     }
 
     /// The union's maps of the autoencoder's maps and their means with the bank's distances.
@@ -841,6 +886,52 @@ pub fn robust_max(map: &Map, exclude: Option<&Mask>) -> f32 {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// A debris field on footage the model redraws badly (real cameras): objects in 24 of the
+    /// 64 cells, at the same places in every frame, so that per place, per frame and at the
+    /// cells' upper quartile the percentile rule takes them for the normal level and the
+    /// threshold sits above them. Unlike the training, the threshold is held at the median
+    /// cell's; footage like the training, or too few frames, keep the rule's own; the usual error
+    /// the health figures report is the rule's either way. Until 2026-12-24 J-EDI's debris
+    /// fields were thresholded above their cans (obj1658: 271 of 345 boxes found).
+    #[test]
+    fn a_debris_field_on_footage_unlike_the_training_is_thresholded_below_its_objects() {
+        use super::super::threshold::{CELL_GRID, MEDIAN_CELL_MIN_FRAMES};
+        let (w, h) = (224, 224);
+        let field = |frames: usize| -> Vec<Map> {
+            (0..frames)
+                .map(|_| {
+                    let mut m = Map { width: w, height: h, data: (0..w * h).map(|i| ((i + i / w) % 10) as f32).collect() };
+                    for cy in 0..CELL_GRID {
+                        for cx in (0..CELL_GRID).filter(|cx| (cx + 2 * cy) % 8 < 3) {
+                            let (x0, y0) = (cx * w / CELL_GRID + 6, cy * h / CELL_GRID + 6);
+                            for y in y0..y0 + 16 {
+                                m.data[y * w + x0..y * w + x0 + 16].iter_mut().for_each(|v| *v = 150.0);
+                            }
+                        }
+                    }
+                    m
+                })
+                .collect()
+        };
+        let maps = field(MEDIAN_CELL_MIN_FRAMES);
+        let mut det = Detector::shipped().unwrap();
+        det.exclude = None;
+        det.settings.reference_normal_error = None;
+        let (own, normal) = det.held_percentile_levels(&maps, None);
+        assert!(own >= 150.0, "the rule alone thresholds above the objects (else the test shows nothing): {own}");
+        let unlike = normal / (UNLIKE_TRAINING_RATIO * 1.05);
+        assert!(THRESHOLD_CAP_REFERENCES * unlike > own, "the cap alone would not move it");
+        det.settings.reference_normal_error = Some(unlike);
+        let (held, normal_held) = det.held_percentile_levels(&maps, None);
+        assert!(held < 100.0, "held below the objects: {held}");
+        assert_eq!(normal_held, normal, "the usual error reported is the rule's own");
+        det.settings.reference_normal_error = Some(normal / (UNLIKE_TRAINING_RATIO * 0.95));
+        assert_eq!(det.held_percentile_levels(&maps, None).0, own, "footage like the training keeps the rule's threshold");
+        det.settings.reference_normal_error = Some(unlike);
+        let few = field(MEDIAN_CELL_MIN_FRAMES - 1);
+        assert_eq!(det.held_percentile_levels(&few, None).0, det.percentile_levels(&few, None).0, "too few frames keep it too");
+    }
 
     /// The fused map stays on the autoencoder's scale: its normal level on the footage is the
     /// autoencoder's own, so the health check's comparison with the shipped model's reference

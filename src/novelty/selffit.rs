@@ -159,13 +159,13 @@ fn threshold_from_diffs(det: &mut Detector, diffs: &[super::mask::Map]) -> (f32,
     // The union's threshold is its parts' (learnt with the bank), not one learnt on its maps.
     let (threshold, normal) = match det.union_threshold() {
         Some(levels) => levels,
-        None => det.percentile_levels(diffs, det.baseline_map.as_ref()),
+        None => det.held_percentile_levels(diffs, det.baseline_map.as_ref()),
     };
     if det.critic.is_some() {
         // (the model's own threshold)
         return (threshold, normal);
     }
-    let threshold = det.capped_threshold(threshold, diffs.len()) * det.threshold_scale;
+    let threshold = threshold * det.threshold_scale;
     det.settings.mask.threshold = threshold;
     det.settings.threshold_rule = super::infer::ThresholdOrigin::Percentile;
     (threshold, normal)

@@ -48,6 +48,16 @@ pub const OVER_CELLS: f64 = 0.75;
 /// From the per-cell level to the hardest normal places' (chosen on Trash-ICRA19's train/
 /// frames and the synth validation dives together: docs/results/2026-12-18-threshold-cells.md).
 pub const CELL_FACTOR: f32 = 2.0;
+/// From a frame's median cell to a normal level ([`median_cell_level`]): on seabed whose cells
+/// are alike the upper quartile over the cells is about 1.7 × the median cell, so there this
+/// is above the per-cell estimate (2 × the upper quartile); where objects fill more than a
+/// quarter of the cells (a debris field) the upper quartile is the objects' own level, far
+/// above the median cell. Chosen on a third of J-EDI's `train/` against 3.0
+/// (docs/results/2026-12-24-union-cap.md).
+pub const MEDIAN_CELL_FACTOR: f32 = 3.4;
+/// The fewest maps the median cell's level is taken from: as many as a fit needs. From a
+/// handful of frames the overlay is not learnt, and a lower threshold let its text through.
+pub const MEDIAN_CELL_MIN_FRAMES: usize = 8;
 /// Margin above the normal level (chosen on the validation dives, where it keeps the frame
 /// false-positive rate near the first rule's; docs/method/novelty.md).
 pub const MARGIN: f32 = 1.75;
@@ -92,12 +102,34 @@ pub fn unsupervised_threshold(maps: &[Map]) -> (f32, f32) {
     let by_frame = quantile(&per_frame, 0.5);
     let by_cells = CELL_FACTOR * quantile(&per_cells, 0.5);
     let normal = by_place.min(by_frame).min(by_cells);
-    ((normal * MARGIN).clamp(5.0, 200.0), normal)
+    (threshold_of(normal), normal)
+}
+
+/// The threshold of a normal level: the margin above it, within 5–200.
+pub fn threshold_of(normal: f32) -> f32 {
+    (normal * MARGIN).clamp(5.0, 200.0)
+}
+
+/// A normal level that objects filling more than a quarter of the picture cannot set:
+/// [`MEDIAN_CELL_FACTOR`] times the median over the maps of each map's median cell (the 0.5
+/// quantile over its cells of each cell's 99.9th percentile); None from fewer than
+/// [`MEDIAN_CELL_MIN_FRAMES`] maps. (Used where the model redraws the footage badly: where it
+/// fits it, its maps less their baseline are near zero in most cells.)
+pub fn median_cell_level(maps: &[Map]) -> Option<f32> {
+    (maps.len() >= MEDIAN_CELL_MIN_FRAMES).then(|| {
+        let medians: Vec<f32> = maps.par_iter().map(|m| cell_level_at(m, 0.5)).collect();
+        MEDIAN_CELL_FACTOR * quantile(&medians, 0.5)
+    })
 }
 
 /// A frame's per-cell level: the [`OVER_CELLS`] quantile over a [`CELL_GRID`]² grid of each
 /// cell's [`CELL_QUANTILE`] (cells as even as the map's size allows; an empty one is skipped).
 pub fn cell_level(m: &Map) -> f32 {
+    cell_level_at(m, OVER_CELLS)
+}
+
+/// A frame's `over` quantile over the cells' [`CELL_QUANTILE`] (as [`cell_level`]).
+fn cell_level_at(m: &Map, over: f64) -> f32 {
     let g = CELL_GRID;
     let mut levels = Vec::with_capacity(g * g);
     let mut cell = Vec::new();
@@ -114,7 +146,7 @@ pub fn cell_level(m: &Map) -> f32 {
             }
         }
     }
-    quantile(&levels, OVER_CELLS)
+    quantile(&levels, over)
 }
 
 /// Pixelwise median of maps of one size.
