@@ -896,7 +896,7 @@ mod tests {
     /// fields were thresholded above their cans (obj1658: 271 of 345 boxes found).
     #[test]
     fn a_debris_field_on_footage_unlike_the_training_is_thresholded_below_its_objects() {
-        use super::super::threshold::{CELL_GRID, MEDIAN_CELL_MIN_FRAMES};
+        use crate::novelty::threshold::{CELL_GRID, MEDIAN_CELL_MIN_FRAMES};
         let (w, h) = (224, 224);
         let field = |frames: usize| -> Vec<Map> {
             (0..frames)
