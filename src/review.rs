@@ -1169,9 +1169,6 @@ mod tests {
         s
     }
 
-    /// The two warnings: a usual error far above the model's reference, and nothing flagged in
-    /// a clip long enough to expect something; neither for our own look, nor without a
-    /// reference, nor for a short clip.
     /// Each detector choice is named as itself: `eval-detector --voc --normal fused` printed
     /// "the review's default" over the memory bank's figures.
     #[test]
@@ -1186,6 +1183,9 @@ mod tests {
         assert_eq!(distinct.len(), all.len());
     }
 
+    /// The two warnings: a usual error far above the model's reference, and nothing flagged in
+    /// a clip long enough to expect something; neither for our own look, nor without a
+    /// reference, nor for a short clip.
     #[test]
     fn health_warns_of_footage_unlike_the_training_and_of_nothing_flagged() {
         let h = health_of(&summary(100, 30, Some(20.0)), Some(28.3));
