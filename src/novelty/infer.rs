@@ -12,7 +12,7 @@ use super::learned_difference::critic_planes;
 use super::mask::{box_blur, detect, difference, residual, static_regions, Detection, Grey, Map, Mask, MaskParams};
 use super::model::{load_model_bytes, save_model, AeConfig, Autoencoder, ModelFile};
 use super::rarity::ColourRarity;
-use super::threshold::{median_cell_level, median_map, threshold_of, unsupervised_threshold};
+use super::threshold::{levels, median_map, threshold_of, unsupervised_threshold, Levels};
 use super::train::batch_tensor;
 use super::{NoveltyError, TrainImage};
 use crate::ingest::Frame;
@@ -145,14 +145,6 @@ pub enum NormalModel {
         weight: f32,
         parts: Option<Box<UnionParts>>,
     },
-}
-
-/// The percentile rule's threshold and normal level on a footage's maps, and the median cell's
-/// normal level (None from too few maps).
-struct RuleLevels {
-    threshold: f32,
-    normal: f32,
-    median_cell: Option<f32>,
 }
 
 /// What the union ([`Fusion::Union`]) learns with the bank: each map's own usual error and
@@ -325,26 +317,10 @@ impl Detector {
         }
     }
 
-    /// The percentile rule's `threshold`, learnt from `frames` frames, held at most
-    /// [`THRESHOLD_CAP_REFERENCES`] times the model's reference usual error; as it is where
-    /// the model has no reference, for a memory bank's maps (the bank's distances, alone or with
-    /// the autoencoder's, which no reference holds: the union's autoencoder part is held when
-    /// the union is learnt), and where it was learnt from fewer than
-    /// [`THRESHOLD_CAP_MIN_FRAMES`] frames.
-    pub fn capped_threshold(&self, threshold: f32, frames: usize) -> f32 {
-        if self.uses_bank() {
-            return threshold;
-        }
-        self.autoencoder_capped(threshold, frames)
-    }
-
-    /// The cap of [`Detector::capped_threshold`] on a threshold learnt on the autoencoder's own
-    /// difference maps, whatever the normal model (the union's autoencoder part).
-    fn autoencoder_capped(&self, threshold: f32, frames: usize) -> f32 {
-        match self.settings.reference_normal_error.filter(|r| *r > 0.0 && frames >= THRESHOLD_CAP_MIN_FRAMES) {
-            Some(r) => threshold.min(THRESHOLD_CAP_REFERENCES * r),
-            None => threshold,
-        }
+    /// The model's reference usual error, where it has one and `frames` frames are enough to
+    /// hold a threshold learnt from them to it ([`THRESHOLD_CAP_MIN_FRAMES`]).
+    fn reference_for(&self, frames: usize) -> Option<f32> {
+        self.settings.reference_normal_error.filter(|r| *r > 0.0 && frames >= THRESHOLD_CAP_MIN_FRAMES)
     }
 
     /// The union's threshold and normal level ([`Fusion::Union`]), once learnt: what the
@@ -443,7 +419,7 @@ impl Detector {
         let (ae_baseline, ae_levels) = learn(ae);
         // The autoencoder's part held as the autoencoder alone is: the union keeps what it keeps.
         let ae_threshold = self.autoencoder_held(&ae_levels, ae.len());
-        let (mean_baseline, RuleLevels { threshold, normal, .. }) = learn(mean);
+        let (mean_baseline, Levels { threshold, normal, .. }) = learn(mean);
         UnionParts { ae_baseline, mean_baseline, scale: threshold / ae_threshold.max(f32::EPSILON), threshold, normal }
     }
 
@@ -467,32 +443,38 @@ impl Detector {
         (self.autoencoder_held(&levels, diffs.len()), levels.normal)
     }
 
-    /// The percentile rule's levels, and the median cell's ([`median_cell_level`]), on the maps
-    /// as [`Detector::percentile_levels`] takes them.
-    fn rule_levels(&self, diffs: &[Map], baseline: Option<&Map>) -> RuleLevels {
+    /// The percentile rule's levels, and the median cell's ([`levels`]), on the maps as
+    /// [`Detector::percentile_levels`] takes them.
+    fn rule_levels(&self, diffs: &[Map], baseline: Option<&Map>) -> Levels {
         use rayon::prelude::*;
         let maps: Vec<Map> = diffs.par_iter().map(|m| self.smoothed_less(m, baseline).without(self.exclude.as_ref())).collect();
-        let (threshold, normal) = unsupervised_threshold(&maps);
-        let threshold = if self.critic.is_some() { self.settings.mask.threshold } else { threshold };
-        RuleLevels { threshold, normal, median_cell: median_cell_level(&maps) }
+        let levels = levels(&maps);
+        if self.critic.is_some() {
+            return Levels { threshold: self.settings.mask.threshold, ..levels };
+        }
+        levels
     }
 
     /// The threshold the percentile rule learnt on the autoencoder's maps (`levels`, from
     /// `frames` frames), held where the model has a reference and the frames are enough
-    /// ([`THRESHOLD_CAP_MIN_FRAMES`]): on footage unlike the training (usual error above
+    /// ([`Detector::reference_for`]): on footage unlike the training (usual error above
     /// [`UNLIKE_TRAINING_RATIO`] × the reference) at most the median cell's threshold, and
     /// everywhere at most the cap ([`THRESHOLD_CAP_REFERENCES`] × the reference). Where the
     /// model fits the footage its maps, less their baseline, are near zero in most cells, and
     /// the median cell says nothing of the seabed; where it redraws the footage badly every
     /// cell carries the seabed's error, and a frame whose objects fill more than a quarter of
-    /// the cells (a debris field) set the rule's per-cell estimate with their own error.
-    fn autoencoder_held(&self, levels: &RuleLevels, frames: usize) -> f32 {
-        let reference = self.settings.reference_normal_error.filter(|r| *r > 0.0 && frames >= THRESHOLD_CAP_MIN_FRAMES);
-        let threshold = match (reference, levels.median_cell) {
-            (Some(r), Some(m)) if levels.normal > UNLIKE_TRAINING_RATIO * r => levels.threshold.min(threshold_of(m)),
+    /// the cells (a debris field) set the rule's per-cell estimate with their own error. For
+    /// the autoencoder alone and the union's autoencoder part; a memory bank's distances have
+    /// no reference, and their mean with the difference keeps its own threshold.
+    fn autoencoder_held(&self, levels: &Levels, frames: usize) -> f32 {
+        let Some(r) = self.reference_for(frames) else {
+            return levels.threshold;
+        };
+        let threshold = match levels.median_cell {
+            Some(m) if levels.normal > UNLIKE_TRAINING_RATIO * r => levels.threshold.min(threshold_of(m)),
             _ => levels.threshold,
         };
-        self.autoencoder_capped(threshold, frames)
+        threshold.min(THRESHOLD_CAP_REFERENCES * r)
     }
 
     /// The union's maps of the autoencoder's maps and their means with the bank's distances.
@@ -812,7 +794,7 @@ pub const OVERLAY_EDGE_SLIVER: usize = 2 * OVERLAY_MARGIN;
 pub const SHIPPED_REFERENCE_NORMAL_ERROR: f32 = 28.3;
 
 /// The percentile rule's threshold is held at most this many times the model's reference
-/// usual error ([`Detector::capped_threshold`]). Where the model redraws the seabed badly (real
+/// usual error ([`Detector::autoencoder_held`]). Where the model redraws the seabed badly (real
 /// cameras, other water, fine bright texture) the rule's percentiles are set by specks and
 /// texture all over the picture, which the mask's opening removes anyway, and its margin over
 /// them put the threshold above objects standing out plainly in the map; an error this far
@@ -823,7 +805,7 @@ pub const SHIPPED_REFERENCE_NORMAL_ERROR: f32 = 28.3;
 /// frames against 2.5, 3.5 and 4 (docs/results/2026-12-24-threshold-cap.md).
 pub const THRESHOLD_CAP_REFERENCES: f32 = 3.0;
 
-/// The fewest frames a threshold is held at the cap from ([`Detector::capped_threshold`]): as
+/// The fewest frames a threshold is held at the cap from ([`Detector::reference_for`]): as
 /// many as a fit needs (`selffit::MIN_FIT_FRAMES`). From a handful of frames no overlay is
 /// learnt (its text is told from the scene by staying put while the scene moves), the input is
 /// not fitted, and a held threshold let the text's error through.

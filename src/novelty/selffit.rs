@@ -257,8 +257,17 @@ mod tests {
         assert_eq!(crate::novelty::infer::THRESHOLD_CAP_MIN_FRAMES, MIN_FIT_FRAMES, "the cap waits for as many frames as a fit");
         let few = learn_baseline_and_threshold_images(&mut det, &images[..MIN_FIT_FRAMES - 1]).unwrap().0;
         assert!(few > THRESHOLD_CAP_REFERENCES * low, "too few frames to learn the footage from keep the rule's own: {few}");
+        // The texture's maps, which the autoencoder's threshold is held on, keep the rule's own
+        // threshold as a memory bank's maps.
+        let refs: Vec<&TrainImage> = images.iter().collect();
+        let maps = det.difference_maps(&refs).unwrap();
+        let held = det.held_percentile_levels(&maps, None);
+        assert!(
+            held.0 < det.percentile_levels(&maps, None).0,
+            "the autoencoder's threshold on these maps is held (else the next shows nothing)"
+        );
         det.normal = NormalModel::shipped_bank(Fusion::Union).unwrap();
-        assert_eq!(det.capped_threshold(own, images.len()), own, "a memory bank's threshold is its own");
+        assert_eq!(det.held_percentile_levels(&maps, None), det.percentile_levels(&maps, None), "a memory bank's threshold is its own");
     }
 
     /// A coarse bright texture the shipped model never saw, drifting over `n` frames: footage

@@ -48,7 +48,7 @@ pub const OVER_CELLS: f64 = 0.75;
 /// From the per-cell level to the hardest normal places' (chosen on Trash-ICRA19's train/
 /// frames and the synth validation dives together: docs/results/2026-12-18-threshold-cells.md).
 pub const CELL_FACTOR: f32 = 2.0;
-/// From a frame's median cell to a normal level ([`median_cell_level`]): on seabed whose cells
+/// From a frame's median cell to a normal level ([`Levels::median_cell`]): on seabed whose cells
 /// are alike the upper quartile over the cells is about 1.7 × the median cell, so there this
 /// is above the per-cell estimate (2 × the upper quartile); where objects fill more than a
 /// quarter of the cells (a debris field) the upper quartile is the objects' own level, far
@@ -92,17 +92,40 @@ pub fn quantile_over_time(maps: &[Map], q: f64) -> Vec<f32> {
         .collect()
 }
 
+/// The percentile rule's threshold and normal level on a set of difference maps, and the
+/// median cell's normal level ([`levels`]).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Levels {
+    pub threshold: f32,
+    pub normal: f32,
+    /// [`MEDIAN_CELL_FACTOR`] times the median over the maps of each map's median cell (the 0.5
+    /// quantile over its cells of each cell's [`CELL_QUANTILE`]): a normal level that objects
+    /// filling more than a quarter of the picture cannot set. None from fewer than
+    /// [`MEDIAN_CELL_MIN_FRAMES`] maps. (Used where the model redraws the footage badly: where
+    /// it fits it, its maps less their baseline are near zero in most cells.)
+    pub median_cell: Option<f32>,
+}
+
 /// The unsupervised threshold of a set of difference maps (0–255 scale, one size), and the
 /// normal level it was derived from.
 pub fn unsupervised_threshold(maps: &[Map]) -> (f32, f32) {
+    let l = levels(maps);
+    (l.threshold, l.normal)
+}
+
+/// The percentile rule's levels and the median cell's on a set of difference maps (0–255
+/// scale, one size), from one pass over each map's cells.
+pub fn levels(maps: &[Map]) -> Levels {
     let by_place = quantile(&quantile_over_time(maps, TIME_QUANTILE), SPACE_QUANTILE);
-    // Each frame's 99.9th percentile and its per-cell level, in one pass over the maps.
-    let (per_frame, per_cells): (Vec<f32>, Vec<f32>) =
-        maps.par_iter().map(|m| (quantile(&m.data, FRAME_PERCENTILE), cell_level(m))).unzip();
-    let by_frame = quantile(&per_frame, 0.5);
-    let by_cells = CELL_FACTOR * quantile(&per_cells, 0.5);
+    // Each frame's 99.9th percentile, its per-cell level and its median cell.
+    let per_map: Vec<(f32, [f32; 2])> =
+        maps.par_iter().map(|m| (quantile(&m.data, FRAME_PERCENTILE), cell_levels_at(m, [OVER_CELLS, 0.5]))).collect();
+    let of = |f: fn(&(f32, [f32; 2])) -> f32| quantile(&per_map.iter().map(f).collect::<Vec<_>>(), 0.5);
+    let by_frame = of(|p| p.0);
+    let by_cells = CELL_FACTOR * of(|p| p.1[0]);
     let normal = by_place.min(by_frame).min(by_cells);
-    (threshold_of(normal), normal)
+    let median_cell = (maps.len() >= MEDIAN_CELL_MIN_FRAMES).then(|| MEDIAN_CELL_FACTOR * of(|p| p.1[1]));
+    Levels { threshold: threshold_of(normal), normal, median_cell }
 }
 
 /// The threshold of a normal level: the margin above it, within 5–200.
@@ -110,26 +133,15 @@ pub fn threshold_of(normal: f32) -> f32 {
     (normal * MARGIN).clamp(5.0, 200.0)
 }
 
-/// A normal level that objects filling more than a quarter of the picture cannot set:
-/// [`MEDIAN_CELL_FACTOR`] times the median over the maps of each map's median cell (the 0.5
-/// quantile over its cells of each cell's 99.9th percentile); None from fewer than
-/// [`MEDIAN_CELL_MIN_FRAMES`] maps. (Used where the model redraws the footage badly: where it
-/// fits it, its maps less their baseline are near zero in most cells.)
-pub fn median_cell_level(maps: &[Map]) -> Option<f32> {
-    (maps.len() >= MEDIAN_CELL_MIN_FRAMES).then(|| {
-        let medians: Vec<f32> = maps.par_iter().map(|m| cell_level_at(m, 0.5)).collect();
-        MEDIAN_CELL_FACTOR * quantile(&medians, 0.5)
-    })
-}
-
 /// A frame's per-cell level: the [`OVER_CELLS`] quantile over a [`CELL_GRID`]² grid of each
 /// cell's [`CELL_QUANTILE`] (cells as even as the map's size allows; an empty one is skipped).
 pub fn cell_level(m: &Map) -> f32 {
-    cell_level_at(m, OVER_CELLS)
+    cell_levels_at(m, [OVER_CELLS])[0]
 }
 
-/// A frame's `over` quantile over the cells' [`CELL_QUANTILE`] (as [`cell_level`]).
-fn cell_level_at(m: &Map, over: f64) -> f32 {
+/// A frame's quantiles `over` over the cells' [`CELL_QUANTILE`] (as [`cell_level`]), the
+/// cells' levels computed once for all of them.
+fn cell_levels_at<const N: usize>(m: &Map, over: [f64; N]) -> [f32; N] {
     let g = CELL_GRID;
     let mut levels = Vec::with_capacity(g * g);
     let mut cell = Vec::new();
@@ -146,7 +158,7 @@ fn cell_level_at(m: &Map, over: f64) -> f32 {
             }
         }
     }
-    quantile(&levels, over)
+    over.map(|q| quantile(&levels, q))
 }
 
 /// Pixelwise median of maps of one size.
