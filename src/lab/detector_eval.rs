@@ -8,7 +8,7 @@ use std::path::PathBuf;
 use serde::Serialize;
 
 use crate::ingest::{self, IngestOptions, Sampling};
-use crate::novelty::infer::{overlay_exclusion, Detector, ThresholdOrigin, OVERLAY_SAMPLE_FRAMES};
+use crate::novelty::infer::{overlay_and_lines, Detector, ThresholdOrigin, OVERLAY_SAMPLE_FRAMES};
 use crate::novelty::mask::{box_blur, detect, dice, residual, Map, Mask, MaskParams};
 use crate::novelty::selffit::{fit_to_footage_images, FitPlan, FitReport};
 use crate::novelty::threshold::median_map;
@@ -247,9 +247,9 @@ impl EvalSet {
                 return Err(NoveltyError::Data(format!("the least contrast must be 0 or more, not {c}")));
             }
         }
-        let given = (det.rarity.clone(), det.baseline_map.clone(), det.exclude.clone());
+        let given = (det.rarity.clone(), det.baseline_map.clone(), det.exclude.clone(), det.overlay_lines.clone());
         let out = Self::build_each(det, given.0.is_none(), dirs, exclude_overlay, opts, progress);
-        (det.rarity, det.baseline_map, det.exclude) = given;
+        (det.rarity, det.baseline_map, det.exclude, det.overlay_lines) = given;
         out
     }
 
@@ -287,11 +287,11 @@ impl EvalSet {
             if rarity {
                 det.learn_rarity(&refs);
             }
-            let exclude = match (exclude_overlay, opts.baseline) {
-                (false, _) => None,
-                // (the fit learnt it from the frames it read)
-                (true, BaselineFrom::Detector) => det.exclude.clone(),
-                (true, BaselineFrom::SpreadFrames) => overlay_exclusion(&spread, cfg.width, cfg.height),
+            let (exclude, lines) = match (exclude_overlay, opts.baseline) {
+                (false, _) => (None, None),
+                // (the fit learnt them from the frames it read)
+                (true, BaselineFrom::Detector) => (det.exclude.clone(), det.overlay_lines.clone()),
+                (true, BaselineFrom::SpreadFrames) => overlay_and_lines(&spread, cfg.width, cfg.height),
             };
             drop(spread);
             // As a review with a model as it is: the baseline, and the percentile rule's
@@ -302,9 +302,10 @@ impl EvalSet {
             if learn_baseline {
                 det.baseline_map = None;
                 det.exclude = exclude.clone();
+                det.overlay_lines = lines;
                 let diffs = det.difference_maps(&refs)?;
                 det.learn_baseline_from(&diffs);
-                own_thresholds[k] = (!diffs.is_empty()).then(|| det.held_percentile_levels(&diffs, det.baseline_map.as_ref()).0);
+                own_thresholds[k] = (!diffs.is_empty()).then(|| det.learn_held_levels(&diffs).0);
             }
             drop(refs);
             drop(images);

@@ -9,7 +9,7 @@ use super::bank::{cells_above, describe, upsample, Ground, MemoryBank};
 use super::effnet::EfficientNetLite0;
 use super::fast::{FastAe, FastCritic};
 use super::learned_difference::critic_planes;
-use super::mask::{box_blur, detect, difference, residual, static_regions, Detection, Grey, Map, Mask, MaskParams};
+use super::mask::{box_blur, detect, difference, residual, static_edges, text_lines, Detection, Grey, Map, Mask, MaskParams};
 use super::model::{load_model_bytes, save_model, AeConfig, Autoencoder, ModelFile};
 use super::rarity::ColourRarity;
 use super::threshold::{levels, median_map, threshold_of, unsupervised_threshold, Levels};
@@ -107,6 +107,10 @@ pub struct Detector {
     pub settings: DetectorSettings,
     /// Pixels (at model size) never counted: burned-in overlays.
     pub exclude: Option<Mask>,
+    /// The overlay's text lines found over bands of rows ([`TEXT_LINE_BAND`]), at model size:
+    /// the rows where the baseline stays on footage unlike the training
+    /// ([`Detector::learn_held_levels`]). Not excluded: they cover more beside the text.
+    pub overlay_lines: Option<Mask>,
     /// The usual (smoothed) error at each position, when `settings.baseline`.
     pub baseline_map: Option<Map>,
     /// The learned difference ([`super::learned_difference`]) on the fast path, when the model file has
@@ -232,6 +236,7 @@ impl Detector {
             file,
             settings,
             exclude: None,
+            overlay_lines: None,
             baseline_map: None,
             critic,
             rarity: None,
@@ -432,15 +437,57 @@ impl Detector {
         (levels.threshold, levels.normal)
     }
 
-    /// [`Detector::percentile_levels`] for the autoencoder's own maps, the threshold held where
-    /// the footage is unlike the training and at the cap ([`Detector::autoencoder_held`]); as it
-    /// is for a memory bank's maps and a critic's.
-    pub fn held_percentile_levels(&self, diffs: &[Map], baseline: Option<&Map>) -> (f32, f32) {
-        let levels = self.rule_levels(diffs, baseline);
+    /// [`Detector::percentile_levels`] on the maps less the learnt baseline, for the
+    /// autoencoder's own maps the threshold held where the footage is unlike the training and at
+    /// the cap ([`Detector::autoencoder_held`]); as it is for a memory bank's maps and a
+    /// critic's. On footage unlike the training with overlay text lines learnt, the baseline is
+    /// first kept only on the rows of those lines ([`Detector::baseline_on_text_lines`]) and the
+    /// threshold learnt on the maps less what is left of it. The usual error returned is the one
+    /// with the whole baseline, which the health figures compare with the model's reference.
+    pub fn learn_held_levels(&mut self, diffs: &[Map]) -> (f32, f32) {
+        let levels = self.rule_levels(diffs, self.baseline_map.as_ref());
         if self.uses_bank() || self.critic.is_some() {
             return (levels.threshold, levels.normal);
         }
+        if let Some(kept) = self.baseline_on_text_lines(&levels, diffs.len()) {
+            self.baseline_map = Some(kept);
+            let on_lines = self.rule_levels(diffs, self.baseline_map.as_ref());
+            return (self.autoencoder_held(&on_lines, diffs.len()), levels.normal);
+        }
         (self.autoencoder_held(&levels, diffs.len()), levels.normal)
+    }
+
+    /// The learnt baseline kept only on the rows that the overlay's text lines
+    /// ([`Detector::overlay_lines`], grown by [`TEXT_LINE_GROWTH`]) reach, where the footage is
+    /// unlike the training (usual error `levels.normal` above [`UNLIKE_TRAINING_RATIO`] × the
+    /// reference, from enough frames: [`Detector::reference_for`]); None elsewhere, and without
+    /// a baseline or learnt text lines. A place's median error over the footage is the
+    /// camera's own (its text, its lamp) but also that of whatever the camera holds in view over
+    /// most of it: on footage the model redraws badly everywhere, a debris field under an ROV
+    /// holding station or debris over most of the picture, whose objects the whole baseline
+    /// took away. The text's error is the one the baseline must still take: the motion-learnt
+    /// overlay misses a line's changing figures.
+    fn baseline_on_text_lines(&self, levels: &Levels, frames: usize) -> Option<Map> {
+        let r = self.reference_for(frames)?;
+        if levels.normal <= UNLIKE_TRAINING_RATIO * r {
+            return None;
+        }
+        let lines = self.overlay_lines.as_ref().filter(|m| m.count() > 0)?;
+        let b = self.baseline_map.as_ref()?;
+        if (lines.width, lines.height) != (b.width, b.height) {
+            return None;
+        }
+        let mut grown = lines.clone();
+        for _ in 0..TEXT_LINE_GROWTH {
+            grown = grown.dilate();
+        }
+        let mut kept = b.clone();
+        for (row, out) in grown.data.chunks(b.width).zip(kept.data.chunks_mut(b.width)) {
+            if !row.iter().any(|&v| v) {
+                out.fill(0.0);
+            }
+        }
+        Some(kept)
     }
 
     /// The percentile rule's levels, and the median cell's ([`levels`]), on the maps as
@@ -664,7 +711,7 @@ impl Detector {
     /// frames themselves.
     pub fn learn_overlay_from(&mut self, greys: &[Grey]) -> f64 {
         let (w, h) = (self.config().width, self.config().height);
-        self.exclude = overlay_from_greys(greys, w, h);
+        (self.exclude, self.overlay_lines) = overlay_and_lines_from_greys(greys, w, h);
         self.exclude.as_ref().map_or(0.0, |m| m.count() as f64 / (w * h) as f64)
     }
 
@@ -738,9 +785,14 @@ fn bank_alone(bank: Vec<Option<Map>>, cfg: &AeConfig) -> Vec<Map> {
 /// than a quarter of the picture found static is not trusted (a camera that did not move makes
 /// everything look static).
 pub fn overlay_exclusion(frames: &[Frame], w: usize, h: usize) -> Option<Mask> {
+    overlay_and_lines(frames, w, h).0
+}
+
+/// [`overlay_exclusion`] and the overlay's text lines ([`Detector::overlay_lines`]).
+pub fn overlay_and_lines(frames: &[Frame], w: usize, h: usize) -> (Option<Mask>, Option<Mask>) {
     use rayon::prelude::*;
     let greys: Vec<Grey> = frames.par_iter().map(grey_of).collect();
-    overlay_from_greys(&greys, w, h)
+    overlay_and_lines_from_greys(&greys, w, h)
 }
 
 /// A frame's grey image (BT.601 luma, rounded), as the overlay search reads it.
@@ -754,7 +806,16 @@ pub fn grey_of(f: &Frame) -> Grey {
 
 /// [`overlay_exclusion`] from grey images (those of the first one's size).
 pub fn overlay_from_greys(greys: &[Grey], w: usize, h: usize) -> Option<Mask> {
-    let (fw, fh) = (greys.first()?.width, greys.first()?.height);
+    overlay_and_lines_from_greys(greys, w, h).0
+}
+
+/// The overlay's mask ([`overlay_from_greys`]) and its text lines found over bands of rows
+/// ([`Detector::overlay_lines`]), from one search of the grey images for static edges.
+pub fn overlay_and_lines_from_greys(greys: &[Grey], w: usize, h: usize) -> (Option<Mask>, Option<Mask>) {
+    let Some(first) = greys.first() else {
+        return (None, None);
+    };
+    let (fw, fh) = (first.width, first.height);
     let same: Vec<Grey>;
     let greys = if greys.iter().all(|g| (g.width, g.height) == (fw, fh)) {
         greys
@@ -762,17 +823,32 @@ pub fn overlay_from_greys(greys: &[Grey], w: usize, h: usize) -> Option<Mask> {
         same = greys.iter().filter(|g| (g.width, g.height) == (fw, fh)).cloned().collect();
         &same
     };
-    let full = static_regions(greys)?;
-    let frac = full.count() as f64 / (fw * fh) as f64;
-    if frac == 0.0 || frac > 0.25 {
-        return None;
-    }
-    let mut m = full.shrink_any(w, h);
-    for _ in 0..OVERLAY_MARGIN {
-        m = m.dilate();
-    }
-    Some(m.to_edges_within(OVERLAY_EDGE_SLIVER))
+    let Some(stat) = static_edges(greys) else {
+        return (None, None);
+    };
+    let at_model_size = |full: Mask| {
+        let frac = full.count() as f64 / (fw * fh) as f64;
+        if frac == 0.0 || frac > 0.25 {
+            return None;
+        }
+        let mut m = full.shrink_any(w, h);
+        for _ in 0..OVERLAY_MARGIN {
+            m = m.dilate();
+        }
+        Some(m.to_edges_within(OVERLAY_EDGE_SLIVER))
+    };
+    (at_model_size(text_lines(&stat, 0)), at_model_size(text_lines(&stat, TEXT_LINE_BAND)))
 }
+
+/// Rows on either side of a row whose static edge pixels count towards its text line, for
+/// [`Detector::overlay_lines`]: J-EDI's bottom lines hold short fixed labels between changing
+/// figures, too few static pixels in any one row. (As the overlay itself it covered objects
+/// beside the text: docs/results/2026-12-24-baseline-trials.md.)
+pub const TEXT_LINE_BAND: usize = 2;
+
+/// How far (model pixels) [`Detector::overlay_lines`] is grown before the rows it reaches keep
+/// the baseline: the smoothed error of a glyph reaches a few rows beyond it.
+pub const TEXT_LINE_GROWTH: usize = 4;
 
 /// Pixels (at the size the overlay is wanted, the model's) around burned-in text also left
 /// out: the autoencoder smears a glyph's error over the rows between and under the text lines
@@ -869,6 +945,59 @@ pub fn robust_max(map: &Map, exclude: Option<&Mask>) -> f32 {
 mod tests {
     use super::*;
 
+    /// On footage the model redraws badly everywhere, an object the camera holds in view in
+    /// every frame is its place's usual error, and the whole baseline took it away. With the
+    /// overlay's text lines learnt the baseline stays only on their rows: the object stands
+    /// above the threshold and the text line, whose changing figures the overlay can miss,
+    /// stays below it. Footage like the training, and footage without learnt text lines, keep
+    /// the whole baseline; the usual error reported is the whole baseline's either way. Until
+    /// 2026-12-25 J-EDI debris under an ROV holding station lost its boxes to the baseline
+    /// (obj1626 of `train/`: 56.6 % found).
+    #[test]
+    fn objects_held_in_view_on_footage_unlike_the_training_are_not_taken_away_as_baseline() {
+        let (w, h) = (224, 224);
+        let (can, text) = (115 * w + 105, 7 * w + 100);
+        // Seabed error that changes from frame to frame (a moving camera), an object at one
+        // place in every frame, a line of text in rows 4–9.
+        let maps: Vec<Map> = (0..12)
+            .map(|t| {
+                let mut m =
+                    Map { width: w, height: h, data: (0..w * h).map(|i| 20.0 + ((i * 7 + t * 13 + i / w * 3) % 17) as f32).collect() };
+                for y in 100..130 {
+                    m.data[y * w + 90..y * w + 120].iter_mut().for_each(|v| *v = 200.0);
+                }
+                for y in 4..10 {
+                    m.data[y * w + 20..y * w + 200].iter_mut().for_each(|v| *v = 180.0);
+                }
+                m
+            })
+            .collect();
+        let mut lines = Mask::new(w, h);
+        for y in 4..10 {
+            lines.data[y * w + 20..y * w + 200].iter_mut().for_each(|v| *v = true);
+        }
+        let mut det = Detector::shipped().unwrap();
+        det.exclude = None;
+        // The threshold and what is above it at the object and on the text, as a review learns them.
+        let learn = |det: &mut Detector| {
+            det.learn_baseline_from(&maps);
+            let (t, normal) = det.learn_held_levels(&maps);
+            let a = det.anomaly_map(&maps[0]);
+            (normal, a.data[can] > t, a.data[text] > t)
+        };
+        det.settings.reference_normal_error = None;
+        let (normal, can_above, _) = learn(&mut det);
+        assert!(!can_above, "the whole baseline takes the object away (else the test shows nothing)");
+        det.settings.reference_normal_error = Some(normal / (UNLIKE_TRAINING_RATIO * 1.05));
+        det.overlay_lines = Some(lines.clone());
+        assert_eq!(learn(&mut det), (normal, true, false), "unlike the training: the object above, the text below");
+        det.overlay_lines = None;
+        assert_eq!(learn(&mut det), (normal, false, false), "without learnt text lines the whole baseline stays");
+        det.overlay_lines = Some(lines);
+        det.settings.reference_normal_error = Some(normal / (UNLIKE_TRAINING_RATIO * 0.95));
+        assert_eq!(learn(&mut det), (normal, false, false), "like the training the whole baseline stays");
+    }
+
     /// A debris field on footage the model redraws badly (real cameras): objects in 24 of the
     /// 64 cells, at the same places in every frame, so that per place, per frame and at the
     /// cells' upper quartile the percentile rule takes them for the normal level and the
@@ -900,19 +1029,19 @@ mod tests {
         let mut det = Detector::shipped().unwrap();
         det.exclude = None;
         det.settings.reference_normal_error = None;
-        let (own, normal) = det.held_percentile_levels(&maps, None);
+        let (own, normal) = det.learn_held_levels(&maps);
         assert!(own >= 150.0, "the rule alone thresholds above the objects (else the test shows nothing): {own}");
         let unlike = normal / (UNLIKE_TRAINING_RATIO * 1.05);
         assert!(THRESHOLD_CAP_REFERENCES * unlike > own, "the cap alone would not move it");
         det.settings.reference_normal_error = Some(unlike);
-        let (held, normal_held) = det.held_percentile_levels(&maps, None);
+        let (held, normal_held) = det.learn_held_levels(&maps);
         assert!(held < 100.0, "held below the objects: {held}");
         assert_eq!(normal_held, normal, "the usual error reported is the rule's own");
         det.settings.reference_normal_error = Some(normal / (UNLIKE_TRAINING_RATIO * 0.95));
-        assert_eq!(det.held_percentile_levels(&maps, None).0, own, "footage like the training keeps the rule's threshold");
+        assert_eq!(det.learn_held_levels(&maps).0, own, "footage like the training keeps the rule's threshold");
         det.settings.reference_normal_error = Some(unlike);
         let few = field(MEDIAN_CELL_MIN_FRAMES - 1);
-        assert_eq!(det.held_percentile_levels(&few, None).0, det.percentile_levels(&few, None).0, "too few frames keep it too");
+        assert_eq!(det.learn_held_levels(&few).0, det.percentile_levels(&few, None).0, "too few frames keep it too");
     }
 
     /// The fused map stays on the autoencoder's scale: its normal level on the footage is the

@@ -611,6 +611,11 @@ pub const STILL_TOLERANCE: u8 = 6;
 /// the picture, which backscatter makes nearly constant but flat. `frames` are grey images
 /// (0–255) of one size, spread over the footage; at least 8 are needed.
 pub fn static_regions(frames: &[Grey]) -> Option<Mask> {
+    static_edges(frames).map(|stat| text_lines(&stat, 0))
+}
+
+/// The static edge pixels of [`static_regions`], before they are grown into text lines.
+pub fn static_edges(frames: &[Grey]) -> Option<Mask> {
     if frames.len() < 8 {
         return None;
     }
@@ -648,6 +653,22 @@ pub fn static_regions(frames: &[Grey]) -> Option<Mask> {
             stat.data[y * w + x] = hi - lo >= 40.0;
         }
     }
+    Some(stat)
+}
+
+/// The text lines of static edge pixels ([`static_edges`]): each row whose edge pixels, taken
+/// over the rows within `band` of it, spread over at least a twelfth of the width is filled
+/// from the first to the last, then grown a little. `band` 0 is [`static_regions`]' own; a
+/// wider band takes in lines whose fixed labels are short and whose figures change (J-EDI's
+/// bottom lines), and covers more beside the text.
+pub fn text_lines(stat: &Mask, band: usize) -> Mask {
+    let (w, h) = (stat.width, stat.height);
+    let banded: Vec<bool> = (0..h * w)
+        .map(|i| {
+            let (x, y) = (i % w, i / w);
+            (y.saturating_sub(band)..(y + band + 1).min(h)).any(|yy| stat.data[yy * w + x])
+        })
+        .collect();
     // A text line: a row with static edge pixels spread over at least a twelfth of the width
     // is filled from its first to its last one, which covers the changing characters between
     // (a clock's seconds, a depth's decimals). Then grown a little in every direction for
@@ -655,7 +676,7 @@ pub fn static_regions(frames: &[Grey]) -> Option<Mask> {
     let mut out = Mask::new(w, h);
     let min_span = (w / 12).max(8);
     for y in 0..h {
-        let row = &stat.data[y * w..(y + 1) * w];
+        let row = &banded[y * w..(y + 1) * w];
         let seeds = row.iter().filter(|&&b| b).count();
         let (Some(first), Some(last)) = (row.iter().position(|&b| b), row.iter().rposition(|&b| b)) else { continue };
         if last - first >= min_span && seeds >= min_span / 4 {
@@ -668,7 +689,7 @@ pub fn static_regions(frames: &[Grey]) -> Option<Mask> {
     for _ in 0..2 {
         grown = grown.dilate();
     }
-    Some(grown)
+    grown
 }
 
 #[cfg(test)]

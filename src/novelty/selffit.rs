@@ -159,7 +159,7 @@ fn threshold_from_diffs(det: &mut Detector, diffs: &[super::mask::Map]) -> (f32,
     // The union's threshold is its parts' (learnt with the bank), not one learnt on its maps.
     let (threshold, normal) = match det.union_threshold() {
         Some(levels) => levels,
-        None => det.held_percentile_levels(diffs, det.baseline_map.as_ref()),
+        None => det.learn_held_levels(diffs),
     };
     if det.critic.is_some() {
         // (the model's own threshold)
@@ -261,13 +261,14 @@ mod tests {
         // threshold as a memory bank's maps.
         let refs: Vec<&TrainImage> = images.iter().collect();
         let maps = det.difference_maps(&refs).unwrap();
-        let held = det.held_percentile_levels(&maps, None);
+        det.baseline_map = None;
+        let held = det.learn_held_levels(&maps);
         assert!(
             held.0 < det.percentile_levels(&maps, None).0,
             "the autoencoder's threshold on these maps is held (else the next shows nothing)"
         );
         det.normal = NormalModel::shipped_bank(Fusion::Union).unwrap();
-        assert_eq!(det.held_percentile_levels(&maps, None), det.percentile_levels(&maps, None), "a memory bank's threshold is its own");
+        assert_eq!(det.learn_held_levels(&maps), det.percentile_levels(&maps, None), "a memory bank's threshold is its own");
     }
 
     /// A coarse bright texture the shipped model never saw, drifting over `n` frames: footage
