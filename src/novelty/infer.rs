@@ -468,8 +468,7 @@ impl Detector {
     /// took away. The text's error is the one the baseline must still take: the motion-learnt
     /// overlay misses a line's changing figures.
     fn baseline_on_text_lines(&self, levels: &Levels, frames: usize) -> Option<Map> {
-        let r = self.reference_for(frames)?;
-        if levels.normal <= UNLIKE_TRAINING_RATIO * r {
+        if !unlike_training(levels.normal, self.reference_for(frames)?) {
             return None;
         }
         let lines = self.overlay_lines.as_ref().filter(|m| m.count() > 0)?;
@@ -477,13 +476,13 @@ impl Detector {
         if (lines.width, lines.height) != (b.width, b.height) {
             return None;
         }
-        let mut grown = lines.clone();
-        for _ in 0..TEXT_LINE_GROWTH {
-            grown = grown.dilate();
-        }
+        // The rows within TEXT_LINE_GROWTH of a row holding a pixel of the lines: the rows the
+        // lines grown by as many 3×3 dilations reach.
+        let holds: Vec<bool> = lines.data.chunks(b.width).map(|row| row.iter().any(|&v| v)).collect();
+        let reached = |y: usize| holds[y.saturating_sub(TEXT_LINE_GROWTH)..(y + TEXT_LINE_GROWTH + 1).min(b.height)].contains(&true);
         let mut kept = b.clone();
-        for (row, out) in grown.data.chunks(b.width).zip(kept.data.chunks_mut(b.width)) {
-            if !row.iter().any(|&v| v) {
+        for (y, out) in kept.data.chunks_mut(b.width).enumerate() {
+            if !reached(y) {
                 out.fill(0.0);
             }
         }
@@ -518,7 +517,7 @@ impl Detector {
             return levels.threshold;
         };
         let threshold = match levels.median_cell {
-            Some(m) if levels.normal > UNLIKE_TRAINING_RATIO * r => levels.threshold.min(threshold_of(m)),
+            Some(m) if unlike_training(levels.normal, r) => levels.threshold.min(threshold_of(m)),
             _ => levels.threshold,
         };
         threshold.min(THRESHOLD_CAP_REFERENCES * r)
@@ -891,6 +890,12 @@ pub const THRESHOLD_CAP_MIN_FRAMES: usize = 8;
 /// training (chosen between our validation dives, at most 1.0×, and the real J-EDI frames of
 /// Trash-ICRA19 val/, 1.5× and more).
 pub const UNLIKE_TRAINING_RATIO: f32 = 1.4;
+
+/// A usual error `normal` from footage unlike the training of a model whose reference is
+/// `reference` ([`UNLIKE_TRAINING_RATIO`]), as the threshold's holds test it.
+fn unlike_training(normal: f32, reference: f32) -> bool {
+    normal > UNLIKE_TRAINING_RATIO * reference
+}
 
 /// Colour weight of new detectors' difference: objects differ from the seabed more in colour
 /// than in brightness; 4 was chosen against the plain RGB mean and other weights on the
