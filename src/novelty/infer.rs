@@ -416,15 +416,11 @@ impl Detector {
     /// Each of the union's maps' baseline and threshold, learnt from the spread frames' maps as
     /// [`Detector::learn_baseline_from`] and the percentile rule learn them.
     fn learn_union(&self, ae: &[Map], mean: &[Map]) -> UnionParts {
-        let learn = |maps: &[Map]| {
-            let baseline = self.baseline_of(maps);
-            let levels = self.rule_levels(maps, baseline.as_ref());
-            (baseline, levels)
-        };
-        let (ae_baseline, ae_levels) = learn(ae);
-        // The autoencoder's part held as the autoencoder alone is: the union keeps what it keeps.
-        let ae_threshold = self.autoencoder_held(&ae_levels, ae.len());
-        let (mean_baseline, Levels { threshold, normal, .. }) = learn(mean);
+        // The autoencoder's part learnt and held as the autoencoder alone is: the union keeps
+        // what it keeps.
+        let (ae_baseline, ae_threshold, _) = self.hold_autoencoder(ae, self.baseline_of(ae));
+        let mean_baseline = self.baseline_of(mean);
+        let Levels { threshold, normal, .. } = self.rule_levels(mean, mean_baseline.as_ref());
         UnionParts { ae_baseline, mean_baseline, scale: threshold / ae_threshold.max(f32::EPSILON), threshold, normal }
     }
 
@@ -445,19 +441,33 @@ impl Detector {
     /// threshold learnt on the maps less what is left of it. The usual error returned is the one
     /// with the whole baseline, which the health figures compare with the model's reference.
     pub fn learn_held_levels(&mut self, diffs: &[Map]) -> (f32, f32) {
-        let levels = self.rule_levels(diffs, self.baseline_map.as_ref());
         if self.uses_bank() || self.critic.is_some() {
-            return (levels.threshold, levels.normal);
+            return self.percentile_levels(diffs, self.baseline_map.as_ref());
         }
-        if let Some(kept) = self.baseline_on_text_lines(&levels, diffs.len()) {
-            self.baseline_map = Some(kept);
-            let on_lines = self.rule_levels(diffs, self.baseline_map.as_ref());
-            return (self.autoencoder_held(&on_lines, diffs.len()), levels.normal);
-        }
-        (self.autoencoder_held(&levels, diffs.len()), levels.normal)
+        let learnt = self.baseline_map.take();
+        let (baseline, threshold, normal) = self.hold_autoencoder(diffs, learnt);
+        self.baseline_map = baseline;
+        (threshold, normal)
     }
 
-    /// The learnt baseline kept only on the rows that the overlay's text lines
+    /// The autoencoder's maps' `baseline` (learnt from them), threshold and usual error, held as
+    /// [`Detector::learn_held_levels`] holds them: on footage unlike the training with text
+    /// lines learnt, the baseline kept only on their rows ([`Detector::baseline_on_text_lines`])
+    /// and the threshold learnt less what is left of it, then held
+    /// ([`Detector::autoencoder_held`]). The usual error is the one with the whole baseline. For
+    /// the autoencoder alone and the union's autoencoder part.
+    fn hold_autoencoder(&self, diffs: &[Map], baseline: Option<Map>) -> (Option<Map>, f32, f32) {
+        let levels = self.rule_levels(diffs, baseline.as_ref());
+        match self.baseline_on_text_lines(baseline.as_ref(), &levels, diffs.len()) {
+            Some(kept) => {
+                let on_lines = self.rule_levels(diffs, Some(&kept));
+                (Some(kept), self.autoencoder_held(&on_lines, diffs.len()), levels.normal)
+            }
+            None => (baseline, self.autoencoder_held(&levels, diffs.len()), levels.normal),
+        }
+    }
+
+    /// `baseline` kept only on the rows that the overlay's text lines
     /// ([`Detector::overlay_lines`], grown by [`TEXT_LINE_GROWTH`]) reach, where the footage is
     /// unlike the training (usual error `levels.normal` above [`UNLIKE_TRAINING_RATIO`] × the
     /// reference, from enough frames: [`Detector::reference_for`]); None elsewhere, and without
@@ -467,12 +477,12 @@ impl Detector {
     /// holding station or debris over most of the picture, whose objects the whole baseline
     /// took away. The text's error is the one the baseline must still take: the motion-learnt
     /// overlay misses a line's changing figures.
-    fn baseline_on_text_lines(&self, levels: &Levels, frames: usize) -> Option<Map> {
+    fn baseline_on_text_lines(&self, baseline: Option<&Map>, levels: &Levels, frames: usize) -> Option<Map> {
         if !unlike_training(levels.normal, self.reference_for(frames)?) {
             return None;
         }
         let lines = self.overlay_lines.as_ref().filter(|m| m.count() > 0)?;
-        let b = self.baseline_map.as_ref()?;
+        let b = baseline?;
         if (lines.width, lines.height) != (b.width, b.height) {
             return None;
         }

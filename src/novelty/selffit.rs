@@ -334,6 +334,58 @@ mod tests {
         assert!(count(&union) >= count(&ae));
     }
 
+    /// On footage unlike the training with the overlay's text lines learnt, the union
+    /// (`--with-bank`) keeps an object the camera holds in view as the autoencoder alone keeps it:
+    /// its autoencoder part keeps the baseline only on the text lines' rows, as the autoencoder
+    /// alone does. Until 2026-12-25 the union's part was learnt by its own copy of the
+    /// autoencoder's steps, with the whole baseline, which took the object away.
+    #[test]
+    fn the_unions_autoencoder_part_keeps_the_baseline_only_on_text_lines_as_the_autoencoder_alone() {
+        use crate::novelty::mask::Mask;
+        let shipped = Detector::shipped().unwrap();
+        let (w, h) = (shipped.config().width, shipped.config().height);
+        // The texture the model redraws badly, with a red disc at one place in every frame.
+        let inside = |x: usize, y: usize, r2: f32| (x as f32 - 150.0).powi(2) + (y as f32 - 120.0).powi(2) < r2;
+        let mut images = coarse_bright_texture(10);
+        for img in &mut images {
+            for i in (0..w * h).filter(|i| inside(i % w, i / w, 400.0)) {
+                for (c, v) in [220, 30, 30].into_iter().enumerate() {
+                    img.planar[c * w * h + i] = v;
+                }
+            }
+        }
+        let refs: Vec<&TrainImage> = images.iter().collect();
+        let mut lines = Mask::new(w, h);
+        lines.data[4 * w + 20..4 * w + 200].iter_mut().for_each(|v| *v = true);
+        // The disc but its rim, which the smoothing spreads.
+        let disc: Vec<usize> = (0..w * h).filter(|i| inside(i % w, i / w, 200.0)).collect();
+        let own = learn_baseline_and_threshold_images(&mut Detector::shipped().unwrap(), &images).unwrap().0;
+        // The share of the disc kept, learnt with or without the text lines, alone or in the union.
+        let disc_kept = |normal: Option<Fusion>, with_lines: bool| {
+            let mut det = Detector::shipped().unwrap();
+            if let Some(f) = normal {
+                det.normal = NormalModel::shipped_bank(f).unwrap();
+            }
+            det.settings.reference_normal_error = Some(own / (2.0 * crate::novelty::infer::THRESHOLD_CAP_REFERENCES));
+            det.overlay_lines = with_lines.then(|| lines.clone());
+            let (threshold, _) = learn_baseline_and_threshold_images(&mut det, &images).unwrap();
+            let kept = det
+                .difference_maps(&refs)
+                .unwrap()
+                .iter()
+                .map(|d| det.anomaly_map(d))
+                .map(|a| disc.iter().filter(|&&i| a.data[i] > threshold).count())
+                .sum::<usize>();
+            kept as f64 / (disc.len() * images.len()) as f64
+        };
+        assert!(disc_kept(None, false) < 0.2, "the whole baseline takes the disc away (else the test shows nothing)");
+        assert!(disc_kept(Some(Fusion::Union), false) < 0.2, "in the union too");
+        let alone = disc_kept(None, true);
+        assert!(alone > 0.8, "with the text lines the autoencoder alone keeps the disc: {alone}");
+        let union = disc_kept(Some(Fusion::Union), true);
+        assert!(union >= alone, "the union keeps it as the autoencoder alone: {union} against {alone}");
+    }
+
     /// The plan depends on the footage alone: a short clip gets the fewest steps, a long survey
     /// more, capped; the frames read follow the steps.
     #[test]
