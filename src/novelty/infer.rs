@@ -709,11 +709,7 @@ impl Detector {
     /// Finds burned-in overlays in frames spread over the footage and excludes them from
     /// scoring (see [`overlay_exclusion`]). Returns the excluded fraction of the picture.
     pub fn learn_overlay(&mut self, frames: &[Frame]) -> f64 {
-        let greys: Vec<Grey> = {
-            use rayon::prelude::*;
-            frames.par_iter().map(grey_of).collect()
-        };
-        self.learn_overlay_from(&greys)
+        self.learn_overlay_from(&greys_of(frames))
     }
 
     /// The same from the frames' grey images ([`grey_of`]), for callers that do not keep the
@@ -794,14 +790,18 @@ fn bank_alone(bank: Vec<Option<Map>>, cfg: &AeConfig) -> Vec<Map> {
 /// than a quarter of the picture found static is not trusted (a camera that did not move makes
 /// everything look static).
 pub fn overlay_exclusion(frames: &[Frame], w: usize, h: usize) -> Option<Mask> {
-    overlay_and_lines(frames, w, h).0
+    overlay_from_greys(&greys_of(frames), w, h)
 }
 
 /// [`overlay_exclusion`] and the overlay's text lines ([`Detector::overlay_lines`]).
 pub fn overlay_and_lines(frames: &[Frame], w: usize, h: usize) -> (Option<Mask>, Option<Mask>) {
+    overlay_and_lines_from_greys(&greys_of(frames), w, h)
+}
+
+/// The frames' grey images ([`grey_of`]), in parallel.
+fn greys_of(frames: &[Frame]) -> Vec<Grey> {
     use rayon::prelude::*;
-    let greys: Vec<Grey> = frames.par_iter().map(grey_of).collect();
-    overlay_and_lines_from_greys(&greys, w, h)
+    frames.par_iter().map(grey_of).collect()
 }
 
 /// A frame's grey image (BT.601 luma, rounded), as the overlay search reads it.
@@ -815,38 +815,43 @@ pub fn grey_of(f: &Frame) -> Grey {
 
 /// [`overlay_exclusion`] from grey images (those of the first one's size).
 pub fn overlay_from_greys(greys: &[Grey], w: usize, h: usize) -> Option<Mask> {
-    overlay_and_lines_from_greys(greys, w, h).0
+    let (stat, size) = static_edges_of(greys)?;
+    overlay_at_model_size(text_lines(&stat, 0), size, w, h)
 }
 
 /// The overlay's mask ([`overlay_from_greys`]) and its text lines found over bands of rows
 /// ([`Detector::overlay_lines`]), from one search of the grey images for static edges.
 pub fn overlay_and_lines_from_greys(greys: &[Grey], w: usize, h: usize) -> (Option<Mask>, Option<Mask>) {
-    let Some(first) = greys.first() else {
+    let Some((stat, size)) = static_edges_of(greys) else {
         return (None, None);
     };
-    let (fw, fh) = (first.width, first.height);
-    let same: Vec<Grey>;
-    let greys = if greys.iter().all(|g| (g.width, g.height) == (fw, fh)) {
-        greys
-    } else {
-        same = greys.iter().filter(|g| (g.width, g.height) == (fw, fh)).cloned().collect();
-        &same
-    };
-    let Some(stat) = static_edges(greys) else {
-        return (None, None);
-    };
-    let at_model_size = |full: Mask| {
-        let frac = full.count() as f64 / (fw * fh) as f64;
-        if frac == 0.0 || frac > 0.25 {
-            return None;
-        }
-        let mut m = full.shrink_any(w, h);
-        for _ in 0..OVERLAY_MARGIN {
-            m = m.dilate();
-        }
-        Some(m.to_edges_within(OVERLAY_EDGE_SLIVER))
-    };
-    (at_model_size(text_lines(&stat, 0)), at_model_size(text_lines(&stat, TEXT_LINE_BAND)))
+    (overlay_at_model_size(text_lines(&stat, 0), size, w, h), overlay_at_model_size(text_lines(&stat, TEXT_LINE_BAND), size, w, h))
+}
+
+/// The static edges ([`static_edges`]) of the grey images of the first one's size, and that size.
+fn static_edges_of(greys: &[Grey]) -> Option<(Mask, (usize, usize))> {
+    let first = greys.first()?;
+    let size = (first.width, first.height);
+    if greys.iter().all(|g| (g.width, g.height) == size) {
+        return static_edges(greys).map(|s| (s, size));
+    }
+    let same: Vec<Grey> = greys.iter().filter(|g| (g.width, g.height) == size).cloned().collect();
+    static_edges(&same).map(|s| (s, size))
+}
+
+/// An overlay found at the frames' `size` taken to the model's `w`×`h` as
+/// [`overlay_exclusion`] takes it; None when it is empty or covers more than a quarter of the
+/// picture.
+fn overlay_at_model_size(full: Mask, (fw, fh): (usize, usize), w: usize, h: usize) -> Option<Mask> {
+    let frac = full.count() as f64 / (fw * fh) as f64;
+    if frac == 0.0 || frac > 0.25 {
+        return None;
+    }
+    let mut m = full.shrink_any(w, h);
+    for _ in 0..OVERLAY_MARGIN {
+        m = m.dilate();
+    }
+    Some(m.to_edges_within(OVERLAY_EDGE_SLIVER))
 }
 
 /// Rows on either side of a row whose static edge pixels count towards its text line, for

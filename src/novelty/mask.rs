@@ -955,4 +955,27 @@ mod tests {
         let below: usize = (15..h).map(|y| (0..w).filter(|&x| s.data[y * w + x]).count()).sum();
         assert_eq!(below, 0, "moving texture is not static");
     }
+
+    /// A line whose fixed labels are short (J-EDI's bottom lines: a few static characters
+    /// among changing figures) leaves its static edges scattered over the line's rows, too few in
+    /// any one row to make a text line; over a band of rows they make one, filled from the first
+    /// to the last and grown, while a lone static speck elsewhere stays out either way.
+    #[test]
+    fn a_text_line_whose_static_edges_are_scattered_over_its_rows_is_found_over_a_band() {
+        let (w, h) = (160, 40);
+        let mut stat = Mask::new(w, h);
+        // Two edge pixels a row in rows 10–14, each row's at other columns between 20 and 100.
+        for (k, y) in (10..15).enumerate() {
+            for x in [20 + 16 * k, 100 - 2 * k] {
+                stat.data[y * w + x] = true;
+            }
+        }
+        stat.data[30 * w + 80] = true;
+        let row_count = |m: &Mask, y: usize| (0..w).filter(|&x| m.data[y * w + x]).count();
+        let alone = text_lines(&stat, 0);
+        assert_eq!(alone.count(), 0, "no row alone makes a text line (else the test shows nothing)");
+        let banded = text_lines(&stat, 2);
+        assert!((10..15).all(|y| (20..=100).all(|x| banded.data[y * w + x])), "the line's rows are filled from its first edge to its last");
+        assert!((0..6).chain(19..h).all(|y| row_count(&banded, y) == 0), "nothing far from the line: {}", banded.count());
+    }
 }
