@@ -101,12 +101,10 @@ pub struct ReviewOptions {
     pub no_detector: bool,
     /// Add to the fitted autoencoder's difference a memory bank of the input's own
     /// ImageNet-trained descriptors (EfficientNet-Lite0): each place's distance to the nearest
-    /// place seen more than 3 s away. On footage like the training keeps what the default keeps
-    /// (its autoencoder part is thresholded as the default, cap included) and finds more
-    /// objects, with more frames flagged that show none; on footage unlike the training its
-    /// autoencoder part keeps the whole baseline, which the default keeps only on the overlay's
-    /// text lines, and it can find less. At about three and a half times the review's time (see
-    /// the README's limits).
+    /// place seen more than 3 s away. Keeps what the default keeps (its autoencoder part is
+    /// learnt and thresholded as the default) and finds more objects, with more frames flagged
+    /// that show none. At about three and a half times the review's time (see the README's
+    /// limits).
     #[arg(long, conflicts_with_all = ["model", "no_detector"])]
     pub with_bank: bool,
     /// Seconds within which a navigation sample is joined to a detection (interpolated between
