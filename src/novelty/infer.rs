@@ -11,6 +11,7 @@ use super::fast::{FastAe, FastCritic};
 use super::learned_difference::critic_planes;
 use super::mask::{box_blur, detect, difference, residual, static_edges, text_lines, Detection, Grey, Map, Mask, MaskParams};
 use super::model::{load_model_bytes, save_model, AeConfig, Autoencoder, ModelFile};
+use super::place_colour::{PlaceColour, PlaceColourWeight};
 use super::rarity::ColourRarity;
 use super::threshold::{levels, median_map, threshold_of, unsupervised_threshold, Levels};
 use super::train::batch_tensor;
@@ -35,6 +36,10 @@ pub struct DetectorSettings {
     /// (none) in older model files.
     #[serde(default)]
     pub rarity: Option<f32>,
+    /// How far each place's smoothed colour is from its usual colour over the footage
+    /// ([`super::place_colour`]) enters the difference; absent (none) in older model files.
+    #[serde(default)]
+    pub place_colour: Option<PlaceColourWeight>,
     /// How `mask.threshold` was chosen, and so whether a review sets it anew per input.
     pub threshold_rule: ThresholdOrigin,
     /// The largest usual error (the percentile rule's normal level) the model had on the
@@ -77,6 +82,7 @@ impl Default for DetectorSettings {
             baseline: true,
             chroma: Some(DEFAULT_CHROMA),
             rarity: Some(super::rarity::DEFAULT_WEIGHT),
+            place_colour: Some(super::place_colour::DEFAULT),
             threshold_rule: ThresholdOrigin::Default,
             reference_normal_error: None,
         }
@@ -120,6 +126,9 @@ pub struct Detector {
     pub critic: Option<FastCritic>,
     /// This footage's colour rarity, when `settings.rarity` and learnt ([`Detector::learn_rarity`]).
     pub rarity: Option<ColourRarity>,
+    /// This footage's usual colour at each place, when `settings.place_colour` and learnt
+    /// ([`Detector::learn_rarity`]).
+    pub place_colour: Option<PlaceColour>,
     /// What normal looks like: the autoencoder's reconstruction, or a memory bank of the
     /// footage's own descriptors ([`NormalModel::Bank`]).
     pub normal: NormalModel,
@@ -240,6 +249,7 @@ impl Detector {
             baseline_map: None,
             critic,
             rarity: None,
+            place_colour: None,
             normal: NormalModel::Autoencoder,
             ground: None,
             threshold_scale: 1.0,
@@ -277,6 +287,7 @@ impl Detector {
         let label = Path::new(SHIPPED_NAME);
         let mut det = Self::from_file(load_model_bytes(SHIPPED, label, &Device::Cpu)?, label)?;
         det.settings.reference_normal_error.get_or_insert(SHIPPED_REFERENCE_NORMAL_ERROR);
+        det.settings.place_colour.get_or_insert(super::place_colour::DEFAULT);
         Ok(det)
     }
 
@@ -334,12 +345,19 @@ impl Detector {
         self.union_parts().map(|p| (p.threshold, p.normal))
     }
 
-    /// Learns the footage's colour rarity from images spread over it (model size), when the
-    /// settings weigh it in (not with a critic, whose map is a probability); before the
-    /// baseline and the threshold, which are learnt on the maps it is part of.
+    /// Learns the footage's colour rarity and each place's usual colour from images spread over
+    /// it (model size), when the settings weigh them in (not with a critic, whose map is a
+    /// probability); before the baseline and the threshold, which are learnt on the maps they
+    /// are part of.
     pub fn learn_rarity(&mut self, images: &[&TrainImage]) {
-        if self.settings.rarity.is_some_and(|w| w > 0.0) && self.critic.is_none() {
+        if self.critic.is_some() {
+            return;
+        }
+        if self.settings.rarity.is_some_and(|w| w > 0.0) {
             self.rarity = ColourRarity::learn(images);
+        }
+        if self.settings.place_colour.is_some() {
+            self.place_colour = PlaceColour::learn(images);
         }
     }
 
@@ -695,11 +713,14 @@ impl Detector {
         Ok(self.difference_of(&x, &y, image))
     }
 
-    /// The difference map of an input (unit planar) and its reconstruction, with the colour
-    /// rarity of the image added when learnt.
+    /// The difference map of an input (unit planar) and its reconstruction, with the image's
+    /// distance from each place's usual colour and its colour rarity added when learnt.
     fn difference_of(&self, input: &[f32], recon: &[f32], img: &TrainImage) -> Map {
         let cfg = self.config();
         let mut d = difference(input, recon, cfg.width, cfg.height, self.settings.chroma);
+        if let (Some(p), Some(w)) = (&self.place_colour, self.settings.place_colour) {
+            p.add_to(&mut d, img, w);
+        }
         if let (Some(r), Some(w)) = (&self.rarity, self.settings.rarity) {
             r.add_to(&mut d, img, w);
         }
