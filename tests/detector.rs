@@ -298,10 +298,10 @@ fn colour_rarity_is_learnt_from_the_footage_and_added_to_the_difference() {
     let plain = det.difference_maps(&refs).unwrap();
     // Not learnt where the settings leave it out.
     let w = det.settings.rarity.take();
-    det.learn_rarity(&refs);
+    det.learn_colours(&refs);
     assert!(det.rarity.is_none());
     det.settings.rarity = w;
-    det.learn_rarity(&refs);
+    det.learn_colours(&refs);
     let rarity = det.rarity.clone().expect("learnt");
     let with = det.difference_maps(&refs).unwrap();
     let mut raised = 0;

@@ -227,8 +227,8 @@ fn clean_scene(truth: &Truth, dir: &std::path::Path) -> Result<crate::synth::ren
 impl EvalSet {
     /// Runs the detector over every masked frame of the synth folders `dirs`. A detector
     /// whose settings weigh in colour rarity (or each place's usual colour) and that has none
-    /// learnt yet learns each video's from frames spread over it, as a review does (one fitted to a video keeps its own); it
-    /// is left as it came.
+    /// learnt yet learns each video's from frames spread over it, as a review does (one fitted
+    /// to a video keeps its own); it is left as it came.
     pub fn build(det: &mut Detector, dirs: &[PathBuf], exclude_overlay: bool, progress: &Progress) -> Result<Self, NoveltyError> {
         Self::build_with(det, dirs, exclude_overlay, &EvalOptions::default(), progress)
     }
@@ -256,7 +256,7 @@ impl EvalSet {
 
     fn build_each(
         det: &mut Detector,
-        learn_rarity: bool,
+        learn_colours: bool,
         dirs: &[PathBuf],
         exclude_overlay: bool,
         opts: &EvalOptions,
@@ -276,7 +276,7 @@ impl EvalSet {
             let video = dir.join("video.mp4");
             // Frames spread over the video, as a review reads them: for the overlay, the colour
             // rarity and the baseline.
-            let rarity = learn_rarity && (det.settings.rarity.is_some() || det.settings.place_colour.is_some());
+            let rarity = learn_colours && (det.settings.rarity.is_some() || det.settings.place_colour.is_some());
             let learn_baseline = opts.reference == Reference::Model && opts.baseline == BaselineFrom::SpreadFrames && !det.uses_bank();
             let spread = if exclude_overlay || rarity || learn_baseline {
                 ingest::spread_frames(&video, OVERLAY_SAMPLE_FRAMES, &IngestOptions::default(), false).map_err(|e| data(e.to_string()))?
@@ -286,7 +286,7 @@ impl EvalSet {
             let images: Vec<TrainImage> = spread.iter().map(|f| TrainImage::from_frame(f, cfg.width, cfg.height)).collect();
             let refs: Vec<&TrainImage> = images.iter().collect();
             if rarity {
-                det.learn_rarity(&refs);
+                det.learn_colours(&refs);
             }
             let (exclude, lines) = match (exclude_overlay, opts.baseline) {
                 (false, _) => (None, None),

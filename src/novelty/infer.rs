@@ -124,10 +124,10 @@ pub struct Detector {
     /// colour-weighted error. (Its candle model, for training and reference, is
     /// [`super::learned_difference::Critic::from_tensors`] of the file.)
     pub critic: Option<FastCritic>,
-    /// This footage's colour rarity, when `settings.rarity` and learnt ([`Detector::learn_rarity`]).
+    /// This footage's colour rarity, when `settings.rarity` and learnt ([`Detector::learn_colours`]).
     pub rarity: Option<ColourRarity>,
     /// This footage's usual colour at each place, when `settings.place_colour` and learnt
-    /// ([`Detector::learn_rarity`]).
+    /// ([`Detector::learn_colours`]).
     pub place_colour: Option<PlaceColour>,
     /// What normal looks like: the autoencoder's reconstruction, or a memory bank of the
     /// footage's own descriptors ([`NormalModel::Bank`]).
@@ -349,7 +349,7 @@ impl Detector {
     /// it (model size), when the settings weigh them in (not with a critic, whose map is a
     /// probability); before the baseline and the threshold, which are learnt on the maps they
     /// are part of.
-    pub fn learn_rarity(&mut self, images: &[&TrainImage]) {
+    pub fn learn_colours(&mut self, images: &[&TrainImage]) {
         if self.critic.is_some() {
             return;
         }
@@ -565,8 +565,8 @@ impl Detector {
             .collect()
     }
 
-    /// Learns the colour rarity ([`Detector::learn_rarity`]) and the baseline from frames
-    /// spread over the footage (nearly all normal).
+    /// Learns the colour rarity and each place's usual colour ([`Detector::learn_colours`]) and
+    /// the baseline from frames spread over the footage (nearly all normal).
     pub fn learn_baseline(&mut self, frames: &[Frame]) -> Result<(), NoveltyError> {
         let cfg = self.config();
         let images: Vec<TrainImage> = frames.iter().map(|f| TrainImage::from_frame(f, cfg.width, cfg.height)).collect();
@@ -576,7 +576,7 @@ impl Detector {
     /// [`Detector::learn_baseline`] from frames already at the model's input size.
     pub fn learn_baseline_images(&mut self, images: &[TrainImage]) -> Result<(), NoveltyError> {
         let refs: Vec<&TrainImage> = images.iter().collect();
-        self.learn_rarity(&refs);
+        self.learn_colours(&refs);
         let learnt = self.learn_bank(&refs)?;
         if !self.settings.baseline || images.len() < 8 {
             return Ok(());
@@ -1135,7 +1135,7 @@ mod tests {
             })
             .collect();
         let refs: Vec<&TrainImage> = images.iter().collect();
-        det.learn_rarity(&refs);
+        det.learn_colours(&refs);
         det.normal = NormalModel::shipped_bank(Fusion::Mean).unwrap();
         let contrast = |m: &Map| {
             let (mut o, mut no, mut b, mut nb) = (0.0f64, 0usize, 0.0f64, 0usize);

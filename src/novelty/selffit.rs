@@ -108,7 +108,7 @@ pub fn fit_to_footage_images(
         }
         NormalModel::Bank { fusion: Fusion::BankAlone, .. } => (0, 0, f64::NAN),
     };
-    det.learn_rarity(&refs);
+    det.learn_colours(&refs);
     let diffs = match det.learn_bank(&refs)? {
         Some(d) => d,
         None => det.difference_maps(&refs)?,
@@ -146,7 +146,7 @@ pub fn learn_baseline_and_threshold_images(det: &mut Detector, images: &[TrainIm
         return Err(NoveltyError::Data("no frames to set the threshold from".into()));
     }
     let refs: Vec<&TrainImage> = images.iter().collect();
-    det.learn_rarity(&refs);
+    det.learn_colours(&refs);
     let diffs = match det.learn_bank(&refs)? {
         Some(d) => d,
         None => det.difference_maps(&refs)?,
