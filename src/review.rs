@@ -1096,14 +1096,7 @@ fn learn_stretch(det: &mut Detector, path: &Path, (from_s, to_s): (f64, f64), op
     if images.len() < 8 {
         return None;
     }
-    let before = (
-        det.exclude.clone(),
-        det.overlay_lines.clone(),
-        det.baseline_map.clone(),
-        det.settings.mask.threshold,
-        det.rarity.clone(),
-        det.place_colour.clone(),
-    );
+    let before = (det.learnt(), det.settings.mask.threshold);
     let overlay_excluded = det.learn_overlay_from(&greys);
     let particles = ParticleEstimate::of(&greys, det.exclude.as_ref());
     drop(greys);
@@ -1123,7 +1116,8 @@ fn learn_stretch(det: &mut Detector, path: &Path, (from_s, to_s): (f64, f64), op
             seconds: started.elapsed().as_secs_f64(),
         }),
         Err(_) => {
-            (det.exclude, det.overlay_lines, det.baseline_map, det.settings.mask.threshold, det.rarity, det.place_colour) = before;
+            det.restore(before.0);
+            det.settings.mask.threshold = before.1;
             None
         }
     }

@@ -289,8 +289,9 @@ fn difference_maps_of_many_images_are_each_images_own() {
 fn colour_rarity_is_learnt_from_the_footage_and_added_to_the_difference() {
     let mut det = Detector::shipped().unwrap();
     assert_eq!(det.settings.rarity, Some(vip_review::novelty::rarity::DEFAULT_WEIGHT), "the shipped model weighs it in");
-    // The rarity alone (each place's usual colour is added before it).
+    // The rarity alone (each place's usual colour and its surround are added before it).
     det.settings.place_colour = None;
+    det.settings.surround = None;
     let cfg = det.config().clone();
     let (clip, _) = common::synth_clip(4.0, 34, 3, (320, 240), false);
     let images = collect_images(&[clip.path().join("video.mp4")], cfg.width, cfg.height, Sampling::Every(4), &Progress::hidden()).unwrap();

@@ -226,7 +226,7 @@ fn clean_scene(truth: &Truth, dir: &std::path::Path) -> Result<crate::synth::ren
 
 impl EvalSet {
     /// Runs the detector over every masked frame of the synth folders `dirs`. A detector
-    /// whose settings weigh in colour rarity (or each place's usual colour) and that has none
+    /// whose settings weigh in colour rarity (or each place's usual colour, or its surround) and that has none
     /// learnt yet learns each video's from frames spread over it, as a review does (one fitted
     /// to a video keeps its own); it is left as it came.
     pub fn build(det: &mut Detector, dirs: &[PathBuf], exclude_overlay: bool, progress: &Progress) -> Result<Self, NoveltyError> {
@@ -247,10 +247,9 @@ impl EvalSet {
                 return Err(NoveltyError::Data(format!("the least contrast must be 0 or more, not {c}")));
             }
         }
-        let given =
-            (det.rarity.clone(), det.place_colour.clone(), det.baseline_map.clone(), det.exclude.clone(), det.overlay_lines.clone());
-        let out = Self::build_each(det, given.0.is_none(), dirs, exclude_overlay, opts, progress);
-        (det.rarity, det.place_colour, det.baseline_map, det.exclude, det.overlay_lines) = given;
+        let given = det.learnt();
+        let out = Self::build_each(det, !given.has_colours(), dirs, exclude_overlay, opts, progress);
+        det.restore(given);
         out
     }
 
@@ -276,7 +275,8 @@ impl EvalSet {
             let video = dir.join("video.mp4");
             // Frames spread over the video, as a review reads them: for the overlay, the colour
             // rarity and the baseline.
-            let rarity = learn_colours && (det.settings.rarity.is_some() || det.settings.place_colour.is_some());
+            let rarity =
+                learn_colours && (det.settings.rarity.is_some() || det.settings.place_colour.is_some() || det.settings.surround.is_some());
             let learn_baseline = opts.reference == Reference::Model && opts.baseline == BaselineFrom::SpreadFrames && !det.uses_bank();
             let spread = if exclude_overlay || rarity || learn_baseline {
                 ingest::spread_frames(&video, OVERLAY_SAMPLE_FRAMES, &IngestOptions::default(), false).map_err(|e| data(e.to_string()))?

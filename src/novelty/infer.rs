@@ -11,8 +11,9 @@ use super::fast::{FastAe, FastCritic};
 use super::learned_difference::critic_planes;
 use super::mask::{box_blur, detect, difference, residual, static_edges, text_lines, Detection, Grey, Map, Mask, MaskParams};
 use super::model::{load_model_bytes, save_model, AeConfig, Autoencoder, ModelFile};
-use super::place_colour::{PlaceColour, PlaceColourWeight};
+use super::place_colour::{ExcessWeight, PlaceColour};
 use super::rarity::ColourRarity;
+use super::surround::Surround;
 use super::threshold::{levels, median_map, threshold_of, unsupervised_threshold, Levels};
 use super::train::batch_tensor;
 use super::{NoveltyError, TrainImage};
@@ -39,7 +40,11 @@ pub struct DetectorSettings {
     /// How far each place's smoothed colour is from its usual colour over the footage
     /// ([`super::place_colour`]) enters the difference; absent (none) in older model files.
     #[serde(default)]
-    pub place_colour: Option<PlaceColourWeight>,
+    pub place_colour: Option<ExcessWeight>,
+    /// How far each pixel's smoothed colour is from its surround's, against its place's usual
+    /// ([`super::surround`]), enters the difference; absent (none) in older model files.
+    #[serde(default)]
+    pub surround: Option<ExcessWeight>,
     /// How `mask.threshold` was chosen, and so whether a review sets it anew per input.
     pub threshold_rule: ThresholdOrigin,
     /// The largest usual error (the percentile rule's normal level) the model had on the
@@ -83,6 +88,7 @@ impl Default for DetectorSettings {
             chroma: Some(DEFAULT_CHROMA),
             rarity: Some(super::rarity::DEFAULT_WEIGHT),
             place_colour: Some(super::place_colour::DEFAULT),
+            surround: Some(super::surround::DEFAULT),
             threshold_rule: ThresholdOrigin::Default,
             reference_normal_error: None,
         }
@@ -129,6 +135,9 @@ pub struct Detector {
     /// This footage's usual colour at each place, when `settings.place_colour` and learnt
     /// ([`Detector::learn_colours`]).
     pub place_colour: Option<PlaceColour>,
+    /// This footage's usual contrast of each place with its surround, when `settings.surround`
+    /// and learnt ([`Detector::learn_colours`]).
+    pub surround: Option<Surround>,
     /// What normal looks like: the autoencoder's reconstruction, or a memory bank of the
     /// footage's own descriptors ([`NormalModel::Bank`]).
     pub normal: NormalModel,
@@ -202,7 +211,51 @@ impl NormalModel {
     }
 }
 
+/// What a detector has learnt from the footage under review (the overlay, the baseline and
+/// the colour terms), taken ([`Detector::learnt`]) to be put back ([`Detector::restore`])
+/// where learning from other frames fails or an evaluation must leave a detector as it came.
+#[derive(Clone)]
+pub struct Learnt {
+    exclude: Option<Mask>,
+    overlay_lines: Option<Mask>,
+    baseline_map: Option<Map>,
+    rarity: Option<ColourRarity>,
+    place_colour: Option<PlaceColour>,
+    surround: Option<Surround>,
+}
+
+impl Learnt {
+    /// Whether any colour term (rarity, place colour, surround) is learnt.
+    pub fn has_colours(&self) -> bool {
+        self.rarity.is_some() || self.place_colour.is_some() || self.surround.is_some()
+    }
+}
+
 impl Detector {
+    /// What it has learnt from the footage under review.
+    pub fn learnt(&self) -> Learnt {
+        Learnt {
+            exclude: self.exclude.clone(),
+            overlay_lines: self.overlay_lines.clone(),
+            baseline_map: self.baseline_map.clone(),
+            rarity: self.rarity.clone(),
+            place_colour: self.place_colour.clone(),
+            surround: self.surround.clone(),
+        }
+    }
+
+    /// Puts back what [`Detector::learnt`] took.
+    pub fn restore(&mut self, l: Learnt) {
+        Learnt {
+            exclude: self.exclude,
+            overlay_lines: self.overlay_lines,
+            baseline_map: self.baseline_map,
+            rarity: self.rarity,
+            place_colour: self.place_colour,
+            surround: self.surround,
+        } = l;
+    }
+
     pub fn load(path: &Path) -> Result<Self, NoveltyError> {
         let bytes = std::fs::read(path).map_err(|e| NoveltyError::Model { path: path.to_owned(), reason: e.to_string() })?;
         let mut det = Self::from_file(load_model_bytes(&bytes, path, &Device::Cpu)?, path)?;
@@ -250,6 +303,7 @@ impl Detector {
             critic,
             rarity: None,
             place_colour: None,
+            surround: None,
             normal: NormalModel::Autoencoder,
             ground: None,
             threshold_scale: 1.0,
@@ -288,6 +342,7 @@ impl Detector {
         let mut det = Self::from_file(load_model_bytes(SHIPPED, label, &Device::Cpu)?, label)?;
         det.settings.reference_normal_error.get_or_insert(SHIPPED_REFERENCE_NORMAL_ERROR);
         det.settings.place_colour.get_or_insert(super::place_colour::DEFAULT);
+        det.settings.surround.get_or_insert(super::surround::DEFAULT);
         Ok(det)
     }
 
@@ -345,8 +400,8 @@ impl Detector {
         self.union_parts().map(|p| (p.threshold, p.normal))
     }
 
-    /// Learns the footage's colour rarity and each place's usual colour from images spread over
-    /// it (model size), when the settings weigh them in (not with a critic, whose map is a
+    /// Learns the footage's colour rarity, each place's usual colour and its usual contrast with
+    /// its surround from images spread over it (model size), when the settings weigh them in (not with a critic, whose map is a
     /// probability); before the baseline and the threshold, which are learnt on the maps they
     /// are part of.
     pub fn learn_colours(&mut self, images: &[&TrainImage]) {
@@ -356,8 +411,11 @@ impl Detector {
         if self.settings.rarity.is_some_and(|w| w > 0.0) {
             self.rarity = ColourRarity::learn(images);
         }
-        if self.settings.place_colour.is_some() {
-            self.place_colour = PlaceColour::learn(images);
+        if self.settings.place_colour.is_some() || self.settings.surround.is_some() {
+            let planes = super::place_colour::planes_of(images);
+            let planes = planes.as_deref();
+            self.place_colour = planes.filter(|_| self.settings.place_colour.is_some()).and_then(PlaceColour::learn);
+            self.surround = planes.filter(|_| self.settings.surround.is_some()).and_then(Surround::learn);
         }
     }
 
@@ -718,8 +776,16 @@ impl Detector {
     fn difference_of(&self, input: &[f32], recon: &[f32], img: &TrainImage) -> Map {
         let cfg = self.config();
         let mut d = difference(input, recon, cfg.width, cfg.height, self.settings.chroma);
-        if let (Some(p), Some(w)) = (&self.place_colour, self.settings.place_colour) {
-            p.add_to(&mut d, img, w);
+        let place = self.place_colour.as_ref().zip(self.settings.place_colour);
+        let surround = self.surround.as_ref().zip(self.settings.surround);
+        if place.is_some() || surround.is_some() {
+            let planes = super::place_colour::smoothed(img);
+            if let Some((p, w)) = place {
+                p.add_to(&mut d, &planes, w);
+            }
+            if let Some((s, w)) = surround {
+                s.add_to(&mut d, &planes, w);
+            }
         }
         if let (Some(r), Some(w)) = (&self.rarity, self.settings.rarity) {
             r.add_to(&mut d, img, w);
@@ -985,6 +1051,47 @@ pub fn robust_max(map: &Map, exclude: Option<&Mask>) -> f32 {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// What a detector learnt from one footage comes back whole after it learnt from another:
+    /// a stretch whose learning fails keeps the previous stretch's overlay, baseline and colour
+    /// terms (each place's usual colour and surround included, since 2026-12-25), and the same
+    /// image then gets the same difference as before.
+    #[test]
+    fn restoring_what_was_learnt_gives_the_same_difference_as_before() {
+        let mut det = Detector::shipped().unwrap();
+        let cfg = det.config().clone();
+        let frame = |t: usize, shade: f32, patch: bool| {
+            TrainImage::painted(cfg.width, cfg.height, t as f64, |x, y| {
+                if patch && (100..110).contains(&x) && (60..70).contains(&y) {
+                    return [230.0, 225.0, 200.0];
+                }
+                let v = 8.0 * ((x + 5 * t) as f32 * 0.3).sin() + 6.0 * ((y + t) as f32 * 0.2).cos();
+                [shade + v, shade + 20.0 + v, shade + 30.0 + v]
+            })
+        };
+        let footage = |shade: f32| -> Vec<TrainImage> { (0..10).map(|t| frame(t, shade, false)).collect() };
+        let (dark, pale) = (footage(40.0), footage(150.0));
+        // A pale patch on the dark seabed: each colour term scores it.
+        let probe = frame(3, 40.0, true);
+        det.learn_baseline_images(&dark).unwrap();
+        assert!(det.place_colour.is_some() && det.surround.is_some() && det.rarity.is_some(), "the colour terms are learnt");
+        let before = det.difference_maps(&[&probe]).unwrap().remove(0);
+        let kept = det.learnt();
+        det.learn_baseline_images(&pale).unwrap();
+        assert!(det.difference_maps(&[&probe]).unwrap()[0].data != before.data, "learning from other footage changes the map");
+        for term in 0..3 {
+            let mut part = kept.clone();
+            match term {
+                0 => part.rarity = None,
+                1 => part.place_colour = None,
+                _ => part.surround = None,
+            }
+            det.restore(part);
+            assert!(det.difference_maps(&[&probe]).unwrap()[0].data != before.data, "colour term {term} counts in the map");
+        }
+        det.restore(kept);
+        assert!(det.difference_maps(&[&probe]).unwrap()[0].data == before.data, "restored, the map is the one before");
+    }
 
     /// On footage the model redraws badly everywhere, an object the camera holds in view in
     /// every frame is its place's usual error, and the whole baseline took it away. With the

@@ -18,6 +18,7 @@ pub mod particles;
 pub mod place_colour;
 pub mod rarity;
 pub mod selffit;
+pub mod surround;
 pub mod threshold;
 pub mod train;
 

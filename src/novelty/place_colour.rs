@@ -29,65 +29,79 @@ pub const SPREAD_FLOOR: f32 = 4.0;
 /// The fewest frames the usual colours are learnt from.
 pub const MIN_FRAMES: usize = 8;
 
-/// How the score enters the difference (the detector settings' `place_colour`).
+/// How a score (a distance over its usual value) enters the difference: the settings'
+/// `place_colour` and `surround` ([`super::surround`]).
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
-pub struct PlaceColourWeight {
+pub struct ExcessWeight {
     /// Difference units per unit of score above `over`.
     pub weight: f32,
-    /// The score (distance over the usual spread) up to which a pixel adds nothing.
+    /// The score up to which a pixel adds nothing.
     pub over: f32,
 }
 
+impl ExcessWeight {
+    /// Adds `weight` × (score − `over`) to `d` where a pixel's score, `distance` over `usual`,
+    /// is above `over`, capping the sum at 255 (as the colour rarity caps it).
+    pub(crate) fn add_excess(self, d: &mut Map, distance: &Map, usual: &Map) {
+        for ((v, &x), &s) in d.data.iter_mut().zip(&distance.data).zip(&usual.data) {
+            let z = x / s;
+            if z > self.over {
+                *v = (*v + self.weight * (z - self.over)).min(255.0);
+            }
+        }
+    }
+}
+
 /// The weight new detectors' and the shipped model's settings give it.
-pub const DEFAULT: PlaceColourWeight = PlaceColourWeight { weight: 5.0, over: 3.0 };
+pub const DEFAULT: ExcessWeight = ExcessWeight { weight: 5.0, over: 3.0 };
+
+/// An image's three channels (R, G, B), each box-blurred by [`BLUR_RADIUS`].
+pub type Planes = [Map; 3];
+
+/// The smoothed planes of images of one size spread over the footage; None from fewer than
+/// [`MIN_FRAMES`] images or images of several sizes.
+pub fn planes_of(images: &[&TrainImage]) -> Option<Vec<Planes>> {
+    use rayon::prelude::*;
+    let first = images.first()?;
+    if images.len() < MIN_FRAMES || images.iter().any(|i| (i.width, i.height) != (first.width, first.height)) {
+        return None;
+    }
+    Some(images.par_iter().map(|i| smoothed(i)).collect())
+}
 
 /// The usual colour of each place of one footage, and its usual spread.
 #[derive(Clone, Debug)]
 pub struct PlaceColour {
     /// Median smoothed colour per channel (planar R, G, B).
-    median: [Map; 3],
+    median: Planes,
     /// Median L1 distance to it, plus [`SPREAD_FLOOR`].
     spread: Map,
 }
 
 impl PlaceColour {
-    /// Learns from images of one size spread over the footage; None from fewer than
-    /// [`MIN_FRAMES`] images or images of several sizes.
-    pub fn learn(images: &[&TrainImage]) -> Option<Self> {
-        let first = images.first()?;
-        if images.len() < MIN_FRAMES || images.iter().any(|i| (i.width, i.height) != (first.width, first.height)) {
-            return None;
-        }
+    /// Learns from the smoothed frames of one footage ([`planes_of`]).
+    pub fn learn(planes: &[Planes]) -> Option<Self> {
         use rayon::prelude::*;
-        let planes: Vec<[Map; 3]> = images.par_iter().map(|i| smoothed(i)).collect();
-        let median: [Map; 3] = std::array::from_fn(|c| {
-            let of_channel: Vec<Map> = planes.iter().map(|p| p[c].clone()).collect();
-            median_map(&of_channel).expect("frames")
-        });
+        let channel = |c: usize| median_map(&planes.iter().map(|p| p[c].clone()).collect::<Vec<Map>>());
+        let median: Planes = [channel(0)?, channel(1)?, channel(2)?];
         let distances: Vec<Map> = planes.par_iter().map(|p| distance(p, &median)).collect();
         let mut spread = median_map(&distances)?;
         spread.data.iter_mut().for_each(|s| *s += SPREAD_FLOOR);
         Some(PlaceColour { median, spread })
     }
 
-    /// Adds the image's score, weighted as `w` says, to its difference map `d` (same size),
-    /// capping the sum at 255.
-    pub fn add_to(&self, d: &mut Map, img: &TrainImage, w: PlaceColourWeight) {
-        if (img.width, img.height) != (self.spread.width, self.spread.height) || d.data.len() != self.spread.data.len() {
+    /// Adds the score of one smoothed image ([`smoothed`]), weighted as `w` says, to its
+    /// difference map `d` (same size), capping the sum at 255.
+    pub fn add_to(&self, d: &mut Map, planes: &Planes, w: ExcessWeight) {
+        if planes[0].data.len() != self.spread.data.len() || d.data.len() != self.spread.data.len() {
             return;
         }
-        let dist = distance(&smoothed(img), &self.median);
-        for ((v, &x), &s) in d.data.iter_mut().zip(&dist.data).zip(&self.spread.data) {
-            let z = x / s;
-            if z > w.over {
-                *v = (*v + w.weight * (z - w.over)).min(255.0);
-            }
-        }
+        w.add_excess(d, &distance(planes, &self.median), &self.spread);
     }
 }
 
 /// The image's three channels, each box-blurred by [`BLUR_RADIUS`].
-fn smoothed(img: &TrainImage) -> [Map; 3] {
+pub fn smoothed(img: &TrainImage) -> Planes {
     let (w, h) = (img.width, img.height);
     std::array::from_fn(|c| {
         let plane = Map { width: w, height: h, data: img.planar[c * w * h..(c + 1) * w * h].iter().map(|&v| v as f32).collect() };
@@ -96,7 +110,7 @@ fn smoothed(img: &TrainImage) -> [Map; 3] {
 }
 
 /// Per pixel, the L1 distance (over the channels) between two planar colour images.
-fn distance(a: &[Map; 3], b: &[Map; 3]) -> Map {
+pub(crate) fn distance(a: &Planes, b: &Planes) -> Map {
     let mut d = Map::new(a[0].width, a[0].height);
     for (pa, pb) in a.iter().zip(b) {
         for ((o, &x), &y) in d.data.iter_mut().zip(&pa.data).zip(&pb.data) {
@@ -128,14 +142,14 @@ mod tests {
     /// usual colour and scores nothing there.
     #[test]
     fn an_object_away_from_its_places_usual_colour_scores_and_the_seabed_does_not() {
-        let w = PlaceColourWeight { weight: 1.0, over: 3.0 };
+        let w = ExcessWeight { weight: 1.0, over: 3.0 };
         // The patch at another place in each of a few frames: the usual colours are the seabed's.
         let frames: Vec<TrainImage> = (0..12).map(|t| seabed(t, (t % 4 == 0).then_some((4 * t, 8)))).collect();
         let refs: Vec<&TrainImage> = frames.iter().collect();
-        let pc = PlaceColour::learn(&refs).unwrap();
+        let pc = PlaceColour::learn(&planes_of(&refs).unwrap()).unwrap();
         let img = seabed(5, Some((24, 32)));
         let mut d = Map::new(64, 64);
-        pc.add_to(&mut d, &img, w);
+        pc.add_to(&mut d, &smoothed(&img), w);
         assert!(d.at(32, 40) > 15.0, "the patch's centre scores far above `over`: {}", d.at(32, 40));
         let away: Vec<f32> = (0..64).flat_map(|y| (0..20).map(move |x| (x, y))).map(|(x, y)| d.at(x, y)).collect();
         let scoring = away.iter().filter(|&&v| v > 0.0).count();
@@ -148,10 +162,10 @@ mod tests {
         // The patch at one place in 9 of 12 frames.
         let held: Vec<TrainImage> = (0..12).map(|t| seabed(t, (t % 4 != 0).then_some((24, 32)))).collect();
         let refs: Vec<&TrainImage> = held.iter().collect();
-        let pc = PlaceColour::learn(&refs).unwrap();
+        let pc = PlaceColour::learn(&planes_of(&refs).unwrap()).unwrap();
         let mut d = Map::new(64, 64);
-        pc.add_to(&mut d, &img, w);
+        pc.add_to(&mut d, &smoothed(&img), w);
         assert_eq!(d.at(32, 40), 0.0, "a place's usual colour scores nothing");
-        assert!(PlaceColour::learn(&refs[..MIN_FRAMES - 1]).is_none(), "too few frames learn nothing");
+        assert!(planes_of(&refs[..MIN_FRAMES - 1]).is_none(), "too few frames learn nothing");
     }
 }
