@@ -65,9 +65,9 @@ fn contrast(planes: &Planes) -> Map {
 
 #[cfg(test)]
 mod tests {
-    use super::super::place_colour::{planes_of, smoothed};
-    use super::super::TrainImage;
     use super::*;
+    use crate::novelty::place_colour::{planes_of, smoothed};
+    use crate::novelty::TrainImage;
 
     /// Sand whose ripples move with the camera, and the lamps' falloff: a bright middle.
     fn sand(t: usize, patch: Option<(usize, usize)>) -> TrainImage {
@@ -113,6 +113,6 @@ mod tests {
         let refs: Vec<&TrainImage> = held.iter().collect();
         let s = Surround::learn(&planes_of(&refs).unwrap()).unwrap();
         assert_eq!(score(&sand(5, Some((8, 40))), &s).at(13, 45), 0.0, "a place's usual contrast scores nothing");
-        assert!(planes_of(&refs[..super::super::place_colour::MIN_FRAMES - 1]).is_none(), "too few frames");
+        assert!(planes_of(&refs[..crate::novelty::place_colour::MIN_FRAMES - 1]).is_none(), "too few frames");
     }
 }
