@@ -279,6 +279,22 @@ fn a_clean_render_with_a_self_fit_is_a_usage_error() {
     assert!(err.contains("--clean-render"), "{err}");
 }
 
+/// `--voc` reviews each sequence with the detector's own settings; until 2026-12-25 the flags
+/// that change them for synth folders were taken with it and silently did nothing, so a run
+/// "with --rarity 0" printed the default's figures.
+#[test]
+fn detector_setting_flags_the_voc_evaluation_does_not_apply_are_usage_errors() {
+    let dir = tempfile::tempdir().unwrap();
+    let voc = dir.path().to_str().unwrap();
+    for flag in [&["--rarity", "0"][..], &["--smooth", "3"], &["--chroma", "1"], &["--low", "0.5"], &["--no-overlay-exclusion"]] {
+        let mut a = vec!["eval-detector", "--voc", voc];
+        a.extend_from_slice(flag);
+        let (code, _, err) = lab(&a);
+        assert_eq!(code, 2, "{flag:?} with --voc: usage error");
+        assert!(err.contains(flag[0]) && err.contains("--voc"), "{flag:?}: {err}");
+    }
+}
+
 #[test]
 fn what_a_review_learns_is_known_in_the_next_review_and_classes_can_be_renamed() {
     let dir = tempfile::tempdir().unwrap();

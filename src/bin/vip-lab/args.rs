@@ -246,8 +246,16 @@ pub struct EvalArgs {
     /// Trash-ICRA19's val/): each `<seq>_frame<n>` sequence is reviewed as an image list, with
     /// --model or else the review's default fit; prints box recall of the objects, the share of
     /// frames with a detection on the burned-in overlay (`timestamp` boxes) and false boxes per
-    /// frame.
-    #[arg(long, value_name = "DIR", conflicts_with_all = ["truth", "sweep", "threshold", "write_model", "clean_render", "own_threshold", "self_fit"])]
+    /// frame. The sequences are reviewed with the detector's own settings: the flags that
+    /// change them for synth folders (--rarity, --smooth, --chroma, ...) are refused with it.
+    #[arg(
+        long,
+        value_name = "DIR",
+        conflicts_with_all = [
+            "truth", "sweep", "threshold", "write_model", "clean_render", "own_threshold", "self_fit", "smooth", "baseline",
+            "chroma", "rgb_mean", "rarity", "low", "grow", "min_contrast", "no_overlay_exclusion", "half",
+        ]
+    )]
     pub voc: Option<PathBuf>,
     /// Evaluate the review's default: the detector fitted to each video as the review fits it
     /// (same budget), its threshold from that video's own errors (the percentile rule).
