@@ -226,9 +226,9 @@ fn clean_scene(truth: &Truth, dir: &std::path::Path) -> Result<crate::synth::ren
 
 impl EvalSet {
     /// Runs the detector over every masked frame of the synth folders `dirs`. A detector
-    /// whose settings weigh in colour rarity (or each place's usual colour, or its surround) and that has none
-    /// learnt yet learns each video's from frames spread over it, as a review does (one fitted
-    /// to a video keeps its own); it is left as it came.
+    /// whose settings weigh in a colour term (rarity, each place's usual colour, its surround)
+    /// and that has none learnt yet learns each video's from frames spread over it, as a review
+    /// does (one fitted to a video keeps its own); it is left as it came.
     pub fn build(det: &mut Detector, dirs: &[PathBuf], exclude_overlay: bool, progress: &Progress) -> Result<Self, NoveltyError> {
         Self::build_with(det, dirs, exclude_overlay, &EvalOptions::default(), progress)
     }
@@ -274,18 +274,18 @@ impl EvalSet {
             truth_sizes.push(truth_size);
             let video = dir.join("video.mp4");
             // Frames spread over the video, as a review reads them: for the overlay, the colour
-            // rarity and the baseline.
-            let rarity =
+            // terms and the baseline.
+            let colours =
                 learn_colours && (det.settings.rarity.is_some() || det.settings.place_colour.is_some() || det.settings.surround.is_some());
             let learn_baseline = opts.reference == Reference::Model && opts.baseline == BaselineFrom::SpreadFrames && !det.uses_bank();
-            let spread = if exclude_overlay || rarity || learn_baseline {
+            let spread = if exclude_overlay || colours || learn_baseline {
                 ingest::spread_frames(&video, OVERLAY_SAMPLE_FRAMES, &IngestOptions::default(), false).map_err(|e| data(e.to_string()))?
             } else {
                 Vec::new()
             };
             let images: Vec<TrainImage> = spread.iter().map(|f| TrainImage::from_frame(f, cfg.width, cfg.height)).collect();
             let refs: Vec<&TrainImage> = images.iter().collect();
-            if rarity {
+            if colours {
                 det.learn_colours(&refs);
             }
             let (exclude, lines) = match (exclude_overlay, opts.baseline) {

@@ -401,9 +401,9 @@ impl Detector {
     }
 
     /// Learns the footage's colour rarity, each place's usual colour and its usual contrast with
-    /// its surround from images spread over it (model size), when the settings weigh them in (not with a critic, whose map is a
-    /// probability); before the baseline and the threshold, which are learnt on the maps they
-    /// are part of.
+    /// its surround from images spread over it (model size), when the settings weigh them in
+    /// (not with a critic, whose map is a probability); before the baseline and the threshold,
+    /// which are learnt on the maps they are part of.
     pub fn learn_colours(&mut self, images: &[&TrainImage]) {
         if self.critic.is_some() {
             return;
@@ -623,8 +623,8 @@ impl Detector {
             .collect()
     }
 
-    /// Learns the colour rarity and each place's usual colour ([`Detector::learn_colours`]) and
-    /// the baseline from frames spread over the footage (nearly all normal).
+    /// Learns the colour terms ([`Detector::learn_colours`]) and the baseline from frames spread
+    /// over the footage (nearly all normal).
     pub fn learn_baseline(&mut self, frames: &[Frame]) -> Result<(), NoveltyError> {
         let cfg = self.config();
         let images: Vec<TrainImage> = frames.iter().map(|f| TrainImage::from_frame(f, cfg.width, cfg.height)).collect();
@@ -772,7 +772,8 @@ impl Detector {
     }
 
     /// The difference map of an input (unit planar) and its reconstruction, with the image's
-    /// distance from each place's usual colour and its colour rarity added when learnt.
+    /// distance from each place's usual colour, its contrast with its surround and its colour
+    /// rarity added when learnt.
     fn difference_of(&self, input: &[f32], recon: &[f32], img: &TrainImage) -> Map {
         let cfg = self.config();
         let mut d = difference(input, recon, cfg.width, cfg.height, self.settings.chroma);
