@@ -17,7 +17,9 @@ use crate::files::{sha256_file, sha256_hex, write_atomic};
 use crate::ingest::{self, DamageReport, Frame, IngestError, IngestOptions, SourceInfo};
 use crate::judge::knowledge::{Decision, Knowledge, KnowledgeError, KnowledgeSettings, Policy};
 use crate::judge::stop_rule::{StopRule, SHIPPED_STOP_RULE};
-use crate::novelty::infer::{grey_of, Detector, ScoredFrame, ThresholdOrigin, OVERLAY_SAMPLE_FRAMES, UNLIKE_TRAINING_RATIO};
+use crate::novelty::infer::{
+    grey_of, Detector, DetectorTuning, ScoredFrame, TermChoice, ThresholdOrigin, OVERLAY_SAMPLE_FRAMES, UNLIKE_TRAINING_RATIO,
+};
 use crate::novelty::mask::Grey;
 use crate::novelty::particles::{ParticleEstimate, ParticleLevel};
 use crate::novelty::selffit::{fit_to_footage_images, learn_baseline_and_threshold_images, FitPlan, MIN_FIT_FRAMES};
@@ -89,9 +91,10 @@ pub struct ReviewConfig {
     /// input; objects are judged against the class library on one thread, in input order, so
     /// the results are those of one job.
     pub jobs: usize,
-    /// Each threshold the percentile rule learns, times this ([`Detector::threshold_scale`]):
-    /// 1 in a review; evaluations sweep it (`eval-detector --voc --threshold-scales`).
-    pub threshold_scale: f32,
+    /// What an evaluation changes in the detector (nothing in a review): its thresholds
+    /// scaled (`eval-detector --voc --threshold-scales`), its colour terms' weights
+    /// (`--surround`, `--place-colour`, `--rarity`).
+    pub tuning: DetectorTuning,
 }
 
 /// Memory a job takes at most ([`ReviewConfig::jobs`]): a review's peak is 222 MiB at
@@ -368,10 +371,17 @@ pub struct ResultSettings<'a> {
     pub nav_sha256: Option<String>,
     pub nav_tolerance_s: f64,
     pub start_time: Option<f64>,
-    /// [`ReviewConfig::threshold_scale`] where it is not 1 (absent in a review's key, so keys
-    /// of results filed before it stay as they were).
+    /// [`ReviewConfig::tuning`]'s threshold scale where it is not 1, and its colour terms
+    /// where it changes them (absent in a review's key, so keys of results filed before them
+    /// stay as they were).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub threshold_scale: Option<f32>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub rarity: Option<f32>,
+    #[serde(skip_serializing_if = "TermChoice::is_own")]
+    pub place_colour: TermChoice,
+    #[serde(skip_serializing_if = "TermChoice::is_own")]
+    pub surround: TermChoice,
 }
 
 fn knowledge_summary(k: &Knowledge, classes_at_start: usize) -> KnowledgeSummary {
@@ -575,11 +585,11 @@ fn judge(
 }
 
 impl ReviewConfig {
-    /// The detector an input is reviewed with ([`DetectorChoice::load`]), its percentile rule's
-    /// thresholds scaled by [`ReviewConfig::threshold_scale`].
+    /// The detector an input is reviewed with ([`DetectorChoice::load`]), changed as
+    /// [`ReviewConfig::tuning`] says.
     fn load_detector(&self) -> Result<Option<Detector>, crate::novelty::NoveltyError> {
         Ok(self.detector.load()?.map(|mut d| {
-            d.threshold_scale = self.threshold_scale;
+            self.tuning.apply(&mut d);
             d
         }))
     }
@@ -624,7 +634,10 @@ impl ReviewConfig {
             nav_sha256: nav_file.map(|p| crate::files::sha256_file(p).map_or_else(|| "unreadable".into(), |(_, h)| h)),
             nav_tolerance_s,
             start_time,
-            threshold_scale: (self.threshold_scale != 1.0).then_some(self.threshold_scale),
+            threshold_scale: (self.tuning.threshold_scale != 1.0).then_some(self.tuning.threshold_scale),
+            rarity: self.tuning.rarity,
+            place_colour: self.tuning.place_colour,
+            surround: self.tuning.surround,
         };
         sha256_hex(serde_json::to_string(&settings).expect("settings serialise").as_bytes())
     }
@@ -653,8 +666,8 @@ fn run_parameters(cfg: &ReviewConfig) -> serde_json::Value {
             KnowledgeChoice::Off => "off".to_string(),
         },
     });
-    if cfg.threshold_scale != 1.0 {
-        params["threshold_scale"] = serde_json::json!(cfg.threshold_scale);
+    if !cfg.tuning.is_none() {
+        params["tuning"] = serde_json::json!(cfg.tuning);
     }
     params
 }
@@ -1168,6 +1181,61 @@ mod tests {
         s.frames_anomalous = anomalous;
         s.normal_error = normal;
         s
+    }
+
+    /// A review by a tuned detector (an evaluation's) is filed under its own settings key, and a
+    /// review's key stays what it was before tunings existed: the key of a review with the
+    /// default tuning hashes JSON that names none of them.
+    #[test]
+    fn a_tuned_review_is_filed_under_its_own_settings_key() {
+        let cfg = ReviewConfig {
+            inputs: vec![],
+            out: "r".into(),
+            ingest: IngestOptions::default(),
+            quiet: true,
+            detector: DetectorChoice::SelfFit,
+            knowledge: KnowledgeChoice::Off,
+            stretch_s: DEFAULT_STRETCH_S,
+            jobs: 1,
+            tuning: DetectorTuning::default(),
+        };
+        let key = |tuning: DetectorTuning| ReviewConfig { tuning, ..cfg.clone() }.settings_key(&serde_json::json!([]), None, 1.0, None);
+        let weight = |w: f32| TermChoice::Weight(crate::novelty::place_colour::ExcessWeight { weight: w, over: 3.0 });
+        let keys = [
+            key(DetectorTuning::default()),
+            key(DetectorTuning { threshold_scale: 0.7, ..DetectorTuning::default() }),
+            key(DetectorTuning { surround: TermChoice::Off, ..DetectorTuning::default() }),
+            key(DetectorTuning { surround: weight(20.0), ..DetectorTuning::default() }),
+            key(DetectorTuning { surround: weight(10.0), ..DetectorTuning::default() }),
+            key(DetectorTuning { place_colour: TermChoice::Off, ..DetectorTuning::default() }),
+            key(DetectorTuning { rarity: Some(0.0), ..DetectorTuning::default() }),
+        ];
+        let distinct: std::collections::BTreeSet<&String> = keys.iter().collect();
+        assert_eq!(distinct.len(), keys.len(), "{keys:?}");
+        assert_eq!(key(DetectorTuning::default()), keys[0], "the same settings, the same key");
+        let untuned = serde_json::to_string(&ResultSettings {
+            tool: env!("CARGO_PKG_VERSION"),
+            sampling: format!("{:?}", cfg.ingest.sampling),
+            size: cfg.ingest.size,
+            stills_interval_s: cfg.ingest.stills_interval_s,
+            decode_all: cfg.ingest.decode_all,
+            detector: "self-fit",
+            models: vec![],
+            knowledge: "off",
+            stretch_s: DEFAULT_STRETCH_S,
+            nav_sha256: None,
+            nav_tolerance_s: 1.0,
+            start_time: None,
+            threshold_scale: None,
+            rarity: None,
+            place_colour: TermChoice::Own,
+            surround: TermChoice::Own,
+        })
+        .unwrap();
+        for name in ["threshold_scale", "rarity", "place_colour", "surround"] {
+            assert!(!untuned.contains(name), "{untuned}");
+        }
+        assert_eq!(keys[0], sha256_hex(untuned.as_bytes()));
     }
 
     /// Each detector choice is named as itself: `eval-detector --voc --normal fused` printed

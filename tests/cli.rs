@@ -279,19 +279,34 @@ fn a_clean_render_with_a_self_fit_is_a_usage_error() {
     assert!(err.contains("--clean-render"), "{err}");
 }
 
-/// `--voc` reviews each sequence with the detector's own settings; until 2026-12-25 the flags
-/// that change them for synth folders were taken with it and silently did nothing, so a run
-/// "with --rarity 0" printed the default's figures.
+/// `--voc` reviews each sequence with the detector's own settings but for its colour terms;
+/// until 2026-12-25 the flags that change the others for synth folders were taken with it and
+/// silently did nothing, so a run "with --smooth 3" printed the default's figures.
 #[test]
 fn detector_setting_flags_the_voc_evaluation_does_not_apply_are_usage_errors() {
     let dir = tempfile::tempdir().unwrap();
     let voc = dir.path().to_str().unwrap();
-    for flag in [&["--rarity", "0"][..], &["--smooth", "3"], &["--chroma", "1"], &["--low", "0.5"], &["--no-overlay-exclusion"]] {
+    for flag in [&["--smooth", "3"][..], &["--chroma", "1"], &["--low", "0.5"], &["--grow", "0.5"], &["--no-overlay-exclusion"]] {
         let mut a = vec!["eval-detector", "--voc", voc];
         a.extend_from_slice(flag);
         let (code, _, err) = lab(&a);
         assert_eq!(code, 2, "{flag:?} with --voc: usage error");
         assert!(err.contains(flag[0]) && err.contains("--voc"), "{flag:?}: {err}");
+    }
+}
+
+/// A colour term's weight is `off` or WEIGHT,OVER: anything else is a usage error naming the
+/// flag and the value, before any footage is read.
+#[test]
+fn a_colour_term_flag_takes_off_or_a_weight_and_a_level() {
+    let dir = tempfile::tempdir().unwrap();
+    let voc = dir.path().to_str().unwrap();
+    for (flag, value) in
+        [("--surround", "10"), ("--surround", "ten,3"), ("--place-colour", "-1,3"), ("--surround", "5,inf"), ("--place-colour", "on")]
+    {
+        let (code, _, err) = lab(&["eval-detector", "--voc", voc, &format!("{flag}={value}")]);
+        assert_eq!(code, 2, "{flag} {value}: usage error");
+        assert!(err.contains(flag) && err.contains(value) && err.contains("WEIGHT,OVER"), "{flag} {value}: {err}");
     }
 }
 

@@ -479,6 +479,38 @@ fn a_voc_threshold_sweep_reviews_the_sequences_again_at_each_factor() {
     assert!(!out.status.success() && err.contains("each factor must be above 0, not 0"), "{err}");
 }
 
+/// `eval-detector --voc --surround W,OVER` reviews the sequences with that weight of the
+/// surround (the review's own code, not a copy of it): the shipped model's file has no
+/// surround, and a strong one gives more boxes on synth's objects; the run names the flag.
+/// Until 2026-12-25 the colour terms' trials on real frames needed a binary built for them.
+#[test]
+fn a_voc_evaluation_reviews_with_the_colour_terms_it_is_given() {
+    let dir = tempfile::tempdir().unwrap();
+    let voc = dir.path().join("voc");
+    assert!(synth_as_voc(&voc, 6.0, 63) > 0);
+    let run = |extra: &[&str]| {
+        let json = dir.path().join("voc.json");
+        let out = Command::new(common::lab())
+            .args(["eval-detector", "--voc", voc.to_str().unwrap(), "--model"])
+            .arg(concat!(env!("CARGO_MANIFEST_DIR"), "/models/default.safetensors"))
+            .args(extra)
+            .args(["--json", json.to_str().unwrap(), "-q"])
+            .output()
+            .unwrap();
+        let stdout = String::from_utf8_lossy(&out.stdout).to_string();
+        assert!(out.status.success(), "{stdout}{}", String::from_utf8_lossy(&out.stderr));
+        let r: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+        let n = |key: &str| r["all"][key].as_u64().unwrap();
+        (stdout, n("objects_found") + n("false_boxes"))
+    };
+    let (plain, plain_boxes) = run(&[]);
+    let (off, off_boxes) = run(&["--surround", "off"]);
+    let (strong, strong_boxes) = run(&["--surround", "40,1"]);
+    assert!(!plain.contains("--surround") && off.contains("with --surround off") && strong.contains("with --surround 40,1"), "{strong}");
+    assert_eq!(off_boxes, plain_boxes, "the model file has no surround: off changes nothing");
+    assert!(strong_boxes > plain_boxes, "a strong surround adds boxes: {strong_boxes} against {plain_boxes}");
+}
+
 /// Trash-ICRA19's `val/` folder when `VIP_TRASH_ICRA19` names the folder holding it; else
 /// none, saying the test is skipped.
 fn trash_icra19_val() -> Option<std::path::PathBuf> {

@@ -232,7 +232,7 @@ pub fn eval_objects(
                     knowledge: crate::review::KnowledgeChoice::Off,
                     stretch_s: crate::review::DEFAULT_STRETCH_S,
                     jobs: 1,
-                    threshold_scale: 1.0,
+                    tuning: Default::default(),
                 };
                 let mut c = Collect::default();
                 let summary = review_with(&cfg, &mut c)?;

@@ -21,7 +21,7 @@ use serde::Serialize;
 
 use crate::ingest::{IngestOptions, Sampling};
 use crate::judge::knowledge::Decision;
-use crate::novelty::infer::ScoredFrame;
+use crate::novelty::infer::{DetectorTuning, ScoredFrame};
 use crate::review::{review_with, DetectorChoice, KnowledgeChoice, ReviewConfig, DEFAULT_STRETCH_S};
 use crate::sink::{Sink, SinkError};
 use crate::track::Track;
@@ -280,13 +280,13 @@ impl Sink for Boxes {
     }
 }
 
-/// Reviews every sequence of `dir` with `detector` (work files under `work`), each threshold
-/// its percentile rule learns times `threshold_scale` (1: as a review), and scores it;
-/// returns the scores per sequence and over all.
+/// Reviews every sequence of `dir` with `detector` changed as `tuning` says (the default: as
+/// a review; work files under `work`), and scores it; returns the scores per sequence and over
+/// all.
 pub fn eval_voc(
     dir: &Path,
     detector: &DetectorChoice,
-    threshold_scale: f32,
+    tuning: DetectorTuning,
     work: &Path,
     quiet: bool,
 ) -> Result<(BTreeMap<String, VocScores>, VocScores), VocError> {
@@ -308,7 +308,7 @@ pub fn eval_voc(
             knowledge: KnowledgeChoice::Off,
             stretch_s: DEFAULT_STRETCH_S,
             jobs: 1,
-            threshold_scale,
+            tuning,
         };
         let mut boxes = Boxes::default();
         let summary = review_with(&cfg, &mut boxes)?;

@@ -53,6 +53,81 @@ pub struct DetectorSettings {
     pub reference_normal_error: Option<f32>,
 }
 
+/// What an evaluation changes in a detector before it reviews: its percentile rule's
+/// thresholds scaled, and the weights of its colour terms (a review changes nothing:
+/// [`DetectorTuning::default`]). Trials of the terms' weights then run the review's own code,
+/// on real footage too (`eval-detector --voc --surround W,OVER`).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+pub struct DetectorTuning {
+    /// Each threshold the percentile rule learns, times this ([`Detector::threshold_scale`]).
+    pub threshold_scale: f32,
+    /// The colour rarity's weight instead of the detector's (0: none).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub rarity: Option<f32>,
+    /// The place colour instead of the detector's.
+    #[serde(skip_serializing_if = "TermChoice::is_own")]
+    pub place_colour: TermChoice,
+    /// The surround instead of the detector's.
+    #[serde(skip_serializing_if = "TermChoice::is_own")]
+    pub surround: TermChoice,
+}
+
+/// What a [`DetectorTuning`] does with one term weighed by an [`ExcessWeight`].
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum TermChoice {
+    /// The detector's own setting.
+    #[default]
+    Own,
+    /// Left out.
+    Off,
+    /// This weight.
+    Weight(ExcessWeight),
+}
+
+impl TermChoice {
+    /// Whether it keeps the detector's own setting.
+    pub fn is_own(&self) -> bool {
+        *self == TermChoice::Own
+    }
+
+    fn apply(self, setting: &mut Option<ExcessWeight>) {
+        match self {
+            TermChoice::Own => {}
+            TermChoice::Off => *setting = None,
+            TermChoice::Weight(w) => *setting = Some(w),
+        }
+    }
+}
+
+impl Default for DetectorTuning {
+    fn default() -> Self {
+        DetectorTuning { threshold_scale: 1.0, rarity: None, place_colour: TermChoice::Own, surround: TermChoice::Own }
+    }
+}
+
+impl DetectorTuning {
+    /// Whether it changes nothing (a review's).
+    pub fn is_none(&self) -> bool {
+        *self == DetectorTuning::default()
+    }
+
+    /// Changes the colour terms' weights in `settings` (before the terms are learnt).
+    pub fn apply_to_settings(&self, settings: &mut DetectorSettings) {
+        if let Some(w) = self.rarity {
+            settings.rarity = (w > 0.0).then_some(w);
+        }
+        self.place_colour.apply(&mut settings.place_colour);
+        self.surround.apply(&mut settings.surround);
+    }
+
+    /// Changes `det` as the tuning says: its settings' colour terms and its threshold scale.
+    pub fn apply(&self, det: &mut Detector) {
+        self.apply_to_settings(&mut det.settings);
+        det.threshold_scale = self.threshold_scale;
+    }
+}
+
 /// How a detector's mask threshold was chosen (kept in the model file as its kebab-case name).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
@@ -1052,6 +1127,30 @@ pub fn robust_max(map: &Map, exclude: Option<&Mask>) -> f32 {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// A tuning changes only what it names: the default leaves the shipped detector's settings
+    /// as they are; `off` takes a term out, a weight replaces it, a rarity of 0 is none.
+    #[test]
+    fn a_tuning_changes_the_terms_it_names_and_nothing_else() {
+        let shipped = Detector::shipped().unwrap();
+        let mut det = Detector::shipped().unwrap();
+        DetectorTuning::default().apply(&mut det);
+        assert_eq!(det.settings, shipped.settings);
+        assert_eq!(det.threshold_scale, 1.0);
+        let w = ExcessWeight { weight: 20.0, over: 2.5 };
+        let tuning =
+            DetectorTuning { threshold_scale: 0.8, rarity: Some(0.0), place_colour: TermChoice::Off, surround: TermChoice::Weight(w) };
+        assert!(!tuning.is_none());
+        tuning.apply(&mut det);
+        let mut expected = shipped.settings.clone();
+        (expected.rarity, expected.place_colour, expected.surround) = (None, None, Some(w));
+        assert_eq!(det.settings, expected);
+        assert_eq!(det.threshold_scale, 0.8);
+        let mut again = Detector::shipped().unwrap();
+        DetectorTuning { rarity: Some(2.0), ..DetectorTuning::default() }.apply(&mut again);
+        assert_eq!(again.settings.rarity, Some(2.0));
+        assert_eq!((again.settings.place_colour, again.settings.surround), (shipped.settings.place_colour, shipped.settings.surround));
+    }
 
     /// What a detector learnt from one footage comes back whole after it learnt from another:
     /// a stretch whose learning fails keeps the previous stretch's overlay, baseline and colour

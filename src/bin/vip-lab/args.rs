@@ -6,7 +6,9 @@ use clap::{Args, Parser, Subcommand};
 
 use vip_review::ingest::parse_size;
 use vip_review::lab::classifier_eval::FeatureKind;
+use vip_review::novelty::infer::TermChoice;
 use vip_review::novelty::loss::LossKind;
+use vip_review::novelty::place_colour::ExcessWeight;
 use vip_review::synth::render::{Clutter, Particles, PipeLook};
 
 /// The lab of vip-review: synthetic footage with exact ground truth, training, and evaluations
@@ -246,14 +248,15 @@ pub struct EvalArgs {
     /// Trash-ICRA19's val/): each `<seq>_frame<n>` sequence is reviewed as an image list, with
     /// --model or else the review's default fit; prints box recall of the objects, the share of
     /// frames with a detection on the burned-in overlay (`timestamp` boxes) and false boxes per
-    /// frame. The sequences are reviewed with the detector's own settings: the flags that
-    /// change them for synth folders (--rarity, --smooth, --chroma, ...) are refused with it.
+    /// frame. The sequences are reviewed with the detector's own settings but for its colour
+    /// terms (--rarity, --place-colour, --surround): the flags that change the others for
+    /// synth folders (--smooth, --chroma, ...) are refused with it.
     #[arg(
         long,
         value_name = "DIR",
         conflicts_with_all = [
             "truth", "sweep", "threshold", "write_model", "clean_render", "own_threshold", "self_fit", "smooth", "baseline",
-            "chroma", "rgb_mean", "rarity", "low", "grow", "min_contrast", "no_overlay_exclusion", "half",
+            "chroma", "rgb_mean", "low", "grow", "min_contrast", "no_overlay_exclusion", "half",
         ]
     )]
     pub voc: Option<PathBuf>,
@@ -318,6 +321,15 @@ pub struct EvalArgs {
     /// model's; each video's learnt from frames spread over it).
     #[arg(long, value_name = "W")]
     pub rarity: Option<f32>,
+    /// Each place's usual colour (novelty::place_colour) with this weight, adding WEIGHT × the
+    /// excess of a pixel's score over OVER (e.g. 5,3), or `off`; instead of the model's. With
+    /// --voc too.
+    #[arg(long, value_name = "WEIGHT,OVER|off", value_parser = parse_term)]
+    pub place_colour: Option<TermChoice>,
+    /// Each pixel's contrast with its surround (novelty::surround) with this weight (e.g.
+    /// 10,3), or `off`; instead of the model's. With --voc too.
+    #[arg(long, value_name = "WEIGHT,OVER|off", value_parser = parse_term)]
+    pub surround: Option<TermChoice>,
     /// Hysteresis: grow each detection over pixels above this fraction of the threshold (0–1;
     /// 1 = one threshold; instead of the model's).
     #[arg(long, value_name = "FRACTION")]
@@ -504,6 +516,22 @@ pub fn parse_trim(s: &str) -> Result<f64, String> {
     match s.parse::<f64>() {
         Ok(v) if (0.0..1.0).contains(&v) => Ok(v),
         _ => Err(format!("{s:?} is not a share from 0 up to (not including) 1")),
+    }
+}
+
+/// A colour term's weight (`--place-colour`, `--surround`): `off`, or WEIGHT,OVER, both 0 or
+/// more.
+pub fn parse_term(s: &str) -> Result<TermChoice, String> {
+    if s == "off" {
+        return Ok(TermChoice::Off);
+    }
+    let bad = || format!("{s:?} is not `off` or WEIGHT,OVER (two numbers of 0 or more, e.g. 10,3)");
+    let (w, o) = s.split_once(',').ok_or_else(bad)?;
+    match (w.trim().parse::<f32>(), o.trim().parse::<f32>()) {
+        (Ok(weight), Ok(over)) if weight >= 0.0 && over >= 0.0 && weight.is_finite() && over.is_finite() => {
+            Ok(TermChoice::Weight(ExcessWeight { weight, over }))
+        }
+        _ => Err(bad()),
     }
 }
 

@@ -11,7 +11,7 @@ use anyhow::{bail, Context, Result};
 
 use args::*;
 use vip_review::ingest::Sampling;
-use vip_review::novelty::infer::ThresholdOrigin;
+use vip_review::novelty::infer::{DetectorTuning, TermChoice, ThresholdOrigin};
 use vip_review::progress::Progress;
 use vip_review::review::DetectorChoice;
 use vip_review::synth::objects::{class_index, CLASSES};
@@ -214,12 +214,7 @@ fn run_eval(args: EvalArgs, quiet: bool) -> Result<ExitCode> {
     if args.rgb_mean {
         det.settings.chroma = None;
     }
-    if let Some(w) = args.rarity {
-        if !(w >= 0.0) {
-            bail!("--rarity must be 0 or more");
-        }
-        det.settings.rarity = (w > 0.0).then_some(w);
-    }
+    tuning_of(&args)?.apply_to_settings(&mut det.settings);
     check_min_contrast(args.min_contrast)?;
     if let Some(low) = args.low {
         if !(0.0..=1.0).contains(&low) {
@@ -322,8 +317,9 @@ fn run_eval(args: EvalArgs, quiet: bool) -> Result<ExitCode> {
         against += &format!(", objects counted where their contrast is at least {c}");
     }
     println!(
-        "model {model_name} ({}){how}{against}, {} frames from {} folders",
+        "model {model_name} ({}){}{how}{against}, {} frames from {} folders",
         det.config().describe(),
+        describe_tuning(&args),
         set.frame_count(),
         args.truth.len()
     );
@@ -379,6 +375,41 @@ fn run_eval(args: EvalArgs, quiet: bool) -> Result<ExitCode> {
     Ok(ExitCode::SUCCESS)
 }
 
+/// What `eval-detector`'s flags change in the detector's colour terms (--rarity, --place-colour,
+/// --surround), with thresholds as the percentile rule learns them.
+fn tuning_of(args: &EvalArgs) -> Result<DetectorTuning> {
+    if let Some(w) = args.rarity {
+        if !(w >= 0.0) {
+            bail!("--rarity must be 0 or more");
+        }
+    }
+    Ok(DetectorTuning {
+        rarity: args.rarity,
+        place_colour: args.place_colour.unwrap_or_default(),
+        surround: args.surround.unwrap_or_default(),
+        ..DetectorTuning::default()
+    })
+}
+
+/// The colour terms' flags given, as ", with --surround 20,3 ..." (empty if none).
+fn describe_tuning(args: &EvalArgs) -> String {
+    let term = |flag: &str, t: Option<TermChoice>| match t {
+        None | Some(TermChoice::Own) => None,
+        Some(TermChoice::Off) => Some(format!("{flag} off")),
+        Some(TermChoice::Weight(w)) => Some(format!("{flag} {},{}", w.weight, w.over)),
+    };
+    let given: Vec<String> =
+        [args.rarity.map(|w| format!("--rarity {w}")), term("--place-colour", args.place_colour), term("--surround", args.surround)]
+            .into_iter()
+            .flatten()
+            .collect();
+    if given.is_empty() {
+        String::new()
+    } else {
+        format!(", with {}", given.join(" "))
+    }
+}
+
 /// `eval-detector --voc DIR`: the review's boxes against VOC boxes of real frames.
 fn run_eval_voc(dir: &std::path::Path, args: &EvalArgs, quiet: bool) -> Result<ExitCode> {
     use vip_review::lab::voc_eval::eval_voc;
@@ -398,14 +429,22 @@ fn run_eval_voc(dir: &std::path::Path, args: &EvalArgs, quiet: bool) -> Result<E
             );
         }
     }
+    let tuning = tuning_of(args)?;
     let work = tempfile::tempdir().context("a work folder")?;
     // The review's own (factor 1), then the same sequences at each factor asked for.
     let runs = std::iter::once(1.0)
         .chain(args.threshold_scales.iter().copied())
-        .map(|k| eval_voc(dir, &detector, k, work.path(), quiet).map(|(p, a)| (k, p, a)))
+        .map(|k| eval_voc(dir, &detector, DetectorTuning { threshold_scale: k, ..tuning }, work.path(), quiet).map(|(p, a)| (k, p, a)))
         .collect::<Result<Vec<_>, _>>()?;
     let (_, per, all) = &runs[0];
-    println!("{}: {} sequences, {} frames, detector {}", dir.display(), all.sequences, all.frames, detector.describe());
+    println!(
+        "{}: {} sequences, {} frames, detector {}{}",
+        dir.display(),
+        all.sequences,
+        all.frames,
+        detector.describe(),
+        describe_tuning(args)
+    );
     println!("{:<16} {:>7} {:>8} {:>8} {:>10} {:>12}", "sequence", "frames", "objects", "recall", "on overlay", "false/frame");
     for (name, s) in per {
         println!(

@@ -117,7 +117,7 @@ fn run_review(args: ReviewArgs, quiet: bool) -> Result<ExitCode> {
         detector,
         stretch_s: args.opts.stretch,
         jobs,
-        threshold_scale: 1.0,
+        tuning: Default::default(),
     };
     let mut nav = NavChoice { files: args.nav, tolerance_s: nav_tolerance, start_time };
     std::fs::create_dir_all(&out).map_err(|e| anyhow::anyhow!("{}: cannot create the report folder: {e}", out.display()))?;
@@ -427,7 +427,7 @@ fn run_worker(args: WorkerArgs, quiet: bool) -> Result<ExitCode> {
                     knowledge: if args.no_knowledge { KnowledgeChoice::Off } else { KnowledgeChoice::InMemory },
                     stretch_s: args.opts.stretch,
                     jobs: 1,
-                    threshold_scale: 1.0,
+                    tuning: Default::default(),
                 },
                 lease_s: args.lease,
                 nav_tolerance_s: args.opts.nav_tolerance,
