@@ -92,7 +92,8 @@ pub struct ReviewConfig {
     /// the results are those of one job.
     pub jobs: usize,
     /// What an evaluation changes in the detector (nothing in a review): its thresholds
-    /// scaled (`eval-detector --voc --threshold-scales`), its colour terms' weights
+    /// scaled (`eval-detector --voc --threshold-scales`) or capped otherwise
+    /// (`--threshold-cap`), its colour terms' weights
     /// (`--surround`, `--place-colour`, `--rarity`).
     pub tuning: DetectorTuning,
 }
@@ -377,6 +378,8 @@ pub struct ResultSettings<'a> {
     #[serde(skip_serializing_if = "Option::is_none")]
     pub threshold_scale: Option<f32>,
     #[serde(skip_serializing_if = "Option::is_none")]
+    pub threshold_cap: Option<f32>,
+    #[serde(skip_serializing_if = "Option::is_none")]
     pub rarity: Option<f32>,
     #[serde(skip_serializing_if = "TermChoice::is_own")]
     pub place_colour: TermChoice,
@@ -635,6 +638,7 @@ impl ReviewConfig {
             nav_tolerance_s,
             start_time,
             threshold_scale: (self.tuning.threshold_scale != 1.0).then_some(self.tuning.threshold_scale),
+            threshold_cap: self.tuning.threshold_cap,
             rarity: self.tuning.rarity,
             place_colour: self.tuning.place_colour,
             surround: self.tuning.surround,
@@ -1204,6 +1208,7 @@ mod tests {
         let keys = [
             key(DetectorTuning::default()),
             key(DetectorTuning { threshold_scale: 0.7, ..DetectorTuning::default() }),
+            key(DetectorTuning { threshold_cap: Some(2.5), ..DetectorTuning::default() }),
             key(DetectorTuning { surround: TermChoice::Off, ..DetectorTuning::default() }),
             key(DetectorTuning { surround: weight(20.0), ..DetectorTuning::default() }),
             key(DetectorTuning { surround: weight(10.0), ..DetectorTuning::default() }),
@@ -1227,12 +1232,13 @@ mod tests {
             nav_tolerance_s: 1.0,
             start_time: None,
             threshold_scale: None,
+            threshold_cap: None,
             rarity: None,
             place_colour: TermChoice::Own,
             surround: TermChoice::Own,
         })
         .unwrap();
-        for name in ["threshold_scale", "rarity", "place_colour", "surround"] {
+        for name in ["threshold_scale", "threshold_cap", "rarity", "place_colour", "surround"] {
             assert!(!untuned.contains(name), "{untuned}");
         }
         assert_eq!(keys[0], sha256_hex(untuned.as_bytes()));

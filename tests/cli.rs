@@ -296,7 +296,7 @@ fn detector_setting_flags_the_voc_evaluation_does_not_apply_are_usage_errors() {
 }
 
 /// A colour term's weight is `off` or WEIGHT,OVER: anything else is a usage error naming the
-/// flag and the value, before any footage is read.
+/// flag and the value, before any footage is read; so is a threshold cap of 0.
 #[test]
 fn a_colour_term_flag_takes_off_or_a_weight_and_a_level() {
     let dir = tempfile::tempdir().unwrap();
@@ -308,6 +308,9 @@ fn a_colour_term_flag_takes_off_or_a_weight_and_a_level() {
         assert_eq!(code, 2, "{flag} {value}: usage error");
         assert!(err.contains(flag) && err.contains(value) && err.contains("WEIGHT,OVER"), "{flag} {value}: {err}");
     }
+    let (code, _, err) = lab(&["eval-detector", "--voc", voc, "--threshold-cap", "0"]);
+    assert_ne!(code, 0);
+    assert!(err.contains("--threshold-cap must be above 0"), "{err}");
 }
 
 #[test]

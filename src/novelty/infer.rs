@@ -61,6 +61,10 @@ pub struct DetectorSettings {
 pub struct DetectorTuning {
     /// Each threshold the percentile rule learns, times this ([`Detector::threshold_scale`]).
     pub threshold_scale: f32,
+    /// The cap on the percentile rule's threshold, in the model's references, instead of
+    /// [`THRESHOLD_CAP_REFERENCES`] ([`Detector::threshold_cap`]).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub threshold_cap: Option<f32>,
     /// The colour rarity's weight instead of the detector's (0: none).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub rarity: Option<f32>,
@@ -102,7 +106,7 @@ impl TermChoice {
 
 impl Default for DetectorTuning {
     fn default() -> Self {
-        DetectorTuning { threshold_scale: 1.0, rarity: None, place_colour: TermChoice::Own, surround: TermChoice::Own }
+        DetectorTuning { threshold_scale: 1.0, threshold_cap: None, rarity: None, place_colour: TermChoice::Own, surround: TermChoice::Own }
     }
 }
 
@@ -113,7 +117,7 @@ impl DetectorTuning {
     }
 
     /// Changes the colour terms' weights in `settings` (before the terms are learnt).
-    pub fn apply_to_settings(&self, settings: &mut DetectorSettings) {
+    fn apply_to_settings(&self, settings: &mut DetectorSettings) {
         if let Some(w) = self.rarity {
             settings.rarity = (w > 0.0).then_some(w);
         }
@@ -121,10 +125,12 @@ impl DetectorTuning {
         self.surround.apply(&mut settings.surround);
     }
 
-    /// Changes `det` as the tuning says: its settings' colour terms and its threshold scale.
+    /// Changes `det` as the tuning says: its settings' colour terms, its threshold scale and
+    /// cap.
     pub fn apply(&self, det: &mut Detector) {
         self.apply_to_settings(&mut det.settings);
         det.threshold_scale = self.threshold_scale;
+        det.threshold_cap = self.threshold_cap.unwrap_or(THRESHOLD_CAP_REFERENCES);
     }
 }
 
@@ -222,6 +228,10 @@ pub struct Detector {
     /// sweeps it to see the trade-off the rule sits on: `eval-detector --voc
     /// --threshold-scales`). Not kept in the model file.
     pub threshold_scale: f32,
+    /// The percentile rule's threshold is held at most this many times the model's reference
+    /// ([`THRESHOLD_CAP_REFERENCES`]; an evaluation tries others: `eval-detector
+    /// --threshold-cap`). Not kept in the model file.
+    pub threshold_cap: f32,
     pub device: Device,
 }
 
@@ -382,6 +392,7 @@ impl Detector {
             normal: NormalModel::Autoencoder,
             ground: None,
             threshold_scale: 1.0,
+            threshold_cap: THRESHOLD_CAP_REFERENCES,
             device,
         })
     }
@@ -666,7 +677,7 @@ impl Detector {
     /// `frames` frames), held where the model has a reference and the frames are enough
     /// ([`Detector::reference_for`]): on footage unlike the training (usual error above
     /// [`UNLIKE_TRAINING_RATIO`] × the reference) at most the median cell's threshold, and
-    /// everywhere at most the cap ([`THRESHOLD_CAP_REFERENCES`] × the reference). Where the
+    /// everywhere at most the cap ([`Detector::threshold_cap`] × the reference). Where the
     /// model fits the footage its maps, less their baseline, are near zero in most cells, and
     /// the median cell says nothing of the seabed; where it redraws the footage badly every
     /// cell carries the seabed's error, and a frame whose objects fill more than a quarter of
@@ -681,7 +692,7 @@ impl Detector {
             Some(m) if unlike_training(levels.normal, r) => levels.threshold.min(threshold_of(m)),
             _ => levels.threshold,
         };
-        threshold.min(THRESHOLD_CAP_REFERENCES * r)
+        threshold.min(self.threshold_cap * r)
     }
 
     /// The union's maps of the autoencoder's maps and their means with the bank's distances.
@@ -1136,16 +1147,21 @@ mod tests {
         let mut det = Detector::shipped().unwrap();
         DetectorTuning::default().apply(&mut det);
         assert_eq!(det.settings, shipped.settings);
-        assert_eq!(det.threshold_scale, 1.0);
+        assert_eq!((det.threshold_scale, det.threshold_cap), (1.0, THRESHOLD_CAP_REFERENCES));
         let w = ExcessWeight { weight: 20.0, over: 2.5 };
-        let tuning =
-            DetectorTuning { threshold_scale: 0.8, rarity: Some(0.0), place_colour: TermChoice::Off, surround: TermChoice::Weight(w) };
+        let tuning = DetectorTuning {
+            threshold_scale: 0.8,
+            threshold_cap: Some(2.5),
+            rarity: Some(0.0),
+            place_colour: TermChoice::Off,
+            surround: TermChoice::Weight(w),
+        };
         assert!(!tuning.is_none());
         tuning.apply(&mut det);
         let mut expected = shipped.settings.clone();
         (expected.rarity, expected.place_colour, expected.surround) = (None, None, Some(w));
         assert_eq!(det.settings, expected);
-        assert_eq!(det.threshold_scale, 0.8);
+        assert_eq!((det.threshold_scale, det.threshold_cap), (0.8, 2.5));
         let mut again = Detector::shipped().unwrap();
         DetectorTuning { rarity: Some(2.0), ..DetectorTuning::default() }.apply(&mut again);
         assert_eq!(again.settings.rarity, Some(2.0));

@@ -321,6 +321,11 @@ pub struct EvalArgs {
     /// model's; each video's learnt from frames spread over it).
     #[arg(long, value_name = "W")]
     pub rarity: Option<f32>,
+    /// Hold each threshold the percentile rule learns at most K times the model's reference
+    /// usual error (instead of 3, THRESHOLD_CAP_REFERENCES). With --self-fit, an own threshold
+    /// or --voc.
+    #[arg(long, value_name = "K")]
+    pub threshold_cap: Option<f32>,
     /// Each place's usual colour (novelty::place_colour) with this weight, adding WEIGHT × the
     /// excess of a pixel's score over OVER (e.g. 5,3), or `off`; instead of the model's. With
     /// --voc too.

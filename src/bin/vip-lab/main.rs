@@ -214,7 +214,7 @@ fn run_eval(args: EvalArgs, quiet: bool) -> Result<ExitCode> {
     if args.rgb_mean {
         det.settings.chroma = None;
     }
-    tuning_of(&args)?.apply_to_settings(&mut det.settings);
+    tuning_of(&args)?.apply(&mut det);
     check_min_contrast(args.min_contrast)?;
     if let Some(low) = args.low {
         if !(0.0..=1.0).contains(&low) {
@@ -242,6 +242,7 @@ fn run_eval(args: EvalArgs, quiet: bool) -> Result<ExitCode> {
         for dir in &args.truth {
             let mut fitted = load()?;
             fitted.settings = det.settings.clone();
+            fitted.threshold_cap = det.threshold_cap;
             if let Some(fusion) = args.normal.fusion() {
                 fitted.normal = vip_review::novelty::infer::NormalModel::shipped_bank(fusion)?;
             }
@@ -375,15 +376,22 @@ fn run_eval(args: EvalArgs, quiet: bool) -> Result<ExitCode> {
     Ok(ExitCode::SUCCESS)
 }
 
-/// What `eval-detector`'s flags change in the detector's colour terms (--rarity, --place-colour,
-/// --surround), with thresholds as the percentile rule learns them.
+/// What `eval-detector`'s flags change in the detector: its threshold cap (--threshold-cap) and
+/// colour terms (--rarity, --place-colour, --surround), with thresholds as the percentile rule
+/// learns them.
 fn tuning_of(args: &EvalArgs) -> Result<DetectorTuning> {
     if let Some(w) = args.rarity {
         if !(w >= 0.0) {
             bail!("--rarity must be 0 or more");
         }
     }
+    if let Some(k) = args.threshold_cap {
+        if !(k > 0.0) {
+            bail!("--threshold-cap must be above 0, not {k}");
+        }
+    }
     Ok(DetectorTuning {
+        threshold_cap: args.threshold_cap,
         rarity: args.rarity,
         place_colour: args.place_colour.unwrap_or_default(),
         surround: args.surround.unwrap_or_default(),
@@ -391,18 +399,22 @@ fn tuning_of(args: &EvalArgs) -> Result<DetectorTuning> {
     })
 }
 
-/// The colour terms' flags given, as ", with --surround 20,3 ..." (empty if none).
+/// The tuning flags given, as ", with --surround 20,3 ..." (empty if none).
 fn describe_tuning(args: &EvalArgs) -> String {
     let term = |flag: &str, t: Option<TermChoice>| match t {
         None | Some(TermChoice::Own) => None,
         Some(TermChoice::Off) => Some(format!("{flag} off")),
         Some(TermChoice::Weight(w)) => Some(format!("{flag} {},{}", w.weight, w.over)),
     };
-    let given: Vec<String> =
-        [args.rarity.map(|w| format!("--rarity {w}")), term("--place-colour", args.place_colour), term("--surround", args.surround)]
-            .into_iter()
-            .flatten()
-            .collect();
+    let given: Vec<String> = [
+        args.threshold_cap.map(|k| format!("--threshold-cap {k}")),
+        args.rarity.map(|w| format!("--rarity {w}")),
+        term("--place-colour", args.place_colour),
+        term("--surround", args.surround),
+    ]
+    .into_iter()
+    .flatten()
+    .collect();
     if given.is_empty() {
         String::new()
     } else {
