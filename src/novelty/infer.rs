@@ -1066,8 +1066,10 @@ pub const SHIPPED_REFERENCE_NORMAL_ERROR: f32 = 28.3;
 /// Footage the model fits keeps the rule's own threshold, well below it. For the autoencoder's
 /// difference, alone or as the union's part (not the memory bank's distances, which have no
 /// reference; their mean with the difference keeps its own threshold). Chosen on J-EDI's `train/`
-/// frames against 2.5, 3.5 and 4 (docs/results/2026-12-24-threshold-cap.md).
-pub const THRESHOLD_CAP_REFERENCES: f32 = 3.0;
+/// frames against 2.5, 3.5 and 4 (3: docs/results/2026-12-24-threshold-cap.md), and again
+/// with the place colour and the surround in the difference, on the third of `train/` and
+/// the synth validation dives against 2.5 and 3 (docs/results/2026-12-25-threshold-cap-again.md).
+pub const THRESHOLD_CAP_REFERENCES: f32 = 2.75;
 
 /// The fewest frames a threshold is held at the cap from ([`Detector::reference_for`]): as
 /// many as a fit needs (`selffit::MIN_FIT_FRAMES`). From a handful of frames no overlay is

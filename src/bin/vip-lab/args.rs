@@ -322,7 +322,7 @@ pub struct EvalArgs {
     #[arg(long, value_name = "W")]
     pub rarity: Option<f32>,
     /// Hold each threshold the percentile rule learns at most K times the model's reference
-    /// usual error (instead of 3, THRESHOLD_CAP_REFERENCES). With --self-fit, an own threshold
+    /// usual error (instead of 2.75, THRESHOLD_CAP_REFERENCES). With --self-fit, an own threshold
     /// or --voc.
     #[arg(long, value_name = "K")]
     pub threshold_cap: Option<f32>,
