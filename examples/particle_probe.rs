@@ -1,9 +1,10 @@
-//! Development aid: the particle estimate ([`vip_review::novelty::particles`]) of videos and of
-//! Trash-ICRA19-style VOC folders (one line per `<seq>_frame<n>` sequence, its frames in order), for choosing its
-//! levels. `cargo run --release --example particle_probe -- PATH...`
+//! Development aid: the particle estimate ([`vip_review::novelty::particles`]) and the picture's
+//! contrast ([`vip_review::novelty::picture`]) of videos and of Trash-ICRA19-style VOC folders
+//! (one line per `<seq>_frame<n>` sequence, its frames in order), for choosing their levels. `cargo run --release --example particle_probe -- PATH...`
 use vip_review::ingest::{self, IngestOptions};
 use vip_review::novelty::infer::grey_of;
 use vip_review::novelty::particles::ParticleEstimate;
+use vip_review::novelty::picture::contrast_of;
 
 fn main() {
     for arg in std::env::args().skip(1) {
@@ -29,7 +30,9 @@ fn main() {
                     })
                     .collect();
                 let e = ParticleEstimate::of(&greys, None).unwrap();
-                println!("{seq} {} frames: {:.0} specks ({})", greys.len(), e.specks_per_frame, e.level);
+                let overlay = vip_review::novelty::infer::overlay_from_greys(&greys, 224, 224);
+                let c = contrast_of(&greys, overlay.as_ref()).unwrap_or(f32::NAN);
+                println!("{seq} {} frames: {:.0} specks ({}), contrast {c:.0}", greys.len(), e.specks_per_frame, e.level);
             }
         } else {
             let frames = ingest::spread_frames(&path, 32, &IngestOptions::default(), false).unwrap();
@@ -37,7 +40,8 @@ fn main() {
             let (w, h) = (frames[0].width as usize, frames[0].height as usize);
             let overlay = vip_review::novelty::infer::overlay_exclusion(&frames, w, h);
             let e = ParticleEstimate::of(&greys, overlay.as_ref()).unwrap();
-            println!("{arg}: {:.0} specks ({})", e.specks_per_frame, e.level);
+            let c = contrast_of(&greys, overlay.as_ref()).unwrap_or(f32::NAN);
+            println!("{arg}: {:.0} specks ({}), contrast {c:.0}", e.specks_per_frame, e.level);
         }
     }
 }

@@ -22,6 +22,7 @@ use crate::novelty::infer::{
 };
 use crate::novelty::mask::Grey;
 use crate::novelty::particles::{ParticleEstimate, ParticleLevel};
+use crate::novelty::picture::{contrast_of, LOW_CONTRAST};
 use crate::novelty::selffit::{fit_to_footage_images, learn_baseline_and_threshold_images, FitPlan, MIN_FIT_FRAMES};
 use crate::novelty::{NoveltyError, TrainImage};
 use crate::progress::Progress;
@@ -746,6 +747,7 @@ fn review_input_frames(
             if let Some(c) = learn_stretch(det, path, (starts[0], starts[1]), &cfg.ingest) {
                 summary.overlay_excluded = c.overlay_excluded;
                 summary.particles = c.particles;
+                summary.picture_contrast = c.picture_contrast;
                 summary.threshold = Some(c.threshold);
                 summary.normal_error = Some(c.normal_error);
                 summary.threshold_rule = Some(det.settings.threshold_rule);
@@ -775,6 +777,7 @@ fn review_input_frames(
         let greys: Vec<Grey> = greys.into_iter().flatten().collect();
         summary.overlay_excluded = det.learn_overlay_from(&greys);
         summary.particles = ParticleEstimate::of(&greys, det.exclude.as_ref());
+        summary.picture_contrast = contrast_of(&greys, det.exclude.as_ref());
         drop(greys);
         // Too short to fit on (a handful of stills, a clip of a few seconds): the shipped weights
         // as they are, with this input's own threshold as any percentile-rule model gets, and
@@ -1036,11 +1039,11 @@ pub fn health_of(summary: &InputSummary, reference: Option<f32>) -> Health {
     let flagged_share = summary.frames_anomalous as f64 / summary.frames_analysed.max(1) as f64;
     let mut warnings = Vec::new();
     if summary.stretches.is_empty() {
-        warnings.extend(conditions_warnings(summary.normal_error, reference, summary.particles, flagged_share));
+        warnings.extend(conditions_warnings(summary.normal_error, reference, summary.particles, summary.picture_contrast, flagged_share));
     }
     for c in &summary.stretches {
         let share = c.flagged as f64 / c.analysed.max(1) as f64;
-        for w in conditions_warnings(Some(c.normal_error), reference, c.particles, share) {
+        for w in conditions_warnings(Some(c.normal_error), reference, c.particles, c.picture_contrast, share) {
             warnings.push(HealthWarning::InStretch { from_s: c.from_s, to_s: c.to_s, warning: Box::new(w) });
         }
     }
@@ -1057,6 +1060,7 @@ pub fn health_of(summary: &InputSummary, reference: Option<f32>) -> Health {
         flagged_share,
         above_threshold: summary.above_threshold,
         particles: summary.particles,
+        picture_contrast: summary.picture_contrast,
         overlay_excluded: summary.overlay_excluded,
         warnings,
     }
@@ -1067,6 +1071,7 @@ fn conditions_warnings(
     normal_error: Option<f32>,
     reference: Option<f32>,
     particles: Option<ParticleEstimate>,
+    picture_contrast: Option<f32>,
     flagged_share: f64,
 ) -> Vec<HealthWarning> {
     let mut warnings = Vec::new();
@@ -1077,6 +1082,9 @@ fn conditions_warnings(
     }
     if let Some(p) = particles.filter(|p| p.level == ParticleLevel::Heavy && flagged_share >= MANY_FLAGGED) {
         warnings.push(HealthWarning::ManySpecks { specks_per_frame: p.specks_per_frame, flagged_share });
+    }
+    if let Some(c) = picture_contrast.filter(|&c| c < LOW_CONTRAST) {
+        warnings.push(HealthWarning::LowContrast { picture_contrast: c });
     }
     warnings
 }
@@ -1116,6 +1124,7 @@ fn learn_stretch(det: &mut Detector, path: &Path, (from_s, to_s): (f64, f64), op
     let before = (det.learnt(), det.settings.mask.threshold);
     let overlay_excluded = det.learn_overlay_from(&greys);
     let particles = ParticleEstimate::of(&greys, det.exclude.as_ref());
+    let picture_contrast = contrast_of(&greys, det.exclude.as_ref());
     drop(greys);
     learn_ground(det, &images);
     match learn_baseline_and_threshold_images(det, &images) {
@@ -1127,6 +1136,7 @@ fn learn_stretch(det: &mut Detector, path: &Path, (from_s, to_s): (f64, f64), op
             normal_error,
             overlay_excluded,
             particles,
+            picture_contrast,
             analysed: 0,
             flagged: 0,
             above_threshold: 0.0,
@@ -1301,6 +1311,7 @@ mod tests {
             normal_error,
             overlay_excluded: 0.0,
             particles,
+            picture_contrast: Some(40.0),
             analysed: 100,
             flagged,
             above_threshold: 0.001,
@@ -1325,6 +1336,49 @@ mod tests {
             ]
         );
         assert!(h.warnings[0].to_string().starts_with("from 00:10:00 to 00:20:00: footage unlike"), "{}", h.warnings[0]);
+    }
+
+    /// A picture that shows almost nothing (washed out, or too dark) is a warning, whatever is
+    /// flagged: below the low contrast, not at it; a long video's washed-out stretch is named.
+    #[test]
+    fn health_warns_of_a_picture_that_shows_almost_nothing() {
+        let mut s = summary(100, 60, Some(5.0));
+        s.picture_contrast = Some(1.0);
+        let h = health_of(&s, Some(28.3));
+        assert_eq!(h.warnings, vec![HealthWarning::LowContrast { picture_contrast: 1.0 }]);
+        assert_eq!(h.picture_contrast, Some(1.0));
+        assert!(h.warnings[0].to_string().contains("shows almost nothing"), "{}", h.warnings[0]);
+        s.frames_anomalous = 0;
+        s.frames_analysed = 10;
+        assert_eq!(health_of(&s, Some(28.3)).warnings.len(), 1, "with nothing flagged too");
+        s.picture_contrast = Some(LOW_CONTRAST);
+        assert!(health_of(&s, Some(28.3)).warnings.is_empty());
+        s.picture_contrast = None;
+        assert!(health_of(&s, Some(28.3)).warnings.is_empty(), "not measured, no warning");
+        let stretch = |from_s: f64, picture_contrast| StretchConditions {
+            from_s,
+            to_s: from_s + 600.0,
+            frames: 40,
+            threshold: 20.0,
+            normal_error: 10.0,
+            overlay_excluded: 0.0,
+            particles: None,
+            picture_contrast,
+            analysed: 100,
+            flagged: 10,
+            above_threshold: 0.001,
+            seconds: 1.0,
+        };
+        s.stretches = vec![stretch(0.0, Some(40.0)), stretch(600.0, Some(2.0))];
+        let h = health_of(&s, Some(28.3));
+        assert_eq!(
+            h.warnings,
+            vec![HealthWarning::InStretch {
+                from_s: 600.0,
+                to_s: 1200.0,
+                warning: Box::new(HealthWarning::LowContrast { picture_contrast: 2.0 })
+            }]
+        );
     }
 
     /// The decoder's queue holds about the same bytes whatever the frame size.

@@ -144,6 +144,8 @@ pub struct InputSummary {
     /// Suspended particles in frames spread over the input (the first stretch's with
     /// stretches).
     pub particles: Option<ParticleEstimate>,
+    /// The picture's contrast in the same frames ([`crate::novelty::picture::contrast_of`]).
+    pub picture_contrast: Option<f32>,
     /// With the memory bank (`--with-bank`): the share of the frames spread over the input
     /// whose view shared ground with every other's (the camera dwelt on one place), where the
     /// bank compares each place only with other places of the same ground.
@@ -193,6 +195,7 @@ impl InputSummary {
             normal_error: None,
             health: None,
             particles: None,
+            picture_contrast: None,
             bank_dwelling: None,
             bank_left_out: None,
             above_threshold: 0.0,
@@ -219,8 +222,9 @@ pub struct StretchConditions {
     /// The usual error of the stretch's normal pixels the threshold comes from.
     pub normal_error: f32,
     pub overlay_excluded: f64,
-    /// Suspended particles in the frames it was learnt from.
+    /// Suspended particles in the frames it was learnt from, and the picture's contrast.
     pub particles: Option<ParticleEstimate>,
+    pub picture_contrast: Option<f32>,
     /// Frames of the stretch analysed with these conditions, those flagged, and the mean share
     /// of the picture above the threshold in them.
     pub analysed: u64,
@@ -245,6 +249,8 @@ pub struct Health {
     pub above_threshold: f64,
     /// Suspended particles ([`InputSummary::particles`]).
     pub particles: Option<ParticleEstimate>,
+    /// The picture's contrast ([`InputSummary::picture_contrast`]).
+    pub picture_contrast: Option<f32>,
     /// Share of the picture excluded as a burned-in overlay.
     pub overlay_excluded: f64,
     /// What the review warns of: for the whole input, and for each stretch of a long video its
@@ -276,6 +282,10 @@ pub enum HealthWarning {
     /// cannot tell from them) and many frames are flagged: many detections are likely specks,
     /// and small objects among them may be missed.
     ManySpecks { specks_per_frame: f32, flagged_share: f64 },
+    /// The picture shows almost nothing (its contrast below
+    /// [`crate::novelty::picture::LOW_CONTRAST`]): washed out by haze and light, or too dark.
+    /// Objects may not be told from the water, and detections may be noise.
+    LowContrast { picture_contrast: f32 },
     /// A warning for one stretch of a long video (seconds from its start).
     InStretch { from_s: f64, to_s: f64, warning: Box<HealthWarning> },
 }
@@ -300,6 +310,10 @@ impl std::fmt::Display for HealthWarning {
                 f,
                 "bright specks all over the picture ({specks_per_frame:.0} a frame: suspended particles or fine bright texture) and {:.0} % of analysed frames flagged: many detections are likely specks, not objects, and small objects among them may be missed",
                 100.0 * flagged_share
+            ),
+            HealthWarning::LowContrast { picture_contrast } => write!(
+                f,
+                "the picture shows almost nothing: the middle 80 % of its pixels span {picture_contrast:.0} grey levels (washed out by haze or the lamps, or too dark), so objects may not be told from the water and detections may be noise"
             ),
             HealthWarning::InStretch { from_s, to_s, warning } => write!(
                 f,

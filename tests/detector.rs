@@ -718,6 +718,33 @@ fn heavy_particle_footage_with_visible_objects_is_found_or_warned_of() {
     assert!(2 * found >= shown || warned, "{found} of {shown} objects found and no warning");
 }
 
+/// Murky water seen from high up through thick haze (`synth --water 9C --altitude 3.8 --haze
+/// 3`) washes the picture out to one grey level: the review says the picture shows almost
+/// nothing, on stderr, in review.json and on index.html's banner, with the contrast in the
+/// health table. Until 2026-12-25 such footage was
+/// flagged in up to 62 % of its frames with no warning.
+#[test]
+fn a_washed_out_picture_is_warned_of() {
+    let dir = tempfile::tempdir().unwrap();
+    let dive = dir.path().join("washed");
+    let out = Command::new(common::lab())
+        .args(["synth", "--out", dive.to_str().unwrap(), "--seconds", "8", "--size", "320x240", "--objects", "3", "--seed", "5"])
+        .args(["--water", "9C", "--altitude", "3.8", "--haze", "3", "-q"])
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let report = dir.path().join("report");
+    let stderr = review_with_defaults(&dive.join("video.mp4"), &report, &dir.path().join("data"));
+    assert!(stderr.contains("warning:") && stderr.contains("the picture shows almost nothing"), "{stderr}");
+    let summary: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(report.join("review.json")).unwrap()).unwrap();
+    let health = &summary["inputs"][0]["health"];
+    assert!(health["picture_contrast"].as_f64().unwrap() < 8.0, "{health}");
+    assert!(health["warnings"].as_array().unwrap().iter().any(|w| w["kind"] == "low_contrast"), "{health}");
+    let index = std::fs::read_to_string(report.join("index.html")).unwrap();
+    assert!(index.contains("class=\"banner\"") && index.contains("shows almost nothing"));
+    assert!(index.contains("Picture contrast"));
+}
+
 /// Reviews `video` into `report` with the defaults (no class library; XDG data in `data`) and
 /// returns its stderr, the review having succeeded.
 fn review_with_defaults(video: &std::path::Path, report: &std::path::Path, data: &std::path::Path) -> String {

@@ -15,6 +15,7 @@ pub mod loss;
 pub mod mask;
 pub mod model;
 pub mod particles;
+pub mod picture;
 pub mod place_colour;
 pub mod rarity;
 pub mod selffit;

@@ -86,6 +86,7 @@ pub struct HealthView {
     pub above_threshold: String,
     pub specks: String,
     pub overlay: String,
+    pub contrast: String,
 }
 
 impl HealthView {
@@ -102,6 +103,7 @@ impl HealthView {
             above_threshold: format!("{:.2} %", 100.0 * r.above_threshold),
             specks: or_dash(r.specks_per_frame.map(|s| format!("{s:.0} ({})", r.particles.as_deref().unwrap_or("?")))),
             overlay: format!("{:.1} %", 100.0 * r.overlay_excluded),
+            contrast: or_dash(r.picture_contrast.map(|c| format!("{c:.0}"))),
         }
     }
 }

@@ -648,6 +648,7 @@ fn conditions_rows(summary: &InputSummary, h: &Health) -> Vec<ConditionsRow> {
             specks_per_frame: h.particles.map(|p| p.specks_per_frame),
             particles: h.particles.map(|p| p.level.to_string()),
             overlay_excluded: h.overlay_excluded,
+            picture_contrast: h.picture_contrast,
         }];
     }
     summary
@@ -665,6 +666,7 @@ fn conditions_rows(summary: &InputSummary, h: &Health) -> Vec<ConditionsRow> {
             specks_per_frame: c.particles.map(|p| p.specks_per_frame),
             particles: c.particles.map(|p| p.level.to_string()),
             overlay_excluded: c.overlay_excluded,
+            picture_contrast: c.picture_contrast,
         })
         .collect()
 }

@@ -81,6 +81,10 @@ pub struct ConditionsRow {
     pub specks_per_frame: Option<f32>,
     pub particles: Option<String>,
     pub overlay_excluded: f64,
+    /// The picture's contrast (grey levels between its 10th and 90th percentile; absent in
+    /// rows written before it was measured).
+    #[serde(default)]
+    pub picture_contrast: Option<f32>,
 }
 
 #[derive(Clone, Debug, Default, PartialEq, Serialize, sqlx::FromRow)]
