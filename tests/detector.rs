@@ -433,6 +433,7 @@ fn eval_detector_scores_boxes_against_voc_annotations() {
     let stdout = String::from_utf8_lossy(&out.stdout);
     assert!(out.status.success(), "{stdout}{}", String::from_utf8_lossy(&out.stderr));
     assert!(stdout.contains("box recall") && stdout.contains("synth61"), "{stdout}");
+    assert!(stdout.contains("box recall without the vehicle's own parts (rov)"), "{stdout}");
     let r: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
     let all = &r["all"];
     assert_eq!(all["objects"].as_u64().unwrap() as usize, objects);

@@ -32,6 +32,9 @@ pub const COVER: f64 = 0.25;
 pub const ON_OVERLAY: f64 = 0.5;
 /// The class VOC files of ROV frames give the burned-in overlay.
 pub const OVERLAY_CLASS: &str = "timestamp";
+/// The class Trash-ICRA19 gives the vehicle's own parts (its arm, its tray), in view at one
+/// place of the picture for whole sequences: not what a survey documents.
+pub const VEHICLE_CLASS: &str = "rov";
 
 #[derive(Debug, thiserror::Error)]
 pub enum VocError {
@@ -162,6 +165,11 @@ pub struct VocScores {
 impl VocScores {
     pub fn recall(&self) -> f64 {
         self.objects_found as f64 / self.objects.max(1) as f64
+    }
+    /// Recall of the objects not of `class`, with their count and those found.
+    pub fn recall_without(&self, class: &str) -> (f64, usize, usize) {
+        let (n, found) = self.by_class.iter().filter(|(c, _)| c.as_str() != class).fold((0, 0), |(n, f), (_, &(a, b))| (n + a, f + b));
+        (found as f64 / n.max(1) as f64, n, found)
     }
     pub fn overlay_detection_share(&self) -> f64 {
         self.frames_with_overlay_detection as f64 / self.frames_with_overlay.max(1) as f64
@@ -389,6 +397,9 @@ mod tests {
         score_frame(&truth, &[], &mut s);
         assert_eq!(s.frames, 2);
         assert!((s.recall() - 0.25).abs() < 1e-12 && (s.overlay_detection_share() - 0.5).abs() < 1e-12);
+        // Without the bio class: the bag, found once of twice.
+        assert_eq!(s.recall_without("bio"), (0.5, 2, 1));
+        assert_eq!(s.recall_without(VEHICLE_CLASS), (0.25, 4, 1));
     }
 
     #[test]

@@ -480,6 +480,12 @@ fn run_eval_voc(dir: &std::path::Path, args: &EvalArgs, quiet: bool) -> Result<E
         all.frames_with_overlay,
         all.false_boxes_per_frame()
     );
+    let (r, n, found) = all.recall_without(vip_review::lab::voc_eval::VEHICLE_CLASS);
+    println!(
+        "box recall without the vehicle's own parts ({}): {:.1} % ({found} of {n})",
+        vip_review::lab::voc_eval::VEHICLE_CLASS,
+        100.0 * r
+    );
     println!("sequences with a health warning: {} of {}", all.sequences_warned, all.sequences);
     let classes: Vec<String> = all.by_class.iter().map(|(c, (n, f))| format!("{c} {f}/{n}")).collect();
     println!("found by class: {}", classes.join(", "));
