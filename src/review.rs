@@ -94,8 +94,8 @@ pub struct ReviewConfig {
     pub jobs: usize,
     /// What an evaluation changes in the detector (nothing in a review): its thresholds
     /// scaled (`eval-detector --voc --threshold-scales`) or capped otherwise
-    /// (`--threshold-cap`), its colour terms' weights
-    /// (`--surround`, `--place-colour`, `--rarity`).
+    /// (`--threshold-cap`), its colour terms' weights (`--surround`, `--place-colour`,
+    /// `--rarity`).
     pub tuning: DetectorTuning,
 }
 
@@ -373,9 +373,9 @@ pub struct ResultSettings<'a> {
     pub nav_sha256: Option<String>,
     pub nav_tolerance_s: f64,
     pub start_time: Option<f64>,
-    /// [`ReviewConfig::tuning`]'s threshold scale where it is not 1, and its colour terms
-    /// where it changes them (absent in a review's key, so keys of results filed before them
-    /// stay as they were).
+    /// [`ReviewConfig::tuning`]'s threshold scale where it is not 1, and its cap and colour
+    /// terms where it changes them (absent in a review's key, so keys of results filed before
+    /// them stay as they were).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub threshold_scale: Option<f32>,
     #[serde(skip_serializing_if = "Option::is_none")]

@@ -54,9 +54,9 @@ pub struct DetectorSettings {
 }
 
 /// What an evaluation changes in a detector before it reviews: its percentile rule's
-/// thresholds scaled, and the weights of its colour terms (a review changes nothing:
-/// [`DetectorTuning::default`]). Trials of the terms' weights then run the review's own code,
-/// on real footage too (`eval-detector --voc --surround W,OVER`).
+/// thresholds scaled or capped otherwise, and the weights of its colour terms (a review
+/// changes nothing: [`DetectorTuning::default`]). Trials of them then run the review's own
+/// code, on real footage too (`eval-detector --voc --surround W,OVER`).
 #[derive(Clone, Copy, Debug, PartialEq, Serialize)]
 pub struct DetectorTuning {
     /// Each threshold the percentile rule learns, times this ([`Detector::threshold_scale`]).
