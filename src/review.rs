@@ -18,7 +18,7 @@ use crate::ingest::{self, DamageReport, Frame, IngestError, IngestOptions, Sourc
 use crate::judge::knowledge::{Decision, Knowledge, KnowledgeError, KnowledgeSettings, Policy};
 use crate::judge::stop_rule::{StopRule, SHIPPED_STOP_RULE};
 use crate::novelty::infer::{
-    grey_of, Detector, DetectorTuning, ScoredFrame, TermChoice, ThresholdOrigin, OVERLAY_SAMPLE_FRAMES, UNLIKE_TRAINING_RATIO,
+    grey_of, Detector, DetectorTuning, ScoredFrame, ThresholdOrigin, OVERLAY_SAMPLE_FRAMES, UNLIKE_TRAINING_RATIO,
 };
 use crate::novelty::mask::Grey;
 use crate::novelty::particles::{ParticleEstimate, ParticleLevel};
@@ -373,19 +373,11 @@ pub struct ResultSettings<'a> {
     pub nav_sha256: Option<String>,
     pub nav_tolerance_s: f64,
     pub start_time: Option<f64>,
-    /// [`ReviewConfig::tuning`]'s threshold scale where it is not 1, and its cap and colour
-    /// terms where it changes them (absent in a review's key, so keys of results filed before
-    /// them stay as they were).
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub threshold_scale: Option<f32>,
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub threshold_cap: Option<f32>,
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub rarity: Option<f32>,
-    #[serde(skip_serializing_if = "TermChoice::is_own")]
-    pub place_colour: TermChoice,
-    #[serde(skip_serializing_if = "TermChoice::is_own")]
-    pub surround: TermChoice,
+    /// [`ReviewConfig::tuning`], its fields at this level: each is left out where it changes
+    /// nothing, so a review's key, and the keys of results filed before tunings existed, stay
+    /// as they were.
+    #[serde(flatten)]
+    pub tuning: DetectorTuning,
 }
 
 fn knowledge_summary(k: &Knowledge, classes_at_start: usize) -> KnowledgeSummary {
@@ -638,11 +630,7 @@ impl ReviewConfig {
             nav_sha256: nav_file.map(|p| crate::files::sha256_file(p).map_or_else(|| "unreadable".into(), |(_, h)| h)),
             nav_tolerance_s,
             start_time,
-            threshold_scale: (self.tuning.threshold_scale != 1.0).then_some(self.tuning.threshold_scale),
-            threshold_cap: self.tuning.threshold_cap,
-            rarity: self.tuning.rarity,
-            place_colour: self.tuning.place_colour,
-            surround: self.tuning.surround,
+            tuning: self.tuning,
         };
         sha256_hex(serde_json::to_string(&settings).expect("settings serialise").as_bytes())
     }
@@ -1214,6 +1202,7 @@ mod tests {
             tuning: DetectorTuning::default(),
         };
         let key = |tuning: DetectorTuning| ReviewConfig { tuning, ..cfg.clone() }.settings_key(&serde_json::json!([]), None, 1.0, None);
+        use crate::novelty::infer::TermChoice;
         let weight = |w: f32| TermChoice::Weight(crate::novelty::place_colour::ExcessWeight { weight: w, over: 3.0 });
         let keys = [
             key(DetectorTuning::default()),
@@ -1241,11 +1230,7 @@ mod tests {
             nav_sha256: None,
             nav_tolerance_s: 1.0,
             start_time: None,
-            threshold_scale: None,
-            threshold_cap: None,
-            rarity: None,
-            place_colour: TermChoice::Own,
-            surround: TermChoice::Own,
+            tuning: DetectorTuning::default(),
         })
         .unwrap();
         for name in ["threshold_scale", "threshold_cap", "rarity", "place_colour", "surround"] {

@@ -60,6 +60,7 @@ pub struct DetectorSettings {
 #[derive(Clone, Copy, Debug, PartialEq, Serialize)]
 pub struct DetectorTuning {
     /// Each threshold the percentile rule learns, times this ([`Detector::threshold_scale`]).
+    #[serde(skip_serializing_if = "is_one")]
     pub threshold_scale: f32,
     /// The cap on the percentile rule's threshold, in the model's references, instead of
     /// [`THRESHOLD_CAP_REFERENCES`] ([`Detector::threshold_cap`]).
@@ -89,9 +90,14 @@ pub enum TermChoice {
     Weight(ExcessWeight),
 }
 
+/// Whether a scale is 1 (changes nothing).
+fn is_one(k: &f32) -> bool {
+    *k == 1.0
+}
+
 impl TermChoice {
     /// Whether it keeps the detector's own setting.
-    pub fn is_own(&self) -> bool {
+    fn is_own(&self) -> bool {
         *self == TermChoice::Own
     }
 

@@ -214,7 +214,8 @@ fn run_eval(args: EvalArgs, quiet: bool) -> Result<ExitCode> {
     if args.rgb_mean {
         det.settings.chroma = None;
     }
-    tuning_of(&args)?.apply(&mut det);
+    let tuning = tuning_of(&args)?;
+    tuning.apply(&mut det);
     check_min_contrast(args.min_contrast)?;
     if let Some(low) = args.low {
         if !(0.0..=1.0).contains(&low) {
@@ -320,7 +321,7 @@ fn run_eval(args: EvalArgs, quiet: bool) -> Result<ExitCode> {
     println!(
         "model {model_name} ({}){}{how}{against}, {} frames from {} folders",
         det.config().describe(),
-        describe_tuning(&args),
+        describe_tuning(&tuning),
         set.frame_count(),
         args.truth.len()
     );
@@ -399,18 +400,19 @@ fn tuning_of(args: &EvalArgs) -> Result<DetectorTuning> {
     })
 }
 
-/// The tuning flags given, as ", with --surround 20,3 ..." (empty if none).
-fn describe_tuning(args: &EvalArgs) -> String {
-    let term = |flag: &str, t: Option<TermChoice>| match t {
-        None | Some(TermChoice::Own) => None,
-        Some(TermChoice::Off) => Some(format!("{flag} off")),
-        Some(TermChoice::Weight(w)) => Some(format!("{flag} {},{}", w.weight, w.over)),
+/// What `tuning_of` took from the flags, as ", with --surround 20,3 ..." (empty if nothing;
+/// the threshold scales are printed with their rows).
+fn describe_tuning(tuning: &DetectorTuning) -> String {
+    let term = |flag: &str, t: TermChoice| match t {
+        TermChoice::Own => None,
+        TermChoice::Off => Some(format!("{flag} off")),
+        TermChoice::Weight(w) => Some(format!("{flag} {},{}", w.weight, w.over)),
     };
     let given: Vec<String> = [
-        args.threshold_cap.map(|k| format!("--threshold-cap {k}")),
-        args.rarity.map(|w| format!("--rarity {w}")),
-        term("--place-colour", args.place_colour),
-        term("--surround", args.surround),
+        tuning.threshold_cap.map(|k| format!("--threshold-cap {k}")),
+        tuning.rarity.map(|w| format!("--rarity {w}")),
+        term("--place-colour", tuning.place_colour),
+        term("--surround", tuning.surround),
     ]
     .into_iter()
     .flatten()
@@ -455,7 +457,7 @@ fn run_eval_voc(dir: &std::path::Path, args: &EvalArgs, quiet: bool) -> Result<E
         all.sequences,
         all.frames,
         detector.describe(),
-        describe_tuning(args)
+        describe_tuning(&tuning)
     );
     println!("{:<16} {:>7} {:>8} {:>8} {:>10} {:>12}", "sequence", "frames", "objects", "recall", "on overlay", "false/frame");
     for (name, s) in per {
