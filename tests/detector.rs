@@ -686,13 +686,7 @@ fn footage_unlike_the_training_gets_a_warning_and_our_own_does_not() {
 #[test]
 fn heavy_particle_footage_with_visible_objects_is_found_or_warned_of() {
     let dir = tempfile::tempdir().unwrap();
-    let dive = dir.path().join("heavy");
-    let out = Command::new(common::lab())
-        .args(["synth", "--out", dive.to_str().unwrap(), "--seconds", "8", "--size", "320x240", "--objects", "4", "--seed", "2026"])
-        .args(["--water", "3C", "--particles", "heavy", "-q"])
-        .output()
-        .unwrap();
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let dive = synth_dive(&dir.path().join("heavy"), 4, 2026, &["--water", "3C", "--particles", "heavy"]);
     let truth: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(dive.join("truth.json")).unwrap()).unwrap();
     assert_eq!(truth["particles"], "heavy", "the dive's truth records its conditions");
     let json = dir.path().join("eval.json");
@@ -722,18 +716,12 @@ fn heavy_particle_footage_with_visible_objects_is_found_or_warned_of() {
 /// Murky water seen from high up through thick haze (`synth --water 9C --altitude 3.8 --haze
 /// 3`) washes the picture out to one grey level: the review says the picture shows almost
 /// nothing, on stderr, in review.json and on index.html's banner, with the contrast in the
-/// health table. Until 2026-12-25 such footage was
-/// flagged in up to 62 % of its frames with no warning.
+/// health table. Until 2026-12-25 such footage was flagged in up to 62 % of its frames with no
+/// warning.
 #[test]
 fn a_washed_out_picture_is_warned_of() {
     let dir = tempfile::tempdir().unwrap();
-    let dive = dir.path().join("washed");
-    let out = Command::new(common::lab())
-        .args(["synth", "--out", dive.to_str().unwrap(), "--seconds", "8", "--size", "320x240", "--objects", "3", "--seed", "5"])
-        .args(["--water", "9C", "--altitude", "3.8", "--haze", "3", "-q"])
-        .output()
-        .unwrap();
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let dive = synth_dive(&dir.path().join("washed"), 3, 5, &["--water", "9C", "--altitude", "3.8", "--haze", "3"]);
     let report = dir.path().join("report");
     let stderr = review_with_defaults(&dive.join("video.mp4"), &report, &dir.path().join("data"));
     assert!(stderr.contains("warning:") && stderr.contains("the picture shows almost nothing"), "{stderr}");
@@ -744,6 +732,20 @@ fn a_washed_out_picture_is_warned_of() {
     let index = std::fs::read_to_string(report.join("index.html")).unwrap();
     assert!(index.contains("class=\"banner\"") && index.contains("shows almost nothing"));
     assert!(index.contains("Picture contrast"));
+}
+
+/// An 8-second 320×240 synth dive with `objects` objects from `seed`, in the conditions the
+/// synth flags `conditions` set, rendered into `out`.
+fn synth_dive(out: &std::path::Path, objects: usize, seed: u64, conditions: &[&str]) -> std::path::PathBuf {
+    let (objects, seed) = (objects.to_string(), seed.to_string());
+    let run = Command::new(common::lab())
+        .args(["synth", "--out", out.to_str().unwrap(), "--seconds", "8", "--size", "320x240", "--objects", &objects, "--seed", &seed])
+        .args(conditions)
+        .arg("-q")
+        .output()
+        .unwrap();
+    assert!(run.status.success(), "{}", String::from_utf8_lossy(&run.stderr));
+    out.to_owned()
 }
 
 /// Reviews `video` into `report` with the defaults (no class library; XDG data in `data`) and
