@@ -1,6 +1,7 @@
 //! Development aid: the particle estimate ([`vip_review::novelty::particles`]) and the picture's
 //! contrast ([`vip_review::novelty::picture`]) of videos and of Trash-ICRA19-style VOC folders
-//! (one line per `<seq>_frame<n>` sequence, its frames in order), for choosing their levels. `cargo run --release --example particle_probe -- PATH...`
+//! (one line per `<seq>_frame<n>` sequence, its frames in order), for choosing their levels.
+//! `cargo run --release --example particle_probe -- PATH...`
 use vip_review::ingest::{self, IngestOptions};
 use vip_review::novelty::infer::grey_of;
 use vip_review::novelty::particles::ParticleEstimate;
