@@ -34,7 +34,7 @@ fn main() {
         let f = f.as_ref().unwrap();
         let img = TrainImage::from_frame(f, cfg.width, cfg.height);
         let x: Vec<f32> = img.to_unit().collect();
-        let y = det.fast.forward_batch(&[&x])[0].clone();
+        let y = det.fast.reconstruct_batch(&[&x])[0].clone();
         let d = det.difference_maps(&[&img]).unwrap().remove(0);
         let m = det.anomaly_map(&d);
         let (w, h) = (cfg.width, cfg.height);

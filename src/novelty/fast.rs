@@ -184,6 +184,45 @@ impl FastAe {
         codes.par_iter().zip(&stats).map(|(z, st)| with_scratch(|s| self.decode(z, st.as_ref(), s))).collect()
     }
 
+    /// Model pixels of the picture reflected beyond each edge before the autoencoder redraws it
+    /// for scoring ([`FastAe::reconstruct_batch`]): half the input's divisor (2^layers), the
+    /// least that keeps the padded size divisible by it. 0 for a dense bottleneck (fixed size)
+    /// and for inpainting (its blocks are laid out on the model's size).
+    pub fn border(&self) -> usize {
+        match (self.config.family, self.config.inpaint) {
+            (Family::Conv, None) => (1usize << self.enc.len()) / 2,
+            _ => 0,
+        }
+    }
+
+    /// The reconstructions a review scores: each image reflected by [`FastAe::border`] pixels
+    /// beyond its edges, redrawn at the padded size, and cut back to the model's size, so that
+    /// the picture's edge is redrawn from picture on both sides as the middle is. Through zero
+    /// padding alone the outermost rows and columns came back worse than the middle (about
+    /// twice the difference on a fouled pipe), and objects were found along the picture's edge
+    /// where there were none. The standardisation is the picture's own, not the padded one's.
+    /// Training and its validation redraw at the model's size ([`FastAe::forward_batch`]), as
+    /// the candle graph the weights are trained through does.
+    pub fn reconstruct_batch(&self, xs: &[&[f32]]) -> Vec<Vec<f32>> {
+        let p = self.border();
+        if p == 0 {
+            return self.forward_batch(xs);
+        }
+        let (h, w) = (self.config.height, self.config.width);
+        let padded = (h + 2 * p, w + 2 * p);
+        xs.par_iter()
+            .map(|x| {
+                let stats = self.stats(x);
+                let big = reflect_pad(x, h, w, p);
+                let y = with_scratch(|s| {
+                    let code = self.encode_sized(&big, padded, stats.as_ref(), s);
+                    self.decode_sized(&code, padded, stats.as_ref(), s)
+                });
+                crop_border(&y, h, w, p)
+            })
+            .collect()
+    }
+
     /// Reconstructions by inpainting ([`super::inpaint`]): per frame one pass per part of the
     /// blocks, that part hidden, each pixel from the pass that hid it.
     fn inpaint_batch(&self, inp: &super::config::Inpaint, xs: &[&[f32]]) -> Vec<Vec<f32>> {
@@ -235,9 +274,13 @@ impl FastAe {
 
     /// The encoder's output (the last stride-2 convolution's map, planar).
     fn encode(&self, x: &[f32], stats: Option<&[(f32, f32); 3]>, s: &mut Scratch) -> Vec<f32> {
+        self.encode_sized(x, (self.config.height, self.config.width), stats, s)
+    }
+
+    fn encode_sized(&self, x: &[f32], size: (usize, usize), stats: Option<&[(f32, f32); 3]>, s: &mut Scratch) -> Vec<f32> {
         let this = self;
-        dispatch!(encode_avx2, this, (x: &[f32], stats: Option<&[(f32, f32); 3]>, s: &mut Scratch) -> Vec<f32>, {
-            let (mut h, mut w) = (this.config.height, this.config.width);
+        dispatch!(encode_avx2, this, (x: &[f32], size: (usize, usize), stats: Option<&[(f32, f32); 3]>, s: &mut Scratch) -> Vec<f32>, {
+            let (mut h, mut w) = size;
             assert_eq!(x.len(), 3 * h * w, "input size");
             let mut len = x.len();
             let a = grow(&mut s.a, len);
@@ -262,9 +305,14 @@ impl FastAe {
     /// The decoder from a bottleneck map to the reconstruction (sigmoid output, or the linear
     /// output mapped back with the input's statistics when the model standardises).
     fn decode(&self, z: &[f32], stats: Option<&[(f32, f32); 3]>, s: &mut Scratch) -> Vec<f32> {
+        self.decode_sized(z, (self.config.height, self.config.width), stats, s)
+    }
+
+    fn decode_sized(&self, z: &[f32], size: (usize, usize), stats: Option<&[(f32, f32); 3]>, s: &mut Scratch) -> Vec<f32> {
         let this = self;
-        dispatch!(decode_avx2, this, (z: &[f32], stats: Option<&[(f32, f32); 3]>, s: &mut Scratch) -> Vec<f32>, {
-            let (mut c, mut h, mut w) = this.config.bottleneck();
+        dispatch!(decode_avx2, this, (z: &[f32], size: (usize, usize), stats: Option<&[(f32, f32); 3]>, s: &mut Scratch) -> Vec<f32>, {
+            let k = 1usize << this.enc.len();
+            let (mut c, mut h, mut w) = (this.enc.last().expect("validated").c_out, size.0 / k, size.1 / k);
             let mut len = z.len();
             debug_assert_eq!(len, c * h * w);
             grow(&mut s.a, len).copy_from_slice(z);
@@ -283,6 +331,47 @@ impl FastAe {
             out
         })
     }
+}
+
+/// A planar 3-channel `h`×`w` image with `p` pixels reflected beyond each edge (the edge pixel
+/// itself not repeated, as numpy's and PyTorch's "reflect"): (h + 2p) × (w + 2p).
+pub fn reflect_pad(x: &[f32], h: usize, w: usize, p: usize) -> Vec<f32> {
+    assert!(p < h && p < w, "a reflection of {p} pixels needs a picture larger than that ({w}x{h})");
+    let (ph, pw) = (h + 2 * p, w + 2 * p);
+    let src = |i: usize, n: usize| -> usize {
+        // i indexes the padded axis; its picture coordinate is i - p, reflected into 0..n.
+        let k = i as isize - p as isize;
+        let n = n as isize;
+        (if k < 0 {
+            -k
+        } else if k >= n {
+            2 * (n - 1) - k
+        } else {
+            k
+        }) as usize
+    };
+    let cols: Vec<usize> = (0..pw).map(|i| src(i, w)).collect();
+    let mut out = Vec::with_capacity(3 * ph * pw);
+    for plane in x.chunks_exact(h * w).take(3) {
+        for y in 0..ph {
+            let row = &plane[src(y, h) * w..][..w];
+            out.extend(cols.iter().map(|&c| row[c]));
+        }
+    }
+    out
+}
+
+/// The inverse of [`reflect_pad`]'s growth: the middle `h`×`w` of a planar 3-channel image
+/// padded by `p` on each side.
+pub fn crop_border(y: &[f32], h: usize, w: usize, p: usize) -> Vec<f32> {
+    let (ph, pw) = (h + 2 * p, w + 2 * p);
+    let mut out = Vec::with_capacity(3 * h * w);
+    for plane in y.chunks_exact(ph * pw).take(3) {
+        for row in plane.chunks_exact(pw).skip(p).take(h) {
+            out.extend_from_slice(&row[p..p + w]);
+        }
+    }
+    out
 }
 
 /// The critic's weights laid out for the fast path ([`super::learned_difference::Critic`]: a 3×3 layer at
@@ -712,6 +801,25 @@ unsafe fn out_block_fma(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Reflection repeats no edge pixel (numpy's "reflect"), and cutting the border back off
+    /// gives the picture again.
+    #[test]
+    fn a_picture_reflected_beyond_its_edges_cuts_back_to_itself() {
+        let (h, w, p) = (3, 4, 2);
+        let x: Vec<f32> = (0..3 * h * w).map(|v| v as f32).collect();
+        let big = reflect_pad(&x, h, w, p);
+        let (ph, pw) = (h + 2 * p, w + 2 * p);
+        assert_eq!(big.len(), 3 * ph * pw);
+        // Row 0 of the padded first plane is the picture's row 2 (reflected about row 0), and its
+        // columns run 2 1 | 0 1 2 3 | 2 1.
+        let row0: Vec<f32> = big[..pw].to_vec();
+        assert_eq!(row0, vec![10.0, 9.0, 8.0, 9.0, 10.0, 11.0, 10.0, 9.0]);
+        let last_plane_last_row = &big[3 * ph * pw - pw..];
+        assert_eq!(last_plane_last_row, &[2.0 * 12.0 + 2.0, 25.0, 24.0, 25.0, 26.0, 27.0, 26.0, 25.0][..]);
+        assert_eq!(crop_border(&big, h, w, p), x);
+    }
+
     use crate::novelty::model::Autoencoder;
     use candle_core::{DType, Device};
     use candle_nn::{VarBuilder, VarMap};

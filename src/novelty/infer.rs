@@ -811,9 +811,10 @@ impl Detector {
         for chunk in images.chunks(DIFFERENCE_CHUNK) {
             let xs: Vec<Vec<f32>> = chunk.iter().map(|i| i.to_unit().collect()).collect();
             let refs: Vec<&[f32]> = xs.iter().map(|v| v.as_slice()).collect();
-            let ys = self.fast.forward_batch(&refs);
             match &self.critic {
                 Some(critic) => {
+                    // The critic was trained on reconstructions at the model's size.
+                    let ys = self.fast.forward_batch(&refs);
                     let inputs: Vec<Vec<f32>> = xs.par_iter().zip(&ys).map(|(x, y)| critic_planes(x, y, cfg.width * cfg.height)).collect();
                     let ps = critic.probabilities_batch(&inputs, cfg.width, cfg.height);
                     out.extend(ps.into_iter().map(|p| Map {
@@ -823,6 +824,7 @@ impl Detector {
                     }));
                 }
                 None => {
+                    let ys = self.fast.reconstruct_batch(&refs);
                     let maps: Vec<Map> = xs.par_iter().zip(&ys).zip(chunk).map(|((a, b), img)| self.difference_of(a, b, img)).collect();
                     out.extend(maps);
                 }
@@ -831,14 +833,15 @@ impl Detector {
         Ok(out)
     }
 
-    /// The same through the candle model (reference; slower).
+    /// The same through the candle model (reference; slower), the picture reflected beyond its
+    /// edges as the fast path reflects it ([`FastAe::reconstruct_batch`]).
     pub fn difference_maps_candle(&self, images: &[&TrainImage]) -> Result<Vec<Map>, NoveltyError> {
         if self.config().inpaint.is_some() {
             return Err(NoveltyError::Data("the candle reference does not inpaint: use difference_maps".into()));
         }
         let c = NoveltyError::Candle;
         let x = batch_tensor(images, &self.device).map_err(c)?;
-        let y = self.model.forward(&x).map_err(c)?;
+        let y = self.model.forward_reflected(&x, self.fast.border()).map_err(c)?;
         let xs = x.flatten_from(1).map_err(c)?.to_vec2::<f32>().map_err(c)?;
         let ys = y.flatten_from(1).map_err(c)?.to_vec2::<f32>().map_err(c)?;
         Ok(xs.iter().zip(&ys).zip(images).map(|((a, b), img)| self.difference_of(a, b, img)).collect())
@@ -1060,8 +1063,9 @@ pub const OVERLAY_EDGE_SLIVER: usize = 2 * OVERLAY_MARGIN;
 
 /// The shipped model's [`DetectorSettings::reference_normal_error`]: the largest usual error
 /// it has on the validation dives val-1…4 (reviewed with `--model models/default.safetensors`,
-/// `review.json`'s `normal_error`; docs/results/2026-12-18-health.md).
-pub const SHIPPED_REFERENCE_NORMAL_ERROR: f32 = 28.3;
+/// `review.json`'s `normal_error`; docs/results/2026-12-18-health.md), measured again when the
+/// picture came to be reflected beyond its edges for scoring (docs/results/2026-12-25-reflected-edges.md).
+pub const SHIPPED_REFERENCE_NORMAL_ERROR: f32 = 27.0;
 
 /// The percentile rule's threshold is held at most this many times the model's reference
 /// usual error ([`Detector::autoencoder_held`]). Where the model redraws the seabed badly (real
@@ -1146,6 +1150,50 @@ pub fn robust_max(map: &Map, exclude: Option<&Mask>) -> f32 {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The mean of a map over its outermost `band` rows and columns, over the mean of the rest.
+    fn edge_over_middle(m: &Map, band: usize) -> f32 {
+        let (mut edge, mut middle) = ((0.0f64, 0usize), (0.0f64, 0usize));
+        for y in 0..m.height {
+            for x in 0..m.width {
+                let at_edge = x < band || y < band || x >= m.width - band || y >= m.height - band;
+                let e = if at_edge { &mut edge } else { &mut middle };
+                e.0 += m.at(x, y) as f64;
+                e.1 += 1;
+            }
+        }
+        ((edge.0 / edge.1 as f64) / (middle.0 / middle.1 as f64)) as f32
+    }
+
+    /// The shipped model redraws the picture's edge about as well as its middle once the picture
+    /// is reflected beyond it: through the convolutions' zero padding alone, the outermost rows
+    /// and columns of a plain seabed came back with several times the middle's difference, and
+    /// objects were boxed along the picture's edge where there were none (a fouled pipe's ends
+    /// in 38 of a normal-only dive's 39 boxes).
+    #[test]
+    fn the_pictures_edge_is_redrawn_as_well_as_its_middle() {
+        let det = Detector::shipped().unwrap();
+        let (w, h) = (det.config().width, det.config().height);
+        let seabed: Vec<TrainImage> = (0..4)
+            .map(|t| {
+                TrainImage::painted(w, h, t as f64, |x, y| {
+                    let v = 12.0 * (((x + 7 * t) as f32 * 0.21).sin() * ((y + 3 * t) as f32 * 0.17).cos())
+                        + 6.0 * (((x * 3 + y * 5 + 11 * t) as f32) * 0.05).sin();
+                    [60.0 + v, 110.0 + v, 105.0 + 0.8 * v]
+                })
+            })
+            .collect();
+        let refs: Vec<&TrainImage> = seabed.iter().collect();
+        let xs: Vec<Vec<f32>> = seabed.iter().map(|i| i.to_unit().collect()).collect();
+        let xr: Vec<&[f32]> = xs.iter().map(|v| v.as_slice()).collect();
+        let zero_padded: Vec<Map> =
+            det.fast.forward_batch(&xr).iter().zip(&xs).zip(&seabed).map(|((y, x), img)| det.difference_of(x, y, img)).collect();
+        let reflected = det.difference_maps(&refs).unwrap();
+        let mean = |maps: &[Map]| maps.iter().map(|m| edge_over_middle(m, 2)).sum::<f32>() / maps.len() as f32;
+        let (zero, reflect) = (mean(&zero_padded), mean(&reflected));
+        assert!(zero > 1.5, "zero padding redraws the edge worse (else the test shows nothing): {zero}");
+        assert!(reflect < 1.4 && reflect < 0.8 * zero, "the reflected edge is redrawn nearly as the middle: {reflect} against {zero}");
+    }
 
     /// A tuning changes only what it names: the default leaves the shipped detector's settings
     /// as they are; `off` takes a term out, a weight replaces it, a rarity of 0 is none.

@@ -75,7 +75,41 @@ impl Autoencoder {
     }
 
     pub fn forward(&self, x: &Tensor) -> candle_core::Result<Tensor> {
-        let (mut h, stats) = self.standardised(x)?;
+        let (h, stats) = self.standardised(x)?;
+        self.redraw(h, stats.as_ref())
+    }
+
+    /// [`Autoencoder::forward`] with each picture reflected by `p` pixels beyond its edges
+    /// (standardised with the picture's own statistics) and the result cut back to the input's
+    /// size: the candle reference of [`super::fast::FastAe::reconstruct_batch`].
+    pub fn forward_reflected(&self, x: &Tensor, p: usize) -> candle_core::Result<Tensor> {
+        if p == 0 {
+            return self.forward(x);
+        }
+        let (_, _, h, w) = x.dims4()?;
+        let (s, stats) = self.standardised(x)?;
+        let index = |n: usize| -> candle_core::Result<Tensor> {
+            let reflected: Vec<u32> = (0..n + 2 * p)
+                .map(|i| {
+                    let k = i as i64 - p as i64;
+                    let last = n as i64 - 1;
+                    (if k < 0 {
+                        -k
+                    } else if k > last {
+                        2 * last - k
+                    } else {
+                        k
+                    }) as u32
+                })
+                .collect();
+            Tensor::from_vec(reflected, n + 2 * p, x.device())
+        };
+        let padded = s.index_select(&index(h)?, 2)?.index_select(&index(w)?, 3)?;
+        self.redraw(padded, stats.as_ref())?.narrow(2, p, h)?.narrow(3, p, w)
+    }
+
+    /// The layers from the encoder's (standardised) input to the output.
+    fn redraw(&self, mut h: Tensor, stats: Option<&(Tensor, Tensor)>) -> candle_core::Result<Tensor> {
         for c in &self.enc {
             h = conv(c, &h)?.relu()?;
         }
@@ -90,7 +124,7 @@ impl Autoencoder {
             h = with_bias(y, d.bias())?.relu()?;
         }
         let y = conv(&self.out, &h)?;
-        match &stats {
+        match stats {
             Some((mean, sd)) => y.broadcast_mul(sd)?.broadcast_add(mean),
             None => candle_nn::ops::sigmoid(&y),
         }
