@@ -333,28 +333,30 @@ impl FastAe {
     }
 }
 
-/// A planar 3-channel `h`×`w` image with `p` pixels reflected beyond each edge (the edge pixel
-/// itself not repeated, as numpy's and PyTorch's "reflect"): (h + 2p) × (w + 2p).
+/// The picture coordinate (0..`n`) that position `i` of an axis padded by `p` on each side
+/// shows: reflected about the edge pixel, which is not repeated (numpy's and PyTorch's
+/// "reflect"; `p` < `n`).
+pub fn reflected(i: usize, n: usize, p: usize) -> usize {
+    let (k, last) = (i as isize - p as isize, n as isize - 1);
+    (if k < 0 {
+        -k
+    } else if k > last {
+        2 * last - k
+    } else {
+        k
+    }) as usize
+}
+
+/// A planar 3-channel `h`×`w` image with `p` pixels reflected beyond each edge ([`reflected`]):
+/// (h + 2p) × (w + 2p).
 pub fn reflect_pad(x: &[f32], h: usize, w: usize, p: usize) -> Vec<f32> {
     assert!(p < h && p < w, "a reflection of {p} pixels needs a picture larger than that ({w}x{h})");
     let (ph, pw) = (h + 2 * p, w + 2 * p);
-    let src = |i: usize, n: usize| -> usize {
-        // i indexes the padded axis; its picture coordinate is i - p, reflected into 0..n.
-        let k = i as isize - p as isize;
-        let n = n as isize;
-        (if k < 0 {
-            -k
-        } else if k >= n {
-            2 * (n - 1) - k
-        } else {
-            k
-        }) as usize
-    };
-    let cols: Vec<usize> = (0..pw).map(|i| src(i, w)).collect();
+    let cols: Vec<usize> = (0..pw).map(|i| reflected(i, w, p)).collect();
     let mut out = Vec::with_capacity(3 * ph * pw);
     for plane in x.chunks_exact(h * w).take(3) {
         for y in 0..ph {
-            let row = &plane[src(y, h) * w..][..w];
+            let row = &plane[reflected(y, h, p) * w..][..w];
             out.extend(cols.iter().map(|&c| row[c]));
         }
     }

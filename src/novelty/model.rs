@@ -89,20 +89,8 @@ impl Autoencoder {
         let (_, _, h, w) = x.dims4()?;
         let (s, stats) = self.standardised(x)?;
         let index = |n: usize| -> candle_core::Result<Tensor> {
-            let reflected: Vec<u32> = (0..n + 2 * p)
-                .map(|i| {
-                    let k = i as i64 - p as i64;
-                    let last = n as i64 - 1;
-                    (if k < 0 {
-                        -k
-                    } else if k > last {
-                        2 * last - k
-                    } else {
-                        k
-                    }) as u32
-                })
-                .collect();
-            Tensor::from_vec(reflected, n + 2 * p, x.device())
+            let rows: Vec<u32> = (0..n + 2 * p).map(|i| super::fast::reflected(i, n, p) as u32).collect();
+            Tensor::from_vec(rows, n + 2 * p, x.device())
         };
         let padded = s.index_select(&index(h)?, 2)?.index_select(&index(w)?, 3)?;
         self.redraw(padded, stats.as_ref())?.narrow(2, p, h)?.narrow(3, p, w)
