@@ -166,8 +166,14 @@ impl AeConfig {
 
     /// Size of the last encoder map (channels, height, width).
     pub fn bottleneck(&self) -> (usize, usize, usize) {
+        self.bottleneck_at(self.height, self.width)
+    }
+
+    /// The same for an input of `height`×`width` (a fully convolutional model redraws any size
+    /// divisible by 2^layers: the picture reflected beyond its edges, for one).
+    pub fn bottleneck_at(&self, height: usize, width: usize) -> (usize, usize, usize) {
         let k = 1usize << self.filters.len();
-        (*self.filters.last().expect("validated"), self.height / k, self.width / k)
+        (*self.filters.last().expect("validated"), height / k, width / k)
     }
 
     /// (input, output) channels of each encoder layer.

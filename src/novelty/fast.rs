@@ -311,8 +311,7 @@ impl FastAe {
     fn decode_sized(&self, z: &[f32], size: (usize, usize), stats: Option<&[(f32, f32); 3]>, s: &mut Scratch) -> Vec<f32> {
         let this = self;
         dispatch!(decode_avx2, this, (z: &[f32], size: (usize, usize), stats: Option<&[(f32, f32); 3]>, s: &mut Scratch) -> Vec<f32>, {
-            let k = 1usize << this.enc.len();
-            let (mut c, mut h, mut w) = (this.enc.last().expect("validated").c_out, size.0 / k, size.1 / k);
+            let (mut c, mut h, mut w) = this.config.bottleneck_at(size.0, size.1);
             let mut len = z.len();
             debug_assert_eq!(len, c * h * w);
             grow(&mut s.a, len).copy_from_slice(z);
