@@ -75,6 +75,10 @@ pub struct DetectorTuning {
     /// The surround instead of the detector's.
     #[serde(skip_serializing_if = "TermChoice::is_own")]
     pub surround: TermChoice,
+    /// The floor on a detection's peak instead of the detector's ([`MaskParams::min_peak`];
+    /// 0: none).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub min_peak: Option<f32>,
 }
 
 /// What a [`DetectorTuning`] does with one term weighed by an [`ExcessWeight`].
@@ -112,7 +116,14 @@ impl TermChoice {
 
 impl Default for DetectorTuning {
     fn default() -> Self {
-        DetectorTuning { threshold_scale: 1.0, threshold_cap: None, rarity: None, place_colour: TermChoice::Own, surround: TermChoice::Own }
+        DetectorTuning {
+            threshold_scale: 1.0,
+            threshold_cap: None,
+            rarity: None,
+            place_colour: TermChoice::Own,
+            surround: TermChoice::Own,
+            min_peak: None,
+        }
     }
 }
 
@@ -129,10 +140,13 @@ impl DetectorTuning {
         }
         self.place_colour.apply(&mut settings.place_colour);
         self.surround.apply(&mut settings.surround);
+        if let Some(f) = self.min_peak {
+            settings.mask.min_peak = f;
+        }
     }
 
-    /// Changes `det` as the tuning says: its settings' colour terms, its threshold scale and
-    /// cap.
+    /// Changes `det` as the tuning says: its settings' colour terms and peak floor, its
+    /// threshold scale and cap.
     pub fn apply(&self, det: &mut Detector) {
         self.apply_to_settings(&mut det.settings);
         det.threshold_scale = self.threshold_scale;
@@ -1211,11 +1225,13 @@ mod tests {
             rarity: Some(0.0),
             place_colour: TermChoice::Off,
             surround: TermChoice::Weight(w),
+            min_peak: Some(24.0),
         };
         assert!(!tuning.is_none());
         tuning.apply(&mut det);
         let mut expected = shipped.settings.clone();
         (expected.rarity, expected.place_colour, expected.surround) = (None, None, Some(w));
+        expected.mask.min_peak = 24.0;
         assert_eq!(det.settings, expected);
         assert_eq!((det.threshold_scale, det.threshold_cap), (0.8, 2.5));
         let mut again = Detector::shipped().unwrap();

@@ -359,6 +359,14 @@ pub struct MaskParams {
     /// of the thresholded components; absent in older model files: [`DEFAULT_GROW`]).
     #[serde(default = "default_grow")]
     pub grow: f32,
+    /// A component is kept only where its highest difference also reaches this many grey levels
+    /// (0–255), whatever the threshold: on flat, washed-out footage the percentile rule's
+    /// threshold sinks to the compression noise and the lit specks. 0 = no floor: the shipped
+    /// detector's, and older model files' (a critic's map is a probability and has none); an
+    /// evaluation sets it to measure one (`eval-detector --min-peak`): faint objects in such
+    /// water peak under any floor that takes the specks away (docs/results/2026-12-25-peak-floor.md).
+    #[serde(default)]
+    pub min_peak: f32,
 }
 
 fn one() -> f32 {
@@ -377,7 +385,7 @@ fn default_grow() -> f32 {
 
 impl Default for MaskParams {
     fn default() -> Self {
-        MaskParams { threshold: 40.0, open: true, dilate: 1, min_area: 6, low: 1.0, grow: DEFAULT_GROW }
+        MaskParams { threshold: 40.0, open: true, dilate: 1, min_area: 6, low: 1.0, grow: DEFAULT_GROW, min_peak: 0.0 }
     }
 }
 
@@ -385,6 +393,12 @@ impl MaskParams {
     /// The level a pixel must pass to belong to a component (hysteresis's low level).
     pub fn component_level(&self) -> f32 {
         self.threshold * self.low.clamp(0.0, 1.0)
+    }
+
+    /// The level a component's highest difference must pass to be kept: the threshold, or the
+    /// floor above it ([`MaskParams::min_peak`]).
+    pub fn peak_level(&self) -> f32 {
+        self.threshold.max(self.min_peak)
     }
 }
 
@@ -415,8 +429,9 @@ pub fn detect(diff: &Map, exclude: Option<&Mask>, p: &MaskParams, src_w: u32, sr
     }
     let mut boxes = components(&m, diff, p.min_area, src_w, src_h);
     let (sx, sy) = (src_w as f32 / w as f32, src_h as f32 / h as f32);
-    // Hysteresis: only components reaching the threshold somewhere; and no edge slivers.
-    boxes.retain(|d| d.max_error > p.threshold && !edge_sliver(d, sx, sy, src_w, src_h));
+    // Hysteresis: only components reaching the threshold (and the floor) somewhere; and no edge
+    // slivers.
+    boxes.retain(|d| d.max_error > p.peak_level() && !edge_sliver(d, sx, sy, src_w, src_h));
     // The mask keeps only the components that became detections.
     let mut kept = Mask::new(w, h);
     for d in &boxes {
@@ -825,6 +840,36 @@ mod tests {
         // Older model files have no `low`: one threshold.
         let old: MaskParams = serde_json::from_str(r#"{"threshold":40.0,"open":true,"dilate":0,"min_area":6}"#).unwrap();
         assert_eq!(old, single);
+    }
+
+    #[test]
+    fn a_low_threshold_keeps_only_components_whose_peak_reaches_the_floor() {
+        // Washed-out footage: the threshold learnt from it is 9. A speck peaking at 14 and an
+        // object peaking at 40 (over a shoulder at 12) both pass it.
+        let mut d = Map::new(40, 30);
+        for y in 4..12 {
+            for x in 4..12 {
+                d.data[y * 40 + x] = if (6..10).contains(&y) && (6..10).contains(&x) { 40.0 } else { 12.0 };
+            }
+        }
+        for y in 20..24 {
+            for x in 25..29 {
+                d.data[y * 40 + x] = 14.0;
+            }
+        }
+        let p = MaskParams { threshold: 9.0, dilate: 0, ..MaskParams::default() };
+        assert_eq!(detect(&d, None, &p, 40, 30).1.len(), 2, "no floor: both");
+        let floored = MaskParams { min_peak: 24.0, ..p.clone() };
+        let (mask, boxes) = detect(&d, None, &floored, 40, 30);
+        assert_eq!(boxes.len(), 1, "{boxes:?}");
+        // The object keeps all of its component at the threshold, not only what is above 24.
+        assert_eq!((boxes[0].x0, boxes[0].y0, boxes[0].x1, boxes[0].y1, boxes[0].max_error), (4, 4, 12, 12, 40.0));
+        assert_eq!(mask.count(), 64);
+        // A floor under the threshold changes nothing.
+        assert_eq!(detect(&d, None, &MaskParams { min_peak: 5.0, ..p.clone() }, 40, 30).1.len(), 2);
+        // Older model files have no floor.
+        let old: MaskParams = serde_json::from_str(r#"{"threshold":9.0,"open":true,"dilate":0,"min_area":6}"#).unwrap();
+        assert_eq!(old.min_peak, 0.0);
     }
 
     #[test]

@@ -335,6 +335,10 @@ pub struct EvalArgs {
     /// 10,3), or `off`; instead of the model's. With --voc too.
     #[arg(long, value_name = "WEIGHT,OVER|off", value_parser = parse_term)]
     pub surround: Option<TermChoice>,
+    /// Keep a detection only where its highest difference also reaches this many grey levels
+    /// (0–255; 0 = no floor), instead of the model's. With --voc too.
+    #[arg(long, value_name = "GREY_LEVELS")]
+    pub min_peak: Option<f32>,
     /// Hysteresis: grow each detection over pixels above this fraction of the threshold (0–1;
     /// 1 = one threshold; instead of the model's).
     #[arg(long, value_name = "FRACTION")]

@@ -391,8 +391,14 @@ fn tuning_of(args: &EvalArgs) -> Result<DetectorTuning> {
             bail!("--threshold-cap must be above 0, not {k}");
         }
     }
+    if let Some(f) = args.min_peak {
+        if !(f >= 0.0) {
+            bail!("--min-peak must be 0 or more, not {f}");
+        }
+    }
     Ok(DetectorTuning {
         threshold_cap: args.threshold_cap,
+        min_peak: args.min_peak,
         rarity: args.rarity,
         place_colour: args.place_colour.unwrap_or_default(),
         surround: args.surround.unwrap_or_default(),
@@ -413,6 +419,7 @@ fn describe_tuning(tuning: &DetectorTuning) -> String {
         tuning.rarity.map(|w| format!("--rarity {w}")),
         term("--place-colour", tuning.place_colour),
         term("--surround", tuning.surround),
+        tuning.min_peak.map(|f| format!("--min-peak {f}")),
     ]
     .into_iter()
     .flatten()
