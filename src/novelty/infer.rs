@@ -1096,9 +1096,11 @@ pub const SHIPPED_REFERENCE_NORMAL_ERROR: f32 = 27.0;
 pub const THRESHOLD_CAP_REFERENCES: f32 = 2.75;
 
 /// The fewest frames a threshold is held at the cap from ([`Detector::reference_for`]): as
-/// many as a fit needs (`selffit::MIN_FIT_FRAMES`). From a handful of frames no overlay is
-/// learnt (its text is told from the scene by staying put while the scene moves), the input is
-/// not fitted, and a held threshold let the text's error through.
+/// many as a fit needs (`selffit::MIN_FIT_FRAMES`). A handful of frames is not fitted, and the
+/// overlay learnt from them misses the text that changes (a depth's figures): a held threshold
+/// let the text's error through (five-frame pieces of J-EDI's `train/`: 65.7 % of boxes found
+/// against 25.2 %, but detections on the overlay in 11.8 % of frames against 0.9 %;
+/// docs/results/2026-12-25-short-inputs.md).
 pub const THRESHOLD_CAP_MIN_FRAMES: usize = 8;
 
 /// A footage's usual error above this many times the model's reference is footage unlike its

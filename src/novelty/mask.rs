@@ -617,6 +617,13 @@ pub fn dice(a: &Mask, b: &Mask) -> f64 {
 /// JPEG stills (JAMSTEC's J-EDI frames) add a few levels of noise even to fixed text.
 pub const STILL_TOLERANCE: u8 = 6;
 
+/// The fewest frames an overlay is learnt from ([`static_edges`]). A handful of stills or a
+/// clip of a few frames has its text too: with the two frames' scene moved under it, the text
+/// is what stays put on a sharp edge. (Until 2026-12-25 it was 8, and inputs of 2–7 frames had
+/// no overlay left out: J-EDI's five-frame pieces had detections on the overlay in 6.5 % of
+/// their frames, 0.9 % with it: docs/results/2026-12-25-short-inputs.md.)
+pub const OVERLAY_MIN_FRAMES: usize = 2;
+
 /// Finds burned-in overlays (telemetry text, logos): pixels that keep the same value over frames
 /// of a moving camera (at least 60 % of the frames within [`STILL_TOLERANCE`] grey levels of the
 /// pixel's median)
@@ -624,14 +631,14 @@ pub const STILL_TOLERANCE: u8 = 6;
 /// strokes against their outline), grown along rows into whole text lines so that changing
 /// digits inside a line are covered too. The edge condition keeps out the far, veiled part of
 /// the picture, which backscatter makes nearly constant but flat. `frames` are grey images
-/// (0–255) of one size, spread over the footage; at least 8 are needed.
+/// (0–255) of one size, spread over the footage; at least [`OVERLAY_MIN_FRAMES`].
 pub fn static_regions(frames: &[Grey]) -> Option<Mask> {
     static_edges(frames).map(|stat| text_lines(&stat, 0))
 }
 
 /// The static edge pixels of [`static_regions`], before they are grown into text lines.
 pub fn static_edges(frames: &[Grey]) -> Option<Mask> {
-    if frames.len() < 8 {
+    if frames.len() < OVERLAY_MIN_FRAMES {
         return None;
     }
     let (w, h) = (frames[0].width, frames[0].height);
@@ -987,6 +994,20 @@ mod tests {
         let mut rng = crate::rng::Rng::new(3);
         let s = static_regions(&text_over_texture(|_, _| 245 + rng.below(11) as u8)).unwrap();
         assert!((4..60).all(|x| s.data[4 * 160 + x]), "the whole line is excluded");
+    }
+
+    /// A handful of frames is enough to find the text (a short sequence of stills); one frame
+    /// tells nothing.
+    #[test]
+    fn an_overlay_is_found_in_a_handful_of_frames() {
+        let frames = text_over_texture(|_, _| 250);
+        for n in [OVERLAY_MIN_FRAMES, 3, 5] {
+            let s = static_regions(&frames[..n]).unwrap_or_else(|| panic!("{n} frames"));
+            assert!((4..60).all(|x| s.data[4 * 160 + x]), "{n} frames: the whole line");
+            let below: usize = (15..40).map(|y| (0..160).filter(|&x| s.data[y * 160 + x]).count()).sum();
+            assert_eq!(below, 0, "{n} frames: moving texture is not static");
+        }
+        assert!(static_regions(&frames[..1]).is_none());
     }
 
     #[test]
