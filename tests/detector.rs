@@ -410,6 +410,29 @@ fn synth_as_voc(dir: &std::path::Path, seconds: f64, seed: u64) -> usize {
     objects
 }
 
+/// A folder of five stills with burned-in text (too few to fit on) gets its overlay learnt and
+/// left out, as a video does: until 2026-12-25 an overlay needed 8 frames, and on J-EDI's short
+/// sequences the text was boxed.
+#[test]
+fn a_handful_of_stills_gets_its_overlay_left_out() {
+    let dir = tempfile::tempdir().unwrap();
+    let voc = dir.path().join("voc");
+    synth_as_voc(&voc, 4.0, 67);
+    let stills = voc.join("images");
+    // The first five of its every-5th frames: 1 s of the dive.
+    let mut names: Vec<std::path::PathBuf> = std::fs::read_dir(&stills).unwrap().map(|e| e.unwrap().path()).collect();
+    names.sort();
+    assert_eq!(names.len(), 20, "4 s at 25 fps, every 5th frame");
+    names[5..].iter().for_each(|p| std::fs::remove_file(p).unwrap());
+    let report = dir.path().join("report");
+    review_with_defaults(&stills, &report, &dir.path().join("data"));
+    let summary: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(report.join("review.json")).unwrap()).unwrap();
+    let input = &summary["inputs"][0];
+    assert_eq!(input["not_fitted"], 5, "{input}");
+    let excluded = input["health"]["overlay_excluded"].as_f64().unwrap();
+    assert!(excluded > 0.0 && excluded < 0.25, "the overlay's share of the picture: {excluded}");
+}
+
 /// `vip-lab eval-detector --voc DIR` reviews each sequence as an image list and scores its
 /// boxes: on synth frames written as a VOC folder it prints and writes consistent figures.
 #[test]
