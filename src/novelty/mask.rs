@@ -821,21 +821,28 @@ mod tests {
         assert_eq!(residual(&base, &c).at(0, 0), 0.0, "never below zero");
     }
 
+    /// Sets `d` to `v` over columns `xs` and rows `ys`.
+    fn fill(d: &mut Map, xs: std::ops::Range<usize>, ys: std::ops::Range<usize>, v: f32) {
+        for y in ys {
+            d.data[y * d.width..][xs.clone()].fill(v);
+        }
+    }
+
+    /// A 40×30 difference map holding an object: a 4×4 core at `core` (columns and rows 6–9) in
+    /// an 8×8 shoulder at `shoulder` (4–11).
+    fn peak_over_shoulder(core: f32, shoulder: f32) -> Map {
+        let mut d = Map::new(40, 30);
+        fill(&mut d, 4..12, 4..12, shoulder);
+        fill(&mut d, 6..10, 6..10, core);
+        d
+    }
+
     #[test]
     fn hysteresis_grows_a_peak_over_its_shoulder_and_drops_blobs_without_a_peak() {
-        let mut d = Map::new(40, 30);
         // An object: a 4×4 core at 60 in an 8×8 shoulder at 30.
-        for y in 4..12 {
-            for x in 4..12 {
-                d.data[y * 40 + x] = if (6..10).contains(&y) && (6..10).contains(&x) { 60.0 } else { 30.0 };
-            }
-        }
+        let mut d = peak_over_shoulder(60.0, 30.0);
         // Texture: a 6×6 patch at 30 with no peak.
-        for y in 20..26 {
-            for x in 25..31 {
-                d.data[y * 40 + x] = 30.0;
-            }
-        }
+        fill(&mut d, 25..31, 20..26, 30.0);
         let single = MaskParams { threshold: 40.0, dilate: 0, ..MaskParams::default() };
         let (m1, b1) = detect(&d, None, &single, 40, 30);
         assert_eq!((b1.len(), m1.count()), (1, 16), "one threshold keeps the core only");
@@ -853,17 +860,8 @@ mod tests {
     fn a_low_threshold_keeps_only_components_whose_peak_reaches_the_floor() {
         // Washed-out footage: the threshold learnt from it is 9. A speck peaking at 14 and an
         // object peaking at 40 (over a shoulder at 12) both pass it.
-        let mut d = Map::new(40, 30);
-        for y in 4..12 {
-            for x in 4..12 {
-                d.data[y * 40 + x] = if (6..10).contains(&y) && (6..10).contains(&x) { 40.0 } else { 12.0 };
-            }
-        }
-        for y in 20..24 {
-            for x in 25..29 {
-                d.data[y * 40 + x] = 14.0;
-            }
-        }
+        let mut d = peak_over_shoulder(40.0, 12.0);
+        fill(&mut d, 25..29, 20..24, 14.0);
         let p = MaskParams { threshold: 9.0, dilate: 0, ..MaskParams::default() };
         assert_eq!(detect(&d, None, &p, 40, 30).1.len(), 2, "no floor: both");
         let floored = MaskParams { min_peak: 24.0, ..p.clone() };
